@@ -1,0 +1,419 @@
+#include "control/params.hpp"
+
+#include <yaml-cpp/yaml.h>
+
+#include <algorithm>
+#include <charconv>
+#include <cmath>
+#include <fstream>
+#include <map>
+#include <memory>
+#include <sstream>
+#include <type_traits>
+
+namespace comand::control {
+
+const char* to_string(ParamKind kind) noexcept {
+  switch (kind) {
+    case ParamKind::kReal:
+      return "real";
+    case ParamKind::kInteger:
+      return "integer";
+    case ParamKind::kBoolean:
+      return "boolean";
+  }
+  return "?";
+}
+
+namespace {
+
+using Cfg = ControllerConfig;
+
+std::string number(double v) {
+  std::array<char, 64> buf{};
+  const auto r = std::to_chars(buf.data(), buf.data() + buf.size(), v);
+  return std::string(buf.data(), r.ptr);
+}
+
+template <class T, class Ref>
+void add(std::vector<ParamSpec>& out, std::string name, std::string unit, double lo, double hi,
+         std::string doc, Ref ref) {
+  ParamSpec s;
+  s.name = std::move(name);
+  s.unit = std::move(unit);
+  s.min = lo;
+  s.max = hi;
+  s.doc = std::move(doc);
+  if constexpr (std::is_same_v<T, bool>) {
+    s.kind = ParamKind::kBoolean;
+  } else if constexpr (std::is_integral_v<T>) {
+    s.kind = ParamKind::kInteger;
+  } else {
+    s.kind = ParamKind::kReal;
+  }
+  s.get = [ref](const Cfg& c) {
+    // The accessor only reads here.
+    return static_cast<double>(ref(const_cast<Cfg&>(c)));  // NOLINT(cppcoreguidelines-pro-type-const-cast)
+  };
+  s.set = [ref](Cfg& c, double v) {
+    if constexpr (std::is_same_v<T, bool>) {
+      ref(c) = v != 0.0;
+    } else if constexpr (std::is_integral_v<T>) {
+      ref(c) = static_cast<T>(std::llround(v));
+    } else {
+      ref(c) = v;
+    }
+  };
+  out.push_back(std::move(s));
+}
+
+template <int N, class Ref>
+void add_vec(std::vector<ParamSpec>& out, const std::string& name, const std::string& unit,
+             double lo, double hi, const std::string& doc, Ref ref) {
+  static constexpr std::array<const char*, 3> kAxis{"x", "y", "z"};
+  for (int k = 0; k < N; ++k) {
+    add<double>(out, name + "." + kAxis[static_cast<std::size_t>(k)], unit, lo, hi,
+                doc + " (" + kAxis[static_cast<std::size_t>(k)] + ")",
+                [ref, k](Cfg& c) -> double& { return ref(c)(k); });
+  }
+}
+
+std::vector<ParamSpec> build_specs() {
+  std::vector<ParamSpec> v;
+  // Estimator.
+  add<bool>(v, "estimator.use_kalman", "-", 0, 1,
+            "fuse accelerometer and leg odometry in a Kalman filter (false: leg odometry only)",
+            [](Cfg& c) -> bool& { return c.estimator.use_kalman; });
+  for (const EstimatorParamInfo& info : kEstimatorParamInfo) {
+    const auto field = info.field;
+    add<double>(v, std::string("estimator.") + info.name, info.unit, info.min, info.max, info.doc,
+                [field](Cfg& c) -> double& { return c.estimator.*field; });
+  }
+  // Gait generator (layer 2).
+  add<double>(v, "gait.start_shift_s", "s", 0.05, 5.0,
+              "duration of the initial double support that shifts the CoM before the first step",
+              [](Cfg& c) -> double& { return c.gait.start_shift_s; });
+  add<double>(v, "gait.stop_shift_s", "s", 0.05, 5.0,
+              "duration of the final double support that brings the CoM between the feet",
+              [](Cfg& c) -> double& { return c.gait.stop_shift_s; });
+  add<int>(v, "gait.stop_phases", "-", 1, 10,
+           "at least this many zero-command steps before stopping (then until the feet are side by side)",
+           [](Cfg& c) -> int& { return c.gait.stop_phases; });
+  add<double>(v, "gait.swing_clearance_m", "m", 0.0, 0.3, "apex height z_cl of the swing arc (Eq. 8)",
+              [](Cfg& c) -> double& { return c.gait.swing_clearance_m; });
+  add<double>(v, "gait.swing_freeze_s", "s", 0.0, 5.0,
+              "the footstep target is frozen this long before touchdown (< step_duration_s)",
+              [](Cfg& c) -> double& { return c.gait.swing_freeze_s; });
+  add_vec<3>(v, "gait.com_kp", "1/s^2", 0.0, 1e4, "CoM PD stiffness (x-y while standing/shifting only)",
+             [](Cfg& c) -> Eigen::Vector3d& { return c.gait.com_kp; });
+  add_vec<3>(v, "gait.com_kd", "1/s", 0.0, 1e3, "CoM PD damping",
+             [](Cfg& c) -> Eigen::Vector3d& { return c.gait.com_kd; });
+  add_vec<3>(v, "gait.base_kp", "1/s^2", 0.0, 1e4, "base orientation PD stiffness",
+             [](Cfg& c) -> Eigen::Vector3d& { return c.gait.base_kp; });
+  add_vec<3>(v, "gait.base_kd", "1/s", 0.0, 1e3, "base orientation PD damping",
+             [](Cfg& c) -> Eigen::Vector3d& { return c.gait.base_kd; });
+  add_vec<3>(v, "gait.swing_kp", "1/s^2", 0.0, 1e5, "swing foot position PD stiffness",
+             [](Cfg& c) -> Eigen::Vector3d& { return c.gait.swing_kp; });
+  add_vec<3>(v, "gait.swing_kd", "1/s", 0.0, 1e3, "swing foot position PD damping",
+             [](Cfg& c) -> Eigen::Vector3d& { return c.gait.swing_kd; });
+  add_vec<3>(v, "gait.swing_rot_kp", "1/s^2", 0.0, 1e5, "swing foot orientation PD stiffness",
+             [](Cfg& c) -> Eigen::Vector3d& { return c.gait.swing_rot_kp; });
+  add_vec<3>(v, "gait.swing_rot_kd", "1/s", 0.0, 1e3, "swing foot orientation PD damping",
+             [](Cfg& c) -> Eigen::Vector3d& { return c.gait.swing_rot_kd; });
+  // Footstep MPC (layer 3).
+  add<double>(v, "gait.mpc.com_height_m", "m", 0.1, 3.0,
+              "LIPM height z0 (ignored when controller.com_height_from_model is true)",
+              [](Cfg& c) -> double& { return c.gait.mpc.com_height_m; });
+  add<double>(v, "gait.mpc.gravity_mps2", "m/s^2", 1.0, 30.0, "gravity of the LIPM",
+              [](Cfg& c) -> double& { return c.gait.mpc.gravity_mps2; });
+  add<double>(v, "gait.mpc.step_duration_s", "s", 0.1, 1.5,
+              "duration of one single-support phase (Delta t)",
+              [](Cfg& c) -> double& { return c.gait.mpc.step_duration_s; });
+  add<double>(v, "gait.mpc.half_step_width_m", "m", 0.0, 0.5,
+              "d: nominal lateral distance of a footstep from the walking line",
+              [](Cfg& c) -> double& { return c.gait.mpc.half_step_width_m; });
+  add<int>(v, "gait.mpc.horizon", "-", 1, kMaxFootstepHorizon, "number N of planned footsteps",
+           [](Cfg& c) -> int& { return c.gait.mpc.horizon; });
+  add_vec<2>(v, "gait.mpc.weight_com_midpoint", "1/m^2", 0.0, 1e6,
+             "Q_q: CoM at mid-phase vs the reference midpoints (Eq. 16)",
+             [](Cfg& c) -> Eigen::Vector2d& { return c.gait.mpc.weight_com_midpoint; });
+  add_vec<2>(v, "gait.mpc.weight_com_velocity", "s^2/m^2", 0.0, 1e6,
+             "Q_dq: CoM velocity at the phase ends vs the command (Eq. 16)",
+             [](Cfg& c) -> Eigen::Vector2d& { return c.gait.mpc.weight_com_velocity; });
+  add_vec<2>(v, "gait.mpc.weight_footstep", "1/m^2", 0.0, 1e6,
+             "Q_p: footsteps vs the reference footsteps (Eq. 16)",
+             [](Cfg& c) -> Eigen::Vector2d& { return c.gait.mpc.weight_footstep; });
+  add_vec<2>(v, "gait.mpc.weight_footstep_delta", "1/m^2", 0.0, 1e6,
+             "Q_dp: step-to-step change vs the reference (Eq. 16)",
+             [](Cfg& c) -> Eigen::Vector2d& { return c.gait.mpc.weight_footstep_delta; });
+  // Whole-body QP (layer 1).
+  add<double>(v, "wbc.friction_mu", "-", 0.01, 2.0,
+              "linearised friction pyramid coefficient (keep below the true ground friction)",
+              [](Cfg& c) -> double& { return c.wbc.friction_mu; });
+  add<double>(v, "wbc.yaw_friction_mu", "m", 0.0, 0.5, "mu_rot: |m_z| <= mu_rot f_z",
+              [](Cfg& c) -> double& { return c.wbc.yaw_friction_mu; });
+  add<double>(v, "wbc.min_normal_force_n", "N", 0.0, 200.0, "f_z lower bound on every contact foot",
+              [](Cfg& c) -> double& { return c.wbc.min_normal_force_n; });
+  add<double>(v, "wbc.cop_margin_m", "m", 0.0, 0.04, "CoP kept this far inside the sole rectangle",
+              [](Cfg& c) -> double& { return c.wbc.cop_margin_m; });
+  add<double>(v, "wbc.torque_limit_scale", "-", 0.05, 1.0, "fraction of the URDF effort limits used",
+              [](Cfg& c) -> double& { return c.wbc.torque_limit_scale; });
+  add<double>(v, "wbc.stance_damping", "1/s", 0.0, 1000.0,
+              "k_d of the stance-foot no-slip acceleration constraint",
+              [](Cfg& c) -> double& { return c.wbc.stance_damping; });
+  add<double>(v, "wbc.w_qdd", "-", 1e-9, 1e3, "cost weight of joint and base-linear accelerations",
+              [](Cfg& c) -> double& { return c.wbc.w_qdd; });
+  add<double>(v, "wbc.w_base_angular", "-", 0.0, 1e4, "cost weight of base angular acceleration tracking",
+              [](Cfg& c) -> double& { return c.wbc.w_base_angular; });
+  add<double>(v, "wbc.w_torque", "-", 0.0, 1e2, "cost weight of leg torques",
+              [](Cfg& c) -> double& { return c.wbc.w_torque; });
+  add<double>(v, "wbc.w_force", "-", 1e-9, 1e2,
+              "cost weight of contact forces (scaled per foot by its support weight)",
+              [](Cfg& c) -> double& { return c.wbc.w_force; });
+  add<double>(v, "wbc.w_moment", "-", 1e-9, 1e3, "cost weight of contact moments (weak ankles)",
+              [](Cfg& c) -> double& { return c.wbc.w_moment; });
+  add<double>(v, "wbc.w_sigma", "-", 1e-3, 1e8, "cost weight of the CoM dynamics slack sigma",
+              [](Cfg& c) -> double& { return c.wbc.w_sigma; });
+  add<double>(v, "wbc.w_swing", "-", 0.0, 1e6, "cost weight of swing-foot linear acceleration tracking",
+              [](Cfg& c) -> double& { return c.wbc.w_swing; });
+  add<double>(v, "wbc.w_swing_rotation", "-", 0.0, 1e6,
+              "cost weight of swing-foot angular acceleration tracking",
+              [](Cfg& c) -> double& { return c.wbc.w_swing_rotation; });
+  add<double>(v, "wbc.upper_kp", "N m/rad", 0.0, 5000.0, "upper-body posture PD stiffness",
+              [](Cfg& c) -> double& { return c.wbc.upper_kp; });
+  add<double>(v, "wbc.upper_kd", "N m s/rad", 0.0, 500.0, "upper-body posture PD damping",
+              [](Cfg& c) -> double& { return c.wbc.upper_kd; });
+  // Facade.
+  add<bool>(v, "controller.com_height_from_model", "-", 0, 1,
+            "use the CoM height of the nominal posture (robot.yaml) as z0 instead of gait.mpc.com_height_m",
+            [](Cfg& c) -> bool& { return c.com_height_from_model; });
+  return v;
+}
+
+std::size_t edit_distance(std::string_view a, std::string_view b) {
+  std::vector<std::size_t> prev(b.size() + 1), cur(b.size() + 1);
+  for (std::size_t j = 0; j <= b.size(); ++j) prev[j] = j;
+  for (std::size_t i = 1; i <= a.size(); ++i) {
+    cur[0] = i;
+    for (std::size_t j = 1; j <= b.size(); ++j) {
+      const std::size_t sub = prev[j - 1] + (a[i - 1] == b[j - 1] ? 0 : 1);
+      cur[j] = std::min({prev[j] + 1, cur[j - 1] + 1, sub});
+    }
+    std::swap(prev, cur);
+  }
+  return prev[b.size()];
+}
+
+std::string unknown_message(std::string_view name) {
+  std::string msg = "unknown parameter '" + std::string(name) + "'";
+  const std::string close = closest_controller_param(name);
+  if (!close.empty()) msg += " (did you mean '" + close + "'?)";
+  return msg;
+}
+
+std::string bounds_text(const ParamSpec& s) {
+  if (s.kind == ParamKind::kBoolean) return "true or false";
+  return std::string(s.kind == ParamKind::kInteger ? "an integer" : "a number") + " in [" +
+         number(s.min) + ", " + number(s.max) + "]" + (s.unit == "-" ? "" : " " + s.unit);
+}
+
+}  // namespace
+
+const std::vector<ParamSpec>& controller_param_specs() {
+  static const std::vector<ParamSpec> specs = build_specs();
+  return specs;
+}
+
+const ParamSpec* find_controller_param(std::string_view name) {
+  for (const ParamSpec& s : controller_param_specs()) {
+    if (s.name == name) return &s;
+  }
+  return nullptr;
+}
+
+std::string closest_controller_param(std::string_view name) {
+  std::string best;
+  std::size_t best_d = std::string::npos;
+  for (const ParamSpec& s : controller_param_specs()) {
+    const std::size_t d = edit_distance(name, s.name);
+    if (d < best_d) {
+      best_d = d;
+      best = s.name;
+    }
+  }
+  // Suggest only plausible typos: at most a third of the name changed.
+  return best_d <= std::max<std::size_t>(2, name.size() / 3) ? best : std::string();
+}
+
+double get_controller_param(const ControllerConfig& config, std::string_view name) {
+  const ParamSpec* s = find_controller_param(name);
+  if (s == nullptr) throw ParamError(unknown_message(name));
+  return s->get(config);
+}
+
+void check_param_value(const ParamSpec& spec, double value) {
+  const bool ok_kind = spec.kind == ParamKind::kReal ||
+                       (spec.kind == ParamKind::kInteger && std::nearbyint(value) == value) ||
+                       (spec.kind == ParamKind::kBoolean && (value == 0.0 || value == 1.0));
+  if (!std::isfinite(value) || !ok_kind || value < spec.min || value > spec.max) {
+    throw ParamError("parameter '" + spec.name + "' = " + number(value) + ": expected " +
+                     bounds_text(spec));
+  }
+}
+
+void validate(const ControllerConfig& config) {
+  try {
+    validate(config.estimator);
+    validate(config.gait);
+    validate(config.wbc);
+  } catch (const std::invalid_argument& e) {
+    throw ParamError(e.what());
+  }
+  for (const ParamSpec& s : controller_param_specs()) check_param_value(s, s.get(config));
+}
+
+ControllerConfig with_controller_params(const ControllerConfig& base,
+                                        const std::vector<std::pair<std::string, double>>& values) {
+  ControllerConfig out = base;
+  for (const auto& [name, value] : values) {
+    const ParamSpec* s = find_controller_param(name);
+    if (s == nullptr) throw ParamError(unknown_message(name));
+    check_param_value(*s, value);
+    s->set(out, value);
+  }
+  validate(out);
+  return out;
+}
+
+std::string format_param_value(const ParamSpec& spec, double value) {
+  if (spec.kind == ParamKind::kBoolean) return value != 0.0 ? "true" : "false";
+  if (spec.kind == ParamKind::kInteger) return std::to_string(std::llround(value));
+  return number(value);
+}
+
+namespace {
+
+[[noreturn]] void file_error(const std::string& origin, const std::string& key,
+                             const std::string& what) {
+  throw std::runtime_error(origin + ": key '" + key + "': " + what);
+}
+
+std::string shown(const YAML::Node& n) {
+  if (n.IsScalar()) return "'" + n.Scalar() + "'";
+  if (n.IsSequence()) return "a list";
+  if (n.IsMap()) return "a map";
+  return "null";
+}
+
+double scalar_value(const ParamSpec& spec, const YAML::Node& n, const std::string& origin,
+                    const std::string& key) {
+  if (!n.IsScalar()) file_error(origin, key, "expected " + bounds_text(spec) + ", got " + shown(n));
+  const std::string& text = n.Scalar();
+  if (spec.kind == ParamKind::kBoolean) {
+    if (text == "true" || text == "True" || text == "yes" || text == "on") return 1.0;
+    if (text == "false" || text == "False" || text == "no" || text == "off") return 0.0;
+    file_error(origin, key, "expected true or false, got '" + text + "'");
+  }
+  double value = 0.0;
+  const char* first = text.data();
+  const char* last = first + text.size();
+  if (!text.empty() && *first == '+') ++first;
+  const auto r = std::from_chars(first, last, value);
+  if (r.ec != std::errc() || r.ptr != last) {
+    file_error(origin, key, "expected " + bounds_text(spec) + ", got '" + text + "'");
+  }
+  try {
+    check_param_value(spec, value);
+  } catch (const ParamError&) {
+    file_error(origin, key, "value '" + text + "' out of range: expected " + bounds_text(spec));
+  }
+  return value;
+}
+
+void collect(const YAML::Node& node, const std::string& prefix, const std::string& origin,
+             std::vector<std::pair<std::string, double>>& out) {
+  for (const auto& kv : node) {
+    const std::string key = kv.first.as<std::string>();
+    const std::string name = prefix.empty() ? key : prefix + "." + key;
+    const YAML::Node& value = kv.second;
+    if (value.IsMap()) {
+      collect(value, name, origin, out);
+      continue;
+    }
+    const ParamSpec* s = find_controller_param(name);
+    if (s == nullptr) {
+      // A map key that is a prefix of registered names but given a scalar is a type error.
+      bool is_prefix = false;
+      for (const ParamSpec& p : controller_param_specs()) {
+        is_prefix = is_prefix || p.name.rfind(name + ".", 0) == 0;
+      }
+      if (is_prefix) file_error(origin, name, "expected a map of parameters, got " + shown(value));
+      file_error(origin, name, unknown_message(name));
+    }
+    for (const auto& seen : out) {
+      if (seen.first == name) file_error(origin, name, "given twice");
+    }
+    out.emplace_back(name, scalar_value(*s, value, origin, name));
+  }
+}
+
+}  // namespace
+
+ControllerConfig parse_controller_params(const std::string& yaml_text, const std::string& origin,
+                                         const ControllerConfig& base) {
+  YAML::Node root;
+  try {
+    root = YAML::Load(yaml_text);
+  } catch (const YAML::Exception& e) {
+    throw std::runtime_error(origin + ": not valid YAML: " + e.what());
+  }
+  if (root.IsNull()) return base;
+  if (!root.IsMap()) {
+    throw std::runtime_error(origin + ": expected a map of parameters at the top level, got " +
+                             shown(root));
+  }
+  std::vector<std::pair<std::string, double>> values;
+  collect(root, "", origin, values);
+  try {
+    return with_controller_params(base, values);
+  } catch (const ParamError& e) {
+    throw std::runtime_error(origin + ": " + e.what());
+  }
+}
+
+ControllerConfig load_controller_params(const std::filesystem::path& file,
+                                        const ControllerConfig& base) {
+  std::ifstream in(file);
+  if (!in) throw std::runtime_error("controller parameter file '" + file.string() + "' cannot be read");
+  std::stringstream ss;
+  ss << in.rdbuf();
+  return parse_controller_params(ss.str(), file.string(), base);
+}
+
+std::string controller_params_yaml(const ControllerConfig& config) {
+  std::ostringstream os;
+  os << "# comand controller parameters (docs/parameters.md). Every key is checked on load:\n"
+        "# an unknown name, a wrong type or a value out of bounds is an error naming the key.\n";
+  std::vector<std::string> open;  // currently open map path
+  for (const ParamSpec& s : controller_param_specs()) {
+    std::vector<std::string> parts;
+    std::size_t start = 0;
+    for (std::size_t dot = s.name.find('.'); dot != std::string::npos; dot = s.name.find('.', start)) {
+      parts.push_back(s.name.substr(start, dot - start));
+      start = dot + 1;
+    }
+    const std::string leaf = s.name.substr(start);
+    std::size_t common = 0;
+    while (common < open.size() && common < parts.size() && open[common] == parts[common]) ++common;
+    open.resize(common);
+    for (std::size_t i = common; i < parts.size(); ++i) {
+      os << std::string(2 * i, ' ') << parts[i] << ":\n";
+      open.push_back(parts[i]);
+    }
+    os << std::string(2 * parts.size(), ' ') << leaf << ": " << format_param_value(s, s.get(config))
+       << "  # " << bounds_text(s) << "; " << s.doc << "\n";
+  }
+  return os.str();
+}
+
+}  // namespace comand::control
