@@ -73,6 +73,50 @@ Controller::Controller(const Robot& robot, const ControllerConfig& config)
     upper_posture_.push_back(robot.indices.nominal_q(7 + j));
 }
 
+void Controller::set_params(const ControllerConfig& config) {
+  if (config.period_s != config_.period_s) {
+    throw std::invalid_argument("controller parameter 'period_s' cannot change at run time");
+  }
+  // Validate everything before changing anything.
+  validate(config.estimator);
+  const GaitParams gait = gait_params(robot_, config);
+  validate(gait);
+  validate(config.wbc);
+  wbc_.set_params(config.wbc);
+  estimator_.set_params(config.estimator);
+  gait_.set_params(gait);
+  config_ = config;
+}
+
+namespace {
+bool same_mpc(const FootstepMpcParams& a, const FootstepMpcParams& b) noexcept {
+  return a.com_height_m == b.com_height_m && a.gravity_mps2 == b.gravity_mps2 &&
+         a.step_duration_s == b.step_duration_s && a.half_step_width_m == b.half_step_width_m &&
+         a.horizon == b.horizon && a.weight_com_midpoint == b.weight_com_midpoint &&
+         a.weight_com_velocity == b.weight_com_velocity && a.weight_footstep == b.weight_footstep &&
+         a.weight_footstep_delta == b.weight_footstep_delta;
+}
+}  // namespace
+
+bool Controller::is_live_change(const ControllerConfig& from, const ControllerConfig& to) noexcept {
+  return to.period_s == from.period_s && to.com_height_from_model == from.com_height_from_model &&
+         same_mpc(to.gait.mpc, from.gait.mpc);
+}
+
+bool Controller::set_live_params(const ControllerConfig& config) noexcept {
+  if (!is_live_change(config_, config)) return false;
+  // Validated by the caller: these setters copy and do not throw or allocate for valid values.
+  try {
+    wbc_.set_params(config.wbc);
+    estimator_.set_params(config.estimator);
+    gait_.set_params_keep_mpc(config.gait);
+  } catch (...) {
+    return false;
+  }
+  config_ = config;
+  return true;
+}
+
 EstimatorStatus Controller::estimate(const ControllerInput& in) noexcept {
   EstimatorInput ei;
   ei.dt_s = config_.period_s;

@@ -82,6 +82,18 @@ class Controller {
   [[nodiscard]] WbcStatus wbc_status() const noexcept { return wbc_status_; }
   [[nodiscard]] const ControllerTimings& timings() const noexcept { return timings_; }
   [[nodiscard]] const Robot& robot() const noexcept { return robot_; }
+  [[nodiscard]] const ControllerConfig& config() const noexcept { return config_; }
+
+  // New parameters (period_s must not change). set_params() is configuration-time code (the
+  // footstep MPC is re-factored; throws std::invalid_argument and keeps the old parameters).
+  // set_live_params() is real-time safe for parameters validated beforehand (control/params.hpp)
+  // whose footstep MPC part (gait.mpc.*, com_height_from_model) equals the current one; otherwise
+  // it changes nothing and returns false.
+  void set_params(const ControllerConfig& config);
+  [[nodiscard]] bool set_live_params(const ControllerConfig& config) noexcept;
+  // True when `to` differs from `from` only in live parameters (not in the footstep MPC's).
+  [[nodiscard]] static bool is_live_change(const ControllerConfig& from,
+                                           const ControllerConfig& to) noexcept;
 
  private:
   [[nodiscard]] EstimatorStatus estimate(const ControllerInput& input) noexcept;

@@ -84,6 +84,12 @@ void GaitGenerator::set_params(const GaitParams& params) {
   params_ = params;
 }
 
+void GaitGenerator::set_params_keep_mpc(const GaitParams& params) {
+  const FootstepMpcParams mpc = params_.mpc;
+  params_ = params;
+  params_.mpc = mpc;  // the MPC was configured from these
+}
+
 Eigen::Vector3d GaitGenerator::feet_midpoint(const GaitInput& in) const noexcept {
   return 0.5 * (in.foot[kLeft].p + in.foot[kRight].p);
 }

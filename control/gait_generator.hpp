@@ -125,6 +125,9 @@ class GaitGenerator {
   // Takes new parameters (validated; throws like the constructor). Not real-time safe: the MPC is
   // re-factored. Call between cycles from the thread that owns the generator.
   void set_params(const GaitParams& params);
+  // Same for parameters whose `mpc` part equals the current one (the caller checked and validated):
+  // real-time safe (no allocation), the MPC is kept.
+  void set_params_keep_mpc(const GaitParams& params);
 
  private:
   void enter_standing(const GaitInput& in) noexcept;

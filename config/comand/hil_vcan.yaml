@@ -1,0 +1,15 @@
+# comand against coman-sim over virtual CAN (hardware-in-the-loop, docs/daemon.md): coman-sim
+# (config/sim/coman_sim.yaml) emulates the drives and the IMU on vcan0..vcan4 in its own process.
+robot: ../robots/coman/robot.yaml
+bus_plan: ../hal/coman_sim.yaml
+controller_params: ../controller/coman.yaml
+backend: socketcan
+interfaces: {legs_a: vcan0, legs_b: vcan1, legs_c: vcan2, legs_d: vcan3, upper: vcan4}
+period_s: 0.001
+read_timeout_us: 600
+realtime: {priority: 80, cpu: -1, lock_memory: true}
+supervisor: {max_tilt_deg: 40, qp_failure_streak: 5, estimator_failure_streak: 5, deadline_miss_streak: 50, arm_ramp_s: 0.5, auto_arm: true}
+damping: {kd_nm_s_rad: 2.0, max_torque_nm: 10.0}
+control_socket: {path: /run/comand/comand.sock, mode: 0660}
+telemetry: {enabled: true, directory: /var/log/comand, decimation: 10}
+log_level: info

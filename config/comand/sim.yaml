@@ -1,0 +1,24 @@
+# comand on the simulated COMAN inside the daemon (docs/daemon.md): the Bullet world runs in this
+# process and every CiA 402 drive and the IMU are emulated on in-process CAN buses, so the whole
+# daemon code path (HAL, supervisor, controller) runs on any Linux machine in real time.
+# Paths are relative to this file. Every key is checked: an unknown key or a bad value stops comand
+# with a message naming this file, the key and the value.
+robot: ../robots/coman/robot.yaml
+bus_plan: ../hal/coman_sim.yaml
+controller_params: ../controller/coman.yaml  # gains; `comanctl gains save` writes here
+backend: inproc_sim
+simulation:
+  scenario: ../scenarios/stand_flat.yaml     # terrain, initial posture, sensor noise
+period_s: 0.001
+realtime: {priority: 80, cpu: -1, lock_memory: true}
+supervisor:
+  max_tilt_deg: 40
+  qp_failure_streak: 5
+  estimator_failure_streak: 5
+  deadline_miss_streak: 20
+  arm_ramp_s: 0.5
+  auto_arm: true
+damping: {kd_nm_s_rad: 2.0, max_torque_nm: 10.0}
+control_socket: {path: /tmp/comand/comand.sock, mode: 0660}
+telemetry: {enabled: true, directory: /tmp/comand/telemetry, max_file_mb: 64, max_files: 5, decimation: 10}
+log_level: info

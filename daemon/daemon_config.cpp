@@ -1,0 +1,251 @@
+#include "daemon/daemon_config.hpp"
+
+#include <yaml-cpp/yaml.h>
+
+#include <charconv>
+#include <cmath>
+#include <fstream>
+#include <initializer_list>
+#include <sstream>
+#include <stdexcept>
+#include <vector>
+
+namespace comand::daemon {
+
+const char* to_string(Backend b) noexcept {
+  switch (b) {
+    case Backend::kInprocSim:
+      return "inproc_sim";
+    case Backend::kSocketCan:
+      return "socketcan";
+  }
+  return "?";
+}
+
+namespace {
+
+namespace fs = std::filesystem;
+
+constexpr std::initializer_list<const char*> kLogLevels{"trace", "debug", "info",    "warn",
+                                                        "error", "critical", "off"};
+
+class Reader {
+ public:
+  explicit Reader(fs::path origin) : origin_(std::move(origin)) {}
+
+  [[noreturn]] void fail(const std::string& key, const std::string& what) const {
+    throw std::runtime_error(origin_.string() + ": key '" + key + "': " + what);
+  }
+
+  static std::string shown(const YAML::Node& n) {
+    if (n.IsScalar()) return "'" + n.Scalar() + "'";
+    if (n.IsSequence()) return "a list";
+    if (n.IsMap()) return "a map";
+    return "null";
+  }
+
+  void only_keys(const YAML::Node& map, const std::string& prefix,
+                 std::initializer_list<const char*> keys) const {
+    for (const auto& kv : map) {
+      const std::string k = kv.first.as<std::string>();
+      bool known = false;
+      std::string list;
+      for (const char* a : keys) {
+        known = known || k == a;
+        list += std::string(list.empty() ? "" : ", ") + a;
+      }
+      if (!known) fail(prefix + k, "unknown key (expected one of: " + list + ")");
+    }
+  }
+
+  YAML::Node map(const YAML::Node& parent, const std::string& prefix, const char* key) const {
+    const YAML::Node n = parent[key];
+    if (n && !n.IsMap()) fail(prefix + key, "expected a map, got " + shown(n));
+    return n;
+  }
+
+  std::string string(const YAML::Node& n, const std::string& key) const {
+    if (!n.IsScalar() || n.Scalar().empty()) fail(key, "expected a non-empty string, got " + shown(n));
+    return n.Scalar();
+  }
+
+  double number(const YAML::Node& n, const std::string& key, double lo, double hi,
+                const char* unit) const {
+    const std::string expected = "a number in [" + fmt(lo) + ", " + fmt(hi) + "]" +
+                                 (unit[0] != '\0' ? std::string(" ") + unit : "");
+    if (!n.IsScalar()) fail(key, "expected " + expected + ", got " + shown(n));
+    double v = 0.0;
+    const std::string& t = n.Scalar();
+    const auto r = std::from_chars(t.data(), t.data() + t.size(), v);
+    if (r.ec != std::errc() || r.ptr != t.data() + t.size() || !std::isfinite(v) || v < lo || v > hi)
+      fail(key, "expected " + expected + ", got '" + t + "'");
+    return v;
+  }
+
+  long integer(const YAML::Node& n, const std::string& key, long lo, long hi) const {
+    const std::string expected = "an integer in [" + std::to_string(lo) + ", " + std::to_string(hi) + "]";
+    if (!n.IsScalar()) fail(key, "expected " + expected + ", got " + shown(n));
+    long v = 0;
+    const std::string& t = n.Scalar();
+    int base = 10;
+    const char* first = t.data();
+    if (t.size() > 1 && t[0] == '0' && t.find_first_not_of("01234567") == std::string::npos) {
+      base = 8;  // 0660 style modes
+    }
+    const auto r = std::from_chars(first, t.data() + t.size(), v, base);
+    if (r.ec != std::errc() || r.ptr != t.data() + t.size() || v < lo || v > hi)
+      fail(key, "expected " + expected + ", got '" + t + "'");
+    return v;
+  }
+
+  bool boolean(const YAML::Node& n, const std::string& key) const {
+    if (n.IsScalar()) {
+      const std::string& t = n.Scalar();
+      if (t == "true" || t == "yes" || t == "on") return true;
+      if (t == "false" || t == "no" || t == "off") return false;
+    }
+    fail(key, "expected true or false, got " + shown(n));
+  }
+
+  fs::path path(const YAML::Node& n, const std::string& key, bool must_exist) const {
+    fs::path p = string(n, key);
+    if (p.is_relative()) p = origin_.parent_path() / p;
+    p = p.lexically_normal();
+    if (must_exist && !fs::exists(p)) fail(key, "file '" + p.string() + "' does not exist");
+    return p;
+  }
+
+ private:
+  static std::string fmt(double v) {
+    std::ostringstream os;
+    os << v;
+    return os.str();
+  }
+  fs::path origin_;
+};
+
+}  // namespace
+
+DaemonConfig parse_daemon_config(const std::string& yaml_text, const fs::path& origin) {
+  YAML::Node root;
+  try {
+    root = YAML::Load(yaml_text);
+  } catch (const YAML::Exception& e) {
+    throw std::runtime_error(origin.string() + ": not valid YAML: " + e.what());
+  }
+  if (!root.IsMap()) {
+    throw std::runtime_error(origin.string() + ": expected a map at the top level, got " +
+                             Reader::shown(root));
+  }
+  const Reader r(origin);
+  r.only_keys(root, "", {"robot", "bus_plan", "controller_params", "backend", "simulation",
+                         "interfaces", "period_s", "read_timeout_us", "realtime", "supervisor",
+                         "damping", "control_socket", "telemetry", "log_level"});
+  DaemonConfig c;
+  c.source = origin;
+  for (const char* required : {"robot", "bus_plan", "backend"}) {
+    if (!root[required]) r.fail(required, "missing (required)");
+  }
+  c.robot = r.path(root["robot"], "robot", true);
+  c.bus_plan = r.path(root["bus_plan"], "bus_plan", true);
+  if (root["controller_params"]) {
+    c.controller_params = r.path(root["controller_params"], "controller_params", true);
+  }
+  const std::string backend = r.string(root["backend"], "backend");
+  if (backend == "inproc_sim") {
+    c.backend = Backend::kInprocSim;
+  } else if (backend == "socketcan") {
+    c.backend = Backend::kSocketCan;
+  } else {
+    r.fail("backend", "expected inproc_sim or socketcan, got '" + backend + "'");
+  }
+  if (const YAML::Node sim = r.map(root, "", "simulation")) {
+    r.only_keys(sim, "simulation.", {"scenario"});
+    if (sim["scenario"]) c.scenario = r.path(sim["scenario"], "simulation.scenario", true);
+  }
+  if (c.backend == Backend::kInprocSim && c.scenario.empty()) {
+    r.fail("simulation.scenario", "missing (required with backend inproc_sim)");
+  }
+  if (c.backend == Backend::kSocketCan && root["simulation"]) {
+    r.fail("simulation", "only valid with backend inproc_sim");
+  }
+  if (const YAML::Node ifs = r.map(root, "", "interfaces")) {
+    for (const auto& kv : ifs) {
+      const std::string bus = kv.first.as<std::string>();
+      c.interfaces[bus] = r.string(kv.second, "interfaces." + bus);
+    }
+  }
+  if (root["period_s"]) c.period_s = r.number(root["period_s"], "period_s", 1e-4, 0.1, "s");
+  if (root["read_timeout_us"]) {
+    c.read_timeout_us = r.integer(root["read_timeout_us"], "read_timeout_us", 0, 100000);
+  }
+  if (const YAML::Node rt = r.map(root, "", "realtime")) {
+    r.only_keys(rt, "realtime.", {"priority", "cpu", "lock_memory"});
+    if (rt["priority"]) c.realtime.priority = static_cast<int>(r.integer(rt["priority"], "realtime.priority", 0, 99));
+    if (rt["cpu"]) c.realtime.cpu = static_cast<int>(r.integer(rt["cpu"], "realtime.cpu", -1, 1023));
+    if (rt["lock_memory"]) c.realtime.lock_memory = r.boolean(rt["lock_memory"], "realtime.lock_memory");
+  }
+  if (const YAML::Node s = r.map(root, "", "supervisor")) {
+    r.only_keys(s, "supervisor.", {"max_tilt_deg", "qp_failure_streak", "estimator_failure_streak",
+                                   "deadline_miss_streak", "arm_ramp_s", "auto_arm"});
+    SupervisorLimits& l = c.supervisor;
+    if (s["max_tilt_deg"]) l.max_tilt_deg = r.number(s["max_tilt_deg"], "supervisor.max_tilt_deg", 1.0, 90.0, "deg");
+    if (s["qp_failure_streak"])
+      l.qp_failure_streak = static_cast<int>(r.integer(s["qp_failure_streak"], "supervisor.qp_failure_streak", 1, 1000));
+    if (s["estimator_failure_streak"])
+      l.estimator_failure_streak = static_cast<int>(
+          r.integer(s["estimator_failure_streak"], "supervisor.estimator_failure_streak", 1, 1000));
+    if (s["deadline_miss_streak"])
+      l.deadline_miss_streak =
+          static_cast<int>(r.integer(s["deadline_miss_streak"], "supervisor.deadline_miss_streak", 1, 100000));
+    if (s["arm_ramp_s"]) l.arm_ramp_s = r.number(s["arm_ramp_s"], "supervisor.arm_ramp_s", 0.0, 10.0, "s");
+    if (s["auto_arm"]) c.auto_arm = r.boolean(s["auto_arm"], "supervisor.auto_arm");
+  }
+  if (const YAML::Node d = r.map(root, "", "damping")) {
+    r.only_keys(d, "damping.", {"kd_nm_s_rad", "max_torque_nm"});
+    if (d["kd_nm_s_rad"]) c.damping.kd_nm_s_rad = r.number(d["kd_nm_s_rad"], "damping.kd_nm_s_rad", 0.0, 100.0, "N m s/rad");
+    if (d["max_torque_nm"]) c.damping.max_torque_nm = r.number(d["max_torque_nm"], "damping.max_torque_nm", 0.0, 200.0, "N m");
+  }
+  if (const YAML::Node s = r.map(root, "", "control_socket")) {
+    r.only_keys(s, "control_socket.", {"path", "mode", "group"});
+    if (s["path"]) {
+      c.socket.path = r.string(s["path"], "control_socket.path");
+      if (c.socket.path.is_relative()) r.fail("control_socket.path", "expected an absolute path, got '" + c.socket.path.string() + "'");
+    }
+    if (s["mode"]) c.socket.mode = static_cast<mode_t>(r.integer(s["mode"], "control_socket.mode", 0, 0777));
+    if (s["group"]) c.socket.group = r.string(s["group"], "control_socket.group");
+  }
+  if (const YAML::Node t = r.map(root, "", "telemetry")) {
+    r.only_keys(t, "telemetry.", {"enabled", "directory", "max_file_mb", "max_files", "decimation"});
+    if (t["enabled"]) c.telemetry.enabled = r.boolean(t["enabled"], "telemetry.enabled");
+    if (t["directory"]) {
+      c.telemetry.directory = r.string(t["directory"], "telemetry.directory");
+      if (c.telemetry.directory.is_relative())
+        r.fail("telemetry.directory", "expected an absolute path, got '" + c.telemetry.directory.string() + "'");
+    }
+    if (t["max_file_mb"]) c.telemetry.max_file_mb = static_cast<std::size_t>(r.integer(t["max_file_mb"], "telemetry.max_file_mb", 1, 100000));
+    if (t["max_files"]) c.telemetry.max_files = static_cast<int>(r.integer(t["max_files"], "telemetry.max_files", 1, 1000));
+    if (t["decimation"]) c.telemetry.decimation = static_cast<int>(r.integer(t["decimation"], "telemetry.decimation", 1, 100000));
+  }
+  if (root["log_level"]) {
+    c.log_level = r.string(root["log_level"], "log_level");
+    bool ok = false;
+    std::string list;
+    for (const char* l : kLogLevels) {
+      ok = ok || c.log_level == l;
+      list += std::string(list.empty() ? "" : ", ") + l;
+    }
+    if (!ok) r.fail("log_level", "expected one of " + list + ", got '" + c.log_level + "'");
+  }
+  return c;
+}
+
+DaemonConfig load_daemon_config(const fs::path& file) {
+  std::ifstream in(file);
+  if (!in) throw std::runtime_error("config file '" + file.string() + "' cannot be read (does it exist?)");
+  std::stringstream ss;
+  ss << in.rdbuf();
+  return parse_daemon_config(ss.str(), file);
+}
+
+}  // namespace comand::daemon

@@ -1,0 +1,75 @@
+#pragma once
+// The daemon's configuration file (config/comand/*.yaml, docs/daemon.md): what robot, which bus
+// plan and backend, real-time settings, supervisor limits, control socket, telemetry. Loaded and
+// validated completely before anything starts: every error names the file, the key, the value and
+// what was expected; unknown keys are errors.
+
+#include <sys/types.h>
+
+#include <cstdint>
+#include <filesystem>
+#include <map>
+#include <optional>
+#include <string>
+
+#include "daemon/supervisor.hpp"
+
+namespace comand::daemon {
+
+enum class Backend : std::uint8_t {
+  kInprocSim,  // the Bullet simulator in this process, drives emulated on in-process CAN buses
+  kSocketCan,  // Linux SocketCAN (the robot, or coman-sim over vcan)
+};
+
+[[nodiscard]] const char* to_string(Backend b) noexcept;
+
+struct RealtimeConfig {
+  int priority = 80;  // SCHED_FIFO priority of the RT thread (0: normal scheduling)
+  int cpu = -1;       // CPU affinity of the RT thread (-1: any)
+  bool lock_memory = true;
+};
+
+struct DampingConfig {
+  double kd_nm_s_rad = 2.0;    // τ = −kd q̇ in damping
+  double max_torque_nm = 10.0; // |τ| limit in damping
+};
+
+struct SocketConfig {
+  std::filesystem::path path = "/run/comand/comand.sock";
+  mode_t mode = 0660;
+  std::optional<std::string> group;  // group name owning the socket (peer access by group)
+};
+
+struct TelemetryConfig {
+  bool enabled = true;
+  std::filesystem::path directory = "/var/log/comand";
+  std::size_t max_file_mb = 64;
+  int max_files = 5;
+  int decimation = 10;  // write every n-th cycle
+};
+
+struct DaemonConfig {
+  std::filesystem::path source;
+  std::filesystem::path robot;              // robot.yaml
+  std::filesystem::path bus_plan;           // hal bus plan
+  std::filesystem::path controller_params;  // optional gains file ("" = defaults); gains save target
+  Backend backend = Backend::kInprocSim;
+  std::filesystem::path scenario;           // kInprocSim: the simulated world
+  std::map<std::string, std::string> interfaces;  // kSocketCan: bus name -> interface override
+  double period_s = 0.001;
+  std::int64_t read_timeout_us = 400;       // kSocketCan: longest wait for the cycle's TPDOs
+  RealtimeConfig realtime;
+  SupervisorLimits supervisor;
+  bool auto_arm = true;                     // arm as soon as the drives are ready
+  DampingConfig damping;
+  SocketConfig socket;
+  TelemetryConfig telemetry;
+  std::string log_level = "info";
+};
+
+// Strict loader; paths are relative to the file. Throws std::runtime_error naming file/key/value.
+[[nodiscard]] DaemonConfig load_daemon_config(const std::filesystem::path& file);
+[[nodiscard]] DaemonConfig parse_daemon_config(const std::string& yaml_text,
+                                               const std::filesystem::path& origin);
+
+}  // namespace comand::daemon
