@@ -1,11 +1,14 @@
 #pragma once
-// Headless scenario runner: the controller (control::Controller) drives the Bullet simulator
-// (sim::World) in lockstep through the robot's sensors only, following the scenario's command
-// profile, and reports what happened. Joints are matched by name between the two.
-// Not yet the daemon runtime (HAL + supervisor, issue 8): the controller is called directly.
+// Headless scenario runner: the simulated COMAN (sim::World) driven in lockstep through the
+// robot's sensors only, following the scenario's command profile, and a report of what happened.
+// By default through the daemon runtime (daemon::Runtime: emulated CiA 402 drives and IMU on
+// in-process CAN buses, RobotHardware, supervisor, controller) — the code path of comand itself,
+// with the drives' one-period actuation delay and unit quantisation. `direct` calls the controller
+// without the HAL (daemon::SimLoop), for comparisons.
 
 #include <cstdint>
 #include <cstdio>
+#include <filesystem>
 #include <string>
 
 #include "control/controller.hpp"
@@ -38,6 +41,17 @@ struct ScenarioReport {
   Percentiles cycle_us, mpc_us, qp_us;
   std::uint64_t qp_failures = 0;  // cycles whose controller update failed
   std::uint64_t estimator_failures = 0;
+  std::string path = "daemon";          // "daemon" (runtime + HAL) or "direct"
+  std::string supervisor_state;         // at the end (daemon path)
+  std::string supervisor_fault;         // first fault cause, "" if none (daemon path)
+  double supervisor_fault_time_s = -1.0;
+};
+
+struct ScenarioRunOptions {
+  bool direct = false;  // controller without HAL/supervisor (daemon::SimLoop)
+  // Daemon configuration for the runtime path (bus plan, supervisor limits); default:
+  // ../comand/sim.yaml next to the scenario file. Its simulation/telemetry settings are replaced.
+  std::filesystem::path daemon_config;
 };
 
 // Serialises the report as JSON (keys of the issue: fell, fall_time_s, sim_time_s, wall_time_s,
@@ -50,6 +64,7 @@ struct ScenarioReport {
 // (header first; columns in docs/scenarios.md). Throws std::runtime_error on configuration errors.
 [[nodiscard]] ScenarioReport run_scenario(const sim::Scenario& scenario,
                                           const control::ControllerConfig& config,
-                                          std::FILE* log = nullptr);
+                                          std::FILE* log = nullptr,
+                                          const ScenarioRunOptions& options = {});
 
 }  // namespace comand::daemon

@@ -1,0 +1,87 @@
+# comand controller parameters (docs/parameters.md). Every key is checked on load:
+# an unknown name, a wrong type or a value out of bounds is an error naming the key.
+estimator:
+  use_kalman: true  # true or false; fuse accelerometer and leg odometry in a Kalman filter (false: leg odometry only)
+  orientation_time_constant_s: 0  # a number in [0, 10] s; complementary filter time constant (gyro integration pulled towards the IMU orientation); 0 = IMU as is
+  joint_velocity_cutoff_hz: 0  # a number in [0, 1000] Hz; first-order low-pass cutoff on joint velocities; 0 = off
+  kf_accel_noise_m_s2: 1  # a number in [1e-06, 100] m/s^2; Kalman process noise: std of the predicted acceleration
+  kf_position_noise_m: 0.03  # a number in [1e-06, 10] m; Kalman measurement noise: std of the odometry base position
+  kf_velocity_noise_m_s: 0.05  # a number in [1e-06, 10] m/s; Kalman measurement noise: std of the odometry base velocity
+  kf_initial_position_std_m: 0.01  # a number in [1e-09, 10] m; Kalman initial position std at reset
+  kf_initial_velocity_std_m_s: 0.1  # a number in [1e-09, 10] m/s; Kalman initial velocity std at reset
+  max_imu_quaternion_norm_error: 0.1  # a number in [0, 0.9]; IMU quaternions whose norm is further than this from 1 are refused
+gait:
+  start_shift_s: 0.4  # a number in [0.05, 5] s; duration of the initial double support that shifts the CoM before the first step
+  stop_shift_s: 0.6  # a number in [0.05, 5] s; duration of the final double support that brings the CoM between the feet
+  stop_phases: 2  # an integer in [1, 10]; at least this many zero-command steps before stopping (then until the feet are side by side)
+  swing_clearance_m: 0.04  # a number in [0, 0.3] m; apex height z_cl of the swing arc (Eq. 8)
+  swing_freeze_s: 0.06  # a number in [0, 5] s; the footstep target is frozen this long before touchdown (< step_duration_s)
+  com_kp:
+    x: 100  # a number in [0, 10000] 1/s^2; CoM PD stiffness (x-y while standing/shifting only) (x)
+    y: 100  # a number in [0, 10000] 1/s^2; CoM PD stiffness (x-y while standing/shifting only) (y)
+    z: 100  # a number in [0, 10000] 1/s^2; CoM PD stiffness (x-y while standing/shifting only) (z)
+  com_kd:
+    x: 20  # a number in [0, 1000] 1/s; CoM PD damping (x)
+    y: 20  # a number in [0, 1000] 1/s; CoM PD damping (y)
+    z: 20  # a number in [0, 1000] 1/s; CoM PD damping (z)
+  base_kp:
+    x: 200  # a number in [0, 10000] 1/s^2; base orientation PD stiffness (x)
+    y: 200  # a number in [0, 10000] 1/s^2; base orientation PD stiffness (y)
+    z: 200  # a number in [0, 10000] 1/s^2; base orientation PD stiffness (z)
+  base_kd:
+    x: 30  # a number in [0, 1000] 1/s; base orientation PD damping (x)
+    y: 30  # a number in [0, 1000] 1/s; base orientation PD damping (y)
+    z: 30  # a number in [0, 1000] 1/s; base orientation PD damping (z)
+  swing_kp:
+    x: 900  # a number in [0, 1e+05] 1/s^2; swing foot position PD stiffness (x)
+    y: 900  # a number in [0, 1e+05] 1/s^2; swing foot position PD stiffness (y)
+    z: 900  # a number in [0, 1e+05] 1/s^2; swing foot position PD stiffness (z)
+  swing_kd:
+    x: 60  # a number in [0, 1000] 1/s; swing foot position PD damping (x)
+    y: 60  # a number in [0, 1000] 1/s; swing foot position PD damping (y)
+    z: 60  # a number in [0, 1000] 1/s; swing foot position PD damping (z)
+  swing_rot_kp:
+    x: 400  # a number in [0, 1e+05] 1/s^2; swing foot orientation PD stiffness (x)
+    y: 400  # a number in [0, 1e+05] 1/s^2; swing foot orientation PD stiffness (y)
+    z: 400  # a number in [0, 1e+05] 1/s^2; swing foot orientation PD stiffness (z)
+  swing_rot_kd:
+    x: 40  # a number in [0, 1000] 1/s; swing foot orientation PD damping (x)
+    y: 40  # a number in [0, 1000] 1/s; swing foot orientation PD damping (y)
+    z: 40  # a number in [0, 1000] 1/s; swing foot orientation PD damping (z)
+  mpc:
+    com_height_m: 0.48  # a number in [0.1, 3] m; LIPM height z0 (ignored when controller.com_height_from_model is true)
+    gravity_mps2: 9.81  # a number in [1, 30] m/s^2; gravity of the LIPM
+    step_duration_s: 0.4  # a number in [0.1, 1.5] s; duration of one single-support phase (Delta t)
+    half_step_width_m: 0.08  # a number in [0, 0.5] m; d: nominal lateral distance of a footstep from the walking line
+    horizon: 5  # an integer in [1, 10]; number N of planned footsteps
+    weight_com_midpoint:
+      x: 1  # a number in [0, 1e+06] 1/m^2; Q_q: CoM at mid-phase vs the reference midpoints (Eq. 16) (x)
+      y: 1  # a number in [0, 1e+06] 1/m^2; Q_q: CoM at mid-phase vs the reference midpoints (Eq. 16) (y)
+    weight_com_velocity:
+      x: 10  # a number in [0, 1e+06] s^2/m^2; Q_dq: CoM velocity at the phase ends vs the command (Eq. 16) (x)
+      y: 10  # a number in [0, 1e+06] s^2/m^2; Q_dq: CoM velocity at the phase ends vs the command (Eq. 16) (y)
+    weight_footstep:
+      x: 1  # a number in [0, 1e+06] 1/m^2; Q_p: footsteps vs the reference footsteps (Eq. 16) (x)
+      y: 1  # a number in [0, 1e+06] 1/m^2; Q_p: footsteps vs the reference footsteps (Eq. 16) (y)
+    weight_footstep_delta:
+      x: 10  # a number in [0, 1e+06] 1/m^2; Q_dp: step-to-step change vs the reference (Eq. 16) (x)
+      y: 10  # a number in [0, 1e+06] 1/m^2; Q_dp: step-to-step change vs the reference (Eq. 16) (y)
+wbc:
+  friction_mu: 0.6  # a number in [0.01, 2]; linearised friction pyramid coefficient (keep below the true ground friction)
+  yaw_friction_mu: 0.02  # a number in [0, 0.5] m; mu_rot: |m_z| <= mu_rot f_z
+  min_normal_force_n: 5  # a number in [0, 200] N; f_z lower bound on every contact foot
+  cop_margin_m: 0.005  # a number in [0, 0.04] m; CoP kept this far inside the sole rectangle
+  torque_limit_scale: 1  # a number in [0.05, 1]; fraction of the URDF effort limits used
+  stance_damping: 10  # a number in [0, 1000] 1/s; k_d of the stance-foot no-slip acceleration constraint
+  w_qdd: 1e-04  # a number in [1e-09, 1000]; cost weight of joint and base-linear accelerations
+  w_base_angular: 10  # a number in [0, 10000]; cost weight of base angular acceleration tracking
+  w_torque: 0.001  # a number in [0, 100]; cost weight of leg torques
+  w_force: 1e-05  # a number in [1e-09, 100]; cost weight of contact forces (scaled per foot by its support weight)
+  w_moment: 0.001  # a number in [1e-09, 1000]; cost weight of contact moments (weak ankles)
+  w_sigma: 1000  # a number in [0.001, 1e+08]; cost weight of the CoM dynamics slack sigma
+  w_swing: 10  # a number in [0, 1e+06]; cost weight of swing-foot linear acceleration tracking
+  w_swing_rotation: 10  # a number in [0, 1e+06]; cost weight of swing-foot angular acceleration tracking
+  upper_kp: 60  # a number in [0, 5000] N m/rad; upper-body posture PD stiffness
+  upper_kd: 1  # a number in [0, 500] N m s/rad; upper-body posture PD damping
+controller:
+  com_height_from_model: true  # true or false; use the CoM height of the nominal posture (robot.yaml) as z0 instead of gait.mpc.com_height_m

@@ -1,0 +1,218 @@
+#include "daemon/control_handler.hpp"
+
+#include <spdlog/spdlog.h>
+
+#include <cmath>
+#include <numbers>
+#include <string>
+
+#include "control/gait_generator.hpp"
+#include "control/params.hpp"
+
+namespace comand::daemon {
+
+using nlohmann::json;
+
+namespace {
+
+const char* phase_name(std::uint8_t p) {
+  switch (static_cast<control::GaitPhase>(p)) {
+    case control::GaitPhase::kStanding:
+      return "standing";
+    case control::GaitPhase::kStartShift:
+      return "start_shift";
+    case control::GaitPhase::kSingleSupport:
+      return "single_support";
+    case control::GaitPhase::kStopShift:
+      return "stop_shift";
+  }
+  return "?";
+}
+
+json param_json(const control::ParamSpec& s, double value) {
+  json j{{"name", s.name}, {"unit", s.unit}, {"min", s.min}, {"max", s.max},
+         {"kind", control::to_string(s.kind)}, {"doc", s.doc}};
+  if (s.kind == control::ParamKind::kBoolean) {
+    j["value"] = value != 0.0;
+  } else if (s.kind == control::ParamKind::kInteger) {
+    j["value"] = static_cast<long long>(std::llround(value));
+  } else {
+    j["value"] = value;
+  }
+  // Keep "name, value" first for tables.
+  return json{{"name", j["name"]}, {"value", j["value"]}, {"unit", j["unit"]}, {"min", j["min"]},
+              {"max", j["max"]}, {"kind", j["kind"]}, {"doc", j["doc"]}};
+}
+
+void check(const RequestOutcome& r) {
+  if (!r) return;
+  ErrorCode code = ErrorCode::internal;
+  if (const auto parsed = parse_error_code(r->code)) code = *parsed;
+  throw RequestError(code, r->message);
+}
+
+json accepted(const Runtime& rt) {
+  return json{{"accepted", true}, {"state", to_string(rt.status().state)}};
+}
+
+}  // namespace
+
+json status_json(const Runtime& rt) {
+  const RuntimeStatus s = rt.status();
+  const double deg = 180.0 / std::numbers::pi;
+  json j;
+  j["state"] = to_string(s.state);
+  j["fault"] = to_string(s.fault);
+  j["cycle"] = s.cycle;
+  j["time_s"] = s.time_s;
+  j["sim_time_s"] = s.sim_time_s;
+  j["controller"] = control::to_string(s.controller_status);
+  j["gait"] = {{"phase", phase_name(s.gait_phase)}, {"steps", s.steps}};
+  j["command"] = {{"vx", s.command[0]}, {"vy", s.command[1]}, {"wz", s.command[2]}};
+  j["estimate"] = {{"com", s.com},
+                   {"com_velocity", s.com_velocity},
+                   {"base_rpy_deg", {s.base_rpy[0] * deg, s.base_rpy[1] * deg, s.base_rpy[2] * deg}},
+                   {"tilt_deg", s.tilt_deg}};
+  j["torque_scale"] = s.torque_scale;
+  j["timing_us"] = {{"cycle", s.cycle_us},
+                    {"estimator", s.timings.estimator_us},
+                    {"mpc", s.timings.mpc_us},
+                    {"wbc", s.timings.wbc_us}};
+  j["counters"] = {{"overruns", s.overruns},
+                   {"qp_failures", s.qp_failures},
+                   {"estimator_failures", s.estimator_failures},
+                   {"hal_incomplete_cycles", s.hal_incomplete_cycles},
+                   {"params_applied", s.params_applied}};
+  if (const auto t = rt.telemetry_stats()) {
+    j["telemetry"] = {{"file", t->current_file.string()},
+                      {"written", t->written},
+                      {"dropped", t->dropped}};
+  }
+  return j;
+}
+
+RequestHandler make_runtime_handler(Runtime& rt, std::function<json()> extra_status) {
+  return [&rt, extra = std::move(extra_status)](const Request& req) -> json {
+    const json& a = req.args;
+    if (req.cmd == "status") {
+      json j = status_json(rt);
+      if (extra) j.update(extra());
+      return j;
+    }
+    if (req.cmd == "walk") {
+      check(rt.request_walk({a.value("vx", 0.0), a.value("vy", 0.0), a.value("wz", 0.0)}));
+      spdlog::info("request from uid {}: walk vx={} vy={} wz={}", req.peer.uid, a.value("vx", 0.0),
+                   a.value("vy", 0.0), a.value("wz", 0.0));
+      return accepted(rt);
+    }
+    if (req.cmd == "stop") {
+      check(rt.request_stop());
+      spdlog::info("request from uid {}: stop", req.peer.uid);
+      return accepted(rt);
+    }
+    if (req.cmd == "estop") {
+      check(rt.request_estop());
+      spdlog::warn("request from uid {}: EMERGENCY STOP", req.peer.uid);
+      return accepted(rt);
+    }
+    if (req.cmd == "reset") {
+      check(rt.request_reset());
+      spdlog::info("request from uid {}: reset (re-arm)", req.peer.uid);
+      return accepted(rt);
+    }
+    if (req.cmd == "gains_list") {
+      const std::string prefix = a.value("prefix", std::string());
+      const control::ControllerConfig p = rt.params();
+      json list = json::array();
+      for (const control::ParamSpec& s : control::controller_param_specs()) {
+        if (s.name.rfind(prefix, 0) == 0) list.push_back(param_json(s, s.get(p)));
+      }
+      if (list.empty()) {
+        throw RequestError(ErrorCode::invalid_argument,
+                           "gains list: no parameter starts with '" + prefix + "'");
+      }
+      return json{{"params", list}};
+    }
+    if (req.cmd == "gains_get") {
+      const std::string name = a.at("name").get<std::string>();
+      const control::ParamSpec* s = control::find_controller_param(name);
+      if (s == nullptr) {
+        std::string msg = "unknown parameter '" + name + "'";
+        const std::string close = control::closest_controller_param(name);
+        if (!close.empty()) msg += " (did you mean '" + close + "'?)";
+        throw RequestError(ErrorCode::invalid_argument, msg);
+      }
+      return param_json(*s, s->get(rt.params()));
+    }
+    if (req.cmd == "gains_set") {
+      std::vector<std::pair<std::string, double>> values;
+      for (const auto& [name, v] : a.at("values").items()) {
+        values.emplace_back(name, v.is_boolean() ? (v.get<bool>() ? 1.0 : 0.0) : v.get<double>());
+      }
+      if (values.empty()) throw RequestError(ErrorCode::invalid_argument, "gains set: no values given");
+      const control::ControllerConfig before = rt.params();
+      check(rt.set_params(values));
+      const control::ControllerConfig after = rt.params();
+      json changed = json::array();
+      for (const auto& [name, v] : values) {
+        const control::ParamSpec* s = control::find_controller_param(name);
+        changed.push_back({{"name", name}, {"old", s->get(before)}, {"new", s->get(after)}});
+      }
+      spdlog::info("request from uid {}: gains set ({} parameters)", req.peer.uid, values.size());
+      return json{{"changed", changed}};
+    }
+    if (req.cmd == "gains_save") {
+      try {
+        const auto path = rt.save_params(a.value("path", std::string()));
+        spdlog::info("gains saved to {}", path.string());
+        return json{{"path", path.string()}};
+      } catch (const std::exception& e) {
+        throw RequestError(ErrorCode::invalid_argument, e.what());
+      }
+    }
+    if (req.cmd == "gains_load") {
+      const std::string path = a.at("path").get<std::string>();
+      const control::ControllerConfig before = rt.params();
+      check(rt.load_params(path));
+      const control::ControllerConfig after = rt.params();
+      int changed = 0;
+      for (const control::ParamSpec& s : control::controller_param_specs()) {
+        changed += s.get(before) != s.get(after) ? 1 : 0;
+      }
+      spdlog::info("gains loaded from {} ({} changed)", path, changed);
+      return json{{"path", path}, {"changed", changed}};
+    }
+    if (req.cmd == "bus") {
+      const RuntimeStatus s = rt.status();
+      json buses = json::array();
+      const hal::BusPlan& plan = rt.bus_plan();
+      const auto loads = hal::compute_bus_loads(plan);
+      for (std::size_t b = 0; b < plan.buses.size(); ++b) {
+        buses.push_back({{"name", plan.buses[b].name},
+                         {"interface", plan.buses[b].interface},
+                         {"bitrate", plan.buses[b].bitrate},
+                         {"data_bitrate", plan.buses[b].data_bitrate},
+                         {"nodes", loads[b].nodes},
+                         {"peak_load_percent", 100.0 * loads[b].peak},
+                         {"average_load_percent", 100.0 * loads[b].average}});
+      }
+      json events = json::object();
+      for (std::size_t k = 0; k < hal::kHalEventKinds; ++k) {
+        events[hal::to_string(static_cast<hal::HalEventKind>(k))] = s.hal_events[k];
+      }
+      return json{{"buses", buses}, {"events", events}, {"incomplete_cycles", s.hal_incomplete_cycles}};
+    }
+    if (req.cmd == "log_level") {
+      const std::string level = a.at("level").get<std::string>();
+      const auto l = spdlog::level::from_str(level);
+      if (l == spdlog::level::off && level != "off") {
+        throw RequestError(ErrorCode::invalid_argument, "unknown log level '" + level + "'");
+      }
+      spdlog::set_level(l);
+      return json{{"level", level}};
+    }
+    throw RequestError(ErrorCode::unknown_command, "no handler for '" + req.cmd + "'");
+  };
+}
+
+}  // namespace comand::daemon

@@ -1,0 +1,224 @@
+// comand: the COMAN walking controller daemon (docs/daemon.md).
+//
+//   comand --config config/comand/sim.yaml                 run (until SIGINT/SIGTERM)
+//   comand --config /etc/comand/comand.yaml --check        validate the configuration and exit
+//   comand --config FILE --duration 60 --jitter-report     run 60 s, print the RT histogram
+//   comand --print-params [--config FILE]                  the controller parameters as YAML
+//
+// Validates the whole configuration, builds the HAL and the controller, boots the drives, then runs
+// the control cycle on a SCHED_FIFO thread against absolute deadlines, serves the control socket
+// for comanctl, writes telemetry, and notifies systemd (READY=1 once the drives are checked,
+// WATCHDOG=1 only while the RT loop advances, STATUS= with the supervisor state).
+//
+// Exit status: 0 clean shutdown; 1 configuration or boot error (the message names file, key,
+// value / bus, node); 2 bad command line.
+#include <signal.h>
+#include <spdlog/sinks/stdout_color_sinks.h>
+#include <spdlog/spdlog.h>
+#include <unistd.h>
+#include <grp.h>
+
+#include <CLI/CLI.hpp>
+#include <atomic>
+#include <chrono>
+#include <cstdio>
+#include <iostream>
+#include <memory>
+#include <thread>
+
+#include "control/params.hpp"
+#include "daemon/control_handler.hpp"
+#include "daemon/control_server.hpp"
+#include "daemon/daemon_config.hpp"
+#include "daemon/notifier.hpp"
+#include "daemon/rt_loop.hpp"
+#include "daemon/runtime.hpp"
+#include "daemon/watchdog.hpp"
+
+namespace {
+
+std::atomic<bool> g_stop{false};
+
+void on_signal(int /*sig*/) { g_stop.store(true); }
+
+}  // namespace
+
+int main(int argc, char** argv) {
+  using namespace comand;
+  CLI::App app{"comand: COMAN walking controller daemon"};
+  std::string config_path;
+  std::string socket_override;
+  std::string telemetry_override;
+  std::string log_level;
+  double duration_s = 0.0;
+  bool check_only = false;
+  bool print_params = false;
+  bool jitter_report = false;
+  bool no_rt = false;
+  app.add_option("--config", config_path, "daemon configuration (config/comand/*.yaml)");
+  app.add_option("--socket", socket_override, "control socket path (overrides control_socket.path)");
+  app.add_option("--telemetry-dir", telemetry_override, "telemetry directory (overrides telemetry.directory)");
+  app.add_option("--log-level", log_level, "trace, debug, info, warn, error, critical, off");
+  app.add_option("--duration", duration_s, "stop after this many seconds (0: run until a signal)")
+      ->check(CLI::Range(0.0, 1e7));
+  app.add_flag("--check", check_only, "validate the configuration (and build everything), then exit");
+  app.add_flag("--print-params", print_params, "print the controller parameters as YAML and exit");
+  app.add_flag("--jitter-report", jitter_report, "print the RT cycle/latency histograms at exit");
+  app.add_flag("--no-realtime", no_rt, "normal scheduling, no memory locking (development)");
+  try {
+    app.parse(argc, argv);
+  } catch (const CLI::ParseError& e) {
+    return app.exit(e) == 0 ? 0 : 2;
+  }
+  auto logger = spdlog::stderr_color_mt("comand");
+  spdlog::set_default_logger(logger);
+  spdlog::set_pattern("%Y-%m-%d %H:%M:%S.%e %^%l%$ %v");
+
+  if (print_params && config_path.empty()) {
+    std::cout << control::controller_params_yaml(control::ControllerConfig{});
+    return 0;
+  }
+  if (config_path.empty()) {
+    std::cerr << "comand: --config FILE is required (e.g. config/comand/sim.yaml)\n";
+    return 2;
+  }
+
+  daemon::DaemonConfig config;
+  std::unique_ptr<daemon::Runtime> rt;
+  try {
+    config = daemon::load_daemon_config(config_path);
+    if (!socket_override.empty()) config.socket.path = socket_override;
+    if (!telemetry_override.empty()) config.telemetry.directory = telemetry_override;
+    if (!log_level.empty()) config.log_level = log_level;
+    spdlog::set_level(spdlog::level::from_str(config.log_level));
+    if (print_params) {
+      control::ControllerConfig p;
+      if (!config.controller_params.empty()) p = control::load_controller_params(config.controller_params, p);
+      std::cout << control::controller_params_yaml(p);
+      return 0;
+    }
+    daemon::RuntimeOptions opts;
+    opts.telemetry = !check_only;
+    rt = std::make_unique<daemon::Runtime>(config, opts);
+  } catch (const std::exception& e) {
+    std::cerr << "comand: " << e.what() << "\n";
+    return 1;
+  }
+  if (check_only) {
+    std::cout << "comand: configuration " << config_path << " is valid (" << to_string(config.backend)
+              << ", " << rt->bus_plan().joints.size() << " joints on " << rt->bus_plan().buses.size()
+              << " buses)\n";
+    return 0;
+  }
+
+  struct sigaction sa {};
+  sa.sa_handler = on_signal;
+  sigemptyset(&sa.sa_mask);
+  sigaction(SIGINT, &sa, nullptr);
+  sigaction(SIGTERM, &sa, nullptr);
+  signal(SIGPIPE, SIG_IGN);
+
+  daemon::SystemdNotifier notifier;
+  try {
+    notifier.status("booting drives");
+    spdlog::info("comand: {} backend, {} joints, bus plan {}", to_string(config.backend),
+                 rt->bus_plan().joints.size(), config.bus_plan.string());
+    rt->boot();
+    rt->service();
+  } catch (const std::exception& e) {
+    rt->service();
+    spdlog::critical("boot failed: {}", e.what());
+    std::cerr << "comand: boot failed: " << e.what() << "\n";
+    return 1;
+  }
+
+  // Control socket.
+  daemon::ControlServerOptions so;
+  so.socket_path = config.socket.path;
+  so.mode = config.socket.mode;
+  if (config.socket.group) {
+    const group* g = getgrnam(config.socket.group->c_str());
+    if (g == nullptr) {
+      std::cerr << "comand: " << config.source.string() << ": key 'control_socket.group': no group '"
+                << *config.socket.group << "' on this system\n";
+      return 1;
+    }
+    so.group = g->gr_gid;
+  }
+  std::unique_ptr<daemon::RtLoop> loop;
+  std::uint64_t last_overruns = 0;
+  daemon::RtOptions ro;
+  ro.period_ns = static_cast<std::int64_t>(std::llround(config.period_s * 1e9));
+  ro.priority = no_rt ? 0 : config.realtime.priority;
+  ro.cpu = config.realtime.cpu;
+  ro.lock_memory = !no_rt && config.realtime.lock_memory;
+  loop = std::make_unique<daemon::RtLoop>(ro, [&rt, &last_overruns](const daemon::RtTick& t) {
+    const bool overrun = t.overruns != last_overruns;
+    last_overruns = t.overruns;
+    rt->cycle(t.latency_ns, overrun);
+  });
+  daemon::ControlServer server(so, daemon::make_runtime_handler(*rt, [&loop] {
+    const daemon::RtStats s = loop->stats();
+    return nlohmann::json{{"rt",
+                           {{"cycles", s.cycles},
+                            {"overruns", s.overruns},
+                            {"max_latency_us", 1e-3 * static_cast<double>(s.max_latency_ns)},
+                            {"max_cycle_us", 1e-3 * static_cast<double>(s.max_cycle_ns)},
+                            {"fifo", loop->applied().fifo}}}};
+  }));
+  try {
+    server.start();
+  } catch (const std::exception& e) {
+    std::cerr << "comand: control socket: " << e.what() << "\n";
+    return 1;
+  }
+  loop->start();
+  if (!loop->applied().warnings.empty()) spdlog::warn("{}", loop->applied().warnings);
+
+  std::unique_ptr<daemon::WatchdogFeeder> feeder;
+  if (const auto interval = notifier.watchdog_interval()) {
+    feeder = std::make_unique<daemon::WatchdogFeeder>(notifier, [&rt] { return rt->progress(); },
+                                                      *interval);
+    feeder->start();
+  }
+  notifier.ready();
+  spdlog::info("comand: running; control socket {}", config.socket.path.string());
+
+  const auto t_start = std::chrono::steady_clock::now();
+  daemon::SupervisorState last_state = daemon::SupervisorState::kInit;
+  auto last_status = t_start;
+  while (!g_stop.load()) {
+    std::this_thread::sleep_for(std::chrono::milliseconds(20));
+    rt->service();
+    if (const auto err = loop->error()) {
+      spdlog::critical("RT loop ended: {}", *err);
+      break;
+    }
+    const daemon::RuntimeStatus s = rt->status();
+    const auto now = std::chrono::steady_clock::now();
+    if (s.state != last_state || now - last_status > std::chrono::seconds(1)) {
+      last_state = s.state;
+      last_status = now;
+      notifier.status(std::string(to_string(s.state)) +
+                      (s.fault != daemon::FaultCause::kNone ? std::string(" (") + to_string(s.fault) + ")" : "") +
+                      ", cycle " + std::to_string(s.cycle));
+    }
+    if (duration_s > 0.0 && std::chrono::duration<double>(now - t_start).count() >= duration_s) break;
+  }
+  spdlog::info("comand: stopping");
+  notifier.stopping();
+  if (feeder) feeder->stop();
+  server.stop();
+  loop->stop();
+  rt->service();
+  try {
+    rt->shutdown();
+  } catch (const std::exception& e) {
+    spdlog::warn("shutdown: {}", e.what());
+  }
+  if (jitter_report) {
+    std::cout << daemon::format_rt_report(loop->stats(), loop->applied(), ro.period_ns) << std::flush;
+  }
+  std::cout << daemon::status_json(*rt).dump(2) << "\n";
+  return 0;
+}
