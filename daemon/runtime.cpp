@@ -249,7 +249,6 @@ void Runtime::apply_requests(SupervisorInput& in) noexcept {
     reset_pending_ = true;
     hw_->request_fault_reset();
     hw_->enable();
-    estop_sent_ = false;
   }
   const std::uint64_t walk = walk_seq_.load(std::memory_order_acquire);
   if (walk != seen_walk_) {
@@ -360,6 +359,7 @@ void Runtime::cycle(std::int64_t latency_ns, bool overrun) noexcept {
       state = supervisor_.state();
     }
     cs = rst;
+    estop_sent_ = false;  // drives re-enabled: a disabled drive is a fault again
     std::fill(tau_model_.begin(), tau_model_.end(), 0.0);
     command_ = {};
   }
@@ -390,7 +390,7 @@ void Runtime::cycle(std::int64_t latency_ns, bool overrun) noexcept {
       break;
     }
     case SupervisorState::kEstop:
-      if (!estop_sent_) {
+      if (before != SupervisorState::kEstop) {  // on entry only: a reset re-enables meanwhile
         hw_->quick_stop();
         estop_sent_ = true;
       }
@@ -523,7 +523,7 @@ std::size_t Runtime::service() {
         const std::string bus = h.bus >= 0 && static_cast<std::size_t>(h.bus) < plan_.buses.size()
                                     ? plan_.buses[static_cast<std::size_t>(h.bus)].name
                                     : "-";
-        const bool fault = is_fault_event(h.kind, false);
+        const bool fault = is_fault_event(h.kind, true);  // a disabled drive is reported by the supervisor
         auto level = fault ? spdlog::level::err : spdlog::level::warn;
         if (h.kind == hal::HalEventKind::kTpdoMissed) level = spdlog::level::debug;
         spdlog::log(level, "hal: {} (bus {}, node {}, joint {}, code 0x{:x}) at cycle {}",
