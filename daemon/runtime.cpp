@@ -165,11 +165,8 @@ Runtime::Runtime(DaemonConfig config, RuntimeOptions options)
   ho.clock = [this] { return now_ns(); };
   if (net_) {
     ho.wait_hook = [this] {
-      if (options_.lockstep) {
-        sim_clock_ns_ += static_cast<std::int64_t>(std::llround(config_.period_s * 1e9));
-      } else {
-        std::this_thread::sleep_for(std::chrono::microseconds(200));
-      }
+      sim_clock_ns_ += static_cast<std::int64_t>(std::llround(config_.period_s * 1e9));
+      if (!options_.lockstep) std::this_thread::sleep_for(std::chrono::microseconds(200));
       (void)net_->poll(now_ns());
     };
   } else {
@@ -201,7 +198,9 @@ Runtime::~Runtime() {
 }
 
 std::int64_t Runtime::now_ns() const noexcept {
-  return options_.lockstep ? sim_clock_ns_ : monotonic_ns();
+  // The in-process simulated robot lives in simulated time (one period per SYNC): a stalled
+  // process stalls its physics too, so the emulated drives must not see wall-clock timeouts.
+  return net_ ? sim_clock_ns_ : monotonic_ns();
 }
 
 bool Runtime::simulation_frozen() const noexcept { return port_ != nullptr && port_->frozen_; }
@@ -312,9 +311,7 @@ void Runtime::build_input() noexcept {
 void Runtime::cycle(std::int64_t latency_ns, bool overrun) noexcept {
   const std::int64_t t0 = monotonic_ns();
   ++cycle_;
-  if (options_.lockstep) {
-    sim_clock_ns_ += static_cast<std::int64_t>(std::llround(config_.period_s * 1e9));
-  }
+  if (net_) sim_clock_ns_ += static_cast<std::int64_t>(std::llround(config_.period_s * 1e9));
   (void)hw_->sync();
   if (net_) (void)net_->poll(now_ns());
   const hal::CycleStatus rs = hw_->read(hw_state_);

@@ -47,8 +47,10 @@ struct Scenario;
 namespace comand::daemon {
 
 struct RuntimeOptions {
-  // Lockstep: a simulated clock advanced by one period per cycle (coman-scenario, tests); requests
-  // and gains are applied synchronously. Requires the in-process simulator.
+  // Lockstep: cycle() is called by the caller as fast as it likes (coman-scenario, tests), no
+  // pacing during boot, gains applied synchronously. Requires the in-process simulator. (With the
+  // in-process simulator the HAL and the emulated drives always run on simulated time, one period
+  // per cycle, lockstep or not: the simulated robot does not notice a stalled process.)
   bool lockstep = false;
   bool telemetry = true;  // honour config.telemetry.enabled (false: never write telemetry)
   // Overrides the simulated world (lockstep runs of a given scenario); default: config.scenario.
