@@ -56,4 +56,5 @@ if(COMAND_BUILD_BENCH)
 endif()
 
 install(DIRECTORY config/ DESTINATION ${CMAKE_INSTALL_DATADIR}/comand/config)
+include(cmake/ComandInstallSystemd.cmake)
 install(EXPORT comandTargets NAMESPACE comand:: DESTINATION ${CMAKE_INSTALL_LIBDIR}/cmake/comand)
