@@ -12,12 +12,14 @@
 #include <filesystem>
 #include <fstream>
 #include <map>
+#include <optional>
 #include <random>
 #include <sstream>
 #include <string>
 #include <thread>
 #include <vector>
 
+#include "daemon/rt_loop.hpp"
 #include "daemon/spsc_ring.hpp"
 #include "daemon/telemetry.hpp"
 #include "tests/support/alloc_counter.hpp"
@@ -486,6 +488,57 @@ TEST(Telemetry, PublishAllocatesNothing) {
   const TelemetryStats s = writer.stats();
   EXPECT_EQ(s.published, 20000U);
   EXPECT_EQ(s.written + s.dropped, 20000U);
+}
+
+// The way the daemon uses it: the RT loop fills a record from its tick and publishes it every
+// cycle; the RT thread allocates nothing and every cycle reaches the file.
+TEST(Telemetry, PublishedFromTheRtLoopWithoutAllocation) {
+  TempDir dir;
+  TelemetryWriter writer(options_in(dir, {"a", "b"}));
+  writer.start();
+  constexpr std::uint64_t kCycles = 300;
+  std::optional<test::AllocationCounter> counter;
+  std::atomic<std::size_t> allocations{999};
+  std::atomic<std::uint64_t> rejected{0};
+  TelemetryRecord record;
+  record.num_joints = 2;
+  RtOptions o;
+  o.priority = 0;
+  o.lock_memory = false;
+  o.prefault_stack_bytes = 64 * 1024;
+  RtLoop* self = nullptr;
+  RtLoop loop(o, [&](const RtTick& t) {
+    if (t.cycle == 0) counter.emplace();
+    record.cycle = t.cycle;
+    record.time_s = static_cast<double>(t.deadline_ns) * 1e-9;
+    record.overruns = static_cast<std::uint32_t>(t.overruns);
+    record.latency_us = static_cast<float>(t.latency_ns) * 1e-3F;
+    record.cycle_us = static_cast<float>(t.previous_cycle_ns) * 1e-3F;
+    record.q[0] = static_cast<float>(t.cycle);
+    if (!writer.publish(record)) rejected.fetch_add(1);
+    if (t.cycle + 1 == kCycles) {
+      allocations.store(counter->count());
+      counter.reset();
+      self->request_stop();
+    }
+  });
+  self = &loop;
+  loop.start();
+  while (loop.running()) std::this_thread::sleep_for(std::chrono::milliseconds(5));
+  loop.stop();
+  writer.stop();
+  EXPECT_EQ(allocations.load(), 0U);
+  EXPECT_EQ(rejected.load(), 0U);  // 300 records fit the ring even if the writer never ran
+  const TelemetryStats s = writer.stats();
+  EXPECT_EQ(s.published, kCycles);
+  EXPECT_EQ(s.written, kCycles);
+  const Csv csv = read_csv(s.current_file);
+  ASSERT_EQ(csv.rows.size(), kCycles);
+  for (std::size_t i = 0; i < kCycles; ++i) {
+    EXPECT_EQ(csv.at(i, "cycle"), std::to_string(i));
+    EXPECT_EQ(parse<float>(csv.at(i, "q_a")), static_cast<float>(i));
+    EXPECT_GE(parse<float>(csv.at(i, "latency_us")), 0.0F);
+  }
 }
 
 TEST(Telemetry, WriteErrorIsCountedAndPublishKeepsWorking) {

@@ -10,6 +10,9 @@
 #include <chrono>
 #include <cstdlib>
 #include <filesystem>
+#include <fstream>
+#include <regex>
+#include <sstream>
 #include <string>
 #include <thread>
 #include <vector>
@@ -17,6 +20,7 @@
 #include "daemon/notifier.hpp"
 #include "daemon/rt_loop.hpp"
 #include "daemon/watchdog.hpp"
+#include "tests/support/paths.hpp"
 
 namespace comand::daemon {
 namespace {
@@ -250,6 +254,67 @@ TEST(SystemdNotifier, VanishedSocketIsCountedNotFatal) {
   n.watchdog();
   EXPECT_EQ(n.errors(), 2U);
   ::unsetenv("NOTIFY_SOCKET");
+}
+
+// The generated unit files (build tree, from systemd/*.service.in) declare what the notifier and
+// the feeder rely on, and systemd-analyze accepts them (ExecStart= replaced by an existing binary).
+std::string read_text(const std::filesystem::path& p) {
+  std::ifstream in(p);
+  std::stringstream ss;
+  ss << in.rdbuf();
+  return ss.str();
+}
+
+std::string with_existing_exec(const std::string& unit, const std::string& binary) {
+  std::istringstream in(unit);
+  std::string out, line;
+  while (std::getline(in, line)) {
+    if (line.rfind("ExecStart=", 0) == 0) {
+      const auto space = line.find(' ');
+      line = "ExecStart=" + binary + (space == std::string::npos ? "" : line.substr(space));
+    }
+    out += line + "\n";
+  }
+  return out;
+}
+
+TEST(SystemdUnits, ComandUnitDeclaresNotifyWatchdogAndRtLimits) {
+  const auto unit_path = test::binary_dir() / "systemd" / "comand.service";
+  COMAND_REQUIRE_PATH(unit_path);
+  const std::string unit = read_text(unit_path);
+  for (const char* line : {"Type=notify", "NotifyAccess=main", "WatchdogSec=1s",
+                           "Restart=on-failure", "LimitRTPRIO=95", "LimitMEMLOCK=infinity",
+                           "RuntimeDirectory=comand", "RuntimeDirectoryMode=0750",
+                           "LogsDirectory=comand", "User=comand", "Group=comand",
+                           "AmbientCapabilities=CAP_SYS_NICE CAP_IPC_LOCK", "ProtectSystem=strict",
+                           "NoNewPrivileges=yes", "ProtectHome=yes"})
+    EXPECT_NE(unit.find(std::string("\n") + line + "\n"), std::string::npos) << line;
+  // The daemon schedules only its RT thread; a unit-wide policy would make every thread RT.
+  EXPECT_EQ(unit.find("\nCPUSchedulingPolicy="), std::string::npos);
+  EXPECT_EQ(unit.find("\nRestrictRealtime=yes"), std::string::npos);
+  EXPECT_FALSE(std::regex_search(unit, std::regex("@[A-Z_]+@"))) << "unsubstituted @VAR@";
+}
+
+TEST(SystemdUnits, SystemdAnalyzeVerifyAcceptsBothUnits) {
+  if (std::system("command -v systemd-analyze >/dev/null 2>&1") != 0)
+    GTEST_SKIP() << "systemd-analyze is not installed";
+  const auto gen = test::binary_dir() / "systemd";
+  COMAND_REQUIRE_PATH(gen / "comand.service");
+  const auto dir = std::filesystem::temp_directory_path() /
+                   ("comand_units_" + std::to_string(::getpid()));
+  std::filesystem::create_directories(dir);
+  const std::string exe = "/bin/true";
+  for (const char* name : {"comand.service", "coman-sim.service"}) {
+    std::ofstream(dir / name) << with_existing_exec(read_text(gen / name), exe);
+  }
+  const auto log = dir / "verify.log";
+  const std::string cmd = "cd " + dir.string() + " && systemd-analyze verify comand.service " +
+                          "coman-sim.service >" + log.string() + " 2>&1";
+  const int rc = std::system(cmd.c_str());
+  const std::string output = read_text(log);
+  std::filesystem::remove_all(dir);
+  EXPECT_EQ(rc, 0) << output;
+  EXPECT_EQ(output, "") << output;
 }
 
 }  // namespace
