@@ -23,7 +23,8 @@ namespace {
 
 #if !defined(COMAND_HAVE_SYSTEMD)
 // Minimal sd_notify(3) for builds without libsystemd: one datagram to $NOTIFY_SOCKET
-// (a path, or an abstract name starting with '@'). Returns > 0 sent, 0 not under systemd, < 0 error.
+// (a path, or an abstract name starting with '@'). Returns > 0 sent, 0 not under systemd, < 0
+// error.
 int notify_fallback(const std::string& message) {
   const char* path = std::getenv("NOTIFY_SOCKET");
   if (path == nullptr || path[0] == '\0') return 0;
@@ -79,7 +80,9 @@ void SystemdNotifier::send(const std::string& message) {
                  message.substr(0, message.find('\n')), std::strerror(-rc));
 }
 
-void SystemdNotifier::ready() { send("READY=1"); }
+void SystemdNotifier::ready() {
+  send("READY=1");
+}
 
 void SystemdNotifier::status(std::string_view text) {
   std::string clean(text);
@@ -87,9 +90,13 @@ void SystemdNotifier::status(std::string_view text) {
   send("STATUS=" + clean);
 }
 
-void SystemdNotifier::watchdog() { send("WATCHDOG=1"); }
+void SystemdNotifier::watchdog() {
+  send("WATCHDOG=1");
+}
 
-void SystemdNotifier::stopping() { send("STOPPING=1"); }
+void SystemdNotifier::stopping() {
+  send("STOPPING=1");
+}
 
 std::optional<std::chrono::microseconds> SystemdNotifier::watchdog_interval() const {
 #if defined(COMAND_HAVE_SYSTEMD)
@@ -120,17 +127,16 @@ std::vector<RecordingNotifier::Event> RecordingNotifier::events() const {
 
 std::size_t RecordingNotifier::count(Kind kind) const {
   std::lock_guard lock(mutex_);
-  return static_cast<std::size_t>(std::count_if(
-      events_.begin(), events_.end(), [kind](const Event& e) { return e.kind == kind; }));
+  return static_cast<std::size_t>(std::count_if(events_.begin(), events_.end(),
+                                                [kind](const Event& e) { return e.kind == kind; }));
 }
 
 std::size_t RecordingNotifier::count_between(Kind kind, std::chrono::steady_clock::time_point from,
                                              std::chrono::steady_clock::time_point to) const {
   std::lock_guard lock(mutex_);
-  return static_cast<std::size_t>(
-      std::count_if(events_.begin(), events_.end(), [&](const Event& e) {
-        return e.kind == kind && e.time >= from && e.time < to;
-      }));
+  return static_cast<std::size_t>(std::count_if(
+      events_.begin(), events_.end(),
+      [&](const Event& e) { return e.kind == kind && e.time >= from && e.time < to; }));
 }
 
 std::optional<std::string> RecordingNotifier::last_status() const {

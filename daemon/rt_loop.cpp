@@ -27,6 +27,7 @@ namespace {
 constexpr std::int64_t kNsPerS = 1'000'000'000;
 constexpr std::size_t kStackChunk = 16 * 1024;
 constexpr std::size_t kPageBytes = 4096;
+constexpr std::size_t kMaxPrefaultStackBytes = std::size_t{4} << 20;
 
 std::string errno_name(int err) {
   const char* name = ::strerrorname_np(err);
@@ -85,8 +86,8 @@ std::int64_t RtHistogram::percentile_ns(double p) const noexcept {
   const std::uint64_t n = total();
   if (n == 0) return 0;
   p = std::clamp(p, 0.0, 1.0);
-  const auto rank = std::max<std::uint64_t>(
-      1, static_cast<std::uint64_t>(std::ceil(p * static_cast<double>(n))));
+  const auto rank =
+      std::max<std::uint64_t>(1, static_cast<std::uint64_t>(std::ceil(p * static_cast<double>(n))));
   std::uint64_t cumulative = 0;
   for (std::size_t i = 0; i < kRtHistogramBins; ++i) {
     cumulative += counts[i];
@@ -106,8 +107,8 @@ struct AtomicHistogram {
 
   void add(std::int64_t ns) noexcept {
     ns = std::max<std::int64_t>(ns, 0);
-    const auto bin = std::min<std::size_t>(static_cast<std::size_t>(ns / kRtHistogramBinNs),
-                                           kRtHistogramBins);
+    const auto bin =
+        std::min<std::size_t>(static_cast<std::size_t>(ns / kRtHistogramBinNs), kRtHistogramBins);
     counts[bin].store(counts[bin].load(std::memory_order_relaxed) + 1, std::memory_order_relaxed);
     sum_ns.store(sum_ns.load(std::memory_order_relaxed) + ns, std::memory_order_relaxed);
     atomic_max(max_ns, ns);
@@ -151,12 +152,19 @@ RtLoop::RtLoop(RtOptions options, Cycle cycle)
     throw std::invalid_argument("RtLoop: period_ns = " + std::to_string(options_.period_ns) +
                                 ": expected a positive period");
   if (!cycle_) throw std::invalid_argument("RtLoop: the cycle callback is empty");
+  if (options_.prefault_stack_bytes > kMaxPrefaultStackBytes)
+    throw std::invalid_argument(
+        "RtLoop: prefault_stack_bytes = " + std::to_string(options_.prefault_stack_bytes) +
+        ": expected at most " + std::to_string(kMaxPrefaultStackBytes) +
+        " (the thread's stack is the default 8 MiB)");
   if (options_.priority < 0)
     throw std::invalid_argument("RtLoop: priority = " + std::to_string(options_.priority) +
                                 ": expected 0 (SCHED_OTHER) or a SCHED_FIFO priority 1..99");
 }
 
-RtLoop::~RtLoop() { stop(); }
+RtLoop::~RtLoop() {
+  stop();
+}
 
 void RtLoop::start() {
   if (started_) throw std::logic_error("RtLoop::start() called twice");
@@ -312,8 +320,9 @@ void RtLoop::run() {
       ++overruns;
       ++consecutive;
       s.overruns.store(overruns, std::memory_order_relaxed);
-      s.skipped.store(s.skipped.load(std::memory_order_relaxed) + static_cast<std::uint64_t>(missed),
-                      std::memory_order_relaxed);
+      s.skipped.store(
+          s.skipped.load(std::memory_order_relaxed) + static_cast<std::uint64_t>(missed),
+          std::memory_order_relaxed);
       if (consecutive > s.max_consecutive_overruns.load(std::memory_order_relaxed))
         s.max_consecutive_overruns.store(consecutive, std::memory_order_relaxed);
     } else {
@@ -394,8 +403,10 @@ std::string format_histogram(const RtHistogram& h, std::string_view title, std::
   char line[128];
   out << "      range (us)         count\n";
   const auto bar = [peak](std::uint64_t c) {
-    const auto len = peak == 0 ? 0 : static_cast<std::size_t>(40.0 * static_cast<double>(c) /
-                                                               static_cast<double>(peak) + 0.5);
+    const auto len = peak == 0
+                         ? 0
+                         : static_cast<std::size_t>(
+                               40.0 * static_cast<double>(c) / static_cast<double>(peak) + 0.5);
     return std::string(c > 0 ? std::max<std::size_t>(len, 1) : 0, '#');
   };
   for (const auto& [b, c] : groups) {
@@ -422,8 +433,8 @@ std::string format_rt_report(const RtStats& s, const RtApplied& a, std::int64_t 
       << (a.stack_prefaulted ? "prefaulted" : "not prefaulted") << '\n';
   out << "cycles " << s.cycles << "  overruns " << s.overruns << "  max consecutive "
       << s.max_consecutive_overruns << "  skipped deadlines " << s.skipped_deadlines
-      << "  max latency " << format_us(static_cast<double>(s.max_latency_ns))
-      << " us  max cycle " << format_us(static_cast<double>(s.max_cycle_ns)) << " us\n";
+      << "  max latency " << format_us(static_cast<double>(s.max_latency_ns)) << " us  max cycle "
+      << format_us(static_cast<double>(s.max_cycle_ns)) << " us\n";
   out << format_histogram(s.latency, "wake-up latency", max_rows)
       << format_histogram(s.cycle, "cycle time", max_rows);
   return out.str();

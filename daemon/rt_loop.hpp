@@ -20,8 +20,8 @@ namespace comand::daemon {
 
 struct RtOptions {
   std::int64_t period_ns = 1'000'000;
-  int priority = 80;  // SCHED_FIFO priority 1..99; 0 = SCHED_OTHER (no RT scheduling)
-  int cpu = -1;       // pin the RT thread to this CPU; -1 = no affinity
+  int priority = 80;        // SCHED_FIFO priority 1..99; 0 = SCHED_OTHER (no RT scheduling)
+  int cpu = -1;             // pin the RT thread to this CPU; -1 = no affinity
   bool lock_memory = true;  // mlockall(MCL_CURRENT | MCL_FUTURE)
   std::size_t prefault_stack_bytes = std::size_t{512} << 10;
   // When > 0: malloc keeps freed memory (no trim, no mmap for large blocks) and this many bytes
@@ -31,10 +31,10 @@ struct RtOptions {
 
 // One wake-up of the loop, passed to the cycle callback.
 struct RtTick {
-  std::uint64_t cycle = 0;        // 0, 1, 2, ...
-  std::int64_t deadline_ns = 0;   // absolute CLOCK_MONOTONIC time of this wake-up
-  std::int64_t wake_ns = 0;       // actual wake-up time
-  std::int64_t latency_ns = 0;    // wake_ns - deadline_ns
+  std::uint64_t cycle = 0;       // 0, 1, 2, ...
+  std::int64_t deadline_ns = 0;  // absolute CLOCK_MONOTONIC time of this wake-up
+  std::int64_t wake_ns = 0;      // actual wake-up time
+  std::int64_t latency_ns = 0;   // wake_ns - deadline_ns
   std::int64_t period_ns = 0;
   std::uint64_t overruns = 0;              // cumulative, before this cycle
   std::uint32_t consecutive_overruns = 0;  // streak ending with the previous cycle
@@ -87,7 +87,8 @@ class RtLoop {
  public:
   using Cycle = std::function<void(const RtTick&)>;
 
-  // Throws std::invalid_argument for a non-positive period or an empty callback.
+  // Throws std::invalid_argument for a non-positive period, a negative priority, a stack prefault
+  // beyond 4 MiB or an empty callback.
   RtLoop(RtOptions options, Cycle cycle);
   ~RtLoop();  // stop()
   RtLoop(const RtLoop&) = delete;
@@ -109,7 +110,7 @@ class RtLoop {
   [[nodiscard]] std::uint64_t progress() const noexcept;
   // Current overrun streak (e.g. for a supervisor's deadline-miss fault). Any thread.
   [[nodiscard]] std::uint32_t consecutive_overruns() const noexcept;
-  [[nodiscard]] RtStats stats() const;  // any thread; copies ~32 kB
+  [[nodiscard]] RtStats stats() const;      // any thread; copies ~32 kB
   [[nodiscard]] RtApplied applied() const;  // valid after start()
   // A message when the callback threw (the loop then ended), else empty.
   [[nodiscard]] std::optional<std::string> error() const;

@@ -21,16 +21,25 @@ constexpr std::size_t kLineBytes = 16384;  // a full row is < 4 kB (32 joints)
 constexpr std::size_t kStdioBufferBytes = 256 * 1024;
 constexpr auto kIdleSleep = std::chrono::milliseconds(2);
 
-constexpr std::array<std::string_view, 11> kHeadColumns = {
-    "cycle",   "time_s",        "supervisor_state", "gait_phase", "support", "contact_mask",
-    "controller_status", "qp_status", "qp_iterations",    "overruns",   "dropped"};
+constexpr std::array<std::string_view, 11> kHeadColumns = {"cycle",
+                                                           "time_s",
+                                                           "supervisor_state",
+                                                           "gait_phase",
+                                                           "support",
+                                                           "contact_mask",
+                                                           "controller_status",
+                                                           "qp_status",
+                                                           "qp_iterations",
+                                                           "overruns",
+                                                           "dropped"};
 constexpr std::array<std::string_view, 8> kScalarFloatColumns = {
     "cycle_us", "estimator_us", "mpc_us", "wbc_us", "latency_us", "cmd_vx", "cmd_vy", "cmd_wz"};
 
 // Appends CSV fields to a fixed buffer; never allocates.
 class LineBuilder {
  public:
-  explicit LineBuilder(std::span<char> buffer) : begin_(buffer.data()), end_(begin_ + buffer.size()) {}
+  explicit LineBuilder(std::span<char> buffer)
+      : begin_(buffer.data()), end_(begin_ + buffer.size()) {}
   void clear() noexcept {
     pos_ = begin_;
     first_ = true;
@@ -115,7 +124,10 @@ std::vector<std::string> telemetry_columns(std::span<const std::string> joint_na
 class TelemetryWriter::Sink {
  public:
   Sink(const TelemetryOptions& options, TelemetryWriter& owner)
-      : options_(options), owner_(owner), line_(kLineBytes), stdio_buffer_(kStdioBufferBytes),
+      : options_(options),
+        owner_(owner),
+        line_(kLineBytes),
+        stdio_buffer_(kStdioBufferBytes),
         builder_(line_) {
     joint_names_ = options.joint_names;
   }
@@ -279,27 +291,29 @@ TelemetryWriter::TelemetryWriter(TelemetryOptions options) : options_(std::move(
   std::error_code ec;
   std::filesystem::create_directories(options_.directory, ec);
   if (ec)
-    throw std::runtime_error("telemetry directory '" + dir + "' cannot be created: " +
-                             ec.message());
+    throw std::runtime_error("telemetry directory '" + dir +
+                             "' cannot be created: " + ec.message());
   if (!std::filesystem::is_directory(options_.directory, ec))
     throw std::runtime_error("telemetry directory '" + dir + "' is not a directory");
   const auto probe =
       options_.directory / ("." + options_.basename + ".probe-" + std::to_string(::getpid()));
   std::FILE* f = std::fopen(probe.c_str(), "w");
   if (f == nullptr)
-    throw std::runtime_error("telemetry directory '" + dir + "' is not writable: " +
-                             std::strerror(errno));
+    throw std::runtime_error("telemetry directory '" + dir +
+                             "' is not writable: " + std::strerror(errno));
   const bool ok = std::fputs("probe\n", f) >= 0;
   const bool closed = std::fclose(f) == 0;
   std::filesystem::remove(probe, ec);
   if (!ok || !closed)
-    throw std::runtime_error("telemetry directory '" + dir + "' is not writable: " +
-                             std::strerror(errno));
+    throw std::runtime_error("telemetry directory '" + dir +
+                             "' is not writable: " + std::strerror(errno));
   ring_ = std::make_unique<Ring>();
   sink_ = std::make_unique<Sink>(options_, *this);
 }
 
-TelemetryWriter::~TelemetryWriter() { stop(); }
+TelemetryWriter::~TelemetryWriter() {
+  stop();
+}
 
 std::filesystem::path TelemetryWriter::file_path(int index) const {
   if (index == 0) return options_.directory / (options_.basename + ".csv");

@@ -51,8 +51,8 @@ struct TelemetryRecord {
   std::array<float, 3> base_rpy{};
   std::array<float, 3> foot_l{};
   std::array<float, 3> foot_r{};
-  std::array<float, 2> next_step{};  // planned next footstep (x, y)
-  std::uint8_t num_joints = 0;       // valid entries of q, qd, tau
+  std::array<float, 2> next_step{};              // planned next footstep (x, y)
+  std::uint8_t num_joints = 0;                   // valid entries of q, qd, tau
   std::array<float, kTelemetryMaxJoints> q{};    // rad
   std::array<float, kTelemetryMaxJoints> qd{};   // rad/s
   std::array<float, kTelemetryMaxJoints> tau{};  // commanded torque, N·m

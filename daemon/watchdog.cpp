@@ -16,7 +16,9 @@ WatchdogFeeder::WatchdogFeeder(Notifier& notifier, std::function<std::uint64_t()
                                 " us: expected at least 2 us (the watchdog timeout)");
 }
 
-WatchdogFeeder::~WatchdogFeeder() { stop(); }
+WatchdogFeeder::~WatchdogFeeder() {
+  stop();
+}
 
 void WatchdogFeeder::start() {
   if (started_) throw std::logic_error("WatchdogFeeder::start() called twice");

@@ -22,12 +22,15 @@ namespace {
 
 std::atomic<bool> g_interrupted{false};
 
-extern "C" void on_signal(int /*signal*/) { g_interrupted.store(true); }
+extern "C" void on_signal(int /*signal*/) {
+  g_interrupted.store(true);
+}
 
 }  // namespace
 
 int main(int argc, char** argv) {
-  CLI::App app{"Real-time loop jitter: runs the daemon's RT loop and prints latency/cycle histograms"};
+  CLI::App app{
+      "Real-time loop jitter: runs the daemon's RT loop and prints latency/cycle histograms"};
   double seconds = 10.0;
   double period_us = 1000.0;
   int priority = 80;
@@ -76,10 +79,9 @@ int main(int argc, char** argv) {
     loop.stop();
     if (const auto err = loop.error()) throw std::runtime_error(*err);
     const auto stats = loop.stats();
-    std::fputs(comand::daemon::format_rt_report(stats, loop.applied(), options.period_ns,
-                                                        rows)
-                   .c_str(),
-               stdout);
+    std::fputs(
+        comand::daemon::format_rt_report(stats, loop.applied(), options.period_ns, rows).c_str(),
+        stdout);
   } catch (const std::exception& e) {
     spdlog::error("{}", e.what());
     return 1;

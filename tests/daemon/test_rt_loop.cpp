@@ -226,6 +226,18 @@ TEST(RtLoop, InvalidOptionsAreRejected) {
   o.period_ns = 0;
   EXPECT_THROW(RtLoop(o, [](const RtTick&) {}), std::invalid_argument);
   EXPECT_THROW(RtLoop(test_options(), RtLoop::Cycle{}), std::invalid_argument);
+  o = test_options();
+  o.priority = -1;
+  EXPECT_THROW(RtLoop(o, [](const RtTick&) {}), std::invalid_argument);
+  o = test_options();
+  o.prefault_stack_bytes = std::size_t{64} << 20;
+  try {
+    RtLoop loop(o, [](const RtTick&) {});
+    ADD_FAILURE() << "expected std::invalid_argument";
+  } catch (const std::invalid_argument& e) {
+    EXPECT_NE(std::string(e.what()).find("prefault_stack_bytes = 67108864"), std::string::npos)
+        << e.what();
+  }
 }
 
 TEST(RtHistogram, PercentilesFromBins) {

@@ -418,7 +418,8 @@ TEST(Telemetry, DropsCountedWhenTheRingFillsBeforeStart) {
   EXPECT_EQ(s.written, kTelemetryRingCapacity);
   const Csv csv = read_csv(s.current_file);
   ASSERT_EQ(csv.rows.size(), kTelemetryRingCapacity);
-  EXPECT_EQ(csv.at(kTelemetryRingCapacity - 1, "cycle"), std::to_string(kTelemetryRingCapacity - 1));
+  EXPECT_EQ(csv.at(kTelemetryRingCapacity - 1, "cycle"),
+            std::to_string(kTelemetryRingCapacity - 1));
 }
 
 TEST(Telemetry, DroppedColumnReportsDropsBeforeEachRow) {

@@ -38,7 +38,8 @@ void wait_for_checks(const WatchdogFeeder& feeder, std::uint64_t n) {
 TEST(WatchdogFeeder, CheckOncePingsOnlyWhenProgressAdvanced) {
   RecordingNotifier notifier;
   std::uint64_t progress = 0;
-  WatchdogFeeder feeder(notifier, [&] { return progress; }, milliseconds(100));
+  WatchdogFeeder feeder(
+      notifier, [&] { return progress; }, milliseconds(100));
   EXPECT_EQ(feeder.check_period(), milliseconds(50));
   EXPECT_FALSE(feeder.check_once());  // baseline 0, still 0
   EXPECT_TRUE(feeder.stalled());
@@ -108,7 +109,8 @@ TEST(WatchdogFeeder, StalledRtLoopStopsFeedingTheWatchdog) {
     in_stall.store(false);
   });
   ASSERT_TRUE(notifier.watchdog_interval().has_value());
-  WatchdogFeeder feeder(notifier, [&] { return loop.progress(); }, *notifier.watchdog_interval());
+  WatchdogFeeder feeder(
+      notifier, [&] { return loop.progress(); }, *notifier.watchdog_interval());
   loop.start();
   feeder.start();
 
@@ -139,7 +141,8 @@ TEST(WatchdogFeeder, StalledRtLoopStopsFeedingTheWatchdog) {
 
 TEST(WatchdogFeeder, RejectsBadArguments) {
   RecordingNotifier notifier;
-  EXPECT_THROW(WatchdogFeeder(notifier, [] { return std::uint64_t{0}; }, microseconds(0)),
+  EXPECT_THROW(WatchdogFeeder(
+                   notifier, [] { return std::uint64_t{0}; }, microseconds(0)),
                std::invalid_argument);
   EXPECT_THROW(WatchdogFeeder(notifier, std::function<std::uint64_t()>{}, milliseconds(10)),
                std::invalid_argument);
@@ -282,12 +285,12 @@ TEST(SystemdUnits, ComandUnitDeclaresNotifyWatchdogAndRtLimits) {
   const auto unit_path = test::binary_dir() / "systemd" / "comand.service";
   COMAND_REQUIRE_PATH(unit_path);
   const std::string unit = read_text(unit_path);
-  for (const char* line : {"Type=notify", "NotifyAccess=main", "WatchdogSec=1s",
-                           "Restart=on-failure", "LimitRTPRIO=95", "LimitMEMLOCK=infinity",
-                           "RuntimeDirectory=comand", "RuntimeDirectoryMode=0750",
-                           "LogsDirectory=comand", "User=comand", "Group=comand",
-                           "AmbientCapabilities=CAP_SYS_NICE CAP_IPC_LOCK", "ProtectSystem=strict",
-                           "NoNewPrivileges=yes", "ProtectHome=yes"})
+  for (const char* line :
+       {"Type=notify", "NotifyAccess=main", "WatchdogSec=1s", "Restart=on-failure",
+        "LimitRTPRIO=95", "LimitMEMLOCK=infinity", "RuntimeDirectory=comand",
+        "RuntimeDirectoryMode=0750", "LogsDirectory=comand", "User=comand", "Group=comand",
+        "AmbientCapabilities=CAP_SYS_NICE CAP_IPC_LOCK", "ProtectSystem=strict",
+        "NoNewPrivileges=yes", "ProtectHome=yes"})
     EXPECT_NE(unit.find(std::string("\n") + line + "\n"), std::string::npos) << line;
   // The daemon schedules only its RT thread; a unit-wide policy would make every thread RT.
   EXPECT_EQ(unit.find("\nCPUSchedulingPolicy="), std::string::npos);
@@ -300,8 +303,8 @@ TEST(SystemdUnits, SystemdAnalyzeVerifyAcceptsBothUnits) {
     GTEST_SKIP() << "systemd-analyze is not installed";
   const auto gen = test::binary_dir() / "systemd";
   COMAND_REQUIRE_PATH(gen / "comand.service");
-  const auto dir = std::filesystem::temp_directory_path() /
-                   ("comand_units_" + std::to_string(::getpid()));
+  const auto dir =
+      std::filesystem::temp_directory_path() / ("comand_units_" + std::to_string(::getpid()));
   std::filesystem::create_directories(dir);
   const std::string exe = "/bin/true";
   for (const char* name : {"comand.service", "coman-sim.service"}) {
