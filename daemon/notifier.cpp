@@ -75,9 +75,10 @@ void SystemdNotifier::send(const std::string& message) {
 #endif
   if (rc >= 0) return;
   std::lock_guard lock(mutex_);
-  if (errors_++ == 0)
+  if (errors_++ == 0) {
     spdlog::warn("sd_notify('{}') failed: {} (further failures are counted, not logged)",
                  message.substr(0, message.find('\n')), std::strerror(-rc));
+}
 }
 
 void SystemdNotifier::ready() {

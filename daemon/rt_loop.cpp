@@ -25,7 +25,7 @@ namespace comand::daemon {
 namespace {
 
 constexpr std::int64_t kNsPerS = 1'000'000'000;
-constexpr std::size_t kStackChunk = 16 * 1024;
+constexpr std::size_t kStackChunk = std::size_t{16} * 1024;
 constexpr std::size_t kPageBytes = 4096;
 constexpr std::size_t kMaxPrefaultStackBytes = std::size_t{4} << 20;
 
@@ -148,18 +148,21 @@ struct RtLoop::Shared {
 
 RtLoop::RtLoop(RtOptions options, Cycle cycle)
     : options_(options), cycle_(std::move(cycle)), shared_(std::make_unique<Shared>()) {
-  if (options_.period_ns <= 0)
+  if (options_.period_ns <= 0) {
     throw std::invalid_argument("RtLoop: period_ns = " + std::to_string(options_.period_ns) +
                                 ": expected a positive period");
+  }
   if (!cycle_) throw std::invalid_argument("RtLoop: the cycle callback is empty");
-  if (options_.prefault_stack_bytes > kMaxPrefaultStackBytes)
+  if (options_.prefault_stack_bytes > kMaxPrefaultStackBytes) {
     throw std::invalid_argument(
         "RtLoop: prefault_stack_bytes = " + std::to_string(options_.prefault_stack_bytes) +
         ": expected at most " + std::to_string(kMaxPrefaultStackBytes) +
         " (the thread's stack is the default 8 MiB)");
-  if (options_.priority < 0)
+  }
+  if (options_.priority < 0) {
     throw std::invalid_argument("RtLoop: priority = " + std::to_string(options_.priority) +
                                 ": expected 0 (SCHED_OTHER) or a SCHED_FIFO priority 1..99");
+  }
 }
 
 RtLoop::~RtLoop() {
@@ -382,31 +385,32 @@ std::string format_histogram(const RtHistogram& h, std::string_view title, std::
       << format_us(static_cast<double>(h.max_ns)) << " us\n";
   std::size_t first = kRtHistogramBins;
   std::size_t last = 0;
-  for (std::size_t i = 0; i < kRtHistogramBins; ++i)
+  for (std::size_t i = 0; i < kRtHistogramBins; ++i) {
     if (h.counts[i] != 0) {
       first = std::min(first, i);
       last = i;
     }
+  }
   const std::uint64_t overflow = h.counts[kRtHistogramBins];
   std::uint64_t peak = overflow;
   const std::size_t rows = std::max<std::size_t>(max_rows, 1);
   const std::size_t width = first > last ? 1 : (last - first + rows) / rows;
   std::vector<std::pair<std::size_t, std::uint64_t>> groups;  // (first bin, count)
-  if (first <= last)
+  if (first <= last) {
     for (std::size_t b = first; b <= last; b += width) {
       std::uint64_t c = 0;
       for (std::size_t i = b; i < std::min(b + width, last + 1); ++i) c += h.counts[i];
       groups.emplace_back(b, c);
       peak = std::max(peak, c);
     }
+  }
   const double bin_us = static_cast<double>(h.bin_ns) / 1000.0;
   char line[128];
   out << "      range (us)         count\n";
   const auto bar = [peak](std::uint64_t c) {
-    const auto len = peak == 0
-                         ? 0
-                         : static_cast<std::size_t>(
-                               40.0 * static_cast<double>(c) / static_cast<double>(peak) + 0.5);
+    const auto len = peak == 0 ? 0
+                               : static_cast<std::size_t>(std::lround(
+                                     40.0 * static_cast<double>(c) / static_cast<double>(peak)));
     return std::string(c > 0 ? std::max<std::size_t>(len, 1) : 0, '#');
   };
   for (const auto& [b, c] : groups) {

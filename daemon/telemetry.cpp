@@ -18,7 +18,7 @@ namespace {
 
 constexpr std::size_t kMinFileBytes = 4096;
 constexpr std::size_t kLineBytes = 16384;  // a full row is < 4 kB (32 joints)
-constexpr std::size_t kStdioBufferBytes = 256 * 1024;
+constexpr std::size_t kStdioBufferBytes = std::size_t{256} * 1024;
 constexpr auto kIdleSleep = std::chrono::milliseconds(2);
 
 constexpr std::array<std::string_view, 11> kHeadColumns = {"cycle",
@@ -82,21 +82,24 @@ void validate(const TelemetryOptions& o) {
   if (o.directory.empty()) bad("directory", "", "a directory path");
   if (o.basename.empty() || o.basename.find('/') != std::string::npos)
     bad("basename", o.basename, "a non-empty file name without '/'");
-  if (o.max_file_bytes < kMinFileBytes)
+  if (o.max_file_bytes < kMinFileBytes) {
     bad("max_file_bytes", std::to_string(o.max_file_bytes),
         "at least " + std::to_string(kMinFileBytes));
+  }
   if (o.max_files < 1) bad("max_files", std::to_string(o.max_files), "at least 1");
   if (o.decimation < 1) bad("decimation", std::to_string(o.decimation), "at least 1");
   if (o.flush_interval.count() <= 0)
     bad("flush_interval", std::to_string(o.flush_interval.count()) + " ms", "a positive duration");
-  if (o.joint_names.size() > kTelemetryMaxJoints)
+  if (o.joint_names.size() > kTelemetryMaxJoints) {
     bad("joint_names", std::to_string(o.joint_names.size()) + " names",
         "at most " + std::to_string(kTelemetryMaxJoints));
+  }
   for (std::size_t i = 0; i < o.joint_names.size(); ++i) {
     const std::string& n = o.joint_names[i];
-    if (n.empty() || n.find_first_of(",\"\n\r ") != std::string::npos)
+    if (n.empty() || n.find_first_of(",\"\n\r ") != std::string::npos) {
       bad("joint_names[" + std::to_string(i) + "]", n,
           "a non-empty name without commas, quotes, spaces or line breaks");
+    }
   }
 }
 
@@ -145,10 +148,11 @@ class TelemetryWriter::Sink {
 
   void write(const Entry& e) {
     if (!columns_known_) {
-      if (joint_names_.empty())
+      if (joint_names_.empty()) {
         for (std::size_t i = 0; i < std::min<std::size_t>(e.record.num_joints, kTelemetryMaxJoints);
              ++i)
           joint_names_.push_back(std::string(1, 'j').append(std::to_string(i)));
+      }
       header_ = join(telemetry_columns(joint_names_));
       columns_known_ = true;
     }
@@ -219,13 +223,15 @@ class TelemetryWriter::Sink {
     b.field(unsigned{r.num_joints});
     const std::size_t n = joint_names_.size();
     const std::size_t valid = std::min<std::size_t>(r.num_joints, kTelemetryMaxJoints);
-    for (const auto* a : {&r.q, &r.qd, &r.tau})
+    for (const auto* a : {&r.q, &r.qd, &r.tau}) {
       for (std::size_t i = 0; i < n; ++i) {
-        if (i < valid)
+        if (i < valid) {
           b.field((*a)[i]);
-        else
+        } else {
           b.text("nan");
+        }
       }
+    }
     b.end_line();
   }
 
@@ -290,23 +296,26 @@ TelemetryWriter::TelemetryWriter(TelemetryOptions options) : options_(std::move(
   const std::string dir = options_.directory.string();
   std::error_code ec;
   std::filesystem::create_directories(options_.directory, ec);
-  if (ec)
+  if (ec) {
     throw std::runtime_error("telemetry directory '" + dir +
                              "' cannot be created: " + ec.message());
+  }
   if (!std::filesystem::is_directory(options_.directory, ec))
     throw std::runtime_error("telemetry directory '" + dir + "' is not a directory");
   const auto probe =
       options_.directory / ("." + options_.basename + ".probe-" + std::to_string(::getpid()));
   std::FILE* f = std::fopen(probe.c_str(), "w");
-  if (f == nullptr)
+  if (f == nullptr) {
     throw std::runtime_error("telemetry directory '" + dir +
                              "' is not writable: " + std::strerror(errno));
+  }
   const bool ok = std::fputs("probe\n", f) >= 0;
   const bool closed = std::fclose(f) == 0;
   std::filesystem::remove(probe, ec);
-  if (!ok || !closed)
+  if (!ok || !closed) {
     throw std::runtime_error("telemetry directory '" + dir +
                              "' is not writable: " + std::strerror(errno));
+  }
   ring_ = std::make_unique<Ring>();
   sink_ = std::make_unique<Sink>(options_, *this);
 }

@@ -11,9 +11,10 @@ WatchdogFeeder::WatchdogFeeder(Notifier& notifier, std::function<std::uint64_t()
                                std::chrono::microseconds interval)
     : notifier_(notifier), progress_(std::move(progress)), interval_(interval) {
   if (!progress_) throw std::invalid_argument("WatchdogFeeder: the progress function is empty");
-  if (interval_.count() < 2)
+  if (interval_.count() < 2) {
     throw std::invalid_argument("WatchdogFeeder: interval = " + std::to_string(interval_.count()) +
                                 " us: expected at least 2 us (the watchdog timeout)");
+}
 }
 
 WatchdogFeeder::~WatchdogFeeder() {

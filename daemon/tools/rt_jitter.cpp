@@ -26,9 +26,7 @@ extern "C" void on_signal(int /*signal*/) {
   g_interrupted.store(true);
 }
 
-}  // namespace
-
-int main(int argc, char** argv) {
+int run(int argc, char** argv) {
   CLI::App app{
       "Real-time loop jitter: runs the daemon's RT loop and prints latency/cycle histograms"};
   double seconds = 10.0;
@@ -87,4 +85,15 @@ int main(int argc, char** argv) {
     return 1;
   }
   return 0;
+}
+
+}  // namespace
+
+int main(int argc, char** argv) {
+  try {
+    return run(argc, argv);
+  } catch (...) {
+    std::fputs("rt-jitter: unexpected error\n", stderr);
+    return 1;
+  }
 }
