@@ -2,6 +2,7 @@
 
 #include <poll.h>
 #include <sys/socket.h>
+#include <sys/time.h>
 #include <sys/un.h>
 #include <unistd.h>
 
@@ -63,9 +64,16 @@ void ControlClient::connect() {
   std::memcpy(addr.sun_path, s.c_str(), s.size() + 1);
   const int fd = ::socket(AF_UNIX, SOCK_STREAM | SOCK_CLOEXEC, 0);
   if (fd < 0) throw ClientError(std::string("socket(): ") + std::strerror(errno));
+  // A daemon that stopped accepting with a full backlog makes connect() wait: bound that wait.
+  const auto ms = timeout_.count();
+  timeval tv{static_cast<time_t>(ms / 1000), static_cast<suseconds_t>((ms % 1000) * 1000)};
+  (void)::setsockopt(fd, SOL_SOCKET, SO_SNDTIMEO, &tv, sizeof tv);
   if (::connect(fd, reinterpret_cast<const sockaddr*>(&addr), sizeof addr) != 0) {
     const int err = errno;
     ::close(fd);
+    if (err == EAGAIN || err == EINPROGRESS)
+      throw ClientError("timed out after " + std::to_string(ms) + " ms connecting to " + s +
+                        " (comand is not accepting connections)");
     throw ClientError("cannot connect to " + s + ": " + std::strerror(err) + hint(err));
   }
   fd_ = fd;

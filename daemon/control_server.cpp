@@ -183,6 +183,8 @@ void ControlServer::start() {
 }
 
 void ControlServer::stop() {
+  if (thread_.joinable() && thread_.get_id() == std::this_thread::get_id())
+    throw std::logic_error("ControlServer::stop() called from its own request handler");
   if (thread_.joinable()) {
     const std::uint64_t one = 1;
     (void)!::write(wake_fd_, &one, sizeof one);

@@ -47,7 +47,8 @@ class ControlServer {
   // naming the path and the reason: "socket X is in use by another process", a path that exists and
   // is not a socket, a path too long, chown/chmod/bind failures. Nothing is left behind on failure.
   void start();
-  // Wakes the server thread, closes every client and unlinks the socket file. Idempotent.
+  // Wakes the server thread, closes every client and unlinks the socket file. Idempotent. Must not
+  // be called from the handler (throws std::logic_error).
   void stop();
 
   [[nodiscard]] bool running() const noexcept { return thread_.joinable(); }

@@ -269,6 +269,10 @@ int main(int argc, char** argv) {
       cmd = "status";
     } else if (*walk) {
       cmd = "walk";
+      for (const auto& [flag, v] : {std::pair{"--vx", vx}, {"--vy", vy}, {"--wz", wz}})
+        if (!std::isfinite(v))
+          throw UsageError(std::string("walk: ") + flag + " must be a finite number, got " +
+                           std::to_string(v));
       args = {{"vx", vx}, {"vy", vy}, {"wz", wz}};
     } else if (*stop) {
       cmd = "stop";

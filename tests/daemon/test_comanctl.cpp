@@ -366,12 +366,14 @@ TEST_F(Comanctl, RefusedRequestExitsOne) {
 
 TEST_F(Comanctl, BadCommandLineExitsTwo) {
   for (const std::string args : {"walk --vx fast", "", "fly", "walk --speed 1", "gains",
-                                 "gains get", "gains load", "--timeout-ms 0 status"}) {
+                                 "gains get", "gains load", "--timeout-ms 0 status",
+                                 "walk --vx nan", "walk --wz=-inf"}) {
     const CliRun r = run(args);
     EXPECT_EQ(r.status, 2) << "'" << args << "': " << r.out << r.err;
     EXPECT_NE(r.err, "") << args;
   }
   EXPECT_THAT(run("walk --vx fast").err, HasSubstr("--vx"));
+  EXPECT_EQ(run("walk --vx nan").err, "comanctl: walk: --vx must be a finite number, got nan\n");
   EXPECT_TRUE(calls().empty());
   const CliRun help = run("--help");
   EXPECT_EQ(help.status, 0);

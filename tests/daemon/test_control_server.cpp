@@ -741,6 +741,50 @@ TEST(ControlClientErrors, TimeoutWhenNobodyAnswers) {
   }
 }
 
+TEST(ControlClientErrors, TimeoutWhenTheBacklogIsFull) {
+  TempDir dir;
+  const auto path = dir.path() / "comand.sock";
+  const int listener = ::socket(AF_UNIX, SOCK_STREAM | SOCK_CLOEXEC, 0);
+  sockaddr_un addr{};
+  addr.sun_family = AF_UNIX;
+  std::strncpy(addr.sun_path, path.c_str(), sizeof addr.sun_path - 1);
+  ASSERT_EQ(::bind(listener, reinterpret_cast<const sockaddr*>(&addr), sizeof addr), 0);
+  ASSERT_EQ(::listen(listener, 0), 0);  // never accepts
+  // Fill the backlog with non-blocking connections.
+  std::vector<int> pending;
+  for (int k = 0; k < 4; ++k) {
+    const int fd = ::socket(AF_UNIX, SOCK_STREAM | SOCK_NONBLOCK | SOCK_CLOEXEC, 0);
+    if (::connect(fd, reinterpret_cast<const sockaddr*>(&addr), sizeof addr) != 0) {
+      ::close(fd);
+      break;
+    }
+    pending.push_back(fd);
+  }
+  ControlClient client(path, std::chrono::milliseconds(200));
+  try {
+    client.request("status");
+    ADD_FAILURE() << "no exception";
+  } catch (const ClientError& e) {
+    EXPECT_EQ(std::string(e.what()), "timed out after 200 ms connecting to " + path.string() +
+                                         " (comand is not accepting connections)");
+  }
+  for (int fd : pending) ::close(fd);
+  ::close(listener);
+}
+
+TEST_F(ControlServerTest, StopFromTheHandlerIsRefused) {
+  server_ = std::make_unique<ControlServer>(options_, [this](const Request&) -> json {
+    server_->stop();
+    return json::object();
+  });
+  server_->start();
+  const json r = request("stop");
+  EXPECT_EQ(r["error"]["code"], "internal");
+  EXPECT_THAT(r["error"]["message"].get<std::string>(),
+              HasSubstr("stop() called from its own request handler"));
+  EXPECT_TRUE(server_->running());
+}
+
 TEST(ControlClientErrors, MalformedResponses) {
   const std::vector<std::pair<std::string, std::string>> cases = {
       {"hello\n", "not JSON"},
