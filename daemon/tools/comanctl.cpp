@@ -16,6 +16,8 @@
 
 #include <algorithm>
 #include <cerrno>
+#include <charconv>
+#include <cstdint>
 #include <chrono>
 #include <cmath>
 #include <cstdio>
@@ -50,6 +52,10 @@ json parse_gain_value(const std::string& name, const std::string& text) {
   if (text == "true") return true;
   if (text == "false") return false;
   if (!text.empty()) {
+    std::int64_t i = 0;
+    const char* last = text.data() + text.size();
+    const auto [ptr, ec] = std::from_chars(text.data(), last, i);
+    if (ec == std::errc() && ptr == last) return i;  // integers stay integers (counts, indices)
     errno = 0;
     char* end = nullptr;
     const double v = std::strtod(text.c_str(), &end);

@@ -300,14 +300,18 @@ TEST_F(Comanctl, GainsGetSetSaveLoad) {
   EXPECT_THAT(r.out, ::testing::ContainsRegex("value +10\\.0"));
 
   reset_calls();
-  r = run("gains set wbc.w_com=12.5 gait.step_period_s=0.6 est.use_imu=true wbc.k=-3e-2");
+  r = run("gains set wbc.w_com=12.5 gait.step_period_s=0.6 est.use_imu=true wbc.k=-3e-2 "
+          "mpc.horizon=4");
   ASSERT_EQ(r.status, 0) << r.err;
   EXPECT_EQ(only_call().cmd, "gains_set");  // one request for all
   EXPECT_EQ(only_call().args, (json{{"values",
                                      {{"wbc.w_com", 12.5},
                                       {"gait.step_period_s", 0.6},
                                       {"est.use_imu", true},
-                                      {"wbc.k", -0.03}}}}));
+                                      {"wbc.k", -0.03},
+                                      {"mpc.horizon", 4}}}}));
+  EXPECT_TRUE(only_call().args["values"]["mpc.horizon"].is_number_integer());
+  EXPECT_TRUE(only_call().args["values"]["wbc.w_com"].is_number_float());
 
   reset_calls();
   r = run("gains save");
