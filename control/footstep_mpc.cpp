@@ -1,5 +1,6 @@
 #include "control/footstep_mpc.hpp"
 
+#include <algorithm>
 #include <cmath>
 #include <numbers>
 #include <stdexcept>
@@ -26,7 +27,30 @@ void require_weights(const Eigen::Vector2d& w, const char* name) {
   require(std::isfinite(w.y()) && w.y() >= 0.0, name, w.y(), "a finite weight >= 0 (y)");
 }
 
+// Normals of the octagon's four pairs of faces, 45° apart.
+constexpr std::array<double, 4> kOctagonCos{1.0, std::numbers::sqrt2 / 2.0, 0.0,
+                                            -std::numbers::sqrt2 / 2.0};
+constexpr std::array<double, 4> kOctagonSin{0.0, std::numbers::sqrt2 / 2.0, 1.0,
+                                            std::numbers::sqrt2 / 2.0};
+// The unconstrained plan is accepted when no constraint is violated by more than this.
+constexpr double kAcceptViolationM = 1e-12;
+// A constraint is reported (flags) when its slack is below this.
+constexpr double kTightM = 1e-9;
+// A QP solution violating a constraint by more than this is treated as a failure.
+constexpr double kQpViolationM = 1e-8;
+
 }  // namespace
+
+const char* to_string(FootstepConstraintStatus status) noexcept {
+  switch (status) {
+    case FootstepConstraintStatus::kOff: return "off";
+    case FootstepConstraintStatus::kInactive: return "inactive";
+    case FootstepConstraintStatus::kActive: return "active";
+    case FootstepConstraintStatus::kInfeasible: return "infeasible";
+    case FootstepConstraintStatus::kQpFailed: return "qp_failed";
+  }
+  return "unknown";
+}
 
 void FootstepMpc::configure(const FootstepMpcParams& p) {
   configured_ = false;
@@ -45,6 +69,19 @@ void FootstepMpc::configure(const FootstepMpcParams& p) {
   require_weights(p.weight_com_velocity, "weight_com_velocity");
   require_weights(p.weight_footstep, "weight_footstep");
   require_weights(p.weight_footstep_delta, "weight_footstep_delta");
+  require(std::isfinite(p.friction_mu) && p.friction_mu > 0.0 && p.friction_mu <= 2.0,
+          "friction_mu", p.friction_mu, "in (0, 2]");
+  require(std::isfinite(p.min_step_width_m) && p.min_step_width_m >= 0.0 &&
+              p.min_step_width_m < 1.0,
+          "min_step_width_m", p.min_step_width_m, "in [0, 1) m");
+  require(std::isfinite(p.max_step_length_m) && p.max_step_length_m > 0.0 &&
+              p.max_step_length_m <= 2.0,
+          "max_step_length_m", p.max_step_length_m, "in (0, 2] m");
+  require(std::isfinite(p.max_step_width_m) && p.max_step_width_m > 0.0 &&
+              p.max_step_width_m <= 2.0,
+          "max_step_width_m", p.max_step_width_m, "in (0, 2] m");
+  require(p.max_step_width_m >= p.min_step_width_m, "max_step_width_m", p.max_step_width_m,
+          ">= min_step_width_m");
 
   params_ = p;
   tau_s_ = lipm_time_constant_s(p.com_height_m, p.gravity_mps2);
@@ -57,6 +94,7 @@ void FootstepMpc::configure(const FootstepMpcParams& p) {
   // G_{k+1} = A G_k + B E_k (E_k selects footstep k).
   Eigen::Matrix<double, 4, Eigen::Dynamic, 0, 4, kMaxVars> g_prev(4, vars), g_next(4, vars);
   g_prev.setZero();
+  position_sensitivity_.setZero(2 * (n + 1), vars);  // rows of k = 1 stay zero
   m_.setZero(rows, vars);
   weights_.setZero(rows);
   for (int i = 1; i <= n; ++i) {
@@ -74,6 +112,7 @@ void FootstepMpc::configure(const FootstepMpcParams& p) {
     weights_.segment(r, 2) = p.weight_com_midpoint;
     weights_.segment(r + 2, 2) = p.weight_com_velocity;
     weights_.segment(r + 4, 2) = p.weight_footstep;
+    position_sensitivity_.middleRows(2 * i, 2) = g_next.topRows(2);
     g_prev = g_next;
   }
   // K = (W^½ M)⁺ W^½ via column-pivoting QR; rank deficiency means some footstep is not costed.
@@ -90,7 +129,52 @@ void FootstepMpc::configure(const FootstepMpcParams& p) {
   c_.setZero(rows);
   r_.setZero(rows);
   u_.setZero(vars);
+  u_constrained_.setZero(vars);
+  // z = R Pᵀ u turns the cost into ½‖z − z*‖² (+ const): W^½M P = Q R.
+  const Eigen::MatrixXd r = qr.matrixR().topLeftCorner(vars, vars).triangularView<Eigen::Upper>();
+  const Eigen::MatrixXd r_inv =
+      r.triangularView<Eigen::Upper>().solve(Eigen::MatrixXd::Identity(vars, vars));
+  to_z_ = r * qr.colsPermutation().transpose();
+  from_z_ = qr.colsPermutation() * r_inv;
+  configure_constraints();
   configured_ = true;
+}
+
+void FootstepMpc::configure_constraints() {
+  const FootstepMpcParams& p = params_;
+  const int n = p.horizon;
+  const int vars = 2 * n;
+  friction_rows_ = p.friction_constraint ? 8 * n : 0;
+  step_forward_offset_ = p.reach_constraint ? 0 : -1;
+  step_lateral_offset_ =
+      (p.reach_constraint || p.crossing_constraint) ? (p.reach_constraint ? 1 : 0) : -1;
+  step_row_stride_ = (step_forward_offset_ >= 0 ? 1 : 0) + (step_lateral_offset_ >= 0 ? 1 : 0);
+  friction_radius_m_ = p.friction_mu * p.com_height_m * std::cos(std::numbers::pi / 8.0);
+  const int ineq = friction_rows_ + n * step_row_stride_;
+
+  qp_ = qp::QpProblem(qp::QpDimensions{vars, 0, ineq});
+  qp_solver_ = qp::QpSolver(qp::QpDimensions{vars, 0, ineq});
+  qp_.H().setIdentity();
+  // Friction rows are constant: n_dᵀ (p_com(k) − p_base[i]) with k = i (start), i + 1 (end).
+  Eigen::Matrix<double, 2, Eigen::Dynamic> lin(2, vars);
+  for (int i = 1; i <= n && friction_rows_ > 0; ++i) {
+    for (int end = 0; end < 2; ++end) {
+      const int k = i + end;
+      lin = position_sensitivity_.middleRows(2 * (k - 1), 2);
+      lin.middleCols(2 * (i - 1), 2) -= Eigen::Matrix2d::Identity();
+      for (int d = 0; d < 4; ++d) {
+        const int row = 8 * (i - 1) + 4 * end + d;
+        qp_.C().row(row) =
+            (kOctagonCos[static_cast<std::size_t>(d)] * lin.row(0) +
+             kOctagonSin[static_cast<std::size_t>(d)] * lin.row(1)) *
+            from_z_;
+      }
+    }
+  }
+  qp_settings_ = qp::QpSettings{};
+  qp_settings_.warm_start = true;
+  qp_solved_once_ = false;
+  has_last_support_ = false;
 }
 
 void FootstepMpc::reference(const FootstepMpcInput& in, FootstepPlan& plan) const noexcept {
@@ -176,7 +260,212 @@ FootstepMpcStatus FootstepMpc::solve(const FootstepMpcInput& in, FootstepPlan& p
     plan.footstep_m[i] = u_.segment<2>(2 * (i - 1));
     plan.com_state[i + 1] = a_ * plan.com_state[i] + b_ * plan.footstep_m[i];
   }
+  plan.constraint_status = FootstepConstraintStatus::kOff;
+  plan.qp_status = qp::QpStatus::kOptimal;
+  plan.qp_iterations = 0;
+  plan.constraint_flags.fill(0);
+  plan.constraint_violation_m = 0.0;
+  if (!any_constraint()) return FootstepMpcStatus::kOk;
+
+  // Fast path: the unconstrained plan is feasible.
+  if (check_constraints(in, plan) <= kAcceptViolationM) {
+    plan.constraint_status = FootstepConstraintStatus::kInactive;
+    qp_solver_.clear_warm_start();  // the next active set starts empty, like this one
+    has_last_support_ = false;
+    return FootstepMpcStatus::kOk;
+  }
+  if (has_last_support_ && in.support != last_support_) shift_warm_start();
+  last_support_ = in.support;
+  has_last_support_ = true;
+  build_qp(in, plan);
+  qp_settings_.hessian_unchanged = qp_solved_once_;  // H = I, set once in configure()
+  const qp::QpStatus qp_status = qp_solver_.solve(qp_, qp_settings_);
+  qp_solved_once_ = true;
+  plan.qp_status = qp_status;
+  plan.qp_iterations = qp_solver_.info().iterations;
+  bool ok = qp_status == qp::QpStatus::kOptimal;
+  if (ok) {
+    u_constrained_.noalias() = from_z_ * qp_solver_.x();
+    propagate(u_constrained_, plan);
+    ok = check_constraints(in, plan) <= kQpViolationM;
+    plan.constraint_status = FootstepConstraintStatus::kActive;
+  }
+  if (!ok) {
+    u_constrained_ = u_;
+    clamp_steps(in, plan, u_constrained_);
+    propagate(u_constrained_, plan);
+    plan.constraint_violation_m = check_constraints(in, plan);
+    plan.constraint_status = qp_status == qp::QpStatus::kInfeasible
+                                 ? FootstepConstraintStatus::kInfeasible
+                                 : FootstepConstraintStatus::kQpFailed;
+    has_last_support_ = false;
+  }
+  r_.noalias() = m_ * u_constrained_;
+  r_ += c_;
+  plan.objective = (r_.array().square() * weights_.array()).sum();
   return FootstepMpcStatus::kOk;
+}
+
+double FootstepMpc::step_side(Support support, int i) noexcept {
+  const double s = support == Support::kRight ? 1.0 : -1.0;
+  return (i % 2 == 1) ? s : -s;  // s (-1)^(i+1), as in Eq. 15
+}
+
+void FootstepMpc::propagate(const Vars& u, FootstepPlan& plan) const noexcept {
+  for (int i = 1; i <= params_.horizon; ++i) {
+    plan.footstep_m[i] = u.segment<2>(2 * (i - 1));
+    plan.com_state[i + 1] = a_ * plan.com_state[i] + b_ * plan.footstep_m[i];
+  }
+}
+
+double FootstepMpc::check_constraints(const FootstepMpcInput& in,
+                                      FootstepPlan& plan) const noexcept {
+  const int n = params_.horizon;
+  double violation = 0.0;
+  plan.constraint_flags.fill(0);
+  auto friction_slack = [&](const Eigen::Vector2d& e) {
+    double slack = friction_radius_m_;
+    for (std::size_t d = 0; d < 4; ++d) {
+      slack = std::min(slack, friction_radius_m_ - std::abs(kOctagonCos[d] * e.x() +
+                                                           kOctagonSin[d] * e.y()));
+    }
+    return slack;
+  };
+  if (params_.friction_constraint) {
+    if (friction_slack(plan.com_state[1].head<2>() - plan.footstep_m[0]) < -kTightM) {
+      plan.constraint_flags[0] |= FootstepConstraintFlag::kFrictionEnd;
+    }
+    for (int i = 1; i <= n; ++i) {
+      const auto idx = static_cast<std::size_t>(i);
+      const double start = friction_slack(plan.com_state[idx].head<2>() - plan.footstep_m[idx]);
+      const double end = friction_slack(plan.com_state[idx + 1].head<2>() - plan.footstep_m[idx]);
+      if (start < kTightM) plan.constraint_flags[idx] |= FootstepConstraintFlag::kFrictionStart;
+      if (end < kTightM) plan.constraint_flags[idx] |= FootstepConstraintFlag::kFrictionEnd;
+      violation = std::max({violation, -start, -end});
+    }
+  }
+  if (step_row_stride_ > 0) {
+    const FootstepMpcParams& p = params_;
+    for (int i = 1; i <= n; ++i) {
+      const auto idx = static_cast<std::size_t>(i);
+      const double th = plan.heading_rad[idx];
+      const Eigen::Vector2d step = plan.footstep_m[idx] - plan.footstep_m[idx - 1];
+      const double forward = unit(th).dot(step);
+      const double lateral = step_side(in.support, i) * unit(th + std::numbers::pi / 2.0).dot(step);
+      if (p.reach_constraint) {
+        const double length_slack = p.max_step_length_m - std::abs(forward);
+        const double width_slack = p.max_step_width_m - lateral;
+        if (length_slack < kTightM) plan.constraint_flags[idx] |= FootstepConstraintFlag::kReachLength;
+        if (width_slack < kTightM) plan.constraint_flags[idx] |= FootstepConstraintFlag::kReachWidth;
+        violation = std::max({violation, -length_slack, -width_slack});
+      }
+      if (p.crossing_constraint) {
+        const double slack = lateral - p.min_step_width_m;
+        if (slack < kTightM) plan.constraint_flags[idx] |= FootstepConstraintFlag::kCrossing;
+        violation = std::max(violation, -slack);
+      }
+    }
+  }
+  return violation;
+}
+
+void FootstepMpc::build_qp(const FootstepMpcInput& in, const FootstepPlan& plan) noexcept {
+  const FootstepMpcParams& p = params_;
+  const int n = p.horizon;
+  // Gradient of ½‖z − z*‖² with z* = S u* (u* the unconstrained solution).
+  qp_.g().noalias() = -to_z_ * u_;
+  if (friction_rows_ > 0) {
+    // Free response (all footsteps zero) of the CoM position at the start of phase k.
+    Eigen::Vector4d f = plan.com_state[1];
+    for (int k = 1; k <= n + 1; ++k) {
+      const Eigen::Vector2d pos = f.head<2>();
+      // Phase k - 1 ends here (k ≥ 2) and phase k starts here (k ≤ n).
+      for (int d = 0; d < 4; ++d) {
+        const auto du = static_cast<std::size_t>(d);
+        const double offset = kOctagonCos[du] * pos.x() + kOctagonSin[du] * pos.y();
+        if (k <= n) {
+          const int row = 8 * (k - 1) + d;
+          qp_.l()(row) = -friction_radius_m_ - offset;
+          qp_.u()(row) = friction_radius_m_ - offset;
+        }
+        if (k >= 2) {
+          const int row = 8 * (k - 2) + 4 + d;
+          qp_.l()(row) = -friction_radius_m_ - offset;
+          qp_.u()(row) = friction_radius_m_ - offset;
+        }
+      }
+      f = a_ * f;
+    }
+  }
+  if (step_row_stride_ > 0) {
+    const double lateral_lower = p.crossing_constraint ? p.min_step_width_m : -qp::kInf;
+    const double lateral_upper = p.reach_constraint ? p.max_step_width_m : qp::kInf;
+    for (int i = 1; i <= n; ++i) {
+      const auto idx = static_cast<std::size_t>(i);
+      const double th = plan.heading_rad[idx];
+      const int base = friction_rows_ + (i - 1) * step_row_stride_;
+      const int col = 2 * (i - 1);
+      auto fill = [&](int row, const Eigen::Vector2d& dir, double lower, double upper) {
+        // dirᵀ (u_i − u_{i−1}) in z: rows of T; u_0 is the stance foot (a constant).
+        auto c = qp_.C().row(row);
+        c.noalias() = dir.x() * from_z_.row(col) + dir.y() * from_z_.row(col + 1);
+        double offset = 0.0;
+        if (i >= 2) {
+          c.noalias() -= dir.x() * from_z_.row(col - 2) + dir.y() * from_z_.row(col - 1);
+        } else {
+          offset = dir.dot(in.stance_foot_m);
+        }
+        qp_.l()(row) = lower + offset;
+        qp_.u()(row) = upper + offset;
+      };
+      if (step_forward_offset_ >= 0) {
+        fill(base + step_forward_offset_, unit(th), -p.max_step_length_m, p.max_step_length_m);
+      }
+      if (step_lateral_offset_ >= 0) {
+        fill(base + step_lateral_offset_, step_side(in.support, i) * unit(th + std::numbers::pi / 2.0),
+             lateral_lower, lateral_upper);
+      }
+    }
+  }
+}
+
+void FootstepMpc::shift_warm_start() noexcept {
+  const auto set = qp_solver_.active_set();
+  std::size_t count = 0;
+  for (const qp::ActiveConstraint& c : set) {
+    if (c.kind != qp::ActiveKind::kLower && c.kind != qp::ActiveKind::kUpper) continue;
+    qp::ActiveConstraint shifted = c;
+    if (c.index < friction_rows_) {
+      if (c.index < 8) continue;  // phase 1 is now the current phase
+      shifted.index = c.index - 8;
+    } else {
+      if (c.index - friction_rows_ < step_row_stride_) continue;  // footstep 1 is now the stance
+      shifted.index = c.index - step_row_stride_;
+    }
+    if (count < warm_scratch_.size()) warm_scratch_[count++] = shifted;
+  }
+  if (!qp_solver_.set_warm_start({warm_scratch_.data(), count})) qp_solver_.clear_warm_start();
+}
+
+void FootstepMpc::clamp_steps(const FootstepMpcInput& in, const FootstepPlan& plan,
+                              Vars& u) const noexcept {
+  const FootstepMpcParams& p = params_;
+  Eigen::Vector2d prev = in.stance_foot_m;
+  for (int i = 1; i <= p.horizon; ++i) {
+    const double th = plan.heading_rad[static_cast<std::size_t>(i)];
+    const Eigen::Vector2d forward_dir = unit(th);
+    const Eigen::Vector2d lateral_dir = step_side(in.support, i) * unit(th + std::numbers::pi / 2.0);
+    const Eigen::Vector2d step = u.segment<2>(2 * (i - 1)) - prev;
+    double forward = forward_dir.dot(step);
+    double lateral = lateral_dir.dot(step);
+    if (p.reach_constraint) {
+      forward = std::clamp(forward, -p.max_step_length_m, p.max_step_length_m);
+      lateral = std::min(lateral, p.max_step_width_m);
+    }
+    if (p.crossing_constraint) lateral = std::max(lateral, p.min_step_width_m);
+    u.segment<2>(2 * (i - 1)) = prev + forward * forward_dir + lateral * lateral_dir;
+    prev = u.segment<2>(2 * (i - 1));
+  }
 }
 
 }  // namespace comand::control

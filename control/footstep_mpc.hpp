@@ -18,6 +18,19 @@
 // K = (MᵀWM)⁻¹MᵀW is formed once in configure() from a QR factorisation of W^½M (better
 // conditioned than the normal equations: the LIPM grows like e^(Δt/τ) per step), so a cycle
 // costs one 2N x 8N matrix-vector product.
+//
+// Optional inequality constraints (all off by default; docs/walking.md, L3):
+//  - friction (paper, after Eq. 16): |p_com − p_base[i]| ≤ μ z0 at both ends of every planned
+//    phase i = 1..N, as the inscribed octagon (never outside the circle). ‖p_com(t) − p_base‖² is
+//    convex in t on the LIPM, so both ends bound the whole phase. The current phase's end does not
+//    depend on any footstep: it is only reported (constraint_flags[0]).
+//  - leg crossing: in the heading frame θ[i], footstep i lies at least min_step_width_m on its own
+//    side of footstep i−1.
+//  - reach: |forward step| ≤ max_step_length_m and outward lateral step ≤ max_step_width_m.
+// With any constraint on, the unconstrained solution is checked first; only if it violates a
+// constraint is the QP solved (control/qp, warm-started). The QP is posed in z = R Pᵀ u (the QR
+// factor of W^½M) where the Hessian is the identity: the Hessian in u has a condition number of
+// ~1e7 (N = 5) to ~1e15 (N = 10), too large for a Cholesky factorisation.
 
 #include <array>
 #include <cstdint>
@@ -25,6 +38,8 @@
 #include <Eigen/Core>
 
 #include "control/lipm.hpp"
+#include "control/qp/qp_problem.hpp"
+#include "control/qp/qp_solver.hpp"
 
 namespace comand::control {
 
@@ -48,6 +63,14 @@ struct FootstepMpcParams {
   Eigen::Vector2d weight_com_velocity{10.0, 10.0};    // Q_dq
   Eigen::Vector2d weight_footstep{1.0, 1.0};          // Q_p
   Eigen::Vector2d weight_footstep_delta{10.0, 10.0};  // Q_dp
+  // Optional constraints (header comment). Defaults from the COMAN geometry (docs/walking.md).
+  bool friction_constraint = false;  // |p_com − p_base| ≤ μ z0 at both ends of planned phases
+  double friction_mu = 0.6;          // μ, a design margin (not the ground's true friction)
+  bool crossing_constraint = false;  // feet never closer than min_step_width_m laterally
+  double min_step_width_m = 0.11;    // sole width 0.10 m + 1 cm
+  bool reach_constraint = false;     // step within the kinematic box below
+  double max_step_length_m = 0.22;   // |forward/backward step| in the heading frame
+  double max_step_width_m = 0.27;    // outward lateral distance between consecutive footsteps
 };
 
 // One cycle's input. Everything is in the world frame except the command (robot frame).
@@ -63,6 +86,28 @@ struct FootstepMpcInput {
   double command_wz_radps = 0.0;
 };
 
+// Outcome of the constraint handling of one solve (FootstepPlan::constraint_status).
+enum class FootstepConstraintStatus : std::uint8_t {
+  kOff,         // no constraint enabled: the unconstrained solution
+  kInactive,    // the unconstrained solution satisfies every constraint
+  kActive,      // it did not: the QP solution is used
+  kInfeasible,  // the QP is infeasible: fallback (the unconstrained plan clamped to reach/crossing)
+  kQpFailed,    // the QP failed otherwise (iteration limit, numerical): the same fallback
+};
+
+[[nodiscard]] const char* to_string(FootstepConstraintStatus status) noexcept;
+
+// Bits of FootstepPlan::constraint_flags[i]: constraints tight (|slack| ≤ 1e-9 m) or violated at
+// the returned plan, for phase/footstep i. Index 0: kFrictionEnd when the current phase ends
+// outside the friction octagon (no footstep can change that; reported only).
+struct FootstepConstraintFlag {
+  static constexpr std::uint8_t kFrictionStart = 1;  // CoM at the start of phase i vs p_base[i]
+  static constexpr std::uint8_t kFrictionEnd = 2;    // CoM at the end of phase i vs p_base[i]
+  static constexpr std::uint8_t kCrossing = 4;       // lateral step i at min_step_width_m
+  static constexpr std::uint8_t kReachLength = 8;    // forward step i at ±max_step_length_m
+  static constexpr std::uint8_t kReachWidth = 16;    // lateral step i at max_step_width_m
+};
+
 struct FootstepPlan {
   int horizon = 0;
   // Index 0 is the current stance foot / phase; 1..horizon are planned.
@@ -73,6 +118,12 @@ struct FootstepPlan {
   // Predicted CoM state [px, py, vx, vy] at the start of phase i (index 1 = end of current phase).
   std::array<Eigen::Vector4d, kMaxFootstepHorizon + 2> com_state{};
   double objective = 0.0;  // value of Eq. 16 at the solution
+  // Constraint handling (telemetry). The plan is usable whatever the constraint status.
+  FootstepConstraintStatus constraint_status = FootstepConstraintStatus::kOff;
+  qp::QpStatus qp_status = qp::QpStatus::kOptimal;  // of the QP, when one was solved
+  int qp_iterations = 0;                            // active-set changes (0 without a QP)
+  std::array<std::uint8_t, kMaxFootstepHorizon + 1> constraint_flags{};  // FootstepConstraintFlag
+  double constraint_violation_m = 0.0;  // largest violation of the returned plan (fallback only)
 };
 
 enum class FootstepMpcStatus : std::uint8_t { kOk, kInvalidInput, kNotConfigured };
@@ -85,7 +136,8 @@ class FootstepMpc {
   explicit FootstepMpc(const FootstepMpcParams& params) { configure(params); }
   void configure(const FootstepMpcParams& params);
 
-  // Plans the next footsteps. Real-time safe: no allocation.
+  // Plans the next footsteps. Returns kOk with a usable plan also when a constraint could not be
+  // met (plan.constraint_status says so). Real-time safe: no allocation.
   [[nodiscard]] FootstepMpcStatus solve(const FootstepMpcInput& input, FootstepPlan& plan) noexcept;
 
   [[nodiscard]] const FootstepMpcParams& params() const noexcept { return params_; }
@@ -97,14 +149,37 @@ class FootstepMpc {
  private:
   static constexpr int kMaxVars = 2 * kMaxFootstepHorizon;
   static constexpr int kMaxRows = 8 * kMaxFootstepHorizon;
+  static constexpr int kMaxConstraintRows = 10 * kMaxFootstepHorizon;  // 8 friction + 2 step rows
   using Residual = Eigen::Matrix<double, Eigen::Dynamic, 1, 0, kMaxRows, 1>;
   using Vars = Eigen::Matrix<double, Eigen::Dynamic, 1, 0, kMaxVars, 1>;
   using Jac = Eigen::Matrix<double, Eigen::Dynamic, Eigen::Dynamic, 0, kMaxRows, kMaxVars>;
   using Gain = Eigen::Matrix<double, Eigen::Dynamic, Eigen::Dynamic, 0, kMaxVars, kMaxRows>;
+  using Square = Eigen::Matrix<double, Eigen::Dynamic, Eigen::Dynamic, 0, kMaxVars, kMaxVars>;
+  using Sens = Eigen::Matrix<double, Eigen::Dynamic, Eigen::Dynamic, 0, 2 * kMaxFootstepHorizon + 2,
+                             kMaxVars>;
 
   // Residual offset c (r = M u + c) from the fixed data of one cycle.
   void residual_offset(const FootstepPlan& plan, const Eigen::Vector4d& first_state,
                        const FootstepMpcInput& input, Residual& c) const noexcept;
+
+  // Sizes and fills the constant part of the constraint QP (configure()).
+  void configure_constraints();
+  [[nodiscard]] bool any_constraint() const noexcept {
+    return params_.friction_constraint || params_.crossing_constraint || params_.reach_constraint;
+  }
+  // Side of footstep i relative to footstep i−1 (+1 left, −1 right) for the current support.
+  [[nodiscard]] static double step_side(Support support, int i) noexcept;
+  // Footsteps u -> plan.footstep_m[1..N], plan.com_state[2..N+1] (com_state[1] set).
+  void propagate(const Vars& u, FootstepPlan& plan) const noexcept;
+  // Flags tight/violated constraints of the plan; returns the largest violation of a constraint
+  // that depends on the footsteps (m).
+  [[nodiscard]] double check_constraints(const FootstepMpcInput& in, FootstepPlan& plan) const noexcept;
+  // Builds the bounds and the heading-dependent rows of the QP for this cycle.
+  void build_qp(const FootstepMpcInput& in, const FootstepPlan& plan) noexcept;
+  // Shifts the warm-start active set by one phase after a support change.
+  void shift_warm_start() noexcept;
+  // Fallback: u clamped step by step to the reach/crossing box in the heading frames.
+  void clamp_steps(const FootstepMpcInput& in, const FootstepPlan& plan, Vars& u) const noexcept;
 
   FootstepMpcParams params_{};
   bool configured_ = false;
@@ -118,6 +193,23 @@ class FootstepMpc {
   Residual c_;
   Residual r_;
   Vars u_;
+  // Constraints (sized in configure; empty when all are off).
+  double friction_radius_m_ = 0.0;  // μ z0 cos(π/8): the octagon's face distance
+  int friction_rows_ = 0;           // 8 per phase (4 two-sided rows at each end) or 0
+  int step_row_stride_ = 0;         // rows per footstep: forward (reach), lateral (reach/crossing)
+  int step_forward_offset_ = -1;    // row of the forward row within a footstep's rows, -1 if none
+  int step_lateral_offset_ = -1;
+  Sens position_sensitivity_;  // d p_com(start of phase k) / du, rows 2(k−1), k = 1..N+1
+  Square to_z_;                // S = R Pᵀ: z = S u
+  Square from_z_;              // T = P R⁻¹: u = T z
+  qp::QpProblem qp_{qp::QpDimensions{}};
+  qp::QpSolver qp_solver_{qp::QpDimensions{}};
+  qp::QpSettings qp_settings_{};
+  bool qp_solved_once_ = false;
+  bool has_last_support_ = false;
+  Support last_support_ = Support::kRight;
+  std::array<qp::ActiveConstraint, kMaxConstraintRows> warm_scratch_{};
+  Vars u_constrained_;
 };
 
 }  // namespace comand::control
