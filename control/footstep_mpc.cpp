@@ -144,13 +144,15 @@ void FootstepMpc::configure_constraints() {
   const FootstepMpcParams& p = params_;
   const int n = p.horizon;
   const int vars = 2 * n;
-  friction_rows_ = p.friction_constraint ? 8 * n : 0;
+  friction_phase_rows_ = p.friction_at_touchdown ? 8 : 4;
+  friction_rows_ = p.friction_constraint ? friction_phase_rows_ * n : 0;
   step_forward_offset_ = p.reach_constraint ? 0 : -1;
   step_lateral_offset_ =
       (p.reach_constraint || p.crossing_constraint) ? (p.reach_constraint ? 1 : 0) : -1;
   step_row_stride_ = (step_forward_offset_ >= 0 ? 1 : 0) + (step_lateral_offset_ >= 0 ? 1 : 0);
   friction_radius_m_ = p.friction_mu * p.com_height_m * std::cos(std::numbers::pi / 8.0);
-  const int ineq = friction_rows_ + n * step_row_stride_;
+  step_rows_ = n * step_row_stride_;
+  const int ineq = step_rows_ + friction_rows_;
 
   qp_ = qp::QpProblem(qp::QpDimensions{vars, 0, ineq});
   qp_solver_ = qp::QpSolver(qp::QpDimensions{vars, 0, ineq});
@@ -158,12 +160,13 @@ void FootstepMpc::configure_constraints() {
   // Friction rows are constant: n_dᵀ (p_com(k) − p_base[i]) with k = i (start), i + 1 (end).
   Eigen::Matrix<double, 2, Eigen::Dynamic> lin(2, vars);
   for (int i = 1; i <= n && friction_rows_ > 0; ++i) {
-    for (int end = 0; end < 2; ++end) {
+    for (int end = p.friction_at_touchdown ? 0 : 1; end < 2; ++end) {
       const int k = i + end;
       lin = position_sensitivity_.middleRows(2 * (k - 1), 2);
       lin.middleCols(2 * (i - 1), 2) -= Eigen::Matrix2d::Identity();
       for (int d = 0; d < 4; ++d) {
-        const int row = 8 * (i - 1) + 4 * end + d;
+        const int row = step_rows_ + friction_phase_rows_ * (i - 1) +
+                        (p.friction_at_touchdown ? 4 * end : 0) + d;
         qp_.C().row(row) =
             (kOctagonCos[static_cast<std::size_t>(d)] * lin.row(0) +
              kOctagonSin[static_cast<std::size_t>(d)] * lin.row(1)) *
@@ -284,15 +287,27 @@ FootstepMpcStatus FootstepMpc::solve(const FootstepMpcInput& in, FootstepPlan& p
   plan.qp_status = qp_status;
   plan.qp_iterations = qp_solver_.info().iterations;
   bool ok = qp_status == qp::QpStatus::kOptimal;
+  bool fallback_solved = false;
   if (ok) {
     u_constrained_.noalias() = from_z_ * qp_solver_.x();
     propagate(u_constrained_, plan);
     ok = check_constraints(in, plan) <= kQpViolationM;
     plan.constraint_status = FootstepConstraintStatus::kActive;
   }
+  if (!ok && friction_rows_ > 0 && step_rows_ > 0) {
+    // Friction cannot be met: keep the always-feasible step rows (the first rows) only.
+    if (qp_.resize(qp::QpDimensions{2 * n, 0, step_rows_})) {
+      qp_solver_.clear_warm_start();
+      fallback_solved = qp_solver_.solve(qp_, qp_settings_) == qp::QpStatus::kOptimal;
+      if (fallback_solved) u_constrained_.noalias() = from_z_ * qp_solver_.x();
+      (void)qp_.resize(qp::QpDimensions{2 * n, 0, step_rows_ + friction_rows_});
+    }
+  }
   if (!ok) {
-    u_constrained_ = u_;
-    clamp_steps(in, plan, u_constrained_);
+    if (!fallback_solved) {
+      u_constrained_ = u_;
+      clamp_steps(in, plan, u_constrained_);
+    }
     propagate(u_constrained_, plan);
     plan.constraint_violation_m = check_constraints(in, plan);
     plan.constraint_status = qp_status == qp::QpStatus::kInfeasible
@@ -337,7 +352,10 @@ double FootstepMpc::check_constraints(const FootstepMpcInput& in,
     }
     for (int i = 1; i <= n; ++i) {
       const auto idx = static_cast<std::size_t>(i);
-      const double start = friction_slack(plan.com_state[idx].head<2>() - plan.footstep_m[idx]);
+      const double start =
+          params_.friction_at_touchdown
+              ? friction_slack(plan.com_state[idx].head<2>() - plan.footstep_m[idx])
+              : friction_radius_m_;
       const double end = friction_slack(plan.com_state[idx + 1].head<2>() - plan.footstep_m[idx]);
       if (start < kTightM) plan.constraint_flags[idx] |= FootstepConstraintFlag::kFrictionStart;
       if (end < kTightM) plan.constraint_flags[idx] |= FootstepConstraintFlag::kFrictionEnd;
@@ -383,13 +401,14 @@ void FootstepMpc::build_qp(const FootstepMpcInput& in, const FootstepPlan& plan)
       for (int d = 0; d < 4; ++d) {
         const auto du = static_cast<std::size_t>(d);
         const double offset = kOctagonCos[du] * pos.x() + kOctagonSin[du] * pos.y();
-        if (k <= n) {
-          const int row = 8 * (k - 1) + d;
+        if (k <= n && p.friction_at_touchdown) {
+          const int row = step_rows_ + friction_phase_rows_ * (k - 1) + d;
           qp_.l()(row) = -friction_radius_m_ - offset;
           qp_.u()(row) = friction_radius_m_ - offset;
         }
         if (k >= 2) {
-          const int row = 8 * (k - 2) + 4 + d;
+          const int row = step_rows_ + friction_phase_rows_ * (k - 2) +
+                          (p.friction_at_touchdown ? 4 : 0) + d;
           qp_.l()(row) = -friction_radius_m_ - offset;
           qp_.u()(row) = friction_radius_m_ - offset;
         }
@@ -403,7 +422,7 @@ void FootstepMpc::build_qp(const FootstepMpcInput& in, const FootstepPlan& plan)
     for (int i = 1; i <= n; ++i) {
       const auto idx = static_cast<std::size_t>(i);
       const double th = plan.heading_rad[idx];
-      const int base = friction_rows_ + (i - 1) * step_row_stride_;
+      const int base = (i - 1) * step_row_stride_;
       const int col = 2 * (i - 1);
       auto fill = [&](int row, const Eigen::Vector2d& dir, double lower, double upper) {
         // dirᵀ (u_i − u_{i−1}) in z: rows of T; u_0 is the stance foot (a constant).
@@ -435,11 +454,11 @@ void FootstepMpc::shift_warm_start() noexcept {
   for (const qp::ActiveConstraint& c : set) {
     if (c.kind != qp::ActiveKind::kLower && c.kind != qp::ActiveKind::kUpper) continue;
     qp::ActiveConstraint shifted = c;
-    if (c.index < friction_rows_) {
-      if (c.index < 8) continue;  // phase 1 is now the current phase
-      shifted.index = c.index - 8;
+    if (c.index >= step_rows_) {
+      if (c.index - step_rows_ < friction_phase_rows_) continue;  // phase 1 is now the current one
+      shifted.index = c.index - friction_phase_rows_;
     } else {
-      if (c.index - friction_rows_ < step_row_stride_) continue;  // footstep 1 is now the stance
+      if (c.index < step_row_stride_) continue;  // footstep 1 is now the stance foot
       shifted.index = c.index - step_row_stride_;
     }
     if (count < warm_scratch_.size()) warm_scratch_[count++] = shifted;
@@ -456,14 +475,19 @@ void FootstepMpc::clamp_steps(const FootstepMpcInput& in, const FootstepPlan& pl
     const Eigen::Vector2d forward_dir = unit(th);
     const Eigen::Vector2d lateral_dir = step_side(in.support, i) * unit(th + std::numbers::pi / 2.0);
     const Eigen::Vector2d step = u.segment<2>(2 * (i - 1)) - prev;
-    double forward = forward_dir.dot(step);
-    double lateral = lateral_dir.dot(step);
+    const double forward = forward_dir.dot(step);
+    const double lateral = lateral_dir.dot(step);
+    double forward_clamped = forward;
+    double lateral_clamped = lateral;
     if (p.reach_constraint) {
-      forward = std::clamp(forward, -p.max_step_length_m, p.max_step_length_m);
-      lateral = std::min(lateral, p.max_step_width_m);
+      forward_clamped = std::clamp(forward, -p.max_step_length_m, p.max_step_length_m);
+      lateral_clamped = std::min(lateral, p.max_step_width_m);
     }
-    if (p.crossing_constraint) lateral = std::max(lateral, p.min_step_width_m);
-    u.segment<2>(2 * (i - 1)) = prev + forward * forward_dir + lateral * lateral_dir;
+    if (p.crossing_constraint) lateral_clamped = std::max(lateral_clamped, p.min_step_width_m);
+    if (forward_clamped != forward || lateral_clamped != lateral) {  // untouched steps stay exact
+      u.segment<2>(2 * (i - 1)) =
+          prev + forward_clamped * forward_dir + lateral_clamped * lateral_dir;
+    }
     prev = u.segment<2>(2 * (i - 1));
   }
 }

@@ -20,10 +20,11 @@
 // costs one 2N x 8N matrix-vector product.
 //
 // Optional inequality constraints (all off by default; docs/walking.md, L3):
-//  - friction (paper, after Eq. 16): |p_com − p_base[i]| ≤ μ z0 at both ends of every planned
-//    phase i = 1..N, as the inscribed octagon (never outside the circle). ‖p_com(t) − p_base‖² is
-//    convex in t on the LIPM, so both ends bound the whole phase. The current phase's end does not
-//    depend on any footstep: it is only reported (constraint_flags[0]).
+//  - friction (paper, after Eq. 16): |p_com − p_base[i]| ≤ μ z0 at the end of every planned phase
+//    i = 1..N and (friction_at_touchdown, default) at its start, as the inscribed octagon (never
+//    outside the circle). ‖p_com(t) − p_base‖² is convex in t on the LIPM, so both ends bound the
+//    whole phase; the end alone lets a foot land arbitrarily far from the CoM. The current phase's
+//    end does not depend on any footstep: it is only reported (constraint_flags[0]).
 //  - leg crossing: in the heading frame θ[i], footstep i lies at least min_step_width_m on its own
 //    side of footstep i−1.
 //  - reach: |forward step| ≤ max_step_length_m and outward lateral step ≤ max_step_width_m.
@@ -66,6 +67,7 @@ struct FootstepMpcParams {
   // Optional constraints (header comment). Defaults from the COMAN geometry (docs/walking.md).
   bool friction_constraint = false;  // |p_com − p_base| ≤ μ z0 at both ends of planned phases
   double friction_mu = 0.6;          // μ, a design margin (not the ground's true friction)
+  bool friction_at_touchdown = true;  // also at the start of each planned phase (see header)
   bool crossing_constraint = false;  // feet never closer than min_step_width_m laterally
   double min_step_width_m = 0.11;    // sole width 0.10 m + 1 cm
   bool reach_constraint = false;     // step within the kinematic box below
@@ -91,8 +93,10 @@ enum class FootstepConstraintStatus : std::uint8_t {
   kOff,         // no constraint enabled: the unconstrained solution
   kInactive,    // the unconstrained solution satisfies every constraint
   kActive,      // it did not: the QP solution is used
-  kInfeasible,  // the QP is infeasible: fallback (the unconstrained plan clamped to reach/crossing)
+  kInfeasible,  // the QP is infeasible (friction cannot be met): fallback plan, see below
   kQpFailed,    // the QP failed otherwise (iteration limit, numerical): the same fallback
+  // Fallback: the QP without the friction rows (reach/crossing are always feasible); if that also
+  // fails, or only friction is on, the unconstrained plan clamped step by step to reach/crossing.
 };
 
 [[nodiscard]] const char* to_string(FootstepConstraintStatus status) noexcept;
@@ -195,7 +199,9 @@ class FootstepMpc {
   Vars u_;
   // Constraints (sized in configure; empty when all are off).
   double friction_radius_m_ = 0.0;  // μ z0 cos(π/8): the octagon's face distance
-  int friction_rows_ = 0;           // 8 per phase (4 two-sided rows at each end) or 0
+  int friction_phase_rows_ = 8;     // 4 two-sided rows per phase end (2 ends, or 1 without touchdown)
+  int friction_rows_ = 0;           // friction_phase_rows_ per phase, or 0 when off
+  int step_rows_ = 0;               // step_row_stride_ per footstep; QP rows: steps, then friction
   int step_row_stride_ = 0;         // rows per footstep: forward (reach), lateral (reach/crossing)
   int step_forward_offset_ = -1;    // row of the forward row within a footstep's rows, -1 if none
   int step_lateral_offset_ = -1;

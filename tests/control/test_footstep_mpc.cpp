@@ -7,9 +7,12 @@
 #include <numbers>
 #include <random>
 #include <stdexcept>
+#include <vector>
 
 #include <Eigen/Dense>
 
+#include "control/qp/qp_problem.hpp"
+#include "control/qp/qp_solver.hpp"
 #include "tests/support/alloc_counter.hpp"
 
 namespace comand::control {
@@ -411,6 +414,566 @@ TEST(FootstepMpc, RejectsBadInputWithAStatus) {
   in.com_velocity_mps.x() = 0;
   in.remaining_s = 1.0;  // longer than a phase
   EXPECT_EQ(mpc.solve(in, plan), FootstepMpcStatus::kInvalidInput);
+}
+
+// ---------------------------------------------------------------------------------------------
+// Constraints (friction octagon, leg crossing, reach).
+
+FootstepMpcParams constrained_params(bool friction, bool crossing, bool reach) {
+  FootstepMpcParams p = default_params();
+  p.friction_constraint = friction;
+  p.crossing_constraint = crossing;
+  p.reach_constraint = reach;
+  return p;
+}
+
+// Input on the straight-walking limit cycle at speed v, `elapsed` into a phase, plus a CoM
+// velocity perturbation.
+FootstepMpcInput limit_cycle_input(const FootstepMpcParams& p, double v, Support support,
+                                   double elapsed, const Eigen::Vector2d& push_mps) {
+  const Eigen::Vector2d foot(0.1, support == Support::kRight ? -0.08 : 0.08);
+  Eigen::Vector4d q = limit_cycle_start(p, v, support, foot);
+  const LipmStep k = lipm_step(elapsed, lipm_time_constant_s(p.com_height_m, p.gravity_mps2));
+  for (int axis = 0; axis < 2; ++axis) {
+    const double pos = q(axis), vel = q(axis + 2);
+    q(axis) = k.position(pos, vel, foot(axis));
+    q(axis + 2) = k.velocity(pos, vel, foot(axis));
+  }
+  FootstepMpcInput in;
+  in.com_position_m = q.head<2>();
+  in.com_velocity_mps = q.tail<2>() + push_mps;
+  in.stance_foot_m = foot;
+  in.support = support;
+  in.remaining_s = p.step_duration_s - elapsed;
+  in.command_vx_mps = v;
+  return in;
+}
+
+// Largest value of |n_dᵀ e| − μ z0 cos(π/8) over the octagon rows of every planned phase end
+// (the end of phases 1..N, and their start with friction_at_touchdown), from the plan's states.
+double friction_excess(const FootstepMpcParams& p, const FootstepPlan& plan) {
+  const double rho = p.friction_mu * p.com_height_m * std::cos(std::numbers::pi / 8.0);
+  double worst = -rho;
+  for (int i = 1; i <= p.horizon; ++i) {
+    for (int k = p.friction_at_touchdown ? i : i + 1; k <= i + 1; ++k) {
+      const Eigen::Vector2d e = plan.com_state[k].head<2>() - plan.footstep_m[i];
+      for (int d = 0; d < 4; ++d) {
+        const double a = d * std::numbers::pi / 4.0;
+        worst = std::max(worst, std::abs(std::cos(a) * e.x() + std::sin(a) * e.y()) - rho);
+      }
+    }
+  }
+  return worst;
+}
+
+// Step i in the heading frame θ[i]: forward and lateral (positive on footstep i's own side).
+Eigen::Vector2d step_in_heading_frame(const FootstepPlan& plan, Support support, int i) {
+  const double th = plan.heading_rad[i];
+  const Eigen::Vector2d step = plan.footstep_m[i] - plan.footstep_m[i - 1];
+  const double side = ((support == Support::kRight) == (i % 2 == 1)) ? 1.0 : -1.0;
+  return {std::cos(th) * step.x() + std::sin(th) * step.y(),
+          side * (-std::sin(th) * step.x() + std::cos(th) * step.y())};
+}
+
+// The constrained problem posed independently: states x_1..x_{N+1} and footsteps u_1..u_N as
+// variables, the LIPM (Eq. 12-13) as equalities, the cost of Eq. 16, the constraint rows on the
+// states, solved with QpSolver. Returns the footsteps, or an empty vector if not optimal.
+Eigen::VectorXd direct_constrained_qp(const FootstepMpcParams& p, const FootstepMpcInput& in,
+                                      const FootstepPlan& ref) {
+  const int n = p.horizon;
+  const double tau = lipm_time_constant_s(p.com_height_m, p.gravity_mps2);
+  Eigen::Matrix4d a, a1;
+  Eigen::Matrix<double, 4, 2> b, b1;
+  lipm_matrices(lipm_step(p.step_duration_s, tau), a, b);
+  lipm_matrices(lipm_step(in.remaining_s, tau), a1, b1);
+  const int nx = 4 * (n + 1), nu = 2 * n, nv = nx + nu;
+  auto xi = [&](int k) { return 4 * (k - 1); };
+  auto ui = [&](int k) { return nx + 2 * (k - 1); };
+  Eigen::MatrixXd h = Eigen::MatrixXd::Zero(nv, nv);
+  Eigen::VectorXd g = Eigen::VectorXd::Zero(nv);
+  auto add_term = [&](const Eigen::MatrixXd& jac, const Eigen::Vector2d& off,
+                      const Eigen::Vector2d& w) {
+    h += jac.transpose() * w.asDiagonal() * jac;
+    g += jac.transpose() * w.asDiagonal() * off;
+  };
+  for (int i = 1; i <= n; ++i) {
+    const double th = ref.heading_rad[i];
+    const Eigen::Vector2d v = in.command_vx_mps * Eigen::Vector2d(std::cos(th), std::sin(th)) +
+                              in.command_vy_mps * Eigen::Vector2d(-std::sin(th), std::cos(th));
+    Eigen::MatrixXd j = Eigen::MatrixXd::Zero(2, nv);
+    j.block(0, xi(i + 1), 2, 2).setIdentity();
+    j.block(0, xi(i), 2, 2) += Eigen::Matrix2d::Identity();
+    add_term(j, -2.0 * ref.midpoint_m[i], p.weight_com_midpoint);
+    j.setZero();
+    j.block(0, xi(i + 1), 2, 2).setIdentity();
+    j.block(0, xi(i), 2, 2) -= Eigen::Matrix2d::Identity();
+    add_term(j, -p.step_duration_s * v, p.weight_com_velocity);
+    j.setZero();
+    j.block(0, ui(i), 2, 2).setIdentity();
+    add_term(j, -ref.reference_m[i], p.weight_footstep);
+    if (i < n) {
+      j.setZero();
+      j.block(0, ui(i + 1), 2, 2).setIdentity();
+      j.block(0, ui(i), 2, 2) -= Eigen::Matrix2d::Identity();
+      add_term(j, -(ref.reference_m[i + 1] - ref.reference_m[i]), p.weight_footstep_delta);
+    }
+  }
+  struct Row {
+    Eigen::VectorXd c;
+    double lower, upper;
+  };
+  std::vector<Row> rows;
+  const double rho = p.friction_mu * p.com_height_m * std::cos(std::numbers::pi / 8.0);
+  if (p.friction_constraint) {
+    for (int i = 1; i <= n; ++i) {
+      for (int k = p.friction_at_touchdown ? i : i + 1; k <= i + 1; ++k) {
+        for (int d = 0; d < 4; ++d) {
+          const double ang = d * std::numbers::pi / 4.0;
+          Row r{Eigen::VectorXd::Zero(nv), -rho, rho};
+          r.c(xi(k)) = std::cos(ang);
+          r.c(xi(k) + 1) = std::sin(ang);
+          r.c(ui(i)) = -std::cos(ang);
+          r.c(ui(i) + 1) = -std::sin(ang);
+          rows.push_back(r);
+        }
+      }
+    }
+  }
+  const double s = in.support == Support::kRight ? 1.0 : -1.0;
+  for (int i = 1; i <= n; ++i) {
+    const double th = ref.heading_rad[i];
+    const double side = (i % 2 == 1) ? s : -s;
+    const Eigen::Vector2d fwd(std::cos(th), std::sin(th));
+    const Eigen::Vector2d lat = side * Eigen::Vector2d(-std::sin(th), std::cos(th));
+    auto step_row = [&](const Eigen::Vector2d& dir, double lower, double upper) {
+      Row r{Eigen::VectorXd::Zero(nv), lower, upper};
+      r.c.segment<2>(ui(i)) = dir;
+      if (i > 1) {
+        r.c.segment<2>(ui(i - 1)) = -dir;
+      } else {
+        r.lower += dir.dot(in.stance_foot_m);
+        r.upper += dir.dot(in.stance_foot_m);
+      }
+      rows.push_back(r);
+    };
+    if (p.reach_constraint) step_row(fwd, -p.max_step_length_m, p.max_step_length_m);
+    if (p.reach_constraint || p.crossing_constraint) {
+      step_row(lat, p.crossing_constraint ? p.min_step_width_m : -qp::kInf,
+               p.reach_constraint ? p.max_step_width_m : qp::kInf);
+    }
+  }
+  const int ne = 4 * (n + 1);
+  const int ni = static_cast<int>(rows.size());
+  qp::QpProblem problem(qp::QpDimensions{nv, ne, ni});
+  problem.H() = h;
+  problem.g() = g;
+  Eigen::Vector4d q0;
+  q0 << in.com_position_m, in.com_velocity_mps;
+  problem.A().block(0, xi(1), 4, 4).setIdentity();
+  problem.b().head<4>() = a1 * q0 + b1 * in.stance_foot_m;
+  for (int k = 1; k <= n; ++k) {
+    problem.A().block(4 * k, xi(k + 1), 4, 4).setIdentity();
+    problem.A().block(4 * k, xi(k), 4, 4) = -a;
+    problem.A().block(4 * k, ui(k), 4, 2) = -b;
+  }
+  for (int r = 0; r < ni; ++r) {
+    problem.C().row(r) = rows[static_cast<size_t>(r)].c.transpose();
+    problem.l()(r) = rows[static_cast<size_t>(r)].lower;
+    problem.u()(r) = rows[static_cast<size_t>(r)].upper;
+  }
+  qp::QpSolver solver(qp::QpDimensions{nv, ne, ni});
+  if (solver.solve(problem, qp::QpSettings{}) != qp::QpStatus::kOptimal) return {};
+  return solver.x().segment(nx, nu);
+}
+
+bool plans_bitwise_equal(const FootstepPlan& a, const FootstepPlan& b, int n) {
+  for (int i = 0; i <= n; ++i) {
+    if ((a.footstep_m[i].array() != b.footstep_m[i].array()).any()) return false;
+    if ((a.com_state[i + 1].array() != b.com_state[i + 1].array()).any()) return false;
+  }
+  return a.objective == b.objective;
+}
+
+TEST(FootstepMpcConstraints, OffGivesTheUnconstrainedSolutionBitwise) {
+  // The constraint parameters have no effect while the constraints are off.
+  FootstepMpcParams other = default_params();
+  other.friction_mu = 0.01;
+  other.min_step_width_m = 0.5;
+  other.max_step_length_m = 0.01;
+  other.max_step_width_m = 0.6;
+  FootstepMpc plain(default_params()), with_values(other);
+  std::mt19937 rng(3);
+  std::uniform_real_distribution<double> u(-1.0, 1.0);
+  for (int trial = 0; trial < 20; ++trial) {
+    FootstepMpcInput in = limit_cycle_input(default_params(), 0.2, trial % 2 ? Support::kLeft
+                                                                             : Support::kRight,
+                                            0.15, {0.8 * u(rng), 0.8 * u(rng)});
+    in.heading_rad = u(rng);
+    FootstepPlan a, b;
+    ASSERT_EQ(plain.solve(in, a), FootstepMpcStatus::kOk);
+    ASSERT_EQ(with_values.solve(in, b), FootstepMpcStatus::kOk);
+    EXPECT_TRUE(plans_bitwise_equal(a, b, 5));
+    EXPECT_EQ(a.constraint_status, FootstepConstraintStatus::kOff);
+    EXPECT_EQ(b.constraint_status, FootstepConstraintStatus::kOff);
+    EXPECT_EQ(a.qp_iterations, 0);
+  }
+  // And it is still the solution of Eq. 16 (direct KKT), as before the constraints existed.
+  const FootstepMpcInput in = limit_cycle_input(default_params(), 0.2, Support::kRight, 0.1,
+                                                {0.9, -0.4});
+  FootstepPlan plan;
+  ASSERT_EQ(plain.solve(in, plan), FootstepMpcStatus::kOk);
+  const Eigen::VectorXd direct = direct_kkt_footsteps(default_params(), in, plan);
+  for (int i = 1; i <= 5; ++i) {
+    EXPECT_NEAR((plan.footstep_m[i] - direct.segment<2>(2 * (i - 1))).norm(), 0.0, 1e-9);
+  }
+}
+
+// Closed loop on the LIPM (as walk_lipm) with an unconstrained and an all-constraints MPC side by
+// side: every cycle both plans must be bitwise equal and the constraints inactive.
+void expect_inactive_while_walking(double vx, double wz) {
+  const FootstepMpcParams p = default_params();
+  FootstepMpc plain(p), constrained(constrained_params(true, true, true));
+  const double tau = lipm_time_constant_s(p.com_height_m, p.gravity_mps2);
+  const double dt = 0.001;
+  const int ticks = static_cast<int>(std::lround(p.step_duration_s / dt));
+  const LipmStep tick = lipm_step(dt, tau);
+  // Start on the straight limit cycle of the command.
+  Eigen::Vector2d stance(0.0, -p.half_step_width_m);
+  const Eigen::Vector4d start = limit_cycle_start(p, vx, Support::kRight, stance);
+  Eigen::Vector2d com = start.head<2>(), vel = start.tail<2>();
+  Support support = Support::kRight;
+  double heading = 0.0;
+  FootstepPlan a, b;
+  int mismatches = 0, not_inactive = 0;
+  for (int phase = 0; phase < 16; ++phase) {
+    for (int t = 0; t < ticks; ++t) {
+      FootstepMpcInput in;
+      in.com_position_m = com;
+      in.com_velocity_mps = vel;
+      in.stance_foot_m = stance;
+      in.support = support;
+      in.heading_rad = heading;
+      in.remaining_s = (ticks - t) * dt;
+      in.command_vx_mps = vx;
+      in.command_wz_radps = wz;
+      ASSERT_EQ(plain.solve(in, a), FootstepMpcStatus::kOk);
+      ASSERT_EQ(constrained.solve(in, b), FootstepMpcStatus::kOk);
+      mismatches += plans_bitwise_equal(a, b, p.horizon) ? 0 : 1;
+      not_inactive += b.constraint_status == FootstepConstraintStatus::kInactive ? 0 : 1;
+      for (int axis = 0; axis < 2; ++axis) {
+        const double pos = com(axis), v = vel(axis);
+        com(axis) = tick.position(pos, v, stance(axis));
+        vel(axis) = tick.velocity(pos, v, stance(axis));
+      }
+    }
+    stance = a.footstep_m[1];
+    support = other(support);
+    heading += wz * p.step_duration_s;
+  }
+  EXPECT_EQ(mismatches, 0) << "vx=" << vx << " wz=" << wz;
+  EXPECT_EQ(not_inactive, 0) << "vx=" << vx << " wz=" << wz;
+}
+
+TEST(FootstepMpcConstraints, InactiveInSteadyWalkingGiveTheUnconstrainedPlan) {
+  expect_inactive_while_walking(0.2, 0.0);
+  expect_inactive_while_walking(0.2, 0.3);
+  expect_inactive_while_walking(-0.2, 0.0);
+}
+
+TEST(FootstepMpcConstraints, PushViolatingFrictionGivesTheDirectQpSolution) {
+  std::mt19937 rng(5);
+  std::uniform_real_distribution<double> u(-1.0, 1.0);
+  int checked = 0, infeasible = 0;
+  for (int trial = 0; trial < 96; ++trial) {
+    FootstepMpcParams p = constrained_params(true, false, false);
+    p.friction_mu = 0.45;
+    p.horizon = std::array{3, 5, 8}[static_cast<size_t>(trial % 3)];
+    p.friction_at_touchdown = (trial / 3) % 2 == 0;
+    const FootstepMpcParams off = [&] {
+      FootstepMpcParams q = p;
+      q.friction_constraint = false;
+      return q;
+    }();
+    // A push of 0.5-0.9 m/s in a random direction, 0.15-0.3 s into the phase.
+    const double angle = std::numbers::pi * u(rng);
+    const double speed = 0.7 + 0.2 * u(rng);
+    FootstepMpcInput in =
+        limit_cycle_input(p, 0.2, trial % 2 ? Support::kLeft : Support::kRight,
+                          0.225 + 0.075 * u(rng),
+                          speed * Eigen::Vector2d(std::cos(angle), std::sin(angle)));
+    in.heading_rad = 0.3 * u(rng);
+    in.command_wz_radps = 0.2 * u(rng);
+    FootstepMpc unconstrained(off), constrained(p);
+    FootstepPlan free_plan, plan;
+    ASSERT_EQ(unconstrained.solve(in, free_plan), FootstepMpcStatus::kOk);
+    ASSERT_EQ(constrained.solve(in, plan), FootstepMpcStatus::kOk);
+    if (friction_excess(p, free_plan) < 1e-3) continue;  // this push is not strong enough
+    if (plan.constraint_status == FootstepConstraintStatus::kInfeasible) {
+      // Too strong to be caught within friction: the direct QP must agree.
+      EXPECT_EQ(direct_constrained_qp(p, in, plan).size(), 0) << "trial " << trial;
+      ++infeasible;
+      continue;
+    }
+    ++checked;
+    ASSERT_EQ(plan.constraint_status, FootstepConstraintStatus::kActive) << "trial " << trial;
+    EXPECT_LE(friction_excess(p, plan), 1e-9) << "trial " << trial;
+    bool any_flag = false;
+    for (int i = 1; i <= p.horizon; ++i) any_flag = any_flag || plan.constraint_flags[i] != 0;
+    EXPECT_TRUE(any_flag);
+    EXPECT_GT(plan.objective, free_plan.objective);
+    const Eigen::VectorXd direct = direct_constrained_qp(p, in, plan);
+    ASSERT_EQ(direct.size(), 2 * p.horizon) << "direct QP not optimal, trial " << trial;
+    for (int i = 1; i <= p.horizon; ++i) {
+      EXPECT_NEAR((plan.footstep_m[i] - direct.segment<2>(2 * (i - 1))).norm(), 0.0, 1e-7)
+          << "trial " << trial << " step " << i;
+    }
+  }
+  EXPECT_GE(checked, 16) << infeasible << " infeasible";
+}
+
+TEST(FootstepMpcConstraints, AllConstraintsTogetherGiveTheDirectQpSolution) {
+  std::mt19937 rng(9);
+  std::uniform_real_distribution<double> u(-1.0, 1.0);
+  int active = 0, infeasible = 0;
+  for (int trial = 0; trial < 40; ++trial) {
+    FootstepMpcParams p = constrained_params(trial % 3 != 0, trial % 3 != 1, trial % 3 != 2);
+    p.horizon = 2 + trial % 9;
+    const double angle = std::numbers::pi * u(rng);
+    const double speed = 0.5 + 0.3 * u(rng);
+    p.friction_at_touchdown = (trial / 3) % 2 == 0;
+    FootstepMpcInput in =
+        limit_cycle_input(p, 0.15, trial % 2 ? Support::kLeft : Support::kRight,
+                          0.275 + 0.075 * u(rng),
+                          speed * Eigen::Vector2d(std::cos(angle), std::sin(angle)));
+    in.heading_rad = u(rng);
+    in.command_wz_radps = 0.3 * u(rng);
+    FootstepMpc mpc(p);
+    FootstepPlan plan;
+    ASSERT_EQ(mpc.solve(in, plan), FootstepMpcStatus::kOk);
+    if (plan.constraint_status == FootstepConstraintStatus::kInfeasible) {
+      EXPECT_EQ(direct_constrained_qp(p, in, plan).size(), 0) << "trial " << trial;
+      ++infeasible;
+    }
+    if (plan.constraint_status != FootstepConstraintStatus::kActive) continue;
+    ++active;
+    const Eigen::VectorXd direct = direct_constrained_qp(p, in, plan);
+    ASSERT_EQ(direct.size(), 2 * p.horizon) << "direct QP not optimal, trial " << trial;
+    for (int i = 1; i <= p.horizon; ++i) {
+      EXPECT_NEAR((plan.footstep_m[i] - direct.segment<2>(2 * (i - 1))).norm(), 0.0, 1e-7)
+          << "trial " << trial << " step " << i << " N=" << p.horizon;
+    }
+  }
+  EXPECT_GE(active, 12) << infeasible << " infeasible";
+}
+
+TEST(FootstepMpcConstraints, LateralPushTowardTheStanceSideDoesNotCrossTheLegs) {
+  const FootstepMpcParams p = constrained_params(false, true, false);
+  FootstepMpcParams off = p;
+  off.crossing_constraint = false;
+  for (Support support : {Support::kRight, Support::kLeft}) {
+    // Push toward the stance foot's side: right stance -> push to the right (-y).
+    const double toward_stance = support == Support::kRight ? -1.0 : 1.0;
+    const FootstepMpcInput in =
+        limit_cycle_input(p, 0.2, support, 0.1, {0.0, 0.5 * toward_stance});
+    FootstepMpc unconstrained(off), constrained(p);
+    FootstepPlan free_plan, plan;
+    ASSERT_EQ(unconstrained.solve(in, free_plan), FootstepMpcStatus::kOk);
+    ASSERT_EQ(constrained.solve(in, plan), FootstepMpcStatus::kOk);
+    // Without the constraint the swing foot lands closer than the minimum width (or across).
+    EXPECT_LT(step_in_heading_frame(free_plan, support, 1).y(), p.min_step_width_m - 0.02);
+    ASSERT_EQ(plan.constraint_status, FootstepConstraintStatus::kActive);
+    for (int i = 1; i <= p.horizon; ++i) {
+      EXPECT_GE(step_in_heading_frame(plan, support, i).y(), p.min_step_width_m - 1e-9)
+          << "step " << i;
+    }
+    EXPECT_TRUE(plan.constraint_flags[1] & FootstepConstraintFlag::kCrossing);
+    // The swing foot is on its own side of the stance foot in the world frame too.
+    const double swing_side = -toward_stance;  // left foot swings in right support
+    EXPECT_GT(swing_side * (plan.footstep_m[1].y() - in.stance_foot_m.y()),
+              p.min_step_width_m - 1e-9);
+  }
+}
+
+TEST(FootstepMpcConstraints, ReachBoundsTheStep) {
+  const FootstepMpcParams p = constrained_params(false, false, true);
+  FootstepMpcParams off = p;
+  off.reach_constraint = false;
+  for (const Eigen::Vector2d& push : {Eigen::Vector2d(1.0, 0.0), Eigen::Vector2d(-1.0, 0.0),
+                                     Eigen::Vector2d(0.0, 0.9), Eigen::Vector2d(0.0, -0.9),
+                                     Eigen::Vector2d(0.7, 0.7)}) {
+    const FootstepMpcInput in = limit_cycle_input(p, 0.2, Support::kRight, 0.1, push);
+    FootstepMpc unconstrained(off), constrained(p);
+    FootstepPlan free_plan, plan;
+    ASSERT_EQ(unconstrained.solve(in, free_plan), FootstepMpcStatus::kOk);
+    ASSERT_EQ(constrained.solve(in, plan), FootstepMpcStatus::kOk);
+    double free_worst = 0.0;
+    for (int i = 1; i <= p.horizon; ++i) {
+      const Eigen::Vector2d s = step_in_heading_frame(free_plan, Support::kRight, i);
+      free_worst = std::max({free_worst, std::abs(s.x()) - p.max_step_length_m,
+                             s.y() - p.max_step_width_m});
+    }
+    ASSERT_GT(free_worst, 0.01) << "push " << push.transpose() << " not strong enough";
+    ASSERT_EQ(plan.constraint_status, FootstepConstraintStatus::kActive);
+    for (int i = 1; i <= p.horizon; ++i) {
+      const Eigen::Vector2d s = step_in_heading_frame(plan, Support::kRight, i);
+      EXPECT_LE(std::abs(s.x()), p.max_step_length_m + 1e-9) << "step " << i;
+      EXPECT_LE(s.y(), p.max_step_width_m + 1e-9) << "step " << i;
+    }
+    int flagged = 0;
+    for (int i = 1; i <= p.horizon; ++i) {
+      flagged += (plan.constraint_flags[i] &
+                  (FootstepConstraintFlag::kReachLength | FootstepConstraintFlag::kReachWidth)) != 0;
+    }
+    EXPECT_GE(flagged, 1);
+  }
+}
+
+TEST(FootstepMpcConstraints, InfeasibleFrictionFallsBackToAFinitePlan) {
+  FootstepMpcParams p = constrained_params(true, false, true);
+  p.friction_mu = 0.05;  // octagon face 2.2 cm from the foot: no step can catch 0.8 m/s
+  FootstepMpcParams off = p;
+  off.friction_constraint = false;
+  off.reach_constraint = false;
+  const FootstepMpcInput in = limit_cycle_input(p, 0.2, Support::kRight, 0.1, {0.8, 0.0});
+  FootstepMpc mpc(p), unconstrained(off);
+  FootstepPlan plan, free_plan;
+  ASSERT_EQ(mpc.solve(in, plan), FootstepMpcStatus::kOk);
+  ASSERT_EQ(unconstrained.solve(in, free_plan), FootstepMpcStatus::kOk);
+  EXPECT_EQ(plan.constraint_status, FootstepConstraintStatus::kInfeasible);
+  EXPECT_EQ(plan.qp_status, qp::QpStatus::kInfeasible);
+  EXPECT_GT(plan.constraint_violation_m, 0.01);
+  for (int i = 0; i <= p.horizon; ++i) {
+    EXPECT_TRUE(plan.footstep_m[i].allFinite());
+    EXPECT_TRUE(plan.com_state[i + 1].allFinite());
+  }
+  EXPECT_TRUE(std::isfinite(plan.objective));
+  // The fallback keeps the reach constraint: it is the plan with reach alone.
+  FootstepMpcParams reach_only = p;
+  reach_only.friction_constraint = false;
+  FootstepMpc reach_mpc(reach_only);
+  FootstepPlan reach_plan;
+  ASSERT_EQ(reach_mpc.solve(in, reach_plan), FootstepMpcStatus::kOk);
+  ASSERT_EQ(reach_plan.constraint_status, FootstepConstraintStatus::kActive);
+  for (int i = 1; i <= p.horizon; ++i) {
+    const Eigen::Vector2d s = step_in_heading_frame(plan, Support::kRight, i);
+    EXPECT_LE(std::abs(s.x()), p.max_step_length_m + 1e-9);
+    EXPECT_LE(s.y(), p.max_step_width_m + 1e-9);
+    EXPECT_NEAR((plan.footstep_m[i] - reach_plan.footstep_m[i]).norm(), 0.0, 1e-9);
+  }
+
+  // Friction alone: the fallback is the unconstrained plan itself.
+  FootstepMpcParams friction_only = p;
+  friction_only.reach_constraint = false;
+  FootstepMpc mpc2(friction_only);
+  FootstepPlan plan2;
+  ASSERT_EQ(mpc2.solve(in, plan2), FootstepMpcStatus::kOk);
+  EXPECT_EQ(plan2.constraint_status, FootstepConstraintStatus::kInfeasible);
+  EXPECT_TRUE(plans_bitwise_equal(plan2, free_plan, p.horizon));
+  // The current phase itself ends outside the octagon: reported at index 0.
+  EXPECT_TRUE(plan2.constraint_flags[0] & FootstepConstraintFlag::kFrictionEnd);
+}
+
+TEST(FootstepMpcConstraints, WarmStartAndSupportChangeGiveTheColdSolution) {
+  // Crossing and reach are always feasible: the pushed walk stays on the QP path.
+  const FootstepMpcParams p = constrained_params(false, true, true);
+  FootstepMpc warm(p);
+  FootstepMpcInput in = limit_cycle_input(p, 0.2, Support::kRight, 0.25, {0.5, -0.4});
+  int warm_iterations = 0, cold_iterations = 0, active_cycles = 0;
+  FootstepPlan plan, fresh;
+  Eigen::Vector2d com = in.com_position_m, vel = in.com_velocity_mps;
+  const LipmStep tick = lipm_step(0.002, lipm_time_constant_s(p.com_height_m, p.gravity_mps2));
+  bool changed_support = false;
+  for (int k = 0; k < 300; ++k) {
+    in.com_position_m = com;
+    in.com_velocity_mps = vel;
+    ASSERT_EQ(warm.solve(in, plan), FootstepMpcStatus::kOk);
+    FootstepMpc cold(p);
+    ASSERT_EQ(cold.solve(in, fresh), FootstepMpcStatus::kOk);
+    ASSERT_EQ(plan.constraint_status, fresh.constraint_status) << "cycle " << k;
+    for (int i = 1; i <= p.horizon; ++i) {
+      ASSERT_NEAR((plan.footstep_m[i] - fresh.footstep_m[i]).norm(), 0.0, 1e-9) << "cycle " << k;
+    }
+    if (k > 0 && plan.constraint_status == FootstepConstraintStatus::kActive) {
+      ++active_cycles;
+      warm_iterations += plan.qp_iterations;
+      cold_iterations += fresh.qp_iterations;
+    }
+    for (int axis = 0; axis < 2; ++axis) {
+      const double pos = com(axis), v = vel(axis);
+      com(axis) = tick.position(pos, v, in.stance_foot_m(axis));
+      vel(axis) = tick.velocity(pos, v, in.stance_foot_m(axis));
+    }
+    in.remaining_s -= 0.002;
+    if (in.remaining_s < 1e-9) {  // touchdown on the planned footstep
+      in.stance_foot_m = plan.footstep_m[1];
+      in.heading_rad = plan.heading_rad[1];
+      in.support = other(in.support);
+      in.remaining_s = p.step_duration_s;
+      changed_support = true;
+    }
+  }
+  EXPECT_TRUE(changed_support);
+  EXPECT_GE(active_cycles, 50);
+  EXPECT_LT(warm_iterations, cold_iterations);
+}
+
+TEST(FootstepMpcConstraints, ActiveConstraintsDoNotAllocate) {
+  // Crossing + reach (QP, warm start and its shift at support changes), friction alone (QP) and
+  // all three with a tiny μ (infeasible QP, then the fallback QP), constructed before counting.
+  FootstepMpc steps(constrained_params(false, true, true));
+  FootstepMpcParams friction_params = constrained_params(true, false, false);
+  friction_params.friction_mu = 0.45;
+  FootstepMpc friction(friction_params);
+  FootstepMpcParams tiny = constrained_params(true, true, true);
+  tiny.friction_mu = 0.05;
+  FootstepMpc infeasible(tiny);
+  const FootstepMpcParams& p = friction_params;
+  FootstepPlan plan;
+  int active_steps = 0, active_friction = 0, fallback = 0;
+  test::AllocationCounter counter;
+  for (int k = 0; k < 100; ++k) {
+    const Support support = k < 50 ? Support::kRight : Support::kLeft;
+    const double toward_stance = support == Support::kRight ? -1.0 : 1.0;
+    const double elapsed = 0.2 + 0.001 * (k % 50);
+    FootstepMpcInput in = limit_cycle_input(p, 0.2, support, elapsed, {0.5, 0.4 * toward_stance});
+    if (steps.solve(in, plan) != FootstepMpcStatus::kOk) ADD_FAILURE();
+    active_steps += plan.constraint_status == FootstepConstraintStatus::kActive ? 1 : 0;
+    if (infeasible.solve(in, plan) != FootstepMpcStatus::kOk) ADD_FAILURE();
+    fallback += plan.constraint_status == FootstepConstraintStatus::kInfeasible ? 1 : 0;
+    in = limit_cycle_input(p, 0.2, support, elapsed, {0.6, 0.0});
+    if (friction.solve(in, plan) != FootstepMpcStatus::kOk) ADD_FAILURE();
+    active_friction += plan.constraint_status == FootstepConstraintStatus::kActive ? 1 : 0;
+  }
+  EXPECT_EQ(counter.count(), 0U);
+  EXPECT_EQ(active_steps, 100);
+  EXPECT_EQ(active_friction, 100);
+  EXPECT_EQ(fallback, 100);
+}
+
+TEST(FootstepMpcConstraints, RejectsBadConstraintParametersByName) {
+  auto expect_named = [](FootstepMpcParams p, const char* name) {
+    try {
+      FootstepMpc mpc(p);
+      ADD_FAILURE() << name << " accepted";
+    } catch (const std::invalid_argument& e) {
+      EXPECT_NE(std::string(e.what()).find(name), std::string::npos) << e.what();
+    }
+  };
+  FootstepMpcParams p = constrained_params(true, true, true);
+  p.friction_mu = 0.0;
+  expect_named(p, "friction_mu");
+  p = constrained_params(true, true, true);
+  p.friction_mu = std::nan("");
+  expect_named(p, "friction_mu");
+  p = constrained_params(true, true, true);
+  p.min_step_width_m = -0.1;
+  expect_named(p, "min_step_width_m");
+  p = constrained_params(true, true, true);
+  p.max_step_length_m = 0.0;
+  expect_named(p, "max_step_length_m");
+  p = constrained_params(true, true, true);
+  p.max_step_width_m = 0.05;  // below min_step_width_m
+  expect_named(p, "max_step_width_m");
 }
 
 }  // namespace
