@@ -950,6 +950,71 @@ TEST(FootstepMpcConstraints, ActiveConstraintsDoNotAllocate) {
   EXPECT_EQ(fallback, 100);
 }
 
+// Closed loop on the LIPM with every constraint on (defaults): after a 0.3 m/s push forward,
+// backward or diagonally, or 0.2 m/s away from the stance side, every executed step respects crossing and reach, and the
+// walk returns to the command with the constraints inactive. (Toward the stance side the fixed
+// step timing needs a ~0.56 m wide second step once crossing is forbidden: beyond reach, the LIPM
+// falls; docs/walking.md.)
+TEST(FootstepMpcConstraints, ClosedLoopLipmRecoversFromPushesWithinTheStepLimits) {
+  const FootstepMpcParams p = constrained_params(true, true, true);
+  const double tau = lipm_time_constant_s(p.com_height_m, p.gravity_mps2);
+  const double dt = 0.001;
+  const int ticks = static_cast<int>(std::lround(p.step_duration_s / dt));
+  const LipmStep tick = lipm_step(dt, tau);
+  const double vx = 0.2;
+  int total_active = 0;
+  for (int dir = 0; dir <= 4; ++dir) {  // forward, forward-left, left, back-left, back
+    const double angle = dir * std::numbers::pi / 4.0;
+    const double speed = dir == 2 ? 0.2 : 0.3;
+    const Eigen::Vector2d push = speed * Eigen::Vector2d(std::cos(angle), std::sin(angle));
+    FootstepMpc mpc(p);
+    Eigen::Vector2d stance(0.0, -p.half_step_width_m);
+    const Eigen::Vector4d start = limit_cycle_start(p, vx, Support::kRight, stance);
+    Eigen::Vector2d com = start.head<2>(), vel = start.tail<2>();
+    Support support = Support::kRight;
+    FootstepPlan plan;
+    int active = 0, fallback = 0, late_not_inactive = 0;
+    const int phases = 24;
+    double x_at_16 = 0.0;
+    for (int phase = 0; phase < phases; ++phase) {
+      if (phase == 16) x_at_16 = com.x();
+      for (int t = 0; t < ticks; ++t) {
+        if (phase == 4 && t == ticks / 2) vel += push;
+        FootstepMpcInput in;
+        in.com_position_m = com;
+        in.com_velocity_mps = vel;
+        in.stance_foot_m = stance;
+        in.support = support;
+        in.remaining_s = (ticks - t) * dt;
+        in.command_vx_mps = vx;
+        ASSERT_EQ(mpc.solve(in, plan), FootstepMpcStatus::kOk);
+        active += plan.constraint_status == FootstepConstraintStatus::kActive;
+        fallback += plan.constraint_status == FootstepConstraintStatus::kInfeasible;
+        if (phase >= 16) {
+          late_not_inactive += plan.constraint_status != FootstepConstraintStatus::kInactive;
+        }
+        for (int axis = 0; axis < 2; ++axis) {
+          const double pos = com(axis), v = vel(axis);
+          com(axis) = tick.position(pos, v, stance(axis));
+          vel(axis) = tick.velocity(pos, v, stance(axis));
+        }
+      }
+      // The step taken: footstep[1] of the last plan of the phase.
+      const Eigen::Vector2d step = step_in_heading_frame(plan, support, 1);
+      EXPECT_GE(step.y(), p.min_step_width_m - 1e-9) << "dir " << dir << " phase " << phase;
+      EXPECT_LE(step.y(), p.max_step_width_m + 1e-9) << "dir " << dir << " phase " << phase;
+      EXPECT_LE(std::abs(step.x()), p.max_step_length_m + 1e-9) << "dir " << dir;
+      stance = plan.footstep_m[1];
+      support = other(support);
+    }
+    EXPECT_EQ(fallback, 0) << "dir " << dir;
+    total_active += active;
+    EXPECT_EQ(late_not_inactive, 0) << "dir " << dir;
+    EXPECT_NEAR((com.x() - x_at_16) / (8 * p.step_duration_s), vx, 0.02) << "dir " << dir;
+  }
+  EXPECT_GT(total_active, 500);  // the pushes did need the QP
+}
+
 TEST(FootstepMpcConstraints, RejectsBadConstraintParametersByName) {
   auto expect_named = [](FootstepMpcParams p, const char* name) {
     try {
