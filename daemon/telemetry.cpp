@@ -18,19 +18,28 @@ namespace {
 
 constexpr std::size_t kMinFileBytes = 4096;
 constexpr std::size_t kLineBytes = 16384;  // a full row is < 4 kB (32 joints)
-constexpr std::size_t kStdioBufferBytes = 256 * 1024;
+constexpr std::size_t kStdioBufferBytes = std::size_t{256} * 1024;
 constexpr auto kIdleSleep = std::chrono::milliseconds(2);
 
-constexpr std::array<std::string_view, 11> kHeadColumns = {
-    "cycle",   "time_s",        "supervisor_state", "gait_phase", "support", "contact_mask",
-    "controller_status", "qp_status", "qp_iterations",    "overruns",   "dropped"};
+constexpr std::array<std::string_view, 11> kHeadColumns = {"cycle",
+                                                           "time_s",
+                                                           "supervisor_state",
+                                                           "gait_phase",
+                                                           "support",
+                                                           "contact_mask",
+                                                           "controller_status",
+                                                           "qp_status",
+                                                           "qp_iterations",
+                                                           "overruns",
+                                                           "dropped"};
 constexpr std::array<std::string_view, 8> kScalarFloatColumns = {
     "cycle_us", "estimator_us", "mpc_us", "wbc_us", "latency_us", "cmd_vx", "cmd_vy", "cmd_wz"};
 
 // Appends CSV fields to a fixed buffer; never allocates.
 class LineBuilder {
  public:
-  explicit LineBuilder(std::span<char> buffer) : begin_(buffer.data()), end_(begin_ + buffer.size()) {}
+  explicit LineBuilder(std::span<char> buffer)
+      : begin_(buffer.data()), end_(begin_ + buffer.size()) {}
   void clear() noexcept {
     pos_ = begin_;
     first_ = true;
@@ -73,21 +82,24 @@ void validate(const TelemetryOptions& o) {
   if (o.directory.empty()) bad("directory", "", "a directory path");
   if (o.basename.empty() || o.basename.find('/') != std::string::npos)
     bad("basename", o.basename, "a non-empty file name without '/'");
-  if (o.max_file_bytes < kMinFileBytes)
+  if (o.max_file_bytes < kMinFileBytes) {
     bad("max_file_bytes", std::to_string(o.max_file_bytes),
         "at least " + std::to_string(kMinFileBytes));
+  }
   if (o.max_files < 1) bad("max_files", std::to_string(o.max_files), "at least 1");
   if (o.decimation < 1) bad("decimation", std::to_string(o.decimation), "at least 1");
   if (o.flush_interval.count() <= 0)
     bad("flush_interval", std::to_string(o.flush_interval.count()) + " ms", "a positive duration");
-  if (o.joint_names.size() > kTelemetryMaxJoints)
+  if (o.joint_names.size() > kTelemetryMaxJoints) {
     bad("joint_names", std::to_string(o.joint_names.size()) + " names",
         "at most " + std::to_string(kTelemetryMaxJoints));
+  }
   for (std::size_t i = 0; i < o.joint_names.size(); ++i) {
     const std::string& n = o.joint_names[i];
-    if (n.empty() || n.find_first_of(",\"\n\r ") != std::string::npos)
+    if (n.empty() || n.find_first_of(",\"\n\r ") != std::string::npos) {
       bad("joint_names[" + std::to_string(i) + "]", n,
           "a non-empty name without commas, quotes, spaces or line breaks");
+    }
   }
 }
 
@@ -115,7 +127,10 @@ std::vector<std::string> telemetry_columns(std::span<const std::string> joint_na
 class TelemetryWriter::Sink {
  public:
   Sink(const TelemetryOptions& options, TelemetryWriter& owner)
-      : options_(options), owner_(owner), line_(kLineBytes), stdio_buffer_(kStdioBufferBytes),
+      : options_(options),
+        owner_(owner),
+        line_(kLineBytes),
+        stdio_buffer_(kStdioBufferBytes),
         builder_(line_) {
     joint_names_ = options.joint_names;
   }
@@ -133,10 +148,11 @@ class TelemetryWriter::Sink {
 
   void write(const Entry& e) {
     if (!columns_known_) {
-      if (joint_names_.empty())
+      if (joint_names_.empty()) {
         for (std::size_t i = 0; i < std::min<std::size_t>(e.record.num_joints, kTelemetryMaxJoints);
              ++i)
           joint_names_.push_back(std::string(1, 'j').append(std::to_string(i)));
+      }
       header_ = join(telemetry_columns(joint_names_));
       columns_known_ = true;
     }
@@ -207,13 +223,15 @@ class TelemetryWriter::Sink {
     b.field(unsigned{r.num_joints});
     const std::size_t n = joint_names_.size();
     const std::size_t valid = std::min<std::size_t>(r.num_joints, kTelemetryMaxJoints);
-    for (const auto* a : {&r.q, &r.qd, &r.tau})
+    for (const auto* a : {&r.q, &r.qd, &r.tau}) {
       for (std::size_t i = 0; i < n; ++i) {
-        if (i < valid)
+        if (i < valid) {
           b.field((*a)[i]);
-        else
+        } else {
           b.text("nan");
+        }
       }
+    }
     b.end_line();
   }
 
@@ -278,28 +296,33 @@ TelemetryWriter::TelemetryWriter(TelemetryOptions options) : options_(std::move(
   const std::string dir = options_.directory.string();
   std::error_code ec;
   std::filesystem::create_directories(options_.directory, ec);
-  if (ec)
-    throw std::runtime_error("telemetry directory '" + dir + "' cannot be created: " +
-                             ec.message());
+  if (ec) {
+    throw std::runtime_error("telemetry directory '" + dir +
+                             "' cannot be created: " + ec.message());
+  }
   if (!std::filesystem::is_directory(options_.directory, ec))
     throw std::runtime_error("telemetry directory '" + dir + "' is not a directory");
   const auto probe =
       options_.directory / ("." + options_.basename + ".probe-" + std::to_string(::getpid()));
   std::FILE* f = std::fopen(probe.c_str(), "w");
-  if (f == nullptr)
-    throw std::runtime_error("telemetry directory '" + dir + "' is not writable: " +
-                             std::strerror(errno));
+  if (f == nullptr) {
+    throw std::runtime_error("telemetry directory '" + dir +
+                             "' is not writable: " + std::strerror(errno));
+  }
   const bool ok = std::fputs("probe\n", f) >= 0;
   const bool closed = std::fclose(f) == 0;
   std::filesystem::remove(probe, ec);
-  if (!ok || !closed)
-    throw std::runtime_error("telemetry directory '" + dir + "' is not writable: " +
-                             std::strerror(errno));
+  if (!ok || !closed) {
+    throw std::runtime_error("telemetry directory '" + dir +
+                             "' is not writable: " + std::strerror(errno));
+  }
   ring_ = std::make_unique<Ring>();
   sink_ = std::make_unique<Sink>(options_, *this);
 }
 
-TelemetryWriter::~TelemetryWriter() { stop(); }
+TelemetryWriter::~TelemetryWriter() {
+  stop();
+}
 
 std::filesystem::path TelemetryWriter::file_path(int index) const {
   if (index == 0) return options_.directory / (options_.basename + ".csv");

@@ -16,6 +16,8 @@
 
 #include <algorithm>
 #include <cerrno>
+#include <charconv>
+#include <cstdint>
 #include <chrono>
 #include <cmath>
 #include <cstdio>
@@ -50,6 +52,10 @@ json parse_gain_value(const std::string& name, const std::string& text) {
   if (text == "true") return true;
   if (text == "false") return false;
   if (!text.empty()) {
+    std::int64_t i = 0;
+    const char* last = text.data() + text.size();
+    const auto [ptr, ec] = std::from_chars(text.data(), last, i);
+    if (ec == std::errc() && ptr == last) return i;  // integers stay integers (counts, indices)
     errno = 0;
     char* end = nullptr;
     const double v = std::strtod(text.c_str(), &end);
@@ -269,6 +275,10 @@ int main(int argc, char** argv) {
       cmd = "status";
     } else if (*walk) {
       cmd = "walk";
+      for (const auto& [flag, v] : {std::pair{"--vx", vx}, {"--vy", vy}, {"--wz", wz}})
+        if (!std::isfinite(v))
+          throw UsageError(std::string("walk: ") + flag + " must be a finite number, got " +
+                           std::to_string(v));
       args = {{"vx", vx}, {"vy", vy}, {"wz", wz}};
     } else if (*stop) {
       cmd = "stop";
