@@ -222,7 +222,8 @@ Scenario parse_scenario(const std::string& yaml_text, const std::string& origin,
 
   if (const YAML::Node in = root["initial"]) {
     r.allow_keys(in, "initial", {"base_xy_m", "base_yaw_deg", "drop_height_m", "posture",
-                                 "joint_positions_rad"});
+                                 "joint_positions_rad", "feet_on_terrain"});
+    r.opt_bool(in, "initial", "feet_on_terrain", s.initial.feet_on_terrain);
     if (in["base_xy_m"]) s.initial.base_xy_m = r.vec<2>(in["base_xy_m"], "initial.base_xy_m", -1e3, 1e3);
     double yaw_deg = 0.0;
     r.opt(in, "initial", "base_yaw_deg", yaw_deg, -360.0, 360.0);

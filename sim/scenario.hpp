@@ -47,6 +47,9 @@ struct InitialState {
   std::array<double, 2> base_xy_m{0.0, 0.0};
   double base_yaw_rad{0.0};
   double drop_height_m{0.0};        // lowest sole this high above the terrain at t = 0
+  // Adapt the legs (inverse kinematics) so both soles lie flat on the terrain under their
+  // nominal positions, the base upright at the nominal leg height (standing on a slope).
+  bool feet_on_terrain{false};
   bool use_nominal_posture{true};   // robot.yaml nominal_posture, then the overrides below
   std::map<std::string, double> joint_positions_rad;  // overrides by joint name
 };

@@ -132,6 +132,10 @@ class World {
   struct Impl;
 
  private:
+  // initial.feet_on_terrain: soles flat on the terrain under their nominal positions, base
+  // upright at the nominal leg height above them (leg inverse kinematics). Configuration time.
+  void place_feet_on_terrain(Pose& base_pose, std::vector<double>& q0);
+
   Scenario scenario_;
   RobotDescription robot_;
   std::unique_ptr<Terrain> terrain_;

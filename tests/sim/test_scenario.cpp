@@ -3,6 +3,7 @@
 
 #include <gtest/gtest.h>
 
+#include <cmath>
 #include <stdexcept>
 #include <string>
 
@@ -139,6 +140,95 @@ TEST(Scenario, CommandProfileRampsLinearlyBetweenSetPoints) {
   EXPECT_DOUBLE_EQ(end.vx_m_s, 0.0);
   EXPECT_DOUBLE_EQ(end.vy_m_s, 0.1);
   EXPECT_DOUBLE_EQ(end.wz_rad_s, 0.0);
+}
+
+}  // namespace
+
+namespace {
+
+// Rotation of a quaternion (x, y, z, w) applied to v.
+Vec3 rotate(const Quat& q, const Vec3& v) {
+  const double x = q[0], y = q[1], z = q[2], w = q[3];
+  const Vec3 t{2 * (y * v[2] - z * v[1]), 2 * (z * v[0] - x * v[2]), 2 * (x * v[1] - y * v[0])};
+  return {v[0] + w * t[0] + (y * t[2] - z * t[1]), v[1] + w * t[1] + (z * t[0] - x * t[2]),
+          v[2] + w * t[2] + (x * t[1] - y * t[0])};
+}
+
+TEST(Scenario, FeetOnTerrainPlacesBothSolesFlatOnASlopeWithTheBaseUpright) {
+  // Sole-rectangle centres of the nominal posture on flat ground.
+  std::array<double, 2> flat_left_centre{}, flat_right_centre{};
+  {
+    World flat(parse_scenario("robot: ../robots/coman/robot.yaml\n", "flat.yaml", scenarios_dir()),
+               coman());
+    GroundTruth t;
+    flat.ground_truth(t);
+    const double cx = 0.5 * (coman().sole_x_min_m + coman().sole_x_max_m);
+    for (std::size_t k = 0; k < 2; ++k) {
+      flat_left_centre[k] = t.left_sole.translation[k] + rotate(t.left_sole.rotation, {cx, 0, 0})[k];
+      flat_right_centre[k] =
+          t.right_sole.translation[k] + rotate(t.right_sole.rotation, {cx, 0, 0})[k];
+    }
+  }
+  for (double direction : {0.0, 180.0, 90.0, 45.0}) {
+    SCOPED_TRACE("slope direction " + std::to_string(direction));
+    Scenario s = parse_scenario(
+        "robot: ../robots/coman/robot.yaml\n"
+        "terrain: {type: slope, slope: {angle_deg: 10.0, direction_deg: " +
+            std::to_string(direction) + "}}\ninitial: {feet_on_terrain: true}\n",
+        "test.yaml", scenarios_dir());
+    EXPECT_TRUE(s.initial.feet_on_terrain);
+    World w(s, coman());
+    GroundTruth t;
+    w.ground_truth(t);
+    const auto n = w.terrain().plane_normal();
+    // Base upright: its z axis is the world's.
+    EXPECT_NEAR(rotate(t.base.rotation, {0, 0, 1})[2], 1.0, 1e-9);
+    for (const Pose* sole : {&t.left_sole, &t.right_sole}) {
+      const Vec3 z = rotate(sole->rotation, {0, 0, 1});
+      for (int k = 0; k < 3; ++k) EXPECT_NEAR(z[k], n[k], 1e-6) << "sole normal axis " << k;
+      // Every corner of the sole rectangle on the plane.
+      for (double x : {coman().sole_x_min_m, coman().sole_x_max_m})
+        for (double y : {coman().sole_y_min_m, coman().sole_y_max_m}) {
+          const Vec3 c = rotate(sole->rotation, {x, y, 0});
+          const double px = sole->translation[0] + c[0], py = sole->translation[1] + c[1];
+          EXPECT_NEAR(sole->translation[2] + c[2], w.terrain().height_m(px, py), 1e-6);
+        }
+    }
+    // The sole centres keep their nominal horizontal positions (the flat world's).
+    for (int k = 0; k < 2; ++k) {
+      const Quat& rl = t.left_sole.rotation;
+      const Quat& rr = t.right_sole.rotation;
+      const double cx = 0.5 * (coman().sole_x_min_m + coman().sole_x_max_m);
+      const double cl = t.left_sole.translation[static_cast<std::size_t>(k)] +
+                        rotate(rl, {cx, 0, 0})[static_cast<std::size_t>(k)];
+      const double cr = t.right_sole.translation[static_cast<std::size_t>(k)] +
+                        rotate(rr, {cx, 0, 0})[static_cast<std::size_t>(k)];
+      EXPECT_NEAR(cl, flat_left_centre[static_cast<std::size_t>(k)], 1e-6);
+      EXPECT_NEAR(cr, flat_right_centre[static_cast<std::size_t>(k)], 1e-6);
+    }
+    // Nothing but the feet touches the ground, and it stays so for a few steps.
+    const std::vector<double> zero(w.joint_count(), 0.0);
+    ASSERT_EQ(w.set_joint_torques(zero), SimStatus::ok);
+    ASSERT_EQ(w.step(), SimStatus::ok);
+    w.ground_truth(t);
+    EXPECT_EQ(t.other_contact_points, 0U) << "link " << t.other_contact_link;
+    EXPECT_TRUE(t.left_foot.in_contact);
+    EXPECT_TRUE(t.right_foot.in_contact);
+  }
+}
+
+TEST(Scenario, FeetOnTerrainOnFlatGroundKeepsTheNominalPosture) {
+  Scenario flat = parse_scenario("robot: ../robots/coman/robot.yaml\n", "a.yaml", scenarios_dir());
+  Scenario placed = flat;
+  placed.initial.feet_on_terrain = true;
+  World a(flat, coman());
+  World b(placed, coman());
+  GroundTruth ta, tb;
+  a.ground_truth(ta);
+  b.ground_truth(tb);
+  for (std::size_t j = 0; j < a.joint_count(); ++j)
+    EXPECT_NEAR(ta.joint_position_rad[j], tb.joint_position_rad[j], 1e-6) << a.joint_names()[j];
+  EXPECT_NEAR(ta.base.translation[2], tb.base.translation[2], 1e-6);
 }
 
 }  // namespace
