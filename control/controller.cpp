@@ -1,6 +1,7 @@
 #include "control/controller.hpp"
 
 #include <chrono>
+#include <cmath>
 #include <stdexcept>
 #include <string>
 
@@ -43,6 +44,12 @@ WbcStructure wbc_structure(const Robot& robot) {
 
 GaitParams Controller::gait_params(const Robot& robot, const ControllerConfig& config) {
   GaitParams p = config.gait;
+  if (!(std::isfinite(config.com_height_offset_m) && config.com_height_offset_m >= -0.2 &&
+        config.com_height_offset_m <= 0.05)) {
+    throw std::invalid_argument("controller parameter 'com_height_offset_m' = " +
+                                std::to_string(config.com_height_offset_m) +
+                                ": expected in [-0.2, 0.05] m");
+  }
   if (config.com_height_from_model) {
     Data data(robot.model);
     if (forward_kinematics(robot.model, data, robot.indices.nominal_q) != DynamicsStatus::ok ||
@@ -53,7 +60,7 @@ GaitParams Controller::gait_params(const Robot& robot, const ControllerConfig& c
     const double sole_z =
         0.5 * (data.frame_placement(robot.indices.sole_frames[0]).translation.z() +
                data.frame_placement(robot.indices.sole_frames[1]).translation.z());
-    p.mpc.com_height_m = data.com().z() - sole_z;
+    p.mpc.com_height_m = data.com().z() - sole_z + config.com_height_offset_m;
   }
   return p;
 }

@@ -25,6 +25,9 @@ struct ControllerConfig {
   // Use the CoM height of the nominal standing posture (robot.yaml) as the LIPM height z0,
   // instead of gait.mpc.com_height_m.
   bool com_height_from_model = true;
+  // Added to the model's CoM height when com_height_from_model (negative: walk and stand with
+  // more bent knees than the nominal posture, which leaves the legs reach for longer steps), m.
+  double com_height_offset_m = -0.03;
   EstimatorParams estimator{};
   GaitParams gait{};
   WbcParams wbc{};
@@ -77,6 +80,8 @@ class Controller {
 
   [[nodiscard]] const EstimatorOutput& estimate() const noexcept { return estimate_; }
   [[nodiscard]] const GaitOutput& gait() const noexcept { return gait_out_; }
+  // The gait generator with its parameters as used (z0 from the model when configured so).
+  [[nodiscard]] const GaitGenerator& gait_generator() const noexcept { return gait_; }
   [[nodiscard]] const WholeBodyController& wbc() const noexcept { return wbc_; }
   [[nodiscard]] EstimatorStatus estimator_status() const noexcept { return estimate_.status; }
   [[nodiscard]] WbcStatus wbc_status() const noexcept { return wbc_status_; }

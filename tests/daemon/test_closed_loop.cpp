@@ -60,7 +60,15 @@ TEST(ClosedLoop, ComanStandsThirtySecondsOnFlatGround) {
   double min_z = 1e9, tilt = 0;
   const int failures = loop.run(30.0, {}, false, min_z, tilt);
   EXPECT_EQ(failures, 0);
-  EXPECT_GT(min_z, 0.95 * z0);
+  // The controller lowers the CoM by |com_height_offset_m| from the nominal posture on purpose;
+  // beyond that (plus 1.5 cm for the base, which drops a little more than the CoM) it must not sink.
+  const double lowering = -control::ControllerConfig{}.com_height_offset_m;
+  EXPECT_GT(min_z, z0 - lowering - 0.015);
+  // The CoM holds the LIPM height z0 above the soles.
+  const double sole_z =
+      0.5 * (loop.truth.left_sole.translation[2] + loop.truth.right_sole.translation[2]);
+  EXPECT_NEAR(loop.truth.com_m[2] - sole_z,
+              loop.sim.controller().gait_generator().params().mpc.com_height_m, 0.01);
   EXPECT_LT(tilt, 0.05);
   EXPECT_LT(std::hypot(loop.truth.com_m[0] - com_x0, loop.truth.com_m[1] - com_y0), 0.02);
   EXPECT_EQ(loop.truth.other_contact_points, 0U);

@@ -1,0 +1,9 @@
+# Issue 6: 30 s on flat ground at 0.2 m/s (the paper's nominal speed): standing start, the command
+# ramped up over 1 s from t = 1 s. Steady part for the report: the second half.
+name: walk_0p2_30s
+robot: ../robots/coman/robot.yaml
+duration_s: 30.0
+seed: 21
+terrain: {type: flat, friction: 0.8}
+command:
+  - {time_s: 1.0, vx_m_s: 0.2, ramp_s: 1.0}
