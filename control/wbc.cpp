@@ -61,6 +61,8 @@ void validate(const WbcParams& p) {
           "in [0, 1e6]");
   require(finite_in(p.upper_kp, 0.0, 5000.0), "upper_kp", p.upper_kp, "in [0, 5000] N m/rad");
   require(finite_in(p.upper_kd, 0.0, 500.0), "upper_kd", p.upper_kd, "in [0, 500] N m s/rad");
+  require(finite_in(p.upper_acc_kp, 0.0, 1e4), "upper_acc_kp", p.upper_acc_kp, "in [0, 1e4] 1/s^2");
+  require(finite_in(p.upper_acc_kd, 0.0, 1e3), "upper_acc_kd", p.upper_acc_kd, "in [0, 1e3] 1/s");
 }
 
 WholeBodyController::WholeBodyController(const Model& model, const WbcStructure& structure,
@@ -129,6 +131,7 @@ WholeBodyController::WholeBodyController(const Model& model, const WbcStructure&
   torque_offset_.setZero(nl);
   torque_.setZero(nj);
   qdd_.setZero(nv_);
+  qdd_upper_.setZero(nv_);
   q_.setZero(model.nq());
   v_.setZero(nv_);
   settings_.warm_start = true;
@@ -195,6 +198,13 @@ WbcStatus WholeBodyController::prepare(const Eigen::Ref<const Eigen::VectorXd>& 
 WbcStatus WholeBodyController::solve(const WbcTask& task, std::span<const double> upper_posture) noexcept {
   if (!prepared_ || upper_posture.size() != upper_v_index_.size()) return WbcStatus::kDynamicsError;
   if (!task.contact[0] && !task.contact[1]) return WbcStatus::kNoContact;
+  // Upper-body posture accelerations (known before the QP: they enter its constants).
+  qdd_upper_.setZero();
+  for (std::size_t i = 0; i < upper_v_index_.size(); ++i) {
+    const int vi = upper_v_index_[i];
+    qdd_upper_(vi) =
+        params_.upper_acc_kp * (upper_posture[i] - q_(vi + 1)) - params_.upper_acc_kd * v_(vi);
+  }
   build_qp(task);
   const qp::QpStatus st = solver_.solve(problem_, settings_);
   if (st != qp::QpStatus::kOptimal) return WbcStatus::kQpFailed;
@@ -206,6 +216,7 @@ WbcStatus WholeBodyController::solve(const WbcTask& task, std::span<const double
   const Eigen::VectorXd& h = data_.nonlinear_effects();
   qdd_.setZero();
   for (int k = 0; k < nr_; ++k) qdd_(reduced_index_[static_cast<std::size_t>(k)]) = x(k);
+  for (const int vi : upper_v_index_) qdd_(vi) = qdd_upper_(vi);
   for (int f = 0; f < kNumFeet; ++f) {
     const auto fi = static_cast<std::size_t>(f);
     if (wrench_offset_[fi] >= 0) {
@@ -227,6 +238,7 @@ WbcStatus WholeBodyController::solve(const WbcTask& task, std::span<const double
     const int vi = upper_v_index_[i];
     double t = h(vi);
     for (int k = 0; k < nr_; ++k) t += m(vi, reduced_index_[static_cast<std::size_t>(k)]) * x(k);
+    for (const int vu : upper_v_index_) t += m(vi, vu) * qdd_upper_(vu);
     for (int f = 0; f < kNumFeet; ++f) {
       const auto fi = static_cast<std::size_t>(f);
       if (wrench_offset_[fi] >= 0) t -= jac_[fi].col(vi).dot(wrench_[fi]);
@@ -270,6 +282,7 @@ void WholeBodyController::build_qp(const WbcTask& task) noexcept {
   for (int r = 0; r < 6; ++r) {
     for (int k = 0; k < nr_; ++k) A(r, k) = m(r, reduced_index_[static_cast<std::size_t>(k)]);
     b(r) = -h(r);
+    for (const int vu : upper_v_index_) b(r) -= m(r, vu) * qdd_upper_(vu);
   }
   // Leg torques τ_L = T x + t0.
   torque_map_.setZero();
@@ -278,6 +291,7 @@ void WholeBodyController::build_qp(const WbcTask& task) noexcept {
     for (int k = 0; k < nr_; ++k)
       torque_map_(i, k) = m(vi, reduced_index_[static_cast<std::size_t>(k)]);
     torque_offset_(i) = h(vi);
+    for (const int vu : upper_v_index_) torque_offset_(i) += m(vi, vu) * qdd_upper_(vu);
   }
   int row = 6;
   for (int f = 0; f < kNumFeet; ++f) {

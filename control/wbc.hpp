@@ -1,8 +1,9 @@
 #pragma once
 // Layer 1: whole-body QP controller (paper section II, Eq. 1-2), in its reduced form.
 //
-// The upper-body joints are held fixed (q̈ = 0): their rows and columns leave the QP, and their
-// torques come after the solve from the full model plus a PD that holds the posture. The QP keeps
+// The upper-body joints are not QP variables: they follow a posture PD at the acceleration level
+// (q̈_u known before the solve, its M_·u q̈_u term moved into the QP's constants), and their
+// torques come after the solve from the full model. The QP keeps
 //   x = [ q̈_r (base 6 + leg joints) | λ (6 per foot in contact, world axes, at the sole centre) | σ
 //   (3) ].
 // Leg torques are not variables: the leg rows of the equation of motion give them as an affine
@@ -60,9 +61,15 @@ struct WbcParams {
   double w_sigma = 1e3;            // CoM dynamics slack
   double w_swing = 10.0;           // swing-foot linear acceleration tracking
   double w_swing_rotation = 10.0;  // swing-foot angular acceleration tracking
-  // Upper-body posture PD (N m/rad, N m s/rad).
-  double upper_kp = 150.0;
-  double upper_kd = 5.0;
+  // Upper-body posture. The joints follow q̈_u = upper_acc_kp (q_ref − q) − upper_acc_kd q̇,
+  // realised through the full model (inertia-scaled, so every joint gets the same bandwidth
+  // whatever its inertia, and the QP accounts for the arms' motion in the base and leg rows),
+  // plus an optional joint-level PD on top (N m/rad, N m s/rad). A joint-level PD stiff enough
+  // for the heavy waist makes the light arm joints oscillate under sensor delay.
+  double upper_kp = 0.0;
+  double upper_kd = 0.0;
+  double upper_acc_kp = 400.0;  // 1/s²
+  double upper_acc_kd = 40.0;   // 1/s
 };
 
 // Validates bounds; throws std::invalid_argument naming the parameter and its value.
@@ -158,6 +165,7 @@ class WholeBodyController {
   // Results.
   Eigen::VectorXd torque_;
   Eigen::VectorXd qdd_;
+  Eigen::VectorXd qdd_upper_;  // nv, upper-body posture accelerations (zero elsewhere)
   std::array<Eigen::Matrix<double, 6, 1>, kNumFeet> wrench_{};
   Eigen::Vector3d sigma_ = Eigen::Vector3d::Zero();
   std::array<int, kNumFeet> wrench_offset_{-1, -1};

@@ -196,7 +196,10 @@ TEST(ClosedLoop, SteersWhileWalking) {
   const WalkResult r = walk("stand_flat.yaml", {0.2, 0, 0.3}, 12.0);
   expect_upright(r);
   EXPECT_NEAR(r.yaw_rate, 0.3, 0.06);
-  EXPECT_NEAR(r.speed, 0.2, 0.04);
+  // r.speed is the chord over the 6 s measured: on an arc of angle θ at 0.2 m/s the chord speed
+  // is 0.2 sin(θ/2) / (θ/2).
+  const double half_angle = 0.5 * r.yaw_rate * 6.0;
+  EXPECT_NEAR(r.speed, 0.2 * std::sin(half_angle) / half_angle, 0.04);
 }
 
 TEST(ClosedLoop, RecoversFromALateralTenNewtonPushWhileWalking) {

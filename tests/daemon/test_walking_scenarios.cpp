@@ -73,6 +73,17 @@ INSTANTIATE_TEST_SUITE_P(
       return n.substr(0, n.find('.'));
     });
 
+// Paper section V (Fig. 5): disturbances and model errors while walking at 0.2 m/s.
+INSTANTIATE_TEST_SUITE_P(
+    Robustness, WalkingScenario,
+    ::testing::Values(WalkCase{"delay_10ms.yaml", 0.2, 0.0}, WalkCase{"backpack_1kg.yaml", 0.2, 0.0},
+                      WalkCase{"friction_change.yaml", 0.2, 0.0},
+                      WalkCase{"push_recovery.yaml", 0.2, 0.0}),
+    [](const ::testing::TestParamInfo<WalkCase>& p) {
+      std::string n = p.param.file;
+      return n.substr(0, n.find('.'));
+    });
+
 // Start from standing with a command step, change the command mid-walk, stop back to standing,
 // restart backwards and stop again.
 TEST(WalkingScenarios, StartsStopsAndChangesCommandMidWalk) {
