@@ -101,12 +101,18 @@ bool same_mpc(const FootstepMpcParams& a, const FootstepMpcParams& b) noexcept {
          a.step_duration_s == b.step_duration_s && a.half_step_width_m == b.half_step_width_m &&
          a.horizon == b.horizon && a.weight_com_midpoint == b.weight_com_midpoint &&
          a.weight_com_velocity == b.weight_com_velocity && a.weight_footstep == b.weight_footstep &&
-         a.weight_footstep_delta == b.weight_footstep_delta;
+         a.weight_footstep_delta == b.weight_footstep_delta &&
+         a.friction_constraint == b.friction_constraint && a.friction_mu == b.friction_mu &&
+         a.friction_at_touchdown == b.friction_at_touchdown &&
+         a.crossing_constraint == b.crossing_constraint && a.min_step_width_m == b.min_step_width_m &&
+         a.reach_constraint == b.reach_constraint && a.max_step_length_m == b.max_step_length_m &&
+         a.max_step_width_m == b.max_step_width_m;
 }
 }  // namespace
 
 bool Controller::is_live_change(const ControllerConfig& from, const ControllerConfig& to) noexcept {
   return to.period_s == from.period_s && to.com_height_from_model == from.com_height_from_model &&
+         to.com_height_offset_m == from.com_height_offset_m &&
          same_mpc(to.gait.mpc, from.gait.mpc);
 }
 

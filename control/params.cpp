@@ -146,6 +146,29 @@ std::vector<ParamSpec> build_specs() {
   add_vec<2>(v, "gait.mpc.weight_footstep_delta", "1/m^2", 0.0, 1e6,
              "Q_dp: step-to-step change vs the reference (Eq. 16)",
              [](Cfg& c) -> Eigen::Vector2d& { return c.gait.mpc.weight_footstep_delta; });
+  add<bool>(v, "gait.mpc.friction_constraint", "-", 0, 1,
+            "constrain |p_com - p_base| <= mu z0 at the phase ends (inner octagon, QP)",
+            [](Cfg& c) -> bool& { return c.gait.mpc.friction_constraint; });
+  add<double>(v, "gait.mpc.friction_mu", "-", 0.01, 2.0,
+              "mu of the footstep friction constraint (a design margin, not the ground's friction)",
+              [](Cfg& c) -> double& { return c.gait.mpc.friction_mu; });
+  add<bool>(v, "gait.mpc.friction_at_touchdown", "-", 0, 1,
+            "friction constraint also at the start of each planned phase",
+            [](Cfg& c) -> bool& { return c.gait.mpc.friction_at_touchdown; });
+  add<bool>(v, "gait.mpc.crossing_constraint", "-", 0, 1,
+            "keep consecutive footsteps at least min_step_width_m apart laterally (no leg crossing)",
+            [](Cfg& c) -> bool& { return c.gait.mpc.crossing_constraint; });
+  add<double>(v, "gait.mpc.min_step_width_m", "m", 0.0, 0.5,
+              "smallest lateral distance between consecutive footsteps (crossing constraint)",
+              [](Cfg& c) -> double& { return c.gait.mpc.min_step_width_m; });
+  add<bool>(v, "gait.mpc.reach_constraint", "-", 0, 1, "keep every step inside the kinematic box below",
+            [](Cfg& c) -> bool& { return c.gait.mpc.reach_constraint; });
+  add<double>(v, "gait.mpc.max_step_length_m", "m", 0.01, 1.0,
+              "largest forward/backward step in the heading frame (reach constraint)",
+              [](Cfg& c) -> double& { return c.gait.mpc.max_step_length_m; });
+  add<double>(v, "gait.mpc.max_step_width_m", "m", 0.01, 1.0,
+              "largest outward lateral distance between consecutive footsteps (reach constraint)",
+              [](Cfg& c) -> double& { return c.gait.mpc.max_step_width_m; });
   // Whole-body QP (layer 1).
   add<double>(v, "wbc.friction_mu", "-", 0.01, 2.0,
               "linearised friction pyramid coefficient (keep below the true ground friction)",
@@ -179,14 +202,23 @@ std::vector<ParamSpec> build_specs() {
   add<double>(v, "wbc.w_swing_rotation", "-", 0.0, 1e6,
               "cost weight of swing-foot angular acceleration tracking",
               [](Cfg& c) -> double& { return c.wbc.w_swing_rotation; });
-  add<double>(v, "wbc.upper_kp", "N m/rad", 0.0, 5000.0, "upper-body posture PD stiffness",
+  add<double>(v, "wbc.upper_acc_kp", "1/s^2", 0.0, 1e4,
+              "upper-body posture: acceleration PD stiffness, realised through the full model",
+              [](Cfg& c) -> double& { return c.wbc.upper_acc_kp; });
+  add<double>(v, "wbc.upper_acc_kd", "1/s", 0.0, 1e3, "upper-body posture: acceleration PD damping",
+              [](Cfg& c) -> double& { return c.wbc.upper_acc_kd; });
+  add<double>(v, "wbc.upper_kp", "N m/rad", 0.0, 5000.0,
+              "optional joint-level upper-body PD stiffness on top (oscillates light arm joints under delay)",
               [](Cfg& c) -> double& { return c.wbc.upper_kp; });
-  add<double>(v, "wbc.upper_kd", "N m s/rad", 0.0, 500.0, "upper-body posture PD damping",
+  add<double>(v, "wbc.upper_kd", "N m s/rad", 0.0, 500.0, "optional joint-level upper-body PD damping",
               [](Cfg& c) -> double& { return c.wbc.upper_kd; });
   // Facade.
   add<bool>(v, "controller.com_height_from_model", "-", 0, 1,
             "use the CoM height of the nominal posture (robot.yaml) as z0 instead of gait.mpc.com_height_m",
             [](Cfg& c) -> bool& { return c.com_height_from_model; });
+  add<double>(v, "controller.com_height_offset_m", "m", -0.2, 0.05,
+              "added to the model's CoM height (negative: more bent knees, longer reach)",
+              [](Cfg& c) -> double& { return c.com_height_offset_m; });
   return v;
 }
 

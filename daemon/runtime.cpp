@@ -642,7 +642,8 @@ RequestOutcome Runtime::apply_config(const control::ControllerConfig& next) {
   if (arm_intent_.load() || controller_active(s)) {
     server_owns_controller_.store(false);
     return wrong_state(
-        "gait.mpc.* and controller.com_height_from_model re-factor the footstep MPC: change them "
+        "gait.mpc.*, controller.com_height_from_model and controller.com_height_offset_m "
+        "re-factor the footstep MPC: change them "
         "while the controller is disarmed (ready, damping or estop)",
         s);
   }

@@ -241,7 +241,7 @@ ScenarioReport run_scenario(const sim::Scenario& scenario, const control::Contro
     std::fprintf(
         log,
         "t_s,com_x,com_y,com_z,com_vx,com_vy,com_vz,left_x,left_y,right_x,right_y,next_step_x,"
-        "next_step_y,cmd_vx,cmd_vy,cmd_wz,phase,support,status\n");
+        "next_step_y,cmd_vx,cmd_vy,cmd_wz,phase,support,status,qp_status,qp_iterations\n");
   }
   const auto wall0 = std::chrono::steady_clock::now();
   std::size_t k = 0;
@@ -292,14 +292,16 @@ ScenarioReport run_scenario(const sim::Scenario& scenario, const control::Contro
       const control::GaitOutput& g = controller.gait();
       std::fprintf(log,
                    "%.4f,%.5f,%.5f,%.5f,%.5f,%.5f,%.5f,%.5f,%.5f,%.5f,%.5f,%.5f,%.5f,%.4f,%.4f,%."
-                   "4f,%s,%s,%s\n",
+                   "4f,%s,%s,%s,%s,%d\n",
                    t + dt, truth.com_m[0], truth.com_m[1], truth.com_m[2],
                    truth.com_velocity_m_s[0], truth.com_velocity_m_s[1], truth.com_velocity_m_s[2],
                    truth.left_sole.translation[0], truth.left_sole.translation[1],
                    truth.right_sole.translation[0], truth.right_sole.translation[1],
                    g.plan.footstep_m[1].x(), g.plan.footstep_m[1].y(), c.vx_m_s, c.vy_m_s,
                    c.wz_rad_s, control::to_string(g.phase),
-                   g.support == control::Support::kLeft ? "left" : "right", control::to_string(st));
+                   g.support == control::Support::kLeft ? "left" : "right", control::to_string(st),
+                   control::qp::to_string(controller.wbc().qp_status()),
+                   controller.wbc().qp_info().iterations);
     }
     // Fall: base below 60 % of its start height, tilt over 45°, or a non-foot link on the ground.
     const char* reason = nullptr;

@@ -66,6 +66,14 @@ gait:
     weight_footstep_delta:
       x: 10  # a number in [0, 1e+06] 1/m^2; Q_dp: step-to-step change vs the reference (Eq. 16) (x)
       y: 10  # a number in [0, 1e+06] 1/m^2; Q_dp: step-to-step change vs the reference (Eq. 16) (y)
+    friction_constraint: false  # true or false; constrain |p_com - p_base| <= mu z0 at the phase ends (inner octagon, QP)
+    friction_mu: 0.6  # a number in [0.01, 2]; mu of the footstep friction constraint (a design margin, not the ground's friction)
+    friction_at_touchdown: true  # true or false; friction constraint also at the start of each planned phase
+    crossing_constraint: false  # true or false; keep consecutive footsteps at least min_step_width_m apart laterally (no leg crossing)
+    min_step_width_m: 0.11  # a number in [0, 0.5] m; smallest lateral distance between consecutive footsteps (crossing constraint)
+    reach_constraint: false  # true or false; keep every step inside the kinematic box below
+    max_step_length_m: 0.22  # a number in [0.01, 1] m; largest forward/backward step in the heading frame (reach constraint)
+    max_step_width_m: 0.27  # a number in [0.01, 1] m; largest outward lateral distance between consecutive footsteps (reach constraint)
 wbc:
   friction_mu: 0.6  # a number in [0.01, 2]; linearised friction pyramid coefficient (keep below the true ground friction)
   yaw_friction_mu: 0.02  # a number in [0, 0.5] m; mu_rot: |m_z| <= mu_rot f_z
@@ -81,7 +89,10 @@ wbc:
   w_sigma: 1000  # a number in [0.001, 1e+08]; cost weight of the CoM dynamics slack sigma
   w_swing: 10  # a number in [0, 1e+06]; cost weight of swing-foot linear acceleration tracking
   w_swing_rotation: 10  # a number in [0, 1e+06]; cost weight of swing-foot angular acceleration tracking
-  upper_kp: 60  # a number in [0, 5000] N m/rad; upper-body posture PD stiffness
-  upper_kd: 1  # a number in [0, 500] N m s/rad; upper-body posture PD damping
+  upper_acc_kp: 400  # a number in [0, 10000] 1/s^2; upper-body posture: acceleration PD stiffness, realised through the full model
+  upper_acc_kd: 40  # a number in [0, 1000] 1/s; upper-body posture: acceleration PD damping
+  upper_kp: 0  # a number in [0, 5000] N m/rad; optional joint-level upper-body PD stiffness on top (oscillates light arm joints under delay)
+  upper_kd: 0  # a number in [0, 500] N m s/rad; optional joint-level upper-body PD damping
 controller:
   com_height_from_model: true  # true or false; use the CoM height of the nominal posture (robot.yaml) as z0 instead of gait.mpc.com_height_m
+  com_height_offset_m: -0.03  # a number in [-0.2, 0.05] m; added to the model's CoM height (negative: more bent knees, longer reach)

@@ -67,7 +67,8 @@ TEST(Params, SetAndGetRoundTripEveryField) {
 }
 
 // The registry never offers a value the layers refuse (one parameter at a time, except the
-// documented cross-field condition swing_freeze_s < step_duration_s).
+// documented cross-field conditions swing_freeze_s < step_duration_s and
+// min_step_width_m <= max_step_width_m).
 TEST(Params, RegistryBoundsAreAcceptedByTheLayers) {
   for (const ParamSpec& s : controller_param_specs()) {
     for (const double v : {s.min, s.max}) {
@@ -78,6 +79,12 @@ TEST(Params, RegistryBoundsAreAcceptedByTheLayers) {
         continue;
       }
       if (s.name == "gait.mpc.step_duration_s" && v <= c.gait.swing_freeze_s) {
+        EXPECT_THROW(validate(c), ParamError);
+        continue;
+      }
+      // Cross-field: min_step_width_m <= max_step_width_m.
+      if ((s.name == "gait.mpc.min_step_width_m" || s.name == "gait.mpc.max_step_width_m") &&
+          c.gait.mpc.min_step_width_m > c.gait.mpc.max_step_width_m) {
         EXPECT_THROW(validate(c), ParamError);
         continue;
       }
