@@ -16,8 +16,8 @@ set(COMAND_SYSTEMD_NETWORK_DIR "lib/systemd/network" CACHE STRING
     "Where systemd-networkd .network/.netdev files are installed")
 set(COMAND_SYSUSERS_DIR "lib/sysusers.d" CACHE STRING "Where the sysusers.d entry is installed")
 set(COMAND_TMPFILES_DIR "lib/tmpfiles.d" CACHE STRING "Where the tmpfiles.d entry is installed")
-set(COMAND_DAEMON_CONFIG "${PROJECT_SOURCE_DIR}/config/daemon/comand.yaml" CACHE FILEPATH
-    "comand configuration installed as <sysconfdir>/comand/comand.yaml (skipped when missing)")
+set(COMAND_DAEMON_CONFIG "" CACHE FILEPATH
+    "comand configuration installed as <sysconfdir>/comand/comand.yaml (default: generated from systemd/config/comand.yaml.in)")
 
 if(COMAND_INSTALL_SYSTEMD)
   # Absolute paths written into the generated files.
@@ -25,7 +25,7 @@ if(COMAND_INSTALL_SYSTEMD)
   set(COMAND_DATA_CONFIG_DIR "${CMAKE_INSTALL_FULL_DATADIR}/comand/config")
 
   set(_gen ${PROJECT_BINARY_DIR}/systemd)
-  foreach(_in comand.service coman-sim.service comand.tmpfiles config/coman_sim.yaml)
+  foreach(_in comand.service coman-sim.service comand.tmpfiles config/coman_sim.yaml config/comand.yaml)
     configure_file(${PROJECT_SOURCE_DIR}/systemd/${_in}.in ${_gen}/${_in} @ONLY)
   endforeach()
 
@@ -42,6 +42,13 @@ if(COMAND_INSTALL_SYSTEMD)
   # Configuration: coman-sim's with absolute paths into the installed tree; comand's as written.
   install(FILES ${_gen}/config/coman_sim.yaml
           DESTINATION ${CMAKE_INSTALL_SYSCONFDIR}/comand COMPONENT config)
-  install(FILES ${COMAND_DAEMON_CONFIG} DESTINATION ${CMAKE_INSTALL_SYSCONFDIR}/comand
-          RENAME comand.yaml OPTIONAL COMPONENT config)
+  if(COMAND_DAEMON_CONFIG)
+    install(FILES ${COMAND_DAEMON_CONFIG} DESTINATION ${CMAKE_INSTALL_SYSCONFDIR}/comand
+            RENAME comand.yaml COMPONENT config)
+  else()
+    install(FILES ${_gen}/config/comand.yaml DESTINATION ${CMAKE_INSTALL_SYSCONFDIR}/comand
+            COMPONENT config)
+  endif()
+  install(FILES ${PROJECT_SOURCE_DIR}/config/controller/coman.yaml
+          DESTINATION ${CMAKE_INSTALL_SYSCONFDIR}/comand RENAME gains.yaml COMPONENT config)
 endif()

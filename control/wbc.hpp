@@ -68,8 +68,11 @@ struct WbcParams {
   // for the heavy waist makes the light arm joints oscillate under sensor delay.
   double upper_kp = 0.0;
   double upper_kd = 0.0;
-  double upper_acc_kp = 400.0;  // 1/s²
-  double upper_acc_kd = 40.0;   // 1/s
+  // 100 / 20: through the CAN HAL the upper-body drives run at 250 Hz (rate_divider 4, stale
+  // samples and torques held 4 ms); 400 / 40 walked without the HAL but made the QP infeasible
+  // within two steps through it (docs/daemon.md). Both paths pass every walking scenario at 100/20.
+  double upper_acc_kp = 100.0;  // 1/s²
+  double upper_acc_kd = 20.0;   // 1/s
 };
 
 // Validates bounds; throws std::invalid_argument naming the parameter and its value.

@@ -89,8 +89,8 @@ wbc:
   w_sigma: 1000  # a number in [0.001, 1e+08]; cost weight of the CoM dynamics slack sigma
   w_swing: 10  # a number in [0, 1e+06]; cost weight of swing-foot linear acceleration tracking
   w_swing_rotation: 10  # a number in [0, 1e+06]; cost weight of swing-foot angular acceleration tracking
-  upper_acc_kp: 400  # a number in [0, 10000] 1/s^2; upper-body posture: acceleration PD stiffness, realised through the full model
-  upper_acc_kd: 40  # a number in [0, 1000] 1/s; upper-body posture: acceleration PD damping
+  upper_acc_kp: 100  # a number in [0, 10000] 1/s^2; upper-body posture: acceleration PD stiffness, realised through the full model
+  upper_acc_kd: 20  # a number in [0, 1000] 1/s; upper-body posture: acceleration PD damping
   upper_kp: 0  # a number in [0, 5000] N m/rad; optional joint-level upper-body PD stiffness on top (oscillates light arm joints under delay)
   upper_kd: 0  # a number in [0, 500] N m s/rad; optional joint-level upper-body PD damping
 controller:
