@@ -20,6 +20,17 @@
 
 namespace comand::control {
 
+// The estimator settings the controller runs with by default: the raw-sensor defaults of
+// EstimatorParams plus the complementary filters on the IMU orientation (0.1 s) and the joint
+// positions (20 ms), which keep the closed loop stable under the paper's sensor noise (IMU 3°,
+// encoders 1°) at no lag for consistent data.
+[[nodiscard]] inline EstimatorParams default_controller_estimator_params() noexcept {
+  EstimatorParams p;
+  p.orientation_time_constant_s = 0.1;
+  p.joint_position_time_constant_s = 0.02;
+  return p;
+}
+
 struct ControllerConfig {
   double period_s = 0.001;
   // Use the CoM height of the nominal standing posture (robot.yaml) as the LIPM height z0,
@@ -28,7 +39,7 @@ struct ControllerConfig {
   // Added to the model's CoM height when com_height_from_model (negative: walk and stand with
   // more bent knees than the nominal posture, which leaves the legs reach for longer steps), m.
   double com_height_offset_m = -0.03;
-  EstimatorParams estimator{};
+  EstimatorParams estimator = default_controller_estimator_params();
   GaitParams gait{};
   WbcParams wbc{};
 };

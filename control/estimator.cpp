@@ -58,7 +58,8 @@ StateEstimator::StateEstimator(const Model& model, const RobotIndices& indices, 
       data_(model),
       q_rel_(model.neutral_configuration()),
       v_rel_(Eigen::VectorXd::Zero(model.nv())),
-      qd_filtered_(Eigen::VectorXd::Zero(model.num_joints())) {
+      qd_filtered_(Eigen::VectorXd::Zero(model.num_joints())),
+      q_filtered_(Eigen::VectorXd::Zero(model.num_joints())) {
   validate(params);
   const auto check_frame = [&](int frame, const char* what) {
     if (frame < 0 || frame >= model.num_frames()) {
@@ -157,7 +158,18 @@ EstimatorStatus StateEstimator::update(const EstimatorInput& in, EstimatorOutput
   } else {
     v_rel_.tail(static_cast<Eigen::Index>(n)) = qdj;
   }
-  q_rel_.tail(static_cast<Eigen::Index>(n)) = qj;
+  if (params_.joint_position_time_constant_s > 0.0 && !first_sample_) {
+    // Predict with the joint rates (trapezoid of the previous and the current rate), correct
+    // towards the encoders.
+    const double alpha = dt / (params_.joint_position_time_constant_s + dt);
+    for (Eigen::Index j = 0; j < static_cast<Eigen::Index>(n); ++j) {
+      const double predicted =
+          q_filtered_(j) + 0.5 * dt * (qd_filtered_(j) + v_rel_(model_.nv() - static_cast<Eigen::Index>(n) + j));
+      q_rel_(model_.nq() - static_cast<Eigen::Index>(n) + j) = predicted + alpha * (qj(j) - predicted);
+    }
+  } else {
+    q_rel_.tail(static_cast<Eigen::Index>(n)) = qj;
+  }
   if (forward_kinematics(model_, data_, q_rel_, v_rel_) != DynamicsStatus::ok ||
       center_of_mass(model_, data_) != DynamicsStatus::ok) {
     return reject(EstimatorStatus::kinematics_failed);
@@ -176,6 +188,7 @@ EstimatorStatus StateEstimator::update(const EstimatorInput& in, EstimatorOutput
     r_dot[f] = vel.head<3>();
   }
   qd = v_rel_.tail(static_cast<Eigen::Index>(n));
+  q_filtered_ = q_rel_.tail(static_cast<Eigen::Index>(n));
 
   // Orientation: world_R_base = world_R_imu · imu_R_base; gyro rotated into the base frame.
   const Eigen::Quaterniond q_imu = in.imu_orientation.normalized();
@@ -302,7 +315,7 @@ EstimatorStatus StateEstimator::update(const EstimatorInput& in, EstimatorOutput
   // Outputs.
   out.q.head<3>() = position;
   out.q.segment<4>(3) = base_orientation_.coeffs();
-  out.q.tail(static_cast<Eigen::Index>(n)) = qj;
+  out.q.tail(static_cast<Eigen::Index>(n)) = q_filtered_;
   out.v.head<3>() = R.transpose() * velocity;
   out.v.segment<3>(3) = omega;
   out.v.tail(static_cast<Eigen::Index>(n)) = qd;

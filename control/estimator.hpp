@@ -47,6 +47,9 @@ struct EstimatorParams {
   double kf_initial_position_std_m = 0.01;   // covariance at reset
   double kf_initial_velocity_std_m_s = 0.1;  // covariance at reset (velocity starts at zero)
   double max_imu_quaternion_norm_error = 0.1;  // | |q_imu| − 1 | above this: invalid input
+  // Complementary filter on joint positions: integrate the measured joint rates, pull towards
+  // the encoders with this time constant (lag-free for consistent data); 0: encoders as is.
+  double joint_position_time_constant_s = 0.0;
 };
 
 // Registration of the tunable double parameters: name, unit, bounds (inclusive) and doc.
@@ -60,7 +63,7 @@ struct EstimatorParamInfo {
   double EstimatorParams::* field;
 };
 
-inline constexpr std::array<EstimatorParamInfo, 8> kEstimatorParamInfo{{
+inline constexpr std::array<EstimatorParamInfo, 9> kEstimatorParamInfo{{
     {"orientation_time_constant_s", "s", 0.0, 10.0,
      "complementary filter time constant (gyro integration pulled towards the IMU orientation); 0 = IMU as is",
      &EstimatorParams::orientation_time_constant_s},
@@ -78,6 +81,9 @@ inline constexpr std::array<EstimatorParamInfo, 8> kEstimatorParamInfo{{
      &EstimatorParams::kf_initial_velocity_std_m_s},
     {"max_imu_quaternion_norm_error", "-", 0.0, 0.9, "IMU quaternions whose norm is further than this from 1 are refused",
      &EstimatorParams::max_imu_quaternion_norm_error},
+    {"joint_position_time_constant_s", "s", 0.0, 1.0,
+     "complementary filter on joint positions (joint rates integrated, pulled towards the encoders); 0 = encoders as is",
+     &EstimatorParams::joint_position_time_constant_s},
 }};
 
 // Throws std::invalid_argument naming the parameter, its value and the bounds (non-finite included).
@@ -163,6 +169,7 @@ class StateEstimator {
   Eigen::VectorXd q_rel_;   // nq: base at identity, measured joints
   Eigen::VectorXd v_rel_;   // nv: zero base twist, (filtered) joint rates
   Eigen::VectorXd qd_filtered_;
+  Eigen::VectorXd q_filtered_;  // joint positions as used (filtered), last accepted sample
 
   bool reset_done_ = false;
   bool first_sample_ = true;

@@ -642,3 +642,58 @@ TEST(Estimator, InvalidInputIsRefusedWithoutSideEffects) {
 
 }  // namespace
 }  // namespace comand::control
+
+namespace comand::control {
+namespace {
+
+// Joint-position complementary filter: lag-free on consistent encoder/rate data (the smooth first
+// stance of the trajectory), and it cuts white encoder noise.
+TEST(Estimator, JointPositionFilterIsExactOnConsistentDataAndCutsEncoderNoise) {
+  const Robot& rb = robot();
+  const std::vector<Sample>& samples = trajectory_samples();
+  const Trajectory traj;
+  const int n = rb.model.num_joints();
+  EstimatorParams p{.use_kalman = false};
+  p.joint_position_time_constant_s = 0.02;
+  const Eigen::VectorXd guess = place_frame(rb.indices.nominal_q, Trajectory::sole(kRight), traj.right_anchor);
+  {
+    StateEstimator est(rb.model, rb.indices, p);
+    ASSERT_EQ(est.reset(guess, {false, true}), EstimatorStatus::ok);
+    EstimatorOutput out(rb.model);
+    double worst = 0.0;
+    for (std::size_t k = 0; 0.001 * static_cast<double>(k) < traj.t_right_end; ++k) {
+      const Sample& s = samples[k];
+      ASSERT_EQ(est.update(s.sensors.input(0.001, s.contact), out), EstimatorStatus::ok);
+      worst = std::max(worst, (out.q.tail(n) - s.q.tail(n)).cwiseAbs().maxCoeff());
+    }
+    std::printf("joint position filter, exact data: worst joint error %.2e rad\n", worst);
+    EXPECT_LT(worst, 1e-6);  // trapezoidal integration of smooth rates: O(dt²) per step, pulled back
+  }
+  // 1° white encoder noise: the filtered joints are several times closer to the truth.
+  std::mt19937_64 rng(7);
+  std::normal_distribution<double> noise(0.0, 0.01745);
+  double raw_sq = 0.0, filtered_sq = 0.0;
+  int count = 0;
+  StateEstimator est(rb.model, rb.indices, p);
+  ASSERT_EQ(est.reset(guess, {false, true}), EstimatorStatus::ok);
+  EstimatorOutput out(rb.model);
+  for (std::size_t k = 0; 0.001 * static_cast<double>(k) < traj.t_right_end; ++k) {
+    const Sample& s = samples[k];
+    Sensors noisy = s.sensors;
+    for (double& q : noisy.qj) q += noise(rng);
+    ASSERT_EQ(est.update(noisy.input(0.001, s.contact), out), EstimatorStatus::ok);
+    if (k < 200) continue;  // let the filter settle
+    for (int j = 0; j < n; ++j) {
+      raw_sq += std::pow(noisy.qj[static_cast<std::size_t>(j)] - s.q(7 + j), 2);
+      filtered_sq += std::pow(out.q(7 + j) - s.q(7 + j), 2);
+      ++count;
+    }
+  }
+  const double raw = std::sqrt(raw_sq / count), filtered = std::sqrt(filtered_sq / count);
+  std::printf("joint position filter, 1 deg noise: RMS %.4f rad raw, %.4f rad filtered\n", raw, filtered);
+  EXPECT_NEAR(raw, 0.01745, 0.001);
+  EXPECT_LT(filtered, raw / 4.0);  // white noise through a first-order filter: sqrt(α / (2 − α)) ≈ 0.16
+}
+
+}  // namespace
+}  // namespace comand::control

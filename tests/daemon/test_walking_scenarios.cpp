@@ -76,7 +76,8 @@ INSTANTIATE_TEST_SUITE_P(
 // Paper section V (Fig. 5): disturbances and model errors while walking at 0.2 m/s.
 INSTANTIATE_TEST_SUITE_P(
     Robustness, WalkingScenario,
-    ::testing::Values(WalkCase{"delay_10ms.yaml", 0.2, 0.0}, WalkCase{"backpack_1kg.yaml", 0.2, 0.0},
+    ::testing::Values(WalkCase{"delay_10ms.yaml", 0.2, 0.0}, WalkCase{"sensor_noise.yaml", 0.2, 0.0},
+                      WalkCase{"backpack_1kg.yaml", 0.2, 0.0},
                       WalkCase{"friction_change.yaml", 0.2, 0.0},
                       WalkCase{"push_recovery.yaml", 0.2, 0.0}),
     [](const ::testing::TestParamInfo<WalkCase>& p) {
