@@ -3,6 +3,7 @@
 #include <algorithm>
 #include <chrono>
 #include <cmath>
+#include <numbers>
 #include <stdexcept>
 #include <string>
 
@@ -61,6 +62,14 @@ void validate(const GaitParams& p) {
   require(std::isfinite(p.swing_clearance_m) && p.swing_clearance_m >= 0.0 &&
               p.swing_clearance_m <= 0.3,
           "swing_clearance_m", p.swing_clearance_m, "in [0, 0.3] m");
+  require(std::isfinite(p.max_terrain_tilt_rad) && p.max_terrain_tilt_rad >= 0.0 &&
+              p.max_terrain_tilt_rad <= 0.8,
+          "max_terrain_tilt_rad", p.max_terrain_tilt_rad, "in [0, 0.8] rad");
+  require(std::isfinite(p.heading_gain) && p.heading_gain >= 0.0 && p.heading_gain <= 10.0,
+          "heading_gain", p.heading_gain, "in [0, 10] 1/s");
+  require(std::isfinite(p.max_heading_correction_radps) && p.max_heading_correction_radps >= 0.0 &&
+              p.max_heading_correction_radps <= 2.0,
+          "max_heading_correction_radps", p.max_heading_correction_radps, "in [0, 2] rad/s");
   require(std::isfinite(p.swing_freeze_s) && p.swing_freeze_s >= 0.0 &&
               p.swing_freeze_s < p.mpc.step_duration_s,
           "swing_freeze_s", p.swing_freeze_s, "in [0, step_duration_s) s");
@@ -90,6 +99,8 @@ Eigen::Vector3d GaitGenerator::feet_midpoint(const GaitInput& in) const noexcept
 
 void GaitGenerator::reset(const GaitInput& in) noexcept {
   steps_ = 0;
+  ground_normal_ = Eigen::Vector3d::UnitZ();
+  ground_tilt_ = Eigen::Quaterniond::Identity();
   enter_standing(in);
   // Start the standing reference from the measured CoM so re-arming does not jump.
   shift_p0_ = in.com_p;
@@ -111,6 +122,8 @@ void GaitGenerator::enter_standing(const GaitInput& in) noexcept {
       std::atan2(std::sin(yaw_of(in.foot[kLeft].q)) + std::sin(yaw_of(in.foot[kRight].q)),
                  std::cos(yaw_of(in.foot[kLeft].q)) + std::cos(yaw_of(in.foot[kRight].q)));
   base_q0_ = base_q1_ = yaw_rotation(yaw);
+  heading_ref_rad_ = yaw;
+  heading_correction_radps_ = 0.0;
 }
 
 void GaitGenerator::enter_start_shift(const GaitInput& in) noexcept {
@@ -147,12 +160,18 @@ void GaitGenerator::enter_single_support(const GaitInput& in, Support support,
   const int stance = side_index(support);
   const int swing = 1 - stance;
   stance_heading_rad_ = yaw_of(in.foot[stance].q);
-  const double wz = (stop_countdown_ >= 0 || !in.walk) ? 0.0 : in.command.wz_radps;
+  const double heading_error = std::remainder(heading_ref_rad_ - stance_heading_rad_, 2.0 * std::numbers::pi);
+  heading_correction_radps_ =
+      std::clamp(params_.heading_gain * heading_error, -params_.max_heading_correction_radps,
+                 params_.max_heading_correction_radps);
+  const double wz = ((stop_countdown_ >= 0 || !in.walk) ? 0.0 : in.command.wz_radps) +
+                    heading_correction_radps_;
   base_q0_ = base_q1_;  // continue from the previous reference
   base_q1_ = yaw_rotation(stance_heading_rad_ + wz * phase_duration_s_);
   swing_.start(in.foot[swing].p, phase_duration_s_, params_.swing_freeze_s);
   swing_ground_z_ = in.foot[stance].p.z();
   swing_q0_ = in.foot[swing].q;
+
   com_height_ground_z_ = in.foot[stance].p.z();
 }
 
@@ -218,6 +237,9 @@ void GaitGenerator::update(const GaitInput& in, double dt_s, GaitOutput& out) no
   } else {
     double_support_outputs(in, out);
   }
+  if (phase_ != GaitPhase::kStanding && in.walk && stop_countdown_ < 0) {
+    heading_ref_rad_ = std::remainder(heading_ref_rad_ + in.command.wz_radps * dt_s, 2.0 * std::numbers::pi);
+  }
   out.phase = phase_;
   out.support = support_;
   out.phase_time_s = phase_time_s_;
@@ -267,7 +289,7 @@ void GaitGenerator::single_support_outputs(const GaitInput& in, double dt_s,
   mi.remaining_s = std::clamp(phase_duration_s_ - phase_time_s_, 1e-6, phase_duration_s_);
   mi.command_vx_mps = stopping ? 0.0 : in.command.vx_mps;
   mi.command_vy_mps = stopping ? 0.0 : in.command.vy_mps;
-  mi.command_wz_radps = stopping ? 0.0 : in.command.wz_radps;
+  mi.command_wz_radps = (stopping ? 0.0 : in.command.wz_radps) + heading_correction_radps_;
   const auto t0 = std::chrono::steady_clock::now();
   out.mpc_status = mpc_.solve(mi, plan_);
   out.mpc_time_us = std::chrono::duration<double, std::micro>(std::chrono::steady_clock::now() - t0).count();
@@ -290,6 +312,30 @@ void GaitGenerator::single_support_outputs(const GaitInput& in, double dt_s,
   if (out.mpc_status == FootstepMpcStatus::kOk) {
     target.head<2>() = plan_.footstep_m[1];
   }
+  // The ground under the next footstep is guessed as the plane of the stance sole: its tilt less
+  // a small dead band (a foot that has just landed, or rolls on its edge, is not the terrain),
+  // limited, low-passed over ~0.1 s.
+  {
+    const Eigen::Vector3d n = in.foot[stance].q * Eigen::Vector3d::UnitZ();
+    const double tilt = std::acos(std::clamp(n.z(), -1.0, 1.0));
+    Eigen::Vector3d used = Eigen::Vector3d::UnitZ();
+    const double kDeadBand = 0.05;
+    if (tilt > kDeadBand) {
+      const Eigen::Vector3d axis = Eigen::Vector3d::UnitZ().cross(n).normalized();
+      used = Eigen::AngleAxisd(std::min(tilt - kDeadBand, params_.max_terrain_tilt_rad), axis) *
+             Eigen::Vector3d::UnitZ();
+    }
+    const double alpha = dt_s / (0.1 + dt_s);
+    ground_normal_ = (ground_normal_ + alpha * (used - ground_normal_)).normalized();
+    ground_tilt_ = Eigen::Quaterniond::FromTwoVectors(Eigen::Vector3d::UnitZ(), ground_normal_);
+    ground_point_ = in.foot[stance].p;
+  }
+  // Landing height on the stance sole's plane: n · (p − p_stance) = 0.
+  if (ground_normal_.z() > 0.1) {
+    target.z() = ground_point_.z() - (ground_normal_.x() * (target.x() - ground_point_.x()) +
+                                      ground_normal_.y() * (target.y() - ground_point_.y())) /
+                                         ground_normal_.z();
+  }
   Sample3 ref = swing_.advance(target, dt_s);
   const Sample1 arc =
       swing_height(phase_time_s_ + dt_s, phase_duration_s_, params_.swing_clearance_m);
@@ -300,7 +346,8 @@ void GaitGenerator::single_support_outputs(const GaitInput& in, double dt_s,
   const double target_yaw =
       out.mpc_status == FootstepMpcStatus::kOk ? plan_.heading_rad[1] : yaw_of(swing_q0_);
   const OrientationSample foot_ref =
-      slerp(swing_q0_, yaw_rotation(target_yaw), min_jerk(phase_time_s_ + dt_s, phase_duration_s_));
+      slerp(swing_q0_, ground_tilt_ * yaw_rotation(target_yaw),
+            min_jerk(phase_time_s_ + dt_s, phase_duration_s_));
   const FootMeasurement& f = in.foot[swing];
   out.foot_acc[swing].head<3>() =
       pd_acceleration(ref, f.p, f.v, params_.swing_kp, params_.swing_kd);

@@ -51,6 +51,15 @@ struct GaitParams {
                                     // until the feet are side by side (at most 6 more)
   double swing_clearance_m = 0.04;  // z_cl, apex of the swing arc (Eq. 8)
   double swing_freeze_s = 0.06;     // the footstep target is frozen this long before touchdown
+  // Blind landing on non-level ground: the swing foot lands on the plane of the stance sole
+  // (height at the footstep and orientation), its tilt limited to this; 0: always level ground.
+  double max_terrain_tilt_rad = 0.35;
+  // Heading hold: the commanded yaw rate is integrated into a heading reference, and each phase's
+  // yaw rate is corrected by heading_gain × (reference − stance heading), at most
+  // max_heading_correction_radps (feet that slip in yaw, on slopes or low friction, no longer
+  // turn the walk). 0: off.
+  double heading_gain = 1.0;                 // 1/s
+  double max_heading_correction_radps = 0.3;
   // PD gains (stiffness 1/s², damping 1/s).
   Eigen::Vector3d com_kp{100.0, 100.0, 100.0};  // x-y used while standing / shifting only
   Eigen::Vector3d com_kd{20.0, 20.0, 20.0};
@@ -154,8 +163,15 @@ class GaitGenerator {
   // Swing foot.
   SwingReference swing_;
   double swing_ground_z_ = 0.0;  // assumed landing height (blind: the stance foot's)
+  // Blind terrain guess: the plane of the stance sole (point, unit normal, world), clamped to
+  // max_terrain_tilt_rad. The swing foot lands on it, parallel to it.
+  Eigen::Vector3d ground_point_ = Eigen::Vector3d::Zero();
+  Eigen::Vector3d ground_normal_ = Eigen::Vector3d::UnitZ();
+  Eigen::Quaterniond ground_tilt_ = Eigen::Quaterniond::Identity();  // e_z → ground_normal_
   Eigen::Quaterniond swing_q0_ = Eigen::Quaterniond::Identity();
   double stance_heading_rad_ = 0.0;   // θ[0] of the current phase
+  double heading_ref_rad_ = 0.0;      // integrated yaw-rate command (heading hold)
+  double heading_correction_radps_ = 0.0;  // added to the commanded yaw rate this phase
   double com_height_ground_z_ = 0.0;  // ground height the CoM height z0 refers to
   FootstepPlan plan_{};
 };

@@ -79,7 +79,8 @@ INSTANTIATE_TEST_SUITE_P(
     ::testing::Values(WalkCase{"delay_10ms.yaml", 0.2, 0.0}, WalkCase{"sensor_noise.yaml", 0.2, 0.0},
                       WalkCase{"backpack_1kg.yaml", 0.2, 0.0},
                       WalkCase{"friction_change.yaml", 0.2, 0.0},
-                      WalkCase{"push_recovery.yaml", 0.2, 0.0}),
+                      WalkCase{"push_recovery.yaml", 0.2, 0.0},
+                      WalkCase{"slope_15deg.yaml", 0.2, 0.0}),
     [](const ::testing::TestParamInfo<WalkCase>& p) {
       std::string n = p.param.file;
       return n.substr(0, n.find('.'));
