@@ -6,6 +6,7 @@
 #include <gtest/gtest.h>
 
 #include <cmath>
+#include <cstdio>
 #include <stdexcept>
 #include <vector>
 
@@ -213,6 +214,87 @@ TEST(GaitGenerator, DoubleSupportWeightsTheFootNearerTheCoM) {
   gait.update(world.in, kDt, out);
   EXPECT_GT(out.support_weight[kLeft], out.support_weight[kRight]);
   EXPECT_NEAR(out.support_weight[kLeft] + out.support_weight[kRight], 1.0, 1e-12);
+}
+
+// Blind walking up a 10° slope in the ideal world: a landed foot takes the ground's pose (it
+// conforms, as a compliant ankle does). The swing foot lands on the plane of the stance sole: at
+// touchdown its height is the ground's within a few mm and its tilt within the dead band, where a
+// level-ground guess misses by the rise of the step.
+TEST(GaitGenerator, SwingFootLandsOnThePlaneOfTheStanceSole) {
+  const double slope = 10.0 * M_PI / 180.0;
+  const Eigen::Quaterniond ground_q(Eigen::AngleAxisd(-slope, Eigen::Vector3d::UnitY()));
+  auto ground_z = [&](double x) { return std::tan(slope) * x; };
+  for (const double max_tilt : {0.35, 0.0}) {
+    GaitParams p = params();
+    p.max_terrain_tilt_rad = max_tilt;
+    GaitGenerator gait(p);
+    IdealWorld world(p);
+    for (auto& f : world.in.foot) f.q = ground_q;
+    gait.reset(world.in);
+    GaitOutput out;
+    double worst_dz = 0.0, worst_tilt = 0.0;
+    int touchdowns = 0;
+    Support prev_support = Support::kRight;
+    GaitPhase prev_phase = GaitPhase::kStanding;
+    for (int k = 0; k < 6000; ++k) {
+      world.in.command = {0.2, 0.0, 0.0};
+      world.in.walk = true;
+      gait.update(world.in, kDt, out);
+      if (prev_phase == GaitPhase::kSingleSupport && out.phase == GaitPhase::kSingleSupport &&
+          out.support != prev_support) {
+        FootMeasurement& landed = world.in.foot[side_index(prev_support) == kLeft ? kRight : kLeft];
+        if (k > 2000) {  // after the first steps
+          worst_dz = std::max(worst_dz, std::abs(landed.p.z() - ground_z(landed.p.x())));
+          worst_tilt = std::max(
+              worst_tilt, landed.q.angularDistance(
+                              ground_q * Eigen::Quaterniond(Eigen::AngleAxisd(
+                                             yaw_of(landed.q), Eigen::Vector3d::UnitZ()))));
+          ++touchdowns;
+        }
+        // The ground catches the foot: on the slope, conforming to it.
+        landed.p.z() = ground_z(landed.p.x());
+        landed.q = ground_q * Eigen::Quaterniond(Eigen::AngleAxisd(yaw_of(landed.q), Eigen::Vector3d::UnitZ()));
+        landed.v.setZero();
+        landed.w.setZero();
+      }
+      prev_phase = out.phase;
+      prev_support = out.support;
+      world.integrate(out);
+      // The CoM rides up the slope with the stance foot (the generator holds z0 above it).
+    }
+    std::printf("max terrain tilt %.2f: %d touchdowns, worst height error %.4f m, tilt error %.3f rad\n",
+                max_tilt, touchdowns, worst_dz, worst_tilt);
+    EXPECT_GT(touchdowns, 5);
+    if (max_tilt > 0.0) {
+      EXPECT_LT(worst_dz, 0.006);
+      EXPECT_LT(worst_tilt, 0.05 + 0.01);  // the 0.05 rad dead band
+    } else {
+      EXPECT_GT(worst_dz, 0.01);  // level guess: misses by the rise of the step
+      EXPECT_GT(worst_tilt, slope - 0.01);
+    }
+  }
+}
+
+// Heading hold: both feet slip 0.2 rad in yaw while walking straight; the walk turns back to
+// the commanded (integrated) heading. Without it the new heading is kept.
+TEST(GaitGenerator, HeadingHoldUndoesAYawSlipOfTheFeet) {
+  for (const double gain : {1.0, 0.0}) {
+    GaitParams p = params();
+    p.heading_gain = gain;
+    GaitGenerator gait(p);
+    IdealWorld world(p);
+    gait.reset(world.in);
+    (void)run(gait, world, 3.0, {0.2, 0.0, 0.0}, -1.0);
+    const Eigen::Quaterniond slip(Eigen::AngleAxisd(0.2, Eigen::Vector3d::UnitZ()));
+    for (auto& f : world.in.foot) f.q = slip * f.q;
+    const RunResult r = run(gait, world, 6.0, {0.2, 0.0, 0.0}, -1.0);
+    std::printf("heading gain %.1f: base yaw after the slip %.3f rad\n", gain, r.base_yaw.back());
+    if (gain > 0.0) {
+      EXPECT_NEAR(r.base_yaw.back(), 0.0, 0.03);
+    } else {
+      EXPECT_NEAR(r.base_yaw.back(), 0.2, 0.03);
+    }
+  }
 }
 
 TEST(GaitGenerator, UpdateDoesNotAllocate) {
