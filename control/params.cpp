@@ -104,6 +104,15 @@ std::vector<ParamSpec> build_specs() {
   add<double>(v, "gait.swing_freeze_s", "s", 0.0, 5.0,
               "the footstep target is frozen this long before touchdown (< step_duration_s)",
               [](Cfg& c) -> double& { return c.gait.swing_freeze_s; });
+  add<double>(v, "gait.max_terrain_tilt_rad", "rad", 0.0, 0.8,
+              "limit on the ground tilt guessed from the stance sole (the swing foot lands on that plane)",
+              [](Cfg& c) -> double& { return c.gait.max_terrain_tilt_rad; });
+  add<double>(v, "gait.heading_gain", "1/s", 0.0, 10.0,
+              "heading hold: each step corrects the heading towards the integrated yaw-rate command",
+              [](Cfg& c) -> double& { return c.gait.heading_gain; });
+  add<double>(v, "gait.max_heading_correction_radps", "rad/s", 0.0, 2.0,
+              "heading hold: largest yaw-rate correction",
+              [](Cfg& c) -> double& { return c.gait.max_heading_correction_radps; });
   add_vec<3>(v, "gait.com_kp", "1/s^2", 0.0, 1e4, "CoM PD stiffness (x-y while standing/shifting only)",
              [](Cfg& c) -> Eigen::Vector3d& { return c.gait.com_kp; });
   add_vec<3>(v, "gait.com_kd", "1/s", 0.0, 1e3, "CoM PD damping",

@@ -209,6 +209,12 @@ class DaemonStepper final : public Stepper {
 
 ScenarioReport run_scenario(const sim::Scenario& scenario, const control::ControllerConfig& config,
                             std::FILE* log, const ScenarioRunOptions& options) {
+  if (std::abs(config.period_s - scenario.physics.control_period_s) > 1e-12) {
+    throw std::runtime_error("scenario '" + scenario.name + "': control period " +
+                             std::to_string(scenario.physics.control_period_s) +
+                             " s differs from the controller's " + std::to_string(config.period_s) +
+                             " s");
+  }
   std::unique_ptr<Stepper> stepper;
   if (options.direct) {
     stepper = std::make_unique<DirectStepper>(scenario, config);

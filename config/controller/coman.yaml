@@ -2,7 +2,7 @@
 # an unknown name, a wrong type or a value out of bounds is an error naming the key.
 estimator:
   use_kalman: true  # true or false; fuse accelerometer and leg odometry in a Kalman filter (false: leg odometry only)
-  orientation_time_constant_s: 0  # a number in [0, 10] s; complementary filter time constant (gyro integration pulled towards the IMU orientation); 0 = IMU as is
+  orientation_time_constant_s: 0.1  # a number in [0, 10] s; complementary filter time constant (gyro integration pulled towards the IMU orientation); 0 = IMU as is
   joint_velocity_cutoff_hz: 0  # a number in [0, 1000] Hz; first-order low-pass cutoff on joint velocities; 0 = off
   kf_accel_noise_m_s2: 1  # a number in [1e-06, 100] m/s^2; Kalman process noise: std of the predicted acceleration
   kf_position_noise_m: 0.03  # a number in [1e-06, 10] m; Kalman measurement noise: std of the odometry base position
@@ -10,12 +10,16 @@ estimator:
   kf_initial_position_std_m: 0.01  # a number in [1e-09, 10] m; Kalman initial position std at reset
   kf_initial_velocity_std_m_s: 0.1  # a number in [1e-09, 10] m/s; Kalman initial velocity std at reset
   max_imu_quaternion_norm_error: 0.1  # a number in [0, 0.9]; IMU quaternions whose norm is further than this from 1 are refused
+  joint_position_time_constant_s: 0.02  # a number in [0, 1] s; complementary filter on joint positions (joint rates integrated, pulled towards the encoders); 0 = encoders as is
 gait:
   start_shift_s: 0.4  # a number in [0.05, 5] s; duration of the initial double support that shifts the CoM before the first step
   stop_shift_s: 0.6  # a number in [0.05, 5] s; duration of the final double support that brings the CoM between the feet
   stop_phases: 2  # an integer in [1, 10]; at least this many zero-command steps before stopping (then until the feet are side by side)
   swing_clearance_m: 0.04  # a number in [0, 0.3] m; apex height z_cl of the swing arc (Eq. 8)
   swing_freeze_s: 0.06  # a number in [0, 5] s; the footstep target is frozen this long before touchdown (< step_duration_s)
+  max_terrain_tilt_rad: 0.35  # a number in [0, 0.8] rad; limit on the ground tilt guessed from the stance sole (the swing foot lands on that plane)
+  heading_gain: 1  # a number in [0, 10] 1/s; heading hold: each step corrects the heading towards the integrated yaw-rate command
+  max_heading_correction_radps: 0.3  # a number in [0, 2] rad/s; heading hold: largest yaw-rate correction
   com_kp:
     x: 100  # a number in [0, 10000] 1/s^2; CoM PD stiffness (x-y while standing/shifting only) (x)
     y: 100  # a number in [0, 10000] 1/s^2; CoM PD stiffness (x-y while standing/shifting only) (y)
