@@ -4,7 +4,7 @@
 #
 # Paths follow the install prefix: systemd searches /usr/local/lib/systemd/{system,network} and
 # /usr/local/lib/{sysusers,tmpfiles}.d as well as /usr/lib/.... For a system package configure with
-#   -DCMAKE_INSTALL_PREFIX=/usr -DCMAKE_INSTALL_SYSCONFDIR=/etc
+#   -DCMAKE_INSTALL_PREFIX=/usr     (sysconfdir is then /etc; stage with DESTDIR=...)
 # The unit files name absolute paths (ExecStart=, --config), taken from the configure-time prefix.
 
 include(GNUInstallDirs)
@@ -40,8 +40,16 @@ if(COMAND_INSTALL_SYSTEMD)
           COMPONENT systemd)
 
   # Configuration: coman-sim's with absolute paths into the installed tree; comand's as written.
-  install(FILES ${_gen}/config/coman_sim.yaml
-          DESTINATION ${CMAKE_INSTALL_SYSCONFDIR}/comand COMPONENT config)
-  install(FILES ${COMAND_DAEMON_CONFIG} DESTINATION ${CMAKE_INSTALL_SYSCONFDIR}/comand
-          RENAME comand.yaml OPTIONAL COMPONENT config)
+  # Where the units look for it: GNUInstallDirs maps sysconfdir to /etc for the /usr prefix, while
+  # a relative DESTINATION would land in /usr/etc, so follow the full path when the two differ
+  # (staged installs then use DESTDIR).
+  if(IS_ABSOLUTE "${CMAKE_INSTALL_SYSCONFDIR}"
+     OR NOT CMAKE_INSTALL_FULL_SYSCONFDIR STREQUAL "${CMAKE_INSTALL_PREFIX}/${CMAKE_INSTALL_SYSCONFDIR}")
+    set(_etc_dest "${CMAKE_INSTALL_FULL_SYSCONFDIR}/comand")
+  else()
+    set(_etc_dest "${CMAKE_INSTALL_SYSCONFDIR}/comand")
+  endif()
+  install(FILES ${_gen}/config/coman_sim.yaml DESTINATION ${_etc_dest} COMPONENT config)
+  install(FILES ${COMAND_DAEMON_CONFIG} DESTINATION ${_etc_dest} RENAME comand.yaml OPTIONAL
+          COMPONENT config)
 endif()
