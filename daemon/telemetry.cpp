@@ -322,6 +322,7 @@ TelemetryWriter::TelemetryWriter(TelemetryOptions options) : options_(std::move(
 
 TelemetryWriter::~TelemetryWriter() {
   stop();
+  sink_.reset();  // closes a file still open while the counters it updates are alive
 }
 
 std::filesystem::path TelemetryWriter::file_path(int index) const {
