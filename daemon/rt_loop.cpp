@@ -1,12 +1,16 @@
 #include "daemon/rt_loop.hpp"
 
+#include <linux/capability.h>
 #include <malloc.h>
 #include <pthread.h>
 #include <sched.h>
 #include <spdlog/spdlog.h>
 #include <sys/mman.h>
 #include <sys/prctl.h>
+#include <sys/resource.h>
+#include <sys/syscall.h>
 #include <time.h>
+#include <unistd.h>
 
 #include <algorithm>
 #include <cerrno>
@@ -32,6 +36,17 @@ constexpr std::size_t kMaxPrefaultStackBytes = std::size_t{4} << 20;
 std::string errno_name(int err) {
   const char* name = ::strerrorname_np(err);
   return name != nullptr ? std::string(name) : "errno " + std::to_string(err);
+}
+
+// Whether this thread's effective capability set holds `cap` (capget(2), no libcap needed).
+bool has_effective_capability(int cap) noexcept {
+  __user_cap_header_struct header{};
+  header.version = _LINUX_CAPABILITY_VERSION_3;
+  header.pid = 0;
+  std::array<__user_cap_data_struct, _LINUX_CAPABILITY_U32S_3> data{};
+  if (::syscall(SYS_capget, &header, data.data()) != 0) return false;
+  const auto index = static_cast<std::size_t>(cap / 32);
+  return index < data.size() && (data[index].effective & (1U << (cap % 32))) != 0;
 }
 
 timespec to_timespec(std::int64_t ns) noexcept {
@@ -188,12 +203,22 @@ void RtLoop::start() {
     }
   }
   if (options_.lock_memory) {
-    if (::mlockall(MCL_CURRENT | MCL_FUTURE) == 0) {
+    rlimit limit{};
+    ::getrlimit(RLIMIT_MEMLOCK, &limit);
+    if (limit.rlim_cur != RLIM_INFINITY && !has_effective_capability(CAP_IPC_LOCK)) {
+      // MCL_FUTURE under a finite limit makes later thread stacks and large allocations fail
+      // (EAGAIN) once the limit is reached: do not lock at all.
+      pre.warnings += "mlockall skipped: RLIMIT_MEMLOCK is " +
+                      std::to_string(limit.rlim_cur / 1024) +
+                      " KiB without CAP_IPC_LOCK (future pages could not be locked): running with "
+                      "pageable memory (set LimitMEMLOCK=infinity or grant CAP_IPC_LOCK)\n";
+    } else if (::mlockall(MCL_CURRENT | MCL_FUTURE) == 0) {
       pre.memory_locked = true;
     } else {
       const int err = errno;
       pre.warnings += "mlockall refused (" + errno_name(err) +
-                      "): running with pageable memory (raise LimitMEMLOCK / grant CAP_IPC_LOCK)\n";
+                      "): running with pageable memory (set LimitMEMLOCK=infinity or grant "
+                      "CAP_IPC_LOCK)\n";
     }
   }
   {

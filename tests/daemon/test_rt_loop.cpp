@@ -2,7 +2,12 @@
 // statistics and histograms, stop(), refused RT settings, zero allocations in the loop.
 // Timing on a shared machine is not asserted: the tests check the loop's own bookkeeping.
 #include <gtest/gtest.h>
+#include <pthread.h>
+#include <sched.h>
 #include <sys/mman.h>
+#include <sys/resource.h>
+#include <sys/wait.h>
+#include <unistd.h>
 
 #include <array>
 #include <atomic>
@@ -202,11 +207,87 @@ TEST(RtLoop, AppliedReportsMemoryLockAndAffinityOutcome) {
   loop.stop();
   ::munlockall();
   // Either it took effect or a warning says why; never silently neither.
-  EXPECT_TRUE(a.memory_locked || a.warnings.find("mlockall refused") != std::string::npos)
-      << a.warnings;
+  EXPECT_TRUE(a.memory_locked || a.warnings.find("mlockall") != std::string::npos) << a.warnings;
   EXPECT_TRUE((a.affinity && a.cpu == 0) ||
               a.warnings.find("CPU affinity to CPU 0 refused") != std::string::npos)
       << a.warnings;
+}
+
+// What applied() reports is what the RT thread really runs with (checked from inside the cycle).
+// Where SCHED_FIFO is refused (no CAP_SYS_NICE, RLIMIT_RTPRIO 0) the warning path is checked.
+TEST(RtLoop, FifoPriorityAndAffinityAreThoseOfTheRtThread) {
+  RtOptions o = test_options();
+  o.priority = 10;  // low: the cycle is empty and the machine is shared
+  o.cpu = 0;
+  std::atomic<int> policy{-1};
+  std::atomic<int> priority{-1};
+  std::atomic<int> cpu{-1};
+  RtLoop* self = nullptr;
+  RtLoop loop(o, [&](const RtTick& t) {
+    if (t.cycle == 5) {
+      sched_param sp{};
+      int pol = 0;
+      ::pthread_getschedparam(::pthread_self(), &pol, &sp);
+      policy.store(pol);
+      priority.store(sp.sched_priority);
+      cpu.store(::sched_getcpu());
+      self->request_stop();
+    }
+  });
+  self = &loop;
+  loop.start();
+  while (loop.running()) std::this_thread::sleep_for(std::chrono::milliseconds(2));
+  loop.stop();
+  const RtApplied a = loop.applied();
+  if (a.fifo) {
+    EXPECT_EQ(policy.load(), SCHED_FIFO);
+    EXPECT_EQ(priority.load(), 10);
+    EXPECT_EQ(a.priority, 10);
+  } else {
+    EXPECT_EQ(policy.load(), SCHED_OTHER);
+    EXPECT_NE(a.warnings.find("SCHED_FIFO priority 10 refused"), std::string::npos) << a.warnings;
+  }
+  if (a.affinity) {
+    EXPECT_EQ(cpu.load(), 0);
+  } else {
+    EXPECT_NE(a.warnings.find("CPU affinity to CPU 0 refused"), std::string::npos) << a.warnings;
+  }
+}
+
+// Without privileges (no capabilities, RLIMIT_RTPRIO 0, a finite RLIMIT_MEMLOCK) the loop warns
+// with the documented messages and runs. A forked child drops root to get there.
+TEST(RtLoop, WithoutPrivilegesWarnsAndRunsAnyway) {
+  if (::geteuid() != 0) GTEST_SKIP() << "needs root to drop privileges in a child process";
+  const pid_t pid = ::fork();
+  ASSERT_GE(pid, 0);
+  if (pid == 0) {
+    const rlimit no_rt{0, 0};
+    const rlimit small_lock{64 * 1024, 64 * 1024};
+    if (::setrlimit(RLIMIT_RTPRIO, &no_rt) != 0 || ::setrlimit(RLIMIT_MEMLOCK, &small_lock) != 0)
+      ::_exit(10);
+    if (::setresgid(65534, 65534, 65534) != 0 || ::setresuid(65534, 65534, 65534) != 0)
+      ::_exit(11);  // leaving uid 0 clears every capability
+    RtOptions o = test_options();
+    o.priority = 80;
+    o.lock_memory = true;
+    RtLoop loop(o, [](const RtTick&) {});
+    loop.start();
+    while (loop.progress() < 10) std::this_thread::sleep_for(std::chrono::milliseconds(1));
+    loop.stop();
+    const RtApplied a = loop.applied();
+    if (a.fifo || a.memory_locked) ::_exit(12);
+    if (a.warnings.find("SCHED_FIFO priority 80 refused (EPERM): running without real-time "
+                        "scheduling") == std::string::npos)
+      ::_exit(13);
+    if (a.warnings.find("mlockall skipped: RLIMIT_MEMLOCK is 64 KiB") == std::string::npos)
+      ::_exit(14);
+    ::_exit(0);
+  }
+  int status = 0;
+  ASSERT_EQ(::waitpid(pid, &status, 0), pid);
+  ASSERT_TRUE(WIFEXITED(status));
+  EXPECT_EQ(WEXITSTATUS(status), 0) << "10 rlimit, 11 setresuid, 12 applied, 13 FIFO warning, "
+                                       "14 mlockall warning";
 }
 
 TEST(RtLoop, CallbackExceptionEndsTheLoopWithAMessage) {
