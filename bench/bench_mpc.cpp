@@ -29,8 +29,8 @@ FootstepMpcParams params_for(int horizon, bool constrained) {
 // cycle; `push` is added to the CoM velocity `push_at_s` after the start. With `only_active`,
 // only the cycles where the constraints are active (QP path) are kept.
 std::vector<FootstepMpcInput> walk_cycles(const FootstepMpcParams& p, double wz,
-                                          const Eigen::Vector2d& push, double push_at_s,
-                                          int cycles, bool only_active) {
+                                          const Eigen::Vector2d& push, double push_at_s, int cycles,
+                                          bool only_active) {
   FootstepMpc mpc(p);
   const double tau = lipm_time_constant_s(p.com_height_m, p.gravity_mps2);
   const double dt = 0.001;

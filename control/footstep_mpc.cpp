@@ -43,11 +43,16 @@ constexpr double kQpViolationM = 1e-8;
 
 const char* to_string(FootstepConstraintStatus status) noexcept {
   switch (status) {
-    case FootstepConstraintStatus::kOff: return "off";
-    case FootstepConstraintStatus::kInactive: return "inactive";
-    case FootstepConstraintStatus::kActive: return "active";
-    case FootstepConstraintStatus::kInfeasible: return "infeasible";
-    case FootstepConstraintStatus::kQpFailed: return "qp_failed";
+    case FootstepConstraintStatus::kOff:
+      return "off";
+    case FootstepConstraintStatus::kInactive:
+      return "inactive";
+    case FootstepConstraintStatus::kActive:
+      return "active";
+    case FootstepConstraintStatus::kInfeasible:
+      return "infeasible";
+    case FootstepConstraintStatus::kQpFailed:
+      return "qp_failed";
   }
   return "unknown";
 }
@@ -71,15 +76,15 @@ void FootstepMpc::configure(const FootstepMpcParams& p) {
   require_weights(p.weight_footstep_delta, "weight_footstep_delta");
   require(std::isfinite(p.friction_mu) && p.friction_mu > 0.0 && p.friction_mu <= 2.0,
           "friction_mu", p.friction_mu, "in (0, 2]");
-  require(std::isfinite(p.min_step_width_m) && p.min_step_width_m >= 0.0 &&
-              p.min_step_width_m < 1.0,
-          "min_step_width_m", p.min_step_width_m, "in [0, 1) m");
-  require(std::isfinite(p.max_step_length_m) && p.max_step_length_m > 0.0 &&
-              p.max_step_length_m <= 2.0,
-          "max_step_length_m", p.max_step_length_m, "in (0, 2] m");
-  require(std::isfinite(p.max_step_width_m) && p.max_step_width_m > 0.0 &&
-              p.max_step_width_m <= 2.0,
-          "max_step_width_m", p.max_step_width_m, "in (0, 2] m");
+  require(
+      std::isfinite(p.min_step_width_m) && p.min_step_width_m >= 0.0 && p.min_step_width_m < 1.0,
+      "min_step_width_m", p.min_step_width_m, "in [0, 1) m");
+  require(
+      std::isfinite(p.max_step_length_m) && p.max_step_length_m > 0.0 && p.max_step_length_m <= 2.0,
+      "max_step_length_m", p.max_step_length_m, "in (0, 2] m");
+  require(
+      std::isfinite(p.max_step_width_m) && p.max_step_width_m > 0.0 && p.max_step_width_m <= 2.0,
+      "max_step_width_m", p.max_step_width_m, "in (0, 2] m");
   require(p.max_step_width_m >= p.min_step_width_m, "max_step_width_m", p.max_step_width_m,
           ">= min_step_width_m");
 
@@ -167,10 +172,9 @@ void FootstepMpc::configure_constraints() {
       for (int d = 0; d < 4; ++d) {
         const int row = step_rows_ + friction_phase_rows_ * (i - 1) +
                         (p.friction_at_touchdown ? 4 * end : 0) + d;
-        qp_.C().row(row) =
-            (kOctagonCos[static_cast<std::size_t>(d)] * lin.row(0) +
-             kOctagonSin[static_cast<std::size_t>(d)] * lin.row(1)) *
-            from_z_;
+        qp_.C().row(row) = (kOctagonCos[static_cast<std::size_t>(d)] * lin.row(0) +
+                            kOctagonSin[static_cast<std::size_t>(d)] * lin.row(1)) *
+                           from_z_;
       }
     }
   }
@@ -341,8 +345,8 @@ double FootstepMpc::check_constraints(const FootstepMpcInput& in,
   auto friction_slack = [&](const Eigen::Vector2d& e) {
     double slack = friction_radius_m_;
     for (std::size_t d = 0; d < 4; ++d) {
-      slack = std::min(slack, friction_radius_m_ - std::abs(kOctagonCos[d] * e.x() +
-                                                           kOctagonSin[d] * e.y()));
+      slack = std::min(
+          slack, friction_radius_m_ - std::abs(kOctagonCos[d] * e.x() + kOctagonSin[d] * e.y()));
     }
     return slack;
   };
@@ -373,8 +377,10 @@ double FootstepMpc::check_constraints(const FootstepMpcInput& in,
       if (p.reach_constraint) {
         const double length_slack = p.max_step_length_m - std::abs(forward);
         const double width_slack = p.max_step_width_m - lateral;
-        if (length_slack < kTightM) plan.constraint_flags[idx] |= FootstepConstraintFlag::kReachLength;
-        if (width_slack < kTightM) plan.constraint_flags[idx] |= FootstepConstraintFlag::kReachWidth;
+        if (length_slack < kTightM)
+          plan.constraint_flags[idx] |= FootstepConstraintFlag::kReachLength;
+        if (width_slack < kTightM)
+          plan.constraint_flags[idx] |= FootstepConstraintFlag::kReachWidth;
         violation = std::max({violation, -length_slack, -width_slack});
       }
       if (p.crossing_constraint) {
@@ -407,8 +413,8 @@ void FootstepMpc::build_qp(const FootstepMpcInput& in, const FootstepPlan& plan)
           qp_.u()(row) = friction_radius_m_ - offset;
         }
         if (k >= 2) {
-          const int row = step_rows_ + friction_phase_rows_ * (k - 2) +
-                          (p.friction_at_touchdown ? 4 : 0) + d;
+          const int row =
+              step_rows_ + friction_phase_rows_ * (k - 2) + (p.friction_at_touchdown ? 4 : 0) + d;
           qp_.l()(row) = -friction_radius_m_ - offset;
           qp_.u()(row) = friction_radius_m_ - offset;
         }
@@ -441,8 +447,9 @@ void FootstepMpc::build_qp(const FootstepMpcInput& in, const FootstepPlan& plan)
         fill(base + step_forward_offset_, unit(th), -p.max_step_length_m, p.max_step_length_m);
       }
       if (step_lateral_offset_ >= 0) {
-        fill(base + step_lateral_offset_, step_side(in.support, i) * unit(th + std::numbers::pi / 2.0),
-             lateral_lower, lateral_upper);
+        fill(base + step_lateral_offset_,
+             step_side(in.support, i) * unit(th + std::numbers::pi / 2.0), lateral_lower,
+             lateral_upper);
       }
     }
   }
@@ -473,7 +480,8 @@ void FootstepMpc::clamp_steps(const FootstepMpcInput& in, const FootstepPlan& pl
   for (int i = 1; i <= p.horizon; ++i) {
     const double th = plan.heading_rad[static_cast<std::size_t>(i)];
     const Eigen::Vector2d forward_dir = unit(th);
-    const Eigen::Vector2d lateral_dir = step_side(in.support, i) * unit(th + std::numbers::pi / 2.0);
+    const Eigen::Vector2d lateral_dir =
+        step_side(in.support, i) * unit(th + std::numbers::pi / 2.0);
     const Eigen::Vector2d step = u.segment<2>(2 * (i - 1)) - prev;
     const double forward = forward_dir.dot(step);
     const double lateral = lateral_dir.dot(step);

@@ -65,14 +65,14 @@ struct FootstepMpcParams {
   Eigen::Vector2d weight_footstep{1.0, 1.0};          // Q_p
   Eigen::Vector2d weight_footstep_delta{10.0, 10.0};  // Q_dp
   // Optional constraints (header comment). Defaults from the COMAN geometry (docs/walking.md).
-  bool friction_constraint = false;  // |p_com − p_base| ≤ μ z0 at both ends of planned phases
-  double friction_mu = 0.6;          // μ, a design margin (not the ground's true friction)
+  bool friction_constraint = false;   // |p_com − p_base| ≤ μ z0 at both ends of planned phases
+  double friction_mu = 0.6;           // μ, a design margin (not the ground's true friction)
   bool friction_at_touchdown = true;  // also at the start of each planned phase (see header)
-  bool crossing_constraint = false;  // feet never closer than min_step_width_m laterally
-  double min_step_width_m = 0.11;    // sole width 0.10 m + 1 cm
-  bool reach_constraint = false;     // step within the kinematic box below
-  double max_step_length_m = 0.22;   // |forward/backward step| in the heading frame
-  double max_step_width_m = 0.27;    // outward lateral distance between consecutive footsteps
+  bool crossing_constraint = false;   // feet never closer than min_step_width_m laterally
+  double min_step_width_m = 0.11;     // sole width 0.10 m + 1 cm
+  bool reach_constraint = false;      // step within the kinematic box below
+  double max_step_length_m = 0.22;    // |forward/backward step| in the heading frame
+  double max_step_width_m = 0.27;     // outward lateral distance between consecutive footsteps
 };
 
 // One cycle's input. Everything is in the world frame except the command (robot frame).
@@ -177,7 +177,8 @@ class FootstepMpc {
   void propagate(const Vars& u, FootstepPlan& plan) const noexcept;
   // Flags tight/violated constraints of the plan; returns the largest violation of a constraint
   // that depends on the footsteps (m).
-  [[nodiscard]] double check_constraints(const FootstepMpcInput& in, FootstepPlan& plan) const noexcept;
+  [[nodiscard]] double check_constraints(const FootstepMpcInput& in,
+                                         FootstepPlan& plan) const noexcept;
   // Builds the bounds and the heading-dependent rows of the QP for this cycle.
   void build_qp(const FootstepMpcInput& in, const FootstepPlan& plan) noexcept;
   // Shifts the warm-start active set by one phase after a support change.
@@ -199,11 +200,11 @@ class FootstepMpc {
   Vars u_;
   // Constraints (sized in configure; empty when all are off).
   double friction_radius_m_ = 0.0;  // μ z0 cos(π/8): the octagon's face distance
-  int friction_phase_rows_ = 8;     // 4 two-sided rows per phase end (2 ends, or 1 without touchdown)
-  int friction_rows_ = 0;           // friction_phase_rows_ per phase, or 0 when off
-  int step_rows_ = 0;               // step_row_stride_ per footstep; QP rows: steps, then friction
-  int step_row_stride_ = 0;         // rows per footstep: forward (reach), lateral (reach/crossing)
-  int step_forward_offset_ = -1;    // row of the forward row within a footstep's rows, -1 if none
+  int friction_phase_rows_ = 8;   // 4 two-sided rows per phase end (2 ends, or 1 without touchdown)
+  int friction_rows_ = 0;         // friction_phase_rows_ per phase, or 0 when off
+  int step_rows_ = 0;             // step_row_stride_ per footstep; QP rows: steps, then friction
+  int step_row_stride_ = 0;       // rows per footstep: forward (reach), lateral (reach/crossing)
+  int step_forward_offset_ = -1;  // row of the forward row within a footstep's rows, -1 if none
   int step_lateral_offset_ = -1;
   Sens position_sensitivity_;  // d p_com(start of phase k) / du, rows 2(k−1), k = 1..N+1
   Square to_z_;                // S = R Pᵀ: z = S u

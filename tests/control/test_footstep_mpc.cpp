@@ -605,9 +605,9 @@ TEST(FootstepMpcConstraints, OffGivesTheUnconstrainedSolutionBitwise) {
   std::mt19937 rng(3);
   std::uniform_real_distribution<double> u(-1.0, 1.0);
   for (int trial = 0; trial < 20; ++trial) {
-    FootstepMpcInput in = limit_cycle_input(default_params(), 0.2, trial % 2 ? Support::kLeft
-                                                                             : Support::kRight,
-                                            0.15, {0.8 * u(rng), 0.8 * u(rng)});
+    FootstepMpcInput in =
+        limit_cycle_input(default_params(), 0.2, trial % 2 ? Support::kLeft : Support::kRight, 0.15,
+                          {0.8 * u(rng), 0.8 * u(rng)});
     in.heading_rad = u(rng);
     FootstepPlan a, b;
     ASSERT_EQ(plain.solve(in, a), FootstepMpcStatus::kOk);
@@ -618,8 +618,8 @@ TEST(FootstepMpcConstraints, OffGivesTheUnconstrainedSolutionBitwise) {
     EXPECT_EQ(a.qp_iterations, 0);
   }
   // And it is still the solution of Eq. 16 (direct KKT), as before the constraints existed.
-  const FootstepMpcInput in = limit_cycle_input(default_params(), 0.2, Support::kRight, 0.1,
-                                                {0.9, -0.4});
+  const FootstepMpcInput in =
+      limit_cycle_input(default_params(), 0.2, Support::kRight, 0.1, {0.9, -0.4});
   FootstepPlan plan;
   ASSERT_EQ(plain.solve(in, plan), FootstepMpcStatus::kOk);
   const Eigen::VectorXd direct = direct_kkt_footsteps(default_params(), in, plan);
@@ -697,10 +697,9 @@ TEST(FootstepMpcConstraints, PushViolatingFrictionGivesTheDirectQpSolution) {
     // A push of 0.5-0.9 m/s in a random direction, 0.15-0.3 s into the phase.
     const double angle = std::numbers::pi * u(rng);
     const double speed = 0.7 + 0.2 * u(rng);
-    FootstepMpcInput in =
-        limit_cycle_input(p, 0.2, trial % 2 ? Support::kLeft : Support::kRight,
-                          0.225 + 0.075 * u(rng),
-                          speed * Eigen::Vector2d(std::cos(angle), std::sin(angle)));
+    FootstepMpcInput in = limit_cycle_input(
+        p, 0.2, trial % 2 ? Support::kLeft : Support::kRight, 0.225 + 0.075 * u(rng),
+        speed * Eigen::Vector2d(std::cos(angle), std::sin(angle)));
     in.heading_rad = 0.3 * u(rng);
     in.command_wz_radps = 0.2 * u(rng);
     FootstepMpc unconstrained(off), constrained(p);
@@ -741,10 +740,9 @@ TEST(FootstepMpcConstraints, AllConstraintsTogetherGiveTheDirectQpSolution) {
     const double angle = std::numbers::pi * u(rng);
     const double speed = 0.5 + 0.3 * u(rng);
     p.friction_at_touchdown = (trial / 3) % 2 == 0;
-    FootstepMpcInput in =
-        limit_cycle_input(p, 0.15, trial % 2 ? Support::kLeft : Support::kRight,
-                          0.275 + 0.075 * u(rng),
-                          speed * Eigen::Vector2d(std::cos(angle), std::sin(angle)));
+    FootstepMpcInput in = limit_cycle_input(
+        p, 0.15, trial % 2 ? Support::kLeft : Support::kRight, 0.275 + 0.075 * u(rng),
+        speed * Eigen::Vector2d(std::cos(angle), std::sin(angle)));
     in.heading_rad = u(rng);
     in.command_wz_radps = 0.3 * u(rng);
     FootstepMpc mpc(p);
@@ -773,8 +771,7 @@ TEST(FootstepMpcConstraints, LateralPushTowardTheStanceSideDoesNotCrossTheLegs) 
   for (Support support : {Support::kRight, Support::kLeft}) {
     // Push toward the stance foot's side: right stance -> push to the right (-y).
     const double toward_stance = support == Support::kRight ? -1.0 : 1.0;
-    const FootstepMpcInput in =
-        limit_cycle_input(p, 0.2, support, 0.1, {0.0, 0.5 * toward_stance});
+    const FootstepMpcInput in = limit_cycle_input(p, 0.2, support, 0.1, {0.0, 0.5 * toward_stance});
     FootstepMpc unconstrained(off), constrained(p);
     FootstepPlan free_plan, plan;
     ASSERT_EQ(unconstrained.solve(in, free_plan), FootstepMpcStatus::kOk);
@@ -798,9 +795,9 @@ TEST(FootstepMpcConstraints, ReachBoundsTheStep) {
   const FootstepMpcParams p = constrained_params(false, false, true);
   FootstepMpcParams off = p;
   off.reach_constraint = false;
-  for (const Eigen::Vector2d& push : {Eigen::Vector2d(1.0, 0.0), Eigen::Vector2d(-1.0, 0.0),
-                                     Eigen::Vector2d(0.0, 0.9), Eigen::Vector2d(0.0, -0.9),
-                                     Eigen::Vector2d(0.7, 0.7)}) {
+  for (const Eigen::Vector2d& push :
+       {Eigen::Vector2d(1.0, 0.0), Eigen::Vector2d(-1.0, 0.0), Eigen::Vector2d(0.0, 0.9),
+        Eigen::Vector2d(0.0, -0.9), Eigen::Vector2d(0.7, 0.7)}) {
     const FootstepMpcInput in = limit_cycle_input(p, 0.2, Support::kRight, 0.1, push);
     FootstepMpc unconstrained(off), constrained(p);
     FootstepPlan free_plan, plan;
@@ -809,8 +806,8 @@ TEST(FootstepMpcConstraints, ReachBoundsTheStep) {
     double free_worst = 0.0;
     for (int i = 1; i <= p.horizon; ++i) {
       const Eigen::Vector2d s = step_in_heading_frame(free_plan, Support::kRight, i);
-      free_worst = std::max({free_worst, std::abs(s.x()) - p.max_step_length_m,
-                             s.y() - p.max_step_width_m});
+      free_worst =
+          std::max({free_worst, std::abs(s.x()) - p.max_step_length_m, s.y() - p.max_step_width_m});
     }
     ASSERT_GT(free_worst, 0.01) << "push " << push.transpose() << " not strong enough";
     ASSERT_EQ(plan.constraint_status, FootstepConstraintStatus::kActive);
@@ -821,8 +818,8 @@ TEST(FootstepMpcConstraints, ReachBoundsTheStep) {
     }
     int flagged = 0;
     for (int i = 1; i <= p.horizon; ++i) {
-      flagged += (plan.constraint_flags[i] &
-                  (FootstepConstraintFlag::kReachLength | FootstepConstraintFlag::kReachWidth)) != 0;
+      flagged += (plan.constraint_flags[i] & (FootstepConstraintFlag::kReachLength |
+                                              FootstepConstraintFlag::kReachWidth)) != 0;
     }
     EXPECT_GE(flagged, 1);
   }
@@ -951,10 +948,10 @@ TEST(FootstepMpcConstraints, ActiveConstraintsDoNotAllocate) {
 }
 
 // Closed loop on the LIPM with every constraint on (defaults): after a 0.3 m/s push forward,
-// backward or diagonally, or 0.2 m/s away from the stance side, every executed step respects crossing and reach, and the
-// walk returns to the command with the constraints inactive. (Toward the stance side the fixed
-// step timing needs a ~0.56 m wide second step once crossing is forbidden: beyond reach, the LIPM
-// falls; docs/walking.md.)
+// backward or diagonally, or 0.2 m/s away from the stance side, every executed step respects
+// crossing and reach, and the walk returns to the command with the constraints inactive. (Toward
+// the stance side the fixed step timing needs a ~0.56 m wide second step once crossing is
+// forbidden: beyond reach, the LIPM falls; docs/walking.md.)
 TEST(FootstepMpcConstraints, ClosedLoopLipmRecoversFromPushesWithinTheStepLimits) {
   const FootstepMpcParams p = constrained_params(true, true, true);
   const double tau = lipm_time_constant_s(p.com_height_m, p.gravity_mps2);
