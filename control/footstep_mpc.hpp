@@ -65,7 +65,7 @@ struct FootstepMpcParams {
   Eigen::Vector2d weight_footstep{1.0, 1.0};          // Q_p
   Eigen::Vector2d weight_footstep_delta{10.0, 10.0};  // Q_dp
   // Optional constraints (header comment). Defaults from the COMAN geometry (docs/walking.md).
-  bool friction_constraint = false;   // |p_com − p_base| ≤ μ z0 at both ends of planned phases
+  bool friction_constraint = false;   // |p_com − p_base| ≤ μ z0 at planned phase ends
   double friction_mu = 0.6;           // μ, a design margin (not the ground's true friction)
   bool friction_at_touchdown = true;  // also at the start of each planned phase (see header)
   bool crossing_constraint = false;   // feet never closer than min_step_width_m laterally
@@ -101,7 +101,7 @@ enum class FootstepConstraintStatus : std::uint8_t {
 
 [[nodiscard]] const char* to_string(FootstepConstraintStatus status) noexcept;
 
-// Bits of FootstepPlan::constraint_flags[i]: constraints tight (|slack| ≤ 1e-9 m) or violated at
+// Bits of FootstepPlan::constraint_flags[i]: constraints tight (slack < 1e-9 m) or violated at
 // the returned plan, for phase/footstep i. Index 0: kFrictionEnd when the current phase ends
 // outside the friction octagon (no footstep can change that; reported only).
 struct FootstepConstraintFlag {
@@ -121,7 +121,7 @@ struct FootstepPlan {
   std::array<double, kMaxFootstepHorizon + 1> heading_rad{};           // θ[i]
   // Predicted CoM state [px, py, vx, vy] at the start of phase i (index 1 = end of current phase).
   std::array<Eigen::Vector4d, kMaxFootstepHorizon + 2> com_state{};
-  double objective = 0.0;  // value of Eq. 16 at the solution
+  double objective = 0.0;  // value of Eq. 16 at the returned footsteps
   // Constraint handling (telemetry). The plan is usable whatever the constraint status.
   FootstepConstraintStatus constraint_status = FootstepConstraintStatus::kOff;
   qp::QpStatus qp_status = qp::QpStatus::kOptimal;  // of the QP, when one was solved
