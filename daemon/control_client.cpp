@@ -45,7 +45,9 @@ std::filesystem::path default_socket_path() {
 ControlClient::ControlClient(std::filesystem::path socket_path, std::chrono::milliseconds timeout)
     : path_(std::move(socket_path)), timeout_(timeout) {}
 
-ControlClient::~ControlClient() { close(); }
+ControlClient::~ControlClient() {
+  close();
+}
 
 void ControlClient::close() noexcept {
   if (fd_ >= 0) ::close(fd_);
@@ -127,8 +129,7 @@ std::string ControlClient::read_line(Clock::time_point deadline) {
     }
     if (n < 0 && (errno == EINTR || errno == EAGAIN || errno == EWOULDBLOCK)) continue;
     if (n == 0 || errno == ECONNRESET)
-      throw ClientError("comand closed the connection on " + path_.string() +
-                        " without answering");
+      throw ClientError("comand closed the connection on " + path_.string() + " without answering");
     throw ClientError("cannot read from " + path_.string() + ": " + std::strerror(errno));
   }
 }

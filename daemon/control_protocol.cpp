@@ -47,7 +47,7 @@ constexpr std::array<CommandSpec, 12> kCommands{{
     {"log_level", kLogLevelArgs, "set the daemon's log level"},
 }};
 
-constexpr std::array<std::string_view, 7> kLogLevels{"trace", "debug", "info",    "warn",
+constexpr std::array<std::string_view, 7> kLogLevels{"trace", "debug",    "info", "warn",
                                                      "error", "critical", "off"};
 
 std::string type_name(const json& j) {
@@ -137,7 +137,9 @@ std::optional<ErrorCode> parse_error_code(std::string_view name) noexcept {
   return std::nullopt;
 }
 
-std::span<const CommandSpec> commands() noexcept { return kCommands; }
+std::span<const CommandSpec> commands() noexcept {
+  return kCommands;
+}
 
 const CommandSpec* find_command(std::string_view name) noexcept {
   const auto it = std::find_if(kCommands.begin(), kCommands.end(),
@@ -145,7 +147,9 @@ const CommandSpec* find_command(std::string_view name) noexcept {
   return it == kCommands.end() ? nullptr : &*it;
 }
 
-std::span<const std::string_view> log_levels() noexcept { return kLogLevels; }
+std::span<const std::string_view> log_levels() noexcept {
+  return kLogLevels;
+}
 
 Request parse_request(std::string_view line, json& id) {
   id = nullptr;
@@ -160,8 +164,8 @@ Request parse_request(std::string_view line, json& id) {
   const auto cmd_it = j.find("cmd");
   if (cmd_it == j.end()) fail(ErrorCode::bad_request, "request has no \"cmd\" field");
   if (!cmd_it->is_string())
-    fail(ErrorCode::bad_request, "\"cmd\" must be a string, got " + type_name(*cmd_it) + " " +
-                                     quoted(*cmd_it));
+    fail(ErrorCode::bad_request,
+         "\"cmd\" must be a string, got " + type_name(*cmd_it) + " " + quoted(*cmd_it));
   Request request;
   request.cmd = cmd_it->get<std::string>();
   request.id = id;
@@ -227,10 +231,10 @@ json respond(std::string_view line, const PeerCredentials& peer, const RequestHa
     json result = handler ? handler(request) : json::object();
     if (result.is_null()) result = json::object();
     if (!result.is_object())
-      return make_error_response(ErrorCode::internal,
-                                 request.cmd + ": the handler returned a " + type_name(result) +
-                                     " instead of an object",
-                                 id);
+      return make_error_response(
+          ErrorCode::internal,
+          request.cmd + ": the handler returned a " + type_name(result) + " instead of an object",
+          id);
     return make_ok_response(std::move(result), id);
   } catch (const RequestError& e) {
     return make_error_response(e.code, e.what(), id);

@@ -27,9 +27,13 @@ constexpr std::size_t kMaxPendingOutput = 1 << 20;
 // Bytes read from one client per poll round, so that one fast client cannot starve the others.
 constexpr std::size_t kMaxReadPerRound = 256 * 1024;
 
-std::string errno_text(int err) { return std::strerror(err); }
+std::string errno_text(int err) {
+  return std::strerror(err);
+}
 
-[[noreturn]] void fail(const std::string& message) { throw std::runtime_error(message); }
+[[noreturn]] void fail(const std::string& message) {
+  throw std::runtime_error(message);
+}
 
 sockaddr_un make_address(const std::filesystem::path& path) {
   sockaddr_un addr{};
@@ -70,8 +74,7 @@ std::vector<std::filesystem::path> create_parents(const std::filesystem::path& p
     if (::mkdir(it->c_str(), 0750) != 0 && errno != EEXIST) {
       const int err = errno;
       for (auto c = created.rbegin(); c != created.rend(); ++c) ::rmdir(c->c_str());
-      fail("cannot create the control socket's directory " + it->string() + ": " +
-           errno_text(err));
+      fail("cannot create the control socket's directory " + it->string() + ": " + errno_text(err));
     }
     ::chmod(it->c_str(), 0750);  // mkdir's mode is masked by the umask
     created.push_back(*it);
@@ -120,7 +123,9 @@ struct ControlServer::Client {
 ControlServer::ControlServer(ControlServerOptions options, RequestHandler handler)
     : options_(std::move(options)), handler_(std::move(handler)) {}
 
-ControlServer::~ControlServer() { stop(); }
+ControlServer::~ControlServer() {
+  stop();
+}
 
 void ControlServer::start() {
   if (running()) fail("control socket " + options_.socket_path.string() + " is already started");
@@ -273,8 +278,7 @@ void ControlServer::accept_clients(std::vector<Client>& clients) {
     ucred cred{};
     socklen_t len = sizeof cred;
     if (::getsockopt(fd, SOL_SOCKET, SO_PEERCRED, &cred, &len) != 0) {
-      spdlog::warn("control socket: SO_PEERCRED failed ({}); connection closed",
-                   errno_text(errno));
+      spdlog::warn("control socket: SO_PEERCRED failed ({}); connection closed", errno_text(errno));
       ::close(fd);
       continue;
     }
@@ -297,11 +301,11 @@ void ControlServer::accept_clients(std::vector<Client>& clients) {
     } else if (static_cast<int>(clients.size()) >= options_.max_clients) {
       spdlog::warn("control socket: too many clients ({}); refused pid {}", options_.max_clients,
                    c.peer.pid);
-      send_best_effort(fd, to_line(make_error_response(
-                               ErrorCode::internal,
-                               "too many control connections (limit " +
-                                   std::to_string(options_.max_clients) + "); try again later",
-                               nullptr)));
+      send_best_effort(fd, to_line(make_error_response(ErrorCode::internal,
+                                                       "too many control connections (limit " +
+                                                           std::to_string(options_.max_clients) +
+                                                           "); try again later",
+                                                       nullptr)));
       ::close(fd);
       continue;
     }

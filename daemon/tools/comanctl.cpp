@@ -17,9 +17,9 @@
 #include <algorithm>
 #include <cerrno>
 #include <charconv>
-#include <cstdint>
 #include <chrono>
 #include <cmath>
+#include <cstdint>
 #include <cstdio>
 #include <cstdlib>
 #include <filesystem>
@@ -136,14 +136,13 @@ void print_pairs(const Row& rows) {
 
 // Columns: the usual leading keys in a fixed order, then the others as first seen, docs last.
 std::vector<std::string> column_order(const std::vector<Row>& rows) {
-  static const std::vector<std::string> kFirst = {"name", "id", "value", "unit", "min",
-                                                  "max",  "default"};
+  static const std::vector<std::string> kFirst = {"name", "id",  "value",  "unit",
+                                                  "min",  "max", "default"};
   static const std::vector<std::string> kLast = {"doc", "description"};
   std::vector<std::string> seen;
   for (const Row& r : rows)
     for (const auto& cell : r)
-      if (std::find(seen.begin(), seen.end(), cell.first) == seen.end())
-        seen.push_back(cell.first);
+      if (std::find(seen.begin(), seen.end(), cell.first) == seen.end()) seen.push_back(cell.first);
   std::vector<std::string> columns;
   for (const auto& k : kFirst)
     if (std::find(seen.begin(), seen.end(), k) != seen.end()) columns.push_back(k);
@@ -170,8 +169,8 @@ void print_table(const json& array) {
   for (const Row& r : rows) {
     std::vector<std::string> line(columns.size(), "");
     for (const auto& [key, value] : r) {
-      const auto c = static_cast<std::size_t>(
-          std::find(columns.begin(), columns.end(), key) - columns.begin());
+      const auto c = static_cast<std::size_t>(std::find(columns.begin(), columns.end(), key) -
+                                              columns.begin());
       line[c] = value;
       w[c] = std::max(w[c], width(value));
     }

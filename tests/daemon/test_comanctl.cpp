@@ -31,7 +31,9 @@ namespace {
 using nlohmann::json;
 using ::testing::HasSubstr;
 
-std::filesystem::path program() { return test::binary_dir() / "bin" / "comanctl"; }
+std::filesystem::path program() {
+  return test::binary_dir() / "bin" / "comanctl";
+}
 
 struct CliRun {
   int status = -1;
@@ -188,7 +190,8 @@ TEST_F(Comanctl, JsonPrintsTheResultObject) {
 }
 
 TEST_F(Comanctl, SocketFromEnvironment) {
-  const CliRun r = run_raw("COMAND_SOCKET=" + socket().string() + " " + program().string() + " stop");
+  const CliRun r =
+      run_raw("COMAND_SOCKET=" + socket().string() + " " + program().string() + " stop");
   ASSERT_EQ(r.status, 0) << r.err;
   EXPECT_EQ(only_call().cmd, "stop");
   EXPECT_EQ(r.out, "ok\n");  // an empty result
@@ -232,9 +235,17 @@ TEST_F(Comanctl, LogLevel) {
 
 json params() {
   return json::array({
-      {{"name", "wbc.w_com"}, {"value", 10.0}, {"unit", "1"}, {"min", 0.0}, {"max", 1000.0},
+      {{"name", "wbc.w_com"},
+       {"value", 10.0},
+       {"unit", "1"},
+       {"min", 0.0},
+       {"max", 1000.0},
        {"doc", "CoM task weight"}},
-      {{"name", "gait.step_period_s"}, {"value", 0.5}, {"unit", "s"}, {"min", 0.3}, {"max", 1.2},
+      {{"name", "gait.step_period_s"},
+       {"value", 0.5},
+       {"unit", "s"},
+       {"min", 0.3},
+       {"max", 1.2},
        {"doc", "step duration — both phases"}},
   });
 }
@@ -300,7 +311,8 @@ TEST_F(Comanctl, GainsGetSetSaveLoad) {
   EXPECT_THAT(r.out, ::testing::ContainsRegex("value +10\\.0"));
 
   reset_calls();
-  r = run("gains set wbc.w_com=12.5 gait.step_period_s=0.6 est.use_imu=true wbc.k=-3e-2 "
+  r =
+      run("gains set wbc.w_com=12.5 gait.step_period_s=0.6 est.use_imu=true wbc.k=-3e-2 "
           "mpc.horizon=4");
   ASSERT_EQ(r.status, 0) << r.err;
   EXPECT_EQ(only_call().cmd, "gains_set");  // one request for all
@@ -342,7 +354,8 @@ TEST_F(Comanctl, GainsSetValidatesLocally) {
       {"gains set =3", "comanctl: gains set: expected NAME=VALUE, got '=3'\n"},
       {"gains set a=1 kp=fast",
        "comanctl: gains set: value of 'kp' must be a number or true/false, got 'fast'\n"},
-      {"gains set kp=", "comanctl: gains set: value of 'kp' must be a number or true/false, got ''\n"},
+      {"gains set kp=",
+       "comanctl: gains set: value of 'kp' must be a number or true/false, got ''\n"},
       {"gains set kp=1e999",
        "comanctl: gains set: value of 'kp' must be a number or true/false, got '1e999'\n"},
       {"gains set kp=1 kp=2", "comanctl: gains set: 'kp' is given twice\n"},
@@ -360,8 +373,9 @@ TEST_F(Comanctl, RefusedRequestExitsOne) {
   refuse("walk", "walk: the supervisor is in damping; run 'comanctl reset' first");
   const CliRun r = run("walk --vx 0.2");
   EXPECT_EQ(r.status, 1);
-  EXPECT_EQ(r.err, "comanctl: wrong_state: walk: the supervisor is in damping; run 'comanctl "
-                   "reset' first\n");
+  EXPECT_EQ(r.err,
+            "comanctl: wrong_state: walk: the supervisor is in damping; run 'comanctl "
+            "reset' first\n");
   EXPECT_EQ(r.out, "");
   EXPECT_EQ(only_call().cmd, "walk");
   // --json does not change that.
@@ -369,9 +383,9 @@ TEST_F(Comanctl, RefusedRequestExitsOne) {
 }
 
 TEST_F(Comanctl, BadCommandLineExitsTwo) {
-  for (const std::string args : {"walk --vx fast", "", "fly", "walk --speed 1", "gains",
-                                 "gains get", "gains load", "--timeout-ms 0 status",
-                                 "walk --vx nan", "walk --wz=-inf"}) {
+  for (const std::string args :
+       {"walk --vx fast", "", "fly", "walk --speed 1", "gains", "gains get", "gains load",
+        "--timeout-ms 0 status", "walk --vx nan", "walk --wz=-inf"}) {
     const CliRun r = run(args);
     EXPECT_EQ(r.status, 2) << "'" << args << "': " << r.out << r.err;
     EXPECT_NE(r.err, "") << args;
@@ -387,8 +401,7 @@ TEST_F(Comanctl, BadCommandLineExitsTwo) {
 
 TEST_F(Comanctl, NoDaemonExitsThree) {
   const auto missing = dir_ / "missing.sock";
-  const CliRun r =
-      run_raw(program().string() + " --socket " + missing.string() + " status");
+  const CliRun r = run_raw(program().string() + " --socket " + missing.string() + " status");
   EXPECT_EQ(r.status, 3);
   EXPECT_EQ(r.err, "comanctl: cannot connect to " + missing.string() +
                        ": No such file or directory — is comand running?\n");
@@ -404,8 +417,8 @@ TEST_F(Comanctl, SilentDaemonTimesOutWithThree) {
   std::strncpy(addr.sun_path, path.c_str(), sizeof addr.sun_path - 1);
   ASSERT_EQ(::bind(fd, reinterpret_cast<const sockaddr*>(&addr), sizeof addr), 0);
   ASSERT_EQ(::listen(fd, 4), 0);
-  const CliRun r = run_raw(program().string() + " --socket " + path.string() +
-                        " --timeout-ms 300 status");
+  const CliRun r =
+      run_raw(program().string() + " --socket " + path.string() + " --timeout-ms 300 status");
   ::close(fd);
   EXPECT_EQ(r.status, 3);
   EXPECT_EQ(r.err, "comanctl: no response from comand on " + path.string() + " within 300 ms\n");

@@ -64,7 +64,8 @@ class FakeHandler {
     calls_.push_back(r);
     if (const auto it = refuse_.find(r.cmd); it != refuse_.end())
       throw RequestError(it->second.first, it->second.second);
-    if (const auto it = crash_.find(r.cmd); it != crash_.end()) throw std::runtime_error(it->second);
+    if (const auto it = crash_.find(r.cmd); it != crash_.end())
+      throw std::runtime_error(it->second);
     if (const auto it = results_.find(r.cmd); it != results_.end()) return it->second;
     return json{{"echo_cmd", r.cmd}, {"echo_args", r.args}};
   }
@@ -155,8 +156,8 @@ class ControlServerTest : public ::testing::Test {
  protected:
   void SetUp() override { options_.socket_path = dir_.path() / "comand.sock"; }
   void start() {
-    server_ = std::make_unique<ControlServer>(options_,
-                                              [this](const Request& r) { return handler_(r); });
+    server_ =
+        std::make_unique<ControlServer>(options_, [this](const Request& r) { return handler_(r); });
     server_->start();
   }
   json request(const std::string& cmd, json args = json::object()) {
@@ -297,7 +298,8 @@ TEST(ControlProtocol, HandlerErrorsBecomeResponses) {
   EXPECT_EQ(not_object["error"]["code"], "internal");
   EXPECT_THAT(not_object["error"]["message"].get<std::string>(), HasSubstr("array"));
 
-  const json null_result = respond(R"({"cmd": "stop"})", peer, [](const Request&) { return json(); });
+  const json null_result =
+      respond(R"({"cmd": "stop"})", peer, [](const Request&) { return json(); });
   EXPECT_EQ(null_result["ok"], true);
   EXPECT_EQ(null_result["result"], json::object());
 }
@@ -315,10 +317,10 @@ TEST(PeerAllowed, RootAndOwnerAlwaysGroupOnlyWhenConfigured) {
   const uid_t self = 1000;
   const std::vector<gid_t> none;
   const std::vector<gid_t> supplementary = {27, 150, 300};
-  EXPECT_TRUE(peer_allowed({1, 0, 0}, self, std::nullopt, none));         // root
-  EXPECT_TRUE(peer_allowed({1, 1000, 1000}, self, std::nullopt, none));   // the daemon's uid
+  EXPECT_TRUE(peer_allowed({1, 0, 0}, self, std::nullopt, none));        // root
+  EXPECT_TRUE(peer_allowed({1, 1000, 1000}, self, std::nullopt, none));  // the daemon's uid
   EXPECT_FALSE(peer_allowed({1, 1001, 1001}, self, std::nullopt, supplementary));
-  EXPECT_TRUE(peer_allowed({1, 1001, 150}, self, gid_t{150}, none));      // primary group
+  EXPECT_TRUE(peer_allowed({1, 1001, 150}, self, gid_t{150}, none));            // primary group
   EXPECT_TRUE(peer_allowed({1, 1001, 1001}, self, gid_t{150}, supplementary));  // supplementary
   EXPECT_FALSE(peer_allowed({1, 1001, 1001}, self, gid_t{151}, supplementary));
   EXPECT_FALSE(peer_allowed({1, 1001, 1001}, self, gid_t{150}, none));
@@ -484,7 +486,8 @@ TEST_F(ControlServerTest, StuckClientDoesNotBlockOthers) {
   RawConnection silent(options_.socket_path);
   // Sends many requests and never reads the answers.
   std::string many;
-  for (int k = 0; k < 2000; ++k) many += "{\"cmd\": \"status\", \"id\": " + std::to_string(k) + "}\n";
+  for (int k = 0; k < 2000; ++k)
+    many += "{\"cmd\": \"status\", \"id\": " + std::to_string(k) + "}\n";
   silent.send(many);
   for (int k = 0; k < 3; ++k) {
     const json r = request("gains_get", {{"name", "n" + std::to_string(k)}});
@@ -706,8 +709,7 @@ class FixedAnswerServer {
         const int c = ::accept(fd_, nullptr, nullptr);
         if (c < 0) return;
         char buf[1024];
-        if (::read(c, buf, sizeof buf) > 0)
-          (void)!::write(c, answer_.data(), answer_.size());
+        if (::read(c, buf, sizeof buf) > 0) (void)!::write(c, answer_.data(), answer_.size());
         ::shutdown(c, SHUT_WR);
         while (::read(c, buf, sizeof buf) > 0) {
         }
