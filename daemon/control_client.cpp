@@ -60,9 +60,10 @@ void ControlClient::connect() {
   const std::string& s = path_.native();
   sockaddr_un addr{};
   addr.sun_family = AF_UNIX;
-  if (s.empty() || s.size() >= sizeof addr.sun_path)
+  if (s.empty() || s.size() >= sizeof addr.sun_path) {
     throw ClientError("cannot connect to '" + s + "': not a valid socket path (1 to " +
                       std::to_string(sizeof addr.sun_path - 1) + " bytes)");
+  }
   std::memcpy(addr.sun_path, s.c_str(), s.size() + 1);
   const int fd = ::socket(AF_UNIX, SOCK_STREAM | SOCK_CLOEXEC, 0);
   if (fd < 0) throw ClientError(std::string("socket(): ") + std::strerror(errno));
@@ -73,9 +74,10 @@ void ControlClient::connect() {
   if (::connect(fd, reinterpret_cast<const sockaddr*>(&addr), sizeof addr) != 0) {
     const int err = errno;
     ::close(fd);
-    if (err == EAGAIN || err == EINPROGRESS)
+    if (err == EAGAIN || err == EINPROGRESS) {
       throw ClientError("timed out after " + std::to_string(ms) + " ms connecting to " + s +
                         " (comand is not accepting connections)");
+    }
     throw ClientError("cannot connect to " + s + ": " + std::strerror(err) + hint(err));
   }
   fd_ = fd;
@@ -94,9 +96,10 @@ bool ControlClient::send_all(const std::string& data, Clock::time_point deadline
     if (n < 0 && (errno == EAGAIN || errno == EWOULDBLOCK)) {
       pollfd p{fd_, POLLOUT, 0};
       const int rc = ::poll(&p, 1, remaining_ms(deadline));
-      if (rc == 0)
+      if (rc == 0) {
         throw ClientError("timed out after " + std::to_string(timeout_.count()) +
                           " ms sending a request to " + path_.string());
+      }
       continue;
     }
     if (n < 0 && (errno == EPIPE || errno == ECONNRESET)) return false;
@@ -115,16 +118,18 @@ std::string ControlClient::read_line(Clock::time_point deadline) {
     pollfd p{fd_, POLLIN, 0};
     const int rc = ::poll(&p, 1, remaining_ms(deadline));
     if (rc < 0 && errno == EINTR) continue;
-    if (rc == 0)
+    if (rc == 0) {
       throw ClientError("no response from comand on " + path_.string() + " within " +
                         std::to_string(timeout_.count()) + " ms");
+    }
     char buf[16 * 1024];
     const ssize_t n = ::recv(fd_, buf, sizeof buf, MSG_DONTWAIT);
     if (n > 0) {
       buffer_.append(buf, static_cast<std::size_t>(n));
-      if (buffer_.size() > (64u << 20))
+      if (buffer_.size() > (64u << 20)) {
         throw ClientError("malformed response from " + path_.string() +
                           ": more than 64 MiB without a newline");
+      }
       continue;
     }
     if (n < 0 && (errno == EINTR || errno == EAGAIN || errno == EWOULDBLOCK)) continue;

@@ -99,25 +99,29 @@ void check_arg(const CommandSpec& cmd, const ArgSpec& spec, const json& value) {
   const std::string where = std::string(cmd.name) + ": args." + std::string(spec.name);
   switch (spec.type) {
     case ArgType::number:
-      if (!value.is_number())
+      if (!value.is_number()) {
         fail(ErrorCode::bad_request,
              where + " must be a number, got " + type_name(value) + " " + quoted(value));
+      }
       return;
     case ArgType::string:
-      if (!value.is_string())
+      if (!value.is_string()) {
         fail(ErrorCode::bad_request,
              where + " must be a string, got " + type_name(value) + " " + quoted(value));
+      }
       return;
     case ArgType::gain_values:
-      if (!value.is_object())
+      if (!value.is_object()) {
         fail(ErrorCode::bad_request, where + " must be an object {name: number|bool, ...}, got " +
                                          type_name(value) + " " + quoted(value));
+      }
       if (value.empty())
         fail(ErrorCode::invalid_argument, where + " is empty; expected at least one name: value");
       for (const auto& [name, v] : value.items()) {
-        if (!v.is_number() && !v.is_boolean())
+        if (!v.is_number() && !v.is_boolean()) {
           fail(ErrorCode::bad_request, where + "." + name + " must be a number or a boolean, got " +
                                            type_name(v) + " " + quoted(v));
+        }
       }
       return;
   }
@@ -154,53 +158,62 @@ std::span<const std::string_view> log_levels() noexcept {
 Request parse_request(std::string_view line, json& id) {
   id = nullptr;
   json j = json::parse(line.begin(), line.end(), nullptr, /*allow_exceptions=*/false);
-  if (j.is_discarded())
+  if (j.is_discarded()) {
     fail(ErrorCode::bad_request,
          "request is not valid JSON; expected one object per line like {\"cmd\": \"status\"}");
+  }
   if (!j.is_object())
     fail(ErrorCode::bad_request, "request must be a JSON object, got " + type_name(j));
   if (const auto it = j.find("id"); it != j.end()) id = *it;
 
   const auto cmd_it = j.find("cmd");
   if (cmd_it == j.end()) fail(ErrorCode::bad_request, "request has no \"cmd\" field");
-  if (!cmd_it->is_string())
+  if (!cmd_it->is_string()) {
     fail(ErrorCode::bad_request,
          "\"cmd\" must be a string, got " + type_name(*cmd_it) + " " + quoted(*cmd_it));
+  }
   Request request;
   request.cmd = cmd_it->get<std::string>();
   request.id = id;
   const CommandSpec* spec = find_command(request.cmd);
-  if (spec == nullptr)
+  if (spec == nullptr) {
     fail(ErrorCode::unknown_command,
          "unknown command '" + request.cmd + "'; expected one of " + command_list());
+  }
 
   if (const auto args_it = j.find("args"); args_it != j.end() && !args_it->is_null()) {
-    if (!args_it->is_object())
+    if (!args_it->is_object()) {
       fail(ErrorCode::bad_request, request.cmd + ": \"args\" must be an object, got " +
                                        type_name(*args_it) + " " + quoted(*args_it));
+    }
     request.args = std::move(*args_it);
   }
-  for (const auto& [name, value] : request.args.items()) {
+  for (const auto& item : request.args.items()) {
+    const std::string& name = item.key();
+    const json& value = item.value();
     const auto it = std::find_if(spec->args.begin(), spec->args.end(),
                                  [&](const ArgSpec& a) { return a.name == name; });
-    if (it == spec->args.end())
+    if (it == spec->args.end()) {
       fail(ErrorCode::invalid_argument, request.cmd + ": unknown argument '" + name +
                                             "'; expected " + expected_list(spec->args));
+    }
     check_arg(*spec, *it, value);
   }
   for (const ArgSpec& a : spec->args) {
-    if (a.required && !request.args.contains(a.name))
+    if (a.required && !request.args.contains(a.name)) {
       fail(ErrorCode::bad_request,
            request.cmd + ": missing required argument args." + std::string(a.name));
+    }
   }
   if (request.cmd == "walk") {
     for (const ArgSpec& a : kWalkArgs)
       if (!request.args.contains(a.name)) request.args[std::string(a.name)] = 0.0;
   } else if (request.cmd == "log_level") {
     const auto level = request.args["level"].get<std::string>();
-    if (std::find(kLogLevels.begin(), kLogLevels.end(), level) == kLogLevels.end())
+    if (std::find(kLogLevels.begin(), kLogLevels.end(), level) == kLogLevels.end()) {
       fail(ErrorCode::invalid_argument,
            "log_level: unknown level '" + level + "'; expected one of " + level_list());
+    }
   }
   return request;
 }
@@ -230,11 +243,12 @@ json respond(std::string_view line, const PeerCredentials& peer, const RequestHa
   try {
     json result = handler ? handler(request) : json::object();
     if (result.is_null()) result = json::object();
-    if (!result.is_object())
+    if (!result.is_object()) {
       return make_error_response(
           ErrorCode::internal,
           request.cmd + ": the handler returned a " + type_name(result) + " instead of an object",
           id);
+    }
     return make_ok_response(std::move(result), id);
   } catch (const RequestError& e) {
     return make_error_response(e.code, e.what(), id);

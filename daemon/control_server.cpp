@@ -25,7 +25,7 @@ namespace {
 // Stop reading a client's requests while this much of its output is unsent (it does not read).
 constexpr std::size_t kMaxPendingOutput = 1 << 20;
 // Bytes read from one client per poll round, so that one fast client cannot starve the others.
-constexpr std::size_t kMaxReadPerRound = 256 * 1024;
+constexpr std::size_t kMaxReadPerRound = std::size_t{256} * 1024;
 
 std::string errno_text(int err) {
   return std::strerror(err);
@@ -40,9 +40,10 @@ sockaddr_un make_address(const std::filesystem::path& path) {
   addr.sun_family = AF_UNIX;
   const std::string& s = path.native();
   if (s.empty()) fail("control socket: socket_path is empty");
-  if (s.size() >= sizeof addr.sun_path)
+  if (s.size() >= sizeof addr.sun_path) {
     fail("control socket path " + s + " is too long (" + std::to_string(s.size()) +
          " bytes; at most " + std::to_string(sizeof addr.sun_path - 1) + ")");
+  }
   std::memcpy(addr.sun_path, s.c_str(), s.size() + 1);
   return addr;
 }
@@ -124,19 +125,25 @@ ControlServer::ControlServer(ControlServerOptions options, RequestHandler handle
     : options_(std::move(options)), handler_(std::move(handler)) {}
 
 ControlServer::~ControlServer() {
-  stop();
+  try {
+    stop();
+  } catch (const std::exception& e) {  // stop() from the handler: a programming error
+    spdlog::error("control socket: {}", e.what());
+  }
 }
 
 void ControlServer::start() {
   if (running()) fail("control socket " + options_.socket_path.string() + " is already started");
   const std::string path = options_.socket_path.string();
   const sockaddr_un addr = make_address(options_.socket_path);
-  if (options_.max_clients < 1)
+  if (options_.max_clients < 1) {
     fail("control socket: max_clients must be at least 1, got " +
          std::to_string(options_.max_clients));
-  if (options_.max_request_bytes < 16)
+  }
+  if (options_.max_request_bytes < 16) {
     fail("control socket: max_request_bytes must be at least 16, got " +
          std::to_string(options_.max_request_bytes));
+  }
 
   std::vector<std::filesystem::path> created_dirs;
   try {
@@ -163,9 +170,10 @@ void ControlServer::start() {
     if (::chmod(path.c_str(), options_.mode & 07777) != 0)
       fail("cannot chmod control socket " + path + ": " + errno_text(errno));
     if (options_.group) {
-      if (::chown(path.c_str(), static_cast<uid_t>(-1), *options_.group) != 0)
+      if (::chown(path.c_str(), static_cast<uid_t>(-1), *options_.group) != 0) {
         fail("cannot set group " + std::to_string(*options_.group) + " on control socket " + path +
              ": " + errno_text(errno));
+      }
       effective_group_ = options_.group;
     } else if ((options_.mode & 0020) != 0) {
       effective_group_ = st.st_gid;  // group members may connect: the file's group

@@ -20,10 +20,11 @@ namespace comand::daemon {
 
 struct ControlServerOptions {
   std::filesystem::path socket_path;
-  mode_t mode = 0660;                         // permission bits of the socket file
-  std::optional<gid_t> group;                 // chown the socket to this group; else as created
-  std::size_t max_request_bytes = 64 * 1024;  // a longer line is answered too_large and closed
-  int max_clients = 16;                       // more connections are refused (code internal)
+  mode_t mode = 0660;          // permission bits of the socket file
+  std::optional<gid_t> group;  // chown the socket to this group; else as created
+  std::size_t max_request_bytes =
+      std::size_t{64} * 1024;  // a longer line is answered too_large and closed
+  int max_clients = 16;        // more connections are refused (code internal)
 };
 
 // Whether a peer may use the socket: its uid is root or `self`, or `group` is set and equals the

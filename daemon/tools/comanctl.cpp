@@ -140,16 +140,18 @@ std::vector<std::string> column_order(const std::vector<Row>& rows) {
                                                   "min",  "max", "default"};
   static const std::vector<std::string> kLast = {"doc", "description"};
   std::vector<std::string> seen;
-  for (const Row& r : rows)
+  for (const Row& r : rows) {
     for (const auto& cell : r)
       if (std::find(seen.begin(), seen.end(), cell.first) == seen.end()) seen.push_back(cell.first);
+  }
   std::vector<std::string> columns;
   for (const auto& k : kFirst)
     if (std::find(seen.begin(), seen.end(), k) != seen.end()) columns.push_back(k);
-  for (const auto& k : seen)
+  for (const auto& k : seen) {
     if (std::find(kFirst.begin(), kFirst.end(), k) == kFirst.end() &&
         std::find(kLast.begin(), kLast.end(), k) == kLast.end())
       columns.push_back(k);
+  }
   for (const auto& k : kLast)
     if (std::find(seen.begin(), seen.end(), k) != seen.end()) columns.push_back(k);
   return columns;
@@ -274,10 +276,12 @@ int main(int argc, char** argv) {
       cmd = "status";
     } else if (*walk) {
       cmd = "walk";
-      for (const auto& [flag, v] : {std::pair{"--vx", vx}, {"--vy", vy}, {"--wz", wz}})
-        if (!std::isfinite(v))
+      for (const auto& [flag, v] : {std::pair{"--vx", vx}, {"--vy", vy}, {"--wz", wz}}) {
+        if (!std::isfinite(v)) {
           throw UsageError(std::string("walk: ") + flag + " must be a finite number, got " +
                            std::to_string(v));
+        }
+      }
       args = {{"vx", vx}, {"vy", vy}, {"wz", wz}};
     } else if (*stop) {
       cmd = "stop";
@@ -317,10 +321,11 @@ int main(int argc, char** argv) {
   try {
     ControlClient client(socket, std::chrono::milliseconds(timeout_ms));
     const json result = client.call(cmd, std::move(args));
-    if (json_output)
+    if (json_output) {
       std::cout << result.dump(2, ' ', false, json::error_handler_t::replace) << '\n';
-    else
+    } else {
       print_human(result);
+    }
     return 0;
   } catch (const RemoteError& e) {
     std::cerr << "comanctl: " << e.code << ": " << e.what() << '\n';
