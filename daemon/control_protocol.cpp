@@ -119,8 +119,11 @@ void check_arg(const CommandSpec& cmd, const ArgSpec& spec, const json& value) {
         fail(ErrorCode::invalid_argument, where + " is empty; expected at least one name: value");
       for (const auto& [name, v] : value.items()) {
         if (!v.is_number() && !v.is_boolean()) {
-          fail(ErrorCode::bad_request, where + "." + name + " must be a number or a boolean, got " +
-                                           type_name(v) + " " + quoted(v));
+          std::string message = where;
+          message += '.';
+          message += name;
+          message += " must be a number or a boolean, got " + type_name(v) + " " + quoted(v);
+          fail(ErrorCode::bad_request, message);
         }
       }
       return;

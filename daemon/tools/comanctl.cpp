@@ -116,7 +116,9 @@ using Row = std::vector<std::pair<std::string, std::string>>;
 void flatten(const json& object, const std::string& prefix, Row& rows,
              std::vector<std::pair<std::string, const json*>>* tables) {
   for (const auto& [key, value] : object.items()) {
-    const std::string name = prefix.empty() ? key : prefix + "." + key;
+    std::string name = prefix;
+    if (!name.empty()) name += '.';
+    name += key;
     if (value.is_object() && !value.empty()) {
       flatten(value, name, rows, tables);
     } else if (tables != nullptr && is_table(value)) {
@@ -210,7 +212,7 @@ void print_human(const json& result) {
 
 }  // namespace
 
-int main(int argc, char** argv) {
+static int run_comanctl(int argc, char** argv) {
   CLI::App app{"Command and tune a running comand walking controller.", "comanctl"};
   app.footer(
       "Exit codes: 0 ok, 1 the daemon refused the request, 2 bad command line, 3 cannot reach the "
@@ -331,6 +333,15 @@ int main(int argc, char** argv) {
     std::cerr << "comanctl: " << e.code << ": " << e.what() << '\n';
     return kExitRefused;
   } catch (const ClientError& e) {
+    std::cerr << "comanctl: " << e.what() << '\n';
+    return kExitUnreachable;
+  }
+}
+
+int main(int argc, char** argv) {
+  try {
+    return run_comanctl(argc, argv);
+  } catch (const std::exception& e) {  // not expected: a failing file system call, no memory
     std::cerr << "comanctl: " << e.what() << '\n';
     return kExitUnreachable;
   }
