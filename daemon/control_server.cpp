@@ -25,20 +25,25 @@ namespace {
 // Stop reading a client's requests while this much of its output is unsent (it does not read).
 constexpr std::size_t kMaxPendingOutput = 1 << 20;
 // Bytes read from one client per poll round, so that one fast client cannot starve the others.
-constexpr std::size_t kMaxReadPerRound = 256 * 1024;
+constexpr std::size_t kMaxReadPerRound = std::size_t{256} * 1024;
 
-std::string errno_text(int err) { return std::strerror(err); }
+std::string errno_text(int err) {
+  return std::strerror(err);
+}
 
-[[noreturn]] void fail(const std::string& message) { throw std::runtime_error(message); }
+[[noreturn]] void fail(const std::string& message) {
+  throw std::runtime_error(message);
+}
 
 sockaddr_un make_address(const std::filesystem::path& path) {
   sockaddr_un addr{};
   addr.sun_family = AF_UNIX;
   const std::string& s = path.native();
   if (s.empty()) fail("control socket: socket_path is empty");
-  if (s.size() >= sizeof addr.sun_path)
+  if (s.size() >= sizeof addr.sun_path) {
     fail("control socket path " + s + " is too long (" + std::to_string(s.size()) +
          " bytes; at most " + std::to_string(sizeof addr.sun_path - 1) + ")");
+  }
   std::memcpy(addr.sun_path, s.c_str(), s.size() + 1);
   return addr;
 }
@@ -70,8 +75,7 @@ std::vector<std::filesystem::path> create_parents(const std::filesystem::path& p
     if (::mkdir(it->c_str(), 0750) != 0 && errno != EEXIST) {
       const int err = errno;
       for (auto c = created.rbegin(); c != created.rend(); ++c) ::rmdir(c->c_str());
-      fail("cannot create the control socket's directory " + it->string() + ": " +
-           errno_text(err));
+      fail("cannot create the control socket's directory " + it->string() + ": " + errno_text(err));
     }
     ::chmod(it->c_str(), 0750);  // mkdir's mode is masked by the umask
     created.push_back(*it);
@@ -120,18 +124,26 @@ struct ControlServer::Client {
 ControlServer::ControlServer(ControlServerOptions options, RequestHandler handler)
     : options_(std::move(options)), handler_(std::move(handler)) {}
 
-ControlServer::~ControlServer() { stop(); }
+ControlServer::~ControlServer() {
+  try {
+    stop();
+  } catch (const std::exception& e) {  // stop() from the handler: a programming error
+    spdlog::error("control socket: {}", e.what());
+  }
+}
 
 void ControlServer::start() {
   if (running()) fail("control socket " + options_.socket_path.string() + " is already started");
   const std::string path = options_.socket_path.string();
   const sockaddr_un addr = make_address(options_.socket_path);
-  if (options_.max_clients < 1)
+  if (options_.max_clients < 1) {
     fail("control socket: max_clients must be at least 1, got " +
          std::to_string(options_.max_clients));
-  if (options_.max_request_bytes < 16)
+  }
+  if (options_.max_request_bytes < 16) {
     fail("control socket: max_request_bytes must be at least 16, got " +
          std::to_string(options_.max_request_bytes));
+  }
 
   std::vector<std::filesystem::path> created_dirs;
   try {
@@ -158,9 +170,10 @@ void ControlServer::start() {
     if (::chmod(path.c_str(), options_.mode & 07777) != 0)
       fail("cannot chmod control socket " + path + ": " + errno_text(errno));
     if (options_.group) {
-      if (::chown(path.c_str(), static_cast<uid_t>(-1), *options_.group) != 0)
+      if (::chown(path.c_str(), static_cast<uid_t>(-1), *options_.group) != 0) {
         fail("cannot set group " + std::to_string(*options_.group) + " on control socket " + path +
              ": " + errno_text(errno));
+      }
       effective_group_ = options_.group;
     } else if ((options_.mode & 0020) != 0) {
       effective_group_ = st.st_gid;  // group members may connect: the file's group
@@ -273,8 +286,7 @@ void ControlServer::accept_clients(std::vector<Client>& clients) {
     ucred cred{};
     socklen_t len = sizeof cred;
     if (::getsockopt(fd, SOL_SOCKET, SO_PEERCRED, &cred, &len) != 0) {
-      spdlog::warn("control socket: SO_PEERCRED failed ({}); connection closed",
-                   errno_text(errno));
+      spdlog::warn("control socket: SO_PEERCRED failed ({}); connection closed", errno_text(errno));
       ::close(fd);
       continue;
     }
@@ -297,11 +309,11 @@ void ControlServer::accept_clients(std::vector<Client>& clients) {
     } else if (static_cast<int>(clients.size()) >= options_.max_clients) {
       spdlog::warn("control socket: too many clients ({}); refused pid {}", options_.max_clients,
                    c.peer.pid);
-      send_best_effort(fd, to_line(make_error_response(
-                               ErrorCode::internal,
-                               "too many control connections (limit " +
-                                   std::to_string(options_.max_clients) + "); try again later",
-                               nullptr)));
+      send_best_effort(fd, to_line(make_error_response(ErrorCode::internal,
+                                                       "too many control connections (limit " +
+                                                           std::to_string(options_.max_clients) +
+                                                           "); try again later",
+                                                       nullptr)));
       ::close(fd);
       continue;
     }

@@ -17,9 +17,9 @@
 #include <algorithm>
 #include <cerrno>
 #include <charconv>
-#include <cstdint>
 #include <chrono>
 #include <cmath>
+#include <cstdint>
 #include <cstdio>
 #include <cstdlib>
 #include <filesystem>
@@ -116,7 +116,9 @@ using Row = std::vector<std::pair<std::string, std::string>>;
 void flatten(const json& object, const std::string& prefix, Row& rows,
              std::vector<std::pair<std::string, const json*>>* tables) {
   for (const auto& [key, value] : object.items()) {
-    const std::string name = prefix.empty() ? key : prefix + "." + key;
+    std::string name = prefix;
+    if (!name.empty()) name += '.';
+    name += key;
     if (value.is_object() && !value.empty()) {
       flatten(value, name, rows, tables);
     } else if (tables != nullptr && is_table(value)) {
@@ -136,21 +138,22 @@ void print_pairs(const Row& rows) {
 
 // Columns: the usual leading keys in a fixed order, then the others as first seen, docs last.
 std::vector<std::string> column_order(const std::vector<Row>& rows) {
-  static const std::vector<std::string> kFirst = {"name", "id", "value", "unit", "min",
-                                                  "max",  "default"};
+  static const std::vector<std::string> kFirst = {"name", "id",  "value",  "unit",
+                                                  "min",  "max", "default"};
   static const std::vector<std::string> kLast = {"doc", "description"};
   std::vector<std::string> seen;
-  for (const Row& r : rows)
+  for (const Row& r : rows) {
     for (const auto& cell : r)
-      if (std::find(seen.begin(), seen.end(), cell.first) == seen.end())
-        seen.push_back(cell.first);
+      if (std::find(seen.begin(), seen.end(), cell.first) == seen.end()) seen.push_back(cell.first);
+  }
   std::vector<std::string> columns;
   for (const auto& k : kFirst)
     if (std::find(seen.begin(), seen.end(), k) != seen.end()) columns.push_back(k);
-  for (const auto& k : seen)
+  for (const auto& k : seen) {
     if (std::find(kFirst.begin(), kFirst.end(), k) == kFirst.end() &&
         std::find(kLast.begin(), kLast.end(), k) == kLast.end())
       columns.push_back(k);
+  }
   for (const auto& k : kLast)
     if (std::find(seen.begin(), seen.end(), k) != seen.end()) columns.push_back(k);
   return columns;
@@ -170,8 +173,8 @@ void print_table(const json& array) {
   for (const Row& r : rows) {
     std::vector<std::string> line(columns.size(), "");
     for (const auto& [key, value] : r) {
-      const auto c = static_cast<std::size_t>(
-          std::find(columns.begin(), columns.end(), key) - columns.begin());
+      const auto c = static_cast<std::size_t>(std::find(columns.begin(), columns.end(), key) -
+                                              columns.begin());
       line[c] = value;
       w[c] = std::max(w[c], width(value));
     }
@@ -209,7 +212,7 @@ void print_human(const json& result) {
 
 }  // namespace
 
-int main(int argc, char** argv) {
+static int run_comanctl(int argc, char** argv) {
   CLI::App app{"Command and tune a running comand walking controller.", "comanctl"};
   app.footer(
       "Exit codes: 0 ok, 1 the daemon refused the request, 2 bad command line, 3 cannot reach the "
@@ -275,10 +278,12 @@ int main(int argc, char** argv) {
       cmd = "status";
     } else if (*walk) {
       cmd = "walk";
-      for (const auto& [flag, v] : {std::pair{"--vx", vx}, {"--vy", vy}, {"--wz", wz}})
-        if (!std::isfinite(v))
+      for (const auto& [flag, v] : {std::pair{"--vx", vx}, {"--vy", vy}, {"--wz", wz}}) {
+        if (!std::isfinite(v)) {
           throw UsageError(std::string("walk: ") + flag + " must be a finite number, got " +
                            std::to_string(v));
+        }
+      }
       args = {{"vx", vx}, {"vy", vy}, {"wz", wz}};
     } else if (*stop) {
       cmd = "stop";
@@ -318,15 +323,25 @@ int main(int argc, char** argv) {
   try {
     ControlClient client(socket, std::chrono::milliseconds(timeout_ms));
     const json result = client.call(cmd, std::move(args));
-    if (json_output)
+    if (json_output) {
       std::cout << result.dump(2, ' ', false, json::error_handler_t::replace) << '\n';
-    else
+    } else {
       print_human(result);
+    }
     return 0;
   } catch (const RemoteError& e) {
     std::cerr << "comanctl: " << e.code << ": " << e.what() << '\n';
     return kExitRefused;
   } catch (const ClientError& e) {
+    std::cerr << "comanctl: " << e.what() << '\n';
+    return kExitUnreachable;
+  }
+}
+
+int main(int argc, char** argv) {
+  try {
+    return run_comanctl(argc, argv);
+  } catch (const std::exception& e) {  // not expected: a failing file system call, no memory
     std::cerr << "comanctl: " << e.what() << '\n';
     return kExitUnreachable;
   }
