@@ -2,7 +2,7 @@
 # each gtest case registered with ctest. tests/support holds shared helpers (allocation counter).
 include(GoogleTest)
 
-add_library(comand_test_support STATIC support/alloc_counter.cpp support/paths.cpp)
+add_library(comand_test_support STATIC support/alloc_counter.cpp support/paths.cpp support/process.cpp)
 target_include_directories(comand_test_support PUBLIC ${PROJECT_SOURCE_DIR})
 target_link_libraries(comand_test_support PUBLIC GTest::gtest)
 target_compile_definitions(comand_test_support PRIVATE

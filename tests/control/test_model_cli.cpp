@@ -4,6 +4,7 @@
 #include "control/dynamics.hpp"
 #include "control/robot_description.hpp"
 #include "tests/support/paths.hpp"
+#include "tests/support/process.hpp"
 
 #include <gtest/gtest.h>
 #include <nlohmann/json.hpp>
@@ -20,23 +21,9 @@ namespace {
 std::filesystem::path program() { return test::binary_dir() / "bin" / "coman-model"; }
 std::filesystem::path robot_yaml() { return test::source_dir() / "config" / "robots" / "coman" / "robot.yaml"; }
 
-struct Result {
-  int status = -1;
-  std::string out;  // stdout and stderr
-};
+using Result = test::CommandResult;
 
-Result run(const std::string& args) {
-  const std::string cmd = program().string() + " " + args + " 2>&1";
-  Result r;
-  FILE* p = popen(cmd.c_str(), "r");
-  if (p == nullptr) return r;
-  char buf[4096];
-  std::size_t n = 0;
-  while ((n = std::fread(buf, 1, sizeof buf, p)) > 0) r.out.append(buf, n);
-  const int raw = pclose(p);
-  r.status = WIFEXITED(raw) ? WEXITSTATUS(raw) : -1;
-  return r;
-}
+Result run(const std::string& args) { return test::run_command(program().string() + " " + args); }
 
 std::string join(const Eigen::VectorXd& x) {
   std::ostringstream s;
