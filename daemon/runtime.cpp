@@ -180,6 +180,7 @@ Runtime::Runtime(DaemonConfig config, RuntimeOptions options)
   qd_.assign(q_.size(), 0.0);
   tau_model_.assign(q_.size(), 0.0);
   tau_plan_.assign(plan_.joints.size(), 0.0);
+  ever_fresh_.assign(plan_.joints.size(), 0);
 
   if (options_.telemetry && config_.telemetry.enabled) {
     TelemetryOptions to;
@@ -274,12 +275,14 @@ void Runtime::apply_requests(SupervisorInput& in) noexcept {
   }
   if (reset_pending_) {
     // Arm only with every drive enabled and delivering data.
+    // A joint whose TPDO never arrived since boot still holds the default state (angle 0): the
+    // controller must not be reset from it.
     bool drives_ready = true;
     for (std::size_t j = 0; j < hw_state_.drive_state.size(); ++j) {
-      drives_ready = drives_ready && hw_state_.valid[j] != 0 &&
+      drives_ready = drives_ready && hw_state_.valid[j] != 0 && ever_fresh_[j] != 0 &&
                      hw_state_.drive_state[j] == hal::cia402::State::kOperationEnabled;
     }
-    drives_ready = drives_ready && hw_state_.imu_valid;
+    drives_ready = drives_ready && hw_state_.imu_valid && imu_ever_fresh_;
     if (drives_ready) {
       arm_intent_.store(true);  // seq_cst: pairs with server_owns_controller_ in apply_config()
       if (server_owns_controller_.load()) {
@@ -316,6 +319,9 @@ void Runtime::cycle(std::int64_t latency_ns, bool overrun) noexcept {
   if (net_) (void)net_->poll(now_ns());
   const hal::CycleStatus rs = hw_->read(hw_state_);
   if (rs == hal::CycleStatus::kIncomplete) ++stat_.hal_incomplete_cycles;
+
+  for (std::size_t j = 0; j < ever_fresh_.size(); ++j) ever_fresh_[j] |= hw_state_.fresh[j];
+  imu_ever_fresh_ = imu_ever_fresh_ || hw_state_.imu_fresh;
 
   SupervisorInput in;
   in.dt_s = config_.period_s;

@@ -200,6 +200,8 @@ class Runtime {
 
   // RT-side working data.
   std::vector<double> q_, qd_, tau_model_, tau_plan_;
+  std::vector<std::uint8_t> ever_fresh_;  // per plan joint: a TPDO arrived since boot
+  bool imu_ever_fresh_ = false;
   control::ControllerInput input_{};
   control::VelocityCommand command_{};
   std::uint64_t cycle_ = 0;

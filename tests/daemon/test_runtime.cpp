@@ -219,6 +219,21 @@ TEST(Runtime, DriveFaultIsResetOnRequestThenRearms) {
   EXPECT_EQ(rt.drives()->drive(0).state(), hal::cia402::State::kOperationEnabled);
 }
 
+// A joint whose first TPDOs are late must not be read as angle 0 when arming (found in the HIL
+// VM run: the controller was reset from zeros and damped on tilt one cycle later).
+TEST(Runtime, ArmsOnlyOnceEveryJointHasReported) {
+  Runtime rt(sim_config(false), lockstep());
+  rt.boot();
+  rt.drives()->drive(5).faults.drop_tpdos = 3;
+  ASSERT_FALSE(rt.request_reset());
+  for (int i = 0; i < 3; ++i) {
+    rt.cycle();
+    EXPECT_EQ(rt.supervisor().state(), S::kReady) << "cycle " << i;
+  }
+  run_until(rt, [&] { return rt.supervisor().state() == S::kStanding; }, 3000);
+  EXPECT_EQ(rt.supervisor().state(), S::kStanding) << to_string(rt.supervisor().last_fault());
+}
+
 TEST(Runtime, GainsApplyAtRunTimeAllOrNone) {
   Runtime rt(sim_config(), lockstep());
   arm(rt);
