@@ -9,6 +9,12 @@
 # interfaces       optional per-bus interface override, {bus name: interface}
 # log_level        trace, debug, info, warn, error, critical, off
 # status_period_s  a status line every this many seconds (0: none)
+# hold_until_enabled    the HIL "virtual gantry": physics frozen until every drive is Operation
+#                       Enabled and the master commands a non-zero torque (then the delay below),
+#                       so the robot does not fall while comand boots and arms; SIGUSR1 releases it
+# hold_release_delay_s  SYNC time from the first torque to the release: the master's arm ramp
+#                       (config/comand/hil_vcan.yaml supervisor.arm_ramp_s), so the robot is let go
+#                       at full torque
 scenario: ../scenarios/stand_flat.yaml
 bus_plan: ../hal/coman_sim.yaml
 # Default: the plan's own interfaces, vcan0 (legs_a) .. vcan4 (upper); written out so the
@@ -21,3 +27,5 @@ interfaces:
   upper: vcan4
 log_level: info
 status_period_s: 10
+hold_until_enabled: true
+hold_release_delay_s: 0.5

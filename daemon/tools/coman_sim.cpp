@@ -3,6 +3,10 @@
 // says; each SYNC received advances the physics by one control period, so the master's pacing
 // decides real time or lockstep. Runs until SIGINT/SIGTERM (exit 0).
 //
+// With hold_until_enabled (the HIL "virtual gantry", like comand's in-process simulator) the
+// physics is frozen until every drive is Operation Enabled and the master commands a non-zero
+// torque, plus hold_release_delay_s of SYNC periods (the master's arm ramp), or until SIGUSR1.
+//
 //   coman-sim --config config/sim/coman_sim.yaml
 //   coman-sim --config config/sim/coman_sim.yaml --interface-prefix vcan --log-level debug
 //   coman-sim --bus-plan config/hal/coman_sim.yaml --scenario config/scenarios/walk_flat.yaml
@@ -21,12 +25,14 @@
 #include <time.h>
 
 #include <array>
+#include <atomic>
 #include <cerrno>
 #include <chrono>
 #include <cmath>
 #include <cstring>
 #include <filesystem>
 #include <map>
+#include <numbers>
 #include <memory>
 #include <sstream>
 #include <stdexcept>
@@ -58,6 +64,8 @@ struct SimConfig {
   std::map<std::string, std::string> interfaces;  // bus name -> SocketCAN interface override
   std::string log_level = "info";
   double status_period_s = 10.0;  // periodic status line; 0 = none
+  bool hold_until_enabled = false;  // physics frozen until the master has armed (HoldPort)
+  double hold_release_delay_s = 0.0;  // SYNC time between the first torque and the release
 };
 
 [[noreturn]] void fail_key(const fs::path& file, const std::string& key, const std::string& what) {
@@ -103,8 +111,10 @@ SimConfig load_sim_config(const fs::path& file) {
   if (!root.IsMap())
     throw std::runtime_error(file.string() + ": expected a map at the top level, got " +
                              show(root));
-  static constexpr std::array<const char*, 5> kKeys{"scenario", "bus_plan", "interfaces",
-                                                    "log_level", "status_period_s"};
+  static constexpr std::array<const char*, 7> kKeys{"scenario",        "bus_plan",
+                                                    "interfaces",      "log_level",
+                                                    "status_period_s", "hold_until_enabled",
+                                                    "hold_release_delay_s"};
   for (const auto& kv : root) {
     const std::string k = kv.first.as<std::string>();
     bool known = false;
@@ -148,8 +158,118 @@ SimConfig load_sim_config(const fs::path& file) {
                "expected a number in [0, 86400] s (0 = no status line), got " + show(n));
     c.status_period_s = v;
   }
+  if (const YAML::Node n = root["hold_until_enabled"]) {
+    bool v = false;
+    bool ok = n.IsScalar();
+    try {
+      if (ok) v = n.as<bool>();
+    } catch (const YAML::Exception&) {
+      ok = false;
+    }
+    if (!ok) fail_key(file, "hold_until_enabled", "expected true or false, got " + show(n));
+    c.hold_until_enabled = v;
+  }
+  if (const YAML::Node n = root["hold_release_delay_s"]) {
+    double v = -1.0;
+    try {
+      if (n.IsScalar()) v = n.as<double>();
+    } catch (const YAML::Exception&) {
+    }
+    if (!n.IsScalar() || !std::isfinite(v) || v < 0.0 || v > 60.0)
+      fail_key(file, "hold_release_delay_s",
+               "expected a number in [0, 60] s (SYNC time from the first torque to the release), "
+               "got " + show(n));
+    c.hold_release_delay_s = v;
+  }
   return c;
 }
+
+// The HIL gantry and the ground truth published to the main thread. Wraps the world's port: while
+// held, advance() does not step the world (the robot hangs in its initial posture, as comand's
+// in-process FreezablePort does); released once every drive is Operation Enabled and a non-zero
+// torque was applied, after `delay_periods` more SYNC periods (the master's arm ramp, so the robot
+// is dropped at full torque), or on release(). Real-time safe (runs on the runner thread).
+class HoldPort final : public comand::sim::JointPhysicsPort {
+ public:
+  HoldPort(comand::sim::World& world, comand::sim::WorldPhysicsPort& inner, bool hold,
+           std::uint64_t delay_periods)
+      : world_(world), inner_(inner), held_(hold), delay_periods_(delay_periods) {
+    world_.ground_truth(truth_);
+    start_ = truth_.base.translation;
+    publish();
+  }
+  void attach(comand::sim::DriveNetwork* net) noexcept { net_ = net; }
+
+  [[nodiscard]] std::size_t joint_count() const noexcept override { return inner_.joint_count(); }
+  void sample(std::span<comand::sim::JointSample> joints,
+              comand::sim::ImuSample& imu) noexcept override {
+    inner_.sample(joints, imu);
+  }
+  void apply(std::span<const double> torque_nm) noexcept override {
+    inner_.apply(torque_nm);
+    for (const double t : torque_nm) torque_seen_ = torque_seen_ || t != 0.0;
+  }
+  void advance(double period_s) noexcept override {
+    ++syncs_;
+    if (held_.load(std::memory_order_relaxed) && !release_due()) return;
+    if (held_.exchange(false)) release_sync_.store(syncs_, std::memory_order_relaxed);
+    inner_.advance(period_s);
+    if (++steps_ % 10 == 0) publish();
+  }
+
+  // Explicit release (SIGUSR1); any thread.
+  void release() noexcept { release_requested_.store(true); }
+  [[nodiscard]] bool held() const noexcept { return held_.load(); }
+  // SYNC periods (advance calls) before the release; 0 when never held or not yet released.
+  [[nodiscard]] std::uint64_t release_sync() const noexcept { return release_sync_.load(); }
+  [[nodiscard]] std::uint64_t steps() const noexcept { return steps_published_.load(); }
+  [[nodiscard]] double time_s() const noexcept { return time_s_.load(); }
+  [[nodiscard]] comand::sim::Vec3 base() const noexcept {
+    return {base_[0].load(), base_[1].load(), base_[2].load()};
+  }
+  [[nodiscard]] const comand::sim::Vec3& start() const noexcept { return start_; }
+  // Exact final state, for the report after the runner has stopped (main thread).
+  void final_truth(comand::sim::GroundTruth& out) const noexcept { world_.ground_truth(out); }
+
+ private:
+  bool release_due() noexcept {
+    if (release_requested_.load(std::memory_order_relaxed)) return true;
+    bool enabled = net_ != nullptr;
+    for (std::size_t j = 0; enabled && j < net_->drive_count(); ++j)
+      enabled = net_->drive(j).state() == comand::hal::cia402::State::kOperationEnabled;
+    if (!enabled) {  // a drive dropped out again: wait for the next arming
+      torque_seen_ = false;
+      armed_periods_ = 0;
+      return false;
+    }
+    if (!torque_seen_) return false;
+    return armed_periods_++ >= delay_periods_;
+  }
+  void publish() noexcept {
+    world_.ground_truth(truth_);
+    for (std::size_t k = 0; k < 3; ++k)
+      base_[k].store(truth_.base.translation[k], std::memory_order_relaxed);
+    time_s_.store(world_.time_s(), std::memory_order_relaxed);
+    steps_published_.store(steps_, std::memory_order_relaxed);
+  }
+
+  comand::sim::World& world_;
+  comand::sim::WorldPhysicsPort& inner_;
+  comand::sim::DriveNetwork* net_ = nullptr;
+  std::atomic<bool> held_;
+  std::atomic<bool> release_requested_{false};
+  std::atomic<std::uint64_t> release_sync_{0};
+  const std::uint64_t delay_periods_;
+  bool torque_seen_ = false;
+  std::uint64_t armed_periods_ = 0;
+  std::uint64_t syncs_ = 0;
+  std::uint64_t steps_ = 0;
+  comand::sim::GroundTruth truth_{};
+  comand::sim::Vec3 start_{};
+  std::array<std::atomic<double>, 3> base_{};
+  std::atomic<double> time_s_{0.0};
+  std::atomic<std::uint64_t> steps_published_{0};
+};
 
 // Interface overrides: first the config's map, then --interface-prefix, then --interface BUS=IFACE.
 void apply_interfaces(comand::hal::BusPlan& plan, const std::map<std::string, std::string>& by_bus,
@@ -184,6 +304,7 @@ sigset_t stop_signals() {
   sigemptyset(&s);
   sigaddset(&s, SIGINT);
   sigaddset(&s, SIGTERM);
+  sigaddset(&s, SIGUSR1);  // releases the hold
   return s;
 }
 
@@ -288,6 +409,9 @@ int main(int argc, char** argv) {
     std::vector<std::string> joint_names;
     for (const auto& j : plan.joints) joint_names.push_back(j.name);
     comand::sim::WorldPhysicsPort port(world, joint_names);
+    const auto delay_periods = static_cast<std::uint64_t>(
+        std::llround(cfg.hold_release_delay_s * plan.cycle_rate_hz));
+    HoldPort hold(world, port, cfg.hold_until_enabled, delay_periods);
     spdlog::info("scenario {} ({}): {} joints in the world, {} on the buses, terrain friction {}",
                  scenario.name, cfg.scenario.string(), world.joint_count(), plan.joints.size(),
                  scenario.terrain.friction);
@@ -311,7 +435,8 @@ int main(int argc, char** argv) {
           "; create a vcan with 'ip link add dev IFACE type vcan && ip link set IFACE mtu 72 up')");
     }
     const std::vector<comand::hal::CanTransport*> buses = comand::hal::raw(transports);
-    comand::sim::DriveNetwork net(plan, buses, port);
+    comand::sim::DriveNetwork net(plan, buses, hold);
+    hold.attach(&net);
 
     if (rt_priority > 0) {
       if (::mlockall(MCL_CURRENT | MCL_FUTURE) != 0)
@@ -335,12 +460,19 @@ int main(int argc, char** argv) {
         "coman-sim ready: {} drives{} on {} buses ({}), scenario {}, {} ms physics per SYNC",
         net.drive_count(), net.imu() != nullptr ? " + IMU" : "", plan.buses.size(),
         interface_list(plan), scenario.name, scenario.physics.control_period_s * 1e3);
+    if (cfg.hold_until_enabled) {
+      spdlog::info(
+          "hold: physics frozen until every drive is Operation Enabled and a torque is commanded, "
+          "then {} s (SIGUSR1 releases now)",
+          cfg.hold_release_delay_s);
+    }
     logger->flush();
 
     const auto t0 = std::chrono::steady_clock::now();
     auto next_status = t0 + std::chrono::duration<double>(cfg.status_period_s);
     std::uint64_t last_frames = 0;
     int stop_signal = 0;
+    bool hold_reported = false;
     for (;;) {
       const auto now = std::chrono::steady_clock::now();
       if (duration_s > 0.0 && now - t0 >= std::chrono::duration<double>(duration_s)) break;
@@ -350,10 +482,22 @@ int main(int argc, char** argv) {
         stop_signal = s;
         break;
       }
+      if (s == SIGUSR1 && hold.held()) {
+        hold.release();
+        spdlog::info("SIGUSR1 received: releasing the hold at the next SYNC");
+      }
+      if (!hold_reported && hold.release_sync() > 0) {
+        hold_reported = true;
+        spdlog::info("hold released after {} SYNC periods", hold.release_sync());
+      }
       if (cfg.status_period_s > 0.0 && std::chrono::steady_clock::now() >= next_status) {
         const std::uint64_t f = runner.frames();
-        spdlog::info("status: {} frames received ({:.0f}/s)", f,
-                     static_cast<double>(f - last_frames) / cfg.status_period_s);
+        const comand::sim::Vec3 b = hold.base();
+        spdlog::info(
+            "status: {} frames received ({:.0f}/s), {} physics steps ({:.3f} s simulated), base "
+            "at ({:.3f}, {:.3f}, {:.3f}) m{}",
+            f, static_cast<double>(f - last_frames) / cfg.status_period_s, hold.steps(),
+            hold.time_s(), b[0], b[1], b[2], hold.held() ? ", held" : "");
         last_frames = f;
         next_status += std::chrono::duration<double>(cfg.status_period_s);
       }
@@ -375,6 +519,25 @@ int main(int argc, char** argv) {
         "{} period mismatches; drives enabled {}, in fault {}",
         runner.frames(), net.steps(), world.time_s(), net.bad_syncs(), port.step_failures(),
         port.period_mismatches(), enabled, faulted);
+    // Ground truth (never seen by the master): where the robot went, whether it is still up.
+    comand::sim::GroundTruth gt;
+    hold.final_truth(gt);
+    const comand::sim::Vec3& b0 = hold.start();
+    const comand::sim::Quat& r = gt.base.rotation;  // x y z w
+    const double yaw = std::atan2(2.0 * (r[3] * r[2] + r[0] * r[1]),
+                                  1.0 - 2.0 * (r[1] * r[1] + r[2] * r[2]));
+    spdlog::info(
+        "coman-sim ground truth: base moved dx {:.3f} m, dy {:.3f} m, from ({:.3f}, {:.3f}, "
+        "{:.3f}) to ({:.3f}, {:.3f}, {:.3f}) m, yaw {:.1f} deg; {}; non-foot contacts {}",
+        gt.base.translation[0] - b0[0], gt.base.translation[1] - b0[1], b0[0], b0[1], b0[2],
+        gt.base.translation[0], gt.base.translation[1], gt.base.translation[2],
+        yaw * 180.0 / std::numbers::pi,
+        cfg.hold_until_enabled
+            ? (hold.release_sync() > 0
+                   ? "hold released after " + std::to_string(hold.release_sync()) + " SYNC periods"
+                   : std::string("still held (never released)"))
+            : std::string("no hold"),
+        gt.other_contact_points);
     return 0;
   } catch (const std::exception& e) {
     spdlog::error("{}", e.what());

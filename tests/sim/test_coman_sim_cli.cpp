@@ -194,6 +194,9 @@ TEST(ComanSimCli, WrongTypesExitOneNamingKeyAndValue) {
       {good_keys() + "status_period_s: fast\n", "status_period_s", "'fast'"},
       {good_keys() + "log_level: loud\n", "log_level", "'loud'"},
       {good_keys() + "interfaces: [vcan0]\n", "interfaces", "a list"},
+      {good_keys() + "hold_until_enabled: maybe\n", "hold_until_enabled", "'maybe'"},
+      {good_keys() + "hold_release_delay_s: -1\n", "hold_release_delay_s", "'-1'"},
+      {good_keys() + "hold_release_delay_s: [1]\n", "hold_release_delay_s", "a list"},
       {"scenario: [a, b]\nbus_plan: " + plan_path() + "\n", "scenario", "a list"},
       {"scenario: " + scenario_path() + "\n", "bus_plan", "missing"},
   };
@@ -300,6 +303,8 @@ TEST(ComanSimVcan, RobotHardwareMasterBootsAndRunsTheSimulatorForTwoSeconds) {
   timespec next{};
   clock_gettime(CLOCK_MONOTONIC, &next);
   const int cycles = 2000;
+  const int kTorqueFrom = 1000;
+  std::uint64_t sync_at_torque = 0;
   int ok = 0;
   double first_accel_norm = 0.0, first_quat_norm = 0.0;
   for (int c = 0; c < cycles; ++c) {
@@ -310,6 +315,7 @@ TEST(ComanSimVcan, RobotHardwareMasterBootsAndRunsTheSimulatorForTwoSeconds) {
     }
     clock_nanosleep(CLOCK_MONOTONIC, TIMER_ABSTIME, &next, nullptr);
     (void)hw.sync();
+    if (c == kTorqueFrom) sync_at_torque = hw.cycle();
     if (hw.read(s) == comand::hal::CycleStatus::kOk) ++ok;
     if (c == 0) {
       for (std::size_t j = 0; j < n; ++j) q0[j] = s.position_rad[j];
@@ -319,8 +325,12 @@ TEST(ComanSimVcan, RobotHardwareMasterBootsAndRunsTheSimulatorForTwoSeconds) {
       first_quat_norm = std::sqrt(q[0] * q[0] + q[1] * q[1] + q[2] * q[2] + q[3] * q[3]);
     }
     // Hold the initial posture (a stiff PD: enough to exercise the torque path, not to balance).
+    // The shipped config holds the robot on the gantry (hold_until_enabled): frozen, the PD
+    // torque is exactly zero, so the physics stays frozen; from cycle kTorqueFrom on a 2 N m bias
+    // is commanded, which releases it hold_release_delay_s (0.5 s) later.
     for (std::size_t j = 0; j < n; ++j)
-      tau[j] = 60.0 * (q0[j] - s.position_rad[j]) - 1.0 * s.velocity_rad_s[j];
+      tau[j] = 60.0 * (q0[j] - s.position_rad[j]) - 1.0 * s.velocity_rad_s[j] +
+               (c >= kTorqueFrom ? 2.0 : 0.0);
     (void)hw.write(tau);
   }
   hw.deactivate();
@@ -350,6 +360,18 @@ TEST(ComanSimVcan, RobotHardwareMasterBootsAndRunsTheSimulatorForTwoSeconds) {
   ASSERT_TRUE(std::regex_search(r.output, m, std::regex("([0-9]+) physics steps"))) << r.output;
   EXPECT_EQ(std::stoull(m[1].str()), syncs) << r.output;
   EXPECT_NE(r.output.find("in fault 0"), std::string::npos) << r.output;
+  // The hold: released 0.5 s of SYNCs after the first non-zero torque (a SYNC or two of RPDO
+  // latency), and the world advanced only from then on.
+  ASSERT_TRUE(std::regex_search(r.output, m, std::regex("hold released after ([0-9]+) SYNC periods")))
+      << r.output;
+  const auto released = static_cast<double>(std::stoull(m[1].str()));
+  // SYNCs of the activation count too: measured at the cycle that first sent the torque.
+  const auto first_torque_sync = static_cast<double>(sync_at_torque);
+  EXPECT_GE(released, first_torque_sync + 500.0) << r.output;
+  EXPECT_LE(released, first_torque_sync + 505.0) << r.output;
+  ASSERT_TRUE(std::regex_search(r.output, m, std::regex("physics steps \\(([0-9.]+) s simulated\\)")))
+      << r.output;
+  EXPECT_NEAR(std::stod(m[1].str()), (static_cast<double>(syncs) - released) * 1e-3, 2e-3) << r.output;
 }
 
 }  // namespace

@@ -1,0 +1,15 @@
+# Special daemon tests (included from tests/CMakeLists.txt inside comand_add_tests(daemon)).
+#
+# HIL over real kernel vcan inside the qemu VM (scripts/vm/run-vm-test.sh, docs/hal.md "HIL"):
+# test_daemon_hil_vcan starts coman-sim and comand as separate processes and drives comand with
+# comanctl (stand, walk 10 s of simulated time at 0.2 m/s, stop); the three programs and their
+# libraries are packed into the initramfs. Skips (77) where qemu, the kernel or its CAN modules
+# are missing, or where this kernel has vcan natively (test_daemon_hil_vcan then runs directly).
+# The VM runs under TCG (no KVM): measured ~MEASURED s wall on this machine; TIMEOUT leaves room.
+if(TARGET test_daemon_hil_vcan)
+  add_test(NAME daemon_hil_vcan_vm
+           COMMAND ${PROJECT_SOURCE_DIR}/scripts/vm/run-vm-test.sh --work ${CMAKE_BINARY_DIR}/vm-hil --timeout 3000 --skip-if-native
+                   --pack $<TARGET_FILE:comand> --pack $<TARGET_FILE:coman-sim> --pack $<TARGET_FILE:comanctl>
+                   -- $<TARGET_FILE:test_daemon_hil_vcan>:HilVcan.*)
+  set_tests_properties(daemon_hil_vcan_vm PROPERTIES LABELS "daemon;vm" SKIP_RETURN_CODE 77 TIMEOUT 3100 RUN_SERIAL TRUE)
+endif()

@@ -1,0 +1,387 @@
+// Hardware-in-the-loop over kernel vcan (issue 8): comand and coman-sim as separate processes,
+// commanded by comanctl. coman-sim (config/sim/coman_sim.yaml semantics, hold until the master has
+// armed) emulates every drive and the IMU on vcan0..4; comand runs config/comand/hil_vcan.yaml.
+// The robot stands, walks 10 s of simulated time at 0.2 m/s, stops, with no fault; coman-sim's
+// ground truth says it moved forward. Needs vcan0..4 (natively, or the ctest daemon_hil_vcan_vm
+// runs it inside the qemu VM); skips otherwise.
+//
+// Deliberate differences of the test's configuration copies from the shipped files, because a
+// shared machine or a TCG VM (software-emulated CPU, ~5-20x slower) cannot meet 1 kHz:
+//  - supervisor.deadline_miss_streak 100000 (the maximum): every cycle overruns in the VM, which
+//    the shipped 50 would rightly turn into damping. Overruns are still counted and reported.
+//  - read_timeout_us 100000 (the maximum): coman-sim answers a SYNC after its physics step, which
+//    takes milliseconds under TCG on a loaded host (cycles of 35 ms, stalls of 150 ms measured);
+//    the shipped 600 us would make nearly every cycle incomplete.
+//  - tpdo_miss_limit 100 in the bus plan copy: 5 incomplete cycles in a row (a 0.5 s VM stall)
+//    would declare nodes lost, a fault.
+//  - auto_arm false, armed by `comanctl reset` after 200 cycles: the runtime arms on the first
+//    cycle in which every drive is Operation Enabled and not lost, but its HardwareState holds
+//    positions only from cycles in which a node's TPDOs arrived; when the first RT cycle is
+//    incomplete (a VM stall) the controller is reset from zero joint angles and the supervisor
+//    damps on tilt at once (seen in the VM; reported, daemon/runtime.cpp is not this test's).
+//  - bus plan copy with rpdo_timeout_ms 2000, heartbeat_producer_ms 500, heartbeat_timeout_ms
+//    5000, boot_timeout_ms 10000, sdo_timeout_ms 1000: these deadlines are wall-clock (the master
+//    writes them to the drives by SDO at boot); a VM stall of tens of ms would trip them.
+// Simulated time is counted in control cycles: coman-sim steps physics once per SYNC, so comand's
+// status cycle/time_s is the simulated time (sim_time_s is only filled by the in-process backend).
+#include <fcntl.h>
+#include <gtest/gtest.h>
+#include <net/if.h>
+#include <signal.h>
+#include <spawn.h>
+#include <sys/wait.h>
+#include <unistd.h>
+
+#include <chrono>
+#include <cstdio>
+#include <filesystem>
+#include <fstream>
+#include <nlohmann/json.hpp>
+#include <regex>
+#include <set>
+#include <string>
+#include <thread>
+#include <vector>
+
+#include "hal/bus_plan.hpp"
+#include "hal/socketcan.hpp"
+#include "tests/support/paths.hpp"
+
+extern char** environ;
+
+namespace {
+
+namespace fs = std::filesystem;
+using namespace std::chrono_literals;
+
+constexpr double kWalkSeconds = 10.0;  // simulated
+constexpr double kWalkVx = 0.2;        // m/s
+constexpr double kArmRampS = 0.5;      // hil_vcan.yaml supervisor.arm_ramp_s = coman-sim hold delay
+// Liveness bound: the test fails if comand's cycle counter does not advance for this long (wall
+// time). Not a speed limit: a stalled loop is a hang, however slow the machine.
+constexpr auto kStall = 120s;
+
+fs::path bin(const char* name) { return comand::test::binary_dir() / "bin" / name; }
+
+std::string read(const fs::path& p) {
+  std::ifstream in(p);
+  return {std::istreambuf_iterator<char>(in), std::istreambuf_iterator<char>()};
+}
+
+void replace_once(std::string& text, const std::string& from, const std::string& to) {
+  const std::size_t p = text.find(from);
+  if (p == std::string::npos) throw std::runtime_error("config copy: '" + from + "' not found");
+  text.replace(p, from.size(), to);
+}
+
+// Replaces the value of a top-level `key: value` line.
+void set_line(std::string& text, const std::string& key, const std::string& value) {
+  std::smatch m;
+  const std::regex re("(^|\n)" + key + ": [^\n]*");
+  if (!std::regex_search(text, m, re)) throw std::runtime_error("config copy: no key " + key);
+  text.replace(static_cast<std::size_t>(m.position(0)), static_cast<std::size_t>(m.length(0)),
+               m[1].str() + key + ": " + value);
+}
+
+bool have_vcan(const fs::path& plan_file) {
+  if (!comand::hal::SocketCanTransport::kernel_supports_can()) return false;
+  const comand::hal::BusPlan plan = comand::hal::load_bus_plan(plan_file);
+  for (const auto& b : plan.buses)
+    if (if_nametoindex(b.interface.c_str()) == 0) return false;
+  return true;
+}
+
+// A child process with stdout and stderr in one file.
+class Process {
+ public:
+  Process(const fs::path& program, const std::vector<std::string>& args, const fs::path& log)
+      : log_(log) {
+    posix_spawn_file_actions_t fa;
+    posix_spawn_file_actions_init(&fa);
+    posix_spawn_file_actions_addopen(&fa, STDOUT_FILENO, log.c_str(),
+                                     O_WRONLY | O_CREAT | O_TRUNC, 0644);
+    posix_spawn_file_actions_adddup2(&fa, STDOUT_FILENO, STDERR_FILENO);
+    std::vector<std::string> full{program.string()};
+    full.insert(full.end(), args.begin(), args.end());
+    std::vector<char*> argv;
+    for (std::string& a : full) argv.push_back(a.data());
+    argv.push_back(nullptr);
+    if (::posix_spawn(&pid_, argv[0], &fa, nullptr, argv.data(), environ) != 0) pid_ = -1;
+    posix_spawn_file_actions_destroy(&fa);
+  }
+  ~Process() {
+    if (pid_ > 0) {
+      ::kill(pid_, SIGKILL);
+      ::waitpid(pid_, nullptr, 0);
+    }
+  }
+  Process(const Process&) = delete;
+  Process& operator=(const Process&) = delete;
+
+  [[nodiscard]] bool running() {
+    if (pid_ <= 0) return false;
+    int st = 0;
+    if (::waitpid(pid_, &st, WNOHANG) == pid_) {
+      pid_ = -1;
+      exit_code_ = WIFEXITED(st) ? WEXITSTATUS(st) : -1;
+      return false;
+    }
+    return true;
+  }
+  // Waits for `text` in the log while the process runs.
+  bool wait_for(const std::string& text, std::chrono::seconds bound) {
+    const auto end = std::chrono::steady_clock::now() + bound;
+    while (std::chrono::steady_clock::now() < end) {
+      if (log().find(text) != std::string::npos) return true;
+      if (!running()) return log().find(text) != std::string::npos;
+      std::this_thread::sleep_for(100ms);
+    }
+    return false;
+  }
+  // SIGTERM, then the exit code (-1: killed after `bound` or by a signal).
+  int terminate(std::chrono::seconds bound) {
+    if (pid_ > 0) ::kill(pid_, SIGTERM);
+    const auto end = std::chrono::steady_clock::now() + bound;
+    while (running() && std::chrono::steady_clock::now() < end) std::this_thread::sleep_for(50ms);
+    if (pid_ > 0) {
+      ::kill(pid_, SIGKILL);
+      ::waitpid(pid_, nullptr, 0);
+      pid_ = -1;
+      exit_code_ = -1;
+    }
+    return exit_code_;
+  }
+  [[nodiscard]] std::string log() const { return read(log_); }
+
+ private:
+  fs::path log_;
+  pid_t pid_ = -1;
+  int exit_code_ = -1;
+};
+
+struct CtlResult {
+  int status = -1;
+  std::string out;
+};
+
+class HilVcan : public ::testing::Test {
+ protected:
+  void SetUp() override {
+    const fs::path plan = comand::test::source_dir() / "config/hal/coman_sim.yaml";
+    if (!fs::exists(bin("comand")) || !fs::exists(bin("coman-sim")) || !fs::exists(bin("comanctl")))
+      GTEST_SKIP() << "comand, coman-sim or comanctl not built under " << bin("");
+    if (!have_vcan(plan))
+      GTEST_SKIP() << "no vcan0..4 on this kernel (ctest daemon_hil_vcan_vm runs this in a VM)";
+    dir_ = fs::temp_directory_path() / ("comand_hil_" + std::to_string(::getpid()));
+    fs::remove_all(dir_);
+    fs::create_directories(dir_);
+    socket_ = dir_ / "comand.sock";
+    const std::string cfg = (comand::test::source_dir() / "config").string();
+
+    std::string p = read(plan);
+    set_line(p, "heartbeat_producer_ms", "500");
+    set_line(p, "heartbeat_timeout_ms", "5000");
+    set_line(p, "rpdo_timeout_ms", "2000");
+    set_line(p, "sdo_timeout_ms", "1000");
+    set_line(p, "boot_timeout_ms", "10000");
+    set_line(p, "tpdo_miss_limit", "100");
+    std::ofstream(dir_ / "bus_plan.yaml") << p;
+
+    std::ofstream(dir_ / "coman_sim.yaml")
+        << "scenario: " << cfg << "/scenarios/stand_flat.yaml\n"
+        << "bus_plan: " << (dir_ / "bus_plan.yaml").string() << "\n"
+        << "interfaces: {legs_a: vcan0, legs_b: vcan1, legs_c: vcan2, legs_d: vcan3, upper: vcan4}\n"
+        << "log_level: info\nstatus_period_s: 5\n"
+        << "hold_until_enabled: true\nhold_release_delay_s: " << kArmRampS << "\n";
+
+    std::string c = read(comand::test::source_dir() / "config/comand/hil_vcan.yaml");
+    for (std::size_t at = c.find(": ../"); at != std::string::npos; at = c.find(": ../"))
+      c.replace(at, 5, ": " + cfg + "/");
+    set_line(c, "bus_plan", (dir_ / "bus_plan.yaml").string());
+    set_line(c, "read_timeout_us", "100000");
+    replace_once(c, "deadline_miss_streak: 50", "deadline_miss_streak: 100000");
+    // The hold delay above is the shipped arm ramp: coman-sim drops the robot at full torque.
+    if (c.find("arm_ramp_s: 0.5") == std::string::npos)
+      throw std::runtime_error("hil_vcan.yaml: expected supervisor arm_ramp_s: 0.5");
+    replace_once(c, "auto_arm: true", "auto_arm: false");
+    // Gains are saved next to controller_params: keep a private copy.
+    fs::copy_file(cfg + "/controller/coman.yaml", dir_ / "gains.yaml");
+    set_line(c, "controller_params", (dir_ / "gains.yaml").string());
+    std::ofstream(dir_ / "comand.yaml") << c;
+  }
+  void TearDown() override {
+    comand_.reset();
+    sim_.reset();
+    if (!dir_.empty() && !HasFailure()) fs::remove_all(dir_);
+  }
+
+  CtlResult ctl(const std::string& args) {
+    CtlResult r;
+    const std::string cmd = bin("comanctl").string() + " --socket " + socket_.string() + " " + args +
+                            " 2>&1";
+    FILE* f = ::popen(cmd.c_str(), "r");
+    if (f == nullptr) return r;
+    char buf[4096];
+    std::size_t n = 0;
+    while ((n = std::fread(buf, 1, sizeof buf, f)) > 0) r.out.append(buf, n);
+    const int raw = ::pclose(f);
+    r.status = WIFEXITED(raw) ? WEXITSTATUS(raw) : -1;
+    return r;
+  }
+  // comanctl --json status; records every state seen. Null json when comanctl failed.
+  nlohmann::json status() {
+    const CtlResult r = ctl("--json status");
+    if (r.status != 0) return nullptr;
+    nlohmann::json j = nlohmann::json::parse(r.out, nullptr, false);
+    if (!j.is_object()) return nullptr;
+    states_.insert(j.value("state", "?"));
+    faults_.insert(j.value("fault", "?"));
+    const auto cycle = j.value("cycle", std::uint64_t{0});
+    if (cycle != last_cycle_) {
+      last_cycle_ = cycle;
+      last_progress_ = std::chrono::steady_clock::now();
+    }
+    return j;
+  }
+  // Polls status until pred(status) holds; false if comand died, stalled (kStall without a cycle)
+  // or reached damping/estop.
+  template <class Pred>
+  bool poll_until(Pred pred, nlohmann::json& s, const char* what) {
+    last_progress_ = std::chrono::steady_clock::now();
+    for (;;) {
+      s = status();
+      if (s.is_object()) {
+        if (pred(s)) return true;
+        const std::string st = s.value("state", "");
+        if (st == "damping" || st == "estop") {
+          ADD_FAILURE() << "while waiting for " << what << ": comand in " << st << " (fault "
+                        << s.value("fault", "?") << "): " << s.dump();
+          return false;
+        }
+      }
+      if (!comand_->running()) {
+        ADD_FAILURE() << "while waiting for " << what << ": comand exited";
+        return false;
+      }
+      if (std::chrono::steady_clock::now() - last_progress_ > kStall) {
+        ADD_FAILURE() << "while waiting for " << what << ": comand's cycle counter stalled at "
+                      << last_cycle_;
+        return false;
+      }
+      std::this_thread::sleep_for(1s);  // each comanctl costs CPU the VM's processes need
+    }
+  }
+  std::string logs() const {
+    return "\n--- comand log ---\n" + (comand_ ? comand_->log() : "") +
+           "\n--- coman-sim log ---\n" + (sim_ ? sim_->log() : "");
+  }
+
+  fs::path dir_, socket_;
+  std::unique_ptr<Process> sim_, comand_;
+  std::set<std::string> states_, faults_;
+  std::uint64_t last_cycle_ = 0;
+  std::chrono::steady_clock::time_point last_progress_{};
+};
+
+TEST_F(HilVcan, StandWalkTenSecondsAtPointTwoAndStopWithoutFault) {
+  sim_ = std::make_unique<Process>(bin("coman-sim"),
+                                   std::vector<std::string>{"--config", (dir_ / "coman_sim.yaml").string()},
+                                   dir_ / "coman_sim.log");
+  ASSERT_TRUE(sim_->wait_for("coman-sim ready", 300s)) << logs();
+
+  std::vector<std::string> args{"--config",        (dir_ / "comand.yaml").string(),
+                                "--socket",        socket_.string(),
+                                "--telemetry-dir", (dir_ / "telemetry").string()};
+  if (::geteuid() != 0) args.emplace_back("--no-realtime");  // SCHED_FIFO needs privileges
+  comand_ = std::make_unique<Process>(bin("comand"), args, dir_ / "comand.log");
+  ASSERT_TRUE(comand_->wait_for("comand: running", 300s)) << logs();
+
+  // Arm once every node has delivered data (see the header), then stand: torque ramp while
+  // coman-sim holds the robot, released at full torque.
+  nlohmann::json s;
+  ASSERT_TRUE(poll_until([](const nlohmann::json& j) { return j.value("cycle", 0) >= 200; }, s,
+                         "200 cycles"))
+      << logs();
+  ASSERT_EQ(s.value("state", ""), "ready") << s.dump() << logs();
+  CtlResult r = ctl("reset");
+  ASSERT_EQ(r.status, 0) << r.out << logs();
+  ASSERT_TRUE(poll_until([](const nlohmann::json& j) { return j.value("state", "") == "standing"; },
+                         s, "standing"))
+      << logs();
+  const double t_standing = s.value("time_s", 0.0);
+  // Stand one simulated second before walking (the hold is released at the end of the ramp).
+  ASSERT_TRUE(poll_until([&](const nlohmann::json& j) { return j.value("time_s", 0.0) >= t_standing + 1.0; },
+                         s, "one second of standing"))
+      << logs();
+  ASSERT_EQ(s.value("state", ""), "standing") << s.dump() << logs();
+
+  // Walk 10 s of simulated time at 0.2 m/s.
+  r = ctl("walk --vx " + std::to_string(kWalkVx));
+  ASSERT_EQ(r.status, 0) << r.out << logs();
+  ASSERT_TRUE(poll_until([](const nlohmann::json& j) { return j.value("state", "") == "walking"; }, s,
+                         "walking"))
+      << logs();
+  const double t_walk = s.value("time_s", 0.0);
+  const int steps_walk = s["gait"].value("steps", 0);
+  ASSERT_TRUE(poll_until([&](const nlohmann::json& j) { return j.value("time_s", 0.0) >= t_walk + kWalkSeconds; },
+                         s, "10 s of walking"))
+      << logs();
+  EXPECT_EQ(s.value("state", ""), "walking") << s.dump();
+  EXPECT_NEAR(s["command"].value("vx", 0.0), kWalkVx, 1e-9) << s.dump();
+  const int steps = s["gait"].value("steps", 0) - steps_walk;
+  EXPECT_GT(steps, 15) << s.dump();
+
+  // Stop: the gait finishes its step and stands.
+  r = ctl("stop");
+  ASSERT_EQ(r.status, 0) << r.out << logs();
+  ASSERT_TRUE(poll_until([](const nlohmann::json& j) { return j.value("state", "") == "standing"; },
+                         s, "standing after stop"))
+      << logs();
+  const nlohmann::json final_status = s;
+
+  // No fault at any time.
+  EXPECT_EQ(states_.count("damping"), 0U) << logs();
+  EXPECT_EQ(states_.count("estop"), 0U) << logs();
+  EXPECT_EQ(faults_, (std::set<std::string>{"none"})) << logs();
+
+  // Both stop cleanly on SIGTERM.
+  const int comand_rc = comand_->terminate(120s);
+  std::this_thread::sleep_for(500ms);  // let coman-sim drain the last frames
+  const int sim_rc = sim_->terminate(120s);
+  const std::string sim_log = sim_->log();
+  const std::string comand_log = comand_->log();
+  EXPECT_EQ(comand_rc, 0) << logs();
+  EXPECT_EQ(sim_rc, 0) << logs();
+  EXPECT_EQ(comand_log.find("-> damping"), std::string::npos) << comand_log;
+  EXPECT_NE(comand_log.find("supervisor: arming -> standing"), std::string::npos) << comand_log;
+
+  // coman-sim's side: released by the hold, no drive in fault, the robot went forward and is up.
+  EXPECT_NE(sim_log.find("in fault 0"), std::string::npos) << sim_log;
+  std::smatch m;
+  ASSERT_TRUE(std::regex_search(sim_log, m, std::regex("hold released after ([0-9]+) SYNC periods")))
+      << sim_log;
+  ASSERT_TRUE(std::regex_search(
+      sim_log, m,
+      std::regex("base moved dx (-?[0-9.]+) m, dy (-?[0-9.]+) m, from \\(([-0-9.]+), ([-0-9.]+), "
+                 "([-0-9.]+)\\) to \\(([-0-9.]+), ([-0-9.]+), ([-0-9.]+)\\)")))
+      << sim_log;
+  const double dx = std::stod(m[1].str());
+  const double z0 = std::stod(m[5].str());
+  const double z1 = std::stod(m[8].str());
+  // 0.2 m/s for 10 s is 2 m commanded; the gait starts and stops within that, so at least half.
+  EXPECT_GT(dx, 0.5 * kWalkVx * kWalkSeconds) << sim_log;
+  EXPECT_GT(z1, z0 - 0.1) << "the pelvis dropped: the robot fell\n" << sim_log;
+  std::smatch g;
+  ASSERT_TRUE(std::regex_search(sim_log, g, std::regex("coman-sim ground truth: [^\n]*"))) << sim_log;
+  std::smatch st;
+  ASSERT_TRUE(std::regex_search(sim_log, st, std::regex("coman-sim stopped: [^\n]*"))) << sim_log;
+  std::printf("HIL: %d steps in %.1f s of walking; final status: cycle %llu, time_s %.3f, overruns "
+              "%llu, hal_incomplete_cycles %llu, qp_failures %llu, timing_us %s\n%s\n%s\n",
+              steps, kWalkSeconds, final_status.value("cycle", 0ULL), final_status.value("time_s", 0.0),
+              final_status["counters"].value("overruns", 0ULL),
+              final_status["counters"].value("hal_incomplete_cycles", 0ULL),
+              final_status["counters"].value("qp_failures", 0ULL),
+              final_status["timing_us"].dump().c_str(), st[0].str().c_str(), g[0].str().c_str());
+}
+
+}  // namespace
