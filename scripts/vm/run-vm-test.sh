@@ -5,8 +5,10 @@
 # kernel's can/can-raw/can-dev/vcan modules, the test binaries and their shared libraries (ldd),
 # and the repository's config/ (at the same absolute path the tests were compiled with).
 #
-#   run-vm-test.sh [--work DIR] [--vcan N] [--timeout S] [--skip-if-native] [--pack FILE]... -- BINARY[:GTEST_FILTER] ...
+#   run-vm-test.sh [--work DIR] [--vcan N] [--timeout S] [--smp N] [--skip-if-native] [--pack FILE]... -- BINARY[:GTEST_FILTER] ...
 #
+# --smp N gives the VM N virtual CPUs (default 1); the HIL test uses 2 so that comand and
+# coman-sim do not take turns on one emulated CPU.
 # --pack FILE copies a program the tests start themselves (e.g. coman-sim) and its shared libraries
 # into the VM at its host path, without running it.
 #
@@ -19,6 +21,7 @@ repo=$(cd "$here/../.." && pwd)
 work=""
 vcan=5
 timeout_s=600
+smp=1
 skip_if_native=0
 packs=()
 while (($#)); do
@@ -27,6 +30,7 @@ while (($#)); do
     --work) work=$2; shift 2 ;;
     --vcan) vcan=$2; shift 2 ;;
     --timeout) timeout_s=$2; shift 2 ;;
+    --smp) smp=$2; shift 2 ;;
     --pack) packs+=("$2"); shift 2 ;;
     --) shift; break ;;
     *) break ;;
@@ -146,7 +150,7 @@ log=$work/console.log
 accel=tcg
 [[ -w /dev/kvm ]] && accel=kvm:tcg
 set +e
-timeout "$timeout_s" "$qemu" -machine q35,accel=$accel -cpu max -smp 1 -m 1024 -nographic -no-reboot \
+timeout "$timeout_s" "$qemu" -machine q35,accel=$accel -cpu max -smp "$smp" -m 1024 -nographic -no-reboot \
   -kernel "$kernel" -initrd "$work/initramfs.cpio.gz" \
   -append "console=ttyS0 panic=-1 quiet loglevel=3 rdinit=/init" </dev/null >"$log" 2>&1
 qrc=$?

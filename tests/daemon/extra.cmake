@@ -8,7 +8,7 @@
 # The VM runs under TCG (no KVM): measured ~MEASURED s wall on this machine; TIMEOUT leaves room.
 if(TARGET test_daemon_hil_vcan)
   add_test(NAME daemon_hil_vcan_vm
-           COMMAND ${PROJECT_SOURCE_DIR}/scripts/vm/run-vm-test.sh --work ${CMAKE_BINARY_DIR}/vm-hil --timeout 3000 --skip-if-native
+           COMMAND ${PROJECT_SOURCE_DIR}/scripts/vm/run-vm-test.sh --work ${CMAKE_BINARY_DIR}/vm-hil --timeout 3000 --smp 2 --skip-if-native
                    --pack $<TARGET_FILE:comand> --pack $<TARGET_FILE:coman-sim> --pack $<TARGET_FILE:comanctl>
                    -- $<TARGET_FILE:test_daemon_hil_vcan>:HilVcan.*)
   set_tests_properties(daemon_hil_vcan_vm PROPERTIES LABELS "daemon;vm" SKIP_RETURN_CODE 77 TIMEOUT 3100 RUN_SERIAL TRUE)

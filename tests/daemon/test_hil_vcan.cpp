@@ -14,6 +14,7 @@
 //    the shipped 600 us would make nearly every cycle incomplete.
 //  - tpdo_miss_limit 100 in the bus plan copy: 5 incomplete cycles in a row (a 0.5 s VM stall)
 //    would declare nodes lost, a fault.
+//  - --no-realtime (see below), and
 //  - auto_arm false, armed by `comanctl reset` after 200 cycles: the runtime arms on the first
 //    cycle in which every drive is Operation Enabled and not lost, but its HardwareState holds
 //    positions only from cycles in which a node's TPDOs arrived; when the first RT cycle is
@@ -292,7 +293,10 @@ TEST_F(HilVcan, StandWalkTenSecondsAtPointTwoAndStopWithoutFault) {
   std::vector<std::string> args{"--config",        (dir_ / "comand.yaml").string(),
                                 "--socket",        socket_.string(),
                                 "--telemetry-dir", (dir_ / "telemetry").string()};
-  if (::geteuid() != 0) args.emplace_back("--no-realtime");  // SCHED_FIFO needs privileges
+  // Normal scheduling even as root (the VM runs as root): this test asserts behaviour, not
+  // timing, and a SCHED_FIFO 80 comand on an emulated CPU preempts coman-sim at every frame it
+  // waits for, which slows the pair down and starves the test's comanctl calls.
+  args.emplace_back("--no-realtime");
   comand_ = std::make_unique<Process>(bin("comand"), args, dir_ / "comand.log");
   ASSERT_TRUE(comand_->wait_for("comand: running", 300s)) << logs();
 
@@ -303,6 +307,8 @@ TEST_F(HilVcan, StandWalkTenSecondsAtPointTwoAndStopWithoutFault) {
                          "200 cycles"))
       << logs();
   ASSERT_EQ(s.value("state", ""), "ready") << s.dump() << logs();
+  std::printf("HIL: arming at cycle %llu, %llu incomplete cycles so far\n",
+              s.value("cycle", 0ULL), s["counters"].value("hal_incomplete_cycles", 0ULL));
   CtlResult r = ctl("reset");
   ASSERT_EQ(r.status, 0) << r.out << logs();
   ASSERT_TRUE(poll_until([](const nlohmann::json& j) { return j.value("state", "") == "standing"; },
