@@ -5,7 +5,8 @@
 # comanctl (stand, walk 10 s of simulated time at 0.2 m/s, stop); the three programs and their
 # libraries are packed into the initramfs. Skips (77) where qemu, the kernel or its CAN modules
 # are missing, or where this kernel has vcan natively (test_daemon_hil_vcan then runs directly).
-# The VM runs under TCG (no KVM): measured ~MEASURED s wall on this machine; TIMEOUT leaves room.
+# The VM runs under TCG (no KVM): measured 187 s wall on this (loaded) machine, of which ~177 s the gtest;
+# TIMEOUT leaves room for a slower host.
 if(TARGET test_daemon_hil_vcan)
   add_test(NAME daemon_hil_vcan_vm
            COMMAND ${PROJECT_SOURCE_DIR}/scripts/vm/run-vm-test.sh --work ${CMAKE_BINARY_DIR}/vm-hil --timeout 3000 --smp 2 --skip-if-native
