@@ -1,5 +1,8 @@
 # comand against coman-sim over virtual CAN (hardware-in-the-loop, docs/daemon.md): coman-sim
 # (config/sim/coman_sim.yaml) emulates the drives and the IMU on vcan0..vcan4 in its own process.
+# coman-sim holds the robot on its gantry until the drives are enabled and torque arrives, then
+# for hold_release_delay_s (0.5 s): keep that equal to supervisor.arm_ramp_s here. HIL test and
+# the test's relaxed copies for a VM: docs/hal.md "HIL".
 robot: ../robots/coman/robot.yaml
 bus_plan: ../hal/coman_sim.yaml
 controller_params: ../controller/coman.yaml
