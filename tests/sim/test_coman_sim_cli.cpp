@@ -299,7 +299,7 @@ TEST(ComanSimVcan, RobotHardwareMasterBootsAndRunsTheSimulatorForTwoSeconds) {
   hw.activate();
   comand::hal::HardwareState s = hw.make_state();
   const std::size_t n = plan.joints.size();
-  std::vector<double> tau(n, 0.0), q0(n, 0.0);
+  std::vector<double> tau(n, 0.0), q0(n, 0.0), q_hold(n, 0.0);
   timespec next{};
   clock_gettime(CLOCK_MONOTONIC, &next);
   const int cycles = 2000;
@@ -324,13 +324,15 @@ TEST(ComanSimVcan, RobotHardwareMasterBootsAndRunsTheSimulatorForTwoSeconds) {
       first_accel_norm = std::sqrt(a[0] * a[0] + a[1] * a[1] + a[2] * a[2]);
       first_quat_norm = std::sqrt(q[0] * q[0] + q[1] * q[1] + q[2] * q[2] + q[3] * q[3]);
     }
-    // Hold the initial posture (a stiff PD: enough to exercise the torque path, not to balance).
-    // The shipped config holds the robot on the gantry (hold_until_enabled): frozen, the PD
-    // torque is exactly zero, so the physics stays frozen; from cycle kTorqueFrom on a 2 N m bias
-    // is commanded, which releases it hold_release_delay_s (0.5 s) later.
+    // The shipped config holds the robot on the gantry (hold_until_enabled): zero torque until
+    // cycle kTorqueFrom keeps the physics frozen; from then on hold the posture with a stiff PD
+    // (enough to exercise the torque path, not to balance) plus a 2 N m bias, which releases the
+    // hold hold_release_delay_s (0.5 s) later. (The PD target is taken once every joint has been
+    // fresh: the 250 Hz upper-body joints are not in cycle 0.)
+    if (c == kTorqueFrom - 1) q_hold.assign(s.position_rad.begin(), s.position_rad.end());
     for (std::size_t j = 0; j < n; ++j)
-      tau[j] = 60.0 * (q0[j] - s.position_rad[j]) - 1.0 * s.velocity_rad_s[j] +
-               (c >= kTorqueFrom ? 2.0 : 0.0);
+      tau[j] = c < kTorqueFrom ? 0.0
+                               : 60.0 * (q_hold[j] - s.position_rad[j]) - 1.0 * s.velocity_rad_s[j] + 2.0;
     (void)hw.write(tau);
   }
   hw.deactivate();
@@ -357,7 +359,9 @@ TEST(ComanSimVcan, RobotHardwareMasterBootsAndRunsTheSimulatorForTwoSeconds) {
   ASSERT_TRUE(std::regex_search(r.output, m, std::regex("coman-sim stopped: [^\\n]*"))) << r.output;
   std::printf("master: %d of %d cycles ok, %llu SYNCs; %s\n", ok, cycles,
               static_cast<unsigned long long>(syncs), m[0].str().c_str());
-  ASSERT_TRUE(std::regex_search(r.output, m, std::regex("([0-9]+) physics steps"))) << r.output;
+  ASSERT_TRUE(std::regex_search(r.output, m,
+                                std::regex("coman-sim stopped: [0-9]+ frames, ([0-9]+) physics steps")))
+      << r.output;
   EXPECT_EQ(std::stoull(m[1].str()), syncs) << r.output;
   EXPECT_NE(r.output.find("in fault 0"), std::string::npos) << r.output;
   // The hold: released 0.5 s of SYNCs after the first non-zero torque (a SYNC or two of RPDO
@@ -369,7 +373,8 @@ TEST(ComanSimVcan, RobotHardwareMasterBootsAndRunsTheSimulatorForTwoSeconds) {
   const auto first_torque_sync = static_cast<double>(sync_at_torque);
   EXPECT_GE(released, first_torque_sync + 500.0) << r.output;
   EXPECT_LE(released, first_torque_sync + 505.0) << r.output;
-  ASSERT_TRUE(std::regex_search(r.output, m, std::regex("physics steps \\(([0-9.]+) s simulated\\)")))
+  ASSERT_TRUE(std::regex_search(r.output, m,
+                                std::regex("coman-sim stopped: [^\\n]*physics steps \\(([0-9.]+) s simulated\\)")))
       << r.output;
   EXPECT_NEAR(std::stod(m[1].str()), (static_cast<double>(syncs) - released) * 1e-3, 2e-3) << r.output;
 }
