@@ -32,8 +32,8 @@
 #include <cstring>
 #include <filesystem>
 #include <map>
-#include <numbers>
 #include <memory>
+#include <numbers>
 #include <sstream>
 #include <stdexcept>
 #include <string>
