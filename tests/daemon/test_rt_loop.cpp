@@ -53,11 +53,17 @@ TEST(RtLoop, DeadlinesAdvanceByExactlyOnePeriodOrSkipWholePeriods) {
   constexpr std::size_t kCycles = 500;
   TickLog<kCycles> log;
   RtLoop* self = nullptr;
+  // Deadlines skipped before the last cycle (the last cycle may itself overrun and skip more,
+  // which no later tick can show).
+  std::uint64_t skipped_before_last = 0;
   RtLoop loop(test_options(), [&](const RtTick& t) {
     const std::size_t i = log.count.load(std::memory_order_relaxed);
     log.ticks[i] = t;
     log.count.store(i + 1, std::memory_order_release);
-    if (i + 1 == kCycles) self->request_stop();
+    if (i + 1 == kCycles) {
+      skipped_before_last = self->stats().skipped_deadlines;
+      self->request_stop();
+    }
   });
   self = &loop;
   loop.start();
@@ -82,7 +88,8 @@ TEST(RtLoop, DeadlinesAdvanceByExactlyOnePeriodOrSkipWholePeriods) {
     // An overrun is exactly a cycle whose predecessor skipped deadlines.
     EXPECT_EQ(t.overruns > log.ticks[i - 1].overruns, step > kPeriodNs) << "cycle " << i;
   }
-  EXPECT_EQ(skipped, s.skipped_deadlines);
+  EXPECT_EQ(skipped, skipped_before_last);
+  EXPECT_GE(s.skipped_deadlines, skipped_before_last);
   if (s.overruns == 0) {
     // The common case: the deadlines span exactly (N-1) periods, so the mean period is exact.
     EXPECT_EQ(log.ticks[kCycles - 1].deadline_ns - log.ticks[0].deadline_ns,
