@@ -581,6 +581,9 @@ void RobotHardware::deactivate() {
 
 CycleStatus RobotHardware::sync() noexcept {
   if (!active_) return CycleStatus::kNotActive;
+  // TPDOs carry no SYNC counter: frames of the previous cycle that arrived after its read must be
+  // consumed now, or the coming read() would take them as this cycle's samples.
+  receive_all(0);
   ++cycle_;
   sync_counter_ = static_cast<std::uint8_t>(sync_counter_ % pr::kSyncCounterOverflow + 1);
   for (Node& n : nodes_) {

@@ -386,6 +386,30 @@ class FaultInjection : public ::testing::Test {
   std::array<std::uint64_t, hal::kHalEventKinds> counts0{};
 };
 
+// TPDOs carry no SYNC counter. Frames of cycle k that arrive after cycle k's read must not be
+// taken as cycle k+1's samples (they are consumed before the next SYNC goes out).
+TEST_F(FaultInjection, ALateTpdoIsNotTakenAsTheNextCyclesSample) {
+  (void)rig->hw->sync();
+  EXPECT_EQ(rig->hw->read(state), hal::CycleStatus::kIncomplete);  // the drives have not answered
+  rig->step_sim();                                                   // ... now they do, late
+  (void)rig->hw->sync();                                             // cycle k+1
+  EXPECT_EQ(rig->hw->read(state), hal::CycleStatus::kIncomplete);  // before its answers arrive
+  for (std::size_t j = 0; j < state.fresh.size(); ++j) {
+    EXPECT_EQ(state.fresh[j], 0) << "joint " << j << " took the late TPDO of the previous cycle";
+  }
+  EXPECT_FALSE(state.imu_fresh);
+  rig->step_sim();
+  (void)rig->hw->write(torque);
+  for (int c = 0; c < 5; ++c) EXPECT_EQ(cycle(), hal::CycleStatus::kOk);  // back in step
+  int every_cycle = 0;  // joints sampled at every SYNC (rate_divider 1) are fresh in each cycle
+  for (std::size_t j = 0; j < state.fresh.size(); ++j) {
+    if (rig->plan.joints[j].rate_divider != 1) continue;
+    ++every_cycle;
+    EXPECT_EQ(state.fresh[j], 1) << "joint " << j;
+  }
+  EXPECT_GT(every_cycle, 0);
+}
+
 TEST_F(FaultInjection, BusOffAndRestart) {
   master_end(1).inject_bus_state(hal::BusState::kBusOff);
   EXPECT_EQ(cycle(), hal::CycleStatus::kFault);
