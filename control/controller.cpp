@@ -1,5 +1,6 @@
 #include "control/controller.hpp"
 
+#include <algorithm>
 #include <chrono>
 #include <cmath>
 #include <stdexcept>
@@ -42,6 +43,21 @@ WbcStructure wbc_structure(const Robot& robot) {
   return s;
 }
 
+void Controller::validate_delay(const ControllerConfig& config) {
+  const double max_delay = (kMaxDelayCycles - 1) * config.period_s;
+  if (!(std::isfinite(config.delay_compensation_s) && config.delay_compensation_s >= 0.0 &&
+        config.delay_compensation_s <= max_delay + 1e-12)) {
+    throw std::invalid_argument("controller parameter 'delay_compensation_s' = " +
+                                std::to_string(config.delay_compensation_s) + ": expected in [0, " +
+                                std::to_string(max_delay) + "] s");
+  }
+}
+
+int Controller::delay_cycles() const noexcept {
+  const int d = static_cast<int>(std::lround(config_.delay_compensation_s / config_.period_s));
+  return std::clamp(d, 0, kMaxDelayCycles - 1);
+}
+
 GaitParams Controller::gait_params(const Robot& robot, const ControllerConfig& config) {
   GaitParams p = config.gait;
   if (!(std::isfinite(config.com_height_offset_m) && config.com_height_offset_m >= -0.2 &&
@@ -67,15 +83,20 @@ GaitParams Controller::gait_params(const Robot& robot, const ControllerConfig& c
 
 Controller::Controller(const Robot& robot, const ControllerConfig& config)
     : robot_(robot),
+      wbc_structure_(wbc_structure(robot)),
       config_(config),
       estimator_(robot.model, robot.indices, config.estimator),
       gait_(gait_params(robot, config)),
-      wbc_(robot.model, wbc_structure(robot), config.wbc),
-      estimate_(robot.model) {
+      wbc_(robot.model, wbc_structure_, config.wbc),
+      estimate_(robot.model),
+      contact_est_(robot.model.nv(), config.contact),
+      torque_history_(Eigen::MatrixXd::Zero(robot.model.num_joints(), kMaxDelayCycles)),
+      applied_torque_(Eigen::VectorXd::Zero(robot.model.num_joints())) {
   if (!(config.period_s > 0.0 && config.period_s <= 0.1)) {
     throw std::invalid_argument("controller parameter 'period_s' = " +
                                 std::to_string(config.period_s) + ": expected in (0, 0.1] s");
   }
+  validate_delay(config);
   for (int j : robot.indices.upper_body_joints)
     upper_posture_.push_back(robot.indices.nominal_q(7 + j));
 }
@@ -86,11 +107,14 @@ void Controller::set_params(const ControllerConfig& config) {
   }
   // Validate everything before changing anything.
   validate(config.estimator);
+  validate(config.contact);
+  validate_delay(config);
   const GaitParams gait = gait_params(robot_, config);
   validate(gait);
   validate(config.wbc);
   wbc_.set_params(config.wbc);
   estimator_.set_params(config.estimator);
+  contact_est_.set_params(config.contact);
   gait_.set_params(gait);
   config_ = config;
 }
@@ -122,6 +146,7 @@ bool Controller::set_live_params(const ControllerConfig& config) noexcept {
   try {
     wbc_.set_params(config.wbc);
     estimator_.set_params(config.estimator);
+    contact_est_.set_params(config.contact);
     gait_.set_params_keep_mpc(config.gait);
   } catch (...) {
     return false;
@@ -138,8 +163,12 @@ EstimatorStatus Controller::estimate(const ControllerInput& in) noexcept {
   ei.imu_orientation = in.imu_orientation;
   ei.imu_angular_velocity_rad_s = in.imu_angular_velocity_rad_s;
   ei.imu_linear_acceleration_m_s2 = in.imu_linear_acceleration_m_s2;
-  ei.contact = contact_;
-  ei.contact_weight = contact_weight_;
+  // The sensors are delay_compensation_s old: give the estimator the contact schedule of then.
+  const DelayedCycle& then =
+      history_[static_cast<std::size_t>((history_head_ - delay_cycles() + kMaxDelayCycles) % kMaxDelayCycles)];
+  ei.contact = then.contact;
+  ei.contact_weight = then.weight;
+  if (config_.contact_point_odometry) ei.contact_point = then.contact_point;
   return estimator_.update(ei, estimate_);
 }
 
@@ -155,11 +184,16 @@ ControllerStatus Controller::reset(const ControllerInput& in) noexcept {
   for (int j = 0; j < nj; ++j) q(7 + j) = in.joint_position_rad[static_cast<std::size_t>(j)];
   contact_ = {true, true};
   contact_weight_ = {0.5, 0.5};
+  contact_point_ = {Eigen::Vector2d::Zero(), Eigen::Vector2d::Zero()};
+  history_.fill(DelayedCycle{});
+  torque_history_.setZero();
+  history_head_ = 0;
   if (estimator_.reset(q, contact_) != EstimatorStatus::ok)
     return ControllerStatus::kEstimatorFailed;
   const EstimatorStatus es = estimate(in);
   if (es != EstimatorStatus::ok) return ControllerStatus::kEstimatorFailed;
   if (wbc_.prepare(estimate_.q, estimate_.v) != WbcStatus::kOk) return ControllerStatus::kWbcFailed;
+  contact_est_.reset(wbc_.data().mass_matrix(), estimate_.v);
   gait_input(VelocityCommand{}, false);
   gait_.reset(gait_in_);
   reset_done_ = true;
@@ -184,6 +218,37 @@ void Controller::gait_input(const VelocityCommand& command, bool walk) noexcept 
   }
   gait_in_.command = command;
   gait_in_.walk = walk;
+  gait_in_.touchdown_valid = contact_est_.ready();
+  for (int f = 0; f < 2; ++f) {
+    gait_in_.touchdown[static_cast<std::size_t>(f)] = contact_est_.in_contact(f);
+    gait_in_.loaded[static_cast<std::size_t>(f)] =
+        contact_est_.normal_force(f) >
+        contact_est_.params().liftoff_fraction * contact_est_.params().touchdown_force_n;
+  }
+}
+
+void Controller::predict_gait_input() noexcept {
+  // The state is delay_compensation_s old: move it forward with what was commanded since.
+  const double d = config_.delay_compensation_s;
+  if (!(d > 0.0)) return;
+  const Eigen::Vector3d a = gait_out_.com_acc;
+  gait_in_.com_p += d * gait_in_.com_v + 0.5 * d * d * a;
+  gait_in_.com_v += d * a;
+  const auto rotate = [d](Eigen::Quaterniond& q, const Eigen::Vector3d& w) {
+    const double angle = w.norm() * d;
+    if (angle > 1e-12) q = (Eigen::Quaterniond(Eigen::AngleAxisd(angle, w.normalized())) * q).normalized();
+  };
+  rotate(gait_in_.base_q, gait_in_.base_w);
+  gait_in_.base_w += d * gait_out_.base_angular_acc;
+  for (std::size_t f = 0; f < 2; ++f) {
+    if (gait_out_.contact[f]) continue;  // a foot in contact stays where it is
+    FootMeasurement& m = gait_in_.foot[f];
+    const Eigen::Vector3d fa = gait_out_.foot_acc[f].head<3>();
+    m.p += d * m.v + 0.5 * d * d * fa;
+    m.v += d * fa;
+    rotate(m.q, m.w);
+    m.w += d * gait_out_.foot_acc[f].tail<3>();
+  }
 }
 
 ControllerStatus Controller::update(const ControllerInput& in, const VelocityCommand& command,
@@ -198,8 +263,22 @@ ControllerStatus Controller::update(const ControllerInput& in, const VelocityCom
   const auto t1 = Clock::now();
   wbc_status_ = wbc_.prepare(estimate_.q, estimate_.v);
   if (wbc_status_ != WbcStatus::kOk) return ControllerStatus::kWbcFailed;
+  // Contact estimation from the torques that acted on the sensed state.
+  {
+    const int nj = robot_.model.num_joints();
+    if (static_cast<int>(in.applied_torque_nm.size()) == nj) {
+      for (int j = 0; j < nj; ++j) applied_torque_(j) = in.applied_torque_nm[static_cast<std::size_t>(j)];
+    } else {
+      applied_torque_ = torque_history_.col((history_head_ - delay_cycles() + kMaxDelayCycles) % kMaxDelayCycles);
+    }
+    std::array<Eigen::Matrix3d, 2> rot{wbc_.foot_pose(0).rotation, wbc_.foot_pose(1).rotation};
+    contact_est_.update(wbc_.data().mass_matrix(), wbc_.data().nonlinear_effects(), estimate_.v,
+                    applied_torque_, {&wbc_.foot_jacobian(0), &wbc_.foot_jacobian(1)}, rot,
+                    config_.period_s);
+  }
   const auto t2 = Clock::now();
   gait_input(command, walk);
+  predict_gait_input();
   gait_.update(gait_in_, config_.period_s, gait_out_);
   const auto t3 = Clock::now();
   task_.com_acc = gait_out_.com_acc;
@@ -211,6 +290,21 @@ ControllerStatus Controller::update(const ControllerInput& in, const VelocityCom
   const auto t4 = Clock::now();
   contact_ = gait_out_.contact;
   contact_weight_ = gait_out_.support_weight;
+  // Contact point of each foot for the next odometry sample: its estimated centre of pressure,
+  // inside the sole rectangle (sole frame).
+  {
+    const WbcStructure& st = wbc_structure_;
+    for (int f = 0; f < 2; ++f) {
+      auto& cp = contact_point_[static_cast<std::size_t>(f)];
+      if (contact_est_.ready() && contact_est_.normal_force(f) >
+                                      contact_est_.params().liftoff_fraction * contact_est_.params().touchdown_force_n) {
+        const Eigen::Vector2d cop = contact_est_.cop(f).cwiseMax(-st.sole_half_size).cwiseMin(st.sole_half_size);
+        cp = st.sole_center + cop;
+      } else {
+        cp = st.sole_center;
+      }
+    }
+  }
   timings_.estimator_us = micros(t0, t1);
   timings_.gait_us = micros(t2, t3);
   timings_.mpc_us = gait_out_.mpc_time_us;
@@ -220,6 +314,12 @@ ControllerStatus Controller::update(const ControllerInput& in, const VelocityCom
   const Eigen::VectorXd& tau = wbc_.torque();
   for (std::size_t j = 0; j < torque_nm.size(); ++j)
     torque_nm[j] = tau(static_cast<Eigen::Index>(j));
+  history_head_ = (history_head_ + 1) % kMaxDelayCycles;
+  torque_history_.col(history_head_) = tau;
+  DelayedCycle& h = history_[static_cast<std::size_t>(history_head_)];
+  h.contact = contact_;
+  h.weight = contact_weight_;
+  h.contact_point = contact_point_;
   return ControllerStatus::kOk;
 }
 

@@ -13,6 +13,7 @@
 #include <Eigen/Core>
 #include <Eigen/Geometry>
 
+#include "control/contact_estimator.hpp"
 #include "control/estimator.hpp"
 #include "control/gait_generator.hpp"
 #include "control/robot_description.hpp"
@@ -39,10 +40,20 @@ struct ControllerConfig {
   // Added to the model's CoM height when com_height_from_model (negative: walk and stand with
   // more bent knees than the nominal posture, which leaves the legs reach for longer steps), m.
   double com_height_offset_m = -0.03;
+  // Known delay of the loop (sensor age + actuation), s: the controller predicts the state over it
+  // (CoM, base orientation, swing foot) and gives the estimator the contact schedule and the
+  // observer the torques of that long ago. 0: no prediction. Measured on the robot or in HIL.
+  double delay_compensation_s = 0.0;
+  // Leg odometry anchored at each stance foot's estimated centre of pressure (from the contact
+  // estimator) instead of the sole origin.
+  bool contact_point_odometry = true;
   EstimatorParams estimator = default_controller_estimator_params();
+  ContactEstimatorParams contact{};
   GaitParams gait{};
   WbcParams wbc{};
 };
+
+inline constexpr int kMaxDelayCycles = 64;  // delay_compensation_s / period_s at most
 
 // What the robot's sensors give, joints in model order.
 struct ControllerInput {
@@ -52,6 +63,9 @@ struct ControllerInput {
   Eigen::Vector3d imu_angular_velocity_rad_s = Eigen::Vector3d::Zero();  // IMU frame
   Eigen::Vector3d imu_linear_acceleration_m_s2 =
       Eigen::Vector3d::Zero();  // specific force, IMU frame
+  // Optional: the joint torques that acted since the previous sample (e.g. as written to the
+  // drives, after any scaling). Empty: the controller's own command of the previous cycle.
+  std::span<const double> applied_torque_nm;
 };
 
 enum class ControllerStatus : std::uint8_t {
@@ -91,9 +105,12 @@ class Controller {
 
   [[nodiscard]] const EstimatorOutput& estimate() const noexcept { return estimate_; }
   [[nodiscard]] const GaitOutput& gait() const noexcept { return gait_out_; }
+  // What the gait generator was given this cycle (estimate, predicted over the known delay).
+  [[nodiscard]] const GaitInput& gait_input() const noexcept { return gait_in_; }
   // The gait generator with its parameters as used (z0 from the model when configured so).
   [[nodiscard]] const GaitGenerator& gait_generator() const noexcept { return gait_; }
   [[nodiscard]] const WholeBodyController& wbc() const noexcept { return wbc_; }
+  [[nodiscard]] const ContactEstimator& contact_estimator() const noexcept { return contact_est_; }
   [[nodiscard]] EstimatorStatus estimator_status() const noexcept { return estimate_.status; }
   [[nodiscard]] WbcStatus wbc_status() const noexcept { return wbc_status_; }
   [[nodiscard]] const ControllerTimings& timings() const noexcept { return timings_; }
@@ -114,9 +131,11 @@ class Controller {
  private:
   [[nodiscard]] EstimatorStatus estimate(const ControllerInput& input) noexcept;
   [[nodiscard]] static GaitParams gait_params(const Robot& robot, const ControllerConfig& config);
+  static void validate_delay(const ControllerConfig& config);
   void gait_input(const VelocityCommand& command, bool walk) noexcept;
 
   const Robot& robot_;
+  WbcStructure wbc_structure_;
   ControllerConfig config_;
   StateEstimator estimator_;
   GaitGenerator gait_;
@@ -125,6 +144,20 @@ class Controller {
   GaitInput gait_in_{};
   GaitOutput gait_out_{};
   WbcTask task_{};
+  ContactEstimator contact_est_;
+  // Delay compensation: the last kMaxDelayCycles cycles' contact schedule and torques.
+  struct DelayedCycle {
+    std::array<bool, 2> contact{true, true};
+    std::array<double, 2> weight{0.5, 0.5};
+    std::array<Eigen::Vector2d, 2> contact_point{Eigen::Vector2d::Zero(), Eigen::Vector2d::Zero()};
+  };
+  std::array<DelayedCycle, kMaxDelayCycles> history_{};
+  Eigen::MatrixXd torque_history_;  // num_joints x kMaxDelayCycles
+  int history_head_ = 0;            // index of the newest entry
+  Eigen::VectorXd applied_torque_;  // num_joints, scratch
+  std::array<Eigen::Vector2d, 2> contact_point_{Eigen::Vector2d::Zero(), Eigen::Vector2d::Zero()};
+  [[nodiscard]] int delay_cycles() const noexcept;
+  void predict_gait_input() noexcept;
   WbcStatus wbc_status_ = WbcStatus::kOk;
   std::vector<double> upper_posture_;
   std::array<bool, 2> contact_{true, true};

@@ -129,6 +129,9 @@ bool StateEstimator::input_valid(const EstimatorInput& in) const noexcept {
   for (const double w : in.contact_weight) {
     if (!std::isfinite(w) || w < 0.0) return false;
   }
+  for (const Eigen::Vector2d& c : in.contact_point) {
+    if (!c.allFinite() || c.norm() > 1.0) return false;  // a contact point on the sole, not metres away
+  }
   return true;
 }
 
@@ -177,6 +180,8 @@ EstimatorStatus StateEstimator::update(const EstimatorInput& in, EstimatorOutput
   std::array<Vector3, 2> r{};       // sole origin relative to the base, base axes
   std::array<Vector3, 2> r_dot{};   // its rate from the joints, base axes
   std::array<Matrix3, 2> r_rot{};   // sole orientation in the base frame
+  std::array<Vector3, 2> r_c{};     // contact point relative to the base, base axes
+  std::array<Vector3, 2> r_c_dot{}; // its rate from the joints, base axes
   for (std::size_t f = 0; f < 2; ++f) {
     Vector6 vel;
     if (frame_velocity(model_, data_, sole_frame_[f], ReferenceFrame::local_world_aligned, vel) != DynamicsStatus::ok) {
@@ -186,6 +191,9 @@ EstimatorStatus StateEstimator::update(const EstimatorInput& in, EstimatorOutput
     r[f] = m.translation;
     r_rot[f] = m.rotation;
     r_dot[f] = vel.head<3>();
+    const Vector3 offset = m.rotation * Vector3(in.contact_point[f].x(), in.contact_point[f].y(), 0.0);
+    r_c[f] = r[f] + offset;
+    r_c_dot[f] = r_dot[f] + vel.tail<3>().cross(offset);
   }
   qd = v_rel_.tail(static_cast<Eigen::Index>(n));
   q_filtered_ = q_rel_.tail(static_cast<Eigen::Index>(n));
@@ -222,7 +230,7 @@ EstimatorStatus StateEstimator::update(const EstimatorInput& in, EstimatorOutput
   Vector3 v_odo = Vector3::Zero();
   if (any_contact) {
     for (std::size_t f = 0; f < 2; ++f) {
-      if (c[f]) v_odo += (w[f] / w_sum) * (-(R * (omega.cross(r[f]) + r_dot[f])));
+      if (c[f]) v_odo += (w[f] / w_sum) * (-(R * (omega.cross(r_c[f]) + r_c_dot[f])));
     }
   }
 
@@ -241,6 +249,10 @@ EstimatorStatus StateEstimator::update(const EstimatorInput& in, EstimatorOutput
     for (std::size_t f = 0; f < 2; ++f) {
       if (!held[f]) continue;
       if (lifted) anchor[f] -= foot_estimate_[f] - position_;
+      // The foot turns about its contact point: the latched sole origin rolls with it
+      // (P_o ← P_o + (R_f,prev − R_f) c; telescopes, so orientation noise does not accumulate).
+      const Vector3 c_local(in.contact_point[f].x(), in.contact_point[f].y(), 0.0);
+      anchor[f] += (foot_rotation_prev_[f] - R * r_rot[f]) * c_local;
       p_odo += (wh[f] / sum) * (anchor[f] - R * r[f]);
     }
   }
@@ -305,6 +317,7 @@ EstimatorStatus StateEstimator::update(const EstimatorInput& in, EstimatorOutput
   for (std::size_t f = 0; f < 2; ++f) {
     if (c[f] && !contact_prev_[f]) anchor[f] = position + R * r[f];
     foot_estimate_[f] = anchor[f] - R * r[f];
+    foot_rotation_prev_[f] = R * r_rot[f];
   }
   anchor_ = anchor;
   contact_prev_ = c;

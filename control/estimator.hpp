@@ -8,7 +8,9 @@
 //    of the IMU frame on the base body); optionally a complementary filter that integrates the gyro
 //    and pulls slowly towards the IMU orientation (orientation_time_constant_s).
 //  - Base angular velocity: the gyro rotated into the base frame.
-//  - Leg odometry: a foot in contact is assumed fixed in the world. Base position
+//  - Leg odometry: the contact point of a foot in contact (EstimatorInput::contact_point, e.g. its
+//    centre of pressure; default the sole origin) is assumed fixed in the world: a foot that rocks
+//    turns about it, and its latched sole-origin position rolls with the foot's rotation. Base position
 //    p = P_foot − R r_foot (r_foot: sole position relative to the base from FK of the measured
 //    joints, P_foot: the sole's world position latched when it touched down, from the estimate at
 //    that instant, so a contact switch does not make the estimate jump). Base velocity from the
@@ -111,6 +113,10 @@ struct EstimatorInput {
   Vector3 imu_linear_acceleration_m_s2 = Vector3::Zero();               // specific force a − g, IMU frame
   std::array<bool, 2> contact{true, true};        // [left, right], from the gait phase
   std::array<double, 2> contact_weight{0.5, 0.5}; // double-support weight per foot (≥ 0; normalised)
+  // Contact point of each foot in its sole frame (x, y on the sole plane): the point that does not
+  // move while the foot is in contact (e.g. the centre of pressure). A foot that rocks or rolls on
+  // an edge turns about this point, not about the sole origin. Zero: the sole origin.
+  std::array<Eigen::Vector2d, 2> contact_point{Eigen::Vector2d::Zero(), Eigen::Vector2d::Zero()};
 };
 
 // Sized by the constructor for a model; update() writes every field.
@@ -179,6 +185,7 @@ class StateEstimator {
   Vector3 velocity_ = Vector3::Zero();   // base origin, world
   std::array<Vector3, 2> anchor_{};      // latched sole world positions
   std::array<Vector3, 2> foot_estimate_{};  // base position implied by each anchor, last sample
+  std::array<Matrix3, 2> foot_rotation_prev_{Matrix3::Identity(), Matrix3::Identity()};  // world
   std::array<bool, 2> contact_prev_{false, false};
   Vector6d kf_x_ = Vector6d::Zero();     // [p; ṗ] world
   Matrix6d kf_p_ = Matrix6d::Identity();

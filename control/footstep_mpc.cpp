@@ -2,6 +2,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <limits>
 #include <numbers>
 #include <stdexcept>
 #include <string>
@@ -240,7 +241,7 @@ FootstepMpcStatus FootstepMpc::solve(const FootstepMpcInput& in, FootstepPlan& p
                       in.stance_foot_m.allFinite() && std::isfinite(in.heading_rad) &&
                       std::isfinite(in.command_vx_mps) && std::isfinite(in.command_vy_mps) &&
                       std::isfinite(in.command_wz_radps) && std::isfinite(in.remaining_s);
-  if (!finite || in.remaining_s < 0.0 || in.remaining_s > params_.step_duration_s * (1.0 + 1e-9)) {
+  if (!finite || in.remaining_s < 0.0 || in.remaining_s > max_remaining_s() * (1.0 + 1e-9)) {
     return FootstepMpcStatus::kInvalidInput;
   }
   const int n = params_.horizon;
@@ -323,6 +324,41 @@ FootstepMpcStatus FootstepMpc::solve(const FootstepMpcInput& in, FootstepPlan& p
   r_ += c_;
   plan.objective = (r_.array().square() * weights_.array()).sum();
   return FootstepMpcStatus::kOk;
+}
+
+double FootstepMpc::timing_cost(const FootstepMpcInput& in,
+                                double violation_weight) const noexcept {
+  if (!configured_ || !(in.remaining_s >= 0.0) || in.remaining_s > max_remaining_s() * (1.0 + 1e-9)) {
+    return std::numeric_limits<double>::infinity();
+  }
+  FootstepPlan plan;
+  reference(in, plan);
+  Eigen::Matrix4d a1;
+  Eigen::Matrix<double, 4, 2> b1;
+  lipm_matrices(lipm_step(in.remaining_s, tau_s_), a1, b1);
+  Eigen::Vector4d q0;
+  q0 << in.com_position_m, in.com_velocity_mps;
+  const Eigen::Vector4d q1 = a1 * q0 + b1 * in.stance_foot_m;
+  Residual c;
+  residual_offset(plan, q1, in, c);
+  Vars u;
+  u.noalias() = -solution_operator_ * c;
+  Residual r;
+  r.noalias() = m_ * u;
+  r += c;
+  double cost = (r.array().square() * weights_.array()).sum();
+  if (violation_weight > 0.0) {
+    const Eigen::Vector2d step = u.segment<2>(0) - in.stance_foot_m;
+    const double th = plan.heading_rad[1];
+    const double forward = Eigen::Vector2d(std::cos(th), std::sin(th)).dot(step);
+    const double lateral =
+        step_side(in.support, 1) * Eigen::Vector2d(-std::sin(th), std::cos(th)).dot(step);
+    const double v = std::max(0.0, std::abs(forward) - params_.max_step_length_m) +
+                     std::max(0.0, lateral - params_.max_step_width_m) +
+                     std::max(0.0, params_.min_step_width_m - lateral);
+    cost += violation_weight * v * v;
+  }
+  return std::isfinite(cost) ? cost : std::numeric_limits<double>::infinity();
 }
 
 double FootstepMpc::step_side(Support support, int i) noexcept {

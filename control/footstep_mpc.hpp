@@ -147,6 +147,16 @@ class FootstepMpc {
   [[nodiscard]] const FootstepMpcParams& params() const noexcept { return params_; }
   [[nodiscard]] bool configured() const noexcept { return configured_; }
 
+  // Step timing adaptation: the objective of the unconstrained plan for this input (whose
+  // remaining_s is a candidate time left in the current phase), plus violation_weight × the
+  // squared distance of the first planned footstep outside the reach/crossing box
+  // (max_step_length_m, min/max_step_width_m; whether or not those constraints are on). Changes
+  // no state. Real-time safe.
+  [[nodiscard]] double timing_cost(const FootstepMpcInput& input,
+                                   double violation_weight) const noexcept;
+  // Longest remaining_s solve() accepts: the step timing adaptation may lengthen a phase.
+  [[nodiscard]] double max_remaining_s() const noexcept { return 2.0 * params_.step_duration_s; }
+
   // Fills the reference plan of Eq. 14-15 (θ, m, p_des for i = 0..N). Real-time safe.
   void reference(const FootstepMpcInput& input, FootstepPlan& plan) const noexcept;
 

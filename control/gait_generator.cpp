@@ -73,6 +73,29 @@ void validate(const GaitParams& p) {
   require(std::isfinite(p.swing_freeze_s) && p.swing_freeze_s >= 0.0 &&
               p.swing_freeze_s < p.mpc.step_duration_s,
           "swing_freeze_s", p.swing_freeze_s, "in [0, step_duration_s) s");
+  require(std::isfinite(p.touchdown_min_progress) && p.touchdown_min_progress >= 0.0 &&
+              p.touchdown_min_progress <= 1.0,
+          "touchdown_min_progress", p.touchdown_min_progress, "in [0, 1]");
+  require(std::isfinite(p.late_touchdown_max_s) && p.late_touchdown_max_s >= 0.0 &&
+              p.late_touchdown_max_s <= 1.0,
+          "late_touchdown_max_s", p.late_touchdown_max_s, "in [0, 1] s");
+  require(std::isfinite(p.touchdown_speed_mps) && p.touchdown_speed_mps >= 0.0 &&
+              p.touchdown_speed_mps <= 2.0,
+          "touchdown_speed_mps", p.touchdown_speed_mps, "in [0, 2] m/s");
+  require(std::isfinite(p.min_step_fraction) && p.min_step_fraction >= 0.25 &&
+              p.min_step_fraction <= 1.0,
+          "min_step_fraction", p.min_step_fraction, "in [0.25, 1]");
+  require(std::isfinite(p.max_step_fraction) && p.max_step_fraction >= 1.0 &&
+              p.max_step_fraction <= 2.0,
+          "max_step_fraction", p.max_step_fraction, "in [1, 2]");
+  require(std::isfinite(p.step_timing_resolution_s) && p.step_timing_resolution_s >= 0.001 &&
+              p.step_timing_resolution_s <= 0.2,
+          "step_timing_resolution_s", p.step_timing_resolution_s, "in [0.001, 0.2] s");
+  require(p.step_timing_candidates >= 0 && p.step_timing_candidates <= 20, "step_timing_candidates",
+          p.step_timing_candidates, "in [0, 20]");
+  require(std::isfinite(p.step_timing_weight) && p.step_timing_weight >= 0.0 &&
+              p.step_timing_weight <= 1e6,
+          "step_timing_weight", p.step_timing_weight, "in [0, 1e6]");
   require_gains(p.com_kp, "com_kp", 1e4);
   require_gains(p.com_kd, "com_kd", 1e3);
   require_gains(p.base_kp, "base_kp", 1e4);
@@ -105,6 +128,7 @@ Eigen::Vector3d GaitGenerator::feet_midpoint(const GaitInput& in) const noexcept
 
 void GaitGenerator::reset(const GaitInput& in) noexcept {
   steps_ = 0;
+  events_ = GaitEvents{};
   ground_normal_ = Eigen::Vector3d::UnitZ();
   ground_tilt_ = Eigen::Quaterniond::Identity();
   enter_standing(in);
@@ -177,6 +201,11 @@ void GaitGenerator::enter_single_support(const GaitInput& in, Support support,
   swing_.start(in.foot[swing].p, phase_duration_s_, params_.swing_freeze_s);
   swing_ground_z_ = in.foot[stance].p.z();
   swing_q0_ = in.foot[swing].q;
+  swing_progress_ = 0.0;
+  swing_unloaded_ = false;
+  retimed_ = false;
+  landing_z_ = in.foot[swing].p.z();
+  landing_xy_ = in.foot[swing].p.head<2>();
 
   com_height_ground_z_ = in.foot[stance].p.z();
 }
@@ -213,8 +242,29 @@ void GaitGenerator::update(const GaitInput& in, double dt_s, GaitOutput& out) no
         enter_single_support(in, support_, 0.5 * params_.mpc.step_duration_s);
       }
       break;
-    case GaitPhase::kSingleSupport:
-      if (phase_time_s_ >= phase_duration_s_ - 0.5 * dt_s) {
+    case GaitPhase::kSingleSupport: {
+      // Touchdown detection: the swing foot, once seen unloaded in this phase, touches down.
+      const int swing = 1 - side_index(support_);
+      const bool detect = params_.touchdown_detection && in.touchdown_valid;
+      if (detect && !in.touchdown[static_cast<std::size_t>(swing)]) swing_unloaded_ = true;
+      const bool touched =
+          detect && swing_unloaded_ &&
+          (in.touchdown[static_cast<std::size_t>(swing)] ||
+           (phase_time_s_ > phase_duration_s_ && in.loaded[static_cast<std::size_t>(swing)])) &&
+          phase_time_s_ >= params_.touchdown_min_progress * phase_duration_s_;
+      const bool due = phase_time_s_ >= phase_duration_s_ - 0.5 * dt_s;
+      bool end_phase = touched;
+      if (touched && !due) ++events_.early_touchdowns;
+      if (!touched && due) {
+        const double over = phase_time_s_ - phase_duration_s_;
+        if (detect && swing_unloaded_ && over < params_.late_touchdown_max_s - 0.5 * dt_s) {
+          if (over < 0.5 * dt_s) ++events_.late_touchdowns;  // first cycle past the end
+        } else {
+          if (detect && swing_unloaded_) ++events_.forced_touchdowns;
+          end_phase = true;
+        }
+      }
+      if (end_phase) {
         ++steps_;
         if (in.walk) {
           stop_countdown_ = -1;
@@ -231,6 +281,7 @@ void GaitGenerator::update(const GaitInput& in, double dt_s, GaitOutput& out) no
         }
       }
       break;
+    }
     case GaitPhase::kStopShift:
       if (phase_time_s_ >= phase_duration_s_ - 0.5 * dt_s) enter_standing(in);
       break;
@@ -251,6 +302,10 @@ void GaitGenerator::update(const GaitInput& in, double dt_s, GaitOutput& out) no
   out.phase_time_s = phase_time_s_;
   out.phase_duration_s = phase_duration_s_;
   out.steps = steps_;
+  out.late_touchdown_s = phase_ == GaitPhase::kSingleSupport
+                             ? std::max(0.0, phase_time_s_ - phase_duration_s_)
+                             : 0.0;
+  out.events = events_;
   phase_time_s_ += dt_s;
 }
 
@@ -292,11 +347,15 @@ void GaitGenerator::single_support_outputs(const GaitInput& in, double dt_s,
   mi.stance_foot_m = in.foot[stance].p.head<2>();
   mi.heading_rad = stance_heading_rad_;
   mi.support = support_;
-  mi.remaining_s = std::clamp(phase_duration_s_ - phase_time_s_, 1e-6, phase_duration_s_);
   mi.command_vx_mps = stopping ? 0.0 : in.command.vx_mps;
   mi.command_vy_mps = stopping ? 0.0 : in.command.vy_mps;
   mi.command_wz_radps = (stopping ? 0.0 : in.command.wz_radps) + heading_correction_radps_;
   const auto t0 = std::chrono::steady_clock::now();
+  mi.remaining_s = std::clamp(phase_duration_s_ - phase_time_s_, 1e-6, mpc_.max_remaining_s());
+  if (params_.step_timing_adaptation && !swing_.frozen() && phase_time_s_ < phase_duration_s_) {
+    adapt_step_timing(mi);
+    mi.remaining_s = std::clamp(phase_duration_s_ - phase_time_s_, 1e-6, mpc_.max_remaining_s());
+  }
   out.mpc_status = mpc_.solve(mi, plan_);
   out.mpc_time_us = std::chrono::duration<double, std::micro>(std::chrono::steady_clock::now() - t0).count();
   out.plan = plan_;
@@ -343,11 +402,39 @@ void GaitGenerator::single_support_outputs(const GaitInput& in, double dt_s,
                                          ground_normal_.z();
   }
   Sample3 ref = swing_.advance(target, dt_s);
-  const Sample1 arc =
-      swing_height(phase_time_s_ + dt_s, phase_duration_s_, params_.swing_clearance_m);
-  ref.p.z() += arc.p;
-  ref.v.z() += arc.v;
-  ref.a.z() += arc.a;
+  const double over = phase_time_s_ + dt_s - phase_duration_s_;
+  if (over > 0.0) {
+    // Late touchdown: the foot has not met the ground where expected; keep descending from the
+    // planned landing point until it does (or the extension runs out).
+    if (over <= dt_s + 1e-12) {
+      landing_z_ = ref.p.z();
+      landing_xy_ = ref.p.head<2>();
+    }
+    ref.p.head<2>() = landing_xy_;
+    const double speed = landing_speed(in);
+    ref.p.z() = landing_z_ - speed * over;
+    ref.v = Eigen::Vector3d(0.0, 0.0, -speed);
+    ref.a.setZero();
+    swing_progress_ = 1.0;
+  } else {
+    // Swing arc (Eq. 8) on a progress variable that reaches 1 at the (possibly retimed) end.
+    const double remaining = std::max(phase_duration_s_ - phase_time_s_, dt_s);
+    const double sdot = (1.0 - swing_progress_) / remaining;
+    swing_progress_ = std::min(1.0, swing_progress_ + sdot * dt_s);
+    const double w = std::numbers::pi;
+    const double sn = std::sin(w * swing_progress_);
+    const double cs = std::cos(w * swing_progress_);
+    const double h = params_.swing_clearance_m;
+    ref.p.z() += h * sn * sn * sn;
+    ref.v.z() += 3.0 * h * w * sn * sn * cs * sdot;
+    ref.a.z() += 3.0 * h * w * w * (2.0 * sn * cs * cs - sn * sn * sn) * sdot * sdot;
+    // Landing speed: c(s) = v T (s² − s³) is zero at both ends with ċ(1) = −v (T = the phase).
+    const double vt = landing_speed(in) * phase_duration_s_;
+    const double s = swing_progress_;
+    ref.p.z() += vt * (s * s - s * s * s);
+    ref.v.z() += vt * (2.0 * s - 3.0 * s * s) * sdot;
+    ref.a.z() += vt * (2.0 - 6.0 * s) * sdot * sdot;
+  }
   out.swing_ref = ref;
   const double target_yaw =
       out.mpc_status == FootstepMpcStatus::kOk ? plan_.heading_rad[1] : yaw_of(swing_q0_);
@@ -363,6 +450,42 @@ void GaitGenerator::single_support_outputs(const GaitInput& in, double dt_s,
   out.contact[swing] = false;
   out.support_weight[stance] = 1.0;
   out.support_weight[swing] = 0.0;
+}
+
+void GaitGenerator::adapt_step_timing(const FootstepMpcInput& mi) noexcept {
+  // Candidates for the time left: the current one ± k × resolution, within the phase limits and
+  // never into the swing freeze. The cost is the MPC objective with that time plus a penalty on
+  // the change and on a first step outside the kinematic box.
+  const GaitParams& p = params_;
+  const double remaining = phase_duration_s_ - phase_time_s_;
+  const double dt_nominal = p.mpc.step_duration_s;
+  const double lo = std::max(p.min_step_fraction * dt_nominal - phase_time_s_, p.swing_freeze_s + 0.01);
+  const double hi = std::min(p.max_step_fraction * dt_nominal - phase_time_s_, mpc_.max_remaining_s());
+  if (!(hi >= lo) || remaining < lo) return;
+  constexpr double kViolationWeight = 1e4;  // per m²: a step outside the box is never preferred
+  FootstepMpcInput c = mi;
+  c.remaining_s = remaining;
+  double best = mpc_.timing_cost(c, kViolationWeight);
+  double best_remaining = remaining;
+  const int k_max = p.step_timing_candidates;
+  for (int k = -k_max; k <= k_max; ++k) {
+    if (k == 0) continue;
+    const double change = k * p.step_timing_resolution_s;
+    const double r = remaining + change;
+    if (r < lo || r > hi) continue;
+    c.remaining_s = r;
+    const double cost = mpc_.timing_cost(c, kViolationWeight) + p.step_timing_weight * change * change;
+    if (cost < best) {
+      best = cost;
+      best_remaining = r;
+    }
+  }
+  if (best_remaining != remaining) {
+    phase_duration_s_ = phase_time_s_ + best_remaining;
+    swing_.retime(best_remaining);
+    if (!retimed_) ++events_.retimed_phases;
+    retimed_ = true;
+  }
 }
 
 }  // namespace comand::control

@@ -60,6 +60,28 @@ struct GaitParams {
   // turn the walk). 0: off.
   double heading_gain = 1.0;                 // 1/s
   double max_heading_correction_radps = 0.3;
+  // Touchdown detection (GaitInput::touchdown, from the controller's contact estimator): a swing
+  // foot that has been unloaded and touches down after touchdown_min_progress of its phase ends
+  // the phase there (early touchdown); one that has not touched down when the phase ends keeps
+  // descending at touchdown_speed_mps for at most late_touchdown_max_s (late touchdown). The
+  // swing arc then meets the expected ground at touchdown_speed_mps (not at rest), so that a
+  // foot lands with a detectable force at the planned time. false, or a foot never seen
+  // unloaded: fixed timing, landing at rest.
+  bool touchdown_detection = false;  // off by default: docs/walking.md (not yet a gain)
+  double touchdown_min_progress = 0.6;
+  double late_touchdown_max_s = 0.0;  // 0: off (see docs/walking.md: it costs speed accuracy)
+  double touchdown_speed_mps = 0.0;
+  // Step timing adaptation: every single-support cycle the time left in the phase is chosen among
+  // candidates (the current value ± k step_timing_resolution_s, k ≤ step_timing_candidates) by
+  // the footstep MPC's objective plus step_timing_weight × (change)², the phase kept within
+  // [min_step_fraction, max_step_fraction] × Δt; not after the swing target is frozen. false: the
+  // paper's fixed Δt.
+  bool step_timing_adaptation = true;
+  double min_step_fraction = 0.6;
+  double max_step_fraction = 1.25;
+  double step_timing_resolution_s = 0.02;
+  int step_timing_candidates = 5;
+  double step_timing_weight = 1.0;  // objective units per s²
   // PD gains (stiffness 1/s², damping 1/s).
   Eigen::Vector3d com_kp{100.0, 100.0, 100.0};  // x-y used while standing / shifting only
   Eigen::Vector3d com_kd{20.0, 20.0, 20.0};
@@ -95,6 +117,20 @@ struct GaitInput {
   std::array<FootMeasurement, 2> foot{};  // kLeft, kRight
   VelocityCommand command{};
   bool walk = false;  // walking requested (false: come to a stop, stand)
+  // Contact estimate per foot (kLeft, kRight), e.g. from the joint torques and the model; only
+  // read with touchdown_detection. valid = false: no estimate (fixed timing).
+  std::array<bool, 2> touchdown{false, false};
+  // Some load on the foot (above the lift-off level): ends a late touchdown's extension.
+  std::array<bool, 2> loaded{false, false};
+  bool touchdown_valid = false;
+};
+
+// Counters of the touchdown and timing logic since reset (telemetry, tests).
+struct GaitEvents {
+  int early_touchdowns = 0;   // phases ended by a detected touchdown before their planned end
+  int late_touchdowns = 0;    // phases extended because the foot had not touched down
+  int forced_touchdowns = 0;  // extensions that ran out without a detected touchdown
+  int retimed_phases = 0;     // phases whose duration the step timing adaptation changed
 };
 
 struct GaitOutput {
@@ -116,6 +152,8 @@ struct GaitOutput {
   FootstepPlan plan{};  // valid in single support
   FootstepMpcStatus mpc_status = FootstepMpcStatus::kOk;
   double mpc_time_us = 0.0;            // compute time of this cycle's MPC solve
+  double late_touchdown_s = 0.0;       // time the current phase has run past its end (extension)
+  GaitEvents events{};
 };
 
 class GaitGenerator {
@@ -145,6 +183,12 @@ class GaitGenerator {
   void enter_stop_shift(const GaitInput& in) noexcept;
   void double_support_outputs(const GaitInput& in, GaitOutput& out) noexcept;
   void single_support_outputs(const GaitInput& in, double dt_s, GaitOutput& out) noexcept;
+  // Step timing adaptation: may change phase_duration_s_ (and the swing's remaining time).
+  void adapt_step_timing(const FootstepMpcInput& mi) noexcept;
+  // Speed at which the swing foot meets the expected ground (0 without touchdown detection).
+  [[nodiscard]] double landing_speed(const GaitInput& in) const noexcept {
+    return params_.touchdown_detection && in.touchdown_valid ? params_.touchdown_speed_mps : 0.0;
+  }
   [[nodiscard]] bool settled(const GaitInput& in) const noexcept;
   [[nodiscard]] Eigen::Vector3d feet_midpoint(const GaitInput& in) const noexcept;
 
@@ -177,6 +221,13 @@ class GaitGenerator {
   double heading_correction_radps_ = 0.0;  // added to the commanded yaw rate this phase
   double com_height_ground_z_ = 0.0;  // ground height the CoM height z0 refers to
   FootstepPlan plan_{};
+  // Touchdown and timing state of the current single-support phase.
+  double swing_progress_ = 0.0;   // s ∈ [0, 1] of the swing arc (reaches 1 at the phase end)
+  bool swing_unloaded_ = false;   // the swing foot was seen out of contact in this phase
+  bool retimed_ = false;          // this phase's duration was changed
+  double landing_z_ = 0.0;        // swing target height at the planned end
+  Eigen::Vector2d landing_xy_ = Eigen::Vector2d::Zero();
+  GaitEvents events_{};
 };
 
 }  // namespace comand::control

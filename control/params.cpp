@@ -113,6 +113,36 @@ std::vector<ParamSpec> build_specs() {
   add<double>(v, "gait.max_heading_correction_radps", "rad/s", 0.0, 2.0,
               "heading hold: largest yaw-rate correction",
               [](Cfg& c) -> double& { return c.gait.max_heading_correction_radps; });
+  add<bool>(v, "gait.touchdown_detection", "-", 0, 1,
+            "end a swing at the detected touchdown (early) or keep descending until it (late); false: fixed timing",
+            [](Cfg& c) -> bool& { return c.gait.touchdown_detection; });
+  add<double>(v, "gait.touchdown_min_progress", "-", 0.0, 1.0,
+              "a touchdown ends the phase only after this fraction of it",
+              [](Cfg& c) -> double& { return c.gait.touchdown_min_progress; });
+  add<double>(v, "gait.late_touchdown_max_s", "s", 0.0, 1.0,
+              "longest extension of a phase whose swing foot has not touched down",
+              [](Cfg& c) -> double& { return c.gait.late_touchdown_max_s; });
+  add<double>(v, "gait.touchdown_speed_mps", "m/s", 0.0, 2.0,
+              "with touchdown detection: speed at which the swing foot meets the expected ground and keeps descending after a late phase end",
+              [](Cfg& c) -> double& { return c.gait.touchdown_speed_mps; });
+  add<bool>(v, "gait.step_timing_adaptation", "-", 0, 1,
+            "choose the time left in each step by the footstep MPC's objective (false: fixed step duration)",
+            [](Cfg& c) -> bool& { return c.gait.step_timing_adaptation; });
+  add<double>(v, "gait.min_step_fraction", "-", 0.25, 1.0,
+              "shortest step the timing adaptation may make, as a fraction of gait.mpc.step_duration_s",
+              [](Cfg& c) -> double& { return c.gait.min_step_fraction; });
+  add<double>(v, "gait.max_step_fraction", "-", 1.0, 2.0,
+              "longest step the timing adaptation may make, as a fraction of gait.mpc.step_duration_s",
+              [](Cfg& c) -> double& { return c.gait.max_step_fraction; });
+  add<double>(v, "gait.step_timing_resolution_s", "s", 0.001, 0.2,
+              "spacing of the candidate step times",
+              [](Cfg& c) -> double& { return c.gait.step_timing_resolution_s; });
+  add<int>(v, "gait.step_timing_candidates", "-", 0, 20,
+           "candidate step times on each side of the current one, per control cycle",
+           [](Cfg& c) -> int& { return c.gait.step_timing_candidates; });
+  add<double>(v, "gait.step_timing_weight", "1/s^2", 0.0, 1e6,
+              "penalty on changing the step time, in MPC objective units per s^2",
+              [](Cfg& c) -> double& { return c.gait.step_timing_weight; });
   add_vec<3>(v, "gait.com_kp", "1/s^2", 0.0, 1e4, "CoM PD stiffness (x-y while standing/shifting only)",
              [](Cfg& c) -> Eigen::Vector3d& { return c.gait.com_kp; });
   add_vec<3>(v, "gait.com_kd", "1/s", 0.0, 1e3, "CoM PD damping",
@@ -206,6 +236,9 @@ std::vector<ParamSpec> build_specs() {
               [](Cfg& c) -> double& { return c.wbc.w_moment; });
   add<double>(v, "wbc.w_sigma", "-", 1e-3, 1e8, "cost weight of the CoM dynamics slack sigma",
               [](Cfg& c) -> double& { return c.wbc.w_sigma; });
+  add<double>(v, "wbc.w_stance_slack", "-", 0.0, 1e8,
+              "cost weight of the stance-foot no-slip slack that keeps the QP feasible (0: hard constraint)",
+              [](Cfg& c) -> double& { return c.wbc.w_stance_slack; });
   add<double>(v, "wbc.w_swing", "-", 0.0, 1e6, "cost weight of swing-foot linear acceleration tracking",
               [](Cfg& c) -> double& { return c.wbc.w_swing; });
   add<double>(v, "wbc.w_swing_rotation", "-", 0.0, 1e6,
@@ -228,6 +261,25 @@ std::vector<ParamSpec> build_specs() {
   add<double>(v, "controller.com_height_offset_m", "m", -0.2, 0.05,
               "added to the model's CoM height (negative: more bent knees, longer reach)",
               [](Cfg& c) -> double& { return c.com_height_offset_m; });
+  add<double>(v, "controller.delay_compensation_s", "s", 0.0, 0.063,
+              "known loop delay (sensor age + actuation): the state is predicted over it",
+              [](Cfg& c) -> double& { return c.delay_compensation_s; });
+  add<bool>(v, "controller.contact_point_odometry", "-", 0, 1,
+            "leg odometry anchored at each stance foot's estimated centre of pressure (false: sole origin)",
+            [](Cfg& c) -> bool& { return c.contact_point_odometry; });
+  // Contact estimator (momentum observer).
+  add<double>(v, "contact.observer_gain", "1/s", 1e-3, 1000.0,
+              "bandwidth of the momentum observer's external-force estimate",
+              [](Cfg& c) -> double& { return c.contact.observer_gain; });
+  add<double>(v, "contact.touchdown_force_n", "N", 1e-3, 1e4,
+              "estimated normal force above which a foot is in contact",
+              [](Cfg& c) -> double& { return c.contact.touchdown_force_n; });
+  add<double>(v, "contact.liftoff_fraction", "-", 0.0, 1.0,
+              "a foot is out of contact below this fraction of touchdown_force_n",
+              [](Cfg& c) -> double& { return c.contact.liftoff_fraction; });
+  add<int>(v, "contact.touchdown_cycles", "-", 1, 100,
+           "consecutive cycles above touchdown_force_n for a touchdown",
+           [](Cfg& c) -> int& { return c.contact.touchdown_cycles; });
   return v;
 }
 
@@ -305,6 +357,7 @@ void check_param_value(const ParamSpec& spec, double value) {
 void validate(const ControllerConfig& config) {
   try {
     validate(config.estimator);
+    validate(config.contact);
     validate(config.gait);
     validate(config.wbc);
   } catch (const std::invalid_argument& e) {

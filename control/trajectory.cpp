@@ -53,6 +53,11 @@ void SwingReference::start(const Eigen::Vector3d& p0, double duration_s, double 
   freeze_s_ = std::clamp(freeze_s, 0.0, remaining_s_);
 }
 
+void SwingReference::retime(double remaining_s) noexcept {
+  if (frozen() || !std::isfinite(remaining_s)) return;
+  remaining_s_ = std::max(remaining_s, freeze_s_);
+}
+
 const Sample3& SwingReference::advance(const Eigen::Vector3d& target, double dt_s) noexcept {
   if (!frozen() && target.allFinite()) target_ = target;
   if (remaining_s_ <= dt_s) {

@@ -43,6 +43,8 @@ class SwingReference {
   void start(const Eigen::Vector3d& p0, double duration_s, double freeze_s) noexcept;
   // Advances by dt towards `target` (ignored while frozen). Returns the new sample.
   const Sample3& advance(const Eigen::Vector3d& target, double dt_s) noexcept;
+  // Changes the time left to reach the target (step timing adaptation); ignored once frozen.
+  void retime(double remaining_s) noexcept;
 
   [[nodiscard]] const Sample3& sample() const noexcept { return sample_; }
   [[nodiscard]] double remaining_s() const noexcept { return remaining_s_; }

@@ -56,6 +56,7 @@ void validate(const WbcParams& p) {
   require(finite_in(p.w_force, 1e-9, 1e2), "w_force", p.w_force, "in [1e-9, 1e2]");
   require(finite_in(p.w_moment, 1e-9, 1e3), "w_moment", p.w_moment, "in [1e-9, 1e3]");
   require(finite_in(p.w_sigma, 1e-3, 1e8), "w_sigma", p.w_sigma, "in [1e-3, 1e8]");
+  require(finite_in(p.w_stance_slack, 0.0, 1e8), "w_stance_slack", p.w_stance_slack, "in [0, 1e8]");
   require(finite_in(p.w_swing, 0.0, 1e6), "w_swing", p.w_swing, "in [0, 1e6]");
   require(finite_in(p.w_swing_rotation, 0.0, 1e6), "w_swing_rotation", p.w_swing_rotation,
           "in [0, 1e6]");
@@ -72,7 +73,7 @@ WholeBodyController::WholeBodyController(const Model& model, const WbcStructure&
       data_(model),
       nv_(model.nv()),
       nr_(6 + static_cast<int>(structure.leg_joints.size())),
-      problem_({6 + static_cast<int>(structure.leg_joints.size()) + 6 * kNumFeet + 3,
+      problem_({6 + static_cast<int>(structure.leg_joints.size()) + 6 * kNumFeet + 3 + 6 * kNumFeet,
                 kMaxEqualities,
                 kRowsPerContact * kNumFeet + static_cast<int>(structure.leg_joints.size())}),
       solver_(problem_.max_dims()) {
@@ -226,6 +227,13 @@ WbcStatus WholeBodyController::solve(const WbcTask& task, std::span<const double
     }
   }
   sigma_ = x.segment<3>(sigma_offset_);
+  max_stance_slack_.setZero();
+  if (stance_slack_offset_ >= 0) {
+    for (int k = stance_slack_offset_; k < problem_.dims().n; ++k) {
+      const int c = (k - stance_slack_offset_) % 6;
+      max_stance_slack_(c) = std::max(max_stance_slack_(c), std::abs(x(k)));
+    }
+  }
   // Leg torques from the EoM rows (exactly what the QP constrained).
   const int nl = static_cast<int>(structure_.leg_joints.size());
   const int n = problem_.dims().n;
@@ -260,7 +268,8 @@ void WholeBodyController::build_qp(const WbcTask& task) noexcept {
     wrench_offset_[fi] = task.contact[fi] ? nr_ + 6 * contacts++ : -1;
   }
   sigma_offset_ = nr_ + 6 * contacts;
-  const int n = sigma_offset_ + 3;
+  stance_slack_offset_ = params_.w_stance_slack > 0.0 ? sigma_offset_ + 3 : -1;
+  const int n = sigma_offset_ + 3 + (stance_slack_offset_ >= 0 ? 6 * contacts : 0);
   (void)problem_.resize({n, 6 + 6 * contacts + 3, kRowsPerContact * contacts + nl});
   problem_.H().setZero();
   problem_.g().setZero();
@@ -308,6 +317,10 @@ void WholeBodyController::build_qp(const WbcTask& task) noexcept {
         A(row + r, k) = jac(r, reduced_index_[static_cast<std::size_t>(k)]);
     }
     b.segment<6>(row) = -jdot_qdot_[fi] - params_.stance_damping * foot_velocity_[fi];
+    if (stance_slack_offset_ >= 0) {
+      const int so = stance_slack_offset_ + (o - nr_);  // same order as the wrenches
+      for (int r = 0; r < 6; ++r) A(row + r, so + r) = 1.0;
+    }
     row += 6;
     // Contact wrench enters the base EoM rows and the leg torques.
     for (int r = 0; r < 6; ++r) {
@@ -393,6 +406,9 @@ void WholeBodyController::build_qp(const WbcTask& task) noexcept {
     for (int c = 3; c < 6; ++c) H(o + c, o + c) = params_.w_moment * scale;
   }
   for (int c = 0; c < 3; ++c) H(sigma_offset_ + c, sigma_offset_ + c) = params_.w_sigma;
+  if (stance_slack_offset_ >= 0) {
+    for (int k = stance_slack_offset_; k < n; ++k) H(k, k) = params_.w_stance_slack;
+  }
   for (int f = 0; f < kNumFeet; ++f) {
     const auto fi = static_cast<std::size_t>(f);
     if (wrench_offset_[fi] >= 0) continue;

@@ -59,6 +59,11 @@ struct WbcParams {
   double w_force = 1e-5;           // contact wrench (scaled per foot by its support weight)
   double w_moment = 1e-3;          // contact moments (ankle torques: weak ankles)
   double w_sigma = 1e3;            // CoM dynamics slack
+  // Slack on the stance-foot no-slip equality (6 per contact foot, m/s² and rad/s²): keeps the QP
+  // feasible when the torque, friction and CoP limits cannot hold the feet still (then the feet
+  // are asked to accelerate as little as possible instead of the solve failing). 0: hard
+  // equality (the QP can be infeasible).
+  double w_stance_slack = 1e5;
   double w_swing = 10.0;           // swing-foot linear acceleration tracking
   double w_swing_rotation = 10.0;  // swing-foot angular acceleration tracking
   // Upper-body posture. The joints follow q̈_u = upper_acc_kp (q_ref − q) − upper_acc_kd q̇,
@@ -137,6 +142,10 @@ class WholeBodyController {
   [[nodiscard]] const Se3& foot_pose(int foot) const noexcept {
     return foot_pose_[static_cast<std::size_t>(foot)];
   }
+  // Sole-centre Jacobian (world-aligned, linear rows first, 6 x nv) from the last prepare().
+  [[nodiscard]] const Matrix6X& foot_jacobian(int foot) const noexcept {
+    return jac_[static_cast<std::size_t>(foot)];
+  }
   [[nodiscard]] const Vector6& foot_velocity(int foot) const noexcept {
     return foot_velocity_[static_cast<std::size_t>(foot)];
   }
@@ -177,6 +186,12 @@ class WholeBodyController {
   Eigen::VectorXd v_;
   bool prepared_ = false;
   int sigma_offset_ = 0;
+  int stance_slack_offset_ = -1;  // first stance slack variable, -1 when hard
+  Vector6 max_stance_slack_ = Vector6::Zero();
+
+ public:
+  // Largest stance-foot slack of the last solve (0 with a hard constraint or when unused).
+  [[nodiscard]] double stance_slack() const noexcept { return max_stance_slack_.cwiseAbs().maxCoeff(); }
 };
 
 }  // namespace comand::control

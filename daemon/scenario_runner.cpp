@@ -9,7 +9,9 @@
 
 #include <nlohmann/json.hpp>
 
+#include "control/params.hpp"
 #include "daemon/runtime.hpp"
+#include "sim/terrain.hpp"
 #include "daemon/sim_loop.hpp"
 #include "sim/world.hpp"
 
@@ -207,8 +209,15 @@ class DaemonStepper final : public Stepper {
 
 }  // namespace
 
-ScenarioReport run_scenario(const sim::Scenario& scenario, const control::ControllerConfig& config,
+ScenarioReport run_scenario(const sim::Scenario& scenario, const control::ControllerConfig& base_config,
                             std::FILE* log, const ScenarioRunOptions& options) {
+  // The scenario's own controller parameters (its robot setup, e.g. the known loop delay).
+  control::ControllerConfig config;
+  try {
+    config = control::with_controller_params(base_config, scenario.controller_params);
+  } catch (const std::exception& e) {
+    throw std::runtime_error("scenario '" + scenario.name + "': parameters: " + e.what());
+  }
   if (std::abs(config.period_s - scenario.physics.control_period_s) > 1e-12) {
     throw std::runtime_error("scenario '" + scenario.name + "': control period " +
                              std::to_string(scenario.physics.control_period_s) +
@@ -228,7 +237,14 @@ ScenarioReport run_scenario(const sim::Scenario& scenario, const control::Contro
   r.seed = scenario.seed;
   r.path = options.direct ? "direct" : "daemon";
   const sim::GroundTruth& truth = stepper->truth();
-  const double z0 = truth.base.translation[2];
+  // Falls are judged against the terrain under the robot (a long descent is not a fall).
+  const sim::Terrain terrain(scenario.terrain, scenario.seed);
+  const auto ground_under = [&](double x, double y) {
+    const double h = terrain.height_m(x, y);
+    return std::isfinite(h) && h > terrain.floor_height_m() ? h : 0.0;
+  };
+  const double z0 = truth.base.translation[2] -
+                    ground_under(truth.base.translation[0], truth.base.translation[1]);
   const double x0 = truth.com_m[0], y0 = truth.com_m[1];
   const auto ticks = static_cast<std::size_t>(std::llround(scenario.duration_s / dt));
   std::vector<double> cycle_us, mpc_us, qp_us;
@@ -247,7 +263,9 @@ ScenarioReport run_scenario(const sim::Scenario& scenario, const control::Contro
     std::fprintf(
         log,
         "t_s,com_x,com_y,com_z,com_vx,com_vy,com_vz,left_x,left_y,right_x,right_y,next_step_x,"
-        "next_step_y,cmd_vx,cmd_vy,cmd_wz,phase,support,status,qp_status,qp_iterations\n");
+        "next_step_y,cmd_vx,cmd_vy,cmd_wz,phase,support,status,qp_status,qp_iterations,"
+        "phase_time_s,phase_duration_s,left_fz_est,right_fz_est,left_touchdown,right_touchdown,"
+        "left_fz,right_fz,est_com_vx,est_com_vy,est_com_x,est_com_y\n");
   }
   const auto wall0 = std::chrono::steady_clock::now();
   std::size_t k = 0;
@@ -298,7 +316,7 @@ ScenarioReport run_scenario(const sim::Scenario& scenario, const control::Contro
       const control::GaitOutput& g = controller.gait();
       std::fprintf(log,
                    "%.4f,%.5f,%.5f,%.5f,%.5f,%.5f,%.5f,%.5f,%.5f,%.5f,%.5f,%.5f,%.5f,%.4f,%.4f,%."
-                   "4f,%s,%s,%s,%s,%d\n",
+                   "4f,%s,%s,%s,%s,%d,%.4f,%.4f,%.1f,%.1f,%d,%d,%.1f,%.1f,%.5f,%.5f,%.5f,%.5f\n",
                    t + dt, truth.com_m[0], truth.com_m[1], truth.com_m[2],
                    truth.com_velocity_m_s[0], truth.com_velocity_m_s[1], truth.com_velocity_m_s[2],
                    truth.left_sole.translation[0], truth.left_sole.translation[1],
@@ -307,11 +325,22 @@ ScenarioReport run_scenario(const sim::Scenario& scenario, const control::Contro
                    c.wz_rad_s, control::to_string(g.phase),
                    g.support == control::Support::kLeft ? "left" : "right", control::to_string(st),
                    control::qp::to_string(controller.wbc().qp_status()),
-                   controller.wbc().qp_info().iterations);
+                   controller.wbc().qp_info().iterations, g.phase_time_s, g.phase_duration_s,
+                   controller.contact_estimator().normal_force(0),
+                   controller.contact_estimator().normal_force(1),
+                   controller.contact_estimator().in_contact(0) ? 1 : 0,
+                   controller.contact_estimator().in_contact(1) ? 1 : 0,
+                   truth.left_foot.force_n[2], truth.right_foot.force_n[2],
+                   controller.gait_input().com_v.x(), controller.gait_input().com_v.y(),
+                   controller.gait_input().com_p.x(), controller.gait_input().com_p.y());
     }
     // Fall: base below 60 % of its start height, tilt over 45°, or a non-foot link on the ground.
     const char* reason = nullptr;
-    if (truth.base.translation[2] < 0.6 * z0) reason = "base_low";
+    if (truth.base.translation[2] -
+            ground_under(truth.base.translation[0], truth.base.translation[1]) <
+        0.6 * z0) {
+      reason = "base_low";
+    }
     if (tilt > std::numbers::pi / 4.0) reason = "tilt";
     if (truth.other_contact_points > 0) reason = "non_foot_contact";
     if (reason != nullptr) {

@@ -159,7 +159,7 @@ Scenario parse_scenario(const std::string& yaml_text, const std::string& origin,
   }
   r.allow_keys(root, "", {"name", "robot", "duration_s", "seed", "physics", "terrain", "initial",
                           "pushes", "extra_masses", "friction_changes", "sensors", "actuators",
-                          "command"});
+                          "command", "parameters"});
   Scenario s;
   if (root["name"]) s.name = r.string(root["name"], "name");
   if (!root["robot"]) r.fail("robot", "missing (expected the path of a robot.yaml)");
@@ -334,6 +334,47 @@ Scenario parse_scenario(const std::string& yaml_text, const std::string& origin,
   if (const YAML::Node ac = root["actuators"]) {
     r.allow_keys(ac, "actuators", {"torque_delay_periods"});
     r.opt_int(ac, "actuators", "torque_delay_periods", s.actuators.torque_delay_periods, 0, 1000);
+  }
+
+  if (const YAML::Node ctl = root["parameters"]) {
+    // Controller parameters of this robot setup (e.g. its known loop delay), by registry name;
+    // nested maps join their keys with dots. Values: numbers or true/false. The names and bounds
+    // are checked by the daemon against the parameter registry (the simulator does not know it).
+    if (!ctl.IsMap()) r.fail("parameters", "expected a map of parameter names to values, got " + r.show(ctl));
+    std::vector<std::pair<std::string, YAML::Node>> stack{{"", ctl}};
+    while (!stack.empty()) {
+      auto [prefix, node] = stack.back();
+      stack.pop_back();
+      for (const auto& kv : node) {
+        const std::string key = prefix.empty() ? kv.first.as<std::string>()
+                                               : prefix + "." + kv.first.as<std::string>();
+        const YAML::Node& v = kv.second;
+        if (v.IsMap()) {
+          stack.emplace_back(key, v);
+          continue;
+        }
+        if (!v.IsScalar()) r.fail("parameters." + key, "expected a number or true/false, got " + r.show(v));
+        const std::string text = v.Scalar();
+        double value = 0.0;
+        if (text == "true") {
+          value = 1.0;
+        } else if (text == "false") {
+          value = 0.0;
+        } else {
+          try {
+            std::size_t used = 0;
+            value = std::stod(text, &used);
+            if (used != text.size() || !std::isfinite(value)) throw std::invalid_argument(text);
+          } catch (const std::exception&) {
+            r.fail("parameters." + key, "expected a number or true/false, got " + r.show(v));
+          }
+        }
+        for (const auto& [name, old] : s.controller_params) {
+          if (name == key) r.fail("parameters." + key, "given twice");
+        }
+        s.controller_params.emplace_back(key, value);
+      }
+    }
   }
 
   if (const YAML::Node cs = root["command"]) {

@@ -8,6 +8,7 @@
 #include <filesystem>
 #include <map>
 #include <string>
+#include <utility>
 #include <vector>
 
 namespace comand::sim {
@@ -125,6 +126,9 @@ struct Scenario {
   SensorNoise sensors;
   ActuatorSettings actuators;
   std::vector<CommandPoint> command;
+  // Controller parameters of this robot setup, by registry name (docs/parameters.md), applied by
+  // the scenario runner on top of its controller configuration. In file order.
+  std::vector<std::pair<std::string, double>> controller_params;
 };
 
 // Parses a scenario file. Paths inside it are relative to the file. Throws std::runtime_error
