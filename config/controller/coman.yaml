@@ -20,6 +20,16 @@ gait:
   max_terrain_tilt_rad: 0.35  # a number in [0, 0.8] rad; limit on the ground tilt guessed from the stance sole (the swing foot lands on that plane)
   heading_gain: 1  # a number in [0, 10] 1/s; heading hold: each step corrects the heading towards the integrated yaw-rate command
   max_heading_correction_radps: 0.3  # a number in [0, 2] rad/s; heading hold: largest yaw-rate correction
+  touchdown_detection: false  # true or false; end a swing at the detected touchdown (early) or keep descending until it (late); false: fixed timing
+  touchdown_min_progress: 0.6  # a number in [0, 1]; a touchdown ends the phase only after this fraction of it
+  late_touchdown_max_s: 0  # a number in [0, 1] s; longest extension of a phase whose swing foot has not touched down
+  touchdown_speed_mps: 0  # a number in [0, 2] m/s; with touchdown detection: speed at which the swing foot meets the expected ground and keeps descending after a late phase end
+  step_timing_adaptation: true  # true or false; choose the time left in each step by the footstep MPC's objective (false: fixed step duration)
+  min_step_fraction: 0.6  # a number in [0.25, 1]; shortest step the timing adaptation may make, as a fraction of gait.mpc.step_duration_s
+  max_step_fraction: 1.25  # a number in [1, 2]; longest step the timing adaptation may make, as a fraction of gait.mpc.step_duration_s
+  step_timing_resolution_s: 0.02  # a number in [0.001, 0.2] s; spacing of the candidate step times
+  step_timing_candidates: 5  # an integer in [0, 20]; candidate step times on each side of the current one, per control cycle
+  step_timing_weight: 1  # a number in [0, 1e+06] 1/s^2; penalty on changing the step time, in MPC objective units per s^2
   com_kp:
     x: 100  # a number in [0, 10000] 1/s^2; CoM PD stiffness (x-y while standing/shifting only) (x)
     y: 100  # a number in [0, 10000] 1/s^2; CoM PD stiffness (x-y while standing/shifting only) (y)
@@ -91,6 +101,7 @@ wbc:
   w_force: 1e-05  # a number in [1e-09, 100]; cost weight of contact forces (scaled per foot by its support weight)
   w_moment: 0.001  # a number in [1e-09, 1000]; cost weight of contact moments (weak ankles)
   w_sigma: 1000  # a number in [0.001, 1e+08]; cost weight of the CoM dynamics slack sigma
+  w_stance_slack: 1e+05  # a number in [0, 1e+08]; cost weight of the stance-foot no-slip slack that keeps the QP feasible (0: hard constraint)
   w_swing: 10  # a number in [0, 1e+06]; cost weight of swing-foot linear acceleration tracking
   w_swing_rotation: 10  # a number in [0, 1e+06]; cost weight of swing-foot angular acceleration tracking
   upper_acc_kp: 100  # a number in [0, 10000] 1/s^2; upper-body posture: acceleration PD stiffness, realised through the full model
@@ -100,3 +111,10 @@ wbc:
 controller:
   com_height_from_model: true  # true or false; use the CoM height of the nominal posture (robot.yaml) as z0 instead of gait.mpc.com_height_m
   com_height_offset_m: -0.03  # a number in [-0.2, 0.05] m; added to the model's CoM height (negative: more bent knees, longer reach)
+  delay_compensation_s: 0  # a number in [0, 0.063] s; known loop delay (sensor age + actuation): the state is predicted over it
+  contact_point_odometry: true  # true or false; leg odometry anchored at each stance foot's estimated centre of pressure (false: sole origin)
+contact:
+  observer_gain: 60  # a number in [0.001, 1000] 1/s; bandwidth of the momentum observer's external-force estimate
+  touchdown_force_n: 60  # a number in [0.001, 10000] N; estimated normal force above which a foot is in contact
+  liftoff_fraction: 0.4  # a number in [0, 1]; a foot is out of contact below this fraction of touchdown_force_n
+  touchdown_cycles: 3  # an integer in [1, 100]; consecutive cycles above touchdown_force_n for a touchdown

@@ -697,3 +697,69 @@ TEST(Estimator, JointPositionFilterIsExactOnConsistentDataAndCutsEncoderNoise) {
 
 }  // namespace
 }  // namespace comand::control
+
+namespace comand::control {
+namespace {
+
+// Issue 12: a stance foot that rocks on its toe edge. The whole robot turns rigidly about the toe
+// edge of the left sole (joints fixed): with the contact point at the toe the odometry is exact;
+// with the sole origin (the former assumption) it is off by ω × (origin − toe).
+TEST(Estimator, OdometryAnchoredAtTheContactPointFollowsAFootRockingOnItsEdge) {
+  const Robot& rb = robot();
+  const int sole = rb.indices.sole_frames[0];
+  const double x_toe = rb.description.sole.x_max_m;
+  const Eigen::VectorXd q0 = rb.indices.nominal_q;
+  Data data(rb.model);
+  ASSERT_EQ(forward_kinematics(rb.model, data, q0), DynamicsStatus::ok);
+  const Se3 sole0 = data.frame_placement(sole);
+  const Vector3 toe = sole0.translation + sole0.rotation * Vector3(x_toe, 0.0, 0.0);
+  const Vector3 axis = sole0.rotation * Vector3::UnitY();  // the toe edge
+  const double rate = 1.0;                                 // rad/s, toe-down roll
+  const double dt = 0.001;
+  const auto state = [&](double t, Eigen::VectorXd& q, Eigen::VectorXd& v) {
+    const Eigen::AngleAxisd turn(rate * t, axis);
+    const Eigen::Quaterniond base0(q0(6), q0(3), q0(4), q0(5));
+    const Eigen::Quaterniond base = Eigen::Quaterniond(turn) * base0;
+    q = q0;
+    q.head<3>() = toe + turn * (Vector3(q0.head<3>()) - toe);
+    q.segment<4>(3) << base.x(), base.y(), base.z(), base.w();
+    v = Eigen::VectorXd::Zero(rb.model.nv());
+    const Vector3 w = rate * axis;
+    const Matrix3 R = base.toRotationMatrix();
+    v.head<3>() = R.transpose() * w.cross(Vector3(q.head<3>()) - toe);
+    v.segment<3>(3) = R.transpose() * w;
+  };
+  for (const bool at_toe : {true, false}) {
+    EstimatorParams p;
+    p.use_kalman = false;
+    StateEstimator est(rb.model, rb.indices, p);
+    EstimatorOutput out(rb.model);
+    Eigen::VectorXd q, v;
+    state(0.0, q, v);
+    ASSERT_EQ(est.reset(q, {true, false}), EstimatorStatus::ok);
+    double max_velocity_error = 0.0;
+    double position_error = 0.0;
+    for (int k = 0; k <= 200; ++k) {
+      state(k * dt, q, v);
+      const Sensors s = sense(q, v, Vector3::Zero());
+      EstimatorInput in = s.input(dt, {true, false}, {1.0, 0.0});
+      if (at_toe) in.contact_point[0] = Eigen::Vector2d(x_toe, 0.0);
+      ASSERT_EQ(est.update(in, out), EstimatorStatus::ok);
+      const Eigen::Quaterniond base(q(6), q(3), q(4), q(5));
+      const Vector3 v_true = base.toRotationMatrix() * Vector3(v.head<3>());
+      if (k > 0) max_velocity_error = std::max(max_velocity_error, (out.base_velocity_world - v_true).norm());
+      position_error = (out.q.head<3>() - q.head<3>()).norm();
+    }
+    const double lever = rate * std::abs(x_toe);  // |ω × (origin − toe)|
+    if (at_toe) {
+      EXPECT_LT(max_velocity_error, 1e-6);
+      EXPECT_LT(position_error, 1e-6);
+    } else {
+      EXPECT_GT(max_velocity_error, 0.5 * lever);
+      EXPECT_GT(position_error, 0.5 * lever * 0.2);
+    }
+  }
+}
+
+}  // namespace
+}  // namespace comand::control

@@ -403,6 +403,33 @@ TEST(FootstepMpc, RejectsBadParametersByName) {
   EXPECT_THROW(FootstepMpc{p}, std::invalid_argument);
 }
 
+// Issue 12: the step timing adaptation scores candidate remaining times with timing_cost(): at
+// the input's own remaining time and without a box violation it is the plan's objective.
+TEST(FootstepMpc, TimingCostIsTheObjectiveOfTheUnconstrainedPlan) {
+  FootstepMpc mpc(default_params());
+  std::mt19937_64 rng(5);
+  std::uniform_real_distribution<double> u(-1.0, 1.0);
+  for (int k = 0; k < 50; ++k) {
+    FootstepMpcInput in;
+    in.com_position_m = {0.05 * u(rng), 0.05 * u(rng)};
+    in.com_velocity_mps = {0.3 * u(rng), 0.3 * u(rng)};
+    in.stance_foot_m = {0.0, k % 2 ? 0.08 : -0.08};
+    in.support = k % 2 ? Support::kLeft : Support::kRight;
+    in.remaining_s = 0.05 + 0.35 * (0.5 + 0.5 * u(rng));
+    in.command_vx_mps = 0.2;
+    FootstepPlan plan;
+    ASSERT_EQ(mpc.solve(in, plan), FootstepMpcStatus::kOk);
+    const double cost = mpc.timing_cost(in, 0.0);
+    EXPECT_NEAR(cost, plan.objective, 1e-9 * std::max(1.0, plan.objective)) << k;
+    // The violation term only adds.
+    EXPECT_GE(mpc.timing_cost(in, 1e4), cost);
+  }
+  FootstepMpcInput bad;
+  bad.remaining_s = 10.0;
+  EXPECT_TRUE(std::isinf(mpc.timing_cost(bad, 0.0)));
+  EXPECT_TRUE(std::isinf(FootstepMpc().timing_cost(FootstepMpcInput{}, 0.0)));
+}
+
 TEST(FootstepMpc, RejectsBadInputWithAStatus) {
   FootstepMpc unconfigured;
   FootstepMpcInput in;
@@ -412,7 +439,7 @@ TEST(FootstepMpc, RejectsBadInputWithAStatus) {
   in.com_velocity_mps.x() = std::numeric_limits<double>::quiet_NaN();
   EXPECT_EQ(mpc.solve(in, plan), FootstepMpcStatus::kInvalidInput);
   in.com_velocity_mps.x() = 0;
-  in.remaining_s = 1.0;  // longer than a phase
+  in.remaining_s = 1.0;  // longer than the longest (retimed) phase, 2 Δt
   EXPECT_EQ(mpc.solve(in, plan), FootstepMpcStatus::kInvalidInput);
 }
 

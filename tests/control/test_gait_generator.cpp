@@ -17,8 +17,12 @@ namespace {
 
 constexpr double kDt = 0.001;
 
+// The paper's fixed step timing: most tests here check properties of that phase machine (limit
+// cycle from the first step, landing on the planned footsteps, heading hold); the step timing
+// adaptation has its own test below.
 GaitParams params() {
   GaitParams p;
+  p.step_timing_adaptation = false;
   p.mpc.com_height_m = 0.48;
   p.mpc.step_duration_s = 0.4;
   p.mpc.half_step_width_m = 0.08;
@@ -294,6 +298,57 @@ TEST(GaitGenerator, HeadingHoldUndoesAYawSlipOfTheFeet) {
     } else {
       EXPECT_NEAR(r.base_yaw.back(), 0.2, 0.03);
     }
+  }
+}
+
+// Issue 12, step timing adaptation: steady walking keeps the paper's Δt exactly (the MPC
+// objective is zero at the nominal time), while a sideways push towards the stance side ends the
+// current step early so that the other leg can step out sooner; with the adaptation off the phase
+// keeps its duration.
+TEST(GaitGenerator, StepTimingAdaptsToAPushAndKeepsTheNominalTimingOtherwise) {
+  for (const bool adapt : {true, false}) {
+    GaitParams p = params();
+    p.step_timing_adaptation = adapt;
+    GaitGenerator gait(p);
+    IdealWorld world(p);
+    gait.reset(world.in);
+    GaitOutput out;
+    int retimed_before_push = -1;
+    double shortest_after_push = 1e9;
+    bool pushed = false;
+    for (int k = 0; k < 9000; ++k) {
+      world.in.command = {0.2, 0.0, 0.0};
+      world.in.walk = true;
+      gait.update(world.in, kDt, out);
+      if (!pushed && k * kDt > 6.0 && out.phase == GaitPhase::kSingleSupport &&
+          out.phase_time_s > 0.1 && out.phase_time_s < 0.102) {
+        // Towards the stance side, 0.25 m/s: the swing foot cannot step there (crossing).
+        const double side = out.support == Support::kLeft ? 1.0 : -1.0;
+        world.in.com_v.y() += side * 0.25;
+        retimed_before_push = out.events.retimed_phases;
+        pushed = true;
+      }
+      if (pushed && out.phase == GaitPhase::kSingleSupport && shortest_after_push == 1e9) {
+        shortest_after_push = out.phase_duration_s;  // the pushed phase, as (re)planned
+      }
+      if (pushed && out.phase == GaitPhase::kSingleSupport) {
+        shortest_after_push = std::min(shortest_after_push, out.phase_duration_s);
+      }
+      world.integrate(out);
+    }
+    ASSERT_TRUE(pushed);
+    if (adapt) {
+      // Retimed at most during the start (the first full phases settle the limit cycle).
+      EXPECT_LE(retimed_before_push, 3);
+      EXPECT_LT(shortest_after_push, p.mpc.step_duration_s - 0.05);
+      EXPECT_GE(shortest_after_push, p.min_step_fraction * p.mpc.step_duration_s - 1e-9);
+      EXPECT_GT(out.events.retimed_phases, retimed_before_push);
+    } else {
+      EXPECT_EQ(out.events.retimed_phases, 0);
+      EXPECT_DOUBLE_EQ(shortest_after_push, p.mpc.step_duration_s);
+    }
+    // Either way the ideal LIPM walk recovers: the CoM is back near the centre line.
+    EXPECT_LT(std::abs(world.in.com_p.y()), 0.15) << "adapt " << adapt;
   }
 }
 

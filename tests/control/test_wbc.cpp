@@ -249,6 +249,38 @@ TEST(WholeBodyController, TorqueLimitsAreNeverExceeded) {
   EXPECT_NEAR(at_bound, 1.0, 1e-6);
 }
 
+// Issue 12 (no avoidable damping): when the limits cannot hold the stance foot still, the hard
+// no-slip equality makes the QP infeasible; the stance slack keeps it feasible, every limit still
+// holds and the foot is asked to accelerate as little as possible.
+TEST(WholeBodyController, StanceSlackKeepsTheQpFeasibleWhenTheFootCannotBeHeld) {
+  Fixture& fx = fixture();
+  Eigen::VectorXd v = Eigen::VectorXd::Zero(fx.model.nv());
+  WbcTask task;
+  task.contact = {false, true};  // single support on the right foot
+  // With 5 % of the torque limits the legs can neither hold the robot still nor let the foot
+  // carry 200 N inside the CoP and friction bounds.
+  WbcParams p;
+  p.min_normal_force_n = 200.0;
+  p.torque_limit_scale = 0.05;
+  p.cop_margin_m = 0.04;
+  p.w_stance_slack = 0.0;
+  WholeBodyController hard(fx.model, fx.structure, p);
+  EXPECT_EQ(hard.update(fx.q_nominal, v, task, fx.upper_posture), WbcStatus::kQpFailed);
+  p.w_stance_slack = WbcParams{}.w_stance_slack;
+  WholeBodyController soft(fx.model, fx.structure, p);
+  ASSERT_EQ(soft.update(fx.q_nominal, v, task, fx.upper_posture), WbcStatus::kOk)
+      << to_string(soft.qp_status());
+  EXPECT_GT(soft.stance_slack(), 1e-3);
+  for (int j : fx.structure.leg_joints) {
+    EXPECT_LE(std::abs(soft.torque()(j)), soft.torque_limit()(j) * (1.0 + 1e-9));
+  }
+  EXPECT_GE(soft.contact_wrench(1)(2), p.min_normal_force_n - 1e-6);
+  // In a feasible case the slack stays (numerically) unused.
+  WholeBodyController normal(fx.model, fx.structure, WbcParams{});
+  ASSERT_EQ(normal.update(fx.q_nominal, v, task, fx.upper_posture), WbcStatus::kOk);
+  EXPECT_LT(normal.stance_slack(), 1e-3);
+}
+
 TEST(WholeBodyController, UpdateDoesNotAllocate) {
   Fixture& fx = fixture();
   WholeBodyController wbc(fx.model, fx.structure, WbcParams{});

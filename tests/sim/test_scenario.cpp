@@ -4,6 +4,7 @@
 #include <gtest/gtest.h>
 
 #include <cmath>
+#include <map>
 #include <stdexcept>
 #include <string>
 
@@ -232,3 +233,24 @@ TEST(Scenario, FeetOnTerrainOnFlatGroundKeepsTheNominalPosture) {
 }
 
 }  // namespace
+
+// Issue 12: a scenario names the controller parameters of its robot setup (e.g. the known loop
+// delay) by registry name; nested maps join with dots; the daemon checks names and bounds.
+TEST(Scenario, ParametersAreReadInOrderWithDottedNames) {
+  const Scenario s = parse_scenario(
+      "robot: ../robots/coman/robot.yaml\n"
+      "parameters:\n"
+      "  controller.delay_compensation_s: 0.021\n"
+      "  gait: {step_timing_adaptation: false, mpc: {horizon: 4}}\n",
+      "p.yaml", scenarios_dir());
+  ASSERT_EQ(s.controller_params.size(), 3U);
+  std::map<std::string, double> m(s.controller_params.begin(), s.controller_params.end());
+  EXPECT_DOUBLE_EQ(m.at("controller.delay_compensation_s"), 0.021);
+  EXPECT_DOUBLE_EQ(m.at("gait.step_timing_adaptation"), 0.0);
+  EXPECT_DOUBLE_EQ(m.at("gait.mpc.horizon"), 4.0);
+  const std::string head = "robot: ../robots/coman/robot.yaml\n";
+  EXPECT_NE(error_of(head + "parameters: 3\n").find("parameters"), std::string::npos);
+  EXPECT_NE(error_of(head + "parameters: {a.b: [1, 2]}\n").find("parameters.a.b"), std::string::npos);
+  EXPECT_NE(error_of(head + "parameters: {a.b: fast}\n").find("parameters.a.b"), std::string::npos);
+  EXPECT_NE(error_of(head + "parameters: {a.b: 1, a: {b: 2}}\n").find("given twice"), std::string::npos);
+}
