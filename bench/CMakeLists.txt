@@ -1,9 +1,16 @@
 # Google Benchmark programs: bench/bench_<name>.cpp -> build/bin/bench_<name>. They measure; tests assert.
+# Each links only the libraries it uses (control-only benchmarks do not wait for sim/daemon).
+set(_comand_bench_control_only bench_control bench_dynamics bench_mpc bench_qp bench_walk_qps)
 file(GLOB _benches CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/bench_*.cpp)
 foreach(_src ${_benches})
   get_filename_component(_exe ${_src} NAME_WE)
   add_executable(${_exe} ${_src})
-  foreach(_lib control hal sim daemon)
+  if(_exe IN_LIST _comand_bench_control_only)
+    set(_libs control)
+  else()
+    set(_libs control hal sim daemon)
+  endif()
+  foreach(_lib ${_libs})
     if(TARGET comand::${_lib})
       target_link_libraries(${_exe} PRIVATE comand::${_lib})
     endif()

@@ -1,6 +1,7 @@
 // Rigid-body algorithms on COMAN (project URDF, else the public reference URDF) at a fixed random
 // state. Measures only; tests assert behaviour.
 
+#include "bench/latency.hpp"
 #include "control/dynamics.hpp"
 #include "control/model.hpp"
 
@@ -51,11 +52,15 @@ void check(DynamicsStatus s, benchmark::State& state) {
 
 void BM_ForwardKinematics(benchmark::State& state) {
   Fixture& f = fixture();
-  for (auto _ : state) check(forward_kinematics(f.model, f.data, f.q), state);
+  comand::bench::Latency lat;
+  for (auto _ : state) lat.time([&] { check(forward_kinematics(f.model, f.data, f.q), state); });
+  lat.report(state);
 }
 void BM_ForwardKinematicsWithVelocity(benchmark::State& state) {
   Fixture& f = fixture();
-  for (auto _ : state) check(forward_kinematics(f.model, f.data, f.q, f.v), state);
+  comand::bench::Latency lat;
+  for (auto _ : state) lat.time([&] { check(forward_kinematics(f.model, f.data, f.q, f.v), state); });
+  lat.report(state);
 }
 void BM_FrameJacobian(benchmark::State& state) {
   Fixture& f = fixture();
@@ -77,27 +82,59 @@ void BM_FrameJdotQdot(benchmark::State& state) {
 void BM_ComJacobian(benchmark::State& state) {
   Fixture& f = fixture();
   check(forward_kinematics(f.model, f.data, f.q), state);
-  for (auto _ : state) check(com_jacobian(f.model, f.data), state);
+  comand::bench::Latency lat;
+  for (auto _ : state) lat.time([&] { check(com_jacobian(f.model, f.data), state); });
+  lat.report(state);
 }
 void BM_Crba(benchmark::State& state) {
   Fixture& f = fixture();
-  for (auto _ : state) check(crba(f.model, f.data, f.q), state);
+  comand::bench::Latency lat;
+  for (auto _ : state) lat.time([&] { check(crba(f.model, f.data, f.q), state); });
+  lat.report(state);
 }
 void BM_NonlinearEffects(benchmark::State& state) {
   Fixture& f = fixture();
-  for (auto _ : state) check(nonlinear_effects(f.model, f.data, f.q, f.v), state);
+  comand::bench::Latency lat;
+  for (auto _ : state) lat.time([&] { check(nonlinear_effects(f.model, f.data, f.q, f.v), state); });
+  lat.report(state);
 }
 void BM_Rnea(benchmark::State& state) {
   Fixture& f = fixture();
-  for (auto _ : state) check(rnea(f.model, f.data, f.q, f.v, f.a), state);
+  comand::bench::Latency lat;
+  for (auto _ : state) lat.time([&] { check(rnea(f.model, f.data, f.q, f.v, f.a), state); });
+  lat.report(state);
 }
 void BM_GeneralizedGravity(benchmark::State& state) {
   Fixture& f = fixture();
-  for (auto _ : state) check(generalized_gravity(f.model, f.data, f.q), state);
+  comand::bench::Latency lat;
+  for (auto _ : state) lat.time([&] { check(generalized_gravity(f.model, f.data, f.q), state); });
+  lat.report(state);
 }
 void BM_ComputeAllTerms(benchmark::State& state) {
   Fixture& f = fixture();
-  for (auto _ : state) check(compute_all_terms(f.model, f.data, f.q, f.v), state);
+  comand::bench::Latency lat;
+  for (auto _ : state) lat.time([&] { check(compute_all_terms(f.model, f.data, f.q, f.v), state); });
+  lat.report(state);
+}
+
+// What the whole-body controller's prepare() needs from the dynamics each cycle: all terms plus
+// the local_world_aligned Jacobians of both soles.
+void BM_ComputeAllTermsAndSoleJacobians(benchmark::State& state) {
+  Fixture& f = fixture();
+  const int left = f.model.find_frame("l_sole").value_or(f.model.num_frames() - 1);
+  const int right = f.model.find_frame("r_sole").value_or(f.model.num_frames() - 2);
+  Matrix6X jr(6, f.model.nv());
+  comand::bench::Latency lat;
+  for (auto _ : state) {
+    lat.time([&] {
+      check(compute_all_terms(f.model, f.data, f.q, f.v), state);
+      check(frame_jacobian(f.model, f.data, left, ReferenceFrame::local_world_aligned, f.jacobian), state);
+      check(frame_jacobian(f.model, f.data, right, ReferenceFrame::local_world_aligned, jr), state);
+    });
+    benchmark::DoNotOptimize(f.jacobian.data());
+    benchmark::DoNotOptimize(jr.data());
+  }
+  lat.report(state);
 }
 
 BENCHMARK(BM_ForwardKinematics);
@@ -110,6 +147,7 @@ BENCHMARK(BM_NonlinearEffects);
 BENCHMARK(BM_Rnea);
 BENCHMARK(BM_GeneralizedGravity);
 BENCHMARK(BM_ComputeAllTerms);
+BENCHMARK(BM_ComputeAllTermsAndSoleJacobians);
 
 }  // namespace
 

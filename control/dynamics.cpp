@@ -32,6 +32,8 @@ struct DataAccess {
   static auto& v_rnea(Data& d) noexcept { return d.v_rnea_; }
   static auto& f(Data& d) noexcept { return d.f_; }
   static auto& y_crb(Data& d) noexcept { return d.y_crb_; }
+  static auto& o_s(Data& d) noexcept { return d.o_s_; }
+  static auto& b_m_i(Data& d) noexcept { return d.b_m_i_; }
   static auto& subtree_mass(Data& d) noexcept { return d.subtree_mass_; }
   static auto& subtree_mass_com(Data& d) noexcept { return d.subtree_mass_com_; }
   static auto& mass_matrix(Data& d) noexcept { return d.mass_matrix_; }
@@ -68,11 +70,12 @@ bool base_placement(const VecRef& q, Se3& base) noexcept {
   return true;
 }
 
-// Joint transform of body i at position qi (pose of the body frame in the joint frame).
-Se3 joint_motion(const Model& model, int body, double qi) noexcept {
+// Pose of body i in its parent at joint position qi: tree placement times the joint motion.
+Se3 body_in_parent(const Model& model, int body, double qi) noexcept {
+  const Se3& tree = model.tree_placement(body);
   const Vector6& s = model.subspace(body);
-  if (model.is_prismatic(body)) return {Matrix3::Identity(), s.head<3>() * qi};
-  return {axis_rotation(s.tail<3>(), qi), Vector3::Zero()};
+  if (model.is_prismatic(body)) return {tree.rotation, tree.translation + tree.rotation * (s.head<3>() * qi)};
+  return {tree.rotation * axis_rotation(s.tail<3>(), qi), tree.translation};
 }
 
 DynamicsStatus check_q(const Model& model, const VecRef& q) noexcept {
@@ -80,7 +83,7 @@ DynamicsStatus check_q(const Model& model, const VecRef& q) noexcept {
   return DynamicsStatus::ok;
 }
 
-// Placements of bodies and frames.
+// Placements of bodies and frames (a frame on its body's origin is a copy, no product).
 DynamicsStatus placements(const Model& model, Data& data, const VecRef& q) noexcept {
   if (!A::fits(model, data)) return DynamicsStatus::data_mismatch;
   if (const DynamicsStatus s = check_q(model, q); s != DynamicsStatus::ok) return s;
@@ -90,13 +93,13 @@ DynamicsStatus placements(const Model& model, Data& data, const VecRef& q) noexc
   l_m_i[0] = o_m_i[0];
   const int nb = model.num_bodies();
   for (int i = 1; i < nb; ++i) {
-    l_m_i[at(i)] = model.tree_placement(i) * joint_motion(model, i, q(7 + i - 1));
+    l_m_i[at(i)] = body_in_parent(model, i, q(7 + i - 1));
     o_m_i[at(i)] = o_m_i[at(model.parent(i))] * l_m_i[at(i)];
   }
   auto& o_m_f = A::o_m_f(data);
   for (int f = 0; f < model.num_frames(); ++f) {
     const FrameInfo& fr = model.frames()[at(f)];
-    o_m_f[at(f)] = o_m_i[at(fr.body)] * fr.placement;
+    o_m_f[at(f)] = model.frame_is_body_frame(f) ? o_m_i[at(fr.body)] : o_m_i[at(fr.body)] * fr.placement;
   }
   return DynamicsStatus::ok;
 }
@@ -113,7 +116,7 @@ void rnea_passes(const Model& model, Data& data, const VecRef& v, const VecRef& 
   vel[0] = v.head<6>();
   acc[0] = a.head<6>();
   if (with_gravity) acc[0].head<3>() -= o_m_i[0].rotation.transpose() * model.gravity();
-  f[0] = model.inertia(0) * acc[0] + force_cross(vel[0], model.inertia(0) * vel[0]);
+  f[0] = model.rigid_inertia(0) * acc[0] + force_cross(vel[0], model.rigid_inertia(0) * vel[0]);
   for (int i = 1; i < nb; ++i) {
     const std::size_t k = at(i);
     const std::size_t p = at(model.parent(i));
@@ -121,7 +124,7 @@ void rnea_passes(const Model& model, Data& data, const VecRef& v, const VecRef& 
     const Vector6 vj = s * v(6 + i - 1);
     vel[k] = motion_act_inv(l_m_i[k], vel[p]) + vj;
     acc[k] = motion_act_inv(l_m_i[k], acc[p]) + s * a(6 + i - 1) + motion_cross(vel[k], vj);
-    const Matrix6& y = model.inertia(i);
+    const RigidInertia& y = model.rigid_inertia(i);
     f[k] = y * acc[k] + force_cross(vel[k], y * vel[k]);
   }
   for (int i = nb - 1; i >= 1; --i) {
@@ -130,6 +133,21 @@ void rnea_passes(const Model& model, Data& data, const VecRef& v, const VecRef& 
     f[at(model.parent(i))] += force_act(l_m_i[k], f[k]);
   }
   tau_out.head<6>() = f[0];
+}
+
+// Body velocities and velocity-product accelerations (zero q̈, no gravity) from l_m_i.
+void velocity_pass(const Model& model, Data& data, const VecRef& v, Data::Vector6Vector& vel,
+                   Data::Vector6Vector& bias) noexcept {
+  const auto& l_m_i = A::l_m_i(data);
+  vel[0] = v.head<6>();
+  bias[0].setZero();
+  for (int i = 1; i < model.num_bodies(); ++i) {
+    const std::size_t k = at(i);
+    const std::size_t p = at(model.parent(i));
+    const Vector6 vj = model.subspace(i) * v(6 + i - 1);
+    vel[k] = motion_act_inv(l_m_i[k], vel[p]) + vj;
+    bias[k] = motion_act_inv(l_m_i[k], bias[p]) + motion_cross(vel[k], vj);
+  }
 }
 
 DynamicsStatus check_qv(const Model& model, const VecRef& q, const VecRef& v) noexcept {
@@ -150,18 +168,7 @@ DynamicsStatus forward_kinematics(const Model& model, Data& data, const VecRef& 
   A::has_velocity(data) = false;
   if (const DynamicsStatus s = check_qv(model, q, v); s != DynamicsStatus::ok) return s;
   if (const DynamicsStatus s = placements(model, data, q); s != DynamicsStatus::ok) return s;
-  auto& l_m_i = A::l_m_i(data);
-  auto& vel = A::v(data);
-  auto& bias = A::a_bias(data);
-  vel[0] = v.head<6>();
-  bias[0].setZero();
-  for (int i = 1; i < model.num_bodies(); ++i) {
-    const std::size_t k = at(i);
-    const std::size_t p = at(model.parent(i));
-    const Vector6 vj = model.subspace(i) * v(6 + i - 1);
-    vel[k] = motion_act_inv(l_m_i[k], vel[p]) + vj;
-    bias[k] = motion_act_inv(l_m_i[k], bias[p]) + motion_cross(vel[k], vj);
-  }
+  velocity_pass(model, data, v, A::v(data), A::a_bias(data));
   A::has_velocity(data) = true;
   return DynamicsStatus::ok;
 }
@@ -297,31 +304,93 @@ DynamicsStatus com_jacobian(const Model& model, Data& data) noexcept {
 
 namespace {
 
-// CRBA with l_m_i already computed.
+// CRBA with l_m_i already computed, in base axes about the base origin (Featherstone's CRBA
+// with all quantities in one frame, Pinocchio's "world convention" with the base as that frame, so
+// M does not depend on the base pose even in rounding): composite inertias bY_i and joint subspaces
+// bS_i, so M(a, i) = bS_aᵀ bY_i bS_i needs no force transform along the chain. Only ancestor
+// pairs are non-zero; each value is written to both triangles (the others keep the zero of Data's
+// constructor).
 void crba_passes(const Model& model, Data& data) noexcept {
-  auto& l_m_i = A::l_m_i(data);
+  const auto& l_m_i = A::l_m_i(data);
+  auto& b_m_i = A::b_m_i(data);
   auto& y = A::y_crb(data);
+  auto& bs = A::o_s(data);
   auto& m = A::mass_matrix(data);
   const int nb = model.num_bodies();
-  for (int i = 0; i < nb; ++i) y[at(i)] = RigidInertia::from_matrix(model.inertia(i));
+  b_m_i[0] = Se3::identity();
+  y[0] = model.rigid_inertia(0);
+  for (int i = 1; i < nb; ++i) {
+    const std::size_t k = at(i);
+    b_m_i[k] = b_m_i[at(model.parent(i))] * l_m_i[k];
+    y[k] = model.rigid_inertia(i).act(b_m_i[k]);
+    bs[k] = motion_act(b_m_i[k], model.subspace(i));
+  }
   for (int i = nb - 1; i >= 1; --i) {
     const std::size_t k = at(i);
     const int col = 6 + i - 1;
-    Vector6 force = y[k] * model.subspace(i);
-    m(col, col) = model.subspace(i).dot(force);
-    int b = i;
-    while (model.parent(b) != 0) {
-      force = force_act(l_m_i[at(b)], force);
-      b = model.parent(b);
-      m(6 + b - 1, col) = model.subspace(b).dot(force);
+    const Vector6 force = y[k] * bs[k];
+    m(col, col) = bs[k].dot(force);
+    for (int b = model.parent(i); b != 0; b = model.parent(b)) {
+      const double value = bs[at(b)].dot(force);
+      m(6 + b - 1, col) = value;
+      m(col, 6 + b - 1) = value;
     }
-    force = force_act(l_m_i[at(b)], force);
     m.block<6, 1>(0, col) = force;
-    y[at(model.parent(i))] += y[k].act(l_m_i[k]);
+    m.block<1, 6>(col, 0) = force.transpose();
+    y[at(model.parent(i))] += y[k];
   }
   m.topLeftCorner<6, 6>() = y[0].matrix();
-  // Upper entries of non-ancestor pairs are never written: they keep the zero of Data's constructor.
-  m.triangularView<Eigen::StrictlyLower>() = m.transpose();
+}
+
+// g(q) from the subtree masses and mass-weighted CoMs of com_terms: the gravity wrench on the
+// subtree of body i at the world origin is [−m_i g₀; −(m c)_i × g₀] and g_i = oS_iᵀ of it.
+void gravity_from_com_terms(const Model& model, Data& data, Eigen::VectorXd& out) noexcept {
+  const auto& ms = A::subtree_mass(data);
+  const auto& mc = A::subtree_mass_com(data);
+  const Vector3& g0 = model.gravity();
+  for (int i = 1; i < model.num_bodies(); ++i) {
+    const std::size_t k = at(i);
+    const Se3& o = data.body_placement(i);
+    const Vector6& s = model.subspace(i);
+    const Vector3 w = o.rotation * s.tail<3>();
+    const Vector3 lin = o.rotation * s.head<3>() + o.translation.cross(w);
+    out(6 + i - 1) = -ms[k] * lin.dot(g0) - w.dot(mc[k].cross(g0));
+  }
+  Vector6 wrench;
+  wrench.head<3>() = -ms[0] * g0;
+  wrench.tail<3>() = -mc[0].cross(g0);
+  out.head<6>() = force_act_inv(data.body_placement(0), wrench);
+}
+
+// C(q, v) v from the body velocities and bias accelerations of forward_kinematics with v (the
+// RNEA backward pass only), plus the gravity vector already in `gravity`.
+void velocity_effects(const Model& model, Data& data, const Data::Vector6Vector& vel,
+                      const Data::Vector6Vector& bias, const Eigen::VectorXd& gravity,
+                      Eigen::VectorXd& out) noexcept {
+  const auto& l_m_i = A::l_m_i(data);
+  auto& f = A::f(data);
+  const int nb = model.num_bodies();
+  for (int i = 0; i < nb; ++i) {
+    const std::size_t k = at(i);
+    const RigidInertia& y = model.rigid_inertia(i);
+    f[k] = y * bias[k] + force_cross(vel[k], y * vel[k]);
+  }
+  for (int i = nb - 1; i >= 1; --i) {
+    const std::size_t k = at(i);
+    out(6 + i - 1) = model.subspace(i).dot(f[k]) + gravity(6 + i - 1);
+    f[at(model.parent(i))] += force_act(l_m_i[k], f[k]);
+  }
+  out.head<6>() = f[0] + gravity.head<6>();
+}
+
+// Centroidal momentum from the body velocities and com_terms' CoM.
+void momentum_terms(const Model& model, Data& data) noexcept {
+  Vector6 total = Vector6::Zero();  // world axes, about the world origin
+  for (int i = 0; i < model.num_bodies(); ++i)
+    total += force_act(data.body_placement(i), model.rigid_inertia(i) * A::v(data)[at(i)]);
+  Vector6& h = A::centroidal_momentum(data);
+  h.head<3>() = total.head<3>();
+  h.tail<3>() = total.tail<3>() - A::com(data).cross(total.head<3>());
 }
 
 }  // namespace
@@ -362,14 +431,19 @@ DynamicsStatus nonlinear_effects(const Model& model, Data& data, const VecRef& q
   if (const DynamicsStatus s = check_qv(model, q, v); s != DynamicsStatus::ok) return s;
   if (const DynamicsStatus s = placements(model, data, q); s != DynamicsStatus::ok) return s;
   A::has_velocity(data) = false;
-  rnea_passes(model, data, v, A::zero_v(data), true, A::nle(data));
+  // The same arithmetic as compute_all_terms (bit-identical h): gravity pass + velocity terms.
+  com_terms(model, data);
+  gravity_from_com_terms(model, data, A::gravity(data));
+  velocity_pass(model, data, v, A::v_rnea(data), A::a(data));
+  velocity_effects(model, data, A::v_rnea(data), A::a(data), A::gravity(data), A::nle(data));
   return DynamicsStatus::ok;
 }
 
 DynamicsStatus generalized_gravity(const Model& model, Data& data, const VecRef& q) noexcept {
   if (const DynamicsStatus s = placements(model, data, q); s != DynamicsStatus::ok) return s;
   A::has_velocity(data) = false;
-  rnea_passes(model, data, A::zero_v(data), A::zero_v(data), true, A::gravity(data));
+  com_terms(model, data);
+  gravity_from_com_terms(model, data, A::gravity(data));
   return DynamicsStatus::ok;
 }
 
@@ -377,22 +451,18 @@ DynamicsStatus centroidal_momentum(const Model& model, Data& data) noexcept {
   if (!A::fits(model, data)) return DynamicsStatus::data_mismatch;
   if (!data.has_velocity()) return DynamicsStatus::no_velocity;
   com_terms(model, data);
-  Vector6 total = Vector6::Zero();  // world axes, about the world origin
-  for (int i = 0; i < model.num_bodies(); ++i)
-    total += force_act(data.body_placement(i), model.inertia(i) * A::v(data)[at(i)]);
-  Vector6& h = A::centroidal_momentum(data);
-  h.head<3>() = total.head<3>();
-  h.tail<3>() = total.tail<3>() - A::com(data).cross(total.head<3>());
+  momentum_terms(model, data);
   return DynamicsStatus::ok;
 }
 
 DynamicsStatus compute_all_terms(const Model& model, Data& data, const VecRef& q, const VecRef& v) noexcept {
   if (const DynamicsStatus s = forward_kinematics(model, data, q, v); s != DynamicsStatus::ok) return s;
+  (void)com_jacobian(model, data);  // also the subtree masses / CoMs used by the gravity pass
   crba_passes(model, data);
-  rnea_passes(model, data, v, A::zero_v(data), true, A::nle(data));
-  rnea_passes(model, data, A::zero_v(data), A::zero_v(data), true, A::gravity(data));
-  (void)com_jacobian(model, data);
-  return centroidal_momentum(model, data);
+  gravity_from_com_terms(model, data, A::gravity(data));
+  velocity_effects(model, data, A::v(data), A::a_bias(data), A::gravity(data), A::nle(data));
+  momentum_terms(model, data);
+  return DynamicsStatus::ok;
 }
 
 DynamicsStatus integrate(const Model& model, const VecRef& q, const VecRef& v, double dt_s,

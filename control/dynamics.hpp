@@ -70,10 +70,11 @@ enum class ReferenceFrame : std::uint8_t { local, local_world_aligned };
 [[nodiscard]] DynamicsStatus rnea(const Model& model, Data& data, const Eigen::Ref<const Eigen::VectorXd>& q,
                                   const Eigen::Ref<const Eigen::VectorXd>& v,
                                   const Eigen::Ref<const Eigen::VectorXd>& a) noexcept;
-// h(q, v) = C(q, v) v + g(q) into data.nonlinear_effects().
+// h(q, v) = C(q, v) v + g(q) into data.nonlinear_effects() (also updates g(q) and the CoM).
 [[nodiscard]] DynamicsStatus nonlinear_effects(const Model& model, Data& data, const Eigen::Ref<const Eigen::VectorXd>& q,
                                                const Eigen::Ref<const Eigen::VectorXd>& v) noexcept;
-// g(q) into data.generalized_gravity().
+// g(q) into data.generalized_gravity() (also updates the CoM): a dedicated pass on subtree masses
+// and CoMs, no RNEA.
 [[nodiscard]] DynamicsStatus generalized_gravity(const Model& model, Data& data,
                                                  const Eigen::Ref<const Eigen::VectorXd>& q) noexcept;
 

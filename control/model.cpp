@@ -233,12 +233,17 @@ class ModelBuilder {
   void finish() {
     const std::size_t nb = model_.parent_.size();
     model_.inertia_.resize(nb);
+    model_.rigid_inertia_.resize(nb);
     model_.mass_.resize(nb);
     model_.com_.resize(nb);
     for (std::size_t i = 0; i < nb; ++i) {
       model_.mass_[i] = acc_[i].mass;
       model_.com_[i] = acc_[i].com();
       model_.inertia_[i] = spatial_inertia(acc_[i].mass, acc_[i].com(), acc_[i].inertia_about_com());
+      model_.rigid_inertia_[i] = RigidInertia::from_matrix(model_.inertia_[i]);
+      // Exactly symmetric (the 6x6 assembly may differ in the last bit), so crba's M is too.
+      Matrix3& rot = model_.rigid_inertia_[i].rotational;
+      rot = (0.5 * (rot + rot.transpose())).eval();
     }
     // A movable subtree without any mass or inertia leaves its joint's acceleration undetermined
     // (M singular): reject it instead of producing a singular mass matrix.
@@ -256,6 +261,11 @@ class ModelBuilder {
     for (double m : model_.mass_) total += m;
     model_.total_mass_ = total;
     if (!(total > 0.0)) throw std::runtime_error(source_ + ": total mass is zero; expected links with <inertial> mass");
+    model_.frame_is_body_.clear();
+    for (const FrameInfo& f : model_.frames_) {
+      const bool identity = f.placement.rotation == Matrix3::Identity() && f.placement.translation == Vector3::Zero();
+      model_.frame_is_body_.push_back(identity ? 1 : 0);
+    }
     for (std::size_t i = 0; i < model_.frames_.size(); ++i)
       for (std::size_t k = 0; k < i; ++k)
         if (model_.frames_[i].name == model_.frames_[k].name)
@@ -344,6 +354,8 @@ Data::Data(const Model& model) {
   a_.assign(nb, Vector6::Zero());
   f_.assign(nb, Vector6::Zero());
   y_crb_.assign(nb, RigidInertia{});
+  o_s_.assign(nb, Vector6::Zero());
+  b_m_i_.resize(nb);
   subtree_mass_.assign(nb, 0.0);
   subtree_mass_com_.assign(nb, Vector3::Zero());
   mass_matrix_ = Eigen::MatrixXd::Zero(nv, nv);

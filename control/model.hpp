@@ -68,6 +68,8 @@ class Model {
 
   [[nodiscard]] const JointInfo& joint(int j) const { return joints_.at(static_cast<std::size_t>(j)); }
   [[nodiscard]] const FrameInfo& frame(int f) const { return frames_.at(static_cast<std::size_t>(f)); }
+  // True when frame f coincides with its body's frame (identity placement).
+  [[nodiscard]] bool frame_is_body_frame(int f) const noexcept { return frame_is_body_[static_cast<std::size_t>(f)] != 0; }
   [[nodiscard]] const std::vector<JointInfo>& joints() const noexcept { return joints_; }
   [[nodiscard]] const std::vector<FrameInfo>& frames() const noexcept { return frames_; }
   // Joint index 0..n-1 (q index 7 + j, v index 6 + j) or nullopt.
@@ -85,6 +87,10 @@ class Model {
   [[nodiscard]] const Vector6& subspace(int body) const noexcept { return subspace_[static_cast<std::size_t>(body)]; }
   [[nodiscard]] bool is_prismatic(int body) const noexcept { return prismatic_[static_cast<std::size_t>(body)] != 0; }
   [[nodiscard]] const Matrix6& inertia(int body) const noexcept { return inertia_[static_cast<std::size_t>(body)]; }
+  // The same spatial inertia in compact form (mass, first moment, rotational inertia about the origin).
+  [[nodiscard]] const RigidInertia& rigid_inertia(int body) const noexcept {
+    return rigid_inertia_[static_cast<std::size_t>(body)];
+  }
   [[nodiscard]] double body_mass(int body) const noexcept { return mass_[static_cast<std::size_t>(body)]; }
   [[nodiscard]] const Vector3& body_com(int body) const noexcept { return com_[static_cast<std::size_t>(body)]; }
   // URDF link whose frame is the body frame.
@@ -108,11 +114,13 @@ class Model {
   std::string root_link_;
   std::vector<JointInfo> joints_;
   std::vector<FrameInfo> frames_;
+  std::vector<std::uint8_t> frame_is_body_;
   std::vector<int> parent_;
   std::vector<Se3> tree_;
   std::vector<Vector6, Eigen::aligned_allocator<Vector6>> subspace_;
   std::vector<std::uint8_t> prismatic_;
   std::vector<Matrix6, Eigen::aligned_allocator<Matrix6>> inertia_;
+  std::vector<RigidInertia> rigid_inertia_;
   std::vector<double> mass_;
   std::vector<Vector3> com_;
   std::vector<std::string> body_link_;
@@ -150,8 +158,11 @@ class Data {
  private:
   friend struct DataAccess;
 
+ public:
   using Se3Vector = std::vector<Se3>;
   using Vector6Vector = std::vector<Vector6, Eigen::aligned_allocator<Vector6>>;
+
+ private:
 
   Se3Vector l_m_i_;   // body pose in its parent body
   Se3Vector o_m_i_;   // body pose in world
@@ -161,7 +172,9 @@ class Data {
   Vector6Vector v_rnea_;  // rnea body velocity (kept apart from v_ so rnea leaves kinematics intact)
   Vector6Vector a_;   // rnea body acceleration (gravity included)
   Vector6Vector f_;   // rnea body force / crba column force
-  std::vector<RigidInertia> y_crb_;  // composite inertia of each subtree, body frame
+  std::vector<RigidInertia> y_crb_;  // crba: composite inertia of each subtree, world frame
+  Vector6Vector o_s_;  // crba: joint motion subspace of each body in base axes, at the base origin
+  Se3Vector b_m_i_;    // crba: body pose in the base frame
   std::vector<double> subtree_mass_;
   std::vector<Vector3> subtree_mass_com_;  // sum of m * com (world) over the subtree
   Eigen::MatrixXd mass_matrix_;

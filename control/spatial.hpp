@@ -44,10 +44,26 @@ struct Se3 {
 
 // Rotation by angle_rad about a unit axis (Rodrigues).
 [[nodiscard]] inline Matrix3 axis_rotation(const Vector3& unit_axis, double angle_rad) noexcept {
+  // R = c I + s [a]x + (1 - c) a aᵀ (equal to I + s K + (1 - c) K² for a unit axis, no 3x3 product).
   const double s = std::sin(angle_rad);
   const double c = std::cos(angle_rad);
-  const Matrix3 k = skew(unit_axis);
-  return Matrix3::Identity() + s * k + (1.0 - c) * (k * k);
+  const Vector3 a = unit_axis;
+  const Vector3 sa = s * a;
+  const Vector3 ta = (1.0 - c) * a;
+  Matrix3 r;
+  r(0, 0) = c + ta.x() * a.x();
+  r(1, 1) = c + ta.y() * a.y();
+  r(2, 2) = c + ta.z() * a.z();
+  const double xy = ta.x() * a.y();
+  const double xz = ta.x() * a.z();
+  const double yz = ta.y() * a.z();
+  r(0, 1) = xy - sa.z();
+  r(1, 0) = xy + sa.z();
+  r(0, 2) = xz + sa.y();
+  r(2, 0) = xz - sa.y();
+  r(1, 2) = yz - sa.x();
+  r(2, 1) = yz + sa.x();
+  return r;
 }
 
 // Motion vector given in frame b, returned in frame a (m = aMb).
@@ -151,15 +167,28 @@ struct RigidInertia {
     f.tail<3>() = rotational * m.tail<3>() + first_moment.cross(m.head<3>());
     return f;
   }
-  // This inertia (given in frame b) expressed in frame a, m = aMb.
+  // This inertia (given in frame b) expressed in frame a, m = aMb. With h = R h_b and t the
+  // translation: I_a = R I_b Rᵀ + (2 tᵀh + m tᵀt) 1 − (h tᵀ + t hᵀ) − m t tᵀ; only the upper
+  // triangle is computed and mirrored, so the result is exactly symmetric.
   [[nodiscard]] RigidInertia act(const Se3& m) const noexcept {
-    const Vector3 a = m.rotation * first_moment;
-    const Matrix3 ax = skew(a);
-    const Matrix3 px = skew(m.translation);
+    const Matrix3& r = m.rotation;
+    const Vector3& t = m.translation;
+    const Vector3 h = r * first_moment;
+    const Matrix3 ri = r * rotational;
+    const Vector3 mt = mass * t;
+    const Vector3 k = 2.0 * h + mt;  // (h tᵀ + t hᵀ + m t tᵀ)_rc = h_r t_c + t_r (h_c + m t_c)
+    const double diag = t.dot(k);
     RigidInertia out;
     out.mass = mass;
-    out.first_moment = a + mass * m.translation;
-    out.rotational = m.rotation * rotational * m.rotation.transpose() - (ax * px + px * ax) - mass * (px * px);
+    out.first_moment = h + mt;
+    for (int c = 0; c < 3; ++c) {
+      for (int row = 0; row <= c; ++row) {
+        double v = ri.row(row).dot(r.row(c)) - h(row) * t(c) - t(row) * (h(c) + mt(c));
+        if (row == c) v += diag;
+        out.rotational(row, c) = v;
+        out.rotational(c, row) = v;
+      }
+    }
     return out;
   }
   RigidInertia& operator+=(const RigidInertia& o) noexcept {

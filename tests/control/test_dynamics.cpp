@@ -302,6 +302,37 @@ TEST_P(DynamicsTest, ComputeAllTermsEqualsIndividualAlgorithms) {
   EXPECT_FALSE(single.has_velocity());
 }
 
+// The dedicated gravity pass (subtree masses and CoMs, no RNEA) equals RNEA at v = a = 0, and the
+// mass matrix in base coordinates equals the one assembled from RNEA columns (M e_k = τ(a = e_k) − g).
+TEST_P(DynamicsTest, GravityPassAndMassMatrixEqualRneaColumns) {
+  Eigen::VectorXd q;
+  Eigen::VectorXd v;
+  const int nv = model().nv();
+  const Eigen::VectorXd zero = Eigen::VectorXd::Zero(nv);
+  Data rnea_data(model());
+  double worst_g = 0.0;
+  double worst_m = 0.0;
+  for (int s = 0; s < 20; ++s) {
+    random_state(model(), rng_, q, v);
+    ASSERT_EQ(generalized_gravity(model(), data(), q), DynamicsStatus::ok);
+    ASSERT_EQ(rnea(model(), rnea_data, q, zero, zero), DynamicsStatus::ok);
+    const Eigen::VectorXd g_rnea = rnea_data.tau();
+    worst_g = std::max(worst_g, (data().generalized_gravity() - g_rnea).cwiseAbs().maxCoeff() / g_rnea.cwiseAbs().maxCoeff());
+    ASSERT_EQ(crba(model(), data(), q), DynamicsStatus::ok);
+    for (int k = 0; k < nv; ++k) {
+      Eigen::VectorXd a = zero;
+      a(k) = 1.0;
+      ASSERT_EQ(rnea(model(), rnea_data, q, zero, a), DynamicsStatus::ok);
+      const Eigen::VectorXd col = rnea_data.tau() - g_rnea;
+      worst_m = std::max(worst_m, (data().mass_matrix().col(k) - col).cwiseAbs().maxCoeff() /
+                                      data().mass_matrix().cwiseAbs().maxCoeff());
+    }
+  }
+  std::cout << "gravity pass vs RNEA: worst relative " << worst_g << "; M vs RNEA columns " << worst_m << "\n";
+  EXPECT_LT(worst_g, 1e-13);
+  EXPECT_LT(worst_m, 1e-13);
+}
+
 TEST_P(DynamicsTest, IntegrateAndDifferenceAreInverse) {
   Eigen::VectorXd q;
   Eigen::VectorXd v;
