@@ -25,6 +25,24 @@ option(COMAND_SANITIZE "Build with AddressSanitizer and UndefinedBehaviorSanitiz
 option(COMAND_EIGEN_NO_MALLOC "Compile with EIGEN_RUNTIME_NO_MALLOC so Eigen can assert on allocation" OFF)
 option(COMAND_BUILD_TESTS "Build the test suite" ON)
 option(COMAND_BUILD_BENCH "Build the Google Benchmark programs" ON)
+# Speed options (docs/performance.md). Both off by default: -march=native binaries only run on a
+# CPU with the build machine's instruction set, so they are for builds made on the robot PC itself.
+option(COMAND_NATIVE "Compile everything with -march=native (binaries need the build machine's CPU)" OFF)
+option(COMAND_LTO "Link-time optimisation (interprocedural optimisation) for every target" OFF)
+
+if(COMAND_NATIVE)
+  # Global, so every translation unit sees the same Eigen alignment / vector ABI.
+  add_compile_options(-march=native)
+endif()
+if(COMAND_LTO)
+  include(CheckIPOSupported)
+  check_ipo_supported(RESULT _comand_ipo_ok OUTPUT _comand_ipo_msg LANGUAGES C CXX)
+  if(NOT _comand_ipo_ok)
+    message(FATAL_ERROR "COMAND_LTO=ON but the compiler does not support IPO: ${_comand_ipo_msg}")
+  endif()
+  set(CMAKE_INTERPROCEDURAL_OPTIMIZATION ON)
+endif()
+message(STATUS "comand: COMAND_NATIVE=${COMAND_NATIVE} COMAND_LTO=${COMAND_LTO}")
 
 include(GNUInstallDirs)
 include(cmake/ComandTargets.cmake)
