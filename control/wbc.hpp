@@ -128,6 +128,8 @@ class WholeBodyController {
   [[nodiscard]] const Eigen::Vector3d& com_slack() const noexcept { return sigma_; }
   [[nodiscard]] qp::QpStatus qp_status() const noexcept { return solver_.info().status; }
   [[nodiscard]] const qp::QpInfo& qp_info() const noexcept { return solver_.info(); }
+  // The QP of the last solve() (its actual size), e.g. to record it (coman-scenario --dump-qp).
+  [[nodiscard]] const qp::QpProblem& last_problem() const noexcept { return problem_; }
   [[nodiscard]] const Data& data() const noexcept { return data_; }
   [[nodiscard]] const Model& model() const noexcept { return model_; }
   [[nodiscard]] int reduced_dofs() const noexcept { return nr_; }

@@ -4,6 +4,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <limits>
 #include <stdexcept>
 #include <string>
 
@@ -83,6 +84,7 @@ QpSolver::QpSolver(QpDimensions max) : max_(max), dims_{} {
   J0_.setZero(n, n);
   J_.setZero(n, n);
   R_.setZero(n, n);
+  B_.setZero(n, n);
   x_.setZero(n);
   y_.setZero(max.n_eq);
   z_.setZero(max.n_ineq);
@@ -99,6 +101,7 @@ QpSolver::QpSolver(QpDimensions max) : max_(max), dims_{} {
   rhs_cache_.setZero(n);
   active_.resize(static_cast<std::size_t>(n));
   final_active_.resize(static_cast<std::size_t>(n));
+  prox_active_.resize(static_cast<std::size_t>(n));
   ineq_state_.assign(static_cast<std::size_t>(max.n_ineq), 0);
   bound_state_.assign(static_cast<std::size_t>(n), 0);
   eq_redundant_.assign(static_cast<std::size_t>(max.n_eq), 0);
@@ -387,6 +390,98 @@ bool QpSolver::find_violated(const QpProblem& p, double tol, ActiveConstraint& o
   return found;
 }
 
+bool QpSolver::same_working_set() const noexcept {
+  if (prox_count_ != q_) return false;
+  for (int k = 0; k < prox_count_; ++k) {
+    const ActiveConstraint c = prox_active_[static_cast<std::size_t>(k)];
+    const auto i = static_cast<std::size_t>(c.index);
+    bool active = true;
+    switch (c.kind) {
+      case ActiveKind::kEquality: break;
+      case ActiveKind::kLower: active = ineq_state_[i] == 1; break;
+      case ActiveKind::kUpper: active = ineq_state_[i] == -1; break;
+      case ActiveKind::kBoundLower: active = bound_state_[i] == 1; break;
+      case ActiveKind::kBoundUpper: active = bound_state_[i] == -1; break;
+    }
+    if (!active) return false;
+  }
+  return true;
+}
+
+bool QpSolver::solve_working_set(const QpProblem& p, const QpSettings& s) noexcept {
+  const int n = dims_.n;
+  const int q = q_;
+  const int m = n - q;
+  const double rho = factor_rho_;
+  const auto J = J_.topLeftCorner(n, n);
+  auto x = x_.head(n);
+  // Particular solution of the active constraints: x = J1 R⁻ᵀ b_A.
+  auto v = r_.head(q);
+  for (int k = 0; k < q; ++k) v(k) = rhs(p, active_[static_cast<std::size_t>(k)]);
+  R_.topLeftCorner(q, q).triangularView<Eigen::Upper>().transpose().solveInPlace(v);
+  x.noalias() = J.leftCols(q) * v;
+  auto grad = work_.head(n);
+  if (m > 0) {
+    // Reduced Hessian J2ᵀ H J2 = I − ρ J2ᵀJ2 (Jᵀ(H + ρI)J = I), factored in place (lower L Lᵀ).
+    const auto J2 = J.rightCols(m);
+    auto B = B_.topLeftCorner(m, m);
+    B.noalias() = J2.transpose() * J2;
+    B *= -rho;
+    B.diagonal().array() += 1.0;
+    for (int j = 0; j < m; ++j) {
+      const double pivot = B(j, j) - B.row(j).head(j).squaredNorm();
+      // A flat direction inside the working set: x is not determined by it.
+      if (!(pivot > 1e-10)) return false;
+      const double l = std::sqrt(pivot);
+      B(j, j) = l;
+      for (int i = j + 1; i < m; ++i) B(i, j) = (B(i, j) - B.row(i).head(j).dot(B.row(j).head(j))) / l;
+    }
+    const auto L = B.triangularView<Eigen::Lower>();
+    auto rg = zdir_.head(m);
+    // Newton step on the working set plus one refinement step against the rounding of B.
+    for (int pass = 0; pass < 2; ++pass) {
+      grad.noalias() = p.H() * x;
+      grad += p.g();
+      rg.noalias() = J2.transpose() * grad;
+      L.solveInPlace(rg);
+      L.transpose().solveInPlace(rg);
+      x.noalias() -= J2 * rg;
+    }
+  }
+  for (int k = n_eq_active_; k < q; ++k) {
+    const ActiveConstraint c = active_[static_cast<std::size_t>(k)];
+    if (c.kind == ActiveKind::kBoundLower) x(c.index) = p.x_lower()(c.index);
+    if (c.kind == ActiveKind::kBoundUpper) x(c.index) = p.x_upper()(c.index);
+  }
+  // Multipliers from H x + g = N u: R u = J1ᵀ(H x + g).
+  grad.noalias() = p.H() * x;
+  grad += p.g();
+  auto u = u_.head(q);
+  u.noalias() = J.leftCols(q).transpose() * grad;
+  R_.topLeftCorner(q, q).triangularView<Eigen::Upper>().solveInPlace(u);
+  if (!x.allFinite() || !u.allFinite()) return false;
+  // KKT test of the original problem: multiplier signs, stationarity, then primal feasibility.
+  const double scale = 1.0 + grad.lpNorm<Eigen::Infinity>() + p.g().lpNorm<Eigen::Infinity>();
+  for (int k = n_eq_active_; k < q; ++k) {
+    if (u(k) < -1e-9 * scale) return false;
+  }
+  auto res = d_.head(n);
+  res = grad;
+  for (int k = 0; k < q; ++k) {
+    const ActiveConstraint c = active_[static_cast<std::size_t>(k)];
+    switch (c.kind) {
+      case ActiveKind::kEquality: res -= u(k) * p.A().row(c.index).transpose(); break;
+      case ActiveKind::kLower: res -= u(k) * p.C().row(c.index).transpose(); break;
+      case ActiveKind::kUpper: res += u(k) * p.C().row(c.index).transpose(); break;
+      case ActiveKind::kBoundLower: res(c.index) -= u(k); break;
+      case ActiveKind::kBoundUpper: res(c.index) += u(k); break;
+    }
+  }
+  if (n > 0 && !(res.lpNorm<Eigen::Infinity>() <= 1e-9 * scale)) return false;
+  ActiveConstraint violated{};
+  return !find_violated(p, s.feasibility_tol, violated);
+}
+
 QpStatus QpSolver::run_dual(const QpProblem& p, const QpSettings& s, bool warm,
                             Eigen::Ref<const Eigen::VectorXd> g) noexcept {
   const int n = dims_.n;
@@ -614,6 +709,7 @@ QpStatus QpSolver::solve(const QpProblem& p, const QpSettings& s) noexcept {
   const NoMallocScope no_malloc;
 #endif
   info_ = QpInfo{};
+  info_.objective = std::numeric_limits<double>::quiet_NaN();  // until a solve ends optimal
   iterations_ = 0;
   const QpStatus input = check_input(p);
   if (input != QpStatus::kOptimal) {
@@ -655,6 +751,12 @@ QpStatus QpSolver::solve(const QpProblem& p, const QpSettings& s) noexcept {
       for (int i = 0; i < n; ++i) max_diag = std::max(max_diag, std::abs(p.H()(i, i)));
       rho = s.proximal_rho * max_diag;
       f = cholesky(p, rho);
+      // Tiny negative eigenvalues (rounding in the data of a semidefinite H) count as zero.
+      const double tolerated = s.negative_eigenvalue_tol * max_diag;
+      if (f == Factor::kIndefinite && tolerated > rho) {
+        rho = tolerated;
+        f = cholesky(p, rho);
+      }
     }
     if (f != Factor::kPositiveDefinite) {
       info_.status = QpStatus::kNonConvex;
@@ -682,6 +784,7 @@ QpStatus QpSolver::solve(const QpProblem& p, const QpSettings& s) noexcept {
     if (!(s.warm_start && same_n && last_solution_n_ == n)) x_prev.setZero();
     const double g_scale = 1.0 + p.g().lpNorm<Eigen::Infinity>();
     status = QpStatus::kIterationLimit;
+    prox_count_ = -1;
     for (int k = 0; k < s.max_proximal_iterations; ++k) {
       g_eff_.head(n) = p.g() - rho * x_prev;
       ++info_.proximal_iterations;
@@ -696,10 +799,23 @@ QpStatus QpSolver::solve(const QpProblem& p, const QpSettings& s) noexcept {
         status = QpStatus::kOptimal;
         break;
       }
+      // The working set repeats: solve the unregularised problem on it exactly (the proximal
+      // iterations alone converge only linearly, slowly along directions of small curvature).
+      if (same_working_set()) {
+        if (solve_working_set(p, s)) {
+          info_.working_set_solved = true;
+          status = QpStatus::kOptimal;
+          break;
+        }
+        x_.head(n) = x_prev;
+      }
+      prox_count_ = q_;
+      std::copy(active_.begin(), active_.begin() + q_, prox_active_.begin());
     }
   }
   info_.iterations = iterations_;
   finish(p);
+  if (status != QpStatus::kOptimal) info_.objective = std::numeric_limits<double>::quiet_NaN();
   info_.status = status;
   if (status == QpStatus::kOptimal) {
     last_solution_n_ = n;

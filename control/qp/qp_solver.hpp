@@ -32,7 +32,8 @@ enum class QpStatus : std::uint8_t {
 
 struct QpSettings {
   // Cap on active-set changes (adds + drops) per solve, proximal runs included; 0 selects
-  // 10·(2n + n_eq + n_ineq) + 100.
+  // 10·(2n + n_eq + n_ineq) + 100. A solve that reaches it returns kIterationLimit (never
+  // kOptimal), so a real-time caller can bound the work per control cycle (docs/qp.md).
   int max_iterations = 0;
   // A constraint side counts as violated when its slack < -feasibility_tol·(1 + |bound|).
   double feasibility_tol = 1e-10;
@@ -44,7 +45,13 @@ struct QpSettings {
   double pd_tol = 1e-12;
   // Proximal weight for semidefinite H: ρ = proximal_rho·max(1, max H_ii).
   double proximal_rho = 1e-6;
-  // Proximal iterations stop when ‖x_k+1 − x_k‖∞ ≤ proximal_tol·(1 + ‖x‖∞).
+  // Eigenvalues of H down to −negative_eigenvalue_tol·max(1, max H_ii) count as zero (rounding in
+  // the data of a semidefinite H): such an H is solved like a semidefinite one, with ρ at least
+  // that large. A more negative eigenvalue gives kNonConvex.
+  double negative_eigenvalue_tol = 1e-4;
+  // Proximal iterations stop when the stationarity residual of the unregularised problem,
+  // ρ‖x_k+1 − x_k‖∞, is ≤ proximal_tol·(1 + ‖g‖∞), or earlier when the exact solve on the working
+  // set of the last proximal step passes the KKT test (docs/qp.md).
   double proximal_tol = 1e-12;
   int max_proximal_iterations = 200;
   // Start from the active set of the previous solve (or of set_warm_start()).
@@ -79,12 +86,13 @@ struct QpInfo {
   int iterations = 0;           // active-set changes (adds + drops) in the main loop, all runs
   int warm_start_adds = 0;      // constraints taken from the warm-start set
   int proximal_iterations = 0;  // 0 when H is positive definite
+  bool working_set_solved = false;  // semidefinite H: ended by the exact working-set solve
   int active_count = 0;         // active constraints at the end (equalities included)
   int redundant_equalities = 0; // consistent dependent equality rows dropped
   bool regularized = false;     // H was singular: proximal iterations on H + ρI
   bool factorization_reused = false;
   double rho = 0.0;
-  double objective = 0.0;       // ½ xᵀHx + gᵀx of the original problem (valid when optimal)
+  double objective = 0.0;       // ½ xᵀHx + gᵀx of the original problem when optimal, else NaN
   KktResiduals kkt;
 };
 
@@ -133,6 +141,10 @@ class QpSolver {
   void save_active() noexcept;
   [[nodiscard]] bool recompute_primal_dual(Eigen::Ref<const Eigen::VectorXd> g) noexcept;
   [[nodiscard]] bool find_violated(const QpProblem& p, double tol, ActiveConstraint& out) noexcept;
+  // Semidefinite H: exact minimiser of the unregularised problem on the current working set
+  // (reduced Hessian J2ᵀHJ2 = I − ρJ2ᵀJ2); true if it is a KKT point of the whole problem.
+  [[nodiscard]] bool solve_working_set(const QpProblem& p, const QpSettings& s) noexcept;
+  [[nodiscard]] bool same_working_set() const noexcept;
   void finish(const QpProblem& p) noexcept;
 
   QpDimensions max_;
@@ -145,6 +157,7 @@ class QpSolver {
   Eigen::MatrixXd J0_;
   Eigen::MatrixXd J_;
   Eigen::MatrixXd R_;
+  Eigen::MatrixXd B_;  // reduced Hessian of the working-set solve (semidefinite H)
   int factor_n_ = -1;
   double factor_rho_ = 0.0;
   double factor_pd_tol_ = 1e-12;
@@ -153,6 +166,7 @@ class QpSolver {
   Eigen::VectorXd d_, zdir_, r_, u_, work_, g_eff_, x_prev_, cx_, row_norm_, rhs_cache_;
   std::vector<ActiveConstraint> active_;        // size n_max; first q_ entries used
   std::vector<ActiveConstraint> final_active_;  // warm-start set
+  std::vector<ActiveConstraint> prox_active_;   // working set of the previous proximal step
   std::vector<std::int8_t> ineq_state_;  // 0 inactive, +1 lower active, -1 upper active
   std::vector<std::int8_t> bound_state_;
   std::vector<std::int8_t> eq_redundant_;
@@ -161,6 +175,7 @@ class QpSolver {
   int final_count_ = 0;
   int iterations_ = 0;
   int last_solution_n_ = -1;
+  int prox_count_ = -1;
 };
 
 }  // namespace comand::control::qp

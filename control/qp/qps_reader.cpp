@@ -4,6 +4,7 @@
 #include <cctype>
 #include <cerrno>
 #include <cmath>
+#include <cstdio>
 #include <cstdlib>
 #include <fstream>
 #include <map>
@@ -476,6 +477,90 @@ DenseQp to_dense_qp(const QpsModel& model, int max_variables) {
     p.u()(i) = model.row_upper[r];
   }
   return out;
+}
+
+void write_qps(const QpProblem& problem, const std::string& name, std::ostream& out) {
+  const QpDimensions d = problem.dims();
+  const auto H = problem.H();
+  const auto A = problem.A();
+  const auto C = problem.C();
+  auto num = [](double v) {
+    char buf[32];
+    std::snprintf(buf, sizeof buf, "%.17g", v);
+    return std::string(buf);
+  };
+  auto finite_row = [&](int i) { return problem.l()(i) > -kInf || problem.u()(i) < kInf; };
+  out << "NAME " << (name.empty() ? std::string("QP") : name) << "\n";
+  out << "ROWS\n N obj\n";
+  for (int i = 0; i < d.n_eq; ++i) out << " E e" << i << "\n";
+  for (int i = 0; i < d.n_ineq; ++i) {
+    if (!finite_row(i)) continue;
+    const double lo = problem.l()(i);
+    const double hi = problem.u()(i);
+    out << (lo == hi ? " E c" : lo > -kInf ? " G c" : " L c") << i << "\n";
+  }
+  out << "COLUMNS\n";
+  for (int j = 0; j < d.n; ++j) {
+    bool any = false;
+    if (problem.g()(j) != 0.0) {
+      out << " x" << j << " obj " << num(problem.g()(j)) << "\n";
+      any = true;
+    }
+    for (int i = 0; i < d.n_eq; ++i) {
+      if (A(i, j) == 0.0) continue;
+      out << " x" << j << " e" << i << " " << num(A(i, j)) << "\n";
+      any = true;
+    }
+    for (int i = 0; i < d.n_ineq; ++i) {
+      if (C(i, j) == 0.0 || !finite_row(i)) continue;
+      out << " x" << j << " c" << i << " " << num(C(i, j)) << "\n";
+      any = true;
+    }
+    if (!any) out << " x" << j << " obj 0\n";  // declares the column
+  }
+  out << "RHS\n";
+  for (int i = 0; i < d.n_eq; ++i) {
+    if (problem.b()(i) != 0.0) out << " rhs e" << i << " " << num(problem.b()(i)) << "\n";
+  }
+  for (int i = 0; i < d.n_ineq; ++i) {
+    if (!finite_row(i)) continue;
+    const double lo = problem.l()(i);
+    const double v = lo > -kInf ? lo : problem.u()(i);
+    if (v != 0.0) out << " rhs c" << i << " " << num(v) << "\n";
+  }
+  out << "RANGES\n";
+  for (int i = 0; i < d.n_ineq; ++i) {
+    const double lo = problem.l()(i);
+    const double hi = problem.u()(i);
+    if (lo > -kInf && hi < kInf && lo != hi) out << " rng c" << i << " " << num(hi - lo) << "\n";
+  }
+  out << "BOUNDS\n";
+  for (int j = 0; j < d.n; ++j) {
+    const double lo = problem.x_lower()(j);
+    const double hi = problem.x_upper()(j);
+    if (lo == hi) {
+      out << " FX bnd x" << j << " " << num(lo) << "\n";
+      continue;
+    }
+    if (lo == -kInf && hi == kInf) {
+      out << " FR bnd x" << j << "\n";
+      continue;
+    }
+    if (lo == -kInf) {
+      out << " MI bnd x" << j << "\n";
+    } else {
+      out << " LO bnd x" << j << " " << num(lo) << "\n";
+    }
+    if (hi < kInf) out << " UP bnd x" << j << " " << num(hi) << "\n";
+  }
+  out << "QUADOBJ\n";
+  for (int j = 0; j < d.n; ++j) {
+    for (int i = j; i < d.n; ++i) {
+      if (H(i, j) != 0.0) out << " x" << j << " x" << i << " " << num(H(i, j)) << "\n";
+    }
+  }
+  out << "ENDATA\n";
+  if (!out) throw std::runtime_error("write_qps: writing problem '" + name + "' failed");
 }
 
 }  // namespace comand::control::qp

@@ -73,4 +73,12 @@ struct DenseQp {
 };
 [[nodiscard]] DenseQp to_dense_qp(const QpsModel& model, int max_variables = 5000);
 
+// Writes `problem` (its actual size) as free MPS + QUADOBJ that read_qps/to_dense_qp read back to
+// the same QpProblem: columns x0.., equality rows e0.. (E), inequality rows c0.. (L, G, or G with a
+// range for two-sided rows; l = u rows are written as E and come back as equalities), non-zero
+// entries only, numbers with 17 significant digits (a range is u − l, so the far side of a
+// two-sided row may come back 1 ulp off). Rows without any finite bound are left out. Not
+// real-time. Throws std::runtime_error when the stream fails.
+void write_qps(const QpProblem& problem, const std::string& name, std::ostream& out);
+
 }  // namespace comand::control::qp

@@ -1,10 +1,16 @@
 // coman-scenario SCENARIO.yaml [--seed N] [--report FILE] [--log FILE] [--direct]: runs a scenario
 // headless, as fast as the machine allows, through the daemon runtime (emulated drives on
 // in-process CAN, RobotHardware, supervisor, controller) and prints (or writes) the JSON report.
+// With --dump-qp DIR it instead runs the direct path (controller + simulator, no HAL) and writes
+// the whole-body QP of every --dump-every-th cycle as DIR/wbc_<cycle>.qps (the QPS format that
+// coman-qp reads), then prints a summary JSON.
 // Exit status: 0 no fall, 3 fell, 1 configuration error, 2 bad command line.
+#include <cmath>
 #include <cstdio>
 #include <exception>
+#include <filesystem>
 #include <fstream>
+#include <iomanip>
 #include <iostream>
 #include <string>
 
@@ -13,7 +19,53 @@
 #include <spdlog/spdlog.h>
 
 #include "control/params.hpp"
+#include "control/qp/qps_reader.hpp"
 #include "daemon/scenario_runner.hpp"
+#include "daemon/sim_loop.hpp"
+
+namespace {
+
+// Runs the scenario on the direct path and writes the whole-body QP of every `every`-th cycle
+// (from cycle `first`, at most `max_files`) to `dir`. Returns the exit status.
+int dump_qps(const comand::sim::Scenario& scenario, const comand::control::ControllerConfig& config,
+             const std::filesystem::path& dir, int every, int first, int max_files) {
+  std::filesystem::create_directories(dir);
+  comand::daemon::SimLoop loop(scenario, config);
+  if (loop.reset() != comand::control::ControllerStatus::kOk)
+    throw std::runtime_error("scenario '" + scenario.name + "': the controller could not start from the initial state");
+  const double dt = scenario.physics.control_period_s;
+  const auto ticks = static_cast<long>(std::llround(scenario.duration_s / dt));
+  int written = 0;
+  int failed = 0;
+  long k = 0;
+  for (; k < ticks && written < max_files; ++k) {
+    const comand::sim::VelocityCommand c = comand::sim::command_at(scenario.command, static_cast<double>(k) * dt);
+    const bool walk = std::abs(c.vx_m_s) + std::abs(c.vy_m_s) + std::abs(c.wz_rad_s) > 1e-3;
+    const comand::control::ControllerStatus st = loop.cycle({c.vx_m_s, c.vy_m_s, c.wz_rad_s}, walk);
+    failed += st != comand::control::ControllerStatus::kOk;
+    if (loop.sim_status() != comand::sim::SimStatus::ok) break;
+    if (k < first || (k - first) % every != 0) continue;
+    const comand::control::qp::QpProblem& qp = loop.controller().wbc().last_problem();
+    if (qp.dims().n == 0) continue;
+    char name[64];
+    std::snprintf(name, sizeof name, "wbc_%06ld", k);
+    const std::filesystem::path file = dir / (std::string(name) + ".qps");
+    std::ofstream out(file);
+    out << "* whole-body QP of cycle " << k << " (t = " << static_cast<double>(k) * dt << " s) of scenario '"
+        << scenario.name << "', seed " << scenario.seed << ": n = " << qp.dims().n << ", n_eq = "
+        << qp.dims().n_eq << ", n_ineq = " << qp.dims().n_ineq << ", controller QP status "
+        << comand::control::qp::to_string(loop.controller().wbc().qp_status()) << "\n"
+        << "* objective " << std::setprecision(17) << loop.controller().wbc().qp_info().objective << "\n";
+    comand::control::qp::write_qps(qp, name, out);
+    if (!out) throw std::runtime_error("cannot write '" + file.string() + "'");
+    ++written;
+  }
+  std::cout << "{ \"dump_dir\": \"" << dir.string() << "\", \"files\": " << written << ", \"cycles\": " << k
+            << ", \"failed_cycles\": " << failed << " }\n";
+  return 0;
+}
+
+}  // namespace
 
 int main(int argc, char** argv) {
   CLI::App app{
@@ -41,6 +93,16 @@ int main(int argc, char** argv) {
       ->check(CLI::ExistingFile);
   app.add_option("--params", params_file, "controller parameter file (YAML, docs/parameters.md); default: built-in defaults")
       ->check(CLI::ExistingFile);
+  std::string dump_dir;
+  int dump_every = 100;
+  int dump_first = 0;
+  int dump_max = 1000;
+  app.add_option("--dump-qp", dump_dir,
+                 "write whole-body QPs (QPS format, read by coman-qp) of the direct path to this directory "
+                 "instead of reporting");
+  app.add_option("--dump-every", dump_every, "with --dump-qp: every N-th control cycle")->check(CLI::PositiveNumber);
+  app.add_option("--dump-first", dump_first, "with --dump-qp: first cycle to write")->check(CLI::NonNegativeNumber);
+  app.add_option("--dump-max", dump_max, "with --dump-qp: at most this many files")->check(CLI::PositiveNumber);
   std::string log_level = "warn";
   app.add_option("--log-level", log_level, "daemon log level on stderr (trace .. off)");
   CLI11_PARSE(app, argc, argv);
@@ -50,6 +112,12 @@ int main(int argc, char** argv) {
   try {
     comand::sim::Scenario scenario = comand::sim::load_scenario(scenario_file);
     if (seed_given) scenario.seed = seed;
+    if (!dump_dir.empty()) {
+      comand::control::ControllerConfig config;
+      if (!params_file.empty()) config = comand::control::load_controller_params(params_file, config);
+      config.period_s = scenario.physics.control_period_s;
+      return dump_qps(scenario, config, dump_dir, dump_every, dump_first, dump_max);
+    }
     std::FILE* log = nullptr;
     if (!log_file.empty()) {
       log = std::fopen(log_file.c_str(), "w");

@@ -343,5 +343,98 @@ TEST(ComanQp, PrintsJsonForHs118AndErrorsForMalformedFiles) {
   std::filesystem::remove(inf);
 }
 
+// write_qps → parse_qps → to_dense_qp gives back the same problem (and the same solution) for
+// random problems with every kind of row and bound.
+TEST(Qps, WrittenProblemsReadBackToTheSameSolution) {
+  std::mt19937 rng(99);
+  std::normal_distribution<double> normal(0.0, 1.0);
+  std::uniform_real_distribution<double> unit(0.0, 1.0);
+  for (int trial = 0; trial < 10; ++trial) {
+    const int n = 5 + trial;
+    const int n_eq = trial % 3;
+    const int m = 2 * trial;
+    QpProblem p({n, n_eq, m});
+    Eigen::MatrixXd B(n, n);
+    for (int j = 0; j < n; ++j)
+      for (int i = 0; i < n; ++i) B(i, j) = normal(rng);
+    p.H() = B.transpose() * B + 0.1 * Eigen::MatrixXd::Identity(n, n);
+    p.H() = (0.5 * (p.H() + p.H().transpose())).eval();  // exactly symmetric: QUADOBJ holds one triangle
+    Eigen::VectorXd x0(n);
+    for (int i = 0; i < n; ++i) {
+      p.g()(i) = normal(rng);
+      x0(i) = normal(rng);
+    }
+    p.g()(0) = 0.0;  // a column that only appears in H
+    for (int r = 0; r < n_eq; ++r)
+      for (int j = 1; j < n; ++j) p.A()(r, j) = normal(rng);
+    p.b() = p.A() * x0;
+    for (int r = 0; r < m; ++r) {
+      for (int j = 1; j < n; ++j) p.C()(r, j) = normal(rng);
+      const double v = p.C().row(r).dot(x0);
+      const int kind = r % 4;  // two-sided, lower only, upper only, l = u
+      if (kind != 2) p.l()(r) = v - unit(rng);
+      if (kind != 1) p.u()(r) = v + unit(rng);
+      if (kind == 3) p.u()(r) = p.l()(r) = v;
+    }
+    for (int j = 0; j < n; ++j) {
+      const int kind = j % 5;  // free, boxed, lower, upper, fixed
+      if (kind == 1 || kind == 2) p.x_lower()(j) = x0(j) - unit(rng);
+      if (kind == 1 || kind == 3) p.x_upper()(j) = x0(j) + unit(rng);
+      if (kind == 4) p.x_lower()(j) = p.x_upper()(j) = x0(j);
+    }
+    std::stringstream text;
+    write_qps(p, "RANDOM" + std::to_string(trial), text);
+    const QpsModel model = parse_qps(text, "written");
+    const DenseQp dense = to_dense_qp(model);
+    const int fixed_rows = m / 4;  // rows r with r % 4 == 3
+    EXPECT_EQ(dense.problem.dims().n, n);
+    EXPECT_EQ(dense.problem.dims().n_eq + dense.problem.dims().n_ineq, n_eq + m);
+    EXPECT_GE(dense.problem.dims().n_eq, n_eq + fixed_rows);
+    EXPECT_EQ(dense.problem.H(), p.H());
+    EXPECT_EQ(dense.problem.g(), p.g());
+    EXPECT_EQ(dense.problem.x_lower(), p.x_lower());
+    EXPECT_EQ(dense.problem.x_upper(), p.x_upper());
+    QpSolver a(p.dims());
+    QpSolver b(dense.problem.dims());
+    ASSERT_EQ(a.solve(p, {}), QpStatus::kOptimal);
+    ASSERT_EQ(b.solve(dense.problem, {}), QpStatus::kOptimal);
+    EXPECT_LE((a.x() - b.x()).lpNorm<Eigen::Infinity>(), 1e-9);
+    EXPECT_NEAR(a.info().objective, b.info().objective + dense.objective_constant, 1e-9);
+  }
+}
+
+// Whole-body QPs recorded from a walk (coman-scenario --dump-qp, tests/data/qp/walk/): each is
+// solved from the file to the objective the controller's solver found in that cycle (written in
+// the file's header), with a KKT certificate.
+TEST(Qps, RecordedWalkingQpsReachTheControllersObjective) {
+  const std::filesystem::path dir = data("walk");
+  ASSERT_TRUE(std::filesystem::is_directory(dir)) << dir;
+  int files = 0;
+  int single_support = 0;
+  for (const auto& e : std::filesystem::directory_iterator(dir)) {
+    if (e.path().extension() != ".qps") continue;
+    SCOPED_TRACE(e.path().string());
+    std::ifstream in(e.path());
+    std::string line;
+    double recorded = std::nan("");
+    while (std::getline(in, line) && !line.empty() && line[0] == '*') {
+      if (line.rfind("* objective ", 0) == 0) recorded = std::stod(line.substr(12));
+    }
+    ASSERT_TRUE(std::isfinite(recorded));
+    const QpsModel model = read_qps(e.path());
+    DenseQp dense = to_dense_qp(model);
+    QpSolver solver(dense.problem.dims());
+    ASSERT_EQ(solver.solve(dense.problem, {}), QpStatus::kOptimal);
+    EXPECT_FALSE(solver.info().regularized);
+    EXPECT_NEAR(solver.info().objective + dense.objective_constant, recorded, 1e-8 * (1.0 + std::abs(recorded)));
+    EXPECT_LE(solver.info().kkt.max(), 1e-8);
+    single_support += dense.problem.dims().n < 30;
+    ++files;
+  }
+  EXPECT_GE(files, 4);
+  EXPECT_GE(single_support, 1);
+  EXPECT_LT(single_support, files);
+}
+
 }  // namespace
 }  // namespace comand::control::qp

@@ -794,5 +794,125 @@ TEST(QpSolver, FirstSolveAfterConstructionDoesNotAllocate) {
   EXPECT_EQ(st, QpStatus::kOptimal);
 }
 
+// Issue 17: a semidefinite problem whose proximal iterations converge only linearly (a direction
+// of curvature 1e-9·max H_ii, far below ρ = 1e-6·max H_ii, contracts by ρ/(ρ + λ) ≈ 0.999 per
+// proximal step). 200 proximal steps leave most of the error; the exact solve on the repeated
+// working set ends it with the exact minimiser.
+TEST(QpSolver, SlowProximalConvergenceEndsWithTheExactWorkingSetSolve) {
+  QpProblem p({3, 0, 1});
+  p.H().diagonal() << 1.0, 1e-9, 0.0;
+  p.g() << -1.0, -5e-9, -1.0;  // x0 = 1, x1 = 5 (free, flat), x2 → its upper bound
+  p.x_upper()(2) = 2.0;
+  p.C() << 1.0, 1.0, 1.0;  // inactive at the optimum
+  p.u()(0) = 100.0;
+  QpSolver s({3, 0, 1});
+  ASSERT_EQ(s.solve(p, {}), QpStatus::kOptimal);
+  EXPECT_TRUE(s.info().regularized);
+  EXPECT_TRUE(s.info().working_set_solved);
+  EXPECT_LT(s.info().proximal_iterations, 10);
+  EXPECT_NEAR(s.x()(0), 1.0, 1e-9);
+  EXPECT_NEAR(s.x()(1), 5.0, 1e-6);
+  EXPECT_NEAR(s.x()(2), 2.0, 1e-12);
+  EXPECT_NEAR(s.info().objective, -0.5 - 12.5e-9 - 2.0, 1e-12);
+  expect_kkt(p, s);
+}
+
+// Random semidefinite problems with many free variables and a spread of small curvatures: every
+// solve optimal with the KKT conditions (recomputed here) of the unregularised problem.
+TEST(QpSolver, SemidefiniteProblemsWithSmallCurvaturesAndFreeVariables) {
+  std::mt19937 rng(17);
+  std::normal_distribution<double> normal(0.0, 1.0);
+  QpProblem p({40, 4, 20});
+  QpSolver s({40, 4, 20});
+  for (int trial = 0; trial < 6; ++trial) {
+    const int n = 20 + 4 * trial;
+    random_problem(rng, n, 4, 20, p, 0.0);
+    Eigen::MatrixXd Q = Eigen::MatrixXd::Identity(n, n);
+    Eigen::MatrixXd G(n, n);
+    for (int j = 0; j < n; ++j)
+      for (int i = 0; i < n; ++i) G(i, j) = normal(rng);
+    Q = Eigen::HouseholderQR<Eigen::MatrixXd>(G).householderQ();
+    Eigen::VectorXd eig(n);
+    for (int i = 0; i < n; ++i) eig(i) = i < n / 2 ? 1.0 + i : (i < 3 * n / 4 ? std::pow(10.0, -7.0 - (i % 3)) : 0.0);
+    p.H() = Q * eig.asDiagonal() * Q.transpose();
+    p.H() = 0.5 * (p.H() + p.H().transpose()).eval();
+    p.x_lower().setConstant(-3.0);  // bounded, most bounds inactive
+    p.x_upper().setConstant(3.0);
+    SCOPED_TRACE(testing::Message() << "n=" << n);
+    ASSERT_EQ(s.solve(p, {}), QpStatus::kOptimal);
+    EXPECT_TRUE(s.info().regularized);
+    expect_kkt(p, s);
+  }
+}
+
+// Issue 17: a semidefinite H whose rounding leaves an eigenvalue of −1.3e-5 (relative to
+// max H_ii = 2) is solved as semidefinite; a clearly negative eigenvalue is still non-convex, and
+// with the tolerance set to 0 the tiny one is too.
+TEST(QpSolver, TinyNegativeEigenvaluesAreToleratedAsNamedInTheSettings) {
+  std::mt19937 rng(5);
+  std::normal_distribution<double> normal(0.0, 1.0);
+  const int n = 6;
+  Eigen::MatrixXd G(n, n);
+  for (int j = 0; j < n; ++j)
+    for (int i = 0; i < n; ++i) G(i, j) = normal(rng);
+  const Eigen::MatrixXd Q = Eigen::HouseholderQR<Eigen::MatrixXd>(G).householderQ();
+  Eigen::VectorXd eig(n);
+  eig << 2.0, 1.5, 1.0, 0.5, 0.0, -1.3e-5;
+  QpProblem p({n, 1, 0});
+  p.H() = Q * eig.asDiagonal() * Q.transpose();
+  p.H() = 0.5 * (p.H() + p.H().transpose()).eval();
+  for (int i = 0; i < n; ++i) p.g()(i) = normal(rng);
+  p.A().setOnes();
+  p.b()(0) = 1.0;
+  p.x_lower().setConstant(-1.0);
+  p.x_upper().setConstant(1.0);
+  QpSolver s({n, 1, 0});
+  QpSettings settings;
+  ASSERT_GE(settings.negative_eigenvalue_tol, 1.3e-5 / 2.0);
+  ASSERT_EQ(s.solve(p, settings), QpStatus::kOptimal);
+  EXPECT_TRUE(s.info().regularized);
+  expect_kkt(p, s);
+  QpSettings strict;
+  strict.negative_eigenvalue_tol = 0.0;
+  EXPECT_EQ(s.solve(p, strict), QpStatus::kNonConvex);
+  EXPECT_TRUE(std::isnan(s.info().objective));
+  eig(n - 1) = -1e-2;
+  p.H() = Q * eig.asDiagonal() * Q.transpose();
+  p.H() = 0.5 * (p.H() + p.H().transpose()).eval();
+  EXPECT_EQ(s.solve(p, settings), QpStatus::kNonConvex);
+}
+
+// max_iterations bounds every solve (definite, warm, semidefinite); a capped solve is never
+// reported as optimal and carries no objective.
+TEST(QpSolver, IterationCapBoundsEverySolveAndReportsNoObjective) {
+  std::mt19937 rng(8);
+  QpProblem p({30, 5, 40});
+  random_problem(rng, 30, 5, 40, p);
+  QpSolver s({30, 5, 40});
+  ASSERT_EQ(s.solve(p, {}), QpStatus::kOptimal);
+  const int full = s.info().iterations;
+  ASSERT_GT(full, 3);
+  QpSettings capped;
+  capped.max_iterations = full - 1;
+  EXPECT_EQ(s.solve(p, capped), QpStatus::kIterationLimit);
+  EXPECT_LE(s.info().iterations, full - 1);
+  EXPECT_TRUE(std::isnan(s.info().objective));
+  capped.max_iterations = full;
+  EXPECT_EQ(s.solve(p, capped), QpStatus::kOptimal);  // the cap is inclusive
+  // Semidefinite: the cap counts the main-loop iterations of all proximal runs together.
+  random_problem(rng, 30, 5, 40, p, 0.0);
+  p.H().bottomRightCorner(10, 10).setZero();
+  p.H().topRightCorner(20, 10).setZero();
+  p.H().bottomLeftCorner(10, 20).setZero();
+  p.x_lower().setConstant(-5.0);
+  p.x_upper().setConstant(5.0);
+  ASSERT_EQ(s.solve(p, {}), QpStatus::kOptimal);
+  ASSERT_TRUE(s.info().regularized);
+  capped.max_iterations = 2;
+  EXPECT_EQ(s.solve(p, capped), QpStatus::kIterationLimit);
+  EXPECT_LE(s.info().iterations, 2);
+  EXPECT_TRUE(std::isnan(s.info().objective));
+}
+
 }  // namespace
 }  // namespace comand::control::qp

@@ -1,0 +1,115 @@
+// Replays whole-body QPs recorded from a walking scenario (coman-scenario --dump-qp, QPS files in
+// tests/data/qp/walk/ or in the directory named by COMAND_WALK_QPS_DIR), in recording order like
+// consecutive control cycles: cold (fresh factorisation, no warm start), warm (active set of the
+// previous problem) and warm with the factorisation reused when H is bit-identical to the previous
+// one. Counters: p50_us / p99_us per solve, iterations (active-set changes), warm_adds, failures
+// (non-optimal solves) and obj_err (largest relative objective difference to the cold solve).
+#include <benchmark/benchmark.h>
+
+#include <algorithm>
+#include <cmath>
+#include <cstdlib>
+#include <filesystem>
+#include <iostream>
+#include <string>
+#include <vector>
+
+#include "bench/latency.hpp"
+#include "control/qp/qp_solver.hpp"
+#include "control/qp/qps_reader.hpp"
+
+namespace {
+
+using namespace comand::control::qp;
+
+struct Recorded {
+  std::vector<DenseQp> problems;
+  std::vector<double> objective;    // cold reference
+  std::vector<char> same_hessian;   // H bit-identical to the previous problem's
+  QpDimensions max{};
+};
+
+Recorded& recorded() {
+  static Recorded r = [] {
+    Recorded out;
+    const char* env = std::getenv("COMAND_WALK_QPS_DIR");
+    const std::filesystem::path dir =
+        env != nullptr ? std::filesystem::path(env) : std::filesystem::path(COMAND_SOURCE_DIR) / "tests/data/qp/walk";
+    std::vector<std::filesystem::path> files;
+    if (std::filesystem::is_directory(dir)) {
+      for (const auto& e : std::filesystem::directory_iterator(dir))
+        if (e.path().extension() == ".qps") files.push_back(e.path());
+    }
+    std::sort(files.begin(), files.end());
+    for (const auto& f : files) {
+      out.problems.push_back(to_dense_qp(read_qps(f)));
+      const QpDimensions d = out.problems.back().problem.dims();
+      out.max = {std::max(out.max.n, d.n), std::max(out.max.n_eq, d.n_eq), std::max(out.max.n_ineq, d.n_ineq)};
+    }
+    QpSolver solver(out.max);
+    for (std::size_t k = 0; k < out.problems.size(); ++k) {
+      const QpProblem& p = out.problems[k].problem;
+      (void)solver.solve(p, {});
+      out.objective.push_back(solver.info().objective);
+      bool same = k > 0 && out.problems[k - 1].problem.dims() == p.dims();
+      if (same) same = out.problems[k - 1].problem.H() == p.H();
+      out.same_hessian.push_back(same ? 1 : 0);
+    }
+    std::cerr << "bench_walk_qps: " << out.problems.size() << " problems from " << dir << "\n";
+    return out;
+  }();
+  return r;
+}
+
+enum class Mode { kCold, kWarm, kWarmReuse };
+
+void replay(benchmark::State& state, Mode mode) {
+  Recorded& r = recorded();
+  if (r.problems.empty()) {
+    state.SkipWithError("no recorded QPs (tests/data/qp/walk or COMAND_WALK_QPS_DIR)");
+    return;
+  }
+  QpSolver solver(r.max);
+  for (const DenseQp& d : r.problems) (void)solver.solve(d.problem, {});  // prime the warm set
+  comand::bench::Latency lat;
+  std::size_t k = 0;
+  double iterations = 0.0;
+  double warm_adds = 0.0;
+  double failures = 0.0;
+  double obj_err = 0.0;
+  for (auto _ : state) {
+    const QpProblem& p = r.problems[k].problem;
+    QpSettings s;
+    s.warm_start = mode != Mode::kCold;
+    s.hessian_unchanged = mode == Mode::kWarmReuse && r.same_hessian[k] != 0;
+    if (!s.hessian_unchanged) solver.invalidate_factorization();
+    QpStatus st{};
+    lat.time([&] { st = solver.solve(p, s); });
+    benchmark::DoNotOptimize(st);
+    failures += st != QpStatus::kOptimal;
+    iterations += solver.info().iterations;
+    warm_adds += solver.info().warm_start_adds;
+    const double ref = r.objective[k];
+    obj_err = std::max(obj_err, std::abs(solver.info().objective - ref) / (1.0 + std::abs(ref)));
+    k = (k + 1) % r.problems.size();
+  }
+  const double runs = static_cast<double>(state.iterations());
+  state.counters["iterations"] = iterations / runs;
+  state.counters["warm_adds"] = warm_adds / runs;
+  state.counters["failures"] = failures;
+  state.counters["obj_err"] = obj_err;
+  state.counters["problems"] = static_cast<double>(r.problems.size());
+  lat.report(state);
+}
+
+void BM_WalkQpCold(benchmark::State& state) { replay(state, Mode::kCold); }
+void BM_WalkQpWarm(benchmark::State& state) { replay(state, Mode::kWarm); }
+void BM_WalkQpWarmHessianReused(benchmark::State& state) { replay(state, Mode::kWarmReuse); }
+
+BENCHMARK(BM_WalkQpCold)->Unit(benchmark::kMicrosecond);
+BENCHMARK(BM_WalkQpWarm)->Unit(benchmark::kMicrosecond);
+BENCHMARK(BM_WalkQpWarmHessianReused)->Unit(benchmark::kMicrosecond);
+
+}  // namespace
+
+BENCHMARK_MAIN();
