@@ -8,10 +8,12 @@
 
 #include "control/gait_generator.hpp"
 #include "control/params.hpp"
+#include "daemon/control_files.hpp"
 
 namespace comand::daemon {
 
 using nlohmann::json;
+namespace fs = std::filesystem;
 
 namespace {
 
@@ -53,6 +55,14 @@ void check(const RequestOutcome& r) {
 
 json accepted(const Runtime& rt) {
   return json{{"accepted", true}, {"state", to_string(rt.status().state)}};
+}
+
+GainsFilePolicy gains_policy(const DaemonConfig& c) {
+  GainsFilePolicy p;
+  p.directories = c.gains_files.directories;
+  p.max_bytes = c.gains_files.max_bytes;
+  p.daemon_config = c.source.empty() ? fs::path() : fs::absolute(c.source);
+  return p;
 }
 
 }  // namespace
@@ -147,6 +157,14 @@ RequestHandler make_runtime_handler(Runtime& rt, std::function<json()> extra_sta
     if (req.cmd == "gains_set") {
       std::vector<std::pair<std::string, double>> values;
       for (const auto& [name, v] : a.at("values").items()) {
+        const control::ParamSpec* s = control::find_controller_param(name);
+        if (s != nullptr && v.is_boolean() && s->kind != control::ParamKind::kBoolean) {
+          throw RequestError(ErrorCode::invalid_argument,
+                             "gains set: '" + name + "' is " +
+                                 (s->kind == control::ParamKind::kInteger ? "an integer" : "a real") +
+                                 " parameter; got " + (v.get<bool>() ? "true" : "false") +
+                                 ", expected a number");
+        }
         values.emplace_back(name, v.is_boolean() ? (v.get<bool>() ? 1.0 : 0.0) : v.get<double>());
       }
       if (values.empty()) throw RequestError(ErrorCode::invalid_argument, "gains set: no values given");
@@ -162,25 +180,45 @@ RequestHandler make_runtime_handler(Runtime& rt, std::function<json()> extra_sta
       return json{{"changed", changed}};
     }
     if (req.cmd == "gains_save") {
+      const fs::path requested = a.contains("path") ? fs::path(a.at("path").get<std::string>())
+                                                    : rt.config().controller_params;
+      if (requested.empty()) {
+        throw RequestError(ErrorCode::invalid_argument,
+                           "gains save: no path given and the configuration has no "
+                           "controller_params file");
+      }
+      const GainsFilePolicy policy = gains_policy(rt.config());
       try {
-        const auto path = rt.save_params(a.value("path", std::string()));
-        spdlog::info("gains saved to {}", path.string());
-        return json{{"path", path.string()}};
+        const GainsFileLocation loc = locate_gains_file(policy, fs::absolute(requested));
+        write_gains_file(policy, loc, control::controller_params_yaml(rt.params()));
+        spdlog::info("request from uid {}: gains saved to {}", req.peer.uid, loc.full().string());
+        return json{{"path", loc.full().string()}};
       } catch (const std::exception& e) {
-        throw RequestError(ErrorCode::invalid_argument, e.what());
+        throw RequestError(ErrorCode::invalid_argument, std::string("gains save: ") + e.what());
       }
     }
     if (req.cmd == "gains_load") {
-      const std::string path = a.at("path").get<std::string>();
+      const fs::path requested = a.at("path").get<std::string>();
+      const GainsFilePolicy policy = gains_policy(rt.config());
+      std::vector<std::pair<std::string, double>> values;
+      std::string shown;
+      try {
+        const GainsFileLocation loc = locate_gains_file(policy, requested);
+        shown = loc.full().string();
+        values = parse_gains_yaml(read_gains_file(policy, loc), shown);
+      } catch (const std::exception& e) {
+        throw RequestError(ErrorCode::invalid_argument, std::string("gains load: ") + e.what());
+      }
       const control::ControllerConfig before = rt.params();
-      check(rt.load_params(path));
+      if (!values.empty()) check(rt.set_params(values));
       const control::ControllerConfig after = rt.params();
       int changed = 0;
       for (const control::ParamSpec& s : control::controller_param_specs()) {
         changed += s.get(before) != s.get(after) ? 1 : 0;
       }
-      spdlog::info("gains loaded from {} ({} changed)", path, changed);
-      return json{{"path", path}, {"changed", changed}};
+      spdlog::info("request from uid {}: gains loaded from {} ({} changed)", req.peer.uid, shown,
+                   changed);
+      return json{{"path", shown}, {"changed", changed}};
     }
     if (req.cmd == "bus") {
       const RuntimeStatus s = rt.status();
@@ -213,6 +251,34 @@ RequestHandler make_runtime_handler(Runtime& rt, std::function<json()> extra_sta
     }
     throw RequestError(ErrorCode::unknown_command, "no handler for '" + req.cmd + "'");
   };
+}
+
+RequestHandler StartupGate::handler() {
+  return [this](const Request& r) { return serve(r); };
+}
+
+void StartupGate::attach(RequestHandler real, std::function<void()> estop) {
+  real_ = std::move(real);
+  estop_ = std::move(estop);
+  attached_.store(true);  // seq_cst: pairs with the latch in serve()
+  if (estop_latched_.load() && estop_) {
+    spdlog::warn("estop requested while starting: applied now");
+    estop_();
+  }
+}
+
+json StartupGate::serve(const Request& req) {
+  if (req.cmd == "estop") {
+    estop_latched_.store(true);  // before looking at attached_: attach() then sees the latch
+    if (attached_.load()) return real_(req);
+    spdlog::warn("request from uid {}: EMERGENCY STOP while starting (latched)", req.peer.uid);
+    return json{{"accepted", true}, {"state", "init"}};
+  }
+  if (attached_.load()) return real_(req);
+  if (req.cmd == "status") return json{{"state", "init"}, {"estop_latched", estop_latched_.load()}};
+  throw RequestError(ErrorCode::wrong_state,
+                     req.cmd + ": comand is starting (state is init); only status and estop are "
+                               "served until the drives are booted");
 }
 
 }  // namespace comand::daemon

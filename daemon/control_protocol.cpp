@@ -234,15 +234,8 @@ json make_error_response(ErrorCode code, std::string_view message, const json& i
   return r;
 }
 
-json respond(std::string_view line, const PeerCredentials& peer, const RequestHandler& handler) {
-  json id;
-  Request request;
-  try {
-    request = parse_request(line, id);
-  } catch (const RequestError& e) {
-    return make_error_response(e.code, e.what(), id);
-  }
-  request.peer = peer;
+json run_handler(const Request& request, const RequestHandler& handler) {
+  const json& id = request.id;
   try {
     json result = handler ? handler(request) : json::object();
     if (result.is_null()) result = json::object();
@@ -260,6 +253,18 @@ json respond(std::string_view line, const PeerCredentials& peer, const RequestHa
   } catch (...) {
     return make_error_response(ErrorCode::internal, request.cmd + ": unknown exception", id);
   }
+}
+
+json respond(std::string_view line, const PeerCredentials& peer, const RequestHandler& handler) {
+  json id;
+  Request request;
+  try {
+    request = parse_request(line, id);
+  } catch (const RequestError& e) {
+    return make_error_response(e.code, e.what(), id);
+  }
+  request.peer = peer;
+  return run_handler(request, handler);
 }
 
 std::string to_line(const json& message) {

@@ -110,6 +110,9 @@ nlohmann::json make_error_response(ErrorCode code, std::string_view message,
 nlohmann::json respond(std::string_view line, const PeerCredentials& peer,
                        const RequestHandler& handler);
 
+// Runs the handler on a parsed request; its exceptions become error responses (as respond()).
+nlohmann::json run_handler(const Request& request, const RequestHandler& handler);
+
 // A JSON value serialised on one line followed by '\n'; invalid UTF-8 in strings is replaced.
 std::string to_line(const nlohmann::json& message);
 

@@ -6,6 +6,7 @@
 #include <cmath>
 #include <fstream>
 #include <initializer_list>
+#include <set>
 #include <sstream>
 #include <stdexcept>
 #include <vector>
@@ -124,7 +125,36 @@ class Reader {
   fs::path origin_;
 };
 
+void check_duplicates(const YAML::Node& node, const std::string& prefix, const fs::path& origin) {
+  if (node.IsMap()) {
+    std::set<std::string> keys;
+    for (const auto& kv : node) {
+      const std::string key = kv.first.IsScalar() ? kv.first.Scalar() : std::string("<complex key>");
+      if (!keys.insert(key).second) {
+        const YAML::Mark m = kv.first.Mark();
+        throw std::runtime_error(origin.string() + ":" + std::to_string(m.line + 1) + ":" +
+                                 std::to_string(m.column + 1) + ": key '" + prefix + key +
+                                 "' is given twice");
+      }
+      check_duplicates(kv.second, prefix + key + ".", origin);
+    }
+  } else if (node.IsSequence()) {
+    for (std::size_t i = 0; i < node.size(); ++i)
+      check_duplicates(node[i], prefix + "[" + std::to_string(i) + "].", origin);
+  }
+}
+
 }  // namespace
+
+void reject_duplicate_keys(const std::string& yaml_text, const fs::path& origin) {
+  YAML::Node root;
+  try {
+    root = YAML::Load(yaml_text);
+  } catch (const YAML::Exception& e) {
+    throw std::runtime_error(origin.string() + ": not valid YAML: " + e.what());
+  }
+  check_duplicates(root, "", origin);
+}
 
 DaemonConfig parse_daemon_config(const std::string& yaml_text, const fs::path& origin) {
   YAML::Node root;
@@ -137,10 +167,11 @@ DaemonConfig parse_daemon_config(const std::string& yaml_text, const fs::path& o
     throw std::runtime_error(origin.string() + ": expected a map at the top level, got " +
                              Reader::shown(root));
   }
+  check_duplicates(root, "", origin);
   const Reader r(origin);
   r.only_keys(root, "", {"robot", "bus_plan", "controller_params", "backend", "simulation",
                          "interfaces", "period_s", "read_timeout_us", "realtime", "supervisor",
-                         "damping", "control_socket", "telemetry", "log_level"});
+                         "damping", "control_socket", "gains_files", "telemetry", "log_level"});
   DaemonConfig c;
   c.source = origin;
   for (const char* required : {"robot", "bus_plan", "backend"}) {
@@ -161,7 +192,13 @@ DaemonConfig parse_daemon_config(const std::string& yaml_text, const fs::path& o
   }
   if (const YAML::Node sim = r.map(root, "", "simulation")) {
     r.only_keys(sim, "simulation.", {"scenario"});
-    if (sim["scenario"]) c.scenario = r.path(sim["scenario"], "simulation.scenario", true);
+    if (sim["scenario"]) {
+      c.scenario = r.path(sim["scenario"], "simulation.scenario", true);
+      std::ifstream in(c.scenario);
+      std::stringstream ss;
+      ss << in.rdbuf();
+      reject_duplicate_keys(ss.str(), c.scenario);  // the scenario loader keeps the first silently
+    }
   }
   if (c.backend == Backend::kInprocSim && c.scenario.empty()) {
     r.fail("simulation.scenario", "missing (required with backend inproc_sim)");
@@ -207,13 +244,38 @@ DaemonConfig parse_daemon_config(const std::string& yaml_text, const fs::path& o
     if (d["max_torque_nm"]) c.damping.max_torque_nm = r.number(d["max_torque_nm"], "damping.max_torque_nm", 0.0, 200.0, "N m");
   }
   if (const YAML::Node s = r.map(root, "", "control_socket")) {
-    r.only_keys(s, "control_socket.", {"path", "mode", "group"});
+    r.only_keys(s, "control_socket.", {"path", "mode", "group", "max_clients", "read_timeout_ms",
+                                       "write_timeout_ms", "idle_timeout_ms"});
     if (s["path"]) {
       c.socket.path = r.string(s["path"], "control_socket.path");
       if (c.socket.path.is_relative()) r.fail("control_socket.path", "expected an absolute path, got '" + c.socket.path.string() + "'");
     }
     if (s["mode"]) c.socket.mode = static_cast<mode_t>(r.integer(s["mode"], "control_socket.mode", 0, 0777));
     if (s["group"]) c.socket.group = r.string(s["group"], "control_socket.group");
+    if (s["max_clients"])
+      c.socket.max_clients = static_cast<int>(r.integer(s["max_clients"], "control_socket.max_clients", 1, 1024));
+    for (auto [key, field] : {std::pair{"read_timeout_ms", &c.socket.read_timeout_ms},
+                              std::pair{"write_timeout_ms", &c.socket.write_timeout_ms},
+                              std::pair{"idle_timeout_ms", &c.socket.idle_timeout_ms}}) {
+      if (s[key])
+        *field = static_cast<int>(r.integer(s[key], std::string("control_socket.") + key, 10, 3600000));
+    }
+  }
+  if (const YAML::Node g = r.map(root, "", "gains_files")) {
+    r.only_keys(g, "gains_files.", {"directories", "max_bytes"});
+    if (const YAML::Node d = g["directories"]) {
+      if (!d.IsSequence()) r.fail("gains_files.directories", "expected a list of directories, got " + Reader::shown(d));
+      for (std::size_t i = 0; i < d.size(); ++i) {
+        const std::string key = "gains_files.directories[" + std::to_string(i) + "]";
+        fs::path dir = fs::absolute(r.path(d[i], key, false)).lexically_normal();
+        if (!dir.has_filename()) dir = dir.parent_path();
+        c.gains_files.directories.push_back(dir);
+      }
+    }
+    if (g["max_bytes"])
+      c.gains_files.max_bytes = static_cast<std::size_t>(r.integer(g["max_bytes"], "gains_files.max_bytes", 1024, 16 << 20));
+  } else if (!c.controller_params.empty()) {
+    c.gains_files.directories.push_back(fs::absolute(c.controller_params).lexically_normal().parent_path());
   }
   if (const YAML::Node t = r.map(root, "", "telemetry")) {
     r.only_keys(t, "telemetry.", {"enabled", "directory", "max_file_mb", "max_files", "decimation"});

@@ -11,6 +11,7 @@
 #include <map>
 #include <optional>
 #include <string>
+#include <vector>
 
 #include "daemon/supervisor.hpp"
 
@@ -38,6 +39,17 @@ struct SocketConfig {
   std::filesystem::path path = "/run/comand/comand.sock";
   mode_t mode = 0660;
   std::optional<std::string> group;  // group name owning the socket (peer access by group)
+  int max_clients = 16;              // general connections; estop/status keep reserved slots
+  int read_timeout_ms = 5000;        // a started request line must be complete within this
+  int write_timeout_ms = 5000;       // pending output must make progress within this
+  int idle_timeout_ms = 60000;       // a connection without requests is closed after this
+};
+
+// Files `comanctl gains save/load` may touch (daemon/control_files.hpp, docs/safety.md).
+struct GainsFilesConfig {
+  // Absolute, normalised. Default (key absent): the directory of controller_params, if any.
+  std::vector<std::filesystem::path> directories;
+  std::size_t max_bytes = std::size_t{256} * 1024;
 };
 
 struct TelemetryConfig {
@@ -63,9 +75,14 @@ struct DaemonConfig {
   bool auto_arm = true;                     // arm as soon as the drives are ready
   DampingConfig damping;
   SocketConfig socket;
+  GainsFilesConfig gains_files;
   TelemetryConfig telemetry;
   std::string log_level = "info";
 };
+
+// Throws std::runtime_error "<origin>:<line>:<column>: key 'a.b' is given twice" for the first
+// key that appears twice in one map, at any depth (yaml-cpp itself keeps the first silently).
+void reject_duplicate_keys(const std::string& yaml_text, const std::filesystem::path& origin);
 
 // Strict loader; paths are relative to the file. Throws std::runtime_error naming file/key/value.
 [[nodiscard]] DaemonConfig load_daemon_config(const std::filesystem::path& file);

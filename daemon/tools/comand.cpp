@@ -24,7 +24,9 @@
 #include <cstdio>
 #include <iostream>
 #include <memory>
+#include <string>
 #include <thread>
+#include <vector>
 
 #include "control/params.hpp"
 #include "daemon/control_handler.hpp"
@@ -58,7 +60,10 @@ int main(int argc, char** argv) {
   app.add_option("--config", config_path, "daemon configuration (config/comand/*.yaml)");
   app.add_option("--socket", socket_override, "control socket path (overrides control_socket.path)");
   app.add_option("--telemetry-dir", telemetry_override, "telemetry directory (overrides telemetry.directory)");
-  app.add_option("--log-level", log_level, "trace, debug, info, warn, error, critical, off");
+  std::vector<std::string> levels;
+  for (std::string_view l : daemon::log_levels()) levels.emplace_back(l);
+  app.add_option("--log-level", log_level, "trace, debug, info, warn, error, critical, off")
+      ->check(CLI::IsMember(levels));
   app.add_option("--duration", duration_s, "stop after this many seconds (0: run until a signal)")
       ->check(CLI::Range(0.0, 1e7));
   app.add_flag("--check", check_only, "validate the configuration (and build everything), then exit");
@@ -84,7 +89,6 @@ int main(int argc, char** argv) {
   }
 
   daemon::DaemonConfig config;
-  std::unique_ptr<daemon::Runtime> rt;
   try {
     config = daemon::load_daemon_config(config_path);
     if (!socket_override.empty()) config.socket.path = socket_override;
@@ -97,14 +101,20 @@ int main(int argc, char** argv) {
       std::cout << control::controller_params_yaml(p);
       return 0;
     }
-    daemon::RuntimeOptions opts;
-    opts.telemetry = !check_only;
-    rt = std::make_unique<daemon::Runtime>(config, opts);
   } catch (const std::exception& e) {
     std::cerr << "comand: " << e.what() << "\n";
     return 1;
   }
+  std::unique_ptr<daemon::Runtime> rt;
   if (check_only) {
+    try {
+      daemon::RuntimeOptions opts;
+      opts.telemetry = false;
+      rt = std::make_unique<daemon::Runtime>(config, opts);
+    } catch (const std::exception& e) {
+      std::cerr << "comand: " << e.what() << "\n";
+      return 1;
+    }
     std::cout << "comand: configuration " << config_path << " is valid (" << to_string(config.backend)
               << ", " << rt->bus_plan().joints.size() << " joints on " << rt->bus_plan().buses.size()
               << " buses)\n";
@@ -118,24 +128,15 @@ int main(int argc, char** argv) {
   sigaction(SIGTERM, &sa, nullptr);
   signal(SIGPIPE, SIG_IGN);
 
-  daemon::SystemdNotifier notifier;
-  try {
-    notifier.status("booting drives");
-    spdlog::info("comand: {} backend, {} joints, bus plan {}", to_string(config.backend),
-                 rt->bus_plan().joints.size(), config.bus_plan.string());
-    rt->boot();
-    rt->service();
-  } catch (const std::exception& e) {
-    rt->service();
-    spdlog::critical("boot failed: {}", e.what());
-    std::cerr << "comand: boot failed: " << e.what() << "\n";
-    return 1;
-  }
-
-  // Control socket.
+  // The control socket comes first: a second comand on a socket in use stops here, before it
+  // touches telemetry or drives, and an estop sent while starting is latched (StartupGate).
   daemon::ControlServerOptions so;
   so.socket_path = config.socket.path;
   so.mode = config.socket.mode;
+  so.max_clients = config.socket.max_clients;
+  so.read_timeout_ms = config.socket.read_timeout_ms;
+  so.write_timeout_ms = config.socket.write_timeout_ms;
+  so.idle_timeout_ms = config.socket.idle_timeout_ms;
   if (config.socket.group) {
     const group* g = getgrnam(config.socket.group->c_str());
     if (g == nullptr) {
@@ -145,6 +146,24 @@ int main(int argc, char** argv) {
     }
     so.group = g->gr_gid;
   }
+  daemon::StartupGate gate;
+  daemon::ControlServer server(so, gate.handler());
+  try {
+    server.start();
+  } catch (const std::exception& e) {
+    std::cerr << "comand: control socket: " << e.what() << "\n";
+    return 1;
+  }
+
+  try {
+    daemon::RuntimeOptions opts;
+    opts.telemetry = true;
+    rt = std::make_unique<daemon::Runtime>(config, opts);
+  } catch (const std::exception& e) {
+    std::cerr << "comand: " << e.what() << "\n";
+    return 1;
+  }
+
   std::unique_ptr<daemon::RtLoop> loop;
   std::uint64_t last_overruns = 0;
   daemon::RtOptions ro;
@@ -157,21 +176,33 @@ int main(int argc, char** argv) {
     last_overruns = t.overruns;
     rt->cycle(t.latency_ns, overrun);
   });
-  daemon::ControlServer server(so, daemon::make_runtime_handler(*rt, [&loop] {
-    const daemon::RtStats s = loop->stats();
-    return nlohmann::json{{"rt",
-                           {{"cycles", s.cycles},
-                            {"overruns", s.overruns},
-                            {"max_latency_us", 1e-3 * static_cast<double>(s.max_latency_ns)},
-                            {"max_cycle_us", 1e-3 * static_cast<double>(s.max_cycle_ns)},
-                            {"fifo", loop->applied().fifo}}}};
-  }));
+  daemon::RtLoop& loop_ref = *loop;
+  gate.attach(daemon::make_runtime_handler(*rt, [&loop_ref] {
+                const daemon::RtStats s = loop_ref.stats();
+                return nlohmann::json{{"rt",
+                                       {{"cycles", s.cycles},
+                                        {"overruns", s.overruns},
+                                        {"max_latency_us", 1e-3 * static_cast<double>(s.max_latency_ns)},
+                                        {"max_cycle_us", 1e-3 * static_cast<double>(s.max_cycle_ns)},
+                                        {"fifo", loop_ref.applied().fifo}}}};
+              }),
+              [&rt] { (void)rt->request_estop(); });
+
+  daemon::SystemdNotifier notifier;
   try {
-    server.start();
+    notifier.status("booting drives");
+    spdlog::info("comand: {} backend, {} joints, bus plan {}", to_string(config.backend),
+                 rt->bus_plan().joints.size(), config.bus_plan.string());
+    rt->boot();
+    rt->service();
   } catch (const std::exception& e) {
-    std::cerr << "comand: control socket: " << e.what() << "\n";
+    server.stop();
+    rt->service();
+    spdlog::critical("boot failed: {}", e.what());
+    std::cerr << "comand: boot failed: " << e.what() << "\n";
     return 1;
   }
+
   loop->start();
   if (!loop->applied().warnings.empty()) spdlog::warn("{}", loop->applied().warnings);
 

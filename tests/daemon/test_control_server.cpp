@@ -19,7 +19,9 @@
 #include <sys/wait.h>
 #include <unistd.h>
 
+#include <algorithm>
 #include <array>
+#include <condition_variable>
 #include <cstring>
 #include <filesystem>
 #include <fstream>
@@ -60,8 +62,13 @@ class TempDir {
 class FakeHandler {
  public:
   json operator()(const Request& r) {
-    std::lock_guard lock(mutex_);
+    std::unique_lock lock(mutex_);
     calls_.push_back(r);
+    if (r.cmd == held_) {
+      ++holding_;
+      cv_.notify_all();
+      cv_.wait(lock, [&] { return held_.empty(); });
+    }
     if (const auto it = refuse_.find(r.cmd); it != refuse_.end())
       throw RequestError(it->second.first, it->second.second);
     if (const auto it = crash_.find(r.cmd); it != crash_.end())
@@ -85,9 +92,30 @@ class FakeHandler {
     std::lock_guard lock(mutex_);
     return calls_;
   }
+  // Requests `cmd` block in the handler until release().
+  void hold(const std::string& cmd) {
+    std::lock_guard lock(mutex_);
+    held_ = cmd;
+  }
+  void wait_until_holding(int n) {
+    std::unique_lock lock(mutex_);
+    cv_.wait(lock, [&] { return holding_ >= n; });
+  }
+  void release() {
+    std::lock_guard lock(mutex_);
+    held_.clear();
+    cv_.notify_all();
+  }
+  bool called(const std::string& cmd) {
+    std::lock_guard lock(mutex_);
+    return std::any_of(calls_.begin(), calls_.end(), [&](const Request& r) { return r.cmd == cmd; });
+  }
 
  private:
   std::mutex mutex_;
+  std::condition_variable cv_;
+  std::string held_;
+  int holding_ = 0;
   std::vector<Request> calls_;
   std::map<std::string, std::pair<ErrorCode, std::string>> refuse_;
   std::map<std::string, std::string> crash_;
@@ -118,6 +146,7 @@ class RawConnection {
     }
   }
   void shutdown_write() { ::shutdown(fd_, SHUT_WR); }
+  [[nodiscard]] int fd() const { return fd_; }
   // The next line, without its newline; "" when the connection closed or the guard expired.
   std::string read_line() {
     for (;;) {
@@ -326,15 +355,38 @@ TEST(PeerAllowed, RootAndOwnerAlwaysGroupOnlyWhenConfigured) {
   EXPECT_FALSE(peer_allowed({1, 1001, 1001}, self, gid_t{150}, none));
 }
 
-TEST(PeerAllowed, ReadsSupplementaryGroupsOfAProcess) {
+TEST(PeerAllowed, SupplementaryGroupsComeFromTheSocketNotProc) {
+  // SO_PEERGROUPS records the groups at connect(): they are known after the peer has exited, where
+  // /proc/<pid>/status is gone (and under ProtectProc=invisible it is never visible).
+  TempDir dir;
+  const auto path = dir.path() / "g.sock";
+  const int listener = ::socket(AF_UNIX, SOCK_STREAM | SOCK_CLOEXEC, 0);
+  sockaddr_un addr{};
+  addr.sun_family = AF_UNIX;
+  std::strncpy(addr.sun_path, path.c_str(), sizeof addr.sun_path - 1);
+  ASSERT_EQ(::bind(listener, reinterpret_cast<const sockaddr*>(&addr), sizeof addr), 0);
+  ASSERT_EQ(::listen(listener, 4), 0);
+  const pid_t child = ::fork();
+  ASSERT_GE(child, 0);
+  if (child == 0) {
+    const int fd = ::socket(AF_UNIX, SOCK_STREAM, 0);
+    _exit(::connect(fd, reinterpret_cast<const sockaddr*>(&addr), sizeof addr) == 0 ? 0 : 1);
+  }
+  int status = 0;
+  ASSERT_EQ(::waitpid(child, &status, 0), child);  // the peer is gone before we look
+  ASSERT_EQ(WEXITSTATUS(status), 0);
+  const int fd = ::accept(listener, nullptr, nullptr);
+  ASSERT_GE(fd, 0);
   std::vector<gid_t> expected(static_cast<std::size_t>(::getgroups(0, nullptr)));
   ASSERT_EQ(::getgroups(static_cast<int>(expected.size()), expected.data()),
             static_cast<int>(expected.size()));
-  std::vector<gid_t> got = read_supplementary_groups(::getpid());
+  std::vector<gid_t> got = peer_supplementary_groups(fd);
   std::sort(expected.begin(), expected.end());
   std::sort(got.begin(), got.end());
   EXPECT_EQ(got, expected);
-  EXPECT_TRUE(read_supplementary_groups(-5).empty());  // no such process
+  EXPECT_TRUE(peer_supplementary_groups(-1).empty());
+  ::close(fd);
+  ::close(listener);
 }
 
 // ---- the live server -----------------------------------------------------------------------
@@ -525,8 +577,9 @@ TEST_F(ControlServerTest, ConcurrentClientsFromThreads) {
   EXPECT_EQ(handler_.calls().size(), static_cast<std::size_t>(kThreads * kRequests));
 }
 
-TEST_F(ControlServerTest, TooManyClientsAreRefused) {
+TEST_F(ControlServerTest, FullServerStillTakesEstopInAReservedSlot) {
   options_.max_clients = 2;
+  options_.reserved_clients = 1;
   start();
   RawConnection a(options_.socket_path);
   RawConnection b(options_.socket_path);
@@ -534,11 +587,90 @@ TEST_F(ControlServerTest, TooManyClientsAreRefused) {
   b.send("{\"cmd\": \"status\"}\n");
   EXPECT_EQ(a.read_json()["ok"], true);
   EXPECT_EQ(b.read_json()["ok"], true);
+  // The general slots are taken (and stay idle): a third connection serves estop and status only.
   RawConnection third(options_.socket_path);
-  const json r = third.read_json();
-  EXPECT_EQ(r["error"]["code"], "internal");
-  EXPECT_THAT(r["error"]["message"].get<std::string>(), HasSubstr("too many control connections"));
+  third.send("{\"cmd\": \"walk\", \"id\": 1}\n{\"cmd\": \"estop\", \"id\": 2}\n");
+  const json refused = third.read_json();
+  EXPECT_EQ(refused["id"], 1);
+  EXPECT_EQ(refused["error"]["code"], "internal");
+  EXPECT_THAT(refused["error"]["message"].get<std::string>(), HasSubstr("too many control connections"));
+  EXPECT_THAT(refused["error"]["message"].get<std::string>(), HasSubstr("reserved slot"));
+  const json estop = third.read_json();
+  EXPECT_EQ(estop["id"], 2);
+  EXPECT_EQ(estop["ok"], true);
+  // A fourth takes the reserved slot over: the oldest reserved connection is closed.
+  RawConnection fourth(options_.socket_path);
+  fourth.send("{\"cmd\": \"estop\", \"id\": 3}\n");
+  EXPECT_EQ(fourth.read_json()["ok"], true);
+  EXPECT_EQ(third.read_json()["error"]["code"], "internal");  // told why, then closed
   EXPECT_TRUE(third.closed_by_server());
+  const auto calls = handler_.calls();
+  EXPECT_EQ(std::count_if(calls.begin(), calls.end(), [](const Request& r) { return r.cmd == "estop"; }), 2);
+  EXPECT_EQ(std::count_if(calls.begin(), calls.end(), [](const Request& r) { return r.cmd == "walk"; }), 0);
+}
+
+TEST_F(ControlServerTest, IdleAndHalfSentConnectionsTimeOut) {
+  options_.idle_timeout_ms = 50;
+  options_.read_timeout_ms = 50;
+  start();
+  RawConnection idle(options_.socket_path);
+  const json r = idle.read_json();  // blocks until the server gives up on it
+  EXPECT_EQ(r["error"]["code"], "bad_request");
+  EXPECT_THAT(r["error"]["message"].get<std::string>(), HasSubstr("no request for 50 ms"));
+  EXPECT_TRUE(idle.closed_by_server());
+  RawConnection partial(options_.socket_path);
+  partial.send("{\"cmd\": \"sta");
+  const json p = partial.read_json();
+  EXPECT_THAT(p["error"]["message"].get<std::string>(), HasSubstr("not completed within 50 ms"));
+  EXPECT_TRUE(partial.closed_by_server());
+  EXPECT_EQ(server_->connections_timed_out(), 2u);
+  EXPECT_TRUE(handler_.calls().empty());
+}
+
+TEST_F(ControlServerTest, ClientThatNeverReadsIsDisconnectedAndMemoryStaysBounded) {
+  options_.write_timeout_ms = 100;
+  options_.max_output_bytes = 16 * 1024;
+  handler_.result("status", json{{"padding", std::string(1000, 'x')}});
+  start();
+  RawConnection greedy(options_.socket_path);
+  // Pipeline requests without reading, until the server stops taking them (send would block).
+  std::string req;
+  for (int k = 0; k < 64; ++k) req += "{\"cmd\": \"status\"}\n";
+  std::size_t sent = 0;
+  for (;;) {  // until the socket buffers are full (EAGAIN)
+    const ssize_t n = ::send(greedy.fd(), req.data(), req.size(), MSG_NOSIGNAL | MSG_DONTWAIT);
+    if (n <= 0) break;
+    sent += static_cast<std::size_t>(n);
+  }
+  const std::size_t requests_sent = sent / (req.size() / 64);
+  // The server disconnects it once its answers make no progress for write_timeout_ms.
+  while (server_->connections_timed_out() == 0) std::this_thread::yield();
+  const std::size_t answered = handler_.calls().size();
+  EXPECT_LT(answered, requests_sent);
+  // Answered at most: max_output_bytes queued plus what the kernel buffers took (~200 kB).
+  EXPECT_LT(answered, 500u);
+  EXPECT_EQ(request("status")["ok"], true);  // and the server is responsive
+}
+
+TEST_F(ControlServerTest, SlowRequestNeverDelaysEstop) {
+  handler_.hold("gains_set");
+  start();
+  RawConnection slow(options_.socket_path);
+  slow.send(to_line(json{{"cmd", "gains_set"}, {"args", {{"values", {{"a", 1}}}}}, {"id", 1}}));
+  handler_.wait_until_holding(1);
+  // Another connection: estop and status are answered while gains_set is still in the handler.
+  EXPECT_EQ(request("estop")["ok"], true);
+  EXPECT_EQ(request("status")["ok"], true);
+  // The same connection: its estop acts at once, its answer follows the gains_set answer.
+  slow.send(to_line(json{{"cmd", "estop"}, {"id", 2}}));
+  auto estops = [&] {
+    const auto calls = handler_.calls();
+    return std::count_if(calls.begin(), calls.end(), [](const Request& r) { return r.cmd == "estop"; });
+  };
+  while (estops() < 2) std::this_thread::yield();
+  handler_.release();
+  EXPECT_EQ(slow.read_json()["id"], 1);
+  EXPECT_EQ(slow.read_json()["id"], 2);
 }
 
 TEST_F(ControlServerTest, SocketFileModeGroupAndParentDirectory) {
