@@ -14,5 +14,7 @@ realtime: {priority: 80, cpu: -1, lock_memory: true}
 supervisor: {max_tilt_deg: 40, qp_failure_streak: 5, estimator_failure_streak: 5, deadline_miss_streak: 50, arm_ramp_s: 0.5, auto_arm: true}
 damping: {kd_nm_s_rad: 2.0, max_torque_nm: 10.0}
 control_socket: {path: /run/comand/comand.sock, mode: 0660}
+# `comanctl gains save/load` may touch only regular .yaml files in these directories (docs/safety.md).
+gains_files: {directories: [../controller], max_bytes: 262144}
 telemetry: {enabled: true, directory: /var/log/comand, decimation: 10}
 log_level: info

@@ -14,5 +14,7 @@ realtime: {priority: 80, cpu: 1, lock_memory: true}
 supervisor: {max_tilt_deg: 30, qp_failure_streak: 3, estimator_failure_streak: 3, deadline_miss_streak: 10, arm_ramp_s: 2.0, auto_arm: false}
 damping: {kd_nm_s_rad: 2.0, max_torque_nm: 10.0}
 control_socket: {path: /run/comand/comand.sock, mode: 0660, group: comand}
+# `comanctl gains save/load` may touch only regular .yaml files in these directories (docs/safety.md).
+gains_files: {directories: [../controller], max_bytes: 262144}
 telemetry: {enabled: true, directory: /var/log/comand, max_file_mb: 64, max_files: 10, decimation: 1}
 log_level: info

@@ -19,6 +19,9 @@ supervisor:
   arm_ramp_s: 0.5
   auto_arm: true
 damping: {kd_nm_s_rad: 2.0, max_torque_nm: 10.0}
-control_socket: {path: /tmp/comand/comand.sock, mode: 0660}
+control_socket: {path: /tmp/comand/comand.sock, mode: 0660, max_clients: 16,
+                 read_timeout_ms: 5000, write_timeout_ms: 5000, idle_timeout_ms: 60000}
+# `comanctl gains save/load` may touch only regular .yaml files in these directories (docs/safety.md).
+gains_files: {directories: [../controller], max_bytes: 262144}
 telemetry: {enabled: true, directory: /tmp/comand/telemetry, max_file_mb: 64, max_files: 5, decimation: 10}
 log_level: info

@@ -4,10 +4,13 @@
 // clean SIGTERM shutdown.
 #include <gtest/gtest.h>
 #include <signal.h>
+#include <sys/stat.h>
 #include <sys/wait.h>
 #include <unistd.h>
 
+#include <algorithm>
 #include <chrono>
+#include <vector>
 #include <cstdio>
 #include <filesystem>
 #include <fstream>
@@ -93,7 +96,13 @@ INSTANTIATE_TEST_SUITE_P(
         BadConfig{"unknown_key", "period_s: 0.001", "perod_s: 0.001", "key 'perod_s': unknown key"},
         BadConfig{"bad_backend", "backend: inproc_sim", "backend: ethercat", "key 'backend'"},
         BadConfig{"bad_limit", "max_tilt_deg: 40", "max_tilt_deg: 400", "key 'supervisor.max_tilt_deg'"},
-        BadConfig{"missing_file", "stand_flat.yaml", "nope.yaml", "does not exist"}),
+        BadConfig{"missing_file", "stand_flat.yaml", "nope.yaml", "does not exist"},
+        BadConfig{"duplicate_key", "period_s: 0.001", "period_s: 0.001\nperiod_s: 0.002",
+                  "key 'period_s' is given twice"},
+        BadConfig{"duplicate_nested_key", "max_tilt_deg: 40", "max_tilt_deg: 40\n  max_tilt_deg: 20",
+                  "key 'supervisor.max_tilt_deg' is given twice"},
+        BadConfig{"gains_dirs_not_a_list", "directories: [../controller]", "directories: /x",
+                  "key 'gains_files.directories': expected a list"}),
     [](const ::testing::TestParamInfo<BadConfig>& p) { return std::string(p.param.name); });
 
 TEST(ComandCli, BusPlanErrorsExitOne) {
@@ -120,38 +129,67 @@ TEST(ComandCli, BusPlanErrorsExitOne) {
   EXPECT_EQ(r.status, 2) << r.out;
   r = run(bin("comand") + " --config " + cfg.string() + " --duration nope");
   EXPECT_EQ(r.status, 2) << r.out;
+  r = run(bin("comand") + " --config " + cfg.string() + " --log-level bogus --check");
+  EXPECT_EQ(r.status, 2) << r.out;  // was: silently no logging at all
+  EXPECT_NE(r.out.find("bogus"), std::string::npos) << r.out;
   fs::remove_all(dir);
 }
 
-// A live daemon on the simulator (normal scheduling; the deadline-miss fault disabled so a loaded
-// test machine cannot trip it — real-time behaviour is measured by the jitter run, not here).
+// sim.yaml for a live daemon: absolute paths, the deadline-miss fault disabled (so a loaded test
+// machine cannot trip it; real-time behaviour is measured by the jitter run, not here), gains in
+// `dir` (a copy of the shipped file), gains directories `dir` and the shipped config/controller.
+fs::path live_config(const fs::path& dir) {
+  const fs::path config =
+      config_variant(dir, "live.yaml", "deadline_miss_streak: 20", "deadline_miss_streak: 100000");
+  std::string text = read(config);
+  const std::string key = "controller_params: ";
+  const std::size_t p = text.find(key);
+  const std::size_t e = text.find('\n', p);
+  fs::copy_file(test::source_dir() / "config/controller/coman.yaml", dir / "gains.yaml",
+                fs::copy_options::overwrite_existing);
+  text.replace(p, e - p, key + (dir / "gains.yaml").string());
+  const std::size_t g = text.find("gains_files:");
+  const std::size_t ge = text.find('\n', g);
+  text.replace(g, ge - g,
+               "gains_files: {directories: [" + dir.string() + ", " +
+                   (test::source_dir() / "config/controller").string() + "]}");
+  std::ofstream(config) << text;
+  return config;
+}
+
+// Starts comand on `config`; stdout/stderr to dir/comand.out, dir/comand.log.
+pid_t start_comand(const fs::path& dir, const fs::path& config, const fs::path& socket) {
+  const pid_t pid = fork();
+  if (pid == 0) {
+    const std::string out = (dir / "comand.log").string();
+    std::freopen(out.c_str(), "w", stderr);
+    std::freopen((dir / "comand.out").c_str(), "w", stdout);
+    execl(bin("comand").c_str(), "comand", "--config", config.c_str(), "--socket", socket.c_str(),
+          "--telemetry-dir", (dir / "telemetry").c_str(), "--no-realtime", "--duration", "300",
+          static_cast<char*>(nullptr));
+    std::_Exit(127);
+  }
+  return pid;
+}
+
+// Waits (polling the file system) until `socket` exists; false if the process exits first.
+bool wait_for_socket(pid_t pid, const fs::path& socket) {
+  while (!fs::exists(socket)) {
+    if (waitpid(pid, nullptr, WNOHANG) == pid) return false;
+    std::this_thread::yield();
+  }
+  return true;
+}
+
 class LiveDaemon : public ::testing::Test {
  protected:
   void SetUp() override {
     dir_ = temp_dir();
     socket_ = dir_ / "comand.sock";
-    config_ = config_variant(dir_, "live.yaml", "deadline_miss_streak: 20", "deadline_miss_streak: 100000");
-    // Gains are saved next to the config (controller_params); keep the shipped file untouched.
-    std::string text = read(config_);
-    const std::string key = "controller_params: ";
-    const std::size_t p = text.find(key);
-    const std::size_t e = text.find('\n', p);
-    fs::copy_file(test::source_dir() / "config/controller/coman.yaml", dir_ / "gains.yaml");
-    text.replace(p, e - p, key + (dir_ / "gains.yaml").string());
-    std::ofstream(config_) << text;
-    pid_ = fork();
-    if (pid_ == 0) {
-      const std::string out = (dir_ / "comand.log").string();
-      std::freopen(out.c_str(), "w", stderr);
-      std::freopen((dir_ / "comand.out").c_str(), "w", stdout);
-      execl(bin("comand").c_str(), "comand", "--config", config_.c_str(), "--socket", socket_.c_str(),
-            "--telemetry-dir", (dir_ / "telemetry").c_str(), "--no-realtime", "--duration", "300",
-            static_cast<char*>(nullptr));
-      std::_Exit(127);
-    }
+    config_ = live_config(dir_);
+    pid_ = start_comand(dir_, config_, socket_);
     ASSERT_GT(pid_, 0);
-    for (int i = 0; i < 600 && !fs::exists(socket_); ++i) std::this_thread::sleep_for(std::chrono::milliseconds(50));
-    ASSERT_TRUE(fs::exists(socket_)) << read(dir_ / "comand.log");
+    ASSERT_TRUE(wait_for_socket(pid_, socket_)) << read(dir_ / "comand.log");
   }
   void TearDown() override {
     if (pid_ > 0) {
@@ -166,13 +204,26 @@ class LiveDaemon : public ::testing::Test {
     EXPECT_EQ(r.status, 0) << r.out;
     return nlohmann::json::parse(r.out, nullptr, false);
   }
-  bool wait_state(const std::string& state, int seconds) {
-    for (int i = 0; i < seconds * 10; ++i) {
+  // Polls status until `pred` holds or `sim_seconds` of simulated time pass (false then); time is
+  // counted in control cycles of 1 ms (the in-process robot advances one period per cycle).
+  template <class Pred>
+  bool wait_until(Pred pred, double sim_seconds) {
+    double t0 = -1.0;
+    for (;;) {
       const nlohmann::json s = status();
-      if (s.is_object() && s.value("state", "") == state) return true;
-      std::this_thread::sleep_for(std::chrono::milliseconds(100));
+      if (!s.is_object()) return false;
+      if (pred(s)) return true;
+      const double t = 1e-3 * s.value("cycle", 0.0);
+      if (s.value("state", "") != "init") {
+        if (t0 < 0.0) t0 = t;
+        if (t - t0 > sim_seconds) return false;
+      }
+      std::this_thread::yield();
     }
-    return false;
+  }
+  bool wait_state(const std::string& state, double sim_seconds) {
+    return wait_until([&](const nlohmann::json& s) { return s.value("state", "") == state; },
+                      sim_seconds);
   }
   fs::path dir_, socket_, config_;
   pid_t pid_ = -1;
@@ -225,6 +276,47 @@ TEST_F(LiveDaemon, CommandsGainsAndShutdown) {
   EXPECT_EQ(nlohmann::json::parse(r.out).at("value").get<double>(), 2000.0);
   r = ctl("gains load " + (dir_ / "nope.yaml").string());
   EXPECT_EQ(r.status, 1) << r.out;
+  r = ctl("gains set wbc.w_sigma=true");  // a real parameter: a boolean is a type error
+  EXPECT_EQ(r.status, 1) << r.out;
+  EXPECT_NE(r.out.find("'wbc.w_sigma' is a real parameter"), std::string::npos) << r.out;
+  EXPECT_EQ(nlohmann::json::parse(ctl("--json gains get wbc.w_sigma").out).at("value").get<double>(), 2000.0);
+
+  // Files: only regular .yaml files inside the gains directories, no symlinks, no content echoed.
+  fs::create_directory(dir_ / "subdir.yaml");
+  ASSERT_EQ(::mkfifo((dir_ / "fifo.yaml").c_str(), 0600), 0);
+  std::ofstream(dir_ / "secret.yaml") << "supersecret-token: 1\n";
+  std::ofstream(dir_ / "victim.yaml") << "keep\n";
+  fs::create_symlink(dir_ / "victim.yaml", dir_ / "link.yaml");
+  fs::create_directory(dir_ / "real");
+  fs::create_directory_symlink(dir_ / "real", dir_ / "linkdir");
+  struct Refusal {
+    std::string args, expect;
+  };
+  for (const Refusal& c : std::vector<Refusal>{
+           {"gains load " + (dir_ / "subdir.yaml").string(), "is a directory, not a regular file"},
+           {"gains load " + (dir_ / "fifo.yaml").string(), "is a FIFO, not a regular file"},
+           {"gains load " + (dir_ / "secret.yaml").string(), "unknown parameter"},
+           {"gains load /etc/passwd", "must end in .yaml"},
+           {"gains load " + (dir_ / ".." / "x.yaml").string(), "is outside the gains directories"},
+           {"gains load " + (dir_ / "link.yaml").string(), "is a symbolic link"},
+           {"gains load " + (dir_ / "linkdir" / "g.yaml").string(), "symbolic links are not followed"},
+           {"gains load " + config_.string(), "daemon's configuration file"},
+           {"gains save /tmp/comand-evil.yaml", "is outside the gains directories"},
+           {"gains save " + (dir_ / "link.yaml").string(), "is a symbolic link; refusing to replace it"},
+           {"gains save " + (dir_ / "linkdir" / "g.yaml").string(), "symbolic links are not followed"},
+           {"gains save " + config_.string(), "daemon's configuration file"},
+       }) {
+    r = ctl(c.args);
+    EXPECT_EQ(r.status, 1) << c.args << ": " << r.out;
+    EXPECT_NE(r.out.find(c.expect), std::string::npos) << c.args << ": " << r.out;
+    EXPECT_EQ(r.out.find("supersecret"), std::string::npos) << r.out;
+    EXPECT_EQ(r.out.find("root:"), std::string::npos) << r.out;
+  }
+  EXPECT_EQ(read(dir_ / "victim.yaml"), "keep\n");
+  EXPECT_TRUE(fs::is_symlink(dir_ / "link.yaml"));
+  EXPECT_FALSE(fs::exists(dir_ / "real" / "g.yaml"));
+  EXPECT_FALSE(fs::exists("/tmp/comand-evil.yaml"));
+  EXPECT_EQ(status().value("state", ""), "standing");  // the FIFO blocked nothing
   // Back to the shipped gains for the walk.
   r = ctl("gains load " + (test::source_dir() / "config/controller/coman.yaml").string());
   EXPECT_EQ(r.status, 0) << r.out;
@@ -235,7 +327,8 @@ TEST_F(LiveDaemon, CommandsGainsAndShutdown) {
   EXPECT_NE(r.out.find("invalid_argument"), std::string::npos) << r.out;
   r = ctl("walk --vx 0.2");
   EXPECT_EQ(r.status, 0) << r.out;
-  std::this_thread::sleep_for(std::chrono::seconds(4));
+  // Four steps take ~2.4 s of simulated time at the shipped step period.
+  EXPECT_TRUE(wait_until([](const nlohmann::json& st) { return st["gait"]["steps"].get<int>() > 3; }, 6.0));
   nlohmann::json s = status();
   EXPECT_EQ(s.value("state", ""), "walking") << s.dump();
   EXPECT_GT(s["gait"]["steps"].get<int>(), 3) << s.dump();
@@ -263,15 +356,26 @@ TEST_F(LiveDaemon, CommandsGainsAndShutdown) {
   r = ctl("reset");
   EXPECT_EQ(r.status, 0) << r.out;
   // The simulated robot fell while quick-stopped or stands: either way the request was acted on.
-  bool left_estop = false;
-  for (int i = 0; i < 100 && !left_estop; ++i) {
-    left_estop = status().value("state", "estop") != "estop";
-    std::this_thread::sleep_for(std::chrono::milliseconds(100));
-  }
-  EXPECT_TRUE(left_estop);
+  EXPECT_TRUE(wait_until([](const nlohmann::json& st) { return st.value("state", "estop") != "estop"; }, 10.0));
 
   // Telemetry is being written.
   EXPECT_TRUE(fs::exists(dir_ / "telemetry" / "comand.csv"));
+
+  // A second comand on this socket fails before it touches the running daemon's telemetry.
+  std::vector<std::string> files_before;
+  for (const auto& e : fs::directory_iterator(dir_ / "telemetry")) files_before.push_back(e.path().filename());
+  const auto size_before = fs::file_size(dir_ / "telemetry" / "comand.csv");
+  r = run(bin("comand") + " --config " + config_.string() + " --socket " + socket_.string() +
+          " --telemetry-dir " + (dir_ / "telemetry").string() + " --no-realtime --duration 1");
+  EXPECT_EQ(r.status, 1) << r.out;
+  EXPECT_NE(r.out.find("is in use by another process"), std::string::npos) << r.out;
+  std::vector<std::string> files_after;
+  for (const auto& e : fs::directory_iterator(dir_ / "telemetry")) files_after.push_back(e.path().filename());
+  std::sort(files_before.begin(), files_before.end());
+  std::sort(files_after.begin(), files_after.end());
+  EXPECT_EQ(files_after, files_before);
+  EXPECT_GE(fs::file_size(dir_ / "telemetry" / "comand.csv"), size_before);  // not rotated
+  EXPECT_TRUE(status().is_object());  // the running daemon still answers
 
   // Clean shutdown on SIGTERM: exit 0, socket removed.
   ASSERT_EQ(kill(pid_, SIGTERM), 0);
@@ -287,6 +391,42 @@ TEST_F(LiveDaemon, CommandsGainsAndShutdown) {
   // No daemon: comanctl exits 3.
   r = ctl("status");
   EXPECT_EQ(r.status, 3) << r.out;
+}
+
+// An estop sent while comand starts (before the drives are booted) is latched and applied as soon
+// as the supervisor leaves init: the robot never arms, although auto_arm is on.
+TEST(ComandStartup, EstopWhileStartingIsNotDropped) {
+  const fs::path dir = temp_dir();
+  const fs::path socket = dir / "comand.sock";
+  const pid_t pid = start_comand(dir, live_config(dir), socket);
+  ASSERT_GT(pid, 0);
+  ASSERT_TRUE(wait_for_socket(pid, socket)) << read(dir / "comand.log");
+  const std::string ctl = bin("comanctl") + " --socket " + socket.string() + " --json ";
+  Result r = run(ctl + "estop");
+  ASSERT_EQ(r.status, 0) << r.out;
+  EXPECT_EQ(nlohmann::json::parse(r.out).value("state", ""), "init") << r.out;
+  // Poll until the daemon has run 2 s (of control cycles) in estop; it must never arm.
+  nlohmann::json s;
+  double t0 = -1.0;
+  for (;;) {
+    r = run(ctl + "status");
+    ASSERT_EQ(r.status, 0) << r.out;
+    s = nlohmann::json::parse(r.out);
+    const std::string state = s.value("state", "");
+    EXPECT_TRUE(state == "init" || state == "estop") << s.dump();
+    const double t = 1e-3 * s.value("cycle", 0.0);  // 1 ms control cycles
+    if (state == "estop" && t0 < 0.0) t0 = t;
+    if (state == "estop" && t - t0 > 2.0) break;
+    if (state != "init" && state != "estop") break;
+    std::this_thread::yield();
+  }
+  EXPECT_EQ(s.value("state", ""), "estop") << s.dump();
+  EXPECT_EQ(s.value("fault", ""), "estop_request") << s.dump();
+  kill(pid, SIGTERM);
+  waitpid(pid, nullptr, 0);
+  const std::string log = read(dir / "comand.log");
+  EXPECT_EQ(log.find("ready -> arming"), std::string::npos) << log;
+  fs::remove_all(dir);
 }
 
 }  // namespace
