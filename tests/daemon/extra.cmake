@@ -14,3 +14,13 @@ if(TARGET test_daemon_hil_vcan)
                    -- $<TARGET_FILE:test_daemon_hil_vcan>:HilVcan.*)
   set_tests_properties(daemon_hil_vcan_vm PROPERTIES LABELS "daemon;vm" SKIP_RETURN_CODE 77 TIMEOUT 3100 RUN_SERIAL TRUE)
 endif()
+
+# libFuzzer smoke runs (clang + ASan/UBSan; a fixed seed and run count, not a time limit) of what
+# the daemon parses from outside: control-socket request lines, the daemon configuration, gains
+# files (comanctl gains load) and scenario files. Each builds its target first (~40 s on 2 busy
+# cores) and runs 5000 inputs (~2-5 s). Skips (77) where clang or libFuzzer is missing.
+foreach(_fuzz control_protocol daemon_config gains_file scenario)
+  add_test(NAME daemon_fuzz_${_fuzz}
+           COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/daemon/fuzz/run_fuzz.sh ${CMAKE_BINARY_DIR} ${_fuzz} 5000)
+  set_tests_properties(daemon_fuzz_${_fuzz} PROPERTIES LABELS "daemon;fuzz" SKIP_RETURN_CODE 77 TIMEOUT 600)
+endforeach()

@@ -3,7 +3,9 @@
 // malformed ones are answered with the right code and never reach it, clients are served
 // independently, the socket file is created, protected and removed as documented.
 
+#include "daemon/atomic_file.hpp"
 #include "daemon/control_client.hpp"
+#include "daemon/control_files.hpp"
 #include "daemon/control_protocol.hpp"
 #include "daemon/control_server.hpp"
 
@@ -387,6 +389,83 @@ TEST(PeerAllowed, SupplementaryGroupsComeFromTheSocketNotProc) {
   EXPECT_TRUE(peer_supplementary_groups(-1).empty());
   ::close(fd);
   ::close(listener);
+}
+
+// ---- files the socket touches (atomic_file.*, control_files.*) --------------------------------
+
+std::string slurp(const std::filesystem::path& p) {
+  std::ifstream in(p);
+  return {std::istreambuf_iterator<char>(in), std::istreambuf_iterator<char>()};
+}
+
+TEST(AtomicFile, TemporaryFileCannotBePlantedOrRedirected) {
+  TempDir dir;
+  const auto victim = dir.path() / "victim";
+  std::ofstream(victim) << "root only\n";
+  // The old temporary name was predictable (.NAME.tmp.PID) and opened following symlinks.
+  const auto planted = dir.path() / (".g.yaml.tmp." + std::to_string(::getpid()));
+  std::filesystem::create_symlink(victim, planted);
+  write_file_atomically(dir.path() / "g.yaml", "new content\n");
+  EXPECT_EQ(slurp(victim), "root only\n");
+  EXPECT_EQ(slurp(dir.path() / "g.yaml"), "new content\n");
+  std::vector<std::string> names;
+  for (const auto& e : std::filesystem::directory_iterator(dir.path())) names.push_back(e.path().filename());
+  std::sort(names.begin(), names.end());
+  EXPECT_EQ(names, (std::vector<std::string>{planted.filename().string(), "g.yaml", "victim"}));
+  // Replacing a symlinked target replaces the link, never the file it points to.
+  std::filesystem::create_symlink(victim, dir.path() / "l.yaml");
+  write_file_atomically(dir.path() / "l.yaml", "x\n");
+  EXPECT_EQ(slurp(victim), "root only\n");
+  EXPECT_FALSE(std::filesystem::is_symlink(dir.path() / "l.yaml"));
+}
+
+TEST(GainsFiles, SizeLimitExtensionAndConfinement) {
+  TempDir dir;
+  GainsFilePolicy policy;
+  policy.directories = {dir.path()};
+  policy.max_bytes = 1024;
+  std::ofstream(dir.path() / "big.yaml") << std::string(2000, '#');
+  const auto loc = locate_gains_file(policy, dir.path() / "big.yaml");
+  EXPECT_EQ(loc.relative, "big.yaml");
+  try {
+    (void)read_gains_file(policy, loc);
+    FAIL() << "an oversize file was read";
+  } catch (const std::runtime_error& e) {
+    EXPECT_THAT(std::string(e.what()), HasSubstr("is 2000 bytes; gains files are limited to 1024 bytes"));
+  }
+  EXPECT_THROW((void)locate_gains_file(policy, "relative.yaml"), std::runtime_error);
+  EXPECT_THROW((void)locate_gains_file(policy, dir.path() / "g.txt"), std::runtime_error);
+  EXPECT_THROW((void)locate_gains_file(policy, dir.path() / ".." / "g.yaml"), std::runtime_error);
+  EXPECT_THROW((void)locate_gains_file(GainsFilePolicy{}, dir.path() / "g.yaml"), std::runtime_error);
+  EXPECT_THROW((void)locate_gains_file(policy, dir.path()), std::runtime_error);
+}
+
+TEST(GainsFiles, ParsingIsStrictAndNeverQuotesTheFile) {
+  const auto ok = parse_gains_yaml("wbc:\n  w_sigma: 1500\n", "g.yaml");
+  ASSERT_EQ(ok.size(), 1u);
+  EXPECT_EQ(ok[0].first, "wbc.w_sigma");
+  EXPECT_EQ(ok[0].second, 1500.0);
+  struct Bad {
+    std::string text, expect;
+  };
+  for (const Bad& b : std::vector<Bad>{
+           {"wbc:\n  w_sigma: 1000\nwbc:\n  w_com: 1\n", "g.yaml:3:1: duplicate key 'wbc'"},
+           {"wbc: {w_sigma: 1, w_sigma: 2}\n", "duplicate key 'wbc.w_sigma'"},
+           {"wbc.w_sigma: 1\nwbc: {w_sigma: 2}\n", "parameter 'wbc.w_sigma' is given twice"},
+           {"zz_secret_key: 1\n", "g.yaml:1:1: unknown parameter"},
+           {"wbc: {w_sigma: zz_secret_value}\n", "parameter 'wbc.w_sigma': expected a number"},
+           {"wbc: {w_sigma: -1e300}\n", "value out of range"},
+           {"[zz_secret, 1]\n", "expected a map of parameters"},
+           {"wbc: {w_sigma: [1\n", "not valid YAML"},
+       }) {
+    try {
+      (void)parse_gains_yaml(b.text, "g.yaml");
+      FAIL() << b.text;
+    } catch (const std::runtime_error& e) {
+      EXPECT_THAT(std::string(e.what()), HasSubstr(b.expect)) << b.text;
+      EXPECT_THAT(std::string(e.what()), ::testing::Not(HasSubstr("zz_secret"))) << b.text;
+    }
+  }
 }
 
 // ---- the live server -----------------------------------------------------------------------
