@@ -39,6 +39,8 @@ class WatchdogFeeder {
   [[nodiscard]] std::uint64_t checks() const noexcept { return checks_.load(); }  // completed
   [[nodiscard]] std::uint64_t pings() const noexcept { return pings_.load(); }
   [[nodiscard]] bool stalled() const noexcept { return stalled_.load(); }
+  // Whether the checking thread exists (between start() and stop()); call from the owner only.
+  [[nodiscard]] bool running() const noexcept { return thread_.joinable(); }
 
  private:
   void run();

@@ -20,6 +20,7 @@ packages=(
   libgtest-dev libgmock-dev libbenchmark-dev
   libmujoco-dev libqhull-dev                 # dynamics oracle in tests (its CMake config needs qhull headers)
   libclang-rt-14-dev                         # libFuzzer and sanitizer runtimes for clang
+  systemd                                    # systemd-analyze verify of the units (tests/daemon)
   # HIL over real kernel SocketCAN inside a small VM (tests/hal): kernel with can/vcan modules
   qemu-system-x86 linux-image-amd64 busybox-static cpio kmod can-utils iproute2
 )

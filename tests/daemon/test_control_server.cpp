@@ -850,7 +850,12 @@ TEST_F(ControlServerTest, BadOptionsAreRejectedAndLeaveNothingBehind) {
 }
 
 TEST_F(ControlServerTest, OtherUsersAreRefusedWithPermissionDenied) {
-  if (::geteuid() != 0) GTEST_SKIP() << "needs root to connect as another uid";
+  // CI runs as root; elsewhere the test fails unless skipping is asked for explicitly.
+  if (::geteuid() != 0) {
+    if (std::getenv("COMAND_TESTS_UNPRIVILEGED") != nullptr)
+      GTEST_SKIP() << "needs root to connect as another uid";
+    FAIL() << "needs root to connect as another uid (set COMAND_TESTS_UNPRIVILEGED=1 to skip)";
+  }
   options_.mode = 0666;  // let the kernel pass the connect; the server's check must refuse
   ::chmod(dir_.path().c_str(), 0755);
   start();

@@ -88,9 +88,10 @@ TEST(WatchdogFeeder, PingsWhileAdvancingNoneWhileFrozenAndResumes) {
   EXPECT_GE(feeder.pings(), pings_at_stall + 9);  // all but possibly the first check after resume
   EXPECT_FALSE(feeder.stalled());
   EXPECT_EQ(notifier.count(Kind::watchdog), feeder.pings());
+  EXPECT_FALSE(feeder.running());  // stop() joined the thread: no check can follow
   const std::uint64_t after_stop = feeder.checks();
-  std::this_thread::sleep_for(milliseconds(30));
-  EXPECT_EQ(feeder.checks(), after_stop);  // stop() ended the thread
+  feeder.stop();  // idempotent
+  EXPECT_EQ(feeder.checks(), after_stop);
 }
 
 TEST(WatchdogFeeder, StalledRtLoopStopsFeedingTheWatchdog) {
@@ -299,8 +300,8 @@ TEST(SystemdUnits, ComandUnitDeclaresNotifyWatchdogAndRtLimits) {
 }
 
 TEST(SystemdUnits, SystemdAnalyzeVerifyAcceptsBothUnits) {
-  if (std::system("command -v systemd-analyze >/dev/null 2>&1") != 0)
-    GTEST_SKIP() << "systemd-analyze is not installed";
+  ASSERT_EQ(std::system("command -v systemd-analyze >/dev/null 2>&1"), 0)
+      << "systemd-analyze is not installed (scripts/install-deps.sh installs systemd)";
   const auto gen = test::binary_dir() / "systemd";
   COMAND_REQUIRE_PATH(gen / "comand.service");
   const auto dir =

@@ -7,15 +7,16 @@ namespace comand::test {
 
 // Root of the source tree (config/, tests/data/ live here).
 std::filesystem::path source_dir();
-// ../shared/reference beside the checkout (the public COMAN URDF); may be absent outside CI.
+// tests/data/reference: a verbatim copy of the public COMAN URDF with its BSD licence.
 std::filesystem::path reference_dir();
 // The build tree (build/bin holds the programs).
 std::filesystem::path binary_dir();
 
 }  // namespace comand::test
 
-// Skips the current test with a message when a path is absent (reference data outside CI).
+// Fails the current test with a message when a path it needs is absent (a test never skips
+// silently because a file is missing).
 #define COMAND_REQUIRE_PATH(path)                                                   \
   do {                                                                              \
-    if (!std::filesystem::exists(path)) GTEST_SKIP() << "missing: " << (path);      \
+    ASSERT_TRUE(std::filesystem::exists(path)) << "missing: " << (path);            \
   } while (false)
