@@ -19,6 +19,7 @@
 #include <thread>
 
 #include "control/params.hpp"
+#include "daemon/control_client.hpp"
 #include "tests/support/paths.hpp"
 #include "tests/support/process.hpp"
 
@@ -402,9 +403,12 @@ TEST(ComandStartup, EstopWhileStartingIsNotDropped) {
   ASSERT_GT(pid, 0);
   ASSERT_TRUE(wait_for_socket(pid, socket)) << read(dir / "comand.log");
   const std::string ctl = bin("comanctl") + " --socket " + socket.string() + " --json ";
-  Result r = run(ctl + "estop");
-  ASSERT_EQ(r.status, 0) << r.out;
-  EXPECT_EQ(nlohmann::json::parse(r.out).value("state", ""), "init") << r.out;
+  {  // from this process, so that it arrives while the runtime is still being built
+    ControlClient client(socket, std::chrono::milliseconds(10000));
+    const nlohmann::json estop = client.call("estop");
+    EXPECT_EQ(estop.value("state", ""), "init") << estop.dump();
+  }
+  Result r;
   // Poll until the daemon has run 2 s (of control cycles) in estop; it must never arm.
   nlohmann::json s;
   double t0 = -1.0;

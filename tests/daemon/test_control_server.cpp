@@ -6,6 +6,7 @@
 #include "daemon/atomic_file.hpp"
 #include "daemon/control_client.hpp"
 #include "daemon/control_files.hpp"
+#include "daemon/control_handler.hpp"
 #include "daemon/control_protocol.hpp"
 #include "daemon/control_server.hpp"
 
@@ -389,6 +390,42 @@ TEST(PeerAllowed, SupplementaryGroupsComeFromTheSocketNotProc) {
   EXPECT_TRUE(peer_supplementary_groups(-1).empty());
   ::close(fd);
   ::close(listener);
+}
+
+// ---- the handler while comand starts (control_handler.hpp) -----------------------------------
+
+TEST(StartupGate, LatchesEstopServesStatusRefusesTheRestUntilAttached) {
+  StartupGate gate;
+  const RequestHandler h = gate.handler();
+  Request r;
+  r.cmd = "status";
+  EXPECT_EQ(h(r), (json{{"state", "init"}, {"estop_latched", false}}));
+  r.cmd = "walk";
+  try {
+    (void)h(r);
+    FAIL() << "walk served while starting";
+  } catch (const RequestError& e) {
+    EXPECT_EQ(e.code, ErrorCode::wrong_state);
+    EXPECT_THAT(std::string(e.what()), HasSubstr("comand is starting"));
+  }
+  r.cmd = "estop";
+  EXPECT_EQ(h(r), (json{{"accepted", true}, {"state", "init"}}));
+  EXPECT_TRUE(gate.estop_latched());
+  int estops = 0;
+  std::vector<std::string> forwarded;
+  gate.attach(
+      [&](const Request& q) {
+        forwarded.push_back(q.cmd);
+        return json{{"real", true}};
+      },
+      [&] { ++estops; });
+  EXPECT_EQ(estops, 1);  // the latched estop reaches the runtime at attach()
+  r.cmd = "walk";
+  EXPECT_EQ(h(r), (json{{"real", true}}));
+  r.cmd = "estop";
+  EXPECT_EQ(h(r), (json{{"real", true}}));
+  EXPECT_EQ(forwarded, (std::vector<std::string>{"walk", "estop"}));
+  EXPECT_EQ(estops, 1);
 }
 
 // ---- files the socket touches (atomic_file.*, control_files.*) --------------------------------
