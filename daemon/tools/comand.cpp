@@ -176,18 +176,6 @@ int main(int argc, char** argv) {
     last_overruns = t.overruns;
     rt->cycle(t.latency_ns, overrun);
   });
-  daemon::RtLoop& loop_ref = *loop;
-  gate.attach(daemon::make_runtime_handler(*rt, [&loop_ref] {
-                const daemon::RtStats s = loop_ref.stats();
-                return nlohmann::json{{"rt",
-                                       {{"cycles", s.cycles},
-                                        {"overruns", s.overruns},
-                                        {"max_latency_us", 1e-3 * static_cast<double>(s.max_latency_ns)},
-                                        {"max_cycle_us", 1e-3 * static_cast<double>(s.max_cycle_ns)},
-                                        {"fifo", loop_ref.applied().fifo}}}};
-              }),
-              [&rt] { (void)rt->request_estop(); });
-
   daemon::SystemdNotifier notifier;
   try {
     notifier.status("booting drives");
@@ -202,6 +190,20 @@ int main(int argc, char** argv) {
     std::cerr << "comand: boot failed: " << e.what() << "\n";
     return 1;
   }
+
+  // Requests reach the runtime only now (no request thread touches it while it boots); an estop
+  // latched while starting is forwarded here, before the first cycle.
+  daemon::RtLoop& loop_ref = *loop;
+  gate.attach(daemon::make_runtime_handler(*rt, [&loop_ref] {
+                const daemon::RtStats s = loop_ref.stats();
+                return nlohmann::json{{"rt",
+                                       {{"cycles", s.cycles},
+                                        {"overruns", s.overruns},
+                                        {"max_latency_us", 1e-3 * static_cast<double>(s.max_latency_ns)},
+                                        {"max_cycle_us", 1e-3 * static_cast<double>(s.max_cycle_ns)},
+                                        {"fifo", loop_ref.applied().fifo}}}};
+              }),
+              [&rt] { (void)rt->request_estop(); });
 
   loop->start();
   if (!loop->applied().warnings.empty()) spdlog::warn("{}", loop->applied().warnings);
