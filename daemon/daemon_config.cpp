@@ -187,7 +187,9 @@ DaemonConfig parse_daemon_config(const std::string& yaml_text, const fs::path& o
   }
   if (const YAML::Node s = r.map(root, "", "supervisor")) {
     r.only_keys(s, "supervisor.", {"max_tilt_deg", "qp_failure_streak", "estimator_failure_streak",
-                                   "deadline_miss_streak", "arm_ramp_s", "auto_arm"});
+                                   "deadline_miss_streak", "arm_ramp_s", "auto_arm",
+                                   "deadline_window_cycles", "deadline_window_misses", "stall_timeout_s",
+                                   "arm_timeout_s", "shutdown_stand_timeout_s", "shutdown_ramp_s"});
     SupervisorLimits& l = c.supervisor;
     if (s["max_tilt_deg"]) l.max_tilt_deg = r.number(s["max_tilt_deg"], "supervisor.max_tilt_deg", 1.0, 90.0, "deg");
     if (s["qp_failure_streak"])
@@ -200,6 +202,20 @@ DaemonConfig parse_daemon_config(const std::string& yaml_text, const fs::path& o
           static_cast<int>(r.integer(s["deadline_miss_streak"], "supervisor.deadline_miss_streak", 1, 100000));
     if (s["arm_ramp_s"]) l.arm_ramp_s = r.number(s["arm_ramp_s"], "supervisor.arm_ramp_s", 0.0, 10.0, "s");
     if (s["auto_arm"]) c.auto_arm = r.boolean(s["auto_arm"], "supervisor.auto_arm");
+    if (s["deadline_window_cycles"])
+      l.deadline_window_cycles = static_cast<int>(
+          r.integer(s["deadline_window_cycles"], "supervisor.deadline_window_cycles", 1, kMaxDeadlineWindow));
+    if (s["deadline_window_misses"])
+      l.deadline_window_misses = static_cast<int>(
+          r.integer(s["deadline_window_misses"], "supervisor.deadline_window_misses", 1, l.deadline_window_cycles));
+    if (s["stall_timeout_s"])
+      l.stall_timeout_s = r.number(s["stall_timeout_s"], "supervisor.stall_timeout_s", 0.001, 10.0, "s");
+    if (s["arm_timeout_s"]) l.arm_timeout_s = r.number(s["arm_timeout_s"], "supervisor.arm_timeout_s", 0.01, 60.0, "s");
+    if (s["shutdown_stand_timeout_s"])
+      l.shutdown_stand_timeout_s =
+          r.number(s["shutdown_stand_timeout_s"], "supervisor.shutdown_stand_timeout_s", 0.0, 60.0, "s");
+    if (s["shutdown_ramp_s"])
+      l.shutdown_ramp_s = r.number(s["shutdown_ramp_s"], "supervisor.shutdown_ramp_s", 0.0, 10.0, "s");
   }
   if (const YAML::Node d = r.map(root, "", "damping")) {
     r.only_keys(d, "damping.", {"kd_nm_s_rad", "max_torque_nm"});

@@ -3,17 +3,26 @@
 // buses), the three-layer controller and the supervisor, run one cycle at a time:
 //
 //   sync → [in-process simulator: drives sample, physics steps] → read → HAL events → operator
-//   requests and gains (at the cycle boundary) → supervisor → controller / damping / zero torque
-//   → write → telemetry record → status snapshot
+//   requests and gains (at the cycle boundary) → controller → supervisor → controller / damping /
+//   zero torque → write → telemetry record → status snapshot
 //
 // cycle() is the real-time part (noexcept, no allocation, no locks, no logging). Everything else
 // (construction, boot, requests, service) runs on normal threads. comand runs cycle() on its RT
 // thread against the wall clock; coman-scenario and the tests run it in lockstep with a simulated
 // clock, so every scenario exercises this same code path.
+//
+// The implementation is split by job, each file stating its thread contract:
+//   runtime.cpp           wiring: construction, boot, shutdown (normal thread, RT loop not running)
+//   runtime_gantry.*      the in-process simulator and its virtual gantry (RT thread after boot)
+//   runtime_cycle.cpp     the tick (RT thread only)
+//   runtime_status.cpp    status snapshot and telemetry record packing (RT thread only)
+//   runtime_log.cpp       formatting the RT side's events for the log (one normal thread)
+//   runtime_requests.cpp  operator requests and gains (request threads) → request_mailbox.hpp
 
 #include <array>
 #include <atomic>
 #include <cstdint>
+#include <functional>
 #include <memory>
 #include <mutex>
 #include <optional>
@@ -22,10 +31,13 @@
 #include <vector>
 
 #include "control/controller.hpp"
+#include "control/estimator.hpp"
 #include "control/params.hpp"
 #include "control/robot_description.hpp"
 #include "daemon/daemon_config.hpp"
 #include "daemon/latest.hpp"
+#include "daemon/request_mailbox.hpp"
+#include "daemon/runtime_gantry.hpp"
 #include "daemon/spsc_ring.hpp"
 #include "daemon/supervisor.hpp"
 #include "daemon/telemetry.hpp"
@@ -39,7 +51,6 @@ struct InprocBuses;
 
 namespace comand::sim {
 class World;
-class WorldPhysicsPort;
 class DriveNetwork;
 struct Scenario;
 }  // namespace comand::sim
@@ -52,12 +63,30 @@ struct RuntimeOptions {
   // in-process simulator the HAL and the emulated drives always run on simulated time, one period
   // per cycle, lockstep or not: the simulated robot does not notice a stalled process.)
   bool lockstep = false;
+  // Wall clock of the stall detector (ns). Default: CLOCK_MONOTONIC, except in lockstep where
+  // only cycle()'s latency argument counts (simulated time does not stall). Tests pass a fake one.
+  std::function<std::int64_t()> stall_clock;
   bool telemetry = true;  // honour config.telemetry.enabled (false: never write telemetry)
   // Overrides the simulated world (lockstep runs of a given scenario); default: config.scenario.
   const sim::Scenario* scenario = nullptr;
   // Controller parameters to start from instead of config.controller_params / defaults.
   std::optional<control::ControllerConfig> controller;
 };
+
+// Why an arm (reset) request has not started arming yet.
+enum class ArmBlocker : std::uint8_t {
+  kNone,
+  kDriveNotEnabled,  // a drive is not (yet) in Operation Enabled
+  kNoData,           // a joint has not delivered a TPDO since boot, or its data is not current
+  kHalFault,         // a HAL fault condition is present (see hal_fault)
+  kImuInvalid,       // the IMU's data is not valid (or never arrived)
+  kControllerBusy,   // a structural gains change holds the controller
+};
+[[nodiscard]] const char* to_string(ArmBlocker b) noexcept;
+
+// The SIGTERM sequence (request_shutdown): stop walking, stand, ramp the torque to zero.
+enum class ShutdownPhase : std::uint8_t { kNone, kStopping, kRampDown, kDone };
+[[nodiscard]] const char* to_string(ShutdownPhase p) noexcept;
 
 // Snapshot of the runtime, published by the RT side every cycle (trivially copyable).
 struct RuntimeStatus {
@@ -86,6 +115,19 @@ struct RuntimeStatus {
   std::array<std::uint64_t, hal::kHalEventKinds> hal_events{};
   std::uint64_t requests_deferred = 0;
   std::uint64_t params_applied = 0;
+  // Live in every state: in arming/standing/walking from the controller's estimator, otherwise
+  // from a monitoring estimator run on the measurements (com, com_velocity, base_rpy, tilt_deg).
+  bool estimate_valid = false;
+  FaultCause hal_fault = FaultCause::kNone;  // HAL fault condition present now (level), or none
+  std::int16_t hal_fault_joint = -1;         // plan joint of it (-1 bus level, -2 the IMU)
+  bool arm_pending = false;                  // a reset was accepted and waits for the drives
+  ArmBlocker arm_blocker = ArmBlocker::kNone;  // why it waits (or why it was refused)
+  std::int16_t arm_blocker_joint = -1;
+  bool arm_refused = false;  // the last reset timed out (arm_timeout_s) for arm_blocker
+  std::uint64_t held_cycles = 0;     // failed controller cycles that held the previous torque
+  std::uint64_t invalid_torques = 0; // cycles whose command was not finite (never written)
+  double max_stall_s = 0.0;          // largest lateness of a cycle start seen
+  ShutdownPhase shutdown = ShutdownPhase::kNone;
 };
 
 // Error of an operator request, mapped to the control protocol's codes.
@@ -97,10 +139,19 @@ using RequestOutcome = std::optional<RequestFailure>;  // nullopt: accepted
 
 // One line for the log (produced on the RT side, formatted by service()).
 struct RuntimeEvent {
-  enum class Kind : std::uint8_t { kTransition, kHal, kParamsApplied, kRequestDeferred } kind{};
+  enum class Kind : std::uint8_t {
+    kTransition,
+    kHal,
+    kParamsApplied,
+    kRequestDeferred,
+    kArmRefused,     // arm_blocker in `code`, joint in hal.joint
+    kHalEventsLost,  // HAL event queue overflow: count in hal.code
+    kShutdown,       // shutdown phase in `code`
+  } kind{};
   SupervisorTransition transition{};
   hal::HalEvent hal{};
   std::uint64_t cycle = 0;
+  std::uint32_t code = 0;
 };
 
 class Runtime {
@@ -115,13 +166,21 @@ class Runtime {
 
   // Configures and activates the HAL (boots every drive, checks PDO mappings); the supervisor goes
   // to ready (and, with auto_arm, an arm request is queued). Throws std::runtime_error naming the
-  // bus/node on failure (the supervisor is then in damping with kBootFailure).
+  // bus/node on failure (the supervisor is then in damping with kBootFailure). An estop requested
+  // before or during boot aborts it: the drives are disabled again, the supervisor is in estop and
+  // std::runtime_error says so.
   void boot();
   // One control cycle. latency_ns: wake-up lateness; overrun: this cycle's deadline was missed.
   // Real-time safe.
   void cycle(std::int64_t latency_ns = 0, bool overrun = false) noexcept;
   // Drives disabled, nodes pre-operational (not real-time).
   void shutdown();
+  // SIGTERM: the RT side stops a walking robot, waits until it stands (at most
+  // shutdown_stand_timeout_s), then ramps the controller's torque to zero over
+  // shutdown_ramp_s; shutdown_done() is then true and shutdown() may disable the drives. In any
+  // other state (ready, damping, estop) it is done at once. Thread-safe.
+  void request_shutdown() noexcept { shutdown_requested_.store(true); }
+  [[nodiscard]] bool shutdown_done() const noexcept { return shutdown_done_.load(); }
 
   // Logs the RT side's events and transitions (spdlog), feeds the status line. Call from a normal
   // thread (comand's main loop; coman-scenario after running). Returns the number of events.
@@ -156,24 +215,33 @@ class Runtime {
   [[nodiscard]] const control::Controller& controller() const noexcept { return *controller_; }
   [[nodiscard]] const Supervisor& supervisor() const noexcept { return supervisor_; }
   [[nodiscard]] hal::RobotHardware& hardware() noexcept { return *hw_; }
-  [[nodiscard]] sim::World* world() noexcept { return world_.get(); }            // in-process sim
-  [[nodiscard]] sim::DriveNetwork* drives() noexcept { return net_.get(); }      // in-process sim
+  [[nodiscard]] sim::World* world() noexcept { return sim_ ? &sim_->world() : nullptr; }
+  [[nodiscard]] sim::DriveNetwork* drives() noexcept { return sim_ ? &sim_->drives() : nullptr; }
+  [[nodiscard]] InprocSimulator* simulator() noexcept { return sim_.get(); }  // in-process sim
   [[nodiscard]] bool simulation_frozen() const noexcept;
   [[nodiscard]] std::span<const double> commanded_torque() const noexcept { return tau_plan_; }
 
   // Fault injection for tests and HIL drills: the next n cycles count as whole-body QP failures
   // (the controller runs; its result is discarded as if the QP had failed). Thread-safe.
   void inject_qp_failures(int n) noexcept { injected_qp_failures_.fetch_add(n); }
+  // Fault injection for tests: the next cycle's controller torque of the first model joint is NaN
+  // (as a numerical failure inside the controller would make it). Thread-safe.
+  void inject_invalid_torque() noexcept { injected_invalid_torque_.store(true); }
 
  private:
-  class FreezablePort;
-
   [[nodiscard]] std::int64_t now_ns() const noexcept;
+  void check_boot_estop() const;
   void apply_requests(SupervisorInput& in) noexcept;
   void build_input() noexcept;
   void publish(const SupervisorState state, bool overrun, double cycle_us,
                std::int64_t latency_ns) noexcept;
   void push_event(const RuntimeEvent& e) noexcept;
+  [[nodiscard]] FaultCause hal_events(SupervisorInput& in) noexcept;
+  [[nodiscard]] ArmBlocker arm_blocker(std::int16_t& joint, const hal::HalFaultStatus& hf) const noexcept;
+  [[nodiscard]] double stall_s(std::int64_t t0, std::int64_t latency_ns) noexcept;
+  void damping_torques() noexcept;
+  void update_monitor(SupervisorState state) noexcept;
+  [[nodiscard]] double shutdown_scale(SupervisorState state, SupervisorInput& in) noexcept;
   RequestOutcome apply_config(const control::ControllerConfig& next);
 
   DaemonConfig config_;
@@ -182,13 +250,7 @@ class Runtime {
   hal::BusPlan plan_;
   std::vector<int> plan_of_model_;  // plan joint index of each model joint
 
-  // In-process simulator (kInprocSim).
-  std::unique_ptr<sim::Scenario> scenario_;
-  std::unique_ptr<sim::World> world_;
-  std::unique_ptr<sim::WorldPhysicsPort> world_port_;
-  std::unique_ptr<FreezablePort> port_;
-  std::unique_ptr<hal::InprocBuses> inproc_;
-  std::unique_ptr<sim::DriveNetwork> net_;
+  std::unique_ptr<InprocSimulator> sim_;  // backend inproc_sim
 
   std::vector<std::unique_ptr<hal::CanTransport>> master_ends_;
   std::unique_ptr<hal::RobotHardware> hw_;
@@ -201,28 +263,37 @@ class Runtime {
   // RT-side working data.
   std::vector<double> q_, qd_, tau_model_, tau_plan_;
   std::vector<std::uint8_t> ever_fresh_;  // per plan joint: a TPDO arrived since boot
+  control::StateEstimator monitor_;       // live estimate while the controller is inactive
+  control::EstimatorOutput monitor_out_;
+  Eigen::VectorXd monitor_q_;
+  bool monitor_reset_ = false;
+  std::uint64_t hal_dropped_seen_ = 0;
+  std::uint64_t arm_pending_since_ = 0;
+  int failed_cycles_ = 0;                 // consecutive failed controller cycles
+  std::int64_t last_cycle_ns_ = 0;        // wall-clock start of the previous cycle (stall detector)
+  ShutdownPhase shutdown_phase_ = ShutdownPhase::kNone;
+  double shutdown_t_s_ = 0.0;
   bool imu_ever_fresh_ = false;
   control::ControllerInput input_{};
   control::VelocityCommand command_{};
   std::uint64_t cycle_ = 0;
-  std::int64_t sim_clock_ns_ = 1'000'000'000;
   bool boot_done_ = false;
+  bool booting_ = false;
   bool hal_fault_latched_ = false;
   bool estop_sent_ = false;
   bool reset_pending_ = false;
   RuntimeStatus stat_{};
-  std::uint64_t seen_walk_ = 0, seen_stop_ = 0, seen_estop_ = 0, seen_reset_ = 0, seen_params_ = 0;
 
   // Shared with request threads.
-  std::atomic<std::uint64_t> walk_seq_{0}, stop_seq_{0}, estop_seq_{0}, reset_seq_{0};
-  std::atomic<double> cmd_vx_{0.0}, cmd_vy_{0.0}, cmd_wz_{0.0};
-  std::atomic<std::uint64_t> params_seq_{0}, params_applied_seq_{0};
+  RequestMailbox mailbox_;
   std::atomic<bool> server_owns_controller_{false};
   std::atomic<bool> arm_intent_{false};
   std::atomic<SupervisorState> state_pub_{SupervisorState::kInit};
   std::atomic<std::uint64_t> progress_{0};
   std::atomic<int> injected_qp_failures_{0};
-  control::ControllerConfig pending_params_{};  // written by requests, read by RT after params_seq_
+  std::atomic<bool> shutdown_requested_{false};
+  std::atomic<bool> injected_invalid_torque_{false};
+  std::atomic<bool> shutdown_done_{false};
   mutable std::mutex request_mutex_;            // serialises request threads (never taken by RT)
   control::ControllerConfig current_params_{};  // guarded by request_mutex_
   mutable Latest<RuntimeStatus> status_;

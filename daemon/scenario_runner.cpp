@@ -9,8 +9,6 @@
 
 #include <nlohmann/json.hpp>
 
-#include "daemon/runtime.hpp"
-#include "daemon/sim_loop.hpp"
 #include "sim/world.hpp"
 
 namespace comand::daemon {
@@ -68,144 +66,132 @@ std::string to_json(const ScenarioReport& r, bool with_timings) {
   j["qp_failures"] = r.qp_failures;
   j["estimator_failures"] = r.estimator_failures;
   j["path"] = r.path;
-  if (r.path == "daemon") {
-    j["supervisor"] = {{"state", r.supervisor_state},
-                       {"fault", r.supervisor_fault},
-                       {"fault_time_s", r.supervisor_fault_time_s >= 0
-                                            ? nlohmann::ordered_json(r.supervisor_fault_time_s)
-                                            : nlohmann::ordered_json(nullptr)}};
+  nlohmann::ordered_json episodes = nlohmann::ordered_json::array();
+  for (const DampingEpisode& e : r.damping_episodes) {
+    episodes.push_back({{"state", e.state},
+                        {"cause", e.cause},
+                        {"start_s", e.start_s},
+                        {"end_s", e.end_s >= 0 ? nlohmann::ordered_json(e.end_s)
+                                               : nlohmann::ordered_json(nullptr)}});
   }
+  j["supervisor"] = {{"state", r.supervisor_state},
+                     {"fault", r.supervisor_fault},
+                     {"fault_time_s", r.supervisor_fault_time_s >= 0
+                                          ? nlohmann::ordered_json(r.supervisor_fault_time_s)
+                                          : nlohmann::ordered_json(nullptr)},
+                     {"left_standing_walking", r.left_standing_walking},
+                     {"damping_episodes", episodes}};
   return j.dump(2);
 }
 
-namespace {
-
-// One of the two ways to run the controller against the simulator.
-class Stepper {
- public:
-  virtual ~Stepper() = default;
-  // One control period; returns the controller's status of the cycle.
-  virtual control::ControllerStatus step(const control::VelocityCommand& cmd, bool walk) = 0;
-  [[nodiscard]] virtual const sim::GroundTruth& truth() const = 0;
-  [[nodiscard]] virtual const control::Controller& controller() const = 0;
-  [[nodiscard]] virtual bool sim_ok() const = 0;
-  [[nodiscard]] virtual double cycle_us() const { return controller().timings().cycle_us; }
-  virtual void finish(ScenarioReport& /*r*/, double /*t*/) {}
-};
-
-class DirectStepper final : public Stepper {
- public:
-  DirectStepper(const sim::Scenario& s, const control::ControllerConfig& c) : loop_(s, c) {
-    if (loop_.reset() != control::ControllerStatus::kOk) {
-      throw std::runtime_error("scenario '" + s.name +
-                               "': the controller could not start from the initial state (" +
-                               std::string(control::to_string(loop_.controller().estimator_status())) +
-                               ")");
-    }
-  }
-  control::ControllerStatus step(const control::VelocityCommand& cmd, bool walk) override {
-    return loop_.cycle(cmd, walk);  // holds the last torques on failure
-  }
-  [[nodiscard]] const sim::GroundTruth& truth() const override { return loop_.truth(); }
-  [[nodiscard]] const control::Controller& controller() const override { return loop_.controller(); }
-  [[nodiscard]] bool sim_ok() const override { return loop_.sim_status() == sim::SimStatus::ok; }
-
- private:
-  SimLoop loop_;
-};
-
-class DaemonStepper final : public Stepper {
- public:
-  DaemonStepper(const sim::Scenario& s, const control::ControllerConfig& c,
-                const ScenarioRunOptions& o)
-      : runtime_(make_config(s, o), RuntimeOptions{.lockstep = true,
-                                                   .telemetry = false,
-                                                   .scenario = &s,
-                                                   .controller = c}) {
-    runtime_.boot();
-    // Arm (no ramp: the scenario starts standing); the virtual gantry releases when standing.
-    for (int i = 0; i < 5000 && runtime_.supervisor().state() != SupervisorState::kStanding; ++i) {
-      runtime_.cycle();
-      if (runtime_.supervisor().state() == SupervisorState::kDamping) break;
-    }
-    (void)runtime_.service();
-    if (runtime_.supervisor().state() != SupervisorState::kStanding) {
-      throw std::runtime_error("scenario '" + s.name + "': the daemon did not arm (state " +
-                               to_string(runtime_.supervisor().state()) + ", fault " +
-                               to_string(runtime_.supervisor().last_fault()) + ")");
-    }
-    runtime_.world()->ground_truth(truth_);
-  }
-
-  control::ControllerStatus step(const control::VelocityCommand& cmd, bool walk) override {
-    const bool changed = cmd.vx_mps != sent_.vx_mps || cmd.vy_mps != sent_.vy_mps ||
-                         cmd.wz_radps != sent_.wz_radps;
-    const SupervisorState st = runtime_.supervisor().state();
-    if (walk && (changed || !walking_) &&
-        (st == SupervisorState::kStanding || st == SupervisorState::kWalking)) {
-      if (!runtime_.request_walk(cmd)) {
-        sent_ = cmd;
-        walking_ = true;
-      }
-    } else if (!walk && walking_) {
-      (void)runtime_.request_stop();
-      walking_ = false;
-      sent_ = {};
-    }
+ScenarioSession::ScenarioSession(const sim::Scenario& s, const control::ControllerConfig& c,
+                                 const ScenarioRunOptions& o)
+    : runtime_(make_config(s, o), runtime_options(s, c)) {
+  runtime_.boot();
+  // Arm (no ramp: the scenario starts standing); the virtual gantry releases when standing.
+  for (int i = 0; i < 5000 && runtime_.supervisor().state() != SupervisorState::kStanding; ++i) {
     runtime_.cycle();
-    runtime_.world()->ground_truth(truth_);
-    const RuntimeStatus s = runtime_.status();
-    if (fault_.empty() && (s.state == SupervisorState::kDamping || s.state == SupervisorState::kEstop)) {
-      fault_ = to_string(s.fault);
-      fault_time_s_ = truth_.time_s;
+    if (runtime_.supervisor().state() == SupervisorState::kDamping) break;
+  }
+  (void)runtime_.service();
+  if (runtime_.supervisor().state() != SupervisorState::kStanding) {
+    throw std::runtime_error("scenario '" + s.name + "': the daemon did not arm (state " +
+                             to_string(runtime_.supervisor().state()) + ", fault " +
+                             to_string(runtime_.supervisor().last_fault()) + ")");
+  }
+  runtime_.world()->ground_truth(truth_);
+}
+
+control::ControllerStatus ScenarioSession::step(const control::VelocityCommand& cmd, bool walk) {
+  const bool changed = cmd.vx_mps != sent_.vx_mps || cmd.vy_mps != sent_.vy_mps ||
+                       cmd.wz_radps != sent_.wz_radps;
+  const SupervisorState st = runtime_.supervisor().state();
+  if (walk && (changed || !walking_) &&
+      (st == SupervisorState::kStanding || st == SupervisorState::kWalking)) {
+    if (!runtime_.request_walk(cmd)) {
+      sent_ = cmd;
+      walking_ = true;
     }
-    cycle_us_ = s.cycle_us;
-    return s.controller_status;
+  } else if (!walk && walking_) {
+    (void)runtime_.request_stop();
+    walking_ = false;
+    sent_ = {};
   }
-  [[nodiscard]] const sim::GroundTruth& truth() const override { return truth_; }
-  [[nodiscard]] const control::Controller& controller() const override {
-    return runtime_.controller();
+  runtime_.cycle();
+  runtime_.world()->ground_truth(truth_);
+  const RuntimeStatus s = runtime_.status();
+  const bool faulted = s.state == SupervisorState::kDamping || s.state == SupervisorState::kEstop;
+  if (s.state != SupervisorState::kStanding && s.state != SupervisorState::kWalking) left_ = true;
+  if (fault_.empty() && faulted) {
+    fault_ = to_string(s.fault);
+    fault_time_s_ = truth_.time_s;
   }
-  [[nodiscard]] bool sim_ok() const override { return true; }
-  [[nodiscard]] double cycle_us() const override { return cycle_us_; }
-  void finish(ScenarioReport& r, double /*t*/) override {
-    (void)runtime_.service();
-    r.path = "daemon";
-    r.supervisor_state = to_string(runtime_.supervisor().state());
-    r.supervisor_fault = fault_;
-    r.supervisor_fault_time_s = fault_time_s_;
+  const bool in_episode = !episodes_.empty() && episodes_.back().end_s < 0.0;
+  if (faulted && !in_episode) {
+    episodes_.push_back({to_string(s.state), to_string(s.fault), truth_.time_s, -1.0});
+  } else if (!faulted && in_episode) {
+    episodes_.back().end_s = truth_.time_s;
   }
+  cycle_us_ = s.cycle_us;
+  return s.controller_status;
+}
 
- private:
-  static DaemonConfig make_config(const sim::Scenario& s, const ScenarioRunOptions& o) {
-    std::filesystem::path file = o.daemon_config;
-    if (file.empty()) {
-      if (s.source.empty()) {
-        throw std::runtime_error("scenario '" + s.name +
-                                 "': no daemon configuration given (ScenarioRunOptions::daemon_config)");
-      }
-      file = (s.source.parent_path() / "../comand/sim.yaml").lexically_normal();
+double ScenarioSession::base_height_above_terrain_m() noexcept {
+  return daemon::base_height_above_terrain_m(truth_, runtime_.world()->terrain());
+}
+
+double base_height_above_terrain_m(const sim::GroundTruth& truth, const sim::Terrain& terrain) noexcept {
+  const auto& b = truth.base.translation;
+  return b[2] - terrain.height_m(b[0], b[1]);
+}
+
+const char* fall_reason(const sim::GroundTruth& truth, const sim::Terrain& terrain,
+                        double start_height_m) noexcept {
+  const char* reason = nullptr;
+  if (base_height_above_terrain_m(truth, terrain) < 0.6 * start_height_m) reason = "base_low";
+  if (tilt_of(truth.base.rotation) > std::numbers::pi / 4.0) reason = "tilt";
+  if (truth.other_contact_points > 0) reason = "non_foot_contact";
+  return reason;
+}
+
+void ScenarioSession::finish(ScenarioReport& r) {
+  (void)runtime_.service();
+  r.path = "daemon";
+  r.supervisor_state = to_string(runtime_.supervisor().state());
+  r.supervisor_fault = fault_;
+  r.supervisor_fault_time_s = fault_time_s_;
+  r.damping_episodes = episodes_;
+  r.left_standing_walking = left_;
+}
+
+RuntimeOptions ScenarioSession::runtime_options(const sim::Scenario& s,
+                                               const control::ControllerConfig& c) {
+  RuntimeOptions r;
+  r.lockstep = true;
+  r.telemetry = false;
+  r.scenario = &s;
+  r.controller = c;
+  return r;
+}
+
+DaemonConfig ScenarioSession::make_config(const sim::Scenario& s, const ScenarioRunOptions& o) {
+  std::filesystem::path file = o.daemon_config;
+  if (file.empty()) {
+    if (s.source.empty()) {
+      throw std::runtime_error("scenario '" + s.name +
+                               "': no daemon configuration given (ScenarioRunOptions::daemon_config)");
     }
-    DaemonConfig c = load_daemon_config(file);
-    c.backend = Backend::kInprocSim;
-    c.robot = s.robot_yaml;
-    c.period_s = s.physics.control_period_s;
-    c.telemetry.enabled = false;
-    c.auto_arm = true;
-    c.supervisor.arm_ramp_s = 0.0;
-    return c;
+    file = (s.source.parent_path() / "../comand/sim.yaml").lexically_normal();
   }
-
-  Runtime runtime_;
-  sim::GroundTruth truth_{};
-  control::VelocityCommand sent_{};
-  bool walking_ = false;
-  std::string fault_;
-  double fault_time_s_ = -1.0;
-  double cycle_us_ = 0.0;
-};
-
-}  // namespace
+  DaemonConfig c = load_daemon_config(file);
+  c.backend = Backend::kInprocSim;
+  c.robot = s.robot_yaml;
+  c.period_s = s.physics.control_period_s;
+  c.telemetry.enabled = false;
+  c.auto_arm = true;
+  c.supervisor.arm_ramp_s = 0.0;
+  return c;
+}
 
 ScenarioReport run_scenario(const sim::Scenario& scenario, const control::ControllerConfig& config,
                             std::FILE* log, const ScenarioRunOptions& options) {
@@ -215,20 +201,14 @@ ScenarioReport run_scenario(const sim::Scenario& scenario, const control::Contro
                              " s differs from the controller's " + std::to_string(config.period_s) +
                              " s");
   }
-  std::unique_ptr<Stepper> stepper;
-  if (options.direct) {
-    stepper = std::make_unique<DirectStepper>(scenario, config);
-  } else {
-    stepper = std::make_unique<DaemonStepper>(scenario, config, options);
-  }
+  auto stepper = std::make_unique<ScenarioSession>(scenario, config, options);
   const double dt = scenario.physics.control_period_s;
   const control::Controller& controller = stepper->controller();
   ScenarioReport r;
   r.scenario = scenario.name;
   r.seed = scenario.seed;
-  r.path = options.direct ? "direct" : "daemon";
   const sim::GroundTruth& truth = stepper->truth();
-  const double z0 = truth.base.translation[2];
+  const double h0 = stepper->base_height_above_terrain_m();
   const double x0 = truth.com_m[0], y0 = truth.com_m[1];
   const auto ticks = static_cast<std::size_t>(std::llround(scenario.duration_s / dt));
   std::vector<double> cycle_us, mpc_us, qp_us;
@@ -266,12 +246,6 @@ ScenarioReport run_scenario(const sim::Scenario& scenario, const control::Contro
     cycle_us.push_back(stepper->cycle_us());
     mpc_us.push_back(tm.mpc_us);
     qp_us.push_back(tm.wbc_us);
-    if (!stepper->sim_ok()) {
-      r.fell = true;
-      r.fall_reason = "simulation_unstable";
-      r.fall_time_s = t;
-      break;
-    }
     const double tilt = tilt_of(truth.base.rotation);
     r.max_tilt_deg = std::max(r.max_tilt_deg, tilt * 180.0 / std::numbers::pi);
     const double yaw = yaw_of(truth.base.rotation);
@@ -309,11 +283,7 @@ ScenarioReport run_scenario(const sim::Scenario& scenario, const control::Contro
                    control::qp::to_string(controller.wbc().qp_status()),
                    controller.wbc().qp_info().iterations);
     }
-    // Fall: base below 60 % of its start height, tilt over 45°, or a non-foot link on the ground.
-    const char* reason = nullptr;
-    if (truth.base.translation[2] < 0.6 * z0) reason = "base_low";
-    if (tilt > std::numbers::pi / 4.0) reason = "tilt";
-    if (truth.other_contact_points > 0) reason = "non_foot_contact";
+    const char* reason = fall_reason(truth, stepper->terrain(), h0);
     if (reason != nullptr) {
       r.fell = true;
       r.fall_reason = reason;
@@ -336,7 +306,7 @@ ScenarioReport run_scenario(const sim::Scenario& scenario, const control::Contro
   r.cycle_us = percentiles(cycle_us);
   r.mpc_us = percentiles(mpc_us);
   r.qp_us = percentiles(qp_us);
-  stepper->finish(r, r.sim_time_s);
+  stepper->finish(r);
   return r;
 }
 

@@ -1,19 +1,26 @@
 #pragma once
 // Headless scenario runner: the simulated COMAN (sim::World) driven in lockstep through the
 // robot's sensors only, following the scenario's command profile, and a report of what happened.
-// By default through the daemon runtime (daemon::Runtime: emulated CiA 402 drives and IMU on
+// Every run goes through the daemon runtime (daemon::Runtime: emulated CiA 402 drives and IMU on
 // in-process CAN buses, RobotHardware, supervisor, controller) — the code path of comand itself,
-// with the drives' one-period actuation delay and unit quantisation. `direct` calls the controller
-// without the HAL (daemon::SimLoop), for comparisons.
+// with the drives' one-period actuation delay and unit quantisation. (The former `direct` path,
+// the controller without HAL and supervisor, was removed: one closed-loop path under every test.)
+//
+// Thread contract: single-threaded; ScenarioSession and run_scenario() run the runtime's cycles
+// on the calling thread (lockstep).
 
 #include <cstdint>
 #include <cstdio>
 #include <filesystem>
+#include <memory>
 #include <string>
+#include <vector>
 
 #include "control/controller.hpp"
 #include "control/robot_description.hpp"
+#include "daemon/runtime.hpp"
 #include "sim/scenario.hpp"
+#include "sim/world.hpp"
 
 namespace comand::daemon {
 
@@ -23,12 +30,21 @@ struct Percentiles {
   double max = 0.0;
 };
 
+// A stretch of time the supervisor spent in damping or estop.
+struct DampingEpisode {
+  std::string state;   // "damping" or "estop"
+  std::string cause;   // the supervisor's fault cause (docs/daemon.md)
+  double start_s = 0.0;
+  double end_s = -1.0;  // -1: still damping at the end of the run
+};
+
 struct ScenarioReport {
   std::string scenario;
   std::uint64_t seed = 0;
   bool fell = false;
   double fall_time_s = -1.0;  // -1 when it did not fall
-  std::string fall_reason;    // "base_low", "tilt", "non_foot_contact"
+  std::string fall_reason;    // "base_low" (base height above the terrain under it), "tilt",
+                              // "non_foot_contact", "simulation_unstable"
   double sim_time_s = 0.0;
   double wall_time_s = 0.0;
   double distance_m = 0.0;   // CoM, horizontal, start to end
@@ -41,22 +57,81 @@ struct ScenarioReport {
   Percentiles cycle_us, mpc_us, qp_us;
   std::uint64_t qp_failures = 0;  // cycles whose controller update failed
   std::uint64_t estimator_failures = 0;
-  std::string path = "daemon";          // "daemon" (runtime + HAL) or "direct"
-  std::string supervisor_state;         // at the end (daemon path)
-  std::string supervisor_fault;         // first fault cause, "" if none (daemon path)
+  std::string path = "daemon";          // always the daemon runtime (kept for report readers)
+  std::string supervisor_state;         // at the end
+  std::string supervisor_fault;         // first fault cause, "" if none
   double supervisor_fault_time_s = -1.0;
+  std::vector<DampingEpisode> damping_episodes;  // every episode, oldest first
+  bool left_standing_walking = false;  // the supervisor was ever outside standing/walking
 };
 
 struct ScenarioRunOptions {
-  bool direct = false;  // controller without HAL/supervisor (daemon::SimLoop)
   // Daemon configuration for the runtime path (bus plan, supervisor limits); default:
   // ../comand/sim.yaml next to the scenario file. Its simulation/telemetry settings are replaced.
   std::filesystem::path daemon_config;
 };
 
+// Base height above the terrain directly under the base origin, m.
+[[nodiscard]] double base_height_above_terrain_m(const sim::GroundTruth& truth,
+                                                 const sim::Terrain& terrain) noexcept;
+// The report's fall rule: "base_low" when the base is below 60 % of its start height above the
+// terrain under it (start_height_m; a long descent is no fall), "tilt" over 45°,
+// "non_foot_contact" when a link other than a foot touches the ground; nullptr: no fall.
+[[nodiscard]] const char* fall_reason(const sim::GroundTruth& truth, const sim::Terrain& terrain,
+                                      double start_height_m) noexcept;
+
+// A scenario run through the daemon runtime in lockstep, one control period per step(): boots the
+// emulated drives, arms without a ramp (the scenario starts standing; the virtual gantry releases
+// when standing) and follows the commands given to step(). The simulated time of the world starts
+// when the robot stands. Throws std::runtime_error on configuration errors or when the daemon does
+// not arm.
+class ScenarioSession {
+ public:
+  ScenarioSession(const sim::Scenario& scenario, const control::ControllerConfig& config,
+                  const ScenarioRunOptions& options = {});
+
+  // One control period. walk: a walk request with `command` (sent when it changes), else a stop
+  // request once. Returns the controller's status of the cycle.
+  control::ControllerStatus step(const control::VelocityCommand& command, bool walk);
+
+  [[nodiscard]] const sim::GroundTruth& truth() const noexcept { return truth_; }
+  [[nodiscard]] const control::Controller& controller() const noexcept {
+    return runtime_.controller();
+  }
+  [[nodiscard]] SupervisorState state() const noexcept { return runtime_.supervisor().state(); }
+  [[nodiscard]] const sim::Terrain& terrain() noexcept { return runtime_.world()->terrain(); }
+  // Base height above the terrain directly under the base, m.
+  [[nodiscard]] double base_height_above_terrain_m() noexcept;
+  [[nodiscard]] Runtime& runtime() noexcept { return runtime_; }
+  [[nodiscard]] double cycle_us() const noexcept { return cycle_us_; }
+  // Damping/estop episodes so far and whether the supervisor ever left standing/walking after
+  // arming.
+  [[nodiscard]] const std::vector<DampingEpisode>& damping_episodes() const noexcept {
+    return episodes_;
+  }
+  [[nodiscard]] bool left_standing_walking() const noexcept { return left_; }
+  // Fills the supervisor fields of a report.
+  void finish(ScenarioReport& r);
+
+ private:
+  static DaemonConfig make_config(const sim::Scenario& s, const ScenarioRunOptions& o);
+  static RuntimeOptions runtime_options(const sim::Scenario& s, const control::ControllerConfig& c);
+
+  Runtime runtime_;
+  sim::GroundTruth truth_{};
+  control::VelocityCommand sent_{};
+  bool walking_ = false;
+  std::string fault_;
+  double fault_time_s_ = -1.0;
+  double cycle_us_ = 0.0;
+  std::vector<DampingEpisode> episodes_;
+  bool left_ = false;
+};
+
 // Serialises the report as JSON (keys of the issue: fell, fall_time_s, sim_time_s, wall_time_s,
 // distance_m, mean_velocity {x, y, yaw}, velocity_tracking_rmse, steps, max_tilt_deg,
-// timing_us {cycle, mpc, qp: p50, p99, max}, qp_failures). Timings are the only non-deterministic
+// timing_us {cycle, mpc, qp: p50, p99, max}, qp_failures, supervisor {state, fault, fault_time_s,
+// left_standing_walking, damping_episodes [{state, cause, start_s, end_s}]}). Timings are the only non-deterministic
 // fields.
 [[nodiscard]] std::string to_json(const ScenarioReport& report, bool with_timings = true);
 

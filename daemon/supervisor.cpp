@@ -52,6 +52,24 @@ const char* to_string(FaultCause c) noexcept {
       return "estop_request";
     case FaultCause::kBootFailure:
       return "boot_failure";
+    case FaultCause::kDriveFault:
+      return "drive_fault";
+    case FaultCause::kNodeLost:
+      return "node_lost";
+    case FaultCause::kHeartbeatTimeout:
+      return "heartbeat_timeout";
+    case FaultCause::kBusOff:
+      return "bus_off";
+    case FaultCause::kImuFault:
+      return "imu_fault";
+    case FaultCause::kHalEventsLost:
+      return "hal_events_lost";
+    case FaultCause::kInvalidTorque:
+      return "invalid_torque";
+    case FaultCause::kStall:
+      return "stall";
+    case FaultCause::kDeadlineWindow:
+      return "deadline_window";
   }
   return "?";
 }
@@ -70,6 +88,18 @@ void validate(const SupervisorLimits& l) {
   if (l.deadline_miss_streak < 1 || l.deadline_miss_streak > 100000)
     fail("deadline_miss_streak", l.deadline_miss_streak, "an integer in [1, 100000]");
   if (!(l.arm_ramp_s >= 0.0 && l.arm_ramp_s <= 10.0)) fail("arm_ramp_s", l.arm_ramp_s, "in [0, 10] s");
+  if (l.deadline_window_cycles < 1 || l.deadline_window_cycles > kMaxDeadlineWindow)
+    fail("deadline_window_cycles", l.deadline_window_cycles, "an integer in [1, 100000]");
+  if (l.deadline_window_misses < 1 || l.deadline_window_misses > l.deadline_window_cycles)
+    fail("deadline_window_misses", l.deadline_window_misses,
+         "an integer in [1, deadline_window_cycles]");
+  if (!(l.stall_timeout_s > 0.0 && l.stall_timeout_s <= 10.0))
+    fail("stall_timeout_s", l.stall_timeout_s, "in (0, 10] s");
+  if (!(l.arm_timeout_s > 0.0 && l.arm_timeout_s <= 60.0)) fail("arm_timeout_s", l.arm_timeout_s, "in (0, 60] s");
+  if (!(l.shutdown_stand_timeout_s >= 0.0 && l.shutdown_stand_timeout_s <= 60.0))
+    fail("shutdown_stand_timeout_s", l.shutdown_stand_timeout_s, "in [0, 60] s");
+  if (!(l.shutdown_ramp_s >= 0.0 && l.shutdown_ramp_s <= 10.0))
+    fail("shutdown_ramp_s", l.shutdown_ramp_s, "in [0, 10] s");
 }
 
 Supervisor::Supervisor(const SupervisorLimits& limits) : limits_(limits) { validate(limits_); }
@@ -92,6 +122,8 @@ void Supervisor::go(SupervisorState to, FaultCause cause, std::uint64_t cycle) n
     arm_time_s_ = 0.0;
     arm_started_ = true;
     qp_streak_ = estimator_streak_ = overrun_streak_ = 0;
+    window_bits_.fill(0);
+    window_pos_ = window_misses_ = 0;
     walk_ = false;
   }
   state_ = to;
@@ -107,23 +139,44 @@ void Supervisor::arm_failed(std::uint64_t cycle) noexcept {
   go(SupervisorState::kDamping, FaultCause::kControllerReset, cycle);
 }
 
+void Supervisor::fault(FaultCause cause, std::uint64_t cycle) noexcept {
+  if (state_ == SupervisorState::kEstop || state_ == SupervisorState::kDamping) return;
+  go(SupervisorState::kDamping, cause, cycle);
+}
+
 double Supervisor::torque_scale() const noexcept {
   if (state_ != SupervisorState::kArming || limits_.arm_ramp_s <= 0.0) return 1.0;
   return std::clamp(arm_time_s_ / limits_.arm_ramp_s, 0.0, 1.0);
 }
 
+bool Supervisor::window_miss(bool overrun) noexcept {
+  const auto word = static_cast<std::size_t>(window_pos_ / 64);
+  const std::uint64_t bit = std::uint64_t{1} << static_cast<unsigned>(window_pos_ % 64);
+  if ((window_bits_[word] & bit) != 0) --window_misses_;  // the cycle leaving the window
+  if (overrun) {
+    window_bits_[word] |= bit;
+    ++window_misses_;
+  } else {
+    window_bits_[word] &= ~bit;
+  }
+  window_pos_ = (window_pos_ + 1) % limits_.deadline_window_cycles;
+  return window_misses_ >= limits_.deadline_window_misses;
+}
+
 SupervisorState Supervisor::step(const SupervisorInput& in, std::uint64_t cycle) noexcept {
   arm_started_ = false;
-  if (state_ == SupervisorState::kInit) return state_;
 
-  if (in.estop_request) {
+  if (in.estop_request) {  // in every state, init included
     go(SupervisorState::kEstop, FaultCause::kEstopRequest, cycle);
     return state_;
   }
+  if (state_ == SupervisorState::kInit) return state_;
+  const bool hal_fault = in.hal_fault || in.hal_cause != FaultCause::kNone;
   const bool active = controller_active(state_);
   if (active || state_ == SupervisorState::kReady) {
-    if (in.hal_fault) {
-      go(SupervisorState::kDamping, FaultCause::kHalFault, cycle);
+    if (hal_fault) {
+      go(SupervisorState::kDamping,
+         in.hal_cause != FaultCause::kNone ? in.hal_cause : FaultCause::kHalFault, cycle);
       return state_;
     }
   }
@@ -131,11 +184,14 @@ SupervisorState Supervisor::step(const SupervisorInput& in, std::uint64_t cycle)
     qp_streak_ = in.qp_failed ? qp_streak_ + 1 : 0;
     estimator_streak_ = in.estimator_failed ? estimator_streak_ + 1 : 0;
     overrun_streak_ = in.overrun ? overrun_streak_ + 1 : 0;
+    const bool window = window_miss(in.overrun);
     FaultCause cause = FaultCause::kNone;
     if (qp_streak_ >= limits_.qp_failure_streak) cause = FaultCause::kQpFailureStreak;
     if (estimator_streak_ >= limits_.estimator_failure_streak) cause = FaultCause::kEstimatorFailure;
     if (!(std::abs(in.tilt_deg) <= limits_.max_tilt_deg)) cause = FaultCause::kTilt;
+    if (window) cause = FaultCause::kDeadlineWindow;
     if (overrun_streak_ >= limits_.deadline_miss_streak) cause = FaultCause::kDeadlineMisses;
+    if (!(in.stall_s <= limits_.stall_timeout_s)) cause = FaultCause::kStall;
     if (cause != FaultCause::kNone) {
       go(SupervisorState::kDamping, cause, cycle);
       return state_;
@@ -146,7 +202,8 @@ SupervisorState Supervisor::step(const SupervisorInput& in, std::uint64_t cycle)
     case SupervisorState::kReady:
     case SupervisorState::kDamping:
     case SupervisorState::kEstop:
-      if (in.reset_request) go(SupervisorState::kArming, FaultCause::kNone, cycle);
+      // Never re-arm while a HAL fault condition is present.
+      if (in.reset_request && !hal_fault) go(SupervisorState::kArming, FaultCause::kNone, cycle);
       break;
     case SupervisorState::kArming:
       arm_time_s_ += in.dt_s;

@@ -4,6 +4,7 @@
 
 #include <algorithm>
 #include <chrono>
+#include <cmath>
 #include <cstdio>
 #include <stdexcept>
 #include <thread>
@@ -30,6 +31,7 @@ const char* to_string(HalEventKind k) noexcept {
     case HalEventKind::kRxOverflow: return "rx overflow";
     case HalEventKind::kTxDropped: return "tx dropped";
     case HalEventKind::kMalformedFrame: return "malformed frame";
+    case HalEventKind::kInvalidTorque: return "invalid torque";
     case HalEventKind::kCount: break;
   }
   return "?";
@@ -139,6 +141,7 @@ HardwareState RobotHardware::make_state() const {
   s.torque_nm.assign(n, 0.0);
   s.fresh.assign(n, 0);
   s.valid.assign(n, 0);
+  s.current.assign(n, 0);
   s.drive_state.assign(n, cia402::State::kUnknown);
   return s;
 }
@@ -235,6 +238,7 @@ void RobotHardware::handle_frame(int bus, const CanFrame& f) noexcept {
         return;
       }
       n.last_emcy = e;
+      n.emcy_active = e.error_code != 0;
       if (e.error_code != 0) emit(HalEventKind::kEmcy, bus, &n, e.error_code | (static_cast<std::uint32_t>(e.error_register) << 16));
       return;
     }
@@ -262,6 +266,7 @@ void RobotHardware::handle_frame(int bus, const CanFrame& f) noexcept {
       }
       if (s == co::NmtState::kBootUp) {
         n.booted = true;
+        n.emcy_active = false;
         if (active_) emit(HalEventKind::kNodeRebooted, bus, &n, 0);
         n.nmt = co::NmtState::kPreOperational;
         return;
@@ -648,6 +653,7 @@ CycleStatus RobotHardware::read(HardwareState& out) noexcept {
       }
       out.fresh[j] = fresh ? 1 : 0;
       out.valid[j] = (!n.lost && n.state != cia402::State::kUnknown) ? 1 : 0;
+      out.current[j] = (out.valid[j] != 0 && n.misses == 0) ? 1 : 0;
       out.drive_state[j] = n.state;
       if (n.state == cia402::State::kFault || n.state == cia402::State::kFaultReactionActive) fault = true;
     } else {
@@ -660,7 +666,9 @@ CycleStatus RobotHardware::read(HardwareState& out) noexcept {
         n.state = cia402::State::kOperationEnabled;  // the IMU has no CiA 402 state: marks "data seen"
       }
       out.imu_fresh = fresh;
-      out.imu_valid = !n.lost && n.state != cia402::State::kUnknown;
+      // An IMU that reported an error keeps sending, but its data must not be used.
+      out.imu_valid = !n.lost && n.state != cia402::State::kUnknown && !n.emcy_active;
+      if (n.emcy_active) fault = true;
     }
     if (n.lost || n.heartbeat_timed_out) fault = true;
   }
@@ -678,7 +686,9 @@ CycleStatus RobotHardware::write(std::span<const double> torque_nm) noexcept {
     const auto j = static_cast<std::size_t>(n.joint);
     const std::uint16_t cw = n.seq.next(n.state);
     std::int16_t tq = 0;
-    if (n.state == cia402::State::kOperationEnabled && j < torque_nm.size()) {
+    if (j < torque_nm.size() && !std::isfinite(torque_nm[j])) {
+      emit(HalEventKind::kInvalidTorque, n.bus, &n, 0);
+    } else if (n.state == cia402::State::kOperationEnabled && j < torque_nm.size()) {
       tq = std::clamp(n.scaling.torque_permille(torque_nm[j]), static_cast<std::int16_t>(-n.max_permille), n.max_permille);
     }
     CanFrame f;
@@ -703,6 +713,30 @@ CycleStatus RobotHardware::write(std::span<const double> torque_nm) noexcept {
     }
   }
   return st;
+}
+
+HalFaultStatus RobotHardware::fault_status() const noexcept {
+  HalFaultStatus f;
+  auto mark = [&f](bool& flag, const Node& n) {
+    if (!f.any()) f.joint = n.joint >= 0 ? static_cast<std::int16_t>(n.joint) : kImuJoint;
+    flag = true;
+  };
+  if (!active_) return f;
+  for (const Node& n : nodes_) {
+    if (n.joint >= 0 && (n.state == cia402::State::kFault || n.state == cia402::State::kFaultReactionActive)) {
+      mark(f.drive_fault, n);
+    }
+    if (n.lost) mark(f.node_lost, n);
+    if (n.heartbeat_timed_out) mark(f.heartbeat_timeout, n);
+    if (n.joint < 0 && n.emcy_active) mark(f.imu_fault, n);
+  }
+  for (std::uint8_t b : bus_off_) {
+    if (b != 0) {
+      if (!f.any()) f.joint = -1;
+      f.bus_off = true;
+    }
+  }
+  return f;
 }
 
 void RobotHardware::request_fault_reset() noexcept {

@@ -39,6 +39,7 @@ enum class HalEventKind : std::uint8_t {
   kRxOverflow,        // frames lost in the receive path (code = count)
   kTxDropped,         // transmit queue full: a command frame was dropped, not queued
   kMalformedFrame,    // wrong length/content or unexpected COB-ID (rate-limited; counter counts all)
+  kInvalidTorque,     // a non-finite torque was handed to write(): zero torque sent instead
   kCount
 };
 [[nodiscard]] const char* to_string(HalEventKind k) noexcept;
@@ -61,6 +62,9 @@ struct HardwareState {
   std::vector<double> torque_nm;
   std::vector<std::uint8_t> fresh;        // 1 if the joint's TPDO arrived this cycle
   std::vector<std::uint8_t> valid;        // 0 once the node is lost (values held)
+  // 1 while the joint's data is current: its last expected TPDO arrived (0 from the first missed
+  // TPDO, before the node is declared lost: position and velocity are then held, stale values).
+  std::vector<std::uint8_t> current;
   std::vector<cia402::State> drive_state;
   std::array<double, 4> imu_orientation_wxyz{1.0, 0.0, 0.0, 0.0};
   std::array<double, 3> imu_angular_velocity_rad_s{};
@@ -68,6 +72,23 @@ struct HardwareState {
   bool imu_fresh = false;
   bool imu_valid = false;
   std::uint64_t cycle = 0;
+};
+
+// The persistent fault conditions of the HAL, level-triggered: each is set for as long as its
+// cause is present (a drive in Fault until reset, a lost node until its TPDOs are back, a missing
+// heartbeat until one arrives, a bus off until it restarted, an IMU that reported an error by
+// EMCY until it reports "no error" or boots). Plan joint index of the first affected node, -1 if
+// none or bus level, kImuJoint for the IMU.
+struct HalFaultStatus {
+  bool drive_fault = false;
+  bool node_lost = false;
+  bool heartbeat_timeout = false;
+  bool bus_off = false;
+  bool imu_fault = false;
+  std::int16_t joint = -1;
+  [[nodiscard]] bool any() const noexcept {
+    return drive_fault || node_lost || heartbeat_timeout || bus_off || imu_fault;
+  }
 };
 
 enum class CycleStatus : std::uint8_t {
@@ -105,7 +126,10 @@ class RobotHardware {
   // Cycle (noexcept, allocation-free).
   [[nodiscard]] CycleStatus sync() noexcept;
   [[nodiscard]] CycleStatus read(HardwareState& out) noexcept;
+  // A non-finite torque is never sent: the joint gets zero torque and kInvalidTorque is raised.
   [[nodiscard]] CycleStatus write(std::span<const double> torque_nm) noexcept;
+  // The fault conditions present after the last read() (noexcept, allocation-free).
+  [[nodiscard]] HalFaultStatus fault_status() const noexcept;
 
   // Commands taking effect with the next write().
   void request_fault_reset() noexcept;  // every drive in Fault gets a reset edge; lost flags clear on data
@@ -139,6 +163,7 @@ class RobotHardware {
     bool lost = false;
     std::int64_t last_heartbeat_ns = 0;
     bool heartbeat_timed_out = false;
+    bool emcy_active = false;  // the last EMCY reported an error (cleared by code 0 or boot-up)
     canopen::NmtState nmt = canopen::NmtState::kBootUp;
     bool booted = false;
     canopen::Emcy last_emcy;

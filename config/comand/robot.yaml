@@ -11,7 +11,9 @@ interfaces: {legs_a: can0, legs_b: can1, legs_c: can2, legs_d: can3, upper: can4
 period_s: 0.001
 read_timeout_us: 400
 realtime: {priority: 80, cpu: 1, lock_memory: true}
-supervisor: {max_tilt_deg: 30, qp_failure_streak: 3, estimator_failure_streak: 3, deadline_miss_streak: 10, arm_ramp_s: 2.0, auto_arm: false}
+supervisor: {max_tilt_deg: 30, qp_failure_streak: 3, estimator_failure_streak: 3, deadline_miss_streak: 10, arm_ramp_s: 2.0, auto_arm: false,
+             deadline_window_cycles: 1000, deadline_window_misses: 20, stall_timeout_s: 0.02,
+             arm_timeout_s: 3.0, shutdown_stand_timeout_s: 5.0, shutdown_ramp_s: 2.0}
 damping: {kd_nm_s_rad: 2.0, max_torque_nm: 10.0}
 control_socket: {path: /run/comand/comand.sock, mode: 0660, group: comand}
 telemetry: {enabled: true, directory: /var/log/comand, max_file_mb: 64, max_files: 10, decimation: 1}

@@ -18,6 +18,12 @@ supervisor:
   deadline_miss_streak: 20
   arm_ramp_s: 0.5
   auto_arm: true
+  deadline_window_cycles: 1000  # windowed rule: 100 misses among the last 1000 cycles damp
+  deadline_window_misses: 100
+  stall_timeout_s: 0.25         # a cycle starting this late damps (this VM's host stalls reach 0.1 s)
+  arm_timeout_s: 2.0            # a reset whose drives are not ready by then is refused (reason in status)
+  shutdown_stand_timeout_s: 5.0 # SIGTERM: stop walking and stand within this, then
+  shutdown_ramp_s: 1.0          # ramp the torque to zero over this
 damping: {kd_nm_s_rad: 2.0, max_torque_nm: 10.0}
 control_socket: {path: /tmp/comand/comand.sock, mode: 0660}
 telemetry: {enabled: true, directory: /tmp/comand/telemetry, max_file_mb: 64, max_files: 5, decimation: 10}

@@ -1,7 +1,8 @@
-// coman-scenario SCENARIO.yaml [--seed N] [--report FILE] [--log FILE] [--direct]: runs a scenario
+// coman-scenario SCENARIO.yaml [--seed N] [--report FILE] [--log FILE]: runs a scenario
 // headless, as fast as the machine allows, through the daemon runtime (emulated drives on
 // in-process CAN, RobotHardware, supervisor, controller) and prints (or writes) the JSON report.
-// Exit status: 0 no fall, 3 fell, 1 configuration error, 2 bad command line.
+// Exit status: 0 no fall, 3 fell, 1 configuration error, 2 bad command line. (`--direct`, the
+// controller without HAL and supervisor, was removed: it is refused with a message.)
 #include <cstdio>
 #include <exception>
 #include <fstream>
@@ -34,8 +35,8 @@ int main(int argc, char** argv) {
   app.add_option("--report", report_file, "write the JSON report to this file (default: stdout)");
   app.add_option("--log", log_file, "write a per-cycle CSV log to this file");
   app.add_flag("--no-timings", no_timings, "omit wall-clock fields (for comparing runs)");
-  app.add_flag("--direct", run_options.direct,
-               "call the controller directly (no HAL, drives or supervisor) instead of the daemon runtime");
+  bool direct = false;
+  app.add_flag("--direct", direct, "removed: every run goes through the daemon runtime");
   app.add_option("--daemon-config", daemon_config,
                  "daemon configuration for the runtime path (default: ../comand/sim.yaml next to the scenario)")
       ->check(CLI::ExistingFile);
@@ -44,6 +45,11 @@ int main(int argc, char** argv) {
   std::string log_level = "warn";
   app.add_option("--log-level", log_level, "daemon log level on stderr (trace .. off)");
   CLI11_PARSE(app, argc, argv);
+  if (direct) {
+    std::cerr << "coman-scenario: --direct was removed: every scenario runs through the daemon "
+                 "runtime (HAL, emulated drives, supervisor); see docs/scenarios.md\n";
+    return 2;
+  }
   spdlog::set_default_logger(spdlog::stderr_color_mt("coman-scenario"));
   spdlog::set_level(spdlog::level::from_str(log_level));
   run_options.daemon_config = daemon_config;

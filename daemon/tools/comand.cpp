@@ -207,6 +207,19 @@ int main(int argc, char** argv) {
   }
   spdlog::info("comand: stopping");
   notifier.stopping();
+  // A walking robot is stopped and stood, then its torque ramps to zero, before the drives are
+  // disabled (a real robot would drop otherwise). Bounded: stand timeout + ramp + 1 s.
+  if (!loop->error()) {
+    rt->request_shutdown();
+    const auto bound = std::chrono::duration<double>(config.supervisor.shutdown_stand_timeout_s +
+                                                     config.supervisor.shutdown_ramp_s + 1.0);
+    const auto t_stop = std::chrono::steady_clock::now();
+    while (!rt->shutdown_done() && std::chrono::steady_clock::now() - t_stop < bound) {
+      std::this_thread::sleep_for(std::chrono::milliseconds(10));
+      rt->service();
+    }
+    if (!rt->shutdown_done()) spdlog::warn("shutdown: the robot did not come to a stand and ramp down in time");
+  }
   if (feeder) feeder->stop();
   server.stop();
   loop->stop();

@@ -1,5 +1,6 @@
 // Issue 5: COMAN stands 30 s on a 10° slope (facing up, facing down, across it), in closed loop
-// on the Bullet simulator through its sensors only. The scenario places the robot with both soles
+// on the Bullet simulator through its sensors only, through the daemon runtime
+// (daemon::ScenarioSession); the supervisor must stay standing. The scenario places the robot with both soles
 // flat on the incline and the base upright (initial.feet_on_terrain).
 #include <gtest/gtest.h>
 
@@ -8,7 +9,7 @@
 #include <cstdio>
 #include <string>
 
-#include "daemon/sim_loop.hpp"
+#include "daemon/scenario_runner.hpp"
 #include "sim/scenario.hpp"
 #include "tests/support/paths.hpp"
 
@@ -32,16 +33,15 @@ TEST_P(BalanceOnSlope, StandsThirtySecondsWithoutDriftOrTilt) {
   ASSERT_TRUE(s.initial.feet_on_terrain);
   ASSERT_EQ(s.terrain.kind, sim::TerrainSettings::Kind::slope);
   ASSERT_NEAR(std::abs(s.terrain.slope_angle_deg), 10.0, 1e-9);
-  daemon::SimLoop loop(s, control::ControllerConfig{});
-  ASSERT_EQ(loop.reset(), control::ControllerStatus::kOk);
+  daemon::ScenarioSession loop(s, control::ControllerConfig{});
   const sim::GroundTruth start = loop.truth();
   sim::GroundTruth settled = start;  // after the CoM has moved over the feet
   double max_tilt = 0.0, min_base_z = 1e9;
   int failures = 0;
   const auto ticks = static_cast<int>(std::lround(s.duration_s / s.physics.control_period_s));
   for (int k = 0; k < ticks; ++k) {
-    if (loop.cycle({}, false) != control::ControllerStatus::kOk) ++failures;
-    ASSERT_EQ(loop.sim_status(), sim::SimStatus::ok);
+    if (loop.step({}, false) != control::ControllerStatus::kOk) ++failures;
+    ASSERT_EQ(loop.state(), daemon::SupervisorState::kStanding) << "at " << k;
     const sim::GroundTruth& t = loop.truth();
     max_tilt = std::max(max_tilt, tilt_of(t.base.rotation));
     if (k >= 2000) min_base_z = std::min(min_base_z, t.base.translation[2]);
@@ -58,6 +58,7 @@ TEST_P(BalanceOnSlope, StandsThirtySecondsWithoutDriftOrTilt) {
               GetParam(), base_drift, creep, slip, max_tilt * 180.0 / M_PI, min_base_z,
               settled.base.translation[2], start.base.translation[2]);
   EXPECT_EQ(failures, 0);
+  EXPECT_FALSE(loop.left_standing_walking());
   EXPECT_LT(base_drift, 0.04);  // includes the first second's shift of the CoM over the feet
   EXPECT_LT(creep, 0.01);       // then it stays put
   EXPECT_LT(slip, 0.005);

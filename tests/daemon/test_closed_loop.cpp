@@ -1,5 +1,7 @@
 // Closed loop: the whole controller (estimator → L3 → L2 → L1) drives the Bullet COMAN through its
-// sensors only (daemon::SimLoop).
+// sensors only, through the daemon runtime (emulated drives on in-process CAN, RobotHardware,
+// supervisor) in lockstep (daemon::ScenarioSession). Every test also asserts that the supervisor
+// never left standing/walking.
 #include <gtest/gtest.h>
 
 #include <algorithm>
@@ -9,7 +11,7 @@
 #include <string>
 #include <vector>
 
-#include "daemon/sim_loop.hpp"
+#include "daemon/scenario_runner.hpp"
 #include "sim/scenario.hpp"
 #include "tests/support/alloc_counter.hpp"
 #include "tests/support/paths.hpp"
@@ -23,6 +25,10 @@ sim::Scenario scenario(const std::string& file, const std::vector<sim::Push>& pu
   return s;
 }
 
+// Largest base tilt accepted while walking: 10°, as the walking scenario tests (the robot walks
+// with a few degrees; 17-29° is a robot about to fall).
+constexpr double kMaxWalkTiltRad = 10.0 * M_PI / 180.0;
+
 double tilt_of(const sim::GroundTruth& truth) {
   const auto& q = truth.base.rotation;
   const Eigen::Quaterniond b(q[3], q[0], q[1], q[2]);
@@ -30,7 +36,7 @@ double tilt_of(const sim::GroundTruth& truth) {
 }
 
 struct Loop {
-  daemon::SimLoop sim;
+  daemon::ScenarioSession sim;  // armed and standing once constructed
   sim::GroundTruth truth;
 
   explicit Loop(const std::string& file, const std::vector<sim::Push>& pushes = {})
@@ -42,19 +48,20 @@ struct Loop {
     int failures = 0;
     const int ticks = static_cast<int>(std::lround(seconds / 0.001));
     for (int k = 0; k < ticks; ++k) {
-      if (sim.cycle(cmd, walk) != control::ControllerStatus::kOk) ++failures;
-      EXPECT_EQ(sim.sim_status(), sim::SimStatus::ok);
+      if (sim.step(cmd, walk) != control::ControllerStatus::kOk) ++failures;
       truth = sim.truth();
       min_base_z = std::min(min_base_z, truth.base.translation[2]);
       max_tilt_rad = std::max(max_tilt_rad, tilt_of(truth));
     }
+    EXPECT_FALSE(sim.left_standing_walking())
+        << "supervisor " << daemon::to_string(sim.state()) << ", fault "
+        << daemon::to_string(sim.runtime().supervisor().last_fault());
     return failures;
   }
 };
 
 TEST(ClosedLoop, ComanStandsThirtySecondsOnFlatGround) {
   Loop loop("stand_flat.yaml");
-  ASSERT_EQ(loop.sim.reset(), control::ControllerStatus::kOk);
   const double z0 = loop.truth.base.translation[2];
   const double com_x0 = loop.truth.com_m[0], com_y0 = loop.truth.com_m[1];
   double min_z = 1e9, tilt = 0;
@@ -84,8 +91,7 @@ TEST(ClosedLoop, ComanStandsThroughTenNewtonPushesFromEightDirections) {
     push.force_n = 10.0;
     push.direction = {std::cos(a), std::sin(a), 0.0};
     Loop loop("stand_flat.yaml", {push});
-    ASSERT_EQ(loop.sim.reset(), control::ControllerStatus::kOk);
-    const double z0 = loop.truth.base.translation[2];
+      const double z0 = loop.truth.base.translation[2];
     double min_z = 1e9, tilt = 0;
     EXPECT_EQ(loop.run(4.0, {}, false, min_z, tilt), 0) << "direction " << k;
     EXPECT_GT(min_z, 0.9 * z0) << "direction " << k;
@@ -96,7 +102,6 @@ TEST(ClosedLoop, ComanStandsThroughTenNewtonPushesFromEightDirections) {
 
 TEST(ClosedLoop, ComanWalksForwardAtTwentyCentimetresPerSecond) {
   Loop loop("stand_flat.yaml");
-  ASSERT_EQ(loop.sim.reset(), control::ControllerStatus::kOk);
   const double z0 = loop.truth.base.translation[2];
   double min_z = 1e9, tilt = 0;
   EXPECT_EQ(loop.run(1.0, {}, false, min_z, tilt), 0);
@@ -106,7 +111,7 @@ TEST(ClosedLoop, ComanWalksForwardAtTwentyCentimetresPerSecond) {
   std::printf("walk: mean speed %.3f m/s, steps %d, min base z %.3f (z0 %.3f), max tilt %.3f rad\n",
               speed, loop.sim.controller().gait().steps, min_z, z0, tilt);
   EXPECT_GT(min_z, 0.6 * z0);
-  EXPECT_LT(tilt, 0.5);
+  EXPECT_LT(tilt, kMaxWalkTiltRad);
   EXPECT_EQ(loop.truth.other_contact_points, 0U);
   EXPECT_NEAR(speed, 0.2, 0.04);
 }
@@ -120,7 +125,6 @@ struct WalkResult {
 WalkResult walk(const std::string& file, control::VelocityCommand cmd, double seconds,
                 const std::vector<sim::Push>& pushes = {}) {
   Loop loop(file, pushes);
-  EXPECT_EQ(loop.sim.reset(), control::ControllerStatus::kOk);
   WalkResult r;
   r.z0 = loop.truth.base.translation[2];
   r.failures += loop.run(1.0, {}, false, r.min_z, r.tilt);
@@ -141,8 +145,12 @@ WalkResult walk(const std::string& file, control::VelocityCommand cmd, double se
     unwrapped += std::remainder(now - prev, 2 * M_PI);
     prev = now;
   }
-  r.speed = std::hypot(loop.truth.com_m[0] - x0, loop.truth.com_m[1] - y0) / (seconds / 2) *
-            (loop.truth.com_m[0] - x0 >= 0 || cmd.vx_mps >= 0 ? 1.0 : -1.0);
+  // Signed: the chord's component along the heading at the start of the measurement (a robot
+  // walking backwards has a negative speed; no sign is forced).
+  const double dx = loop.truth.com_m[0] - x0, dy = loop.truth.com_m[1] - y0;
+  const double chord = std::hypot(dx, dy);
+  const double along = std::cos(yaw0) * dx + std::sin(yaw0) * dy;
+  r.speed = (along >= 0.0 ? chord : -chord) / (seconds / 2);
   r.yaw_rate = unwrapped / (seconds / 2);
   r.steps = loop.sim.controller().gait().steps;
   r.other_contacts = loop.truth.other_contact_points;
@@ -154,32 +162,28 @@ WalkResult walk(const std::string& file, control::VelocityCommand cmd, double se
   return r;
 }
 
-TEST(ClosedLoop, ControllerCycleDoesNotAllocateWhileStandingAndWalking) {
+TEST(ClosedLoop, RuntimeCycleDoesNotAllocateWhileStandingAndWalking) {
   Loop loop("stand_flat.yaml");
-  ASSERT_EQ(loop.sim.reset(), control::ControllerStatus::kOk);
+  daemon::Runtime& rt = loop.sim.runtime();
   std::size_t allocations = 0;
   for (int k = 0; k < 3000; ++k) {
-    const control::ControllerInput in = loop.sim.sense();
-    const bool walk = k >= 500;
-    control::ControllerStatus st;
+    if (k == 500) ASSERT_FALSE(rt.request_walk({0.2, 0.0, 0.1}));
     {
       test::AllocationCounter counter;
-      st = loop.sim.control(in, {0.2, 0.0, 0.1}, walk);
+      rt.cycle();
       allocations += counter.count();
     }
-    ASSERT_EQ(st, control::ControllerStatus::kOk) << "cycle " << k;
-    loop.sim.actuate();
-    ASSERT_EQ(loop.sim.sim_status(), sim::SimStatus::ok);
+    ASSERT_EQ(rt.status().controller_status, control::ControllerStatus::kOk) << "cycle " << k;
   }
-  EXPECT_GT(loop.sim.controller().gait().steps,
-            3);  // it walked: single support, MPC, swing all ran
+  EXPECT_EQ(rt.supervisor().state(), daemon::SupervisorState::kWalking);
+  EXPECT_GT(rt.controller().gait().steps, 3);  // it walked: single support, MPC, swing all ran
   EXPECT_EQ(allocations, 0U) << "over 3000 cycles";
 }
 
 void expect_upright(const WalkResult& r) {
   EXPECT_EQ(r.failures, 0);
   EXPECT_GT(r.min_z, 0.6 * r.z0);
-  EXPECT_LT(r.tilt, 0.3);
+  EXPECT_LT(r.tilt, kMaxWalkTiltRad);
   EXPECT_EQ(r.other_contacts, 0U);
 }
 

@@ -9,6 +9,8 @@
 // shared machine or a TCG VM (software-emulated CPU, ~5-20x slower) cannot meet 1 kHz:
 //  - supervisor.deadline_miss_streak 100000 (the maximum): every cycle overruns in the VM, which
 //    the shipped 50 would rightly turn into damping. Overruns are still counted and reported.
+//    For the same reason supervisor.deadline_window_misses 1000 (of 1000 cycles: the windowed
+//    rule off) and stall_timeout_s 10 (TCG stalls of 150 ms would trip the shipped 0.25 s).
 //  - read_timeout_us 100000 (the maximum): coman-sim answers a SYNC after its physics step, which
 //    takes milliseconds under TCG on a loaded host (cycles of 35 ms, stalls of 150 ms measured);
 //    the shipped 600 us would make nearly every cycle incomplete.
@@ -201,6 +203,8 @@ class HilVcan : public ::testing::Test {
     set_line(c, "bus_plan", (dir_ / "bus_plan.yaml").string());
     set_line(c, "read_timeout_us", "100000");
     replace_once(c, "deadline_miss_streak: 50", "deadline_miss_streak: 100000");
+    replace_once(c, "deadline_window_misses: 100", "deadline_window_misses: 1000");
+    replace_once(c, "stall_timeout_s: 0.25", "stall_timeout_s: 10");
     // The hold delay above is the shipped arm ramp: coman-sim drops the robot at full torque.
     if (c.find("arm_ramp_s: 0.5") == std::string::npos)
       throw std::runtime_error("hil_vcan.yaml: expected supervisor arm_ramp_s: 0.5");

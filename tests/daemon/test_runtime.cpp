@@ -125,7 +125,8 @@ TEST(Runtime, WalkRequestsAreValidated) {
 }
 
 // A fault appears on the bus in cycle k: the same cycle already commands damping torques.
-void expect_damping_in_event_cycle(Runtime& rt, hal::HalEventKind kind, int max_cycles) {
+void expect_damping_in_event_cycle(Runtime& rt, hal::HalEventKind kind, int max_cycles,
+                                   FaultCause cause) {
   const std::uint64_t before = rt.hardware().event_count(kind);
   int n = 0;
   while (n < max_cycles && rt.hardware().event_count(kind) == before) {
@@ -135,7 +136,7 @@ void expect_damping_in_event_cycle(Runtime& rt, hal::HalEventKind kind, int max_
   }
   ASSERT_GT(rt.hardware().event_count(kind), before) << hal::to_string(kind) << " never came";
   EXPECT_EQ(rt.supervisor().state(), S::kDamping);
-  EXPECT_EQ(rt.supervisor().last_fault(), FaultCause::kHalFault);
+  EXPECT_EQ(rt.supervisor().last_fault(), cause) << to_string(rt.supervisor().last_fault());
   const double lim = rt.config().damping.max_torque_nm;
   for (const double t : rt.commanded_torque()) EXPECT_LE(std::abs(t), lim + 1e-12);
 }
@@ -145,14 +146,14 @@ TEST(Runtime, DriveFaultDampsWithinOneCycle) {
   arm(rt);
   run_until(rt, [] { return false; }, 200);
   rt.drives()->drive(3).inject_fault(0x2310);  // over-current on a knee
-  expect_damping_in_event_cycle(rt, hal::HalEventKind::kDriveFault, 10);
+  expect_damping_in_event_cycle(rt, hal::HalEventKind::kDriveFault, 10, FaultCause::kDriveFault);
 }
 
 TEST(Runtime, SilencedNodeDampsWhenDeclaredLost) {
   Runtime rt(sim_config(), lockstep());
   arm(rt);
   rt.drives()->drive(7).faults.silent = true;
-  expect_damping_in_event_cycle(rt, hal::HalEventKind::kNodeLost, 100);
+  expect_damping_in_event_cycle(rt, hal::HalEventKind::kNodeLost, 100, FaultCause::kNodeLost);
 }
 
 TEST(Runtime, QpFailureStreakDampsExactlyAtTheLimit) {

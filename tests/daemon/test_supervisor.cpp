@@ -242,6 +242,74 @@ TEST(Supervisor, StepAllocatesNothing) {
   EXPECT_EQ(counter.count(), 0u);
 }
 
+TEST(Supervisor, EstopIsHonouredDuringInit) {
+  Fixture f;
+  SupervisorInput e;
+  e.estop_request = true;
+  EXPECT_EQ(f.step(e), S::kEstop);
+  EXPECT_EQ(f.sup.last_fault(), FaultCause::kEstopRequest);
+  f.sup.boot_done(true, 0);  // a boot finishing later does not leave estop
+  EXPECT_EQ(f.sup.state(), S::kEstop);
+}
+
+TEST(Supervisor, HalFaultConditionNamesItsCauseAndBlocksReArm) {
+  Fixture f;
+  f.arm();
+  SupervisorInput h;
+  h.hal_cause = FaultCause::kHeartbeatTimeout;
+  EXPECT_EQ(f.step(h), S::kDamping);
+  EXPECT_EQ(f.sup.last_fault(), FaultCause::kHeartbeatTimeout);
+  h.reset_request = true;  // the condition is still present
+  EXPECT_EQ(f.step(h), S::kDamping);
+  SupervisorInput r;
+  r.reset_request = true;  // gone
+  EXPECT_EQ(f.step(r), S::kArming);
+}
+
+TEST(Supervisor, WindowedDeadlineRuleCountsScatteredMisses) {
+  SupervisorLimits l;
+  l.deadline_window_cycles = 100;
+  l.deadline_window_misses = 10;
+  Fixture f(l);
+  f.arm();
+  // One miss every 12 cycles: at most 9 in any 100, never trips.
+  for (int i = 0; i < 1000; ++i) {
+    SupervisorInput in;
+    in.overrun = i % 12 == 0;
+    ASSERT_EQ(f.step(in), S::kStanding) << i;
+  }
+  // Every other cycle: the 10th miss within the window trips it, long before any streak would.
+  int n = 0;
+  while (f.sup.state() == S::kStanding && n < 100) {
+    SupervisorInput in;
+    in.overrun = n % 2 == 0;
+    f.step(in);
+    ++n;
+  }
+  EXPECT_EQ(f.sup.state(), S::kDamping);
+  EXPECT_EQ(f.sup.last_fault(), FaultCause::kDeadlineWindow);
+  EXPECT_LE(n, 19);
+}
+
+TEST(Supervisor, StallBeyondTheTimeoutDamps) {
+  Fixture f;
+  f.arm();
+  SupervisorInput in;
+  in.stall_s = 0.9 * f.limits.stall_timeout_s;
+  EXPECT_EQ(f.step(in), S::kStanding);
+  in.stall_s = 3.0;
+  EXPECT_EQ(f.step(in), S::kDamping);
+  EXPECT_EQ(f.sup.last_fault(), FaultCause::kStall);
+}
+
+TEST(Supervisor, RuntimeFaultLatchesDamping) {
+  Fixture f;
+  f.arm();
+  f.sup.fault(FaultCause::kInvalidTorque, f.cycle);
+  EXPECT_EQ(f.sup.state(), S::kDamping);
+  EXPECT_EQ(f.sup.last_fault(), FaultCause::kInvalidTorque);
+}
+
 TEST(Supervisor, LimitsAreValidated) {
   SupervisorLimits l;
   l.max_tilt_deg = 0.0;
@@ -251,6 +319,15 @@ TEST(Supervisor, LimitsAreValidated) {
   EXPECT_THROW(Supervisor{l}, std::invalid_argument);
   l = {};
   l.arm_ramp_s = -1.0;
+  EXPECT_THROW(Supervisor{l}, std::invalid_argument);
+  l = {};
+  l.deadline_window_misses = l.deadline_window_cycles + 1;
+  EXPECT_THROW(Supervisor{l}, std::invalid_argument);
+  l = {};
+  l.stall_timeout_s = 0.0;
+  EXPECT_THROW(Supervisor{l}, std::invalid_argument);
+  l = {};
+  l.arm_timeout_s = 0.0;
   EXPECT_THROW(Supervisor{l}, std::invalid_argument);
 }
 

@@ -9,7 +9,6 @@
 #include <string>
 
 #include "daemon/scenario_runner.hpp"
-#include "daemon/sim_loop.hpp"
 #include "sim/scenario.hpp"
 #include "tests/support/paths.hpp"
 
@@ -48,6 +47,9 @@ TEST_P(WalkingScenario, DoesNotFallAndTracksTheCommandedSpeed) {
   EXPECT_DOUBLE_EQ(r.sim_time_s, s.duration_s);
   EXPECT_EQ(r.qp_failures, 0U);
   EXPECT_EQ(r.estimator_failures, 0U);
+  // The supervisor stayed in standing/walking: no damping episode.
+  EXPECT_FALSE(r.left_standing_walking) << r.supervisor_state;
+  EXPECT_TRUE(r.damping_episodes.empty()) << r.damping_episodes.front().cause;
   EXPECT_LT(r.max_tilt_deg, 10.0);
   // Within 20 % of the command; when turning, vx is the heading-frame speed along the arc.
   EXPECT_NEAR(r.mean_vx_mps, c.vx, 0.2 * std::abs(c.vx));
@@ -90,8 +92,7 @@ INSTANTIATE_TEST_SUITE_P(
 // restart backwards and stop again.
 TEST(WalkingScenarios, StartsStopsAndChangesCommandMidWalk) {
   const sim::Scenario s = load("walk_start_stop.yaml");
-  daemon::SimLoop loop(s, control::ControllerConfig{});
-  ASSERT_EQ(loop.reset(), control::ControllerStatus::kOk);
+  daemon::ScenarioSession loop(s, control::ControllerConfig{});
   const double dt = s.physics.control_period_s;
   const auto ticks = static_cast<int>(std::lround(s.duration_s / dt));
   struct Mark {
@@ -110,9 +111,10 @@ TEST(WalkingScenarios, StartsStopsAndChangesCommandMidWalk) {
     const double t = k * dt;
     const sim::VelocityCommand c = sim::command_at(s.command, t);
     const bool walk = std::abs(c.vx_m_s) + std::abs(c.vy_m_s) + std::abs(c.wz_rad_s) > 1e-3;
-    if (loop.cycle({c.vx_m_s, c.vy_m_s, c.wz_rad_s}, walk) != control::ControllerStatus::kOk)
+    if (loop.step({c.vx_m_s, c.vy_m_s, c.wz_rad_s}, walk) != control::ControllerStatus::kOk)
       ++failures;
-    ASSERT_EQ(loop.sim_status(), sim::SimStatus::ok);
+    ASSERT_FALSE(loop.left_standing_walking())
+        << "supervisor " << daemon::to_string(loop.state()) << " at " << t;
     const sim::GroundTruth& tr = loop.truth();
     ASSERT_EQ(tr.other_contact_points, 0U) << "fell at " << t;
     ASSERT_GT(tr.base.translation[2], 0.4) << "fell at " << t;
