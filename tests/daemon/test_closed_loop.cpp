@@ -165,9 +165,15 @@ WalkResult walk(const std::string& file, control::VelocityCommand cmd, double se
 TEST(ClosedLoop, RuntimeCycleDoesNotAllocateWhileStandingAndWalking) {
   Loop loop("stand_flat.yaml");
   daemon::Runtime& rt = loop.sim.runtime();
+  // Bullet builds its contact manifolds in the first steps after the gantry releases the robot
+  // (simulator, not daemon code): let them settle, then count from standing through the start of
+  // the walk and 2.5 s of walking.
+  for (int k = 0; k < 200; ++k) rt.cycle();
   std::size_t allocations = 0;
   for (int k = 0; k < 3000; ++k) {
-    if (k == 500) ASSERT_FALSE(rt.request_walk({0.2, 0.0, 0.1}));
+    if (k == 500) {
+      ASSERT_FALSE(rt.request_walk({0.2, 0.0, 0.1}));
+    }
     {
       test::AllocationCounter counter;
       rt.cycle();

@@ -7,6 +7,7 @@
 #include <gtest/gtest.h>
 
 #include <cmath>
+#include <cstdio>
 #include <limits>
 
 #include "daemon/runtime.hpp"
@@ -98,7 +99,8 @@ TEST(RuntimeFaults, MissingHeartbeatDampsAndRefusesReArmUntilItIsBack) {
   rt.drives()->drive(4).faults.heartbeat_stopped = true;
   // 250 ms heartbeat timeout (coman_sim.yaml), producer every 100 ms.
   const int n = expect_damping(rt, FaultCause::kHeartbeatTimeout, 500);
-  EXPECT_LE(n, 360);
+  std::printf("heartbeat stopped: damping after %d cycles\n", n);
+  EXPECT_LE(n, 260);  // 250 ms timeout after the last heartbeat, which came at most 100 ms before
   EXPECT_EQ(rt.status().hal_fault, FaultCause::kHeartbeatTimeout);
   EXPECT_EQ(rt.status().hal_fault_joint, 4);
   // The timeout event fired once; the condition persists: no re-arm while it lasts.
@@ -346,6 +348,8 @@ TEST(RuntimeFaults, ShutdownStopsStandsThenRampsTheTorqueDown) {
       EXPECT_GT(max_tau, 5.0);  // still carrying the robot
     }
   }
+  std::printf("shutdown from walking at 0.2 m/s: done after %d cycles (%.3f s)\n", n,
+              n * rt.config().period_s);
   EXPECT_TRUE(rt.shutdown_done()) << n << " cycles";
   EXPECT_TRUE(stood);
   EXPECT_EQ(rt.status().shutdown, ShutdownPhase::kDone);
