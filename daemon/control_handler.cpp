@@ -72,7 +72,14 @@ json status_json(const Runtime& rt) {
   j["estimate"] = {{"com", s.com},
                    {"com_velocity", s.com_velocity},
                    {"base_rpy_deg", {s.base_rpy[0] * deg, s.base_rpy[1] * deg, s.base_rpy[2] * deg}},
-                   {"tilt_deg", s.tilt_deg}};
+                   {"tilt_deg", s.tilt_deg},
+                   {"valid", s.estimate_valid}};
+  j["hal_fault"] = {{"cause", to_string(s.hal_fault)}, {"joint", s.hal_fault_joint}};
+  j["arm"] = {{"pending", s.arm_pending},
+              {"blocker", to_string(s.arm_blocker)},
+              {"joint", s.arm_blocker_joint},
+              {"refused", s.arm_refused}};
+  j["shutdown"] = to_string(s.shutdown);
   j["torque_scale"] = s.torque_scale;
   j["timing_us"] = {{"cycle", s.cycle_us},
                     {"estimator", s.timings.estimator_us},
@@ -82,6 +89,9 @@ json status_json(const Runtime& rt) {
                    {"qp_failures", s.qp_failures},
                    {"estimator_failures", s.estimator_failures},
                    {"hal_incomplete_cycles", s.hal_incomplete_cycles},
+                   {"held_cycles", s.held_cycles},
+                   {"invalid_torques", s.invalid_torques},
+                   {"max_stall_s", s.max_stall_s},
                    {"params_applied", s.params_applied}};
   if (const auto t = rt.telemetry_stats()) {
     j["telemetry"] = {{"file", t->current_file.string()},

@@ -117,6 +117,13 @@ BusPlan parse_bus_plan(const std::string& yaml_text, const std::string& source) 
          "more than heartbeat_producer_ms (" + std::to_string(plan.heartbeat_producer_ms) + ")");
   }
   plan.rpdo_timeout_ms = get_int(root, "rpdo_timeout_ms", "", source, 1, 65535, &d.rpdo_timeout_ms);
+  plan.master_heartbeat_ms = get_int(root, "master_heartbeat_ms", "", source, 0, 65535, &d.master_heartbeat_ms);
+  plan.master_heartbeat_timeout_ms =
+      get_int(root, "master_heartbeat_timeout_ms", "", source, 0, 65535, &d.master_heartbeat_timeout_ms);
+  if (plan.master_heartbeat_ms > 0 && plan.master_heartbeat_timeout_ms <= plan.master_heartbeat_ms) {
+    fail(source, "master_heartbeat_timeout_ms", std::to_string(plan.master_heartbeat_timeout_ms),
+         "more than master_heartbeat_ms (" + std::to_string(plan.master_heartbeat_ms) + ")");
+  }
   plan.tpdo_miss_limit = get_int(root, "tpdo_miss_limit", "", source, 1, 1000, &d.tpdo_miss_limit);
   plan.sdo_timeout_ms = get_int(root, "sdo_timeout_ms", "", source, 1, 10000, &d.sdo_timeout_ms);
   plan.boot_timeout_ms = get_int(root, "boot_timeout_ms", "", source, 1, 60000, &d.boot_timeout_ms);
@@ -245,6 +252,11 @@ std::vector<BusBudget> budgets(const BusPlan& plan) {
     add(j.bus, j.rate_divider, j.phase, protocol::drive_pdos(plan.buses[static_cast<std::size_t>(j.bus)].fd()));
   }
   if (plan.imu.present) add(plan.imu.bus, plan.imu.rate_divider, plan.imu.phase, protocol::imu_pdos(plan.buses[static_cast<std::size_t>(plan.imu.bus)].fd()));
+  if (plan.master_heartbeat_ms > 0) {
+    for (std::size_t i = 0; i < plan.buses.size(); ++i) {
+      out[i].average_s += frame_time(plan.buses[i], false, 1) * period * 1000.0 / plan.master_heartbeat_ms;
+    }
+  }
   return out;
 }
 

@@ -46,6 +46,11 @@ struct BusPlan {
   int heartbeat_producer_ms = 100;    // 0x1017 of every node
   int heartbeat_timeout_ms = 250;     // consumer: node lost if silent this long
   int rpdo_timeout_ms = 20;           // drive faults (EMCY 0x8250) without RPDO this long
+  // The master's own heartbeat (node protocol::kMasterNodeId) every this many ms on every bus;
+  // 0 = none. Each drive consumes it (0x1016) and reacts after master_heartbeat_timeout_ms of
+  // silence as its abort-connection option 0x6007 says (fault, EMCY 0x8130).
+  int master_heartbeat_ms = 0;
+  int master_heartbeat_timeout_ms = 0;
   int tpdo_miss_limit = 5;            // consecutive missed TPDO deadlines before the node is lost
   int sdo_timeout_ms = 50;
   int boot_timeout_ms = 2000;         // NMT reset to boot-up message

@@ -45,6 +45,11 @@ inline constexpr std::uint32_t kDeviceTypeImu = 0x00000000;  // no standard prof
 inline constexpr std::uint16_t kDeviceType = 0x1000;
 inline constexpr std::uint16_t kErrorRegister = 0x1001;
 inline constexpr std::uint16_t kProducerHeartbeat = 0x1017;  // uint16, ms
+inline constexpr std::uint16_t kConsumerHeartbeat = 0x1016;  // sub 1: uint32 node << 16 | ms
+// Drive reaction to a lost master heartbeat (CiA 402 abort connection option code, int16):
+// 0 none, 1 fault, 2 disable voltage, 3 quick stop.
+inline constexpr std::uint16_t kAbortConnectionOption = 0x6007;
+inline constexpr std::uint8_t kMasterNodeId = 0x7F;  // the master's heartbeat: COB-ID 0x77F
 inline constexpr std::uint16_t kSyncOverflow = 0x1019;       // uint8
 inline constexpr std::uint16_t kRpdoComm = 0x1400;           // +n-1
 inline constexpr std::uint16_t kRpdoMap = 0x1600;
@@ -57,6 +62,7 @@ inline constexpr std::uint8_t kCommSyncStart = 6;
 
 // EMCY codes the emulated drives raise (and the master decodes like any other).
 inline constexpr std::uint16_t kEmcyRpdoTimeout = 0x8250;
+inline constexpr std::uint16_t kEmcyHeartbeat = 0x8130;  // life guard / heartbeat error
 inline constexpr std::uint16_t kEmcyOverCurrent = 0x2310;
 inline constexpr std::uint16_t kEmcyDriveTemperature = 0x4310;
 inline constexpr std::uint16_t kEmcyEncoder = 0x7305;

@@ -503,6 +503,15 @@ void RobotHardware::configure() {
       r(pr::kRpdoComm, pr::kCommEventTimer, static_cast<std::uint32_t>(plan_.rpdo_timeout_ms), 2);
       r(pr::kRpdoComm, pr::kCommCobId, cob, 4);
     }
+    if (n.joint >= 0 && plan_.master_heartbeat_ms > 0) {
+      // The drive watches the master: no master heartbeat for the consumer time → Fault.
+      const std::uint32_t consumer = static_cast<std::uint32_t>(pr::kMasterNodeId) << 16 |
+                                     static_cast<std::uint32_t>(plan_.master_heartbeat_timeout_ms);
+      w(pr::kConsumerHeartbeat, 1, consumer, 4);
+      w(pr::kAbortConnectionOption, 0, 1, 2);
+      r(pr::kConsumerHeartbeat, 1, consumer, 4);
+      r(pr::kAbortConnectionOption, 0, 1, 2);
+    }
     if (n.joint >= 0) {
       w(cia402::kModesOfOperation, 0, static_cast<std::uint8_t>(cia402::kModeCyclicSyncTorque), 1);
       w(cia402::kMaxTorque, 0, static_cast<std::uint32_t>(n.max_permille), 2);
@@ -594,6 +603,18 @@ CycleStatus RobotHardware::sync() noexcept {
   for (Node& n : nodes_) {
     n.received_mask = 0;
     n.expected_mask = active_in_cycle(n) ? static_cast<std::uint8_t>((1U << n.pdos.tpdo_count) - 1U) : 0;
+  }
+  // The master's heartbeat (the drives consume it, docs/can-protocol.md), before the SYNC.
+  if (plan_.master_heartbeat_ms > 0 && master_heartbeat_on_) {
+    const std::int64_t t = now();
+    if (t >= next_master_heartbeat_ns_) {
+      const CanFrame hb = co::make_heartbeat(pr::kMasterNodeId, co::NmtState::kOperational);
+      for (std::size_t b = 0; b < buses_.size(); ++b) {
+        if (buses_[b]->send(hb) == CanStatus::kWouldBlock) emit(HalEventKind::kTxDropped, static_cast<int>(b), nullptr, hb.id);
+      }
+      const std::int64_t period = static_cast<std::int64_t>(plan_.master_heartbeat_ms) * 1'000'000;
+      next_master_heartbeat_ns_ = next_master_heartbeat_ns_ + period > t ? next_master_heartbeat_ns_ + period : t + period;
+    }
   }
   const CanFrame f = co::make_sync(sync_counter_);
   CycleStatus st = CycleStatus::kOk;

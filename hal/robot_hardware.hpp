@@ -135,6 +135,8 @@ class RobotHardware {
   void request_fault_reset() noexcept;  // every drive in Fault gets a reset edge; lost flags clear on data
   void quick_stop() noexcept;           // CiA 402 quick stop on every drive
   void enable() noexcept;               // goal Operation Enabled on every drive
+  // Fault injection (tests, HIL drills): stop / resume the master's own heartbeat.
+  void set_master_heartbeat(bool on) noexcept { master_heartbeat_on_ = on; }
 
   [[nodiscard]] bool poll_event(HalEvent& out) noexcept;
   [[nodiscard]] std::uint64_t event_count(HalEventKind k) const noexcept {
@@ -209,6 +211,8 @@ class RobotHardware {
   std::uint8_t sync_counter_ = 0;  // 1..240 of the current cycle
   bool configured_ = false;
   bool active_ = false;
+  bool master_heartbeat_on_ = true;
+  std::int64_t next_master_heartbeat_ns_ = 0;
 };
 
 }  // namespace comand::hal

@@ -10,6 +10,8 @@ cycle_rate_hz: 1000
 heartbeat_producer_ms: 100
 heartbeat_timeout_ms: 250
 rpdo_timeout_ms: 20
+master_heartbeat_ms: 10           # the master's heartbeat (node 127, COB-ID 0x77F) on every bus
+master_heartbeat_timeout_ms: 50   # drives: 0x1016 consumer time; 0x6007 = 1: Fault without it
 tpdo_miss_limit: 5
 sdo_timeout_ms: 50
 boot_timeout_ms: 2000

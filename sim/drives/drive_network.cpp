@@ -1,5 +1,7 @@
 #include "sim/drives/drive_network.hpp"
 
+#include "hal/protocol.hpp"
+
 #include <stdexcept>
 #include <string>
 
@@ -92,7 +94,8 @@ std::size_t DriveNetwork::poll(std::int64_t now_ns, std::chrono::nanoseconds wai
         on_sync(i, counter, now_ns);
         continue;
       }
-      if (f.id == co::kNmtCobId) {
+      // NMT and the master's heartbeat (consumed by every node, 0x1016) go to every node.
+      if (f.id == co::kNmtCobId || f.id == 0x700U + hal::protocol::kMasterNodeId) {
         for (EmulatedNode* n : b.by_id) {
           if (n != nullptr) n->on_frame(f, now_ns);
         }

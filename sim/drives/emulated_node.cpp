@@ -42,6 +42,8 @@ void EmulatedNode::reset_communication() noexcept {
   rpdo_map_ = {};
   rpdo_pending_ = false;
   rpdo_monitoring_ = false;
+  consumer_ = 0;
+  consumer_seen_ = false;
 }
 
 void EmulatedNode::power_on(std::int64_t now_ns) noexcept {
@@ -80,6 +82,11 @@ void EmulatedNode::on_frame(const CanFrame& f, std::int64_t now_ns) noexcept {
   }
   if (f.id == co::sdo_rx_cob_id(id_)) {
     if (nmt_ != co::NmtState::kStopped) handle_sdo(f);
+    return;
+  }
+  if (consumer_ != 0 && f.id == 0x700U + ((consumer_ >> 16) & 0x7FU) && f.len >= 1) {
+    consumer_seen_ = true;
+    consumer_last_ns_ = now_ns;
     return;
   }
   if ((rpdo_comm_.cob_id & co::kPdoInvalid) == 0 && f.id == (rpdo_comm_.cob_id & 0x7FF)) {
@@ -167,6 +174,13 @@ void EmulatedNode::poll(std::int64_t now_ns) noexcept {
     next_heartbeat_ns_ += period;
     if (next_heartbeat_ns_ <= now_ns) next_heartbeat_ns_ = now_ns + period;
   }
+  const std::uint32_t consumer_ms = consumer_ & 0xFFFFU;
+  if (consumer_seen_ && consumer_ms > 0 && operational() &&
+      now_ns - consumer_last_ns_ > static_cast<std::int64_t>(consumer_ms) * 1'000'000) {
+    consumer_seen_ = false;  // re-armed by the next heartbeat
+    ++counters_.heartbeats_lost;
+    on_heartbeat_lost();
+  }
   if (rpdo_monitoring_ && rpdo_comm_.event_timer_ms > 0 && operational() &&
       now_ns - last_rpdo_ns_ > static_cast<std::int64_t>(rpdo_comm_.event_timer_ms) * 1'000'000) {
     rpdo_monitoring_ = false;  // re-armed by the next RPDO
@@ -224,6 +238,17 @@ std::uint32_t EmulatedNode::read_object(std::uint16_t index, std::uint8_t sub, s
   if (index == pr::kErrorRegister) return one(error_register_, 1);
   if (index == pr::kProducerHeartbeat) return one(heartbeat_ms_, 2);
   if (index == pr::kSyncOverflow) return one(sync_overflow_, 1);
+  if (index == pr::kConsumerHeartbeat) {
+    if (sub == 0) {
+      value = 1;
+      size = 1;
+      return 0;
+    }
+    if (sub != 1) return ab::kNoSubindex;
+    value = consumer_;
+    size = 4;
+    return 0;
+  }
   if (index == pr::kRpdoComm || index == pr::kTpdoComm || index == pr::kTpdoComm + 1 ||
       index == pr::kTpdoComm + 2) {
     const bool tpdo = index != pr::kRpdoComm;
@@ -287,6 +312,13 @@ std::uint32_t EmulatedNode::write_object(std::uint16_t index, std::uint8_t sub, 
     heartbeat_ms_ = static_cast<std::uint16_t>(value);
     return 0;
   }
+  if (index == pr::kConsumerHeartbeat) {
+    if (sub == 0) return ab::kReadOnly;
+    if (sub != 1) return ab::kNoSubindex;
+    consumer_ = value & 0x007FFFFFU;
+    consumer_seen_ = false;
+    return 0;
+  }
   if (index == pr::kSyncOverflow) {
     if (value == 1 || value > 240) return ab::kValueRange;
     sync_overflow_ = static_cast<std::uint8_t>(value);
@@ -342,6 +374,7 @@ void EmulatedDrive::on_reset_app() noexcept {
   controlword_ = pending_cw_ = 0;
   target_permille_ = pending_target_ = 0;
   max_permille_ = 1000;
+  abort_option_ = 1;
   applied_nm_ = 0.0;
   was_fault_ = false;
   error_register_ = 0;
@@ -360,6 +393,10 @@ void EmulatedDrive::inject_fault(std::uint16_t emcy_code) noexcept {
 }
 
 void EmulatedDrive::on_rpdo_timeout() noexcept { fault(pr::kEmcyRpdoTimeout, 0x10); }
+
+void EmulatedDrive::on_heartbeat_lost() noexcept {
+  if (abort_option_ == 1) fault(pr::kEmcyHeartbeat, 0x10);
+}
 
 void EmulatedDrive::update_torque() noexcept {
   if (!sm_.torque_enabled() || mode_ != cia::kModeCyclicSyncTorque) {
@@ -451,6 +488,10 @@ std::uint32_t EmulatedDrive::read_app(std::uint16_t index, std::uint8_t sub, std
       value = static_cast<std::uint32_t>(std::lround(scaling_.rated_torque_nm * 1000.0));
       size = 4;
       return 0;
+    case pr::kAbortConnectionOption:
+      value = static_cast<std::uint16_t>(abort_option_);
+      size = 2;
+      return 0;
     default: return ab::kNoObject;
   }
 }
@@ -474,6 +515,12 @@ std::uint32_t EmulatedDrive::write_app(std::uint16_t index, std::uint8_t sub, st
       if (value > 32767) return ab::kValueRange;
       max_permille_ = static_cast<std::uint16_t>(value);
       return 0;
+    case pr::kAbortConnectionOption: {
+      const auto v = static_cast<std::int16_t>(static_cast<std::uint16_t>(value));
+      if (v != 0 && v != 1) return ab::kValueRange;  // 2 (disable voltage), 3 (quick stop): not emulated
+      abort_option_ = v;
+      return 0;
+    }
     case cia::kStatusword: case cia::kModesOfOperationDisplay: case cia::kPositionActual:
     case cia::kVelocityActual: case cia::kMotorRatedTorque: case cia::kTorqueActual:
       return ab::kReadOnly;

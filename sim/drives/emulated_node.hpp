@@ -32,6 +32,7 @@ struct NodeCounters {
   std::uint64_t rpdo_length_errors = 0;
   std::uint64_t emcys_sent = 0;
   std::uint64_t heartbeats_sent = 0;
+  std::uint64_t heartbeats_lost = 0;  // consumer timeouts (0x1016)
   std::uint64_t boots = 0;
   std::uint64_t syncs = 0;
 };
@@ -76,6 +77,8 @@ class EmulatedNode {
   virtual void on_reset_app() noexcept {}
   // Called when RPDO deadline monitoring expires.
   virtual void on_rpdo_timeout() noexcept {}
+  // Called when the consumed heartbeat (0x1016) stopped for its consumer time.
+  virtual void on_heartbeat_lost() noexcept {}
 
   void send_emcy(std::uint16_t code, std::uint8_t error_register) noexcept;
   bool send(const hal::CanFrame& f) noexcept;
@@ -108,6 +111,10 @@ class EmulatedNode {
   bool rpdo_pending_ = false;
   bool rpdo_monitoring_ = false;
   std::int64_t last_rpdo_ns_ = 0;
+  // Heartbeat consumer (0x1016 sub 1): the master's heartbeat, monitored from its first arrival.
+  std::uint32_t consumer_ = 0;  // node << 16 | time_ms; 0 = off
+  bool consumer_seen_ = false;
+  std::int64_t consumer_last_ns_ = 0;
   bool powered_ = false;
   NodeCounters counters_;
 
@@ -143,6 +150,7 @@ class EmulatedDrive final : public EmulatedNode {
   void on_sync_app(bool new_rpdo) noexcept override;
   void on_reset_app() noexcept override;
   void on_rpdo_timeout() noexcept override;
+  void on_heartbeat_lost() noexcept override;
 
  private:
   void fault(std::uint16_t code, std::uint8_t reg) noexcept;
@@ -159,6 +167,7 @@ class EmulatedDrive final : public EmulatedNode {
   std::uint16_t max_permille_ = 1000;
   double applied_nm_ = 0.0;
   bool was_fault_ = false;
+  std::int16_t abort_option_ = 1;  // 0x6007: 0 none, 1 fault (2, 3 are refused by this emulation)
 };
 
 // IMU node: orientation, angular velocity and acceleration TPDOs (docs/can-protocol.md).

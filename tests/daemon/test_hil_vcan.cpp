@@ -23,7 +23,8 @@
 //    incomplete (a VM stall) the controller is reset from zero joint angles and the supervisor
 //    damps on tilt at once (seen in the VM; reported, daemon/runtime.cpp is not this test's).
 //  - bus plan copy with rpdo_timeout_ms 2000, heartbeat_producer_ms 500, heartbeat_timeout_ms
-//    5000, boot_timeout_ms 10000, sdo_timeout_ms 1000: these deadlines are wall-clock (the master
+//    5000, master_heartbeat_timeout_ms 5000, boot_timeout_ms 10000, sdo_timeout_ms 1000: these
+//    deadlines are wall-clock (the master
 //    writes them to the drives by SDO at boot); a VM stall of tens of ms would trip them.
 // Simulated time is counted in control cycles: coman-sim steps physics once per SYNC, so comand's
 // status cycle/time_s is the simulated time (sim_time_s is only filled by the in-process backend).
@@ -184,6 +185,7 @@ class HilVcan : public ::testing::Test {
     std::string p = read(plan);
     set_line(p, "heartbeat_producer_ms", "500");
     set_line(p, "heartbeat_timeout_ms", "5000");
+    set_line(p, "master_heartbeat_timeout_ms", "5000");
     set_line(p, "rpdo_timeout_ms", "2000");
     set_line(p, "sdo_timeout_ms", "1000");
     set_line(p, "boot_timeout_ms", "10000");

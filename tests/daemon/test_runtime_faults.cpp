@@ -10,6 +10,7 @@
 #include <cstdio>
 #include <limits>
 
+#include "daemon/control_handler.hpp"
 #include "daemon/runtime.hpp"
 #include "hal/canopen.hpp"
 #include "hal/cia402.hpp"
@@ -106,6 +107,13 @@ TEST(RuntimeFaults, MissingHeartbeatDampsAndRefusesReArmUntilItIsBack) {
   // The timeout event fired once; the condition persists: no re-arm while it lasts.
   expect_reset_refused(rt, ArmBlocker::kHalFault);
   EXPECT_EQ(rt.status().arm_blocker_joint, 4);
+  // `comanctl status` says why.
+  const nlohmann::json j = status_json(rt);
+  EXPECT_EQ(j["arm"]["refused"], true);
+  EXPECT_EQ(j["arm"]["blocker"], "hal_fault");
+  EXPECT_EQ(j["arm"]["joint"], 4);
+  EXPECT_EQ(j["hal_fault"]["cause"], "heartbeat_timeout");
+  EXPECT_EQ(j["estimate"]["valid"], true);
   rt.drives()->drive(4).faults.heartbeat_stopped = false;
   run(rt, 150);  // the next heartbeat clears the condition
   EXPECT_EQ(rt.status().hal_fault, FaultCause::kNone);
@@ -318,6 +326,37 @@ TEST(RuntimeFaults, StatusShowsALiveEstimateWhileDamping) {
                        std::abs(later.tilt_deg - at_fault.tilt_deg) * 0.01;
   EXPECT_GT(moved, 0.02) << "com z " << at_fault.com[2] << " -> " << later.com[2] << ", tilt "
                          << at_fault.tilt_deg << " -> " << later.tilt_deg;
+}
+
+// The drives watch the master (0x1016 consumer, 0x6007 = fault): when its heartbeat stops while
+// RPDOs still arrive, every drive faults within master_heartbeat_timeout_ms.
+TEST(RuntimeFaults, DrivesFaultWhenTheMasterHeartbeatStops) {
+  Runtime rt(sim_config(), lockstep());
+  arm(rt);
+  const hal::BusPlan& plan = rt.bus_plan();
+  ASSERT_GT(plan.master_heartbeat_ms, 0);
+  rt.hardware().set_master_heartbeat(false);
+  const int bound = plan.master_heartbeat_timeout_ms + plan.master_heartbeat_ms + 2;
+  int n = 0;
+  auto all_faulted = [&] {
+    for (std::size_t j = 0; j < rt.drives()->drive_count(); ++j) {
+      if (rt.drives()->drive(j).state() != hal::cia402::State::kFault) return false;
+    }
+    return true;
+  };
+  while (n < bound && !all_faulted()) {
+    rt.cycle();
+    ++n;
+  }
+  std::printf("master heartbeat stopped: every drive in Fault after %d cycles\n", n);
+  EXPECT_TRUE(all_faulted()) << n << " cycles";
+  for (std::size_t j = 0; j < rt.drives()->drive_count(); ++j) {
+    EXPECT_EQ(rt.drives()->drive(j).applied_torque_nm(), 0.0) << j;
+    EXPECT_GE(rt.drives()->drive(j).counters().heartbeats_lost, 1u) << j;
+  }
+  rt.cycle();
+  EXPECT_EQ(rt.supervisor().state(), S::kDamping);
+  EXPECT_EQ(rt.supervisor().last_fault(), FaultCause::kDriveFault);
 }
 
 TEST(RuntimeFaults, ShutdownStopsStandsThenRampsTheTorqueDown) {
