@@ -12,7 +12,8 @@ period_s: 0.001
 read_timeout_us: 600
 realtime: {priority: 80, cpu: -1, lock_memory: true}
 supervisor: {max_tilt_deg: 40, qp_failure_streak: 5, estimator_failure_streak: 5, deadline_miss_streak: 50, arm_ramp_s: 0.5, auto_arm: true,
-             deadline_window_cycles: 1000, deadline_window_misses: 100, stall_timeout_s: 0.25}
+             deadline_window_cycles: 1000, deadline_window_misses: 100, stall_timeout_s: 0.25,
+             shutdown_stand_timeout_s: 5.0, shutdown_ramp_s: 1.0}
 damping: {kd_nm_s_rad: 2.0, max_torque_nm: 10.0}
 control_socket: {path: /run/comand/comand.sock, mode: 0660}
 telemetry: {enabled: true, directory: /var/log/comand, decimation: 10}

@@ -15,6 +15,9 @@
 # hold_release_delay_s  SYNC time from the first torque to the release: the master's arm ramp
 #                       (config/comand/hil_vcan.yaml supervisor.arm_ramp_s), so the robot is let go
 #                       at full torque
+# free_run_after_s      no SYNC for this long (s): the physics keeps real time by itself with the
+#                       drives' torques (0 once they fault on the RPDO deadline / master
+#                       heartbeat), so a dead comand lets the robot fall; 0 = physics only on SYNC
 scenario: ../scenarios/stand_flat.yaml
 bus_plan: ../hal/coman_sim.yaml
 # Default: the plan's own interfaces, vcan0 (legs_a) .. vcan4 (upper); written out so the
@@ -29,3 +32,4 @@ log_level: info
 status_period_s: 10
 hold_until_enabled: true
 hold_release_delay_s: 0.5
+free_run_after_s: 0   # off here: under a TCG VM comand's SYNC gaps reach 150 ms

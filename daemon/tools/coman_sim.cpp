@@ -66,6 +66,7 @@ struct SimConfig {
   double status_period_s = 10.0;  // periodic status line; 0 = none
   bool hold_until_enabled = false;  // physics frozen until the master has armed (HoldPort)
   double hold_release_delay_s = 0.0;  // SYNC time between the first torque and the release
+  double free_run_after_s = 0.0;  // no SYNC this long: physics keeps real time by itself; 0 = off
 };
 
 [[noreturn]] void fail_key(const fs::path& file, const std::string& key, const std::string& what) {
@@ -111,10 +112,10 @@ SimConfig load_sim_config(const fs::path& file) {
   if (!root.IsMap())
     throw std::runtime_error(file.string() + ": expected a map at the top level, got " +
                              show(root));
-  static constexpr std::array<const char*, 7> kKeys{"scenario",        "bus_plan",
+  static constexpr std::array<const char*, 8> kKeys{"scenario",        "bus_plan",
                                                     "interfaces",      "log_level",
                                                     "status_period_s", "hold_until_enabled",
-                                                    "hold_release_delay_s"};
+                                                    "hold_release_delay_s", "free_run_after_s"};
   for (const auto& kv : root) {
     const std::string k = kv.first.as<std::string>();
     bool known = false;
@@ -180,6 +181,18 @@ SimConfig load_sim_config(const fs::path& file) {
                "expected a number in [0, 60] s (SYNC time from the first torque to the release), "
                "got " + show(n));
     c.hold_release_delay_s = v;
+  }
+  if (const YAML::Node n = root["free_run_after_s"]) {
+    double v = -1.0;
+    try {
+      if (n.IsScalar()) v = n.as<double>();
+    } catch (const YAML::Exception&) {
+    }
+    if (!n.IsScalar() || !std::isfinite(v) || v < 0.0 || v > 60.0)
+      fail_key(file, "free_run_after_s",
+               "expected a number in [0, 60] s (no SYNC this long: the physics runs on in real "
+               "time; 0 = only on SYNC), got " + show(n));
+    c.free_run_after_s = v;
   }
   return c;
 }
@@ -437,6 +450,7 @@ int main(int argc, char** argv) {
     const std::vector<comand::hal::CanTransport*> buses = comand::hal::raw(transports);
     comand::sim::DriveNetwork net(plan, buses, hold);
     hold.attach(&net);
+    net.set_free_run_after(static_cast<std::int64_t>(std::llround(cfg.free_run_after_s * 1e9)));
 
     if (rt_priority > 0) {
       if (::mlockall(MCL_CURRENT | MCL_FUTURE) != 0)

@@ -56,6 +56,8 @@ void DriveNetwork::advance() noexcept {
 
 void DriveNetwork::on_sync(std::size_t bus, std::uint8_t counter, std::int64_t now_ns) noexcept {
   Bus& b = buses_[bus];
+  last_sync_ns_ = now_ns;
+  free_next_ns_ = 0;
   if (b.synced) advance();  // a new cycle began before every bus saw the last one (silent bus)
   if (!sampled_) {
     physics_.sample(samples_, imu_sample_);
@@ -110,6 +112,18 @@ std::size_t DriveNetwork::poll(std::int64_t now_ns, std::chrono::nanoseconds wai
   }
   for (auto& d : drives_) d->poll(now_ns);
   if (imu_) imu_->poll(now_ns);
+  if (free_run_after_ns_ > 0 && last_sync_ns_ != 0 && now_ns - last_sync_ns_ > free_run_after_ns_) {
+    const auto period_ns = static_cast<std::int64_t>(period_s_ * 1e9 + 0.5);
+    if (free_next_ns_ == 0) free_next_ns_ = now_ns;
+    // Real time, but never a burst of more than 100 periods after a stall of this process.
+    if (now_ns - free_next_ns_ > 100 * period_ns) free_next_ns_ = now_ns - 100 * period_ns;
+    while (free_next_ns_ <= now_ns) {
+      advance();
+      ++free_run_steps_;
+      free_next_ns_ += period_ns;
+      for (auto& d : drives_) d->poll(free_next_ns_);
+    }
+  }
   return handled;
 }
 

@@ -34,6 +34,13 @@ class DriveNetwork {
   [[nodiscard]] EmulatedImu* imu() noexcept { return imu_.get(); }
   // Physics periods advanced so far.
   [[nodiscard]] std::uint64_t steps() const noexcept { return steps_; }
+  // Keep real time without SYNC: once a SYNC has been seen and then none for after_ns, poll()
+  // advances the physics by itself, one period per period of now_ns, with the torques the drives
+  // apply (0 once they faulted: a dead master lets the robot fall). 0 = off (default: physics
+  // advances only on SYNC). Configuration time.
+  void set_free_run_after(std::int64_t after_ns) noexcept { free_run_after_ns_ = after_ns; }
+  // Periods advanced without SYNC so far.
+  [[nodiscard]] std::uint64_t free_run_steps() const noexcept { return free_run_steps_; }
   // SYNC frames with a bad length or counter (CiA 301 EMCY 0x8240 in a real node), ignored.
   [[nodiscard]] std::uint64_t bad_syncs() const noexcept { return bad_syncs_; }
 
@@ -59,6 +66,10 @@ class DriveNetwork {
   bool sampled_ = false;
   std::uint64_t steps_ = 0;
   std::uint64_t bad_syncs_ = 0;
+  std::int64_t free_run_after_ns_ = 0;
+  std::int64_t last_sync_ns_ = 0;  // 0: no SYNC seen yet
+  std::int64_t free_next_ns_ = 0;  // next free-run step; 0: not free running
+  std::uint64_t free_run_steps_ = 0;
 };
 
 }  // namespace comand::sim

@@ -11,6 +11,8 @@
 //    the shipped 50 would rightly turn into damping. Overruns are still counted and reported.
 //    For the same reason supervisor.deadline_window_misses 1000 (of 1000 cycles: the windowed
 //    rule off) and stall_timeout_s 10 (TCG stalls of 150 ms would trip the shipped 0.25 s).
+//  - supervisor.shutdown_ramp_s 0: SIGTERM stands the robot, then ramps the torque to zero; with
+//    the shipped 1 s the released robot sinks before coman-sim reports where it is.
 //  - read_timeout_us 100000 (the maximum): coman-sim answers a SYNC after its physics step, which
 //    takes milliseconds under TCG on a loaded host (cycles of 35 ms, stalls of 150 ms measured);
 //    the shipped 600 us would make nearly every cycle incomplete.
@@ -156,6 +158,14 @@ class Process {
     return exit_code_;
   }
   [[nodiscard]] std::string log() const { return read(log_); }
+  // SIGKILL now (a crashed daemon), reaped.
+  void kill_now() {
+    if (pid_ > 0) {
+      ::kill(pid_, SIGKILL);
+      ::waitpid(pid_, nullptr, 0);
+      pid_ = -1;
+    }
+  }
 
  private:
   fs::path log_;
@@ -198,6 +208,15 @@ class HilVcan : public ::testing::Test {
         << "interfaces: {legs_a: vcan0, legs_b: vcan1, legs_c: vcan2, legs_d: vcan3, upper: vcan4}\n"
         << "log_level: info\nstatus_period_s: 5\n"
         << "hold_until_enabled: true\nhold_release_delay_s: " << kArmRampS << "\n";
+    // The same with the physics running on without SYNC (a dead comand lets the robot fall) and
+    // a status line every second. 1 s: above the VM's SYNC gaps (150 ms measured).
+    std::ofstream(dir_ / "coman_sim_free.yaml")
+        << read(dir_ / "coman_sim.yaml") << "free_run_after_s: 1\n";
+    {
+      std::string t = read(dir_ / "coman_sim_free.yaml");
+      set_line(t, "status_period_s", "1");
+      std::ofstream(dir_ / "coman_sim_free.yaml") << t;
+    }
 
     std::string c = read(comand::test::source_dir() / "config/comand/hil_vcan.yaml");
     for (std::size_t at = c.find(": ../"); at != std::string::npos; at = c.find(": ../"))
@@ -207,6 +226,9 @@ class HilVcan : public ::testing::Test {
     replace_once(c, "deadline_miss_streak: 50", "deadline_miss_streak: 100000");
     replace_once(c, "deadline_window_misses: 100", "deadline_window_misses: 1000");
     replace_once(c, "stall_timeout_s: 0.25", "stall_timeout_s: 10");
+    // SIGTERM ramps the torque to zero before disabling the drives (docs/safety-faults.md): the
+    // robot then sinks. The test checks where the walk left it, so no ramp here.
+    replace_once(c, "shutdown_ramp_s: 1.0", "shutdown_ramp_s: 0");
     // The hold delay above is the shipped arm ramp: coman-sim drops the robot at full torque.
     if (c.find("arm_ramp_s: 0.5") == std::string::npos)
       throw std::runtime_error("hil_vcan.yaml: expected supervisor arm_ramp_s: 0.5");
@@ -394,6 +416,70 @@ TEST_F(HilVcan, StandWalkTenSecondsAtPointTwoAndStopWithoutFault) {
               final_status["counters"].value("hal_incomplete_cycles", 0ULL),
               final_status["counters"].value("qp_failures", 0ULL),
               final_status["timing_us"].dump().c_str(), st[0].str().c_str(), g[0].str().c_str());
+}
+
+// comand is killed (SIGKILL) mid-walk: every drive ends in Fault (RPDO deadline, master
+// heartbeat) with zero torque, and coman-sim, keeping real time without SYNC, lets the robot fall.
+TEST_F(HilVcan, KilledMidWalkTheDrivesFaultAndTheRobotFalls) {
+  sim_ = std::make_unique<Process>(bin("coman-sim"),
+                                   std::vector<std::string>{"--config", (dir_ / "coman_sim_free.yaml").string()},
+                                   dir_ / "coman_sim.log");
+  ASSERT_TRUE(sim_->wait_for("coman-sim ready", 300s)) << logs();
+  comand_ = std::make_unique<Process>(
+      bin("comand"),
+      std::vector<std::string>{"--config", (dir_ / "comand.yaml").string(), "--socket", socket_.string(),
+                               "--telemetry-dir", (dir_ / "telemetry").string(), "--no-realtime"},
+      dir_ / "comand.log");
+  ASSERT_TRUE(comand_->wait_for("comand: running", 300s)) << logs();
+  nlohmann::json s;
+  ASSERT_TRUE(poll_until([](const nlohmann::json& j) { return j.value("cycle", 0) >= 200; }, s, "200 cycles"))
+      << logs();
+  ASSERT_EQ(ctl("reset").status, 0) << logs();
+  ASSERT_TRUE(poll_until([](const nlohmann::json& j) { return j.value("state", "") == "standing"; }, s,
+                         "standing"))
+      << logs();
+  const double t_standing = s.value("time_s", 0.0);
+  ASSERT_TRUE(poll_until([&](const nlohmann::json& j) { return j.value("time_s", 0.0) >= t_standing + 1.0; },
+                         s, "one second of standing"))
+      << logs();
+  ASSERT_EQ(ctl("walk --vx " + std::to_string(kWalkVx)).status, 0) << logs();
+  ASSERT_TRUE(poll_until([](const nlohmann::json& j) { return j.value("state", "") == "walking"; }, s,
+                         "walking"))
+      << logs();
+  const double t_walk = s.value("time_s", 0.0);
+  ASSERT_TRUE(poll_until([&](const nlohmann::json& j) { return j.value("time_s", 0.0) >= t_walk + 2.0; }, s,
+                         "2 s of walking"))
+      << logs();
+  ASSERT_EQ(s.value("state", ""), "walking") << s.dump() << logs();
+
+  comand_->kill_now();
+  // coman-sim's status lines: the base height, once a second, now advancing without SYNC.
+  const std::regex base_re("base at \\(([-0-9.]+), ([-0-9.]+), ([-0-9.]+)\\) m");
+  auto last_base_z = [&] {
+    const std::string log = sim_->log();
+    double z = 1e9;
+    for (std::sregex_iterator it(log.begin(), log.end(), base_re), end; it != end; ++it) {
+      z = std::stod((*it)[3].str());
+    }
+    return z;
+  };
+  const double z_walking = last_base_z();
+  bool fell = false;
+  for (int i = 0; i < 600 && !fell && sim_->running(); ++i) {  // bound: 10 min of a slow VM
+    fell = last_base_z() < 0.25;
+    if (!fell) std::this_thread::sleep_for(1s);
+  }
+  const int sim_rc = sim_->terminate(120s);
+  const std::string sim_log = sim_->log();
+  EXPECT_EQ(sim_rc, 0) << sim_log;
+  EXPECT_TRUE(fell) << "base z " << last_base_z() << " (walking: " << z_walking << ")\n" << sim_log;
+  // Every drive in Fault (the RPDO deadline of the test's plan copy, 2 s) and so zero torque.
+  std::smatch m;
+  ASSERT_TRUE(std::regex_search(sim_log, m, std::regex("drives enabled ([0-9]+), in fault ([0-9]+)"))) << sim_log;
+  EXPECT_EQ(m[1].str(), "0") << sim_log;
+  EXPECT_EQ(m[2].str(), "23") << sim_log;
+  std::printf("HIL kill: base z %.3f while walking, %.3f at the end; %s\n", z_walking, last_base_z(),
+              m[0].str().c_str());
 }
 
 }  // namespace

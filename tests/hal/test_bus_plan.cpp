@@ -124,6 +124,8 @@ void expect_error(const std::string& yaml, const std::string& key, const std::st
 }
 
 TEST(BusPlan, ErrorsNameFileKeyValueAndExpectation) {
+  expect_error(plan_yaml(kClassic, joint("a", 1), "master_heartbeat_ms: 10\nmaster_heartbeat_timeout_ms: 10\n"),
+               "master_heartbeat_timeout_ms", "more than master_heartbeat_ms");
   expect_error(plan_yaml(kClassic, joint("a", 1) + joint("b", 1)), "joints[1].node", "not used by another node");
   expect_error(plan_yaml(kClassic, joint("a", 1, "nope")), "joints[0].bus", "'nope'");
   expect_error(plan_yaml(kClassic, joint("a", 128)), "joints[0].node", "[1, 127]");

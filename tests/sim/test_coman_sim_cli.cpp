@@ -197,6 +197,8 @@ TEST(ComanSimCli, WrongTypesExitOneNamingKeyAndValue) {
       {good_keys() + "hold_until_enabled: maybe\n", "hold_until_enabled", "'maybe'"},
       {good_keys() + "hold_release_delay_s: -1\n", "hold_release_delay_s", "'-1'"},
       {good_keys() + "hold_release_delay_s: [1]\n", "hold_release_delay_s", "a list"},
+      {good_keys() + "free_run_after_s: -0.1\n", "free_run_after_s", "'-0.1'"},
+      {good_keys() + "free_run_after_s: fast\n", "free_run_after_s", "'fast'"},
       {"scenario: [a, b]\nbus_plan: " + plan_path() + "\n", "scenario", "a list"},
       {"scenario: " + scenario_path() + "\n", "bus_plan", "missing"},
   };

@@ -410,6 +410,45 @@ TEST_F(FaultInjection, ALateTpdoIsNotTakenAsTheNextCyclesSample) {
   EXPECT_GT(every_cycle, 0);
 }
 
+// A dead master (no SYNC, no RPDO, no heartbeat): with free run on, the emulated robot keeps real
+// time, every drive faults (RPDO deadline and master heartbeat) and applies zero torque.
+TEST_F(FaultInjection, DeadMasterLetsTheDrivesFaultAndThePhysicsRunOn) {
+  for (int c = 0; c < 20; ++c) EXPECT_EQ(cycle(), hal::CycleStatus::kOk);
+  rig->net->set_free_run_after(5 * kPeriodNs);
+  const std::uint64_t steps0 = rig->net->steps();
+  for (int k = 0; k < 200; ++k) {  // the master is gone: only time passes
+    rig->t_ns += kPeriodNs;
+    (void)rig->net->poll(rig->t_ns);
+  }
+  EXPECT_GE(rig->net->steps() - steps0, 190u);  // 200 ms, minus the 5 ms before free run
+  EXPECT_GE(rig->net->free_run_steps(), 190u);
+  for (std::size_t j = 0; j < rig->net->drive_count(); ++j) {
+    // Fault Reaction Active (it completes to Fault at the drive's next SYNC): torque off.
+    const hal::cia402::State st = rig->net->drive(j).state();
+    EXPECT_TRUE(st == hal::cia402::State::kFaultReactionActive || st == hal::cia402::State::kFault)
+        << j << ": " << hal::cia402::to_string(st);
+    EXPECT_EQ(rig->net->drive(j).applied_torque_nm(), 0.0) << j;
+  }
+}
+
+// The master stops its heartbeat but keeps cycling: the drives' consumer (0x1016, 0x6007 = 1)
+// faults every drive after master_heartbeat_timeout_ms although RPDOs keep coming.
+TEST_F(FaultInjection, DrivesFaultWhenOnlyTheMasterHeartbeatStops) {
+  ASSERT_GT(rig->plan.master_heartbeat_ms, 0);
+  for (int c = 0; c < 20; ++c) EXPECT_EQ(cycle(), hal::CycleStatus::kOk);
+  rig->hw->set_master_heartbeat(false);
+  int cycles = 0;
+  const int bound = rig->plan.master_heartbeat_timeout_ms + rig->plan.master_heartbeat_ms + 2;
+  while (cycles < bound && n(HalEventKind::kDriveFault) < rig->plan.joints.size()) {
+    (void)cycle();
+    ++cycles;
+  }
+  EXPECT_EQ(n(HalEventKind::kDriveFault), rig->plan.joints.size()) << cycles << " cycles";
+  for (std::size_t j = 0; j < rig->net->drive_count(); ++j) {
+    EXPECT_GE(rig->net->drive(j).counters().heartbeats_lost, 1u) << j;
+  }
+}
+
 TEST_F(FaultInjection, BusOffAndRestart) {
   master_end(1).inject_bus_state(hal::BusState::kBusOff);
   EXPECT_EQ(cycle(), hal::CycleStatus::kFault);
