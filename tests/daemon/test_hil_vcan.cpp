@@ -9,8 +9,9 @@
 // shared machine or a TCG VM (software-emulated CPU, ~5-20x slower) cannot meet 1 kHz:
 //  - supervisor.deadline_miss_streak 100000 (the maximum): every cycle overruns in the VM, which
 //    the shipped 50 would rightly turn into damping. Overruns are still counted and reported.
-//    For the same reason supervisor.deadline_window_misses 1000 (of 1000 cycles: the windowed
-//    rule off) and stall_timeout_s 10 (TCG stalls of 150 ms would trip the shipped 0.25 s).
+//    For the same reason supervisor.deadline_window_cycles/misses 100000/100000 (the windowed rule
+//    as lenient as the streak) and stall_timeout_s 10 (TCG stalls of 150 ms would trip the
+//    shipped 0.25 s).
 //  - supervisor.shutdown_ramp_s 0: SIGTERM stands the robot, then ramps the torque to zero; with
 //    the shipped 1 s the released robot sinks before coman-sim reports where it is.
 //  - read_timeout_us 100000 (the maximum): coman-sim answers a SYNC after its physics step, which
@@ -224,7 +225,8 @@ class HilVcan : public ::testing::Test {
     set_line(c, "bus_plan", (dir_ / "bus_plan.yaml").string());
     set_line(c, "read_timeout_us", "100000");
     replace_once(c, "deadline_miss_streak: 50", "deadline_miss_streak: 100000");
-    replace_once(c, "deadline_window_misses: 100", "deadline_window_misses: 1000");
+    replace_once(c, "deadline_window_cycles: 1000, deadline_window_misses: 100",
+                 "deadline_window_cycles: 100000, deadline_window_misses: 100000");
     replace_once(c, "stall_timeout_s: 0.25", "stall_timeout_s: 10");
     // SIGTERM ramps the torque to zero before disabling the drives (docs/safety-faults.md): the
     // robot then sinks. The test checks where the walk left it, so no ramp here.
