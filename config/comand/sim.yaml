@@ -20,7 +20,7 @@ supervisor:
   auto_arm: true
   deadline_window_cycles: 1000  # windowed rule: 100 misses among the last 1000 cycles damp
   deadline_window_misses: 100
-  stall_timeout_s: 0.25         # a cycle starting this late damps (this VM's host stalls reach 0.1 s)
+  stall_timeout_s: 1.0          # a cycle starting this late damps (shared VMs under load stall for 0.1-0.5 s)
   arm_timeout_s: 2.0            # a reset whose drives are not ready by then is refused (reason in status)
   shutdown_stand_timeout_s: 5.0 # SIGTERM: stop walking and stand within this, then
   shutdown_ramp_s: 1.0          # ramp the torque to zero over this
