@@ -4,6 +4,7 @@
 
 #include <algorithm>
 #include <chrono>
+#include <cmath>
 #include <cstdio>
 #include <stdexcept>
 #include <thread>
@@ -30,6 +31,7 @@ const char* to_string(HalEventKind k) noexcept {
     case HalEventKind::kRxOverflow: return "rx overflow";
     case HalEventKind::kTxDropped: return "tx dropped";
     case HalEventKind::kMalformedFrame: return "malformed frame";
+    case HalEventKind::kInvalidTorque: return "invalid torque";
     case HalEventKind::kCount: break;
   }
   return "?";
@@ -139,6 +141,7 @@ HardwareState RobotHardware::make_state() const {
   s.torque_nm.assign(n, 0.0);
   s.fresh.assign(n, 0);
   s.valid.assign(n, 0);
+  s.current.assign(n, 0);
   s.drive_state.assign(n, cia402::State::kUnknown);
   return s;
 }
@@ -235,6 +238,7 @@ void RobotHardware::handle_frame(int bus, const CanFrame& f) noexcept {
         return;
       }
       n.last_emcy = e;
+      n.emcy_active = e.error_code != 0;
       if (e.error_code != 0) emit(HalEventKind::kEmcy, bus, &n, e.error_code | (static_cast<std::uint32_t>(e.error_register) << 16));
       return;
     }
@@ -262,6 +266,7 @@ void RobotHardware::handle_frame(int bus, const CanFrame& f) noexcept {
       }
       if (s == co::NmtState::kBootUp) {
         n.booted = true;
+        n.emcy_active = false;
         if (active_) emit(HalEventKind::kNodeRebooted, bus, &n, 0);
         n.nmt = co::NmtState::kPreOperational;
         return;
@@ -498,6 +503,15 @@ void RobotHardware::configure() {
       r(pr::kRpdoComm, pr::kCommEventTimer, static_cast<std::uint32_t>(plan_.rpdo_timeout_ms), 2);
       r(pr::kRpdoComm, pr::kCommCobId, cob, 4);
     }
+    if (n.joint >= 0 && plan_.master_heartbeat_ms > 0) {
+      // The drive watches the master: no master heartbeat for the consumer time → Fault.
+      const std::uint32_t consumer = static_cast<std::uint32_t>(pr::kMasterNodeId) << 16 |
+                                     static_cast<std::uint32_t>(plan_.master_heartbeat_timeout_ms);
+      w(pr::kConsumerHeartbeat, 1, consumer, 4);
+      w(pr::kAbortConnectionOption, 0, 1, 2);
+      r(pr::kConsumerHeartbeat, 1, consumer, 4);
+      r(pr::kAbortConnectionOption, 0, 1, 2);
+    }
     if (n.joint >= 0) {
       w(cia402::kModesOfOperation, 0, static_cast<std::uint8_t>(cia402::kModeCyclicSyncTorque), 1);
       w(cia402::kMaxTorque, 0, static_cast<std::uint32_t>(n.max_permille), 2);
@@ -590,6 +604,18 @@ CycleStatus RobotHardware::sync() noexcept {
     n.received_mask = 0;
     n.expected_mask = active_in_cycle(n) ? static_cast<std::uint8_t>((1U << n.pdos.tpdo_count) - 1U) : 0;
   }
+  // The master's heartbeat (the drives consume it, docs/can-protocol.md), before the SYNC.
+  if (plan_.master_heartbeat_ms > 0 && master_heartbeat_on_) {
+    const std::int64_t t = now();
+    if (t >= next_master_heartbeat_ns_) {
+      const CanFrame hb = co::make_heartbeat(pr::kMasterNodeId, co::NmtState::kOperational);
+      for (std::size_t b = 0; b < buses_.size(); ++b) {
+        if (buses_[b]->send(hb) == CanStatus::kWouldBlock) emit(HalEventKind::kTxDropped, static_cast<int>(b), nullptr, hb.id);
+      }
+      const std::int64_t period = static_cast<std::int64_t>(plan_.master_heartbeat_ms) * 1'000'000;
+      next_master_heartbeat_ns_ = next_master_heartbeat_ns_ + period > t ? next_master_heartbeat_ns_ + period : t + period;
+    }
+  }
   const CanFrame f = co::make_sync(sync_counter_);
   CycleStatus st = CycleStatus::kOk;
   for (std::size_t b = 0; b < buses_.size(); ++b) {
@@ -648,6 +674,7 @@ CycleStatus RobotHardware::read(HardwareState& out) noexcept {
       }
       out.fresh[j] = fresh ? 1 : 0;
       out.valid[j] = (!n.lost && n.state != cia402::State::kUnknown) ? 1 : 0;
+      out.current[j] = (out.valid[j] != 0 && n.misses == 0) ? 1 : 0;
       out.drive_state[j] = n.state;
       if (n.state == cia402::State::kFault || n.state == cia402::State::kFaultReactionActive) fault = true;
     } else {
@@ -660,7 +687,9 @@ CycleStatus RobotHardware::read(HardwareState& out) noexcept {
         n.state = cia402::State::kOperationEnabled;  // the IMU has no CiA 402 state: marks "data seen"
       }
       out.imu_fresh = fresh;
-      out.imu_valid = !n.lost && n.state != cia402::State::kUnknown;
+      // An IMU that reported an error keeps sending, but its data must not be used.
+      out.imu_valid = !n.lost && n.state != cia402::State::kUnknown && !n.emcy_active;
+      if (n.emcy_active) fault = true;
     }
     if (n.lost || n.heartbeat_timed_out) fault = true;
   }
@@ -678,7 +707,9 @@ CycleStatus RobotHardware::write(std::span<const double> torque_nm) noexcept {
     const auto j = static_cast<std::size_t>(n.joint);
     const std::uint16_t cw = n.seq.next(n.state);
     std::int16_t tq = 0;
-    if (n.state == cia402::State::kOperationEnabled && j < torque_nm.size()) {
+    if (j < torque_nm.size() && !std::isfinite(torque_nm[j])) {
+      emit(HalEventKind::kInvalidTorque, n.bus, &n, 0);
+    } else if (n.state == cia402::State::kOperationEnabled && j < torque_nm.size()) {
       tq = std::clamp(n.scaling.torque_permille(torque_nm[j]), static_cast<std::int16_t>(-n.max_permille), n.max_permille);
     }
     CanFrame f;
@@ -703,6 +734,30 @@ CycleStatus RobotHardware::write(std::span<const double> torque_nm) noexcept {
     }
   }
   return st;
+}
+
+HalFaultStatus RobotHardware::fault_status() const noexcept {
+  HalFaultStatus f;
+  auto mark = [&f](bool& flag, const Node& n) {
+    if (!f.any()) f.joint = n.joint >= 0 ? static_cast<std::int16_t>(n.joint) : kImuJoint;
+    flag = true;
+  };
+  if (!active_) return f;
+  for (const Node& n : nodes_) {
+    if (n.joint >= 0 && (n.state == cia402::State::kFault || n.state == cia402::State::kFaultReactionActive)) {
+      mark(f.drive_fault, n);
+    }
+    if (n.lost) mark(f.node_lost, n);
+    if (n.heartbeat_timed_out) mark(f.heartbeat_timeout, n);
+    if (n.joint < 0 && n.emcy_active) mark(f.imu_fault, n);
+  }
+  for (std::uint8_t b : bus_off_) {
+    if (b != 0) {
+      if (!f.any()) f.joint = -1;
+      f.bus_off = true;
+    }
+  }
+  return f;
 }
 
 void RobotHardware::request_fault_reset() noexcept {

@@ -1,10 +1,11 @@
-// coman-scenario SCENARIO.yaml [--seed N] [--report FILE] [--log FILE] [--direct]: runs a scenario
+// coman-scenario SCENARIO.yaml [--seed N] [--report FILE] [--log FILE]: runs a scenario
 // headless, as fast as the machine allows, through the daemon runtime (emulated drives on
 // in-process CAN, RobotHardware, supervisor, controller) and prints (or writes) the JSON report.
-// With --dump-qp DIR it instead runs the direct path (controller + simulator, no HAL) and writes
-// the whole-body QP of every --dump-every-th cycle as DIR/wbc_<cycle>.qps (the QPS format that
-// coman-qp reads), then prints a summary JSON.
-// Exit status: 0 no fall, 3 fell, 1 configuration error, 2 bad command line.
+// With --dump-qp DIR it also writes the whole-body QP of every --dump-every-th cycle as
+// DIR/wbc_<cycle>.qps (the QPS format that coman-qp reads), then prints a summary JSON instead of
+// the report. Both go through the daemon runtime.
+// Exit status: 0 no fall, 3 fell, 1 configuration error, 2 bad command line. (`--direct`, the
+// controller without HAL and supervisor, was removed: it is refused with a message.)
 #include <cmath>
 #include <cstdio>
 #include <exception>
@@ -21,7 +22,6 @@
 #include "control/params.hpp"
 #include "control/qp/qps_reader.hpp"
 #include "daemon/scenario_runner.hpp"
-#include "daemon/sim_loop.hpp"
 
 namespace {
 
@@ -30,9 +30,7 @@ namespace {
 int dump_qps(const comand::sim::Scenario& scenario, const comand::control::ControllerConfig& config,
              const std::filesystem::path& dir, int every, int first, int max_files) {
   std::filesystem::create_directories(dir);
-  comand::daemon::SimLoop loop(scenario, config);
-  if (loop.reset() != comand::control::ControllerStatus::kOk)
-    throw std::runtime_error("scenario '" + scenario.name + "': the controller could not start from the initial state");
+  comand::daemon::ScenarioSession loop(scenario, config);
   const double dt = scenario.physics.control_period_s;
   const auto ticks = static_cast<long>(std::llround(scenario.duration_s / dt));
   int written = 0;
@@ -41,9 +39,8 @@ int dump_qps(const comand::sim::Scenario& scenario, const comand::control::Contr
   for (; k < ticks && written < max_files; ++k) {
     const comand::sim::VelocityCommand c = comand::sim::command_at(scenario.command, static_cast<double>(k) * dt);
     const bool walk = std::abs(c.vx_m_s) + std::abs(c.vy_m_s) + std::abs(c.wz_rad_s) > 1e-3;
-    const comand::control::ControllerStatus st = loop.cycle({c.vx_m_s, c.vy_m_s, c.wz_rad_s}, walk);
+    const comand::control::ControllerStatus st = loop.step({c.vx_m_s, c.vy_m_s, c.wz_rad_s}, walk);
     failed += st != comand::control::ControllerStatus::kOk;
-    if (loop.sim_status() != comand::sim::SimStatus::ok) break;
     if (k < first || (k - first) % every != 0) continue;
     const comand::control::qp::QpProblem& qp = loop.controller().wbc().last_problem();
     if (qp.dims().n == 0) continue;
@@ -86,8 +83,8 @@ int main(int argc, char** argv) {
   app.add_option("--report", report_file, "write the JSON report to this file (default: stdout)");
   app.add_option("--log", log_file, "write a per-cycle CSV log to this file");
   app.add_flag("--no-timings", no_timings, "omit wall-clock fields (for comparing runs)");
-  app.add_flag("--direct", run_options.direct,
-               "call the controller directly (no HAL, drives or supervisor) instead of the daemon runtime");
+  bool direct = false;
+  app.add_flag("--direct", direct, "removed: every run goes through the daemon runtime");
   app.add_option("--daemon-config", daemon_config,
                  "daemon configuration for the runtime path (default: ../comand/sim.yaml next to the scenario)")
       ->check(CLI::ExistingFile);
@@ -106,6 +103,11 @@ int main(int argc, char** argv) {
   std::string log_level = "warn";
   app.add_option("--log-level", log_level, "daemon log level on stderr (trace .. off)");
   CLI11_PARSE(app, argc, argv);
+  if (direct) {
+    std::cerr << "coman-scenario: --direct was removed: every scenario runs through the daemon "
+                 "runtime (HAL, emulated drives, supervisor); see docs/scenarios.md\n";
+    return 2;
+  }
   spdlog::set_default_logger(spdlog::stderr_color_mt("coman-scenario"));
   spdlog::set_level(spdlog::level::from_str(log_level));
   run_options.daemon_config = daemon_config;
