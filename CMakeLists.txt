@@ -43,6 +43,7 @@ add_subdirectory(control)
 add_subdirectory(hal)
 add_subdirectory(sim)
 add_subdirectory(daemon)
+add_subdirectory(campaign)
 
 if(COMAND_BUILD_TESTS)
   enable_testing()
