@@ -91,7 +91,7 @@ TEST(CampaignFile, ScenarioKeysAreCheckedByTheScenarioParser) {
   EXPECT_NE(e.find("x.yaml (run terrain.friction=99): key 'terrain.friction': value '99' out of range"), std::string::npos) << e;
   e = error_of(kHead + "axes: {terrain.frction: [0.5]}\n");
   EXPECT_NE(e.find("key 'terrain.frction': unknown key"), std::string::npos) << e;
-  e = error_of(kHead + "axes: {pushes[3].force_n: [1]}\n");
+  e = error_of(kHead + "axes:\n  pushes[3].force_n: [1]\n");
   EXPECT_NE(e.find("index 3 of 'pushes' does not exist"), std::string::npos) << e;
 }
 

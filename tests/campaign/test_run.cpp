@@ -2,8 +2,11 @@
 // interruption, determinism across runs and job counts, exports, summaries, shard merging.
 // Uses tests/data/campaign/tiny_grid.yaml: three 1.2 s runs, one of which falls.
 #include <gtest/gtest.h>
+#include <unistd.h>
 
+#include <algorithm>
 #include <filesystem>
+#include <fstream>
 #include <string>
 
 #include <nlohmann/json.hpp>
