@@ -22,6 +22,8 @@ packages=(
   libclang-rt-14-dev                         # libFuzzer and sanitizer runtimes for clang
   # HIL over real kernel SocketCAN inside a small VM (tests/hal): kernel with can/vcan modules
   qemu-system-x86 linux-image-amd64 busybox-static cpio kmod can-utils iproute2
+  # simulation campaigns (docs/campaigns.md): results database, plots, single-node Slurm test
+  libsqlite3-dev python3 python3-matplotlib slurm-wlm munge util-linux
 )
 
 missing=()

@@ -245,7 +245,7 @@ int main(int argc, char** argv) {
       s << "# Written by coman-campaign submit; each task runs one slice into its own shard.\n"
         << "set -euo pipefail\n"
         << "exec '" << self_exe().string() << "' run '" << fs::absolute(campaign_file).string() << "' \\\n"
-        << "  --db '" << d.string() << "/shard-${SLURM_ARRAY_TASK_ID}.sqlite' --slice ${SLURM_ARRAY_TASK_ID}/" << tasks
+        << "  --db '" << d.string() << "'/shard-${SLURM_ARRAY_TASK_ID}.sqlite --slice ${SLURM_ARRAY_TASK_ID}/" << tasks
         << " --jobs " << task_jobs << " --progress lines\n";
       s.close();
       if (!s) throw std::runtime_error("cannot write '" + script.string() + "'");
