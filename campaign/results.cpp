@@ -175,10 +175,11 @@ std::string summary_markdown(const Database& db, std::string limit_axis, const s
     if (const auto b = db.meta("bisect_axis")) limit_axis = *b;
     else if (std::find(names.begin(), names.end(), "push.force_n") != names.end()) limit_axis = "push.force_n";
   }
-  out << "| axis | value | runs | survived | success rate |\n|---|---|---|---|---|\n";
+  // A bisection's success rates only reflect the search path: its result is the limits table.
   const auto bisect_axis = db.meta("bisect_axis");
+  if (!bisect_axis) out << "| axis | value | runs | survived | success rate |\n|---|---|---|---|---|\n";
   for (const auto& n : names) {
-    if (bisect_axis && n == *bisect_axis) continue;  // bisection values are not conditions
+    if (bisect_axis) break;
     std::map<std::string, std::pair<std::size_t, std::size_t>> per;
     for (const auto& r : rows) {
       const auto ax = axes_of(r);
@@ -200,7 +201,7 @@ std::string summary_markdown(const Database& db, std::string limit_axis, const s
   if (!limit_axis.empty()) {
     const auto ls = limits(db, limit_axis, by);
     if (!ls.empty()) {
-      out << "\nLimits on `" << limit_axis << "` (largest survived value below the smallest that fell):\n\n|";
+      out << (bisect_axis ? "" : "\n") << "Limits on `" << limit_axis << "` (largest survived value below the smallest that fell):\n\n|";
       for (const auto& [k, v] : ls.front().group) out << ' ' << k << " |";
       out << " limit | first fall | runs |\n|";
       for (std::size_t i = 0; i < ls.front().group.size() + 3; ++i) out << "---|";

@@ -146,6 +146,21 @@ TEST(CampaignRun, ResumeDeterminismRowsExportAndMerge) {
   q = comand::test::run_command(bin + " export " + (d / "a.sqlite").string() + " --csv --no-timings");
   EXPECT_EQ(q.status, 0);
   EXPECT_EQ(q.out, csv);
+
+  // coman-plot on the same database: PNG files, and a clear error for an axis it does not have.
+  const std::string plot = (comand::test::source_dir() / "scripts/coman-plot").string();
+  const fs::path png = d / "map.png";
+  q = comand::test::run_command(plot + " map " + (d / "a.sqlite").string() + " --x push.force_n --y push.force_n --out " + png.string());
+  EXPECT_EQ(q.status, 0) << q.out;
+  std::ifstream in(png, std::ios::binary);
+  std::string magic(8, '\0');
+  in.read(magic.data(), 8);
+  EXPECT_EQ(magic, "\x89PNG\r\n\x1a\n");
+  EXPECT_GT(fs::file_size(png), 5000U);
+  q = comand::test::run_command(plot + " polar " + (d / "a.sqlite").string() + " --out " + (d / "p.png").string());
+  EXPECT_EQ(q.status, 1);
+  EXPECT_NE(q.out.find("--direction-axis 'push.direction_deg' is not an axis of this campaign (axes: push.force_n)"),
+            std::string::npos) << q.out;
   fs::remove_all(d);
 }
 
