@@ -138,15 +138,16 @@ class ProgressPrinter {
     const std::size_t left = total_ > done ? total_ - done : 0;
     std::string eta = "--";
     if (r.ran > 0) eta = format_duration(elapsed / static_cast<double>(r.ran) * static_cast<double>(left));
+    const std::string elapsed_text = format_duration(elapsed);
     const std::string of = (bisect ? "<=" : "") + std::to_string(total_);
     if (mode_ == Progress::bar) {
       const int width = 30;
       const double frac = total_ > 0 ? std::min(1.0, static_cast<double>(done) / static_cast<double>(total_)) : 1.0;
       const int fill = static_cast<int>(frac * width);
-      std::fprintf(stderr, "\r[%s%s] %zu/%s %3.0f%%  ran %zu skipped %zu fell %zu errors %zu  running %zu  ETA %s   ",
+      std::fprintf(stderr, "\r[%s%s] %zu/%s %3.0f%%  ran %zu skipped %zu fell %zu errors %zu  running %zu  %s  ETA %s   ",
                    std::string(static_cast<std::size_t>(fill), '#').c_str(),
                    std::string(static_cast<std::size_t>(width - fill), '.').c_str(), done, of.c_str(),
-                   frac * 100.0, r.ran, r.skipped, r.fell, r.errors, in_flight, eta.c_str());
+                   frac * 100.0, r.ran, r.skipped, r.fell, r.errors, in_flight, elapsed_text.c_str(), eta.c_str());
       std::fflush(stderr);
       bar_drawn_ = true;
     } else if (row != nullptr) {
@@ -155,6 +156,7 @@ class ProgressPrinter {
                    row->hash.c_str(), row->axes.c_str(), what, row->wall_time_s, eta.c_str());
     }
   }
+  [[nodiscard]] bool redraws() const { return mode_ == Progress::bar; }
   void finish() {
     if (bar_drawn_) std::fprintf(stderr, "\n");
   }
@@ -243,7 +245,9 @@ PoolResult run_pool(const Campaign& c, Database& db, const PoolOptions& o) {
     if (workers.empty()) break;
     std::vector<pollfd> pfds;
     for (const auto& [fd, w] : workers) pfds.push_back({fd, POLLIN, 0});
-    const int n = ::poll(pfds.data(), pfds.size(), -1);
+    // The bar is redrawn every second (elapsed time, ETA); lines only when a run finishes.
+    const int n = ::poll(pfds.data(), pfds.size(), progress.redraws() ? 1000 : -1);
+    if (n == 0) progress.update(result, nullptr, workers.size(), c.mode == Mode::bisect);
     if (n < 0) {
       if (errno == EINTR) continue;
       throw std::runtime_error(std::string("poll: ") + std::strerror(errno));
