@@ -23,6 +23,8 @@ packages=(
   systemd                                    # systemd-analyze verify of the units (tests/daemon)
   # HIL over real kernel SocketCAN inside a small VM (tests/hal): kernel with can/vcan modules
   qemu-system-x86 linux-image-amd64 busybox-static cpio kmod can-utils iproute2
+  # simulation campaigns (docs/campaigns.md): results database, plots, single-node Slurm test
+  libsqlite3-dev python3 python3-matplotlib slurm-wlm munge util-linux
 )
 
 missing=()
