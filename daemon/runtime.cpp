@@ -123,6 +123,7 @@ Runtime::Runtime(DaemonConfig config, RuntimeOptions options)
   q_.assign(static_cast<std::size_t>(nj), 0.0);
   qd_.assign(q_.size(), 0.0);
   tau_model_.assign(q_.size(), 0.0);
+  tau_applied_.assign(q_.size(), 0.0);
   tau_plan_.assign(plan_.joints.size(), 0.0);
   ever_fresh_.assign(plan_.joints.size(), 0);
 

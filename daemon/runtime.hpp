@@ -262,6 +262,7 @@ class Runtime {
 
   // RT-side working data.
   std::vector<double> q_, qd_, tau_model_, tau_plan_;
+  std::vector<double> tau_applied_;  // model order: what was written to the drives last cycle
   std::vector<std::uint8_t> ever_fresh_;  // per plan joint: a TPDO arrived since boot
   control::StateEstimator monitor_;       // live estimate while the controller is inactive
   control::EstimatorOutput monitor_out_;

@@ -108,6 +108,13 @@ void Runtime::build_input() noexcept {
   const auto& a = hw_state_.imu_acceleration_m_s2;
   input_.imu_angular_velocity_rad_s = {w[0], w[1], w[2]};
   input_.imu_linear_acceleration_m_s2 = {a[0], a[1], a[2]};
+  // The torques that acted since the previous sample (after ramps, damping, zeroing): the
+  // controller's contact estimator needs them, not its own command.
+  for (std::size_t j = 0; j < q_.size(); ++j) {
+    const auto p = static_cast<std::size_t>(plan_of_model_[j]);
+    tau_applied_[j] = p < tau_plan_.size() ? tau_plan_[p] : 0.0;
+  }
+  input_.applied_torque_nm = tau_applied_;
 }
 
 namespace {
