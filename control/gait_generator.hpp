@@ -78,7 +78,7 @@ struct GaitParams {
   // paper's fixed Δt.
   bool step_timing_adaptation = true;
   double min_step_fraction = 0.6;
-  double max_step_fraction = 1.25;
+  double max_step_fraction = 1.0;  // shorten only: lengthening made walking under delay 6 % faster
   double step_timing_resolution_s = 0.02;
   int step_timing_candidates = 5;
   double step_timing_weight = 1.0;  // objective units per s²

@@ -26,7 +26,7 @@ gait:
   touchdown_speed_mps: 0  # a number in [0, 2] m/s; with touchdown detection: speed at which the swing foot meets the expected ground and keeps descending after a late phase end
   step_timing_adaptation: true  # true or false; choose the time left in each step by the footstep MPC's objective (false: fixed step duration)
   min_step_fraction: 0.6  # a number in [0.25, 1]; shortest step the timing adaptation may make, as a fraction of gait.mpc.step_duration_s
-  max_step_fraction: 1.25  # a number in [1, 2]; longest step the timing adaptation may make, as a fraction of gait.mpc.step_duration_s
+  max_step_fraction: 1  # a number in [1, 2]; longest step the timing adaptation may make, as a fraction of gait.mpc.step_duration_s
   step_timing_resolution_s: 0.02  # a number in [0.001, 0.2] s; spacing of the candidate step times
   step_timing_candidates: 5  # an integer in [0, 20]; candidate step times on each side of the current one, per control cycle
   step_timing_weight: 1  # a number in [0, 1e+06] 1/s^2; penalty on changing the step time, in MPC objective units per s^2
