@@ -302,7 +302,11 @@ Campaign parse_campaign(const std::string& yaml_text, const std::string& origin,
     }
   }
   if (root["daemon_config"]) c.daemon_config = path_of("daemon_config");
-  if (root["direct"]) c.direct = root["direct"].as<bool>();
+  if (root["direct"]) {
+    // The controller-only path was retired: every run goes through the daemon runtime.
+    if (root["direct"].as<bool>())
+      fail(origin, "direct", "the direct path (controller without HAL) was removed; every run uses the daemon runtime");
+  }
   if (root["push"]) c.push = parse_push(origin, root["push"]);
   if (const YAML::Node m = root["mode"]) {
     const std::string mode = m.as<std::string>();

@@ -54,7 +54,6 @@ constexpr const char* kSeparator = "\n\x1e\n";
     control::ControllerConfig config = config_of(c, run);
     config.period_s = s.physics.control_period_s;
     daemon::ScenarioRunOptions o;
-    o.direct = c.direct;
     o.daemon_config = c.daemon_config;
     const daemon::ScenarioReport r = daemon::run_scenario(s, config, nullptr, o);
     out = "ok\n" + daemon::to_json(r, false) + kSeparator + daemon::to_json(r, true);

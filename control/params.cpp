@@ -236,6 +236,9 @@ std::vector<ParamSpec> build_specs() {
               [](Cfg& c) -> double& { return c.wbc.w_moment; });
   add<double>(v, "wbc.w_sigma", "-", 1e-3, 1e8, "cost weight of the CoM dynamics slack sigma",
               [](Cfg& c) -> double& { return c.wbc.w_sigma; });
+  add<int>(v, "wbc.qp_max_iterations", "-", 1, 100000,
+           "cap on active-set changes per whole-body QP solve (a capped solve is a failed cycle)",
+           [](Cfg& c) -> int& { return c.wbc.qp_max_iterations; });
   add<double>(v, "wbc.w_stance_slack", "-", 0.0, 1e8,
               "cost weight of the stance-foot no-slip slack that keeps the QP feasible (0: hard constraint)",
               [](Cfg& c) -> double& { return c.wbc.w_stance_slack; });

@@ -57,6 +57,10 @@ void validate(const WbcParams& p) {
   require(finite_in(p.w_moment, 1e-9, 1e3), "w_moment", p.w_moment, "in [1e-9, 1e3]");
   require(finite_in(p.w_sigma, 1e-3, 1e8), "w_sigma", p.w_sigma, "in [1e-3, 1e8]");
   require(finite_in(p.w_stance_slack, 0.0, 1e8), "w_stance_slack", p.w_stance_slack, "in [0, 1e8]");
+  if (p.qp_max_iterations < 1 || p.qp_max_iterations > 100000) {
+    throw std::invalid_argument("whole-body controller parameter 'qp_max_iterations' = " +
+                                std::to_string(p.qp_max_iterations) + ": expected in [1, 100000]");
+  }
   require(finite_in(p.w_swing, 0.0, 1e6), "w_swing", p.w_swing, "in [0, 1e6]");
   require(finite_in(p.w_swing_rotation, 0.0, 1e6), "w_swing_rotation", p.w_swing_rotation,
           "in [0, 1e6]");
@@ -136,6 +140,7 @@ WholeBodyController::WholeBodyController(const Model& model, const WbcStructure&
   q_.setZero(model.nq());
   v_.setZero(nv_);
   settings_.warm_start = true;
+  settings_.max_iterations = params_.qp_max_iterations;
 }
 
 void WholeBodyController::set_params(const WbcParams& params) {
@@ -146,6 +151,7 @@ void WholeBodyController::set_params(const WbcParams& params) {
         ": expected below the sole half size");
   }
   params_ = params;
+  settings_.max_iterations = params_.qp_max_iterations;
   for (int j = 0; j < model_.num_joints(); ++j) {
     const double e = model_.joint(j).effort_limit;
     torque_limit_(j) =

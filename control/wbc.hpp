@@ -64,6 +64,10 @@ struct WbcParams {
   // are asked to accelerate as little as possible instead of the solve failing). 0: hard
   // equality (the QP can be infeasible).
   double w_stance_slack = 1e5;
+  // Cap on active-set changes per solve (a bounded worst case per control cycle). A capped solve
+  // is a failed cycle (kQpFailed), counted by the supervisor's QP-failure streak. Over 400 QPs of
+  // a recorded walk the most any solve needed was 4 (docs/qp.md).
+  int qp_max_iterations = 50;
   double w_swing = 10.0;           // swing-foot linear acceleration tracking
   double w_swing_rotation = 10.0;  // swing-foot angular acceleration tracking
   // Upper-body posture. The joints follow q̈_u = upper_acc_kp (q_ref − q) − upper_acc_kd q̇,

@@ -281,6 +281,32 @@ TEST(WholeBodyController, StanceSlackKeepsTheQpFeasibleWhenTheFootCannotBeHeld) 
   EXPECT_LT(normal.stance_slack(), 1e-3);
 }
 
+// Issue 13: the QP work per control cycle is bounded by wbc.qp_max_iterations; a solve that needs
+// more active-set changes fails (and the supervisor counts it) instead of running on.
+TEST(WholeBodyController, IterationCapBoundsTheSolveAndFailsBeyondIt) {
+  Fixture& fx = fixture();
+  Eigen::VectorXd v = Eigen::VectorXd::Zero(fx.model.nv());
+  WbcTask task;
+  task.contact = {false, true};
+  task.com_acc = {0.0, -1.0, 0.0};
+  task.foot_acc[0] << 0.0, 0.0, 2.0, 0.0, 0.0, 0.0;
+  WbcParams p;
+  p.torque_limit_scale = 0.3;  // some limits bind: the active set changes
+  WholeBodyController wbc(fx.model, fx.structure, p);
+  ASSERT_EQ(wbc.update(fx.q_nominal, v, task, fx.upper_posture), WbcStatus::kOk);
+  const int needed = wbc.qp_info().iterations;
+  ASSERT_GE(needed, 2) << "the case must need several active-set changes";
+  p.qp_max_iterations = needed;
+  WholeBodyController enough(fx.model, fx.structure, p);
+  EXPECT_EQ(enough.update(fx.q_nominal, v, task, fx.upper_posture), WbcStatus::kOk);
+  p.qp_max_iterations = needed - 1;
+  WholeBodyController capped(fx.model, fx.structure, p);
+  EXPECT_EQ(capped.update(fx.q_nominal, v, task, fx.upper_posture), WbcStatus::kQpFailed);
+  EXPECT_EQ(capped.qp_status(), qp::QpStatus::kIterationLimit);
+  p.qp_max_iterations = 0;
+  EXPECT_THROW(WholeBodyController(fx.model, fx.structure, p), std::invalid_argument);
+}
+
 TEST(WholeBodyController, UpdateDoesNotAllocate) {
   Fixture& fx = fixture();
   WholeBodyController wbc(fx.model, fx.structure, WbcParams{});

@@ -136,7 +136,7 @@ TEST(ComandCli, BusPlanErrorsExitOne) {
   fs::remove_all(dir);
 }
 
-// sim.yaml for a live daemon: absolute paths, the deadline-miss fault disabled (so a loaded test
+// sim.yaml for a live daemon: absolute paths, the deadline-miss faults relaxed (so a loaded test
 // machine cannot trip it; real-time behaviour is measured by the jitter run, not here), gains in
 // `dir` (a copy of the shipped file), gains directories `dir` and the shipped config/controller.
 fs::path live_config(const fs::path& dir) {
@@ -154,6 +154,11 @@ fs::path live_config(const fs::path& dir) {
   text.replace(g, ge - g,
                "gains_files: {directories: [" + dir.string() + ", " +
                    (test::source_dir() / "config/controller").string() + "]}");
+  // The windowed deadline rule too: only a window in which every cycle overran damps.
+  const std::string window = "deadline_window_misses: 100";
+  const std::size_t w = text.find(window);
+  if (w == std::string::npos) throw std::runtime_error("live_config: '" + window + "' not found");
+  text.replace(w, window.size(), "deadline_window_misses: 1000");
   std::ofstream(config) << text;
   return config;
 }

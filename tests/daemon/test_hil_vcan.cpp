@@ -465,11 +465,28 @@ TEST_F(HilVcan, KilledMidWalkTheDrivesFaultAndTheRobotFalls) {
     }
     return z;
   };
+  const std::regex sim_time_re("\\(([0-9.]+) s simulated\\)");
+  auto last_sim_time = [&] {
+    const std::string log = sim_->log();
+    double t = -1.0;
+    for (std::sregex_iterator it(log.begin(), log.end(), sim_time_re), end; it != end; ++it) {
+      t = std::stod((*it)[1].str());
+    }
+    return t;
+  };
   const double z_walking = last_base_z();
   bool fell = false;
-  for (int i = 0; i < 600 && !fell && sim_->running(); ++i) {  // bound: 10 min of a slow VM
-    fell = last_base_z() < 0.25;
-    if (!fell) std::this_thread::sleep_for(1s);
+  double fall_sim_time = 0.0;
+  // Until the robot has fallen and coman-sim's free-running world has advanced 3 s more (past the
+  // drives' 2 s RPDO deadline and the master-heartbeat timeout), so that the drives' state at the
+  // stop line is the settled one, whichever of fall and fault comes first.
+  for (int i = 0; i < 600 && sim_->running(); ++i) {  // bound: 10 min of a slow VM
+    if (!fell && last_base_z() < 0.25) {
+      fell = true;
+      fall_sim_time = last_sim_time();
+    }
+    if (fell && last_sim_time() >= fall_sim_time + 3.0) break;
+    std::this_thread::sleep_for(1s);
   }
   const int sim_rc = sim_->terminate(120s);
   const std::string sim_log = sim_->log();

@@ -27,7 +27,9 @@ TEST_P(StrongPush, EverySixPushesAreSurvivedWithoutDampingOrQpFailure) {
   ASSERT_EQ(s.pushes.size(), 6U);
   for (std::size_t i = 0; i < s.pushes.size(); ++i) {
     EXPECT_NEAR(s.pushes[i].force_n * s.pushes[i].duration_s, 8.0, 1e-3);
-    if (i > 0) EXPECT_GE(s.pushes[i].start_s - s.pushes[i - 1].start_s, 3.0);
+    if (i > 0) {
+      EXPECT_GE(s.pushes[i].start_s - s.pushes[i - 1].start_s, 3.0);
+    }
   }
   const daemon::ScenarioReport r = daemon::run_scenario(s, control::ControllerConfig{});
   std::printf("%s: fell %d (%s at %.2f s), mean vx %.3f vy %.3f, steps %d, max tilt %.1f deg, "
