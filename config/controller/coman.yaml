@@ -101,6 +101,7 @@ wbc:
   w_force: 1e-05  # a number in [1e-09, 100]; cost weight of contact forces (scaled per foot by its support weight)
   w_moment: 0.001  # a number in [1e-09, 1000]; cost weight of contact moments (weak ankles)
   w_sigma: 1000  # a number in [0.001, 1e+08]; cost weight of the CoM dynamics slack sigma
+  qp_max_iterations: 50  # an integer in [1, 1e+05]; cap on active-set changes per whole-body QP solve (a capped solve is a failed cycle)
   w_stance_slack: 1e+05  # a number in [0, 1e+08]; cost weight of the stance-foot no-slip slack that keeps the QP feasible (0: hard constraint)
   w_swing: 10  # a number in [0, 1e+06]; cost weight of swing-foot linear acceleration tracking
   w_swing_rotation: 10  # a number in [0, 1e+06]; cost weight of swing-foot angular acceleration tracking
