@@ -11,6 +11,7 @@ sock=/tmp/comand/comand.sock
 ctl() { "$bin/comanctl" --socket "$sock" "$@"; }
 rt_flag=()
 [[ $(id -u) -eq 0 ]] || rt_flag=(--no-realtime)  # SCHED_FIFO and mlockall need privileges
+mkdir -p "$(dirname "$sock")"
 "$bin/comand" --config config/comand/sim.yaml --socket "$sock" "${rt_flag[@]}" --duration 120 \
   > /tmp/comand/demo-status.json 2> >(sed 's/^/[comand] /' >&2) &
 pid=$!
