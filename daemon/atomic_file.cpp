@@ -38,21 +38,11 @@ std::string random_suffix() {
   return s;
 }
 
-class Fd {
- public:
-  explicit Fd(int fd) : fd_(fd) {}
-  ~Fd() {
-    if (fd_ >= 0) ::close(fd_);
-  }
-  Fd(const Fd&) = delete;
-  Fd& operator=(const Fd&) = delete;
-  [[nodiscard]] int get() const { return fd_; }
-
- private:
-  int fd_;
-};
-
 }  // namespace
+
+UniqueFd::~UniqueFd() {
+  if (fd_ >= 0) ::close(fd_);
+}
 
 int open_directory_beneath(const std::filesystem::path& root, const std::filesystem::path& relative) {
   int fd = ::open(root.c_str(), O_RDONLY | O_DIRECTORY | O_CLOEXEC);
@@ -78,6 +68,13 @@ int open_directory_beneath(const std::filesystem::path& root, const std::filesys
     fd = next;
   }
   return fd;
+}
+
+int open_file_beneath(const std::filesystem::path& root, const std::filesystem::path& relative,
+                      int flags) {
+  const UniqueFd dir(open_directory_beneath(root, relative.parent_path()));
+  const int fd = ::openat(dir.get(), relative.filename().c_str(), flags | O_NOFOLLOW | O_CLOEXEC);
+  return fd >= 0 ? fd : -errno;
 }
 
 void write_file_atomically_at(int dir_fd, std::string_view name, std::string_view content,
@@ -121,7 +118,7 @@ void write_file_atomically(const std::filesystem::path& target, std::string_view
                            unsigned mode) {
   const std::filesystem::path dir =
       target.has_parent_path() ? target.parent_path() : std::filesystem::path(".");
-  const Fd dfd(::open(dir.c_str(), O_RDONLY | O_DIRECTORY | O_CLOEXEC));
+  const UniqueFd dfd(::open(dir.c_str(), O_RDONLY | O_DIRECTORY | O_CLOEXEC));
   if (dfd.get() < 0) {
     if (errno == ENOENT || errno == ENOTDIR) {
       throw std::runtime_error("cannot write '" + target.string() + "': directory '" +

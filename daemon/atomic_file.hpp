@@ -12,6 +12,19 @@
 
 namespace comand::daemon {
 
+// Owns a file descriptor (closed on destruction; negative: none).
+class UniqueFd {
+ public:
+  explicit UniqueFd(int fd) noexcept : fd_(fd) {}
+  ~UniqueFd();
+  UniqueFd(const UniqueFd&) = delete;
+  UniqueFd& operator=(const UniqueFd&) = delete;
+  [[nodiscard]] int get() const noexcept { return fd_; }
+
+ private:
+  int fd_;
+};
+
 // Throws std::runtime_error naming the path and the system error; the temporary file is removed
 // and the target left untouched on failure.
 void write_file_atomically(const std::filesystem::path& target, std::string_view content,
@@ -28,5 +41,13 @@ void write_file_atomically_at(int dir_fd, std::string_view name, std::string_vie
 // component and the reason.
 [[nodiscard]] int open_directory_beneath(const std::filesystem::path& root,
                                          const std::filesystem::path& relative);
+
+// Opens the file `relative` (at least one component) below the directory `root` without following
+// a symbolic link anywhere: open_directory_beneath() for its directory, then openat() of the last
+// component with O_NOFOLLOW | O_CLOEXEC | `flags`. Returns the fd (the caller closes it) or
+// -errno of that last openat() (-ELOOP: the file is a symbolic link); a directory component that
+// is a link or missing throws as open_directory_beneath() does.
+[[nodiscard]] int open_file_beneath(const std::filesystem::path& root,
+                                    const std::filesystem::path& relative, int flags);
 
 }  // namespace comand::daemon

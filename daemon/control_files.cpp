@@ -25,20 +25,6 @@ namespace {
   throw std::runtime_error("gains file '" + p.string() + "': " + why);
 }
 
-class Fd {
- public:
-  explicit Fd(int fd) : fd_(fd) {}
-  ~Fd() {
-    if (fd_ >= 0) ::close(fd_);
-  }
-  Fd(const Fd&) = delete;
-  Fd& operator=(const Fd&) = delete;
-  [[nodiscard]] int get() const { return fd_; }
-
- private:
-  int fd_;
-};
-
 std::string directory_list(const GainsFilePolicy& policy) {
   std::string out;
   for (const fs::path& d : policy.directories) out += (out.empty() ? "" : ", ") + d.string();
@@ -177,12 +163,10 @@ GainsFileLocation locate_gains_file(const GainsFilePolicy& policy, const fs::pat
 
 std::string read_gains_file(const GainsFilePolicy& policy, const GainsFileLocation& loc) {
   const fs::path full = loc.full();
-  const Fd dir(open_directory_beneath(loc.directory, loc.relative.parent_path()));
-  const std::string name = loc.relative.filename().string();
-  const Fd fd(::openat(dir.get(), name.c_str(),
-                       O_RDONLY | O_NOFOLLOW | O_NONBLOCK | O_NOCTTY | O_CLOEXEC));
-  if (fd.get() < 0) {
-    const int err = errno;
+  const int opened = open_file_beneath(loc.directory, loc.relative, O_RDONLY | O_NONBLOCK | O_NOCTTY);
+  const UniqueFd fd(opened);
+  if (opened < 0) {
+    const int err = -opened;
     if (err == ELOOP) fail(full, "is a symbolic link (not followed)");
     if (err == ENOENT) fail(full, "does not exist");
     fail(full, std::string("cannot open: ") + std::strerror(err));
@@ -221,7 +205,7 @@ void write_gains_file(const GainsFilePolicy& policy, const GainsFileLocation& lo
     fail(full, "the parameters take " + std::to_string(content.size()) +
                    " bytes, more than the limit of " + std::to_string(policy.max_bytes) + " bytes");
   }
-  const Fd dir(open_directory_beneath(loc.directory, loc.relative.parent_path()));
+  const UniqueFd dir(open_directory_beneath(loc.directory, loc.relative.parent_path()));
   const std::string name = loc.relative.filename().string();
   struct stat st {};
   if (::fstatat(dir.get(), name.c_str(), &st, AT_SYMLINK_NOFOLLOW) == 0) {

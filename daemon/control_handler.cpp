@@ -90,6 +90,9 @@ json status_json(const Runtime& rt) {
               {"joint", s.arm_blocker_joint},
               {"refused", s.arm_refused}};
   j["shutdown"] = to_string(s.shutdown);
+  if (rt.config().testing.fault_injection) {
+    j["testing"] = {{"fault_injection", true}, {"injected_faults", s.injected_faults}};
+  }
   j["torque_scale"] = s.torque_scale;
   j["timing_us"] = {{"cycle", s.cycle_us},
                     {"estimator", s.timings.estimator_us},
@@ -249,6 +252,26 @@ RequestHandler make_runtime_handler(Runtime& rt, std::function<json()> extra_sta
         events[hal::to_string(static_cast<hal::HalEventKind>(k))] = s.hal_events[k];
       }
       return json{{"buses", buses}, {"events", events}, {"incomplete_cycles", s.hal_incomplete_cycles}};
+    }
+    if (req.cmd == "fault") {
+      const std::string kind = a.at("kind").get<std::string>();
+      const std::string target = a.value("target", std::string());
+      std::uint16_t code = 0;
+      if (a.contains("code")) {
+        const double c = a.at("code").get<double>();
+        if (!(c >= 1.0 && c <= 65535.0) || c != std::floor(c)) {
+          throw RequestError(ErrorCode::invalid_argument,
+                             "fault: code must be an EMCY error code, an integer in [1, 65535]");
+        }
+        code = static_cast<std::uint16_t>(c);
+      }
+      check(rt.request_fault(kind, target, code));
+      spdlog::warn("request from uid {}: INJECTED FAULT {}{}{}", req.peer.uid, kind,
+                   target.empty() ? "" : " ", target);
+      json j = accepted(rt);
+      j["fault"] = kind;
+      if (!target.empty()) j["target"] = target;
+      return j;
     }
     if (req.cmd == "log_level") {
       const std::string level = a.at("level").get<std::string>();

@@ -32,7 +32,13 @@ constexpr std::array<ArgSpec, 1> kGainsSaveArgs{{{"path", ArgType::string, false
 constexpr std::array<ArgSpec, 1> kGainsLoadArgs{{{"path", ArgType::string, true}}};
 constexpr std::array<ArgSpec, 1> kLogLevelArgs{{{"level", ArgType::string, true}}};
 
-constexpr std::array<CommandSpec, 12> kCommands{{
+constexpr std::array<ArgSpec, 3> kFaultArgs{{
+    {"kind", ArgType::string, true},
+    {"target", ArgType::string, false},
+    {"code", ArgType::number, false},
+}};
+
+constexpr std::array<CommandSpec, 13> kCommands{{
     {"status", {}, "supervisor state, estimate, command, timing"},
     {"walk", kWalkArgs, "walk with velocity vx, vy (m/s) and yaw rate wz (rad/s)"},
     {"stop", {}, "stop walking and stand"},
@@ -45,6 +51,9 @@ constexpr std::array<CommandSpec, 12> kCommands{{
     {"gains_load", kGainsLoadArgs, "read parameters from a YAML file"},
     {"bus", {}, "bus loads and error counters"},
     {"log_level", kLogLevelArgs, "set the daemon's log level"},
+    {"fault", kFaultArgs,
+     "inject a fault (drive_fault, silence, bus_off, imu_fault) or clear them; only with "
+     "testing.fault_injection"},
 }};
 
 constexpr std::array<std::string_view, 7> kLogLevels{"trace", "debug",    "info", "warn",

@@ -171,7 +171,8 @@ DaemonConfig parse_daemon_config(const std::string& yaml_text, const fs::path& o
   const Reader r(origin);
   r.only_keys(root, "", {"robot", "bus_plan", "controller_params", "backend", "simulation",
                          "interfaces", "period_s", "read_timeout_us", "realtime", "supervisor",
-                         "damping", "control_socket", "gains_files", "telemetry", "log_level"});
+                         "damping", "control_socket", "gains_files", "telemetry", "testing",
+                         "log_level"});
   DaemonConfig c;
   c.source = origin;
   for (const char* required : {"robot", "bus_plan", "backend"}) {
@@ -181,6 +182,10 @@ DaemonConfig parse_daemon_config(const std::string& yaml_text, const fs::path& o
   c.bus_plan = r.path(root["bus_plan"], "bus_plan", true);
   if (root["controller_params"]) {
     c.controller_params = r.path(root["controller_params"], "controller_params", true);
+    std::ifstream in(c.controller_params);
+    std::stringstream ss;
+    ss << in.rdbuf();
+    reject_duplicate_keys(ss.str(), c.controller_params);  // control/params merges a repeated map
   }
   const std::string backend = r.string(root["backend"], "backend");
   if (backend == "inproc_sim") {
@@ -304,6 +309,10 @@ DaemonConfig parse_daemon_config(const std::string& yaml_text, const fs::path& o
     if (t["max_file_mb"]) c.telemetry.max_file_mb = static_cast<std::size_t>(r.integer(t["max_file_mb"], "telemetry.max_file_mb", 1, 100000));
     if (t["max_files"]) c.telemetry.max_files = static_cast<int>(r.integer(t["max_files"], "telemetry.max_files", 1, 1000));
     if (t["decimation"]) c.telemetry.decimation = static_cast<int>(r.integer(t["decimation"], "telemetry.decimation", 1, 100000));
+  }
+  if (const YAML::Node t = r.map(root, "", "testing")) {
+    r.only_keys(t, "testing.", {"fault_injection"});
+    if (t["fault_injection"]) c.testing.fault_injection = r.boolean(t["fault_injection"], "testing.fault_injection");
   }
   if (root["log_level"]) {
     c.log_level = r.string(root["log_level"], "log_level");

@@ -60,6 +60,13 @@ struct TelemetryConfig {
   int decimation = 10;  // write every n-th cycle
 };
 
+// Test seams of a running daemon (docs/safety.md "Fault injection"). Never enable on a robot.
+struct TestingConfig {
+  // `comanctl fault ...` may inject drive faults, silenced nodes, bus-off and IMU errors into the
+  // HAL's view of the buses. Off: the request is refused and the HAL talks to the buses directly.
+  bool fault_injection = false;
+};
+
 struct DaemonConfig {
   std::filesystem::path source;
   std::filesystem::path robot;              // robot.yaml
@@ -77,6 +84,7 @@ struct DaemonConfig {
   SocketConfig socket;
   GainsFilesConfig gains_files;
   TelemetryConfig telemetry;
+  TestingConfig testing;
   std::string log_level = "info";
 };
 

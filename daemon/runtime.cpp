@@ -7,6 +7,8 @@
 #include "daemon/runtime.hpp"
 
 #include <chrono>
+#include <fstream>
+#include <sstream>
 #include <cmath>
 #include <stdexcept>
 #include <thread>
@@ -26,7 +28,7 @@ control::ControllerConfig initial_params(const DaemonConfig& c, const RuntimeOpt
   if (o.controller) {
     p = *o.controller;
   } else if (!c.controller_params.empty()) {
-    p = control::load_controller_params(c.controller_params, p);
+    p = load_controller_params_strict(c.controller_params, p);
   }
   p.period_s = c.period_s;
   control::validate(p);
@@ -101,6 +103,13 @@ Runtime::Runtime(DaemonConfig config, RuntimeOptions options)
     master = hal::raw(master_ends_);
   }
 
+  if (config_.testing.fault_injection) {
+    for (hal::CanTransport*& t : master) {
+      injectors_.push_back(std::make_unique<FaultInjectingTransport>(*t));
+      t = injectors_.back().get();
+    }
+  }
+
   hal::RobotHardwareOptions ho;
   ho.clock = [this] { return now_ns(); };
   if (sim_) {
@@ -141,6 +150,16 @@ Runtime::Runtime(DaemonConfig config, RuntimeOptions options)
 
 Runtime::~Runtime() {
   if (telemetry_) telemetry_->stop();
+}
+
+control::ControllerConfig load_controller_params_strict(const std::filesystem::path& file,
+                                                        const control::ControllerConfig& base) {
+  std::ifstream in(file);
+  if (!in) throw std::runtime_error("controller parameter file '" + file.string() + "' cannot be read");
+  std::stringstream ss;
+  ss << in.rdbuf();
+  reject_duplicate_keys(ss.str(), file);
+  return control::parse_controller_params(ss.str(), file.string(), base);
 }
 
 std::int64_t Runtime::now_ns() const noexcept {

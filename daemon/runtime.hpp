@@ -35,6 +35,7 @@
 #include "control/params.hpp"
 #include "control/robot_description.hpp"
 #include "daemon/daemon_config.hpp"
+#include "daemon/fault_injector.hpp"
 #include "daemon/latest.hpp"
 #include "daemon/request_mailbox.hpp"
 #include "daemon/runtime_gantry.hpp"
@@ -128,6 +129,7 @@ struct RuntimeStatus {
   std::uint64_t invalid_torques = 0; // cycles whose command was not finite (never written)
   double max_stall_s = 0.0;          // largest lateness of a cycle start seen
   ShutdownPhase shutdown = ShutdownPhase::kNone;
+  int injected_faults = 0;  // faults injected by request_fault() active now (testing only)
 };
 
 // Error of an operator request, mapped to the control protocol's codes.
@@ -153,6 +155,11 @@ struct RuntimeEvent {
   std::uint64_t cycle = 0;
   std::uint32_t code = 0;
 };
+
+// control::load_controller_params() that also refuses a key given twice at any depth (it merges a
+// repeated map silently), with file, line and column. Throws std::runtime_error.
+[[nodiscard]] control::ControllerConfig load_controller_params_strict(
+    const std::filesystem::path& file, const control::ControllerConfig& base);
 
 class Runtime {
  public:
@@ -227,6 +234,13 @@ class Runtime {
   // Fault injection for tests: the next cycle's controller torque of the first model joint is NaN
   // (as a numerical failure inside the controller would make it). Thread-safe.
   void inject_invalid_torque() noexcept { injected_invalid_torque_.store(true); }
+  // Fault injection into the HAL's view of the buses (daemon/fault_injector.hpp) for HIL drills
+  // and tests; `comanctl fault`. Only with testing.fault_injection: true in the configuration,
+  // refused (wrong_state) otherwise. kind: drive_fault (target: a joint), silence (a joint or the
+  // IMU's name), bus_off (a bus), imu_fault (code: EMCY error code, 0 = 0x5000), imu_bad_data
+  // (zero orientation quaternion, no EMCY), clear (every injected fault ends; no target). Thread-safe; takes effect in the next cycle.
+  RequestOutcome request_fault(const std::string& kind, const std::string& target,
+                               std::uint16_t code = 0);
 
  private:
   [[nodiscard]] std::int64_t now_ns() const noexcept;
@@ -236,6 +250,7 @@ class Runtime {
   void publish(const SupervisorState state, bool overrun, double cycle_us,
                std::int64_t latency_ns) noexcept;
   void push_event(const RuntimeEvent& e) noexcept;
+  void apply_injections() noexcept;
   [[nodiscard]] FaultCause hal_events(SupervisorInput& in) noexcept;
   [[nodiscard]] ArmBlocker arm_blocker(std::int16_t& joint, const hal::HalFaultStatus& hf) const noexcept;
   [[nodiscard]] double stall_s(std::int64_t t0, std::int64_t latency_ns) noexcept;
@@ -253,6 +268,8 @@ class Runtime {
   std::unique_ptr<InprocSimulator> sim_;  // backend inproc_sim
 
   std::vector<std::unique_ptr<hal::CanTransport>> master_ends_;
+  // testing.fault_injection: one per bus between the HAL and the bus (else empty).
+  std::vector<std::unique_ptr<FaultInjectingTransport>> injectors_;
   std::unique_ptr<hal::RobotHardware> hw_;
   hal::HardwareState hw_state_;
 
@@ -300,6 +317,14 @@ class Runtime {
   mutable Latest<RuntimeStatus> status_;
   mutable std::mutex status_read_mutex_;  // Latest has one reader: serialise readers
   SpscRing<RuntimeEvent, 512> events_;
+  struct PendingInjection {
+    InjectedFault fault = InjectedFault::kDriveFault;
+    bool clear = false;
+    std::int16_t bus = 0;
+    std::uint8_t node = 0;
+    std::uint16_t code = 0;
+  };
+  SpscRing<PendingInjection, 32> injections_;  // request threads (under request_mutex_) -> RT
   std::atomic<std::uint64_t> events_dropped_{0};
 };
 

@@ -18,6 +18,20 @@ void Runtime::push_event(const RuntimeEvent& e) noexcept {
   if (!events_.try_push(e)) events_dropped_.fetch_add(1, std::memory_order_relaxed);
 }
 
+void Runtime::apply_injections() noexcept {
+  PendingInjection p;
+  while (injections_.try_pop(p)) {
+    if (p.clear) {
+      for (auto& i : injectors_) i->clear_all();
+    } else if (static_cast<std::size_t>(p.bus) < injectors_.size()) {
+      injectors_[static_cast<std::size_t>(p.bus)]->set(p.fault, p.node, true, p.code);
+    }
+  }
+  int active = 0;
+  for (const auto& i : injectors_) active += i->active();
+  stat_.injected_faults = active;
+}
+
 void Runtime::apply_requests(SupervisorInput& in) noexcept {
   const RequestMailbox::Taken r = mailbox_.take();
   if (r.estop) {
@@ -266,6 +280,7 @@ double Runtime::shutdown_scale(SupervisorState state, SupervisorInput& in) noexc
 void Runtime::cycle(std::int64_t latency_ns, bool overrun) noexcept {
   const std::int64_t t0 = detail::monotonic_ns();
   ++cycle_;
+  if (!injectors_.empty()) apply_injections();
   if (sim_) sim_->tick();
   (void)hw_->sync();
   if (sim_) sim_->poll();

@@ -67,4 +67,6 @@ bool InprocSimulator::frozen() const noexcept { return port_->frozen_; }
 
 void InprocSimulator::release() noexcept { port_->frozen_ = false; }
 
+void InprocSimulator::hold() noexcept { port_->frozen_ = true; }
+
 }  // namespace comand::daemon

@@ -53,6 +53,9 @@ class InprocSimulator {
   // The virtual gantry: the physics does not advance until released (once the robot stands).
   [[nodiscard]] bool frozen() const noexcept;
   void release() noexcept;
+  // Tests: the gantry catches the robot where it is (physics stops until the next release()), so
+  // a test can fault, reset and re-arm without the damped robot collapsing meanwhile.
+  void hold() noexcept;
 
   // The endpoints of bus `bus` (plan order): side 0 the master's, side 1 the emulated nodes'
   // (fault injection: bus-off, disconnection, frames the nodes did not send).

@@ -50,6 +50,94 @@ RequestOutcome Runtime::request_walk(const control::VelocityCommand& c) {
   return std::nullopt;
 }
 
+RequestOutcome Runtime::request_fault(const std::string& kind, const std::string& target,
+                                     std::uint16_t code) {
+  const std::lock_guard lock(request_mutex_);
+  const std::string what = "fault " + kind;
+  if (!config_.testing.fault_injection) {
+    return RequestFailure{"wrong_state",
+                          what + ": fault injection is disabled; it needs 'testing: "
+                                 "{fault_injection: true}' in the daemon configuration " +
+                              config_.source.string() + " (test setups only, never on a robot)"};
+  }
+  PendingInjection p;
+  auto joint_target = [&](bool imu_allowed) -> std::optional<RequestFailure> {
+    for (const hal::JointConfig& j : plan_.joints) {
+      if (j.name == target) {
+        p.bus = static_cast<std::int16_t>(j.bus);
+        p.node = j.node;
+        return std::nullopt;
+      }
+    }
+    if (imu_allowed && target == plan_.imu.name) {
+      p.bus = static_cast<std::int16_t>(plan_.imu.bus);
+      p.node = plan_.imu.node;
+      return std::nullopt;
+    }
+    std::string names;
+    for (const hal::JointConfig& j : plan_.joints) names += (names.empty() ? "" : ", ") + j.name;
+    if (imu_allowed) names += ", " + plan_.imu.name;
+    return RequestFailure{"invalid_argument", what + ": target '" + target + "' is not " +
+                                                  (imu_allowed ? "a node" : "a joint") +
+                                                  " of the bus plan " + config_.bus_plan.string() +
+                                                  " (expected one of: " + names + ")"};
+  };
+  if (kind == "drive_fault") {
+    p.fault = InjectedFault::kDriveFault;
+    if (auto f = joint_target(false)) return f;
+  } else if (kind == "silence") {
+    p.fault = InjectedFault::kSilentNode;
+    if (auto f = joint_target(true)) return f;
+  } else if (kind == "bus_off") {
+    p.fault = InjectedFault::kBusOff;
+    const int b = plan_.bus_index(target);
+    if (b < 0) {
+      std::string names;
+      for (const hal::BusConfig& bc : plan_.buses) names += (names.empty() ? "" : ", ") + bc.name;
+      return RequestFailure{"invalid_argument", what + ": target '" + target +
+                                                    "' is not a bus of the bus plan " +
+                                                    config_.bus_plan.string() +
+                                                    " (expected one of: " + names + ")"};
+    }
+    p.bus = static_cast<std::int16_t>(b);
+  } else if (kind == "imu_fault") {
+    p.fault = InjectedFault::kImuFault;
+    if (!target.empty() && target != plan_.imu.name) {
+      return RequestFailure{"invalid_argument", what + ": target '" + target +
+                                                    "' is not the IMU (expected '" +
+                                                    plan_.imu.name + "' or nothing)"};
+    }
+    p.bus = static_cast<std::int16_t>(plan_.imu.bus);
+    p.node = plan_.imu.node;
+    p.code = code;
+  } else if (kind == "imu_bad_data") {
+    p.fault = InjectedFault::kImuBadData;
+    if (!target.empty() && target != plan_.imu.name) {
+      return RequestFailure{"invalid_argument", what + ": target '" + target +
+                                                    "' is not the IMU (expected '" +
+                                                    plan_.imu.name + "' or nothing)"};
+    }
+    p.bus = static_cast<std::int16_t>(plan_.imu.bus);
+    p.node = plan_.imu.node;
+  } else if (kind == "clear") {
+    if (!target.empty()) {
+      return RequestFailure{"invalid_argument", what + ": takes no target (it ends every injected fault), got '" + target + "'"};
+    }
+    p.clear = true;
+  } else {
+    return RequestFailure{"invalid_argument", "fault: unknown kind '" + kind +
+                                                  "' (expected drive_fault, silence, bus_off, "
+                                                  "imu_fault, imu_bad_data or clear)"};
+  }
+  if (code != 0 && kind != "imu_fault") {
+    return RequestFailure{"invalid_argument", what + ": code is only for imu_fault"};
+  }
+  if (!injections_.try_push(p)) {
+    return RequestFailure{"wrong_state", what + ": too many injections pending (the RT loop is not cycling)"};
+  }
+  return std::nullopt;
+}
+
 RequestOutcome Runtime::request_stop() {
   const std::lock_guard lock(request_mutex_);
   mailbox_.post_stop();
@@ -140,7 +228,7 @@ RequestOutcome Runtime::load_params(const fs::path& file) {
   const std::lock_guard lock(request_mutex_);
   control::ControllerConfig next;
   try {
-    next = control::load_controller_params(file, current_params_);
+    next = load_controller_params_strict(file, current_params_);
   } catch (const std::exception& e) {
     return RequestFailure{"invalid_argument", e.what()};
   }

@@ -8,6 +8,8 @@
 #include <limits>
 #include <sstream>
 #include <stdexcept>
+#include <string>
+#include <vector>
 
 namespace comand::sim {
 
@@ -146,6 +148,28 @@ double require_time(const Reader& r, const YAML::Node& m, const std::string& pat
   return r.number(n, Reader::join(path, k), 0.0, 1e6);
 }
 
+// A key given twice in one map, at any depth, is an error (yaml-cpp keeps the first silently).
+void reject_duplicate_keys(const YAML::Node& node, const std::string& path, const std::string& origin) {
+  if (node.IsMap()) {
+    std::vector<std::string> keys;
+    for (const auto& kv : node) {
+      const std::string key = kv.first.IsScalar() ? kv.first.Scalar() : std::string("<complex key>");
+      const std::string at = path.empty() ? key : path + "." + key;
+      if (std::find(keys.begin(), keys.end(), key) != keys.end()) {
+        const YAML::Mark m = kv.first.Mark();
+        throw std::runtime_error(origin + ":" + std::to_string(m.line + 1) + ":" +
+                                 std::to_string(m.column + 1) + ": key '" + at + "' is given twice");
+      }
+      keys.push_back(key);
+      reject_duplicate_keys(kv.second, at, origin);
+    }
+  } else if (node.IsSequence()) {
+    for (std::size_t i = 0; i < node.size(); ++i) {
+      reject_duplicate_keys(node[i], path + "[" + std::to_string(i) + "]", origin);
+    }
+  }
+}
+
 }  // namespace
 
 Scenario parse_scenario(const std::string& yaml_text, const std::string& origin,
@@ -157,6 +181,7 @@ Scenario parse_scenario(const std::string& yaml_text, const std::string& origin,
   } catch (const YAML::Exception& e) {
     throw std::runtime_error(origin + ": YAML syntax error: " + e.what());
   }
+  reject_duplicate_keys(root, "", origin);
   r.allow_keys(root, "", {"name", "robot", "duration_s", "seed", "physics", "terrain", "initial",
                           "pushes", "extra_masses", "friction_changes", "sensors", "actuators",
                           "command", "parameters"});

@@ -4,6 +4,8 @@
 //     status | walk [--vx X] [--vy Y] [--wz Z] | stop | estop | reset | bus | log-level LEVEL
 //     gains list [PREFIX] | gains get NAME | gains set NAME=VALUE... | gains save [PATH]
 //     gains load PATH
+//     fault drive-fault JOINT | fault silence NODE | fault bus-off BUS | fault imu-fault [--code C]
+//     fault imu-bad-data | fault clear        (testing only: the daemon refuses unless testing.fault_injection)
 //
 // Exit codes: 0 ok, 1 the daemon refused the request, 2 bad command line, 3 cannot reach the
 // daemon (not running, timeout, malformed response).
@@ -266,6 +268,20 @@ static int run_comanctl(int argc, char** argv) {
   std::string load_path;
   gains_load->add_option("PATH", load_path, "file to read")->required();
 
+  auto* fault = app.add_subcommand(
+      "fault", "inject a fault into the daemon's view of the buses (test setups only)");
+  fault->footer("The daemon refuses this unless its configuration says testing: {fault_injection: true}.");
+  std::string fault_kind;
+  std::optional<std::string> fault_target;
+  std::optional<int> fault_code;
+  fault->add_option("KIND", fault_kind,
+                    "drive-fault JOINT | silence JOINT-or-IMU | bus-off BUS | imu-fault | imu-bad-data | clear")
+      ->required()
+      ->check(CLI::IsMember({"drive-fault", "silence", "bus-off", "imu-fault", "imu-bad-data", "clear"}));
+  fault->add_option("TARGET", fault_target, "joint, node or bus name");
+  fault->add_option("--code", fault_code, "imu-fault: EMCY error code (default 0x5000)")
+      ->check(CLI::Range(1, 65535));
+
   std::string cmd;
   json args = json::object();
   try {
@@ -311,6 +327,18 @@ static int run_comanctl(int argc, char** argv) {
     } else if (*gains_load) {
       cmd = "gains_load";
       args = {{"path", absolute(load_path)}};
+    } else if (*fault) {
+      cmd = "fault";
+      std::string kind = fault_kind;
+      std::replace(kind.begin(), kind.end(), '-', '_');
+      const bool needs_target = kind == "drive_fault" || kind == "silence" || kind == "bus_off";
+      if (needs_target && !fault_target) throw UsageError("fault " + fault_kind + ": TARGET is required");
+      if (kind == "clear" && fault_target)
+        throw UsageError("fault " + fault_kind + ": takes no TARGET, got '" + *fault_target + "'");
+      if (fault_code && kind != "imu_fault") throw UsageError("fault " + fault_kind + ": --code is only for imu-fault");
+      args = {{"kind", kind}};
+      if (fault_target) args["target"] = *fault_target;
+      if (fault_code) args["code"] = *fault_code;
     }
   } catch (const CLI::ParseError& e) {
     const int rc = app.exit(e);

@@ -375,6 +375,7 @@ void EmulatedDrive::on_reset_app() noexcept {
   target_permille_ = pending_target_ = 0;
   max_permille_ = 1000;
   abort_option_ = 1;
+  abort_quick_stop_ = false;
   applied_nm_ = 0.0;
   was_fault_ = false;
   error_register_ = 0;
@@ -395,7 +396,25 @@ void EmulatedDrive::inject_fault(std::uint16_t emcy_code) noexcept {
 void EmulatedDrive::on_rpdo_timeout() noexcept { fault(pr::kEmcyRpdoTimeout, 0x10); }
 
 void EmulatedDrive::on_heartbeat_lost() noexcept {
-  if (abort_option_ == 1) fault(pr::kEmcyHeartbeat, 0x10);
+  // CiA 402 abort connection option code (0x6007): what a lost master heartbeat does.
+  switch (abort_option_) {
+    case 1:  // fault signal
+      fault(pr::kEmcyHeartbeat, 0x10);
+      break;
+    case 2:  // disable voltage command: Switch On Disabled, torque off at once
+      (void)sm_.on_controlword(cia::kCwDisableVoltage);
+      applied_nm_ = 0.0;
+      send_emcy(pr::kEmcyHeartbeat, static_cast<std::uint8_t>(error_register_ | 0x11));
+      break;
+    case 3:  // quick stop command, then Switch On Disabled (quick stop option code 2, see below)
+      (void)sm_.on_controlword(cia::kCwQuickStop);
+      abort_quick_stop_ = sm_.state() == cia::State::kQuickStopActive;
+      applied_nm_ = 0.0;
+      send_emcy(pr::kEmcyHeartbeat, static_cast<std::uint8_t>(error_register_ | 0x11));
+      break;
+    default:  // 0: no action (the heartbeat event is counted)
+      break;
+  }
 }
 
 void EmulatedDrive::update_torque() noexcept {
@@ -409,6 +428,13 @@ void EmulatedDrive::update_torque() noexcept {
 }
 
 void EmulatedDrive::on_sync_app(bool new_rpdo) noexcept {
+  if (abort_quick_stop_) {
+    // Quick stop option code 2 (0x605A, not configurable here): stop, then Switch On Disabled
+    // (T12). In cyclic synchronous torque mode the stop is immediate (torque off), so T12 follows
+    // at the next SYNC, before any RPDO: a stuck master's "enable operation" cannot resume (T16).
+    abort_quick_stop_ = false;
+    if (sm_.state() == cia::State::kQuickStopActive) (void)sm_.on_controlword(cia::kCwDisableVoltage);
+  }
   if (new_rpdo) {
     controlword_ = pending_cw_;
     target_permille_ = pending_target_;
@@ -517,7 +543,9 @@ std::uint32_t EmulatedDrive::write_app(std::uint16_t index, std::uint8_t sub, st
       return 0;
     case pr::kAbortConnectionOption: {
       const auto v = static_cast<std::int16_t>(static_cast<std::uint16_t>(value));
-      if (v != 0 && v != 1) return ab::kValueRange;  // 2 (disable voltage), 3 (quick stop): not emulated
+      // 0 none, 1 fault, 2 disable voltage, 3 quick stop; negative (manufacturer specific) and
+      // other values are not implemented.
+      if (v < 0 || v > 3) return ab::kValueRange;
       abort_option_ = v;
       return 0;
     }

@@ -167,7 +167,10 @@ class EmulatedDrive final : public EmulatedNode {
   std::uint16_t max_permille_ = 1000;
   double applied_nm_ = 0.0;
   bool was_fault_ = false;
-  std::int16_t abort_option_ = 1;  // 0x6007: 0 none, 1 fault (2, 3 are refused by this emulation)
+  // 0x6007 on a lost master heartbeat: 0 none, 1 fault, 2 disable voltage, 3 quick stop
+  // (negative, manufacturer-specific values are refused).
+  std::int16_t abort_option_ = 1;
+  bool abort_quick_stop_ = false;  // option 3 in progress: Switch On Disabled at the next SYNC
 };
 
 // IMU node: orientation, angular velocity and acceleration TPDOs (docs/can-protocol.md).

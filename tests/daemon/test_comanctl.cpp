@@ -221,6 +221,40 @@ TEST_F(Comanctl, SimpleCommands) {
   }
 }
 
+TEST_F(Comanctl, FaultSendsKindTargetAndCode) {
+  struct Case {
+    std::string args;
+    json expected;
+  };
+  for (const Case& c : {Case{"fault drive-fault RKneeSag", {{"kind", "drive_fault"}, {"target", "RKneeSag"}}},
+                        Case{"fault silence pelvis_imu", {{"kind", "silence"}, {"target", "pelvis_imu"}}},
+                        Case{"fault bus-off legs_d", {{"kind", "bus_off"}, {"target", "legs_d"}}},
+                        Case{"fault imu-fault --code 20480", {{"kind", "imu_fault"}, {"code", 20480}}},
+                        Case{"fault imu-bad-data", {{"kind", "imu_bad_data"}}},
+                        Case{"fault clear", {{"kind", "clear"}}}}) {
+    reset_calls();
+    const CliRun r = run(c.args);
+    ASSERT_EQ(r.status, 0) << c.args << ": " << r.err;
+    const Request call = only_call();
+    EXPECT_EQ(call.cmd, "fault") << c.args;
+    EXPECT_EQ(call.args, c.expected) << c.args << ": " << call.args.dump();
+  }
+  // Checked before anything is sent: exit 2.
+  for (const std::string bad : {"fault", "fault melt", "fault drive-fault", "fault bus-off",
+                                "fault clear LHipSag", "fault silence LHipSag --code 5",
+                                "fault imu-fault --code 70000"}) {
+    reset_calls();
+    const CliRun r = run(bad);
+    EXPECT_EQ(r.status, 2) << bad << ": " << r.err;
+    EXPECT_TRUE(calls().empty()) << bad;
+  }
+  // The daemon's refusal (testing disabled) is printed and exits 1.
+  refuse("fault", "fault drive_fault: fault injection is disabled");
+  const CliRun r = run("fault drive-fault RKneeSag");
+  EXPECT_EQ(r.status, 1);
+  EXPECT_THAT(r.err, HasSubstr("wrong_state: fault drive_fault: fault injection is disabled"));
+}
+
 TEST_F(Comanctl, LogLevel) {
   const CliRun r = run("log-level debug");
   ASSERT_EQ(r.status, 0) << r.err;

@@ -159,6 +159,7 @@ fs::path live_config(const fs::path& dir) {
   const std::size_t w = text.find(window);
   if (w == std::string::npos) throw std::runtime_error("live_config: '" + window + "' not found");
   text.replace(w, window.size(), "deadline_window_misses: 1000");
+  text += "testing: {fault_injection: true}  # comanctl fault (issue 13)\n";
   std::ofstream(config) << text;
   return config;
 }
@@ -352,6 +353,18 @@ TEST_F(LiveDaemon, CommandsGainsAndShutdown) {
   r = ctl("log-level loud");
   EXPECT_NE(r.status, 0) << r.out;
 
+  // Fault injection (testing.fault_injection in this configuration): through the socket, the
+  // daemon's HAL sees the knee drive in Fault and the supervisor damps on it.
+  r = ctl("fault drive-fault NoSuchJoint");
+  EXPECT_EQ(r.status, 1) << r.out;
+  EXPECT_NE(r.out.find("is not a joint of the bus plan"), std::string::npos) << r.out;
+  r = ctl("fault drive-fault RKneeSag");
+  EXPECT_EQ(r.status, 0) << r.out;
+  EXPECT_TRUE(wait_state("damping", 1.0));
+  s = status();
+  EXPECT_EQ(s.value("fault", ""), "drive_fault") << s.dump();
+  EXPECT_EQ(s["testing"]["injected_faults"], 1) << s.dump();
+
   // Emergency stop, refused requests, re-arm.
   r = ctl("estop");
   EXPECT_EQ(r.status, 0) << r.out;
@@ -394,6 +407,7 @@ TEST_F(LiveDaemon, CommandsGainsAndShutdown) {
   const std::string log = read(dir_ / "comand.log");
   EXPECT_NE(log.find("supervisor: ready -> arming"), std::string::npos) << log;
   EXPECT_NE(log.find("cause: estop_request"), std::string::npos) << log;
+  EXPECT_NE(log.find("INJECTED FAULT drive_fault RKneeSag"), std::string::npos) << log;
   // No daemon: comanctl exits 3.
   r = ctl("status");
   EXPECT_EQ(r.status, 3) << r.out;

@@ -16,49 +16,13 @@
 #include "sim/world.hpp"
 #include "tests/support/alloc_counter.hpp"
 #include "tests/support/paths.hpp"
+#include "tests/support/runtime_fixture.hpp"
 
 namespace comand::daemon {
 namespace {
 
 namespace fs = std::filesystem;
-using S = SupervisorState;
-
-DaemonConfig sim_config(bool auto_arm = true) {
-  DaemonConfig c = load_daemon_config(test::source_dir() / "config/comand/sim.yaml");
-  c.telemetry.enabled = false;
-  c.auto_arm = auto_arm;
-  return c;
-}
-
-RuntimeOptions lockstep() {
-  RuntimeOptions o;
-  o.lockstep = true;
-  o.telemetry = false;
-  return o;
-}
-
-// Runs cycles until `pred` or `max` cycles; returns the cycles run.
-template <class Pred>
-int run_until(Runtime& rt, Pred pred, int max) {
-  int n = 0;
-  while (n < max && !pred()) {
-    rt.cycle();
-    ++n;
-  }
-  return n;
-}
-
-void arm(Runtime& rt) {
-  rt.boot();
-  run_until(rt, [&] { return rt.supervisor().state() == S::kStanding; }, 3000);
-  ASSERT_EQ(rt.supervisor().state(), S::kStanding) << to_string(rt.supervisor().last_fault());
-}
-
-sim::GroundTruth truth(Runtime& rt) {
-  sim::GroundTruth t;
-  rt.world()->ground_truth(t);
-  return t;
-}
+using namespace comand::daemon::test;  // NOLINT: the shared runtime fixture
 
 TEST(Runtime, BootsArmsAndStands) {
   Runtime rt(sim_config(), lockstep());
@@ -293,6 +257,43 @@ TEST(Runtime, GainsSaveAndLoadRoundTrip) {
   fs::remove_all(dir);
 }
 
+// control/params merges a map given twice ("wbc:" twice with different entries) silently; every
+// file the daemon loads controller parameters from refuses it with file, line and key.
+TEST(Runtime, ControllerParameterFilesRefuseDuplicateKeys) {
+  const fs::path dir = fs::temp_directory_path() / ("comand_dup_" + std::to_string(::getpid()));
+  fs::create_directories(dir);
+  const fs::path dup = dir / "dup.yaml";
+  std::ofstream(dup) << "wbc: {w_sigma: 3000}\ngait: {com_kd: {z: 25}}\nwbc: {qp_max_iterations: 40}\n";
+  Runtime rt(sim_config(), lockstep());
+  arm(rt);
+  const double before = rt.params().wbc.w_sigma;
+  const auto r = rt.load_params(dup);
+  ASSERT_TRUE(r);
+  EXPECT_EQ(r->code, "invalid_argument");
+  EXPECT_NE(r->message.find("dup.yaml:3:1: key 'wbc' is given twice"), std::string::npos) << r->message;
+  EXPECT_EQ(rt.params().wbc.w_sigma, before);  // nothing applied
+  // As the daemon configuration's controller_params: refused at load time.
+  const fs::path cfg = dir / "comand.yaml";
+  std::ifstream in(comand::test::source_dir() / "config/comand/sim.yaml");
+  std::string text((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());
+  const fs::path cdir = comand::test::source_dir() / "config/comand";
+  for (const char* key : {"robot: ", "bus_plan: ", "  scenario: "}) {
+    const auto at = text.find(key) + std::string(key).size();
+    text.insert(at, cdir.string() + "/");
+  }
+  text.replace(text.find("../controller/coman.yaml"), std::string("../controller/coman.yaml").size(), dup.string());
+  text.replace(text.find("[../controller]"), std::string("[../controller]").size(), "[" + dir.string() + "]");
+  std::ofstream(cfg) << text;
+  try {
+    (void)load_daemon_config(cfg);
+    ADD_FAILURE() << "accepted";
+  } catch (const std::runtime_error& e) {
+    EXPECT_NE(std::string(e.what()).find("dup.yaml:3:1: key 'wbc' is given twice"), std::string::npos) << e.what();
+  }
+  EXPECT_THROW((void)load_controller_params_strict(dup, control::ControllerConfig{}), std::runtime_error);
+  fs::remove_all(dir);
+}
+
 TEST(Runtime, RtCycleAllocatesNothing) {
   DaemonConfig c = sim_config();
   c.telemetry.enabled = true;
@@ -305,7 +306,7 @@ TEST(Runtime, RtCycleAllocatesNothing) {
   ASSERT_FALSE(rt.request_walk({0.2, 0.0, 0.1}));
   std::size_t allocations = 0;
   for (int i = 0; i < 3000; ++i) {
-    test::AllocationCounter counter;
+    comand::test::AllocationCounter counter;
     rt.cycle();
     allocations += counter.count();
     if (i == 1500) {
@@ -353,7 +354,7 @@ std::string construct_error(const DaemonConfig& c) {
 }
 
 TEST(Runtime, ConfigurationErrorsNameWhatIsWrong) {
-  std::ifstream in(test::source_dir() / "config/hal/coman_sim.yaml");
+  std::ifstream in(comand::test::source_dir() / "config/hal/coman_sim.yaml");
   const std::string plan((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());
   // A bus plan joint the robot does not have.
   std::string bad = plan;

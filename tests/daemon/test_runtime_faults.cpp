@@ -1,11 +1,14 @@
-// Fault handling of the daemon runtime end to end (daemon/runtime_cycle.cpp, docs/safety-faults.md),
-// in lockstep on the in-process simulator: every fault the supervisor claims, injected through the
-// emulated drives, the IMU, the CAN buses or the runtime's test hooks; level-triggered HAL faults
-// that refuse a re-arm while their cause is present; zero torque for lost joints; non-finite
-// torques; held torques; the windowed deadline rule and the stall detector; estop during boot;
-// arming with a timeout and a reason; the live estimate while damping; the SIGTERM sequence.
+// Fault handling of the daemon runtime end to end (daemon/runtime_cycle.cpp, docs/safety.md
+// "Fault handling"), in lockstep on the in-process simulator: every fault the supervisor claims,
+// injected through the emulated drives, the IMU, the CAN buses, the physics (a push that topples
+// the robot), the runtime's fault-injection requests (daemon/fault_injector.*, `comanctl fault`)
+// or its test hooks; level-triggered HAL faults that refuse a re-arm while their cause is present;
+// zero torque for lost joints; non-finite torques; held torques; the windowed deadline rule and
+// the stall detector; estop during boot; arming with a timeout and a reason; the live estimate
+// while damping; the SIGTERM sequence.
 #include <gtest/gtest.h>
 
+#include <array>
 #include <cmath>
 #include <cstdio>
 #include <limits>
@@ -17,82 +20,16 @@
 #include "hal/inproc_bus.hpp"
 #include "sim/drives/drive_network.hpp"
 #include "sim/drives/emulated_node.hpp"
+#include "sim/scenario.hpp"
 #include "sim/world.hpp"
+#include "tests/support/alloc_counter.hpp"
 #include "tests/support/paths.hpp"
+#include "tests/support/runtime_fixture.hpp"
 
 namespace comand::daemon {
 namespace {
 
-using S = SupervisorState;
-
-DaemonConfig sim_config(bool auto_arm = true) {
-  DaemonConfig c = load_daemon_config(test::source_dir() / "config/comand/sim.yaml");
-  c.telemetry.enabled = false;
-  c.auto_arm = auto_arm;
-  return c;
-}
-
-RuntimeOptions lockstep() {
-  RuntimeOptions o;
-  o.lockstep = true;
-  o.telemetry = false;
-  return o;
-}
-
-template <class Pred>
-int run_until(Runtime& rt, Pred pred, int max) {
-  int n = 0;
-  while (n < max && !pred()) {
-    rt.cycle();
-    ++n;
-  }
-  return n;
-}
-
-void run(Runtime& rt, int n) {
-  for (int i = 0; i < n; ++i) rt.cycle();
-}
-
-std::string describe(Runtime& rt) {
-  const RuntimeStatus s = rt.status();
-  (void)rt.service();
-  return std::string("state ") + to_string(s.state) + ", fault " + to_string(rt.supervisor().last_fault()) +
-         ", hal_fault " + to_string(s.hal_fault) + " (joint " + std::to_string(s.hal_fault_joint) +
-         "), arm blocker " + to_string(s.arm_blocker) + " (joint " + std::to_string(s.arm_blocker_joint) +
-         "), refused " + std::to_string(s.arm_refused);
-}
-
-void arm(Runtime& rt) {
-  rt.boot();
-  run_until(rt, [&] { return rt.supervisor().state() == S::kStanding; }, 3000);
-  ASSERT_EQ(rt.supervisor().state(), S::kStanding) << to_string(rt.supervisor().last_fault());
-}
-
-int arm_timeout_cycles(const Runtime& rt) {
-  return static_cast<int>(std::lround(rt.config().supervisor.arm_timeout_s / rt.config().period_s));
-}
-
-// Damps on `cause` within `max` cycles of the injection; returns the cycles it took.
-int expect_damping(Runtime& rt, FaultCause cause, int max) {
-  const int n = run_until(rt, [&] { return rt.supervisor().state() == S::kDamping; }, max);
-  EXPECT_EQ(rt.supervisor().state(), S::kDamping);
-  EXPECT_EQ(rt.supervisor().last_fault(), cause)
-      << to_string(rt.supervisor().last_fault()) << " instead of " << to_string(cause);
-  return n;
-}
-
-// A reset while the cause is still there is refused after arm_timeout_s, with the reason.
-void expect_reset_refused(Runtime& rt, ArmBlocker blocker) {
-  ASSERT_FALSE(rt.request_reset());
-  rt.cycle();
-  EXPECT_TRUE(rt.status().arm_pending);
-  run(rt, arm_timeout_cycles(rt) + 2);
-  EXPECT_EQ(rt.supervisor().state(), S::kDamping);
-  const RuntimeStatus s = rt.status();
-  EXPECT_FALSE(s.arm_pending);
-  EXPECT_TRUE(s.arm_refused);
-  EXPECT_EQ(s.arm_blocker, blocker) << to_string(s.arm_blocker);
-}
+using namespace comand::daemon::test;  // NOLINT: the shared runtime fixture
 
 TEST(RuntimeFaults, MissingHeartbeatDampsAndRefusesReArmUntilItIsBack) {
   Runtime rt(sim_config(), lockstep());
@@ -396,6 +333,286 @@ TEST(RuntimeFaults, ShutdownStopsStandsThenRampsTheTorqueDown) {
   if (controller_active(rt.supervisor().state())) {
     for (const double t : rt.commanded_torque()) EXPECT_EQ(t, 0.0);
   }
+}
+
+
+// ---------------------------------------------------------------- faults injected on request
+// Runtime::request_fault() (`comanctl fault`, testing.fault_injection) end to end: each fault
+// damps with its cause within its bound, the torques written (and applied by the drives) are
+// damping torques with 0 on the faulted joint, a reset is refused while the cause is present,
+// and once it is gone a reset re-arms to standing. The gantry holds the robot once it damps, so
+// that the re-arm starts from a standing pose.
+
+namespace injected {
+
+struct Case {
+  const char* kind;
+  const char* target;        // "" for none; "@imu" for the IMU's name in the plan
+  FaultCause cause;
+  int max_cycles;            // damping within this many cycles of the request
+  std::array<int, 3> zero;  // plan joints that must get 0 torque (-1: none)
+  bool cleared_by_reset;     // the reset itself ends it (drive fault: the fault-reset edge)
+  // HAL condition left once the injection is cleared (bus off: its drives faulted meanwhile on
+  // their RPDO deadline; the reset clears that).
+  FaultCause after_clear = FaultCause::kNone;
+};
+
+std::string target_of(const Runtime& rt, const Case& c) {
+  if (std::string(c.target) == "@imu") return rt.bus_plan().imu.name;
+  return c.target;
+}
+
+class InjectedFaults : public ::testing::TestWithParam<Case> {};
+
+TEST_P(InjectedFaults, DampWriteDampingTorquesAndRecoverByReset) {
+  const Case& c = GetParam();
+  Runtime rt(sim_config(true, true), lockstep());
+  arm(rt);
+  run(rt, 100);
+  ASSERT_EQ(rt.status().injected_faults, 0);
+  ASSERT_FALSE(rt.request_fault(c.kind, target_of(rt, c))) << c.kind;
+  {
+    comand::test::AllocationCounter counter;  // the injection layer is real-time code too
+    rt.cycle();
+    EXPECT_EQ(counter.count(), 0u);
+  }
+  const int n = 1 + expect_damping(rt, c.cause, c.max_cycles - 1);
+  rt.simulator()->hold();
+  std::printf("injected %s: damping (%s) after %d cycles\n", c.kind, to_string(c.cause), n);
+  EXPECT_LE(n, c.max_cycles);
+  EXPECT_EQ(rt.status().injected_faults, 1);
+  // The HAL writes 0 for the faulted joints from the damping cycle on.
+  for (const int j : c.zero) {
+    if (j >= 0) {
+      EXPECT_EQ(rt.commanded_torque()[static_cast<std::size_t>(j)], 0.0) << j;
+    }
+  }
+  // What the drives apply: 0 at once where the RPDO reaches them; behind a bus off the last
+  // torque until their own RPDO deadline faults them (rpdo_timeout_ms, 20 cycles).
+  auto zero_applied = [&] {
+    for (const int j : c.zero) {
+      if (j >= 0 && rt.drives()->drive(static_cast<std::size_t>(j)).applied_torque_nm() != 0.0) return false;
+    }
+    return true;
+  };
+  const int bound = std::string(c.kind) == "bus_off" ? rt.bus_plan().rpdo_timeout_ms + 2 : 1;
+  const int m = run_until(rt, zero_applied, bound);
+  EXPECT_TRUE(zero_applied()) << "after " << m << " cycles";
+  std::printf("  faulted joints apply 0 N m %d cycles after the damping cycle\n", m);
+  expect_damping_torques_applied(rt, {});
+  run(rt, 50);
+  EXPECT_EQ(rt.supervisor().state(), S::kDamping);  // latched
+  if (!c.cleared_by_reset) {
+    expect_reset_refused(rt, ArmBlocker::kHalFault);
+    ASSERT_FALSE(rt.request_fault("clear", ""));
+    run(rt, 150);  // a heartbeat period: every condition is gone
+    EXPECT_EQ(rt.status().injected_faults, 0);
+    EXPECT_EQ(rt.status().hal_fault, c.after_clear) << describe(rt);
+  }
+  ASSERT_FALSE(rt.request_reset());
+  run_until(rt, [&] { return rt.supervisor().state() == S::kStanding; }, 3000);
+  EXPECT_EQ(rt.supervisor().state(), S::kStanding) << describe(rt);
+  EXPECT_EQ(rt.status().injected_faults, 0);
+  for (std::size_t j = 0; j < rt.drives()->drive_count(); ++j) {
+    EXPECT_EQ(rt.drives()->drive(j).state(), hal::cia402::State::kOperationEnabled) << j;
+  }
+}
+
+// Plan joints (config/hal/coman_sim.yaml): 0 LHipSag (bus legs_a), 9-11 RKneeSag, RAnkLat,
+// RAnkSag (bus legs_d).
+INSTANTIATE_TEST_SUITE_P(
+    Runtime, InjectedFaults,
+    ::testing::Values(Case{"drive_fault", "RKneeSag", FaultCause::kDriveFault, 2, {9, -1, -1}, true},
+                      Case{"silence", "LHipSag", FaultCause::kNodeLost, 6, {0, -1, -1}, false},
+                      Case{"bus_off", "legs_d", FaultCause::kBusOff, 2, {9, 10, 11}, false, FaultCause::kDriveFault},
+                      Case{"imu_fault", "", FaultCause::kImuFault, 2, {-1, -1, -1}, false},
+                      Case{"silence", "@imu", FaultCause::kNodeLost, 6, {-1, -1, -1}, false}),
+    [](const ::testing::TestParamInfo<Case>& i) {
+      std::string n = std::string(i.param.kind) + "_" + (i.param.target[0] == '@' ? "imu" : i.param.target);
+      for (char& ch : n) {
+        if (ch == '-') ch = '_';
+      }
+      return n;
+    });
+
+}  // namespace injected
+
+TEST(FaultInjection, RefusedUnlessTheConfigurationEnablesTesting) {
+  Runtime rt(sim_config(true, false), lockstep());
+  arm(rt);
+  const auto r = rt.request_fault("drive_fault", "RKneeSag");
+  ASSERT_TRUE(r);
+  EXPECT_EQ(r->code, "wrong_state");
+  EXPECT_NE(r->message.find("testing: {fault_injection: true}"), std::string::npos) << r->message;
+  EXPECT_NE(r->message.find("sim.yaml"), std::string::npos) << r->message;
+  run(rt, 20);
+  EXPECT_EQ(rt.supervisor().state(), S::kStanding);  // nothing was injected
+  // Through the control protocol: the same refusal; status has no testing section.
+  const RequestHandler h = make_runtime_handler(rt);
+  const nlohmann::json resp = respond(R"({"cmd":"fault","args":{"kind":"bus_off","target":"legs_a"}})", {}, h);
+  EXPECT_EQ(resp["ok"], false);
+  EXPECT_EQ(resp["error"]["code"], "wrong_state");
+  EXPECT_FALSE(status_json(rt).contains("testing"));
+  EXPECT_FALSE(DaemonConfig{}.testing.fault_injection);  // off by default
+}
+
+TEST(FaultInjection, BadRequestsNameWhatIsExpected) {
+  Runtime rt(sim_config(true, true), lockstep());
+  arm(rt);
+  auto r = rt.request_fault("drive_fault", "Knee");
+  ASSERT_TRUE(r);
+  EXPECT_EQ(r->code, "invalid_argument");
+  EXPECT_NE(r->message.find("'Knee' is not a joint"), std::string::npos) << r->message;
+  EXPECT_NE(r->message.find("RKneeSag"), std::string::npos) << r->message;
+  r = rt.request_fault("bus_off", "legs_z");
+  ASSERT_TRUE(r);
+  EXPECT_NE(r->message.find("not a bus"), std::string::npos) << r->message;
+  EXPECT_NE(r->message.find("legs_a"), std::string::npos) << r->message;
+  r = rt.request_fault("melt", "");
+  ASSERT_TRUE(r);
+  EXPECT_NE(r->message.find("unknown kind 'melt'"), std::string::npos) << r->message;
+  r = rt.request_fault("clear", "LHipSag");
+  ASSERT_TRUE(r);
+  EXPECT_NE(r->message.find("takes no target"), std::string::npos) << r->message;
+  r = rt.request_fault("silence", "LHipSag", 0x5000);
+  ASSERT_TRUE(r);
+  EXPECT_NE(r->message.find("code is only for imu_fault"), std::string::npos) << r->message;
+  const RequestHandler h = make_runtime_handler(rt);
+  const nlohmann::json bad_code = respond(R"({"cmd":"fault","args":{"kind":"imu_fault","code":1.5}})", {}, h);
+  EXPECT_EQ(bad_code["error"]["code"], "invalid_argument");
+  const nlohmann::json bad_type = respond(R"({"cmd":"fault","args":{"kind":3}})", {}, h);
+  EXPECT_EQ(bad_type["ok"], false);
+  run(rt, 20);
+  EXPECT_EQ(rt.supervisor().state(), S::kStanding);  // none of these injected anything
+  // A good one through the protocol is accepted and acted on in the next cycle.
+  const nlohmann::json ok = respond(R"({"cmd":"fault","args":{"kind":"imu_fault","code":20480}})", {}, h);
+  ASSERT_EQ(ok["ok"], true) << ok.dump();
+  rt.cycle();
+  rt.cycle();
+  EXPECT_EQ(rt.supervisor().state(), S::kDamping);
+  EXPECT_EQ(rt.supervisor().last_fault(), FaultCause::kImuFault);
+  EXPECT_EQ(status_json(rt)["testing"]["injected_faults"], 1);
+  EXPECT_EQ(rt.hardware().last_emcy(hal::kImuJoint).error_code, 0x5000);
+}
+
+// An IMU sending a zero quaternion without any EMCY: the HAL cannot tell, the controller's
+// estimator refuses the input; estimator_failure_streak failed cycles damp.
+TEST(FaultInjection, GarbageImuDataIsAnEstimatorFailureStreak) {
+  Runtime rt(sim_config(true, true), lockstep());
+  arm(rt);
+  const int limit = rt.config().supervisor.estimator_failure_streak;
+  ASSERT_FALSE(rt.request_fault("imu_bad_data", ""));
+  for (int i = 1; i < limit; ++i) {
+    rt.cycle();
+    ASSERT_EQ(rt.supervisor().state(), S::kStanding) << "cycle " << i;
+  }
+  rt.cycle();
+  EXPECT_EQ(rt.supervisor().state(), S::kDamping);
+  EXPECT_EQ(rt.supervisor().last_fault(), FaultCause::kEstimatorFailure);
+  EXPECT_EQ(rt.status().estimator_failures, static_cast<std::uint64_t>(limit));
+  rt.simulator()->hold();
+  expect_damping_torques_applied(rt, {});
+  // The monitoring estimator refuses it too: no estimate shown as valid.
+  EXPECT_FALSE(rt.status().estimate_valid);
+  // A reset while the IMU sends garbage: the controller cannot start from it.
+  ASSERT_FALSE(rt.request_reset());
+  run(rt, 5);
+  EXPECT_EQ(rt.supervisor().state(), S::kDamping);
+  EXPECT_EQ(rt.supervisor().last_fault(), FaultCause::kControllerReset) << describe(rt);
+  ASSERT_FALSE(rt.request_fault("clear", ""));
+  run(rt, 5);
+  EXPECT_TRUE(rt.status().estimate_valid);
+  ASSERT_FALSE(rt.request_reset());
+  run_until(rt, [&] { return rt.supervisor().state() == S::kStanding; }, 3000);
+  EXPECT_EQ(rt.supervisor().state(), S::kStanding) << describe(rt);
+}
+
+// ---------------------------------------------------------------- faults of the robot itself
+
+// A shove the robot cannot stand through (300 N on the torso for 0.3 s): the estimated tilt
+// passes max_tilt_deg and the supervisor damps in that very cycle, on tilt.
+TEST(RuntimeFaults, FallingOverDampsOnTiltInTheCycleTheLimitIsPassed) {
+  sim::Scenario sc = sim::load_scenario(comand::test::source_dir() / "config/scenarios/stand_flat.yaml");
+  sim::Push p;
+  p.start_s = 0.5;
+  p.duration_s = 0.3;
+  p.link = "DWYTorso";
+  p.force_n = 300.0;
+  p.direction = {0.0, 1.0, 0.0};
+  sc.pushes.push_back(p);
+  RuntimeOptions o = lockstep();
+  o.scenario = &sc;
+  Runtime rt(sim_config(), o);
+  arm(rt);
+  const double limit = rt.config().supervisor.max_tilt_deg;
+  double tilt_before = 0.0;
+  int n = 0;
+  for (; n < 5000 && rt.supervisor().state() == S::kStanding; ++n) {
+    tilt_before = rt.status().tilt_deg;
+    rt.cycle();
+  }
+  ASSERT_EQ(rt.supervisor().state(), S::kDamping) << n << " cycles";
+  EXPECT_EQ(rt.supervisor().last_fault(), FaultCause::kTilt) << to_string(rt.supervisor().last_fault());
+  EXPECT_LE(tilt_before, limit);  // the cycle before was within the limit
+  EXPECT_GT(rt.status().tilt_deg, limit);
+  std::printf("300 N push: tilt %.1f -> %.1f deg, damping after %d cycles\n", tilt_before,
+              rt.status().tilt_deg, n);
+  expect_damping_torques_applied(rt, {});
+  run(rt, 100);
+  EXPECT_EQ(rt.supervisor().state(), S::kDamping);  // latched: nothing re-arms a fallen robot
+  // A reset of the fallen robot starts arming, and the tilt damps it again at once.
+  ASSERT_FALSE(rt.request_reset());
+  run_until(rt, [&] { return rt.supervisor().state() != S::kDamping; }, arm_timeout_cycles(rt));
+  run(rt, 2);
+  EXPECT_EQ(rt.supervisor().state(), S::kDamping);
+  EXPECT_EQ(rt.supervisor().last_fault(), FaultCause::kTilt);
+}
+
+// A node that reboots by itself (NMT reset from somewhere else on the bus): its boot-up message
+// latches damping; it comes back unconfigured, so a reset is refused with the reason.
+TEST(RuntimeFaults, UnexpectedRebootDampsAndTheNodeIsNotReArmed) {
+  Runtime rt(sim_config(), lockstep());
+  arm(rt);
+  const hal::JointConfig& j = rt.bus_plan().joints[4];
+  ASSERT_EQ(rt.simulator()->endpoint(0, static_cast<std::size_t>(j.bus))
+                .send(hal::canopen::make_nmt(hal::canopen::NmtCommand::kResetNode, j.node)),
+            hal::CanStatus::kOk);
+  const int n = expect_damping(rt, FaultCause::kHalFault, 3);
+  EXPECT_LE(n, 2);
+  EXPECT_GE(rt.hardware().event_count(hal::HalEventKind::kNodeRebooted), 1u);
+  rt.simulator()->hold();
+  expect_damping_torques_applied(rt, {4});
+  ASSERT_FALSE(rt.request_reset());
+  run(rt, arm_timeout_cycles(rt) + 2);
+  EXPECT_EQ(rt.supervisor().state(), S::kDamping);
+  EXPECT_TRUE(rt.status().arm_refused) << describe(rt);
+  EXPECT_NE(rt.status().arm_blocker, ArmBlocker::kNone);
+  EXPECT_EQ(rt.status().arm_blocker_joint, 4) << describe(rt);
+}
+
+// A drive that leaves Operation Enabled without a fault (here: an SDO write of "disable voltage"
+// from another tool on the bus) is a fault; a reset enables it again and re-arms.
+TEST(RuntimeFaults, DriveDisabledByItselfDampsAndResetReEnablesIt) {
+  Runtime rt(sim_config(), lockstep());
+  arm(rt);
+  const hal::JointConfig& j = rt.bus_plan().joints[2];
+  hal::canopen::SdoMessage m;
+  m.kind = hal::canopen::SdoMessage::Kind::kDownloadRequest;
+  m.index = hal::cia402::kControlword;
+  m.size = 2;
+  m.value = 0x0000;  // disable voltage
+  ASSERT_EQ(rt.simulator()->endpoint(0, static_cast<std::size_t>(j.bus)).send(hal::canopen::make_sdo(j.node, m)),
+            hal::CanStatus::kOk);
+  const int n = expect_damping(rt, FaultCause::kHalFault, 3);
+  EXPECT_LE(n, 2);
+  EXPECT_EQ(rt.hardware().event_count(hal::HalEventKind::kDriveDisabled), 1u);
+  EXPECT_EQ(rt.commanded_torque()[2], 0.0);  // not enabled: no damping torque for it
+  rt.simulator()->hold();
+  expect_damping_torques_applied(rt, {});
+  ASSERT_FALSE(rt.request_reset());
+  run_until(rt, [&] { return rt.supervisor().state() == S::kStanding; }, 3000);
+  EXPECT_EQ(rt.supervisor().state(), S::kStanding) << describe(rt);
+  EXPECT_EQ(rt.drives()->drive(2).state(), hal::cia402::State::kOperationEnabled);
 }
 
 }  // namespace

@@ -254,3 +254,17 @@ TEST(Scenario, ParametersAreReadInOrderWithDottedNames) {
   EXPECT_NE(error_of(head + "parameters: {a.b: fast}\n").find("parameters.a.b"), std::string::npos);
   EXPECT_NE(error_of(head + "parameters: {a.b: 1, a: {b: 2}}\n").find("given twice"), std::string::npos);
 }
+
+// Issue 13: a key given twice in one map, at any depth, is refused with its line (yaml-cpp kept
+// the first silently: a second `terrain:` or a repeated push field was ignored).
+TEST(Scenario, DuplicateKeysAreRefusedAtAnyDepth) {
+  const std::string head = "robot: ../robots/coman/robot.yaml\n";
+  std::string e = error_of(head + "duration_s: 5\nduration_s: 6\n");
+  EXPECT_NE(e.find("test.yaml:3:1: key 'duration_s' is given twice"), std::string::npos) << e;
+  e = error_of(head + "terrain: {type: flat}\nterrain: {type: slope}\n");
+  EXPECT_NE(e.find("key 'terrain' is given twice"), std::string::npos) << e;
+  e = error_of(head + "physics: {substeps: 2, substeps: 3}\n");
+  EXPECT_NE(e.find("key 'physics.substeps' is given twice"), std::string::npos) << e;
+  e = error_of(head + "pushes:\n  - {time_s: 1, duration_s: 0.1, link: DWYTorso, force_n: 5, force_n: 50}\n");
+  EXPECT_NE(e.find("key 'pushes[0].force_n' is given twice"), std::string::npos) << e;
+}

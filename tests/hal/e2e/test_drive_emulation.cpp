@@ -318,5 +318,92 @@ TEST_F(Drive, TpdoCarriesScaledState) {
             cia::State::kSwitchOnDisabled);
 }
 
+
+// Abort connection option code 0x6007 (CiA 402): what the drive does when the master's heartbeat
+// (consumed by 0x1016) stops while RPDOs keep coming (a stuck host). 0 nothing, 1 Fault, 2
+// Switch On Disabled (disable voltage), 3 quick stop then Switch On Disabled; torque off in 1-3,
+// and "enable operation" RPDOs from the stuck master do not resume it. Other values are refused.
+TEST_F(Drive, AbortConnectionOptionSelectsTheReactionToALostMasterHeartbeat) {
+  const hal::CanFrame master_hb = co::make_heartbeat(pr::kMasterNodeId, co::NmtState::kOperational);
+  for (const std::int16_t option : {0, 1, 2, 3}) {
+    SCOPED_TRACE(option);
+    drive.power_on(t);  // everything but the counters back to its boot state
+    const std::uint64_t lost_before = drive.counters().heartbeats_lost;
+    drain();
+    configure_pdos();
+    ASSERT_EQ(write(pr::kConsumerHeartbeat, 1, (std::uint32_t{pr::kMasterNodeId} << 16U) | 50U, 4), 0U);
+    ASSERT_EQ(write(pr::kAbortConnectionOption, 0, static_cast<std::uint16_t>(option), 2), 0U);
+    start();
+    for (std::uint16_t cw : {cia::kCwShutdown, cia::kCwSwitchOn, cia::kCwEnableOperation}) {
+      ASSERT_EQ(master->send(master_hb), hal::CanStatus::kOk);
+      send_rpdo(cw, 500);
+      sync(1);
+    }
+    ASSERT_EQ(drive.state(), cia::State::kOperationEnabled);
+    send_rpdo(cia::kCwEnableOperation, 500);
+    sync(1);
+    ASSERT_GT(drive.applied_torque_nm(), 1.0);
+    // 60 ms of RPDOs without the master's heartbeat (consumer time 50 ms, RPDO deadline 20 ms
+    // never reached).
+    for (int i = 0; i < 60; ++i) {
+      send_rpdo(cia::kCwEnableOperation, 500);
+      sync(1);
+    }
+    EXPECT_EQ(drive.counters().heartbeats_lost, lost_before + 1U);
+    switch (option) {
+      case 0:
+        EXPECT_EQ(drive.state(), cia::State::kOperationEnabled);
+        EXPECT_GT(drive.applied_torque_nm(), 1.0);
+        break;
+      case 1:
+        EXPECT_EQ(drive.state(), cia::State::kFault);
+        EXPECT_EQ(drive.applied_torque_nm(), 0.0);
+        break;
+      default:
+        EXPECT_EQ(drive.state(), cia::State::kSwitchOnDisabled);
+        EXPECT_EQ(drive.applied_torque_nm(), 0.0);
+        break;
+    }
+    bool saw8130 = false;
+    hal::CanFrame f;
+    while (next(f)) {
+      std::uint8_t node = 0;
+      co::Emcy e;
+      if (co::parse_emcy(f, node, e) == co::Parse::kOk && e.error_code == pr::kEmcyHeartbeat) saw8130 = true;
+    }
+    EXPECT_EQ(saw8130, option != 0);
+  }
+  for (const std::int16_t bad : {4, -1, 0x7FFF}) {
+    EXPECT_EQ(write(pr::kAbortConnectionOption, 0, static_cast<std::uint16_t>(bad), 2), ab::kValueRange) << bad;
+  }
+}
+
+// Option 3 passes through Quick Stop Active: the stuck master's "enable operation" in the same
+// SYNC period would resume the drive (T16), so Switch On Disabled (T12) comes first.
+TEST_F(Drive, QuickStopAbortCannotBeUndoneByAStuckMaster) {
+  drive.power_on(t);
+  configure_pdos();
+  ASSERT_EQ(write(pr::kConsumerHeartbeat, 1, (std::uint32_t{pr::kMasterNodeId} << 16U) | 5U, 4), 0U);
+  ASSERT_EQ(write(pr::kAbortConnectionOption, 0, 3, 2), 0U);
+  start();
+  for (std::uint16_t cw : {cia::kCwShutdown, cia::kCwSwitchOn, cia::kCwEnableOperation}) {
+    ASSERT_EQ(master->send(co::make_heartbeat(pr::kMasterNodeId, co::NmtState::kOperational)), hal::CanStatus::kOk);
+    send_rpdo(cw, 0);
+    sync(1);
+  }
+  ASSERT_EQ(drive.state(), cia::State::kOperationEnabled);
+  cia::State seen = cia::State::kOperationEnabled;
+  for (int i = 0; i < 10; ++i) {
+    send_rpdo(cia::kCwEnableOperation, 300);
+    sync(1);
+    if (drive.state() == cia::State::kOperationEnabled && seen != cia::State::kOperationEnabled) {
+      ADD_FAILURE() << "re-enabled after the abort at step " << i;
+    }
+    seen = drive.state();
+  }
+  EXPECT_EQ(drive.state(), cia::State::kSwitchOnDisabled);
+  EXPECT_EQ(drive.applied_torque_nm(), 0.0);
+}
+
 }  // namespace
 }  // namespace comand::sim
