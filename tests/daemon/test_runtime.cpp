@@ -136,6 +136,8 @@ TEST(Runtime, QpFailureStreakDampsExactlyAtTheLimit) {
   rt.cycle();
   EXPECT_EQ(rt.supervisor().state(), S::kDamping);
   EXPECT_EQ(rt.supervisor().last_fault(), FaultCause::kQpFailureStreak);
+  expect_damping_torques_applied(rt, {});
+  expect_reset_recovers_to_standing(rt);
 }
 
 TEST(Runtime, DeadlineMissStreakDamps) {
@@ -147,6 +149,8 @@ TEST(Runtime, DeadlineMissStreakDamps) {
   rt.cycle(2'000'000, true);
   EXPECT_EQ(rt.supervisor().state(), S::kDamping);
   EXPECT_EQ(rt.supervisor().last_fault(), FaultCause::kDeadlineMisses);
+  expect_damping_torques_applied(rt, {});
+  expect_reset_recovers_to_standing(rt);
 }
 
 TEST(Runtime, EstopQuickStopsAndResetRearms) {
@@ -164,6 +168,10 @@ TEST(Runtime, EstopQuickStopsAndResetRearms) {
   }
   EXPECT_EQ(disabled, static_cast<int>(rt.drives()->drive_count()));  // every drive quick-stopped
   EXPECT_EQ(rt.supervisor().state(), S::kEstop);
+  for (std::size_t j = 0; j < rt.drives()->drive_count(); ++j) {
+    EXPECT_EQ(rt.commanded_torque()[j], 0.0) << j;
+    EXPECT_EQ(rt.drives()->drive(j).applied_torque_nm(), 0.0) << j;
+  }
   ASSERT_FALSE(rt.request_reset());
   run_until(rt, [&] { return rt.supervisor().state() == S::kStanding; }, 3000);
   EXPECT_EQ(rt.supervisor().state(), S::kStanding);

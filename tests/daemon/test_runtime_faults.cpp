@@ -41,6 +41,7 @@ TEST(RuntimeFaults, MissingHeartbeatDampsAndRefusesReArmUntilItIsBack) {
   EXPECT_LE(n, 260);  // 250 ms timeout after the last heartbeat, which came at most 100 ms before
   EXPECT_EQ(rt.status().hal_fault, FaultCause::kHeartbeatTimeout);
   EXPECT_EQ(rt.status().hal_fault_joint, 4);
+  expect_damping_torques_applied(rt, {});  // its TPDOs still arrive: it is damped too
   // The timeout event fired once; the condition persists: no re-arm while it lasts.
   expect_reset_refused(rt, ArmBlocker::kHalFault);
   EXPECT_EQ(rt.status().arm_blocker_joint, 4);
@@ -121,6 +122,8 @@ TEST(RuntimeFaults, LostHalEventsAreAFault) {
   EXPECT_GT(rt.hardware().events_dropped(), 0u);
   EXPECT_EQ(rt.supervisor().state(), S::kDamping);
   EXPECT_EQ(rt.supervisor().last_fault(), FaultCause::kHalEventsLost);
+  expect_damping_torques_applied(rt, {});
+  expect_reset_recovers_to_standing(rt);
 }
 
 TEST(RuntimeFaults, LostJointGetsZeroTorqueWhileTheOthersAreDamped) {
@@ -152,6 +155,9 @@ TEST(RuntimeFaults, NonFiniteTorqueIsNeverWrittenAndDampsInItsCycle) {
   for (const double t : rt.commanded_torque()) EXPECT_TRUE(std::isfinite(t));
   EXPECT_EQ(rt.status().invalid_torques, 1u);
   EXPECT_EQ(rt.hardware().event_count(hal::HalEventKind::kInvalidTorque), 0u);
+  expect_damping_torques_applied(rt, {});
+  expect_reset_recovers_to_standing(rt);
+  EXPECT_EQ(rt.status().invalid_torques, 1u);
 }
 
 TEST(RuntimeFaults, HalNeverSendsANonFiniteTorque) {
@@ -203,6 +209,8 @@ TEST(RuntimeFaults, ScatteredDeadlineMissesTripTheWindowRule) {
   EXPECT_EQ(rt.supervisor().state(), S::kDamping);
   EXPECT_EQ(rt.supervisor().last_fault(), FaultCause::kDeadlineWindow);
   EXPECT_EQ(cycles, 2 * l.deadline_window_misses - 1);
+  expect_damping_torques_applied(rt, {});
+  expect_reset_recovers_to_standing(rt);
 }
 
 TEST(RuntimeFaults, AStalledProcessDampsAtItsNextCycle) {
@@ -235,6 +243,8 @@ TEST(RuntimeFaults, ALateWakeUpIsAStall) {
   rt.cycle(3'000'000'000, false);
   EXPECT_EQ(rt.supervisor().state(), S::kDamping);
   EXPECT_EQ(rt.supervisor().last_fault(), FaultCause::kStall);
+  expect_damping_torques_applied(rt, {});
+  expect_reset_recovers_to_standing(rt);
 }
 
 TEST(RuntimeFaults, EstopBeforeOrDuringBootAbortsItWithTheDrivesDisabled) {

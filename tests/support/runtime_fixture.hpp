@@ -128,4 +128,13 @@ inline void expect_reset_rearms(Runtime& rt) {
   EXPECT_FALSE(rt.status().arm_refused);
 }
 
+// In damping, with the cause gone: the gantry catches the robot where it is (so that it does not
+// collapse meanwhile), and a reset re-arms it to standing.
+inline void expect_reset_recovers_to_standing(Runtime& rt) {
+  rt.simulator()->hold();
+  ASSERT_FALSE(rt.request_reset());
+  run_until(rt, [&] { return rt.supervisor().state() == S::kStanding; }, 3000);
+  EXPECT_EQ(rt.supervisor().state(), S::kStanding) << describe(rt);
+}
+
 }  // namespace comand::daemon::test
