@@ -7,9 +7,9 @@
 #include "daemon/runtime.hpp"
 
 #include <chrono>
+#include <cmath>
 #include <fstream>
 #include <sstream>
-#include <cmath>
 #include <stdexcept>
 #include <thread>
 
