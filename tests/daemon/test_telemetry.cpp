@@ -432,9 +432,9 @@ TEST(Telemetry, DroppedColumnReportsDropsBeforeEachRow) {
     (void)writer.publish(r);
   }
   writer.start();
-  // Wait (without a time limit on the outcome) until the queued rows are written.
-  for (int i = 0; i < 30000 && writer.stats().written < kTelemetryRingCapacity; ++i)
-    std::this_thread::sleep_for(std::chrono::milliseconds(1));
+  // Poll until the queued rows are written (no time limit: a writer that never gets there hangs
+  // the test, and ctest's timeout reports it).
+  while (writer.stats().written < kTelemetryRingCapacity) std::this_thread::yield();
   ASSERT_EQ(writer.stats().written, kTelemetryRingCapacity);
   r.cycle = 99999;
   ASSERT_TRUE(writer.publish(r));
