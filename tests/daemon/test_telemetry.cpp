@@ -434,7 +434,7 @@ TEST(Telemetry, DroppedColumnReportsDropsBeforeEachRow) {
   writer.start();
   // Poll until the queued rows are written (no time limit: a writer that never gets there hangs
   // the test, and ctest's timeout reports it).
-  while (writer.stats().written < kTelemetryRingCapacity) std::this_thread::yield();
+  while (writer.stats().written < kTelemetryRingCapacity) std::this_thread::sleep_for(std::chrono::milliseconds(1));
   ASSERT_EQ(writer.stats().written, kTelemetryRingCapacity);
   r.cycle = 99999;
   ASSERT_TRUE(writer.publish(r));
