@@ -12,6 +12,7 @@
 #include <cmath>
 #include <cstdio>
 #include <limits>
+#include <ostream>
 
 #include "daemon/control_handler.hpp"
 #include "daemon/runtime.hpp"
@@ -366,6 +367,8 @@ struct Case {
   // their RPDO deadline; the reset clears that).
   FaultCause after_clear = FaultCause::kNone;
 };
+
+void PrintTo(const Case& c, std::ostream* os) { *os << c.kind << " " << c.target; }
 
 std::string target_of(const Runtime& rt, const Case& c) {
   if (std::string(c.target) == "@imu") return rt.bus_plan().imu.name;
