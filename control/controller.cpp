@@ -296,7 +296,7 @@ ControllerStatus Controller::update(const ControllerInput& in, const VelocityCom
     const WbcStructure& st = wbc_structure_;
     for (int f = 0; f < 2; ++f) {
       auto& cp = contact_point_[static_cast<std::size_t>(f)];
-      if (contact_est_.ready() && contact_est_.normal_force(f) >
+      if (config_.contact_point_odometry && contact_est_.ready() && contact_est_.normal_force(f) >
                                       contact_est_.params().liftoff_fraction * contact_est_.params().touchdown_force_n) {
         const Eigen::Vector2d cop = contact_est_.cop(f).cwiseMax(-st.sole_half_size).cwiseMin(st.sole_half_size);
         cp = st.sole_center + cop;

@@ -246,20 +246,11 @@ FootstepMpcStatus FootstepMpc::solve(const FootstepMpcInput& in, FootstepPlan& p
   }
   const int n = params_.horizon;
   reference(in, plan);
-
   // Eq. 12: end of the current phase, over the remaining time, on the current stance foot.
-  Eigen::Matrix4d a1;
-  Eigen::Matrix<double, 4, 2> b1;
-  lipm_matrices(lipm_step(in.remaining_s, tau_s_), a1, b1);
+  Eigen::Vector4d q1;
+  plan.objective = unconstrained(in, plan, in.remaining_s, q1, c_, u_, r_);
   Eigen::Vector4d q0;
   q0 << in.com_position_m, in.com_velocity_mps;
-  const Eigen::Vector4d q1 = a1 * q0 + b1 * in.stance_foot_m;
-
-  residual_offset(plan, q1, in, c_);
-  u_.noalias() = -solution_operator_ * c_;
-  r_.noalias() = m_ * u_;
-  r_ += c_;
-  plan.objective = (r_.array().square() * weights_.array()).sum();
 
   plan.footstep_m[0] = in.stance_foot_m;
   plan.com_state[0] = q0;
@@ -326,39 +317,63 @@ FootstepMpcStatus FootstepMpc::solve(const FootstepMpcInput& in, FootstepPlan& p
   return FootstepMpcStatus::kOk;
 }
 
-double FootstepMpc::timing_cost(const FootstepMpcInput& in,
-                                double violation_weight) const noexcept {
-  if (!configured_ || !(in.remaining_s >= 0.0) || in.remaining_s > max_remaining_s() * (1.0 + 1e-9)) {
-    return std::numeric_limits<double>::infinity();
-  }
-  FootstepPlan plan;
-  reference(in, plan);
+double FootstepMpc::unconstrained(const FootstepMpcInput& in, const FootstepPlan& ref,
+                                  double remaining_s, Eigen::Vector4d& q1, Residual& c, Vars& u,
+                                  Residual& r) const noexcept {
   Eigen::Matrix4d a1;
   Eigen::Matrix<double, 4, 2> b1;
-  lipm_matrices(lipm_step(in.remaining_s, tau_s_), a1, b1);
+  lipm_matrices(lipm_step(remaining_s, tau_s_), a1, b1);
   Eigen::Vector4d q0;
   q0 << in.com_position_m, in.com_velocity_mps;
-  const Eigen::Vector4d q1 = a1 * q0 + b1 * in.stance_foot_m;
-  Residual c;
-  residual_offset(plan, q1, in, c);
-  Vars u;
+  q1 = a1 * q0 + b1 * in.stance_foot_m;
+  residual_offset(ref, q1, in, c);
   u.noalias() = -solution_operator_ * c;
-  Residual r;
   r.noalias() = m_ * u;
   r += c;
-  double cost = (r.array().square() * weights_.array()).sum();
+  return (r.array().square() * weights_.array()).sum();
+}
+
+double FootstepMpc::timing_cost_with(const FootstepMpcInput& in, const FootstepPlan& ref,
+                                     double remaining_s, double violation_weight) const noexcept {
+  if (!(remaining_s >= 0.0) || remaining_s > max_remaining_s() * (1.0 + 1e-9)) {
+    return std::numeric_limits<double>::infinity();
+  }
+  Eigen::Vector4d q1;
+  Residual c;
+  Vars u;
+  Residual r;
+  double cost = unconstrained(in, ref, remaining_s, q1, c, u, r);
   if (violation_weight > 0.0) {
     const Eigen::Vector2d step = u.segment<2>(0) - in.stance_foot_m;
-    const double th = plan.heading_rad[1];
-    const double forward = Eigen::Vector2d(std::cos(th), std::sin(th)).dot(step);
-    const double lateral =
-        step_side(in.support, 1) * Eigen::Vector2d(-std::sin(th), std::cos(th)).dot(step);
+    const double th = ref.heading_rad[1];
+    const double forward = unit(th).dot(step);
+    const double lateral = step_side(in.support, 1) * unit(th + std::numbers::pi / 2.0).dot(step);
     const double v = std::max(0.0, std::abs(forward) - params_.max_step_length_m) +
                      std::max(0.0, lateral - params_.max_step_width_m) +
                      std::max(0.0, params_.min_step_width_m - lateral);
     cost += violation_weight * v * v;
   }
   return std::isfinite(cost) ? cost : std::numeric_limits<double>::infinity();
+}
+
+double FootstepMpc::timing_cost(const FootstepMpcInput& in,
+                                double violation_weight) const noexcept {
+  double cost = std::numeric_limits<double>::infinity();
+  timing_costs(in, {&in.remaining_s, 1}, violation_weight, {&cost, 1});
+  return cost;
+}
+
+void FootstepMpc::timing_costs(const FootstepMpcInput& in, std::span<const double> remaining_s,
+                               double violation_weight, std::span<double> cost) const noexcept {
+  const std::size_t n = std::min(remaining_s.size(), cost.size());
+  if (!configured_) {
+    for (std::size_t k = 0; k < n; ++k) cost[k] = std::numeric_limits<double>::infinity();
+    return;
+  }
+  FootstepPlan ref;
+  reference(in, ref);
+  for (std::size_t k = 0; k < n; ++k)
+    cost[k] = timing_cost_with(in, ref, remaining_s[k], violation_weight);
 }
 
 double FootstepMpc::step_side(Support support, int i) noexcept {

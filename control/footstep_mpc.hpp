@@ -34,6 +34,7 @@
 // ~1e7 (N = 5) to ~1e15 (N = 10), too large for a Cholesky factorisation.
 
 #include <array>
+#include <span>
 #include <cstdint>
 
 #include <Eigen/Core>
@@ -154,6 +155,10 @@ class FootstepMpc {
   // no state. Real-time safe.
   [[nodiscard]] double timing_cost(const FootstepMpcInput& input,
                                    double violation_weight) const noexcept;
+  // The same for several candidate times at once (input.remaining_s is ignored): cost[k] for
+  // remaining_s[k]; the reference plan is built once. Spans of equal length. Real-time safe.
+  void timing_costs(const FootstepMpcInput& input, std::span<const double> remaining_s,
+                    double violation_weight, std::span<double> cost) const noexcept;
   // Longest remaining_s solve() accepts: the step timing adaptation may lengthen a phase.
   [[nodiscard]] double max_remaining_s() const noexcept { return 2.0 * params_.step_duration_s; }
 
@@ -172,6 +177,14 @@ class FootstepMpc {
   using Sens = Eigen::Matrix<double, Eigen::Dynamic, Eigen::Dynamic, 0, 2 * kMaxFootstepHorizon + 2,
                              kMaxVars>;
 
+  // The unconstrained plan for `in` over `remaining_s` with the reference plan `ref` (filled by
+  // reference()): end-of-phase state q1, residual offset c, footsteps u, residual r = M u + c.
+  // Returns the objective rᵀ W r.
+  double unconstrained(const FootstepMpcInput& in, const FootstepPlan& ref, double remaining_s,
+                       Eigen::Vector4d& q1, Residual& c, Vars& u, Residual& r) const noexcept;
+  // Objective of the unconstrained plan plus the first-step box violation penalty.
+  double timing_cost_with(const FootstepMpcInput& in, const FootstepPlan& ref, double remaining_s,
+                          double violation_weight) const noexcept;
   // Residual offset c (r = M u + c) from the fixed data of one cycle.
   void residual_offset(const FootstepPlan& plan, const Eigen::Vector4d& first_state,
                        const FootstepMpcInput& input, Residual& c) const noexcept;

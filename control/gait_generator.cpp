@@ -91,8 +91,8 @@ void validate(const GaitParams& p) {
   require(std::isfinite(p.step_timing_resolution_s) && p.step_timing_resolution_s >= 0.001 &&
               p.step_timing_resolution_s <= 0.2,
           "step_timing_resolution_s", p.step_timing_resolution_s, "in [0.001, 0.2] s");
-  require(p.step_timing_candidates >= 0 && p.step_timing_candidates <= 20, "step_timing_candidates",
-          p.step_timing_candidates, "in [0, 20]");
+  require(p.step_timing_candidates >= 0 && p.step_timing_candidates <= kMaxStepTimingCandidates,
+          "step_timing_candidates", p.step_timing_candidates, "in [0, 20]");
   require(std::isfinite(p.step_timing_weight) && p.step_timing_weight >= 0.0 &&
               p.step_timing_weight <= 1e6,
           "step_timing_weight", p.step_timing_weight, "in [0, 1e6]");
@@ -463,21 +463,26 @@ void GaitGenerator::adapt_step_timing(const FootstepMpcInput& mi) noexcept {
   const double hi = std::min(p.max_step_fraction * dt_nominal - phase_time_s_, mpc_.max_remaining_s());
   if (!(hi >= lo) || remaining < lo) return;
   constexpr double kViolationWeight = 1e4;  // per m²: a step outside the box is never preferred
-  FootstepMpcInput c = mi;
-  c.remaining_s = remaining;
-  double best = mpc_.timing_cost(c, kViolationWeight);
-  double best_remaining = remaining;
-  const int k_max = p.step_timing_candidates;
+  // Candidate 0 is the current time left; then the changes in range.
+  constexpr int kMaxCandidates = 2 * kMaxStepTimingCandidates + 1;
+  std::array<double, kMaxCandidates> times{};
+  std::array<double, kMaxCandidates> costs{};
+  std::size_t count = 0;
+  times[count++] = remaining;
+  const int k_max = std::min(p.step_timing_candidates, kMaxStepTimingCandidates);
   for (int k = -k_max; k <= k_max; ++k) {
-    if (k == 0) continue;
-    const double change = k * p.step_timing_resolution_s;
-    const double r = remaining + change;
-    if (r < lo || r > hi) continue;
-    c.remaining_s = r;
-    const double cost = mpc_.timing_cost(c, kViolationWeight) + p.step_timing_weight * change * change;
+    const double r = remaining + k * p.step_timing_resolution_s;
+    if (k != 0 && r >= lo && r <= hi) times[count++] = r;
+  }
+  mpc_.timing_costs(mi, {times.data(), count}, kViolationWeight, {costs.data(), count});
+  double best = costs[0];
+  double best_remaining = remaining;
+  for (std::size_t i = 1; i < count; ++i) {
+    const double change = times[i] - remaining;
+    const double cost = costs[i] + p.step_timing_weight * change * change;
     if (cost < best) {
       best = cost;
-      best_remaining = r;
+      best_remaining = times[i];
     }
   }
   if (best_remaining != remaining) {

@@ -43,6 +43,9 @@ enum class GaitPhase : std::uint8_t {
   return s == Support::kLeft ? kLeft : kRight;
 }
 
+// Upper bound of GaitParams::step_timing_candidates (fixed-size scratch, real-time safe).
+inline constexpr int kMaxStepTimingCandidates = 20;
+
 struct GaitParams {
   FootstepMpcParams mpc{};          // z0, Δt, d, horizon, weights
   double start_shift_s = 0.4;       // duration of the initial double support

@@ -237,7 +237,9 @@ ScenarioReport run_scenario(const sim::Scenario& scenario, const control::Contro
         "t_s,com_x,com_y,com_z,com_vx,com_vy,com_vz,left_x,left_y,right_x,right_y,next_step_x,"
         "next_step_y,cmd_vx,cmd_vy,cmd_wz,phase,support,status,qp_status,qp_iterations,"
         "phase_time_s,phase_duration_s,left_fz_est,right_fz_est,left_touchdown,right_touchdown,"
-        "left_fz,right_fz,est_com_vx,est_com_vy,est_com_x,est_com_y\n");
+        "left_fz,right_fz,est_com_vx,est_com_vy,est_com_x,est_com_y,left_z,right_z,left_ground_z,"
+        "right_ground_z,left_tilt_deg,right_tilt_deg,base_tilt_deg,swing_ref_z,est_left_z,"
+        "est_right_z,left_points,right_points\n");
   }
   const auto wall0 = std::chrono::steady_clock::now();
   std::size_t k = 0;
@@ -282,7 +284,7 @@ ScenarioReport run_scenario(const sim::Scenario& scenario, const control::Contro
       const control::GaitOutput& g = controller.gait();
       std::fprintf(log,
                    "%.4f,%.5f,%.5f,%.5f,%.5f,%.5f,%.5f,%.5f,%.5f,%.5f,%.5f,%.5f,%.5f,%.4f,%.4f,%."
-                   "4f,%s,%s,%s,%s,%d,%.4f,%.4f,%.1f,%.1f,%d,%d,%.1f,%.1f,%.5f,%.5f,%.5f,%.5f\n",
+                   "4f,%s,%s,%s,%s,%d,%.4f,%.4f,%.1f,%.1f,%d,%d,%.1f,%.1f,%.5f,%.5f,%.5f,%.5f",
                    t + dt, truth.com_m[0], truth.com_m[1], truth.com_m[2],
                    truth.com_velocity_m_s[0], truth.com_velocity_m_s[1], truth.com_velocity_m_s[2],
                    truth.left_sole.translation[0], truth.left_sole.translation[1],
@@ -299,6 +301,16 @@ ScenarioReport run_scenario(const sim::Scenario& scenario, const control::Contro
                    truth.left_foot.force_n[2], truth.right_foot.force_n[2],
                    controller.gait_input().com_v.x(), controller.gait_input().com_v.y(),
                    controller.gait_input().com_p.x(), controller.gait_input().com_p.y());
+      const sim::Terrain& ground = stepper->terrain();
+      constexpr double kDeg = 180.0 / std::numbers::pi;
+      std::fprintf(log, ",%.5f,%.5f,%.5f,%.5f,%.2f,%.2f,%.2f,%.5f,%.5f,%.5f,%zu,%zu\n",
+                   truth.left_sole.translation[2], truth.right_sole.translation[2],
+                   ground.height_m(truth.left_sole.translation[0], truth.left_sole.translation[1]),
+                   ground.height_m(truth.right_sole.translation[0], truth.right_sole.translation[1]),
+                   tilt_of(truth.left_sole.rotation) * kDeg, tilt_of(truth.right_sole.rotation) * kDeg,
+                   tilt_of(truth.base.rotation) * kDeg, g.swing_ref.p.z(),
+                   controller.gait_input().foot[0].p.z(), controller.gait_input().foot[1].p.z(),
+                   truth.left_foot.point_count, truth.right_foot.point_count);
     }
     const char* reason = fall_reason(truth, stepper->terrain(), h0);
     if (reason != nullptr) {

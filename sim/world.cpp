@@ -331,13 +331,59 @@ World::World(const Scenario& scenario, RobotDescription robot)
   // Colliders: one compound per body, children placed in the body's CoM frame. Bodies without
   // geometry get an empty compound that collides with nothing: Bullet solves a joint-limit
   // constraint only in its link collider's simulation island (no collider: never solved).
+  // On a heightfield a box has one manifold of at most 4 points for all the triangles it touches;
+  // a foot gets 1-3 points that change from step to step, and its force chatters (0 to 800 N while
+  // standing still). There the bottom face of each foot box is resolved by a grid of small
+  // spheres (one manifold each, stable sphere-triangle contacts) whose lowest points lie on the
+  // face; the box itself is raised by kSoleSphereLift and still catches what rises between them.
+  const bool sole_spheres = terrain_->kind() == TerrainSettings::Kind::rough;
+  auto foot_link_body = [&](const FootDescription& f) {
+    const int k = robot_.link_index(f.link);
+    return k < 0 ? -1 : im.link_body[static_cast<std::size_t>(k)];
+  };
+  const int foot_bodies[2] = {foot_link_body(robot_.left_foot), foot_link_body(robot_.right_foot)};
   for (std::size_t bi = 0; bi < im.bodies.size(); ++bi) {
     const Impl::Body& b = im.bodies[bi];
     auto compound = std::make_unique<btCompoundShape>(false, static_cast<int>(b.shapes.size()));
+    const bool foot = static_cast<int>(bi) == foot_bodies[0] || static_cast<int>(bi) == foot_bodies[1];
     for (const auto& [T, c] : b.shapes) {
       std::unique_ptr<btConvexInternalShape> s;
       switch (c.kind) {
         case CollisionPrimitive::Kind::box:
+          if (sole_spheres && foot) {
+            constexpr double kRadius = 0.004, kSpacing = 0.025, kSoleSphereLift = 0.001;
+            const btVector3 size = bt(c.box_size_m);
+            // The box axis most aligned with the link's z is the sole normal; its lower face the sole.
+            const btMatrix3x3& R = T.getBasis();
+            int up = 0;
+            for (int a = 1; a < 3; ++a)
+              if (std::abs(R[2][a]) > std::abs(R[2][up])) up = a;
+            const double down = R[2][up] > 0.0 ? -1.0 : 1.0;
+            const int u = (up + 1) % 3, v = (up + 2) % 3;
+            const int nu = std::max(2, 1 + static_cast<int>(std::ceil((size[u] - 2 * kRadius) / kSpacing)));
+            const int nv = std::max(2, 1 + static_cast<int>(std::ceil((size[v] - 2 * kRadius) / kSpacing)));
+            for (int iu = 0; iu < nu; ++iu) {
+              for (int iv = 0; iv < nv; ++iv) {
+                btVector3 at(0, 0, 0);
+                at[u] = -0.5 * size[u] + kRadius + iu * (size[u] - 2 * kRadius) / (nu - 1);
+                at[v] = -0.5 * size[v] + kRadius + iv * (size[v] - 2 * kRadius) / (nv - 1);
+                at[up] = down * (0.5 * size[up] - kRadius);
+                auto sphere = std::make_unique<btSphereShape>(kRadius);
+                compound->addChildShape(b.com.inverse() * T * btTransform(btQuaternion::getIdentity(), at),
+                                        sphere.get());
+                im.shapes.push_back(std::move(sphere));
+              }
+            }
+            btVector3 lift(0, 0, 0);
+            lift[up] = -down * 0.5 * kSoleSphereLift;
+            btVector3 half = 0.5 * size;
+            half[up] -= 0.5 * kSoleSphereLift;
+            auto box = std::make_unique<btBoxShape>(half);
+            box->setMargin(0.001);
+            compound->addChildShape(b.com.inverse() * T * btTransform(btQuaternion::getIdentity(), lift), box.get());
+            im.shapes.push_back(std::move(box));
+            continue;
+          }
           s = std::make_unique<btBoxShape>(0.5 * bt(c.box_size_m));
           break;
         case CollisionPrimitive::Kind::cylinder:
@@ -449,7 +495,7 @@ World::World(const Scenario& scenario, RobotDescription robot)
   im.rng_torque.reseed(scenario_.seed * 4 + 3);
   im.rng_imu.reseed(scenario_.seed * 4 + 4);
 
-  // ---- Initial state: posture, base yaw and xy, lowest sole corner on the terrain. ----
+  // ---- Initial state: posture, base yaw and xy, lowest sole point on the terrain. ----
   std::vector<double> q0(joint_count(), 0.0);
   if (scenario_.initial.use_nominal_posture && robot_.nominal_posture_rad.size() == q0.size()) q0 = robot_.nominal_posture_rad;
   for (const auto& [name, value] : scenario_.initial.joint_positions_rad) {
@@ -471,8 +517,12 @@ World::World(const Scenario& scenario, RobotDescription robot)
     double gap = std::numeric_limits<double>::infinity();
     for (const FootDescription* f : {&robot_.left_foot, &robot_.right_foot}) {
       const btTransform sole = im.link_world(robot_.link_index(f->sole_frame));
-      for (double x : {robot_.sole_x_min_m, robot_.sole_x_max_m})
-        for (double y : {robot_.sole_y_min_m, robot_.sole_y_max_m}) {
+      // Over the whole sole, not only its corners: a bump under the middle of a sole counts.
+      constexpr int kGrid = 11;
+      for (int ix = 0; ix < kGrid; ++ix)
+        for (int iy = 0; iy < kGrid; ++iy) {
+          const double x = robot_.sole_x_min_m + (robot_.sole_x_max_m - robot_.sole_x_min_m) * ix / (kGrid - 1);
+          const double y = robot_.sole_y_min_m + (robot_.sole_y_max_m - robot_.sole_y_min_m) * iy / (kGrid - 1);
           const btVector3 p = sole * btVector3(x, y, 0.0);
           gap = std::min(gap, p.z() - terrain_->height_m(p.x(), p.y()));
         }

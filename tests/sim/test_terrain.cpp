@@ -200,6 +200,51 @@ TEST(Terrain, PdHeldRobotKeepsStandingOnRoughTerrain) {
   EXPECT_LT(g.max_penetration_m, 0.002);
 }
 
+TEST(Terrain, FootForcesOnAHeightfieldAreSteadyLikeOnAPlane) {
+  // A PD-held robot standing still: the vertical force on each foot stays steady on a heightfield
+  // as on a plane. One box on a heightfield has one manifold of at most 4 points for all the
+  // triangles it touches; they thrashed from step to step and a foot's force jumped between 0 and
+  // 800 N (standard deviation 45 N) until the soles were resolved by a grid of spheres.
+  const auto force_spread = [](const TerrainSettings& terrain, std::size_t& min_points) {
+    Scenario s;
+    s.terrain = terrain;
+    World w(s, coman());
+    GroundTruth g;
+    std::vector<double> tau(w.joint_count(), 0.0);
+    const auto& q0 = coman().nominal_posture_rad;
+    double sum[2] = {0, 0}, sq[2] = {0, 0};
+    int n = 0;
+    min_points = 1000;
+    for (int k = 0; k < 1500; ++k) {
+      w.ground_truth(g);
+      for (std::size_t j = 0; j < tau.size(); ++j)
+        tau[j] = 300.0 * (q0[j] - g.joint_position_rad[j]) - 5.0 * g.joint_velocity_rad_s[j];
+      EXPECT_EQ(w.set_joint_torques(tau), SimStatus::ok);
+      EXPECT_EQ(w.step(), SimStatus::ok);
+      if (k < 500) continue;
+      w.ground_truth(g);
+      const double f[2] = {g.left_foot.force_n[2], g.right_foot.force_n[2]};
+      for (int i = 0; i < 2; ++i) sum[i] += f[i], sq[i] += f[i] * f[i];
+      min_points = std::min({min_points, g.left_foot.point_count, g.right_foot.point_count});
+      ++n;
+    }
+    double spread = 0.0;
+    for (int i = 0; i < 2; ++i) spread = std::max(spread, std::sqrt(std::max(0.0, sq[i] / n - (sum[i] / n) * (sum[i] / n))));
+    return spread;
+  };
+  std::size_t plane_points = 0, field_points = 0;
+  const double plane = force_spread(TerrainSettings{}, plane_points);
+  TerrainSettings field = rough(0.02, 0.25, 11);
+  field.rough_size_m = 4.0;
+  field.rough_flat_radius_m = 0.4;
+  const double heightfield = force_spread(field, field_points);
+  RecordProperty("plane_force_sd_n", std::to_string(plane));
+  RecordProperty("heightfield_force_sd_n", std::to_string(heightfield));
+  EXPECT_LT(plane, 5.0);
+  EXPECT_LT(heightfield, 5.0);
+  EXPECT_GE(field_points, 6U);
+}
+
 TEST(Terrain, RobotStandsOnRoughTerrainWithoutInitialPenetration) {
   Scenario s;
   s.terrain = rough(0.02, 0.2, 4);
