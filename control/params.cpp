@@ -429,9 +429,12 @@ double scalar_value(const ParamSpec& spec, const YAML::Node& n, const std::strin
 
 void collect(const YAML::Node& node, const std::string& prefix, const std::string& origin,
              std::vector<std::pair<std::string, double>>& out) {
+  std::vector<std::string> keys;  // of this map: a repeated map is not merged silently
   for (const auto& kv : node) {
     const std::string key = kv.first.as<std::string>();
     const std::string name = prefix.empty() ? key : prefix + "." + key;
+    if (std::find(keys.begin(), keys.end(), key) != keys.end()) file_error(origin, name, "given twice");
+    keys.push_back(key);
     const YAML::Node& value = kv.second;
     if (value.IsMap()) {
       collect(value, name, origin, out);

@@ -180,6 +180,11 @@ TEST(Params, YamlErrorsNameFileKeyAndValue) {
   EXPECT_NE(m.find("expected true or false, got 'maybe'"), std::string::npos) << m;
   m = err("gait.mpc.horizon: 3\ngait: {mpc: {horizon: 4}}");
   EXPECT_NE(m.find("given twice"), std::string::npos) << m;
+  // A map given twice is not merged (each half alone would be valid).
+  m = err("wbc:\n  w_sigma: 1000\nwbc:\n  w_qdd: 0.001\n");
+  EXPECT_NE(m.find("key 'wbc': given twice"), std::string::npos) << m;
+  m = err("gait: {mpc: {horizon: 4}, mpc: {horizon: 5}}");
+  EXPECT_NE(m.find("key 'gait.mpc': given twice"), std::string::npos) << m;
   m = err("wbc: [1, 2");
   EXPECT_NE(m.find("gains.yaml: not valid YAML"), std::string::npos) << m;
   m = err("- 1\n- 2\n");
