@@ -76,4 +76,4 @@ endif()
 
 install(DIRECTORY config/ DESTINATION ${CMAKE_INSTALL_DATADIR}/comand/config)
 include(cmake/ComandInstallSystemd.cmake)
-install(EXPORT comandTargets NAMESPACE comand:: DESTINATION ${CMAKE_INSTALL_LIBDIR}/cmake/comand)
+include(cmake/ComandPackaging.cmake)  # CMake package, man pages, completion, docs, .deb

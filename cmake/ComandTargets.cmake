@@ -41,16 +41,39 @@ function(comand_add_library name)
           FILES_MATCHING PATTERN "*.hpp" PATTERN "tools" EXCLUDE)
 endfunction()
 
-# Every tools/<name>.cpp becomes the program <name> with '_' replaced by '-'.
+# comand_version: comand::tools::version() (daemon/tools/tool_cli.hpp), "<project version> (git
+# <git describe>)", regenerated at every build so --version names the commit that was built.
+function(comand_add_version_library)
+  if(TARGET comand_version)
+    return()
+  endif()
+  find_package(Git QUIET)
+  set(_out ${PROJECT_BINARY_DIR}/generated/comand_version.cpp)
+  add_custom_target(comand_version_file
+      COMMAND ${CMAKE_COMMAND} -DOUT=${_out} -DSOURCE_DIR=${PROJECT_SOURCE_DIR}
+              -DPROJECT_VERSION=${PROJECT_VERSION} -DGIT_EXECUTABLE=${GIT_EXECUTABLE}
+              -P ${PROJECT_SOURCE_DIR}/cmake/ComandVersionFile.cmake
+      BYPRODUCTS ${_out}
+      COMMENT "comand version (git describe)" VERBATIM)
+  add_library(comand_version STATIC ${_out})
+  add_dependencies(comand_version comand_version_file)
+  comand_target_defaults(comand_version)
+endfunction()
+
+# Every tools/<name>.cpp becomes the program <name> with '_' replaced by '-'. The programs share
+# daemon/tools/tool_cli.hpp (exit codes, error messages, --version, log format).
 function(comand_add_tools)
   cmake_parse_arguments(ARG "" "" "DEPS" ${ARGN})
+  comand_add_version_library()
   file(GLOB _tools CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/tools/*.cpp)
   foreach(_src ${_tools})
     get_filename_component(_stem ${_src} NAME_WE)
     string(REPLACE "_" "-" _exe ${_stem})
     add_executable(${_exe} ${_src})
-    target_link_libraries(${_exe} PRIVATE ${ARG_DEPS})
+    target_link_libraries(${_exe} PRIVATE ${ARG_DEPS} comand_version CLI11::CLI11 spdlog::spdlog)
+    target_include_directories(${_exe} PRIVATE ${PROJECT_SOURCE_DIR})
     comand_target_defaults(${_exe})
+    set_property(GLOBAL APPEND PROPERTY COMAND_TOOLS ${_exe})
     install(TARGETS ${_exe} RUNTIME DESTINATION ${CMAKE_INSTALL_BINDIR})
   endforeach()
 endfunction()

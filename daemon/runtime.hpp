@@ -2,9 +2,10 @@
 // The daemon runtime (docs/daemon.md): the HAL (RobotHardware over in-process or SocketCAN
 // buses), the three-layer controller and the supervisor, run one cycle at a time:
 //
-//   sync → [in-process simulator: drives sample, physics steps] → read → HAL events → operator
-//   requests and gains (at the cycle boundary) → controller → supervisor → controller / damping /
-//   zero torque → write → telemetry record → status snapshot
+//   [in-process simulator: clock tick] → sync → [in-process simulator: drives sample, physics
+//   steps] → read → HAL events → operator requests and gains (at the cycle boundary) → controller
+//   → supervisor → controller / damping / zero torque → write → status snapshot → telemetry record
+//   (runtime_cycle.cpp, Runtime::cycle; runtime_status.cpp, Runtime::publish)
 //
 // cycle() is the real-time part (noexcept, no allocation, no locks, no logging). Everything else
 // (construction, boot, requests, service) runs on normal threads. comand runs cycle() on its RT

@@ -59,13 +59,15 @@ RobotHardware::RobotHardware(BusPlan plan, std::vector<CanTransport*> buses, Rob
     }
   }
   loads_ = compute_bus_loads(plan_);
+  // Checked before the table is logged: a plan above 100 % is an error, never an info line.
+  const std::vector<std::string> load_warnings = check_bus_loads(loads_, plan_);  // throws above 100 %
   const std::string table = format_bus_loads(loads_, plan_);
   for (std::size_t p = 0, q; p < table.size(); p = q + 1) {
     q = table.find('\n', p);
     if (q == std::string::npos) q = table.size();
     spdlog::info("{}", table.substr(p, q - p));
   }
-  for (const std::string& w : check_bus_loads(loads_, plan_)) spdlog::warn("{}", w);  // throws above 100 %
+  for (const std::string& w : load_warnings) spdlog::warn("{}", w);
 
   by_id_.assign(buses_.size(), {});
   for (auto& t : by_id_) t.fill(-1);

@@ -12,7 +12,7 @@ ctl() { "$bin/comanctl" --socket "$sock" "$@"; }
 rt_flag=()
 [[ $(id -u) -eq 0 ]] || rt_flag=(--no-realtime)  # SCHED_FIFO and mlockall need privileges
 mkdir -p "$(dirname "$sock")"
-"$bin/comand" --config config/comand/sim.yaml --socket "$sock" "${rt_flag[@]}" --duration 120 \
+"$bin/comand" --config config/comand/sim.yaml --socket "$sock" "${rt_flag[@]}" --duration 120 --status-json \
   > /tmp/comand/demo-status.json 2> >(sed 's/^/[comand] /' >&2) &
 pid=$!
 trap 'kill $pid 2>/dev/null || true' EXIT

@@ -1,10 +1,10 @@
 #!/usr/bin/env bash
 # Installs every Debian 12 package that comand's build, tests, benchmarks and tools need.
-# Idempotent; run as root (or via sudo). Nothing else is downloaded, ever.
+# Idempotent; run as root, or with sudo. Nothing else is downloaded, ever.
 set -euo pipefail
 
 if [[ $(id -u) -ne 0 ]]; then
-  echo "install-deps.sh: must run as root (try: sudo $0)" >&2
+  echo "install-deps.sh: must run as root, or with sudo ($0)" >&2
   exit 1
 fi
 
@@ -21,6 +21,8 @@ packages=(
   libmujoco-dev libqhull-dev                 # dynamics oracle in tests (its CMake config needs qhull headers)
   libclang-rt-14-dev                         # libFuzzer and sanitizer runtimes for clang
   systemd                                    # systemd-analyze verify of the units (tests/daemon)
+  # packaging (tests/packaging): man pages from --help, the .deb (cpack, dpkg-deb, dpkg-shlibdeps)
+  help2man dpkg-dev init-system-helpers
   # HIL over real kernel SocketCAN inside a small VM (tests/hal): kernel with can/vcan modules
   qemu-system-x86 linux-image-amd64 busybox-static cpio kmod can-utils iproute2
   # simulation campaigns (docs/campaigns.md): results database, plots, single-node Slurm test

@@ -54,3 +54,6 @@ endif()
 if(TARGET comand::campaign)
   comand_add_tests(campaign DEPS comand::campaign)
 endif()
+
+# Installing: staged install + find_package consumer, the .deb, bash completion (tests/packaging).
+include(${CMAKE_CURRENT_SOURCE_DIR}/packaging/tests.cmake)

@@ -28,6 +28,7 @@
 #include "campaign/database.hpp"
 #include "campaign/pool.hpp"
 #include "campaign/results.hpp"
+#include "daemon/tools/tool_cli.hpp"
 
 namespace cc = comand::campaign;
 namespace fs = std::filesystem;
@@ -98,6 +99,9 @@ int main(int argc, char** argv) {
 
   CLI::App app{"Simulation campaigns over comand scenarios: run, store (SQLite), summarise, Slurm"};
   app.require_subcommand(1);
+  app.footer("Exit codes: 0 done, 1 bad input (the message names the file), 2 bad command line, "
+             "4 incomplete (--max-runs or interrupted), 130 interrupted by a signal.");
+  comand::tools::init_app(app, "coman-campaign");
 
   std::string campaign_file, db_file, slice = "0/1", progress = "auto", worker_log = "off";
   unsigned jobs = 1;
@@ -162,12 +166,9 @@ int main(int argc, char** argv) {
 
   std::vector<char*> cargv;
   for (auto& a : args) cargv.push_back(a.data());
-  try {
-    app.parse(static_cast<int>(cargv.size()), cargv.data());
-  } catch (const CLI::ParseError& e) {
-    return app.exit(e);
-  }
-  spdlog::set_default_logger(spdlog::stderr_color_mt("coman-campaign"));
+  if (const auto rc = comand::tools::parse(app, "coman-campaign", static_cast<int>(cargv.size()), cargv.data()))
+    return *rc;
+  comand::tools::setup_logging("coman-campaign");
   spdlog::set_level(spdlog::level::warn);
 
   try {
@@ -296,8 +297,9 @@ int main(int argc, char** argv) {
                    added, shards.size(), out.c_str(), db.count());
       return 0;
     }
-  } catch (const CLI::ParseError& e) {
-    return app.exit(e);
+  } catch (const CLI::ParseError& e) {  // "export: give exactly one of --csv, --json"
+    std::cerr << "coman-campaign: " << e.what() << "\nRun 'coman-campaign --help' for usage.\n";
+    return comand::tools::kExitUsage;
   } catch (const std::exception& e) {
     std::cerr << "coman-campaign: " << e.what() << "\n";
     return 1;

@@ -10,6 +10,7 @@
 #include "control/dynamics.hpp"
 #include "control/model.hpp"
 #include "control/robot_description.hpp"
+#include "daemon/tools/tool_cli.hpp"
 
 #include <CLI/CLI.hpp>
 #include <nlohmann/json.hpp>
@@ -34,7 +35,7 @@ using comand::control::ReferenceFrame;
 using comand::control::Robot;
 using nlohmann::json;
 
-// A usage or input error: printed as "coman-model: error: ..." with exit code 1.
+// An input error: printed as "coman-model: ..." with exit code 1 (daemon/tools/tool_cli.hpp).
 struct InputError : std::runtime_error {
   using std::runtime_error::runtime_error;
 };
@@ -313,13 +314,15 @@ int main(int argc, char** argv) {
   dyn->add_option("--frames", frame_names, "frames to report (URDF link names, comma separated, or 'all')")->delimiter(',');
   dyn->add_flag("--normalize", normalize, "normalise a non-unit base quaternion instead of rejecting it");
 
-  CLI11_PARSE(app, argc, argv);
+  app.footer("Exit codes: 0 ok, 1 bad input (model, robot.yaml, state or frame), 2 bad command line.");
+  comand::tools::init_app(app, "coman-model");
+  if (const auto rc = comand::tools::parse(app, "coman-model", argc, argv)) return *rc;
   try {
     if (info->parsed()) return run_info(urdf, robot_yaml, base_link, as_json);
     if (dyn->parsed()) return run_dynamics(urdf, robot_yaml, base_link, q_in, v_in, state_file, frame_names, normalize);
   } catch (const std::exception& e) {
-    std::fprintf(stderr, "coman-model: error: %s\n", e.what());
-    return 1;
+    std::fprintf(stderr, "coman-model: %s\n", e.what());
+    return comand::tools::kExitInput;
   }
   return 0;
 }

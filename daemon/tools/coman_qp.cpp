@@ -5,8 +5,9 @@
 //   coman-qp tests/data/qp/hs118.qps
 //   coman-qp --repeat 100 --warm --solution problem.qps
 //
-// Exit status: 0 optimal, 2 solved but not optimal (infeasible, iteration limit, ...),
-// 1 unreadable or invalid input (message on stderr: file, line and what was wrong).
+// Exit status (daemon/tools/tool_cli.hpp): 0 optimal, 1 unreadable or invalid input (message on
+// stderr: file, line and what was wrong), 2 bad command line, 3 solved but not optimal
+// (infeasible, iteration limit, ...).
 #include <CLI/CLI.hpp>
 #include <nlohmann/json.hpp>
 
@@ -20,6 +21,7 @@
 
 #include "control/qp/qp_solver.hpp"
 #include "control/qp/qps_reader.hpp"
+#include "daemon/tools/tool_cli.hpp"
 
 namespace {
 
@@ -43,13 +45,16 @@ int main(int argc, char** argv) {
   QpSettings settings;
   app.add_option("file", file, "QPS file")->required();
   app.add_option("--repeat", repeat, "solve this many times; solve_time_s is the median")
-      ->check(CLI::PositiveNumber);
+      ->check(CLI::Range(1, 100000000));
   app.add_flag("--warm", warm, "repeated solves warm start from the previous active set and reuse H's factor");
   app.add_flag("--solution", print_solution, "include x in the output");
   app.add_option("--max-iterations", max_iterations, "active-set iteration cap (0: automatic)");
   app.add_option("--feasibility-tol", settings.feasibility_tol, "constraint violation tolerance");
   app.add_option("--max-variables", max_dense, "refuse problems with more variables (dense solver)");
-  CLI11_PARSE(app, argc, argv);
+  app.footer("Exit codes: 0 optimal, 1 bad input (unreadable or invalid file), 2 bad command line, "
+             "3 solved but not optimal (status in the JSON).");
+  comand::tools::init_app(app, "coman-qp");
+  if (const auto rc = comand::tools::parse(app, "coman-qp", argc, argv)) return *rc;
   settings.max_iterations = max_iterations;
 
   nlohmann::json out;
@@ -119,12 +124,12 @@ int main(int argc, char** argv) {
       out["x"] = x;
     }
     std::cout << out.dump(2) << '\n';
-    return status == QpStatus::kOptimal ? 0 : 2;
+    return status == QpStatus::kOptimal ? comand::tools::kExitOk : 3;
   } catch (const std::exception& e) {
     std::cerr << "coman-qp: " << e.what() << '\n';
     out["status"] = "error";
     out["error"] = e.what();
     std::cout << out.dump(2) << '\n';
-    return 1;
+    return comand::tools::kExitInput;
   }
 }

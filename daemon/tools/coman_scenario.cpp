@@ -4,7 +4,8 @@
 // With --dump-qp DIR it also writes the whole-body QP of every --dump-every-th cycle as
 // DIR/wbc_<cycle>.qps (the QPS format that coman-qp reads), then prints a summary JSON instead of
 // the report. Both go through the daemon runtime.
-// Exit status: 0 no fall, 3 fell, 1 configuration error, 2 bad command line. (`--direct`, the
+// Exit status (daemon/tools/tool_cli.hpp): 0 no fall, 3 fell, 1 configuration error, 2 bad command
+// line. (`--direct`, the
 // controller without HAL and supervisor, was removed: it is refused with a message.)
 #include <cmath>
 #include <cstdio>
@@ -21,7 +22,9 @@
 
 #include "control/params.hpp"
 #include "control/qp/qps_reader.hpp"
+#include "daemon/control_protocol.hpp"
 #include "daemon/scenario_runner.hpp"
+#include "daemon/tools/tool_cli.hpp"
 
 namespace {
 
@@ -67,6 +70,9 @@ int dump_qps(const comand::sim::Scenario& scenario, const comand::control::Contr
 int main(int argc, char** argv) {
   CLI::App app{
       "Runs a comand scenario (daemon runtime + Bullet simulator, lockstep) and reports as JSON"};
+  app.footer("Exit codes: 0 no fall, 1 bad input (scenario, configuration or parameter file), 2 bad "
+             "command line, 3 the robot fell.");
+  comand::tools::init_app(app, "coman-scenario");
   std::string scenario_file, report_file, log_file;
   std::uint64_t seed = 0;
   bool seed_given = false;
@@ -97,18 +103,22 @@ int main(int argc, char** argv) {
   app.add_option("--dump-qp", dump_dir,
                  "write whole-body QPs (QPS format, read by coman-qp) of the direct path to this directory "
                  "instead of reporting");
-  app.add_option("--dump-every", dump_every, "with --dump-qp: every N-th control cycle")->check(CLI::PositiveNumber);
-  app.add_option("--dump-first", dump_first, "with --dump-qp: first cycle to write")->check(CLI::NonNegativeNumber);
-  app.add_option("--dump-max", dump_max, "with --dump-qp: at most this many files")->check(CLI::PositiveNumber);
+  app.add_option("--dump-every", dump_every, "with --dump-qp: every N-th control cycle")->check(CLI::Range(1, 1000000000));
+  app.add_option("--dump-first", dump_first, "with --dump-qp: first cycle to write")->check(CLI::Range(0, 2000000000));
+  app.add_option("--dump-max", dump_max, "with --dump-qp: at most this many files")->check(CLI::Range(1, 1000000000));
   std::string log_level = "warn";
-  app.add_option("--log-level", log_level, "daemon log level on stderr (trace .. off)");
-  CLI11_PARSE(app, argc, argv);
+  std::vector<std::string> levels;
+  for (std::string_view l : comand::daemon::log_levels()) levels.emplace_back(l);
+  app.add_option("--log-level", log_level, "daemon log level on stderr: trace, debug, info, warn, error, critical, off")
+      ->check(CLI::IsMember(levels))
+      ->capture_default_str();
+  if (const auto rc = comand::tools::parse(app, "coman-scenario", argc, argv)) return *rc;
   if (direct) {
-    std::cerr << "coman-scenario: --direct was removed: every scenario runs through the daemon "
-                 "runtime (HAL, emulated drives, supervisor); see docs/scenarios.md\n";
-    return 2;
+    return comand::tools::usage_error(
+        "coman-scenario", "--direct was removed: every scenario runs through the daemon runtime "
+                          "(HAL, emulated drives, supervisor); see docs/scenarios.md");
   }
-  spdlog::set_default_logger(spdlog::stderr_color_mt("coman-scenario"));
+  comand::tools::setup_logging("coman-scenario");
   spdlog::set_level(spdlog::level::from_str(log_level));
   run_options.daemon_config = daemon_config;
   try {

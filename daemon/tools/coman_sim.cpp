@@ -11,12 +11,15 @@
 //   coman-sim --config config/sim/coman_sim.yaml --interface-prefix vcan --log-level debug
 //   coman-sim --bus-plan config/hal/coman_sim.yaml --scenario config/scenarios/walk_flat.yaml
 //
-// Exit status: 0 clean shutdown, 1 configuration error (message names file, key, value) or a
-// SocketCAN error (message names the bus and the interface), 2 bad command line.
+// Exit status (daemon/tools/tool_cli.hpp): 0 clean shutdown, 1 configuration error (message names
+// file, key, value) or a SocketCAN error (message names the bus and the interface), 2 bad command
+// line.
 #include <spdlog/sinks/stdout_color_sinks.h>
 #include <spdlog/spdlog.h>
 #include <yaml-cpp/yaml.h>
 #include <CLI/CLI.hpp>
+
+#include "daemon/tools/tool_cli.hpp"
 
 #include <pthread.h>
 #include <sched.h>
@@ -343,20 +346,15 @@ int main(int argc, char** argv) {
                  "trace, debug, info, warn, error, critical, off (default: the config's, info)");
   app.add_option("--duration-s", duration_s,
                  "stop after this many seconds of wall time (0: until SIGINT/SIGTERM)")
-      ->check(CLI::NonNegativeNumber);
+      ->check(CLI::Range(0.0, 1e9));
   app.add_option("--rt-priority", rt_priority,
                  "SCHED_FIFO priority of the emulation thread, with mlockall (0: off)")
       ->check(CLI::Range(0, 99));
-  try {
-    app.parse(argc, argv);
-  } catch (const CLI::ParseError& e) {
-    const int rc = app.exit(e);
-    return rc == 0 ? 0 : 2;
-  }
-
-  auto logger = spdlog::stderr_color_mt("coman-sim");
-  spdlog::set_default_logger(logger);
-  spdlog::set_pattern("[%H:%M:%S.%e] [%^%l%$] %v");
+  app.footer("Exit codes: 0 clean shutdown, 1 bad input (configuration, bus plan, scenario) or a "
+             "SocketCAN error, 2 bad command line.");
+  comand::tools::init_app(app, "coman-sim");
+  if (const auto rc = comand::tools::parse(app, "coman-sim", argc, argv)) return *rc;
+  comand::tools::setup_logging("coman-sim");
 
   try {
     if (!log_level.empty() && !valid_log_level(log_level))
@@ -480,7 +478,7 @@ int main(int argc, char** argv) {
           "then {} s (SIGUSR1 releases now)",
           cfg.hold_release_delay_s);
     }
-    logger->flush();
+    spdlog::default_logger()->flush();
 
     const auto t0 = std::chrono::steady_clock::now();
     auto next_status = t0 + std::chrono::duration<double>(cfg.status_period_s);
@@ -554,7 +552,7 @@ int main(int argc, char** argv) {
         gt.other_contact_points);
     return 0;
   } catch (const std::exception& e) {
-    spdlog::error("{}", e.what());
-    return 1;
+    std::cerr << "coman-sim: " << e.what() << '\n';
+    return comand::tools::kExitInput;
   }
 }

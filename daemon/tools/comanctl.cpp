@@ -5,11 +5,15 @@
 //     gains list [PREFIX] | gains get NAME | gains set NAME=VALUE... | gains save [PATH]
 //     gains load PATH
 //
-// Exit codes: 0 ok, 1 the daemon refused the request, 2 bad command line, 3 cannot reach the
-// daemon (not running, timeout, malformed response).
+// Exit codes (daemon/tools/tool_cli.hpp): 0 ok, 1 the daemon refused the request, 2 bad command
+// line, 3 cannot reach the daemon (not running, timeout, malformed response).
+//
+// Human output rounds real numbers to 6 significant digits and shows integer and boolean
+// parameters' bounds as integers and false/true; --json prints the daemon's result unchanged.
 
 #include "daemon/control_client.hpp"
 #include "daemon/control_protocol.hpp"
+#include "daemon/tools/tool_cli.hpp"
 
 #include <CLI/CLI.hpp>
 #include <nlohmann/json.hpp>
@@ -37,8 +41,7 @@ using comand::daemon::ControlClient;
 using comand::daemon::RemoteError;
 using nlohmann::json;
 
-constexpr int kExitRefused = 1;
-constexpr int kExitUsage = 2;
+constexpr int kExitRefused = comand::tools::kExitInput;
 constexpr int kExitUnreachable = 3;
 
 // A bad command line found after parsing (NAME=VALUE syntax): exit code 2.
@@ -88,6 +91,48 @@ std::size_t width(const std::string& s) {
 
 std::string text(const json& v);
 
+// A real number for people: 6 significant digits, trailing zeros dropped, no exponent between
+// 1e-4 and 1e15 (40.77499999999999 -> 40.775, 1000000.0 -> 1000000, 2.5e-05 -> 2.5e-05).
+std::string format_real(double v) {
+  if (!std::isfinite(v)) return std::isnan(v) ? "nan" : (v > 0 ? "inf" : "-inf");
+  if (v == 0.0) return "0";
+  const double a = std::fabs(v);
+  char buf[64];
+  if (a >= 1e-4 && a < 1e15) {
+    const int digits_before = static_cast<int>(std::floor(std::log10(a))) + 1;
+    const int decimals = std::max(0, 6 - digits_before);
+    std::snprintf(buf, sizeof buf, "%.*f", decimals, v);
+    std::string out = buf;
+    if (out.find('.') != std::string::npos) {
+      while (out.back() == '0') out.pop_back();
+      if (out.back() == '.') out.pop_back();
+    }
+    if (out == "-0") out = "0";
+    return out;
+  }
+  std::snprintf(buf, sizeof buf, "%.6g", v);
+  return buf;
+}
+
+// Integer and boolean parameters carry real bounds on the wire (the registry stores doubles):
+// shown as integers and false/true.
+json display_param(const json& p) {
+  if (!p.is_object() || !p.contains("kind") || !p["kind"].is_string()) return p;
+  const std::string kind = p["kind"].get<std::string>();
+  if (kind != "integer" && kind != "boolean") return p;
+  json out = p;
+  for (const char* key : {"min", "max", "default"}) {
+    if (!out.contains(key) || !out[key].is_number()) continue;
+    const double v = out[key].get<double>();
+    if (kind == "boolean") {
+      out[key] = v != 0.0;
+    } else if (std::isfinite(v) && std::fabs(v) < 9e18) {
+      out[key] = static_cast<std::int64_t>(std::llround(v));
+    }
+  }
+  return out;
+}
+
 std::string inline_array(const json& a) {
   std::string out = "[";
   for (std::size_t k = 0; k < a.size(); ++k) {
@@ -101,7 +146,8 @@ std::string text(const json& v) {
   if (v.is_null()) return "-";
   if (v.is_string()) return v.get<std::string>();
   if (v.is_array()) return inline_array(v);
-  return v.dump(-1, ' ', false, json::error_handler_t::replace);  // numbers, booleans, objects
+  if (v.is_number_float()) return format_real(v.get<double>());
+  return v.dump(-1, ' ', false, json::error_handler_t::replace);  // integers, booleans, objects
 }
 
 bool is_table(const json& v) {
@@ -120,7 +166,7 @@ void flatten(const json& object, const std::string& prefix, Row& rows,
     if (!name.empty()) name += '.';
     name += key;
     if (value.is_object() && !value.empty()) {
-      flatten(value, name, rows, tables);
+      flatten(display_param(value), name, rows, tables);
     } else if (tables != nullptr && is_table(value)) {
       tables->emplace_back(name, &value);
     } else {
@@ -163,7 +209,7 @@ void print_table(const json& array) {
   std::vector<Row> rows;
   for (const json& element : array) {
     Row r;
-    flatten(element, "", r, nullptr);
+    flatten(display_param(element), "", r, nullptr);
     rows.push_back(std::move(r));
   }
   const std::vector<std::string> columns = column_order(rows);
@@ -196,7 +242,7 @@ void print_table(const json& array) {
 void print_human(const json& result) {
   Row rows;
   std::vector<std::pair<std::string, const json*>> tables;
-  flatten(result, "", rows, &tables);
+  flatten(display_param(result), "", rows, &tables);
   if (rows.empty() && tables.empty()) {
     std::cout << "ok\n";
     return;
@@ -223,8 +269,9 @@ static int run_comanctl(int argc, char** argv) {
   app.add_option("--socket", socket, "control socket (env COMAND_SOCKET)")->capture_default_str();
   app.add_flag("--json", json_output, "print the result as JSON");
   app.add_option("--timeout-ms", timeout_ms, "how long to wait for the daemon")
-      ->check(CLI::PositiveNumber)
+      ->check(CLI::Range(1, 3600000))
       ->capture_default_str();
+  comand::tools::init_app(app, "comanctl");
   app.require_subcommand(1);
   app.fallthrough();  // global options are accepted after the subcommand too
 
@@ -268,8 +315,8 @@ static int run_comanctl(int argc, char** argv) {
 
   std::string cmd;
   json args = json::object();
+  if (const auto rc = comand::tools::parse(app, "comanctl", argc, argv)) return *rc;
   try {
-    app.parse(argc, argv);
     // Paths are resolved here: the daemon's working directory is not the user's.
     const auto absolute = [](const std::string& p) {
       return std::filesystem::absolute(p).lexically_normal().string();
@@ -312,12 +359,8 @@ static int run_comanctl(int argc, char** argv) {
       cmd = "gains_load";
       args = {{"path", absolute(load_path)}};
     }
-  } catch (const CLI::ParseError& e) {
-    const int rc = app.exit(e);
-    return rc == 0 ? 0 : kExitUsage;
   } catch (const UsageError& e) {
-    std::cerr << "comanctl: " << e.what() << '\n';
-    return kExitUsage;
+    return comand::tools::usage_error("comanctl", e.what());
   }
 
   try {

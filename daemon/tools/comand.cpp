@@ -3,6 +3,7 @@
 //   comand --config config/comand/sim.yaml                 run (until SIGINT/SIGTERM)
 //   comand --config /etc/comand/comand.yaml --check        validate the configuration and exit
 //   comand --config FILE --duration 60 --jitter-report     run 60 s, print the RT histogram
+//   comand --config FILE --status-json                     at exit, print the final status as JSON
 //   comand --print-params [--config FILE]                  the controller parameters as YAML
 //
 // Validates the whole configuration, builds the HAL and the controller, boots the drives, then runs
@@ -10,8 +11,9 @@
 // for comanctl, writes telemetry, and notifies systemd (READY=1 once the drives are checked,
 // WATCHDOG=1 only while the RT loop advances, STATUS= with the supervisor state).
 //
-// Exit status: 0 clean shutdown; 1 configuration or boot error (the message names file, key,
-// value / bus, node); 2 bad command line.
+// Exit status (daemon/tools/tool_cli.hpp): 0 clean shutdown; 1 configuration or boot error (the
+// message names file, key, value / bus, node); 2 bad command line. stdout carries only what a flag
+// asks for (--print-params, --check, --jitter-report, --status-json); logs go to stderr.
 #include <signal.h>
 #include <spdlog/sinks/stdout_color_sinks.h>
 #include <spdlog/spdlog.h>
@@ -19,6 +21,8 @@
 #include <grp.h>
 
 #include <CLI/CLI.hpp>
+
+#include "daemon/tools/tool_cli.hpp"
 #include <atomic>
 #include <chrono>
 #include <cstdio>
@@ -56,6 +60,7 @@ int main(int argc, char** argv) {
   bool check_only = false;
   bool print_params = false;
   bool jitter_report = false;
+  bool status_json = false;
   bool no_rt = false;
   app.add_option("--config", config_path, "daemon configuration (config/comand/*.yaml)");
   app.add_option("--socket", socket_override, "control socket path (overrides control_socket.path)");
@@ -68,24 +73,21 @@ int main(int argc, char** argv) {
       ->check(CLI::Range(0.0, 1e7));
   app.add_flag("--check", check_only, "validate the configuration (and build everything), then exit");
   app.add_flag("--print-params", print_params, "print the controller parameters as YAML and exit");
-  app.add_flag("--jitter-report", jitter_report, "print the RT cycle/latency histograms at exit");
+  auto* jitter_flag =
+      app.add_flag("--jitter-report", jitter_report, "at exit, print the RT cycle/latency histograms (text)");
+  app.add_flag("--status-json", status_json, "at exit, print the final status as JSON")->excludes(jitter_flag);
   app.add_flag("--no-realtime", no_rt, "normal scheduling, no memory locking (development)");
-  try {
-    app.parse(argc, argv);
-  } catch (const CLI::ParseError& e) {
-    return app.exit(e) == 0 ? 0 : 2;
-  }
-  auto logger = spdlog::stderr_color_mt("comand");
-  spdlog::set_default_logger(logger);
-  spdlog::set_pattern("%Y-%m-%d %H:%M:%S.%e %^%l%$ %v");
+  app.footer("Exit codes: 0 clean shutdown, 1 bad input (configuration) or boot error, 2 bad command line.");
+  tools::init_app(app, "comand");
+  if (const auto rc = tools::parse(app, "comand", argc, argv)) return *rc;
+  tools::setup_logging("comand");
 
   if (print_params && config_path.empty()) {
     std::cout << control::controller_params_yaml(control::ControllerConfig{});
     return 0;
   }
   if (config_path.empty()) {
-    std::cerr << "comand: --config FILE is required (e.g. config/comand/sim.yaml)\n";
-    return 2;
+    return tools::usage_error("comand", "--config FILE is required (e.g. config/comand/sim.yaml)");
   }
 
   daemon::DaemonConfig config;
@@ -265,6 +267,6 @@ int main(int argc, char** argv) {
   if (jitter_report) {
     std::cout << daemon::format_rt_report(loop->stats(), loop->applied(), ro.period_ns) << std::flush;
   }
-  std::cout << daemon::status_json(*rt).dump(2) << "\n";
+  if (status_json) std::cout << daemon::status_json(*rt).dump(2) << "\n";
   return 0;
 }

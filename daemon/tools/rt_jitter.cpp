@@ -4,7 +4,8 @@
 //   rt-jitter --seconds 60
 //   rt-jitter --seconds 60 --priority 80 --cpu 1 --load-us 300
 //
-// Exit status: 0 after the run, 1 when the loop cannot run, 2 bad command line.
+// Exit status (daemon/tools/tool_cli.hpp): 0 after the run, 1 when the loop cannot run (the message
+// says why), 2 bad command line.
 #include <signal.h>
 #include <spdlog/sinks/stdout_color_sinks.h>
 #include <spdlog/spdlog.h>
@@ -17,6 +18,7 @@
 #include <thread>
 
 #include "daemon/rt_loop.hpp"
+#include "daemon/tools/tool_cli.hpp"
 
 namespace {
 
@@ -36,7 +38,7 @@ int run(int argc, char** argv) {
   double load_us = 0.0;
   bool no_mlock = false;
   std::size_t rows = 30;
-  app.add_option("--seconds", seconds, "run time in seconds")->check(CLI::PositiveNumber);
+  app.add_option("--seconds", seconds, "run time in seconds")->check(CLI::Range(1e-3, 1e7));
   app.add_option("--period-us", period_us, "loop period in microseconds")
       ->check(CLI::Range(10.0, 1e6));
   app.add_option("--priority", priority, "SCHED_FIFO priority (0: SCHED_OTHER)")
@@ -44,17 +46,13 @@ int run(int argc, char** argv) {
   app.add_option("--cpu", cpu, "pin the loop to this CPU (-1: no affinity)")
       ->check(CLI::Range(-1, 4095));
   app.add_option("--load-us", load_us, "busy-wait this long in every cycle")
-      ->check(CLI::NonNegativeNumber);
+      ->check(CLI::Range(0.0, 1e6));
   app.add_flag("--no-mlock", no_mlock, "do not lock memory");
   app.add_option("--rows", rows, "histogram rows")->check(CLI::Range(1, 2001));
-  try {
-    app.parse(argc, argv);
-  } catch (const CLI::ParseError& e) {
-    const int rc = app.exit(e);
-    return rc == 0 ? 0 : 2;
-  }
-  spdlog::set_default_logger(spdlog::stderr_color_mt("rt-jitter"));
-  spdlog::set_pattern("[%H:%M:%S.%e] [%^%l%$] %v");
+  app.footer("Exit codes: 0 after the run, 1 the loop cannot run, 2 bad command line.");
+  comand::tools::init_app(app, "rt-jitter");
+  if (const auto rc = comand::tools::parse(app, "rt-jitter", argc, argv)) return *rc;
+  comand::tools::setup_logging("rt-jitter");
   ::signal(SIGINT, on_signal);
   ::signal(SIGTERM, on_signal);
 
@@ -81,8 +79,8 @@ int run(int argc, char** argv) {
         comand::daemon::format_rt_report(stats, loop.applied(), options.period_ns, rows).c_str(),
         stdout);
   } catch (const std::exception& e) {
-    spdlog::error("{}", e.what());
-    return 1;
+    std::fprintf(stderr, "rt-jitter: %s\n", e.what());
+    return comand::tools::kExitInput;
   }
   return 0;
 }

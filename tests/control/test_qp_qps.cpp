@@ -330,7 +330,7 @@ TEST(ComanQp, PrintsJsonForHs118AndErrorsForMalformedFiles) {
   EXPECT_NE(err.find(bad.string() + ":5: expected a number"), std::string::npos) << err;
   std::filesystem::remove(bad);
 
-  // Infeasible problem: exit status 2, status "infeasible".
+  // Infeasible problem: exit status 3 (solved, not optimal; 2 is a bad command line), status "infeasible".
   const std::filesystem::path inf = std::filesystem::temp_directory_path() / "comand_infeasible_test.qps";
   {
     std::ofstream f(inf);
@@ -338,7 +338,7 @@ TEST(ComanQp, PrintsJsonForHs118AndErrorsForMalformedFiles) {
          "QUADOBJ\n X1 X1 1\nENDATA\n";
   }
   const std::string out_inf = run(exe.string() + " " + inf.string(), code);
-  EXPECT_EQ(code, 2);
+  EXPECT_EQ(code, 3);
   EXPECT_NE(out_inf.find("\"status\": \"infeasible\""), std::string::npos) << out_inf;
   std::filesystem::remove(inf);
 }

@@ -169,7 +169,7 @@ TEST_F(Comanctl, StatusPrintsAFlattenedTable) {
   EXPECT_EQ(table["estimate.com.z"], "0.521");
   EXPECT_EQ(table["command.vx"], "0.2");
   EXPECT_EQ(table["cycle_us.p99"], "480.25");
-  EXPECT_EQ(table["joint_torque_nm"], "[1.5, -2.25, 0.0]");
+  EXPECT_EQ(table["joint_torque_nm"], "[1.5, -2.25, 0]");
   EXPECT_EQ(table["faults"], "[]");
   EXPECT_EQ(table["fault"], "-");
   EXPECT_EQ(table.size(), 12u) << r.out;
@@ -259,7 +259,7 @@ TEST_F(Comanctl, GainsListPrintsATable) {
   const auto l = lines(r.out);
   ASSERT_EQ(l.size(), 3u) << r.out;
   EXPECT_EQ(fields(l[0]), (std::vector<std::string>{"name", "value", "unit", "min", "max", "doc"}));
-  EXPECT_EQ(fields(l[1]), (std::vector<std::string>{"wbc.w_com", "10.0", "1", "0.0", "1000.0",
+  EXPECT_EQ(fields(l[1]), (std::vector<std::string>{"wbc.w_com", "10", "1", "0", "1000",
                                                     "CoM", "task", "weight"}));
   EXPECT_EQ(fields(l[2])[0], "gait.step_period_s");
   EXPECT_EQ(fields(l[2])[1], "0.5");
@@ -274,7 +274,7 @@ TEST_F(Comanctl, GainsListPrintsATable) {
   };
   EXPECT_EQ(col(l[0], "doc"), col(l[1], "CoM"));
   EXPECT_EQ(col(l[0], "doc"), col(l[2], "step duration"));
-  EXPECT_EQ(col(l[0], "max"), col(l[1], "1000.0"));
+  EXPECT_EQ(col(l[0], "max"), col(l[1], "1000"));
 
   reset_calls();
   r = run("gains list wbc.");
@@ -426,3 +426,69 @@ TEST_F(Comanctl, SilentDaemonTimesOutWithThree) {
 
 }  // namespace
 }  // namespace comand::daemon
+
+// Real numbers are rounded to 6 significant digits for people (--json keeps them exact); integer
+// and boolean parameters show their bounds as integers and false/true.
+TEST_F(Comanctl, NumbersAreRoundedToTheirMeaning) {
+  const json list = json::array({
+      {{"name", "gait.com_height_m"}, {"value", 40.77499999999999}, {"unit", "m"}, {"min", 1e-5},
+       {"max", 1000000.0}, {"kind", "real"}, {"doc", "real"}},
+      {{"name", "wbc.qp_max_iterations"}, {"value", 50}, {"unit", "-"}, {"min", 1.0},
+       {"max", 100000.0}, {"kind", "integer"}, {"doc", "integer"}},
+      {{"name", "estimator.use_contact"}, {"value", true}, {"unit", "-"}, {"min", 0.0},
+       {"max", 1.0}, {"kind", "boolean"}, {"doc", "boolean"}},
+      {{"name", "x.small"}, {"value", -0.000123456789}, {"unit", "-"}, {"min", -2.5e-7},
+       {"max", 123456789.123}, {"kind", "real"}, {"doc", "small"}},
+  });
+  result("gains_list", {{"params", list}});
+  CliRun r = run("gains list");
+  ASSERT_EQ(r.status, 0) << r.err;
+  const auto l = lines(r.out);
+  ASSERT_EQ(l.size(), 5u) << r.out;
+  EXPECT_EQ(fields(l[0]), (std::vector<std::string>{"name", "value", "unit", "min", "max", "kind", "doc"}));
+  EXPECT_EQ(fields(l[1]), (std::vector<std::string>{"gait.com_height_m", "40.775", "m", "1e-05",
+                                                    "1000000", "real", "real"}));
+  EXPECT_EQ(fields(l[2]), (std::vector<std::string>{"wbc.qp_max_iterations", "50", "-", "1",
+                                                    "100000", "integer", "integer"}));
+  EXPECT_EQ(fields(l[3]), (std::vector<std::string>{"estimator.use_contact", "true", "-", "false",
+                                                    "true", "boolean", "boolean"}));
+  EXPECT_EQ(fields(l[4]), (std::vector<std::string>{"x.small", "-0.000123457", "-", "-2.5e-07",
+                                                    "123456789", "real", "small"}));
+  // One parameter (gains get) is formatted the same way.
+  result("gains_get", list[1]);
+  r = run("gains get wbc.qp_max_iterations");
+  ASSERT_EQ(r.status, 0) << r.err;
+  EXPECT_THAT(r.out, HasSubstr("min    1\n"));
+  EXPECT_THAT(r.out, HasSubstr("max    100000\n"));
+  // --json is the daemon's result unchanged.
+  r = run("--json gains list");
+  EXPECT_EQ(json::parse(r.out), (json{{"params", list}}));
+}
+
+TEST_F(Comanctl, UnknownCommandSuggestsTheClosest) {
+  struct Case {
+    std::string args;
+    std::string message;
+  };
+  const std::vector<Case> cases = {
+      {"wlak --vx 0.2",
+       "comanctl: unknown command 'wlak' (did you mean 'walk'?); commands: status, walk, stop, "
+       "estop, reset, bus, log-level, gains\nRun 'comanctl --help' for usage.\n"},
+      {"--timeout-ms 500 stauts",
+       "comanctl: unknown command 'stauts' (did you mean 'status'?); commands: status, walk, stop, "
+       "estop, reset, bus, log-level, gains\nRun 'comanctl --help' for usage.\n"},
+      {"gains lsit",
+       "comanctl: unknown command 'gains lsit' (did you mean 'gains list'?); 'gains' takes: list, "
+       "get, set, save, load\nRun 'comanctl --help' for usage.\n"},
+      {"fly",
+       "comanctl: unknown command 'fly'; commands: status, walk, stop, estop, reset, bus, "
+       "log-level, gains\nRun 'comanctl --help' for usage.\n"},
+  };
+  for (const Case& c : cases) {
+    const CliRun r = run(c.args);
+    EXPECT_EQ(r.status, 2) << c.args;
+    EXPECT_EQ(r.err, c.message) << c.args;
+    EXPECT_EQ(r.out, "");
+  }
+  EXPECT_TRUE(calls().empty());
+}

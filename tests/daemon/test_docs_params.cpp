@@ -1,0 +1,61 @@
+// Every controller parameter name shown in README.md and docs/*.md exists in the registry
+// (control/params.hpp), so the docs cannot show gains that do not exist (docs/comanctl.md once
+// showed wbc.w_com and gait.step_period_s).
+#include "control/params.hpp"
+#include "tests/support/paths.hpp"
+
+#include <gtest/gtest.h>
+
+#include <filesystem>
+#include <fstream>
+#include <iterator>
+#include <regex>
+#include <set>
+#include <string>
+#include <vector>
+
+namespace comand {
+namespace {
+
+namespace fs = std::filesystem;
+
+std::vector<fs::path> documents() {
+  std::vector<fs::path> out = {test::source_dir() / "README.md"};
+  for (const auto& e : fs::directory_iterator(test::source_dir() / "docs")) {
+    if (e.path().extension() == ".md") out.push_back(e.path());
+  }
+  return out;
+}
+
+// A dotted name whose first part is a parameter layer; the parts are file-name free (no .cpp,
+// .hpp, .md, .yaml: those are source files such as controller.cpp).
+const std::regex kName(R"((^|[^A-Za-z0-9_./-])((wbc|gait|contact|controller|estimator)(\.[a-z_][a-z0-9_]*)+)(\.?))");
+
+TEST(DocsParams, EveryShownParameterExists) {
+  std::set<std::string> prefixes;  // "gait.mpc" as in `gains list gait.mpc.`
+  for (const auto& s : control::controller_param_specs()) {
+    for (std::size_t p = s.name.find('.'); p != std::string::npos; p = s.name.find('.', p + 1))
+      prefixes.insert(s.name.substr(0, p));
+  }
+  int checked = 0;
+  for (const fs::path& doc : documents()) {
+    std::ifstream in(doc);
+    const std::string text((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());
+    for (auto it = std::sregex_iterator(text.begin(), text.end(), kName); it != std::sregex_iterator(); ++it) {
+      const std::string name = (*it)[2];
+      const std::string last = name.substr(name.rfind('.') + 1);
+      if (last == "cpp" || last == "hpp" || last == "md" || last == "yaml" || last == "h") continue;
+      ++checked;
+      if (control::find_controller_param(name) != nullptr) continue;
+      // A prefix is fine where it is written as one ("gait.mpc." or "gait.mpc.*").
+      const bool as_prefix = (*it)[5] == "." && prefixes.count(name) > 0;
+      EXPECT_TRUE(as_prefix) << doc.filename().string() << ": '" << name
+                             << "' is not a controller parameter (closest: '"
+                             << control::closest_controller_param(name) << "')";
+    }
+  }
+  EXPECT_GT(checked, 50) << "the pattern found too few names: it no longer matches the docs";
+}
+
+}  // namespace
+}  // namespace comand

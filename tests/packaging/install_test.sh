@@ -1,0 +1,63 @@
+#!/usr/bin/env bash
+# cmake --install into a staging prefix, then: the installed tree (programs, units generated for
+# that prefix, configuration, man pages, bash completion, docs, CMake package), and a consumer
+# project (tests/packaging/consumer) built against it with find_package(comand CONFIG REQUIRED).
+#   install_test.sh BUILD_DIR SOURCE_DIR
+set -euo pipefail
+build=$(realpath "$1")
+src=$(realpath "$2")
+work=$build/packaging-test/install
+rm -rf "$work"
+mkdir -p "$work"
+stage=$work/prefix
+fail() { echo "FAIL: $*" >&2; exit 1; }
+
+cmake --install "$build" --prefix "$stage" >"$work/install.log"
+tools=(comand comanctl coman-sim coman-scenario coman-model coman-qp coman-campaign rt-jitter)
+for t in "${tools[@]}"; do
+  [[ -x $stage/bin/$t ]] || fail "bin/$t not installed"
+  [[ -s $stage/share/man/man1/$t.1.gz ]] || fail "man page share/man/man1/$t.1.gz not installed"
+  zcat "$stage/share/man/man1/$t.1.gz" | grep -q -- '--version' || fail "$t.1 does not document --version"
+  [[ -f $stage/share/bash-completion/completions/$t ]] || fail "bash completion for $t not installed"
+done
+zcat "$stage/share/man/man1/comanctl.1.gz" | grep -q -- 'socket' || fail "comanctl.1 lacks --socket"
+zcat "$stage/share/man/man1/comanctl.1.gz" | grep -q 'Exit codes' || fail "comanctl.1 lacks the exit codes"
+for f in share/doc/comand/README.md share/doc/comand/copyright share/doc/comand/docs/deployment.md \
+         lib/cmake/comand/comandConfig.cmake lib/cmake/comand/comandConfigVersion.cmake \
+         lib/cmake/comand/comandTargets.cmake share/comand/config/comand/hil_vcan.yaml \
+         lib/sysusers.d/comand.conf lib/tmpfiles.d/comand.conf \
+         etc/comand/comand.yaml etc/comand/comand-robot.yaml etc/comand/coman_sim.yaml etc/comand/gains.yaml; do
+  [[ -f $stage/$f ]] || fail "$f not installed"
+done
+# Units, tmpfiles and configuration are generated for the install prefix, not the configure one.
+grep -qx "ExecStart=$stage/bin/comand --config $stage/etc/comand/comand.yaml" "$stage/lib/systemd/system/comand.service" \
+  || fail "comand.service: ExecStart does not name the staged prefix: $(grep ExecStart "$stage/lib/systemd/system/comand.service")"
+grep -qx "ExecStart=$stage/bin/coman-sim --config $stage/etc/comand/coman_sim.yaml" "$stage/lib/systemd/system/coman-sim.service" \
+  || fail "coman-sim.service: ExecStart does not name the staged prefix"
+grep -q "^d $stage/etc/comand 0775 root comand" "$stage/lib/tmpfiles.d/comand.conf" || fail "tmpfiles entry"
+# The installed comand.yaml is the HIL pair of the installed coman_sim.yaml: vcan, the same bus plan.
+grep -q "^bus_plan: $stage/share/comand/config/hal/coman_sim.yaml" "$stage/etc/comand/comand.yaml" || fail "comand.yaml bus plan"
+grep -q "^bus_plan: $stage/share/comand/config/hal/coman_sim.yaml" "$stage/etc/comand/coman_sim.yaml" || fail "coman_sim.yaml bus plan"
+grep -q "legs_a: vcan0" "$stage/etc/comand/comand.yaml" || fail "comand.yaml is not on vcan"
+if grep -q "can0" <(grep '^interfaces' "$stage/etc/comand/comand.yaml" | sed 's/vcan//g'); then fail "comand.yaml pairs can0 with the simulator plan"; fi
+# The installed configuration is valid for the installed programs; the robot one refuses to run
+# without a real bus plan.
+out=$("$stage/bin/comand" --check --config "$stage/etc/comand/comand.yaml" 2>&1) || fail "comand --check comand.yaml: $out"
+grep -q "is valid (socketcan, 23 joints on 5 buses)" <<<"$out" || fail "comand --check: $out"
+set +e
+out=$("$stage/bin/comand" --check --config "$stage/etc/comand/comand-robot.yaml" 2>&1); rc=$?
+set -e
+[[ $rc -eq 1 ]] || fail "comand --check comand-robot.yaml: exit $rc, expected 1: $out"
+grep -q "bus_plan.yaml" <<<"$out" || fail "comand-robot.yaml refusal does not name the bus plan: $out"
+
+# A consumer project.
+cmake -S "$src/tests/packaging/consumer" -B "$work/consumer" -G Ninja -DCMAKE_BUILD_TYPE=Release \
+      -DCMAKE_PREFIX_PATH="$stage" >"$work/consumer-configure.log" 2>&1 \
+  || { cat "$work/consumer-configure.log" >&2; fail "consumer: find_package(comand CONFIG REQUIRED) failed"; }
+cmake --build "$work/consumer" >"$work/consumer-build.log" 2>&1 \
+  || { cat "$work/consumer-build.log" >&2; fail "consumer: build failed"; }
+out=$("$work/consumer/consumer")
+[[ $out =~ ^params\ [1-9][0-9]*\ status\ yes$ ]] || fail "consumer printed '$out'"
+grep -q "$stage/include/comand" "$work/consumer/build.ninja" || fail "consumer does not use the staged headers"
+echo "install test: ok ($out)"
+rm -rf "$work"

@@ -1,0 +1,25 @@
+# Packaging tests (included from tests/CMakeLists.txt; docs/deployment.md "Packages"). They install
+# the built tree, so they run after the whole build, one at a time (both regenerate
+# build/systemd-install at install time).
+#   packaging_install: cmake --install into a staging prefix + a find_package(comand) consumer
+#   packaging_deb:     cpack -G DEB, dpkg-deb inspection, dpkg --root install/remove/purge
+#   packaging_completion: the bash completion against the built programs' --help
+add_test(NAME packaging_install
+         COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/packaging/install_test.sh ${CMAKE_BINARY_DIR} ${PROJECT_SOURCE_DIR})
+add_test(NAME packaging_deb COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/packaging/deb_test.sh ${CMAKE_BINARY_DIR})
+add_test(NAME packaging_completion
+         COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/packaging/completion_test.sh ${CMAKE_BINARY_DIR}/bin
+                 ${PROJECT_SOURCE_DIR}/packaging/bash-completion/comand-tools.bash)
+set_tests_properties(packaging_install packaging_deb PROPERTIES
+                     LABELS packaging RESOURCE_LOCK comand_install TIMEOUT 600 SKIP_RETURN_CODE 77)
+set_tests_properties(packaging_completion PROPERTIES LABELS packaging TIMEOUT 60)
+
+# python/comand_client (standard library only): against a fake daemon, and against comand on the
+# in-process simulator (COMAND_BIN).
+find_package(Python3 COMPONENTS Interpreter)
+if(Python3_Interpreter_FOUND)
+  add_test(NAME python_comand_client
+           COMMAND ${Python3_EXECUTABLE} -m unittest discover -s ${PROJECT_SOURCE_DIR}/python/tests -t ${PROJECT_SOURCE_DIR}/python -v)
+  set_tests_properties(python_comand_client PROPERTIES LABELS "python;daemon" TIMEOUT 300
+                       ENVIRONMENT "COMAND_BIN=${CMAKE_BINARY_DIR}/bin")
+endif()
