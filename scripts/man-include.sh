@@ -1,7 +1,7 @@
 #!/usr/bin/env bash
-# help2man --include file for a program with subcommands (cmake/ComandPackaging.cmake): a
-# COMMANDS section with each subcommand's own --help (nested ones too), so the man page says
-# what `<program> <command> --help` says.
+# help2man --include file (cmake/ComandPackaging.cmake): for a program with subcommands a COMMANDS
+# section with each subcommand's own --help (nested ones too), so the man page says what
+# `<program> <command> --help` says; and a SEE ALSO section.
 #   man-include.sh PROGRAM OUTPUT
 set -euo pipefail
 program=$1
@@ -25,4 +25,7 @@ emit() {  # emit WORD...: the help of one command path, then of its subcommands
     printf '[COMMANDS]\n'
     emit "$program"
   fi
+  printf '[SEE ALSO]\n'
+  printf 'The conventions every comand program follows (exit codes, errors, log format):\n'
+  printf '/usr/share/doc/comand/docs/tools.md; deployment: /usr/share/doc/comand/docs/deployment.md.\n'
 } >"$out"

@@ -115,22 +115,16 @@ std::string format_real(double v) {
 }
 
 // Integer and boolean parameters carry real bounds on the wire (the registry stores doubles):
-// shown as integers and false/true.
-json display_param(const json& p) {
-  if (!p.is_object() || !p.contains("kind") || !p["kind"].is_string()) return p;
-  const std::string kind = p["kind"].get<std::string>();
-  if (kind != "integer" && kind != "boolean") return p;
-  json out = p;
-  for (const char* key : {"min", "max", "default"}) {
-    if (!out.contains(key) || !out[key].is_number()) continue;
-    const double v = out[key].get<double>();
-    if (kind == "boolean") {
-      out[key] = v != 0.0;
-    } else if (std::isfinite(v) && std::fabs(v) < 9e18) {
-      out[key] = static_cast<std::int64_t>(std::llround(v));
-    }
-  }
-  return out;
+// `parent`'s `key` shown as an integer or false/true when `parent` is such a parameter.
+json display_value(const json& parent, const std::string& key, const json& value) {
+  if (!value.is_number_float() || (key != "min" && key != "max" && key != "default")) return value;
+  const auto kind = parent.find("kind");
+  if (kind == parent.end() || !kind->is_string()) return value;
+  const double v = value.get<double>();
+  if (*kind == "boolean") return v != 0.0;
+  if (*kind == "integer" && std::isfinite(v) && std::fabs(v) < 9e18)
+    return static_cast<std::int64_t>(std::llround(v));
+  return value;
 }
 
 std::string inline_array(const json& a) {
@@ -166,11 +160,11 @@ void flatten(const json& object, const std::string& prefix, Row& rows,
     if (!name.empty()) name += '.';
     name += key;
     if (value.is_object() && !value.empty()) {
-      flatten(display_param(value), name, rows, tables);
+      flatten(value, name, rows, tables);
     } else if (tables != nullptr && is_table(value)) {
       tables->emplace_back(name, &value);
     } else {
-      rows.emplace_back(name, value.is_object() ? "{}" : text(value));
+      rows.emplace_back(name, value.is_object() ? "{}" : text(display_value(object, key, value)));
     }
   }
 }
@@ -209,7 +203,7 @@ void print_table(const json& array) {
   std::vector<Row> rows;
   for (const json& element : array) {
     Row r;
-    flatten(display_param(element), "", r, nullptr);
+    flatten(element, "", r, nullptr);
     rows.push_back(std::move(r));
   }
   const std::vector<std::string> columns = column_order(rows);
@@ -242,7 +236,7 @@ void print_table(const json& array) {
 void print_human(const json& result) {
   Row rows;
   std::vector<std::pair<std::string, const json*>> tables;
-  flatten(display_param(result), "", rows, &tables);
+  flatten(result, "", rows, &tables);
   if (rows.empty() && tables.empty()) {
     std::cout << "ok\n";
     return;

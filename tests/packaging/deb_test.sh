@@ -81,7 +81,7 @@ dpkgr --remove comand >"$work/dpkg-remove.log" 2>&1 || { cat "$work/dpkg-remove.
 for f in comand.yaml comand-robot.yaml coman_sim.yaml gains.yaml; do
   [[ -f $root/etc/comand/$f ]] || fail "conffile /etc/comand/$f removed by remove (only purge may)"
 done
-left=$(cd "$root" && find usr -type f -o -type l | head -5)
+left=$(cd "$root" && find . -path './usr/*' \( -type f -o -type l \) | head -5)
 [[ -z $left ]] || fail "files left in /usr after remove: $left"
 
 dpkgr --purge comand >"$work/dpkg-purge.log" 2>&1 || { cat "$work/dpkg-purge.log" >&2; fail "dpkg --purge"; }
@@ -89,7 +89,7 @@ dpkgr --purge comand >"$work/dpkg-purge.log" 2>&1 || { cat "$work/dpkg-purge.log
 [[ ! -e $root/etc/comand ]] || fail "/etc/comand left after purge: $(ls -A "$root/etc/comand")"
 # What may stay: dpkg's database, the user and group (Debian policy), empty directories.
 left=$(cd "$root" && find . \( -type f -o -type l \) ! -path './var/lib/dpkg/*' \
-       ! -regex '\./etc/\(passwd\|group\|shadow\|gshadow\)-?' | sort)
+       ! -regex '\./etc/\(passwd\|group\|shadow\|gshadow\|\.pwd\.lock\)-?' | sort)
 [[ -z $left ]] || fail "left after purge: $left"
 echo "deb test: ok ($(basename "$deb"), $(stat -c %s "$deb") bytes, $(wc -l <"$work/contents") entries)"
 rm -rf "$work"
