@@ -308,7 +308,7 @@ TEST_F(Comanctl, GainsGetSetSaveLoad) {
   ASSERT_EQ(r.status, 0) << r.err;
   EXPECT_EQ(only_call().cmd, "gains_get");
   EXPECT_EQ(only_call().args, (json{{"name", "wbc.w_com"}}));
-  EXPECT_THAT(r.out, ::testing::ContainsRegex("value +10\\.0"));
+  EXPECT_THAT(r.out, ::testing::ContainsRegex("value +10\n"));
 
   reset_calls();
   r =
@@ -424,9 +424,6 @@ TEST_F(Comanctl, SilentDaemonTimesOutWithThree) {
   EXPECT_EQ(r.err, "comanctl: no response from comand on " + path.string() + " within 300 ms\n");
 }
 
-}  // namespace
-}  // namespace comand::daemon
-
 // Real numbers are rounded to 6 significant digits for people (--json keeps them exact); integer
 // and boolean parameters show their bounds as integers and false/true.
 TEST_F(Comanctl, NumbersAreRoundedToTheirMeaning) {
@@ -492,3 +489,6 @@ TEST_F(Comanctl, UnknownCommandSuggestsTheClosest) {
   }
   EXPECT_TRUE(calls().empty());
 }
+
+}  // namespace
+}  // namespace comand::daemon

@@ -37,21 +37,36 @@ TEST(DocsParams, EveryShownParameterExists) {
     for (std::size_t p = s.name.find('.'); p != std::string::npos; p = s.name.find('.', p + 1))
       prefixes.insert(s.name.substr(0, p));
   }
+  // Dotted names of the status result (comanctl status), not parameters.
+  const std::set<std::string> status_fields = {"gait.phase", "gait.steps"};
+  const auto starts_some_param = [](const std::string& prefix) {
+    for (const auto& s : control::controller_param_specs())
+      if (s.name.rfind(prefix, 0) == 0) return true;
+    return false;
+  };
   int checked = 0;
   for (const fs::path& doc : documents()) {
     std::ifstream in(doc);
-    const std::string text((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());
-    for (auto it = std::sregex_iterator(text.begin(), text.end(), kName); it != std::sregex_iterator(); ++it) {
-      const std::string name = (*it)[2];
-      const std::string last = name.substr(name.rfind('.') + 1);
-      if (last == "cpp" || last == "hpp" || last == "md" || last == "yaml" || last == "h") continue;
-      ++checked;
-      if (control::find_controller_param(name) != nullptr) continue;
-      // A prefix is fine where it is written as one ("gait.mpc." or "gait.mpc.*").
-      const bool as_prefix = (*it)[5] == "." && prefixes.count(name) > 0;
-      EXPECT_TRUE(as_prefix) << doc.filename().string() << ": '" << name
-                             << "' is not a controller parameter (closest: '"
-                             << control::closest_controller_param(name) << "')";
+    for (std::string line; std::getline(in, line);) {
+      // Examples of the error for a name that does not exist show one on purpose.
+      if (line.find("unknown parameter") != std::string::npos ||
+          line.find("unknown controller parameter") != std::string::npos)
+        continue;
+      for (auto it = std::sregex_iterator(line.begin(), line.end(), kName); it != std::sregex_iterator(); ++it) {
+        const std::string name = (*it)[2];
+        const std::string last = name.substr(name.rfind('.') + 1);
+        if (last == "cpp" || last == "hpp" || last == "md" || last == "yaml" || last == "h") continue;
+        if (status_fields.count(name) > 0) continue;
+        ++checked;
+        if (control::find_controller_param(name) != nullptr) continue;
+        // A prefix is fine where it is written as one ("gait.mpc." or "gait.mpc.*") or given to
+        // `gains list PREFIX` (a string prefix).
+        const bool as_prefix = ((*it)[5] == "." && prefixes.count(name) > 0) ||
+                               (line.find("gains list " + name) != std::string::npos && starts_some_param(name));
+        EXPECT_TRUE(as_prefix) << doc.filename().string() << ": '" << name
+                               << "' is not a controller parameter (closest: '"
+                               << control::closest_controller_param(name) << "')";
+      }
     }
   }
   EXPECT_GT(checked, 50) << "the pattern found too few names: it no longer matches the docs";

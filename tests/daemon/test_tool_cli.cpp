@@ -176,7 +176,9 @@ TEST(ToolCli, OverloadedBusPlanIsAnError) {
   EXPECT_THAT(r.out, HasSubstr("exceeds 100 %")) << r.out;
   std::istringstream in(r.out);
   for (std::string l; std::getline(in, l);) {
-    if (l.find(" info: ") != std::string::npos) EXPECT_EQ(l.find("upper"), std::string::npos) << l;
+    if (l.find(" info: ") != std::string::npos) {
+      EXPECT_EQ(l.find("upper"), std::string::npos) << l;
+    }
   }
   fs::remove_all(plan_file.parent_path());
 }

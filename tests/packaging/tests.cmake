@@ -19,7 +19,7 @@ set_tests_properties(packaging_completion PROPERTIES LABELS packaging TIMEOUT 60
 find_package(Python3 COMPONENTS Interpreter)
 if(Python3_Interpreter_FOUND)
   add_test(NAME python_comand_client
-           COMMAND ${Python3_EXECUTABLE} -m unittest discover -s ${PROJECT_SOURCE_DIR}/python/tests -t ${PROJECT_SOURCE_DIR}/python -v)
+           COMMAND ${Python3_EXECUTABLE} -m unittest discover -s ${PROJECT_SOURCE_DIR}/python/tests -v)
   set_tests_properties(python_comand_client PROPERTIES LABELS "python;daemon" TIMEOUT 300
                        ENVIRONMENT "COMAND_BIN=${CMAKE_BINARY_DIR}/bin")
 endif()
