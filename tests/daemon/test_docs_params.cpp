@@ -11,6 +11,7 @@
 #include <iterator>
 #include <regex>
 #include <set>
+#include <sstream>
 #include <string>
 #include <vector>
 
@@ -46,7 +47,9 @@ TEST(DocsParams, EveryShownParameterExists) {
   };
   int checked = 0;
   for (const fs::path& doc : documents()) {
-    std::ifstream in(doc);
+    std::ifstream file(doc);
+    const std::string text((std::istreambuf_iterator<char>(file)), std::istreambuf_iterator<char>());
+    std::istringstream in(text);
     for (std::string line; std::getline(in, line);) {
       // Examples of the error for a name that does not exist show one on purpose.
       if (line.find("unknown parameter") != std::string::npos ||
@@ -57,6 +60,8 @@ TEST(DocsParams, EveryShownParameterExists) {
         const std::string last = name.substr(name.rfind('.') + 1);
         if (last == "cpp" || last == "hpp" || last == "md" || last == "yaml" || last == "h") continue;
         if (status_fields.count(name) > 0) continue;
+        // The command of an "unknown parameter 'NAME'" example shown next to its answer.
+        if (text.find("unknown parameter '" + name + "'") != std::string::npos) continue;
         ++checked;
         if (control::find_controller_param(name) != nullptr) continue;
         // A prefix is fine where it is written as one ("gait.mpc." or "gait.mpc.*") or given to
