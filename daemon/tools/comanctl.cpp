@@ -7,11 +7,15 @@
 //     fault drive-fault JOINT | fault silence NODE | fault bus-off BUS | fault imu-fault [--code C]
 //     fault imu-bad-data | fault clear        (testing only: the daemon refuses unless testing.fault_injection)
 //
-// Exit codes: 0 ok, 1 the daemon refused the request, 2 bad command line, 3 cannot reach the
-// daemon (not running, timeout, malformed response).
+// Exit codes (daemon/tools/tool_cli.hpp): 0 ok, 1 the daemon refused the request, 2 bad command
+// line, 3 cannot reach the daemon (not running, timeout, malformed response).
+//
+// Human output rounds real numbers to 6 significant digits and shows integer and boolean
+// parameters' bounds as integers and false/true; --json prints the daemon's result unchanged.
 
 #include "daemon/control_client.hpp"
 #include "daemon/control_protocol.hpp"
+#include "daemon/tools/tool_cli.hpp"
 
 #include <CLI/CLI.hpp>
 #include <nlohmann/json.hpp>
@@ -39,8 +43,7 @@ using comand::daemon::ControlClient;
 using comand::daemon::RemoteError;
 using nlohmann::json;
 
-constexpr int kExitRefused = 1;
-constexpr int kExitUsage = 2;
+constexpr int kExitRefused = comand::tools::kExitInput;
 constexpr int kExitUnreachable = 3;
 
 // A bad command line found after parsing (NAME=VALUE syntax): exit code 2.
@@ -90,6 +93,42 @@ std::size_t width(const std::string& s) {
 
 std::string text(const json& v);
 
+// A real number for people: 6 significant digits, trailing zeros dropped, no exponent between
+// 1e-4 and 1e15 (40.77499999999999 -> 40.775, 1000000.0 -> 1000000, 2.5e-05 -> 2.5e-05).
+std::string format_real(double v) {
+  if (!std::isfinite(v)) return std::isnan(v) ? "nan" : (v > 0 ? "inf" : "-inf");
+  if (v == 0.0) return "0";
+  const double a = std::fabs(v);
+  char buf[64];
+  if (a >= 1e-4 && a < 1e15) {
+    const int digits_before = static_cast<int>(std::floor(std::log10(a))) + 1;
+    const int decimals = std::max(0, 6 - digits_before);
+    std::snprintf(buf, sizeof buf, "%.*f", decimals, v);
+    std::string out = buf;
+    if (out.find('.') != std::string::npos) {
+      while (out.back() == '0') out.pop_back();
+      if (out.back() == '.') out.pop_back();
+    }
+    if (out == "-0") out = "0";
+    return out;
+  }
+  std::snprintf(buf, sizeof buf, "%.6g", v);
+  return buf;
+}
+
+// Integer and boolean parameters carry real bounds on the wire (the registry stores doubles):
+// `parent`'s `key` shown as an integer or false/true when `parent` is such a parameter.
+json display_value(const json& parent, const std::string& key, const json& value) {
+  if (!value.is_number_float() || (key != "min" && key != "max" && key != "default")) return value;
+  const auto kind = parent.find("kind");
+  if (kind == parent.end() || !kind->is_string()) return value;
+  const double v = value.get<double>();
+  if (*kind == "boolean") return v != 0.0;
+  if (*kind == "integer" && std::isfinite(v) && std::fabs(v) < 9e18)
+    return static_cast<std::int64_t>(std::llround(v));
+  return value;
+}
+
 std::string inline_array(const json& a) {
   std::string out = "[";
   for (std::size_t k = 0; k < a.size(); ++k) {
@@ -103,7 +142,8 @@ std::string text(const json& v) {
   if (v.is_null()) return "-";
   if (v.is_string()) return v.get<std::string>();
   if (v.is_array()) return inline_array(v);
-  return v.dump(-1, ' ', false, json::error_handler_t::replace);  // numbers, booleans, objects
+  if (v.is_number_float()) return format_real(v.get<double>());
+  return v.dump(-1, ' ', false, json::error_handler_t::replace);  // integers, booleans, objects
 }
 
 bool is_table(const json& v) {
@@ -126,7 +166,7 @@ void flatten(const json& object, const std::string& prefix, Row& rows,
     } else if (tables != nullptr && is_table(value)) {
       tables->emplace_back(name, &value);
     } else {
-      rows.emplace_back(name, value.is_object() ? "{}" : text(value));
+      rows.emplace_back(name, value.is_object() ? "{}" : text(display_value(object, key, value)));
     }
   }
 }
@@ -225,8 +265,9 @@ static int run_comanctl(int argc, char** argv) {
   app.add_option("--socket", socket, "control socket (env COMAND_SOCKET)")->capture_default_str();
   app.add_flag("--json", json_output, "print the result as JSON");
   app.add_option("--timeout-ms", timeout_ms, "how long to wait for the daemon")
-      ->check(CLI::PositiveNumber)
+      ->check(CLI::Range(1, 3600000))
       ->capture_default_str();
+  comand::tools::init_app(app, "comanctl");
   app.require_subcommand(1);
   app.fallthrough();  // global options are accepted after the subcommand too
 
@@ -284,8 +325,8 @@ static int run_comanctl(int argc, char** argv) {
 
   std::string cmd;
   json args = json::object();
+  if (const auto rc = comand::tools::parse(app, "comanctl", argc, argv)) return *rc;
   try {
-    app.parse(argc, argv);
     // Paths are resolved here: the daemon's working directory is not the user's.
     const auto absolute = [](const std::string& p) {
       return std::filesystem::absolute(p).lexically_normal().string();
@@ -340,12 +381,8 @@ static int run_comanctl(int argc, char** argv) {
       if (fault_target) args["target"] = *fault_target;
       if (fault_code) args["code"] = *fault_code;
     }
-  } catch (const CLI::ParseError& e) {
-    const int rc = app.exit(e);
-    return rc == 0 ? 0 : kExitUsage;
   } catch (const UsageError& e) {
-    std::cerr << "comanctl: " << e.what() << '\n';
-    return kExitUsage;
+    return comand::tools::usage_error("comanctl", e.what());
   }
 
   try {
