@@ -23,6 +23,9 @@ packages=(
   systemd                                    # systemd-analyze verify of the units (tests/daemon)
   # HIL over real kernel SocketCAN inside a small VM (tests/hal): kernel with can/vcan modules
   qemu-system-x86 linux-image-amd64 busybox-static cpio kmod can-utils iproute2
+  # the robot PC under systemd in that VM (scripts/vm/run-systemd-test.sh): a Debian 12 root file
+  # system made by mmdebstrap from the Debian mirror, packed into ext4 by mke2fs
+  mmdebstrap e2fsprogs
   # simulation campaigns (docs/campaigns.md): results database, plots, single-node Slurm test
   libsqlite3-dev python3 python3-matplotlib slurm-wlm munge util-linux
 )

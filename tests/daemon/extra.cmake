@@ -15,6 +15,20 @@ if(TARGET test_daemon_hil_vcan)
   set_tests_properties(daemon_hil_vcan_vm PROPERTIES LABELS "daemon;vm" SKIP_RETURN_CODE 77 TIMEOUT 3100 RUN_SERIAL TRUE)
 endif()
 
+# The robot PC under systemd (issue 20, docs/robot-pc.md): a Debian 12 image with systemd as PID 1
+# (built once per build tree into vm-systemd/base.tar by scripts/vm/build-image.sh, mmdebstrap from
+# the host's Debian mirror), the project's `cmake --install` inside, booted under qemu (TCG). In it
+# networkd, coman-sim.service and comand.service come up on their own; tests/daemon/systemd_vm/
+# guest-test.sh checks them as an engineer would (comanctl as a comand-group user and an outsider,
+# walk, gains, reload, systemctl stop while walking, the watchdog after SIGSTOP). Skips (77) only
+# where qemu, the kernel, mmdebstrap or the Debian mirror cannot be had.
+if(TARGET comand AND TARGET coman-sim AND TARGET comanctl)
+  add_test(NAME daemon_systemd_robot_pc_vm
+           COMMAND ${PROJECT_SOURCE_DIR}/scripts/vm/run-systemd-test.sh --build ${CMAKE_BINARY_DIR} --timeout 1400)
+  set_tests_properties(daemon_systemd_robot_pc_vm PROPERTIES LABELS "daemon;vm;systemd" SKIP_RETURN_CODE 77
+                       TIMEOUT 1500 RUN_SERIAL TRUE)
+endif()
+
 # libFuzzer smoke runs (clang + ASan/UBSan; a fixed seed and run count, not a time limit) of what
 # the daemon parses from outside: control-socket request lines, the daemon configuration, gains
 # files (comanctl gains load) and scenario files. Each builds its target first (~40 s on 2 busy

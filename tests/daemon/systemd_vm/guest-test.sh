@@ -1,0 +1,240 @@
+#!/bin/bash
+# Runs inside the robot-PC VM (scripts/vm/run-systemd-test.sh) after systemd booted it: checks, as
+# an engineer would at the robot PC, what systemd, systemd-networkd, coman-sim.service and
+# comand.service did on their own, then commands the robot with comanctl as a user of the comand
+# group, stops the daemon while walking, stalls it (SIGSTOP) for systemd's watchdog and reloads
+# its gains. One line per check on /dev/ttyS1: "CHECK <name> PASS|FAIL <detail>"; the host asserts
+# that every expected check passed. Waits poll state with liveness bounds (a TCG VM is slow), never
+# sleep for a fixed time as synchronisation.
+set -u
+ETC=@ETC@
+BIN=@BINDIR@
+OUT=/dev/ttyS1
+export SYSTEMD_PAGER= SYSTEMD_COLORS=0
+
+say() { echo "$*" >"$OUT"; echo "$*"; }
+pass() { say "CHECK $1 PASS ${2:-}"; }
+failc() {
+  say "CHECK $1 FAIL ${2:-}"
+  journalctl -b --no-pager -o short-monotonic -u comand | grep -E 'supervisor|hal:|shutdown|error|warn|Watchdog' | tail -n 15 >"$OUT"
+}
+check() {  # check NAME DETAIL CMD...
+  local name=$1 detail=$2
+  shift 2
+  if "$@"; then pass "$name" "$detail"; else failc "$name" "$detail"; fi
+}
+# until_true BOUND_S CMD...: polls CMD once a second until it succeeds; false after BOUND_S.
+until_true() {
+  local bound=$1 t0=$SECONDS
+  shift
+  until "$@"; do
+    ((SECONDS - t0 >= bound)) && return 1
+    sleep 1
+  done
+}
+prop() { systemctl show -p "$2" --value "$1"; }
+unit_active() { [[ $(prop "$1" ActiveState) == active ]]; }
+# comanctl as user alice (member of the comand group).
+ctl() { as_user alice "$BIN/comanctl" "$@"; }
+# A login's credentials (uid, primary group, supplementary groups from /etc/group), without PAM.
+as_user() { local u=$1; shift; setpriv --reuid="$u" --regid="$(id -g "$u")" --init-groups -- "$@"; }
+json_field() { sed -n "s/^ *\"$1\": *\"\{0,1\}\([^\",]*\)\"\{0,1\},\{0,1\}$/\1/p" | head -n1; }
+state() { ctl --json status 2>/dev/null | json_field state; }
+state_is() { [[ $(state) == "$1" ]]; }
+# wait_state STATE BOUND_S: polls comanctl's state; gives up at once in damping or estop.
+wait_state() {
+  local want=$1 bound=$2 t0=$SECONDS st
+  while :; do
+    st=$(state)
+    [[ $st == "$want" ]] && return 0
+    [[ $st == damping || $st == estop ]] && { say "state $st while waiting for $want"; return 1; }
+    ((SECONDS - t0 >= bound)) && return 1
+    sleep 1
+  done
+}
+cycle() { ctl --json status 2>/dev/null | json_field cycle; }
+cycles_at_least() { local c; c=$(cycle); [[ -n $c ]] && ((c >= $1)); }
+time_s() { ctl --json status 2>/dev/null | json_field time_s; }
+status_text_state() { prop comand StatusText | cut -d' ' -f1 | tr -d ','; }
+status_follows() { local s; s=$(state); [[ -n $s && $(status_text_state) == "$s" ]]; }
+sim_time_at_least() { awk -v t="$(time_s)" -v m="$1" 'BEGIN { exit !(t + 0 >= m + 0) }'; }
+journal_has() { journalctl -b --no-pager -o cat -u "$1" | grep -q -- "$2"; }
+mono_us() { prop "$1" "$2"; }
+
+say "VMTEST START $(uname -r)"
+t_begin=$SECONDS
+
+# --- boot ---------------------------------------------------------------------------------------
+sysstate=$(systemctl is-system-running --wait 2>/dev/null)
+failed_units=$(systemctl list-units --failed --plain --no-legend | awk '{print $1}' | tr '\n' ' ')
+# The checks themselves are still running ("starting" is this oneshot), so running or degraded.
+check boot "system ${sysstate:-?}; pid 1 $(cat /proc/1/comm); failed: ${failed_units:-none}" \
+  test "$(cat /proc/1/comm)" = systemd -a -z "$failed_units"
+
+# --- CAN links from networkd ---------------------------------------------------------------------
+vcan_ok() {
+  local i
+  for i in 0 1 2 3 4; do
+    networkctl list --no-legend "vcan$i" 2>/dev/null | grep -q configured || return 1
+    ip -d link show "vcan$i" | grep -q "mtu 72 " || return 1
+    ip link show "vcan$i" | grep -q ",UP" || return 1
+  done
+}
+until_true 60 vcan_ok
+check vcan_networkd "$(networkctl list --no-legend 'vcan*' | awk '{print $2 ":" $5}' | tr '\n' ' ')" vcan_ok
+
+# --- services -----------------------------------------------------------------------------------
+until_true 300 unit_active comand
+check units_active "coman-sim $(prop coman-sim ActiveState), comand $(prop comand ActiveState), restarts $(prop comand NRestarts)" \
+  test "$(prop coman-sim ActiveState)" = active -a "$(prop comand ActiveState)" = active -a "$(prop comand NRestarts)" = 0
+sim_up=$(mono_us coman-sim ActiveEnterTimestampMonotonic)
+comand_exec=$(mono_us comand ExecMainStartTimestampMonotonic)
+networkd_up=$(mono_us systemd-networkd ActiveEnterTimestampMonotonic)
+sim_exec=$(mono_us coman-sim ExecMainStartTimestampMonotonic)
+check unit_order "networkd active ${networkd_up} us, coman-sim started ${sim_exec} us / active ${sim_up} us, comand started ${comand_exec} us" \
+  test "$networkd_up" -gt 0 -a "$networkd_up" -le "$sim_exec" -a "$sim_up" -gt 0 -a "$sim_up" -le "$comand_exec"
+
+# READY=1 (the unit turning active) after the drive check: the drives' line precedes the daemon's
+# "running" line in its own stream, and systemd's "Started" (on READY) comes after the drives' line.
+ready_order() {
+  journalctl -b --no-pager -o short-monotonic -u comand \
+    | awk '/drives in Operation Enabled/ && !d { d = NR } /Started comand/ && !s { s = NR } /comand: running/ && !r { r = NR }
+           END { exit !(d > 0 && s > d && r > d) }'
+}
+check ready_after_drives "$(journalctl -b --no-pager -o cat -u comand | grep -m1 'drives in Operation Enabled')" ready_order
+
+# --- users --------------------------------------------------------------------------------------
+getent group comand >/dev/null && useradd -m -s /bin/bash -G comand alice && useradd -m -s /bin/bash bob
+out_alice=$(ctl status 2>&1)
+rc_alice=$?
+out_bob=$(as_user bob "$BIN/comanctl" status 2>&1)
+rc_bob=$?
+check group_allowed "alice (groups $(id -Gn alice | tr ' ' ,)): rc $rc_alice" test "$rc_alice" -eq 0
+check outsider_refused "bob (groups $(id -Gn bob | tr ' ' ,)): rc $rc_bob: $(echo "$out_bob" | head -n1)" \
+  test "$rc_bob" -ne 0 -a -n "$(echo "$out_bob" | grep -i 'permission\|denied\|refused\|not allowed')"
+
+journald_ok() { journal_has comand "comand: running" && journal_has coman-sim "coman-sim ready"; }
+check journald "comand $(journalctl -b -u comand -o cat | wc -l) lines, coman-sim $(journalctl -b -u coman-sim -o cat | wc -l) lines" \
+  journald_ok
+
+# --- hardening as applied -------------------------------------------------------------------------
+pid=$(prop comand MainPID)
+caps=$(sed -n 's/^CapEff:\t*//p' "/proc/$pid/status")
+nnp=$(sed -n 's/^NoNewPrivs:\t*//p' "/proc/$pid/status")
+seccomp=$(sed -n 's/^Seccomp:\t*//p' "/proc/$pid/status")
+usr_ro=$(awk '$5 == "/usr" { u = $6 } $5 == "/" { r = $6 } END { print (u != "" ? u : r) }' "/proc/$pid/mountinfo")
+hardening_ok() {
+  # CapEff exactly CAP_IPC_LOCK (14) and CAP_SYS_NICE (23); NoNewPrivs; seccomp filter; /usr read-only.
+  [[ $caps == 0000000000804000 && $nnp == 1 && $seccomp == 2 && $usr_ro == ro* && $(stat -c %U "/proc/$pid") == comand ]] &&
+    ! journalctl -b -u comand -o cat | grep -q 'mlockall skipped'
+}
+check hardening "CapEff $caps NoNewPrivs $nnp Seccomp $seccomp /usr $usr_ro user $(stat -c %U "/proc/$pid")" hardening_ok
+
+# --- engineer's session: reset, walk, gains, stop -----------------------------------------------
+status_seen=""
+status_ok=1
+seen() { if until_true 30 status_follows; then status_seen+="$(status_text_state) "; else status_ok=0; status_seen+="($(state)/$(prop comand StatusText)) "; fi; }
+seen
+# Arm after 200 cycles, as tests/daemon/test_hil_vcan.cpp does (a VM stall in the very first cycles
+# leaves the controller without measured positions; see there).
+until_true 300 cycles_at_least 200
+ctl reset >/dev/null
+wait_state standing 300
+seen
+t0=$(time_s)
+until_true 300 sim_time_at_least "$(awk -v t="$t0" 'BEGIN { print t + 1 }')"
+ctl walk --vx 0.2 >/dev/null
+rc_walk=$?
+wait_state walking 120
+walking=$(state)
+seen
+t0=$(time_s)
+until_true 600 sim_time_at_least "$(awk -v t="$t0" 'BEGIN { print t + 2 }')"
+check walk "walk rc $rc_walk, state $walking, then $(state) after 2 s simulated" test "$rc_walk" -eq 0 -a "$walking" = walking -a "$(state)" = walking
+
+ctl gains set wbc.w_sigma=1200 >/dev/null
+rc_set=$?
+got=$(ctl --json gains get wbc.w_sigma | json_field value)
+check gains_set "gains set rc $rc_set, wbc.w_sigma now $got, state $(state)" \
+  test "$rc_set" -eq 0 -a "${got%.0}" = 1200 -a "$(state)" = walking
+
+ctl stop >/dev/null
+rc_stop=$?
+wait_state standing 300
+seen
+check stop_command "stop rc $rc_stop, state $(state)" test "$rc_stop" -eq 0 -a "$(state)" = standing
+check status_follows "STATUS= = comanctl state at each step: $status_seen" test "$status_ok" -eq 1 -a "${status_seen#* }" = "standing walking standing "
+
+# --- systemctl reload: re-reads the gains file ---------------------------------------------------
+sed -i 's/^  w_sigma: [0-9.e+]*/  w_sigma: 900/' "$ETC/gains.yaml"
+systemctl reload comand
+rc_reload=$?
+got=$(ctl --json gains get wbc.w_sigma | json_field value)
+check reload "reload rc $rc_reload, wbc.w_sigma $got after editing $ETC/gains.yaml" test "$rc_reload" -eq 0 -a "${got%.0}" = 900
+
+# --- systemctl stop while walking: a controlled stop ---------------------------------------------
+ctl walk --vx 0.2 >/dev/null
+wait_state walking 120
+was=$(state)
+stop_from=$(journalctl -b -u comand -o cat | wc -l)
+systemctl stop comand
+rc_sysstop=$?
+result=$(prop comand Result)
+code=$(prop comand ExecMainStatus)
+shutdown_log=$(journalctl -b -u comand -o cat | tail -n +"$((stop_from + 1))" | grep -E 'supervisor:|shutdown:' | tr '\n' ';')
+controlled() {
+  [[ $was == walking && $rc_sysstop -eq 0 && $result == success && $code == 0 ]] &&
+    echo "$shutdown_log" | grep -q 'walking -> standing' && echo "$shutdown_log" | grep -q 'shutdown: done'
+}
+check systemctl_stop_walking "from $was: rc $rc_sysstop, Result $result, exit $code; $shutdown_log" controlled
+
+# --- watchdog: SIGSTOP stalls the RT loop; systemd kills and restarts the daemon -----------------
+systemctl start comand
+until_true 300 unit_active comand
+until_true 300 cycles_at_least 200
+ctl reset >/dev/null
+wait_state standing 300
+restarts0=$(prop comand NRestarts)
+old_pid=$(prop comand MainPID)
+# The buses meanwhile: every drive's EMCY frames (COB-ID 0x81..0xFF) and the NMT commands (0x000).
+candump -L any,080:780,000:7FF >/tmp/emcy.log 2>/dev/null &
+dump_pid=$!
+kill -STOP "$old_pid"
+stall_at=$(date +%s.%N)
+restarted() { (($(prop comand NRestarts) > restarts0)) && unit_active comand; }
+until_true 300 restarted
+new_pid=$(prop comand MainPID)
+wd=$(journalctl -b -u comand -o cat | grep -c 'Watchdog timeout')
+check watchdog_restart "pid $old_pid -> $new_pid, NRestarts $restarts0 -> $(prop comand NRestarts), watchdog timeouts in journal: $wd" \
+  test "$new_pid" != "$old_pid" -a "$wd" -ge 1
+kill "$dump_pid"
+wait "$dump_pid" 2>/dev/null
+# Drives in Fault on their own (EMCY 0x8250 RPDO timeout / 0x8130 heartbeat) after the stall and
+# before the restarted daemon's first NMT command. candump -L: "(secs.usecs) iface ID#DATA" or,
+# for CAN FD, "ID##<flags>DATA".
+drives=$(grep -c 'node: *[0-9]*, gear_ratio' "$ETC/bus_plan.yaml")
+declare -A faulted=()
+while read -r ts _ frame; do
+  ts=${ts//[()]/}
+  [[ ${ts%.*} -lt ${stall_at%.*} ]] && continue
+  id=$((16#${frame%%#*}))
+  data=${frame##*#}
+  [[ $frame == *##* ]] && data=${data:1}
+  ((id == 0)) && break
+  if ((id >= 0x81 && id <= 0xFF)) && [[ ${data:0:4} == 5082 || ${data:0:4} == 3081 ]]; then faulted[$id]=1; fi
+done </tmp/emcy.log
+safe=${#faulted[@]}
+check drives_safe_while_down "$safe of $drives drives sent a fault EMCY before the restarted daemon's NMT reset" test "$safe" -eq "$drives"
+
+until_true 300 cycles_at_least 200
+ctl reset >/dev/null
+wait_state standing 300
+check restarted_standing "after reset: $(state), fault $(ctl --json status | json_field fault)" state_is standing
+
+say "---- journal comand"
+journalctl -b --no-pager -o short-monotonic -u comand | tail -n 120 >"$OUT"
+say "---- journal coman-sim"
+journalctl -b --no-pager -o short-monotonic -u coman-sim | tail -n 40 >"$OUT"
+say "---- failed units"
+systemctl list-units --failed --plain --no-legend >"$OUT"
+say "VMTEST DONE in $((SECONDS - t_begin)) s"
