@@ -127,14 +127,16 @@ configure_image() {
   systemctl --root="$s" mask serial-getty@ttyS0.service getty@tty1.service systemd-networkd-wait-online.service >/dev/null 2>&1
 
   # HIL configuration: comand on vcan0..4 against coman-sim. Deviations from the shipped files,
-  # all because a TCG VM cannot hold 1 kHz (the same as tests/daemon/test_hil_vcan.cpp, which says
-  # why for each): relaxed CAN deadlines in a copy of the bus plan, deadline/stall rules of the
-  # supervisor, read timeout, normal scheduling (realtime.priority 0).
+  # all because a TCG VM cannot hold 1 kHz (as in tests/daemon/test_hil_vcan.cpp, which says why
+  # for each): relaxed CAN deadlines in a copy of the bus plan, deadline/stall rules of the
+  # supervisor, read timeout, normal scheduling (realtime.priority 0). The CAN deadlines are
+  # longer than the HIL test's (RPDO 5 s, heartbeats 10 s): on a host loaded by other builds the VM
+  # ran comand at ~10 cycles/s, and the upper-body drives (an RPDO every 4th cycle) timed out at 2 s.
   local plan=$s$etc/bus_plan.yaml
   sed -e 's/^heartbeat_producer_ms: .*/heartbeat_producer_ms: 500/' \
-      -e 's/^heartbeat_timeout_ms: .*/heartbeat_timeout_ms: 5000/' \
-      -e 's/^master_heartbeat_timeout_ms: .*/master_heartbeat_timeout_ms: 5000/' \
-      -e 's/^rpdo_timeout_ms: .*/rpdo_timeout_ms: 1000/' \
+      -e 's/^heartbeat_timeout_ms: .*/heartbeat_timeout_ms: 10000/' \
+      -e 's/^master_heartbeat_timeout_ms: .*/master_heartbeat_timeout_ms: 10000/' \
+      -e 's/^rpdo_timeout_ms: .*/rpdo_timeout_ms: 5000/' \
       -e 's/^sdo_timeout_ms: .*/sdo_timeout_ms: 1000/' \
       -e 's/^boot_timeout_ms: .*/boot_timeout_ms: 10000/' \
       -e 's/^tpdo_miss_limit: .*/tpdo_miss_limit: 100/' "$s$share/hal/coman_sim.yaml" >"$plan"
@@ -157,10 +159,12 @@ configure_image() {
       -e "s|^gains_files: .*|gains_files: {directories: [$etc], max_bytes: 262144}|" \
       "$s$share/comand/hil_vcan.yaml" >"$s$etc/comand.yaml"
 
-  # The unit's start and stop bounds are wall time for 1 kHz hardware; under TCG loading the model,
-  # booting the drives and standing up from a walk take 5-20x longer. Everything else as shipped.
+  # The unit's start, stop and watchdog bounds are wall time for 1 kHz hardware; under TCG loading
+  # the model, booting the drives and standing up from a walk take 5-20x longer, and on a loaded
+  # host the VM's CPUs stall for over a second (a 1 s watchdog killed a healthy daemon there).
+  # Everything else as shipped.
   mkdir -p "$s/etc/systemd/system/comand.service.d"
-  printf '# TCG test VM only (scripts/vm/run-systemd-test.sh)\n[Service]\nTimeoutStartSec=300s\nTimeoutStopSec=120s\n' \
+  printf '# TCG test VM only (scripts/vm/run-systemd-test.sh)\n[Service]\nTimeoutStartSec=300s\nTimeoutStopSec=120s\nWatchdogSec=10s\n' \
     >"$s/etc/systemd/system/comand.service.d/50-tcg-vm.conf"
 
   # The test harness: a oneshot unit after boot that runs the checks and powers the VM off.

@@ -23,13 +23,14 @@ check() {  # check NAME DETAIL CMD...
   shift 2
   if "$@"; then pass "$name" "$detail"; else failc "$name" "$detail"; fi
 }
-# until_true BOUND_S CMD...: polls CMD once a second until it succeeds; false after BOUND_S.
+# until_true BOUND_S CMD...: polls CMD every 2 s until it succeeds; false after BOUND_S. Every
+# process costs the emulated CPUs that comand and coman-sim need.
 until_true() {
   local bound=$1 t0=$SECONDS
   shift
   until "$@"; do
     ((SECONDS - t0 >= bound)) && return 1
-    sleep 1
+    sleep 2
   done
 }
 prop() { systemctl show -p "$2" --value "$1"; }
@@ -49,7 +50,7 @@ wait_state() {
     [[ $st == "$want" ]] && return 0
     [[ $st == damping || $st == estop ]] && { say "state $st while waiting for $want"; return 1; }
     ((SECONDS - t0 >= bound)) && return 1
-    sleep 1
+    sleep 2
   done
 }
 cycle() { ctl --json status 2>/dev/null | json_field cycle; }
@@ -119,6 +120,7 @@ check journald "comand $(journalctl -b -u comand -o cat | wc -l) lines, coman-si
 
 # --- hardening as applied -------------------------------------------------------------------------
 pid=$(prop comand MainPID)
+[[ $pid -gt 0 ]] || pid=self-missing
 caps=$(sed -n 's/^CapEff:\t*//p' "/proc/$pid/status")
 nnp=$(sed -n 's/^NoNewPrivs:\t*//p' "/proc/$pid/status")
 seccomp=$(sed -n 's/^Seccomp:\t*//p' "/proc/$pid/status")
@@ -195,6 +197,7 @@ until_true 300 cycles_at_least 200
 ctl reset >/dev/null
 wait_state standing 300
 restarts0=$(prop comand NRestarts)
+wd0=$(journalctl -b -u comand -o cat | grep -c 'Watchdog timeout')
 old_pid=$(prop comand MainPID)
 # The buses meanwhile: every drive's EMCY frames (COB-ID 0x81..0xFF) and the NMT commands (0x000).
 candump -L any,080:780,000:7FF >/tmp/emcy.log 2>/dev/null &
@@ -205,8 +208,8 @@ restarted() { (($(prop comand NRestarts) > restarts0)) && unit_active comand; }
 until_true 300 restarted
 new_pid=$(prop comand MainPID)
 wd=$(journalctl -b -u comand -o cat | grep -c 'Watchdog timeout')
-check watchdog_restart "pid $old_pid -> $new_pid, NRestarts $restarts0 -> $(prop comand NRestarts), watchdog timeouts in journal: $wd" \
-  test "$new_pid" != "$old_pid" -a "$wd" -ge 1
+check watchdog_restart "pid $old_pid -> $new_pid, NRestarts $restarts0 -> $(prop comand NRestarts), watchdog timeouts in journal: $wd0 -> $wd" \
+  test "$new_pid" != "$old_pid" -a "$wd" -gt "$wd0"
 kill "$dump_pid"
 wait "$dump_pid" 2>/dev/null
 # Drives in Fault on their own (EMCY 0x8250 RPDO timeout / 0x8130 heartbeat) after the stall and
