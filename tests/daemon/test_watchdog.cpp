@@ -273,9 +273,11 @@ std::string with_existing_exec(const std::string& unit, const std::string& binar
   std::istringstream in(unit);
   std::string out, line;
   while (std::getline(in, line)) {
-    if (line.rfind("ExecStart=", 0) == 0) {
-      const auto space = line.find(' ');
-      line = "ExecStart=" + binary + (space == std::string::npos ? "" : line.substr(space));
+    for (const char* key : {"ExecStart=", "ExecReload="}) {
+      if (line.rfind(key, 0) == 0) {
+        const auto space = line.find(' ');
+        line = std::string(key) + binary + (space == std::string::npos ? "" : line.substr(space));
+      }
     }
     out += line + "\n";
   }
@@ -297,6 +299,9 @@ TEST(SystemdUnits, ComandUnitDeclaresNotifyWatchdogAndRtLimits) {
   EXPECT_EQ(unit.find("\nCPUSchedulingPolicy="), std::string::npos);
   EXPECT_EQ(unit.find("\nRestrictRealtime=yes"), std::string::npos);
   EXPECT_FALSE(std::regex_search(unit, std::regex("@[A-Z_]+@"))) << "unsubstituted @VAR@";
+  // systemctl reload re-reads the gains file through the control socket.
+  EXPECT_TRUE(std::regex_search(unit, std::regex("\nExecReload=\\S*/comanctl --socket /run/comand/comand.sock gains load \\S*/gains.yaml\n")))
+      << unit;
 }
 
 TEST(SystemdUnits, SystemdAnalyzeVerifyAcceptsBothUnits) {
