@@ -300,7 +300,7 @@ TEST(SystemdUnits, ComandUnitDeclaresNotifyWatchdogAndRtLimits) {
   EXPECT_EQ(unit.find("\nRestrictRealtime=yes"), std::string::npos);
   EXPECT_FALSE(std::regex_search(unit, std::regex("@[A-Z_]+@"))) << "unsubstituted @VAR@";
   // systemctl reload re-reads the gains file through the control socket.
-  EXPECT_TRUE(std::regex_search(unit, std::regex("\nExecReload=\\S*/comanctl --socket /run/comand/comand.sock gains load \\S*/gains.yaml\n")))
+  EXPECT_TRUE(std::regex_search(unit, std::regex("\nExecReload=\\S*/comanctl --socket /run/comand/comand.sock --timeout-ms 10000 gains load \\S*/gains.yaml\n")))
       << unit;
 }
 
