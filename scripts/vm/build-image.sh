@@ -6,7 +6,7 @@
 # the project's install (cmake --install or its .deb) runs in it. No kernel: the VM boots the host's
 # Debian kernel (scripts/vm/run-systemd-test.sh).
 #
-#   build-image.sh --out DIR [--suite bookworm] [--] PROGRAM...
+#   build-image.sh --out DIR [--suite bookworm] [--mirror URL] [--] PROGRAM...
 #
 # Writes DIR/base.tar (the root file system) and DIR/base.key (what it was built from: package
 # list, mirrors, suite, this script's version). A second call with the same key does nothing.
@@ -18,10 +18,12 @@ set -euo pipefail
 recipe_version=1
 out=""
 suite=bookworm
+mirror_opt=
 while (($#)); do
   case "$1" in
     --out) out=$2; shift 2 ;;
     --suite) suite=$2; shift 2 ;;
+    --mirror) mirror_opt=$2; shift 2 ;;
     --) shift; break ;;
     *) break ;;
   esac
@@ -44,6 +46,7 @@ for f in /etc/apt/sources.list /etc/apt/sources.list.d/*.list /etc/apt/sources.l
   done < <(sed -n -e 's/^URIs:[[:space:]]*//p' -e 's/^deb[[:space:]]\+\(\[[^]]*\][[:space:]]\+\)\?\([^[:space:]]\+\).*/\2/p' "$f" |
            tr ' ' '\n' | grep -E '^https?://')
 done
+[[ -n $mirror_opt ]] && mirror=${mirror_opt%/}
 [[ -n $mirror ]] || mirror=http://deb.debian.org/debian
 [[ -n $security ]] || security=${mirror%/debian}/debian-security
 sources=("deb $mirror $suite main" "deb $mirror $suite-updates main" "deb ${security%/} $suite-security main")
