@@ -127,8 +127,14 @@ Runtime::Runtime(DaemonConfig config, RuntimeOptions options)
   tau_plan_.assign(plan_.joints.size(), 0.0);
   ever_fresh_.assign(plan_.joints.size(), 0);
 
+  run_id_ = make_run_id();
+  if (sim_) {
+    truth_ = std::make_unique<sim::GroundTruth>();
+    for (int j = 0; j < nj; ++j) sim_of_model_.push_back(sim_->world().joint_index(model.joint(j).name));
+  }
   if (options_.telemetry && config_.telemetry.enabled) {
     TelemetryOptions to;
+    to.run_id = run_id_;
     to.directory = config_.telemetry.directory;
     to.basename = "comand";
     to.max_file_bytes = config_.telemetry.max_file_mb << 20U;

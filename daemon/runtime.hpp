@@ -53,6 +53,7 @@ namespace comand::sim {
 class World;
 class DriveNetwork;
 struct Scenario;
+struct GroundTruth;
 }  // namespace comand::sim
 
 namespace comand::daemon {
@@ -210,6 +211,13 @@ class Runtime {
     return progress_.load(std::memory_order_relaxed);
   }
   [[nodiscard]] std::optional<TelemetryStats> telemetry_stats() const;
+  // The newest telemetry record of the RT side (every cycle, whether or not a log is written):
+  // the live view's source. Thread-safe (readers are serialised; the RT side never waits).
+  [[nodiscard]] TelemetryRecord live_record() const;
+  [[nodiscard]] std::uint64_t live_records() const noexcept {
+    return live_count_.load(std::memory_order_relaxed);
+  }
+  [[nodiscard]] const std::string& run_id() const noexcept { return run_id_; }
 
   // RT-thread / lockstep-only views (not thread-safe against cycle()).
   [[nodiscard]] const control::Controller& controller() const noexcept { return *controller_; }
@@ -300,6 +308,13 @@ class Runtime {
   mutable Latest<RuntimeStatus> status_;
   mutable std::mutex status_read_mutex_;  // Latest has one reader: serialise readers
   SpscRing<RuntimeEvent, 512> events_;
+  // Live view: the cycle's telemetry record (lock-free triple buffer, one reader at a time).
+  mutable Latest<TelemetryRecord> live_;
+  mutable std::mutex live_read_mutex_;
+  std::atomic<std::uint64_t> live_count_{0};
+  std::unique_ptr<sim::GroundTruth> truth_;  // RT side: simulator ground truth buffer
+  std::vector<int> sim_of_model_;             // simulator joint index of each model joint
+  std::string run_id_;
   std::atomic<std::uint64_t> events_dropped_{0};
 };
 

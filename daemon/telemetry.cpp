@@ -11,6 +11,16 @@
 #include <stdexcept>
 #include <string_view>
 #include <system_error>
+#include <ctime>
+#include <fstream>
+#include <random>
+
+#include <nlohmann/json.hpp>
+
+#include "control/controller.hpp"
+#include "control/gait_generator.hpp"
+#include "control/qp/qp_solver.hpp"
+#include "daemon/supervisor.hpp"
 
 namespace comand::daemon {
 
@@ -117,10 +127,116 @@ std::vector<std::string> telemetry_columns(std::span<const std::string> joint_na
   cols.insert(cols.end(), {"base_roll", "base_pitch", "base_yaw"});
   vec3("foot_l", {"x", "y", "z"});
   vec3("foot_r", {"x", "y", "z"});
-  cols.insert(cols.end(), {"next_step_x", "next_step_y", "num_joints"});
-  for (const char* prefix : {"q_", "qd_", "tau_"})
+  cols.insert(cols.end(), {"next_step_x", "next_step_y"});
+  vec3("base", {"x", "y", "z"});
+  cols.insert(cols.end(), {"base_qw", "base_qx", "base_qy", "base_qz", "foot_l_yaw", "foot_r_yaw"});
+  vec3("force_l", {"x", "y", "z"});
+  vec3("force_r", {"x", "y", "z"});
+  cols.insert(cols.end(), {"cop_l_x", "cop_l_y", "cop_r_x", "cop_r_y"});
+  vec3("swing_ref", {"x", "y", "z"});
+  cols.emplace_back("plan_steps");
+  for (std::size_t i = 1; i <= kTelemetryPlanSteps; ++i) {
+    const std::string p = "plan" + std::to_string(i) + "_";
+    cols.insert(cols.end(), {p + "x", p + "y", p + "yaw"});
+  }
+  cols.emplace_back("truth_valid");
+  vec3("truth_base", {"x", "y", "z"});
+  cols.insert(cols.end(), {"truth_base_qw", "truth_base_qx", "truth_base_qy", "truth_base_qz"});
+  vec3("truth_com", {"x", "y", "z"});
+  cols.emplace_back("num_joints");
+  for (const char* prefix : {"q_", "qd_", "tau_", "truth_q_"})
     for (const auto& j : joint_names) cols.push_back(prefix + j);
   return cols;
+}
+
+std::string telemetry_unit(const std::string& c) {
+  const auto starts = [&c](std::string_view p) { return c.rfind(p, 0) == 0; };
+  const auto ends = [&c](std::string_view p) {
+    return c.size() >= p.size() && c.compare(c.size() - p.size(), p.size(), p) == 0;
+  };
+  if (c == "cycle" || c == "overruns" || c == "dropped" || c == "qp_iterations" ||
+      c == "num_joints" || c == "plan_steps") {
+    return "count";
+  }
+  if (c == "supervisor_state" || c == "gait_phase" || c == "support" || c == "controller_status" ||
+      c == "qp_status") {
+    return "enum";
+  }
+  if (c == "contact_mask") return "bitmask";
+  if (c == "truth_valid") return "bool";
+  if (c == "time_s") return "s";
+  if (ends("_us")) return "us";
+  if (c == "cmd_vx" || c == "cmd_vy" || starts("com_vel_")) return "m/s";
+  if (c == "cmd_wz") return "rad/s";
+  if (starts("qd_")) return "rad/s";
+  if (starts("tau_")) return "N*m";
+  if (starts("q_") || starts("truth_q_")) return "rad";
+  if (starts("force_")) return "N";
+  if (ends("_qw") || ends("_qx") || ends("_qy") || ends("_qz")) return "1";
+  if (starts("base_roll") || starts("base_pitch") || ends("_yaw")) return "rad";
+  return "m";  // positions: com, com_ref, foot, next_step, base, cop, swing_ref, plan, truth
+}
+
+std::string make_run_id() {
+  std::random_device rd;  // the kernel's random source
+  const std::uint64_t r = (static_cast<std::uint64_t>(rd()) << 32) ^ rd() ^
+                          static_cast<std::uint64_t>(std::time(nullptr));
+  char buf[17];
+  std::snprintf(buf, sizeof buf, "%016llx", static_cast<unsigned long long>(r));
+  return buf;
+}
+
+namespace {
+
+template <class E, class F>
+nlohmann::json legend(F name) {
+  nlohmann::json j = nlohmann::json::object();
+  for (unsigned v = 0; v < 64; ++v) {
+    const std::string n = name(static_cast<E>(v));
+    if (n == "?" || n == "unknown") break;
+    j[std::to_string(v)] = n;
+  }
+  return j;
+}
+
+std::string iso8601_utc(std::int64_t unix_ns) {
+  const std::time_t t = static_cast<std::time_t>(unix_ns / 1'000'000'000);
+  std::tm tm{};
+  gmtime_r(&t, &tm);
+  char buf[96];
+  std::snprintf(buf, sizeof buf, "%04d-%02d-%02dT%02d:%02d:%02d.%03dZ", tm.tm_year + 1900,
+                tm.tm_mon + 1, tm.tm_mday, tm.tm_hour, tm.tm_min, tm.tm_sec,
+                static_cast<int>((unix_ns / 1'000'000) % 1000));
+  return buf;
+}
+
+}  // namespace
+
+std::string telemetry_metadata_json(std::span<const std::string> joint_names,
+                                    const std::string& run_id, std::int64_t start_unix_ns,
+                                    int file_index) {
+  nlohmann::json j;
+  j["format"] = "comand telemetry CSV (docs/telemetry.md)";
+  j["run_id"] = run_id;
+  j["start_unix_s"] = 1e-9 * static_cast<double>(start_unix_ns);
+  j["start_utc"] = iso8601_utc(start_unix_ns);
+  j["file_index_at_start"] = file_index;
+  j["joint_names"] = std::vector<std::string>(joint_names.begin(), joint_names.end());
+  nlohmann::json cols = nlohmann::json::array();
+  for (const std::string& c : telemetry_columns(joint_names)) {
+    cols.push_back({{"name", c}, {"unit", telemetry_unit(c)}});
+  }
+  j["columns"] = cols;
+  nlohmann::json e;
+  e["supervisor_state"] = legend<SupervisorState>([](SupervisorState v) { return to_string(v); });
+  e["gait_phase"] = legend<control::GaitPhase>([](control::GaitPhase v) { return control::to_string(v); });
+  e["support"] = nlohmann::json{{"0", "left"}, {"1", "right"}};
+  e["controller_status"] =
+      legend<control::ControllerStatus>([](control::ControllerStatus v) { return control::to_string(v); });
+  e["qp_status"] = legend<control::qp::QpStatus>([](control::qp::QpStatus v) { return control::qp::to_string(v); });
+  e["contact_mask"] = nlohmann::json{{"1", "left foot in contact"}, {"2", "right foot in contact"}};
+  j["enums"] = e;
+  return j.dump(1) + "\n";
 }
 
 // The writer thread's file state: current FILE*, its size, the rotation and error handling.
@@ -168,6 +284,7 @@ class TelemetryWriter::Sink {
     if (!header_written_) {
       if (!put(header_)) return;
       header_written_ = true;
+      write_meta();
     }
     if (put(row)) owner_.written_.fetch_add(1, std::memory_order_relaxed);
   }
@@ -220,12 +337,50 @@ class TelemetryWriter::Sink {
     for (const auto* a : {&r.com, &r.com_vel, &r.com_ref, &r.base_rpy, &r.foot_l, &r.foot_r})
       for (float v : *a) b.field(v);
     for (float v : r.next_step) b.field(v);
+    for (float v : r.base_pos) b.field(v);
+    for (float v : r.base_quat) b.field(v);
+    for (float v : r.foot_yaw) b.field(v);
+    for (const auto* a : {&r.force_l, &r.force_r, &r.swing_ref}) {
+      if (a == &r.swing_ref) {
+        for (float v : r.cop_l) b.field(v);
+        for (float v : r.cop_r) b.field(v);
+      }
+      for (float v : *a) b.field(v);
+    }
+    b.field(unsigned{r.plan_steps});
+    for (std::size_t i = 0; i < r.plan.size(); ++i) {
+      if (i / 3 < r.plan_steps) {
+        b.field(r.plan[i]);
+      } else {
+        b.text("nan");
+      }
+    }
+    b.field(unsigned{r.truth_valid});
+    for (const auto* a : {&r.truth_base_pos, &r.truth_com}) {
+      if (a == &r.truth_com) {
+        for (float v : r.truth_base_quat) {
+          if (r.truth_valid != 0) {
+            b.field(v);
+          } else {
+            b.text("nan");
+          }
+        }
+      }
+      for (float v : *a) {
+        if (r.truth_valid != 0) {
+          b.field(v);
+        } else {
+          b.text("nan");
+        }
+      }
+    }
     b.field(unsigned{r.num_joints});
     const std::size_t n = joint_names_.size();
     const std::size_t valid = std::min<std::size_t>(r.num_joints, kTelemetryMaxJoints);
-    for (const auto* a : {&r.q, &r.qd, &r.tau}) {
+    for (const auto* a : {&r.q, &r.qd, &r.tau, &r.truth_q}) {
+      const bool ok = a != &r.truth_q || r.truth_valid != 0;
       for (std::size_t i = 0; i < n; ++i) {
-        if (i < valid) {
+        if (i < valid && ok) {
           b.field((*a)[i]);
         } else {
           b.text("nan");
@@ -249,13 +404,29 @@ class TelemetryWriter::Sink {
     std::error_code ec;
     const int n = options_.max_files;
     std::filesystem::remove(owner_.file_path(n - 1), ec);
+    std::filesystem::remove(owner_.meta_path(n - 1), ec);
     for (int i = n - 2; i >= 0; --i) {
+      const auto meta = owner_.meta_path(i);
+      if (std::filesystem::exists(meta, ec)) {
+        std::filesystem::rename(meta, owner_.meta_path(i + 1), ec);
+        if (ec) error("rename " + meta.string(), ec.value());
+      }
       const auto from = owner_.file_path(i);
       if (!std::filesystem::exists(from, ec)) continue;
       std::filesystem::rename(from, owner_.file_path(i + 1), ec);
       if (ec) error("rename " + from.string(), ec.value());
     }
   }
+
+  // The sidecar of the current file (written with its header, so it names the same columns).
+  void write_meta() {
+    const auto path = owner_.meta_path(0);
+    std::ofstream f(path, std::ios::trunc);
+    f << telemetry_metadata_json(joint_names_, options_.run_id, owner_.start_unix_ns_, files_opened_);
+    if (!f.flush()) error("write " + path.string(), errno);
+    ++files_opened_;
+  }
+  int files_opened_ = 0;
 
   void open_new() {
     const auto path = owner_.file_path(0);
@@ -293,6 +464,10 @@ class TelemetryWriter::Sink {
 
 TelemetryWriter::TelemetryWriter(TelemetryOptions options) : options_(std::move(options)) {
   validate(options_);
+  if (options_.run_id.empty()) options_.run_id = make_run_id();
+  start_unix_ns_ = std::chrono::duration_cast<std::chrono::nanoseconds>(
+                       std::chrono::system_clock::now().time_since_epoch())
+                       .count();
   const std::string dir = options_.directory.string();
   std::error_code ec;
   std::filesystem::create_directories(options_.directory, ec);
@@ -323,6 +498,11 @@ TelemetryWriter::TelemetryWriter(TelemetryOptions options) : options_(std::move(
 TelemetryWriter::~TelemetryWriter() {
   stop();
   sink_.reset();  // closes a file still open while the counters it updates are alive
+}
+
+std::filesystem::path TelemetryWriter::meta_path(int index) const {
+  if (index == 0) return options_.directory / (options_.basename + ".meta.json");
+  return options_.directory / (options_.basename + "." + std::to_string(index) + ".meta.json");
 }
 
 std::filesystem::path TelemetryWriter::file_path(int index) const {

@@ -22,6 +22,7 @@ namespace comand::daemon {
 
 inline constexpr std::size_t kTelemetryMaxJoints = 32;
 inline constexpr std::size_t kTelemetryRingCapacity = 4096;  // ~4 s at 1 kHz
+inline constexpr std::size_t kTelemetryPlanSteps = 4;  // footsteps of the layer-3 plan kept
 
 // One control cycle. Units: s, m, m/s, rad, N·m, µs; positions in the world (odometry) frame of
 // the estimator, base_rpy = roll, pitch, yaw of the pelvis (rad, ZYX). Enumerations are stored as
@@ -52,10 +53,29 @@ struct TelemetryRecord {
   std::array<float, 3> foot_l{};
   std::array<float, 3> foot_r{};
   std::array<float, 2> next_step{};              // planned next footstep (x, y)
+  // Full estimated configuration for replay: base (pelvis) position and orientation (w, x, y, z).
+  std::array<float, 3> base_pos{};
+  std::array<float, 4> base_quat{1.0F, 0.0F, 0.0F, 0.0F};
+  std::array<float, 2> foot_yaw{};  // left, right sole yaw, rad (world z)
+  // Contact forces of the whole-body QP per foot (world, N) and their centres of pressure (world
+  // x, y, m; on the sole plane). Zero for a swing foot.
+  std::array<float, 3> force_l{};
+  std::array<float, 3> force_r{};
+  std::array<float, 2> cop_l{};
+  std::array<float, 2> cop_r{};
+  std::array<float, 3> swing_ref{};  // layer-2 swing foot reference position, m, world
+  std::uint8_t plan_steps = 0;       // valid entries of plan (the next steps of layer 3)
+  std::array<float, 3 * kTelemetryPlanSteps> plan{};  // x, y (m), heading (rad) per planned step
+  // Simulator ground truth (backend inproc_sim only; truth_valid = 0 otherwise): base pose, CoM.
+  std::uint8_t truth_valid = 0;
+  std::array<float, 3> truth_base_pos{};
+  std::array<float, 4> truth_base_quat{1.0F, 0.0F, 0.0F, 0.0F};
+  std::array<float, 3> truth_com{};
   std::uint8_t num_joints = 0;                   // valid entries of q, qd, tau
   std::array<float, kTelemetryMaxJoints> q{};    // rad
   std::array<float, kTelemetryMaxJoints> qd{};   // rad/s
   std::array<float, kTelemetryMaxJoints> tau{};  // commanded torque, N·m
+  std::array<float, kTelemetryMaxJoints> truth_q{};  // simulator joint positions, rad
 };
 static_assert(std::is_trivially_copyable_v<TelemetryRecord>,
               "TelemetryRecord is copied through a lock-free ring");
@@ -71,6 +91,9 @@ struct TelemetryOptions {
   // (named j0, j1, ...). Records with fewer joints leave "nan" in the missing columns.
   std::vector<std::string> joint_names;
   std::chrono::milliseconds flush_interval{500};  // the file is flushed at least this often
+  // Written into every file's sidecar <file>.meta.json (with the wall-clock start of the run and
+  // the units and enum legends of the columns). Empty: one is made at construction.
+  std::string run_id;
 };
 
 struct TelemetryStats {
@@ -83,8 +106,17 @@ struct TelemetryStats {
   std::filesystem::path current_file;
 };
 
-// Column names of the CSV header, in order (q_/qd_/tau_ columns for each joint name).
+// Column names of the CSV header, in order (q_/qd_/tau_/truth_q_ columns for each joint name).
 [[nodiscard]] std::vector<std::string> telemetry_columns(std::span<const std::string> joint_names);
+// Unit of a column ("s", "m", "rad", "N", "enum", "count", ... ; "" for none), from its name.
+[[nodiscard]] std::string telemetry_unit(const std::string& column);
+// A run id: 16 hex digits from the kernel's random source and the wall clock.
+[[nodiscard]] std::string make_run_id();
+// The sidecar of a log file: run id, wall-clock start, joint names, every column with its unit,
+// and the legend (value -> name) of every enumeration column, as JSON text.
+[[nodiscard]] std::string telemetry_metadata_json(std::span<const std::string> joint_names,
+                                                  const std::string& run_id,
+                                                  std::int64_t start_unix_ns, int file_index);
 
 class TelemetryWriter {
  public:
@@ -110,6 +142,7 @@ class TelemetryWriter {
   [[nodiscard]] TelemetryStats stats() const;
   [[nodiscard]] const TelemetryOptions& options() const noexcept { return options_; }
   [[nodiscard]] std::filesystem::path file_path(int index) const;  // 0 = current file
+  [[nodiscard]] std::filesystem::path meta_path(int index) const;  // its sidecar (.meta.json)
 
  private:
   struct Entry {
@@ -129,6 +162,7 @@ class TelemetryWriter {
   bool started_ = false;
   bool stopped_ = false;
   std::uint64_t publish_calls_ = 0;  // producer-only
+  std::int64_t start_unix_ns_ = 0;   // wall clock at construction (the sidecar's run start)
   std::atomic<std::uint64_t> published_{0};
   std::atomic<std::uint64_t> decimated_{0};
   std::atomic<std::uint64_t> dropped_{0};
