@@ -1,8 +1,11 @@
 # comand::daemon — RT loop, supervisor, control socket, telemetry; and the programs in tools/.
 file(GLOB _daemon_srcs CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/*.cpp)
 set(_tool_deps comand::control comand::hal comand::sim spdlog::spdlog yaml-cpp nlohmann_json::nlohmann_json CLI11::CLI11)
+# The live view's HTTP/WebSocket server (daemon/web/) uses Boost.Beast (header-only, libboost-dev).
+find_package(Boost 1.74 REQUIRED)
+find_package(Threads REQUIRED)
 if(_daemon_srcs)
-  comand_add_library(daemon DEPS ${_tool_deps})
+  comand_add_library(daemon DEPS ${_tool_deps} PRIVATE_DEPS Boost::headers Threads::Threads)
   if(TARGET PkgConfig::SYSTEMD)
     target_link_libraries(comand_daemon PRIVATE PkgConfig::SYSTEMD)
     target_compile_definitions(comand_daemon PRIVATE COMAND_HAVE_SYSTEMD=1)

@@ -23,6 +23,10 @@ const char* to_string(Backend b) noexcept {
   return "?";
 }
 
+bool is_loopback_address(const std::string& a) noexcept {
+  return a == "localhost" || a == "::1" || a.rfind("127.", 0) == 0;
+}
+
 namespace {
 
 namespace fs = std::filesystem;
@@ -171,7 +175,7 @@ DaemonConfig parse_daemon_config(const std::string& yaml_text, const fs::path& o
   const Reader r(origin);
   r.only_keys(root, "", {"robot", "bus_plan", "controller_params", "backend", "simulation",
                          "interfaces", "period_s", "read_timeout_us", "realtime", "supervisor",
-                         "damping", "control_socket", "gains_files", "telemetry", "log_level"});
+                         "damping", "control_socket", "gains_files", "telemetry", "viewer", "log_level"});
   DaemonConfig c;
   c.source = origin;
   for (const char* required : {"robot", "bus_plan", "backend"}) {
@@ -304,6 +308,33 @@ DaemonConfig parse_daemon_config(const std::string& yaml_text, const fs::path& o
     if (t["max_file_mb"]) c.telemetry.max_file_mb = static_cast<std::size_t>(r.integer(t["max_file_mb"], "telemetry.max_file_mb", 1, 100000));
     if (t["max_files"]) c.telemetry.max_files = static_cast<int>(r.integer(t["max_files"], "telemetry.max_files", 1, 1000));
     if (t["decimation"]) c.telemetry.decimation = static_cast<int>(r.integer(t["decimation"], "telemetry.decimation", 1, 100000));
+  }
+  if (const YAML::Node v = r.map(root, "", "viewer")) {
+    r.only_keys(v, "viewer.", {"enabled", "address", "port", "token", "read_only", "web_root",
+                               "rate_hz", "max_clients"});
+    ViewerConfig& w = c.viewer;
+    if (v["enabled"]) w.enabled = r.boolean(v["enabled"], "viewer.enabled");
+    if (v["address"]) w.address = r.string(v["address"], "viewer.address");
+    if (v["port"]) w.port = static_cast<int>(r.integer(v["port"], "viewer.port", 0, 65535));
+    if (v["token"]) {
+      w.token = r.string(v["token"], "viewer.token");
+      if (w.token.size() < 16 || w.token.find_first_of(" ;,=&\"'") != std::string::npos) {
+        r.fail("viewer.token", "expected at least 16 characters without spaces or ;,=&\"' (got " +
+                                   std::to_string(w.token.size()) + " characters)");
+      }
+    }
+    if (v["read_only"]) w.read_only = r.boolean(v["read_only"], "viewer.read_only");
+    if (v["web_root"]) w.web_root = r.path(v["web_root"], "viewer.web_root", true);
+    if (v["rate_hz"]) w.rate_hz = r.number(v["rate_hz"], "viewer.rate_hz", 1.0, 200.0, "Hz");
+    if (v["max_clients"]) w.max_clients = static_cast<int>(r.integer(v["max_clients"], "viewer.max_clients", 1, 64));
+    if (w.enabled && w.web_root.empty()) r.fail("viewer.web_root", "missing (required when viewer.enabled is true)");
+    if (w.enabled && !fs::exists(w.web_root / "index.html")) {
+      r.fail("viewer.web_root", "'" + w.web_root.string() + "' has no index.html");
+    }
+    if (w.enabled && !is_loopback_address(w.address) && w.token.empty()) {
+      r.fail("viewer.token", "missing: required when viewer.address ('" + w.address +
+                                 "') is not a loopback address");
+    }
   }
   if (root["log_level"]) {
     c.log_level = r.string(root["log_level"], "log_level");

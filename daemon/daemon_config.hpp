@@ -60,6 +60,21 @@ struct TelemetryConfig {
   int decimation = 10;  // write every n-th cycle
 };
 
+// The live view (daemon/web/, docs/viewer.md): HTTP + Foxglove WebSocket on its own thread.
+struct ViewerConfig {
+  bool enabled = false;
+  std::string address = "127.0.0.1";  // a non-loopback address requires a token
+  int port = 8765;                    // 0: any free port (tests)
+  std::string token;                  // required in every request when set ("" = none)
+  bool read_only = false;             // observers: status and gains reading, estop only
+  std::filesystem::path web_root;     // the page (web/ with node_modules); required when enabled
+  double rate_hz = 50.0;              // state, transforms and scene sent to each client
+  int max_clients = 8;
+};
+
+// True for 127.0.0.0/8, ::1 and "localhost".
+[[nodiscard]] bool is_loopback_address(const std::string& address) noexcept;
+
 struct DaemonConfig {
   std::filesystem::path source;
   std::filesystem::path robot;              // robot.yaml
@@ -77,6 +92,7 @@ struct DaemonConfig {
   SocketConfig socket;
   GainsFilesConfig gains_files;
   TelemetryConfig telemetry;
+  ViewerConfig viewer;
   std::string log_level = "info";
 };
 

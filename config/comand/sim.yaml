@@ -30,4 +30,7 @@ control_socket: {path: /tmp/comand/comand.sock, mode: 0660, max_clients: 16,
 # `comanctl gains save/load` may touch only regular .yaml files in these directories (docs/safety.md).
 gains_files: {directories: [../controller], max_bytes: 262144}
 telemetry: {enabled: true, directory: /tmp/comand/telemetry, max_file_mb: 64, max_files: 5, decimation: 10}
+# The live view in the browser (docs/viewer.md): http://127.0.0.1:8765/ while comand runs.
+viewer: {enabled: true, address: 127.0.0.1, port: 8765, read_only: false, web_root: ../../web,
+         rate_hz: 50, max_clients: 8}
 log_level: info

@@ -36,6 +36,7 @@
 #include "daemon/rt_loop.hpp"
 #include "daemon/runtime.hpp"
 #include "daemon/watchdog.hpp"
+#include "daemon/web/viewer_server.hpp"
 
 namespace {
 
@@ -57,6 +58,7 @@ int main(int argc, char** argv) {
   bool print_params = false;
   bool jitter_report = false;
   bool no_rt = false;
+  int viewer_port = -1;
   app.add_option("--config", config_path, "daemon configuration (config/comand/*.yaml)");
   app.add_option("--socket", socket_override, "control socket path (overrides control_socket.path)");
   app.add_option("--telemetry-dir", telemetry_override, "telemetry directory (overrides telemetry.directory)");
@@ -70,6 +72,8 @@ int main(int argc, char** argv) {
   app.add_flag("--print-params", print_params, "print the controller parameters as YAML and exit");
   app.add_flag("--jitter-report", jitter_report, "print the RT cycle/latency histograms at exit");
   app.add_flag("--no-realtime", no_rt, "normal scheduling, no memory locking (development)");
+  app.add_option("--viewer-port", viewer_port, "live view port (overrides viewer.port; 0: any free port)")
+      ->check(CLI::Range(0, 65535));
   try {
     app.parse(argc, argv);
   } catch (const CLI::ParseError& e) {
@@ -94,6 +98,7 @@ int main(int argc, char** argv) {
     if (!socket_override.empty()) config.socket.path = socket_override;
     if (!telemetry_override.empty()) config.telemetry.directory = telemetry_override;
     if (!log_level.empty()) config.log_level = log_level;
+    if (viewer_port >= 0) config.viewer.port = viewer_port;
     spdlog::set_level(spdlog::level::from_str(config.log_level));
     if (print_params) {
       control::ControllerConfig p;
@@ -164,6 +169,20 @@ int main(int argc, char** argv) {
     return 1;
   }
 
+  // The live view (its own thread; requests through the same gate as the control socket).
+  std::unique_ptr<daemon::web::ViewerServer> viewer;
+  if (config.viewer.enabled) {
+    try {
+      viewer = std::make_unique<daemon::web::ViewerServer>(config.viewer, *rt, gate.handler());
+    } catch (const std::exception& e) {
+      std::cerr << "comand: " << e.what() << "\n";
+      return 1;
+    }
+    viewer->start();
+    spdlog::info("viewer: serving http://{}:{}/{}", config.viewer.address, viewer->port(),
+                 config.viewer.read_only ? " (read-only)" : "");
+  }
+
   std::unique_ptr<daemon::RtLoop> loop;
   std::uint64_t last_overruns = 0;
   daemon::RtOptions ro;
@@ -184,6 +203,7 @@ int main(int argc, char** argv) {
     rt->boot();
     rt->service();
   } catch (const std::exception& e) {
+    if (viewer) viewer->stop();
     server.stop();
     rt->service();
     spdlog::critical("boot failed: {}", e.what());
@@ -254,6 +274,7 @@ int main(int argc, char** argv) {
     if (!rt->shutdown_done()) spdlog::warn("shutdown: the robot did not come to a stand and ramp down in time");
   }
   if (feeder) feeder->stop();
+  if (viewer) viewer->stop();
   server.stop();
   loop->stop();
   rt->service();

@@ -138,13 +138,13 @@ json advertise_channels() {
   channels.push_back(channel(Channel::kScene, "/scene", "foxglove.SceneUpdate",
                              R"({"type":"object","properties":{"deletions":{"type":"array"},"entities":{"type":"array"}}})"));
   channels.push_back(channel(Channel::kState, "/comand/state", "comand.State",
-                             R"({"type":"object","description":"comand telemetry record and status (docs/viewer.md)"})"));
+                             R"({"type":"object","description":"comand telemetry record and status - docs/viewer.md"})"));
   channels.push_back(channel(Channel::kTruth, "/truth/tf", "foxglove.FrameTransforms", tf));
   return json{{"op", "advertise"}, {"channels", channels}};
 }
 
 json advertise_services() {
-  const char* schema = R"({"type":"object","description":"a control-socket request / response (docs/comanctl.md)"})";
+  const char* schema = R"({"type":"object","description":"a control-socket request / response - docs/comanctl.md"})";
   json svc{{"id", kRequestService},
            {"name", "/comand/request"},
            {"type", "comand.Request"},

@@ -1,0 +1,404 @@
+// comand's live view: the robot from its URDF at the estimated pose (and the simulator's ground
+// truth as a ghost), the scene of /scene (footstep plan, CoM, CoP, support polygon, swing
+// reference), status, controls, gains and live plots. docs/viewer.md.
+import * as THREE from 'three';
+import { OrbitControls } from 'three/examples/jsm/controls/OrbitControls.js';
+import URDFLoader from 'urdf-loader';
+import uPlot from 'uplot';
+import { FoxgloveConnection } from './foxglove.js';
+
+const $ = (id) => document.getElementById(id);
+const wsUrl = `${location.protocol === 'https:' ? 'wss' : 'ws'}://${location.host}/ws`;
+
+// ---- 3D scene (z up, as the robot's world frame) ----
+const renderer = new THREE.WebGLRenderer({ antialias: true, preserveDrawingBuffer: true });
+$('view').appendChild(renderer.domElement);
+const scene = new THREE.Scene();
+scene.background = new THREE.Color(0x30343a);
+const camera = new THREE.PerspectiveCamera(45, 1, 0.01, 100);
+camera.up.set(0, 0, 1);
+camera.position.set(1.6, -1.6, 1.1);
+const orbit = new OrbitControls(camera, renderer.domElement);
+orbit.target.set(0, 0, 0.45);
+scene.add(new THREE.HemisphereLight(0xffffff, 0x444444, 2.0));
+const sun = new THREE.DirectionalLight(0xffffff, 1.5);
+sun.position.set(2, -3, 5);
+scene.add(sun);
+const grid = new THREE.GridHelper(10, 50, 0x888888, 0x555555);
+grid.rotation.x = Math.PI / 2;
+scene.add(grid);
+
+function resize() {
+  const el = $('view');
+  renderer.setSize(el.clientWidth, el.clientHeight);
+  camera.aspect = el.clientWidth / Math.max(1, el.clientHeight);
+  camera.updateProjectionMatrix();
+}
+window.addEventListener('resize', resize);
+resize();
+
+// ---- state exposed for tests and the console ----
+const viewer = {
+  connected: false,
+  robot: null,
+  truth: null,
+  state: null,
+  stateTimes: [],     // receive times (ms) of the last state messages
+  tf: new Map(),      // time_s -> {link: [x, y, z]} of the daemon's forward kinematics
+  entities: new Map(),
+  frozen: false,
+  visualMeshes: 0,
+  lastReply: null,
+  lastGainReply: null,
+};
+window.comandViewer = viewer;
+
+// World positions of every URDF link as the page draws it.
+viewer.linkPositions = () => {
+  const out = {};
+  if (!viewer.robot) return out;
+  viewer.robot.updateMatrixWorld(true);
+  const p = new THREE.Vector3();
+  for (const [name, link] of Object.entries(viewer.robot.links)) {
+    link.getWorldPosition(p);
+    out[name] = [p.x, p.y, p.z];
+  }
+  return out;
+};
+viewer.stateRateHz = () => {
+  const t = viewer.stateTimes;
+  return t.length < 2 ? 0 : (1000 * (t.length - 1)) / (t[t.length - 1] - t[0]);
+};
+viewer.entityMeshes = (id) => {
+  const g = viewer.entities.get(id);
+  return g ? g.children.length : 0;
+};
+
+// ---- the robot ----
+function countVisuals(robot) {
+  let n = 0;
+  robot.traverse((o) => { if (o.isURDFVisual) n += 1; });
+  return n;
+}
+
+async function loadRobot() {
+  const urdf = await (await fetch('robot.urdf')).text();
+  const loader = new URDFLoader();
+  const robot = loader.parse(urdf);
+  const truth = loader.parse(urdf);
+  truth.traverse((o) => {
+    if (o.isMesh) {
+      o.material = new THREE.MeshStandardMaterial({ color: 0x40c0ff, transparent: true, opacity: 0.25, depthWrite: false });
+    }
+  });
+  truth.visible = false;
+  scene.add(robot);
+  scene.add(truth);
+  viewer.robot = robot;
+  viewer.truth = truth;
+  viewer.visualMeshes = countVisuals(robot);
+}
+
+function applyPose(robot, pos, quatWxyz, names, q) {
+  robot.position.set(pos[0], pos[1], pos[2]);
+  robot.quaternion.set(quatWxyz[1], quatWxyz[2], quatWxyz[3], quatWxyz[0]).normalize();
+  for (let i = 0; i < names.length; i += 1) robot.setJointValue(names[i], q[i]);
+}
+
+// ---- SceneUpdate entities ----
+const trails = { swing: [], com: [] };
+function color(c) { return new THREE.Color(c.r, c.g, c.b); }
+function material(c) {
+  return new THREE.MeshStandardMaterial({ color: color(c), transparent: c.a < 1, opacity: c.a });
+}
+function quat(o) { return new THREE.Quaternion(o.x, o.y, o.z, o.w); }
+function setPose(obj, p) {
+  obj.position.set(p.position.x, p.position.y, p.position.z);
+  obj.quaternion.copy(quat(p.orientation));
+}
+function disposeGroup(g) {
+  g.traverse((o) => { o.geometry?.dispose(); o.material?.dispose?.(); });
+}
+
+function drawEntity(e) {
+  const old = viewer.entities.get(e.id);
+  if (old) { scene.remove(old); disposeGroup(old); }
+  const g = new THREE.Group();
+  g.name = e.id;
+  for (const c of e.cubes) {
+    const m = new THREE.Mesh(new THREE.BoxGeometry(c.size.x, c.size.y, c.size.z), material(c.color));
+    setPose(m, c.pose);
+    g.add(m);
+  }
+  for (const s of e.spheres) {
+    const m = new THREE.Mesh(new THREE.SphereGeometry(s.size.x / 2, 16, 12), material(s.color));
+    setPose(m, s.pose);
+    g.add(m);
+  }
+  for (const l of e.lines) {
+    const pts = l.points.map((p) => new THREE.Vector3(p.x, p.y, p.z));
+    const geo = new THREE.BufferGeometry().setFromPoints(pts);
+    const mat = new THREE.LineBasicMaterial({ color: color(l.color) });
+    g.add(l.type === 1 ? new THREE.LineLoop(geo, mat) : l.type === 2 ? new THREE.LineSegments(geo, mat) : new THREE.Line(geo, mat));
+  }
+  for (const a of e.arrows) {
+    const dir = new THREE.Vector3(1, 0, 0).applyQuaternion(quat(a.pose.orientation));
+    const origin = new THREE.Vector3(a.pose.position.x, a.pose.position.y, a.pose.position.z);
+    g.add(new THREE.ArrowHelper(dir, origin, a.shaft_length + a.head_length, color(a.color).getHex(), a.head_length, a.head_diameter));
+  }
+  scene.add(g);
+  viewer.entities.set(e.id, g);
+}
+
+function drawTrail(id, points, hex) {
+  const old = viewer.entities.get(id);
+  if (old) { scene.remove(old); disposeGroup(old); }
+  const g = new THREE.Group();
+  if (points.length > 1) {
+    const geo = new THREE.BufferGeometry().setFromPoints(points.map((p) => new THREE.Vector3(...p)));
+    g.add(new THREE.Line(geo, new THREE.LineBasicMaterial({ color: hex })));
+  }
+  scene.add(g);
+  viewer.entities.set(id, g);
+}
+
+// ---- status panel ----
+const fmt = (v, d = 3) => (typeof v === 'number' ? v.toFixed(d) : String(v));
+function showState(s) {
+  const rows = [
+    ['state', `<b class="${s.supervisor_state === 'estop' || s.supervisor_state === 'damping' ? 'bad' : 'good'}" id="sv_state">${s.supervisor_state}</b>`],
+    ['fault', s.fault + (s.hal_fault !== 'none' ? ` (HAL: ${s.hal_fault})` : '')],
+    ['gait', `${s.gait_phase}, support ${s.support}, steps ${s.steps}`],
+    ['controller', `${s.controller_status}, QP ${s.qp_status} (${s.qp_iterations} it)`],
+    ['command', `vx ${fmt(s.cmd.vx, 2)} m/s, vy ${fmt(s.cmd.vy, 2)} m/s, wz ${fmt(s.cmd.wz, 2)} rad/s`],
+    ['CoM', s.com.map((v) => fmt(v)).join(', ') + ' m'],
+    ['timing', `cycle ${fmt(s.timing_us.cycle, 0)} µs (est ${fmt(s.timing_us.estimator, 0)}, MPC ${fmt(s.timing_us.mpc, 0)}, WBC ${fmt(s.timing_us.wbc, 0)}), latency ${fmt(s.timing_us.latency, 0)} µs`],
+    ['counters', Object.entries(s.counters).map(([k, v]) => `${k} ${fmt(v, k === 'max_stall_s' ? 3 : 0)}`).join(', ')],
+    ['time', `${fmt(s.time_s, 2)} s (sim ${fmt(s.sim_time_s, 2)} s), state ${fmt(viewer.stateRateHz(), 0)} Hz`],
+  ];
+  $('status').innerHTML = rows.map(([k, v]) => `<tr><td>${k}</td><td>${v}</td></tr>`).join('');
+}
+
+// ---- plots ----
+const plotWindow = 500; // samples (10 s at 50 Hz)
+const series = { t: [] };
+const plots = [];
+function flatten(obj, prefix, out) {
+  for (const [k, v] of Object.entries(obj)) {
+    const key = prefix ? `${prefix}.${k}` : k;
+    if (typeof v === 'number') out[key] = v;
+    else if (Array.isArray(v) && v.every((x) => typeof x === 'number')) v.forEach((x, i) => { out[`${key}[${i}]`] = x; });
+    else if (v && typeof v === 'object' && k !== 'joints' && k !== 'plan') flatten(v, key, out);
+  }
+  return out;
+}
+function recordSeries(s) {
+  const flat = flatten(s, '', {});
+  s.joints.names.forEach((n, i) => { flat[`q.${n}`] = s.joints.q[i]; flat[`tau.${n}`] = s.joints.tau[i]; });
+  const sel = $('channel');
+  if (sel.options.length === 0) {
+    for (const k of Object.keys(flat).sort()) sel.add(new Option(k, k));
+  }
+  series.t.push(s.time_s);
+  if (series.t.length > plotWindow) series.t.shift();
+  for (const p of plots) {
+    p.data.forEach((arr, i) => {
+      arr.push(flat[p.keys[i]] ?? null);
+      if (arr.length > plotWindow) arr.shift();
+    });
+  }
+}
+function addPlot(keys) {
+  const data = keys.map(() => []);
+  const n = series.t.length;
+  data.forEach((a) => { for (let i = 0; i < n; i += 1) a.push(null); });
+  const colors = ['#d22', '#22d', '#2a2', '#a2a'];
+  const opts = {
+    width: 440, height: 170, title: keys.join(', '),
+    scales: { x: { time: false } },
+    series: [{ label: 't (s)' }, ...keys.map((k, i) => ({ label: k, stroke: colors[i % colors.length] }))],
+  };
+  const u = new uPlot(opts, [series.t.slice(), ...data], $('plot_area'));
+  plots.push({ keys, data, u });
+}
+function redrawPlots() {
+  for (const p of plots) p.u.setData([series.t.slice(), ...p.data.map((a) => a.slice())]);
+}
+$('add_plot').onclick = () => addPlot([$('channel').value]);
+$('clear_plots').onclick = () => { for (const p of plots) p.u.destroy(); plots.length = 0; };
+
+// ---- controls ----
+let conn = null;
+function reply(el, r, what) {
+  const text = r.ok ? `${what}: ok (${r.result.state ?? 'done'})` : `${r.error.code}: ${r.error.message}`;
+  el.textContent = text;
+  el.className = r.ok ? 'good' : 'bad';
+  return text;
+}
+async function send(cmd, args = {}) {
+  try {
+    const r = await conn.request(cmd, args);
+    viewer.lastReply = reply($('reply'), r, cmd);
+    return r;
+  } catch (e) {
+    $('reply').textContent = `${cmd}: ${e.message}`;
+    return null;
+  }
+}
+viewer.send = send;
+$('estop').onclick = () => send('estop');
+$('reset').onclick = () => send('reset');
+$('stop').onclick = () => send('stop');
+$('walk').onclick = () => send('walk', { vx: +$('vx').value, vy: +$('vy').value, wz: +$('wz').value });
+
+const keys = new Set();
+let lastWalk = '';
+function keyCommand() {
+  const vx = (keys.has('w') ? 0.2 : 0) - (keys.has('s') ? 0.1 : 0);
+  const vy = (keys.has('a') ? 0.1 : 0) - (keys.has('d') ? 0.1 : 0);
+  const wz = (keys.has('q') ? 0.3 : 0) - (keys.has('e') ? 0.3 : 0);
+  return { vx, vy, wz };
+}
+window.addEventListener('keydown', (ev) => {
+  if (ev.target.tagName === 'INPUT') return;
+  const k = ev.key.toLowerCase();
+  if (k === ' ') { ev.preventDefault(); send('estop'); return; }
+  if (k === 'x') { send('stop'); return; }
+  if ('wasdqe'.includes(k) && !keys.has(k)) {
+    keys.add(k);
+    const c = keyCommand();
+    send('walk', c);
+  }
+});
+window.addEventListener('keyup', (ev) => {
+  const k = ev.key.toLowerCase();
+  if (keys.delete(k)) send('walk', keyCommand());
+});
+function pollGamepad() {
+  const pads = navigator.getGamepads ? navigator.getGamepads() : [];
+  const p = pads && [...pads].find((g) => g);
+  if (!p) return;
+  const dz = (v) => (Math.abs(v) < 0.15 ? 0 : v);
+  const c = { vx: +(-dz(p.axes[1]) * 0.4).toFixed(2), vy: +(-dz(p.axes[0]) * 0.2).toFixed(2), wz: +(-dz(p.axes[2] ?? 0) * 0.6).toFixed(2) };
+  const key = JSON.stringify(c);
+  if (key !== lastWalk) { lastWalk = key; send('walk', c); }
+  if (p.buttons[1]?.pressed) send('estop');
+}
+
+// ---- gains ----
+async function listGains() {
+  const r = await conn.request('gains_list', $('gain_filter').value ? { prefix: $('gain_filter').value } : {});
+  if (!r.ok) { reply($('gain_reply'), r, 'gains'); return; }
+  const rows = r.result.params.map((p) => `<tr><td title="${p.doc}">${p.name}</td>` +
+    `<td><input data-name="${p.name}" value="${p.value}"></td><td>${p.unit}</td><td>[${p.min}, ${p.max}]</td>` +
+    `<td><button data-set="${p.name}">set</button></td></tr>`).join('');
+  $('gains').innerHTML = `<table>${rows}</table>`;
+  for (const b of $('gains').querySelectorAll('button[data-set]')) {
+    b.onclick = () => setGain(b.dataset.set, $('gains').querySelector(`input[data-name="${b.dataset.set}"]`).value);
+  }
+}
+// The value is sent as comanctl sends it (number, or true/false); the daemon validates it.
+async function setGain(name, text) {
+  const t = text.trim();
+  const value = t === 'true' ? true : t === 'false' ? false : Number(t);
+  if (typeof value === 'number' && !Number.isFinite(value)) {
+    $('gain_reply').textContent = `gains set: value of '${name}' must be a number or true/false, got '${t}'`;
+    $('gain_reply').className = 'bad';
+    return null;
+  }
+  const r = await conn.request('gains_set', { values: { [name]: value } });
+  viewer.lastGainReply = reply($('gain_reply'), r, `gains set ${name}`);
+  return r;
+}
+viewer.setGain = setGain;
+viewer.listGains = () => listGains();
+$('gains_refresh').onclick = listGains;
+
+async function refreshBuses() {
+  if (!viewer.connected) return;
+  const r = await conn.request('bus').catch(() => null);
+  if (!r?.ok) return;
+  $('buses').innerHTML = '<tr><td>bus</td><td>nodes</td><td>peak %</td><td>avg %</td></tr>' +
+    r.result.buses.map((b) => `<tr><td>${b.name}</td><td>${b.nodes}</td><td>${fmt(b.peak_load_percent, 1)}</td><td>${fmt(b.average_load_percent, 1)}</td></tr>`).join('');
+}
+
+// ---- messages ----
+// The handlers only store what arrived; drawing runs at most at the display's pace (a slow
+// machine renders fewer frames but never falls behind the stream).
+let pendingScene = null;
+let pendingState = null;
+function onMessage(topic, m) {
+  if (topic === '/comand/state') {
+    viewer.stateTimes.push(performance.now());
+    if (viewer.stateTimes.length > 100) viewer.stateTimes.shift();
+    if (viewer.frozen) return;
+    viewer.state = m;
+    pendingState = m;
+    if (viewer.robot) applyPose(viewer.robot, m.base_pos, m.base_quat_wxyz, m.joints.names, m.joints.q);
+    if (m.gait_phase === 'single_support') {
+      trails.swing.push(m.swing_ref);
+      if (trails.swing.length > 400) trails.swing.shift();
+    }
+    trails.com.push([m.com[0], m.com[1], Math.min(m.foot_l[2], m.foot_r[2]) + 0.002]);
+    if (trails.com.length > 1500) trails.com.shift();
+    recordSeries(m);
+  } else if (topic === '/tf') {
+    if (viewer.frozen) return;
+    const links = {};
+    for (const t of m.transforms) links[t.child_frame_id] = [t.translation.x, t.translation.y, t.translation.z];
+    const time = m.transforms.length ? m.transforms[0].timestamp.sec + m.transforms[0].timestamp.nsec * 1e-9 : 0;
+    viewer.tf.set(time.toFixed(6), links);
+    if (viewer.tf.size > 20) viewer.tf.delete(viewer.tf.keys().next().value);
+  } else if (topic === '/scene') {
+    if (viewer.frozen) return;
+    pendingScene = m;
+  }
+}
+
+async function main() {
+  const cfg = await (await fetch('config.json')).json();
+  $('run_id').textContent = cfg.run_id;
+  $('ro').textContent = cfg.read_only ? '(read-only)' : '';
+  if (cfg.read_only) for (const id of ['reset', 'stop', 'walk']) $(id).disabled = true;
+  await loadRobot();
+  addPlot(['com[0]', 'com_ref[0]']);
+  addPlot(['com[1]', 'com_ref[1]']);
+  addPlot(['timing_us.cycle', 'timing_us.wbc']);
+  conn = new FoxgloveConnection(wsUrl, {
+    onMessage,
+    onOpen: () => { viewer.connected = true; $('conn').textContent = 'connected'; $('conn').className = 'good'; listGains(); },
+    onClose: () => { viewer.connected = false; $('conn').textContent = 'disconnected'; $('conn').className = 'bad'; },
+  });
+  viewer.conn = conn;
+  setInterval(refreshBuses, 2000);
+  setInterval(() => {
+    if (viewer.frozen) return;
+    drawTrail('swing_trail', trails.swing, 0x33ffff);
+    drawTrail('com_trail', trails.com, 0xe020e0);
+    redrawPlots();
+  }, 100);
+}
+
+let lastPanel = 0;
+function animate(now) {
+  requestAnimationFrame(animate);
+  pollGamepad();
+  if (pendingScene) {
+    for (const e of pendingScene.entities) drawEntity(e);
+    pendingScene = null;
+  }
+  const m = pendingState;
+  if (m && viewer.truth && m.truth) {
+    viewer.truth.visible = true;
+    applyPose(viewer.truth, m.truth.base_pos, m.truth.base_quat_wxyz, m.joints.names, m.truth.q);
+  }
+  if (m && now - lastPanel > 100) {
+    lastPanel = now;
+    showState(m);
+  }
+  pendingState = null;
+  orbit.update();
+  renderer.render(scene, camera);
+}
+requestAnimationFrame(animate);
+main().then(() => { viewer.ready = true; }, (e) => { viewer.error = String(e); console.error(e); });

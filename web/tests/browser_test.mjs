@@ -1,0 +1,146 @@
+// Browser test of the live view (docs/viewer.md): comand on the simulated COMAN, the page in
+// headless Debian chromium driven over the DevTools protocol (playwright-core).
+//   node web/tests/browser_test.mjs BIN_DIR SOURCE_DIR WORK_DIR
+// Asserts: the page connects; every URDF <visual> is drawn; the picture is not blank; link poses
+// in the page equal the daemon's forward kinematics within 1 mm; state arrives at >= 30 Hz and
+// updates; walking draws the footstep plan; an out-of-range gain typed into the panel is refused
+// with comanctl's message; the page's estop puts the daemon in estop. Leaves WORK_DIR/telemetry
+// (a walk) and WORK_DIR/viewer.png for the coman-plot test and the docs.
+import fs from 'node:fs';
+import path from 'node:path';
+import { chromium } from 'playwright-core';
+import { Daemon, check, fail } from './daemon.mjs';
+
+const [bin, src, work] = process.argv.slice(2);
+const chromiumPath = process.env.CHROMIUM ?? '/usr/bin/chromium';
+if (!fs.existsSync(chromiumPath)) {
+  console.log(`SKIP: ${chromiumPath} not installed (scripts/install-deps.sh installs chromium)`);
+  process.exit(77);
+}
+
+const daemon = new Daemon(bin, src, work);
+let browser;
+try {
+  const url = await daemon.start();
+  console.log(`comand serves ${url}`);
+  await daemon.waitState((s) => s === 'standing', 'standing');
+
+  browser = await chromium.launch({
+    executablePath: chromiumPath,
+    args: ['--no-sandbox', '--use-gl=angle', '--use-angle=swiftshader', '--enable-unsafe-swiftshader', '--ignore-gpu-blocklist'],
+  });
+  const page = await browser.newPage({ viewport: { width: 1400, height: 950 } });
+  const errors = [];
+  page.on('pageerror', (e) => errors.push(String(e)));
+  page.on('console', (m) => { if (m.type() === 'error') errors.push(m.text()); });
+  await page.goto(url);
+  await page.waitForFunction(() => window.comandViewer?.connected && window.comandViewer.state && window.comandViewer.ready,
+    null, { timeout: 30000 }).catch(() => fail(`page did not connect: ${errors.join('; ')}`));
+  check(true, 'the page connects and receives state');
+
+  // Every <visual> of the URDF is a drawn mesh.
+  const urdf = fs.readFileSync(path.join(src, 'config/robots/coman/coman.urdf'), 'utf8');
+  const visuals = (urdf.match(/<visual>/g) ?? []).length;
+  const drawn = await page.evaluate(() => window.comandViewer.visualMeshes);
+  check(visuals > 20 && drawn === visuals, `robot model drawn: ${drawn} visual meshes for ${visuals} URDF visuals`);
+
+  // State rate: 100 messages received, their span gives the rate.
+  await page.waitForFunction(() => window.comandViewer.stateTimes.length >= 100, null, { timeout: 30000 });
+  const rate = await page.evaluate(() => window.comandViewer.stateRateHz());
+  const stats = await (await fetch(`${url}stats.json`)).json();
+  console.log(`server: ${JSON.stringify(stats)}`);
+  check(rate >= 30, `state arrives at ${rate.toFixed(1)} Hz (>= 30)`);
+
+  // Values update.
+  const c0 = await page.evaluate(() => window.comandViewer.state.cycle);
+  await page.waitForFunction((c) => window.comandViewer.state.cycle > c, c0, { timeout: 10000 });
+  check(true, 'state values update (cycle advances)');
+
+  // Walk from the page: the footstep plan is drawn.
+  const walk = await page.evaluate(() => window.comandViewer.send('walk', { vx: 0.2, vy: 0, wz: 0 }));
+  check(walk && walk.ok, `walk accepted from the page (${JSON.stringify(walk)})`);
+  await page.waitForFunction(() => {
+    const v = window.comandViewer;
+    return v.state.gait_phase === 'single_support' && v.state.plan.length > 0 && v.entityMeshes('footsteps') > 0;
+  }, null, { timeout: 60000 }).catch(() => fail('footstep plan never drawn'));
+  const steps = await page.evaluate(() => ({ plan: window.comandViewer.state.plan.length, meshes: window.comandViewer.entityMeshes('footsteps') }));
+  check(steps.meshes >= 1 && steps.meshes <= 4, `footstep plan drawn: ${steps.meshes} footprints (plan has ${steps.plan})`);
+  await page.waitForFunction(() => window.comandViewer.state.steps >= 4, null, { timeout: 90000 })
+    .catch(() => fail('the robot did not take 4 steps'));
+
+  // Link poses in the page against the daemon's forward kinematics of the same record.
+  const fk = await page.evaluate(async () => {
+    const v = window.comandViewer;
+    for (let i = 0; i < 200; i += 1) {
+      v.frozen = true;
+      const key = v.state.time_s.toFixed(6);
+      const tf = v.tf.get(key);
+      if (tf) {
+        const page = v.linkPositions();
+        let worst = 0, n = 0, worstLink = '';
+        for (const [link, p] of Object.entries(page)) {
+          const q = tf[link];
+          if (!q) continue;
+          const d = Math.hypot(p[0] - q[0], p[1] - q[1], p[2] - q[2]);
+          n += 1;
+          if (d > worst) { worst = d; worstLink = link; }
+        }
+        v.frozen = false;
+        return { worst, n, worstLink, base: page.Waist, time: key };
+      }
+      v.frozen = false;
+      await new Promise((r) => setTimeout(r, 20));
+    }
+    return null;
+  });
+  check(fk !== null, 'a transform message matches a state message');
+  check(fk.n >= 40 && fk.worst < 1e-3, `link poses equal the forward kinematics: ${fk.n} links, worst ${(fk.worst * 1e3).toFixed(4)} mm (${fk.worstLink}) at t = ${fk.time} s`);
+
+  // Not blank: pixels of the 3D view that differ from the background.
+  const lit = await page.evaluate(() => {
+    const src = document.querySelector('#view canvas');
+    const c = document.createElement('canvas');
+    c.width = src.width; c.height = src.height;
+    const g = c.getContext('2d');
+    g.drawImage(src, 0, 0);
+    const d = g.getImageData(0, 0, c.width, c.height).data;
+    let other = 0;
+    for (let i = 0; i < d.length; i += 4) {
+      if (Math.abs(d[i] - 0x30) + Math.abs(d[i + 1] - 0x34) + Math.abs(d[i + 2] - 0x3a) > 30) other += 1;
+    }
+    return other / (d.length / 4);
+  });
+  check(lit > 0.01, `the 3D view is not blank (${(100 * lit).toFixed(1)} % of its pixels are not background)`);
+  await page.screenshot({ path: path.join(work, 'viewer.png') });
+
+  // Gains: an out-of-range value typed into the panel is refused with comanctl's message.
+  await page.evaluate(() => window.comandViewer.listGains());
+  await page.waitForSelector('#gains input[data-name="wbc.friction_mu"]', { timeout: 10000 });
+  const spec = JSON.parse(daemon.ctl('gains', 'get', 'wbc.friction_mu').out);
+  const bad = String(spec.max * 10 + 1);
+  await page.fill('#gains input[data-name="wbc.friction_mu"]', bad);
+  await page.click('#gains button[data-set="wbc.friction_mu"]');
+  await page.waitForFunction(() => window.comandViewer.lastGainReply, null, { timeout: 10000 });
+  const shown = (await page.textContent('#gain_reply')).trim();
+  const cli = daemon.ctl('gains', 'set', `wbc.friction_mu=${bad}`);
+  const cliMessage = cli.err.trim().replace(/^comanctl: /, '');
+  check(cli.code !== 0 && shown === cliMessage, `out-of-range gain refused as by comanctl: "${shown}"`);
+
+  // Estop from the page.
+  await page.click('#estop');
+  await daemon.waitState((s) => s === 'estop', 'estop');
+  check(true, 'the page\'s estop button puts the daemon in estop');
+  await page.waitForFunction(() => window.comandViewer.state.supervisor_state === 'estop', null, { timeout: 10000 });
+  check(true, 'the page shows estop');
+  check(errors.length === 0, `no page errors (${errors.join('; ')})`);
+} catch (e) {
+  if (!process.exitCode) process.exitCode = 1;
+  console.error(e);
+  console.error(daemon.log.split('\n').slice(-30).join('\n'));
+} finally {
+  if (browser) await browser.close();
+  const code = await daemon.stop();
+  console.log(`comand exited with ${code}`);
+}
+const failed = process.exitCode ? 1 : 0;
+console.log(`${failed ? 0 : 1} passed, ${failed} failed`);
