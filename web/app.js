@@ -11,7 +11,8 @@ const $ = (id) => document.getElementById(id);
 const wsUrl = `${location.protocol === 'https:' ? 'wss' : 'ws'}://${location.host}/ws`;
 
 // ---- 3D scene (z up, as the robot's world frame) ----
-const renderer = new THREE.WebGLRenderer({ antialias: true, preserveDrawingBuffer: true });
+const query = new URLSearchParams(location.search);
+const renderer = new THREE.WebGLRenderer({ antialias: query.get('aa') !== '0', preserveDrawingBuffer: true });
 $('view').appendChild(renderer.domElement);
 const scene = new THREE.Scene();
 scene.background = new THREE.Color(0x30343a);
@@ -327,7 +328,14 @@ async function refreshBuses() {
 // machine renders fewer frames but never falls behind the stream).
 let pendingScene = null;
 let pendingState = null;
+const perf = { render_ms: 0, message_ms: 0, frames: 0 };
+viewer.perf = perf;
 function onMessage(topic, m) {
+  const t0 = performance.now();
+  handleMessage(topic, m);
+  perf.message_ms = 0.95 * perf.message_ms + 0.05 * (performance.now() - t0);
+}
+function handleMessage(topic, m) {
   if (topic === '/comand/state') {
     viewer.stateTimes.push(performance.now());
     if (viewer.stateTimes.length > 100) viewer.stateTimes.shift();
@@ -366,10 +374,14 @@ async function main() {
   addPlot(['timing_us.cycle', 'timing_us.wbc']);
   conn = new FoxgloveConnection(wsUrl, {
     onMessage,
+    // /tf (every link's pose, as Foxglove's 3D panel uses it) only on demand: the page poses the
+    // robot from the state's joint angles; viewer.subscribe('/tf') adds it (the FK test).
+    topics: ['/comand/state', '/scene'],
     onOpen: () => { viewer.connected = true; $('conn').textContent = 'connected'; $('conn').className = 'good'; listGains(); },
     onClose: () => { viewer.connected = false; $('conn').textContent = 'disconnected'; $('conn').className = 'bad'; },
   });
   viewer.conn = conn;
+  viewer.subscribe = (topic) => conn.subscribe(topic);
   setInterval(refreshBuses, 2000);
   setInterval(() => {
     if (viewer.frozen) return;
@@ -379,9 +391,15 @@ async function main() {
   }, 100);
 }
 
+// Frame cap (?fps=N, default 30), lowered while a frame takes long to render (software rendering):
+// drawing may use at most a third of the main thread, so the stream is always read in time.
+const maxFps = Number(query.get('fps') ?? 30);
 let lastPanel = 0;
+let lastFrame = 0;
 function animate(now) {
   requestAnimationFrame(animate);
+  if (now - lastFrame < Math.max(1000 / maxFps, 3 * perf.render_ms)) return;
+  lastFrame = now;
   pollGamepad();
   if (pendingScene) {
     for (const e of pendingScene.entities) drawEntity(e);
@@ -398,7 +416,10 @@ function animate(now) {
   }
   pendingState = null;
   orbit.update();
+  const t0 = performance.now();
   renderer.render(scene, camera);
+  perf.render_ms = 0.9 * perf.render_ms + 0.1 * (performance.now() - t0);
+  perf.frames += 1;
 }
 requestAnimationFrame(animate);
 main().then(() => { viewer.ready = true; }, (e) => { viewer.error = String(e); console.error(e); });

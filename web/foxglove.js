@@ -6,7 +6,9 @@ const OP_SERVICE_CALL_RESPONSE = 0x03;
 const OP_CLIENT_SERVICE_CALL = 0x02;
 
 export class FoxgloveConnection {
-  constructor(url, { onMessage, onOpen, onClose, onStatus } = {}) {
+  // topics: the channels subscribed on connection (all when null); subscribe() adds more.
+  constructor(url, { onMessage, onOpen, onClose, onStatus, topics = null } = {}) {
+    this.topics = topics;
     this.url = url;
     this.onMessage = onMessage ?? (() => {});
     this.onOpen = onOpen ?? (() => {});
@@ -44,14 +46,8 @@ export class FoxgloveConnection {
     if (m.op === 'serverInfo') {
       this.serverInfo = m;
     } else if (m.op === 'advertise') {
-      const subs = [];
-      for (const c of m.channels) {
-        this.channels.set(c.id, c);
-        const id = this.nextSub++;
-        this.subscriptions.set(id, c);
-        subs.push({ id, channelId: c.id });
-      }
-      this.ws.send(JSON.stringify({ op: 'subscribe', subscriptions: subs }));
+      for (const c of m.channels) this.channels.set(c.id, c);
+      for (const c of m.channels) if (!this.topics || this.topics.includes(c.topic)) this.subscribe(c.topic);
     } else if (m.op === 'advertiseServices') {
       for (const s of m.services) this.services.set(s.name, s);
       this.onOpen();
@@ -64,6 +60,15 @@ export class FoxgloveConnection {
         p.reject(new Error(m.message));
       }
     }
+  }
+
+  subscribe(topic) {
+    const c = [...this.channels.values()].find((x) => x.topic === topic);
+    if (!c || [...this.subscriptions.values()].includes(c)) return false;
+    const id = this.nextSub++;
+    this.subscriptions.set(id, c);
+    this.ws.send(JSON.stringify({ op: 'subscribe', subscriptions: [{ id, channelId: c.id }] }));
+    return true;
   }
 
   binary(buf) {

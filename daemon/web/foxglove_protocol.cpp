@@ -3,6 +3,7 @@
 #include <algorithm>
 #include <array>
 #include <cmath>
+#include <charconv>
 #include <cstring>
 
 #include "control/controller.hpp"
@@ -115,9 +116,15 @@ std::vector<Eigen::Vector2d> hull(std::vector<Eigen::Vector2d> p) {
   return h;
 }
 
-template <class E, class F>
-std::string enum_name(std::uint8_t v, F name) {
-  return name(static_cast<E>(v));
+// A float as the double of its shortest decimal text: JSON then carries "0.461", not
+// "0.46100002527236938" (half the bytes; the same float when read back).
+double compact(float v) {
+  if (!std::isfinite(v)) return 0.0;
+  char buf[32];
+  const auto r = std::to_chars(buf, buf + sizeof buf, v);
+  double d = 0.0;
+  std::from_chars(buf, r.ptr, d);
+  return d;
 }
 
 }  // namespace
@@ -313,7 +320,7 @@ json SceneBuilder::scene(const TelemetryRecord& r) const {
 json SceneBuilder::state(const TelemetryRecord& r, const RuntimeStatus& s) const {
   const auto arr = [](const auto& a, std::size_t n) {
     json j = json::array();
-    for (std::size_t i = 0; i < n; ++i) j.push_back(static_cast<double>(a[i]));
+    for (std::size_t i = 0; i < n; ++i) j.push_back(compact(a[i]));
     return j;
   };
   json j;
@@ -330,9 +337,9 @@ json SceneBuilder::state(const TelemetryRecord& r, const RuntimeStatus& s) const
   j["controller_status"] = control::to_string(static_cast<control::ControllerStatus>(r.controller_status));
   j["qp_status"] = control::qp::to_string(static_cast<control::qp::QpStatus>(r.qp_status));
   j["qp_iterations"] = r.qp_iterations;
-  j["timing_us"] = {{"cycle", r.cycle_us}, {"estimator", r.estimator_us}, {"mpc", r.mpc_us},
-                    {"wbc", r.wbc_us}, {"latency", r.latency_us}};
-  j["cmd"] = {{"vx", r.cmd_vx}, {"vy", r.cmd_vy}, {"wz", r.cmd_wz}};
+  j["timing_us"] = {{"cycle", compact(r.cycle_us)}, {"estimator", compact(r.estimator_us)},
+                    {"mpc", compact(r.mpc_us)}, {"wbc", compact(r.wbc_us)}, {"latency", compact(r.latency_us)}};
+  j["cmd"] = {{"vx", compact(r.cmd_vx)}, {"vy", compact(r.cmd_vy)}, {"wz", compact(r.cmd_wz)}};
   j["com"] = arr(r.com, 3);
   j["com_vel"] = arr(r.com_vel, 3);
   j["com_ref"] = arr(r.com_ref, 3);

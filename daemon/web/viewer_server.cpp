@@ -26,7 +26,7 @@ namespace fs = std::filesystem;
 
 namespace {
 
-constexpr std::size_t kMaxQueuedFrames = 16;  // per client; beyond this state frames are dropped
+constexpr std::size_t kMaxQueuedFrames = 8;  // per client; beyond this channel frames are dropped
 constexpr std::size_t kMaxQueuedReplies = 64;  // replies beyond this close the session
 constexpr std::size_t kMaxMessageBytes = 64 * 1024;
 
@@ -147,16 +147,25 @@ class WsSession : public std::enable_shared_from_this<WsSession> {
     });
   }
 
-  // Sends a state frame unless the client is behind (then drops it and counts).
+  // Sends a channel's frame; while an older frame of the same channel still waits in the queue it
+  // is replaced (latest wins, counted as dropped), so a slow client gets fewer but current frames.
   void offer(Channel channel, std::uint64_t time_ns, const std::string& payload) {
     const auto it = subscription_.find(static_cast<std::uint32_t>(channel));
     if (it == subscription_.end() || !open_) return;
+    auto frame = std::make_shared<std::string>(message_frame(it->second, time_ns, payload));
+    for (std::size_t i = 1; i < queue_.size(); ++i) {  // [0] is being written
+      if (queue_[i].channel == static_cast<std::uint32_t>(channel)) {
+        queue_[i].data = std::move(frame);
+        server_.frames_dropped.fetch_add(1, std::memory_order_relaxed);
+        return;
+      }
+    }
     if (queue_.size() >= kMaxQueuedFrames) {
       server_.frames_dropped.fetch_add(1, std::memory_order_relaxed);
       return;
     }
     server_.frames_sent.fetch_add(1, std::memory_order_relaxed);
-    push(std::make_shared<std::string>(message_frame(it->second, time_ns, payload)), true);
+    push(std::move(frame), true, static_cast<std::uint32_t>(channel));
   }
   [[nodiscard]] bool subscribed(Channel c) const { return subscription_.count(static_cast<std::uint32_t>(c)) > 0; }
 
@@ -173,12 +182,12 @@ class WsSession : public std::enable_shared_from_this<WsSession> {
  private:
   void send_text(std::string s) { push(std::make_shared<std::string>(std::move(s)), false); }
 
-  void push(std::shared_ptr<std::string> s, bool binary) {
+  void push(std::shared_ptr<std::string> s, bool binary, std::uint32_t channel = 0) {
     if (queue_.size() >= kMaxQueuedReplies) {
       spdlog::warn("viewer: a client does not read its socket; closing it");
       return close();
     }
-    queue_.push_back({std::move(s), binary});
+    queue_.push_back({std::move(s), binary, channel});
     if (queue_.size() == 1) write();
   }
 
@@ -250,6 +259,7 @@ class WsSession : public std::enable_shared_from_this<WsSession> {
   struct Out {
     std::shared_ptr<std::string> data;
     bool binary;
+    std::uint32_t channel;  // 0: a reply (never replaced)
   };
   websocket::stream<beast::tcp_stream> ws_;
   ViewerServer::Impl& server_;

@@ -33,7 +33,8 @@ try {
   const errors = [];
   page.on('pageerror', (e) => errors.push(String(e)));
   page.on('console', (m) => { if (m.type() === 'error') errors.push(m.text()); });
-  await page.goto(url);
+  // Software rendering (swiftshader): no multisampling, the page's frame rate adapts anyway.
+  await page.goto(url + (process.env.VIEWER_QUERY ?? '?aa=0'));
   await page.waitForFunction(() => window.comandViewer?.connected && window.comandViewer.state && window.comandViewer.ready,
     null, { timeout: 30000 }).catch(() => fail(`page did not connect: ${errors.join('; ')}`));
   check(true, 'the page connects and receives state');
@@ -49,6 +50,7 @@ try {
   const rate = await page.evaluate(() => window.comandViewer.stateRateHz());
   const stats = await (await fetch(`${url}stats.json`)).json();
   console.log(`server: ${JSON.stringify(stats)}`);
+  console.log(`page: ${JSON.stringify(await page.evaluate(() => window.comandViewer.perf))}`);
   check(rate >= 30, `state arrives at ${rate.toFixed(1)} Hz (>= 30)`);
 
   // Values update.
@@ -69,6 +71,8 @@ try {
     .catch(() => fail('the robot did not take 4 steps'));
 
   // Link poses in the page against the daemon's forward kinematics of the same record.
+  await page.evaluate(() => window.comandViewer.subscribe('/tf'));
+  await page.waitForFunction(() => window.comandViewer.tf.size > 3, null, { timeout: 10000 });
   const fk = await page.evaluate(async () => {
     const v = window.comandViewer;
     for (let i = 0; i < 200; i += 1) {
