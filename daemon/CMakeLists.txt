@@ -13,3 +13,16 @@ if(_daemon_srcs)
   list(APPEND _tool_deps comand::daemon)
 endif()
 comand_add_tools(DEPS ${_tool_deps})
+
+# The live view's page (web/) with the npm packages it imports (web/node_modules from
+# scripts/install-deps.sh, `npm ci`); installed beside the configuration, served by comand
+# (viewer.web_root: share/comand/web).
+install(FILES ${PROJECT_SOURCE_DIR}/web/index.html ${PROJECT_SOURCE_DIR}/web/app.js
+              ${PROJECT_SOURCE_DIR}/web/foxglove.js ${PROJECT_SOURCE_DIR}/web/style.css
+        DESTINATION ${CMAKE_INSTALL_DATADIR}/comand/web)
+foreach(_dir three/build three/examples/jsm urdf-loader/src uplot/dist)
+  if(EXISTS ${PROJECT_SOURCE_DIR}/web/node_modules/${_dir})
+    install(DIRECTORY ${PROJECT_SOURCE_DIR}/web/node_modules/${_dir}/
+            DESTINATION ${CMAKE_INSTALL_DATADIR}/comand/web/node_modules/${_dir})
+  endif()
+endforeach()

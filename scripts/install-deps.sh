@@ -25,7 +25,14 @@ packages=(
   qemu-system-x86 linux-image-amd64 busybox-static cpio kmod can-utils iproute2
   # simulation campaigns (docs/campaigns.md): results database, plots, single-node Slurm test
   libsqlite3-dev python3 python3-matplotlib slurm-wlm munge util-linux
+  # live view (docs/viewer.md): Boost.Beast server; headless chromium for the browser tests
+  libboost-dev chromium
 )
+# Node.js for the page's npm packages (web/package-lock.json) and the browser tests: Debian's
+# nodejs and npm unless a node with npm is already installed.
+if ! command -v node >/dev/null 2>&1 || ! command -v npm >/dev/null 2>&1; then
+  packages+=(nodejs npm)
+fi
 
 missing=()
 for p in "${packages[@]}"; do
@@ -36,11 +43,23 @@ done
 
 if ((${#missing[@]} == 0)); then
   echo "install-deps.sh: all ${#packages[@]} packages already installed"
-  exit 0
+else
+  echo "install-deps.sh: installing ${#missing[@]} packages: ${missing[*]}"
+  export DEBIAN_FRONTEND=noninteractive
+  apt-get update -qq
+  apt-get install -y -qq --no-install-recommends "${missing[@]}"
 fi
 
-echo "install-deps.sh: installing ${#missing[@]} packages: ${missing[*]}"
-export DEBIAN_FRONTEND=noninteractive
-apt-get update -qq
-apt-get install -y -qq --no-install-recommends "${missing[@]}"
+# The page's JavaScript (three.js, urdf-loader, uPlot) and the test clients, exactly as locked in
+# web/package-lock.json, into web/node_modules (served by comand, installed with it).
+web="$(cd "$(dirname "$0")/.." && pwd)/web"
+if [[ -f "$web/package-lock.json" ]]; then
+  if ! cmp -s "$web/package-lock.json" "$web/node_modules/.comand-lock" 2>/dev/null; then
+    echo "install-deps.sh: npm ci in $web"
+    (cd "$web" && npm ci --no-audit --no-fund --loglevel=error)
+    cp "$web/package-lock.json" "$web/node_modules/.comand-lock"
+  else
+    echo "install-deps.sh: web/node_modules matches web/package-lock.json"
+  fi
+fi
 echo "install-deps.sh: done"

@@ -54,3 +54,6 @@ endif()
 if(TARGET comand::campaign)
   comand_add_tests(campaign DEPS comand::campaign)
 endif()
+
+# The live view (node + chromium tests, coman-plot on their telemetry).
+include(${CMAKE_CURRENT_SOURCE_DIR}/web/web_tests.cmake)

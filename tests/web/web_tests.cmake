@@ -1,0 +1,24 @@
+# The live view's tests (docs/viewer.md), node scripts in web/tests/ against a real comand on the
+# simulator: the page in headless chromium (playwright-core over the DevTools protocol) and a
+# Foxglove WebSocket client (@foxglove/ws-protocol). Then coman-plot on the telemetry of that walk.
+# They skip (77) without node, chromium or web/node_modules (scripts/install-deps.sh installs them).
+find_program(COMAND_NODE node)
+if(COMAND_NODE AND TARGET comand AND TARGET comanctl)
+  set(_web ${PROJECT_SOURCE_DIR}/web)
+  add_test(NAME web_browser
+           COMMAND ${PROJECT_SOURCE_DIR}/tests/web/run_node_test.sh ${COMAND_NODE} ${_web}/tests/browser_test.mjs
+                   ${CMAKE_BINARY_DIR}/bin ${PROJECT_SOURCE_DIR} ${CMAKE_BINARY_DIR}/web-test/browser)
+  set_tests_properties(web_browser PROPERTIES LABELS web SKIP_RETURN_CODE 77 TIMEOUT 300
+                       FIXTURES_SETUP viewer_walk_log RESOURCE_LOCK comand_live)
+  add_test(NAME web_foxglove_client
+           COMMAND ${PROJECT_SOURCE_DIR}/tests/web/run_node_test.sh ${COMAND_NODE} ${_web}/tests/foxglove_client_test.mjs
+                   ${CMAKE_BINARY_DIR}/bin ${PROJECT_SOURCE_DIR} ${CMAKE_BINARY_DIR}/web-test/foxglove)
+  set_tests_properties(web_foxglove_client PROPERTIES LABELS web SKIP_RETURN_CODE 77 TIMEOUT 120
+                       RESOURCE_LOCK comand_live)
+  add_test(NAME coman_plot_telemetry
+           COMMAND /usr/bin/python3 ${PROJECT_SOURCE_DIR}/tests/web/test_coman_plot.py
+                   ${PROJECT_SOURCE_DIR}/scripts/coman-plot ${CMAKE_BINARY_DIR}/web-test/browser/telemetry
+                   ${CMAKE_BINARY_DIR}/web-test/plots)
+  set_tests_properties(coman_plot_telemetry PROPERTIES LABELS web TIMEOUT 120
+                       FIXTURES_REQUIRED viewer_walk_log)
+endif()
