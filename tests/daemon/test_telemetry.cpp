@@ -1,6 +1,10 @@
 // Tests of daemon/spsc_ring.hpp and daemon/telemetry.*: the lock-free ring under two threads, the
 // CSV round trip, rotation, drop accounting, decimation, write errors and option validation.
 #include <gtest/gtest.h>
+#include <nlohmann/json.hpp>
+#include <fstream>
+
+#include "daemon/supervisor.hpp"
 #include <signal.h>
 #include <sys/resource.h>
 #include <unistd.h>
@@ -203,11 +207,21 @@ TelemetryRecord random_record(std::uint64_t cycle, std::mt19937& rng, std::uint8
   for (auto* a : {&r.com, &r.com_vel, &r.com_ref, &r.base_rpy, &r.foot_l, &r.foot_r})
     for (float& v : *a) v = u(rng);
   for (float& v : r.next_step) v = u(rng);
+  for (auto* a : {&r.base_pos, &r.force_l, &r.force_r, &r.swing_ref, &r.truth_base_pos, &r.truth_com})
+    for (float& v : *a) v = u(rng);
+  for (auto* a : {&r.base_quat, &r.truth_base_quat})
+    for (float& v : *a) v = u(rng);
+  for (auto* a : {&r.foot_yaw, &r.cop_l, &r.cop_r})
+    for (float& v : *a) v = u(rng);
+  for (float& v : r.plan) v = u(rng);
+  r.plan_steps = static_cast<std::uint8_t>(byte(rng) % (kTelemetryPlanSteps + 1));
+  r.truth_valid = static_cast<std::uint8_t>(byte(rng) & 1);
   r.num_joints = joints;
   for (std::size_t i = 0; i < kTelemetryMaxJoints; ++i) {
     r.q[i] = u(rng);
     r.qd[i] = u(rng);
     r.tau[i] = u(rng);
+    r.truth_q[i] = u(rng);
   }
   return r;
 }
@@ -284,7 +298,45 @@ TEST(Telemetry, RecordsRoundTripThroughCsv) {
     EXPECT_EQ(parse<float>(csv.at(i, "next_step_x")), r.next_step[0]);
     EXPECT_EQ(parse<float>(csv.at(i, "next_step_y")), r.next_step[1]);
     EXPECT_EQ(parse<unsigned>(csv.at(i, "num_joints")), r.num_joints);
+    for (std::size_t k = 0; k < 3; ++k) {
+      EXPECT_EQ(parse<float>(csv.at(i, std::string("base_") + axes[k])), r.base_pos[k]);
+      EXPECT_EQ(parse<float>(csv.at(i, std::string("force_l_") + axes[k])), r.force_l[k]);
+      EXPECT_EQ(parse<float>(csv.at(i, std::string("force_r_") + axes[k])), r.force_r[k]);
+      EXPECT_EQ(parse<float>(csv.at(i, std::string("swing_ref_") + axes[k])), r.swing_ref[k]);
+      if (r.truth_valid != 0) {
+        EXPECT_EQ(parse<float>(csv.at(i, std::string("truth_base_") + axes[k])), r.truth_base_pos[k]);
+        EXPECT_EQ(parse<float>(csv.at(i, std::string("truth_com_") + axes[k])), r.truth_com[k]);
+      } else {
+        EXPECT_EQ(csv.at(i, std::string("truth_com_") + axes[k]), "nan");
+      }
+    }
+    const char* quat[] = {"qw", "qx", "qy", "qz"};
+    for (std::size_t k = 0; k < 4; ++k) {
+      EXPECT_EQ(parse<float>(csv.at(i, std::string("base_") + quat[k])), r.base_quat[k]);
+      if (r.truth_valid != 0) EXPECT_EQ(parse<float>(csv.at(i, std::string("truth_base_") + quat[k])), r.truth_base_quat[k]);
+    }
+    EXPECT_EQ(parse<float>(csv.at(i, "foot_l_yaw")), r.foot_yaw[0]);
+    EXPECT_EQ(parse<float>(csv.at(i, "foot_r_yaw")), r.foot_yaw[1]);
+    EXPECT_EQ(parse<float>(csv.at(i, "cop_l_x")), r.cop_l[0]);
+    EXPECT_EQ(parse<float>(csv.at(i, "cop_r_y")), r.cop_r[1]);
+    EXPECT_EQ(parse<unsigned>(csv.at(i, "truth_valid")), r.truth_valid);
+    EXPECT_EQ(parse<unsigned>(csv.at(i, "plan_steps")), r.plan_steps);
+    for (std::size_t k = 0; k < kTelemetryPlanSteps; ++k) {
+      const std::string p = "plan" + std::to_string(k + 1) + "_";
+      if (k < r.plan_steps) {
+        EXPECT_EQ(parse<float>(csv.at(i, p + "x")), r.plan[3 * k]);
+        EXPECT_EQ(parse<float>(csv.at(i, p + "y")), r.plan[3 * k + 1]);
+        EXPECT_EQ(parse<float>(csv.at(i, p + "yaw")), r.plan[3 * k + 2]);
+      } else {
+        EXPECT_EQ(csv.at(i, p + "x"), "nan");
+      }
+    }
     for (std::size_t j = 0; j < joints.size(); ++j) {
+      if (j < r.num_joints && r.truth_valid != 0) {
+        EXPECT_EQ(parse<float>(csv.at(i, "truth_q_" + joints[j])), r.truth_q[j]);
+      } else {
+        EXPECT_EQ(csv.at(i, "truth_q_" + joints[j]), "nan");
+      }
       if (j < r.num_joints) {
         EXPECT_EQ(parse<float>(csv.at(i, "q_" + joints[j])), r.q[j]);
         EXPECT_EQ(parse<float>(csv.at(i, "qd_" + joints[j])), r.qd[j]);
@@ -295,6 +347,41 @@ TEST(Telemetry, RecordsRoundTripThroughCsv) {
       }
     }
   }
+}
+
+TEST(Telemetry, SidecarGivesRunIdUnitsAndEnumLegends) {
+  TempDir dir;
+  std::mt19937 rng(4);
+  TelemetryOptions o = options_in(dir, {"LHipSag", "RKneeSag"});
+  o.run_id = "0123456789abcdef";
+  TelemetryWriter writer(o);
+  ASSERT_TRUE(writer.publish(random_record(0, rng, 2)));
+  writer.start();
+  writer.stop();
+  std::ifstream in(writer.meta_path(0));
+  ASSERT_TRUE(in) << writer.meta_path(0);
+  const nlohmann::json m = nlohmann::json::parse(in);
+  EXPECT_EQ(m["run_id"], "0123456789abcdef");
+  EXPECT_GT(m["start_unix_s"].get<double>(), 1.7e9);  // a wall-clock time (after 2023)
+  const auto cols = telemetry_columns(o.joint_names);
+  ASSERT_EQ(m["columns"].size(), cols.size());
+  for (std::size_t i = 0; i < cols.size(); ++i) EXPECT_EQ(m["columns"][i]["name"], cols[i]);
+  const auto unit = [&m](const std::string& c) {
+    for (const auto& e : m["columns"]) if (e["name"] == c) return e["unit"].get<std::string>();
+    return std::string("absent");
+  };
+  EXPECT_EQ(unit("time_s"), "s");
+  EXPECT_EQ(unit("com_vel_x"), "m/s");
+  EXPECT_EQ(unit("foot_r_yaw"), "rad");
+  EXPECT_EQ(unit("tau_RKneeSag"), "N*m");
+  EXPECT_EQ(unit("qd_LHipSag"), "rad/s");
+  EXPECT_EQ(unit("force_l_z"), "N");
+  EXPECT_EQ(unit("supervisor_state"), "enum");
+  EXPECT_EQ(m["enums"]["supervisor_state"]["0"], "init");
+  EXPECT_EQ(m["enums"]["supervisor_state"]["5"], to_string(SupervisorState::kDamping));
+  EXPECT_EQ(m["enums"]["gait_phase"]["2"], "single_support");
+  EXPECT_EQ(m["enums"]["support"]["1"], "right");
+  EXPECT_TRUE(m["enums"]["qp_status"].contains("0"));
 }
 
 TEST(Telemetry, ColumnsNamedFromFirstRecordWhenNoJointNamesGiven) {
@@ -366,11 +453,15 @@ TEST(Telemetry, RotationDeletesOldestBeyondMaxFiles) {
   EXPECT_EQ(s.written, kRows);
   EXPECT_FALSE(fs::exists(writer.file_path(3)));
   std::size_t count = 0;
+  std::size_t sidecars = 0;
   for (const auto& e : fs::directory_iterator(o.directory)) {
-    (void)e;
-    ++count;
+    const std::string name = e.path().filename().string();
+    const bool meta = name.size() > 10 && name.substr(name.size() - 10) == ".meta.json";
+    (meta ? sidecars : count) += 1;
   }
   EXPECT_EQ(count, 3U);
+  EXPECT_EQ(sidecars, 3U);  // each file keeps its sidecar through the rotation
+  for (int i = 0; i < 3; ++i) EXPECT_TRUE(fs::exists(writer.meta_path(i))) << writer.meta_path(i);
   const auto cycles = cycles_across_files(writer, 3, o.max_file_bytes);
   ASSERT_FALSE(cycles.empty());
   EXPECT_EQ(cycles.back(), kRows - 1);  // the newest rows are kept, contiguous

@@ -22,3 +22,9 @@ if(COMAND_NODE AND TARGET comand AND TARGET comanctl)
   set_tests_properties(coman_plot_telemetry PROPERTIES LABELS web TIMEOUT 120
                        FIXTURES_REQUIRED viewer_walk_log)
 endif()
+
+# The server's C++ test talks WebSocket with Boost.Beast too.
+if(TARGET test_daemon_viewer_server)
+  find_package(Boost 1.74 REQUIRED)
+  target_link_libraries(test_daemon_viewer_server PRIVATE Boost::headers)
+endif()

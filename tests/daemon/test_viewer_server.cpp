@@ -1,0 +1,302 @@
+// The live view's server (daemon/web/viewer_server.*, docs/viewer.md) against a lockstep runtime:
+// configuration rules, token, the Foxglove protocol (serverInfo, advertise, subscribe, message
+// data, service calls through the control-socket handler), read-only mode, and that a client which
+// never reads costs the RT cycle no allocation and the server bounded memory.
+#include <gtest/gtest.h>
+
+#include <boost/asio.hpp>
+#include <boost/beast/core.hpp>
+#include <boost/beast/http.hpp>
+#include <boost/beast/websocket.hpp>
+#include <fstream>
+#include <sstream>
+#include <string>
+
+#include "daemon/control_handler.hpp"
+#include "daemon/daemon_config.hpp"
+#include "daemon/runtime.hpp"
+#include "daemon/web/foxglove_protocol.hpp"
+#include "daemon/web/viewer_server.hpp"
+#include "tests/support/alloc_counter.hpp"
+#include "tests/support/paths.hpp"
+
+namespace comand::daemon::web {
+namespace {
+
+namespace asio = boost::asio;
+namespace beast = boost::beast;
+namespace http = beast::http;
+namespace websocket = beast::websocket;
+using tcp = asio::ip::tcp;
+using nlohmann::json;
+
+DaemonConfig sim_config() {
+  DaemonConfig c = load_daemon_config(test::source_dir() / "config/comand/sim.yaml");
+  c.telemetry.enabled = false;
+  c.viewer.port = 0;
+  return c;
+}
+
+RuntimeOptions lockstep() {
+  RuntimeOptions o;
+  o.lockstep = true;
+  o.telemetry = false;
+  return o;
+}
+
+void arm(Runtime& rt) {
+  rt.boot();
+  for (int i = 0; i < 3000 && rt.supervisor().state() != SupervisorState::kStanding; ++i) rt.cycle();
+  ASSERT_EQ(rt.supervisor().state(), SupervisorState::kStanding);
+}
+
+std::string config_error(const std::string& viewer_yaml) {
+  std::ifstream in(test::source_dir() / "config/comand/sim.yaml");
+  std::stringstream ss;
+  ss << in.rdbuf();
+  std::string text = ss.str();
+  const auto p = text.find("viewer: {");
+  const auto e = text.find("}", p);
+  text.replace(p, e - p + 1, viewer_yaml);
+  try {
+    (void)parse_daemon_config(text, test::source_dir() / "config/comand/sim.yaml");
+  } catch (const std::exception& ex) {
+    return ex.what();
+  }
+  return "";
+}
+
+TEST(ViewerConfig, RulesNameTheKey) {
+  EXPECT_EQ(config_error("viewer: {enabled: true, web_root: ../../web}"), "");
+  EXPECT_NE(config_error("viewer: {enabled: true, address: 0.0.0.0, web_root: ../../web}")
+                .find("key 'viewer.token': missing: required when viewer.address ('0.0.0.0') is not a loopback address"),
+            std::string::npos);
+  EXPECT_EQ(config_error("viewer: {enabled: true, address: 0.0.0.0, token: 0123456789abcdef0123, web_root: ../../web}"), "");
+  EXPECT_NE(config_error("viewer: {enabled: true, token: short, web_root: ../../web}").find("key 'viewer.token'"),
+            std::string::npos);
+  EXPECT_NE(config_error("viewer: {enabled: true, web_root: ../robots}").find("has no index.html"), std::string::npos);
+  EXPECT_NE(config_error("viewer: {enabled: true}").find("key 'viewer.web_root': missing"), std::string::npos);
+  EXPECT_NE(config_error("viewer: {enabled: true, web_root: ../../web, colour: red}").find("key 'viewer.colour': unknown key"),
+            std::string::npos);
+  EXPECT_NE(config_error("viewer: {enabled: true, web_root: ../../web, rate_hz: 0}").find("key 'viewer.rate_hz'"),
+            std::string::npos);
+}
+
+TEST(ViewerProtocol, ServiceCallFramesRoundTrip) {
+  ServiceCall c{1, 42, "json", R"({"cmd":"status"})"};
+  std::string frame = service_response_frame(c, c.payload);
+  frame[0] = static_cast<char>(kOpClientServiceCall);  // same layout as a request
+  std::string error;
+  const auto parsed = parse_service_call(frame, error);
+  ASSERT_TRUE(parsed) << error;
+  EXPECT_EQ(parsed->service_id, 1U);
+  EXPECT_EQ(parsed->call_id, 42U);
+  EXPECT_EQ(parsed->encoding, "json");
+  EXPECT_EQ(parsed->payload, c.payload);
+  EXPECT_FALSE(parse_service_call(frame.substr(0, 12), error));
+  EXPECT_NE(error.find("at least 13 bytes"), std::string::npos);
+  std::string bad = frame;
+  bad[9] = static_cast<char>(200);  // encoding length beyond the frame
+  EXPECT_FALSE(parse_service_call(bad, error));
+  EXPECT_NE(error.find("exceeds the frame"), std::string::npos);
+}
+
+// A Foxglove client on a blocking socket.
+class Client {
+ public:
+  explicit Client(std::uint16_t port, const std::string& target = "/ws") : ws_(io_) {
+    tcp::resolver r(io_);
+    asio::connect(ws_.next_layer(), r.resolve("127.0.0.1", std::to_string(port)));
+    ws_.set_option(websocket::stream_base::decorator([](websocket::request_type& req) {
+      req.set(http::field::sec_websocket_protocol, std::string(kSubprotocol));
+    }));
+    ws_.handshake("127.0.0.1", target);
+  }
+  json text() {
+    beast::flat_buffer b;
+    ws_.read(b);
+    EXPECT_TRUE(ws_.got_text());
+    return json::parse(beast::buffers_to_string(b.data()));
+  }
+  std::string binary() {
+    beast::flat_buffer b;
+    ws_.read(b);
+    EXPECT_TRUE(ws_.got_binary());
+    return beast::buffers_to_string(b.data());
+  }
+  void send_text(const json& j) {
+    ws_.text(true);
+    ws_.write(asio::buffer(j.dump()));
+  }
+  // A service call of /comand/request; returns the response payload.
+  json call(const json& request, std::uint32_t id) {
+    std::string f;
+    f.push_back(static_cast<char>(kOpClientServiceCall));
+    const auto u32 = [&f](std::uint32_t v) {
+      for (int i = 0; i < 4; ++i) f.push_back(static_cast<char>((v >> (8 * i)) & 0xFF));
+    };
+    u32(kRequestService);
+    u32(id);
+    u32(4);
+    f += "json";
+    f += request.dump();
+    ws_.binary(true);
+    ws_.write(asio::buffer(f));
+    for (;;) {
+      const std::string r = binary();
+      if (static_cast<std::uint8_t>(r[0]) != kOpServiceCallResponse) continue;  // a message frame
+      return json::parse(r.substr(13 + 4));
+    }
+  }
+  websocket::stream<tcp::socket>& ws() { return ws_; }
+
+ private:
+  asio::io_context io_;
+  websocket::stream<tcp::socket> ws_;
+};
+
+int http_status(std::uint16_t port, const std::string& target, std::string* cookie = nullptr) {
+  asio::io_context io;
+  tcp::socket s(io);
+  tcp::resolver r(io);
+  asio::connect(s, r.resolve("127.0.0.1", std::to_string(port)));
+  http::request<http::empty_body> req(http::verb::get, target, 11);
+  req.set(http::field::host, "127.0.0.1");
+  http::write(s, req);
+  beast::flat_buffer b;
+  http::response<http::string_body> res;
+  http::read(s, b, res);
+  if (cookie != nullptr) *cookie = std::string(res[http::field::set_cookie]);
+  return static_cast<int>(res.result_int());
+}
+
+TEST(ViewerServer, FoxgloveProtocolStateAndEstop) {
+  DaemonConfig c = sim_config();
+  Runtime rt(c, lockstep());
+  arm(rt);
+  ViewerServer server(c.viewer, rt, make_runtime_handler(rt));
+  server.start();
+  EXPECT_EQ(http_status(server.port(), "/"), 200);
+  EXPECT_EQ(http_status(server.port(), "/robot.urdf"), 200);
+  EXPECT_EQ(http_status(server.port(), "/../etc/passwd"), 400);
+  EXPECT_EQ(http_status(server.port(), "/nothing.js"), 404);
+
+  Client cl(server.port());
+  const json info = cl.text();
+  EXPECT_EQ(info["op"], "serverInfo");
+  EXPECT_EQ(info["sessionId"], rt.run_id());
+  const json adv = cl.text();
+  ASSERT_EQ(adv["op"], "advertise");
+  std::uint32_t state_channel = 0;
+  for (const json& ch : adv["channels"]) {
+    if (ch["topic"] == "/comand/state") state_channel = ch["id"];
+  }
+  ASSERT_NE(state_channel, 0U);
+  EXPECT_EQ(cl.text()["op"], "advertiseServices");
+  cl.send_text({{"op", "subscribe"}, {"subscriptions", {{{"id", 9}, {"channelId", state_channel}}}}});
+  for (int i = 0; i < 50; ++i) rt.cycle();
+  const std::uint64_t cycle_before = rt.status().cycle;
+  const std::string m = cl.binary();
+  ASSERT_GE(m.size(), 13U);
+  EXPECT_EQ(static_cast<std::uint8_t>(m[0]), kOpMessageData);
+  EXPECT_EQ(static_cast<std::uint8_t>(m[1]), 9U);  // our subscription id (LE)
+  const json state = json::parse(m.substr(13));
+  EXPECT_EQ(state["supervisor_state"], "standing");
+  EXPECT_GT(state["cycle"].get<std::uint64_t>(), 0U);
+  EXPECT_LE(state["cycle"].get<std::uint64_t>(), cycle_before);
+  EXPECT_EQ(state["joints"]["names"].size(), 23U);
+
+  // A gain out of range is refused with the control socket's message; estop is accepted.
+  const json bad = cl.call({{"cmd", "gains_set"}, {"args", {{"values", {{"wbc.friction_mu", 50}}}}}}, 1);
+  EXPECT_EQ(bad["ok"], false);
+  EXPECT_EQ(bad["error"]["code"], "invalid_argument");
+  EXPECT_NE(bad["error"]["message"].get<std::string>().find("wbc.friction_mu"), std::string::npos);
+  const json unknown = cl.call({{"cmd", "fly"}}, 2);
+  EXPECT_EQ(unknown["error"]["code"], "unknown_command");
+  const json e = cl.call({{"cmd", "estop"}}, 3);
+  EXPECT_EQ(e["ok"], true);
+  rt.cycle();
+  EXPECT_EQ(rt.supervisor().state(), SupervisorState::kEstop);
+  server.stop();
+}
+
+TEST(ViewerServer, ReadOnlyRefusesCommandsButNotEstop) {
+  DaemonConfig c = sim_config();
+  c.viewer.read_only = true;
+  Runtime rt(c, lockstep());
+  arm(rt);
+  ViewerServer server(c.viewer, rt, make_runtime_handler(rt));
+  server.start();
+  Client cl(server.port());
+  for (int i = 0; i < 3; ++i) (void)cl.text();
+  const json walk = cl.call({{"cmd", "walk"}, {"args", {{"vx", 0.1}}}}, 1);
+  EXPECT_EQ(walk["error"]["code"], "permission_denied");
+  EXPECT_EQ(walk["error"]["message"], "walk: the viewer is read-only (viewer.read_only)");
+  const json set = cl.call({{"cmd", "gains_set"}, {"args", {{"values", {{"wbc.friction_mu", 0.5}}}}}}, 2);
+  EXPECT_EQ(set["error"]["code"], "permission_denied");
+  EXPECT_EQ(cl.call({{"cmd", "status"}}, 3)["ok"], true);
+  EXPECT_EQ(cl.call({{"cmd", "estop"}}, 4)["ok"], true);
+  rt.cycle();
+  EXPECT_EQ(rt.supervisor().state(), SupervisorState::kEstop);
+}
+
+TEST(ViewerServer, TokenRequiredAndSetAsCookie) {
+  DaemonConfig c = sim_config();
+  c.viewer.token = "0123456789abcdef0123";
+  Runtime rt(c, lockstep());
+  ViewerServer server(c.viewer, rt, make_runtime_handler(rt));
+  server.start();
+  EXPECT_EQ(http_status(server.port(), "/"), 401);
+  EXPECT_EQ(http_status(server.port(), "/?token=0123456789abcdef0124"), 401);
+  std::string cookie;
+  EXPECT_EQ(http_status(server.port(), "/?token=0123456789abcdef0123", &cookie), 200);
+  EXPECT_NE(cookie.find("comand_token=0123456789abcdef0123"), std::string::npos);
+  EXPECT_NE(cookie.find("HttpOnly"), std::string::npos);
+  EXPECT_THROW(Client(server.port(), "/ws"), std::exception);  // upgrade refused without a token
+  Client ok(server.port(), "/ws?token=0123456789abcdef0123");
+  EXPECT_EQ(ok.text()["op"], "serverInfo");
+  EXPECT_GE(server.stats().unauthorized, 3U);
+}
+
+// A client that subscribes to everything and never reads: the RT cycle allocates nothing and keeps
+// publishing; the server drops frames for it (bounded queue) instead of growing.
+TEST(ViewerServer, StalledClientCostsTheCycleNothing) {
+  DaemonConfig c = sim_config();
+  c.viewer.rate_hz = 200.0;
+  Runtime rt(c, lockstep());
+  arm(rt);
+  for (int i = 0; i < 200; ++i) rt.cycle();  // as Runtime.RtCycleAllocatesNothing: settled standing
+  ASSERT_FALSE(rt.request_walk({0.2, 0.0, 0.0}));
+  ViewerServer server(c.viewer, rt, make_runtime_handler(rt));
+  server.start();
+  Client stalled(server.port());
+  for (int i = 0; i < 3; ++i) (void)stalled.text();
+  json subs = json::array();
+  for (std::uint32_t ch = 1; ch <= 4; ++ch) subs.push_back({{"id", ch}, {"channelId", ch}});
+  stalled.send_text({{"op", "subscribe"}, {"subscriptions", subs}});
+  const std::uint64_t live0 = rt.live_records();
+  std::size_t allocations = 0;
+  // Run until the server has dropped frames for the stalled client (its socket buffers are full),
+  // then as many cycles again, counting the RT side's allocations.
+  int cycles = 0;
+  while (server.stats().frames_dropped < 50 && cycles < 400000) {
+    test::AllocationCounter counter;
+    rt.cycle();
+    allocations += counter.count();
+    ++cycles;
+  }
+  for (int i = 0; i < 2000; ++i) {
+    test::AllocationCounter counter;
+    rt.cycle();
+    allocations += counter.count();
+  }
+  EXPECT_GE(server.stats().frames_dropped, 50U) << "after " << cycles << " cycles";
+  EXPECT_EQ(allocations, 0U);
+  EXPECT_EQ(rt.live_records() - live0, static_cast<std::uint64_t>(cycles + 2000));
+  EXPECT_EQ(rt.supervisor().state(), SupervisorState::kWalking);
+  EXPECT_EQ(server.stats().clients, 1U);
+  server.stop();
+}
+
+}  // namespace
+}  // namespace comand::daemon::web
