@@ -342,7 +342,15 @@ function handleMessage(topic, m) {
     if (viewer.frozen) return;
     viewer.state = m;
     pendingState = m;
-    if (viewer.robot) applyPose(viewer.robot, m.base_pos, m.base_quat_wxyz, m.joints.names, m.joints.q);
+    if (viewer.robot) {
+      // The camera follows the robot over the ground (the user's orbit is kept).
+      const dx = m.base_pos[0] - viewer.robot.position.x, dy = m.base_pos[1] - viewer.robot.position.y;
+      if (viewer.follow !== false && Math.hypot(dx, dy) < 0.5) {
+        camera.position.x += dx; camera.position.y += dy;
+        orbit.target.x += dx; orbit.target.y += dy;
+      }
+      applyPose(viewer.robot, m.base_pos, m.base_quat_wxyz, m.joints.names, m.joints.q);
+    }
     if (m.gait_phase === 'single_support') {
       trails.swing.push(m.swing_ref);
       if (trails.swing.length > 400) trails.swing.shift();

@@ -10,9 +10,10 @@ export function fail(msg) {
   throw new Error(msg);
 }
 
+const t0 = performance.now();
 export function check(cond, msg) {
   if (!cond) fail(msg);
-  console.log(`ok: ${msg}`);
+  console.log(`ok (${((performance.now() - t0) / 1000).toFixed(1)} s): ${msg}`);
 }
 
 // The shipped sim.yaml made runnable from `work`: absolute paths, a private gains file, the

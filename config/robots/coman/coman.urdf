@@ -10,7 +10,8 @@
     * The forearm rotation and the two wrist joints (absent on the paper's robot) are fixed joints;
       their links (forearm, wrist motors, soft hand) keep their mass and inertia.
     * No meshes. Visuals (for viewers, docs/viewer.md) repeat the collision primitives and add a
-      sphere at the centre of mass of each link of 0.15 kg or more without one (motors, head).
+      sphere at the centre of mass of each link of 0.15 kg or more without one (motors), and a
+      sphere for the head (its masses sit high above the neck, where no sphere should float).
       Collision from primitives: feet are boxes whose bottom face lies on the sole frame
       (the IIT box hung 2 cm below the sole); pelvis, torso, thighs, shanks, upper arms, forearms
       and hands have coarse boxes/cylinders/spheres for ground contact after a fall. Links without
@@ -165,8 +166,8 @@
       <inertia ixx="0.01" ixy="3.34e-7" ixz="-2.66e-4" iyy="0.009" iyz="1.97e-6" izz="5.1e-4"/>
     </inertial>
     <visual>
-      <origin xyz="0.047 0 0.40" rpy="0 0 0"/>
-      <geometry><sphere radius="0.045"/></geometry>
+      <origin xyz="0.03 0 0.09" rpy="0 0 0"/>
+      <geometry><sphere radius="0.07"/></geometry>
       <material name="comand_motor"><color rgba="0.25 0.25 0.28 1"/></material>
     </visual>
   </link>
@@ -181,11 +182,6 @@
       <mass value="0.2"/>
       <inertia ixx="5.3e-4" ixy="0" ixz="0" iyy="8.0e-5" iyz="0" izz="5.3e-4"/>
     </inertial>
-    <visual>
-      <origin xyz="0 0 0.0225" rpy="0 0 0"/>
-      <geometry><sphere radius="0.03"/></geometry>
-      <material name="comand_motor"><color rgba="0.25 0.25 0.28 1"/></material>
-    </visual>
   </link>
   <joint name="head_camera_joint" type="fixed">
     <parent link="Head"/>
