@@ -14,9 +14,11 @@
 
 #include <nlohmann/json.hpp>
 
+// runtime.hpp first: it brings control/footstep_mpc.hpp before control/side.hpp (the other
+// order makes -Wshadow flag Support::kLeft/kRight against side.hpp's constants).
+#include "daemon/runtime.hpp"
 #include "control/model.hpp"
 #include "control/robot_description.hpp"
-#include "daemon/runtime.hpp"
 #include "daemon/telemetry.hpp"
 
 namespace comand::daemon::web {

@@ -313,7 +313,9 @@ TEST(Telemetry, RecordsRoundTripThroughCsv) {
     const char* quat[] = {"qw", "qx", "qy", "qz"};
     for (std::size_t k = 0; k < 4; ++k) {
       EXPECT_EQ(parse<float>(csv.at(i, std::string("base_") + quat[k])), r.base_quat[k]);
-      if (r.truth_valid != 0) EXPECT_EQ(parse<float>(csv.at(i, std::string("truth_base_") + quat[k])), r.truth_base_quat[k]);
+      if (r.truth_valid != 0) {
+        EXPECT_EQ(parse<float>(csv.at(i, std::string("truth_base_") + quat[k])), r.truth_base_quat[k]);
+      }
     }
     EXPECT_EQ(parse<float>(csv.at(i, "foot_l_yaw")), r.foot_yaw[0]);
     EXPECT_EQ(parse<float>(csv.at(i, "foot_r_yaw")), r.foot_yaw[1]);
