@@ -172,15 +172,17 @@ int main(int argc, char** argv) {
   // The live view (its own thread; requests through the same gate as the control socket).
   std::unique_ptr<daemon::web::ViewerServer> viewer;
   if (config.viewer.enabled) {
+    // The view is auxiliary: a port in use (a second daemon, a test) must not stop the controller.
     try {
       viewer = std::make_unique<daemon::web::ViewerServer>(config.viewer, *rt, gate.handler());
     } catch (const std::exception& e) {
-      std::cerr << "comand: " << e.what() << "\n";
-      return 1;
+      spdlog::error("{} (comand runs without the live view)", e.what());
     }
-    viewer->start();
-    spdlog::info("viewer: serving http://{}:{}/{}", config.viewer.address, viewer->port(),
-                 config.viewer.read_only ? " (read-only)" : "");
+    if (viewer) {
+      viewer->start();
+      spdlog::info("viewer: serving http://{}:{}/{}", config.viewer.address, viewer->port(),
+                   config.viewer.read_only ? " (read-only)" : "");
+    }
   }
 
   std::unique_ptr<daemon::RtLoop> loop;
