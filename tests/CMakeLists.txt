@@ -57,3 +57,5 @@ endif()
 
 # Installing: staged install + find_package consumer, the .deb, bash completion (tests/packaging).
 include(${CMAKE_CURRENT_SOURCE_DIR}/packaging/tests.cmake)
+# The live view (node + chromium tests, coman-plot on their telemetry).
+include(${CMAKE_CURRENT_SOURCE_DIR}/web/web_tests.cmake)
