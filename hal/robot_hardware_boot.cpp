@@ -1,0 +1,253 @@
+// RobotHardware boot scripting: configure() (NMT reset, boot-up, SDO configuration and read-back),
+// activate() and deactivate(). Not real-time: these allocate, log and throw. The cyclic PDO path
+// (sync/read/write) is in robot_hardware.cpp.
+#include "hal/robot_hardware.hpp"
+
+#include <spdlog/spdlog.h>
+
+#include <chrono>
+#include <cstdio>
+#include <stdexcept>
+
+namespace comand::hal {
+
+namespace co = canopen;
+namespace pr = protocol;
+// ---------------------------------------------------------------- configuration
+
+void RobotHardware::run_sdo_script(const std::vector<std::vector<std::array<std::uint32_t, 4>>>& scripts,
+                                   bool verify) {
+  // Step: {op (0 write, 1 read and compare), index << 8 | sub, value, size}. All nodes in parallel.
+  std::vector<std::size_t> pos(nodes_.size(), 0);
+  std::vector<bool> started(nodes_.size(), false);
+  for (;;) {
+    bool all_done = true;
+    const std::int64_t t = now();
+    for (std::size_t i = 0; i < nodes_.size(); ++i) {
+      Node& n = nodes_[i];
+      const auto& script = scripts[i];
+      if (pos[i] >= script.size()) continue;
+      all_done = false;
+      const auto& step = script[pos[i]];
+      const auto index = static_cast<std::uint16_t>(step[1] >> 8);
+      const auto sub = static_cast<std::uint8_t>(step[1]);
+      char obj[32];
+      std::snprintf(obj, sizeof(obj), "0x%04X:%02X", index, sub);
+      if (!started[i]) {
+        const auto st = step[0] == 0 ? n.sdo.start_download(index, sub, step[2], static_cast<std::uint8_t>(step[3]), t)
+                                     : n.sdo.start_upload(index, sub, t);
+        if (st == co::SdoClient::Status::kSendFailed) {
+          throw std::runtime_error(describe(n) + ": SDO request for " + obj + " could not be sent");
+        }
+        started[i] = true;
+        continue;
+      }
+      const co::SdoClient::Status st = n.sdo.poll(t);
+      if (st == co::SdoClient::Status::kBusy) continue;
+      char val[32];
+      std::snprintf(val, sizeof(val), "0x%X", step[2]);
+      const std::string what = std::string(step[0] == 0 ? "SDO write " : "SDO read ") + obj +
+                               (step[0] == 0 ? std::string(" = ") + val : std::string());
+      if (st == co::SdoClient::Status::kAborted || st == co::SdoClient::Status::kTimeout) {
+        char code[16];
+        std::snprintf(code, sizeof(code), "0x%08X", n.sdo.abort_code());
+        throw std::runtime_error(describe(n) + ": " + what + (st == co::SdoClient::Status::kTimeout ? " timed out" : " aborted") +
+                                 ": " + code + " " + co::sdo_abort_text(n.sdo.abort_code()));
+      }
+      if (st != co::SdoClient::Status::kDone) {
+        throw std::runtime_error(describe(n) + ": " + what + " failed: " + co::to_string(st));
+      }
+      if (step[0] == 1) {
+        const std::uint32_t mask = step[3] >= 4 ? 0xFFFFFFFFU : (1U << (8 * step[3])) - 1U;
+        if ((n.sdo.value() & mask) != (step[2] & mask)) {
+          char got[32];
+          std::snprintf(got, sizeof(got), "0x%X", n.sdo.value());
+          throw std::runtime_error(describe(n) + ": " + (verify ? "verification of " : "check of ") + obj +
+                                   " read " + got + ", expected " + val);
+        }
+      }
+      ++pos[i];
+      started[i] = false;
+    }
+    if (all_done) return;
+    wait_step();
+    receive_all(0);
+  }
+}
+
+void RobotHardware::configure() {
+  configured_ = false;
+  active_ = false;
+  for (std::size_t b = 0; b < buses_.size(); ++b) {
+    // Only the function codes of the nodes (EMCY, TPDO1-3, SDO replies, heartbeat) reach us.
+    const CanFilter filters[] = {{0x080, 0x780, false}, {0x180, 0x780, false}, {0x280, 0x780, false},
+                                 {0x380, 0x780, false}, {0x580, 0x780, false}, {0x700, 0x780, false}};
+    if (buses_[b]->set_filters(filters) != CanStatus::kOk) {
+      throw std::runtime_error("bus '" + plan_.buses[b].name + "' (" + plan_.buses[b].interface + "): setting receive filters failed");
+    }
+    CanFrame f;
+    while (buses_[b]->receive(f, std::chrono::nanoseconds(0)) == CanStatus::kOk) {
+    }
+  }
+  // 1. NMT reset communication, wait for every boot-up message.
+  for (Node& n : nodes_) n.booted = false;
+  for (std::size_t b = 0; b < buses_.size(); ++b) {
+    if (buses_[b]->send(co::make_nmt(co::NmtCommand::kResetCommunication, 0)) != CanStatus::kOk) {
+      throw std::runtime_error("bus '" + plan_.buses[b].name + "' (" + plan_.buses[b].interface + "): NMT reset could not be sent");
+    }
+  }
+  const std::int64_t boot_deadline = now() + static_cast<std::int64_t>(plan_.boot_timeout_ms) * 1'000'000;
+  for (;;) {
+    receive_all(0);
+    bool all = true;
+    for (const Node& n : nodes_) all = all && n.booted;
+    if (all) break;
+    if (now() > boot_deadline) {
+      std::string missing;
+      for (const Node& n : nodes_) {
+        if (!n.booted) missing += (missing.empty() ? "" : "; ") + describe(n);
+      }
+      throw std::runtime_error(plan_.source + ": no boot-up message within boot_timeout_ms = " +
+                               std::to_string(plan_.boot_timeout_ms) + " ms from: " + missing);
+    }
+    wait_step();
+  }
+  // 2. Configure by SDO, 3. verify by reading everything back.
+  std::vector<std::vector<std::array<std::uint32_t, 4>>> config(nodes_.size()), verify(nodes_.size());
+  for (std::size_t i = 0; i < nodes_.size(); ++i) {
+    const Node& n = nodes_[i];
+    auto& c = config[i];
+    auto& v = verify[i];
+    auto w = [&](std::uint16_t idx, std::uint8_t sub, std::uint32_t val, std::uint32_t size) {
+      c.push_back({0, static_cast<std::uint32_t>(idx) << 8 | sub, val, size});
+    };
+    auto r = [&](std::uint16_t idx, std::uint8_t sub, std::uint32_t val, std::uint32_t size) {
+      v.push_back({1, static_cast<std::uint32_t>(idx) << 8 | sub, val, size});
+    };
+    c.push_back({1, static_cast<std::uint32_t>(pr::kDeviceType) << 8,
+                 n.joint >= 0 ? cia402::kDeviceTypeServo : pr::kDeviceTypeImu, 4});
+    w(pr::kProducerHeartbeat, 0, static_cast<std::uint32_t>(plan_.heartbeat_producer_ms), 2);
+    w(pr::kSyncOverflow, 0, pr::kSyncCounterOverflow, 1);
+    for (int t = 0; t < 3; ++t) {
+      const auto comm = static_cast<std::uint16_t>(pr::kTpdoComm + t);
+      const auto map = static_cast<std::uint16_t>(pr::kTpdoMap + t);
+      const std::uint32_t cob = co::tpdo_cob_id(t + 1, n.id);
+      w(comm, pr::kCommCobId, co::kPdoInvalid | cob, 4);
+      if (t >= n.pdos.tpdo_count) continue;
+      const co::PdoMapping& m = n.pdos.tpdo[static_cast<std::size_t>(t)];
+      w(map, 0, 0, 1);
+      for (std::uint8_t e = 0; e < m.count; ++e) w(map, static_cast<std::uint8_t>(e + 1), m.entries[e].encode(), 4);
+      w(map, 0, m.count, 1);
+      w(comm, pr::kCommTransmissionType, static_cast<std::uint32_t>(n.divider), 1);
+      w(comm, pr::kCommSyncStart, static_cast<std::uint32_t>(n.phase + 1), 1);
+      w(comm, pr::kCommCobId, cob, 4);
+      for (std::uint8_t e = 0; e < m.count; ++e) r(map, static_cast<std::uint8_t>(e + 1), m.entries[e].encode(), 4);
+      r(map, 0, m.count, 1);
+      r(comm, pr::kCommTransmissionType, static_cast<std::uint32_t>(n.divider), 1);
+      r(comm, pr::kCommSyncStart, static_cast<std::uint32_t>(n.phase + 1), 1);
+      r(comm, pr::kCommCobId, cob, 4);
+    }
+    if (n.pdos.rpdo_count > 0) {
+      const std::uint32_t cob = co::rpdo_cob_id(1, n.id);
+      const co::PdoMapping& m = n.pdos.rpdo;
+      w(pr::kRpdoComm, pr::kCommCobId, co::kPdoInvalid | cob, 4);
+      w(pr::kRpdoMap, 0, 0, 1);
+      for (std::uint8_t e = 0; e < m.count; ++e) w(pr::kRpdoMap, static_cast<std::uint8_t>(e + 1), m.entries[e].encode(), 4);
+      w(pr::kRpdoMap, 0, m.count, 1);
+      w(pr::kRpdoComm, pr::kCommTransmissionType, 1, 1);
+      w(pr::kRpdoComm, pr::kCommEventTimer, static_cast<std::uint32_t>(plan_.rpdo_timeout_ms), 2);
+      w(pr::kRpdoComm, pr::kCommCobId, cob, 4);
+      for (std::uint8_t e = 0; e < m.count; ++e) r(pr::kRpdoMap, static_cast<std::uint8_t>(e + 1), m.entries[e].encode(), 4);
+      r(pr::kRpdoMap, 0, m.count, 1);
+      r(pr::kRpdoComm, pr::kCommEventTimer, static_cast<std::uint32_t>(plan_.rpdo_timeout_ms), 2);
+      r(pr::kRpdoComm, pr::kCommCobId, cob, 4);
+    }
+    if (n.joint >= 0 && plan_.master_heartbeat_ms > 0) {
+      // The drive watches the master: no master heartbeat for the consumer time → Fault.
+      const std::uint32_t consumer = static_cast<std::uint32_t>(pr::kMasterNodeId) << 16 |
+                                     static_cast<std::uint32_t>(plan_.master_heartbeat_timeout_ms);
+      w(pr::kConsumerHeartbeat, 1, consumer, 4);
+      w(pr::kAbortConnectionOption, 0, 1, 2);
+      r(pr::kConsumerHeartbeat, 1, consumer, 4);
+      r(pr::kAbortConnectionOption, 0, 1, 2);
+    }
+    if (n.joint >= 0) {
+      w(cia402::kModesOfOperation, 0, static_cast<std::uint8_t>(cia402::kModeCyclicSyncTorque), 1);
+      w(cia402::kMaxTorque, 0, static_cast<std::uint32_t>(n.max_permille), 2);
+      r(cia402::kModesOfOperationDisplay, 0, static_cast<std::uint8_t>(cia402::kModeCyclicSyncTorque), 1);
+      r(cia402::kMaxTorque, 0, static_cast<std::uint32_t>(n.max_permille), 2);
+    }
+    r(pr::kProducerHeartbeat, 0, static_cast<std::uint32_t>(plan_.heartbeat_producer_ms), 2);
+    r(pr::kSyncOverflow, 0, pr::kSyncCounterOverflow, 1);
+  }
+  run_sdo_script(config, false);
+  run_sdo_script(verify, true);
+  configured_ = true;
+  spdlog::info("{}: {} nodes on {} buses configured and verified", plan_.source, nodes_.size(), buses_.size());
+}
+
+void RobotHardware::activate() {
+  if (!configured_) throw std::runtime_error(plan_.source + ": activate() before configure()");
+  for (std::size_t b = 0; b < buses_.size(); ++b) {
+    if (buses_[b]->send(co::make_nmt(co::NmtCommand::kStart, 0)) != CanStatus::kOk) {
+      throw std::runtime_error("bus '" + plan_.buses[b].name + "': NMT start could not be sent");
+    }
+  }
+  const std::int64_t t = now();
+  for (Node& n : nodes_) {
+    n.last_heartbeat_ns = t;
+    n.heartbeat_timed_out = false;
+    n.nmt = co::NmtState::kOperational;
+    n.misses = 0;
+    n.lost = false;
+    n.seq.set_goal(cia402::DriveSequencer::Goal::kOperationEnabled);
+  }
+  active_ = true;
+  HardwareState s = make_state();
+  const std::vector<double> zero(plan_.joints.size(), 0.0);
+  for (int c = 0; c < options_.activation_max_cycles; ++c) {
+    (void)sync();
+    wait_step();
+    (void)read(s);
+    (void)write(zero);
+    bool all = true;
+    for (std::size_t j = 0; j < plan_.joints.size(); ++j) all = all && s.drive_state[j] == cia402::State::kOperationEnabled;
+    if (all && (!plan_.imu.present || s.imu_valid)) {
+      spdlog::info("{}: all {} drives in Operation Enabled after {} cycles", plan_.source, plan_.joints.size(), c + 1);
+      return;
+    }
+  }
+  std::string bad;
+  for (std::size_t j = 0; j < plan_.joints.size(); ++j) {
+    if (s.drive_state[j] != cia402::State::kOperationEnabled) {
+      bad += (bad.empty() ? "" : "; ") + describe(nodes_[j]) + " is " + cia402::to_string(s.drive_state[j]);
+    }
+  }
+  active_ = false;
+  throw std::runtime_error(plan_.source + ": drives not in Operation Enabled after " +
+                           std::to_string(options_.activation_max_cycles) + " cycles: " + bad);
+}
+
+void RobotHardware::deactivate() {
+  if (!active_) return;
+  for (Node& n : nodes_) n.seq.set_goal(cia402::DriveSequencer::Goal::kDisabled);
+  HardwareState s = make_state();
+  const std::vector<double> zero(plan_.joints.size(), 0.0);
+  for (int c = 0; c < 50; ++c) {
+    (void)sync();
+    wait_step();
+    (void)read(s);
+    (void)write(zero);
+    bool all = true;
+    for (std::size_t j = 0; j < plan_.joints.size(); ++j) {
+      all = all && s.drive_state[j] != cia402::State::kOperationEnabled && s.drive_state[j] != cia402::State::kQuickStopActive;
+    }
+    if (all) break;
+  }
+  for (std::size_t b = 0; b < buses_.size(); ++b) {
+    (void)buses_[b]->send(co::make_nmt(co::NmtCommand::kEnterPreOperational, 0));
+  }
+  active_ = false;
+}
+
+}  // namespace comand::hal
