@@ -6,11 +6,13 @@
 #include <cmath>
 #include <cstdio>
 #include <fstream>
+#include <map>
 #include <set>
 #include <sstream>
 #include <stdexcept>
 
 #include "hal/can_frame.hpp"
+#include "hal/eds_check.hpp"
 #include "hal/protocol.hpp"
 
 namespace comand::hal {
@@ -88,6 +90,49 @@ int divider(const YAML::Node& parent, const std::string& path, const std::string
   return d;
 }
 
+// EDS/DCF files of one plan, each parsed once; paths relative to the plan's folder.
+class EdsCache {
+ public:
+  explicit EdsCache(const std::string& source) : dir_(std::filesystem::path(source).parent_path()) {}
+  std::shared_ptr<const eds::DeviceDescription> get(const YAML::Node& parent, const std::string& key,
+                                                    const std::string& path, const std::string& source) {
+    const std::string rel = get_string(parent, key, path, source);
+    const std::filesystem::path file = std::filesystem::path(rel).is_absolute() ? std::filesystem::path(rel) : dir_ / rel;
+    auto it = cache_.find(file.string());
+    if (it != cache_.end()) return it->second;
+    try {
+      auto d = std::make_shared<const eds::DeviceDescription>(eds::load(file));
+      cache_.emplace(file.string(), d);
+      return d;
+    } catch (const std::runtime_error& e) {
+      throw std::runtime_error(source + ": key '" + path + key + "' = '" + rel + "': " + e.what());
+    }
+  }
+
+ private:
+  std::filesystem::path dir_;
+  std::map<std::string, std::shared_ptr<const eds::DeviceDescription>> cache_;
+};
+
+// The node's description must fit what the profile does with it at boot.
+void check_description(const BusPlan& plan, const std::string& who, int bus, int node,
+                       const eds::DeviceDescription& d, NodeRole role) {
+  const bool fd = plan.buses[static_cast<std::size_t>(bus)].fd();
+  const protocol::PdoSet pdos = role == NodeRole::kDrive ? protocol::drive_pdos(fd) : protocol::imu_pdos(fd);
+  const std::vector<std::string> problems = check_node_description(d, pdos, role, plan.master_heartbeat_ms > 0);
+  const std::string head = plan.source + ": " + who + " (" + to_string(role) + ", bus '" +
+                           plan.buses[static_cast<std::size_t>(bus)].name + "' node " + std::to_string(node) + "): " + d.source;
+  if (!problems.empty()) {
+    std::string all;
+    for (const std::string& p : problems) all += (all.empty() ? "" : "; ") + p;
+    throw std::runtime_error(head + " does not fit the plan: " + all);
+  }
+  if (d.commissioning.node_id != 0 && d.commissioning.node_id != node) {
+    throw std::runtime_error(head + ": the DCF is for node " + std::to_string(d.commissioning.node_id) +
+                             " ([DeviceComissioning] NodeID), the plan puts it at node " + std::to_string(node));
+  }
+}
+
 }  // namespace
 
 int BusPlan::bus_index(const std::string& name) const noexcept {
@@ -126,6 +171,12 @@ BusPlan parse_bus_plan(const std::string& yaml_text, const std::string& source) 
   }
   plan.tpdo_miss_limit = get_int(root, "tpdo_miss_limit", "", source, 1, 1000, &d.tpdo_miss_limit);
   plan.sdo_timeout_ms = get_int(root, "sdo_timeout_ms", "", source, 1, 10000, &d.sdo_timeout_ms);
+  plan.sdo_retries = get_int(root, "sdo_retries", "", source, 0, 10, &d.sdo_retries);
+  EdsCache eds_files(source);
+  const std::shared_ptr<const eds::DeviceDescription> drive_eds =
+      root["drive_eds"].IsDefined() ? eds_files.get(root, "drive_eds", "", source) : eds::generic_drive();
+  const std::shared_ptr<const eds::DeviceDescription> imu_eds =
+      root["imu_eds"].IsDefined() ? eds_files.get(root, "imu_eds", "", source) : eds::generic_imu();
   plan.boot_timeout_ms = get_int(root, "boot_timeout_ms", "", source, 1, 60000, &d.boot_timeout_ms);
 
   const YAML::Node buses = root["buses"];
@@ -175,6 +226,9 @@ BusPlan parse_bus_plan(const std::string& yaml_text, const std::string& source) 
     const double max_default = c.scaling.rated_torque_nm;
     c.max_torque_nm = get_double(j, "max_torque_nm", path, source, 0.0, 32.0 * c.scaling.rated_torque_nm, &max_default);
     c.rate_divider = divider(j, path, source);
+    c.eds = j["eds"].IsDefined() ? eds_files.get(j, "eds", path, source) : drive_eds;
+    c.sdo_timeout_ms = get_int(j, "sdo_timeout_ms", path, source, 1, 10000, &plan.sdo_timeout_ms);
+    c.sdo_retries = get_int(j, "sdo_retries", path, source, 0, 10, &plan.sdo_retries);
     plan.joints.push_back(c);
   }
 
@@ -191,6 +245,16 @@ BusPlan parse_bus_plan(const std::string& yaml_text, const std::string& source) 
       fail(source, path + "node", std::to_string(plan.imu.node), "a node id not used by another node on bus " + bus);
     }
     plan.imu.rate_divider = divider(imu, path, source);
+    plan.imu.eds = imu["eds"].IsDefined() ? eds_files.get(imu, "eds", path, source) : imu_eds;
+    plan.imu.sdo_timeout_ms = get_int(imu, "sdo_timeout_ms", path, source, 1, 10000, &plan.sdo_timeout_ms);
+    plan.imu.sdo_retries = get_int(imu, "sdo_retries", path, source, 0, 10, &plan.sdo_retries);
+  }
+  for (std::size_t i = 0; i < plan.joints.size(); ++i) {
+    const JointConfig& c = plan.joints[i];
+    check_description(plan, "joints[" + std::to_string(i) + "] " + c.name, c.bus, c.node, *c.eds, NodeRole::kDrive);
+  }
+  if (plan.imu.present) {
+    check_description(plan, "imu " + plan.imu.name, plan.imu.bus, plan.imu.node, *plan.imu.eds, NodeRole::kImu);
   }
   plan_phases(plan);
   return plan;

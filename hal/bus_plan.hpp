@@ -6,10 +6,12 @@
 
 #include <cstdint>
 #include <filesystem>
+#include <memory>
 #include <string>
 #include <vector>
 
 #include "hal/cia402.hpp"
+#include "hal/eds.hpp"
 
 namespace comand::hal {
 
@@ -29,6 +31,11 @@ struct JointConfig {
   double max_torque_nm = 0.0;  // written to 0x6072 (joint side)
   int rate_divider = 1;        // TPDO/RPDO every n-th SYNC (CANopen transmission type n)
   int phase = 0;               // SYNC slot 0..n-1 assigned by plan_phases()
+  // Device description (EDS or DCF, key 'eds'; default: the plan's drive_eds, else the built-in
+  // generic CiA 402 drive). Never null after parsing.
+  std::shared_ptr<const eds::DeviceDescription> eds;
+  int sdo_timeout_ms = 50;     // per node (key sdo_timeout_ms, default: the plan's)
+  int sdo_retries = 2;         // SDO requests repeated after a timeout (default: the plan's)
 };
 
 struct ImuConfig {
@@ -38,6 +45,9 @@ struct ImuConfig {
   std::uint8_t node = 0;
   int rate_divider = 1;
   int phase = 0;
+  std::shared_ptr<const eds::DeviceDescription> eds;  // default: the built-in generic IMU
+  int sdo_timeout_ms = 50;
+  int sdo_retries = 2;
 };
 
 struct BusPlan {
@@ -52,7 +62,8 @@ struct BusPlan {
   int master_heartbeat_ms = 0;
   int master_heartbeat_timeout_ms = 0;
   int tpdo_miss_limit = 5;            // consecutive missed TPDO deadlines before the node is lost
-  int sdo_timeout_ms = 50;
+  int sdo_timeout_ms = 50;            // default of every node's SDO timeout
+  int sdo_retries = 2;                // default of every node's SDO retries after a timeout
   int boot_timeout_ms = 2000;         // NMT reset to boot-up message
   std::vector<BusConfig> buses;
   std::vector<JointConfig> joints;
@@ -61,7 +72,9 @@ struct BusPlan {
   [[nodiscard]] int bus_index(const std::string& name) const noexcept;
 };
 
-// Parse a plan from YAML text; `source` names it in error messages. Assigns phases.
+// Parse a plan from YAML text; `source` names it in error messages (and EDS paths are relative to
+// its folder). Loads every node's EDS/DCF and checks it offers what the plan needs
+// (check_node_description). Assigns phases.
 [[nodiscard]] BusPlan parse_bus_plan(const std::string& yaml_text, const std::string& source);
 [[nodiscard]] BusPlan load_bus_plan(const std::filesystem::path& file);
 

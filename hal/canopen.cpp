@@ -251,25 +251,40 @@ const char* sdo_abort_text(std::uint32_t code) noexcept {
 }
 
 CanFrame make_sdo(std::uint8_t node, const SdoMessage& m, bool abort_to_server) noexcept {
-  const bool to_server = m.kind == SdoMessage::Kind::kDownloadRequest ||
-                         m.kind == SdoMessage::Kind::kUploadRequest ||
-                         (m.kind == SdoMessage::Kind::kAbort && abort_to_server);
+  using K = SdoMessage::Kind;
+  const bool to_server = m.to_server() || (m.kind == K::kAbort && abort_to_server);
   CanFrame f = classic(to_server ? sdo_rx_cob_id(node) : sdo_tx_cob_id(node), 8);
+  if (m.kind == K::kDownloadSegment || m.kind == K::kUploadSegment) {
+    const std::uint8_t len = m.segment_len > 7 ? 7 : m.segment_len;
+    const std::uint8_t cs = m.kind == K::kDownloadSegment ? 0x00 : 0x00;  // ccs 0 / scs 0
+    f.data[0] = static_cast<std::uint8_t>(cs | (m.toggle ? 0x10 : 0) | ((7 - len) << 1) | (m.last ? 1 : 0));
+    std::memcpy(&f.data[1], m.segment.data(), len);  // unused bytes stay zero
+    return f;
+  }
+  if (m.kind == K::kDownloadSegmentAck || m.kind == K::kUploadSegmentRequest) {
+    f.data[0] = static_cast<std::uint8_t>((m.kind == K::kDownloadSegmentAck ? 0x20 : 0x60) | (m.toggle ? 0x10 : 0));
+    return f;
+  }
   const std::uint8_t size = (m.size >= 1 && m.size <= 4) ? m.size : 4;
   const auto n_bits = static_cast<std::uint8_t>((4 - size) << 2);
   switch (m.kind) {
-    case SdoMessage::Kind::kDownloadRequest: f.data[0] = static_cast<std::uint8_t>(0x23 | n_bits); break;
-    case SdoMessage::Kind::kDownloadAck: f.data[0] = 0x60; break;
-    case SdoMessage::Kind::kUploadRequest: f.data[0] = 0x40; break;
-    case SdoMessage::Kind::kUploadResponse: f.data[0] = static_cast<std::uint8_t>(0x43 | n_bits); break;
-    case SdoMessage::Kind::kAbort: f.data[0] = 0x80; break;
+    case K::kDownloadRequest: f.data[0] = static_cast<std::uint8_t>(0x23 | n_bits); break;
+    case K::kDownloadAck: f.data[0] = 0x60; break;
+    case K::kUploadRequest: f.data[0] = 0x40; break;
+    case K::kUploadResponse: f.data[0] = static_cast<std::uint8_t>(0x43 | n_bits); break;
+    case K::kAbort: f.data[0] = 0x80; break;
+    case K::kInitiateDownloadSegmented: f.data[0] = m.size_known ? 0x21 : 0x20; break;
+    case K::kInitiateUploadSegmented: f.data[0] = m.size_known ? 0x41 : 0x40; break;
+    default: break;
   }
   write_le(f.data, 1, 2, m.index);
   f.data[3] = m.subindex;
   std::uint32_t v = m.value;
-  if (m.kind == SdoMessage::Kind::kDownloadRequest || m.kind == SdoMessage::Kind::kUploadResponse) {
+  if (m.kind == K::kDownloadRequest || m.kind == K::kUploadResponse) {
     if (size < 4) v &= (1U << (8 * size)) - 1U;  // unused bytes are zero
-  } else if (m.kind != SdoMessage::Kind::kAbort) {
+  } else if (m.kind == K::kInitiateDownloadSegmented || m.kind == K::kInitiateUploadSegmented) {
+    if (!m.size_known) v = 0;
+  } else if (m.kind != K::kAbort) {
     v = 0;
   }
   write_le(f.data, 4, 4, v);
@@ -277,11 +292,29 @@ CanFrame make_sdo(std::uint8_t node, const SdoMessage& m, bool abort_to_server) 
 }
 
 Parse parse_sdo(const CanFrame& f, std::uint8_t node, bool to_server, SdoMessage& m) noexcept {
+  using K = SdoMessage::Kind;
   const std::uint32_t id = to_server ? sdo_rx_cob_id(node) : sdo_tx_cob_id(node);
   if (f.id != id || f.is_extended() || (f.flags & CanFrame::kRemote) != 0) return Parse::kWrongId;
   if (f.is_fd() || f.len != 8) return Parse::kBadLength;
   const std::uint8_t b0 = f.data[0];
   const std::uint8_t cs = b0 >> 5;
+  m = SdoMessage{};
+  // Segments carry no multiplexer: bytes 1..7 are data.
+  const bool segment = (to_server && cs == 0) || (!to_server && cs == 0);
+  if (segment) {
+    m.kind = to_server ? K::kDownloadSegment : K::kUploadSegment;
+    m.toggle = (b0 & 0x10) != 0;
+    m.last = (b0 & 0x01) != 0;
+    m.segment_len = static_cast<std::uint8_t>(7 - ((b0 >> 1) & 0x07));
+    std::memcpy(m.segment.data(), &f.data[1], 7);
+    return Parse::kOk;
+  }
+  if ((to_server && cs == 3) || (!to_server && cs == 1)) {
+    if ((b0 & 0x0F) != 0) return Parse::kBadValue;  // reserved bits must be zero
+    m.kind = to_server ? K::kUploadSegmentRequest : K::kDownloadSegmentAck;
+    m.toggle = (b0 & 0x10) != 0;
+    return Parse::kOk;
+  }
   m.index = static_cast<std::uint16_t>(read_le(f.data, 1, 2));
   m.subindex = f.data[3];
   m.value = read_le(f.data, 4, 4);
@@ -290,39 +323,51 @@ Parse parse_sdo(const CanFrame& f, std::uint8_t node, bool to_server, SdoMessage
   const bool size_given = (b0 & 0x01) != 0;
   const std::uint8_t n = (b0 >> 2) & 0x03;
   if (cs == 4) {
-    m.kind = SdoMessage::Kind::kAbort;
+    m.kind = K::kAbort;
     return Parse::kOk;
   }
   if (to_server) {
     if (cs == 1) {
-      if (!expedited) return Parse::kUnsupported;  // segmented download
-      m.kind = SdoMessage::Kind::kDownloadRequest;
+      if (!expedited) {
+        if ((b0 & 0x0C) != 0) return Parse::kBadValue;  // n only with e = 1
+        m.kind = K::kInitiateDownloadSegmented;
+        m.size_known = size_given;
+        if (!size_given) m.value = 0;
+        return Parse::kOk;
+      }
+      m.kind = K::kDownloadRequest;
       m.size = size_given ? static_cast<std::uint8_t>(4 - n) : 0;
       if (m.size != 0 && m.size < 4) m.value &= (1U << (8 * m.size)) - 1U;
       return Parse::kOk;
     }
     if (cs == 2) {
       if ((b0 & 0x1F) != 0) return Parse::kBadValue;  // reserved bits must be zero
-      m.kind = SdoMessage::Kind::kUploadRequest;
+      m.kind = K::kUploadRequest;
       m.value = 0;
       return Parse::kOk;
     }
-    return cs == 0 || cs == 3 || cs == 5 || cs == 6 ? Parse::kUnsupported : Parse::kBadValue;
+    return cs == 5 || cs == 6 ? Parse::kUnsupported : Parse::kBadValue;
   }
   if (cs == 3) {
     if ((b0 & 0x1F) != 0) return Parse::kBadValue;
-    m.kind = SdoMessage::Kind::kDownloadAck;
+    m.kind = K::kDownloadAck;
     m.value = 0;
     return Parse::kOk;
   }
   if (cs == 2) {
-    if (!expedited) return Parse::kUnsupported;  // segmented upload
-    m.kind = SdoMessage::Kind::kUploadResponse;
+    if (!expedited) {
+      if ((b0 & 0x0C) != 0) return Parse::kBadValue;
+      m.kind = K::kInitiateUploadSegmented;
+      m.size_known = size_given;
+      if (!size_given) m.value = 0;
+      return Parse::kOk;
+    }
+    m.kind = K::kUploadResponse;
     m.size = size_given ? static_cast<std::uint8_t>(4 - n) : 0;
     if (m.size != 0 && m.size < 4) m.value &= (1U << (8 * m.size)) - 1U;
     return Parse::kOk;
   }
-  return cs == 0 || cs == 1 || cs == 5 || cs == 6 ? Parse::kUnsupported : Parse::kBadValue;
+  return cs == 5 || cs == 6 ? Parse::kUnsupported : Parse::kBadValue;
 }
 
 const char* to_string(SdoClient::Status s) noexcept {
@@ -338,11 +383,19 @@ const char* to_string(SdoClient::Status s) noexcept {
   return "?";
 }
 
+void SdoClient::abort(std::uint32_t code, Status s) noexcept {
+  abort_code_ = code;
+  (void)transport_->send(make_sdo(node_, {SdoMessage::Kind::kAbort, index_, sub_, 0, abort_code_}, true));
+  status_ = s;
+}
+
 SdoClient::Status SdoClient::start_download(std::uint16_t index, std::uint8_t sub,
                                             std::uint32_t value, std::uint8_t size,
                                             std::int64_t now_ns) noexcept {
   if (status_ == Status::kBusy || transport_ == nullptr) return Status::kBusy;
   upload_ = false;
+  segmented_ = false;
+  segments_ = 0;
   index_ = index;
   sub_ = sub;
   size_ = size;
@@ -354,14 +407,42 @@ SdoClient::Status SdoClient::start_download(std::uint16_t index, std::uint8_t su
   return status_ = Status::kBusy;
 }
 
-SdoClient::Status SdoClient::start_upload(std::uint16_t index, std::uint8_t sub,
-                                          std::int64_t now_ns) noexcept {
+SdoClient::Status SdoClient::start_download_data(std::uint16_t index, std::uint8_t sub,
+                                                 std::span<const std::uint8_t> data, std::int64_t now_ns) noexcept {
   if (status_ == Status::kBusy || transport_ == nullptr) return Status::kBusy;
-  upload_ = true;
+  if (data.size() <= 4) {
+    return start_download(index, sub, read_le(data, 0, data.size()), static_cast<std::uint8_t>(data.size()), now_ns);
+  }
+  if (data.size() > kMaxData) return status_ = Status::kProtocolError;
+  upload_ = false;
+  segmented_ = true;
+  segments_ = 0;
   index_ = index;
   sub_ = sub;
   size_ = 0;
   value_ = 0;
+  abort_code_ = 0;
+  std::memcpy(buf_.data(), data.data(), data.size());
+  len_ = data.size();
+  sent_ = 0;
+  toggle_ = false;
+  SdoMessage m{SdoMessage::Kind::kInitiateDownloadSegmented, index, sub, 0, static_cast<std::uint32_t>(data.size())};
+  if (transport_->send(make_sdo(node_, m)) != CanStatus::kOk) return status_ = Status::kSendFailed;
+  deadline_ns_ = now_ns + timeout_ns_;
+  return status_ = Status::kBusy;
+}
+
+SdoClient::Status SdoClient::start_upload(std::uint16_t index, std::uint8_t sub,
+                                          std::int64_t now_ns) noexcept {
+  if (status_ == Status::kBusy || transport_ == nullptr) return Status::kBusy;
+  upload_ = true;
+  segmented_ = false;
+  segments_ = 0;
+  index_ = index;
+  sub_ = sub;
+  size_ = 0;
+  value_ = 0;
+  len_ = 0;
   abort_code_ = 0;
   const CanFrame f = make_sdo(node_, {SdoMessage::Kind::kUploadRequest, index, sub, 0, 0});
   if (transport_->send(f) != CanStatus::kOk) return status_ = Status::kSendFailed;
@@ -369,51 +450,126 @@ SdoClient::Status SdoClient::start_upload(std::uint16_t index, std::uint8_t sub,
   return status_ = Status::kBusy;
 }
 
+bool SdoClient::send_next_segment() noexcept {
+  SdoMessage m;
+  m.kind = SdoMessage::Kind::kDownloadSegment;
+  m.toggle = toggle_;
+  const std::size_t left = len_ - sent_;
+  m.segment_len = static_cast<std::uint8_t>(left > 7 ? 7 : left);
+  std::memcpy(m.segment.data(), buf_.data() + sent_, m.segment_len);
+  m.last = left <= 7;
+  sent_ += m.segment_len;
+  ++segments_;
+  return transport_->send(make_sdo(node_, m)) == CanStatus::kOk;
+}
+
 bool SdoClient::on_frame(const CanFrame& f) noexcept {
+  using K = SdoMessage::Kind;
   if (f.id != sdo_tx_cob_id(node_)) return false;
   if (status_ != Status::kBusy) return true;  // late reply to a finished transfer: ignore
   SdoMessage m;
   const Parse p = parse_sdo(f, node_, false, m);
-  auto protocol_error = [&] {
-    abort_code_ = sdo_abort::kBadCommand;
-    (void)transport_->send(make_sdo(node_, {SdoMessage::Kind::kAbort, index_, sub_, 0, abort_code_}, true));
-    status_ = Status::kProtocolError;
-  };
   if (p != Parse::kOk) {
-    protocol_error();
+    abort(sdo_abort::kBadCommand, Status::kProtocolError);
     return true;
   }
-  if (m.index != index_ || m.subindex != sub_) return true;  // stale reply to an earlier request
+  const bool has_mux = m.kind != K::kUploadSegment && m.kind != K::kDownloadSegmentAck;
+  if (has_mux && (m.index != index_ || m.subindex != sub_)) return true;  // stale reply to an earlier request
+  progress_ = true;  // poll() re-arms the timeout: it bounds each request/segment, not the transfer
   switch (m.kind) {
-    case SdoMessage::Kind::kAbort:
+    case K::kAbort:
       abort_code_ = m.value;
       status_ = Status::kAborted;
-      break;
-    case SdoMessage::Kind::kDownloadAck:
-      if (upload_) protocol_error(); else status_ = Status::kDone;
-      break;
-    case SdoMessage::Kind::kUploadResponse:
-      if (!upload_) {
-        protocol_error();
+      return true;
+    case K::kDownloadAck:
+      if (upload_) {
+        abort(sdo_abort::kBadCommand, Status::kProtocolError);
+      } else if (!segmented_) {
+        status_ = Status::kDone;
+      } else if (!send_next_segment()) {
+        status_ = Status::kSendFailed;
+      }
+      return true;
+    case K::kDownloadSegmentAck:
+      if (upload_ || !segmented_ || sent_ == 0) {
+        abort(sdo_abort::kBadCommand, Status::kProtocolError);
+      } else if (m.toggle != toggle_) {
+        abort(sdo_abort::kToggleBit, Status::kProtocolError);
+      } else if (sent_ >= len_) {
+        status_ = Status::kDone;
+      } else {
+        toggle_ = !toggle_;
+        if (!send_next_segment()) status_ = Status::kSendFailed;
+      }
+      return true;
+    case K::kUploadResponse:
+      if (!upload_ || segmented_) {
+        abort(sdo_abort::kBadCommand, Status::kProtocolError);
       } else {
         value_ = m.value;
         size_ = m.size;
+        len_ = m.size == 0 ? 4 : m.size;
+        write_le(buf_, 0, len_, value_);
         status_ = Status::kDone;
       }
-      break;
+      return true;
+    case K::kInitiateUploadSegmented: {
+      if (!upload_ || segmented_) {
+        abort(sdo_abort::kBadCommand, Status::kProtocolError);
+        return true;
+      }
+      if (m.size_known && m.value > kMaxData) {
+        abort(sdo_abort::kOutOfMemory, Status::kAborted);
+        return true;
+      }
+      segmented_ = true;
+      toggle_ = false;
+      len_ = 0;
+      SdoMessage r;
+      r.kind = K::kUploadSegmentRequest;
+      r.toggle = toggle_;
+      if (transport_->send(make_sdo(node_, r)) != CanStatus::kOk) status_ = Status::kSendFailed;
+      return true;
+    }
+    case K::kUploadSegment: {
+      if (!upload_ || !segmented_) {
+        abort(sdo_abort::kBadCommand, Status::kProtocolError);
+        return true;
+      }
+      if (m.toggle != toggle_) {
+        abort(sdo_abort::kToggleBit, Status::kProtocolError);
+        return true;
+      }
+      if (len_ + m.segment_len > kMaxData) {
+        abort(sdo_abort::kOutOfMemory, Status::kAborted);
+        return true;
+      }
+      std::memcpy(buf_.data() + len_, m.segment.data(), m.segment_len);
+      len_ += m.segment_len;
+      ++segments_;
+      if (m.last) {
+        value_ = read_le(buf_, 0, len_ < 4 ? len_ : 4);
+        size_ = static_cast<std::uint8_t>(len_ < 4 ? len_ : 4);
+        status_ = Status::kDone;
+        return true;
+      }
+      toggle_ = !toggle_;
+      SdoMessage r;
+      r.kind = K::kUploadSegmentRequest;
+      r.toggle = toggle_;
+      if (transport_->send(make_sdo(node_, r)) != CanStatus::kOk) status_ = Status::kSendFailed;
+      return true;
+    }
     default:
-      protocol_error();
-      break;
+      abort(sdo_abort::kBadCommand, Status::kProtocolError);
+      return true;
   }
-  return true;
 }
 
 SdoClient::Status SdoClient::poll(std::int64_t now_ns) noexcept {
-  if (status_ == Status::kBusy && now_ns >= deadline_ns_) {
-    abort_code_ = sdo_abort::kTimeout;
-    (void)transport_->send(make_sdo(node_, {SdoMessage::Kind::kAbort, index_, sub_, 0, abort_code_}, true));
-    status_ = Status::kTimeout;
-  }
+  if (status_ == Status::kBusy && progress_) deadline_ns_ = now_ns + timeout_ns_;
+  progress_ = false;
+  if (status_ == Status::kBusy && now_ns >= deadline_ns_) abort(sdo_abort::kTimeout, Status::kTimeout);
   return status_;
 }
 

@@ -76,10 +76,11 @@ struct Emcy {
 // fit); returns the characters written. Real-time safe.
 std::size_t format_emcy(const Emcy& e, std::span<char> out) noexcept;
 
-// ---- SDO (expedited only: at most 4 data bytes)
+// ---- SDO: expedited (at most 4 data bytes) and segmented (up to SdoClient::kMaxData bytes)
 namespace sdo_abort {
 inline constexpr std::uint32_t kToggleBit = 0x05030000;
 inline constexpr std::uint32_t kTimeout = 0x05040000;
+inline constexpr std::uint32_t kOutOfMemory = 0x05040005;
 inline constexpr std::uint32_t kBadCommand = 0x05040001;
 inline constexpr std::uint32_t kUnsupportedAccess = 0x06010000;
 inline constexpr std::uint32_t kWriteOnly = 0x06010001;
@@ -102,26 +103,45 @@ struct SdoMessage {
     kUploadRequest,     // client -> server
     kUploadResponse,    // server -> client, expedited
     kAbort,             // either direction
+    kInitiateDownloadSegmented,  // client -> server; value = total size (size_known)
+    kInitiateUploadSegmented,    // server -> client; value = total size (size_known)
+    kDownloadSegment,   // client -> server: toggle, last, segment[0..segment_len)
+    kDownloadSegmentAck,  // server -> client: toggle
+    kUploadSegmentRequest,  // client -> server: toggle
+    kUploadSegment,     // server -> client: toggle, last, segment[0..segment_len)
   };
   Kind kind = Kind::kAbort;
   std::uint16_t index = 0;
   std::uint8_t subindex = 0;
   std::uint8_t size = 0;      // data bytes for expedited transfers (1..4), 0 if unspecified
-  std::uint32_t value = 0;    // data, or the abort code
+  std::uint32_t value = 0;    // data, or the abort code, or the segmented transfer's size
+  bool size_known = true;     // initiate segmented: the size field is valid (bit s)
+  bool toggle = false;        // segments and their acks
+  bool last = false;          // segment: no more segments follow (bit c)
+  std::uint8_t segment_len = 0;
+  std::array<std::uint8_t, 7> segment{};
+  [[nodiscard]] bool to_server() const noexcept {
+    return kind == Kind::kDownloadRequest || kind == Kind::kUploadRequest ||
+           kind == Kind::kInitiateDownloadSegmented || kind == Kind::kDownloadSegment ||
+           kind == Kind::kUploadSegmentRequest;
+  }
 };
 // Encode a message on the COB-ID for its direction (requests to 0x600+node, replies to 0x580+node;
 // an abort goes to the server if abort_to_server, else to the client).
 [[nodiscard]] CanFrame make_sdo(std::uint8_t node, const SdoMessage& m,
                                 bool abort_to_server = false) noexcept;
-// Decode. to_server selects which COB-ID is expected (0x600+node if true). Segmented and block
-// transfers parse as kUnsupported.
+// Decode. to_server selects which COB-ID is expected (0x600+node if true). Block transfers parse
+// as kUnsupported.
 [[nodiscard]] Parse parse_sdo(const CanFrame& f, std::uint8_t node, bool to_server,
                               SdoMessage& m) noexcept;
 
-// Expedited SDO client for one server node. Drive it with on_frame() for every received frame and
-// poll() each cycle; a missing reply after timeout_ns aborts with 0x05040000. Real-time safe.
+// SDO client for one server node: expedited, and segmented when the data does not fit 4 bytes
+// (upload: the server decides; download: start_download_data with more than 4 bytes). Drive it with
+// on_frame() for every received frame and poll() each cycle; a missing reply after timeout_ns
+// (per request/segment) aborts with 0x05040000, a toggle error with 0x05030000. Real-time safe.
 class SdoClient {
  public:
+  static constexpr std::size_t kMaxData = 256;  // bytes of one segmented transfer
   enum class Status : std::uint8_t { kIdle, kBusy, kDone, kAborted, kTimeout, kProtocolError, kSendFailed };
 
   SdoClient() = default;
@@ -131,6 +151,9 @@ class SdoClient {
   [[nodiscard]] Status start_download(std::uint16_t index, std::uint8_t sub, std::uint32_t value,
                                       std::uint8_t size, std::int64_t now_ns) noexcept;
   [[nodiscard]] Status start_upload(std::uint16_t index, std::uint8_t sub, std::int64_t now_ns) noexcept;
+  // Download of any length up to kMaxData (expedited up to 4 bytes, segmented above).
+  [[nodiscard]] Status start_download_data(std::uint16_t index, std::uint8_t sub, std::span<const std::uint8_t> data,
+                                           std::int64_t now_ns) noexcept;
   // True if the frame was this server's SDO reply (consumed).
   bool on_frame(const CanFrame& f) noexcept;
   Status poll(std::int64_t now_ns) noexcept;
@@ -138,6 +161,10 @@ class SdoClient {
   [[nodiscard]] Status status() const noexcept { return status_; }
   [[nodiscard]] std::uint32_t value() const noexcept { return value_; }        // upload result
   [[nodiscard]] std::uint8_t value_size() const noexcept { return size_; }     // bytes, 0 = unspecified
+  // Upload result as bytes (expedited: the value's bytes; segmented: everything received, at most
+  // kMaxData; a longer object aborts with 0x05040005 out of memory).
+  [[nodiscard]] std::span<const std::uint8_t> data() const noexcept { return {buf_.data(), len_}; }
+  [[nodiscard]] std::uint32_t segments() const noexcept { return segments_; }  // of the last transfer
   [[nodiscard]] std::uint32_t abort_code() const noexcept { return abort_code_; }
   [[nodiscard]] std::uint8_t node() const noexcept { return node_; }
 
@@ -153,6 +180,15 @@ class SdoClient {
   std::uint32_t value_ = 0;
   std::uint32_t abort_code_ = 0;
   Status status_ = Status::kIdle;
+  bool segmented_ = false;
+  bool toggle_ = false;
+  bool progress_ = false;
+  std::size_t len_ = 0;    // upload: bytes received; download: bytes to send
+  std::size_t sent_ = 0;   // download: bytes sent
+  std::uint32_t segments_ = 0;
+  std::array<std::uint8_t, kMaxData> buf_{};
+  bool send_next_segment() noexcept;
+  void abort(std::uint32_t code, Status s) noexcept;
 };
 [[nodiscard]] const char* to_string(SdoClient::Status s) noexcept;
 

@@ -69,7 +69,6 @@ RobotHardware::RobotHardware(BusPlan plan, std::vector<CanTransport*> buses, Rob
 
   by_id_.assign(buses_.size(), {});
   for (auto& t : by_id_) t.fill(-1);
-  const std::int64_t sdo_timeout_ns = static_cast<std::int64_t>(plan_.sdo_timeout_ms) * 1'000'000;
   nodes_.reserve(plan_.joints.size() + 1);
   for (std::size_t j = 0; j < plan_.joints.size(); ++j) {
     const JointConfig& c = plan_.joints[j];
@@ -82,7 +81,9 @@ RobotHardware::RobotHardware(BusPlan plan, std::vector<CanTransport*> buses, Rob
     n.pdos = pr::drive_pdos(plan_.buses[static_cast<std::size_t>(c.bus)].fd());
     n.scaling = c.scaling;
     n.max_permille = static_cast<std::int16_t>(std::min(32767.0, c.max_torque_nm / c.scaling.rated_torque_nm * 1000.0));
-    n.sdo = co::SdoClient(*buses_[static_cast<std::size_t>(c.bus)], c.node, sdo_timeout_ns);
+    n.sdo = co::SdoClient(*buses_[static_cast<std::size_t>(c.bus)], c.node, static_cast<std::int64_t>(c.sdo_timeout_ms) * 1'000'000);
+    n.sdo_retries = c.sdo_retries;
+    n.eds = c.eds != nullptr ? c.eds : eds::generic_drive();
     nodes_.push_back(n);
   }
   if (plan_.imu.present) {
@@ -93,7 +94,9 @@ RobotHardware::RobotHardware(BusPlan plan, std::vector<CanTransport*> buses, Rob
     n.divider = plan_.imu.rate_divider;
     n.phase = plan_.imu.phase;
     n.pdos = pr::imu_pdos(plan_.buses[static_cast<std::size_t>(n.bus)].fd());
-    n.sdo = co::SdoClient(*buses_[static_cast<std::size_t>(n.bus)], n.id, sdo_timeout_ns);
+    n.sdo = co::SdoClient(*buses_[static_cast<std::size_t>(n.bus)], n.id, static_cast<std::int64_t>(plan_.imu.sdo_timeout_ms) * 1'000'000);
+    n.sdo_retries = plan_.imu.sdo_retries;
+    n.eds = plan_.imu.eds != nullptr ? plan_.imu.eds : eds::generic_imu();
     imu_index_ = static_cast<int>(nodes_.size());
     nodes_.push_back(n);
   }
@@ -125,6 +128,12 @@ std::string RobotHardware::describe(const Node& n) const {
                                        : "IMU " + plan_.imu.name;
   return "bus '" + plan_.buses[static_cast<std::size_t>(n.bus)].name + "' (" +
          plan_.buses[static_cast<std::size_t>(n.bus)].interface + ") node " + std::to_string(n.id) + " (" + who + ")";
+}
+
+std::string RobotHardware::device_name(int joint) const {
+  if (joint == kImuJoint) return imu_index_ >= 0 ? nodes_[static_cast<std::size_t>(imu_index_)].device_name : std::string();
+  if (joint < 0 || static_cast<std::size_t>(joint) >= plan_.joints.size()) return {};
+  return nodes_[static_cast<std::size_t>(joint)].device_name;
 }
 
 co::Emcy RobotHardware::last_emcy(int joint) const noexcept {

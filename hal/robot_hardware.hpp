@@ -1,6 +1,7 @@
 #pragma once
 // RobotHardware: the CANopen master over the buses of a bus plan (ros2_control-style lifecycle).
-//   configure()  boot every node (NMT reset, boot-up), configure heartbeats, SYNC counter, PDO
+//   configure()  boot every node (NMT reset, boot-up), check its device type by profile and its
+//                identity (0x1018) against its EDS/DCF, configure heartbeats, SYNC counter, PDO
 //                mappings and CiA 402 mode 10 by SDO, then read everything back (throws on error)
 //   activate()   NMT start, SYNC, drives to Operation Enabled via controlword (throws on error)
 //   cycle        sync() -> [drives sample and answer] -> read() -> controller -> write()
@@ -11,6 +12,7 @@
 #include <array>
 #include <cstdint>
 #include <functional>
+#include <memory>
 #include <span>
 #include <string>
 #include <vector>
@@ -19,6 +21,7 @@
 #include "hal/can_transport.hpp"
 #include "hal/canopen.hpp"
 #include "hal/cia402.hpp"
+#include "hal/eds.hpp"
 #include "hal/protocol.hpp"
 
 namespace comand::hal {
@@ -147,6 +150,8 @@ class RobotHardware {
   [[nodiscard]] const std::vector<BusLoad>& bus_loads() const noexcept { return loads_; }
   [[nodiscard]] bool active() const noexcept { return active_; }
   [[nodiscard]] std::uint64_t cycle() const noexcept { return cycle_; }
+  // Manufacturer device name (0x1008) a joint's node (kImuJoint: the IMU) reported at boot.
+  [[nodiscard]] std::string device_name(int joint) const;
   // Last EMCY of a joint (kImuJoint for the IMU), for the supervisor's text (emcy_code_text()).
   [[nodiscard]] canopen::Emcy last_emcy(int joint) const noexcept;
 
@@ -179,6 +184,19 @@ class RobotHardware {
     std::array<std::int16_t, 10> imu_raw{};
     std::uint64_t malformed_last_cycle = 0;
     canopen::SdoClient sdo;
+    int sdo_retries = 0;
+    std::shared_ptr<const eds::DeviceDescription> eds;
+    std::string device_name;  // 0x1008 as read at boot (empty if the EDS has none)
+  };
+  // One SDO transfer of the boot script. kCheck compares (value & mask) and names `what`.
+  struct SdoStep {
+    enum class Op : std::uint8_t { kWrite, kVerify, kCheck, kReadString } op = Op::kWrite;
+    std::uint16_t index = 0;
+    std::uint8_t sub = 0;
+    std::uint32_t value = 0;
+    std::uint8_t size = 0;
+    std::uint32_t mask = 0xFFFFFFFFU;
+    std::string what;  // kCheck: e.g. "identity 0x1018:02 (product code) from EDS x.eds"
   };
 
   std::int64_t now() const noexcept;
@@ -191,7 +209,8 @@ class RobotHardware {
   [[nodiscard]] bool active_in_cycle(const Node& n) const noexcept;
   [[nodiscard]] bool cycle_complete() const noexcept;
   void receive_all(std::int64_t wait_ns) noexcept;
-  void run_sdo_script(const std::vector<std::vector<std::array<std::uint32_t, 4>>>& scripts, bool verify);
+  void run_sdo_script(const std::vector<std::vector<SdoStep>>& scripts);
+  void add_identity_checks(const Node& n, std::vector<SdoStep>& steps) const;
   [[nodiscard]] std::string describe(const Node& n) const;
 
   BusPlan plan_;

@@ -15,11 +15,12 @@ namespace co = canopen;
 namespace pr = protocol;
 // ---------------------------------------------------------------- configuration
 
-void RobotHardware::run_sdo_script(const std::vector<std::vector<std::array<std::uint32_t, 4>>>& scripts,
-                                   bool verify) {
-  // Step: {op (0 write, 1 read and compare), index << 8 | sub, value, size}. All nodes in parallel.
+void RobotHardware::run_sdo_script(const std::vector<std::vector<SdoStep>>& scripts) {
+  // All nodes in parallel, one transfer per node at a time; a timed-out transfer is repeated up
+  // to the node's sdo_retries times.
   std::vector<std::size_t> pos(nodes_.size(), 0);
   std::vector<bool> started(nodes_.size(), false);
+  std::vector<int> retries(nodes_.size(), 0);
   for (;;) {
     bool all_done = true;
     const std::int64_t t = now();
@@ -28,14 +29,12 @@ void RobotHardware::run_sdo_script(const std::vector<std::vector<std::array<std:
       const auto& script = scripts[i];
       if (pos[i] >= script.size()) continue;
       all_done = false;
-      const auto& step = script[pos[i]];
-      const auto index = static_cast<std::uint16_t>(step[1] >> 8);
-      const auto sub = static_cast<std::uint8_t>(step[1]);
+      const SdoStep& step = script[pos[i]];
       char obj[32];
-      std::snprintf(obj, sizeof(obj), "0x%04X:%02X", index, sub);
+      std::snprintf(obj, sizeof(obj), "0x%04X:%02X", step.index, step.sub);
       if (!started[i]) {
-        const auto st = step[0] == 0 ? n.sdo.start_download(index, sub, step[2], static_cast<std::uint8_t>(step[3]), t)
-                                     : n.sdo.start_upload(index, sub, t);
+        const auto st = step.op == SdoStep::Op::kWrite ? n.sdo.start_download(step.index, step.sub, step.value, step.size, t)
+                                                       : n.sdo.start_upload(step.index, step.sub, t);
         if (st == co::SdoClient::Status::kSendFailed) {
           throw std::runtime_error(describe(n) + ": SDO request for " + obj + " could not be sent");
         }
@@ -44,34 +43,89 @@ void RobotHardware::run_sdo_script(const std::vector<std::vector<std::array<std:
       }
       const co::SdoClient::Status st = n.sdo.poll(t);
       if (st == co::SdoClient::Status::kBusy) continue;
+      if (st == co::SdoClient::Status::kTimeout && retries[i] < n.sdo_retries) {
+        ++retries[i];
+        spdlog::warn("{}: SDO {} timed out, retry {} of {}", describe(n), obj, retries[i], n.sdo_retries);
+        started[i] = false;
+        continue;
+      }
       char val[32];
-      std::snprintf(val, sizeof(val), "0x%X", step[2]);
-      const std::string what = std::string(step[0] == 0 ? "SDO write " : "SDO read ") + obj +
-                               (step[0] == 0 ? std::string(" = ") + val : std::string());
+      std::snprintf(val, sizeof(val), "0x%X", step.value);
+      const std::string what = step.op == SdoStep::Op::kWrite ? std::string("SDO write ") + obj + " = " + val
+                                                              : std::string("SDO read ") + obj;
       if (st == co::SdoClient::Status::kAborted || st == co::SdoClient::Status::kTimeout) {
         char code[16];
         std::snprintf(code, sizeof(code), "0x%08X", n.sdo.abort_code());
-        throw std::runtime_error(describe(n) + ": " + what + (st == co::SdoClient::Status::kTimeout ? " timed out" : " aborted") +
-                                 ": " + code + " " + co::sdo_abort_text(n.sdo.abort_code()));
+        const std::string tries = retries[i] > 0 ? " (after " + std::to_string(retries[i] + 1) + " attempts)" : "";
+        throw std::runtime_error(describe(n) + ": " + (step.what.empty() ? what : step.what + ": " + what) +
+                                 (st == co::SdoClient::Status::kTimeout ? " timed out" + tries : " aborted") + ": " + code +
+                                 " " + co::sdo_abort_text(n.sdo.abort_code()));
       }
       if (st != co::SdoClient::Status::kDone) {
         throw std::runtime_error(describe(n) + ": " + what + " failed: " + co::to_string(st));
       }
-      if (step[0] == 1) {
-        const std::uint32_t mask = step[3] >= 4 ? 0xFFFFFFFFU : (1U << (8 * step[3])) - 1U;
-        if ((n.sdo.value() & mask) != (step[2] & mask)) {
-          char got[32];
-          std::snprintf(got, sizeof(got), "0x%X", n.sdo.value());
-          throw std::runtime_error(describe(n) + ": " + (verify ? "verification of " : "check of ") + obj +
-                                   " read " + got + ", expected " + val);
+      if (step.op == SdoStep::Op::kVerify || step.op == SdoStep::Op::kCheck) {
+        const std::uint32_t size_mask = step.size >= 4 ? 0xFFFFFFFFU : (1U << (8 * step.size)) - 1U;
+        const std::uint32_t mask = size_mask & step.mask;
+        if ((n.sdo.value() & mask) != (step.value & mask)) {
+          char got[64], want[64];
+          std::snprintf(got, sizeof(got), step.size >= 4 ? "0x%08X" : "0x%X", n.sdo.value());
+          std::snprintf(want, sizeof(want), step.size >= 4 ? "0x%08X" : "0x%X", step.value);
+          std::string masked;
+          if (mask != size_mask) {
+            char m[32];
+            std::snprintf(m, sizeof(m), " (bits 0x%08X compared)", mask);
+            masked = m;
+          }
+          if (step.op == SdoStep::Op::kCheck) {
+            throw std::runtime_error(describe(n) + ": " + step.what + ": expected " + want + ", seen " + got + masked);
+          }
+          throw std::runtime_error(describe(n) + ": verification of " + obj + " read " + got + ", expected " + want);
         }
+      }
+      if (step.op == SdoStep::Op::kReadString) {
+        const auto d = n.sdo.data();
+        n.device_name.assign(reinterpret_cast<const char*>(d.data()), d.size());
+        while (!n.device_name.empty() && n.device_name.back() == '\0') n.device_name.pop_back();
       }
       ++pos[i];
       started[i] = false;
+      retries[i] = 0;
     }
     if (all_done) return;
     wait_step();
     receive_all(0);
+  }
+}
+
+void RobotHardware::add_identity_checks(const Node& n, std::vector<SdoStep>& s) const {
+  const eds::DeviceDescription& d = *n.eds;
+  const std::string from = " from " + d.source;
+  if (n.joint >= 0) {
+    // A drive: any CiA 402 device (low word = profile 402); the high word (servo, stepper, ...) is
+    // the vendor's business.
+    s.push_back({SdoStep::Op::kCheck, pr::kDeviceType, 0, cia402::kDeviceTypeServo, 4, 0x0000FFFFU,
+                 "device type 0x1000:00 (profile 402 in the low word, CiA 402 drive)"});
+  } else {
+    s.push_back({SdoStep::Op::kCheck, pr::kDeviceType, 0, static_cast<std::uint32_t>(d.value(pr::kDeviceType, 0).value_or(0)), 4,
+                 0xFFFFFFFFU, "device type 0x1000:00" + from});
+  }
+  if (const auto v = d.vendor_id()) s.push_back({SdoStep::Op::kCheck, 0x1018, 1, *v, 4, 0xFFFFFFFFU, "identity 0x1018:01 (vendor-ID)" + from});
+  if (const auto p = d.product_code()) s.push_back({SdoStep::Op::kCheck, 0x1018, 2, *p, 4, 0xFFFFFFFFU, "identity 0x1018:02 (product code)" + from});
+  if (const auto r = d.revision()) {
+    // EDS: the major revision (high word, CiA 301 §7.5.2.23) must match; a DCF pins the device: all of it.
+    s.push_back({SdoStep::Op::kCheck, 0x1018, 3, *r, 4, d.dcf ? 0xFFFFFFFFU : 0xFFFF0000U,
+                 std::string("identity 0x1018:03 (revision number") + (d.dcf ? "" : ", major") + ")" + from});
+  }
+  if (d.dcf) {
+    if (const eds::Entry* e = d.find(0x1018, 4); e != nullptr && !e->parameter_value.empty()) {
+      if (const auto sn = d.value(0x1018, 4)) {
+        s.push_back({SdoStep::Op::kCheck, 0x1018, 4, static_cast<std::uint32_t>(*sn), 4, 0xFFFFFFFFU, "identity 0x1018:04 (serial number)" + from});
+      }
+    }
+  }
+  if (const eds::Entry* e = d.find(0x1008, 0); e != nullptr && e->readable()) {
+    s.push_back({SdoStep::Op::kReadString, 0x1008, 0, 0, 0, 0, "manufacturer device name 0x1008:00"});
   }
 }
 
@@ -113,19 +167,18 @@ void RobotHardware::configure() {
     wait_step();
   }
   // 2. Configure by SDO, 3. verify by reading everything back.
-  std::vector<std::vector<std::array<std::uint32_t, 4>>> config(nodes_.size()), verify(nodes_.size());
+  std::vector<std::vector<SdoStep>> check(nodes_.size()), config(nodes_.size()), verify(nodes_.size());
   for (std::size_t i = 0; i < nodes_.size(); ++i) {
     const Node& n = nodes_[i];
     auto& c = config[i];
     auto& v = verify[i];
     auto w = [&](std::uint16_t idx, std::uint8_t sub, std::uint32_t val, std::uint32_t size) {
-      c.push_back({0, static_cast<std::uint32_t>(idx) << 8 | sub, val, size});
+      c.push_back({SdoStep::Op::kWrite, idx, sub, val, static_cast<std::uint8_t>(size), 0xFFFFFFFFU, {}});
     };
     auto r = [&](std::uint16_t idx, std::uint8_t sub, std::uint32_t val, std::uint32_t size) {
-      v.push_back({1, static_cast<std::uint32_t>(idx) << 8 | sub, val, size});
+      v.push_back({SdoStep::Op::kVerify, idx, sub, val, static_cast<std::uint8_t>(size), 0xFFFFFFFFU, {}});
     };
-    c.push_back({1, static_cast<std::uint32_t>(pr::kDeviceType) << 8,
-                 n.joint >= 0 ? cia402::kDeviceTypeServo : pr::kDeviceTypeImu, 4});
+    add_identity_checks(n, check[i]);
     w(pr::kProducerHeartbeat, 0, static_cast<std::uint32_t>(plan_.heartbeat_producer_ms), 2);
     w(pr::kSyncOverflow, 0, pr::kSyncCounterOverflow, 1);
     for (int t = 0; t < 3; ++t) {
@@ -180,8 +233,16 @@ void RobotHardware::configure() {
     r(pr::kProducerHeartbeat, 0, static_cast<std::uint32_t>(plan_.heartbeat_producer_ms), 2);
     r(pr::kSyncOverflow, 0, pr::kSyncCounterOverflow, 1);
   }
-  run_sdo_script(config, false);
-  run_sdo_script(verify, true);
+  // 2. Device type and identity, 3. configure by SDO, 4. verify by reading everything back.
+  run_sdo_script(check);
+  for (const Node& n : nodes_) {
+    const auto v = n.eds->vendor_id(), p = n.eds->product_code(), r = n.eds->revision();
+    spdlog::info("{}: '{}' (vendor 0x{:08X}, product 0x{:08X}, revision 0x{:08X}) as {} says", describe(n),
+                 n.device_name.empty() ? n.eds->device.product_name : n.device_name, v.value_or(0), p.value_or(0),
+                 r.value_or(0), n.eds->source);
+  }
+  run_sdo_script(config);
+  run_sdo_script(verify);
   configured_ = true;
   spdlog::info("{}: {} nodes on {} buses configured and verified", plan_.source, nodes_.size(), buses_.size());
 }

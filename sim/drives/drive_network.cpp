@@ -26,13 +26,13 @@ DriveNetwork::DriveNetwork(const hal::BusPlan& plan, std::span<hal::CanTransport
   for (std::size_t j = 0; j < plan.joints.size(); ++j) {
     const hal::JointConfig& c = plan.joints[j];
     Bus& b = buses_[static_cast<std::size_t>(c.bus)];
-    drives_.push_back(std::make_unique<EmulatedDrive>(*b.transport, c.node, c.scaling));
+    drives_.push_back(std::make_unique<EmulatedDrive>(*b.transport, c.node, c.scaling, c.eds));
     b.by_id[c.node] = drives_.back().get();
     b.drives.push_back(j);
   }
   if (plan.imu.present) {
     Bus& b = buses_[static_cast<std::size_t>(plan.imu.bus)];
-    imu_ = std::make_unique<EmulatedImu>(*b.transport, plan.imu.node);
+    imu_ = std::make_unique<EmulatedImu>(*b.transport, plan.imu.node, plan.imu.eds);
     b.by_id[plan.imu.node] = imu_.get();
     b.has_imu = true;
   }

@@ -12,9 +12,61 @@ namespace co = hal::canopen;
 namespace ab = hal::canopen::sdo_abort;
 namespace pr = hal::protocol;
 
-EmulatedNode::EmulatedNode(hal::CanTransport& bus, std::uint8_t node_id, std::uint32_t device_type)
-    : bus_(bus), id_(node_id), device_type_(device_type) {
+EmulatedNode::EmulatedNode(hal::CanTransport& bus, std::uint8_t node_id,
+                           std::shared_ptr<const hal::eds::DeviceDescription> od)
+    : bus_(bus),
+      id_(node_id),
+      od_(std::move(od)),
+      device_type_(static_cast<std::uint32_t>(od_->value(pr::kDeviceType, 0).value_or(0))) {
+  for (const auto& [index, o] : od_->objects) {
+    for (const auto& [sub, e] : o.subs) {
+      Stored st;
+      st.index = index;
+      st.sub = sub;
+      st.access = e.access;
+      if (!e.is_string()) {
+        const unsigned bits = e.bits();
+        if (bits == 0 || bits > 32) continue;  // 64-bit and domain objects: not emulated
+        st.size = static_cast<std::uint8_t>((bits + 7) / 8);
+      }
+      stored_.push_back(st);
+    }
+  }
+  auto highest = [this](std::uint16_t index) -> std::uint8_t {
+    const hal::eds::Object* o = od_->object(index);
+    if (o == nullptr || o->subs.empty()) return 0;
+    return std::min<std::uint8_t>(o->subs.rbegin()->first, static_cast<std::uint8_t>(co::kMaxPdoEntries));
+  };
+  for (int i = 0; i < kMaxTpdos; ++i) tpdo_max_entries_[static_cast<std::size_t>(i)] = highest(static_cast<std::uint16_t>(pr::kTpdoMap + i));
+  rpdo_max_entries_ = highest(pr::kRpdoMap);
+  for (Stored& st : stored_) {
+    const hal::eds::Entry* e = od_->find(st.index, st.sub);
+    if (st.size == 0) {
+      const std::string& v = e->parameter_value.empty() ? e->default_value : e->parameter_value;
+      st.str_len = static_cast<std::uint8_t>(std::min(v.size(), st.str.size()));
+      std::copy_n(v.begin(), st.str_len, st.str.begin());
+    } else {
+      const auto v = od_->value(st.index, st.sub, id_);  // construction time
+      st.value = static_cast<std::uint32_t>(v.value_or(0));
+    }
+  }
+  stored_defaults_ = stored_;
   reset_communication();
+}
+
+// Same size as stored_: the copy reuses its storage (no allocation).
+void EmulatedNode::reset_stored() noexcept { stored_ = stored_defaults_; }
+
+EmulatedNode::Stored* EmulatedNode::stored(std::uint16_t index, std::uint8_t sub) noexcept {
+  for (Stored& st : stored_) {
+    if (st.index == index && st.sub == sub) return &st;
+  }
+  return nullptr;
+}
+
+bool EmulatedNode::eds_mappable(const co::PdoEntry& m, bool tpdo) const noexcept {
+  const hal::eds::Entry* e = od_->find(m.index, m.subindex);
+  return e != nullptr && e->pdo_mapping && e->bits() == m.bits && (tpdo ? e->readable() : e->writable());
 }
 
 bool EmulatedNode::send(const CanFrame& f) noexcept {
@@ -31,6 +83,8 @@ void EmulatedNode::send_emcy(std::uint16_t code, std::uint8_t reg) noexcept {
 
 void EmulatedNode::reset_communication() noexcept {
   heartbeat_ms_ = 0;
+  if (const Stored* hb = stored(pr::kProducerHeartbeat, 0)) heartbeat_ms_ = static_cast<std::uint16_t>(hb->value);
+  seg_.active = false;
   sync_overflow_ = 0;
   for (int i = 0; i < kMaxTpdos; ++i) {
     // Every PDO starts invalid: the master must configure and enable it (docs/can-protocol.md).
@@ -48,6 +102,7 @@ void EmulatedNode::reset_communication() noexcept {
 
 void EmulatedNode::power_on(std::int64_t now_ns) noexcept {
   powered_ = true;
+  reset_stored();
   on_reset_app();
   reset_communication();
   error_register_ = 0;
@@ -70,7 +125,10 @@ void EmulatedNode::on_frame(const CanFrame& f, std::int64_t now_ns) noexcept {
       case co::NmtCommand::kEnterPreOperational: nmt_ = co::NmtState::kPreOperational; break;
       case co::NmtCommand::kResetNode:
       case co::NmtCommand::kResetCommunication:
-        if (cmd == co::NmtCommand::kResetNode) on_reset_app();
+        if (cmd == co::NmtCommand::kResetNode) {
+          reset_stored();
+          on_reset_app();
+        }
         reset_communication();
         nmt_ = co::NmtState::kPreOperational;
         ++counters_.boots;
@@ -188,6 +246,109 @@ void EmulatedNode::poll(std::int64_t now_ns) noexcept {
   }
 }
 
+bool EmulatedNode::handle_segmented(const co::SdoMessage& m) noexcept {
+  using K = co::SdoMessage::Kind;
+  auto abort_seg = [&](std::uint32_t code) {
+    ++counters_.sdo_aborts;
+    seg_.active = false;
+    (void)send(co::make_sdo(id_, {K::kAbort, seg_.index, seg_.sub, 0, code}));
+  };
+  if (m.kind == K::kUploadRequest) {
+    // Strings longer than 4 bytes (and empty ones) go segmented; the rest is expedited.
+    const hal::eds::Entry* e = od_->find(m.index, m.subindex);
+    if (e == nullptr || !e->is_string() || !e->readable()) return false;
+    Stored* st = stored(m.index, m.subindex);
+    if (st == nullptr || (st->str_len >= 1 && st->str_len <= 4)) {
+      if (st == nullptr) return false;
+      seg_.active = false;
+      std::uint32_t v = 0;
+      for (std::uint8_t i = 0; i < st->str_len; ++i) v |= static_cast<std::uint32_t>(st->str[i]) << (8 * i);
+      (void)send(co::make_sdo(id_, {K::kUploadResponse, m.index, m.subindex, st->str_len, v}));
+      return true;
+    }
+    seg_ = {};
+    seg_.active = true;
+    seg_.upload = true;
+    seg_.index = m.index;
+    seg_.sub = m.subindex;
+    seg_.len = st->str_len;
+    std::copy_n(st->str.begin(), st->str_len, seg_.data.begin());
+    (void)send(co::make_sdo(id_, {K::kInitiateUploadSegmented, m.index, m.subindex, 0, static_cast<std::uint32_t>(seg_.len)}));
+    return true;
+  }
+  if (m.kind == K::kInitiateDownloadSegmented) {
+    seg_ = {};
+    seg_.index = m.index;
+    seg_.sub = m.subindex;
+    const hal::eds::Entry* e = od_->find(m.index, m.subindex);
+    if (e == nullptr) {
+      abort_seg(od_->object(m.index) != nullptr ? ab::kNoSubindex : ab::kNoObject);
+    } else if (!e->writable()) {
+      abort_seg(ab::kReadOnly);
+    } else if (!e->is_string()) {
+      abort_seg(ab::kLengthMismatch);  // numbers fit an expedited transfer
+    } else if (m.size_known && m.value > seg_.data.size()) {
+      abort_seg(0x06070012);  // length too high
+    } else {
+      seg_.active = true;
+      seg_.upload = false;
+      seg_.len = m.size_known ? m.value : 0;
+      (void)send(co::make_sdo(id_, {K::kDownloadAck, m.index, m.subindex, 0, 0}));
+    }
+    return true;
+  }
+  if (m.kind == K::kUploadSegmentRequest) {
+    if (!seg_.active || !seg_.upload) {
+      abort_seg(ab::kBadCommand);
+    } else if (m.toggle != seg_.toggle) {
+      abort_seg(ab::kToggleBit);
+    } else {
+      co::SdoMessage r;
+      r.kind = K::kUploadSegment;
+      r.toggle = seg_.toggle;
+      const std::size_t left = seg_.len - seg_.pos;
+      r.segment_len = static_cast<std::uint8_t>(std::min<std::size_t>(left, 7));
+      std::copy_n(seg_.data.begin() + static_cast<std::ptrdiff_t>(seg_.pos), r.segment_len, r.segment.begin());
+      seg_.pos += r.segment_len;
+      r.last = seg_.pos >= seg_.len;
+      seg_.toggle = !seg_.toggle;
+      if (r.last) seg_.active = false;
+      (void)send(co::make_sdo(id_, r));
+    }
+    return true;
+  }
+  if (m.kind == K::kDownloadSegment) {
+    if (!seg_.active || seg_.upload) {
+      abort_seg(ab::kBadCommand);
+    } else if (m.toggle != seg_.toggle) {
+      abort_seg(ab::kToggleBit);
+    } else if (seg_.pos + m.segment_len > seg_.data.size()) {
+      abort_seg(0x06070012);
+    } else {
+      std::copy_n(m.segment.begin(), m.segment_len, seg_.data.begin() + static_cast<std::ptrdiff_t>(seg_.pos));
+      seg_.pos += m.segment_len;
+      co::SdoMessage r;
+      r.kind = K::kDownloadSegmentAck;
+      r.toggle = seg_.toggle;
+      seg_.toggle = !seg_.toggle;
+      if (m.last) {
+        seg_.active = false;
+        if (seg_.len != 0 && seg_.pos != seg_.len) {
+          abort_seg(ab::kLengthMismatch);
+          return true;
+        }
+        if (Stored* st = stored(seg_.index, seg_.sub)) {
+          st->str_len = static_cast<std::uint8_t>(seg_.pos);
+          std::copy_n(seg_.data.begin(), seg_.pos, st->str.begin());
+        }
+      }
+      (void)send(co::make_sdo(id_, r));
+    }
+    return true;
+  }
+  return false;
+}
+
 void EmulatedNode::handle_sdo(const CanFrame& f) noexcept {
   co::SdoMessage m;
   const co::Parse p = co::parse_sdo(f, id_, true, m);
@@ -200,7 +361,16 @@ void EmulatedNode::handle_sdo(const CanFrame& f) noexcept {
     if (f.len == 8) reply_abort(ab::kBadCommand);
     return;
   }
-  if (m.kind == co::SdoMessage::Kind::kAbort) return;  // client gave up: nothing in progress
+  if (m.kind == co::SdoMessage::Kind::kAbort) {  // client gave up
+    seg_.active = false;
+    return;
+  }
+  if (handle_segmented(m)) return;
+  if (m.kind != co::SdoMessage::Kind::kUploadRequest && m.kind != co::SdoMessage::Kind::kDownloadRequest) {
+    reply_abort(ab::kBadCommand);
+    return;
+  }
+  seg_.active = false;  // a new request ends any segmented transfer
   if (m.kind == co::SdoMessage::Kind::kUploadRequest) {
     std::uint32_t value = 0;
     std::uint8_t size = 0;
@@ -228,6 +398,13 @@ void EmulatedNode::handle_sdo(const CanFrame& f) noexcept {
 
 std::uint32_t EmulatedNode::read_object(std::uint16_t index, std::uint8_t sub, std::uint32_t& value,
                                         std::uint8_t& size) noexcept {
+  // The EDS is the object dictionary: what it does not list does not exist.
+  const hal::eds::Entry* e = od_->find(index, sub);
+  if (e == nullptr) return od_->object(index) != nullptr ? ab::kNoSubindex : ab::kNoObject;
+  if (!e->readable()) {
+    size = static_cast<std::uint8_t>((e->bits() + 7) / 8);
+    return ab::kWriteOnly;
+  }
   auto one = [&](std::uint32_t v, std::uint8_t s) -> std::uint32_t {
     if (sub != 0) return ab::kNoSubindex;
     value = v;
@@ -278,7 +455,13 @@ std::uint32_t EmulatedNode::read_object(std::uint16_t index, std::uint8_t sub, s
     size = 4;
     return 0;
   }
-  return read_app(index, sub, value, size);
+  const std::uint32_t code = read_app(index, sub, value, size);
+  if (code != ab::kNoObject && code != ab::kNoSubindex) return code;
+  const Stored* st = stored(index, sub);
+  if (st == nullptr || st->size == 0) return ab::kUnsupportedAccess;  // 64-bit/domain, strings above
+  value = st->value;
+  size = st->size;
+  return 0;
 }
 
 std::uint32_t EmulatedNode::write_mapping(co::PdoMapping& m, const co::PdoComm& c, bool tpdo,
@@ -286,11 +469,12 @@ std::uint32_t EmulatedNode::write_mapping(co::PdoMapping& m, const co::PdoComm& 
   if ((c.cob_id & co::kPdoInvalid) == 0) return ab::kDeviceState;  // disable the PDO first
   const std::uint8_t max_bytes = bus_.fd_enabled() ? 64 : 8;
   if (sub == 0) {
-    if (value > co::kMaxPdoEntries) return ab::kValueRange;
+    const std::uint8_t max_entries = &m == &rpdo_map_ ? rpdo_max_entries_ : tpdo_max_entries_[static_cast<std::size_t>(&m - tpdo_map_.data())];
+    if (value > max_entries) return ab::kValueRange;
     unsigned bits = 0;
     for (std::uint32_t i = 0; i < value; ++i) {
       const co::PdoEntry& e = m.entries[i];
-      if (e.bits == 0 || !(tpdo ? tpdo_mappable(e) : rpdo_mappable(e))) return ab::kCannotMap;
+      if (e.bits == 0 || !(tpdo ? tpdo_mappable(e) : rpdo_mappable(e)) || !eds_mappable(e, tpdo)) return ab::kCannotMap;
       bits += e.bits;
     }
     if (bits > 8U * max_bytes) return ab::kPdoTooLong;
@@ -300,13 +484,16 @@ std::uint32_t EmulatedNode::write_mapping(co::PdoMapping& m, const co::PdoComm& 
   if (m.count != 0) return ab::kUnsupportedAccess;  // CiA 301: set sub 0 to 0 before changing entries
   if (sub > co::kMaxPdoEntries) return ab::kNoSubindex;
   const co::PdoEntry e = co::PdoEntry::decode(value);
-  if (!(tpdo ? tpdo_mappable(e) : rpdo_mappable(e))) return ab::kCannotMap;
+  if (!(tpdo ? tpdo_mappable(e) : rpdo_mappable(e)) || !eds_mappable(e, tpdo)) return ab::kCannotMap;
   m.entries[sub - 1U] = e;
   return 0;
 }
 
 std::uint32_t EmulatedNode::write_object(std::uint16_t index, std::uint8_t sub, std::uint32_t value,
                                          std::uint8_t /*size*/) noexcept {
+  const hal::eds::Entry* e = od_->find(index, sub);
+  if (e == nullptr) return od_->object(index) != nullptr ? ab::kNoSubindex : ab::kNoObject;
+  if (!e->writable()) return ab::kReadOnly;
   if (index == pr::kDeviceType || index == pr::kErrorRegister) return ab::kReadOnly;
   if (index == pr::kProducerHeartbeat) {
     heartbeat_ms_ = static_cast<std::uint16_t>(value);
@@ -357,15 +544,20 @@ std::uint32_t EmulatedNode::write_object(std::uint16_t index, std::uint8_t sub, 
   if (index >= pr::kTpdoMap && index < pr::kTpdoMap + kMaxTpdos) {
     return write_mapping(tpdo_map_[index - pr::kTpdoMap], tpdo_comm_[index - pr::kTpdoMap], true, sub, value);
   }
-  return write_app(index, sub, value, 0);
+  const std::uint32_t code = write_app(index, sub, value, 0);
+  if (code != ab::kNoObject && code != ab::kNoSubindex) return code;
+  Stored* st = stored(index, sub);
+  if (st == nullptr || st->size == 0) return ab::kUnsupportedAccess;
+  st->value = value;
+  return 0;
 }
 
 // ---------------------------------------------------------------- drive
 namespace cia = hal::cia402;
 
-EmulatedDrive::EmulatedDrive(hal::CanTransport& bus, std::uint8_t node_id,
-                             const cia::JointScaling& scaling)
-    : EmulatedNode(bus, node_id, cia::kDeviceTypeServo), scaling_(scaling) {}
+EmulatedDrive::EmulatedDrive(hal::CanTransport& bus, std::uint8_t node_id, const cia::JointScaling& scaling,
+                             std::shared_ptr<const hal::eds::DeviceDescription> od)
+    : EmulatedNode(bus, node_id, od != nullptr ? std::move(od) : hal::eds::generic_drive()), scaling_(scaling) {}
 
 void EmulatedDrive::on_reset_app() noexcept {
   sm_.reset();
@@ -529,8 +721,9 @@ std::uint32_t EmulatedDrive::write_app(std::uint16_t index, std::uint8_t sub, st
 }
 
 // ---------------------------------------------------------------- IMU
-EmulatedImu::EmulatedImu(hal::CanTransport& bus, std::uint8_t node_id)
-    : EmulatedNode(bus, node_id, pr::kDeviceTypeImu) {}
+EmulatedImu::EmulatedImu(hal::CanTransport& bus, std::uint8_t node_id,
+                         std::shared_ptr<const hal::eds::DeviceDescription> od)
+    : EmulatedNode(bus, node_id, od != nullptr ? std::move(od) : hal::eds::generic_imu()) {}
 
 void EmulatedImu::inject_fault(std::uint16_t emcy_code) noexcept {
   error_register_ = 0x81;

@@ -1,6 +1,8 @@
 #pragma once
 // Emulated CANopen nodes on a CAN transport, exactly as docs/can-protocol.md specifies: boot-up,
-// NMT, an expedited SDO server for the objects used, heartbeat producer, SYNC-driven TPDOs (with
+// NMT, an SDO server (expedited and segmented) whose object dictionary is the node's EDS
+// (hal/eds.hpp: which objects and sub-indices exist, their access, PDO mappability, defaults,
+// identity, number of PDOs), heartbeat producer, SYNC-driven TPDOs (with
 // transmission type n and SYNC start values), synchronous RPDOs applied at the next SYNC, RPDO
 // deadline monitoring (timeout -> fault + EMCY 0x8250) and injectable faults.
 // EmulatedDrive is a CiA 402 drive in cyclic synchronous torque mode; EmulatedImu the IMU node.
@@ -8,10 +10,13 @@
 
 #include <array>
 #include <cstdint>
+#include <memory>
+#include <vector>
 
 #include "hal/can_transport.hpp"
 #include "hal/canopen.hpp"
 #include "hal/cia402.hpp"
+#include "hal/eds.hpp"
 #include "sim/drives/joint_physics_port.hpp"
 
 namespace comand::sim {
@@ -40,7 +45,9 @@ struct NodeCounters {
 class EmulatedNode {
  public:
   static constexpr int kMaxTpdos = 3;
-  EmulatedNode(hal::CanTransport& bus, std::uint8_t node_id, std::uint32_t device_type);
+  // od: the node's object dictionary (EDS/DCF); 0x1000 gives the device type. Objects the EDS
+  // lists but the emulation has no behaviour for are plain parameters (read/write per access).
+  EmulatedNode(hal::CanTransport& bus, std::uint8_t node_id, std::shared_ptr<const hal::eds::DeviceDescription> od);
   virtual ~EmulatedNode() = default;
   EmulatedNode(const EmulatedNode&) = delete;
   EmulatedNode& operator=(const EmulatedNode&) = delete;
@@ -58,6 +65,7 @@ class EmulatedNode {
   [[nodiscard]] hal::canopen::NmtState nmt_state() const noexcept { return nmt_; }
   [[nodiscard]] const NodeCounters& counters() const noexcept { return counters_; }
   [[nodiscard]] std::uint8_t error_register() const noexcept { return error_register_; }
+  [[nodiscard]] const hal::eds::DeviceDescription& object_dictionary() const noexcept { return *od_; }
   NodeFaults faults;
 
  protected:
@@ -95,10 +103,40 @@ class EmulatedNode {
                               std::uint8_t sub, std::uint32_t value) noexcept;
   void handle_rpdo(const hal::CanFrame& f, std::int64_t now_ns) noexcept;
   void send_tpdo(int i) noexcept;
+  bool handle_segmented(const hal::canopen::SdoMessage& m) noexcept;
+  [[nodiscard]] bool eds_mappable(const hal::canopen::PdoEntry& e, bool tpdo) const noexcept;
+
+  // An EDS entry's value where the emulation has no behaviour for it (preallocated).
+  struct Stored {
+    std::uint16_t index = 0;
+    std::uint8_t sub = 0;
+    std::uint8_t size = 0;  // bytes; 0 = string
+    hal::eds::Access access = hal::eds::Access::kRo;
+    std::uint32_t value = 0;
+    std::uint8_t str_len = 0;
+    std::array<std::uint8_t, 64> str{};
+  };
+  Stored* stored(std::uint16_t index, std::uint8_t sub) noexcept;
+  void reset_stored() noexcept;
 
   hal::CanTransport& bus_;
   std::uint8_t id_;
+  std::shared_ptr<const hal::eds::DeviceDescription> od_;
   std::uint32_t device_type_;
+  std::vector<Stored> stored_;
+  std::vector<Stored> stored_defaults_;  // EDS values (ParameterValue, else DefaultValue)
+  std::array<std::uint8_t, 8> tpdo_max_entries_{};  // mapping sub-indices the EDS offers
+  std::uint8_t rpdo_max_entries_ = 0;
+  // Segmented SDO transfer in progress (one at a time, as a CiA 301 server).
+  struct Segmented {
+    bool active = false;
+    bool upload = false;
+    bool toggle = false;
+    std::uint16_t index = 0;
+    std::uint8_t sub = 0;
+    std::size_t len = 0, pos = 0;
+    std::array<std::uint8_t, 64> data{};
+  } seg_;
   hal::canopen::NmtState nmt_ = hal::canopen::NmtState::kBootUp;
   std::uint16_t heartbeat_ms_ = 0;
   std::uint8_t sync_overflow_ = 0;
@@ -126,7 +164,9 @@ class EmulatedNode {
 // rated torque; position and velocity in encoder counts (hal::cia402::JointScaling).
 class EmulatedDrive final : public EmulatedNode {
  public:
-  EmulatedDrive(hal::CanTransport& bus, std::uint8_t node_id, const hal::cia402::JointScaling& scaling);
+  // od: default the built-in generic CiA 402 drive (config/hal/eds/comand_cia402_drive.eds).
+  EmulatedDrive(hal::CanTransport& bus, std::uint8_t node_id, const hal::cia402::JointScaling& scaling,
+                std::shared_ptr<const hal::eds::DeviceDescription> od = nullptr);
 
   // Joint state at this SYNC (set by the network before on_sync).
   void set_sample(const JointSample& s) noexcept { sample_ = s; }
@@ -173,7 +213,7 @@ class EmulatedDrive final : public EmulatedNode {
 // IMU node: orientation, angular velocity and acceleration TPDOs (docs/can-protocol.md).
 class EmulatedImu final : public EmulatedNode {
  public:
-  EmulatedImu(hal::CanTransport& bus, std::uint8_t node_id);
+  EmulatedImu(hal::CanTransport& bus, std::uint8_t node_id, std::shared_ptr<const hal::eds::DeviceDescription> od = nullptr);
   void set_sample(const ImuSample& s) noexcept { sample_ = s; }
   void inject_fault(std::uint16_t emcy_code) noexcept;
 

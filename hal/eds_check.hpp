@@ -1,0 +1,24 @@
+#pragma once
+// Offline check of a device description against what the comand profile (hal/protocol.hpp) will
+// do with the node at boot: device type by profile, identity present, enough PDOs, every mapped
+// object present, PDO-mappable, of the right size and access, every object written at boot
+// present and writable. Configuration time (bus plan loading, `comand --check`).
+
+#include <string>
+#include <vector>
+
+#include "hal/eds.hpp"
+#include "hal/protocol.hpp"
+
+namespace comand::hal {
+
+enum class NodeRole : std::uint8_t { kDrive, kImu };
+[[nodiscard]] const char* to_string(NodeRole r) noexcept;
+
+// Every problem found, one sentence each naming the object and where the EDS defines it; empty
+// if the description fits.
+[[nodiscard]] std::vector<std::string> check_node_description(const eds::DeviceDescription& d,
+                                                              const protocol::PdoSet& pdos, NodeRole role,
+                                                              bool master_heartbeat);
+
+}  // namespace comand::hal
