@@ -4,7 +4,10 @@
 #include <gtest/gtest.h>
 #include <yaml-cpp/yaml.h>
 
+#include <fstream>
 #include <set>
+#include <sstream>
+#include <unistd.h>
 
 #include "hal/can_frame.hpp"
 #include "tests/support/paths.hpp"
@@ -141,6 +144,94 @@ TEST(BusPlan, ErrorsNameFileKeyValueAndExpectation) {
   expect_error(plan_yaml(kClassic, joint("a", 1), "heartbeat_producer_ms: 300\n"), "heartbeat_timeout_ms", "more than");
   expect_error("buses: [", "YAML", "syntax");
   EXPECT_THROW((void)load_bus_plan("/nonexistent/plan.yaml"), std::runtime_error);
+}
+
+}  // namespace
+}  // namespace comand::hal
+
+namespace comand::hal {
+namespace {
+
+// A plan naming EDS files next to it (written into a temporary folder).
+struct EdsPlanDir {
+  std::filesystem::path dir = std::filesystem::temp_directory_path() / ("comand_plan_eds_" + std::to_string(::getpid()));
+  EdsPlanDir() { std::filesystem::create_directories(dir); }
+  ~EdsPlanDir() { std::filesystem::remove_all(dir); }
+  void write(const std::string& name, const std::string& text) const { std::ofstream(dir / name) << text; }
+  std::string error(const std::string& yaml) const {
+    try {
+      (void)parse_bus_plan(yaml, (dir / "plan.yaml").string());
+    } catch (const std::runtime_error& e) {
+      return e.what();
+    }
+    return "(no error)";
+  }
+};
+
+std::string eds_joint(const std::string& name, int node, const std::string& eds) {
+  return "  - {name: " + name + ", bus: b0, node: " + std::to_string(node) +
+         ", gear_ratio: 100, encoder_counts_per_rev: 4096, direction: 1, rated_torque_nm: 40, eds: " + eds + "}\n";
+}
+
+TEST(BusPlanEds, EveryNodeHasADescriptionDefaultTheGenericOnes) {
+  const BusPlan plan = load_bus_plan(kPlan);
+  for (const JointConfig& j : plan.joints) EXPECT_EQ(j.eds, eds::generic_drive()) << j.name;
+  EXPECT_EQ(plan.imu.eds, eds::generic_imu());
+  EXPECT_EQ(plan.joints[0].sdo_retries, 2);
+  EXPECT_EQ(plan.joints[0].sdo_timeout_ms, plan.sdo_timeout_ms);
+}
+
+TEST(BusPlanEds, AnEdsThatFitsIsLoadedOnceAndSharedAndPerNodeSdoSettingsApply) {
+  const EdsPlanDir d;
+  std::ifstream in(comand::test::source_dir() / "tests/data/eds/acme_sv2.eds");
+  std::stringstream ss;
+  ss << in.rdbuf();
+  d.write("acme.eds", ss.str());
+  const std::string yaml = plan_yaml(kClassic, eds_joint("a", 1, "acme.eds") + eds_joint("b", 2, "acme.eds") +
+                                                   "  - {name: c, bus: b0, node: 3, gear_ratio: 100, encoder_counts_per_rev: 4096, "
+                                                   "direction: 1, rated_torque_nm: 40, sdo_timeout_ms: 200, sdo_retries: 5}\n",
+                                     "sdo_retries: 1\n");
+  const BusPlan p = parse_bus_plan(yaml, (d.dir / "plan.yaml").string());
+  EXPECT_EQ(p.joints[0].eds, p.joints[1].eds);
+  EXPECT_EQ(p.joints[0].eds->vendor_id(), 0x4A3U);
+  EXPECT_EQ(p.joints[0].sdo_retries, 1);
+  EXPECT_EQ(p.joints[2].sdo_timeout_ms, 200);
+  EXPECT_EQ(p.joints[2].sdo_retries, 5);
+}
+
+TEST(BusPlanEds, AnEdsThatDoesNotFitIsRefusedOffline) {
+  const EdsPlanDir d;
+  std::string t = eds::generic_drive_text();
+  // Velocity not PDO-mappable, and a device type of profile 401.
+  const std::string vel = "[606C]\nParameterName=Velocity actual value\nObjectType=0x7\nDataType=0x0004\nAccessType=ro\nDefaultValue=0\nPDOMapping=1";
+  t.replace(t.find(vel), vel.size(), vel.substr(0, vel.size() - 1) + "0");
+  t.replace(t.find("DefaultValue=0x00020192"), 23, "DefaultValue=0x00000191");
+  d.write("bad.eds", t);
+  const std::string err = d.error(plan_yaml(kClassic, eds_joint("knee", 4, "bad.eds")));
+  const std::string file = (d.dir / "bad.eds").string();
+  EXPECT_NE(err.find((d.dir / "plan.yaml").string() + ": joints[0] knee (drive, bus 'b0' node 4): " + file + " does not fit the plan: "),
+            std::string::npos)
+      << err;
+  EXPECT_NE(err.find("device type 0x1000 = 0x00000191 at " + file + ":"), std::string::npos) << err;
+  EXPECT_NE(err.find("is profile 401, a drive needs profile 402 (CiA 402)"), std::string::npos) << err;
+  EXPECT_NE(err.find("object 0x606C:00 'Velocity actual value' is not PDO-mappable (PDOMapping=0 at " + file + ":"), std::string::npos) << err;
+  EXPECT_NE(err.find("[606C]), needed in TPDO2"), std::string::npos) << err;
+
+  // An IMU EDS where a drive is planned: no CiA 402 objects, no RPDO.
+  d.write("imu.eds", eds::generic_imu_text());
+  const std::string imu = d.error(plan_yaml(kClassic, eds_joint("knee", 4, "imu.eds")));
+  EXPECT_NE(imu.find("offers 0 RPDOs, the plan needs 1"), std::string::npos) << imu;
+  EXPECT_NE(imu.find("object 0x6041:00 is missing (mapped into TPDO1)"), std::string::npos) << imu;
+  EXPECT_NE(imu.find("object 0x6060:00 is missing (mode of operation, written at boot)"), std::string::npos) << imu;
+
+  // Missing file and a syntax error name the plan key and the EDS line.
+  EXPECT_EQ(d.error(plan_yaml(kClassic, eds_joint("knee", 4, "nope.eds"))),
+            (d.dir / "plan.yaml").string() + ": key 'joints[0].eds' = 'nope.eds': " + (d.dir / "nope.eds").string() +
+                ": cannot open EDS/DCF file");
+  d.write("syntax.eds", "[DeviceInfo]\nVendorName=x\n[1000\n");
+  EXPECT_EQ(d.error(plan_yaml(kClassic, eds_joint("knee", 4, "syntax.eds"))),
+            (d.dir / "plan.yaml").string() + ": key 'joints[0].eds' = 'syntax.eds': " + (d.dir / "syntax.eds").string() +
+                ":3: malformed section header '[1000': expected [name]");
 }
 
 }  // namespace

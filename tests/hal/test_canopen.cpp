@@ -166,8 +166,11 @@ TEST(Sdo, MalformedAndUnsupportedTransfers) {
   f.len = 7;
   EXPECT_EQ(parse_sdo(f, 4, true, m), Parse::kBadLength);
   f.len = 8;
-  f.data[0] = 0x21;  // segmented download initiate
-  EXPECT_EQ(parse_sdo(f, 4, true, m), Parse::kUnsupported);
+  f.data[0] = 0x21;  // segmented download initiate, size given
+  EXPECT_EQ(parse_sdo(f, 4, true, m), Parse::kOk);
+  EXPECT_EQ(m.kind, SdoMessage::Kind::kInitiateDownloadSegmented);
+  f.data[0] = 0x25;  // n without e
+  EXPECT_EQ(parse_sdo(f, 4, true, m), Parse::kBadValue);
   f.data[0] = 0xC0;  // block download
   EXPECT_EQ(parse_sdo(f, 4, true, m), Parse::kUnsupported);
   f.data[0] = 0xE0;  // cs = 7 does not exist
@@ -175,10 +178,54 @@ TEST(Sdo, MalformedAndUnsupportedTransfers) {
   f.data[0] = 0x44;  // upload request with reserved bits set
   EXPECT_EQ(parse_sdo(f, 4, true, m), Parse::kBadValue);
   CanFrame r = make_sdo(4, {SdoMessage::Kind::kUploadResponse, 0x1000, 0, 4, 1});
-  r.data[0] = 0x41;  // segmented upload response
+  r.data[0] = 0x41;  // segmented upload response, size in bytes 4..7
+  EXPECT_EQ(parse_sdo(r, 4, false, m), Parse::kOk);
+  EXPECT_EQ(m.kind, SdoMessage::Kind::kInitiateUploadSegmented);
+  EXPECT_EQ(m.value, 1U);
+  r.data[0] = 0xA0;  // block upload
   EXPECT_EQ(parse_sdo(r, 4, false, m), Parse::kUnsupported);
+  r.data[0] = 0x2F;  // download segment ack with reserved bits
+  EXPECT_EQ(parse_sdo(r, 4, false, m), Parse::kBadValue);
   EXPECT_STREQ(sdo_abort_text(0x06020000), "object does not exist in the object dictionary");
   EXPECT_STREQ(sdo_abort_text(0x12345678), "unknown abort code");
+}
+
+TEST(Sdo, SegmentsRoundTrip) {
+  // CiA 301 §7.2.4.3.3: a segment carries 7 data bytes, n = bytes without data, c = last, t = toggle.
+  SdoMessage seg;
+  seg.kind = SdoMessage::Kind::kUploadSegment;
+  seg.toggle = true;
+  seg.last = true;
+  seg.segment_len = 3;
+  seg.segment = {'a', 'b', 'c', 0, 0, 0, 0};
+  const CanFrame f = make_sdo(6, seg);
+  EXPECT_EQ(f.id, 0x586U);
+  EXPECT_EQ(f.data[0], 0x10 | (4 << 1) | 1);
+  SdoMessage d;
+  ASSERT_EQ(parse_sdo(f, 6, false, d), Parse::kOk);
+  EXPECT_EQ(d.kind, SdoMessage::Kind::kUploadSegment);
+  EXPECT_TRUE(d.toggle);
+  EXPECT_TRUE(d.last);
+  EXPECT_EQ(d.segment_len, 3);
+  EXPECT_EQ(d.segment[2], 'c');
+  SdoMessage req;
+  req.kind = SdoMessage::Kind::kUploadSegmentRequest;
+  req.toggle = true;
+  const CanFrame q = make_sdo(6, req);
+  EXPECT_EQ(q.id, 0x606U);
+  EXPECT_EQ(q.data[0], 0x70);
+  ASSERT_EQ(parse_sdo(q, 6, true, d), Parse::kOk);
+  EXPECT_EQ(d.kind, SdoMessage::Kind::kUploadSegmentRequest);
+  EXPECT_TRUE(d.toggle);
+  SdoMessage dl;
+  dl.kind = SdoMessage::Kind::kDownloadSegment;
+  dl.segment_len = 7;
+  const CanFrame g = make_sdo(6, dl);
+  EXPECT_EQ(g.data[0], 0x00);
+  ASSERT_EQ(parse_sdo(g, 6, true, d), Parse::kOk);
+  EXPECT_EQ(d.kind, SdoMessage::Kind::kDownloadSegment);
+  EXPECT_FALSE(d.last);
+  EXPECT_EQ(d.segment_len, 7);
 }
 
 class SdoClientTest : public ::testing::Test {

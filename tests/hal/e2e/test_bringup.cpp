@@ -1,0 +1,337 @@
+// Bring-up of drives from their EDS/DCF (issue 16): the master boots emulated drives whose object
+// dictionary comes from an EDS; a drive whose identity, device type or PDO capabilities differ
+// from what the plan's EDS says is refused with the node, the object, the expected and the seen
+// value; segmented SDO (0x1008 read at boot, client against the emulated server); SDO retries.
+#include <gtest/gtest.h>
+
+#include <filesystem>
+#include <fstream>
+#include <memory>
+#include <string>
+#include <vector>
+
+#include "hal/bus_plan.hpp"
+#include "hal/eds.hpp"
+#include "hal/inproc_bus.hpp"
+#include "hal/robot_hardware.hpp"
+#include "sim/drives/drive_network.hpp"
+#include "tests/support/paths.hpp"
+
+namespace comand {
+namespace {
+
+namespace co = hal::canopen;
+using Eds = std::shared_ptr<const hal::eds::DeviceDescription>;
+
+// The generic drive EDS with one text replacement (must occur).
+std::string generic_with(const std::string& from, const std::string& to) {
+  std::string t = hal::eds::generic_drive_text();
+  const std::size_t p = t.find(from);
+  EXPECT_NE(p, std::string::npos) << from;
+  if (p != std::string::npos) t.replace(p, from.size(), to);
+  return t;
+}
+Eds parsed(const std::string& text, const std::string& name) {
+  return std::make_shared<const hal::eds::DeviceDescription>(hal::eds::parse(text, name));
+}
+
+// Master and emulation on in-process buses, lockstep clock; emulation EDS per joint overridable.
+struct Rig {
+  hal::BusPlan plan;
+  std::vector<std::unique_ptr<hal::InprocBus>> buses;
+  std::vector<std::unique_ptr<hal::CanTransport>> master_ends, sim_ends;
+  std::unique_ptr<sim::IntegratorPhysics> physics;
+  std::unique_ptr<sim::DriveNetwork> net;
+  std::unique_ptr<hal::RobotHardware> hw;
+  std::int64_t t_ns = 1'000'000'000;
+  std::function<void()> on_step;
+
+  explicit Rig(hal::BusPlan p, const std::vector<std::pair<std::size_t, Eds>>& emulated = {}) : plan(std::move(p)) {
+    for (const hal::BusConfig& b : plan.buses) {
+      buses.push_back(std::make_unique<hal::InprocBus>(b.name));
+      master_ends.push_back(buses.back()->open({.fd = b.fd(), .rx_capacity = 512}));
+      sim_ends.push_back(buses.back()->open({.fd = b.fd(), .rx_capacity = 512}));
+    }
+    std::vector<hal::CanTransport*> m, s;
+    for (auto& e : master_ends) m.push_back(e.get());
+    for (auto& e : sim_ends) s.push_back(e.get());
+    hal::BusPlan sim_plan = plan;  // the drives as they really are
+    for (const auto& [j, eds] : emulated) sim_plan.joints[j].eds = eds;
+    physics = std::make_unique<sim::IntegratorPhysics>(plan.joints.size(), 0.05, 0.5, 0.0);
+    net = std::make_unique<sim::DriveNetwork>(sim_plan, s, *physics);
+    hal::RobotHardwareOptions o;
+    o.clock = [this] { return t_ns; };
+    o.wait_hook = [this] {
+      t_ns += 1'000'000;
+      (void)net->poll(t_ns);
+      if (on_step) on_step();
+    };
+    hw = std::make_unique<hal::RobotHardware>(plan, m, o);
+    net->power_on(t_ns);
+  }
+  std::string configure_error() {
+    try {
+      hw->configure();
+    } catch (const std::runtime_error& e) {
+      return e.what();
+    }
+    return "(no error)";
+  }
+};
+
+hal::BusPlan default_plan() {
+  return hal::load_bus_plan(comand::test::source_dir() / "config/hal/coman_sim.yaml");
+}
+
+TEST(BringUp, BootsTheEmulatedDrivesFromTheirEdsAndReadsTheDeviceNameBySegmentedSdo) {
+  Rig rig(default_plan());
+  rig.hw->configure();
+  rig.hw->activate();
+  EXPECT_EQ(rig.hw->device_name(0), "comand generic CiA 402 servo drive");  // 34 bytes: 5 segments
+  EXPECT_EQ(rig.hw->device_name(hal::kImuJoint), "comand pelvis IMU");
+  EXPECT_EQ(&rig.net->drive(0).object_dictionary(), hal::eds::generic_drive().get());
+}
+
+TEST(BringUp, WrongProductCodeIsRefusedNamingNodeObjectExpectedAndSeen) {
+  const Eds other = parsed(generic_with("[1018sub2]\nParameterName=Product code\nObjectType=0x7\nDataType=0x0007\nAccessType=ro\nDefaultValue=0x00000402",
+                                        "[1018sub2]\nParameterName=Product code\nObjectType=0x7\nDataType=0x0007\nAccessType=ro\nDefaultValue=0x00000999"),
+                           "other_product.eds");
+  Rig rig(default_plan(), {{3, other}});
+  EXPECT_EQ(rig.configure_error(),
+            "bus 'legs_b' (vcan1) node 4 (joint LKneeSag): identity 0x1018:02 (product code) from "
+            "config/hal/eds/comand_cia402_drive.eds: expected 0x00000402, seen 0x00000999");
+}
+
+TEST(BringUp, WrongVendorAndMajorRevisionAreRefusedMinorRevisionIsAccepted) {
+  const std::string vendor_key = "[1018sub1]\nParameterName=Vendor-ID\nObjectType=0x7\nDataType=0x0007\nAccessType=ro\nDefaultValue=";
+  Rig vendor(default_plan(), {{0, parsed(generic_with(vendor_key + "0x00C0FFEE", vendor_key + "0x000004A3"), "acme.eds")}});
+  EXPECT_NE(vendor.configure_error().find("node 1 (joint LHipSag): identity 0x1018:01 (vendor-ID) from "
+                                          "config/hal/eds/comand_cia402_drive.eds: expected 0x00C0FFEE, seen 0x000004A3"),
+            std::string::npos);
+  const std::string rev_key = "[1018sub3]\nParameterName=Revision number\nObjectType=0x7\nDataType=0x0007\nAccessType=ro\nDefaultValue=";
+  Rig major(default_plan(), {{1, parsed(generic_with(rev_key + "0x00010000", rev_key + "0x00020000"), "v2.eds")}});
+  EXPECT_NE(major.configure_error().find("node 2 (joint LHipLat): identity 0x1018:03 (revision number, major) from "
+                                         "config/hal/eds/comand_cia402_drive.eds: expected 0x00010000, seen 0x00020000 "
+                                         "(bits 0xFFFF0000 compared)"),
+            std::string::npos);
+  Rig minor(default_plan(), {{1, parsed(generic_with(rev_key + "0x00010000", rev_key + "0x00010007"), "v1.7.eds")}});
+  EXPECT_EQ(minor.configure_error(), "(no error)");
+}
+
+TEST(BringUp, DeviceTypeIsCheckedByProfile) {
+  // A CiA 401 I/O module where a drive is planned.
+  const std::string key = "[1000]\nParameterName=Device type\nObjectType=0x7\nDataType=0x0007\nAccessType=ro\nDefaultValue=";
+  Rig io(default_plan(), {{6, parsed(generic_with(key + "0x00020192", key + "0x000F0191"), "io.eds")}});
+  EXPECT_EQ(io.configure_error(),
+            "bus 'legs_c' (vcan2) node 7 (joint RHipSag): device type 0x1000:00 (profile 402 in the low word, CiA 402 "
+            "drive): expected 0x00020192, seen 0x000F0191 (bits 0x0000FFFF compared)");
+  // A CiA 402 stepper (high word 0x0001) is a drive too: accepted.
+  Rig stepper(default_plan(), {{6, parsed(generic_with(key + "0x00020192", key + "0x00010192"), "stepper.eds")}});
+  EXPECT_EQ(stepper.configure_error(), "(no error)");
+}
+
+TEST(BringUp, ADriveThatCannotMapTheVelocityIsRefusedWithTheAbortInPlainWords) {
+  const std::string key = "[606C]\nParameterName=Velocity actual value\nObjectType=0x7\nDataType=0x0004\nAccessType=ro\nDefaultValue=0\nPDOMapping=";
+  Rig rig(default_plan(), {{9, parsed(generic_with(key + "1", key + "0"), "no_velocity_pdo.eds")}});
+  // On CAN FD the velocity is the third entry of TPDO1.
+  EXPECT_EQ(rig.configure_error(),
+            "bus 'legs_d' (vcan3) node 10 (joint RKneeSag): SDO write 0x1A00:03 = 0x606C0020 aborted: 0x06040041 "
+            "object cannot be mapped to the PDO");
+}
+
+TEST(BringUp, MissingObjectInTheDriveIsNamed) {
+  // A drive without the abort connection option object 0x6007 (the plan's master heartbeat needs
+  // it): here it has a vendor object 0x6008 instead.
+  std::string t = hal::eds::generic_drive_text();
+  ASSERT_NE(t.find("[6007]"), std::string::npos);
+  t.replace(t.find("[6007]"), 6, "[6008]");
+  t.replace(t.find("=0x6007\n"), 8, "=0x6008\n");
+  Rig rig(default_plan(), {{4, parsed(t, "no_6007.eds")}});
+  EXPECT_EQ(rig.configure_error(),
+            "bus 'legs_b' (vcan1) node 5 (joint LAnkLat): SDO write 0x6007:00 = 0x1 aborted: 0x06020000 object does "
+            "not exist in the object dictionary");
+}
+
+TEST(BringUp, SdoTimeoutIsRetriedPerNode) {
+  // Node 3 is deaf for 60 ms right after its boot-up: with 50 ms timeouts its first two requests
+  // are lost; the default two retries get it configured, none does not.
+  for (int retries : {2, 0}) {
+    hal::BusPlan plan = default_plan();
+    plan.joints[2].sdo_retries = retries;
+    Rig rig(plan);
+    std::int64_t deaf_from = 0;
+    rig.on_step = [&rig, &deaf_from] {
+      sim::EmulatedDrive& d = rig.net->drive(2);
+      if (deaf_from == 0 && d.counters().boots >= 2) {
+        deaf_from = rig.t_ns;
+        d.faults.silent = true;
+      }
+      if (deaf_from != 0 && rig.t_ns - deaf_from >= 60'000'000) d.faults.silent = false;
+    };
+    const std::string err = rig.configure_error();
+    if (retries == 2) {
+      EXPECT_EQ(err, "(no error)");
+    } else {
+      EXPECT_NE(err.find("node 3 (joint LHipYaw): device type 0x1000:00 (profile 402 in the low word, CiA 402 drive): "
+                         "SDO read 0x1000:00 timed out: 0x05040000 SDO protocol timed out"),
+                std::string::npos)
+          << err;
+    }
+  }
+}
+
+TEST(BringUp, DcfPinsTheSerialNumber) {
+  // A DCF for node 8 with the serial number of the unit that should be there.
+  const std::string key = "[1018sub4]\nParameterName=Serial number\nObjectType=0x7\nDataType=0x0007\nAccessType=ro\nDefaultValue=0x00000000\n";
+  std::string dcf = generic_with(key, key + "ParameterValue=0x00C0A001\n");
+  dcf.replace(dcf.find("[DummyUsage]"), 12, "[DeviceComissioning]\nNodeID=8\nNodeName=RHipLat\nBaudrate=1000\n\n[DummyUsage]");
+  const std::filesystem::path dir = std::filesystem::temp_directory_path() / ("comand_bringup_" + std::to_string(::getpid()));
+  std::filesystem::create_directories(dir);
+  std::ofstream(dir / "rhiplat.dcf") << dcf;
+  std::string yaml;
+  {
+    std::ifstream in(comand::test::source_dir() / "config/hal/coman_sim.yaml");
+    std::stringstream ss;
+    ss << in.rdbuf();
+    yaml = ss.str();
+  }
+  const std::string line = "{name: RHipLat,  bus: legs_c, node:  8,";
+  ASSERT_NE(yaml.find(line), std::string::npos);
+  yaml.replace(yaml.find(line), line.size(), "{name: RHipLat,  bus: legs_c, node:  8, eds: rhiplat.dcf,");
+  const hal::BusPlan plan = hal::parse_bus_plan(yaml, (dir / "plan.yaml").string());
+  EXPECT_TRUE(plan.joints[7].eds->dcf);
+  // The unit on the bus has serial 0 (the generic EDS).
+  Rig rig(plan, {{7, hal::eds::generic_drive()}});
+  EXPECT_EQ(rig.configure_error(), "bus 'legs_c' (vcan2) node 8 (joint RHipLat): identity 0x1018:04 (serial number) from " +
+                                       (dir / "rhiplat.dcf").string() + ": expected 0x00C0A001, seen 0x00000000");
+  // The right unit (the emulation of the DCF itself) boots.
+  Rig right(plan);
+  EXPECT_EQ(right.configure_error(), "(no error)");
+  // The DCF of node 8 cannot be used for node 9.
+  std::string wrong = yaml;
+  wrong.replace(wrong.find("{name: RHipYaw,  bus: legs_c, node:  9,"), 39, "{name: RHipYaw,  bus: legs_c, node:  9, eds: rhiplat.dcf,");
+  try {
+    (void)hal::parse_bus_plan(wrong, (dir / "plan.yaml").string());
+    ADD_FAILURE() << "must refuse";
+  } catch (const std::runtime_error& e) {
+    EXPECT_NE(std::string(e.what()).find("joints[8] RHipYaw (drive, bus 'legs_c' node 9): " + (dir / "rhiplat.dcf").string() +
+                                         ": the DCF is for node 8 ([DeviceComissioning] NodeID), the plan puts it at node 9"),
+              std::string::npos)
+        << e.what();
+  }
+  std::filesystem::remove_all(dir);
+}
+
+// ---- SDO client against the emulated server, segmented transfers
+class SegmentedSdo : public ::testing::Test {
+ protected:
+  hal::InprocBus bus{"sdo"};
+  std::unique_ptr<hal::InprocEndpoint> master = bus.open();
+  std::unique_ptr<hal::InprocEndpoint> wire = bus.open();
+  Eds od = parsed(generic_with("[1008]\nParameterName=Manufacturer device name\nObjectType=0x7\nDataType=0x0009\nAccessType=const\n",
+                               "[1008]\nParameterName=Manufacturer device name\nObjectType=0x7\nDataType=0x0009\nAccessType=rw\n"),
+                  "rw_name.eds");
+  sim::EmulatedDrive drive{*wire, 9, hal::cia402::JointScaling{}, od};
+  co::SdoClient client{*master, 9, 10'000'000};
+  std::int64_t t = 0;
+
+  co::SdoClient::Status run() {
+    for (int i = 0; i < 100; ++i) {
+      hal::CanFrame f;
+      while (wire->receive(f, std::chrono::nanoseconds(0)) == hal::CanStatus::kOk) drive.on_frame(f, t);
+      while (master->receive(f, std::chrono::nanoseconds(0)) == hal::CanStatus::kOk) (void)client.on_frame(f);
+      t += 1'000'000;
+      if (client.poll(t) != co::SdoClient::Status::kBusy) break;
+    }
+    return client.status();
+  }
+  void SetUp() override {
+    drive.power_on(t);
+    hal::CanFrame f;
+    while (master->receive(f, std::chrono::nanoseconds(0)) == hal::CanStatus::kOk) {
+    }
+  }
+};
+
+TEST_F(SegmentedSdo, UploadAndDownloadOfAString) {
+  ASSERT_EQ(client.start_upload(0x1008, 0, t), co::SdoClient::Status::kBusy);
+  ASSERT_EQ(run(), co::SdoClient::Status::kDone);
+  const std::string name(reinterpret_cast<const char*>(client.data().data()), client.data().size());
+  EXPECT_EQ(name, "comand generic CiA 402 servo drive");
+  EXPECT_EQ(client.segments(), 5U);  // 34 bytes = 4 x 7 + 6
+
+  const std::string longer = "LKneeSag drive, installed 2026-12-17, 48 V";  // 42 bytes: 6 segments
+  const std::span<const std::uint8_t> bytes(reinterpret_cast<const std::uint8_t*>(longer.data()), longer.size());
+  ASSERT_EQ(client.start_download_data(0x1008, 0, bytes, t), co::SdoClient::Status::kBusy);
+  ASSERT_EQ(run(), co::SdoClient::Status::kDone);
+  EXPECT_EQ(client.segments(), 6U);
+  ASSERT_EQ(client.start_upload(0x1008, 0, t), co::SdoClient::Status::kBusy);
+  ASSERT_EQ(run(), co::SdoClient::Status::kDone);
+  EXPECT_EQ(std::string(reinterpret_cast<const char*>(client.data().data()), client.data().size()), longer);
+  // Short strings and numbers stay expedited.
+  ASSERT_EQ(client.start_upload(0x100A, 0, t), co::SdoClient::Status::kBusy);
+  ASSERT_EQ(run(), co::SdoClient::Status::kDone);
+  EXPECT_EQ(client.segments(), 0U);
+  EXPECT_EQ(std::string(reinterpret_cast<const char*>(client.data().data()), client.data().size()), "1.0");
+  // Identity from the EDS.
+  ASSERT_EQ(client.start_upload(0x1018, 1, t), co::SdoClient::Status::kBusy);
+  ASSERT_EQ(run(), co::SdoClient::Status::kDone);
+  EXPECT_EQ(client.value(), 0x00C0FFEEU);
+}
+
+TEST_F(SegmentedSdo, ServerAbortsSegmentedWritesOfReadOnlyOrNumericObjects) {
+  const std::uint8_t bytes[6] = {1, 2, 3, 4, 5, 6};
+  ASSERT_EQ(client.start_download_data(0x100A, 0, bytes, t), co::SdoClient::Status::kBusy);  // const string
+  EXPECT_EQ(run(), co::SdoClient::Status::kAborted);
+  EXPECT_EQ(client.abort_code(), co::sdo_abort::kReadOnly);
+  ASSERT_EQ(client.start_download_data(0x1017, 0, bytes, t), co::SdoClient::Status::kBusy);  // UNSIGNED16
+  EXPECT_EQ(run(), co::SdoClient::Status::kAborted);
+  EXPECT_EQ(client.abort_code(), co::sdo_abort::kLengthMismatch);
+  ASSERT_EQ(client.start_upload(0x1003, 0, t), co::SdoClient::Status::kBusy);  // not in this EDS
+  EXPECT_EQ(run(), co::SdoClient::Status::kAborted);
+  EXPECT_STREQ(co::sdo_abort_text(client.abort_code()), "object does not exist in the object dictionary");
+}
+
+TEST_F(SegmentedSdo, ClientAbortsOnAToggleError) {
+  ASSERT_EQ(client.start_upload(0x1008, 0, t), co::SdoClient::Status::kBusy);
+  hal::CanFrame f;
+  // Let the server answer the initiate, then forge a segment with the wrong toggle (1 first).
+  while (wire->receive(f, std::chrono::nanoseconds(0)) == hal::CanStatus::kOk) drive.on_frame(f, t);
+  while (master->receive(f, std::chrono::nanoseconds(0)) == hal::CanStatus::kOk) (void)client.on_frame(f);
+  while (wire->receive(f, std::chrono::nanoseconds(0)) == hal::CanStatus::kOk) {
+  }  // the client's first segment request: not delivered
+  co::SdoMessage seg;
+  seg.kind = co::SdoMessage::Kind::kUploadSegment;
+  seg.toggle = true;
+  seg.segment_len = 7;
+  ASSERT_TRUE(client.on_frame(co::make_sdo(9, seg)));
+  EXPECT_EQ(client.status(), co::SdoClient::Status::kProtocolError);
+  EXPECT_EQ(client.abort_code(), co::sdo_abort::kToggleBit);
+  // The abort went to the server with the object's multiplexer.
+  ASSERT_EQ(wire->receive(f, std::chrono::nanoseconds(0)), hal::CanStatus::kOk);
+  co::SdoMessage m;
+  ASSERT_EQ(co::parse_sdo(f, 9, true, m), co::Parse::kOk);
+  EXPECT_EQ(m.kind, co::SdoMessage::Kind::kAbort);
+  EXPECT_EQ(m.index, 0x1008);
+  EXPECT_EQ(m.value, co::sdo_abort::kToggleBit);
+}
+
+TEST_F(SegmentedSdo, EachSegmentHasItsOwnTimeout) {
+  // 34 bytes in 5 segments, each answered 8 ms later: 40 ms in all, above the 10 ms timeout of
+  // one request, completes because every reply re-arms it.
+  ASSERT_EQ(client.start_upload(0x1008, 0, t), co::SdoClient::Status::kBusy);
+  for (int i = 0; i < 200 && client.status() == co::SdoClient::Status::kBusy; ++i) {
+    t += 1'000'000;
+    hal::CanFrame f;
+    if (i % 8 == 7) {
+      while (wire->receive(f, std::chrono::nanoseconds(0)) == hal::CanStatus::kOk) drive.on_frame(f, t);
+    }
+    while (master->receive(f, std::chrono::nanoseconds(0)) == hal::CanStatus::kOk) (void)client.on_frame(f);
+    (void)client.poll(t);
+  }
+  EXPECT_EQ(client.status(), co::SdoClient::Status::kDone);
+  EXPECT_EQ(client.data().size(), 34U);
+}
+
+}  // namespace
+}  // namespace comand
