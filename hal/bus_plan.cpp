@@ -116,10 +116,10 @@ class EdsCache {
 
 // The node's description must fit what the profile does with it at boot.
 void check_description(const BusPlan& plan, const std::string& who, int bus, int node,
-                       const eds::DeviceDescription& d, NodeRole role) {
+                       const eds::DeviceDescription& d, NodeRole role, int divider) {
   const bool fd = plan.buses[static_cast<std::size_t>(bus)].fd();
   const protocol::PdoSet pdos = role == NodeRole::kDrive ? protocol::drive_pdos(fd) : protocol::imu_pdos(fd);
-  const std::vector<std::string> problems = check_node_description(d, pdos, role, plan.master_heartbeat_ms > 0);
+  const std::vector<std::string> problems = check_node_description(d, pdos, role, plan.master_heartbeat_ms > 0, divider > 1);
   const std::string head = plan.source + ": " + who + " (" + to_string(role) + ", bus '" +
                            plan.buses[static_cast<std::size_t>(bus)].name + "' node " + std::to_string(node) + "): " + d.source;
   if (!problems.empty()) {
@@ -251,10 +251,10 @@ BusPlan parse_bus_plan(const std::string& yaml_text, const std::string& source) 
   }
   for (std::size_t i = 0; i < plan.joints.size(); ++i) {
     const JointConfig& c = plan.joints[i];
-    check_description(plan, "joints[" + std::to_string(i) + "] " + c.name, c.bus, c.node, *c.eds, NodeRole::kDrive);
+    check_description(plan, "joints[" + std::to_string(i) + "] " + c.name, c.bus, c.node, *c.eds, NodeRole::kDrive, c.rate_divider);
   }
   if (plan.imu.present) {
-    check_description(plan, "imu " + plan.imu.name, plan.imu.bus, plan.imu.node, *plan.imu.eds, NodeRole::kImu);
+    check_description(plan, "imu " + plan.imu.name, plan.imu.bus, plan.imu.node, *plan.imu.eds, NodeRole::kImu, plan.imu.rate_divider);
   }
   plan_phases(plan);
   return plan;

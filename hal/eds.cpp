@@ -357,7 +357,10 @@ DeviceDescription parse(const std::string& text, const std::string& source) {
     o.line = s.line;
     o.name = r.str(s, "ParameterName");
     if (o.name.empty()) r.fail(s.line, s.name, "key 'ParameterName' is missing: expected the object's name");
-    const auto ot = r.integer(s, "ObjectType", false, "0x7 (VAR), 0x8 (ARRAY) or 0x9 (RECORD)").value_or(7);
+    // ObjectType defaults to VAR (CiA 306); a section without it but with sub-indices is read as
+    // a RECORD, as some vendor tools write them.
+    const bool has_subs = r.key(s, "SubNumber") != nullptr || r.key(s, "CompactSubObj") != nullptr;
+    const auto ot = r.integer(s, "ObjectType", false, "0x7 (VAR), 0x8 (ARRAY) or 0x9 (RECORD)").value_or(has_subs ? 9 : 7);
     if (ot != 2 && ot != 5 && ot != 6 && ot != 7 && ot != 8 && ot != 9) {
       r.fail(r.key(s, "ObjectType")->line, s.name, "key 'ObjectType' = '" + r.str(s, "ObjectType") + "': expected 0x7 (VAR), 0x8 (ARRAY), 0x9 (RECORD), 0x2 (DOMAIN), 0x5 or 0x6");
     }

@@ -22,6 +22,7 @@ std::string obj(std::uint16_t index, std::uint8_t sub) {
 
 struct Checker {
   const eds::DeviceDescription& d;
+  bool divided = false;
   std::vector<std::string> problems;
 
   const eds::Entry* need(std::uint16_t index, std::uint8_t sub, const std::string& why) {
@@ -59,7 +60,8 @@ struct Checker {
     const std::string why = std::string("configuring ") + (tpdo ? "TPDO" : "RPDO") + std::to_string(k + 1);
     writable(comm, protocol::kCommCobId, why);
     writable(comm, protocol::kCommTransmissionType, why);
-    writable(comm, tpdo ? protocol::kCommSyncStart : protocol::kCommEventTimer, why);
+    if (tpdo && divided) writable(comm, protocol::kCommSyncStart, why + " (SYNC start value of a divided node)");
+    if (!tpdo) writable(comm, protocol::kCommEventTimer, why + " (RPDO deadline)");
     writable(map, 0, why);
     for (std::uint8_t e = 0; e < m.count; ++e) writable(map, static_cast<std::uint8_t>(e + 1), why);
     for (std::uint8_t e = 0; e < m.count; ++e) mappable(m.entries[e], tpdo, k + 1);
@@ -69,8 +71,8 @@ struct Checker {
 }  // namespace
 
 std::vector<std::string> check_node_description(const eds::DeviceDescription& d, const protocol::PdoSet& pdos,
-                                                NodeRole role, bool master_heartbeat) {
-  Checker c{d, {}};
+                                                NodeRole role, bool master_heartbeat, bool divided) {
+  Checker c{d, divided, {}};
   if (const eds::Entry* e = c.need(protocol::kDeviceType, 0, "device type, checked at boot")) {
     const auto v = d.value(protocol::kDeviceType, 0);
     if (!v) {

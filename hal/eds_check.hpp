@@ -16,9 +16,10 @@ enum class NodeRole : std::uint8_t { kDrive, kImu };
 [[nodiscard]] const char* to_string(NodeRole r) noexcept;
 
 // Every problem found, one sentence each naming the object and where the EDS defines it; empty
-// if the description fits.
+// if the description fits. divided: the node's rate divider is above 1 (its TPDOs need the SYNC
+// start value 0x180x:06).
 [[nodiscard]] std::vector<std::string> check_node_description(const eds::DeviceDescription& d,
                                                               const protocol::PdoSet& pdos, NodeRole role,
-                                                              bool master_heartbeat);
+                                                              bool master_heartbeat, bool divided);
 
 }  // namespace comand::hal

@@ -192,12 +192,13 @@ void RobotHardware::configure() {
       for (std::uint8_t e = 0; e < m.count; ++e) w(map, static_cast<std::uint8_t>(e + 1), m.entries[e].encode(), 4);
       w(map, 0, m.count, 1);
       w(comm, pr::kCommTransmissionType, static_cast<std::uint32_t>(n.divider), 1);
-      w(comm, pr::kCommSyncStart, static_cast<std::uint32_t>(n.phase + 1), 1);
+      // The SYNC start value (0x180x:06, optional in CiA 301) matters only for divided nodes.
+      if (n.divider > 1) w(comm, pr::kCommSyncStart, static_cast<std::uint32_t>(n.phase + 1), 1);
       w(comm, pr::kCommCobId, cob, 4);
       for (std::uint8_t e = 0; e < m.count; ++e) r(map, static_cast<std::uint8_t>(e + 1), m.entries[e].encode(), 4);
       r(map, 0, m.count, 1);
       r(comm, pr::kCommTransmissionType, static_cast<std::uint32_t>(n.divider), 1);
-      r(comm, pr::kCommSyncStart, static_cast<std::uint32_t>(n.phase + 1), 1);
+      if (n.divider > 1) r(comm, pr::kCommSyncStart, static_cast<std::uint32_t>(n.phase + 1), 1);
       r(comm, pr::kCommCobId, cob, 4);
     }
     if (n.pdos.rpdo_count > 0) {

@@ -202,3 +202,31 @@ PDOMapping=0
     EXPECT_STREQ(e.what(), "tests/data/eds/does_not_exist.eds: cannot open EDS/DCF file");
   }
 }
+
+TEST(Eds, SectionWithSubNumberButNoObjectTypeIsARecord) {
+  const std::string t = std::string(kMinimal) + R"(
+[2026]
+ParameterName=Temperature object
+SubNumber=2
+
+[2026sub0]
+ParameterName=Highest sub-index supported
+ObjectType=0x7
+DataType=0x0005
+AccessType=ro
+DefaultValue=1
+PDOMapping=0
+
+[2026sub1]
+ParameterName=Motor temperature
+ObjectType=0x7
+DataType=0x0003
+AccessType=ro
+PDOMapping=1
+)";
+  const auto d = eds::parse(t, "vendor.eds");
+  ASSERT_NE(d.object(0x2026), nullptr);
+  EXPECT_EQ(d.object(0x2026)->type, eds::ObjectType::kRecord);
+  EXPECT_TRUE(d.find(0x2026, 1)->pdo_mapping);
+  EXPECT_FALSE(d.value(0x2026, 1));  // no DefaultValue
+}
