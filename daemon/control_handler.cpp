@@ -1,5 +1,7 @@
 #include "daemon/control_handler.hpp"
 
+#include <chrono>
+#include <thread>
 #include <spdlog/spdlog.h>
 
 #include <cmath>
@@ -235,14 +237,39 @@ RequestHandler make_runtime_handler(Runtime& rt, std::function<json()> extra_sta
       json buses = json::array();
       const hal::BusPlan& plan = rt.bus_plan();
       const auto loads = hal::compute_bus_loads(plan);
+      // Measured load: the bits of the frames the master sent and received over a 250 ms window
+      // of the control clock (simulated time with the in-process simulator).
+      std::vector<hal::BusTraffic> t0, t1;
+      const std::int64_t c0 = rt.clock_ns();
+      const auto w0 = std::chrono::steady_clock::now();
+      for (std::size_t b = 0; b < plan.buses.size(); ++b) t0.push_back(rt.bus_traffic(b));
+      while (rt.clock_ns() - c0 < 250'000'000 && std::chrono::steady_clock::now() - w0 < std::chrono::seconds(2)) {
+        std::this_thread::sleep_for(std::chrono::milliseconds(10));
+      }
+      const double window_s = static_cast<double>(rt.clock_ns() - c0) * 1e-9;
+      for (std::size_t b = 0; b < plan.buses.size(); ++b) t1.push_back(rt.bus_traffic(b));
       for (std::size_t b = 0; b < plan.buses.size(); ++b) {
-        buses.push_back({{"name", plan.buses[b].name},
-                         {"interface", plan.buses[b].interface},
-                         {"bitrate", plan.buses[b].bitrate},
-                         {"data_bitrate", plan.buses[b].data_bitrate},
+        const hal::BusConfig& bc = plan.buses[b];
+        const double nominal = static_cast<double>(t1[b].nominal_bits - t0[b].nominal_bits) / bc.bitrate;
+        const double data = bc.fd() ? static_cast<double>(t1[b].data_bits - t0[b].data_bits) / bc.data_bitrate : 0.0;
+        json measured = nullptr;
+        if (window_s > 0.0) measured = 100.0 * (nominal + data) / window_s;
+        buses.push_back({{"name", bc.name},
+                         {"interface", bc.interface},
+                         {"bitrate", bc.bitrate},
+                         {"data_bitrate", bc.data_bitrate},
                          {"nodes", loads[b].nodes},
                          {"peak_load_percent", 100.0 * loads[b].peak},
-                         {"average_load_percent", 100.0 * loads[b].average}});
+                         {"average_load_percent", 100.0 * loads[b].average},
+                         {"measured_load_percent", measured},
+                         {"measured_window_s", window_s},
+                         {"frames_per_s", window_s > 0.0 ? static_cast<double>(t1[b].frames - t0[b].frames) / window_s : 0.0},
+                         {"frames", t1[b].frames},
+                         {"state", hal::to_string(t1[b].state)},
+                         {"errors", {{"tx_dropped", t1[b].tx_dropped}, {"tx_errors", t1[b].tx_errors},
+                                     {"rx_dropped", t1[b].rx_dropped}, {"error_frames", t1[b].error_frames},
+                                     {"bus_off", t1[b].bus_off}, {"error_passive", t1[b].error_passive},
+                                     {"restarted", t1[b].restarted}}}});
       }
       json events = json::object();
       for (std::size_t k = 0; k < hal::kHalEventKinds; ++k) {

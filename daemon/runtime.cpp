@@ -97,8 +97,21 @@ Runtime::Runtime(DaemonConfig config, RuntimeOptions options)
     master = sim_->master_side();
   } else {
     if (options_.lockstep) throw std::runtime_error("lockstep runs need backend inproc_sim");
-    master_ends_ = hal::open_socketcan_buses(plan_);
+    if (options_.offline) {
+      for (const hal::BusConfig& b : plan_.buses) {
+        offline_buses_.push_back(std::make_unique<hal::InprocBus>(b.name));
+        master_ends_.push_back(offline_buses_.back()->open({.fd = b.fd()}));
+      }
+    } else {
+      master_ends_ = hal::open_socketcan_buses(plan_);
+    }
     master = hal::raw(master_ends_);
+  }
+  // Every master end is measured (comanctl bus) and, with --can-log, recorded.
+  if (!options_.can_log.empty()) can_log_ = std::make_unique<hal::CanLog>(options_.can_log, [this] { return now_ns(); }, options_.lockstep);
+  for (std::size_t b = 0; b < master.size(); ++b) {
+    measured_.push_back(std::make_unique<hal::LoggingTransport>(*master[b], can_log_.get(), plan_.buses[b].interface));
+    master[b] = measured_.back().get();
   }
 
   hal::RobotHardwareOptions ho;

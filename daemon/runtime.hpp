@@ -22,6 +22,7 @@
 #include <array>
 #include <atomic>
 #include <cstdint>
+#include <filesystem>
 #include <functional>
 #include <memory>
 #include <mutex>
@@ -42,6 +43,8 @@
 #include "daemon/supervisor.hpp"
 #include "daemon/telemetry.hpp"
 #include "hal/bus_plan.hpp"
+#include "hal/can_log.hpp"
+#include "hal/inproc_bus.hpp"
 #include "hal/robot_hardware.hpp"
 
 namespace comand::hal {
@@ -71,6 +74,11 @@ struct RuntimeOptions {
   const sim::Scenario* scenario = nullptr;
   // Controller parameters to start from instead of config.controller_params / defaults.
   std::optional<control::ControllerConfig> controller;
+  // `comand --check`: build and validate everything but open no CAN socket (SocketCAN backend:
+  // in-process stand-ins carry the plan's frame formats). The runtime must not be started.
+  bool offline = false;
+  // `comand --can-log FILE`: every frame of every bus in candump -L format (hal/can_log.hpp).
+  std::filesystem::path can_log;
 };
 
 // Why an arm (reset) request has not started arming yet.
@@ -205,6 +213,10 @@ class Runtime {
   [[nodiscard]] RuntimeStatus status() const;
   [[nodiscard]] const DaemonConfig& config() const noexcept { return config_; }
   [[nodiscard]] const hal::BusPlan& bus_plan() const noexcept { return plan_; }
+  // Traffic and error counters of plan bus b as the master sees them (any thread).
+  [[nodiscard]] hal::BusTraffic bus_traffic(std::size_t b) const noexcept { return measured_[b]->traffic(); }
+  // The frame time of --can-log and of measured loads: simulated with the in-process simulator.
+  [[nodiscard]] std::int64_t clock_ns() const noexcept { return now_ns(); }
   [[nodiscard]] const control::Robot& robot() const noexcept { return *robot_; }
   [[nodiscard]] std::uint64_t progress() const noexcept {
     return progress_.load(std::memory_order_relaxed);
@@ -252,7 +264,10 @@ class Runtime {
 
   std::unique_ptr<InprocSimulator> sim_;  // backend inproc_sim
 
+  std::vector<std::unique_ptr<hal::InprocBus>> offline_buses_;  // --check: stand-ins for SocketCAN
   std::vector<std::unique_ptr<hal::CanTransport>> master_ends_;
+  std::unique_ptr<hal::CanLog> can_log_;
+  std::vector<std::unique_ptr<hal::LoggingTransport>> measured_;  // wraps every master end
   std::unique_ptr<hal::RobotHardware> hw_;
   hal::HardwareState hw_state_;
 

@@ -183,9 +183,32 @@ void LoggingTransport::count(const CanFrame& f) noexcept {
   if (log_ != nullptr) (void)log_->record(bus_, f);
 }
 
+const char* to_string(BusState s) noexcept {
+  switch (s) {
+    case BusState::kErrorActive: return "error active";
+    case BusState::kErrorWarning: return "error warning";
+    case BusState::kErrorPassive: return "error passive";
+    case BusState::kBusOff: return "bus off";
+  }
+  return "?";
+}
+
+void LoggingTransport::mirror() noexcept {
+  const CanCounters& c = inner_.counters();
+  tx_dropped_.store(c.tx_dropped, std::memory_order_relaxed);
+  tx_errors_.store(c.tx_errors, std::memory_order_relaxed);
+  rx_dropped_.store(c.rx_dropped, std::memory_order_relaxed);
+  error_frames_.store(c.error_frames, std::memory_order_relaxed);
+  bus_off_.store(c.bus_off, std::memory_order_relaxed);
+  error_passive_.store(c.error_passive, std::memory_order_relaxed);
+  restarted_.store(c.restarted, std::memory_order_relaxed);
+  state_.store(static_cast<std::uint8_t>(inner_.bus_state()), std::memory_order_relaxed);
+}
+
 CanStatus LoggingTransport::send(const CanFrame& frame) noexcept {
   const CanStatus s = inner_.send(frame);
   if (s == CanStatus::kOk) count(frame);
+  if (s != CanStatus::kOk) mirror();
   return s;
 }
 
@@ -195,9 +218,26 @@ CanStatus LoggingTransport::receive(CanFrame& out, std::chrono::nanoseconds time
   return s;
 }
 
+bool LoggingTransport::poll_event(CanBusEvent& out) noexcept {
+  const bool got = inner_.poll_event(out);
+  mirror();  // the master polls events once per cycle: the copy is at most one cycle old
+  return got;
+}
+
 BusTraffic LoggingTransport::traffic() const noexcept {
-  return {frames_.load(std::memory_order_relaxed), nominal_bits_.load(std::memory_order_relaxed),
-          data_bits_.load(std::memory_order_relaxed)};
+  BusTraffic t;
+  t.frames = frames_.load(std::memory_order_relaxed);
+  t.nominal_bits = nominal_bits_.load(std::memory_order_relaxed);
+  t.data_bits = data_bits_.load(std::memory_order_relaxed);
+  t.tx_dropped = tx_dropped_.load(std::memory_order_relaxed);
+  t.tx_errors = tx_errors_.load(std::memory_order_relaxed);
+  t.rx_dropped = rx_dropped_.load(std::memory_order_relaxed);
+  t.error_frames = error_frames_.load(std::memory_order_relaxed);
+  t.bus_off = bus_off_.load(std::memory_order_relaxed);
+  t.error_passive = error_passive_.load(std::memory_order_relaxed);
+  t.restarted = restarted_.load(std::memory_order_relaxed);
+  t.state = static_cast<BusState>(state_.load(std::memory_order_relaxed));
+  return t;
 }
 
 }  // namespace comand::hal

@@ -73,12 +73,17 @@ class CanLog {
   std::thread writer_;
 };
 
-// Per-bus traffic measured at an endpoint.
+// Per-bus traffic measured at an endpoint, and the endpoint's error counters and bus state as
+// of its last send/receive/poll_event (copied so that any thread may read them).
 struct BusTraffic {
   std::uint64_t frames = 0;
   std::uint64_t nominal_bits = 0;  // bits at the nominal rate
   std::uint64_t data_bits = 0;     // bits at the FD data rate
+  std::uint64_t tx_dropped = 0, tx_errors = 0, rx_dropped = 0, error_frames = 0;
+  std::uint64_t bus_off = 0, error_passive = 0, restarted = 0;
+  BusState state = BusState::kErrorActive;
 };
+[[nodiscard]] const char* to_string(BusState s) noexcept;
 
 class LoggingTransport final : public CanTransport {
  public:
@@ -87,7 +92,7 @@ class LoggingTransport final : public CanTransport {
   CanStatus send(const CanFrame& frame) noexcept override;
   CanStatus receive(CanFrame& out, std::chrono::nanoseconds timeout) noexcept override;
   CanStatus set_filters(std::span<const CanFilter> filters) noexcept override { return inner_.set_filters(filters); }
-  bool poll_event(CanBusEvent& out) noexcept override { return inner_.poll_event(out); }
+  bool poll_event(CanBusEvent& out) noexcept override;
   BusState bus_state() const noexcept override { return inner_.bus_state(); }
   const CanCounters& counters() const noexcept override { return inner_.counters(); }
   bool fd_enabled() const noexcept override { return inner_.fd_enabled(); }
@@ -96,10 +101,13 @@ class LoggingTransport final : public CanTransport {
 
  private:
   void count(const CanFrame& f) noexcept;
+  void mirror() noexcept;
   CanTransport& inner_;
   CanLog* log_;
   int bus_ = -1;
   std::atomic<std::uint64_t> frames_{0}, nominal_bits_{0}, data_bits_{0};
+  std::atomic<std::uint64_t> tx_dropped_{0}, tx_errors_{0}, rx_dropped_{0}, error_frames_{0}, bus_off_{0}, error_passive_{0}, restarted_{0};
+  std::atomic<std::uint8_t> state_{0};
 };
 
 }  // namespace comand::hal

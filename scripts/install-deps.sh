@@ -23,6 +23,8 @@ packages=(
   systemd                                    # systemd-analyze verify of the units (tests/daemon)
   # HIL over real kernel SocketCAN inside a small VM (tests/hal): kernel with can/vcan modules
   qemu-system-x86 linux-image-amd64 busybox-static cpio kmod can-utils iproute2
+  # independent CANopen decoder of captured traffic (tests/hal/e2e/test_capture.cpp)
+  tshark
   # simulation campaigns (docs/campaigns.md): results database, plots, single-node Slurm test
   libsqlite3-dev python3 python3-matplotlib slurm-wlm munge util-linux
 )
@@ -41,6 +43,8 @@ fi
 
 echo "install-deps.sh: installing ${#missing[@]} packages: ${missing[*]}"
 export DEBIAN_FRONTEND=noninteractive
+# tshark's wireshark-common asks whether non-root users may capture: no.
+echo "wireshark-common wireshark-common/install-setuid boolean false" | debconf-set-selections
 apt-get update -qq
 apt-get install -y -qq --no-install-recommends "${missing[@]}"
 echo "install-deps.sh: done"

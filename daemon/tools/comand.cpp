@@ -2,6 +2,8 @@
 //
 //   comand --config config/comand/sim.yaml                 run (until SIGINT/SIGTERM)
 //   comand --config /etc/comand/comand.yaml --check        validate the configuration and exit
+//                                                          (no CAN socket is opened)
+//   comand --config FILE --can-log FILE                    record every CAN frame (candump -L)
 //   comand --config FILE --duration 60 --jitter-report     run 60 s, print the RT histogram
 //   comand --print-params [--config FILE]                  the controller parameters as YAML
 //
@@ -51,6 +53,7 @@ int main(int argc, char** argv) {
   std::string config_path;
   std::string socket_override;
   std::string telemetry_override;
+  std::string can_log;
   std::string log_level;
   double duration_s = 0.0;
   bool check_only = false;
@@ -60,6 +63,7 @@ int main(int argc, char** argv) {
   app.add_option("--config", config_path, "daemon configuration (config/comand/*.yaml)");
   app.add_option("--socket", socket_override, "control socket path (overrides control_socket.path)");
   app.add_option("--telemetry-dir", telemetry_override, "telemetry directory (overrides telemetry.directory)");
+  app.add_option("--can-log", can_log, "write every CAN frame of every bus to FILE in candump -L format");
   std::vector<std::string> levels;
   for (std::string_view l : daemon::log_levels()) levels.emplace_back(l);
   app.add_option("--log-level", log_level, "trace, debug, info, warn, error, critical, off")
@@ -110,6 +114,7 @@ int main(int argc, char** argv) {
     try {
       daemon::RuntimeOptions opts;
       opts.telemetry = false;
+      opts.offline = true;  // validate without opening a CAN socket: works without CAN hardware
       rt = std::make_unique<daemon::Runtime>(config, opts);
     } catch (const std::exception& e) {
       std::cerr << "comand: " << e.what() << "\n";
@@ -158,6 +163,7 @@ int main(int argc, char** argv) {
   try {
     daemon::RuntimeOptions opts;
     opts.telemetry = true;
+    opts.can_log = can_log;
     rt = std::make_unique<daemon::Runtime>(config, opts);
   } catch (const std::exception& e) {
     std::cerr << "comand: " << e.what() << "\n";

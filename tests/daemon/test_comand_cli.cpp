@@ -69,6 +69,13 @@ TEST(ComandCli, ShippedSimConfigChecks) {
   EXPECT_NE(r.out.find("is valid"), std::string::npos) << r.out;
 }
 
+TEST(ComandCli, CheckValidatesASocketCanConfigWithoutCanHardware) {
+  // hil_vcan.yaml names vcan0..4: --check opens no socket, so it passes where they do not exist.
+  const Result r = run(bin("comand") + " --config " + (test::source_dir() / "config/comand/hil_vcan.yaml").string() + " --check");
+  EXPECT_EQ(r.status, 0) << r.out;
+  EXPECT_NE(r.out.find("is valid (socketcan, 23 joints on 5 buses)"), std::string::npos) << r.out;
+}
+
 struct BadConfig {
   const char* name;
   const char* from;
@@ -347,6 +354,21 @@ TEST_F(LiveDaemon, CommandsGainsAndShutdown) {
   EXPECT_EQ(r.status, 0) << r.out;
   EXPECT_NE(r.out.find("legs_a"), std::string::npos) << r.out;
   EXPECT_NE(r.out.find("upper"), std::string::npos) << r.out;
+  {
+    // Measured load from the traffic of the walking robot, per-bus state and error counters.
+    r = ctl("--json bus");
+    ASSERT_EQ(r.status, 0) << r.out;
+    const nlohmann::json b = nlohmann::json::parse(r.out.substr(r.out.find('{')));
+    ASSERT_EQ(b["buses"].size(), 5U) << r.out;
+    for (const auto& bus : b["buses"]) {
+      ASSERT_TRUE(bus["measured_load_percent"].is_number()) << bus.dump();
+      EXPECT_GT(bus["measured_load_percent"].get<double>(), 5.0) << bus.dump();
+      EXPECT_LT(bus["measured_load_percent"].get<double>(), bus["peak_load_percent"].get<double>()) << bus.dump();
+      EXPECT_GT(bus["frames_per_s"].get<double>(), 1000.0) << bus.dump();  // at least the SYNCs
+      EXPECT_EQ(bus["state"], "error active") << bus.dump();
+      EXPECT_EQ(bus["errors"]["bus_off"], 0) << bus.dump();
+    }
+  }
   r = ctl("log-level debug");
   EXPECT_EQ(r.status, 0) << r.out;
   r = ctl("log-level loud");
