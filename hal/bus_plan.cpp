@@ -227,6 +227,30 @@ BusPlan parse_bus_plan(const std::string& yaml_text, const std::string& source) 
     c.max_torque_nm = get_double(j, "max_torque_nm", path, source, 0.0, 32.0 * c.scaling.rated_torque_nm, &max_default);
     c.rate_divider = divider(j, path, source);
     c.eds = j["eds"].IsDefined() ? eds_files.get(j, "eds", path, source) : drive_eds;
+    if (const YAML::Node h = j["homing"]; h.IsDefined() && !h.IsNull()) {
+      if (!h.IsMap()) fail(source, path + "homing", text(h), "a mapping {method, offset_counts, timeout_ms}");
+      const std::string hp = path + "homing.";
+      c.homing_method = get_int(h, "method", hp, source, -128, 127, nullptr);
+      if (c.homing_method == 0) fail(source, hp + "method", "0", "a CiA 402 homing method (1..37, or a vendor's negative one)");
+      const int no_offset = 0, five_s = 5000;
+      c.home_offset_counts = get_int(h, "offset_counts", hp, source, -2147483647, 2147483647, &no_offset);
+      c.homing_timeout_ms = get_int(h, "timeout_ms", hp, source, 1, 600000, &five_s);
+      for (auto [idx, what] : {std::pair<std::uint16_t, const char*>{cia402::kHomingMethod, "homing method"},
+                               {cia402::kHomeOffset, "home offset"}}) {
+        const eds::Entry* e = c.eds->find(idx, 0);
+        if (e == nullptr || !e->writable()) {
+          char b[160];
+          std::snprintf(b, sizeof(b), "a drive whose EDS has a writable %s 0x%04X (%s has %s)", what, idx, c.eds->source.c_str(),
+                        e == nullptr ? "none" : "it read-only");
+          fail(source, hp + "method", std::to_string(c.homing_method), b);
+        }
+      }
+      const auto modes = c.eds->value(cia402::kSupportedModes, 0);
+      if (modes && ((*modes >> 5) & 1U) == 0) {
+        fail(source, hp + "method", std::to_string(c.homing_method),
+             "a drive with homing mode (0x6502 bit 5; " + c.eds->source + " says it has none)");
+      }
+    }
     c.sdo_timeout_ms = get_int(j, "sdo_timeout_ms", path, source, 1, 10000, &plan.sdo_timeout_ms);
     c.sdo_retries = get_int(j, "sdo_retries", path, source, 0, 10, &plan.sdo_retries);
     plan.joints.push_back(c);

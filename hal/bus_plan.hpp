@@ -34,6 +34,12 @@ struct JointConfig {
   // Device description (EDS or DCF, key 'eds'; default: the plan's drive_eds, else the built-in
   // generic CiA 402 drive). Never null after parsing.
   std::shared_ptr<const eds::DeviceDescription> eds;
+  // CiA 402 homing at boot (key homing: {method, offset_counts}) for incremental encoders:
+  // method 0 = none (absolute encoder, offset_rad only). The drive's position after homing is
+  // offset_counts (0x607C); offset_rad is the joint angle at count 0 as always.
+  int homing_method = 0;
+  std::int32_t home_offset_counts = 0;
+  int homing_timeout_ms = 5000;
   int sdo_timeout_ms = 50;     // per node (key sdo_timeout_ms, default: the plan's)
   int sdo_retries = 2;         // SDO requests repeated after a timeout (default: the plan's)
 };

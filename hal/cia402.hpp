@@ -18,7 +18,15 @@ inline constexpr std::uint16_t kTargetTorque = 0x6071;     // int16, per mille o
 inline constexpr std::uint16_t kMaxTorque = 0x6072;        // uint16, per mille of rated torque
 inline constexpr std::uint16_t kMotorRatedTorque = 0x6076; // uint32, mN·m
 inline constexpr std::uint16_t kTorqueActual = 0x6077;     // int16, per mille of rated torque
+inline constexpr std::uint16_t kHomeOffset = 0x607C;       // int32, position counts after homing
+inline constexpr std::uint16_t kHomingMethod = 0x6098;     // int8 (CiA 402-2 §10.4; 35/37 = current position)
+inline constexpr std::uint16_t kSupportedModes = 0x6502;   // uint32, bit 5 homing, bit 9 CST
+inline constexpr std::int8_t kModeHoming = 6;
 inline constexpr std::int8_t kModeCyclicSyncTorque = 10;
+inline constexpr std::uint16_t kCwHomingStart = 0x0010;      // controlword bit 4 in homing mode
+inline constexpr std::uint16_t kSwHomingAttained = 0x1000;   // statusword bit 12 in homing mode
+inline constexpr std::uint16_t kSwHomingError = 0x2000;      // statusword bit 13 in homing mode
+inline constexpr std::uint16_t kSwTargetReached = 0x0400;    // statusword bit 10
 inline constexpr std::uint32_t kDeviceTypeServo = 0x00020192;  // 0x1000: profile 402, servo drive
 
 // Controlword commands (CiA 402 table 31).

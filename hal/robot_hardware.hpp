@@ -2,7 +2,8 @@
 // RobotHardware: the CANopen master over the buses of a bus plan (ros2_control-style lifecycle).
 //   configure()  boot every node (NMT reset, boot-up), check its device type by profile and its
 //                identity (0x1018) against its EDS/DCF, configure heartbeats, SYNC counter, PDO
-//                mappings and CiA 402 mode 10 by SDO, then read everything back (throws on error)
+//                mappings and CiA 402 mode 10 by SDO, then read everything back; home the joints
+//                that have a homing method (mode 6, by SDO) (throws on error)
 //   activate()   NMT start, SYNC, drives to Operation Enabled via controlword (throws on error)
 //   cycle        sync() -> [drives sample and answer] -> read() -> controller -> write()
 //   deactivate() drives disabled, nodes back to pre-operational
@@ -190,7 +191,9 @@ class RobotHardware {
   };
   // One SDO transfer of the boot script. kCheck compares (value & mask) and names `what`.
   struct SdoStep {
-    enum class Op : std::uint8_t { kWrite, kVerify, kCheck, kReadString } op = Op::kWrite;
+    // kWaitHoming: read the statusword until homing attained (bit 12) or error (bit 13), at most
+    // `value` ms.
+    enum class Op : std::uint8_t { kWrite, kVerify, kCheck, kReadString, kWaitHoming } op = Op::kWrite;
     std::uint16_t index = 0;
     std::uint8_t sub = 0;
     std::uint32_t value = 0;

@@ -21,6 +21,7 @@ void RobotHardware::run_sdo_script(const std::vector<std::vector<SdoStep>>& scri
   std::vector<std::size_t> pos(nodes_.size(), 0);
   std::vector<bool> started(nodes_.size(), false);
   std::vector<int> retries(nodes_.size(), 0);
+  std::vector<std::int64_t> wait_start(nodes_.size(), -1);
   for (;;) {
     bool all_done = true;
     const std::int64_t t = now();
@@ -82,6 +83,24 @@ void RobotHardware::run_sdo_script(const std::vector<std::vector<SdoStep>>& scri
           }
           throw std::runtime_error(describe(n) + ": verification of " + obj + " read " + got + ", expected " + want);
         }
+      }
+      if (step.op == SdoStep::Op::kWaitHoming) {
+        const std::uint32_t sw = n.sdo.value();
+        char b[64];
+        std::snprintf(b, sizeof(b), "statusword 0x%04X", sw & 0xFFFFU);
+        if ((sw & cia402::kSwHomingError) != 0) {
+          throw std::runtime_error(describe(n) + ": " + step.what + " failed: " + b + " (bit 13 homing error)");
+        }
+        if ((sw & cia402::kSwHomingAttained) == 0) {
+          if (wait_start[i] < 0) wait_start[i] = t;
+          if (t - wait_start[i] > static_cast<std::int64_t>(step.value) * 1'000'000) {
+            throw std::runtime_error(describe(n) + ": " + step.what + " not attained within " + std::to_string(step.value) +
+                                     " ms: " + b);
+          }
+          started[i] = false;  // read again
+          continue;
+        }
+        wait_start[i] = -1;
       }
       if (step.op == SdoStep::Op::kReadString) {
         const auto d = n.sdo.data();
@@ -244,6 +263,40 @@ void RobotHardware::configure() {
   }
   run_sdo_script(config);
   run_sdo_script(verify);
+  // 5. Homing (incremental encoders): mode 6 by SDO, then back to mode 10.
+  std::vector<std::vector<SdoStep>> homing(nodes_.size());
+  bool any_homing = false;
+  for (std::size_t i = 0; i < nodes_.size(); ++i) {
+    const Node& n = nodes_[i];
+    if (n.joint < 0) continue;
+    const JointConfig& j = plan_.joints[static_cast<std::size_t>(n.joint)];
+    if (j.homing_method == 0) continue;
+    any_homing = true;
+    auto& h = homing[i];
+    const std::string what = "homing (method " + std::to_string(j.homing_method) + ")";
+    auto w = [&](std::uint16_t idx, std::uint32_t val, std::uint8_t size) { h.push_back({SdoStep::Op::kWrite, idx, 0, val, size, 0xFFFFFFFFU, what}); };
+    w(cia402::kHomingMethod, static_cast<std::uint8_t>(static_cast<std::int8_t>(j.homing_method)), 1);
+    w(cia402::kHomeOffset, static_cast<std::uint32_t>(j.home_offset_counts), 4);
+    w(cia402::kModesOfOperation, static_cast<std::uint8_t>(cia402::kModeHoming), 1);
+    for (std::uint16_t cw : {cia402::kCwShutdown, cia402::kCwSwitchOn, cia402::kCwEnableOperation,
+                             static_cast<std::uint16_t>(cia402::kCwEnableOperation | cia402::kCwHomingStart)}) {
+      w(cia402::kControlword, cw, 2);
+    }
+    h.push_back({SdoStep::Op::kWaitHoming, cia402::kStatusword, 0, static_cast<std::uint32_t>(j.homing_timeout_ms), 2, 0, what});
+    w(cia402::kControlword, cia402::kCwShutdown, 2);
+    w(cia402::kModesOfOperation, static_cast<std::uint8_t>(cia402::kModeCyclicSyncTorque), 1);
+    h.push_back({SdoStep::Op::kVerify, cia402::kModesOfOperationDisplay, 0, static_cast<std::uint8_t>(cia402::kModeCyclicSyncTorque), 1,
+                 0xFFFFFFFFU, {}});
+  }
+  if (any_homing) {
+    run_sdo_script(homing);
+    for (const Node& n : nodes_) {
+      if (n.joint >= 0 && plan_.joints[static_cast<std::size_t>(n.joint)].homing_method != 0) {
+        spdlog::info("{}: homed (method {}, position {} counts)", describe(n), plan_.joints[static_cast<std::size_t>(n.joint)].homing_method,
+                     plan_.joints[static_cast<std::size_t>(n.joint)].home_offset_counts);
+      }
+    }
+  }
   configured_ = true;
   spdlog::info("{}: {} nodes on {} buses configured and verified", plan_.source, nodes_.size(), buses_.size());
 }

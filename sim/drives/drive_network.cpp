@@ -41,6 +41,9 @@ DriveNetwork::DriveNetwork(const hal::BusPlan& plan, std::span<hal::CanTransport
 }
 
 void DriveNetwork::power_on(std::int64_t now_ns) noexcept {
+  // The drives know where their joints are before the first SYNC (SDO reads, homing at boot).
+  physics_.sample(samples_, imu_sample_);
+  for (std::size_t j = 0; j < drives_.size(); ++j) drives_[j]->set_sample(samples_[j]);
   for (auto& d : drives_) d->power_on(now_ns);
   if (imu_) imu_->power_on(now_ns);
 }

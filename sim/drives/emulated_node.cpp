@@ -57,6 +57,11 @@ EmulatedNode::EmulatedNode(hal::CanTransport& bus, std::uint8_t node_id,
 // Same size as stored_: the copy reuses its storage (no allocation).
 void EmulatedNode::reset_stored() noexcept { stored_ = stored_defaults_; }
 
+std::uint32_t EmulatedNode::parameter(std::uint16_t index, std::uint8_t sub) noexcept {
+  const Stored* st = stored(index, sub);
+  return st != nullptr ? st->value : 0;
+}
+
 EmulatedNode::Stored* EmulatedNode::stored(std::uint16_t index, std::uint8_t sub) noexcept {
   for (Stored& st : stored_) {
     if (st.index == index && st.sub == sub) return &st;
@@ -557,7 +562,40 @@ namespace cia = hal::cia402;
 
 EmulatedDrive::EmulatedDrive(hal::CanTransport& bus, std::uint8_t node_id, const cia::JointScaling& scaling,
                              std::shared_ptr<const hal::eds::DeviceDescription> od)
-    : EmulatedNode(bus, node_id, od != nullptr ? std::move(od) : hal::eds::generic_drive()), scaling_(scaling) {}
+    : EmulatedNode(bus, node_id, od != nullptr ? std::move(od) : hal::eds::generic_drive()),
+      scaling_(scaling),
+      supported_modes_(static_cast<std::uint32_t>(object_dictionary().value(cia::kSupportedModes, 0).value_or(1U << 9))) {}
+
+void EmulatedDrive::on_controlword(std::uint16_t cw) noexcept {
+  (void)sm_.on_controlword(cw);
+  const bool start_edge = (cw & cia::kCwHomingStart) != 0 && (last_cw_ & cia::kCwHomingStart) == 0;
+  last_cw_ = cw;
+  if (mode_ != cia::kModeHoming || !start_edge || !sm_.torque_enabled()) return;
+  const auto method = static_cast<std::int8_t>(parameter(cia::kHomingMethod, 0));
+  homing_attained_ = false;
+  homing_error_ = false;
+  if (method == 35 || method == 37) {  // home on the current position: it becomes the home offset
+    const auto offset = static_cast<std::int32_t>(parameter(cia::kHomeOffset, 0));
+    home_shift_ = static_cast<std::int64_t>(scaling_.position_counts(sample_.position_rad)) - offset;
+    homing_attained_ = true;
+  } else {
+    homing_error_ = true;  // needs switches or an index pulse: not emulated
+  }
+}
+
+std::int32_t EmulatedDrive::position_counts() const noexcept {
+  return static_cast<std::int32_t>(static_cast<std::uint32_t>(
+      static_cast<std::int64_t>(scaling_.position_counts(sample_.position_rad)) - home_shift_));
+}
+
+std::uint16_t EmulatedDrive::statusword() const noexcept {
+  std::uint16_t sw = sm_.statusword();
+  if (mode_ == cia::kModeHoming) {
+    if (homing_attained_) sw = static_cast<std::uint16_t>(sw | cia::kSwHomingAttained | cia::kSwTargetReached);
+    if (homing_error_) sw = static_cast<std::uint16_t>(sw | cia::kSwHomingError);
+  }
+  return sw;
+}
 
 void EmulatedDrive::on_reset_app() noexcept {
   sm_.reset();
@@ -567,6 +605,9 @@ void EmulatedDrive::on_reset_app() noexcept {
   target_permille_ = pending_target_ = 0;
   max_permille_ = 1000;
   abort_option_ = 1;
+  home_shift_ = 0;  // an incremental encoder forgets its home at power-on / reset node
+  homing_attained_ = homing_error_ = false;
+  last_cw_ = 0;
   applied_nm_ = 0.0;
   was_fault_ = false;
   error_register_ = 0;
@@ -604,7 +645,7 @@ void EmulatedDrive::on_sync_app(bool new_rpdo) noexcept {
   if (new_rpdo) {
     controlword_ = pending_cw_;
     target_permille_ = pending_target_;
-    (void)sm_.on_controlword(controlword_);
+    on_controlword(controlword_);
   }
   sm_.step();
   const bool is_fault = sm_.state() == cia::State::kFault;
@@ -641,8 +682,8 @@ bool EmulatedDrive::rpdo_mappable(const co::PdoEntry& e) const noexcept {
 
 std::uint32_t EmulatedDrive::tpdo_value(std::uint16_t index, std::uint8_t /*sub*/) const noexcept {
   switch (index) {
-    case cia::kStatusword: return sm_.statusword();
-    case cia::kPositionActual: return static_cast<std::uint32_t>(scaling_.position_counts(sample_.position_rad));
+    case cia::kStatusword: return statusword();
+    case cia::kPositionActual: return static_cast<std::uint32_t>(position_counts());
     case cia::kVelocityActual:
       return static_cast<std::uint32_t>(scaling_.velocity_counts_per_s(sample_.velocity_rad_s));
     case cia::kTorqueActual:
@@ -665,7 +706,7 @@ std::uint32_t EmulatedDrive::read_app(std::uint16_t index, std::uint8_t sub, std
   }
   switch (index) {
     case cia::kControlword: value = controlword_; size = 2; return 0;
-    case cia::kStatusword: value = sm_.statusword(); size = 2; return 0;
+    case cia::kStatusword: value = statusword(); size = 2; return 0;
     case cia::kModesOfOperation:
     case cia::kModesOfOperationDisplay: value = static_cast<std::uint8_t>(mode_); size = 1; return 0;
     case cia::kPositionActual:
@@ -694,12 +735,17 @@ std::uint32_t EmulatedDrive::write_app(std::uint16_t index, std::uint8_t sub, st
   switch (index) {
     case cia::kControlword:
       controlword_ = static_cast<std::uint16_t>(value);
-      (void)sm_.on_controlword(controlword_);
+      on_controlword(controlword_);
       return 0;
-    case cia::kModesOfOperation:
-      if (static_cast<std::int8_t>(value) != cia::kModeCyclicSyncTorque) return ab::kValueRange;
-      mode_ = static_cast<std::int8_t>(value);
+    case cia::kModesOfOperation: {
+      const auto m = static_cast<std::int8_t>(value);
+      // The modes 0x6502 of the EDS offers and this emulation has: CST (bit 9), homing (bit 5).
+      const bool ok = (m == cia::kModeCyclicSyncTorque && ((supported_modes_ >> 9) & 1U) != 0) ||
+                      (m == cia::kModeHoming && ((supported_modes_ >> 5) & 1U) != 0);
+      if (!ok) return ab::kValueRange;
+      mode_ = m;
       return 0;
+    }
     case cia::kTargetTorque:
       target_permille_ = static_cast<std::int16_t>(static_cast<std::uint16_t>(value));
       return 0;

@@ -90,6 +90,8 @@ class EmulatedNode {
 
   void send_emcy(std::uint16_t code, std::uint8_t error_register) noexcept;
   bool send(const hal::CanFrame& f) noexcept;
+  // The value of an EDS parameter the emulation has no behaviour for (0 if absent).
+  [[nodiscard]] std::uint32_t parameter(std::uint16_t index, std::uint8_t sub) noexcept;
   [[nodiscard]] bool operational() const noexcept { return nmt_ == hal::canopen::NmtState::kOperational; }
 
  private:
@@ -174,6 +176,10 @@ class EmulatedDrive final : public EmulatedNode {
   [[nodiscard]] double applied_torque_nm() const noexcept { return applied_nm_; }
   [[nodiscard]] hal::cia402::State state() const noexcept { return sm_.state(); }
   [[nodiscard]] std::int8_t mode() const noexcept { return mode_; }
+  // Homing (mode 6) done since power-on: position actual = counts - home shift (incremental
+  // encoder). Methods 35 and 37 (home on the current position) are emulated; others fail with
+  // statusword bit 13 (homing error).
+  [[nodiscard]] bool homed() const noexcept { return homing_attained_; }
 
   // Fault injection: drive fault with an EMCY error code (e.g. 0x2310 over-current).
   void inject_fault(std::uint16_t emcy_code) noexcept;
@@ -195,6 +201,9 @@ class EmulatedDrive final : public EmulatedNode {
  private:
   void fault(std::uint16_t code, std::uint8_t reg) noexcept;
   void update_torque() noexcept;
+  void on_controlword(std::uint16_t cw) noexcept;
+  [[nodiscard]] std::uint16_t statusword() const noexcept;
+  [[nodiscard]] std::int32_t position_counts() const noexcept;
 
   hal::cia402::JointScaling scaling_;
   hal::cia402::DeviceStateMachine sm_;
@@ -208,6 +217,11 @@ class EmulatedDrive final : public EmulatedNode {
   double applied_nm_ = 0.0;
   bool was_fault_ = false;
   std::int16_t abort_option_ = 1;  // 0x6007: 0 none, 1 fault (2, 3 are refused by this emulation)
+  std::uint32_t supported_modes_ = 0;  // 0x6502 of the EDS
+  std::int64_t home_shift_ = 0;        // counts subtracted from the encoder after homing
+  bool homing_attained_ = false;
+  bool homing_error_ = false;
+  std::uint16_t last_cw_ = 0;
 };
 
 // IMU node: orientation, angular velocity and acceleration TPDOs (docs/can-protocol.md).

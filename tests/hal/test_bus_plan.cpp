@@ -236,3 +236,28 @@ TEST(BusPlanEds, AnEdsThatDoesNotFitIsRefusedOffline) {
 
 }  // namespace
 }  // namespace comand::hal
+
+namespace comand::hal {
+namespace {
+
+TEST(BusPlanEds, HomingNeedsADriveThatCanHome) {
+  const std::string ok = plan_yaml(kClassic, "  - {name: a, bus: b0, node: 1, gear_ratio: 100, encoder_counts_per_rev: 4096, "
+                                             "direction: 1, rated_torque_nm: 40, homing: {method: 37, offset_counts: -50}}\n");
+  const BusPlan p = parse_bus_plan(ok, "homing.yaml");
+  EXPECT_EQ(p.joints[0].homing_method, 37);
+  EXPECT_EQ(p.joints[0].home_offset_counts, -50);
+  EXPECT_EQ(p.joints[0].homing_timeout_ms, 5000);
+  expect_error(plan_yaml(kClassic, "  - {name: a, bus: b0, node: 1, gear_ratio: 100, encoder_counts_per_rev: 4096, "
+                                   "direction: 1, rated_torque_nm: 40, homing: {method: 0}}\n"),
+               "joints[0].homing.method", "a CiA 402 homing method");
+  const EdsPlanDir d;
+  std::string t = eds::generic_drive_text();
+  t.replace(t.find("DefaultValue=0x00000220"), 23, "DefaultValue=0x00000200");
+  d.write("cst_only.eds", t);
+  const std::string err = d.error(plan_yaml(kClassic, "  - {name: a, bus: b0, node: 1, gear_ratio: 100, encoder_counts_per_rev: 4096, "
+                                                      "direction: 1, rated_torque_nm: 40, eds: cst_only.eds, homing: {method: 37}}\n"));
+  EXPECT_NE(err.find("key 'joints[0].homing.method' = '37': expected a drive with homing mode (0x6502 bit 5;"), std::string::npos) << err;
+}
+
+}  // namespace
+}  // namespace comand::hal

@@ -82,7 +82,7 @@ TEST(Eds, GenericDriveIsACia402ServoWithTheProfilePdos) {
   EXPECT_EQ(d->value(0x1A00, 0), 2U);              // default TPDO1: statusword, position
   EXPECT_EQ(d->value(0x1A00, 2), 0x60640020U);
   EXPECT_EQ(d->string_value(0x1008, 0), "comand generic CiA 402 servo drive");
-  EXPECT_EQ(d->value(0x6502, 0), 0x200U);  // cyclic synchronous torque only
+  EXPECT_EQ(d->value(0x6502, 0), 0x220U);  // cyclic synchronous torque and homing
   EXPECT_NE(d->where(*d->find(0x1018, 2)).find("[1018sub2]"), std::string::npos);
 }
 

@@ -46,7 +46,9 @@ struct Rig {
   std::int64_t t_ns = 1'000'000'000;
   std::function<void()> on_step;
 
-  explicit Rig(hal::BusPlan p, const std::vector<std::pair<std::size_t, Eds>>& emulated = {}) : plan(std::move(p)) {
+  explicit Rig(hal::BusPlan p, const std::vector<std::pair<std::size_t, Eds>>& emulated = {},
+               const std::vector<std::pair<std::size_t, double>>& start_q = {})
+      : plan(std::move(p)) {
     for (const hal::BusConfig& b : plan.buses) {
       buses.push_back(std::make_unique<hal::InprocBus>(b.name));
       master_ends.push_back(buses.back()->open({.fd = b.fd(), .rx_capacity = 512}));
@@ -58,6 +60,7 @@ struct Rig {
     hal::BusPlan sim_plan = plan;  // the drives as they really are
     for (const auto& [j, eds] : emulated) sim_plan.joints[j].eds = eds;
     physics = std::make_unique<sim::IntegratorPhysics>(plan.joints.size(), 0.05, 0.5, 0.0);
+    for (const auto& [j, q] : start_q) physics->positions()[j] = q;
     net = std::make_unique<sim::DriveNetwork>(sim_plan, s, *physics);
     hal::RobotHardwareOptions o;
     o.clock = [this] { return t_ns; };
@@ -68,6 +71,10 @@ struct Rig {
     };
     hw = std::make_unique<hal::RobotHardware>(plan, m, o);
     net->power_on(t_ns);
+  }
+  void step() {
+    t_ns += 1'000'000;
+    (void)net->poll(t_ns);
   }
   std::string configure_error() {
     try {
@@ -220,6 +227,50 @@ TEST(BringUp, DcfPinsTheSerialNumber) {
         << e.what();
   }
   std::filesystem::remove_all(dir);
+}
+
+TEST(BringUp, HomingOnTheCurrentPositionSetsTheIncrementalEncodersZero) {
+  // LKneeSag (joint 3) has an incremental encoder: it powers up at 0.3 rad but counts from 0.
+  // Homing method 37 at boot makes its position the home offset (1024 counts).
+  hal::BusPlan plan = default_plan();
+  plan.joints[3].homing_method = 37;
+  plan.joints[3].home_offset_counts = 1024;
+  Rig rig(plan, {}, {{3, 0.3}, {4, 0.2}});
+  rig.hw->configure();
+  EXPECT_TRUE(rig.net->drive(3).homed());
+  EXPECT_FALSE(rig.net->drive(4).homed());
+  EXPECT_EQ(rig.net->drive(3).mode(), hal::cia402::kModeCyclicSyncTorque);  // back in mode 10
+  rig.hw->activate();
+  hal::HardwareState st = rig.hw->make_state();
+  (void)rig.hw->sync();
+  rig.step();
+  ASSERT_EQ(rig.hw->read(st), hal::CycleStatus::kOk);
+  const hal::cia402::JointScaling& k = plan.joints[3].scaling;
+  EXPECT_NEAR(st.position_rad[3], k.position_rad(1024), 1e-12);  // not 0.3: the home offset
+  EXPECT_NEAR(st.position_rad[4], 0.2, plan.joints[4].scaling.rad_per_count());  // not homed: as is
+  // The physics moves on: the homed joint follows from its new zero.
+  rig.physics->positions()[3] += 0.1;
+  (void)rig.hw->write(std::vector<double>(plan.joints.size(), 0.0));
+  (void)rig.hw->sync();
+  rig.step();
+  ASSERT_EQ(rig.hw->read(st), hal::CycleStatus::kOk);
+  EXPECT_NEAR(st.position_rad[3], k.position_rad(1024) + 0.1, 2 * k.rad_per_count());
+}
+
+TEST(BringUp, HomingMethodTheDriveCannotRunFailsTheBoot) {
+  hal::BusPlan plan = default_plan();
+  plan.joints[3].homing_method = 1;  // limit switch and index pulse: the emulation has neither
+  Rig rig(plan);
+  const std::string err = rig.configure_error();
+  EXPECT_NE(err.find("bus 'legs_b' (vcan1) node 4 (joint LKneeSag): homing (method 1) failed: statusword 0x"), std::string::npos) << err;
+  EXPECT_NE(err.find("(bit 13 homing error)"), std::string::npos) << err;
+  // A drive without homing mode refuses mode 6 (0x6502 of its EDS).
+  const std::string key = "[6502]\nParameterName=Supported drive modes\nObjectType=0x7\nDataType=0x0007\nAccessType=ro\nDefaultValue=";
+  plan.joints[3].homing_method = 37;
+  Rig no_homing(plan, {{3, parsed(generic_with(key + "0x00000220", key + "0x00000200"), "cst_only.eds")}});
+  EXPECT_EQ(no_homing.configure_error(),
+            "bus 'legs_b' (vcan1) node 4 (joint LKneeSag): homing (method 37): SDO write 0x6060:00 = 0x6 aborted: 0x06090030 "
+            "invalid value for parameter");
 }
 
 // ---- SDO client against the emulated server, segmented transfers

@@ -1,14 +1,18 @@
 // libFuzzer target: every CAN frame decoder of the HAL (NMT, SYNC, heartbeat, EMCY + text, SDO
 // both directions, SocketCAN error frames, the SDO client) and the emulated drive's frame handling
-// (SDO server, NMT, RPDO) against arbitrary frames. Built and run by run_fuzz.sh (ctest
+// (SDO server, NMT, RPDO) against arbitrary frames; the EDS/DCF parser against the raw input as
+// text (it may only throw std::runtime_error). Built and run by run_fuzz.sh (ctest
 // hal_fuzz_smoke) with clang -fsanitize=fuzzer,address,undefined.
 #include <cstddef>
 #include <cstdint>
 #include <cstring>
+#include <stdexcept>
+#include <string>
 
 #include "hal/can_frame.hpp"
 #include "hal/canopen.hpp"
 #include "hal/cia402.hpp"
+#include "hal/eds.hpp"
 #include "hal/inproc_bus.hpp"
 #include "hal/socketcan.hpp"
 #include "sim/drives/emulated_node.hpp"
@@ -51,6 +55,13 @@ extern "C" int LLVMFuzzerTestOneInput(const std::uint8_t* data, std::size_t size
   if (!booted) {
     drive.power_on(0);
     booted = true;
+  }
+  try {
+    const hal::eds::DeviceDescription d = hal::eds::parse(std::string(reinterpret_cast<const char*>(data), size), "fuzz.eds");
+    (void)d.vendor_id();
+    (void)d.rpdo_count();
+    (void)d.value(0x1000, 0, 5);
+  } catch (const std::runtime_error&) {
   }
   std::int64_t t = 0;
   // A stream of frames, each prefixed by its 4-byte header and up to 64 data bytes.
