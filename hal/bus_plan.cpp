@@ -7,6 +7,7 @@
 #include <cstdio>
 #include <fstream>
 #include <map>
+#include <optional>
 #include <set>
 #include <sstream>
 #include <stdexcept>
@@ -215,18 +216,31 @@ BusPlan parse_bus_plan(const std::string& yaml_text, const std::string& source) 
     if (!nodes.insert({c.bus, c.node}).second) {
       fail(source, path + "node", std::to_string(c.node), "a node id not used by another node on bus " + bus);
     }
-    c.scaling.gear_ratio = get_double(j, "gear_ratio", path, source, 1e-3, 1e5, nullptr);
-    c.scaling.counts_per_rev = get_double(j, "encoder_counts_per_rev", path, source, 1.0, 1e9, nullptr);
+    c.eds = j["eds"].IsDefined() ? eds_files.get(j, "eds", path, source) : drive_eds;
+    // Scaling from the config, else from the drive's EDS/DCF (CiA 402 0x6091 gear ratio, 0x608F
+    // position encoder resolution, 0x6076 motor rated torque in mN m) where it gives them.
+    auto ratio = [&](std::uint16_t idx) -> std::optional<double> {
+      const auto a = c.eds->value(idx, 1), b = c.eds->value(idx, 2);
+      if (!a || !b || *a == 0 || *b == 0) return std::nullopt;
+      return static_cast<double>(*a) / static_cast<double>(*b);
+    };
+    const std::optional<double> eds_gear = ratio(0x6091);
+    const std::optional<double> eds_counts = ratio(0x608F);
+    c.scaling.gear_ratio = get_double(j, "gear_ratio", path, source, 1e-3, 1e5, eds_gear ? &*eds_gear : nullptr);
+    c.scaling.counts_per_rev = get_double(j, "encoder_counts_per_rev", path, source, 1.0, 1e9, eds_counts ? &*eds_counts : nullptr);
     const int dir = get_int(j, "direction", path, source, -1, 1, nullptr);
     if (dir == 0) fail(source, path + "direction", "0", "+1 or -1");
     c.scaling.direction = dir;
     const double zero = 0.0;
     c.scaling.offset_rad = get_double(j, "offset_rad", path, source, -10.0, 10.0, &zero);
-    c.scaling.rated_torque_nm = get_double(j, "rated_torque_nm", path, source, 1e-3, 1e4, nullptr);
+    std::optional<double> eds_rated;
+    if (const auto mnm = c.eds->value(cia402::kMotorRatedTorque, 0); mnm && *mnm > 0) {
+      eds_rated = static_cast<double>(*mnm) * 1e-3 * c.scaling.gear_ratio;  // motor side -> joint side
+    }
+    c.scaling.rated_torque_nm = get_double(j, "rated_torque_nm", path, source, 1e-3, 1e4, eds_rated ? &*eds_rated : nullptr);
     const double max_default = c.scaling.rated_torque_nm;
     c.max_torque_nm = get_double(j, "max_torque_nm", path, source, 0.0, 32.0 * c.scaling.rated_torque_nm, &max_default);
     c.rate_divider = divider(j, path, source);
-    c.eds = j["eds"].IsDefined() ? eds_files.get(j, "eds", path, source) : drive_eds;
     if (const YAML::Node h = j["homing"]; h.IsDefined() && !h.IsNull()) {
       if (!h.IsMap()) fail(source, path + "homing", text(h), "a mapping {method, offset_counts, timeout_ms}");
       const std::string hp = path + "homing.";

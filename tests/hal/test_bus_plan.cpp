@@ -197,6 +197,19 @@ TEST(BusPlanEds, AnEdsThatFitsIsLoadedOnceAndSharedAndPerNodeSdoSettingsApply) {
   EXPECT_EQ(p.joints[0].sdo_retries, 1);
   EXPECT_EQ(p.joints[2].sdo_timeout_ms, 200);
   EXPECT_EQ(p.joints[2].sdo_retries, 5);
+  // Scaling from the EDS where the config leaves it out: 0x6091 gear 1:1, 0x608F 65536 counts per
+  // motor revolution, 0x6076 318 mN m.
+  const std::string from_eds = plan_yaml(kClassic, "  - {name: a, bus: b0, node: 1, direction: -1, eds: acme.eds}\n");
+  const BusPlan q = parse_bus_plan(from_eds, (d.dir / "plan.yaml").string());
+  EXPECT_DOUBLE_EQ(q.joints[0].scaling.gear_ratio, 1.0);
+  EXPECT_DOUBLE_EQ(q.joints[0].scaling.counts_per_rev, 65536.0);
+  EXPECT_DOUBLE_EQ(q.joints[0].scaling.rated_torque_nm, 0.318);
+  EXPECT_EQ(q.joints[0].scaling.direction, -1);
+  // The generic EDS gives none of them: still required.
+  expect_error(plan_yaml(kClassic, "  - {name: a, bus: b0, node: 1, gear_ratio: 100, direction: 1, rated_torque_nm: 4}\n"),
+               "joints[0].encoder_counts_per_rev", "missing");
+  expect_error(plan_yaml(kClassic, "  - {name: a, bus: b0, node: 1, gear_ratio: 100, encoder_counts_per_rev: 4, direction: 1}\n"),
+               "joints[0].rated_torque_nm", "missing");
 }
 
 TEST(BusPlanEds, AnEdsThatDoesNotFitIsRefusedOffline) {
