@@ -31,6 +31,7 @@ TEST_P(RealTime, TwoThousandPacedCyclesWithTheEmulationOnItsOwnThread) {
   plan.rpdo_timeout_ms = 2000;
   plan.heartbeat_producer_ms = 500;
   plan.heartbeat_timeout_ms = 5000;
+  plan.master_heartbeat_timeout_ms = 5000;  // the drives' watch on the master (50 ms): same reason
   hal::InprocBuses inproc;
   std::vector<std::unique_ptr<hal::CanTransport>> master_sock, sim_sock;
   std::vector<hal::CanTransport*> master, sim_side;
