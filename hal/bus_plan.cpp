@@ -6,11 +6,14 @@
 #include <cmath>
 #include <cstdio>
 #include <fstream>
+#include <map>
+#include <optional>
 #include <set>
 #include <sstream>
 #include <stdexcept>
 
 #include "hal/can_frame.hpp"
+#include "hal/eds_check.hpp"
 #include "hal/protocol.hpp"
 
 namespace comand::hal {
@@ -88,6 +91,49 @@ int divider(const YAML::Node& parent, const std::string& path, const std::string
   return d;
 }
 
+// EDS/DCF files of one plan, each parsed once; paths relative to the plan's folder.
+class EdsCache {
+ public:
+  explicit EdsCache(const std::string& source) : dir_(std::filesystem::path(source).parent_path()) {}
+  std::shared_ptr<const eds::DeviceDescription> get(const YAML::Node& parent, const std::string& key,
+                                                    const std::string& path, const std::string& source) {
+    const std::string rel = get_string(parent, key, path, source);
+    const std::filesystem::path file = std::filesystem::path(rel).is_absolute() ? std::filesystem::path(rel) : dir_ / rel;
+    auto it = cache_.find(file.string());
+    if (it != cache_.end()) return it->second;
+    try {
+      auto d = std::make_shared<const eds::DeviceDescription>(eds::load(file));
+      cache_.emplace(file.string(), d);
+      return d;
+    } catch (const std::runtime_error& e) {
+      throw std::runtime_error(source + ": key '" + path + key + "' = '" + rel + "': " + e.what());
+    }
+  }
+
+ private:
+  std::filesystem::path dir_;
+  std::map<std::string, std::shared_ptr<const eds::DeviceDescription>> cache_;
+};
+
+// The node's description must fit what the profile does with it at boot.
+void check_description(const BusPlan& plan, const std::string& who, int bus, int node,
+                       const eds::DeviceDescription& d, NodeRole role, int divider) {
+  const bool fd = plan.buses[static_cast<std::size_t>(bus)].fd();
+  const protocol::PdoSet pdos = role == NodeRole::kDrive ? protocol::drive_pdos(fd) : protocol::imu_pdos(fd);
+  const std::vector<std::string> problems = check_node_description(d, pdos, role, plan.master_heartbeat_ms > 0, divider > 1);
+  const std::string head = plan.source + ": " + who + " (" + to_string(role) + ", bus '" +
+                           plan.buses[static_cast<std::size_t>(bus)].name + "' node " + std::to_string(node) + "): " + d.source;
+  if (!problems.empty()) {
+    std::string all;
+    for (const std::string& p : problems) all += (all.empty() ? "" : "; ") + p;
+    throw std::runtime_error(head + " does not fit the plan: " + all);
+  }
+  if (d.commissioning.node_id != 0 && d.commissioning.node_id != node) {
+    throw std::runtime_error(head + ": the DCF is for node " + std::to_string(d.commissioning.node_id) +
+                             " ([DeviceComissioning] NodeID), the plan puts it at node " + std::to_string(node));
+  }
+}
+
 }  // namespace
 
 int BusPlan::bus_index(const std::string& name) const noexcept {
@@ -126,6 +172,12 @@ BusPlan parse_bus_plan(const std::string& yaml_text, const std::string& source) 
   }
   plan.tpdo_miss_limit = get_int(root, "tpdo_miss_limit", "", source, 1, 1000, &d.tpdo_miss_limit);
   plan.sdo_timeout_ms = get_int(root, "sdo_timeout_ms", "", source, 1, 10000, &d.sdo_timeout_ms);
+  plan.sdo_retries = get_int(root, "sdo_retries", "", source, 0, 10, &d.sdo_retries);
+  EdsCache eds_files(source);
+  const std::shared_ptr<const eds::DeviceDescription> drive_eds =
+      root["drive_eds"].IsDefined() ? eds_files.get(root, "drive_eds", "", source) : eds::generic_drive();
+  const std::shared_ptr<const eds::DeviceDescription> imu_eds =
+      root["imu_eds"].IsDefined() ? eds_files.get(root, "imu_eds", "", source) : eds::generic_imu();
   plan.boot_timeout_ms = get_int(root, "boot_timeout_ms", "", source, 1, 60000, &d.boot_timeout_ms);
 
   const YAML::Node buses = root["buses"];
@@ -164,17 +216,57 @@ BusPlan parse_bus_plan(const std::string& yaml_text, const std::string& source) 
     if (!nodes.insert({c.bus, c.node}).second) {
       fail(source, path + "node", std::to_string(c.node), "a node id not used by another node on bus " + bus);
     }
-    c.scaling.gear_ratio = get_double(j, "gear_ratio", path, source, 1e-3, 1e5, nullptr);
-    c.scaling.counts_per_rev = get_double(j, "encoder_counts_per_rev", path, source, 1.0, 1e9, nullptr);
+    c.eds = j["eds"].IsDefined() ? eds_files.get(j, "eds", path, source) : drive_eds;
+    // Scaling from the config, else from the drive's EDS/DCF (CiA 402 0x6091 gear ratio, 0x608F
+    // position encoder resolution, 0x6076 motor rated torque in mN m) where it gives them.
+    auto ratio = [&](std::uint16_t idx) -> std::optional<double> {
+      const auto a = c.eds->value(idx, 1), b = c.eds->value(idx, 2);
+      if (!a || !b || *a == 0 || *b == 0) return std::nullopt;
+      return static_cast<double>(*a) / static_cast<double>(*b);
+    };
+    const std::optional<double> eds_gear = ratio(0x6091);
+    const std::optional<double> eds_counts = ratio(0x608F);
+    c.scaling.gear_ratio = get_double(j, "gear_ratio", path, source, 1e-3, 1e5, eds_gear ? &*eds_gear : nullptr);
+    c.scaling.counts_per_rev = get_double(j, "encoder_counts_per_rev", path, source, 1.0, 1e9, eds_counts ? &*eds_counts : nullptr);
     const int dir = get_int(j, "direction", path, source, -1, 1, nullptr);
     if (dir == 0) fail(source, path + "direction", "0", "+1 or -1");
     c.scaling.direction = dir;
     const double zero = 0.0;
     c.scaling.offset_rad = get_double(j, "offset_rad", path, source, -10.0, 10.0, &zero);
-    c.scaling.rated_torque_nm = get_double(j, "rated_torque_nm", path, source, 1e-3, 1e4, nullptr);
+    std::optional<double> eds_rated;
+    if (const auto mnm = c.eds->value(cia402::kMotorRatedTorque, 0); mnm && *mnm > 0) {
+      eds_rated = static_cast<double>(*mnm) * 1e-3 * c.scaling.gear_ratio;  // motor side -> joint side
+    }
+    c.scaling.rated_torque_nm = get_double(j, "rated_torque_nm", path, source, 1e-3, 1e4, eds_rated ? &*eds_rated : nullptr);
     const double max_default = c.scaling.rated_torque_nm;
     c.max_torque_nm = get_double(j, "max_torque_nm", path, source, 0.0, 32.0 * c.scaling.rated_torque_nm, &max_default);
     c.rate_divider = divider(j, path, source);
+    if (const YAML::Node h = j["homing"]; h.IsDefined() && !h.IsNull()) {
+      if (!h.IsMap()) fail(source, path + "homing", text(h), "a mapping {method, offset_counts, timeout_ms}");
+      const std::string hp = path + "homing.";
+      c.homing_method = get_int(h, "method", hp, source, -128, 127, nullptr);
+      if (c.homing_method == 0) fail(source, hp + "method", "0", "a CiA 402 homing method (1..37, or a vendor's negative one)");
+      const int no_offset = 0, five_s = 5000;
+      c.home_offset_counts = get_int(h, "offset_counts", hp, source, -2147483647, 2147483647, &no_offset);
+      c.homing_timeout_ms = get_int(h, "timeout_ms", hp, source, 1, 600000, &five_s);
+      for (auto [idx, what] : {std::pair<std::uint16_t, const char*>{cia402::kHomingMethod, "homing method"},
+                               {cia402::kHomeOffset, "home offset"}}) {
+        const eds::Entry* e = c.eds->find(idx, 0);
+        if (e == nullptr || !e->writable()) {
+          char b[160];
+          std::snprintf(b, sizeof(b), "a drive whose EDS has a writable %s 0x%04X (%s has %s)", what, idx, c.eds->source.c_str(),
+                        e == nullptr ? "none" : "it read-only");
+          fail(source, hp + "method", std::to_string(c.homing_method), b);
+        }
+      }
+      const auto modes = c.eds->value(cia402::kSupportedModes, 0);
+      if (modes && ((*modes >> 5) & 1U) == 0) {
+        fail(source, hp + "method", std::to_string(c.homing_method),
+             "a drive with homing mode (0x6502 bit 5; " + c.eds->source + " says it has none)");
+      }
+    }
+    c.sdo_timeout_ms = get_int(j, "sdo_timeout_ms", path, source, 1, 10000, &plan.sdo_timeout_ms);
+    c.sdo_retries = get_int(j, "sdo_retries", path, source, 0, 10, &plan.sdo_retries);
     plan.joints.push_back(c);
   }
 
@@ -191,6 +283,16 @@ BusPlan parse_bus_plan(const std::string& yaml_text, const std::string& source) 
       fail(source, path + "node", std::to_string(plan.imu.node), "a node id not used by another node on bus " + bus);
     }
     plan.imu.rate_divider = divider(imu, path, source);
+    plan.imu.eds = imu["eds"].IsDefined() ? eds_files.get(imu, "eds", path, source) : imu_eds;
+    plan.imu.sdo_timeout_ms = get_int(imu, "sdo_timeout_ms", path, source, 1, 10000, &plan.sdo_timeout_ms);
+    plan.imu.sdo_retries = get_int(imu, "sdo_retries", path, source, 0, 10, &plan.sdo_retries);
+  }
+  for (std::size_t i = 0; i < plan.joints.size(); ++i) {
+    const JointConfig& c = plan.joints[i];
+    check_description(plan, "joints[" + std::to_string(i) + "] " + c.name, c.bus, c.node, *c.eds, NodeRole::kDrive, c.rate_divider);
+  }
+  if (plan.imu.present) {
+    check_description(plan, "imu " + plan.imu.name, plan.imu.bus, plan.imu.node, *plan.imu.eds, NodeRole::kImu, plan.imu.rate_divider);
   }
   plan_phases(plan);
   return plan;

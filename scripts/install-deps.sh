@@ -28,6 +28,8 @@ packages=(
   # the robot PC under systemd in that VM (scripts/vm/run-systemd-test.sh): a Debian 12 root file
   # system made by mmdebstrap from the Debian mirror, packed into ext4 by mke2fs
   mmdebstrap e2fsprogs
+  # independent CANopen decoder of captured traffic (tests/hal/e2e/test_capture.cpp)
+  tshark
   # simulation campaigns (docs/campaigns.md): results database, plots, single-node Slurm test
   libsqlite3-dev python3 python3-matplotlib slurm-wlm munge util-linux
   # live view (docs/viewer.md): Boost.Beast server; headless chromium for the browser tests
@@ -51,6 +53,8 @@ if ((${#missing[@]} == 0)); then
 else
   echo "install-deps.sh: installing ${#missing[@]} packages: ${missing[*]}"
   export DEBIAN_FRONTEND=noninteractive
+  # tshark's wireshark-common asks whether non-root users may capture: no.
+  echo "wireshark-common wireshark-common/install-setuid boolean false" | debconf-set-selections
   apt-get update -qq
   apt-get install -y -qq --no-install-recommends "${missing[@]}"
 fi

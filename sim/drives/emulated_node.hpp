@@ -1,6 +1,8 @@
 #pragma once
 // Emulated CANopen nodes on a CAN transport, exactly as docs/can-protocol.md specifies: boot-up,
-// NMT, an expedited SDO server for the objects used, heartbeat producer, SYNC-driven TPDOs (with
+// NMT, an SDO server (expedited and segmented) whose object dictionary is the node's EDS
+// (hal/eds.hpp: which objects and sub-indices exist, their access, PDO mappability, defaults,
+// identity, number of PDOs), heartbeat producer, SYNC-driven TPDOs (with
 // transmission type n and SYNC start values), synchronous RPDOs applied at the next SYNC, RPDO
 // deadline monitoring (timeout -> fault + EMCY 0x8250) and injectable faults.
 // EmulatedDrive is a CiA 402 drive in cyclic synchronous torque mode; EmulatedImu the IMU node.
@@ -8,10 +10,13 @@
 
 #include <array>
 #include <cstdint>
+#include <memory>
+#include <vector>
 
 #include "hal/can_transport.hpp"
 #include "hal/canopen.hpp"
 #include "hal/cia402.hpp"
+#include "hal/eds.hpp"
 #include "sim/drives/joint_physics_port.hpp"
 
 namespace comand::sim {
@@ -40,7 +45,9 @@ struct NodeCounters {
 class EmulatedNode {
  public:
   static constexpr int kMaxTpdos = 3;
-  EmulatedNode(hal::CanTransport& bus, std::uint8_t node_id, std::uint32_t device_type);
+  // od: the node's object dictionary (EDS/DCF); 0x1000 gives the device type. Objects the EDS
+  // lists but the emulation has no behaviour for are plain parameters (read/write per access).
+  EmulatedNode(hal::CanTransport& bus, std::uint8_t node_id, std::shared_ptr<const hal::eds::DeviceDescription> od);
   virtual ~EmulatedNode() = default;
   EmulatedNode(const EmulatedNode&) = delete;
   EmulatedNode& operator=(const EmulatedNode&) = delete;
@@ -58,6 +65,7 @@ class EmulatedNode {
   [[nodiscard]] hal::canopen::NmtState nmt_state() const noexcept { return nmt_; }
   [[nodiscard]] const NodeCounters& counters() const noexcept { return counters_; }
   [[nodiscard]] std::uint8_t error_register() const noexcept { return error_register_; }
+  [[nodiscard]] const hal::eds::DeviceDescription& object_dictionary() const noexcept { return *od_; }
   NodeFaults faults;
 
  protected:
@@ -82,6 +90,8 @@ class EmulatedNode {
 
   void send_emcy(std::uint16_t code, std::uint8_t error_register) noexcept;
   bool send(const hal::CanFrame& f) noexcept;
+  // The value of an EDS parameter the emulation has no behaviour for (0 if absent).
+  [[nodiscard]] std::uint32_t parameter(std::uint16_t index, std::uint8_t sub) noexcept;
   [[nodiscard]] bool operational() const noexcept { return nmt_ == hal::canopen::NmtState::kOperational; }
 
  private:
@@ -95,10 +105,40 @@ class EmulatedNode {
                               std::uint8_t sub, std::uint32_t value) noexcept;
   void handle_rpdo(const hal::CanFrame& f, std::int64_t now_ns) noexcept;
   void send_tpdo(int i) noexcept;
+  bool handle_segmented(const hal::canopen::SdoMessage& m) noexcept;
+  [[nodiscard]] bool eds_mappable(const hal::canopen::PdoEntry& e, bool tpdo) const noexcept;
+
+  // An EDS entry's value where the emulation has no behaviour for it (preallocated).
+  struct Stored {
+    std::uint16_t index = 0;
+    std::uint8_t sub = 0;
+    std::uint8_t size = 0;  // bytes; 0 = string
+    hal::eds::Access access = hal::eds::Access::kRo;
+    std::uint32_t value = 0;
+    std::uint8_t str_len = 0;
+    std::array<std::uint8_t, 64> str{};
+  };
+  Stored* stored(std::uint16_t index, std::uint8_t sub) noexcept;
+  void reset_stored() noexcept;
 
   hal::CanTransport& bus_;
   std::uint8_t id_;
+  std::shared_ptr<const hal::eds::DeviceDescription> od_;
   std::uint32_t device_type_;
+  std::vector<Stored> stored_;
+  std::vector<Stored> stored_defaults_;  // EDS values (ParameterValue, else DefaultValue)
+  std::array<std::uint8_t, 8> tpdo_max_entries_{};  // mapping sub-indices the EDS offers
+  std::uint8_t rpdo_max_entries_ = 0;
+  // Segmented SDO transfer in progress (one at a time, as a CiA 301 server).
+  struct Segmented {
+    bool active = false;
+    bool upload = false;
+    bool toggle = false;
+    std::uint16_t index = 0;
+    std::uint8_t sub = 0;
+    std::size_t len = 0, pos = 0;
+    std::array<std::uint8_t, 64> data{};
+  } seg_;
   hal::canopen::NmtState nmt_ = hal::canopen::NmtState::kBootUp;
   std::uint16_t heartbeat_ms_ = 0;
   std::uint8_t sync_overflow_ = 0;
@@ -126,7 +166,9 @@ class EmulatedNode {
 // rated torque; position and velocity in encoder counts (hal::cia402::JointScaling).
 class EmulatedDrive final : public EmulatedNode {
  public:
-  EmulatedDrive(hal::CanTransport& bus, std::uint8_t node_id, const hal::cia402::JointScaling& scaling);
+  // od: default the built-in generic CiA 402 drive (config/hal/eds/comand_cia402_drive.eds).
+  EmulatedDrive(hal::CanTransport& bus, std::uint8_t node_id, const hal::cia402::JointScaling& scaling,
+                std::shared_ptr<const hal::eds::DeviceDescription> od = nullptr);
 
   // Joint state at this SYNC (set by the network before on_sync).
   void set_sample(const JointSample& s) noexcept { sample_ = s; }
@@ -134,6 +176,10 @@ class EmulatedDrive final : public EmulatedNode {
   [[nodiscard]] double applied_torque_nm() const noexcept { return applied_nm_; }
   [[nodiscard]] hal::cia402::State state() const noexcept { return sm_.state(); }
   [[nodiscard]] std::int8_t mode() const noexcept { return mode_; }
+  // Homing (mode 6) done since power-on: position actual = counts - home shift (incremental
+  // encoder). Methods 35 and 37 (home on the current position) are emulated; others fail with
+  // statusword bit 13 (homing error).
+  [[nodiscard]] bool homed() const noexcept { return homing_attained_; }
 
   // Fault injection: drive fault with an EMCY error code (e.g. 0x2310 over-current).
   void inject_fault(std::uint16_t emcy_code) noexcept;
@@ -155,6 +201,9 @@ class EmulatedDrive final : public EmulatedNode {
  private:
   void fault(std::uint16_t code, std::uint8_t reg) noexcept;
   void update_torque() noexcept;
+  void on_controlword(std::uint16_t cw) noexcept;
+  [[nodiscard]] std::uint16_t statusword() const noexcept;
+  [[nodiscard]] std::int32_t position_counts() const noexcept;
 
   hal::cia402::JointScaling scaling_;
   hal::cia402::DeviceStateMachine sm_;
@@ -171,12 +220,17 @@ class EmulatedDrive final : public EmulatedNode {
   // (negative, manufacturer-specific values are refused).
   std::int16_t abort_option_ = 1;
   bool abort_quick_stop_ = false;  // option 3 in progress: Switch On Disabled at the next SYNC
+  std::uint32_t supported_modes_ = 0;  // 0x6502 of the EDS
+  std::int64_t home_shift_ = 0;        // counts subtracted from the encoder after homing
+  bool homing_attained_ = false;
+  bool homing_error_ = false;
+  std::uint16_t last_cw_ = 0;
 };
 
 // IMU node: orientation, angular velocity and acceleration TPDOs (docs/can-protocol.md).
 class EmulatedImu final : public EmulatedNode {
  public:
-  EmulatedImu(hal::CanTransport& bus, std::uint8_t node_id);
+  EmulatedImu(hal::CanTransport& bus, std::uint8_t node_id, std::shared_ptr<const hal::eds::DeviceDescription> od = nullptr);
   void set_sample(const ImuSample& s) noexcept { sample_ = s; }
   void inject_fault(std::uint16_t emcy_code) noexcept;
 
