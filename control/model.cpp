@@ -97,7 +97,9 @@ class ModelBuilder {
     model_.root_link_ = root->name;
     add_body(-1, Se3::identity(), Vector6::Zero(), false, root->name);
     visit(*root, 0, Se3::identity());
-    if (!options_.base_link.empty()) reroot_base(options_.base_link);
+    add_extra_frames();
+    if (!options_.base_link.empty() || options_.base_rotation != Matrix3::Identity())
+      reroot_base(options_.base_link.empty() ? root->name : options_.base_link, options_.base_rotation);
     finish();
     return std::move(model_);
   }
@@ -149,6 +151,10 @@ class ModelBuilder {
       if (!child) throw std::runtime_error(source_ + ": joint '" + joint.name + "' child link '" + joint.child_link_name + "' not found");
       const Se3 joint_in_body = link_in_body * to_se3(joint.parent_to_joint_origin_transform);
       const std::string where = source_ + ": joint '" + joint.name + "'";
+      if (joint.mimic)
+        throw std::runtime_error(where + " mimics '" + joint.mimic->joint_name +
+                                 "': mimic joints are not supported (neither the model nor the simulator couples "
+                                 "joints); make it a fixed joint or an independently actuated one");
       switch (joint.type) {
         case urdf::Joint::FIXED:
           visit(*child, body, joint_in_body);
@@ -188,6 +194,13 @@ class ModelBuilder {
             info.velocity_limit = joint.limits->velocity;
             info.effort_limit = joint.limits->effort;
           }
+          if (joint.dynamics) {
+            info.damping = joint.dynamics->damping;
+            info.friction = joint.dynamics->friction;
+            if (!(info.damping >= 0.0) || !(info.friction >= 0.0))
+              throw std::runtime_error(where + " <dynamics> damping " + fmt(info.damping) + ", friction " +
+                                       fmt(info.friction) + ": expected values >= 0");
+          }
           model_.joints_.push_back(info);
           const int child_body = add_body(body, joint_in_body, s, prismatic, child->name);
           visit(*child, child_body, Se3::identity());
@@ -205,8 +218,21 @@ class ModelBuilder {
     }
   }
 
-  // Re-express body 0 in the frame of `base_link` (which must be rigidly attached to the root).
-  void reroot_base(const std::string& base_link) {
+  void add_extra_frames() {
+    for (const ExtraFrame& e : options_.extra_frames) {
+      const FrameInfo* parent = nullptr;
+      for (const FrameInfo& f : model_.frames_)
+        if (f.name == e.parent_link) parent = &f;
+      if (parent == nullptr)
+        throw std::runtime_error(source_ + ": frame '" + e.name + "': parent link '" + e.parent_link + "' is not a link of the URDF");
+      const FrameInfo frame{e.name, parent->body, parent->placement * e.placement};
+      model_.frames_.push_back(frame);
+    }
+  }
+
+  // Re-express body 0 in the frame of `base_link` (which must be rigidly attached to the root),
+  // turned by `rotation` (the base frame's axes in the link's axes).
+  void reroot_base(const std::string& base_link, const Matrix3& rotation) {
     const FrameInfo* base = nullptr;
     for (const FrameInfo& f : model_.frames_)
       if (f.name == base_link) base = &f;
@@ -215,7 +241,9 @@ class ModelBuilder {
     if (base->body != 0)
       throw std::runtime_error(source_ + ": base link '" + base_link + "' is connected to the root link '" +
                                model_.root_link_ + "' through movable joints; expected the URDF root or a link fixed to it");
-    const Se3 body_from_base = base->placement.inverse();  // old body-0 frame -> base frame
+    Se3 base_frame = base->placement;
+    base_frame.rotation = base_frame.rotation * rotation;
+    const Se3 body_from_base = base_frame.inverse();  // old body-0 frame -> base frame
     for (FrameInfo& f : model_.frames_)
       if (f.body == 0) f.placement = body_from_base * f.placement;
     for (std::size_t i = 1; i < model_.parent_.size(); ++i)
@@ -236,6 +264,7 @@ class ModelBuilder {
     model_.rigid_inertia_.resize(nb);
     model_.mass_.resize(nb);
     model_.com_.resize(nb);
+    for (std::size_t i = 0; i < nb; ++i) apply_inertia_floor(i);
     for (std::size_t i = 0; i < nb; ++i) {
       model_.mass_[i] = acc_[i].mass;
       model_.com_[i] = acc_[i].com();
@@ -270,6 +299,24 @@ class ModelBuilder {
       for (std::size_t k = 0; k < i; ++k)
         if (model_.frames_[i].name == model_.frames_[k].name)
           throw std::runtime_error(source_ + ": duplicate link name '" + model_.frames_[i].name + "'");
+  }
+
+  // Principal moments below 0.4 m r_min^2 are raised to it (zero inertias make the simulator
+  // diverge; the model and the simulator use the same floor).
+  void apply_inertia_floor(std::size_t body) {
+    MassAccumulator& a = acc_[body];
+    if (!(a.mass > 0.0)) return;
+    const double floor = 0.4 * a.mass * kMinInertiaRadius_m * kMinInertiaRadius_m;
+    const Matrix3 inertia = a.inertia_about_com();
+    const Eigen::SelfAdjointEigenSolver<Matrix3> eig(inertia);
+    const Vector3 ev = eig.eigenvalues();
+    if (ev.minCoeff() >= floor) return;
+    const Vector3 raised = ev.cwiseMax(floor);
+    const Matrix3 fixed = eig.eigenvectors() * raised.asDiagonal() * eig.eigenvectors().transpose();
+    a.second += fixed - inertia;
+    model_.warnings_.push_back(source_ + ": link '" + model_.body_link_[body] + "' (with its fixed children): principal moment " +
+                               fmt(ev.minCoeff()) + " kg m^2 raised to " + fmt(floor) +
+                               " (a solid sphere of radius " + fmt(kMinInertiaRadius_m) + " m); zero inertia is not simulable");
   }
 
   const urdf::ModelInterface& urdf_;

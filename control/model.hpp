@@ -40,6 +40,15 @@ struct JointInfo {
   double upper = 0.0;        // rad or m; +inf for continuous
   double velocity_limit = 0.0;  // rad/s or m/s, 0 if the URDF gives none
   double effort_limit = 0.0;    // N m or N, 0 if the URDF gives none
+  double damping = 0.0;         // URDF <dynamics damping>, N m s/rad (N s/m); the simulator applies it
+  double friction = 0.0;        // URDF <dynamics friction> (Coulomb), N m (N)
+};
+
+// A frame that is not a URDF link: rigidly attached to `parent_link` at `placement`.
+struct ExtraFrame {
+  std::string name;
+  std::string parent_link;
+  Se3 placement;
 };
 
 struct ModelOptions {
@@ -47,13 +56,23 @@ struct ModelOptions {
   // rigidly (fixed joints only) attached to it.
   std::string base_link;
   Vector3 gravity = Vector3(0.0, 0.0, -9.81);  // m/s^2, world frame
+  // Orientation of the floating-base frame relative to the base link's frame (identity: the
+  // link's own axes). load_robot sets it so the base frame is aligned with the soles at the
+  // nominal posture (a pelvis frame pointing backward, say). The base link stays a named frame.
+  Matrix3 base_rotation = Matrix3::Identity();
+  std::vector<ExtraFrame> extra_frames;  // e.g. sole frames given as offsets from a foot link
 };
+
+// Lowest principal moment of a body with mass m: that of a solid sphere of this radius
+// (0.4 m r^2). Smaller ones (zero inertias in a URDF) are raised to it with a warning; the
+// simulator applies the same floor (sim/robot_description.hpp).
+inline constexpr double kMinInertiaRadius_m = 0.005;
 
 class Model {
  public:
   // Load a URDF file or string. Throws std::runtime_error naming the source, element and problem
-  // for unsupported or invalid content (floating/planar joints, multiple roots, negative masses,
-  // massless movable subtrees, zero joint axes). Geometry (meshes) is ignored entirely.
+  // for unsupported or invalid content (floating/planar joints, mimic joints, multiple roots,
+  // negative masses, massless movable subtrees, zero joint axes). Geometry (meshes) is ignored.
   [[nodiscard]] static Model from_urdf_file(const std::filesystem::path& path, const ModelOptions& options = {});
   [[nodiscard]] static Model from_urdf_string(const std::string& xml, const std::string& source_name,
                                               const ModelOptions& options = {});

@@ -39,13 +39,16 @@ class Reader {
   }
 
   // Map with exactly the allowed keys (all required unless listed in optional).
-  void check_keys(const YAML::Node& map, const std::string& key, const std::vector<std::string>& required) const {
-    if (!map.IsMap()) fail(&map, key, show(map), "a mapping with keys " + join(required));
+  void check_keys(const YAML::Node& map, const std::string& key, const std::vector<std::string>& required,
+                  const std::vector<std::string>& optional = {}) const {
+    std::vector<std::string> all = required;
+    all.insert(all.end(), optional.begin(), optional.end());
+    if (!map.IsMap()) fail(&map, key, show(map), "a mapping with keys " + join(all));
     for (const auto& kv : map) {
       const std::string k = kv.first.Scalar();
       bool known = false;
-      for (const std::string& r : required) known = known || r == k;
-      if (!known) fail(&kv.first, prefix(key) + k, "", "one of the keys " + join(required) + " (unknown key)");
+      for (const std::string& r : all) known = known || r == k;
+      if (!known) fail(&kv.first, prefix(key) + k, "", "one of the keys " + join(all) + " (unknown key)");
     }
     for (const std::string& r : required)
       if (!map[r]) fail(&map, prefix(key) + r, "", "this key to be present (it is missing)");
@@ -94,7 +97,12 @@ RobotDescription parse_robot_description(const std::string& yaml_text, const std
     throw std::runtime_error(source.string() + ":" + std::to_string(e.mark.line + 1) + ": YAML syntax error: " + e.msg);
   }
   const YAML::Node& root = loaded;
-  r.check_keys(root, "", {"name", "urdf", "base_link", "imu", "legs", "upper_body", "feet", "sole", "nominal_posture"});
+  r.check_keys(root, "", {"name", "urdf", "base_link", "imu", "legs", "upper_body", "feet", "sole", "nominal_posture"},
+               {"meshes", "collision_boxes"});
+  // Simulator-only keys (sim/robot_description.cpp checks their content).
+  if (root["meshes"]) r.check_keys(root["meshes"], "meshes", {}, {"paths", "missing"});
+  if (const YAML::Node boxes = root["collision_boxes"]; boxes && !boxes.IsMap())
+    r.fail(&boxes, "collision_boxes", Reader::show(boxes), "a mapping link -> {size, xyz, rpy}");
   RobotDescription d;
   d.source = source;
   d.name = r.string(root["name"], "name");
@@ -110,11 +118,11 @@ RobotDescription parse_robot_description(const std::string& yaml_text, const std
     const std::string key = std::string("legs.") + sides[s];
     const YAML::Node leg = root["legs"][sides[s]];
     const std::vector<std::string> names = r.strings(leg, key);
-    if (names.size() != static_cast<std::size_t>(kLegJoints))
+    if (names.size() < static_cast<std::size_t>(kMinLegJoints) || names.size() > static_cast<std::size_t>(kMaxLegJoints))
       r.fail(&leg, key, Reader::show(leg),
-             "exactly 6 joints (hip sagittal, hip lateral, hip yaw, knee, ankle lateral, ankle sagittal), got " +
-                 std::to_string(names.size()));
-    for (int j = 0; j < kLegJoints; ++j) d.legs[static_cast<std::size_t>(s)][static_cast<std::size_t>(j)] = names[static_cast<std::size_t>(j)];
+             std::to_string(kMinLegJoints) + " to " + std::to_string(kMaxLegJoints) +
+                 " joints forming a chain from the base link to the foot, in chain order, got " + std::to_string(names.size()));
+    d.legs[static_cast<std::size_t>(s)] = names;
   }
   d.upper_body = r.strings(root["upper_body"], "upper_body");
 
@@ -122,20 +130,56 @@ RobotDescription parse_robot_description(const std::string& yaml_text, const std
   for (int s = 0; s < 2; ++s) {
     const std::string key = std::string("feet.") + sides[s];
     const YAML::Node foot = root["feet"][sides[s]];
-    r.check_keys(foot, key, {"link", "sole_frame"});
-    d.feet[static_cast<std::size_t>(s)] = {r.string(foot["link"], key + ".link"), r.string(foot["sole_frame"], key + ".sole_frame")};
+    r.check_keys(foot, key, {"link", "sole_frame"}, {"sole_offset"});
+    FootDescription& f = d.feet[static_cast<std::size_t>(s)];
+    f.link = r.string(foot["link"], key + ".link");
+    f.sole_frame = r.string(foot["sole_frame"], key + ".sole_frame");
+    if (const YAML::Node offset = foot["sole_offset"]; offset) {
+      r.check_keys(offset, key + ".sole_offset", {}, {"xyz", "rpy"});
+      Se3 m = Se3::identity();
+      const auto triple = [&](const char* k) {
+        Vector3 v = Vector3::Zero();
+        const YAML::Node n = offset[k];
+        if (!n) return v;
+        const std::string kk = key + ".sole_offset." + k;
+        if (!n.IsSequence() || n.size() != 3) r.fail(&n, kk, Reader::show(n), "a list of 3 numbers");
+        for (std::size_t i = 0; i < 3; ++i) v(static_cast<Eigen::Index>(i)) = r.number(n[i], kk + "[" + std::to_string(i) + "]", "m or rad");
+        return v;
+      };
+      m.translation = triple("xyz");
+      const Vector3 rpy = triple("rpy");
+      m.rotation = (Eigen::AngleAxisd(rpy.z(), Vector3::UnitZ()) * Eigen::AngleAxisd(rpy.y(), Vector3::UnitY()) *
+                    Eigen::AngleAxisd(rpy.x(), Vector3::UnitX()))
+                       .toRotationMatrix();
+      f.sole_offset = m;
+    }
   }
 
   const YAML::Node sole = root["sole"];
-  r.check_keys(sole, "sole", {"x_min", "x_max", "y_min", "y_max"});
-  d.sole.x_min_m = r.number(sole["x_min"], "sole.x_min", "m");
-  d.sole.x_max_m = r.number(sole["x_max"], "sole.x_max", "m");
-  d.sole.y_min_m = r.number(sole["y_min"], "sole.y_min", "m");
-  d.sole.y_max_m = r.number(sole["y_max"], "sole.y_max", "m");
-  if (!(d.sole.x_min_m < d.sole.x_max_m))
-    r.fail(&sole, "sole.x_min", Reader::show(sole["x_min"]), "x_min < x_max (" + Reader::show(sole["x_max"]) + ")");
-  if (!(d.sole.y_min_m < d.sole.y_max_m))
-    r.fail(&sole, "sole.y_min", Reader::show(sole["y_min"]), "y_min < y_max (" + Reader::show(sole["y_max"]) + ")");
+  const auto rectangle = [&](const YAML::Node& node, const std::string& key) {
+    r.check_keys(node, key, {"x_min", "x_max", "y_min", "y_max"});
+    SoleRectangle rect;
+    rect.x_min_m = r.number(node["x_min"], key + ".x_min", "m");
+    rect.x_max_m = r.number(node["x_max"], key + ".x_max", "m");
+    rect.y_min_m = r.number(node["y_min"], key + ".y_min", "m");
+    rect.y_max_m = r.number(node["y_max"], key + ".y_max", "m");
+    if (!(rect.x_min_m < rect.x_max_m))
+      r.fail(&node, key + ".x_min", Reader::show(node["x_min"]), "x_min < x_max (" + Reader::show(node["x_max"]) + ")");
+    if (!(rect.y_min_m < rect.y_max_m))
+      r.fail(&node, key + ".y_min", Reader::show(node["y_min"]), "y_min < y_max (" + Reader::show(node["y_max"]) + ")");
+    return rect;
+  };
+  if (sole.IsMap() && (sole["left"] || sole["right"])) {
+    r.check_keys(sole, "sole", {"left", "right"});
+    d.soles = {rectangle(sole["left"], "sole.left"), rectangle(sole["right"], "sole.right")};
+    d.sole = {std::max(d.soles[0].x_min_m, d.soles[1].x_min_m), std::min(d.soles[0].x_max_m, d.soles[1].x_max_m),
+              std::max(d.soles[0].y_min_m, d.soles[1].y_min_m), std::min(d.soles[0].y_max_m, d.soles[1].y_max_m)};
+    if (!(d.sole.x_min_m < d.sole.x_max_m) || !(d.sole.y_min_m < d.sole.y_max_m))
+      r.fail(&sole, "sole", Reader::show(sole), "left and right rectangles that overlap in their sole frames");
+  } else {
+    d.sole = rectangle(sole, "sole");
+    d.soles = {d.sole, d.sole};
+  }
 
   const YAML::Node posture = root["nominal_posture"];
   if (!posture.IsMap()) r.fail(&posture, "nominal_posture", Reader::show(posture), "a mapping joint name -> angle (rad)");
@@ -179,7 +223,7 @@ RobotIndices resolve_robot(const RobotDescription& d, const Model& model) {
     return *f;
   };
 
-  if (model.body_link(0) != d.base_link)
+  if (model.body_link(0) != d.base_link || !model.find_frame(d.base_link))
     fail(d, "base_link", d.base_link, "the model's floating-base link '" + model.body_link(0) + "' (load the model with this base_link)");
   idx.imu_frame = frame(d.imu_frame, "imu.frame");
   if (model.frame(idx.imu_frame).body != 0)
@@ -191,24 +235,25 @@ RobotIndices resolve_robot(const RobotDescription& d, const Model& model) {
   for (int s = 0; s < 2; ++s) {
     const auto side = static_cast<std::size_t>(s);
     int parent_body = 0;
-    for (int k = 0; k < kLegJoints; ++k) {
+    const auto n_leg = d.legs[side].size();
+    for (std::size_t k = 0; k < n_leg; ++k) {
       const std::string key = std::string("legs.") + sides[s] + "[" + std::to_string(k) + "]";
-      const std::string& name = d.legs[side][static_cast<std::size_t>(k)];
+      const std::string& name = d.legs[side][k];
       const int j = joint(name, key);
       if (!used.insert(j).second) fail(d, key, name, "each joint listed once in legs and upper_body");
       if (model.parent(j + 1) != parent_body)
         fail(d, key, name,
              k == 0 ? "the first leg joint to hang from the base link '" + d.base_link + "' (it hangs from '" + model.joint(j).parent_link + "')"
-                    : "the child of '" + d.legs[side][static_cast<std::size_t>(k - 1)] + "' in the chain (it hangs from '" +
-                          model.joint(j).parent_link + "')");
-      idx.leg_joints[side][static_cast<std::size_t>(k)] = j;
+                    : "the child of '" + d.legs[side][k - 1] + "' in the chain (it hangs from '" +
+                          model.joint(j).parent_link + "'); list a leg's joints in chain order from the base");
+      idx.leg_joints[side].push_back(j);
       parent_body = j + 1;
     }
     const std::string key = std::string("feet.") + sides[s];
     const FootDescription& foot = d.feet[side];
     idx.foot_frames[side] = frame(foot.link, key + ".link");
     if (model.frame(idx.foot_frames[side]).body != parent_body)
-      fail(d, key + ".link", foot.link, "a link rigidly attached after the last leg joint '" + d.legs[side][kLegJoints - 1] + "'");
+      fail(d, key + ".link", foot.link, "a link rigidly attached after the last leg joint '" + d.legs[side].back() + "'");
     idx.sole_frames[side] = frame(foot.sole_frame, key + ".sole_frame");
     if (model.frame(idx.sole_frames[side]).body != parent_body)
       fail(d, key + ".sole_frame", foot.sole_frame, "a frame rigidly attached to the foot link '" + foot.link + "'");
@@ -249,19 +294,52 @@ RobotIndices resolve_robot(const RobotDescription& d, const Model& model) {
   return idx;
 }
 
+ModelOptions model_options(const RobotDescription& d) {
+  ModelOptions options;
+  options.base_link = d.base_link;
+  for (const FootDescription& f : d.feet)
+    if (f.sole_offset) options.extra_frames.push_back(ExtraFrame{f.sole_frame, f.link, *f.sole_offset});
+  return options;
+}
+
+Matrix3 sole_aligned_base_rotation(const Model& model, const RobotIndices& indices) {
+  Data data(model);
+  Eigen::VectorXd q = indices.nominal_q;
+  q.segment<4>(3) << 0.0, 0.0, 0.0, 1.0;
+  if (forward_kinematics(model, data, q) != DynamicsStatus::ok)
+    throw std::logic_error("forward_kinematics failed on the nominal configuration");
+  Eigen::Quaterniond a(data.frame_placement(indices.sole_frames[0]).rotation);
+  Eigen::Quaterniond b(data.frame_placement(indices.sole_frames[1]).rotation);
+  if (a.dot(b) < 0.0) b.coeffs() = -b.coeffs();
+  const Eigen::Quaterniond mean = Eigen::Quaterniond(a.coeffs() + b.coeffs()).normalized();
+  // The base frame currently in use is body 0; express the result relative to the base link.
+  const Matrix3 link_R_base = data.frame_placement(model.frame_id(model.body_link(0))).rotation.transpose();
+  const Matrix3 r = link_R_base * mean.toRotationMatrix();
+  if (Eigen::AngleAxisd(r).angle() < 1e-9) return Matrix3::Identity();
+  return r;
+}
+
 Robot load_robot(const std::filesystem::path& yaml_path, const std::optional<std::filesystem::path>& urdf_override) {
   RobotDescription d = load_robot_description(yaml_path);
   if (urdf_override) d.urdf = *urdf_override;
-  ModelOptions options;
-  options.base_link = d.base_link;
-  Model model = [&] {
+  ModelOptions options = model_options(d);
+  const auto build = [&] {
     try {
       return Model::from_urdf_file(d.urdf, options);
     } catch (const std::exception& e) {
       throw std::runtime_error(yaml_path.string() + ": key 'urdf' (" + d.urdf.string() + "): " + e.what());
     }
-  }();
+  };
+  Model model = build();
   RobotIndices indices = resolve_robot(d, model);
+  // The controller's base frame must point like the soles (x forward, z up) at the nominal posture.
+  const Matrix3 rotation = sole_aligned_base_rotation(model, indices);
+  if (!rotation.isIdentity(0.0)) {
+    options.base_rotation = rotation;
+    model = build();
+    indices = resolve_robot(d, model);
+    indices.base_rotation = rotation;
+  }
   return Robot{std::move(d), std::move(model), std::move(indices)};
 }
 

@@ -15,6 +15,7 @@ packages=(
   libeigen3-dev
   libbullet-dev libbullet-extras-dev        # ships the BulletDynamics-float64 family
   liburdfdom-dev liburdfdom-headers-dev
+  libassimp-dev                             # collision meshes (STL/OBJ/DAE) in the simulator
   libspdlog-dev libyaml-cpp-dev libcli11-dev nlohmann-json3-dev libsystemd-dev
   # tests, oracles and benchmarks
   libgtest-dev libgmock-dev libbenchmark-dev

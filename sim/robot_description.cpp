@@ -9,9 +9,12 @@
 #include <cmath>
 #include <fstream>
 #include <functional>
+#include <limits>
 #include <map>
 #include <sstream>
 #include <stdexcept>
+
+#include "sim/mesh.hpp"
 
 namespace comand::sim {
 namespace {
@@ -46,40 +49,89 @@ std::string attribute(const std::string& tag, const std::string& key) {
   return {};
 }
 
+// End of the tag starting at `p` ('<'), honouring quoted attribute values; npos if unterminated.
+std::size_t tag_end(const std::string& text, std::size_t p) {
+  char quote = '\0';
+  for (std::size_t i = p + 1; i < text.size(); ++i) {
+    const char c = text[i];
+    if (quote != '\0') {
+      if (c == quote) quote = '\0';
+    } else if (c == '"' || c == '\'') {
+      quote = c;
+    } else if (c == '>') {
+      return i;
+    }
+  }
+  return std::string::npos;
+}
+
+// The <joint> elements that are direct children of <robot>, in document order. An XML element
+// walk (depth counted over start/end tags; comments, CDATA, declarations skipped), so joints
+// named inside <transmission> or <gazebo> blocks are not counted.
 std::vector<TagJoint> scan_joint_tags(const std::filesystem::path& urdf) {
   std::ifstream in(urdf);
   if (!in) fail(urdf, "cannot open URDF");
   std::stringstream ss;
   ss << in.rdbuf();
-  std::string text = ss.str();
-  // Drop comments so commented-out joints do not count.
-  for (std::size_t c = text.find("<!--"); c != std::string::npos; c = text.find("<!--", c)) {
-    const std::size_t e = text.find("-->", c);
-    text.erase(c, e == std::string::npos ? std::string::npos : e + 3 - c);
-  }
+  const std::string text = ss.str();
   std::vector<TagJoint> out;
-  for (std::size_t p = text.find("<joint"); p != std::string::npos; p = text.find("<joint", p + 1)) {
-    const char next = p + 6 < text.size() ? text[p + 6] : '\0';
-    if (std::isspace(static_cast<unsigned char>(next)) == 0) continue;  // e.g. <joint_properties>
-    const std::size_t end = text.find('>', p);
-    const std::string tag = text.substr(p, end == std::string::npos ? std::string::npos : end - p);
-    out.push_back({attribute(tag, "name"), attribute(tag, "type")});
+  int depth = 0;
+  for (std::size_t p = text.find('<'); p != std::string::npos; p = text.find('<', p + 1)) {
+    if (text.compare(p, 4, "<!--") == 0) {
+      const std::size_t e = text.find("-->", p + 4);
+      if (e == std::string::npos) break;
+      p = e + 2;
+      continue;
+    }
+    if (text.compare(p, 9, "<![CDATA[") == 0) {
+      const std::size_t e = text.find("]]>", p + 9);
+      if (e == std::string::npos) break;
+      p = e + 2;
+      continue;
+    }
+    const std::size_t end = tag_end(text, p);
+    if (end == std::string::npos) break;
+    if (text[p + 1] == '?' || text[p + 1] == '!') {
+      p = end;
+      continue;
+    }
+    if (text[p + 1] == '/') {
+      --depth;
+      p = end;
+      continue;
+    }
+    const std::string tag = text.substr(p, end - p);
+    const bool self_closing = end > p && text[end - 1] == '/';
+    std::size_t name_end = 1;
+    while (name_end < tag.size() && std::isspace(static_cast<unsigned char>(tag[name_end])) == 0 && tag[name_end] != '/')
+      ++name_end;
+    if (depth == 1 && tag.substr(1, name_end - 1) == "joint") out.push_back({attribute(tag, "name"), attribute(tag, "type")});
+    if (!self_closing) ++depth;
+    p = end;
   }
   return out;
+}
+
+Quat normalized(double x, double y, double z, double w) {
+  const double n = std::sqrt(x * x + y * y + z * z + w * w);
+  if (!(n > 0.0)) return {0.0, 0.0, 0.0, 1.0};
+  return {x / n, y / n, z / n, w / n};
 }
 
 Pose to_pose(const urdf::Pose& p) {
   Pose out;
   out.translation = {p.position.x, p.position.y, p.position.z};
-  double x = p.rotation.x, y = p.rotation.y, z = p.rotation.z, w = p.rotation.w;
-  const double n = std::sqrt(x * x + y * y + z * z + w * w);
-  if (n > 0.0) {
-    x /= n; y /= n; z /= n; w /= n;
-  } else {
-    x = y = z = 0.0; w = 1.0;
-  }
-  out.rotation = {x, y, z, w};
+  out.rotation = normalized(p.rotation.x, p.rotation.y, p.rotation.z, p.rotation.w);
   return out;
+}
+
+// URDF convention: R = Rz(yaw) Ry(pitch) Rx(roll).
+Quat quat_from_rpy(double r, double p, double y) {
+  const double cr = std::cos(0.5 * r), sr = std::sin(0.5 * r);
+  const double cp = std::cos(0.5 * p), sp = std::sin(0.5 * p);
+  const double cy = std::cos(0.5 * y), sy = std::sin(0.5 * y);
+  return normalized(sr * cp * cy - cr * sp * sy, cr * sp * cy + sr * cp * sy, cr * cp * sy - sr * sp * cy,
+                    cr * cp * cy + sr * sp * sy);
 }
 
 std::string yaml_where(const std::filesystem::path& file, const std::string& key) {
@@ -103,6 +155,36 @@ double read_double(const YAML::Node& node, const std::filesystem::path& file,
     throw std::runtime_error(yaml_where(file, key) + ": value '" + node.Scalar() +
                              "' is not a number");
   }
+}
+
+Vec3 read_vec3(const YAML::Node& node, const std::filesystem::path& file, const std::string& key) {
+  if (!node || !node.IsSequence() || node.size() != 3)
+    throw std::runtime_error(yaml_where(file, key) + ": expected a list of 3 numbers");
+  Vec3 v{};
+  for (std::size_t i = 0; i < 3; ++i) v[i] = read_double(node[i], file, key + "[" + std::to_string(i) + "]");
+  return v;
+}
+
+// {xyz: [..], rpy: [..]} (both optional, default 0).
+Pose read_pose(const YAML::Node& node, const std::filesystem::path& file, const std::string& key) {
+  Pose p;
+  if (node["xyz"]) p.translation = read_vec3(node["xyz"], file, key + ".xyz");
+  if (node["rpy"]) {
+    const Vec3 r = read_vec3(node["rpy"], file, key + ".rpy");
+    p.rotation = quat_from_rpy(r[0], r[1], r[2]);
+  }
+  return p;
+}
+
+SoleRectangle read_sole(const YAML::Node& node, const std::filesystem::path& file, const std::string& key) {
+  SoleRectangle s;
+  s.x_min_m = read_double(node["x_min"], file, key + ".x_min");
+  s.x_max_m = read_double(node["x_max"], file, key + ".x_max");
+  s.y_min_m = read_double(node["y_min"], file, key + ".y_min");
+  s.y_max_m = read_double(node["y_max"], file, key + ".y_max");
+  if (!(s.x_min_m < s.x_max_m) || !(s.y_min_m < s.y_max_m))
+    throw std::runtime_error(yaml_where(file, key) + ": expected x_min < x_max and y_min < y_max");
+  return s;
 }
 
 }  // namespace
@@ -132,14 +214,75 @@ std::vector<std::string> urdf_movable_joint_order(const std::filesystem::path& u
   return out;
 }
 
-RobotDescription load_urdf_description(const std::filesystem::path& urdf_path) {
+namespace {
+
+// The joint part of a link description (urdfdom joint -> kind, axis, limits, dynamics).
+void read_joint(const urdf::Joint& j, const std::filesystem::path& urdf_path, LinkDescription& ld) {
+  ld.joint_name = j.name;
+  ld.joint_origin = to_pose(j.parent_to_joint_origin_transform);
+  const std::string where = "joint '" + j.name + "'";
+  if (j.mimic)
+    fail(urdf_path, where + " mimics '" + j.mimic->joint_name +
+                        "': mimic joints are not supported (neither the model nor the simulator couples joints); "
+                        "make it a fixed joint or an independently actuated one");
+  switch (j.type) {
+    case urdf::Joint::FIXED:
+      ld.joint_kind = JointKind::fixed;
+      return;
+    case urdf::Joint::REVOLUTE:
+      ld.joint_kind = JointKind::revolute;
+      break;
+    case urdf::Joint::CONTINUOUS:
+      ld.joint_kind = JointKind::continuous;
+      break;
+    case urdf::Joint::PRISMATIC:
+      ld.joint_kind = JointKind::prismatic;
+      break;
+    default:
+      fail(urdf_path, where + ": type " + (j.type == urdf::Joint::FLOATING ? "floating" : "planar") +
+                          " is not supported inside the tree (the floating base is the simulator's own)");
+  }
+  const double n = std::sqrt(j.axis.x * j.axis.x + j.axis.y * j.axis.y + j.axis.z * j.axis.z);
+  if (!(n > 1e-9)) fail(urdf_path, where + ": zero axis");
+  ld.axis = {j.axis.x / n, j.axis.y / n, j.axis.z / n};
+  if (ld.joint_kind == JointKind::continuous) {
+    ld.lower_rad = -std::numeric_limits<double>::infinity();
+    ld.upper_rad = std::numeric_limits<double>::infinity();
+  } else {
+    if (!j.limits) fail(urdf_path, where + ": " + (ld.joint_kind == JointKind::prismatic ? "prismatic" : "revolute") + " without <limit>");
+    ld.lower_rad = j.limits->lower;
+    ld.upper_rad = j.limits->upper;
+    if (!(ld.lower_rad <= ld.upper_rad))
+      fail(urdf_path, where + ": lower limit " + std::to_string(ld.lower_rad) + " above upper " +
+                          std::to_string(ld.upper_rad));
+  }
+  if (j.limits) {
+    ld.effort_nm = j.limits->effort;
+    ld.velocity_rad_s = j.limits->velocity;
+  } else {
+    ld.effort_nm = std::numeric_limits<double>::infinity();  // a continuous joint without <limit>
+  }
+  if (!(ld.effort_nm > 0.0))
+    fail(urdf_path, where + ": effort limit must be > 0 (the simulated actuator's torque limit), got " +
+                        std::to_string(ld.effort_nm));
+  if (j.dynamics) {
+    ld.damping_nms_rad = j.dynamics->damping;
+    ld.friction_nm = j.dynamics->friction;
+  }
+  if (ld.damping_nms_rad < 0.0 || ld.friction_nm < 0.0)
+    fail(urdf_path, where + ": negative damping or friction");
+}
+
+}  // namespace
+
+RobotDescription load_urdf_description(const std::filesystem::path& urdf_path, const MeshOptions& meshes) {
   const urdf::ModelInterfaceSharedPtr model = urdf::parseURDFFile(urdf_path.string());
   if (!model) fail(urdf_path, "urdfdom could not parse the URDF");
   const auto tags = scan_joint_tags(urdf_path);
   std::map<std::string, std::size_t> doc_index;
   for (std::size_t i = 0; i < tags.size(); ++i) doc_index[tags[i].name] = i;
   if (tags.size() != model->joints_.size())
-    fail(urdf_path, "found " + std::to_string(tags.size()) + " <joint> tags but urdfdom parsed " +
+    fail(urdf_path, "found " + std::to_string(tags.size()) + " <joint> elements under <robot> but urdfdom parsed " +
                         std::to_string(model->joints_.size()) + " joints");
 
   RobotDescription d;
@@ -147,6 +290,7 @@ RobotDescription load_urdf_description(const std::filesystem::path& urdf_path) {
   d.urdf_path = urdf_path;
   const urdf::LinkConstSharedPtr root = model->getRoot();
   if (!root) fail(urdf_path, "no root link");
+  const std::filesystem::path urdf_dir = urdf_path.parent_path();
 
   // Depth-first, children in URDF document order of their joints.
   std::function<void(const urdf::LinkConstSharedPtr&, int)> visit =
@@ -154,45 +298,7 @@ RobotDescription load_urdf_description(const std::filesystem::path& urdf_path) {
         LinkDescription ld;
         ld.name = link->name;
         ld.parent = parent;
-        if (parent >= 0) {
-          const urdf::JointConstSharedPtr& j = link->parent_joint;
-          ld.joint_name = j->name;
-          ld.joint_origin = to_pose(j->parent_to_joint_origin_transform);
-          switch (j->type) {
-            case urdf::Joint::REVOLUTE: {
-              ld.joint_kind = JointKind::revolute;
-              const double n = std::sqrt(j->axis.x * j->axis.x + j->axis.y * j->axis.y +
-                                         j->axis.z * j->axis.z);
-              if (!(n > 1e-9)) fail(urdf_path, "joint '" + j->name + "': zero axis");
-              ld.axis = {j->axis.x / n, j->axis.y / n, j->axis.z / n};
-              if (!j->limits) fail(urdf_path, "joint '" + j->name + "': revolute without <limit>");
-              ld.lower_rad = j->limits->lower;
-              ld.upper_rad = j->limits->upper;
-              ld.effort_nm = j->limits->effort;
-              ld.velocity_rad_s = j->limits->velocity;
-              if (!(ld.lower_rad <= ld.upper_rad))
-                fail(urdf_path, "joint '" + j->name + "': lower limit " +
-                                    std::to_string(ld.lower_rad) + " above upper " +
-                                    std::to_string(ld.upper_rad));
-              if (!(ld.effort_nm > 0.0))
-                fail(urdf_path, "joint '" + j->name + "': effort limit must be > 0, got " +
-                                    std::to_string(ld.effort_nm));
-              if (j->dynamics) {
-                ld.damping_nms_rad = j->dynamics->damping;
-                ld.friction_nm = j->dynamics->friction;
-              }
-              if (ld.damping_nms_rad < 0.0 || ld.friction_nm < 0.0)
-                fail(urdf_path, "joint '" + j->name + "': negative damping or friction");
-              break;
-            }
-            case urdf::Joint::FIXED:
-              ld.joint_kind = JointKind::fixed;
-              break;
-            default:
-              fail(urdf_path, "joint '" + j->name +
-                                  "': only revolute and fixed joints are supported by the simulator");
-          }
-        }
+        if (parent >= 0) read_joint(*link->parent_joint, urdf_path, ld);
         if (link->inertial) {
           const auto& in = *link->inertial;
           ld.mass_kg = in.mass;
@@ -225,11 +331,33 @@ RobotDescription load_urdf_description(const std::filesystem::path& urdf_path) {
               prim.radius_m = s->radius;
               break;
             }
+            case urdf::Geometry::MESH: {
+              const auto m = std::dynamic_pointer_cast<urdf::Mesh>(c->geometry);
+              prim.kind = CollisionPrimitive::Kind::convex_hull;
+              const auto file = resolve_mesh_path(m->filename, urdf_dir, meshes.search_paths);
+              if (!file) {
+                const std::string what = "link '" + link->name + "': collision mesh '" + m->filename +
+                                         "' not found (searched the URDF's folder and " +
+                                         std::to_string(meshes.search_paths.size()) +
+                                         " robot.yaml meshes.paths; package://PKG/x is DIR/PKG/x or DIR/x)";
+                if (!meshes.skip_missing)
+                  fail(urdf_path, what + "; give robot.yaml meshes.paths, or meshes.missing: skip to leave it out, "
+                                         "or collision_boxes." + link->name + " to replace it by a box");
+                d.warnings.push_back(urdf_path.string() + ": " + what + ": collision left out");
+                continue;
+              }
+              prim.mesh_file = *file;
+              try {
+                prim.points_m = load_mesh_vertices(*file, {m->scale.x, m->scale.y, m->scale.z});
+              } catch (const std::exception& e) {
+                fail(urdf_path, "link '" + link->name + "': collision mesh: " + e.what());
+              }
+              break;
+            }
             default:
-              fail(urdf_path, "link '" + link->name +
-                                  "': mesh collision is not supported (use box, cylinder, sphere)");
+              fail(urdf_path, "link '" + link->name + "': unknown collision geometry");
           }
-          ld.collisions.push_back(prim);
+          ld.collisions.push_back(std::move(prim));
         }
         const int self = static_cast<int>(d.links.size());
         d.links.push_back(std::move(ld));
@@ -243,7 +371,7 @@ RobotDescription load_urdf_description(const std::filesystem::path& urdf_path) {
   visit(root, -1);
 
   for (const auto& j : tags) {
-    if (j.type != "revolute") continue;
+    if (j.type != "revolute" && j.type != "continuous" && j.type != "prismatic") continue;
     d.joint_names.push_back(j.name);
     int link = -1;
     for (std::size_t i = 0; i < d.links.size(); ++i)
@@ -255,6 +383,46 @@ RobotDescription load_urdf_description(const std::filesystem::path& urdf_path) {
   return d;
 }
 
+namespace {
+
+const std::vector<std::string> kRobotYamlKeys = {"name", "urdf", "base_link", "imu", "legs", "upper_body", "feet",
+                                                 "sole", "nominal_posture", "meshes", "collision_boxes"};
+
+MeshOptions read_mesh_options(const YAML::Node& root, const std::filesystem::path& robot_yaml) {
+  MeshOptions m;
+  const YAML::Node node = root["meshes"];
+  if (!node) return m;
+  if (!node.IsMap()) throw std::runtime_error(yaml_where(robot_yaml, "meshes") + ": expected a mapping {paths, missing}");
+  for (const auto& kv : node) {
+    const std::string k = kv.first.as<std::string>();
+    if (k != "paths" && k != "missing")
+      throw std::runtime_error(yaml_where(robot_yaml, "meshes." + k) + ": unknown key (expected paths, missing)");
+  }
+  if (const YAML::Node paths = node["paths"]; paths) {
+    if (!paths.IsSequence()) throw std::runtime_error(yaml_where(robot_yaml, "meshes.paths") + ": expected a list of folders");
+    for (std::size_t i = 0; i < paths.size(); ++i) {
+      const std::filesystem::path p = read_string(paths[i], robot_yaml, "meshes.paths[" + std::to_string(i) + "]");
+      m.search_paths.push_back(p.is_absolute() ? p : robot_yaml.parent_path() / p);
+    }
+  }
+  if (const YAML::Node missing = node["missing"]; missing) {
+    const std::string v = read_string(missing, robot_yaml, "meshes.missing");
+    if (v != "error" && v != "skip")
+      throw std::runtime_error(yaml_where(robot_yaml, "meshes.missing") + ": value '" + v + "': expected error or skip");
+    m.skip_missing = v == "skip";
+  }
+  return m;
+}
+
+// True when a movable joint lies between `link` and the URDF root.
+bool behind_movable_joint(const RobotDescription& d, int link) {
+  for (int l = link; l > 0; l = d.links[static_cast<std::size_t>(l)].parent)
+    if (is_movable(d.links[static_cast<std::size_t>(l)].joint_kind)) return true;
+  return false;
+}
+
+}  // namespace
+
 RobotDescription load_robot_description(const std::filesystem::path& robot_yaml) {
   YAML::Node root;
   try {
@@ -262,15 +430,48 @@ RobotDescription load_robot_description(const std::filesystem::path& robot_yaml)
   } catch (const YAML::Exception& e) {
     fail(robot_yaml, std::string("cannot read YAML: ") + e.what());
   }
-  const std::filesystem::path urdf =
-      robot_yaml.parent_path() / read_string(root["urdf"], robot_yaml, "urdf");
-  RobotDescription d = load_urdf_description(urdf);
+  if (!root.IsMap()) fail(robot_yaml, "expected a mapping at the top level");
+  for (const auto& kv : root) {
+    const std::string k = kv.first.as<std::string>();
+    if (std::find(kRobotYamlKeys.begin(), kRobotYamlKeys.end(), k) == kRobotYamlKeys.end())
+      throw std::runtime_error(yaml_where(robot_yaml, k) + ": unknown key");
+  }
+  const std::filesystem::path urdf_name = read_string(root["urdf"], robot_yaml, "urdf");
+  const std::filesystem::path urdf = urdf_name.is_absolute() ? urdf_name : robot_yaml.parent_path() / urdf_name;
+  const MeshOptions meshes = read_mesh_options(root, robot_yaml);
+  RobotDescription d = load_urdf_description(urdf, meshes);
+
+  // collision_boxes: LINK: {size: [x, y, z], xyz: [...], rpy: [...]} replaces the link's collisions.
+  if (const YAML::Node boxes = root["collision_boxes"]; boxes) {
+    if (!boxes.IsMap()) throw std::runtime_error(yaml_where(robot_yaml, "collision_boxes") + ": expected a mapping link -> {size, xyz, rpy}");
+    for (const auto& kv : boxes) {
+      const std::string link = kv.first.as<std::string>();
+      const std::string key = "collision_boxes." + link;
+      const int k = d.link_index(link);
+      if (k < 0) throw std::runtime_error(yaml_where(robot_yaml, key) + ": '" + link + "' is not a link of " + urdf.string());
+      for (const auto& e : kv.second) {
+        const std::string ek = e.first.as<std::string>();
+        if (ek != "size" && ek != "xyz" && ek != "rpy")
+          throw std::runtime_error(yaml_where(robot_yaml, key + "." + ek) + ": unknown key (expected size, xyz, rpy)");
+      }
+      CollisionPrimitive box;
+      box.kind = CollisionPrimitive::Kind::box;
+      box.box_size_m = read_vec3(kv.second["size"], robot_yaml, key + ".size");
+      for (double s : box.box_size_m)
+        if (!(s > 0.0)) throw std::runtime_error(yaml_where(robot_yaml, key + ".size") + ": expected positive edge lengths");
+      box.origin = read_pose(kv.second, robot_yaml, key);
+      d.links[static_cast<std::size_t>(k)].collisions = {box};
+    }
+  }
 
   const std::string base = read_string(root["base_link"], robot_yaml, "base_link");
-  if (d.links.empty() || d.links[0].name != base)
+  d.base_link = d.link_index(base);
+  if (d.base_link < 0)
+    throw std::runtime_error(yaml_where(robot_yaml, "base_link") + ": value '" + base + "' is not a link of " + urdf.string());
+  if (behind_movable_joint(d, d.base_link))
     throw std::runtime_error(yaml_where(robot_yaml, "base_link") + ": value '" + base +
-                             "' is not the URDF root link '" +
-                             (d.links.empty() ? std::string() : d.links[0].name) + "'");
+                             "': expected the URDF root link '" + d.links[0].name +
+                             "' or a link fixed to it (it is behind a movable joint; re-rooting is not supported)");
   auto require_link = [&](const std::string& name, const std::string& key) {
     if (d.link_index(name) < 0)
       throw std::runtime_error(yaml_where(robot_yaml, key) + ": value '" + name +
@@ -280,19 +481,52 @@ RobotDescription load_robot_description(const std::filesystem::path& robot_yaml)
   require_link(d.imu_frame, "imu.frame");
   for (const char* side : {"left", "right"}) {
     const std::string key = std::string("feet.") + side;
+    const YAML::Node node = root["feet"][side];
     FootDescription f;
-    f.link = read_string(root["feet"][side]["link"], robot_yaml, key + ".link");
-    f.sole_frame = read_string(root["feet"][side]["sole_frame"], robot_yaml, key + ".sole_frame");
+    f.link = read_string(node["link"], robot_yaml, key + ".link");
+    f.sole_frame = read_string(node["sole_frame"], robot_yaml, key + ".sole_frame");
     require_link(f.link, key + ".link");
-    require_link(f.sole_frame, key + ".sole_frame");
+    if (const YAML::Node offset = node["sole_offset"]; offset) {
+      // A sole frame that is not a URDF link: a massless frame fixed to the foot link.
+      if (d.link_index(f.sole_frame) >= 0)
+        throw std::runtime_error(yaml_where(robot_yaml, key + ".sole_frame") + ": value '" + f.sole_frame +
+                                 "' is already a link of " + urdf.string() + " (with sole_offset it names a new frame)");
+      LinkDescription frame;
+      frame.name = f.sole_frame;
+      frame.parent = d.link_index(f.link);
+      frame.joint_kind = JointKind::fixed;
+      frame.joint_name = f.sole_frame + "_fixed";
+      frame.joint_origin = read_pose(offset, robot_yaml, key + ".sole_offset");
+      d.links.push_back(frame);
+    } else {
+      require_link(f.sole_frame, key + ".sole_frame");
+    }
     (std::string(side) == "left" ? d.left_foot : d.right_foot) = f;
   }
-  d.sole_x_min_m = read_double(root["sole"]["x_min"], robot_yaml, "sole.x_min");
-  d.sole_x_max_m = read_double(root["sole"]["x_max"], robot_yaml, "sole.x_max");
-  d.sole_y_min_m = read_double(root["sole"]["y_min"], robot_yaml, "sole.y_min");
-  d.sole_y_max_m = read_double(root["sole"]["y_max"], robot_yaml, "sole.y_max");
-  if (!(d.sole_x_min_m < d.sole_x_max_m) || !(d.sole_y_min_m < d.sole_y_max_m))
-    throw std::runtime_error(yaml_where(robot_yaml, "sole") + ": expected x_min < x_max and y_min < y_max");
+  const YAML::Node sole = root["sole"];
+  if (sole && sole["left"]) {
+    d.soles[0] = read_sole(sole["left"], robot_yaml, "sole.left");
+    d.soles[1] = read_sole(sole["right"], robot_yaml, "sole.right");
+  } else {
+    d.soles[0] = d.soles[1] = read_sole(sole, robot_yaml, "sole");
+  }
+  // A foot collides through the shapes merged into its body (its link and the links fixed to the
+  // same movable ancestor): it must have some.
+  const auto body_of = [&](int link) {
+    while (link > 0 && !is_movable(d.links[static_cast<std::size_t>(link)].joint_kind))
+      link = d.links[static_cast<std::size_t>(link)].parent;
+    return link;
+  };
+  for (int f = 0; f < 2; ++f) {
+    const int body = body_of(d.link_index(d.foot(f).link));
+    bool any = false;
+    for (std::size_t k = 0; k < d.links.size(); ++k)
+      any = any || (!d.links[k].collisions.empty() && body_of(static_cast<int>(k)) == body);
+    if (!any)
+      throw std::runtime_error(yaml_where(robot_yaml, std::string("feet.") + (f == 0 ? "left" : "right") + ".link") +
+                               ": foot '" + d.foot(f).link + "' has no collision shape (a skipped mesh?); give it a box: "
+                               "collision_boxes: {" + d.foot(f).link + ": {size: [x, y, z], xyz: [..], rpy: [..]}}");
+  }
 
   if (const YAML::Node posture = root["nominal_posture"]; posture) {
     if (!posture.IsMap())
@@ -302,7 +536,7 @@ RobotDescription load_robot_description(const std::filesystem::path& robot_yaml)
       const int j = d.joint_index(name);
       if (j < 0)
         throw std::runtime_error(yaml_where(robot_yaml, "nominal_posture." + name) +
-                                 ": not a revolute joint of " + urdf.string());
+                                 ": not a movable joint of " + urdf.string());
       d.nominal_posture_rad[static_cast<std::size_t>(j)] =
           read_double(kv.second, robot_yaml, "nominal_posture." + name);
     }

@@ -2,7 +2,8 @@
 // The simulator's own reading of a robot: URDF (urdfdom) + robot.yaml, flattened into a tree of
 // links in parent-before-child order. Built once while configuring; never used in the step.
 // The simulator builds its world from this, not from control/ (the world must not peek at the
-// controller's model).
+// controller's model). The rules (joint types, base link, inertia floor, mimic joints, legs) are
+// the same as control/'s model loader (docs/model.md, "Rules shared by model and simulator").
 
 #include <array>
 #include <filesystem>
@@ -20,17 +21,23 @@ struct Pose {
   Quat rotation{0.0, 0.0, 0.0, 1.0};
 };
 
-// A collision primitive in its link frame. Meshes are not supported (the robot files use none).
+// A collision shape in its link frame: a primitive, or a mesh used as its convex hull.
 struct CollisionPrimitive {
-  enum class Kind { box, cylinder, sphere };
+  enum class Kind { box, cylinder, sphere, convex_hull };
   Kind kind{Kind::box};
   Vec3 box_size_m{0.0, 0.0, 0.0};  // full edge lengths (box)
   double radius_m{0.0};             // cylinder, sphere
   double length_m{0.0};             // cylinder, along its z axis
+  std::vector<Vec3> points_m;       // convex_hull: mesh vertices (scaled), link frame after origin
+  std::filesystem::path mesh_file;  // convex_hull: the resolved file it came from
   Pose origin;
 };
 
-enum class JointKind { root, revolute, fixed };
+enum class JointKind { root, revolute, continuous, prismatic, fixed };
+
+[[nodiscard]] inline bool is_movable(JointKind k) noexcept {
+  return k == JointKind::revolute || k == JointKind::continuous || k == JointKind::prismatic;
+}
 
 // One URDF link with the joint that attaches it to its parent (root: no joint).
 struct LinkDescription {
@@ -40,9 +47,9 @@ struct LinkDescription {
   std::string joint_name;
   Pose joint_origin;                 // joint frame in the parent link frame
   Vec3 axis{0.0, 0.0, 1.0};          // unit, in the joint (= child link) frame
-  double lower_rad{0.0};
-  double upper_rad{0.0};
-  double effort_nm{0.0};
+  double lower_rad{0.0};             // rad (m for prismatic); -inf for continuous
+  double upper_rad{0.0};             // rad (m for prismatic); +inf for continuous
+  double effort_nm{0.0};             // N m (N for prismatic)
   double velocity_rad_s{0.0};
   double damping_nms_rad{0.0};       // viscous, N m s/rad
   double friction_nm{0.0};           // Coulomb, N m
@@ -57,34 +64,59 @@ struct FootDescription {
   std::string sole_frame;
 };
 
+// Contact rectangle in a sole frame, m.
+struct SoleRectangle {
+  double x_min_m{0.0}, x_max_m{0.0}, y_min_m{0.0}, y_max_m{0.0};
+};
+
+// How mesh collisions are found (robot.yaml `meshes`).
+struct MeshOptions {
+  // Folders searched for `package://PKG/rest`: DIR/PKG/rest, then DIR/rest. Relative mesh file
+  // names are resolved against the URDF's folder first.
+  std::vector<std::filesystem::path> search_paths;
+  // A mesh file that cannot be found or read: false = error naming the file and the link (the
+  // default); true = that collision is left out with a warning (never on a foot).
+  bool skip_missing = false;
+};
+
 struct RobotDescription {
   std::string name;
   std::filesystem::path urdf_path;
-  std::vector<LinkDescription> links;  // parent before child; links[0] is the base link
-  // Movable (revolute) joints in URDF document order: index = joint index of the simulator API.
+  std::vector<LinkDescription> links;  // parent before child; links[0] is the URDF root link
+  int base_link{0};                    // floating-base link (the root or rigidly fixed to it)
+  // Movable joints in URDF document order: index = joint index of the simulator API.
   std::vector<std::string> joint_names;
   std::vector<int> joint_link;         // link index whose parent joint is joint i
   std::string imu_frame;
   FootDescription left_foot;
   FootDescription right_foot;
-  double sole_x_min_m{0.0}, sole_x_max_m{0.0}, sole_y_min_m{0.0}, sole_y_max_m{0.0};
+  std::array<SoleRectangle, 2> soles{};  // [0] left, [1] right, in their sole frames
   std::vector<double> nominal_posture_rad;  // per joint, 0 where robot.yaml lists none
+  std::vector<std::string> warnings;   // non-fatal findings while loading (skipped meshes, inertia floor)
 
   [[nodiscard]] int link_index(const std::string& link_name) const noexcept;   // -1 if absent
   [[nodiscard]] int joint_index(const std::string& joint_name) const noexcept; // -1 if absent
   [[nodiscard]] double total_mass_kg() const noexcept;
+  [[nodiscard]] const FootDescription& foot(int side) const noexcept { return side == 0 ? left_foot : right_foot; }
 };
 
 // Loads robot.yaml and the URDF it names (relative to the yaml file). Throws std::runtime_error
-// naming the file, key and value on anything malformed or inconsistent (unknown names, a mesh
-// collision, a continuous/prismatic joint, a non-tree).
+// naming the file, key and value on anything malformed or inconsistent (unknown names, a missing
+// mesh, a mimic joint, a floating/planar joint, a base link behind a movable joint).
 [[nodiscard]] RobotDescription load_robot_description(const std::filesystem::path& robot_yaml);
 
 // Loads only a URDF (no robot.yaml: feet/IMU/sole fields stay empty).
-[[nodiscard]] RobotDescription load_urdf_description(const std::filesystem::path& urdf);
+[[nodiscard]] RobotDescription load_urdf_description(const std::filesystem::path& urdf,
+                                                     const MeshOptions& meshes = {});
 
-// Names of the movable (revolute, continuous, prismatic) joints in document order, from a light
-// scan of the URDF's <joint> start tags (urdfdom keeps joints in a name-sorted map).
+// Names of the movable (revolute, continuous, prismatic) joints in document order, from the
+// <joint> elements directly under <robot> (urdfdom keeps joints in a name-sorted map; joints named
+// inside <transmission>, <gazebo> or comments are not joints of the tree).
 [[nodiscard]] std::vector<std::string> urdf_movable_joint_order(const std::filesystem::path& urdf);
+
+// Lowest principal moment a movable body may have: that of a solid sphere of this radius with the
+// body's mass (0.4 m r^2). Bodies below it are raised to it (warning); zero inertia makes Bullet
+// diverge. control/ applies the same floor.
+inline constexpr double kMinInertiaRadius_m = 0.005;
 
 }  // namespace comand::sim

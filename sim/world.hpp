@@ -23,17 +23,18 @@
 
 namespace comand::sim {
 
-inline constexpr std::size_t kMaxJoints = 32;
 inline constexpr std::size_t kMaxFootContactPoints = 8;
 
-// What the robot's sensors report for one control period (plain, fixed size).
+// What the robot's sensors report for one control period. The joint arrays have one entry per
+// joint of the world: make them with World::make_sensor_frame() (or fill once) and reading into
+// them never allocates.
 struct SensorFrame {
   std::uint64_t step{0};   // control period of the newest sample in this frame
   double time_s{0.0};
   std::size_t joint_count{0};
-  std::array<double, kMaxJoints> joint_position_rad{};    // encoders (noise, quantisation)
-  std::array<double, kMaxJoints> joint_velocity_rad_s{};
-  std::array<double, kMaxJoints> joint_torque_nm{};       // applied actuator torque (after limits)
+  std::vector<double> joint_position_rad;    // encoders (noise, quantisation)
+  std::vector<double> joint_velocity_rad_s;
+  std::vector<double> joint_torque_nm;       // applied actuator torque (after limits)
   Quat imu_orientation{0.0, 0.0, 0.0, 1.0};               // IMU frame in the world, x y z w
   Vec3 imu_angular_velocity_rad_s{0.0, 0.0, 0.0};         // IMU frame
   Vec3 imu_linear_acceleration_m_s2{0.0, 0.0, 0.0};       // specific force a - g, IMU frame
@@ -57,7 +58,9 @@ struct FootContact {
 struct GroundTruth {
   std::uint64_t step{0};
   double time_s{0.0};
-  Pose base;                          // base link (pelvis) frame in the world
+  // Base frame in the world: robot.yaml base_link (the pelvis), its axes turned onto the soles'
+  // at the nominal posture when they differ (a backward pelvis frame), as control/ does.
+  Pose base;
   Vec3 base_linear_velocity_m_s{};    // world, of the base link origin
   Vec3 base_angular_velocity_rad_s{}; // world
   Vec3 com_m{};                       // whole-body centre of mass, world
@@ -65,9 +68,9 @@ struct GroundTruth {
   Vec3 linear_momentum_kg_m_s{};
   double mass_kg{0.0};                // includes scenario extra masses
   std::size_t joint_count{0};
-  std::array<double, kMaxJoints> joint_position_rad{};
-  std::array<double, kMaxJoints> joint_velocity_rad_s{};
-  std::array<double, kMaxJoints> joint_torque_nm{};
+  std::vector<double> joint_position_rad;     // one per joint (World::make_ground_truth())
+  std::vector<double> joint_velocity_rad_s;
+  std::vector<double> joint_torque_nm;
   Pose left_sole, right_sole;         // sole frames in the world
   FootContact left_foot, right_foot;
   std::size_t other_contact_points{0};  // any contact of a non-foot link with the terrain
@@ -109,13 +112,18 @@ class World {
   [[nodiscard]] SimStatus set_joint_torques(std::span<const double> torque_nm) noexcept;
   // Advances one control period (substeps physics steps) with the held torques. Real-time safe.
   [[nodiscard]] SimStatus step() noexcept;
-  // Sensor readings (noise and delay applied as configured). Real-time safe.
+  // Sensor readings (noise and delay applied as configured). Real-time safe (no allocation once
+  // `out` has been sized: make_sensor_frame() or an earlier call).
   void read_sensors(SensorFrame& out) const noexcept;
-  // Exact state and contacts; never for the controller. Real-time safe.
+  // Exact state and contacts; never for the controller. Real-time safe (as read_sensors).
   void ground_truth(GroundTruth& out) const noexcept;
+  // Frames with their joint arrays sized for this world (configuration time).
+  [[nodiscard]] SensorFrame make_sensor_frame() const;
+  [[nodiscard]] GroundTruth make_ground_truth() const;
 
   // Test and scenario-runner helpers (configuration time, may allocate).
-  // Sets joint positions/velocities and the base pose/twist (world), zeroes held torques.
+  // Sets joint positions/velocities and the base pose (GroundTruth::base's frame) and twist
+  // (world), zeroes held torques.
   void set_state(const Pose& base, std::span<const double> q_rad, std::span<const double> qd_rad_s,
                  const Vec3& base_linear_velocity_m_s = {0, 0, 0},
                  const Vec3& base_angular_velocity_rad_s = {0, 0, 0});
@@ -133,8 +141,12 @@ class World {
 
  private:
   // initial.feet_on_terrain: soles flat on the terrain under their nominal positions, base
-  // upright at the nominal leg height above them (leg inverse kinematics). Configuration time.
+  // upright at the nominal leg height above them (leg inverse kinematics, sim/world_ik.cpp).
   void place_feet_on_terrain(Pose& base_pose, std::vector<double>& q0);
+  // Builds bodies, multibody, colliders, terrain and disturbances (sim/world_model.cpp).
+  void build();
+  // Initial posture and height: the lowest point of the feet's collision shapes on the terrain.
+  void place_initial_state();
 
   Scenario scenario_;
   RobotDescription robot_;

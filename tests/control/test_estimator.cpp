@@ -183,6 +183,7 @@ TEST(Estimator, RecoversKnownStateDoubleSupportWeighted) {
     ASSERT_EQ(forward_kinematics(rb.model, data, q), DynamicsStatus::ok);
     Matrix6X J(6, rb.model.nv());
     ASSERT_EQ(frame_jacobian(rb.model, data, right, ReferenceFrame::local_world_aligned, J), DynamicsStatus::ok);
+    const int kLegJoints = static_cast<int>(rb.indices.leg_joints[kRight].size());
     Eigen::MatrixXd Jr(3, kLegJoints);
     for (int k = 0; k < kLegJoints; ++k) {
       const int col = 6 + rb.indices.leg_joints[kRight][static_cast<std::size_t>(k)];

@@ -40,7 +40,8 @@ TEST(RobotDescription, ProjectComanLoadsAndResolves) {
   const RobotIndices& idx = robot.indices;
   for (int s = 0; s < 2; ++s) {
     int parent = 0;
-    for (int k = 0; k < kLegJoints; ++k) {
+    ASSERT_EQ(idx.leg_joints[static_cast<std::size_t>(s)].size(), 6U);
+    for (int k = 0; k < 6; ++k) {
       const int j = idx.leg_joints[static_cast<std::size_t>(s)][static_cast<std::size_t>(k)];
       EXPECT_EQ(robot.model.joint(j).name, d.legs[static_cast<std::size_t>(s)][static_cast<std::size_t>(k)]);
       EXPECT_EQ(robot.model.parent(j + 1), parent);
@@ -124,8 +125,10 @@ INSTANTIATE_TEST_SUITE_P(
         BadYaml{"unknown key", "name: coman", "name: coman\ncolour: red", "'colour'", "unknown key"},
         BadYaml{"missing key", "imu:\n  frame: imu_link", "", "'imu'", "it is missing"},
         BadYaml{"unknown imu key", "frame: imu_link", "frame: imu_link\n  rate_hz: 100", "imu.rate_hz", "unknown key"},
-        BadYaml{"five leg joints", "LHipSag, LHipLat, LHipYaw, LKneeSag, LAnkLat, LAnkSag]", "LHipSag, LHipLat, LHipYaw, LKneeSag, LAnkLat]",
-                "'legs.left'", "exactly 6 joints"},
+        BadYaml{"four leg joints", "LHipSag, LHipLat, LHipYaw, LKneeSag, LAnkLat, LAnkSag]", "LHipSag, LHipLat, LHipYaw, LKneeSag]",
+                "'legs.left'", "5 to 7 joints forming a chain"},
+        BadYaml{"five leg joints short of the foot", "LHipSag, LHipLat, LHipYaw, LKneeSag, LAnkLat, LAnkSag]",
+                "LHipSag, LHipLat, LHipYaw, LKneeSag, LAnkLat]", "feet.left.link", "rigidly attached after the last leg joint 'LAnkLat'"},
         BadYaml{"unknown leg joint", "LHipYaw,", "LHipYawX,", "'legs.left[2]': value 'LHipYawX'", "movable joint of the URDF"},
         BadYaml{"leg not a chain", "LHipSag, LHipLat,", "LHipLat, LHipSag,", "legs.left[0]", "hang from the base link"},
         BadYaml{"leg joints from two legs", "RHipSag, RHipLat, RHipYaw", "RHipSag, LHipLat, RHipYaw", "legs.right[1]", "listed once"},

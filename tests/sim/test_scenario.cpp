@@ -163,7 +163,7 @@ TEST(Scenario, FeetOnTerrainPlacesBothSolesFlatOnASlopeWithTheBaseUpright) {
                coman());
     GroundTruth t;
     flat.ground_truth(t);
-    const double cx = 0.5 * (coman().sole_x_min_m + coman().sole_x_max_m);
+    const double cx = 0.5 * (coman().soles[0].x_min_m + coman().soles[0].x_max_m);
     for (std::size_t k = 0; k < 2; ++k) {
       flat_left_centre[k] = t.left_sole.translation[k] + rotate(t.left_sole.rotation, {cx, 0, 0})[k];
       flat_right_centre[k] =
@@ -188,8 +188,8 @@ TEST(Scenario, FeetOnTerrainPlacesBothSolesFlatOnASlopeWithTheBaseUpright) {
       const Vec3 z = rotate(sole->rotation, {0, 0, 1});
       for (int k = 0; k < 3; ++k) EXPECT_NEAR(z[k], n[k], 1e-6) << "sole normal axis " << k;
       // Every corner of the sole rectangle on the plane.
-      for (double x : {coman().sole_x_min_m, coman().sole_x_max_m})
-        for (double y : {coman().sole_y_min_m, coman().sole_y_max_m}) {
+      for (double x : {coman().soles[0].x_min_m, coman().soles[0].x_max_m})
+        for (double y : {coman().soles[0].y_min_m, coman().soles[0].y_max_m}) {
           const Vec3 c = rotate(sole->rotation, {x, y, 0});
           const double px = sole->translation[0] + c[0], py = sole->translation[1] + c[1];
           EXPECT_NEAR(sole->translation[2] + c[2], w.terrain().height_m(px, py), 1e-6);
@@ -199,7 +199,7 @@ TEST(Scenario, FeetOnTerrainPlacesBothSolesFlatOnASlopeWithTheBaseUpright) {
     for (int k = 0; k < 2; ++k) {
       const Quat& rl = t.left_sole.rotation;
       const Quat& rr = t.right_sole.rotation;
-      const double cx = 0.5 * (coman().sole_x_min_m + coman().sole_x_max_m);
+      const double cx = 0.5 * (coman().soles[0].x_min_m + coman().soles[0].x_max_m);
       const double cl = t.left_sole.translation[static_cast<std::size_t>(k)] +
                         rotate(rl, {cx, 0, 0})[static_cast<std::size_t>(k)];
       const double cr = t.right_sole.translation[static_cast<std::size_t>(k)] +

@@ -53,8 +53,8 @@ TEST(Terrain, SlopeRisesAtTheConfiguredAngleInTheConfiguredDirection) {
     w.ground_truth(g);
     double gap = 1e9;
     for (const Pose* sole : {&g.left_sole, &g.right_sole})
-      for (double sx : {coman().sole_x_min_m, coman().sole_x_max_m})
-        for (double sy : {coman().sole_y_min_m, coman().sole_y_max_m}) {
+      for (double sx : {coman().soles[0].x_min_m, coman().soles[0].x_max_m})
+        for (double sy : {coman().soles[0].y_min_m, coman().soles[0].y_max_m}) {
           // sole frames are level (upright robot): corners are translations in the yawed frame
           const double x = sole->translation[0] + sx, y = sole->translation[1] + sy;
           gap = std::min(gap, sole->translation[2] - w.terrain().height_m(x, y));

@@ -130,10 +130,10 @@ TEST(World, StandingContactForcesCarryTheWeightInsideTheSoles) {
     const Pose& sole = fc == &g.left_foot ? g.left_sole : g.right_sole;
     const double dx = fc->cop_m[0] - sole.translation[0];
     const double dy = fc->cop_m[1] - sole.translation[1];
-    EXPECT_GE(dx, coman().sole_x_min_m - 1e-3);
-    EXPECT_LE(dx, coman().sole_x_max_m + 1e-3);
-    EXPECT_GE(dy, coman().sole_y_min_m - 1e-3);
-    EXPECT_LE(dy, coman().sole_y_max_m + 1e-3);
+    EXPECT_GE(dx, coman().soles[0].x_min_m - 1e-3);
+    EXPECT_LE(dx, coman().soles[0].x_max_m + 1e-3);
+    EXPECT_GE(dy, coman().soles[0].y_min_m - 1e-3);
+    EXPECT_LE(dy, coman().soles[0].y_max_m + 1e-3);
   }
   // Standing (slow rocking only): the IMU reads about g of specific force, upwards in the world,
   // and its gyro is the pelvis angular velocity in IMU axes.
@@ -459,8 +459,8 @@ TEST(World, SameScenarioAndInputsGiveBitIdenticalStates) {
 
 TEST(World, SteadyStepDoesNotAllocate) {
   World w(base_scenario(), coman());
-  GroundTruth g;
-  SensorFrame f;
+  GroundTruth g = w.make_ground_truth();
+  SensorFrame f = w.make_sensor_frame();
   std::vector<double> tau(w.joint_count(), 0.0);
   for (int k = 0; k < 300; ++k) {  // warm up: contacts established, solver arrays sized
     w.ground_truth(g);

@@ -1,0 +1,203 @@
+// The model and robot.yaml on robots unlike the project's COMAN (tests/data/robots/,
+// docs/new-robot.md): 5-joint legs in another joint order, a backward pelvis frame on a base link
+// fixed to the URDF root, sole frames as offsets from the feet, one rectangle per foot, zero
+// inertias, URDF joint damping and its compensation.
+
+#include <gtest/gtest.h>
+
+#include <Eigen/Geometry>
+#include <cmath>
+#include <fstream>
+#include <numbers>
+#include <string>
+
+#include "control/dynamics.hpp"
+#include "control/joint_losses.hpp"
+#include "control/robot_description.hpp"
+#include "tests/support/paths.hpp"
+
+namespace {
+
+using namespace comand::control;
+namespace fs = std::filesystem;
+
+fs::path robots() { return comand::test::source_dir() / "tests/data/robots"; }
+
+const Robot& zoo() {
+  static const Robot r = load_robot(robots() / "coman_zoo/robot.yaml");
+  return r;
+}
+const Robot& coman() {
+  static const Robot r = load_robot(comand::test::source_dir() / "config/robots/coman/robot.yaml");
+  return r;
+}
+const Robot& strider() {
+  static const Robot r = load_robot(robots() / "strider/robot.yaml");
+  return r;
+}
+
+// CoM and sole placements at the nominal configuration.
+struct Nominal {
+  Vector3 com;
+  Se3 sole[2];
+  Se3 base;
+};
+Nominal nominal(const Robot& r) {
+  Data d(r.model);
+  EXPECT_EQ(forward_kinematics(r.model, d, r.indices.nominal_q), DynamicsStatus::ok);
+  EXPECT_EQ(center_of_mass(r.model, d), DynamicsStatus::ok);
+  return {d.com(), {d.frame_placement(r.indices.sole_frames[0]), d.frame_placement(r.indices.sole_frames[1])},
+          d.body_placement(0)};
+}
+
+TEST(RobotZoo, FiveJointLegsAreIdentifiedByTheirChain) {
+  const Robot& r = strider();
+  for (int s = 0; s < 2; ++s) {
+    ASSERT_EQ(r.indices.leg_joints[static_cast<std::size_t>(s)].size(), 5U);
+    // chain order: each joint's parent body is the previous joint's body
+    int parent = 0;
+    for (int j : r.indices.leg_joints[static_cast<std::size_t>(s)]) {
+      EXPECT_EQ(r.model.parent(j + 1), parent);
+      parent = j + 1;
+    }
+  }
+  EXPECT_EQ(r.model.joint(r.indices.leg_joints[kLeft][0]).name, "l_hip_roll");
+  EXPECT_EQ(r.model.joint(r.indices.leg_joints[kRight][4]).name, "r_ankle_roll");
+  EXPECT_NEAR(r.model.total_mass(), 33.0, 1e-9);
+}
+
+TEST(RobotZoo, LegsOutOfChainOrderOrOfWrongLengthAreRefused) {
+  std::ifstream in(robots() / "strider/robot.yaml");
+  const std::string text{std::istreambuf_iterator<char>(in), std::istreambuf_iterator<char>()};
+  const fs::path yaml = robots() / "strider/robot.yaml";
+  auto swapped = text;
+  swapped.replace(swapped.find("l_hip_roll, l_hip_pitch"), 23, "l_hip_pitch, l_hip_roll");
+  RobotDescription d = parse_robot_description(swapped, yaml);
+  const Model m = Model::from_urdf_file(d.urdf, model_options(d));
+  try {
+    (void)resolve_robot(d, m);
+    FAIL() << "expected an error";
+  } catch (const std::runtime_error& e) {
+    const std::string msg = e.what();
+    EXPECT_NE(msg.find("legs.left[0]"), std::string::npos) << msg;
+    EXPECT_NE(msg.find("hang from the base link 'pelvis'"), std::string::npos) << msg;
+    EXPECT_EQ(msg.find("sagittal"), std::string::npos) << msg;  // no fixed sag/lat/yaw naming
+  }
+  auto short_leg = text;
+  short_leg.replace(short_leg.find("l_hip_roll, "), 12, "");
+  try {
+    (void)parse_robot_description(short_leg, yaml);
+    FAIL() << "expected an error";
+  } catch (const std::runtime_error& e) {
+    EXPECT_NE(std::string(e.what()).find("5 to 7 joints forming a chain"), std::string::npos) << e.what();
+  }
+}
+
+TEST(RobotZoo, BackwardPelvisFrameIsTurnedOntoTheSoles) {
+  const Robot& z = zoo();
+  // Waist's own x axis points backward: the base frame is Waist turned by pi about z.
+  const Eigen::AngleAxisd turn(z.indices.base_rotation);
+  EXPECT_NEAR(turn.angle(), std::numbers::pi, 1e-6);
+  EXPECT_NEAR(std::abs(turn.axis().z()), 1.0, 1e-6);
+  EXPECT_EQ(z.model.body_link(0), "Waist");
+  const Nominal n = nominal(z);
+  for (int s = 0; s < 2; ++s) EXPECT_LT((n.sole[s].rotation - Matrix3::Identity()).norm(), 1e-6) << s;
+  EXPECT_LT((n.base.rotation - Matrix3::Identity()).norm(), 1e-12);
+  // The Waist frame itself (a named frame) points backward in the world.
+  Data d(z.model);
+  ASSERT_EQ(forward_kinematics(z.model, d, z.indices.nominal_q), DynamicsStatus::ok);
+  EXPECT_NEAR(d.frame_placement(z.model.frame_id("Waist")).rotation(0, 0), -1.0, 1e-6);
+  // Same robot as COMAN: CoM and soles agree in the base frame (the zoo's base link is massless).
+  const Nominal c = nominal(coman());
+  EXPECT_NEAR(z.model.total_mass(), coman().model.total_mass(), 1e-9);
+  EXPECT_LT((n.com - c.com).norm(), 1e-6);
+  for (int s = 0; s < 2; ++s) EXPECT_LT((n.sole[s].translation - c.sole[s].translation).norm(), 1e-6) << s;
+  // The project COMAN needs no turn.
+  EXPECT_TRUE(coman().indices.base_rotation.isIdentity(0.0));
+}
+
+TEST(RobotZoo, SoleFramesGivenAsOffsetsFromTheFeet) {
+  const Robot& z = zoo();
+  ASSERT_TRUE(z.description.feet[kLeft].sole_offset);
+  const int zf = z.indices.sole_frames[kLeft];
+  const int cf = coman().indices.sole_frames[kLeft];
+  EXPECT_EQ(z.model.frame(zf).name, "l_sole");
+  // Same placement relative to the foot link as COMAN's l_sole link.
+  const Se3 zs = z.model.frame(z.indices.foot_frames[kLeft]).placement.inverse() * z.model.frame(zf).placement;
+  const Se3 cs = coman().model.frame(coman().indices.foot_frames[kLeft]).placement.inverse() * coman().model.frame(cf).placement;
+  EXPECT_LT((zs.translation - cs.translation).norm(), 1e-12);
+  EXPECT_LT((zs.rotation - cs.rotation).norm(), 1e-12);
+}
+
+TEST(RobotZoo, OneRectanglePerFoot) {
+  const std::string yaml = R"(name: x
+urdf: ../../../../config/robots/coman/coman.urdf
+base_link: Waist
+imu: {frame: imu_link}
+legs: {left: [LHipSag, LHipLat, LHipYaw, LKneeSag, LAnkLat, LAnkSag], right: [RHipSag, RHipLat, RHipYaw, RKneeSag, RAnkLat, RAnkSag]}
+upper_body: [WaistLat, WaistSag, WaistYaw, LShSag, LShLat, LShYaw, LElbj, RShSag, RShLat, RShYaw, RElbj]
+feet: {left: {link: LFoot, sole_frame: l_sole}, right: {link: RFoot, sole_frame: r_sole}}
+sole:
+  left: {x_min: -0.07, x_max: 0.13, y_min: -0.04, y_max: 0.06}
+  right: {x_min: -0.06, x_max: 0.13, y_min: -0.06, y_max: 0.04}
+nominal_posture: {}
+)";
+  const RobotDescription d = parse_robot_description(yaml, robots() / "x/robot.yaml");
+  EXPECT_DOUBLE_EQ(d.soles[kLeft].y_max_m, 0.06);
+  EXPECT_DOUBLE_EQ(d.soles[kRight].y_min_m, -0.06);
+  // The controller's shared rectangle is their intersection.
+  EXPECT_DOUBLE_EQ(d.sole.x_min_m, -0.06);
+  EXPECT_DOUBLE_EQ(d.sole.y_min_m, -0.04);
+  EXPECT_DOUBLE_EQ(d.sole.y_max_m, 0.04);
+}
+
+TEST(RobotZoo, ZeroInertiasAreRaisedToTheFloorWithAWarning) {
+  const Robot& z = zoo();
+  const int body = z.model.joint_id("LHipSag") + 1;  // LHipMot: zero inertia in the URDF
+  ASSERT_EQ(z.model.body_link(body), "LHipMot");
+  const double m = z.model.body_mass(body);
+  const Eigen::SelfAdjointEigenSolver<Matrix3> eig(z.model.rigid_inertia(body).rotational -
+                                                   m * (z.model.body_com(body).squaredNorm() * Matrix3::Identity() -
+                                                        z.model.body_com(body) * z.model.body_com(body).transpose()));
+  const double floor = 0.4 * m * kMinInertiaRadius_m * kMinInertiaRadius_m;
+  EXPECT_NEAR(eig.eigenvalues().minCoeff(), floor, 1e-12);
+  EXPECT_NEAR(eig.eigenvalues().maxCoeff(), floor, 1e-12);
+  bool warned = false;
+  for (const std::string& w : z.model.warnings()) warned = warned || w.find("link 'LHipMot'") != std::string::npos;
+  EXPECT_TRUE(warned);
+  // The project COMAN has no body below the floor: its model is unchanged.
+  for (const std::string& w : coman().model.warnings()) EXPECT_EQ(w.find("raised to"), std::string::npos) << w;
+}
+
+TEST(RobotZoo, JointDampingAndFrictionAreKnownAndCompensated) {
+  const Robot& z = zoo();
+  const JointInfo& knee = z.model.joint(z.model.joint_id("LKneeSag"));
+  EXPECT_DOUBLE_EQ(knee.damping, 1.0);
+  EXPECT_DOUBLE_EQ(knee.friction, 0.05);
+  const int k = z.model.joint_id("LKneeSag");
+  // I: the shank's own inertia about the knee axis (through the knee).
+  const int body = k + 1;
+  const Vector3 axis = z.model.subspace(body).tail<3>();
+  const double inertia = axis.dot(z.model.rigid_inertia(body).rotational * axis);
+  ASSERT_GT(inertia, 0.0);
+  // At 1 kHz the knee's damping is resolved: b' = b / (1 + h b / I) within 10 % of b.
+  const JointLosses losses(z.model, 0.001);
+  ASSERT_TRUE(losses.any());
+  const double b = 1.0 / (1.0 + 0.001 * 1.0 / inertia);
+  EXPECT_GT(b, 0.9);
+  EXPECT_DOUBLE_EQ(losses.loss(k, 2.0), b * 2.0 + 0.05);  // full Coulomb above the band
+  EXPECT_DOUBLE_EQ(losses.loss(k, -0.01), -b * 0.01 - 0.05 * 0.01 / kFrictionSmoothing_rad_s);
+  std::vector<double> qd(static_cast<std::size_t>(z.model.num_joints()), 0.5), tau(qd.size(), 1.0);
+  losses.add_compensation(qd, tau);
+  EXPECT_DOUBLE_EQ(tau[static_cast<std::size_t>(k)], 1.0 + b * 0.5 + 0.05);
+  std::vector<double> wrong(3, 0.0);
+  losses.add_compensation(wrong, tau);  // wrong size: nothing
+  EXPECT_DOUBLE_EQ(tau[static_cast<std::size_t>(k)], 1.0 + b * 0.5 + 0.05);
+  // A damping the period cannot resolve is compensated only up to I / h (stable: h b' / I < 1).
+  const JointLosses coarse(z.model, 1.0);
+  const double b_coarse = coarse.loss(k, 1.0) - 0.05;
+  EXPECT_LT(b_coarse, inertia / 1.0);
+  EXPECT_GT(b_coarse, 0.0);
+}
+
+}  // namespace

@@ -1,0 +1,295 @@
+#!/usr/bin/env python3
+"""Writes the robot zoo of tests/data/robots/ (docs/new-robot.md). Standard library only.
+
+  coman_zoo/  the project COMAN URDF transformed the way published URDFs differ from it:
+              a root link `base_link` with the pelvis `Waist` fixed to it (offset 5 cm), the pelvis
+              frame turned by pi about z (x backward), feet and shanks collide through STL meshes
+              (package:// names), <transmission> blocks for every joint, zero inertia on the hip
+              motor links, larger joint damping (1.0 N m s/rad), no sole links (the soles are
+              offsets from the feet in robot.yaml).
+  strider/    a biped written for the tests, unlike COMAN: 5-joint legs (hip roll, hip pitch,
+              knee, ankle pitch, ankle roll), other masses and lengths, a torso on a waist yaw
+              joint and one-joint arms, joints in another document order.
+
+Run from the repository root: python3 tests/data/robots/make_robots.py
+"""
+import math
+import os
+import re
+import struct
+import xml.etree.ElementTree as ET
+
+HERE = os.path.dirname(os.path.abspath(__file__))
+ROOT = os.path.abspath(os.path.join(HERE, "..", "..", ".."))
+
+
+# ---- small rotation helpers (URDF rpy: R = Rz(y) Ry(p) Rx(r)) ----
+def rpy_to_matrix(r, p, y):
+    cr, sr, cp, sp, cy, sy = math.cos(r), math.sin(r), math.cos(p), math.sin(p), math.cos(y), math.sin(y)
+    return [[cy * cp, cy * sp * sr - sy * cr, cy * sp * cr + sy * sr],
+            [sy * cp, sy * sp * sr + cy * cr, sy * sp * cr - cy * sr],
+            [-sp, cp * sr, cp * cr]]
+
+
+def matrix_to_rpy(m):
+    p = math.asin(max(-1.0, min(1.0, -m[2][0])))
+    if abs(math.cos(p)) > 1e-9:
+        r = math.atan2(m[2][1], m[2][2])
+        y = math.atan2(m[1][0], m[0][0])
+    else:
+        r = 0.0
+        y = math.atan2(-m[0][1], m[1][1])
+    return r, p, y
+
+
+def matmul(a, b):
+    return [[sum(a[i][k] * b[k][j] for k in range(3)) for j in range(3)] for i in range(3)]
+
+
+def matvec(a, v):
+    return [sum(a[i][k] * v[k] for k in range(3)) for i in range(3)]
+
+
+def transpose(a):
+    return [[a[j][i] for j in range(3)] for i in range(3)]
+
+
+def fmt(x):
+    s = "%.10g" % x
+    return "0" if s in ("-0", "0") else s
+
+
+def vec_str(v):
+    return " ".join(fmt(x) for x in v)
+
+
+def parse_vec(s, default=(0.0, 0.0, 0.0)):
+    return [float(x) for x in s.split()] if s else list(default)
+
+
+# ---- STL ----
+def write_stl(path, triangles):
+    os.makedirs(os.path.dirname(path), exist_ok=True)
+    with open(path, "wb") as f:
+        f.write(b"comand test mesh".ljust(80, b" "))
+        f.write(struct.pack("<I", len(triangles)))
+        for tri in triangles:
+            f.write(struct.pack("<3f", 0.0, 0.0, 0.0))
+            for v in tri:
+                f.write(struct.pack("<3f", *v))
+            f.write(struct.pack("<H", 0))
+
+
+def box_triangles(sx, sy, sz, cx=0.0, cy=0.0, cz=0.0):
+    hx, hy, hz = sx / 2, sy / 2, sz / 2
+    c = [(cx + x * hx, cy + y * hy, cz + z * hz) for x in (-1, 1) for y in (-1, 1) for z in (-1, 1)]
+    faces = [(0, 1, 3, 2), (4, 6, 7, 5), (0, 4, 5, 1), (2, 3, 7, 6), (0, 2, 6, 4), (1, 5, 7, 3)]
+    tris = []
+    for a, b, cc, d in faces:
+        tris.append((c[a], c[b], c[cc]))
+        tris.append((c[a], c[cc], c[d]))
+    return tris
+
+
+def prism_triangles(radius, length, sides=12):
+    """Closed n-gon prism along z (a cylinder's convex hull), centred at the origin."""
+    ring = [(radius * math.cos(2 * math.pi * k / sides), radius * math.sin(2 * math.pi * k / sides)) for k in range(sides)]
+    top, bot = length / 2, -length / 2
+    tris = []
+    for k in range(sides):
+        (x0, y0), (x1, y1) = ring[k], ring[(k + 1) % sides]
+        tris.append(((x0, y0, bot), (x1, y1, bot), (x1, y1, top)))
+        tris.append(((x0, y0, bot), (x1, y1, top), (x0, y0, top)))
+        tris.append(((0, 0, top), (x0, y0, top), (x1, y1, top)))
+        tris.append(((0, 0, bot), (x1, y1, bot), (x0, y0, bot)))
+    return tris
+
+
+# ---- coman_zoo ----
+def set_origin(elem, xyz, rpy):
+    o = elem.find("origin")
+    if o is None:
+        o = ET.SubElement(elem, "origin")
+    o.set("xyz", vec_str(xyz))
+    o.set("rpy", vec_str(rpy))
+
+
+def origin_of(elem):
+    o = elem.find("origin")
+    if o is None:
+        return [0.0, 0.0, 0.0], [0.0, 0.0, 0.0]
+    return parse_vec(o.get("xyz")), parse_vec(o.get("rpy"))
+
+
+def make_coman_zoo():
+    out = os.path.join(HERE, "coman_zoo")
+    tree = ET.parse(os.path.join(ROOT, "config/robots/coman/coman.urdf"))
+    robot = tree.getroot()
+    links = {l.get("name"): l for l in robot.findall("link")}
+    joints = robot.findall("joint")
+
+    # Pelvis frame turned by pi about z: everything expressed in Waist axes is rotated.
+    turn = rpy_to_matrix(0.0, 0.0, math.pi)
+    turn_t = transpose(turn)  # new-Waist coordinates of an old-Waist vector: turn^T v
+    waist = links["Waist"]
+    for tag in ("inertial", "collision"):
+        for e in waist.findall(tag):
+            xyz, rpy = origin_of(e)
+            set_origin(e, matvec(turn_t, xyz), matrix_to_rpy(matmul(turn_t, rpy_to_matrix(*rpy))))
+    for j in joints:
+        if j.find("parent").get("link") == "Waist":
+            xyz, rpy = origin_of(j)
+            set_origin(j, matvec(turn_t, xyz), matrix_to_rpy(matmul(turn_t, rpy_to_matrix(*rpy))))
+            # the joint's axis is given in the joint frame, whose rotation absorbed the turn
+
+    # Root base_link with Waist fixed 5 cm above it (published COMAN: a root link without mass).
+    base = ET.Element("link", name="base_link")
+    fix = ET.Element("joint", name="base_joint", type="fixed")
+    ET.SubElement(fix, "parent", link="base_link")
+    ET.SubElement(fix, "child", link="Waist")
+    ET.SubElement(fix, "origin", xyz="0 0 -0.05", rpy="0 0 %s" % fmt(math.pi))
+    robot.insert(0, fix)
+    robot.insert(0, base)
+
+    # Feet and shanks collide through STL meshes.
+    write_stl(os.path.join(out, "meshes/foot.stl"), box_triangles(0.2, 0.1, 0.04))
+    write_stl(os.path.join(out, "meshes/shank.stl"), prism_triangles(0.035, 0.12))
+    for name, mesh in (("LFoot", "foot"), ("RFoot", "foot"), ("LLowLeg", "shank"), ("RLowLeg", "shank")):
+        geom = links[name].find("collision/geometry")
+        for c in list(geom):
+            geom.remove(c)
+        ET.SubElement(geom, "mesh", filename="package://coman_zoo/meshes/%s.stl" % mesh, scale="1 1 1")
+
+    # Zero inertia on the hip motor links (a movable body of its own).
+    for name in ("LHipMot", "RHipMot"):
+        inertia = links[name].find("inertial/inertia")
+        for k in ("ixx", "ixy", "ixz", "iyy", "iyz", "izz"):
+            inertia.set(k, "0")
+
+    # Larger joint damping on the legs.
+    for j in joints:
+        d = j.find("dynamics")
+        if d is not None and re.match(r"^[LR](Hip|Knee|Ank)", j.get("name")):
+            d.set("damping", "1.0")
+
+    # No sole links: the soles become robot.yaml offsets from the feet.
+    for side in ("l", "r"):
+        for name in ("%s_sole" % side, "%s_toe" % side):
+            robot.remove(links[name])
+        for j in list(robot.findall("joint")):
+            if j.find("child").get("link") in ("%s_sole" % side, "%s_toe" % side):
+                robot.remove(j)
+
+    # <transmission> blocks (ros_control style) naming every movable joint.
+    for j in robot.findall("joint"):
+        if j.get("type") == "fixed":
+            continue
+        t = ET.SubElement(robot, "transmission", name=j.get("name") + "_tran")
+        ET.SubElement(t, "type").text = "transmission_interface/SimpleTransmission"
+        tj = ET.SubElement(t, "joint", name=j.get("name"))
+        ET.SubElement(tj, "hardwareInterface").text = "hardware_interface/EffortJointInterface"
+        act = ET.SubElement(t, "actuator", name=j.get("name") + "_motor")
+        ET.SubElement(act, "mechanicalReduction").text = "100"
+
+    robot.set("name", "coman_zoo")
+    ET.indent(tree, "  ")
+    with open(os.path.join(out, "coman_zoo.urdf"), "w") as f:
+        f.write('<?xml version="1.0"?>\n<!-- Generated by tests/data/robots/make_robots.py from config/robots/coman/coman.urdf; do not edit. -->\n')
+        f.write(ET.tostring(robot, encoding="unicode"))
+        f.write("\n")
+
+
+# ---- strider ----
+def inertial(parent, mass, com, ixx, iyy, izz):
+    i = ET.SubElement(parent, "inertial")
+    ET.SubElement(i, "origin", xyz=vec_str(com), rpy="0 0 0")
+    ET.SubElement(i, "mass", value=fmt(mass))
+    ET.SubElement(i, "inertia", ixx=fmt(ixx), ixy="0", ixz="0", iyy=fmt(iyy), iyz="0", izz=fmt(izz))
+
+
+def box_inertial(parent, mass, com, sx, sy, sz):
+    inertial(parent, mass, com, mass * (sy * sy + sz * sz) / 12, mass * (sx * sx + sz * sz) / 12, mass * (sx * sx + sy * sy) / 12)
+
+
+def collision(parent, xyz, shape, **attrs):
+    c = ET.SubElement(parent, "collision")
+    ET.SubElement(c, "origin", xyz=vec_str(xyz), rpy="0 0 0")
+    g = ET.SubElement(c, "geometry")
+    ET.SubElement(g, shape, **attrs)
+
+
+def joint(robot, name, parent, child, xyz, axis, lower, upper, effort, damping=0.05, friction=0.02):
+    j = ET.SubElement(robot, "joint", name=name, type="revolute")
+    ET.SubElement(j, "parent", link=parent)
+    ET.SubElement(j, "child", link=child)
+    ET.SubElement(j, "origin", xyz=vec_str(xyz), rpy="0 0 0")
+    ET.SubElement(j, "axis", xyz=vec_str(axis))
+    ET.SubElement(j, "limit", lower=fmt(lower), upper=fmt(upper), effort=fmt(effort), velocity="8")
+    ET.SubElement(j, "dynamics", damping=fmt(damping), friction=fmt(friction))
+
+
+def fixed(robot, name, parent, child, xyz, rpy=(0, 0, 0)):
+    j = ET.SubElement(robot, "joint", name=name, type="fixed")
+    ET.SubElement(j, "parent", link=parent)
+    ET.SubElement(j, "child", link=child)
+    ET.SubElement(j, "origin", xyz=vec_str(xyz), rpy=vec_str(rpy))
+
+
+def make_strider():
+    out = os.path.join(HERE, "strider")
+    os.makedirs(out, exist_ok=True)
+    robot = ET.Element("robot", name="strider")
+    hip_y, thigh, shank, ankle_h = 0.085, 0.25, 0.24, 0.07
+    # Upper body first in the document (COMAN lists the waist first too, but the legs come in
+    # another order: right before left, and hip roll before pitch).
+    pelvis = ET.SubElement(robot, "link", name="pelvis")
+    box_inertial(pelvis, 4.0, (0.0, 0.0, 0.03), 0.14, 0.22, 0.1)
+    collision(pelvis, (0, 0, 0.03), "box", size="0.14 0.22 0.1")
+    torso = ET.SubElement(robot, "link", name="chest")
+    box_inertial(torso, 9.0, (-0.01, 0.0, 0.17), 0.16, 0.26, 0.3)
+    collision(torso, (0, 0, 0.17), "box", size="0.16 0.26 0.3")
+    joint(robot, "torso_yaw", "pelvis", "chest", (0, 0, 0.09), (0, 0, 1), -0.8, 0.8, 60)
+    imu = ET.SubElement(robot, "link", name="imu")
+    fixed(robot, "imu_fixed", "pelvis", "imu", (0.02, 0.0, 0.05))
+    for side, sy in (("right", -1.0), ("left", 1.0)):
+        s = side[0]
+        arm = ET.SubElement(robot, "link", name="%s_arm" % s)
+        inertial(arm, 1.6, (0, 0, -0.2), 0.02, 0.02, 0.002)
+        collision(arm, (0, 0, -0.2), "cylinder", radius="0.035", length="0.36")
+        joint(robot, "%s_shoulder" % s, "chest", "%s_arm" % s, (0, sy * 0.17, 0.27), (0, 1, 0), -1.5, 1.5, 30)
+    for side, sy in (("right", -1.0), ("left", 1.0)):
+        s = side[0]
+        names = ["%s_hip_roll" % s, "%s_hip_pitch" % s, "%s_knee" % s, "%s_ankle_pitch" % s, "%s_ankle_roll" % s]
+        l_hip = ET.SubElement(robot, "link", name="%s_hip" % s)
+        inertial(l_hip, 1.2, (0, 0, 0), 0.0015, 0.0015, 0.0015)
+        joint(robot, names[0], "pelvis", "%s_hip" % s, (0, sy * hip_y, 0), (1, 0, 0), -0.5, 0.5, 90)
+        l_thigh = ET.SubElement(robot, "link", name="%s_thigh" % s)
+        inertial(l_thigh, 3.5, (0, 0, -0.11), 0.02, 0.02, 0.004)
+        collision(l_thigh, (0, 0, -0.12), "cylinder", radius="0.045", length="0.16")
+        joint(robot, names[1], "%s_hip" % s, "%s_thigh" % s, (0, 0, 0), (0, 1, 0), -1.6, 0.6, 100)
+        l_shank = ET.SubElement(robot, "link", name="%s_shank" % s)
+        inertial(l_shank, 2.2, (0, 0, -0.1), 0.011, 0.011, 0.0022)
+        collision(l_shank, (0, 0, -0.12), "cylinder", radius="0.04", length="0.14")
+        joint(robot, names[2], "%s_thigh" % s, "%s_shank" % s, (0, 0, -thigh), (0, 1, 0), 0.0, 2.2, 110)
+        l_ank = ET.SubElement(robot, "link", name="%s_ankle" % s)
+        inertial(l_ank, 0.5, (0, 0, 0), 4e-4, 4e-4, 4e-4)
+        joint(robot, names[3], "%s_shank" % s, "%s_ankle" % s, (0, 0, -shank), (0, 1, 0), -1.0, 1.0, 80)
+        l_foot = ET.SubElement(robot, "link", name="%s_foot" % s)
+        box_inertial(l_foot, 1.0, (0.03, 0, -0.045), 0.22, 0.11, 0.04)
+        # The foot box reaches 1 cm below the sole frame (its rubber pad): the start height must
+        # come from the box, not from the sole rectangle.
+        collision(l_foot, (0.03, 0, -ankle_h + 0.01), "box", size="0.22 0.11 0.04")
+        joint(robot, names[4], "%s_ankle" % s, "%s_foot" % s, (0, 0, 0), (1, 0, 0), -0.5, 0.5, 80)
+        sole = ET.SubElement(robot, "link", name="%s_sole" % s)
+        fixed(robot, "%s_sole_fixed" % s, "%s_foot" % s, "%s_sole" % s, (0, 0, -ankle_h))
+    tree = ET.ElementTree(robot)
+    ET.indent(tree, "  ")
+    with open(os.path.join(out, "strider.urdf"), "w") as f:
+        f.write('<?xml version="1.0"?>\n<!-- Generated by tests/data/robots/make_robots.py; do not edit. A test biped, not a real robot. -->\n')
+        f.write(ET.tostring(robot, encoding="unicode"))
+        f.write("\n")
+
+
+if __name__ == "__main__":
+    make_coman_zoo()
+    make_strider()

@@ -1,0 +1,344 @@
+// The simulator on robots unlike the project's COMAN (tests/data/robots/, docs/new-robot.md):
+// <transmission> blocks, STL collision meshes (package:// paths, missing files), a base link fixed
+// to the URDF root with a backward pelvis frame, zero inertias, prismatic/continuous joints,
+// mimic joints, more than 32 joints, 5-joint legs and a foot box below its sole frame.
+
+#include <gtest/gtest.h>
+#include <unistd.h>
+
+#include <Eigen/Core>
+#include <cmath>
+#include <fstream>
+#include <numbers>
+#include <regex>
+#include <string>
+#include <vector>
+
+#include "control/dynamics.hpp"
+#include "control/model.hpp"
+#include "sim/mesh.hpp"
+#include "sim/rng.hpp"
+#include "sim/world.hpp"
+#include "tests/support/paths.hpp"
+
+namespace {
+
+using namespace comand::sim;
+namespace fs = std::filesystem;
+
+fs::path robots() { return comand::test::source_dir() / "tests/data/robots"; }
+fs::path zoo_yaml() { return robots() / "coman_zoo/robot.yaml"; }
+fs::path strider_yaml() { return robots() / "strider/robot.yaml"; }
+fs::path coman_yaml() { return comand::test::source_dir() / "config/robots/coman/robot.yaml"; }
+
+Scenario scenario_for(const fs::path& yaml) {
+  Scenario s;
+  s.robot_yaml = yaml;
+  return s;
+}
+
+// A scratch folder for modified copies of the zoo robot.
+fs::path scratch(const std::string& name) {
+  const fs::path d = fs::temp_directory_path() / ("comand_zoo_" + name + "_" + std::to_string(::getpid()));
+  fs::remove_all(d);
+  fs::create_directories(d);
+  return d;
+}
+
+std::string read(const fs::path& p) {
+  std::ifstream in(p);
+  return {std::istreambuf_iterator<char>(in), std::istreambuf_iterator<char>()};
+}
+
+void write(const fs::path& p, const std::string& text) {
+  std::ofstream out(p);
+  out << text;
+}
+
+double yaw_of(const Quat& q) {
+  return std::atan2(2.0 * (q[3] * q[2] + q[0] * q[1]), 1.0 - 2.0 * (q[1] * q[1] + q[2] * q[2]));
+}
+
+// Joint-space PD about the nominal posture from ground truth.
+void pd_torques(const World& w, const GroundTruth& g, std::vector<double>& tau) {
+  const auto& q0 = w.robot().nominal_posture_rad;
+  for (std::size_t j = 0; j < tau.size(); ++j)
+    tau[j] = 300.0 * (q0[j] - g.joint_position_rad[j]) - 5.0 * g.joint_velocity_rad_s[j];
+}
+
+TEST(RobotZoo, TransmissionBlocksAreNotJointsOfTheTree) {
+  // coman_zoo.urdf names every movable joint a second time inside a <transmission>.
+  ASSERT_NE(read(robots() / "coman_zoo/coman_zoo.urdf").find("<transmission"), std::string::npos);
+  const RobotDescription zoo = load_robot_description(zoo_yaml());
+  const RobotDescription coman = load_robot_description(coman_yaml());
+  EXPECT_EQ(zoo.joint_names, coman.joint_names);  // same 23 joints, same document order
+  EXPECT_EQ(urdf_movable_joint_order(zoo.urdf_path).size(), 23U);
+}
+
+TEST(RobotZoo, MeshCollisionsAreConvexHullsOfTheStlFiles) {
+  const RobotDescription zoo = load_robot_description(zoo_yaml());
+  const LinkDescription& foot = zoo.links[static_cast<std::size_t>(zoo.link_index("LFoot"))];
+  ASSERT_EQ(foot.collisions.size(), 1U);
+  const CollisionPrimitive& c = foot.collisions[0];
+  EXPECT_EQ(c.kind, CollisionPrimitive::Kind::convex_hull);
+  EXPECT_EQ(c.mesh_file.filename(), "foot.stl");
+  // The STL is the 0.2 x 0.1 x 0.04 m box: 8 distinct vertices at the half sizes.
+  ASSERT_EQ(c.points_m.size(), 8U);
+  for (const Vec3& p : c.points_m) {
+    EXPECT_NEAR(std::abs(p[0]), 0.1, 1e-6);
+    EXPECT_NEAR(std::abs(p[1]), 0.05, 1e-6);
+    EXPECT_NEAR(std::abs(p[2]), 0.02, 1e-6);
+  }
+  // Standing on the hulls under PD: both feet carry the weight, nothing else touches.
+  World w(scenario_for(zoo_yaml()), zoo);
+  GroundTruth g = w.make_ground_truth();
+  std::vector<double> tau(w.joint_count(), 0.0);
+  double fz = 0.0;
+  for (int k = 0; k < 1000; ++k) {
+    w.ground_truth(g);
+    pd_torques(w, g, tau);
+    ASSERT_EQ(w.set_joint_torques(tau), SimStatus::ok);
+    ASSERT_EQ(w.step(), SimStatus::ok) << "step " << k;
+    if (k >= 900) fz += (g.left_foot.force_n[2] + g.right_foot.force_n[2]) / 100.0;
+  }
+  w.ground_truth(g);
+  EXPECT_TRUE(g.left_foot.in_contact);
+  EXPECT_TRUE(g.right_foot.in_contact);
+  EXPECT_EQ(g.other_contact_points, 0U);
+  EXPECT_LT(g.max_penetration_m, 0.003);
+  EXPECT_NEAR(fz, g.mass_kg * 9.81, 0.02 * g.mass_kg * 9.81);
+}
+
+TEST(RobotZoo, PackagePathsResolveAgainstTheSearchPaths) {
+  const fs::path dir = robots() / "coman_zoo";
+  const auto direct = resolve_mesh_path("package://coman_zoo/meshes/foot.stl", "/nonexistent", {dir});
+  ASSERT_TRUE(direct);
+  EXPECT_EQ(direct->filename(), "foot.stl");
+  const auto with_package = resolve_mesh_path("package://coman_zoo/meshes/foot.stl", "/nonexistent", {robots()});
+  ASSERT_TRUE(with_package);  // DIR/PKG/rest
+  EXPECT_FALSE(resolve_mesh_path("package://coman_zoo/meshes/none.stl", dir, {dir}));
+  EXPECT_TRUE(resolve_mesh_path("meshes/foot.stl", dir, {}));  // relative to the URDF's folder
+}
+
+TEST(RobotZoo, MissingMeshIsAnErrorNamingTheFileAndTheLink) {
+  const fs::path d = scratch("missing");
+  std::string urdf = read(robots() / "coman_zoo/coman_zoo.urdf");
+  urdf = std::regex_replace(urdf, std::regex("meshes/shank.stl"), "meshes/gone.stl");
+  write(d / "coman_zoo.urdf", urdf);
+  fs::create_directories(d / "meshes");
+  fs::copy_file(robots() / "coman_zoo/meshes/foot.stl", d / "meshes/foot.stl");
+  const std::string yaml = read(zoo_yaml());
+  write(d / "robot.yaml", yaml);
+  try {
+    (void)load_robot_description(d / "robot.yaml");
+    FAIL() << "expected an error";
+  } catch (const std::runtime_error& e) {
+    const std::string m = e.what();
+    EXPECT_NE(m.find("package://coman_zoo/meshes/gone.stl"), std::string::npos) << m;
+    EXPECT_NE(m.find("link 'LLowLeg'"), std::string::npos) << m;
+    EXPECT_NE(m.find("meshes.missing: skip"), std::string::npos) << m;
+  }
+  // meshes.missing: skip leaves the shank collision out with a warning.
+  write(d / "robot.yaml", std::regex_replace(yaml, std::regex("meshes: \\{paths: \\[\\.\\]\\}"), "meshes: {paths: [.], missing: skip}"));
+  const RobotDescription skipped = load_robot_description(d / "robot.yaml");
+  EXPECT_TRUE(skipped.links[static_cast<std::size_t>(skipped.link_index("LLowLeg"))].collisions.empty());
+  ASSERT_EQ(skipped.warnings.size(), 2U);
+  EXPECT_NE(skipped.warnings[0].find("LLowLeg"), std::string::npos);
+  // A foot without collision is an error that says how to give it a box ...
+  fs::remove(d / "meshes/foot.stl");
+  try {
+    (void)load_robot_description(d / "robot.yaml");
+    FAIL() << "expected an error";
+  } catch (const std::runtime_error& e) {
+    const std::string m = e.what();
+    EXPECT_NE(m.find("feet.left.link"), std::string::npos) << m;
+    EXPECT_NE(m.find("collision_boxes: {LFoot: {size:"), std::string::npos) << m;
+  }
+  // ... and collision_boxes replaces it.
+  std::string boxed = std::regex_replace(yaml, std::regex("meshes: \\{paths: \\[\\.\\]\\}"), "meshes: {paths: [.], missing: skip}");
+  boxed += "collision_boxes:\n  LFoot: {size: [0.2, 0.1, 0.04], xyz: [0.03, 0, -0.07]}\n  RFoot: {size: [0.2, 0.1, 0.04], xyz: [0.03, 0, -0.07]}\n";
+  write(d / "robot.yaml", boxed);
+  const RobotDescription with_boxes = load_robot_description(d / "robot.yaml");
+  const auto& c = with_boxes.links[static_cast<std::size_t>(with_boxes.link_index("RFoot"))].collisions;
+  ASSERT_EQ(c.size(), 1U);
+  EXPECT_EQ(c[0].kind, CollisionPrimitive::Kind::box);
+  EXPECT_DOUBLE_EQ(c[0].origin.translation[2], -0.07);
+  fs::remove_all(d);
+}
+
+TEST(RobotZoo, BaseLinkFixedToTheRootWithABackwardPelvisFrame) {
+  const RobotDescription zoo = load_robot_description(zoo_yaml());
+  EXPECT_EQ(zoo.links[0].name, "base_link");  // the URDF root
+  EXPECT_EQ(zoo.links[static_cast<std::size_t>(zoo.base_link)].name, "Waist");
+  World w(scenario_for(zoo_yaml()), zoo);
+  GroundTruth g = w.make_ground_truth();
+  // The base frame is the pelvis turned onto the soles: it and the soles face +x (the scenario's
+  // yaw 0), although the Waist link's own x axis points backward.
+  EXPECT_NEAR(yaw_of(g.base.rotation), 0.0, 1e-6);
+  EXPECT_NEAR(yaw_of(g.left_sole.rotation), 0.0, 1e-6);
+  EXPECT_NEAR(yaw_of(g.right_sole.rotation), 0.0, 1e-6);
+  // Same robot as COMAN: the soles sit where COMAN's do relative to the base frame.
+  World c(scenario_for(coman_yaml()));
+  GroundTruth gc = c.make_ground_truth();
+  for (int i = 0; i < 3; ++i) {
+    EXPECT_NEAR(g.left_sole.translation[i] - g.base.translation[i], gc.left_sole.translation[i] - gc.base.translation[i], 1e-6) << i;
+    EXPECT_NEAR(g.com_m[i] - g.base.translation[i], gc.com_m[i] - gc.base.translation[i], 1e-6) << i;
+  }
+  EXPECT_NEAR(g.mass_kg, gc.mass_kg, 1e-9);
+}
+
+TEST(RobotZoo, ZeroInertiaLinksAreSimulable) {
+  // LHipMot/RHipMot have zero inertia in coman_zoo.urdf (bodies of their own between two joints).
+  const RobotDescription zoo = load_robot_description(zoo_yaml());
+  const auto& in = zoo.links[static_cast<std::size_t>(zoo.link_index("LHipMot"))].inertia_kgm2;
+  for (double v : in) ASSERT_EQ(v, 0.0);
+  Scenario s = scenario_for(zoo_yaml());
+  s.initial.drop_height_m = 0.05;  // a passive drop excites every joint
+  World w(s, zoo);
+  std::vector<double> zero(w.joint_count(), 0.0);
+  GroundTruth g = w.make_ground_truth();
+  for (int k = 0; k < 1500; ++k) {
+    ASSERT_EQ(w.set_joint_torques(zero), SimStatus::ok);
+    ASSERT_EQ(w.step(), SimStatus::ok) << "diverged at step " << k;
+  }
+  w.ground_truth(g);
+  EXPECT_LT(std::hypot(g.com_velocity_m_s[0], g.com_velocity_m_s[1], g.com_velocity_m_s[2]), 0.1);
+  EXPECT_LT(g.max_penetration_m, 0.005);
+}
+
+TEST(RobotZoo, StartHeightComesFromTheFootCollisionShapes) {
+  // strider's foot boxes reach 1 cm below the sole frames: the boxes touch the ground at the
+  // start, the sole frames are 1 cm above it, nothing penetrates.
+  World w(scenario_for(strider_yaml()));
+  GroundTruth g = w.make_ground_truth();
+  EXPECT_NEAR(g.left_sole.translation[2], 0.01, 1e-6);
+  EXPECT_NEAR(g.right_sole.translation[2], 0.01, 1e-6);
+  std::vector<double> tau(w.joint_count(), 0.0);
+  w.ground_truth(g);
+  pd_torques(w, g, tau);
+  ASSERT_EQ(w.set_joint_torques(tau), SimStatus::ok);
+  ASSERT_EQ(w.step(), SimStatus::ok);
+  w.ground_truth(g);
+  EXPECT_TRUE(g.left_foot.in_contact);
+  EXPECT_LT(g.max_penetration_m, 1e-3);
+}
+
+TEST(RobotZoo, FiveJointLegsStandUnderPd) {
+  World w(scenario_for(strider_yaml()));
+  ASSERT_EQ(w.joint_count(), 13U);
+  GroundTruth g = w.make_ground_truth();
+  const double z0 = g.com_m[2];
+  std::vector<double> tau(w.joint_count(), 0.0);
+  for (int k = 0; k < 2000; ++k) {
+    w.ground_truth(g);
+    pd_torques(w, g, tau);
+    ASSERT_EQ(w.set_joint_torques(tau), SimStatus::ok);
+    ASSERT_EQ(w.step(), SimStatus::ok);
+  }
+  w.ground_truth(g);
+  EXPECT_NEAR(g.com_m[2], z0, 0.02);
+  EXPECT_EQ(g.other_contact_points, 0U);
+}
+
+// Fixed base: τ = control::rnea(q, q̇, q̈_des) applied in the simulator gives q̈_des, for a model
+// with a tilted revolute, a prismatic and a continuous joint (the simulator accepted only
+// revolute and fixed joints before).
+TEST(RobotZoo, PrismaticAndContinuousJointsAgreeWithTheModel) {
+  const fs::path urdf = comand::test::source_dir() / "tests/data/urdf/mixed_joints.urdf";
+  const auto model = comand::control::Model::from_urdf_file(urdf);
+  comand::control::Data data(model);
+  RobotDescription d = load_urdf_description(urdf);
+  ASSERT_EQ(d.joint_names.size(), 3U);
+  Scenario s;
+  s.physics.fixed_base = true;
+  s.physics.joint_damping = false;
+  s.physics.joint_friction = false;
+  World w(s, d);
+  const std::size_t n = w.joint_count();
+  std::vector<int> to_ctrl(n);
+  for (std::size_t j = 0; j < n; ++j) to_ctrl[j] = model.joint_id(w.joint_names()[j]);
+  GroundTruth g = w.make_ground_truth();
+  Eigen::VectorXd q = model.neutral_configuration();
+  q.head<3>() = Eigen::Vector3d(g.base.translation[0], g.base.translation[1], g.base.translation[2]);
+  q.segment<4>(3) = Eigen::Vector4d(g.base.rotation[0], g.base.rotation[1], g.base.rotation[2], g.base.rotation[3]);
+  Eigen::VectorXd v = Eigen::VectorXd::Zero(model.nv()), a = Eigen::VectorXd::Zero(model.nv());
+  std::vector<double> qs(n), vs(n), tau(n), qdd(n), want(n);
+  Rng rng(7);
+  double worst = 0.0;
+  for (int k = 0; k < 20; ++k) {
+    for (std::size_t j = 0; j < n; ++j) {
+      const auto& info = model.joint(to_ctrl[j]);
+      const bool bounded = std::isfinite(info.lower);
+      qs[j] = bounded ? 0.5 * (info.lower + info.upper) + 0.3 * (info.upper - info.lower) * (2.0 * rng.uniform() - 1.0)
+                      : 6.0 * (2.0 * rng.uniform() - 1.0);
+      vs[j] = 0.5 * (2.0 * rng.uniform() - 1.0);
+      want[j] = 2.0 * (2.0 * rng.uniform() - 1.0);
+      q[7 + to_ctrl[j]] = qs[j];
+      v[6 + to_ctrl[j]] = vs[j];
+      a[6 + to_ctrl[j]] = want[j];
+    }
+    ASSERT_EQ(comand::control::rnea(model, data, q, v, a), comand::control::DynamicsStatus::ok);
+    for (std::size_t j = 0; j < n; ++j) tau[j] = data.tau()[6 + to_ctrl[j]];
+    w.set_state(g.base, qs, vs);
+    ASSERT_EQ(w.set_joint_torques(tau), SimStatus::ok);
+    ASSERT_EQ(w.step(), SimStatus::ok);
+    w.last_joint_accelerations(qdd);
+    for (std::size_t j = 0; j < n; ++j) worst = std::max(worst, std::abs(qdd[j] - want[j]));
+  }
+  // As for COMAN (test_rnea_agreement): the step's (q̇' − q̇)/h is the acceleration at the state.
+  EXPECT_LT(worst, 1e-8) << "worst joint acceleration error " << worst << " rad/s^2";
+}
+
+TEST(RobotZoo, MimicJointsAreRefusedNamingTheJoint) {
+  const fs::path d = scratch("mimic");
+  std::string urdf = read(comand::test::source_dir() / "tests/data/urdf/mixed_joints.urdf");
+  urdf = std::regex_replace(urdf, std::regex("<limit lower=\"-0.1\" upper=\"0.3\" effort=\"50\" velocity=\"1\"/>"),
+                            "<limit lower=\"-0.1\" upper=\"0.3\" effort=\"50\" velocity=\"1\"/><mimic joint=\"shoulder\" multiplier=\"0.1\"/>");
+  write(d / "mimic.urdf", urdf);
+  try {
+    (void)load_urdf_description(d / "mimic.urdf");
+    FAIL() << "expected an error";
+  } catch (const std::runtime_error& e) {
+    EXPECT_NE(std::string(e.what()).find("joint 'slide' mimics 'shoulder'"), std::string::npos) << e.what();
+  }
+  try {
+    (void)comand::control::Model::from_urdf_file(d / "mimic.urdf");
+    FAIL() << "expected an error";
+  } catch (const std::runtime_error& e) {
+    EXPECT_NE(std::string(e.what()).find("joint 'slide' mimics 'shoulder'"), std::string::npos) << e.what();
+  }
+  fs::remove_all(d);
+}
+
+TEST(RobotZoo, MoreThan32JointsAreSupported) {
+  // A 40-joint serial chain, fixed base: every joint is read and commanded.
+  std::string urdf = "<?xml version=\"1.0\"?>\n<robot name=\"chain\">\n<link name=\"l0\"><inertial><mass value=\"1\"/>"
+                     "<inertia ixx=\"0.01\" ixy=\"0\" ixz=\"0\" iyy=\"0.01\" iyz=\"0\" izz=\"0.01\"/></inertial></link>\n";
+  for (int k = 1; k <= 40; ++k) {
+    urdf += "<link name=\"l" + std::to_string(k) + "\"><inertial><origin xyz=\"0 0 0.05\"/><mass value=\"0.1\"/>"
+            "<inertia ixx=\"1e-4\" ixy=\"0\" ixz=\"0\" iyy=\"1e-4\" iyz=\"0\" izz=\"1e-4\"/></inertial></link>\n";
+    urdf += "<joint name=\"j" + std::to_string(k) + "\" type=\"revolute\"><parent link=\"l" + std::to_string(k - 1) +
+            "\"/><child link=\"l" + std::to_string(k) + "\"/><origin xyz=\"0 0 0.1\"/><axis xyz=\"" +
+            (k % 2 == 0 ? "1 0 0" : "0 1 0") + "\"/><limit lower=\"-1\" upper=\"1\" effort=\"100\" velocity=\"5\"/></joint>\n";
+  }
+  urdf += "</robot>\n";
+  const fs::path d = scratch("chain");
+  write(d / "chain.urdf", urdf);
+  Scenario s;
+  s.physics.fixed_base = true;
+  s.physics.gravity_m_s2 = {0.0, 0.0, 0.0};
+  World w(s, load_urdf_description(d / "chain.urdf"));
+  ASSERT_EQ(w.joint_count(), 40U);
+  std::vector<double> tau(40, 0.0);
+  tau[39] = 0.01;  // only the last joint is driven
+  ASSERT_EQ(w.set_joint_torques(tau), SimStatus::ok);
+  for (int k = 0; k < 10; ++k) ASSERT_EQ(w.step(), SimStatus::ok);
+  SensorFrame f = w.make_sensor_frame();
+  ASSERT_EQ(f.joint_count, 40U);
+  ASSERT_EQ(f.joint_position_rad.size(), 40U);
+  EXPECT_GT(f.joint_position_rad[39], 0.0);
+  EXPECT_EQ(f.joint_torque_nm[39], 0.01);
+  fs::remove_all(d);
+}
+
+}  // namespace

@@ -1,0 +1,60 @@
+// The robot zoo (tests/data/robots/, docs/new-robot.md) stands and walks through the default
+// daemon path: `coman-scenario` (daemon runtime, emulated CiA 402 drives on in-process CAN,
+// supervisor, controller) with the built-in controller defaults and each robot's own daemon
+// configuration and bus plan. A walk must not fall, keep the supervisor in standing/walking and
+// reach the command within 10 % (mean over the second half, heading frame).
+
+#include <gtest/gtest.h>
+#include <unistd.h>
+
+#include <cmath>
+#include <filesystem>
+#include <fstream>
+#include <nlohmann/json.hpp>
+#include <string>
+
+#include "tests/support/paths.hpp"
+#include "tests/support/process.hpp"
+
+namespace {
+
+namespace fs = std::filesystem;
+
+nlohmann::json run(const std::string& scenario) {
+  const fs::path program = comand::test::binary_dir() / "bin/coman-scenario";
+  EXPECT_TRUE(fs::exists(program)) << "not built: " << program;
+  const fs::path file = comand::test::source_dir() / "tests/data/robots" / scenario;
+  COMAND_REQUIRE_PATH(file);
+  const fs::path report = fs::temp_directory_path() /
+                          ("comand_zoo_" + std::to_string(::getpid()) + "_" + file.stem().string() + ".json");
+  const auto r = comand::test::run_command(program.string() + " " + file.string() + " --no-timings --report " + report.string());
+  EXPECT_EQ(r.status, 0) << r.out;
+  std::ifstream in(report);
+  nlohmann::json j;
+  if (in) j = nlohmann::json::parse(in, nullptr, false);
+  fs::remove(report);
+  EXPECT_TRUE(j.is_object()) << "no report: " << r.out;
+  return j;
+}
+
+void expect_walked(const nlohmann::json& j, double vx) {
+  ASSERT_TRUE(j.is_object());
+  EXPECT_FALSE(j["fell"].get<bool>()) << j.dump();
+  EXPECT_FALSE(j["supervisor"]["left_standing_walking"].get<bool>()) << j.dump();
+  EXPECT_EQ(j["qp_failures"].get<int>(), 0) << j.dump();
+  const double v = j["mean_velocity"]["x"].get<double>();
+  std::cout << j["scenario"] << ": mean vx " << v << " m/s (command " << vx << "), steps " << j["steps"]
+            << ", max tilt " << j["max_tilt_deg"] << " deg\n";
+  EXPECT_NEAR(v, vx, 0.1 * vx) << j.dump();
+  EXPECT_NEAR(j["mean_velocity"]["y"].get<double>(), 0.0, 0.05) << j.dump();
+}
+
+TEST(RobotZooWalking, StriderWithFiveJointLegsWalks0p25For30s) {
+  expect_walked(run("strider/scenarios/walk_0p25_30s.yaml"), 0.25);
+}
+
+TEST(RobotZooWalking, ComanZooFromAPublishedStyleUrdfWalks0p3For30s) {
+  expect_walked(run("coman_zoo/scenarios/walk_0p3_30s.yaml"), 0.3);
+}
+
+}  // namespace
