@@ -84,7 +84,6 @@ GaitParams Controller::gait_params(const Robot& robot, const ControllerConfig& c
 Controller::Controller(const Robot& robot, const ControllerConfig& config)
     : robot_(robot),
       wbc_structure_(wbc_structure(robot)),
-      losses_(robot.model, config.period_s),
       config_(config),
       estimator_(robot.model, robot.indices, config.estimator),
       gait_(gait_params(robot, config)),
@@ -269,9 +268,6 @@ ControllerStatus Controller::update(const ControllerInput& in, const VelocityCom
     const int nj = robot_.model.num_joints();
     if (static_cast<int>(in.applied_torque_nm.size()) == nj) {
       for (int j = 0; j < nj; ++j) applied_torque_(j) = in.applied_torque_nm[static_cast<std::size_t>(j)];
-      // What reached the rigid bodies: the drives' torque minus the joints' own losses.
-      if (losses_.any() && static_cast<int>(in.joint_velocity_rad_s.size()) == nj)
-        for (int j = 0; j < nj; ++j) applied_torque_(j) -= losses_.loss(j, in.joint_velocity_rad_s[static_cast<std::size_t>(j)]);
     } else {
       applied_torque_ = torque_history_.col((history_head_ - delay_cycles() + kMaxDelayCycles) % kMaxDelayCycles);
     }
@@ -318,8 +314,6 @@ ControllerStatus Controller::update(const ControllerInput& in, const VelocityCom
   const Eigen::VectorXd& tau = wbc_.torque();
   for (std::size_t j = 0; j < torque_nm.size(); ++j)
     torque_nm[j] = tau(static_cast<Eigen::Index>(j));
-  // The joints lose b q̇ + f sign(q̇) (URDF <dynamics>) before the torque reaches the bodies.
-  losses_.add_compensation(in.joint_velocity_rad_s, torque_nm);
   history_head_ = (history_head_ + 1) % kMaxDelayCycles;
   torque_history_.col(history_head_) = tau;
   DelayedCycle& h = history_[static_cast<std::size_t>(history_head_)];

@@ -16,7 +16,6 @@
 #include "control/contact_estimator.hpp"
 #include "control/estimator.hpp"
 #include "control/gait_generator.hpp"
-#include "control/joint_losses.hpp"
 #include "control/robot_description.hpp"
 #include "control/wbc.hpp"
 
@@ -137,7 +136,6 @@ class Controller {
 
   const Robot& robot_;
   WbcStructure wbc_structure_;
-  JointLosses losses_;  // URDF joint damping/friction, compensated in the output torques
   ControllerConfig config_;
   StateEstimator estimator_;
   GaitGenerator gait_;

@@ -188,7 +188,7 @@ void World::build() {
     im.effort[j] = l.effort_nm;
     // Damping b acts as b / (1 + h b / I) (implicit Euler; I = this body's own inertia about the
     // axis, a lower bound of what the joint drives): applied explicitly, a damping the step cannot
-    // resolve (h b > 2 I, e.g. 3 N m s/rad on a light wrist) would diverge. control/ uses the same b'.
+    // resolve (h b > 2 I, e.g. 3 N m s/rad on a light wrist) would diverge.
     const btVector3 a = bt(l.axis);
     double inertia = b.mass;
     if (l.joint_kind != JointKind::prismatic) {

@@ -1,10 +1,11 @@
 // The model and robot.yaml on robots unlike the project's COMAN (tests/data/robots/,
 // docs/new-robot.md): 5-joint legs in another joint order, a backward pelvis frame on a base link
 // fixed to the URDF root, sole frames as offsets from the feet, one rectangle per foot, zero
-// inertias, URDF joint damping and its compensation.
+// inertias, URDF joint damping.
 
 #include <gtest/gtest.h>
 
+#include <Eigen/Eigenvalues>
 #include <Eigen/Geometry>
 #include <cmath>
 #include <fstream>
@@ -12,7 +13,6 @@
 #include <string>
 
 #include "control/dynamics.hpp"
-#include "control/joint_losses.hpp"
 #include "control/robot_description.hpp"
 #include "tests/support/paths.hpp"
 
@@ -169,35 +169,14 @@ TEST(RobotZoo, ZeroInertiasAreRaisedToTheFloorWithAWarning) {
   for (const std::string& w : coman().model.warnings()) EXPECT_EQ(w.find("raised to"), std::string::npos) << w;
 }
 
-TEST(RobotZoo, JointDampingAndFrictionAreKnownAndCompensated) {
+TEST(RobotZoo, JointDampingAndFrictionAreKnownToTheModel) {
   const Robot& z = zoo();
   const JointInfo& knee = z.model.joint(z.model.joint_id("LKneeSag"));
   EXPECT_DOUBLE_EQ(knee.damping, 1.0);
   EXPECT_DOUBLE_EQ(knee.friction, 0.05);
-  const int k = z.model.joint_id("LKneeSag");
-  // I: the shank's own inertia about the knee axis (through the knee).
-  const int body = k + 1;
-  const Vector3 axis = z.model.subspace(body).tail<3>();
-  const double inertia = axis.dot(z.model.rigid_inertia(body).rotational * axis);
-  ASSERT_GT(inertia, 0.0);
-  // At 1 kHz the knee's damping is resolved: b' = b / (1 + h b / I) within 10 % of b.
-  const JointLosses losses(z.model, 0.001);
-  ASSERT_TRUE(losses.any());
-  const double b = 1.0 / (1.0 + 0.001 * 1.0 / inertia);
-  EXPECT_GT(b, 0.9);
-  EXPECT_DOUBLE_EQ(losses.loss(k, 2.0), b * 2.0 + 0.05);  // full Coulomb above the band
-  EXPECT_DOUBLE_EQ(losses.loss(k, -0.01), -b * 0.01 - 0.05 * 0.01 / kFrictionSmoothing_rad_s);
-  std::vector<double> qd(static_cast<std::size_t>(z.model.num_joints()), 0.5), tau(qd.size(), 1.0);
-  losses.add_compensation(qd, tau);
-  EXPECT_DOUBLE_EQ(tau[static_cast<std::size_t>(k)], 1.0 + b * 0.5 + 0.05);
-  std::vector<double> wrong(3, 0.0);
-  losses.add_compensation(wrong, tau);  // wrong size: nothing
-  EXPECT_DOUBLE_EQ(tau[static_cast<std::size_t>(k)], 1.0 + b * 0.5 + 0.05);
-  // A damping the period cannot resolve is compensated only up to I / h (stable: h b' / I < 1).
-  const JointLosses coarse(z.model, 1.0);
-  const double b_coarse = coarse.loss(k, 1.0) - 0.05;
-  EXPECT_LT(b_coarse, inertia / 1.0);
-  EXPECT_GT(b_coarse, 0.0);
+  const JointInfo& waist = coman().model.joint(coman().model.joint_id("WaistYaw"));
+  EXPECT_DOUBLE_EQ(waist.damping, 0.1);
+  EXPECT_DOUBLE_EQ(waist.friction, 0.05);
 }
 
 }  // namespace

@@ -135,15 +135,16 @@ TEST(RobotZoo, MissingMeshIsAnErrorNamingTheFileAndTheLink) {
   } catch (const std::runtime_error& e) {
     const std::string m = e.what();
     EXPECT_NE(m.find("package://coman_zoo/meshes/gone.stl"), std::string::npos) << m;
-    EXPECT_NE(m.find("link 'LLowLeg'"), std::string::npos) << m;
+    EXPECT_TRUE(m.find("link 'LLowLeg'") != std::string::npos || m.find("link 'RLowLeg'") != std::string::npos) << m;
     EXPECT_NE(m.find("meshes.missing: skip"), std::string::npos) << m;
   }
   // meshes.missing: skip leaves the shank collision out with a warning.
   write(d / "robot.yaml", std::regex_replace(yaml, std::regex("meshes: \\{paths: \\[\\.\\]\\}"), "meshes: {paths: [.], missing: skip}"));
   const RobotDescription skipped = load_robot_description(d / "robot.yaml");
   EXPECT_TRUE(skipped.links[static_cast<std::size_t>(skipped.link_index("LLowLeg"))].collisions.empty());
+  EXPECT_TRUE(skipped.links[static_cast<std::size_t>(skipped.link_index("RLowLeg"))].collisions.empty());
   ASSERT_EQ(skipped.warnings.size(), 2U);
-  EXPECT_NE(skipped.warnings[0].find("LLowLeg"), std::string::npos);
+  EXPECT_NE(skipped.warnings[0].find("LowLeg'"), std::string::npos) << skipped.warnings[0];
   // A foot without collision is an error that says how to give it a box ...
   fs::remove(d / "meshes/foot.stl");
   try {
@@ -197,12 +198,14 @@ TEST(RobotZoo, ZeroInertiaLinksAreSimulable) {
   World w(s, zoo);
   std::vector<double> zero(w.joint_count(), 0.0);
   GroundTruth g = w.make_ground_truth();
+  double fastest = 0.0;  // rad/s, over every joint and step: a diverging body shows here first
   for (int k = 0; k < 1500; ++k) {
     ASSERT_EQ(w.set_joint_torques(zero), SimStatus::ok);
     ASSERT_EQ(w.step(), SimStatus::ok) << "diverged at step " << k;
+    w.ground_truth(g);
+    for (double v : g.joint_velocity_rad_s) fastest = std::max(fastest, std::abs(v));
   }
-  w.ground_truth(g);
-  EXPECT_LT(std::hypot(g.com_velocity_m_s[0], g.com_velocity_m_s[1], g.com_velocity_m_s[2]), 0.1);
+  EXPECT_LT(fastest, 30.0);
   EXPECT_LT(g.max_penetration_m, 0.005);
 }
 

@@ -24,7 +24,7 @@ nlohmann::json run(const std::string& scenario) {
   const fs::path program = comand::test::binary_dir() / "bin/coman-scenario";
   EXPECT_TRUE(fs::exists(program)) << "not built: " << program;
   const fs::path file = comand::test::source_dir() / "tests/data/robots" / scenario;
-  COMAND_REQUIRE_PATH(file);
+  EXPECT_TRUE(fs::exists(file)) << "missing: " << file;
   const fs::path report = fs::temp_directory_path() /
                           ("comand_zoo_" + std::to_string(::getpid()) + "_" + file.stem().string() + ".json");
   const auto r = comand::test::run_command(program.string() + " " + file.string() + " --no-timings --report " + report.string());
@@ -55,6 +55,11 @@ TEST(RobotZooWalking, StriderWithFiveJointLegsWalks0p25For30s) {
 
 TEST(RobotZooWalking, ComanZooFromAPublishedStyleUrdfWalks0p3For30s) {
   expect_walked(run("coman_zoo/scenarios/walk_0p3_30s.yaml"), 0.3);
+}
+
+TEST(RobotZooWalking, PublishedComanUrdfUneditedWalks0p3For30s) {
+  // tests/data/reference/coman/coman.urdf as published (29 joints, meshes absent, 3 N m s/rad damping).
+  expect_walked(run("coman_published/scenarios/walk_0p3_30s.yaml"), 0.3);
 }
 
 }  // namespace
