@@ -51,6 +51,7 @@ set(_whatis_coman-model "inspect a robot model and evaluate its rigid-body dynam
 set(_whatis_coman-qp "solve a QPS quadratic program with comand's QP solver")
 set(_whatis_coman-campaign "run, store and summarise simulation campaigns of comand scenarios")
 set(_whatis_rt-jitter "measure the wake-up latency and cycle time of comand's real-time loop")
+set(_whatis_coman-can "inspect EDS/DCF files and talk CANopen to drives on a SocketCAN bus")
 if(COMAND_HELP2MAN AND COMAND_GZIP)
   foreach(_tool ${COMAND_TOOL_TARGETS})
     set(_page ${_man_dir}/${_tool}.1)
