@@ -17,6 +17,13 @@
 namespace comand::control {
 namespace {
 
+// Options with only the base link set (gravity and the rest at their defaults).
+ModelOptions base_options(const std::string& base_link) {
+  ModelOptions o;
+  o.base_link = base_link;
+  return o;
+}
+
 std::filesystem::path data_urdf(const std::string& name) { return test::source_dir() / "tests" / "data" / "urdf" / name; }
 std::filesystem::path reference_urdf() { return test::reference_dir() / "coman" / "coman.urdf"; }
 std::filesystem::path project_urdf() { return test::source_dir() / "config" / "robots" / "coman" / "coman.urdf"; }
@@ -71,7 +78,7 @@ TEST(Model, ReferenceComanLoadsWithMeshesAbsent) {
 
 TEST(Model, ProjectComanLoads) {
   COMAND_REQUIRE_PATH(project_urdf());
-  const Model model = Model::from_urdf_file(project_urdf(), ModelOptions{"Waist", Vector3(0, 0, -9.81)});
+  const Model model = Model::from_urdf_file(project_urdf(), base_options("Waist"));
   EXPECT_EQ(model.num_joints(), 23);
   EXPECT_EQ(model.body_link(0), "Waist");
   EXPECT_NEAR(model.total_mass(), sum_of_masses(read_text(project_urdf())), 1e-12);
@@ -156,7 +163,7 @@ TEST(Model, MergedInertiaMatchesUnmergedPhysics) {
 TEST(Model, BaseLinkRerootsTheFloatingBaseFrame) {
   COMAND_REQUIRE_PATH(reference_urdf());
   const Model root = Model::from_urdf_file(reference_urdf());
-  const Model imu = Model::from_urdf_file(reference_urdf(), ModelOptions{"imu_link", Vector3(0, 0, -9.81)});
+  const Model imu = Model::from_urdf_file(reference_urdf(), base_options("imu_link"));
   EXPECT_EQ(imu.body_link(0), "imu_link");
   EXPECT_NEAR(imu.total_mass(), root.total_mass(), 1e-12);
   // Same physical state: place the imu base where the imu_link frame of the root model is.
@@ -184,10 +191,10 @@ TEST(Model, BaseLinkRerootsTheFloatingBaseFrame) {
 
 TEST(Model, BaseLinkBehindAMovableJointIsRejected) {
   COMAND_REQUIRE_PATH(reference_urdf());
-  const std::string e = load_error(reference_urdf(), ModelOptions{"LFoot", Vector3(0, 0, -9.81)});
+  const std::string e = load_error(reference_urdf(), base_options("LFoot"));
   EXPECT_NE(e.find("LFoot"), std::string::npos) << e;
   EXPECT_NE(e.find("movable"), std::string::npos) << e;
-  const std::string unknown = load_error(reference_urdf(), ModelOptions{"Pelvis", Vector3(0, 0, -9.81)});
+  const std::string unknown = load_error(reference_urdf(), base_options("Pelvis"));
   EXPECT_NE(unknown.find("'Pelvis' is not a link"), std::string::npos) << unknown;
 }
 
