@@ -21,6 +21,10 @@ def check(cond, msg):
     failures += 0 if cond else 1
 
 
+if not os.path.exists(log):
+    # The browser test (its fixture) skipped: no node, chromium or web/node_modules.
+    print(f"skip: no telemetry of the browser test's walk ({log})")
+    sys.exit(77)
 with open(log, newline="") as f:
     rows = list(csv.DictReader(f))
 meta = json.load(open(os.path.join(tel, "comand.meta.json")))

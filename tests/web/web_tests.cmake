@@ -19,7 +19,7 @@ if(COMAND_NODE AND TARGET comand AND TARGET comanctl)
            COMMAND /usr/bin/python3 ${PROJECT_SOURCE_DIR}/tests/web/test_coman_plot.py
                    ${PROJECT_SOURCE_DIR}/scripts/coman-plot ${CMAKE_BINARY_DIR}/web-test/browser/telemetry
                    ${CMAKE_BINARY_DIR}/web-test/plots)
-  set_tests_properties(coman_plot_telemetry PROPERTIES LABELS web TIMEOUT 120
+  set_tests_properties(coman_plot_telemetry PROPERTIES LABELS web TIMEOUT 120 SKIP_RETURN_CODE 77
                        FIXTURES_REQUIRED viewer_walk_log)
 endif()
 
