@@ -504,16 +504,16 @@ TEST_F(Comanctl, UnknownCommandSuggestsTheClosest) {
   const std::vector<Case> cases = {
       {"wlak --vx 0.2",
        "comanctl: unknown command 'wlak' (did you mean 'walk'?); commands: status, walk, stop, "
-       "estop, reset, bus, log-level, gains\nRun 'comanctl --help' for usage.\n"},
+       "estop, reset, bus, log-level, gains, fault\nRun 'comanctl --help' for usage.\n"},
       {"--timeout-ms 500 stauts",
        "comanctl: unknown command 'stauts' (did you mean 'status'?); commands: status, walk, stop, "
-       "estop, reset, bus, log-level, gains\nRun 'comanctl --help' for usage.\n"},
+       "estop, reset, bus, log-level, gains, fault\nRun 'comanctl --help' for usage.\n"},
       {"gains lsit",
        "comanctl: unknown command 'gains lsit' (did you mean 'gains list'?); 'gains' takes: list, "
        "get, set, save, load\nRun 'comanctl --help' for usage.\n"},
       {"fly",
        "comanctl: unknown command 'fly'; commands: status, walk, stop, estop, reset, bus, "
-       "log-level, gains\nRun 'comanctl --help' for usage.\n"},
+       "log-level, gains, fault\nRun 'comanctl --help' for usage.\n"},
   };
   for (const Case& c : cases) {
     const CliRun r = run(c.args);
