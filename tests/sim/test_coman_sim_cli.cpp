@@ -289,6 +289,7 @@ TEST(ComanSimVcan, RobotHardwareMasterBootsAndRunsTheSimulatorForTwoSeconds) {
   plan.rpdo_timeout_ms = 2000;
   plan.heartbeat_producer_ms = 500;
   plan.heartbeat_timeout_ms = 5000;
+  plan.master_heartbeat_timeout_ms = 5000;  // the drives' watch on the master (0x1016): same reason
   plan.boot_timeout_ms = 10000;
   plan.sdo_timeout_ms = 1000;
   auto master_sock = comand::hal::open_socketcan_buses(plan);
