@@ -100,8 +100,9 @@ RequestOutcome Runtime::request_fault(const std::string& kind, const std::string
                                                     " (expected one of: " + names + ")"};
     }
     p.bus = static_cast<std::int16_t>(b);
-  } else if (kind == "imu_fault") {
-    p.fault = InjectedFault::kImuFault;
+  } else if (kind == "imu_fault" || kind == "imu_bad_data") {
+    const bool emcy = kind == "imu_fault";
+    p.fault = emcy ? InjectedFault::kImuFault : InjectedFault::kImuBadData;
     if (!target.empty() && target != plan_.imu.name) {
       return RequestFailure{"invalid_argument", what + ": target '" + target +
                                                     "' is not the IMU (expected '" +
@@ -109,16 +110,7 @@ RequestOutcome Runtime::request_fault(const std::string& kind, const std::string
     }
     p.bus = static_cast<std::int16_t>(plan_.imu.bus);
     p.node = plan_.imu.node;
-    p.code = code;
-  } else if (kind == "imu_bad_data") {
-    p.fault = InjectedFault::kImuBadData;
-    if (!target.empty() && target != plan_.imu.name) {
-      return RequestFailure{"invalid_argument", what + ": target '" + target +
-                                                    "' is not the IMU (expected '" +
-                                                    plan_.imu.name + "' or nothing)"};
-    }
-    p.bus = static_cast<std::int16_t>(plan_.imu.bus);
-    p.node = plan_.imu.node;
+    if (emcy) p.code = code;
   } else if (kind == "clear") {
     if (!target.empty()) {
       return RequestFailure{"invalid_argument", what + ": takes no target (it ends every injected fault), got '" + target + "'"};
