@@ -45,7 +45,7 @@ qemu=$(command -v qemu-system-x86_64 || true)
 busybox=$(command -v busybox || true)
 [[ -n $busybox ]] || skip "busybox not installed (busybox-static)"
 { ldd "$busybox" 2>&1 || true; } | grep -q "not a dynamic" || skip "$busybox is not statically linked (install busybox-static)"
-for tool in cpio mke2fs depmod modprobe; do
+for tool in cpio mke2fs debugfs depmod modprobe; do
   command -v $tool >/dev/null || skip "$tool not installed (cpio, e2fsprogs, kmod)"
 done
 for b in comand coman-sim comanctl; do
@@ -130,16 +130,24 @@ configure_image() {
   # all because a TCG VM cannot hold 1 kHz (as in tests/daemon/test_hil_vcan.cpp, which says why
   # for each): relaxed CAN deadlines in a copy of the bus plan, deadline/stall rules of the
   # supervisor, read timeout, normal scheduling (realtime.priority 0). The CAN deadlines are
-  # longer than the HIL test's (RPDO 5 s, heartbeats 10 s): on a host loaded by other builds the VM
-  # ran comand at ~10 cycles/s, and the upper-body drives (an RPDO every 4th cycle) timed out at 2 s.
+  # longer than the HIL test's (RPDO 10 s, heartbeats 30 s): on a host loaded by other builds the VM
+  # ran comand at ~10 cycles/s with stalls of several seconds; the upper-body drives (an RPDO every
+  # 4th cycle) timed out at 2 s and drive heartbeats were missed for over 10 s. The RPDO deadline
+  # stays well below the watchdog's 20 s, so that the drives fault on their own while a stalled
+  # daemon waits to be killed (drives_safe_while_down).
   local plan=$s$etc/bus_plan.yaml
   sed -e 's/^heartbeat_producer_ms: .*/heartbeat_producer_ms: 500/' \
-      -e 's/^heartbeat_timeout_ms: .*/heartbeat_timeout_ms: 10000/' \
-      -e 's/^master_heartbeat_timeout_ms: .*/master_heartbeat_timeout_ms: 10000/' \
-      -e 's/^rpdo_timeout_ms: .*/rpdo_timeout_ms: 5000/' \
-      -e 's/^sdo_timeout_ms: .*/sdo_timeout_ms: 1000/' \
-      -e 's/^boot_timeout_ms: .*/boot_timeout_ms: 10000/' \
+      -e 's/^heartbeat_timeout_ms: .*/heartbeat_timeout_ms: 30000/' \
+      -e 's/^master_heartbeat_timeout_ms: .*/master_heartbeat_timeout_ms: 30000/' \
+      -e 's/^rpdo_timeout_ms: .*/rpdo_timeout_ms: 10000/' \
+      -e 's/^sdo_timeout_ms: .*/sdo_timeout_ms: 5000/' \
+      -e 's/^boot_timeout_ms: .*/boot_timeout_ms: 30000/' \
       -e 's/^tpdo_miss_limit: .*/tpdo_miss_limit: 100/' "$s$share/hal/coman_sim.yaml" >"$plan"
+  local kv
+  for kv in heartbeat_producer_ms:500 heartbeat_timeout_ms:30000 master_heartbeat_timeout_ms:30000 \
+            rpdo_timeout_ms:10000 sdo_timeout_ms:5000 boot_timeout_ms:30000 tpdo_miss_limit:100; do
+    grep -q "^${kv%%:*}: ${kv#*:}\b" "$plan" || fail "$share/hal/coman_sim.yaml: no top-level ${kv%%:*} to relax for the VM"
+  done
   sed -i -e "s|^bus_plan: .*|bus_plan: $etc/bus_plan.yaml|" "$s$etc/coman_sim.yaml"
   # hil_vcan.yaml arms with a 0.5 s ramp: the gantry lets go after as long.
   grep -q '^hold_until_enabled: true' "$s$etc/coman_sim.yaml" || fail "$etc/coman_sim.yaml: expected hold_until_enabled: true"
@@ -158,13 +166,18 @@ configure_image() {
       -e 's|^control_socket: .*|control_socket: {path: /run/comand/comand.sock, mode: 0660, group: comand}|' \
       -e "s|^gains_files: .*|gains_files: {directories: [$etc], max_bytes: 262144}|" \
       "$s$share/comand/hil_vcan.yaml" >"$s$etc/comand.yaml"
+  local want
+  for want in 'read_timeout_us: 100000' 'priority: 0' 'deadline_miss_streak: 100000' 'deadline_window_misses: 100000' \
+              'stall_timeout_s: 10' 'shutdown_stand_timeout_s: 60' 'auto_arm: false' 'group: comand' "directories: \[$etc\]"; do
+    grep -q "$want" "$s$etc/comand.yaml" || fail "$share/comand/hil_vcan.yaml changed: the VM's copy lacks '$want'"
+  done
 
   # The unit's start, stop and watchdog bounds are wall time for 1 kHz hardware; under TCG loading
   # the model, booting the drives and standing up from a walk take 5-20x longer, and on a loaded
   # host the VM's CPUs stall for over a second (a 1 s watchdog killed a healthy daemon there).
   # Everything else as shipped.
   mkdir -p "$s/etc/systemd/system/comand.service.d"
-  printf '# TCG test VM only (scripts/vm/run-systemd-test.sh)\n[Service]\nTimeoutStartSec=300s\nTimeoutStopSec=120s\nWatchdogSec=10s\n' \
+  printf '# TCG test VM only (scripts/vm/run-systemd-test.sh)\n[Service]\nTimeoutStartSec=300s\nTimeoutStopSec=120s\nWatchdogSec=20s\n' \
     >"$s/etc/systemd/system/comand.service.d/50-tcg-vm.conf"
 
   # The test harness: a oneshot unit after boot that runs the checks and powers the VM off.
@@ -219,17 +232,25 @@ results=$work/results.log
 rm -f "$console" "$results"
 accel=tcg
 [[ -w /dev/kvm ]] && accel=kvm:tcg
+# systemd.default_device_timeout_sec: coman-sim.service waits for the five vcan devices, which
+# networkd creates; on a loaded host the emulated boot took ~85 s to get there, close to the
+# default 90 s after which the unit would fail its Requires= (TCG VM only, not a shipped setting).
 set +e
 timeout "$timeout_s" "$qemu" -machine q35,accel=$accel -cpu max -smp "$smp" -m 1536 -display none -no-reboot \
   -monitor none -nic none \
   -serial "file:$console" -serial "file:$results" \
   -drive "file=$disk,if=virtio,format=raw,cache=unsafe" \
   -kernel "$kernel" -initrd "$work/initramfs.cpio.gz" \
-  -append "console=ttyS0 root=/dev/vda rw panic=-1 loglevel=4 systemd.show_status=1" </dev/null
+  -append "console=ttyS0 root=/dev/vda rw panic=-1 loglevel=4 systemd.show_status=1 systemd.default_device_timeout_sec=600" </dev/null
 qrc=$?
 set -e
 t_end=$(date +%s)
 tr -d '\r' <"$results" >"$results.txt" 2>/dev/null || true
+# The guest's whole journal (written at the end of guest-test.sh), read from the disk image.
+rm -f "$work/journal.txt"
+debugfs -R "dump /var/log/vmtest-journal.txt $work/journal.txt" "$disk" >/dev/null 2>&1 || true
+[[ -s $work/journal.txt ]] && echo "run-systemd-test.sh: the guest's journal: $work/journal.txt"
+
 cat "$results.txt"
 echo "run-systemd-test.sh: VM ran $((t_end - t_staged)) s; total $((t_end - t_start)) s (qemu exit $qrc; console $console)"
 ((qrc == 124)) && fail "the VM did not finish within ${timeout_s} s (console: $console)"
@@ -238,7 +259,7 @@ grep -q '^VMTEST DONE' "$results.txt" || { tail -n 40 "$console" >&2; fail "the 
 # Every check the guest must have run (a missing one is a failure, not a pass).
 expected=(boot vcan_networkd units_active unit_order ready_after_drives status_follows journald
           hardening group_allowed outsider_refused walk gains_set stop_command reload
-          systemctl_stop_walking watchdog_restart drives_safe_while_down restarted_standing)
+          watchdog_restart drives_safe_while_down restarted_standing systemctl_stop_walking start_after_stop)
 failed=0
 for c in "${expected[@]}"; do
   if grep -q "^CHECK $c PASS" "$results.txt"; then continue; fi

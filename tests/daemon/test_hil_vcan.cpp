@@ -2,8 +2,10 @@
 // commanded by comanctl. coman-sim (config/sim/coman_sim.yaml semantics, hold until the master has
 // armed) emulates every drive and the IMU on vcan0..4; comand runs config/comand/hil_vcan.yaml.
 // The robot stands, walks 10 s of simulated time at 0.2 m/s, stops, with no fault; coman-sim's
-// ground truth says it moved forward. Needs vcan0..4 (natively, or the ctest daemon_hil_vcan_vm
-// runs it inside the qemu VM); skips otherwise.
+// ground truth says it moved forward. A second test SIGKILLs comand mid-walk (the drives fault on
+// their own, the robot falls); a third drills faults injected into the running daemon with
+// `comanctl fault` (testing.fault_injection in its configuration copy only). Needs vcan0..4
+// (natively, or the ctest daemon_hil_vcan_vm runs it inside the qemu VM); skips otherwise.
 //
 // Deliberate differences of the test's configuration copies from the shipped files, because a
 // shared machine or a TCG VM (software-emulated CPU, ~5-20x slower) cannot meet 1 kHz:
@@ -39,8 +41,10 @@
 #include <sys/wait.h>
 #include <unistd.h>
 
+#include <array>
 #include <chrono>
 #include <cstdio>
+#include <memory>
 #include <filesystem>
 #include <fstream>
 #include <nlohmann/json.hpp>
@@ -51,6 +55,7 @@
 #include <vector>
 
 #include "hal/bus_plan.hpp"
+#include "hal/can_frame.hpp"
 #include "hal/socketcan.hpp"
 #include "tests/support/paths.hpp"
 
@@ -67,6 +72,9 @@ constexpr double kArmRampS = 0.5;      // hil_vcan.yaml supervisor.arm_ramp_s = 
 // Liveness bound: the test fails if comand's cycle counter does not advance for this long (wall
 // time). Not a speed limit: a stalled loop is a hang, however slow the machine.
 constexpr auto kStall = 120s;
+// Simulated-time bound of each step of the fault drills (a reaction that has not come by then
+// will not come; detection takes at most tpdo_miss_limit = 100 cycles of the plan copy).
+constexpr double kDrillBoundS = 5.0;
 
 fs::path bin(const char* name) { return comand::test::binary_dir() / "bin" / name; }
 
@@ -97,6 +105,59 @@ bool have_vcan(const fs::path& plan_file) {
     if (if_nametoindex(b.interface.c_str()) == 0) return false;
   return true;
 }
+
+// Every node's heartbeat as the buses carry it (its NMT state byte), read by the test on its own
+// sockets: what the drives say about themselves, independent of comand and coman-sim's logs.
+class HeartbeatWatch {
+ public:
+  explicit HeartbeatWatch(const comand::hal::BusPlan& plan) {
+    for (const auto& b : plan.buses) {
+      comand::hal::SocketCanOptions o;
+      o.interface = b.interface;
+      o.fd = b.fd();
+      auto t = std::make_unique<comand::hal::SocketCanTransport>(o);
+      const comand::hal::CanFilter heartbeats{0x700, 0x780, false};
+      if (t->set_filters(std::span(&heartbeats, 1)) != comand::hal::CanStatus::kOk)
+        throw std::runtime_error(b.interface + ": heartbeat filter refused");
+      buses_.push_back(std::move(t));
+    }
+    for (const auto& j : plan.joints) nodes_.push_back({j.bus, j.node, j.name});
+    if (plan.imu.present) nodes_.push_back({plan.imu.bus, plan.imu.node, plan.imu.name});
+    last_.resize(buses_.size());
+    for (auto& l : last_) l.fill(-1);
+  }
+  // Reads what arrived; true when the latest heartbeat of every node of the plan says `nmt`.
+  bool all_in(std::uint8_t nmt) {
+    comand::hal::CanFrame f;
+    for (std::size_t b = 0; b < buses_.size(); ++b) {
+      while (buses_[b]->receive(f, std::chrono::nanoseconds(0)) == comand::hal::CanStatus::kOk) {
+        if (f.len >= 1 && f.id > 0x700 && f.id < 0x780) last_[b][f.id - 0x700] = f.data[0];
+      }
+    }
+    for (const Node& n : nodes_) {
+      if (last_[static_cast<std::size_t>(n.bus)][n.node] != nmt) return false;
+    }
+    return true;
+  }
+  std::string describe() const {
+    std::string out;
+    for (const Node& n : nodes_) {
+      out += n.name + "=" + std::to_string(last_[static_cast<std::size_t>(n.bus)][n.node]) + " ";
+    }
+    return out;
+  }
+
+ private:
+  struct Node {
+    int bus;
+    std::uint8_t node;
+    std::string name;
+  };
+  std::vector<std::unique_ptr<comand::hal::SocketCanTransport>> buses_;
+  std::vector<Node> nodes_;
+  std::vector<std::array<int, 128>> last_;  // latest NMT state per node id, -1: none yet
+};
+constexpr std::uint8_t kNmtPreOperational = 0x7F;
 
 // A child process with stdout and stderr in one file.
 class Process {
@@ -239,6 +300,8 @@ class HilVcan : public ::testing::Test {
     fs::copy_file(cfg + "/controller/coman.yaml", dir_ / "gains.yaml");
     set_line(c, "controller_params", (dir_ / "gains.yaml").string());
     std::ofstream(dir_ / "comand.yaml") << c;
+    // The same with the fault-injection requests (comanctl fault ...) enabled, for the drills.
+    std::ofstream(dir_ / "comand_testing.yaml") << c << "testing: {fault_injection: true}\n";
   }
   void TearDown() override {
     comand_.reset();
@@ -284,7 +347,7 @@ class HilVcan : public ::testing::Test {
       if (s.is_object()) {
         if (pred(s)) return true;
         const std::string st = s.value("state", "");
-        if (st == "damping" || st == "estop") {
+        if ((st == "damping" && !allow_damping_) || st == "estop") {
           ADD_FAILURE() << "while waiting for " << what << ": comand in " << st << " (fault "
                         << s.value("fault", "?") << "): " << s.dump();
           return false;
@@ -302,6 +365,13 @@ class HilVcan : public ::testing::Test {
       std::this_thread::sleep_for(1s);  // each comanctl costs CPU the VM's processes need
     }
   }
+  // Index of a joint in the bus plan (what status reports in hal_fault.joint and arm.joint).
+  int joint_index(const std::string& name) const {
+    const comand::hal::BusPlan plan = comand::hal::load_bus_plan(dir_ / "bus_plan.yaml");
+    for (std::size_t j = 0; j < plan.joints.size(); ++j)
+      if (plan.joints[j].name == name) return static_cast<int>(j);
+    throw std::runtime_error("no joint " + name + " in the bus plan");
+  }
   std::string logs() const {
     return "\n--- comand log ---\n" + (comand_ ? comand_->log() : "") +
            "\n--- coman-sim log ---\n" + (sim_ ? sim_->log() : "");
@@ -310,6 +380,7 @@ class HilVcan : public ::testing::Test {
   fs::path dir_, socket_;
   std::unique_ptr<Process> sim_, comand_;
   std::set<std::string> states_, faults_;
+  bool allow_damping_ = false;  // poll_until: damping is expected (fault drills)
   std::uint64_t last_cycle_ = 0;
   std::chrono::steady_clock::time_point last_progress_{};
 };
@@ -380,9 +451,18 @@ TEST_F(HilVcan, StandWalkTenSecondsAtPointTwoAndStopWithoutFault) {
   EXPECT_EQ(states_.count("estop"), 0U) << logs();
   EXPECT_EQ(faults_, (std::set<std::string>{"none"})) << logs();
 
-  // Both stop cleanly on SIGTERM.
+  // Both stop cleanly on SIGTERM. comand's last frames put every node into NMT pre-operational
+  // (after disabling the drives); coman-sim is stopped only once every node's heartbeat says so,
+  // i.e. it has taken every frame comand sent.
+  HeartbeatWatch heartbeats(comand::hal::load_bus_plan(dir_ / "bus_plan.yaml"));
   const int comand_rc = comand_->terminate(120s);
-  std::this_thread::sleep_for(500ms);  // let coman-sim drain the last frames
+  const auto hb_from = std::chrono::steady_clock::now();
+  bool pre_op = false;
+  while (!(pre_op = heartbeats.all_in(kNmtPreOperational)) && sim_->running() &&
+         std::chrono::steady_clock::now() - hb_from < kStall) {
+    std::this_thread::sleep_for(100ms);  // the heartbeats come every 500 ms (the plan copy)
+  }
+  EXPECT_TRUE(pre_op) << "heartbeats after comand's exit: " << heartbeats.describe() << logs();
   const int sim_rc = sim_->terminate(120s);
   const std::string sim_log = sim_->log();
   const std::string comand_log = comand_->log();
@@ -499,6 +579,128 @@ TEST_F(HilVcan, KilledMidWalkTheDrivesFaultAndTheRobotFalls) {
   EXPECT_EQ(m[2].str(), "23") << sim_log;
   std::printf("HIL kill: base z %.3f while walking, %.3f at the end; %s\n", z_walking, last_base_z(),
               m[0].str().c_str());
+}
+
+// Fault drills over SocketCAN with the daemon's fault-injection requests (docs/safety.md "Fault
+// injection"; comand with testing.fault_injection, the rest as above). From standing, an injected
+// drive fault damps the robot at once with cause drive_fault naming the joint, and `reset` (whose
+// fault-reset edge ends the injected fault) starts the arming again; a silenced node is reported
+// lost with its joint, a reset waits naming it as what blocks the arming, and after `fault clear`
+// the HAL fault is gone. Physical standing after the re-arm is not asserted: coman-sim does not
+// catch the robot once it damps (docs/safety.md "Limits"), so it may damp again on tilt.
+TEST_F(HilVcan, InjectedDriveFaultAndSilencedNodeAreDampedAndResetWaitsForTheCause) {
+  sim_ = std::make_unique<Process>(bin("coman-sim"),
+                                   std::vector<std::string>{"--config", (dir_ / "coman_sim.yaml").string()},
+                                   dir_ / "coman_sim.log");
+  ASSERT_TRUE(sim_->wait_for("coman-sim ready", 300s)) << logs();
+  comand_ = std::make_unique<Process>(
+      bin("comand"),
+      std::vector<std::string>{"--config", (dir_ / "comand_testing.yaml").string(), "--socket", socket_.string(),
+                               "--telemetry-dir", (dir_ / "telemetry").string(), "--no-realtime"},
+      dir_ / "comand.log");
+  ASSERT_TRUE(comand_->wait_for("comand: running", 300s)) << logs();
+  nlohmann::json s;
+  ASSERT_TRUE(poll_until([](const nlohmann::json& j) { return j.value("cycle", 0) >= 200; }, s, "200 cycles"))
+      << logs();
+  ASSERT_TRUE(s.contains("testing")) << s.dump();
+  EXPECT_EQ(s["testing"].value("injected_faults", -1), 0) << s.dump();
+  ASSERT_EQ(ctl("reset").status, 0) << logs();
+  ASSERT_TRUE(poll_until([](const nlohmann::json& j) { return j.value("state", "") == "standing"; }, s,
+                         "standing"))
+      << logs();
+  auto injected = [](const nlohmann::json& j) {
+    return j.value("testing", nlohmann::json::object()).value("injected_faults", -1);
+  };
+  auto arm = [](const nlohmann::json& j) { return j.value("arm", nlohmann::json::object()); };
+  auto hal_joint = [](const nlohmann::json& j) {
+    return j.value("hal_fault", nlohmann::json::object()).value("joint", -99);
+  };
+  auto log_count = [&](const std::string& text) {
+    const std::string log = comand_->log();
+    int n = 0;
+    for (std::size_t at = log.find(text); at != std::string::npos; at = log.find(text, at + 1)) ++n;
+    return n;
+  };
+  allow_damping_ = true;  // every drill below damps the robot
+
+  // 1. The right knee's drive reports Fault (statusword and EMCY, as the HAL sees them).
+  double t0 = s.value("time_s", 0.0);
+  CtlResult r = ctl("fault drive-fault RKneeSag");
+  ASSERT_EQ(r.status, 0) << r.out << logs();
+  ASSERT_TRUE(poll_until([&](const nlohmann::json& j) {
+                           return j.value("state", "") == "damping" || j.value("time_s", 0.0) > t0 + kDrillBoundS;
+                         },
+                         s, "damping after the drive fault"))
+      << logs();
+  ASSERT_EQ(s.value("state", ""), "damping") << s.dump();
+  EXPECT_EQ(s.value("fault", ""), "drive_fault") << s.dump();
+  EXPECT_EQ(hal_joint(s), joint_index("RKneeSag")) << s.dump();
+  EXPECT_EQ(injected(s), 1) << s.dump();
+  EXPECT_EQ(log_count("supervisor: damping -> arming"), 0) << logs();
+  // The reset's fault-reset edge ends the drive's fault; the supervisor arms again.
+  r = ctl("reset");
+  ASSERT_EQ(r.status, 0) << r.out << logs();
+  t0 = s.value("time_s", 0.0);
+  ASSERT_TRUE(poll_until([&](const nlohmann::json& j) {
+                           return (injected(j) == 0 && log_count("supervisor: damping -> arming") >= 1) ||
+                                  arm(j).value("refused", false) || j.value("time_s", 0.0) > t0 + kDrillBoundS;
+                         },
+                         s, "the re-arming after the reset"))
+      << logs();
+  EXPECT_EQ(injected(s), 0) << s.dump();
+  EXPECT_EQ(log_count("supervisor: damping -> arming"), 1) << logs();
+  EXPECT_FALSE(arm(s).value("refused", true)) << s.dump();
+
+  // 2. The left hip's node falls silent (no TPDO, heartbeat or EMCY reaches the master): lost,
+  // after tpdo_miss_limit cycles without its TPDOs or its heartbeat timeout, whichever is first.
+  r = ctl("fault silence LHipSag");
+  ASSERT_EQ(r.status, 0) << r.out << logs();
+  t0 = s.value("time_s", 0.0);
+  ASSERT_TRUE(poll_until([&](const nlohmann::json& j) {
+                           return (j.value("state", "") == "damping" && hal_joint(j) == joint_index("LHipSag")) ||
+                                  j.value("time_s", 0.0) > t0 + kDrillBoundS;
+                         },
+                         s, "the silent node to be lost"))
+      << logs();
+  ASSERT_EQ(s.value("state", ""), "damping") << s.dump();
+  ASSERT_EQ(hal_joint(s), joint_index("LHipSag")) << s.dump();
+  const std::string lost = s.value("hal_fault", nlohmann::json::object()).value("cause", "");
+  EXPECT_TRUE(lost == "node_lost" || lost == "heartbeat_timeout") << s.dump();
+  EXPECT_EQ(injected(s), 1) << s.dump();
+  // A reset now waits for the node: the arming is blocked by the HAL fault of that joint.
+  r = ctl("reset");
+  ASSERT_EQ(r.status, 0) << r.out << logs();
+  t0 = s.value("time_s", 0.0);
+  ASSERT_TRUE(poll_until([&](const nlohmann::json& j) {
+                           return arm(j).value("pending", false) || arm(j).value("refused", false) ||
+                                  j.value("time_s", 0.0) > t0 + kDrillBoundS;
+                         },
+                         s, "the reset's arming to wait"))
+      << logs();
+  EXPECT_TRUE(arm(s).value("pending", false) || arm(s).value("refused", false)) << s.dump();
+  EXPECT_EQ(s.value("state", ""), "damping") << s.dump();
+  EXPECT_EQ(arm(s).value("blocker", ""), "hal_fault") << s.dump();
+  EXPECT_EQ(arm(s).value("joint", -99), joint_index("LHipSag")) << s.dump();
+  // The injection ends: the node's frames reach the master again and the HAL fault is gone.
+  r = ctl("fault clear");
+  ASSERT_EQ(r.status, 0) << r.out << logs();
+  t0 = s.value("time_s", 0.0);
+  auto hal_cause = [](const nlohmann::json& j) {
+    return j.value("hal_fault", nlohmann::json::object()).value("cause", "");
+  };
+  ASSERT_TRUE(poll_until([&](const nlohmann::json& j) {
+                           return (injected(j) == 0 && hal_cause(j) == "none") || j.value("time_s", 0.0) > t0 + kDrillBoundS;
+                         },
+                         s, "the node to be back"))
+      << logs();
+  EXPECT_EQ(injected(s), 0) << s.dump();
+  EXPECT_EQ(hal_cause(s), "none") << s.dump();
+  allow_damping_ = false;
+
+  EXPECT_EQ(comand_->terminate(120s), 0) << logs();
+  const std::string comand_log = comand_->log();
+  EXPECT_NE(comand_log.find("INJECTED FAULT"), std::string::npos) << comand_log;
+  EXPECT_EQ(sim_->terminate(120s), 0) << logs();
 }
 
 }  // namespace

@@ -12,6 +12,7 @@
 #include <array>
 #include <atomic>
 #include <chrono>
+#include <filesystem>
 #include <optional>
 #include <stdexcept>
 #include <string>
@@ -144,18 +145,33 @@ TEST(RtLoop, LongCycleCountsOverrunAndRealignsWithoutBurst) {
 
 TEST(RtLoop, StopReturnsAndTheLoopNoLongerAdvances) {
   std::atomic<std::uint64_t> calls{0};
-  RtLoop loop(test_options(), [&](const RtTick&) { calls.fetch_add(1); });
+  std::atomic<pid_t> rt_tid{0};
+  RtLoop loop(test_options(), [&](const RtTick&) {
+    rt_tid.store(::gettid());
+    calls.fetch_add(1);
+  });
   EXPECT_FALSE(loop.running());
   loop.start();
   EXPECT_TRUE(loop.running());
   while (loop.progress() < 20) std::this_thread::sleep_for(std::chrono::milliseconds(1));
+  const pid_t tid = rt_tid.load();
+  ASSERT_GT(tid, 0);
+  ASSERT_NE(tid, ::gettid()) << "the cycles ran on the caller's thread";
+  const std::filesystem::path task = "/proc/self/task/" + std::to_string(tid);
+  ASSERT_TRUE(std::filesystem::exists(task)) << task;
   loop.stop();
   EXPECT_FALSE(loop.running());
   const std::uint64_t after_stop = loop.progress();
   EXPECT_GE(after_stop, 20U);
   EXPECT_EQ(calls.load(), after_stop);
-  std::this_thread::sleep_for(std::chrono::milliseconds(20));
+  // No thread is left that could advance the loop: the RT thread is gone. stop() joined it; the
+  // kernel removes its task entry a moment after the join returns, so this polls for that state
+  // (the iteration bound is only a hang guard). Then neither counter can move any more.
+  bool gone = false;
+  for (int i = 0; i < 1000000 && !(gone = !std::filesystem::exists(task)); ++i) std::this_thread::yield();
+  EXPECT_TRUE(gone) << task << " still exists after stop()";
   EXPECT_EQ(loop.progress(), after_stop);
+  EXPECT_EQ(calls.load(), after_stop);
   loop.stop();  // idempotent
   EXPECT_THROW(loop.start(), std::logic_error);
 }

@@ -30,7 +30,7 @@ until_true() {
   shift
   until "$@"; do
     ((SECONDS - t0 >= bound)) && return 1
-    sleep 2
+    sleep "${POLL_S:-2}"
   done
 }
 prop() { systemctl show -p "$2" --value "$1"; }
@@ -85,7 +85,7 @@ until_true 60 vcan_ok
 check vcan_networkd "$(networkctl list --no-legend 'vcan*' | awk '{print $2 ":" $5}' | tr '\n' ' ')" vcan_ok
 
 # --- services -----------------------------------------------------------------------------------
-until_true 300 unit_active comand
+until_true 600 unit_active comand
 check units_active "coman-sim $(prop coman-sim ActiveState), comand $(prop comand ActiveState), restarts $(prop comand NRestarts)" \
   test "$(prop coman-sim ActiveState)" = active -a "$(prop comand ActiveState)" = active -a "$(prop comand NRestarts)" = 0
 sim_up=$(mono_us coman-sim ActiveEnterTimestampMonotonic)
@@ -174,42 +174,25 @@ rc_reload=$?
 got=$(ctl --json gains get wbc.w_sigma | json_field value)
 check reload "reload rc $rc_reload, wbc.w_sigma $got after editing $ETC/gains.yaml" test "$rc_reload" -eq 0 -a "${got%.0}" = 900
 
-# --- systemctl stop while walking: a controlled stop ---------------------------------------------
-ctl walk --vx 0.2 >/dev/null
-wait_state walking 120
-was=$(state)
-stop_from=$(journalctl -b -u comand -o cat | wc -l)
-systemctl stop comand
-rc_sysstop=$?
-result=$(prop comand Result)
-code=$(prop comand ExecMainStatus)
-shutdown_log=$(journalctl -b -u comand -o cat | tail -n +"$((stop_from + 1))" | grep -E 'supervisor:|shutdown:' | tr '\n' ';')
-controlled() {
-  [[ $was == walking && $rc_sysstop -eq 0 && $result == success && $code == 0 ]] &&
-    echo "$shutdown_log" | grep -q 'walking -> standing' && echo "$shutdown_log" | grep -q 'shutdown: done'
-}
-check systemctl_stop_walking "from $was: rc $rc_sysstop, Result $result, exit $code; $shutdown_log" controlled
 
 # --- watchdog: SIGSTOP stalls the RT loop; systemd kills and restarts the daemon -----------------
-systemctl start comand
-until_true 300 unit_active comand
-until_true 300 cycles_at_least 200
-ctl reset >/dev/null
-wait_state standing 300
+# From standing (after the stop above). The buses meanwhile: every drive's EMCY frames (COB-ID
+# 0x81..0xFF) and the NMT commands (0x000).
 restarts0=$(prop comand NRestarts)
 wd0=$(journalctl -b -u comand -o cat | grep -c 'Watchdog timeout')
 old_pid=$(prop comand MainPID)
-# The buses meanwhile: every drive's EMCY frames (COB-ID 0x81..0xFF) and the NMT commands (0x000).
 candump -L any,080:780,000:7FF >/tmp/emcy.log 2>/dev/null &
 dump_pid=$!
 kill -STOP "$old_pid"
 stall_at=$(date +%s.%N)
 restarted() { (($(prop comand NRestarts) > restarts0)) && unit_active comand; }
-until_true 300 restarted
+POLL_S=0.5 until_true 600 restarted
 new_pid=$(prop comand MainPID)
+restarts1=$(prop comand NRestarts)
 wd=$(journalctl -b -u comand -o cat | grep -c 'Watchdog timeout')
-check watchdog_restart "pid $old_pid -> $new_pid, NRestarts $restarts0 -> $(prop comand NRestarts), watchdog timeouts in journal: $wd0 -> $wd" \
-  test "$new_pid" != "$old_pid" -a "$wd" -gt "$wd0"
+why=$(journalctl -b -u comand -o cat | grep -E 'Watchdog timeout|Main process exited|Failed with result' | tail -n 3 | tr '\n' ';')
+check watchdog_restart "pid $old_pid -> $new_pid, NRestarts $restarts0 -> $restarts1, watchdog timeouts in journal: $wd0 -> $wd; $why" \
+  test "$new_pid" != "$old_pid" -a "$wd" -eq $((wd0 + 1)) -a "$restarts1" -eq $((restarts0 + 1))
 kill "$dump_pid"
 wait "$dump_pid" 2>/dev/null
 # Drives in Fault on their own (EMCY 0x8250 RPDO timeout / 0x8130 heartbeat) after the stall and
@@ -229,15 +212,56 @@ done </tmp/emcy.log
 safe=${#faulted[@]}
 check drives_safe_while_down "$safe of $drives drives sent a fault EMCY before the restarted daemon's NMT reset" test "$safe" -eq "$drives"
 
-until_true 300 cycles_at_least 200
+# The restarted daemon booted the faulted drives again and waits in ready for `comanctl reset`:
+# it never resumes by itself. Reset at once: the robot is not held any more (coman-sim's gantry
+# lets go only once), and from READY on every cycle steps the physics with zero torque, so the
+# robot sags until the arming; an arming before every node has delivered data waits for it
+# (arm blocker no_data), so no 200-cycle wait here.
+POLL_S=0.5 until_true 300 state_is ready
+st_before=$(state)
 ctl reset >/dev/null
+rc_reset=$?
 wait_state standing 300
-check restarted_standing "after reset: $(state), fault $(ctl --json status | json_field fault)" state_is standing
+check restarted_standing "before reset: $st_before; reset rc $rc_reset, then $(state), fault $(ctl --json status | json_field fault)" \
+  test "$st_before" = ready -a "$rc_reset" -eq 0 -a "$(state)" = standing
 
+# --- systemctl stop while walking: a controlled stop ---------------------------------------------
+t0=$(time_s)
+until_true 300 sim_time_at_least "$(awk -v t="$t0" 'BEGIN { print t + 1 }')"
+ctl walk --vx 0.2 >/dev/null
+wait_state walking 120
+t0=$(time_s)
+until_true 300 sim_time_at_least "$(awk -v t="$t0" 'BEGIN { print t + 0.5 }')"
+was=$(state)
+stop_from=$(journalctl -b -u comand -o cat | wc -l)
+restarts2=$(prop comand NRestarts)
+systemctl stop comand
+rc_sysstop=$?
+result=$(prop comand Result)
+code=$(prop comand ExecMainStatus)
+shutdown_log=$(journalctl -b -u comand -o cat | tail -n +"$((stop_from + 1))" | grep -E 'supervisor:|shutdown:' | tr '\n' ';')
+controlled() {
+  [[ $was == walking && $rc_sysstop -eq 0 && $result == success && $code == 0 ]] &&
+    echo "$shutdown_log" | grep -q 'walking -> standing' && echo "$shutdown_log" | grep -q 'shutdown: done'
+}
+check systemctl_stop_walking "from $was: rc $rc_sysstop, Result $result, exit $code; $shutdown_log" controlled
+
+# --- systemctl start after the stop: the drives the stop disabled are booted again -------------
+systemctl start comand
+rc_start=$?
+until_true 300 cycles_at_least 200
+check start_after_stop "start rc $rc_start, $(prop comand ActiveState), NRestarts $restarts2 -> $(prop comand NRestarts), state $(state)" \
+  test "$rc_start" -eq 0 -a "$(prop comand ActiveState)" = active -a "$(prop comand NRestarts)" = "$restarts2" -a "$(state)" = ready
+
+say "---- comand exits and restarts (systemd)"
+journalctl -b --no-pager -o short-monotonic -u comand | grep -E 'systemd\[1\]|boot failed|critical' | tail -n 40 >"$OUT"
 say "---- journal comand"
-journalctl -b --no-pager -o short-monotonic -u comand | tail -n 120 >"$OUT"
+journalctl -b --no-pager -o short-monotonic -u comand | tail -n 80 >"$OUT"
 say "---- journal coman-sim"
-journalctl -b --no-pager -o short-monotonic -u coman-sim | tail -n 40 >"$OUT"
+journalctl -b --no-pager -o short-monotonic -u coman-sim | tail -n 30 >"$OUT"
 say "---- failed units"
 systemctl list-units --failed --plain --no-legend >"$OUT"
+# The whole journal for the host (run-systemd-test.sh reads it from the disk image with debugfs).
+journalctl -b --no-pager -o short-monotonic >/var/log/vmtest-journal.txt
+sync
 say "VMTEST DONE in $((SECONDS - t_begin)) s"
