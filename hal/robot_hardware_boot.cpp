@@ -316,6 +316,11 @@ void RobotHardware::activate() {
     n.misses = 0;
     n.lost = false;
     n.seq.set_goal(cia402::DriveSequencer::Goal::kOperationEnabled);
+    // A drive may still be in the Fault it latched when the previous master fell silent (its RPDO
+    // deadline or master-heartbeat reaction, e.g. after a watchdog restart of the daemon): this
+    // new session resets it once. The request lapses at the drive's first non-Fault state, so a
+    // fault arising later stays latched, and one whose cause persists fails the boot below.
+    if (n.joint >= 0) n.seq.request_fault_reset();
   }
   active_ = true;
   HardwareState s = make_state();

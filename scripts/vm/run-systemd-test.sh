@@ -182,7 +182,8 @@ configure_image() {
 
   # The test harness: a oneshot unit after boot that runs the checks and powers the VM off.
   mkdir -p "$s/usr/local/libexec/comand-vmtest"
-  install -m 0755 "$repo/tests/daemon/systemd_vm/guest-test.sh" "$s/usr/local/libexec/comand-vmtest/guest-test.sh"
+  # COMAND_VMTEST_GUEST: another guest script, for investigating by hand (the ctest uses the default).
+  install -m 0755 "${COMAND_VMTEST_GUEST:-$repo/tests/daemon/systemd_vm/guest-test.sh}" "$s/usr/local/libexec/comand-vmtest/guest-test.sh"
   install -m 0644 "$repo/tests/daemon/systemd_vm/comand-vmtest.service" "$s/etc/systemd/system/comand-vmtest.service"
   sed -i "s|@ETC@|$etc|g; s|@BINDIR@|$bindir|g" "$s/usr/local/libexec/comand-vmtest/guest-test.sh"
   systemctl --root="$s" enable comand-vmtest.service >/dev/null 2>&1

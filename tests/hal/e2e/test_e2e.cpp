@@ -431,6 +431,38 @@ TEST_F(FaultInjection, DeadMasterLetsTheDrivesFaultAndThePhysicsRunOn) {
   }
 }
 
+// A master that died (no SYNC, RPDO or heartbeat) left every drive in Fault; a new master (the
+// daemon restarted by systemd's watchdog) boots the same drives: its activation resets the faults
+// the drives latched before it and brings every drive to Operation Enabled.
+TEST_F(FaultInjection, ANewMasterBootsDrivesTheDeadOneLeftInFault) {
+  for (int k = 0; k < 200; ++k) {  // the master is gone: only time passes
+    rig->t_ns += kPeriodNs;
+    (void)rig->net->poll(rig->t_ns);
+  }
+  for (std::size_t j = 0; j < rig->net->drive_count(); ++j) {
+    const hal::cia402::State st = rig->net->drive(j).state();
+    ASSERT_TRUE(st == hal::cia402::State::kFaultReactionActive || st == hal::cia402::State::kFault)
+        << j << ": " << hal::cia402::to_string(st);
+  }
+  // The new master on the same buses; the dead one is never called again (kept, not destroyed,
+  // so that nothing of it reaches the buses).
+  std::unique_ptr<hal::RobotHardware> dead = std::move(rig->hw);
+  std::vector<hal::CanTransport*> m;
+  for (auto& e : rig->master_ends) m.push_back(e.get());
+  hal::RobotHardwareOptions o;
+  o.clock = [this] { return rig->t_ns; };
+  o.wait_hook = [this] { rig->step_sim(); };
+  rig->hw = std::make_unique<hal::RobotHardware>(rig->plan, m, o);
+  rig->hw->configure();
+  ASSERT_NO_THROW(rig->hw->activate());
+  state = rig->hw->make_state();
+  for (int c = 0; c < 5; ++c) EXPECT_EQ(cycle(), hal::CycleStatus::kOk);
+  for (std::size_t j = 0; j < rig->net->drive_count(); ++j) {
+    EXPECT_EQ(state.drive_state[j], hal::cia402::State::kOperationEnabled) << j;
+    EXPECT_EQ(rig->net->drive(j).state(), hal::cia402::State::kOperationEnabled) << j;
+  }
+}
+
 // The master stops its heartbeat but keeps cycling: the drives' consumer (0x1016, 0x6007 = 1)
 // faults every drive after master_heartbeat_timeout_ms although RPDOs keep coming.
 TEST_F(FaultInjection, DrivesFaultWhenOnlyTheMasterHeartbeatStops) {
