@@ -2,10 +2,12 @@
 #
 # HIL over real kernel vcan inside the qemu VM (scripts/vm/run-vm-test.sh, docs/hal.md "HIL"):
 # test_daemon_hil_vcan starts coman-sim and comand as separate processes and drives comand with
-# comanctl (stand, walk 10 s of simulated time at 0.2 m/s, stop); the three programs and their
-# libraries are packed into the initramfs. Skips (77) where qemu, the kernel or its CAN modules
-# are missing, or where this kernel has vcan natively (test_daemon_hil_vcan then runs directly).
-# The VM runs under TCG (no KVM): measured 187 s wall on this (loaded) machine, of which ~177 s the gtest;
+# comanctl (stand, walk 10 s of simulated time at 0.2 m/s, stop; SIGKILL mid-walk; fault drills
+# with `comanctl fault` on a comand whose configuration copy enables testing.fault_injection); the
+# three programs and their libraries are packed into the initramfs. Skips (77) where qemu, the
+# kernel or its CAN modules are missing, or where this kernel has vcan natively
+# (test_daemon_hil_vcan then runs directly). The VM runs under TCG (no KVM): measured 187 s wall
+# for the first two tests on this (loaded) machine; the fault drills add 77 s (load ~10);
 # TIMEOUT leaves room for a slower host.
 if(TARGET test_daemon_hil_vcan)
   add_test(NAME daemon_hil_vcan_vm
@@ -22,9 +24,11 @@ endif()
 # guest-test.sh checks them as an engineer would (comanctl as a comand-group user and an outsider,
 # walk, gains, reload, systemctl stop while walking, the watchdog after SIGSTOP). Skips (77) only
 # where qemu, the kernel, mmdebstrap or the Debian mirror cannot be had.
-# NOT YET PASSING end to end (docs/robot-pc.md, issue 20): under TCG on a loaded 2-core host the
-# daemon is starved (heartbeat loss, damping) and a full run took over 25 min, so it is registered
-# only with -DCOMAND_SYSTEMD_VM_TEST=ON and is not part of the default suite until it passes.
+# NOT YET PASSING end to end here (docs/robot-pc.md "Measured", issue 20): every systemd check
+# passed (watchdog restart included, since the HAL resets the drives' latched faults at boot), but
+# under TCG on this loaded 2-core host the emulated pair ran at 7-12 cycles/s, nodes were lost and
+# the robot damped during the walk; a run takes 25-30 min here and the base image 246 s on a fresh
+# machine, beyond the suite's budget. So it is registered only with -DCOMAND_SYSTEMD_VM_TEST=ON.
 option(COMAND_SYSTEMD_VM_TEST "register the systemd robot-PC VM test (issue 20, slow)" OFF)
 if(COMAND_SYSTEMD_VM_TEST AND TARGET comand AND TARGET coman-sim AND TARGET comanctl)
   add_test(NAME daemon_systemd_robot_pc_vm
