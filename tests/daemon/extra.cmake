@@ -9,7 +9,8 @@
 # (test_daemon_hil_vcan then runs directly). The VM runs under TCG (no KVM): measured 187 s wall
 # for the first two tests on this (loaded) machine; the fault drills add 77 s (load ~10);
 # TIMEOUT leaves room for a slower host. At load 9-15 (other engineers' builds, 2 cores) the first
-# two tests failed in 3 of 3 runs on the plan copy's 2 s RPDO deadline (VM stalls of 0.8-2.4 s
+# two tests failed each time they ran (the first twice, the second once) on the plan copy's 2 s RPDO
+# deadline (VM stalls of 0.8-2.4 s
 # with the upper-body RPDO every 4th cycle at ~10 cycles/s), before any of this change's steps.
 if(TARGET test_daemon_hil_vcan)
   add_test(NAME daemon_hil_vcan_vm
