@@ -91,6 +91,9 @@ Controller::Controller(const Robot& robot, const ControllerConfig& config)
       estimate_(robot.model),
       contact_est_(robot.model.nv(), config.contact),
       torque_history_(Eigen::MatrixXd::Zero(robot.model.num_joints(), kMaxDelayCycles)),
+      qdd_history_(Eigen::MatrixXd::Zero(robot.model.nv(), kMaxDelayCycles)),
+      q_pred_(robot.indices.nominal_q),
+      v_pred_(Eigen::VectorXd::Zero(robot.model.nv())),
       applied_torque_(Eigen::VectorXd::Zero(robot.model.num_joints())) {
   if (!(config.period_s > 0.0 && config.period_s <= 0.1)) {
     throw std::invalid_argument("controller parameter 'period_s' = " +
@@ -187,12 +190,15 @@ ControllerStatus Controller::reset(const ControllerInput& in) noexcept {
   contact_point_ = {Eigen::Vector2d::Zero(), Eigen::Vector2d::Zero()};
   history_.fill(DelayedCycle{});
   torque_history_.setZero();
+  qdd_history_.setZero();
   history_head_ = 0;
   if (estimator_.reset(q, contact_) != EstimatorStatus::ok)
     return ControllerStatus::kEstimatorFailed;
   const EstimatorStatus es = estimate(in);
   if (es != EstimatorStatus::ok) return ControllerStatus::kEstimatorFailed;
-  if (wbc_.prepare(estimate_.q, estimate_.v) != WbcStatus::kOk) return ControllerStatus::kWbcFailed;
+  q_pred_ = estimate_.q;
+  v_pred_ = estimate_.v;
+  if (wbc_.prepare(q_pred_, v_pred_) != WbcStatus::kOk) return ControllerStatus::kWbcFailed;
   contact_est_.reset(wbc_.data().mass_matrix(), estimate_.v);
   gait_input(VelocityCommand{}, false);
   gait_.reset(gait_in_);
@@ -204,9 +210,9 @@ void Controller::gait_input(const VelocityCommand& command, bool walk) noexcept 
   const Data& d = wbc_.data();
   gait_in_.com_p = d.com();
   gait_in_.com_v = d.com_velocity();
-  const Eigen::Quaterniond base_q(estimate_.q(6), estimate_.q(3), estimate_.q(4), estimate_.q(5));
+  const Eigen::Quaterniond base_q(q_pred_(6), q_pred_(3), q_pred_(4), q_pred_(5));
   gait_in_.base_q = base_q.normalized();
-  gait_in_.base_w = gait_in_.base_q * estimate_.v.segment<3>(3);
+  gait_in_.base_w = gait_in_.base_q * v_pred_.segment<3>(3);
   for (int f = 0; f < 2; ++f) {
     FootMeasurement& m = gait_in_.foot[static_cast<std::size_t>(f)];
     const Se3& pose = wbc_.foot_pose(f);
@@ -227,27 +233,22 @@ void Controller::gait_input(const VelocityCommand& command, bool walk) noexcept 
   }
 }
 
-void Controller::predict_gait_input() noexcept {
-  // The state is delay_compensation_s old: move it forward with what was commanded since.
-  const double d = config_.delay_compensation_s;
-  if (!(d > 0.0)) return;
-  const Eigen::Vector3d a = gait_out_.com_acc;
-  gait_in_.com_p += d * gait_in_.com_v + 0.5 * d * d * a;
-  gait_in_.com_v += d * a;
-  const auto rotate = [d](Eigen::Quaterniond& q, const Eigen::Vector3d& w) {
-    const double angle = w.norm() * d;
-    if (angle > 1e-12) q = (Eigen::Quaterniond(Eigen::AngleAxisd(angle, w.normalized())) * q).normalized();
-  };
-  rotate(gait_in_.base_q, gait_in_.base_w);
-  gait_in_.base_w += d * gait_out_.base_angular_acc;
-  for (std::size_t f = 0; f < 2; ++f) {
-    if (gait_out_.contact[f]) continue;  // a foot in contact stays where it is
-    FootMeasurement& m = gait_in_.foot[f];
-    const Eigen::Vector3d fa = gait_out_.foot_acc[f].head<3>();
-    m.p += d * m.v + 0.5 * d * d * fa;
-    m.v += d * fa;
-    rotate(m.q, m.w);
-    m.w += d * gait_out_.foot_acc[f].tail<3>();
+void Controller::predict_state() noexcept {
+  q_pred_ = estimate_.q;
+  v_pred_ = estimate_.v;
+  // The estimate is delay_cycles() old: replay the accelerations commanded since (oldest first),
+  // semi-implicit Euler like the model's own integration. The stance feet stay put to first order
+  // because the commanded accelerations satisfy the contact constraints.
+  const int d = delay_cycles();
+  const double dt = config_.period_s;
+  for (int i = d - 1; i >= 0; --i) {
+    const int k = (history_head_ - i + kMaxDelayCycles) % kMaxDelayCycles;
+    v_pred_ += dt * qdd_history_.col(k);
+    if (integrate(robot_.model, q_pred_, v_pred_, dt, q_pred_) != DynamicsStatus::ok) {
+      q_pred_ = estimate_.q;  // cannot happen for a finite state; fall back to no prediction
+      v_pred_ = estimate_.v;
+      return;
+    }
   }
 }
 
@@ -261,9 +262,11 @@ ControllerStatus Controller::update(const ControllerInput& in, const VelocityCom
   if (es != EstimatorStatus::ok && es != EstimatorStatus::no_contact)
     return ControllerStatus::kEstimatorFailed;
   const auto t1 = Clock::now();
-  wbc_status_ = wbc_.prepare(estimate_.q, estimate_.v);
+  predict_state();
+  wbc_status_ = wbc_.prepare(q_pred_, v_pred_);
   if (wbc_status_ != WbcStatus::kOk) return ControllerStatus::kWbcFailed;
-  // Contact estimation from the torques that acted on the sensed state.
+  // Contact estimation from the torques that acted on the sensed state (the mass matrix and bias
+  // forces of the predicted state: they change little over the delay).
   {
     const int nj = robot_.model.num_joints();
     if (static_cast<int>(in.applied_torque_nm.size()) == nj) {
@@ -278,7 +281,6 @@ ControllerStatus Controller::update(const ControllerInput& in, const VelocityCom
   }
   const auto t2 = Clock::now();
   gait_input(command, walk);
-  predict_gait_input();
   gait_.update(gait_in_, config_.period_s, gait_out_);
   const auto t3 = Clock::now();
   task_.com_acc = gait_out_.com_acc;
@@ -316,6 +318,7 @@ ControllerStatus Controller::update(const ControllerInput& in, const VelocityCom
     torque_nm[j] = tau(static_cast<Eigen::Index>(j));
   history_head_ = (history_head_ + 1) % kMaxDelayCycles;
   torque_history_.col(history_head_) = tau;
+  qdd_history_.col(history_head_) = wbc_.joint_acceleration();
   DelayedCycle& h = history_[static_cast<std::size_t>(history_head_)];
   h.contact = contact_;
   h.weight = contact_weight_;

@@ -40,9 +40,10 @@ struct ControllerConfig {
   // Added to the model's CoM height when com_height_from_model (negative: walk and stand with
   // more bent knees than the nominal posture, which leaves the legs reach for longer steps), m.
   double com_height_offset_m = -0.03;
-  // Known delay of the loop (sensor age + actuation), s: the controller predicts the state over it
-  // (CoM, base orientation, swing foot) and gives the estimator the contact schedule and the
-  // observer the torques of that long ago. 0: no prediction. Measured on the robot or in HIL.
+  // Known delay of the loop (sensor age + actuation), s: the controller predicts the whole state
+  // (q, v) over it from the joint accelerations it commanded since (a Smith predictor on the
+  // model), and gives the estimator the contact schedule and the observer the torques of that long
+  // ago. 0: no prediction. Measured on the robot or in HIL.
   double delay_compensation_s = 0.0;
   // Leg odometry anchored at each stance foot's estimated centre of pressure (from the contact
   // estimator) instead of the sole origin.
@@ -107,6 +108,10 @@ class Controller {
   [[nodiscard]] const GaitOutput& gait() const noexcept { return gait_out_; }
   // What the gait generator was given this cycle (estimate, predicted over the known delay).
   [[nodiscard]] const GaitInput& gait_input() const noexcept { return gait_in_; }
+  // The state the whole-body QP and the gait generator acted on this cycle: the estimate,
+  // predicted over delay_compensation_s (equal to estimate() when that is 0).
+  [[nodiscard]] const Eigen::VectorXd& predicted_q() const noexcept { return q_pred_; }
+  [[nodiscard]] const Eigen::VectorXd& predicted_v() const noexcept { return v_pred_; }
   // The gait generator with its parameters as used (z0 from the model when configured so).
   [[nodiscard]] const GaitGenerator& gait_generator() const noexcept { return gait_; }
   [[nodiscard]] const WholeBodyController& wbc() const noexcept { return wbc_; }
@@ -153,11 +158,14 @@ class Controller {
   };
   std::array<DelayedCycle, kMaxDelayCycles> history_{};
   Eigen::MatrixXd torque_history_;  // num_joints x kMaxDelayCycles
+  Eigen::MatrixXd qdd_history_;     // nv x kMaxDelayCycles: the commanded accelerations
+  Eigen::VectorXd q_pred_;          // nq: the estimate predicted over the delay
+  Eigen::VectorXd v_pred_;          // nv
   int history_head_ = 0;            // index of the newest entry
   Eigen::VectorXd applied_torque_;  // num_joints, scratch
   std::array<Eigen::Vector2d, 2> contact_point_{Eigen::Vector2d::Zero(), Eigen::Vector2d::Zero()};
   [[nodiscard]] int delay_cycles() const noexcept;
-  void predict_gait_input() noexcept;
+  void predict_state() noexcept;
   WbcStatus wbc_status_ = WbcStatus::kOk;
   std::vector<double> upper_posture_;
   std::array<bool, 2> contact_{true, true};
