@@ -70,6 +70,15 @@ void validate(const GaitParams& p) {
   require(std::isfinite(p.max_heading_correction_radps) && p.max_heading_correction_radps >= 0.0 &&
               p.max_heading_correction_radps <= 2.0,
           "max_heading_correction_radps", p.max_heading_correction_radps, "in [0, 2] rad/s");
+  require(std::isfinite(p.speed_correction_gain) && p.speed_correction_gain >= 0.0 &&
+              p.speed_correction_gain <= 1.0,
+          "speed_correction_gain", p.speed_correction_gain, "in [0, 1]");
+  require(std::isfinite(p.max_speed_error_mps) && p.max_speed_error_mps >= 0.0 &&
+              p.max_speed_error_mps <= 1.0,
+          "max_speed_error_mps", p.max_speed_error_mps, "in [0, 1] m/s");
+  require(std::isfinite(p.max_speed_correction_mps) && p.max_speed_correction_mps >= 0.0 &&
+              p.max_speed_correction_mps <= 0.5,
+          "max_speed_correction_mps", p.max_speed_correction_mps, "in [0, 0.5] m/s");
   require(std::isfinite(p.swing_freeze_s) && p.swing_freeze_s >= 0.0 &&
               p.swing_freeze_s < p.mpc.step_duration_s,
           "swing_freeze_s", p.swing_freeze_s, "in [0, step_duration_s) s");
@@ -128,6 +137,7 @@ Eigen::Vector3d GaitGenerator::feet_midpoint(const GaitInput& in) const noexcept
 
 void GaitGenerator::reset(const GaitInput& in) noexcept {
   steps_ = 0;
+  walk_time_s_ = 0.0;
   events_ = GaitEvents{};
   ground_normal_ = Eigen::Vector3d::UnitZ();
   ground_tilt_ = Eigen::Quaterniond::Identity();
@@ -154,6 +164,44 @@ void GaitGenerator::enter_standing(const GaitInput& in) noexcept {
   base_q0_ = base_q1_ = yaw_rotation(yaw);
   heading_ref_rad_ = yaw;
   heading_correction_radps_ = 0.0;
+  step_sample_count_ = 0;
+  speed_correction_.setZero();
+}
+
+void GaitGenerator::update_speed_correction(const GaitInput& in) noexcept {
+  // Called at each touchdown while walking, before the next phase starts.
+  StepSample now;
+  now.t_s = walk_time_s_;
+  now.com = in.com_p.head<2>();
+  now.command = {in.command.vx_mps, in.command.vy_mps};
+  now.heading_rad = heading_ref_rad_;
+  if (step_sample_count_ < 3) {
+    step_samples_[static_cast<std::size_t>(step_sample_count_++)] = now;
+  } else {
+    step_samples_[0] = step_samples_[1];
+    step_samples_[1] = step_samples_[2];
+    step_samples_[2] = now;
+  }
+  if (step_sample_count_ < 3 || !(params_.speed_correction_gain > 0.0)) return;
+  const StepSample& a = step_samples_[0];
+  const StepSample& m = step_samples_[1];
+  const double dt = now.t_s - a.t_s;
+  if (!(dt > 1e-3)) return;
+  // A stride whose command changed is a transient, not a steady error.
+  if ((a.command - now.command).cwiseAbs().maxCoeff() > 0.02 ||
+      (m.command - now.command).cwiseAbs().maxCoeff() > 0.02)
+    return;
+  // Mean velocity over the stride in the heading frame of its middle touchdown.
+  const Eigen::Vector2d v_world = (now.com - a.com) / dt;
+  const double cm = std::cos(m.heading_rad);
+  const double sm = std::sin(m.heading_rad);
+  const Eigen::Vector2d v(cm * v_world.x() + sm * v_world.y(), -sm * v_world.x() + cm * v_world.y());
+  const Eigen::Vector2d command = (a.command + m.command + now.command) / 3.0;
+  const double e_max = params_.max_speed_error_mps;
+  const Eigen::Vector2d error = (command - v).cwiseMax(-e_max).cwiseMin(e_max);
+  const double b_max = params_.max_speed_correction_mps;
+  speed_correction_ =
+      (speed_correction_ + params_.speed_correction_gain * error).cwiseMax(-b_max).cwiseMin(b_max);
 }
 
 void GaitGenerator::enter_start_shift(const GaitInput& in) noexcept {
@@ -268,6 +316,7 @@ void GaitGenerator::update(const GaitInput& in, double dt_s, GaitOutput& out) no
         ++steps_;
         if (in.walk) {
           stop_countdown_ = -1;
+          update_speed_correction(in);
         } else if (stop_countdown_ < 0) {
           stop_countdown_ = 0;  // zero-command phases since the stop request
         } else {
@@ -306,7 +355,9 @@ void GaitGenerator::update(const GaitInput& in, double dt_s, GaitOutput& out) no
                              ? std::max(0.0, phase_time_s_ - phase_duration_s_)
                              : 0.0;
   out.events = events_;
+  out.speed_correction = speed_correction_;
   phase_time_s_ += dt_s;
+  walk_time_s_ += dt_s;
 }
 
 void GaitGenerator::double_support_outputs(const GaitInput& in, GaitOutput& out) noexcept {
@@ -347,8 +398,8 @@ void GaitGenerator::single_support_outputs(const GaitInput& in, double dt_s,
   mi.stance_foot_m = in.foot[stance].p.head<2>();
   mi.heading_rad = stance_heading_rad_;
   mi.support = support_;
-  mi.command_vx_mps = stopping ? 0.0 : in.command.vx_mps;
-  mi.command_vy_mps = stopping ? 0.0 : in.command.vy_mps;
+  mi.command_vx_mps = stopping ? 0.0 : in.command.vx_mps + speed_correction_.x();
+  mi.command_vy_mps = stopping ? 0.0 : in.command.vy_mps + speed_correction_.y();
   mi.command_wz_radps = (stopping ? 0.0 : in.command.wz_radps) + heading_correction_radps_;
   const auto t0 = std::chrono::steady_clock::now();
   mi.remaining_s = std::clamp(phase_duration_s_ - phase_time_s_, 1e-6, mpc_.max_remaining_s());

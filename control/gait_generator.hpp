@@ -63,6 +63,16 @@ struct GaitParams {
   // turn the walk). 0: off.
   double heading_gain = 1.0;                 // 1/s
   double max_heading_correction_radps = 0.3;
+  // Speed hold: at each touchdown the mean CoM velocity of the last stride (two steps, so the
+  // lateral sway cancels; heading frame) is compared with the mean command over it, and
+  // speed_correction_gain × that error (each axis at most max_speed_error_mps) is added to a
+  // correction of the velocity the footstep MPC is asked for, at most max_speed_correction_mps
+  // per axis. It removes the steady error of the LIPM against the real robot (COMAN walked 7 %
+  // slow without it). Strides whose command changed by more than 0.02 m/s are not used; the
+  // correction is cleared when the robot stops. 0: off.
+  double speed_correction_gain = 0.3;       // per stride
+  double max_speed_error_mps = 0.05;
+  double max_speed_correction_mps = 0.1;
   // Touchdown detection (GaitInput::touchdown, from the controller's contact estimator): a swing
   // foot that has been unloaded and touches down after touchdown_min_progress of its phase ends
   // the phase there (early touchdown); one that has not touched down when the phase ends keeps
@@ -157,6 +167,7 @@ struct GaitOutput {
   double mpc_time_us = 0.0;            // compute time of this cycle's MPC solve
   double late_touchdown_s = 0.0;       // time the current phase has run past its end (extension)
   GaitEvents events{};
+  Eigen::Vector2d speed_correction = Eigen::Vector2d::Zero();  // speed hold, heading frame, m/s
 };
 
 class GaitGenerator {
@@ -222,6 +233,19 @@ class GaitGenerator {
   double stance_heading_rad_ = 0.0;   // θ[0] of the current phase
   double heading_ref_rad_ = 0.0;      // integrated yaw-rate command (heading hold)
   double heading_correction_radps_ = 0.0;  // added to the commanded yaw rate this phase
+  // Speed hold: the last three touchdowns (time, CoM xy, command in the heading frame), newest
+  // last; the correction added to the commanded velocity (heading frame).
+  struct StepSample {
+    double t_s = 0.0;
+    Eigen::Vector2d com = Eigen::Vector2d::Zero();
+    Eigen::Vector2d command = Eigen::Vector2d::Zero();
+    double heading_rad = 0.0;
+  };
+  std::array<StepSample, 3> step_samples_{};
+  int step_sample_count_ = 0;
+  Eigen::Vector2d speed_correction_ = Eigen::Vector2d::Zero();
+  double walk_time_s_ = 0.0;  // since reset()
+  void update_speed_correction(const GaitInput& in) noexcept;
   double com_height_ground_z_ = 0.0;  // ground height the CoM height z0 refers to
   FootstepPlan plan_{};
   // Touchdown and timing state of the current single-support phase.

@@ -113,6 +113,15 @@ std::vector<ParamSpec> build_specs() {
   add<double>(v, "gait.max_heading_correction_radps", "rad/s", 0.0, 2.0,
               "heading hold: largest yaw-rate correction",
               [](Cfg& c) -> double& { return c.gait.max_heading_correction_radps; });
+  add<double>(v, "gait.speed_correction_gain", "-", 0.0, 1.0,
+              "speed hold: fraction of the last stride's speed error added to the velocity asked of the MPC",
+              [](Cfg& c) -> double& { return c.gait.speed_correction_gain; });
+  add<double>(v, "gait.max_speed_error_mps", "m/s", 0.0, 1.0,
+              "speed hold: a stride's speed error is clamped to this per axis",
+              [](Cfg& c) -> double& { return c.gait.max_speed_error_mps; });
+  add<double>(v, "gait.max_speed_correction_mps", "m/s", 0.0, 0.5,
+              "speed hold: largest correction per axis",
+              [](Cfg& c) -> double& { return c.gait.max_speed_correction_mps; });
   add<bool>(v, "gait.touchdown_detection", "-", 0, 1,
             "end a swing at the detected touchdown (early) or keep descending until it (late); false: fixed timing",
             [](Cfg& c) -> bool& { return c.gait.touchdown_detection; });
