@@ -1,7 +1,8 @@
 // Issue 6 (and the robustness scenarios of paper section V): closed-loop scenario files of
 // config/scenarios/ run through daemon::run_scenario, as coman-scenario runs them, with the one
 // default controller configuration. Each asserts no fall, no failed controller cycle and the mean
-// velocity over the steady part (the report's second half) within 20 % of the command.
+// velocity over the steady part (the report's second half) within 5 % of the command (issue 12),
+// with less than 0.02 m/s of drift along the axis not commanded.
 #include <gtest/gtest.h>
 
 #include <cmath>
@@ -23,6 +24,7 @@ struct WalkCase {
   const char* file;
   double vx;  // command over the steady part (second half of the run), m/s
   double wz;  // rad/s
+  double vy = 0.0;  // m/s
 };
 
 void PrintTo(const WalkCase& c, std::ostream* os) { *os << c.file; }
@@ -36,6 +38,7 @@ TEST_P(WalkingScenario, DoesNotFallAndTracksTheCommandedSpeed) {
   for (double t = 0.5 * s.duration_s; t < s.duration_s; t += 0.5) {
     const sim::VelocityCommand cmd = sim::command_at(s.command, t);
     ASSERT_DOUBLE_EQ(cmd.vx_m_s, c.vx) << "t " << t;
+    ASSERT_DOUBLE_EQ(cmd.vy_m_s, c.vy) << "t " << t;
     ASSERT_DOUBLE_EQ(cmd.wz_rad_s, c.wz) << "t " << t;
   }
   const daemon::ScenarioReport r = daemon::run_scenario(s, control::ControllerConfig{});
@@ -51,14 +54,13 @@ TEST_P(WalkingScenario, DoesNotFallAndTracksTheCommandedSpeed) {
   EXPECT_FALSE(r.left_standing_walking) << r.supervisor_state;
   EXPECT_TRUE(r.damping_episodes.empty()) << r.damping_episodes.front().cause;
   EXPECT_LT(r.max_tilt_deg, 10.0);
-  // Within 20 % of the command; when turning, vx is the heading-frame speed along the arc.
-  EXPECT_NEAR(r.mean_vx_mps, c.vx, 0.2 * std::abs(c.vx));
+  // Within 5 % of the command; when turning, vx is the heading-frame speed along the arc.
+  const double speed = std::hypot(c.vx, c.vy);
+  EXPECT_NEAR(r.mean_vx_mps, c.vx, c.vx != 0.0 ? 0.05 * speed : 0.02);
+  EXPECT_NEAR(r.mean_vy_mps, c.vy, c.vy != 0.0 ? 0.05 * speed : 0.02);
   if (c.wz != 0.0) {
-    EXPECT_NEAR(r.mean_wz_radps, c.wz, 0.2 * std::abs(c.wz));
+    EXPECT_NEAR(r.mean_wz_radps, c.wz, 0.05 * std::abs(c.wz));
   } else {
-    // Straight: no sideways drift, no turning. (While turning the base heading leads the CoM
-    // path, so the heading-frame vy is not zero; docs/walking.md.)
-    EXPECT_NEAR(r.mean_vy_mps, 0.0, 0.2 * std::max(std::abs(c.vx), 0.1));
     EXPECT_NEAR(r.mean_wz_radps, 0.0, 0.03);
   }
   EXPECT_GT(r.steps, static_cast<int>(1.5 * s.duration_s));  // it walked the whole time
@@ -70,6 +72,19 @@ INSTANTIATE_TEST_SUITE_P(
                       WalkCase{"walk_back_0p2_30s.yaml", -0.2, 0.0},
                       WalkCase{"walk_turn_0p2_30s.yaml", 0.2, 0.3},
                       WalkCase{"walk_push_lateral.yaml", 0.2, 0.0}),
+    [](const ::testing::TestParamInfo<WalkCase>& p) {
+      std::string n = p.param.file;
+      return n.substr(0, n.find('.'));
+    });
+
+// Issue 12: the speed range, sideways and fast turning.
+INSTANTIATE_TEST_SUITE_P(
+    SpeedRange, WalkingScenario,
+    ::testing::Values(WalkCase{"walk_0p5_30s.yaml", 0.5, 0.0}, WalkCase{"walk_0p6_30s.yaml", 0.6, 0.0},
+                      WalkCase{"walk_back_0p3_30s.yaml", -0.3, 0.0},
+                      WalkCase{"walk_left_0p15_30s.yaml", 0.0, 0.0, 0.15},
+                      WalkCase{"walk_right_0p15_30s.yaml", 0.0, 0.0, -0.15},
+                      WalkCase{"walk_turn_0p3_0p5_30s.yaml", 0.3, 0.5}),
     [](const ::testing::TestParamInfo<WalkCase>& p) {
       std::string n = p.param.file;
       return n.substr(0, n.find('.'));
