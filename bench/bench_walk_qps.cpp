@@ -3,7 +3,9 @@
 // consecutive control cycles: cold (fresh factorisation, no warm start), warm (active set of the
 // previous problem) and warm with the factorisation reused when H is bit-identical to the previous
 // one. Counters: p50_us / p99_us per solve, iterations (active-set changes), warm_adds, failures
-// (non-optimal solves) and obj_err (largest relative objective difference to the cold solve).
+// (non-optimal solves), obj_err and x_err (largest relative objective and solution differences to
+// the cold solve), prev_factor (share of solves ended on the previous factorisation, see
+// QpInfo::previous_factor_used) and refine_steps (refinement steps per solve).
 #include <benchmark/benchmark.h>
 
 #include <algorithm>
@@ -25,6 +27,7 @@ using namespace comand::control::qp;
 struct Recorded {
   std::vector<DenseQp> problems;
   std::vector<double> objective;    // cold reference
+  std::vector<Eigen::VectorXd> x;   // cold reference solution
   std::vector<char> same_hessian;   // H bit-identical to the previous problem's
   QpDimensions max{};
 };
@@ -51,6 +54,7 @@ Recorded& recorded() {
       const QpProblem& p = out.problems[k].problem;
       (void)solver.solve(p, {});
       out.objective.push_back(solver.info().objective);
+      out.x.emplace_back(solver.x());
       bool same = k > 0 && out.problems[k - 1].problem.dims() == p.dims();
       if (same) same = out.problems[k - 1].problem.H() == p.H();
       out.same_hessian.push_back(same ? 1 : 0);
@@ -77,18 +81,25 @@ void replay(benchmark::State& state, Mode mode) {
   double warm_adds = 0.0;
   double failures = 0.0;
   double obj_err = 0.0;
+  double x_err = 0.0;
+  double previous_factor = 0.0;
+  double refinement = 0.0;
   for (auto _ : state) {
     const QpProblem& p = r.problems[k].problem;
     QpSettings s;
     s.warm_start = mode != Mode::kCold;
     s.hessian_unchanged = mode == Mode::kWarmReuse && r.same_hessian[k] != 0;
-    if (!s.hessian_unchanged) solver.invalidate_factorization();
+    if (mode == Mode::kCold) solver.invalidate_factorization();
     QpStatus st{};
     lat.time([&] { st = solver.solve(p, s); });
     benchmark::DoNotOptimize(st);
     failures += st != QpStatus::kOptimal;
     iterations += solver.info().iterations;
     warm_adds += solver.info().warm_start_adds;
+    previous_factor += solver.info().previous_factor_used;
+    refinement += solver.info().refinement_steps;
+    x_err = std::max(x_err, (solver.x() - r.x[k]).lpNorm<Eigen::Infinity>() /
+                                (1.0 + r.x[k].lpNorm<Eigen::Infinity>()));
     const double ref = r.objective[k];
     obj_err = std::max(obj_err, std::abs(solver.info().objective - ref) / (1.0 + std::abs(ref)));
     k = (k + 1) % r.problems.size();
@@ -98,6 +109,9 @@ void replay(benchmark::State& state, Mode mode) {
   state.counters["warm_adds"] = warm_adds / runs;
   state.counters["failures"] = failures;
   state.counters["obj_err"] = obj_err;
+  state.counters["x_err"] = x_err;
+  state.counters["prev_factor"] = previous_factor / runs;
+  state.counters["refine_steps"] = refinement / runs;
   state.counters["problems"] = static_cast<double>(r.problems.size());
   lat.report(state);
 }

@@ -38,6 +38,9 @@ void rotate_columns(Eigen::MatrixXd& J, int n, int a, int b, double c, double s)
   }
 }
 
+// Relative KKT residual on the working set at which the warm refinement counts as converged.
+constexpr double kRefinementTol = 1e-13;
+
 #ifdef EIGEN_RUNTIME_NO_MALLOC
 // With COMAND_EIGEN_NO_MALLOC, Eigen asserts if anything inside solve() allocates.
 class NoMallocScope {
@@ -85,6 +88,7 @@ QpSolver::QpSolver(QpDimensions max) : max_(max), dims_{} {
   J_.setZero(n, n);
   R_.setZero(n, n);
   B_.setZero(n, n);
+  Nt_.setZero(n, n);
   x_.setZero(n);
   y_.setZero(max.n_eq);
   z_.setZero(max.n_ineq);
@@ -99,6 +103,12 @@ QpSolver::QpSolver(QpDimensions max) : max_(max), dims_{} {
   cx_.setZero(m);
   row_norm_.setZero(max.n_ineq);
   rhs_cache_.setZero(n);
+  res_s_.setZero(n);
+  res_p_.setZero(n);
+  dx_.setZero(n);
+  du_.setZero(n);
+  jg_.setZero(n);
+  v_.setZero(n);
   active_.resize(static_cast<std::size_t>(n));
   final_active_.resize(static_cast<std::size_t>(n));
   prox_active_.resize(static_cast<std::size_t>(n));
@@ -111,6 +121,7 @@ bool QpSolver::set_warm_start(std::span<const ActiveConstraint> set) noexcept {
   if (set.size() > final_active_.size()) return false;
   std::copy(set.begin(), set.end(), final_active_.begin());
   final_count_ = static_cast<int>(set.size());
+  ref_valid_ = false;  // the factorisation is not the one of this set
   return true;
 }
 
@@ -159,6 +170,20 @@ QpSolver::Factor QpSolver::cholesky(const QpProblem& p, double shift) noexcept {
     for (int i = j + 1; i < n; ++i) U_(i, j) = 0.0;
   }
   return Factor::kPositiveDefinite;
+}
+
+bool QpSolver::definite(const QpProblem& p) noexcept {
+  // The same test as cholesky(p, 0) (every pivot > pd_tol·max H_ii), with Eigen's blocked
+  // in-place factorisation (faster; U_ then holds the factor in its upper triangle only).
+  const int n = dims_.n;
+  if (n == 0) return true;
+  const auto H = p.H();
+  auto U = U_.topLeftCorner(n, n);
+  U.triangularView<Eigen::Upper>() = H.triangularView<Eigen::Upper>();
+  const double max_diag = H.diagonal().cwiseAbs().maxCoeff();
+  const Eigen::LLT<Eigen::Ref<Eigen::MatrixXd>, Eigen::Upper> llt(U);
+  if (llt.info() != Eigen::Success) return false;
+  return U.diagonal().cwiseAbs2().minCoeff() > factor_pd_tol_ * max_diag;
 }
 
 void QpSolver::invert_factor() noexcept {
@@ -482,6 +507,130 @@ bool QpSolver::solve_working_set(const QpProblem& p, const QpSettings& s) noexce
   return !find_violated(p, s.feasibility_tol, violated);
 }
 
+void QpSolver::solve_factored(Eigen::Ref<const Eigen::VectorXd> gv,
+                              Eigen::Ref<const Eigen::VectorXd> bv, Eigen::Ref<Eigen::VectorXd> xo,
+                              Eigen::Ref<Eigen::VectorXd> uo) noexcept {
+  // The formula of recompute_primal_dual() for any right-hand side (gv, bv).
+  const int n = dims_.n;
+  const int q = q_;
+  const auto J = J_.topLeftCorner(n, n);
+  auto jg = jg_.head(n);
+  jg.noalias() = J.transpose() * gv;
+  auto v = v_.head(q);
+  v = bv;
+  const auto R = R_.topLeftCorner(q, q).triangularView<Eigen::Upper>();
+  R.transpose().solveInPlace(v);
+  auto d = d_.head(n);
+  d.head(q) = v;
+  d.tail(n - q) = -jg.tail(n - q);
+  xo.noalias() = J * d;
+  uo = v + jg.head(q);
+  R.solveInPlace(uo);
+}
+
+bool QpSolver::solve_on_previous_factor(const QpProblem& p, const QpSettings& s) noexcept {
+  // The previous solve left J, R with Jᵀ H_f J = I and Jᵀ N_f = [R; 0] for its H_f and active
+  // normals N_f. The KKT system of the new problem on the same working set,
+  //   H x + g = N u,  Nᵀ x = b_W,
+  // is solved by iterative refinement with that factorisation as the solver of a nearby system:
+  // (x, u) ← (x, u) + S(H x + g − N u, b_W − Nᵀ x), S the exact solve with H_f, N_f. It converges
+  // when the data changed little since the factorisation; it is accepted only if the residual
+  // reaches the rounding level within the step limit and the result is optimal.
+  const int n = dims_.n;
+  const int q = ref_q_;
+  q_ = q;
+  auto b_w = rhs_cache_.head(q);
+  auto N = Nt_.topLeftCorner(q, n);
+  for (int k = 0; k < q; ++k) {
+    const ActiveConstraint c = active_[static_cast<std::size_t>(k)];
+    const double r = rhs(p, c);
+    if (!std::isfinite(r)) return false;  // that side is no longer a constraint
+    b_w(k) = r;
+    auto row = N.row(k);
+    switch (c.kind) {
+      case ActiveKind::kEquality: row = p.A().row(c.index); break;
+      case ActiveKind::kLower: row = p.C().row(c.index); break;
+      case ActiveKind::kUpper: row = -p.C().row(c.index); break;
+      case ActiveKind::kBoundLower:
+        row.setZero();
+        row(c.index) = 1.0;
+        break;
+      case ActiveKind::kBoundUpper:
+        row.setZero();
+        row(c.index) = -1.0;
+        break;
+    }
+  }
+  auto x = x_.head(n);
+  auto u = u_.head(q);
+  auto rs = res_s_.head(n);
+  auto rp = res_p_.head(q);
+  auto dx = dx_.head(n);
+  auto du = du_.head(q);
+  const auto g = p.g();
+  const auto H = p.H();
+  solve_factored(g, b_w, x, u);
+  const double g_norm = n > 0 ? g.lpNorm<Eigen::Infinity>() : 0.0;
+  const double b_norm = q > 0 ? b_w.lpNorm<Eigen::Infinity>() : 0.0;
+  double previous = kInf;
+  bool converged = false;
+  for (int step = 0;; ++step) {
+    rs.noalias() = H * x;
+    const double hx_norm = n > 0 ? rs.lpNorm<Eigen::Infinity>() : 0.0;
+    rs += g;
+    rs.noalias() -= N.transpose() * u;
+    rp = b_w;
+    rp.noalias() -= N * x;
+    const double e_s = n > 0 ? rs.lpNorm<Eigen::Infinity>() / (1.0 + g_norm + hx_norm) : 0.0;
+    const double e_p = q > 0 ? rp.lpNorm<Eigen::Infinity>() / (1.0 + b_norm) : 0.0;
+    const double e = std::max(e_s, e_p);
+    if (!std::isfinite(e)) return false;
+    if (e <= kRefinementTol) {
+      converged = true;
+      info_.refinement_steps = step;
+      break;
+    }
+    // Too far from the factored problem: refactor instead. The error contracts by about the same
+    // factor every step, so after the first step the number of steps to the tolerance is known:
+    // stop as soon as it exceeds the limit (no steps wasted before the refactorisation).
+    if (step >= s.warm_refinement_steps) break;
+    if (step > 0) {
+      const double ratio = e / previous;
+      if (!(ratio < 0.5)) break;
+      if (step + std::log(kRefinementTol / e) / std::log(ratio) > s.warm_refinement_steps + 0.5) break;
+    }
+    previous = e;
+    solve_factored(rs, rp, dx, du);
+    x += dx;
+    u += du;
+  }
+  if (!converged) return false;
+  // Optimality on the new problem: inequality multipliers ≥ 0 (to rounding), nothing violated,
+  // dependent equality rows still consistent.
+  const double u_tol = kRefinementTol * (1.0 + g_norm);
+  for (int k = n_eq_active_; k < q; ++k) {
+    if (!(u(k) >= -u_tol)) return false;
+  }
+  for (int k = n_eq_active_; k < q; ++k) {
+    const ActiveConstraint c = active_[static_cast<std::size_t>(k)];
+    if (c.kind == ActiveKind::kBoundLower) x(c.index) = p.x_lower()(c.index);
+    if (c.kind == ActiveKind::kBoundUpper) x(c.index) = p.x_upper()(c.index);
+  }
+  ActiveConstraint violated{};
+  if (find_violated(p, s.feasibility_tol, violated)) return false;
+  int redundant = 0;
+  for (int i = 0; i < dims_.n_eq; ++i) {
+    if (eq_redundant_[static_cast<std::size_t>(i)] == 0) continue;
+    ++redundant;
+    if (std::abs(slack(p, {ActiveKind::kEquality, i})) >
+        s.feasibility_tol * (1.0 + std::abs(p.b()(i)))) {
+      return false;
+    }
+  }
+  info_.redundant_equalities = redundant;
+  return true;
+}
+
 QpStatus QpSolver::run_dual(const QpProblem& p, const QpSettings& s, bool warm,
                             Eigen::Ref<const Eigen::VectorXd> g) noexcept {
   const int n = dims_.n;
@@ -711,6 +860,12 @@ QpStatus QpSolver::solve(const QpProblem& p, const QpSettings& s) noexcept {
   info_ = QpInfo{};
   info_.objective = std::numeric_limits<double>::quiet_NaN();  // until a solve ends optimal
   iterations_ = 0;
+  // The previous solve's factorisation and working set, for a warm start on them.
+  const bool use_previous = ref_valid_ && s.warm_start && s.warm_refinement_steps > 0 &&
+                            p.dims() == ref_dims_;
+  const bool h_was_definite = h_definite_n_ == p.dims().n;
+  ref_valid_ = false;
+  h_definite_n_ = -1;
   const QpStatus input = check_input(p);
   if (input != QpStatus::kOptimal) {
     info_.status = input;
@@ -738,6 +893,38 @@ QpStatus QpSolver::solve(const QpProblem& p, const QpSettings& s) noexcept {
     }
   }
 
+  // Warm start on the previous working set with the previous factorisation (no update): H must
+  // be positive definite (known when unchanged, else one Cholesky factorisation as the test).
+  bool h_factored = false;  // U_ holds the Cholesky factor of this H (pd_tol of s)
+  if (use_previous) {
+    bool definite = s.hessian_unchanged && h_was_definite;
+    if (!definite) {
+      factor_pd_tol_ = s.pd_tol;
+      definite = this->definite(p);
+      h_factored = definite;
+    }
+    if (definite && solve_on_previous_factor(p, s)) {
+      // J0 = U⁻¹ belongs to an older H when this one was factored (not inverted).
+      if (h_factored) factor_n_ = -1;
+      info_.factorization_reused = !h_factored;
+      info_.previous_factor_used = true;
+      info_.rho = 0.0;
+      info_.regularized = false;
+      info_.iterations = 0;
+      finish(p);
+      info_.status = QpStatus::kOptimal;
+      ref_valid_ = true;
+      h_definite_n_ = n;
+      last_solution_n_ = n;
+      x_prev_.head(n) = x_.head(n);
+      return QpStatus::kOptimal;
+    }
+    // Not optimal on the previous working set: the full warm-started solve below.
+    info_.redundant_equalities = 0;
+    q_ = 0;
+    x_.head(n).setZero();
+  }
+
   // Factorisation (reused when the caller says H is unchanged).
   if (s.hessian_unchanged && factor_n_ == n) {
     info_.factorization_reused = true;
@@ -745,7 +932,7 @@ QpStatus QpSolver::solve(const QpProblem& p, const QpSettings& s) noexcept {
     factor_pd_tol_ = s.pd_tol;
     factor_n_ = -1;
     double rho = 0.0;
-    Factor f = cholesky(p, 0.0);
+    Factor f = h_factored ? Factor::kPositiveDefinite : cholesky(p, 0.0);
     if (f == Factor::kSingular) {
       double max_diag = 1.0;
       for (int i = 0; i < n; ++i) max_diag = std::max(max_diag, std::abs(p.H()(i, i)));
@@ -772,6 +959,7 @@ QpStatus QpSolver::solve(const QpProblem& p, const QpSettings& s) noexcept {
   }
   info_.rho = factor_rho_;
   info_.regularized = factor_rho_ > 0.0;
+  if (factor_rho_ == 0.0) h_definite_n_ = n;
 
   QpStatus status = QpStatus::kOptimal;
   if (factor_rho_ == 0.0) {
@@ -820,6 +1008,12 @@ QpStatus QpSolver::solve(const QpProblem& p, const QpSettings& s) noexcept {
   if (status == QpStatus::kOptimal) {
     last_solution_n_ = n;
     x_prev_.head(n) = x_.head(n);
+    if (factor_rho_ == 0.0) {
+      // J_, R_ and the working set stay for the next warm start (solve_on_previous_factor).
+      ref_valid_ = true;
+      ref_dims_ = dims_;
+      ref_q_ = q_;
+    }
   } else {
     last_solution_n_ = -1;
   }

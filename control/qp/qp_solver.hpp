@@ -56,6 +56,12 @@ struct QpSettings {
   int max_proximal_iterations = 200;
   // Start from the active set of the previous solve (or of set_warm_start()).
   bool warm_start = false;
+  // Warm start on the previous solve's own working set (definite H, same sizes): first try to
+  // solve the new problem on that working set with the previous solve's factorisation and at most
+  // this many steps of iterative refinement (each O(n²)); accepted only if it converges and passes
+  // the optimality test, else the solver refactors and runs the warm-started dual active-set
+  // method (docs/qp.md, "Warm start with the previous factorisation"). 0 disables.
+  int warm_refinement_steps = 6;
   // H is bit-identical to the previous solve with the same n: reuse its factorisation.
   bool hessian_unchanged = false;
 };
@@ -90,7 +96,11 @@ struct QpInfo {
   int active_count = 0;         // active constraints at the end (equalities included)
   int redundant_equalities = 0; // consistent dependent equality rows dropped
   bool regularized = false;     // H was singular: proximal iterations on H + ρI
-  bool factorization_reused = false;
+  bool factorization_reused = false;  // the Cholesky factorisation of H was skipped
+  // Solved on the previous working set with the previous solve's factorisation (warm start; no
+  // factorisation update), with refinement_steps steps of iterative refinement.
+  bool previous_factor_used = false;
+  int refinement_steps = 0;
   double rho = 0.0;
   double objective = 0.0;       // ½ xᵀHx + gᵀx of the original problem when optimal, else NaN
   KktResiduals kkt;
@@ -117,15 +127,23 @@ class QpSolver {
   // Replaces the warm-start set (e.g. saved per support phase). Entries out of range for the next
   // problem are ignored then. Returns false if more than n_max entries. Real-time safe.
   [[nodiscard]] bool set_warm_start(std::span<const ActiveConstraint> set) noexcept;
-  void clear_warm_start() noexcept { final_count_ = 0; }
+  void clear_warm_start() noexcept {
+    final_count_ = 0;
+    ref_valid_ = false;
+  }
   // Forces a refactorisation at the next solve.
-  void invalidate_factorization() noexcept { factor_n_ = -1; }
+  void invalidate_factorization() noexcept {
+    factor_n_ = -1;
+    ref_valid_ = false;
+  }
 
  private:
   enum class Factor : std::uint8_t { kPositiveDefinite, kSingular, kIndefinite };
 
   [[nodiscard]] QpStatus check_input(const QpProblem& p) const noexcept;
   [[nodiscard]] Factor cholesky(const QpProblem& p, double shift) noexcept;
+  // H positive definite by the pivot test of cholesky(p, 0); leaves the factor in U_'s upper part.
+  [[nodiscard]] bool definite(const QpProblem& p) noexcept;
   void invert_factor() noexcept;
   [[nodiscard]] QpStatus run_dual(const QpProblem& p, const QpSettings& s, bool warm,
                                   Eigen::Ref<const Eigen::VectorXd> g) noexcept;
@@ -145,6 +163,12 @@ class QpSolver {
   // (reduced Hessian J2ᵀHJ2 = I − ρJ2ᵀJ2); true if it is a KKT point of the whole problem.
   [[nodiscard]] bool solve_working_set(const QpProblem& p, const QpSettings& s) noexcept;
   [[nodiscard]] bool same_working_set() const noexcept;
+  // Warm start on the previous working set with the previous factorisation (J_, R_ kept from the
+  // last solve) and iterative refinement; true if the result is optimal for `p`.
+  [[nodiscard]] bool solve_on_previous_factor(const QpProblem& p, const QpSettings& s) noexcept;
+  // (x, u) with H_f x + gv = N_f u, N_fᵀ x = bv for the factored H_f, N_f (J_, R_, q_ columns).
+  void solve_factored(Eigen::Ref<const Eigen::VectorXd> gv, Eigen::Ref<const Eigen::VectorXd> bv,
+                      Eigen::Ref<Eigen::VectorXd> xo, Eigen::Ref<Eigen::VectorXd> uo) noexcept;
   void finish(const QpProblem& p) noexcept;
 
   QpDimensions max_;
@@ -158,12 +182,15 @@ class QpSolver {
   Eigen::MatrixXd J_;
   Eigen::MatrixXd R_;
   Eigen::MatrixXd B_;  // reduced Hessian of the working-set solve (semidefinite H)
+  // Active constraint normals of the current problem as rows (warm start on the previous factor).
+  Eigen::Matrix<double, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor> Nt_;
   int factor_n_ = -1;
   double factor_rho_ = 0.0;
   double factor_pd_tol_ = 1e-12;
 
   Eigen::VectorXd x_, y_, z_, w_;
   Eigen::VectorXd d_, zdir_, r_, u_, work_, g_eff_, x_prev_, cx_, row_norm_, rhs_cache_;
+  Eigen::VectorXd res_s_, res_p_, dx_, du_, jg_, v_;
   std::vector<ActiveConstraint> active_;        // size n_max; first q_ entries used
   std::vector<ActiveConstraint> final_active_;  // warm-start set
   std::vector<ActiveConstraint> prox_active_;   // working set of the previous proximal step
@@ -176,6 +203,12 @@ class QpSolver {
   int iterations_ = 0;
   int last_solution_n_ = -1;
   int prox_count_ = -1;
+  // J_, R_, active_[0, ref_q_), n_eq_active_, eq_redundant_ and the states are the factorisation
+  // and working set of the last solve (optimal, definite H, sizes ref_dims_).
+  bool ref_valid_ = false;
+  QpDimensions ref_dims_{};
+  int ref_q_ = 0;
+  int h_definite_n_ = -1;  // the last solve's H (size n) was positive definite
 };
 
 }  // namespace comand::control::qp

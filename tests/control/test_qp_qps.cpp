@@ -2,6 +2,7 @@
 // (tests/data/qp, sources in each file), every section and bound rule, and malformed input.
 #include <gtest/gtest.h>
 
+#include <algorithm>
 #include <cmath>
 #include <cstdio>
 #include <filesystem>
@@ -9,6 +10,7 @@
 #include <random>
 #include <sstream>
 #include <string>
+#include <vector>
 
 #include "control/qp/qp_solver.hpp"
 #include "control/qp/qps_reader.hpp"
@@ -434,6 +436,53 @@ TEST(Qps, RecordedWalkingQpsReachTheControllersObjective) {
   EXPECT_GE(files, 4);
   EXPECT_GE(single_support, 1);
   EXPECT_LT(single_support, files);
+}
+
+// The recorded walking QPs in recording order, like consecutive control cycles: the warm solve
+// (previous working set and factorisation) reaches the cold optimum; between problems of the same
+// size it ends on the previous factorisation (issue 17: warm start that pays).
+TEST(Qps, RecordedWalkingQpsWarmStartedInOrderMatchCold) {
+  const std::filesystem::path dir = data("walk");
+  std::vector<std::filesystem::path> files;
+  for (const auto& e : std::filesystem::directory_iterator(dir)) {
+    if (e.path().extension() == ".qps") files.push_back(e.path());
+  }
+  std::sort(files.begin(), files.end());
+  ASSERT_GE(files.size(), 4U);
+  std::vector<DenseQp> problems;
+  QpDimensions max{};
+  for (const auto& f : files) {
+    problems.push_back(to_dense_qp(read_qps(f)));
+    const QpDimensions d = problems.back().problem.dims();
+    max = {std::max(max.n, d.n), std::max(max.n_eq, d.n_eq), std::max(max.n_ineq, d.n_ineq)};
+  }
+  QpSolver warm(max);
+  QpSettings settings;
+  settings.warm_start = true;
+  int same_size = 0;
+  int on_previous = 0;
+  for (std::size_t k = 0; k < problems.size(); ++k) {
+    SCOPED_TRACE(files[k].string());
+    const QpProblem& p = problems[k].problem;
+    QpSolver cold(p.dims());
+    ASSERT_EQ(cold.solve(p, {}), QpStatus::kOptimal);
+    ASSERT_EQ(warm.solve(p, settings), QpStatus::kOptimal);
+    const double obj = cold.info().objective;
+    EXPECT_NEAR(warm.info().objective, obj, 1e-12 * (1.0 + std::abs(obj)));
+    EXPECT_LE((warm.x() - cold.x()).lpNorm<Eigen::Infinity>(),
+              1e-10 * (1.0 + cold.x().lpNorm<Eigen::Infinity>()));
+    EXPECT_LE((warm.y() - cold.y()).lpNorm<Eigen::Infinity>(),
+              1e-8 * (1.0 + cold.y().lpNorm<Eigen::Infinity>()));
+    EXPECT_LE(warm.info().kkt.max(), 1e-8);
+    if (k > 0 && problems[k - 1].problem.dims() == p.dims()) {
+      ++same_size;
+      on_previous += warm.info().previous_factor_used;
+    } else {
+      EXPECT_FALSE(warm.info().previous_factor_used);
+    }
+  }
+  EXPECT_GE(same_size, 4);
+  EXPECT_GE(on_previous, same_size * 3 / 4);
 }
 
 }  // namespace

@@ -471,7 +471,9 @@ TEST(QpSolver, WarmStartGivesSameSolutionInFewerIterations) {
     ASSERT_EQ(cold.solve(p, {}), QpStatus::kOptimal);
     ASSERT_EQ(warm.solve(p, warm_settings), QpStatus::kOptimal);
     EXPECT_LE((cold.x() - warm.x()).lpNorm<Eigen::Infinity>(), 1e-9);
-    EXPECT_GT(warm.info().warm_start_adds, 0);
+    // The warm set was used: re-added to a fresh factorisation, or (same working set) solved on
+    // the previous solve's factorisation.
+    EXPECT_TRUE(warm.info().warm_start_adds > 0 || warm.info().previous_factor_used);
     expect_kkt(p, warm);
     cold_iterations += cold.info().iterations;
     warm_iterations += warm.info().iterations;
@@ -501,6 +503,181 @@ TEST(QpSolver, WarmStartFromWrongActiveSetStillOptimal) {
   ASSERT_EQ(ref.solve(p, {}), QpStatus::kOptimal);
   EXPECT_LE((s.x() - ref.x()).lpNorm<Eigen::Infinity>(), 1e-9);
   expect_kkt(p, s);
+}
+
+// Warm start on the previous solve's factorisation (issue 17): consecutive control cycles change
+// every matrix a little; the warm solve must give the cold optimum, on the previous factorisation.
+TEST(QpSolver, WarmStartOnNearbyProblemsUsesThePreviousFactorAndMatchesCold) {
+  std::mt19937 rng(2024);
+  std::normal_distribution<double> normal(0.0, 1.0);
+  QpProblem p({40, 12, 40});
+  QpSolver warm({40, 12, 40});
+  QpSolver cold({40, 12, 40});
+  QpSettings settings;
+  settings.warm_start = true;
+  int on_previous = 0;
+  int cycles = 0;
+  for (int trial = 0; trial < 4; ++trial) {
+    random_problem(rng, 40, 12, 40, p);
+    ASSERT_EQ(warm.solve(p, settings), QpStatus::kOptimal);
+    for (int cycle = 0; cycle < 10; ++cycle) {
+      // Relative changes of 1e-5 in H (kept symmetric), g, A, b, C and the row bounds.
+      Eigen::MatrixXd dh(40, 40);
+      for (int j = 0; j < 40; ++j) {
+        for (int i = 0; i < 40; ++i) dh(i, j) = 1e-5 * normal(rng);
+      }
+      p.H() += 0.5 * (dh + dh.transpose()) / 40.0;
+      for (int i = 0; i < 40; ++i) p.g()(i) += 1e-5 * normal(rng);
+      for (int r = 0; r < 12; ++r) {
+        for (int j = 0; j < 40; ++j) p.A()(r, j) *= 1.0 + 1e-5 * normal(rng);
+        p.b()(r) += 1e-5 * normal(rng);
+      }
+      for (int r = 0; r < 40; ++r) {
+        for (int j = 0; j < 40; ++j) p.C()(r, j) *= 1.0 + 1e-5 * normal(rng);
+        const double shift = 1e-5 * normal(rng);
+        p.l()(r) += shift;
+        p.u()(r) += shift;
+      }
+      ASSERT_EQ(cold.solve(p, {}), QpStatus::kOptimal);
+      ASSERT_EQ(warm.solve(p, settings), QpStatus::kOptimal);
+      EXPECT_LE((warm.x() - cold.x()).lpNorm<Eigen::Infinity>(),
+                1e-10 * (1.0 + cold.x().lpNorm<Eigen::Infinity>()));
+      EXPECT_NEAR(warm.info().objective, cold.info().objective,
+                  1e-11 * (1.0 + std::abs(cold.info().objective)));
+      EXPECT_LE((warm.z() - cold.z()).lpNorm<Eigen::Infinity>(),
+                1e-8 * (1.0 + cold.z().lpNorm<Eigen::Infinity>()));
+      expect_kkt(p, warm);
+      on_previous += warm.info().previous_factor_used;
+      if (warm.info().previous_factor_used) {
+        EXPECT_EQ(warm.info().iterations, 0);
+        EXPECT_LE(warm.info().refinement_steps, settings.warm_refinement_steps);
+      }
+      ++cycles;
+    }
+  }
+  std::cout << "[ info     ] solved on the previous factorisation: " << on_previous << " of "
+            << cycles << "\n";
+  EXPECT_GE(on_previous, cycles * 3 / 4);
+  // Disabled by the setting: the full warm-started solve, same optimum.
+  settings.warm_refinement_steps = 0;
+  p.g()(0) += 1e-6;
+  ASSERT_EQ(warm.solve(p, settings), QpStatus::kOptimal);
+  EXPECT_FALSE(warm.info().previous_factor_used);
+  ASSERT_EQ(cold.solve(p, {}), QpStatus::kOptimal);
+  EXPECT_LE((warm.x() - cold.x()).lpNorm<Eigen::Infinity>(), 1e-10 * (1.0 + cold.x().lpNorm<Eigen::Infinity>()));
+}
+
+// min ½‖x − t‖² s.t. x0 + x1 + x2 = 1, C: x0 ≤ 0.6, bound x1 ≥ 0: the working set of one cycle is
+// wrong for the next (an active row and bound become inactive, then violated again).
+TEST(QpSolver, WarmStartWhenTheWorkingSetChangesStillReachesTheOptimum) {
+  QpProblem p({3, 1, 1});
+  p.set_zero();
+  p.H().setIdentity();
+  p.A().row(0).setOnes();
+  p.b()(0) = 1.0;
+  p.C()(0, 0) = 1.0;
+  p.u()(0) = 0.6;
+  p.x_lower()(1) = 0.0;
+  QpSolver warm({3, 1, 1});
+  QpSolver cold({3, 1, 1});
+  QpSettings settings;
+  settings.warm_start = true;
+  const auto check = [&](const Eigen::Vector3d& t, int expected_active) {
+    SCOPED_TRACE(t.transpose());
+    p.g() = -t;
+    ASSERT_EQ(cold.solve(p, {}), QpStatus::kOptimal);
+    ASSERT_EQ(warm.solve(p, settings), QpStatus::kOptimal);
+    EXPECT_LE((warm.x() - cold.x()).lpNorm<Eigen::Infinity>(), 1e-14);
+    EXPECT_NEAR(warm.info().objective, cold.info().objective, 1e-14);
+    EXPECT_EQ(warm.info().active_count, expected_active);
+    expect_kkt(p, warm, 1e-13);
+  };
+  // x = (0.6, 0, 0.4): row and bound active.
+  check({2.0, -1.0, 0.0}, 3);
+  // Same working set, nearby data: solved on the previous factorisation.
+  check({2.1, -1.1, 0.05}, 3);
+  EXPECT_TRUE(warm.info().previous_factor_used);
+  // The row's and the bound's multipliers would be negative now: both must leave the set.
+  check({0.2, 0.3, 0.1}, 1);
+  EXPECT_FALSE(warm.info().previous_factor_used);
+  EXPECT_NEAR(warm.x()(0), 0.2 + 0.4 / 3.0, 1e-14);
+  // On the new (equality-only) set, the unconstrained-by-rows point violates the row again.
+  check({3.0, 0.3, 0.1}, 2);
+  EXPECT_FALSE(warm.info().previous_factor_used);
+  EXPECT_NEAR(warm.x()(0), 0.6, 1e-14);
+  // An active side that becomes infinite is no constraint any more (the bound takes over).
+  p.u()(0) = kInf;
+  check({3.0, 0.3, 0.1}, 2);
+  EXPECT_FALSE(warm.info().previous_factor_used);
+  EXPECT_NEAR(warm.x()(0), 1.95, 1e-14);
+  EXPECT_EQ(warm.x()(1), 0.0);
+}
+
+// The warm start on the previous factorisation must not hide a Hessian that became indefinite, a
+// factorisation of another working set (set_warm_start) or a changed problem size.
+TEST(QpSolver, WarmStartOnThePreviousFactorKeepsTheResultsOfAColdSolve) {
+  QpSettings settings;
+  settings.warm_start = true;
+  {
+    // x0 = 1 fixed by an equality; H(0,0) becomes −1e-2: the working-set system stays regular
+    // (x0 is constrained), but the problem is not convex any more.
+    QpProblem p({3, 1, 0});
+    p.set_zero();
+    p.H().diagonal() << 1e-3, 1.0, 1.0;
+    p.g() << 0.5, -1.0, 2.0;
+    p.A()(0, 0) = 1.0;
+    p.b()(0) = 1.0;
+    QpSolver s({3, 1, 0});
+    ASSERT_EQ(s.solve(p, settings), QpStatus::kOptimal);
+    p.H()(0, 0) = -1e-2;
+    QpSolver cold({3, 1, 0});
+    EXPECT_EQ(cold.solve(p, {}), QpStatus::kNonConvex);
+    EXPECT_EQ(s.solve(p, settings), QpStatus::kNonConvex);
+    EXPECT_FALSE(s.info().previous_factor_used);
+  }
+  std::mt19937 rng(99);
+  QpProblem p({20, 5, 20});
+  random_problem(rng, 20, 5, 20, p);
+  QpSolver s({20, 5, 20});
+  QpSolver cold({20, 5, 20});
+  ASSERT_EQ(s.solve(p, settings), QpStatus::kOptimal);
+  ASSERT_EQ(s.solve(p, settings), QpStatus::kOptimal);
+  EXPECT_TRUE(s.info().previous_factor_used);
+  EXPECT_EQ(s.info().refinement_steps, 0);  // the same problem: exact without refinement
+  // A caller-given warm set was not factored by the last solve.
+  const std::vector<ActiveConstraint> set(s.active_set().begin(), s.active_set().end());
+  ASSERT_TRUE(s.set_warm_start(set));
+  ASSERT_EQ(s.solve(p, settings), QpStatus::kOptimal);
+  EXPECT_FALSE(s.info().previous_factor_used);
+  s.invalidate_factorization();
+  ASSERT_EQ(s.solve(p, settings), QpStatus::kOptimal);
+  EXPECT_FALSE(s.info().previous_factor_used);
+  // H changes (solved on the previous factor, H factored only as the definiteness test), then the
+  // caller reports it unchanged: the solver must not reuse the factor of the older H.
+  p.H() *= 1.001;
+  ASSERT_EQ(s.solve(p, settings), QpStatus::kOptimal);
+  EXPECT_TRUE(s.info().previous_factor_used);
+  EXPECT_FALSE(s.info().factorization_reused);
+  QpSettings reuse;
+  reuse.hessian_unchanged = true;
+  p.g()(0) += 0.5;
+  ASSERT_EQ(s.solve(p, reuse), QpStatus::kOptimal);
+  ASSERT_EQ(cold.solve(p, {}), QpStatus::kOptimal);
+  EXPECT_LE((s.x() - cold.x()).lpNorm<Eigen::Infinity>(), 1e-12 * (1.0 + cold.x().lpNorm<Eigen::Infinity>()));
+  // With an unchanged H a warm solve skips the factorisation altogether.
+  reuse.warm_start = true;
+  p.g()(1) += 1e-4;
+  ASSERT_EQ(s.solve(p, reuse), QpStatus::kOptimal);
+  EXPECT_TRUE(s.info().previous_factor_used);
+  EXPECT_TRUE(s.info().factorization_reused);
+  ASSERT_EQ(cold.solve(p, {}), QpStatus::kOptimal);
+  EXPECT_LE((s.x() - cold.x()).lpNorm<Eigen::Infinity>(), 1e-12 * (1.0 + cold.x().lpNorm<Eigen::Infinity>()));
+  // Another size: the previous factorisation does not apply.
+  ASSERT_TRUE(p.resize({20, 4, 20}));
+  ASSERT_EQ(s.solve(p, settings), QpStatus::kOptimal);
+  EXPECT_FALSE(s.info().previous_factor_used);
+  ASSERT_EQ(cold.solve(p, {}), QpStatus::kOptimal);
+  EXPECT_LE((s.x() - cold.x()).lpNorm<Eigen::Infinity>(), 1e-10 * (1.0 + cold.x().lpNorm<Eigen::Infinity>()));
 }
 
 TEST(QpSolver, ReusedFactorizationMatchesFreshSolve) {
@@ -771,10 +948,17 @@ TEST(QpSolver, SolveDoesNotAllocate) {
   QpStatus c = s.solve(p, reuse);
   QpStatus d = s.solve(psd, {});
   QpStatus e = s.solve(psd, warm);
+  QpStatus g = s.solve(p, warm);
+  p.g()(0) += 1e-6;  // a nearby problem: solved on the previous factorisation
+  QpStatus h = s.solve(p, warm);
+  const bool previous_factor = s.info().previous_factor_used;
   ASSERT_TRUE(p.resize({30, 10, 20}));
   QpStatus f = s.solve(p, warm);
   const std::size_t allocations = counter.count();
   EXPECT_EQ(allocations, 0U);
+  EXPECT_EQ(g, QpStatus::kOptimal);
+  EXPECT_EQ(h, QpStatus::kOptimal);
+  EXPECT_TRUE(previous_factor);
   EXPECT_EQ(a, QpStatus::kOptimal);
   EXPECT_EQ(b, QpStatus::kOptimal);
   EXPECT_EQ(c, QpStatus::kOptimal);
