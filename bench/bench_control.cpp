@@ -6,6 +6,7 @@
 #include <filesystem>
 #include <vector>
 
+#include "bench/latency.hpp"
 #include "control/controller.hpp"
 #include "control/footstep_mpc.hpp"
 #include "control/gait_generator.hpp"
@@ -24,14 +25,16 @@ void BM_FootstepMpc(benchmark::State& state) {
   in.command_vx_mps = 0.2;
   in.command_wz_radps = 0.2;
   FootstepPlan plan;
+  comand::bench::Latency lat;
   double t = 0;
   for (auto _ : state) {
     in.remaining_s = 0.4 - std::fmod(t, 0.39);
     in.com_velocity_mps.x() = 0.2 + 0.01 * std::sin(t);
     t += 0.001;
-    benchmark::DoNotOptimize(mpc.solve(in, plan));
+    lat.time([&] { benchmark::DoNotOptimize(mpc.solve(in, plan)); });
     benchmark::DoNotOptimize(plan.footstep_m[1]);
   }
+  lat.report(state);
 }
 BENCHMARK(BM_FootstepMpc)->Arg(5)->Arg(10);
 
@@ -55,16 +58,24 @@ void BM_WholeBodyCycle(benchmark::State& state) {
   }
   int failures = 0;
   double iterations = 0;
+  double previous_factor = 0;
+  comand::bench::Latency lat;
   double t = 0;
   for (auto _ : state) {
     task.com_acc.y() = 0.3 * std::sin(t);
     v(6 + r.indices.leg_joints[0][0]) = 0.1 * std::cos(t);
     t += 0.01;
-    if (wbc.update(q, v, task, posture) != WbcStatus::kOk) ++failures;
+    WbcStatus st{};
+    lat.time([&] { st = wbc.update(q, v, task, posture); });
+    if (st != WbcStatus::kOk) ++failures;
     iterations += wbc.qp_info().iterations;
+    previous_factor += wbc.qp_info().previous_factor_used;
   }
+  lat.report(state);
   state.counters["qp_failures"] = failures;
   state.counters["qp_iterations"] = iterations / static_cast<double>(state.iterations());
+  // Share of cycles whose QP ended on the previous cycle's factorisation (warm start, docs/qp.md).
+  state.counters["qp_prev_factor"] = previous_factor / static_cast<double>(state.iterations());
   state.SetLabel(state.range(0) == 1 ? "single support" : "double support");
 }
 BENCHMARK(BM_WholeBodyCycle)->Arg(0)->Arg(1)->Unit(benchmark::kMicrosecond);

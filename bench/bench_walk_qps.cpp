@@ -1,8 +1,9 @@
 // Replays whole-body QPs recorded from a walking scenario (coman-scenario --dump-qp, QPS files in
 // tests/data/qp/walk/ or in the directory named by COMAND_WALK_QPS_DIR), in recording order like
-// consecutive control cycles: cold (fresh factorisation, no warm start), warm (active set of the
-// previous problem) and warm with the factorisation reused when H is bit-identical to the previous
-// one. Counters: p50_us / p99_us per solve, iterations (active-set changes), warm_adds, failures
+// consecutive control cycles: cold (fresh factorisation, no warm start), warm with the previous
+// active set only re-added to a fresh factorisation (warm_refinement_steps = 0, the warm start
+// before issue 17's change), warm (previous working set and factorisation, docs/qp.md) and warm
+// with the factorisation reused when H is bit-identical to the previous one. Counters: p50_us / p99_us per solve, iterations (active-set changes), warm_adds, failures
 // (non-optimal solves), obj_err and x_err (largest relative objective and solution differences to
 // the cold solve), prev_factor (share of solves ended on the previous factorisation, see
 // QpInfo::previous_factor_used) and refine_steps (refinement steps per solve).
@@ -65,7 +66,7 @@ Recorded& recorded() {
   return r;
 }
 
-enum class Mode { kCold, kWarm, kWarmReuse };
+enum class Mode { kCold, kWarmAddOnly, kWarm, kWarmReuse };
 
 void replay(benchmark::State& state, Mode mode) {
   Recorded& r = recorded();
@@ -88,6 +89,8 @@ void replay(benchmark::State& state, Mode mode) {
     const QpProblem& p = r.problems[k].problem;
     QpSettings s;
     s.warm_start = mode != Mode::kCold;
+    // The warm start before issue 17's change: warm set re-added to a fresh factorisation only.
+    if (mode == Mode::kWarmAddOnly) s.warm_refinement_steps = 0;
     s.hessian_unchanged = mode == Mode::kWarmReuse && r.same_hessian[k] != 0;
     if (mode == Mode::kCold) solver.invalidate_factorization();
     QpStatus st{};
@@ -117,10 +120,12 @@ void replay(benchmark::State& state, Mode mode) {
 }
 
 void BM_WalkQpCold(benchmark::State& state) { replay(state, Mode::kCold); }
+void BM_WalkQpWarmAddOnly(benchmark::State& state) { replay(state, Mode::kWarmAddOnly); }
 void BM_WalkQpWarm(benchmark::State& state) { replay(state, Mode::kWarm); }
 void BM_WalkQpWarmHessianReused(benchmark::State& state) { replay(state, Mode::kWarmReuse); }
 
 BENCHMARK(BM_WalkQpCold)->Unit(benchmark::kMicrosecond);
+BENCHMARK(BM_WalkQpWarmAddOnly)->Unit(benchmark::kMicrosecond);
 BENCHMARK(BM_WalkQpWarm)->Unit(benchmark::kMicrosecond);
 BENCHMARK(BM_WalkQpWarmHessianReused)->Unit(benchmark::kMicrosecond);
 
