@@ -242,6 +242,7 @@ ScenarioReport run_scenario(const sim::Scenario& scenario, const control::Contro
         "est_right_z,left_points,right_points\n");
   }
   const auto wall0 = std::chrono::steady_clock::now();
+  if (options.on_step) options.on_step(*stepper, 0.0);
   std::size_t k = 0;
   for (; k < ticks; ++k) {
     const double t = static_cast<double>(k) * dt;
@@ -249,6 +250,7 @@ ScenarioReport run_scenario(const sim::Scenario& scenario, const control::Contro
     const control::VelocityCommand cmd{c.vx_m_s, c.vy_m_s, c.wz_rad_s};
     const bool walk = std::abs(c.vx_m_s) + std::abs(c.vy_m_s) + std::abs(c.wz_rad_s) > 1e-3;
     const control::ControllerStatus st = stepper->step(cmd, walk);
+    if (options.on_step) options.on_step(*stepper, t + dt);
     if (st == control::ControllerStatus::kEstimatorFailed) {
       ++r.estimator_failures;
     } else if (st == control::ControllerStatus::kWbcFailed) {

@@ -12,6 +12,7 @@
 #include <cstdint>
 #include <cstdio>
 #include <filesystem>
+#include <functional>
 #include <memory>
 #include <string>
 #include <vector>
@@ -65,10 +66,15 @@ struct ScenarioReport {
   bool left_standing_walking = false;  // the supervisor was ever outside standing/walking
 };
 
+class ScenarioSession;
+
 struct ScenarioRunOptions {
   // Daemon configuration for the runtime path (bus plan, supervisor limits); default:
   // ../comand/sim.yaml next to the scenario file. Its simulation/telemetry settings are replaced.
   std::filesystem::path daemon_config;
+  // run_scenario() calls this once the session is armed (t_s = 0) and after every step (t_s: the
+  // scenario time reached), on its own thread (coman-scenario --view: the live view, pacing).
+  std::function<void(ScenarioSession&, double t_s)> on_step;
 };
 
 // Base height above the terrain directly under the base origin, m.

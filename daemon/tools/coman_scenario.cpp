@@ -4,9 +4,15 @@
 // With --dump-qp DIR it also writes the whole-body QP of every --dump-every-th cycle as
 // DIR/wbc_<cycle>.qps (the QPS format that coman-qp reads), then prints a summary JSON instead of
 // the report. Both go through the daemon runtime.
+// With --view the live view (docs/viewer.md) serves the run (read-only: estop only), paced with
+// --pace (1: real time) and kept open after the end with --view-hold until SIGINT/SIGTERM.
 // Exit status (daemon/tools/tool_cli.hpp): 0 no fall, 3 fell, 1 configuration error, 2 bad command
 // line. (`--direct`, the
 // controller without HAL and supervisor, was removed: it is refused with a message.)
+#include <signal.h>
+
+#include <atomic>
+#include <chrono>
 #include <cmath>
 #include <cstdio>
 #include <exception>
@@ -14,7 +20,9 @@
 #include <fstream>
 #include <iomanip>
 #include <iostream>
+#include <memory>
 #include <string>
+#include <thread>
 
 #include <CLI/CLI.hpp>
 #include <spdlog/sinks/stdout_color_sinks.h>
@@ -22,11 +30,50 @@
 
 #include "control/params.hpp"
 #include "control/qp/qps_reader.hpp"
+#include "daemon/control_handler.hpp"
 #include "daemon/control_protocol.hpp"
 #include "daemon/scenario_runner.hpp"
 #include "daemon/tools/tool_cli.hpp"
+#include "daemon/web/viewer_server.hpp"
 
 namespace {
+
+std::atomic<bool> g_stop{false};
+void on_signal(int /*sig*/) { g_stop.store(true); }
+
+// --view: the live view on the scenario's runtime, started when the session is armed, and the
+// pacing of the run against the wall clock.
+struct ScenarioView {
+  int port = -1;       // viewer.port override (-1: the daemon configuration's)
+  double pace = 0.0;   // scenario seconds per wall second; 0: as fast as possible
+  bool serve = false;  // --view
+  bool started = false;
+  std::unique_ptr<comand::daemon::web::ViewerServer> server;
+  std::chrono::steady_clock::time_point wall0;
+
+  void on_step(comand::daemon::ScenarioSession& session, double t) {
+    if (serve && !server) {
+      comand::daemon::Runtime& rt = session.runtime();
+      comand::daemon::ViewerConfig v = rt.config().viewer;
+      if (v.web_root.empty()) {
+        throw std::runtime_error("--view: the daemon configuration has no viewer.web_root (the page to serve)");
+      }
+      if (port >= 0) v.port = port;
+      v.read_only = true;  // the scenario commands the robot; an observer may still estop it
+      server = std::make_unique<comand::daemon::web::ViewerServer>(v, rt, comand::daemon::make_runtime_handler(rt));
+      server->start();
+      std::cerr << "coman-scenario: live view at http://" << v.address << ":" << server->port() << "/" << std::endl;
+    }
+    if (!started) {
+      started = true;
+      wall0 = std::chrono::steady_clock::now();
+    }
+    if (pace > 0.0) {
+      std::this_thread::sleep_until(wall0 + std::chrono::duration_cast<std::chrono::steady_clock::duration>(
+                                                std::chrono::duration<double>(t / pace)));
+    }
+  }
+};
 
 // Runs the scenario on the direct path and writes the whole-body QP of every `every`-th cycle
 // (from cycle `first`, at most `max_files`) to `dir`. Returns the exit status.
@@ -112,7 +159,19 @@ int main(int argc, char** argv) {
   app.add_option("--log-level", log_level, "daemon log level on stderr: trace, debug, info, warn, error, critical, off")
       ->check(CLI::IsMember(levels))
       ->capture_default_str();
+  bool view = false, view_hold = false;
+  ScenarioView viewer;
+  app.add_flag("--view", view, "serve the live view of the run (docs/viewer.md; read-only: estop only)");
+  app.add_option("--view-port", viewer.port, "with --view: port (overrides viewer.port; 0: any free port)")
+      ->check(CLI::Range(0, 65535));
+  app.add_option("--pace", viewer.pace, "run at this many times real time (1: real time; default: as fast as possible)")
+      ->check(CLI::Range(0.01, 100.0));
+  app.add_flag("--view-hold", view_hold, "with --view: keep serving after the run until SIGINT/SIGTERM");
   if (const auto rc = comand::tools::parse(app, "coman-scenario", argc, argv)) return *rc;
+  if ((viewer.port >= 0 || view_hold) && !view) {
+    return comand::tools::usage_error("coman-scenario", "--view-port and --view-hold need --view");
+  }
+  if (view && !dump_dir.empty()) return comand::tools::usage_error("coman-scenario", "--view and --dump-qp exclude each other");
   if (direct) {
     return comand::tools::usage_error(
         "coman-scenario", "--direct was removed: every scenario runs through the daemon runtime "
@@ -121,6 +180,10 @@ int main(int argc, char** argv) {
   comand::tools::setup_logging("coman-scenario");
   spdlog::set_level(spdlog::level::from_str(log_level));
   run_options.daemon_config = daemon_config;
+  viewer.serve = view;
+  if (view || viewer.pace > 0.0) {
+    run_options.on_step = [&viewer](comand::daemon::ScenarioSession& session, double t) { viewer.on_step(session, t); };
+  }
   try {
     comand::sim::Scenario scenario = comand::sim::load_scenario(scenario_file);
     if (seed_given) scenario.seed = seed;
@@ -142,6 +205,16 @@ int main(int argc, char** argv) {
     const comand::daemon::ScenarioReport report =
         comand::daemon::run_scenario(scenario, config, log, run_options);
     if (log != nullptr) std::fclose(log);
+    if (viewer.server && view_hold) {
+      struct sigaction sa {};
+      sa.sa_handler = on_signal;
+      sigemptyset(&sa.sa_mask);
+      sigaction(SIGINT, &sa, nullptr);
+      sigaction(SIGTERM, &sa, nullptr);
+      std::cerr << "coman-scenario: the run ended; the live view stays open (Ctrl-C to quit)" << std::endl;
+      while (!g_stop.load()) std::this_thread::sleep_for(std::chrono::milliseconds(100));
+    }
+    if (viewer.server) viewer.server->stop();
     const std::string json = comand::daemon::to_json(report, !no_timings);
     if (report_file.empty()) {
       std::cout << json << "\n";

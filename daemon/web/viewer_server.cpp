@@ -84,16 +84,23 @@ bool read_only_allowed(const std::string& cmd) noexcept {
 class WsSession;
 
 struct ViewerServer::Impl {
-  Impl(const ViewerConfig& c, Runtime& rt, RequestHandler h)
-      : config(c), runtime(rt), handler(std::move(h)), acceptor(io), timer(io), scene(rt.robot()) {}
+  Impl(const ViewerConfig& c, std::shared_ptr<ViewerSource> src, RequestHandler h)
+      : config(c),
+        source(std::move(src)),
+        handler(std::move(h)),
+        acceptor(io),
+        timer(io),
+        scene(source->robot()),
+        terrain(terrain_json(source->terrain()).dump()) {}
 
   ViewerConfig config;
-  Runtime& runtime;
+  std::shared_ptr<ViewerSource> source;
   RequestHandler handler;
   asio::io_context io;
   tcp::acceptor acceptor;
   asio::steady_timer timer;
   SceneBuilder scene;
+  std::string terrain;  // /terrain.json, built once (the ground does not change)
   std::set<std::shared_ptr<WsSession>> sessions;
   std::uint64_t last_live = 0;
   std::atomic<std::uint64_t> clients{0}, sessions_total{0}, frames_sent{0}, frames_dropped{0},
@@ -140,7 +147,7 @@ class WsSession : public std::enable_shared_from_this<WsSession> {
     ws_.async_accept(req, [self = shared_from_this()](beast::error_code ec) {
       if (ec) return self->close();
       self->open_ = true;
-      self->send_text(server_info(self->server_.runtime.run_id(), self->server_.config.read_only).dump());
+      self->send_text(server_info(self->server_.source->run_id(), self->server_.config.read_only).dump());
       self->send_text(advertise_channels().dump());
       self->send_text(advertise_services().dump());
       self->read();
@@ -315,20 +322,22 @@ class HttpSession : public std::enable_shared_from_this<HttpSession> {
     std::string target(req_.target().data(), req_.target().size());
     target = target.substr(0, target.find('?'));
     if (target == "/robot.urdf") {
-      if (auto body = read_file(server_.runtime.robot().description.urdf)) {
+      if (auto body = read_file(server_.source->robot().description.urdf)) {
         return reply(http::status::ok, "application/xml", std::move(*body));
       }
       return reply(http::status::not_found, "text/plain", "URDF not readable\n");
     }
     if (target == "/config.json") {
-      const control::Model& m = server_.runtime.robot().model;
+      const control::Model& m = server_.source->robot().model;
       json joints = json::array();
       for (int j = 0; j < m.num_joints(); ++j) joints.push_back(m.joint(j).name);
-      json c{{"run_id", server_.runtime.run_id()}, {"read_only", server_.config.read_only},
+      json c{{"run_id", server_.source->run_id()}, {"read_only", server_.config.read_only},
              {"rate_hz", server_.config.rate_hz}, {"joint_names", joints},
-             {"simulated", server_.runtime.config().backend == Backend::kInprocSim}};
+             {"simulated", server_.source->simulated()}};
+      c.update(server_.source->extra_config());
       return reply(http::status::ok, "application/json", c.dump());
     }
+    if (target == "/terrain.json") return reply(http::status::ok, "application/json", server_.terrain);
     if (target == "/stats.json") {
       json c{{"clients", server_.clients.load()}, {"sessions_total", server_.sessions_total.load()},
              {"frames_sent", server_.frames_sent.load()}, {"frames_dropped", server_.frames_dropped.load()},
@@ -387,8 +396,8 @@ void ViewerServer::Impl::tick() {
   timer.async_wait([this](beast::error_code ec) {
     if (ec) return;
     if (!sessions.empty()) {
-      const TelemetryRecord r = runtime.live_record();
-      const RuntimeStatus s = runtime.status();
+      const TelemetryRecord r = source->record();
+      const RuntimeStatus s = source->status();
       const auto t_ns = static_cast<std::uint64_t>(std::llround(r.time_s * 1e9));
       bool tf = false, truth = false, sc = false, st = false;
       for (const auto& w : sessions) {
@@ -402,7 +411,12 @@ void ViewerServer::Impl::tick() {
       const json truth_json = truth ? scene.truth_transforms(r) : json();
       const std::string truth_msg = truth && !truth_json.is_null() ? truth_json.dump() : std::string();
       const std::string scene_msg = sc ? scene.scene(r).dump() : std::string();
-      const std::string state_msg = st ? scene.state(r, s).dump() : std::string();
+      std::string state_msg;
+      if (st) {
+        json state = scene.state(r, s);
+        state.update(source->extra_state());
+        state_msg = state.dump();
+      }
       const std::vector<std::shared_ptr<WsSession>> targets(sessions.begin(), sessions.end());
       for (const auto& w : targets) {
         if (tf) w->offer(Channel::kTransforms, t_ns, tf_msg);
@@ -422,6 +436,14 @@ json ViewerServer::Impl::handle_request(const std::string& payload) {
   peer.uid = static_cast<uid_t>(-1);  // a web client has no Unix credentials
   peer.gid = static_cast<gid_t>(-1);
   nlohmann::json id;
+  try {
+    const json parsed = json::parse(payload);
+    if (parsed.is_object()) {
+      if (auto local = source->local_request(parsed)) return *local;
+    }
+  } catch (const std::exception&) {
+    // not JSON: respond() below answers bad_request
+  }
   if (config.read_only) {
     try {
       const Request req = parse_request(payload, id);
@@ -450,7 +472,11 @@ json ViewerServer::Impl::handle_request(const std::string& payload) {
 }
 
 ViewerServer::ViewerServer(const ViewerConfig& config, Runtime& runtime, RequestHandler handler)
-    : impl_(std::make_unique<Impl>(config, runtime, std::move(handler))) {
+    : ViewerServer(config, std::make_shared<RuntimeSource>(runtime), std::move(handler)) {}
+
+ViewerServer::ViewerServer(const ViewerConfig& config, std::shared_ptr<ViewerSource> source,
+                           RequestHandler handler)
+    : impl_(std::make_unique<Impl>(config, std::move(source), std::move(handler))) {
   beast::error_code ec;
   const auto address = asio::ip::make_address(config.address == "localhost" ? "127.0.0.1" : config.address, ec);
   const std::string where = "viewer: " + config.address + ":" + std::to_string(config.port);

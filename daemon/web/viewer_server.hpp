@@ -4,7 +4,7 @@
 //
 // Thread contract: everything runs on the server's one thread (start() launches it, stop() joins
 // it). It reads the RT side only through Runtime::live_record() and Runtime::status() (lock-free
-// buffers the RT thread never waits on) and sends requests through the same RequestHandler as the
+// buffers the RT thread never waits on; daemon/web/viewer_source.hpp) and sends requests through the same RequestHandler as the
 // control socket (same parsing, validation and mailbox). A client that does not read its socket
 // gets frames dropped (counted), never queued without bound: a stalled browser costs the RT loop
 // nothing and the server a bounded amount of memory.
@@ -21,6 +21,7 @@
 #include "daemon/control_protocol.hpp"
 #include "daemon/daemon_config.hpp"
 #include "daemon/runtime.hpp"
+#include "daemon/web/viewer_source.hpp"
 
 namespace comand::daemon::web {
 
@@ -39,6 +40,9 @@ class ViewerServer {
   // Binds and listens (throws std::runtime_error naming the address and port on failure); nothing
   // runs until start(). `handler` answers the service calls (the control socket's handler).
   ViewerServer(const ViewerConfig& config, Runtime& runtime, RequestHandler handler);
+  // The same for any source (coman-view: a ReplaySource). Requests the source answers itself
+  // (ViewerSource::local_request) do not reach `handler`.
+  ViewerServer(const ViewerConfig& config, std::shared_ptr<ViewerSource> source, RequestHandler handler);
   ~ViewerServer();  // stop()
   ViewerServer(const ViewerServer&) = delete;
   ViewerServer& operator=(const ViewerServer&) = delete;
