@@ -29,6 +29,83 @@ const grid = new THREE.GridHelper(10, 50, 0x888888, 0x555555);
 grid.rotation.x = Math.PI / 2;
 scene.add(grid);
 
+// ---- terrain (/terrain.json: the ground the simulator uses) ----
+// flat: the grid at z = 0; slope: two planes (flat before start_m along the direction, inclined
+// after); rough: the height field with the simulator's triangulation (Bullet's quad split), on a
+// floor 1 mm below its lowest sample. The mesh is in the simulator's world frame.
+let terrainMesh = null;
+function terrainMaterial() {
+  return new THREE.MeshStandardMaterial({ color: 0x8a7f6a, roughness: 0.95, side: THREE.DoubleSide, flatShading: true });
+}
+function buildTerrain(t) {
+  const g = new THREE.Group();
+  g.name = 'terrain';
+  if (t.kind === 'slope') {
+    const a = (t.angle_deg * Math.PI) / 180, d = (t.direction_deg * Math.PI) / 180;
+    const L = 6, start = t.start_m ?? -L;
+    // Vertices in (along, across) coordinates, rotated to the direction.
+    const pt = (u, v, h) => [u * Math.cos(d) - v * Math.sin(d), u * Math.sin(d) + v * Math.cos(d), h];
+    const h = (u) => (t.start_m === null ? Math.tan(a) * u : u < t.start_m ? 0 : Math.tan(a) * (u - t.start_m));
+    const us = t.start_m === null ? [-L, L] : [Math.min(-L, start - 1), start, Math.max(L, start + 1)];
+    const pos = [];
+    for (let i = 0; i + 1 < us.length; i += 1) {
+      const [u0, u1] = [us[i], us[i + 1]];
+      const q = [pt(u0, -L, h(u0)), pt(u1, -L, h(u1)), pt(u1, L, h(u1)), pt(u0, L, h(u0))];
+      pos.push(...q[0], ...q[1], ...q[2], ...q[0], ...q[2], ...q[3]);
+    }
+    const geo = new THREE.BufferGeometry();
+    geo.setAttribute('position', new THREE.Float32BufferAttribute(pos, 3));
+    geo.computeVertexNormals();
+    g.add(new THREE.Mesh(geo, terrainMaterial()));
+  } else if (t.kind === 'rough') {
+    const { nx, ny, x0, y0, resolution_m: dx, heights } = t;
+    const pos = new Float32Array(nx * ny * 3);
+    for (let j = 0; j < ny; j += 1) {
+      for (let i = 0; i < nx; i += 1) {
+        const k = j * nx + i;
+        pos[3 * k] = x0 + i * dx; pos[3 * k + 1] = y0 + j * dx; pos[3 * k + 2] = heights[k];
+      }
+    }
+    // Bullet's split of a quad: (i,j)-(i+1,j)-(i,j+1) and (i+1,j)-(i+1,j+1)-(i,j+1) (sim/terrain.cpp).
+    const idx = [];
+    for (let j = 0; j + 1 < ny; j += 1) {
+      for (let i = 0; i + 1 < nx; i += 1) {
+        const a = j * nx + i, b = a + 1, c = a + nx, e = c + 1;
+        idx.push(a, b, c, b, e, c);
+      }
+    }
+    const geo = new THREE.BufferGeometry();
+    geo.setAttribute('position', new THREE.BufferAttribute(pos, 3));
+    geo.setIndex(idx);
+    geo.computeVertexNormals();
+    g.add(new THREE.Mesh(geo, terrainMaterial()));
+    const floor = new THREE.Mesh(new THREE.PlaneGeometry(40, 40), new THREE.MeshStandardMaterial({ color: 0x4a4f55, side: THREE.DoubleSide }));
+    floor.position.z = t.floor_m;
+    g.add(floor);
+  }
+  return g;
+}
+// Height of the drawn ground at (x, y): a ray straight down onto the terrain mesh (the grid at z = 0
+// when flat). For tests and the status line.
+function groundHeight(x, y) {
+  if (!terrainMesh || terrainMesh.children.length === 0) return 0;
+  terrainMesh.updateMatrixWorld(true);
+  const ray = new THREE.Raycaster(new THREE.Vector3(x, y, 100), new THREE.Vector3(0, 0, -1));
+  const hit = ray.intersectObject(terrainMesh, true)[0];
+  return hit ? hit.point.z : null;
+}
+async function loadTerrain() {
+  const t = await (await fetch('terrain.json')).json();
+  terrainMesh = buildTerrain(t);
+  scene.add(terrainMesh);
+  grid.visible = t.kind === 'flat';
+  const what = !t.known ? 'unknown (flat grid at z = 0)' : t.kind === 'slope'
+    ? `slope ${t.angle_deg}° towards ${t.direction_deg}°${t.start_m === null ? '' : ` from ${t.start_m} m`}`
+    : t.kind === 'rough' ? `rough height field ${t.nx} × ${t.ny} at ${t.resolution_m * 100} cm, ${Math.min(...t.heights).toFixed(3)} to ${Math.max(...t.heights).toFixed(3)} m` : 'flat';
+  $('terrain').textContent = `${what}${t.known ? `, μ ${t.friction}` : ''}`;
+  return t;
+}
+
 function resize() {
   const el = $('view');
   renderer.setSize(el.clientWidth, el.clientHeight);
@@ -53,6 +130,7 @@ const viewer = {
   lastGainReply: null,
 };
 window.comandViewer = viewer;
+viewer.groundHeight = groundHeight;
 
 // World positions of every URDF link as the page draws it.
 viewer.linkPositions = () => {
@@ -315,13 +393,48 @@ viewer.setGain = setGain;
 viewer.listGains = () => listGains();
 $('gains_refresh').onclick = listGains;
 
-async function refreshBuses() {
-  if (!viewer.connected) return;
-  const r = await conn.request('bus').catch(() => null);
-  if (!r?.ok) return;
-  $('buses').innerHTML = '<tr><td>bus</td><td>nodes</td><td>peak %</td><td>avg %</td></tr>' +
-    r.result.buses.map((b) => `<tr><td>${b.name}</td><td>${b.nodes}</td><td>${fmt(b.peak_load_percent, 1)}</td><td>${fmt(b.average_load_percent, 1)}</td></tr>`).join('');
+// Bus loads: measured ones arrive with every state ("buses", from the master's traffic counters),
+// the plan's worst case comes with config.json.
+let busPlan = [];
+function showBuses(measured) {
+  const byName = new Map((measured ?? []).map((b) => [b.name, b]));
+  $('buses').innerHTML = '<tr><td>bus</td><td>nodes</td><td>load %</td><td>frames/s</td><td>errors</td><td>state</td><td>plan peak / avg %</td></tr>' +
+    busPlan.map((p) => {
+      const b = byName.get(p.name);
+      return `<tr><td>${p.name}</td><td>${p.nodes}</td><td class="bus_load">${b ? fmt(b.load_percent, 1) : '-'}</td>` +
+        `<td>${b ? b.frames_per_s : '-'}</td><td>${b ? b.errors : '-'}</td><td>${b ? b.state : '-'}</td>` +
+        `<td>${fmt(p.peak_load_percent, 1)} / ${fmt(p.average_load_percent, 1)}</td></tr>`;
+    }).join('');
 }
+
+// ---- replay (coman-view) ----
+const replay = { enabled: false, dragging: false, lastTime: null };
+viewer.replay = replay;
+function setupReplay(cfg) {
+  replay.enabled = true;
+  $('replay').hidden = false;
+  $('replay_files').textContent = `${cfg.replay.files.join(', ')} (${cfg.replay.records} records, started ${cfg.replay.start_utc || '?'})`;
+  const slider = $('replay_slider');
+  slider.min = cfg.replay.start_s;
+  slider.max = cfg.replay.end_s;
+  slider.step = 0.001;
+  slider.oninput = () => { replay.dragging = true; };
+  slider.onchange = async () => { await conn.request('replay_seek', { time_s: Number(slider.value) }); replay.dragging = false; };
+  $('replay_play').onclick = () => conn.request(viewer.state?.replay?.playing ? 'replay_pause' : 'replay_play',
+    viewer.state?.replay?.playing ? {} : { speed: Number($('replay_speed').value) });
+  $('replay_speed').onchange = () => { if (viewer.state?.replay?.playing) conn.request('replay_play', { speed: Number($('replay_speed').value) }); };
+  // No robot to command in a replay.
+  for (const id of ['reset', 'stop', 'walk', 'estop', 'gains_refresh']) $(id).disabled = true;
+  $('estop').title = 'replay: no robot to stop';
+  $('controls').hidden = true;
+}
+function showReplay(r) {
+  if (!r) return;
+  if (!replay.dragging) $('replay_slider').value = r.time_s;
+  $('replay_play').textContent = r.playing ? 'pause' : 'play';
+  $('replay_time').textContent = `${fmt(r.time_s - r.start_s, 2)} / ${fmt(r.end_s - r.start_s, 2)} s${r.playing ? ` at ×${r.speed}` : ' (paused)'}`;
+}
+viewer.seek = (t) => conn.request('replay_seek', { time_s: t });
 
 // ---- messages ----
 // The handlers only store what arrived; drawing runs at most at the display's pace (a slow
@@ -340,6 +453,12 @@ function handleMessage(topic, m) {
     viewer.stateTimes.push(performance.now());
     if (viewer.stateTimes.length > 100) viewer.stateTimes.shift();
     if (viewer.frozen) return;
+    // Time going back (a replay's seek, a restarted daemon): the trails and plots start over.
+    if (viewer.state && m.time_s < viewer.state.time_s) {
+      trails.swing.length = 0; trails.com.length = 0;
+      series.t.length = 0;
+      for (const p of plots) for (const a of p.data) a.length = 0;
+    }
     viewer.state = m;
     pendingState = m;
     if (viewer.robot) {
@@ -376,6 +495,10 @@ async function main() {
   $('run_id').textContent = cfg.run_id;
   $('ro').textContent = cfg.read_only ? '(read-only)' : '';
   if (cfg.read_only) for (const id of ['reset', 'stop', 'walk']) $(id).disabled = true;
+  viewer.config = cfg;
+  busPlan = cfg.buses ?? [];
+  showBuses([]);
+  viewer.terrain = await loadTerrain();
   await loadRobot();
   addPlot(['com[0]', 'com_ref[0]']);
   addPlot(['com[1]', 'com_ref[1]']);
@@ -385,12 +508,12 @@ async function main() {
     // /tf (every link's pose, as Foxglove's 3D panel uses it) only on demand: the page poses the
     // robot from the state's joint angles; viewer.subscribe('/tf') adds it (the FK test).
     topics: ['/comand/state', '/scene'],
-    onOpen: () => { viewer.connected = true; $('conn').textContent = 'connected'; $('conn').className = 'good'; listGains(); },
+    onOpen: () => { viewer.connected = true; $('conn').textContent = 'connected'; $('conn').className = 'good'; if (!replay.enabled) listGains(); },
     onClose: () => { viewer.connected = false; $('conn').textContent = 'disconnected'; $('conn').className = 'bad'; },
   });
   viewer.conn = conn;
   viewer.subscribe = (topic) => conn.subscribe(topic);
-  setInterval(refreshBuses, 2000);
+  if (cfg.mode === 'replay') setupReplay(cfg);
   setInterval(() => {
     if (viewer.frozen) return;
     drawTrail('swing_trail', trails.swing, 0x33ffff);
@@ -421,6 +544,8 @@ function animate(now) {
   if (m && now - lastPanel > 100) {
     lastPanel = now;
     showState(m);
+    if (m.buses) showBuses(m.buses);
+    showReplay(m.replay);
   }
   pendingState = null;
   orbit.update();

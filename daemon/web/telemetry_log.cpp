@@ -188,7 +188,9 @@ FileRows read_file(const fs::path& file) {
       throw std::runtime_error(where(line_no) + ", column 'num_joints': " + std::to_string(r.num_joints) +
                                " but the header has " + std::to_string(out.joints.size()) + " joints");
     }
-    // nan marks the plan beyond plan_steps and the truth without a simulator: back to defaults.
+    // nan marks the plan beyond plan_steps, joints beyond num_joints and the truth without a
+    // simulator: back to the defaults.
+    for (std::size_t i = r.num_joints; i < kTelemetryMaxJoints; ++i) r.q[i] = r.qd[i] = r.tau[i] = r.truth_q[i] = 0.0F;
     for (std::size_t i = 3U * r.plan_steps; i < r.plan.size(); ++i) r.plan[i] = 0.0F;
     if (r.truth_valid == 0) {
       const TelemetryRecord d;

@@ -17,6 +17,7 @@
 #include "daemon/runtime.hpp"
 #include "daemon/web/foxglove_protocol.hpp"
 #include "daemon/web/viewer_server.hpp"
+#include "sim/world.hpp"
 #include "tests/support/alloc_counter.hpp"
 #include "tests/support/paths.hpp"
 
@@ -29,6 +30,10 @@ namespace http = beast::http;
 namespace websocket = beast::websocket;
 using tcp = asio::ip::tcp;
 using nlohmann::json;
+
+std::string to_string_kind(sim::TerrainSettings::Kind k) {
+  return k == sim::TerrainSettings::Kind::flat ? "flat" : k == sim::TerrainSettings::Kind::slope ? "slope" : "rough";
+}
 
 DaemonConfig sim_config() {
   DaemonConfig c = load_daemon_config(test::source_dir() / "config/comand/sim.yaml");
@@ -168,6 +173,73 @@ int http_status(std::uint16_t port, const std::string& target, std::string* cook
   http::read(s, b, res);
   if (cookie != nullptr) *cookie = std::string(res[http::field::set_cookie]);
   return static_cast<int>(res.result_int());
+}
+
+std::string http_body(std::uint16_t port, const std::string& target) {
+  asio::io_context io;
+  tcp::socket s(io);
+  tcp::resolver r(io);
+  asio::connect(s, r.resolve("127.0.0.1", std::to_string(port)));
+  http::request<http::empty_body> req(http::verb::get, target, 11);
+  req.set(http::field::host, "127.0.0.1");
+  http::write(s, req);
+  beast::flat_buffer b;
+  http::response<http::string_body> res;
+  http::read(s, b, res);
+  EXPECT_EQ(res.result_int(), 200U) << target;
+  return res.body();
+}
+
+// The state carries the buses' loads measured from the master's traffic counters (no request, no
+// blocking), /config.json the plan, /terrain.json the simulator's ground.
+TEST(ViewerServer, LiveBusLoadsAndTerrain) {
+  DaemonConfig c = sim_config();
+  Runtime rt(c, lockstep());
+  arm(rt);
+  RuntimeSource src(rt);
+  ASSERT_NE(src.terrain(), nullptr);
+  EXPECT_TRUE(src.extra_state()["buses"].empty());  // the first call opens the window
+  const std::int64_t t0 = rt.clock_ns();
+  while (rt.clock_ns() - t0 < 400'000'000) rt.cycle();
+  EXPECT_TRUE(src.extra_state()["buses"].empty());  // 0.4 s: the window is not over yet
+  while (rt.clock_ns() - t0 < 600'000'000) rt.cycle();
+  const json buses = src.extra_state()["buses"];
+  const json plan = src.extra_config()["buses"];
+  ASSERT_EQ(buses.size(), rt.bus_plan().buses.size());
+  ASSERT_EQ(plan.size(), buses.size());
+  for (std::size_t b = 0; b < buses.size(); ++b) {
+    SCOPED_TRACE(buses[b].dump() + " plan " + plan[b].dump());
+    EXPECT_EQ(buses[b]["name"], plan[b]["name"]);
+    EXPECT_NEAR(buses[b]["window_s"].get<double>(), 0.6, 0.002);
+    // Every cycle sends SYNC and PDOs: the load is real, and never above the plan's worst case.
+    EXPECT_GT(buses[b]["load_percent"].get<double>(), 1.0);
+    EXPECT_LE(buses[b]["load_percent"].get<double>(), plan[b]["peak_load_percent"].get<double>());
+    EXPECT_GT(buses[b]["frames_per_s"].get<double>(), 1000.0 / (c.period_s * 1000.0));  // > 1 frame per cycle
+    EXPECT_EQ(buses[b]["errors"], 0);
+  }
+
+  ViewerServer server(c.viewer, rt, make_runtime_handler(rt));
+  server.start();
+  const json terrain = json::parse(http_body(server.port(), "/terrain.json"));
+  EXPECT_EQ(terrain["known"], true);
+  EXPECT_EQ(terrain["kind"], to_string_kind(rt.world()->terrain().kind()));
+  const json config = json::parse(http_body(server.port(), "/config.json"));
+  EXPECT_EQ(config["mode"], "live");
+  EXPECT_EQ(config["buses"].size(), rt.bus_plan().buses.size());
+  // A subscribed client gets the loads in the state.
+  Client cl(server.port());
+  for (int i = 0; i < 3; ++i) (void)cl.text();
+  cl.send_text({{"op", "subscribe"}, {"subscriptions", {{{"id", 1}, {"channelId", 3}}}}});
+  const std::int64_t t1 = rt.clock_ns();
+  json state;
+  // Poll: cycles advance the control clock until a state with measured loads arrives.
+  for (int i = 0; i < 100 && (state.is_null() || state["buses"].empty()); ++i) {
+    while (rt.clock_ns() - t1 < (i + 1) * 100'000'000LL) rt.cycle();
+    state = json::parse(cl.binary().substr(13));
+  }
+  ASSERT_FALSE(state["buses"].empty());
+  EXPECT_GT(state["buses"][0]["load_percent"].get<double>(), 1.0);
+  server.stop();
 }
 
 TEST(ViewerServer, FoxgloveProtocolStateAndEstop) {
