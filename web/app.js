@@ -101,7 +101,7 @@ async function loadTerrain() {
   grid.visible = t.kind === 'flat';
   const what = !t.known ? 'unknown (flat grid at z = 0)' : t.kind === 'slope'
     ? `slope ${t.angle_deg}° towards ${t.direction_deg}°${t.start_m === null ? '' : ` from ${t.start_m} m`}`
-    : t.kind === 'rough' ? `rough height field ${t.nx} × ${t.ny} at ${t.resolution_m * 100} cm, ${Math.min(...t.heights).toFixed(3)} to ${Math.max(...t.heights).toFixed(3)} m` : 'flat';
+    : t.kind === 'rough' ? `rough height field ${t.nx} × ${t.ny} at ${t.resolution_m * 100} cm, ${t.heights.reduce((a, b) => Math.min(a, b)).toFixed(3)} to ${t.heights.reduce((a, b) => Math.max(a, b)).toFixed(3)} m` : 'flat';
   $('terrain').textContent = `${what}${t.known ? `, μ ${t.friction}` : ''}`;
   return t;
 }
@@ -462,9 +462,10 @@ function handleMessage(topic, m) {
     viewer.state = m;
     pendingState = m;
     if (viewer.robot) {
-      // The camera follows the robot over the ground (the user's orbit is kept).
+      // The camera follows the robot over the ground (the user's orbit is kept), also across a
+      // replay's seek.
       const dx = m.base_pos[0] - viewer.robot.position.x, dy = m.base_pos[1] - viewer.robot.position.y;
-      if (viewer.follow !== false && Math.hypot(dx, dy) < 0.5) {
+      if (viewer.follow !== false && Number.isFinite(dx + dy)) {
         camera.position.x += dx; camera.position.y += dy;
         orbit.target.x += dx; orbit.target.y += dy;
       }

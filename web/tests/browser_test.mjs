@@ -4,11 +4,16 @@
 // Asserts: the page connects; every URDF <visual> is drawn; the picture is not blank; link poses
 // in the page equal the daemon's forward kinematics within 1 mm; state messages keep arriving and
 // updates; walking draws the footstep plan; an out-of-range gain typed into the panel is refused
-// with comanctl's message; the page's estop puts the daemon in estop. Leaves WORK_DIR/telemetry
+// with comanctl's message; the page's estop puts the daemon in estop; live bus loads are shown.
+// Then the replay (coman-view) of that walk's telemetry over the rough terrain of a scenario, in
+// the same browser: the height field drawn equals /terrain.json, a seek with the slider shows the
+// logged pose of that time, play advances and pause holds, robot commands are refused.
+// Leaves WORK_DIR/telemetry
 // (a walk) and WORK_DIR/viewer.png for the coman-plot test and the docs.
 import fs from 'node:fs';
 import path from 'node:path';
 import { chromium } from 'playwright-core';
+import { spawn } from 'node:child_process';
 import { Daemon, check, fail } from './daemon.mjs';
 
 const [bin, src, work] = process.argv.slice(2);
@@ -19,6 +24,84 @@ if (!fs.existsSync(chromiumPath)) {
 }
 
 const daemon = new Daemon(bin, src, work);
+let viewProc = null;
+
+// The telemetry CSV as rows of numbers by column name.
+function readLog(file) {
+  const [head, ...lines] = fs.readFileSync(file, 'utf8').trim().split('\n');
+  const cols = head.split(',');
+  return lines.map((l) => { const v = l.split(',').map(Number); return Object.fromEntries(cols.map((c, i) => [c, v[i]])); });
+}
+
+async function replayPhase(browser) {
+  const log = path.join(work, 'telemetry');
+  const rows = readLog(path.join(log, 'comand.csv'));
+  const scenario = path.join(src, 'config/scenarios/rough_terrain.yaml');
+  viewProc = spawn(path.join(bin, 'coman-view'), [log, '--config', daemon.config, '--port', '0', '--paused', '--scenario', scenario],
+    { stdio: ['ignore', 'pipe', 'pipe'] });
+  let out = '';
+  const url = await new Promise((resolve, reject) => {
+    viewProc.stdout.on('data', (d) => { out += d; const m = out.match(/serving (http:\/\/[0-9.]+:\d+\/)/); if (m) resolve(m[1]); });
+    viewProc.stderr.on('data', (d) => { out += d; });
+    viewProc.on('exit', (c) => reject(new Error(`coman-view exited (${c}): ${out}`)));
+  });
+  check(true, `coman-view serves ${url} (${out.trim()})`);
+  const page = await browser.newPage({ viewport: { width: 1200, height: 800 } });
+  const errors = [];
+  page.on('pageerror', (e) => errors.push(String(e)));
+  page.on('console', (m) => { if (m.type() === 'error') errors.push(m.text()); });
+  await page.goto(`${url}?aa=0`);
+  await page.waitForFunction(() => window.comandViewer?.connected && window.comandViewer.state?.replay && window.comandViewer.ready,
+    null, { timeout: 30000 }).catch(() => fail(`replay page did not connect: ${errors.join('; ')}`));
+  check(await page.isVisible('#replay_slider'), 'the replay bar is shown');
+
+  // The terrain: the drawn height field (a ray down onto the mesh) equals the served samples.
+  const terrain = await (await fetch(`${url}terrain.json`)).json();
+  check(terrain.kind === 'rough', `terrain of ${path.basename(scenario)}: ${terrain.kind} ${terrain.nx} x ${terrain.ny}`);
+  const probes = [];
+  for (const [i, j] of [[10, 17], [terrain.nx >> 1, terrain.ny >> 2], [terrain.nx - 20, terrain.ny - 9], [123, 77]]) {
+    probes.push({ x: terrain.x0 + i * terrain.resolution_m, y: terrain.y0 + j * terrain.resolution_m, h: terrain.heights[j * terrain.nx + i] });
+  }
+  // And inside a triangle: Bullet's split, u + v <= 1 -> h(i,j) + u (h(i+1,j) - h(i,j)) + v (h(i,j+1) - h(i,j)).
+  { const i = 200, j = 150, u = 0.3, v = 0.5, H = (a, b) => terrain.heights[b * terrain.nx + a];
+    probes.push({ x: terrain.x0 + (i + u) * terrain.resolution_m, y: terrain.y0 + (j + v) * terrain.resolution_m,
+      h: H(i, j) + u * (H(i + 1, j) - H(i, j)) + v * (H(i, j + 1) - H(i, j)) }); }
+  const drawn = await page.evaluate((ps) => ps.map((p) => window.comandViewer.groundHeight(p.x, p.y)), probes);
+  const worstH = Math.max(...probes.map((p, k) => Math.abs(drawn[k] - p.h)));
+  check(drawn.every((h) => h !== null) && worstH < 1e-4 && Math.max(...probes.map((p) => Math.abs(p.h))) > 1e-3,
+    `the drawn height field equals the terrain: ${probes.length} probes, worst ${(worstH * 1e3).toFixed(4)} mm`);
+
+  // Seek with the slider: the page shows the logged pose of that time.
+  const target = rows[Math.floor(rows.length * 0.6)];
+  await page.evaluate((t) => { const s = document.getElementById('replay_slider'); s.value = t; s.dispatchEvent(new Event('input')); s.dispatchEvent(new Event('change')); }, target.time_s);
+  await page.waitForFunction((c) => window.comandViewer.state.cycle === c, target.cycle, { timeout: 10000 })
+    .catch(() => fail(`seek to t = ${target.time_s} s never showed cycle ${target.cycle}`));
+  const shown = await page.evaluate(() => { const v = window.comandViewer; return { base: [v.robot.position.x, v.robot.position.y, v.robot.position.z],
+    q: v.state.joints.names.map((n) => v.robot.joints[n].angle), names: v.state.joints.names }; });
+  const dq = Math.max(...shown.names.map((n, k) => Math.abs(shown.q[k] - target[`q_${n}`])));
+  const db = Math.hypot(shown.base[0] - target.base_x, shown.base[1] - target.base_y, shown.base[2] - target.base_z);
+  check(dq < 1e-6 && db < 1e-6, `seek: the page shows the log's record at t = ${target.time_s} s (cycle ${target.cycle}): joints within ${dq.toExponential(1)} rad, base within ${db.toExponential(1)} m`);
+
+  // Play advances the replay; pause holds it.
+  await page.click('#replay_play');
+  await page.waitForFunction((t) => window.comandViewer.state.replay.playing && window.comandViewer.state.time_s > t + 0.5, target.time_s, { timeout: 20000 })
+    .catch(() => fail('play did not advance the replay'));
+  check(true, 'play advances the replay');
+  await page.click('#replay_play');
+  await page.waitForFunction(() => window.comandViewer.state.replay.playing === false, null, { timeout: 10000 });
+  const held = await page.evaluate(() => window.comandViewer.state.time_s);
+  // Ten more state messages arrive while paused; the time stays.
+  const last = await page.evaluate(() => window.comandViewer.stateTimes.at(-1));
+  await page.waitForFunction((t) => window.comandViewer.stateTimes.filter((x) => x > t).length >= 10, last, { timeout: 10000 });
+  check(await page.evaluate(() => window.comandViewer.state.time_s) === held, `pause holds the replay at t = ${held} s`);
+
+  // No robot behind a replay: commands are refused with a reason.
+  const walk = await page.evaluate(() => window.comandViewer.conn.request('walk', { vx: 0.1, vy: 0, wz: 0 }));
+  check(!walk.ok && walk.error.code === 'wrong_state' && /replay of a recorded log/.test(walk.error.message), `walk refused in a replay: ${walk.error?.message}`);
+  await page.screenshot({ path: path.join(work, 'replay.png') });
+  check(errors.length === 0, `no page errors in the replay (${errors.join('; ')})`);
+  await page.close();
+}
 let browser;
 try {
   const url = await daemon.start();
@@ -132,6 +215,14 @@ try {
   const cliMessage = cli.err.trim().replace(/^comanctl: /, '');
   check(cli.code !== 0 && shown === cliMessage, `out-of-range gain refused as by comanctl: "${shown}"`);
 
+  // Live bus loads: measured ones in the state and in the panel, for every bus of the plan.
+  await page.waitForFunction(() => (window.comandViewer.state.buses ?? []).length > 0, null, { timeout: 10000 });
+  const buses = await page.evaluate(() => ({ state: window.comandViewer.state.buses, plan: window.comandViewer.config.buses,
+    cells: [...document.querySelectorAll('#buses td.bus_load')].map((e) => e.textContent) }));
+  check(buses.state.length === buses.plan.length && buses.state.every((b, i) => b.load_percent > 1 && b.load_percent <= buses.plan[i].peak_load_percent),
+    `live bus loads: ${buses.state.map((b) => `${b.name} ${b.load_percent} %`).join(', ')} (plan peak ${buses.plan.map((b) => b.peak_load_percent.toFixed(1)).join(', ')} %)`);
+  check(buses.cells.length === buses.plan.length && buses.cells.every((c) => c !== '-'), `bus panel shows the loads (${buses.cells.join(', ')})`);
+
   // Estop from the page.
   await page.click('#estop');
   await daemon.waitState((s) => s === 'estop', 'estop');
@@ -139,11 +230,14 @@ try {
   await page.waitForFunction(() => window.comandViewer.state.supervisor_state === 'estop', null, { timeout: 10000 });
   check(true, 'the page shows estop');
   check(errors.length === 0, `no page errors (${errors.join('; ')})`);
+  await daemon.stop();
+  await replayPhase(browser);
 } catch (e) {
   if (!process.exitCode) process.exitCode = 1;
   console.error(e);
   console.error(daemon.log.split('\n').slice(-30).join('\n'));
 } finally {
+  if (viewProc && viewProc.exitCode === null) viewProc.kill('SIGTERM');
   if (browser) await browser.close();
   const code = await daemon.stop();
   console.log(`comand exited with ${code}`);
