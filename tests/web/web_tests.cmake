@@ -28,3 +28,11 @@ if(TARGET test_daemon_viewer_server)
   find_package(Boost 1.74 REQUIRED)
   target_link_libraries(test_daemon_viewer_server PRIVATE Boost::headers)
 endif()
+
+# coman-scenario --view: the view of a scenario run, and the same report as without it.
+if(TARGET coman-scenario)
+  add_test(NAME coman_scenario_view
+           COMMAND /usr/bin/python3 ${PROJECT_SOURCE_DIR}/tests/web/test_scenario_view.py
+                   ${CMAKE_BINARY_DIR}/bin ${PROJECT_SOURCE_DIR})
+  set_tests_properties(coman_scenario_view PROPERTIES LABELS web TIMEOUT 120)
+endif()

@@ -1,0 +1,50 @@
+#!/usr/bin/python3
+"""coman-scenario --view (docs/viewer.md): the live view serves the scenario's run (its terrain,
+read-only, the state), and the report equals the one of the same run without --view.
+
+  test_scenario_view.py BIN_DIR SOURCE_DIR
+"""
+import json
+import os
+import signal
+import subprocess
+import sys
+import urllib.request
+
+bin_dir, src = sys.argv[1:3]
+scenario = os.path.join(src, "config/scenarios/stand_flat.yaml")
+tool = os.path.join(bin_dir, "coman-scenario")
+failed = []
+
+
+def check(cond, msg):
+    print(("ok: " if cond else "FAIL: ") + msg, flush=True)
+    if not cond:
+        failed.append(msg)
+
+
+plain = subprocess.run([tool, scenario, "--no-timings"], capture_output=True, text=True, check=True).stdout
+proc = subprocess.Popen([tool, scenario, "--no-timings", "--view", "--view-port", "0", "--view-hold"],
+                        stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+url = None
+ended = False
+for line in proc.stderr:  # blocks on the tool's output: no sleeps, no polling of time
+    if "live view at " in line:
+        url = line.split("live view at ")[1].strip()
+        config = json.load(urllib.request.urlopen(url + "config.json"))
+        check(config["read_only"] is True and config["mode"] == "live" and config["simulated"] is True,
+              f"the view is live, simulated and read-only: {config['mode']}, read_only {config['read_only']}")
+        terrain = json.load(urllib.request.urlopen(url + "terrain.json"))
+        check(terrain["known"] is True and terrain["kind"] == "flat", f"terrain of the scenario: {terrain}")
+    if "the run ended" in line:
+        ended = True
+        page = urllib.request.urlopen(url).read().decode()
+        check("<title>comand" in page, "the page is served after the run (--view-hold)")
+        proc.send_signal(signal.SIGTERM)
+        break
+out, _ = proc.communicate(timeout=60)
+check(url is not None and ended, f"coman-scenario printed the view's address ({url}) and the end of the run")
+check(proc.returncode == 0, f"coman-scenario --view exited with {proc.returncode}")
+check(json.loads(out) == json.loads(plain), "the report equals the run without --view")
+print(f"{len(failed)} failed")
+sys.exit(1 if failed else 0)
