@@ -278,6 +278,7 @@ function recordSeries(s) {
   if (sel.options.length === 0) {
     for (const k of Object.keys(flat).sort()) sel.add(new Option(k, k));
   }
+  if (series.t.length > 0 && s.time_s === series.t[series.t.length - 1]) return;  // a paused replay
   series.t.push(s.time_s);
   if (series.t.length > plotWindow) series.t.shift();
   for (const p of plots) {
