@@ -418,7 +418,7 @@ function setupReplay(cfg) {
   const slider = $('replay_slider');
   slider.min = cfg.replay.start_s;
   slider.max = cfg.replay.end_s;
-  slider.step = 0.001;
+  slider.step = 'any';  // no rounding of the seek time
   slider.oninput = () => { replay.dragging = true; };
   slider.onchange = async () => { await conn.request('replay_seek', { time_s: Number(slider.value) }); replay.dragging = false; };
   $('replay_play').onclick = () => conn.request(viewer.state?.replay?.playing ? 'replay_pause' : 'replay_play',

@@ -3,7 +3,8 @@
 // a telemetry directory (comand.csv and its rotated predecessors; the last run is shown). The robot
 // (its URDF, joint names) and the viewer settings (address, port, token, web_root, rate_hz) come
 // from the daemon configuration; --scenario draws that scenario's terrain. No robot is commanded:
-// walk, gains and estop are refused. Runs until SIGINT/SIGTERM.
+// walk, gains and estop are refused. Runs until SIGINT/SIGTERM. With --export-mcap FILE it writes
+// the view's channels of the log as MCAP instead (daemon/web/mcap_writer.hpp) and exits.
 // Exit status (daemon/tools/tool_cli.hpp): 0 stopped by a signal, 1 bad input, 2 bad command line.
 #include <signal.h>
 
@@ -23,6 +24,7 @@
 #include "daemon/control_protocol.hpp"
 #include "daemon/daemon_config.hpp"
 #include "daemon/tools/tool_cli.hpp"
+#include "daemon/web/mcap_writer.hpp"
 #include "daemon/web/telemetry_log.hpp"
 #include "daemon/web/viewer_source.hpp"
 #include "sim/scenario.hpp"
@@ -57,6 +59,13 @@ int main(int argc, char** argv) {
   app.add_option("--speed", speed, "replay speed, times real time")->check(CLI::Range(0.01, 100.0))->capture_default_str();
   app.add_flag("--loop", loop, "start over at the end");
   app.add_flag("--paused", paused, "start paused at the first record");
+  std::string mcap_file;
+  double mcap_rate = 50.0;
+  app.add_option("--export-mcap", mcap_file,
+                 "write the view's channels (/tf, /truth/tf, /scene, /comand/state) as MCAP to this file and exit");
+  app.add_option("--mcap-rate", mcap_rate, "with --export-mcap: records per second of log time (0: every record)")
+      ->check(CLI::Range(0.0, 10000.0))
+      ->capture_default_str();
   if (const auto rc = comand::tools::parse(app, "coman-view", argc, argv)) return *rc;
   comand::tools::setup_logging("coman-view");
 
@@ -82,6 +91,12 @@ int main(int argc, char** argv) {
       terrain = std::make_unique<comand::sim::Terrain>(s.terrain, s.seed);
     }
     daemon::web::TelemetryLog log = daemon::web::read_telemetry_log(log_path);
+    if (!mcap_file.empty()) {
+      const daemon::web::McapExportStats s = daemon::web::export_mcap(log, *robot, mcap_file, mcap_rate);
+      std::cout << "coman-view: wrote " << mcap_file << ": " << s.records << " of " << log.records.size()
+                << " records, " << s.messages << " messages, " << s.bytes << " bytes" << std::endl;
+      return 0;
+    }
     const std::size_t n = log.records.size();
     source = std::make_shared<daemon::web::ReplaySource>(std::move(log), robot, std::move(terrain), loop);
     // Commands for the robot are refused by the source; this handler is never reached for them.

@@ -211,6 +211,7 @@ void read_sidecar(const fs::path& csv, TelemetryLog& log) {
     const nlohmann::json j = nlohmann::json::parse(in);
     log.run_id = j.value("run_id", "");
     log.start_utc = j.value("start_utc", "");
+    log.start_unix_s = j.value("start_unix_s", 0.0);
   } catch (const std::exception& e) {
     throw std::runtime_error("telemetry sidecar '" + meta.string() + "': " + e.what());
   }

@@ -16,6 +16,7 @@ struct TelemetryLog {
   std::vector<std::string> joint_names;      // from the header's q_<joint> columns
   std::string run_id;                        // from the sidecar <name>.meta.json ("" without one)
   std::string start_utc;                     // from the sidecar
+  double start_unix_s = 0.0;                 // from the sidecar (0 without one)
   std::vector<TelemetryRecord> records;      // time order
   std::size_t skipped_runs = 0;              // earlier runs in the files, not kept
 };

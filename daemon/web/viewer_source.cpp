@@ -169,8 +169,7 @@ const TelemetryRecord& ReplaySource::at(double t) const {
 
 TelemetryRecord ReplaySource::record() { return at(now_s()); }
 
-RuntimeStatus ReplaySource::status() {
-  const TelemetryRecord& r = at(now_s());
+RuntimeStatus replay_status(const TelemetryRecord& r) {
   RuntimeStatus s;
   s.cycle = r.cycle;
   s.time_s = r.time_s;
@@ -182,6 +181,8 @@ RuntimeStatus ReplaySource::status() {
   s.estimate_valid = true;
   return s;
 }
+
+RuntimeStatus ReplaySource::status() { return replay_status(at(now_s())); }
 
 json ReplaySource::extra_state() {
   const double t = now_s();

@@ -105,6 +105,9 @@ class ReplaySource final : public ViewerSource {
   Clock::time_point anchor_wall_{};
 };
 
+// The status a replay shows for a record (what the log holds: state, controller, gait, overruns).
+[[nodiscard]] RuntimeStatus replay_status(const TelemetryRecord& r);
+
 // The ground as JSON for the page (/terrain.json, docs/viewer.md): {"kind": "flat"} (or with
 // "known": false when there is no terrain), slope {angle_deg, direction_deg, start_m|null},
 // rough {nx, ny, resolution_m, x0, y0, floor_m, heights (j * nx + i, m)}, and "friction".

@@ -13,6 +13,7 @@
 #include <vector>
 
 #include "daemon/web/viewer_source.hpp"
+#include "daemon/web/mcap_writer.hpp"
 #include "daemon/web/telemetry_log.hpp"
 #include "sim/terrain.hpp"
 #include "tests/support/paths.hpp"
@@ -288,6 +289,34 @@ TEST(ReplaySource, ALogOfAnotherRobotIsRefused) {
   TelemetryLog fewer = coman_log(3);
   fewer.joint_names.pop_back();
   EXPECT_THROW(ReplaySource(std::move(fewer), coman(), nullptr, false), std::runtime_error);
+}
+
+// The file format itself is checked by an independent reader (@mcap/core, web_mcap_export); here the
+// decimation and the errors.
+TEST(McapExport, DecimatesToTheRateAndNamesErrors) {
+  TempDir dir;
+  const TelemetryLog log = coman_log(200);  // 100 records per second, 1.0 to 2.99 s
+  const auto robot = coman();
+  const McapExportStats all = export_mcap(log, *robot, dir.path() / "all.mcap", 0.0);
+  EXPECT_EQ(all.records, 200U);
+  EXPECT_EQ(all.messages, 3U * 200U);  // /tf, /scene, /comand/state (no truth in this log)
+  EXPECT_EQ(all.bytes, fs::file_size(dir.path() / "all.mcap"));
+  const McapExportStats ten = export_mcap(log, *robot, dir.path() / "ten.mcap", 10.0);
+  EXPECT_EQ(ten.records, 20U);  // 1.0, 1.1, ..., 2.9 s
+  std::ifstream in(dir.path() / "ten.mcap", std::ios::binary);
+  std::string bytes((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());
+  ASSERT_GE(bytes.size(), 16U);
+  EXPECT_EQ(bytes.substr(0, 8), std::string("\x89MCAP0\r\n", 8));
+  EXPECT_EQ(bytes.substr(bytes.size() - 8), std::string("\x89MCAP0\r\n", 8));
+  try {
+    (void)export_mcap(log, *robot, dir.path() / "no/such/dir/x.mcap", 0.0);
+    FAIL() << "wrote into a missing directory";
+  } catch (const std::runtime_error& e) {
+    EXPECT_NE(std::string(e.what()).find("cannot open '" + (dir.path() / "no/such/dir/x.mcap").string() + "'"),
+              std::string::npos)
+        << e.what();
+  }
+  EXPECT_THROW((void)export_mcap(log, *robot, dir.path() / "x.mcap", -1.0), std::invalid_argument);
 }
 
 TEST(TerrainJson, DescribesTheSimulatorsGround) {

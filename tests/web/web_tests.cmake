@@ -15,6 +15,12 @@ if(COMAND_NODE AND TARGET comand AND TARGET comanctl)
                    ${CMAKE_BINARY_DIR}/bin ${PROJECT_SOURCE_DIR} ${CMAKE_BINARY_DIR}/web-test/foxglove)
   set_tests_properties(web_foxglove_client PROPERTIES LABELS web SKIP_RETURN_CODE 77 TIMEOUT 120
                        RESOURCE_LOCK comand_live)
+  add_test(NAME web_mcap_export
+           COMMAND ${PROJECT_SOURCE_DIR}/tests/web/run_node_test.sh ${COMAND_NODE} ${_web}/tests/mcap_test.mjs
+                   ${CMAKE_BINARY_DIR}/bin ${PROJECT_SOURCE_DIR} ${CMAKE_BINARY_DIR}/web-test/browser/telemetry
+                   ${CMAKE_BINARY_DIR}/web-test/mcap)
+  set_tests_properties(web_mcap_export PROPERTIES LABELS web SKIP_RETURN_CODE 77 TIMEOUT 120
+                       FIXTURES_REQUIRED viewer_walk_log)
   add_test(NAME coman_plot_telemetry
            COMMAND /usr/bin/python3 ${PROJECT_SOURCE_DIR}/tests/web/test_coman_plot.py
                    ${PROJECT_SOURCE_DIR}/scripts/coman-plot ${CMAKE_BINARY_DIR}/web-test/browser/telemetry

@@ -72,10 +72,11 @@ async function replayPhase(browser) {
     `the drawn height field equals the terrain: ${probes.length} probes, worst ${(worstH * 1e3).toFixed(4)} mm`);
 
   // Seek with the slider: the page shows the logged pose of that time.
-  const target = rows[Math.floor(rows.length * 0.6)];
-  await page.evaluate((t) => { const s = document.getElementById('replay_slider'); s.value = t; s.dispatchEvent(new Event('input')); s.dispatchEvent(new Event('change')); }, target.time_s);
+  // Halfway between two records: the earlier one is shown (the last at or before the time).
+  const k = Math.floor(rows.length * 0.6), target = rows[k], seekTo = (rows[k].time_s + rows[k + 1].time_s) / 2;
+  await page.evaluate((t) => { const s = document.getElementById('replay_slider'); s.value = t; s.dispatchEvent(new Event('input')); s.dispatchEvent(new Event('change')); }, seekTo);
   await page.waitForFunction((c) => window.comandViewer.state.cycle === c, target.cycle, { timeout: 10000 })
-    .catch(() => fail(`seek to t = ${target.time_s} s never showed cycle ${target.cycle}`));
+    .catch(() => fail(`seek to t = ${seekTo} s never showed cycle ${target.cycle}`));
   const shown = await page.evaluate(() => { const v = window.comandViewer; return { base: [v.robot.position.x, v.robot.position.y, v.robot.position.z],
     q: v.state.joints.names.map((n) => v.robot.joints[n].angle), names: v.state.joints.names }; });
   const dq = Math.max(...shown.names.map((n, k) => Math.abs(shown.q[k] - target[`q_${n}`])));
