@@ -91,7 +91,10 @@ struct ViewerServer::Impl {
         acceptor(io),
         timer(io),
         scene(source->robot()),
-        terrain(terrain_json(source->terrain()).dump()) {}
+        terrain(terrain_json(source->terrain()).dump()) {
+    const json ts = terrain_scene(source->terrain());
+    if (!ts.is_null()) terrain_scene_msg = ts.dump();
+  }
 
   ViewerConfig config;
   std::shared_ptr<ViewerSource> source;
@@ -101,6 +104,7 @@ struct ViewerServer::Impl {
   asio::steady_timer timer;
   SceneBuilder scene;
   std::string terrain;  // /terrain.json, built once (the ground does not change)
+  std::string terrain_scene_msg;  // the "terrain" entity, sent once per /scene subscription
   std::set<std::shared_ptr<WsSession>> sessions;
   std::uint64_t last_live = 0;
   std::atomic<std::uint64_t> clients{0}, sessions_total{0}, frames_sent{0}, frames_dropped{0},
@@ -238,6 +242,10 @@ class WsSession : public std::enable_shared_from_this<WsSession> {
           continue;
         }
         subscription_[channel] = s.value("id", 0U);
+        // The ground, once: Foxglove keeps an entity until it is replaced.
+        if (channel == static_cast<std::uint32_t>(Channel::kScene) && !server_.terrain_scene_msg.empty()) {
+          push(std::make_shared<std::string>(message_frame(subscription_[channel], 0, server_.terrain_scene_msg)), true);
+        }
       }
     } else if (op == "unsubscribe") {
       for (const json& id : m.value("subscriptionIds", json::array())) {

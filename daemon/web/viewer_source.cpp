@@ -2,6 +2,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <numbers>
 #include <stdexcept>
 
 #include "daemon/control_protocol.hpp"
@@ -52,6 +53,61 @@ json terrain_json(const sim::Terrain* t) {
     }
   }
   return j;
+}
+
+json terrain_scene(const sim::Terrain* t, int max_samples) {
+  if (t == nullptr) return nullptr;
+  json points = json::array();
+  json indices = json::array();
+  const auto point = [&points](double x, double y, double z) {
+    points.push_back({{"x", x}, {"y", y}, {"z", round_height(z)}});
+    return static_cast<int>(points.size()) - 1;
+  };
+  const auto quad = [&indices](int a, int b, int c, int d) {  // a b c d counter-clockwise
+    for (int i : {a, b, c, a, c, d}) indices.push_back(i);
+  };
+  const sim::TerrainSettings& s = t->settings();
+  if (t->kind() == sim::TerrainSettings::Kind::rough) {
+    const int nx = t->samples_x(), ny = t->samples_y();
+    const double dx = t->resolution_m(), x0 = -0.5 * (nx - 1) * dx, y0 = -0.5 * (ny - 1) * dx;
+    const int k = std::max(1, (std::max(nx, ny) - 1 + max_samples - 2) / (max_samples - 1));  // ceil((n - 1) / (max - 1))
+    std::vector<int> is, js;
+    for (int i = 0; i < nx; i += k) is.push_back(i);
+    if (is.back() != nx - 1) is.push_back(nx - 1);
+    for (int j = 0; j < ny; j += k) js.push_back(j);
+    if (js.back() != ny - 1) js.push_back(ny - 1);
+    const auto& h = t->heights();
+    for (int j : js)
+      for (int i : is) {
+        (void)point(x0 + i * dx, y0 + j * dx, h[static_cast<std::size_t>(j) * static_cast<std::size_t>(nx) + static_cast<std::size_t>(i)]);
+      }
+    const int w = static_cast<int>(is.size());
+    for (int b = 0; b + 1 < static_cast<int>(js.size()); ++b)
+      for (int a = 0; a + 1 < w; ++a) quad(b * w + a, b * w + a + 1, (b + 1) * w + a + 1, (b + 1) * w + a);
+    const double f = t->floor_height_m(), L = 20.0;
+    quad(point(-L, -L, f), point(L, -L, f), point(L, L, f), point(-L, L, f));
+  } else {
+    const double L = 10.0;
+    const double d = s.slope_direction_deg * std::numbers::pi / 180.0;
+    const auto at = [&](double u, double v) {  // (along, across) -> world, on the surface
+      const double x = u * std::cos(d) - v * std::sin(d), y = u * std::sin(d) + v * std::cos(d);
+      return point(x, y, t->height_m(x, y));
+    };
+    std::vector<double> us{-L, L};
+    if (t->kind() == sim::TerrainSettings::Kind::slope && s.slope_has_start) us = {-L, s.slope_start_m, L};
+    for (std::size_t i = 0; i + 1 < us.size(); ++i) quad(at(us[i], -L), at(us[i + 1], -L), at(us[i + 1], L), at(us[i], L));
+  }
+  json tri{{"pose", {{"position", {{"x", 0}, {"y", 0}, {"z", 0}}}, {"orientation", {{"x", 0}, {"y", 0}, {"z", 0}, {"w", 1}}}}},
+           {"points", points},
+           {"color", {{"r", 0.54}, {"g", 0.5}, {"b", 0.42}, {"a", 1.0}}},
+           {"colors", json::array()},
+           {"indices", indices}};
+  json e{{"timestamp", {{"sec", 0}, {"nsec", 0}}}, {"frame_id", "world"}, {"id", "terrain"},
+         {"lifetime", {{"sec", 0}, {"nsec", 0}}}, {"frame_locked", false}, {"metadata", json::array()},
+         {"arrows", json::array()}, {"cubes", json::array()}, {"spheres", json::array()},
+         {"cylinders", json::array()}, {"lines", json::array()}, {"triangles", json::array({tri})},
+         {"texts", json::array()}, {"models", json::array()}};
+  return json{{"deletions", json::array()}, {"entities", json::array({e})}};
 }
 
 // ---- RuntimeSource ----

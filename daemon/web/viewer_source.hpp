@@ -113,4 +113,11 @@ class ReplaySource final : public ViewerSource {
 // rough {nx, ny, resolution_m, x0, y0, floor_m, heights (j * nx + i, m)}, and "friction".
 [[nodiscard]] nlohmann::json terrain_json(const sim::Terrain* terrain);
 
+// The ground as a foxglove.SceneUpdate with one entity "terrain" (a triangle list, lifetime 0 =
+// until replaced) for Foxglove's 3D panel: flat a 20 m square at z = 0, slope its planes (exact),
+// rough the height field decimated to at most `max_samples` per side (every k-th sample, the last
+// row and column kept), with the floor. Null when there is no terrain. Sent once per /scene
+// subscription.
+[[nodiscard]] nlohmann::json terrain_scene(const sim::Terrain* terrain, int max_samples = 101);
+
 }  // namespace comand::daemon::web

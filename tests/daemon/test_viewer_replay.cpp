@@ -363,5 +363,44 @@ TEST(TerrainJson, DescribesTheSimulatorsGround) {
   EXPECT_DOUBLE_EQ(jr["floor_m"].get<double>(), t.floor_height_m());
 }
 
+// The terrain entity Foxglove gets: its points lie on the physics' surface.
+TEST(TerrainScene, TrianglesOnTheSurface) {
+  EXPECT_TRUE(terrain_scene(nullptr).is_null());
+  const auto worst_off_surface = [](const sim::Terrain& t, const json& scene) {
+    const json& tri = scene["entities"][0]["triangles"][0];
+    double worst = 0.0;
+    for (const json& p : tri["points"]) {
+      const double x = p["x"], y = p["y"], z = p["z"];
+      if (std::abs(x) < 19.0) worst = std::max(worst, std::abs(z - t.height_m(x, y)));  // not the floor's corners
+    }
+    return worst;
+  };
+  sim::TerrainSettings slope;
+  slope.kind = sim::TerrainSettings::Kind::slope;
+  slope.slope_angle_deg = 10.0;
+  slope.slope_direction_deg = 90.0;
+  slope.slope_has_start = true;
+  slope.slope_start_m = 0.5;
+  const sim::Terrain ts(slope, 1);
+  const json s = terrain_scene(&ts);
+  ASSERT_EQ(s["entities"].size(), 1U);
+  EXPECT_EQ(s["entities"][0]["id"], "terrain");
+  EXPECT_EQ(s["entities"][0]["triangles"][0]["points"].size(), 8U);   // two quads
+  EXPECT_EQ(s["entities"][0]["triangles"][0]["indices"].size(), 12U);
+  EXPECT_LE(worst_off_surface(ts, s), 0.5e-5);
+
+  sim::TerrainSettings rough;
+  rough.kind = sim::TerrainSettings::Kind::rough;
+  rough.rough_size_m = 4.0;
+  rough.rough_resolution_m = 0.02;  // 201 samples per side -> every 2nd: 101
+  const sim::Terrain tr(rough, 5);
+  const json r = terrain_scene(&tr, 101);
+  const json& tri = r["entities"][0]["triangles"][0];
+  EXPECT_EQ(tri["points"].size(), 101U * 101U + 4U);  // the grid and the floor
+  EXPECT_EQ(tri["indices"].size(), 6U * (100U * 100U + 1U));
+  for (const json& i : tri["indices"]) ASSERT_LT(i.get<std::size_t>(), tri["points"].size());
+  EXPECT_LE(worst_off_surface(tr, r), 0.5e-5);  // samples are vertices of the physics' surface
+}
+
 }  // namespace
 }  // namespace comand::daemon::web

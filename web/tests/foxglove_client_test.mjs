@@ -21,13 +21,17 @@ try {
     let info = null;
     const times = [];
     const tfs = [];
+    const scenes = [];
+    let tfSub = null, sceneSub = null;
     client.on('error', (e) => reject(new Error(`client error: ${e}`)));
     client.on('serverInfo', (i) => { info = i; });
     client.on('advertise', (list) => {
       for (const c of list) channels.set(c.id, c);
       const tf = list.find((c) => c.topic === '/tf');
       if (!tf) reject(new Error('no /tf channel advertised'));
-      client.subscribe(tf.id);
+      tfSub = client.subscribe(tf.id);
+      const sc = list.find((c) => c.topic === '/scene');
+      if (sc) sceneSub = client.subscribe(sc.id);
     });
     client.on('advertiseServices', (services) => {
       const svc = services.find((s) => s.name === '/comand/request');
@@ -39,11 +43,13 @@ try {
     client.on('serviceCallResponse', (r) => {
       service = JSON.parse(new TextDecoder().decode(r.data));
     });
-    client.on('message', ({ data }) => {
+    client.on('message', ({ subscriptionId, data }) => {
+      if (subscriptionId === sceneSub) { if (scenes.length < 3) scenes.push(JSON.parse(new TextDecoder().decode(data))); return; }
+      if (subscriptionId !== tfSub) return;
       times.push(performance.now());
       tfs.push(JSON.parse(new TextDecoder().decode(data)));
-      if (times.length >= 100 && service) {
-        resolve({ info, channels, tfs, service, rate: (1000 * (times.length - 1)) / (times[times.length - 1] - times[0]) });
+      if (times.length >= 100 && service && scenes.length >= 2) {
+        resolve({ info, channels, tfs, service, scenes, rate: (1000 * (times.length - 1)) / (times[times.length - 1] - times[0]) });
       }
     });
   });
@@ -64,6 +70,12 @@ try {
   check(t1.sec + 1e-9 * t1.nsec > t0.sec + 1e-9 * t0.nsec, 'transform timestamps advance');
   check(result.service.ok === true && result.service.result.state === 'standing',
     `service /comand/request answers status (state ${result.service.result?.state})`);
+  // The ground, once, as the first /scene message: the simulator's flat ground as a triangle list.
+  const ground = result.scenes[0].entities.find((e) => e.id === 'terrain');
+  const tri = ground?.triangles?.[0];
+  check(tri && tri.points.length === 4 && tri.indices.length === 6 && tri.points.every((p) => p.z === 0) &&
+    result.scenes.slice(1).every((m) => !m.entities.some((e) => e.id === 'terrain')),
+    `/scene: the terrain entity first and once (${tri?.points.length} points, ${tri?.indices.length / 3} triangles at z = 0)`);
   check(result.rate >= 30, `transforms arrive at ${result.rate.toFixed(1)} Hz (>= 30)`);
 } catch (e) {
   if (!process.exitCode) process.exitCode = 1;
