@@ -338,6 +338,7 @@ ScenarioReport run_scenario(const sim::Scenario& scenario, const control::Contro
   r.mpc_us = percentiles(mpc_us);
   r.qp_us = percentiles(qp_us);
   stepper->finish(r);
+  if (options.on_finish) options.on_finish(*stepper);
   return r;
 }
 

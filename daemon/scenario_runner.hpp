@@ -75,6 +75,9 @@ struct ScenarioRunOptions {
   // run_scenario() calls this once the session is armed (t_s = 0) and after every step (t_s: the
   // scenario time reached), on its own thread (coman-scenario --view: the live view, pacing).
   std::function<void(ScenarioSession&, double t_s)> on_step;
+  // Called once at the end of the run, while the session still exists (coman-scenario --view:
+  // --view-hold, then the live view is stopped before the runtime goes).
+  std::function<void(ScenarioSession&)> on_finish;
 };
 
 // Base height above the terrain directly under the base origin, m.

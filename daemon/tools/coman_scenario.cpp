@@ -183,6 +183,21 @@ int main(int argc, char** argv) {
   viewer.serve = view;
   if (view || viewer.pace > 0.0) {
     run_options.on_step = [&viewer](comand::daemon::ScenarioSession& session, double t) { viewer.on_step(session, t); };
+    // The server reads the session's runtime: it stops before run_scenario() destroys it.
+    run_options.on_finish = [&viewer, view_hold](comand::daemon::ScenarioSession&) {
+      if (!viewer.server) return;
+      if (view_hold) {
+        struct sigaction sa {};
+        sa.sa_handler = on_signal;
+        sigemptyset(&sa.sa_mask);
+        sigaction(SIGINT, &sa, nullptr);
+        sigaction(SIGTERM, &sa, nullptr);
+        std::cerr << "coman-scenario: the run ended; the live view stays open (Ctrl-C to quit)" << std::endl;
+        while (!g_stop.load()) std::this_thread::sleep_for(std::chrono::milliseconds(100));
+      }
+      viewer.server->stop();
+      viewer.server.reset();
+    };
   }
   try {
     comand::sim::Scenario scenario = comand::sim::load_scenario(scenario_file);
@@ -205,16 +220,6 @@ int main(int argc, char** argv) {
     const comand::daemon::ScenarioReport report =
         comand::daemon::run_scenario(scenario, config, log, run_options);
     if (log != nullptr) std::fclose(log);
-    if (viewer.server && view_hold) {
-      struct sigaction sa {};
-      sa.sa_handler = on_signal;
-      sigemptyset(&sa.sa_mask);
-      sigaction(SIGINT, &sa, nullptr);
-      sigaction(SIGTERM, &sa, nullptr);
-      std::cerr << "coman-scenario: the run ended; the live view stays open (Ctrl-C to quit)" << std::endl;
-      while (!g_stop.load()) std::this_thread::sleep_for(std::chrono::milliseconds(100));
-    }
-    if (viewer.server) viewer.server->stop();
     const std::string json = comand::daemon::to_json(report, !no_timings);
     if (report_file.empty()) {
       std::cout << json << "\n";
