@@ -224,7 +224,9 @@ const char* sdo_abort_text(std::uint32_t code) noexcept {
     case 0x05030000: return "toggle bit not alternated";
     case 0x05040000: return "SDO protocol timed out";
     case 0x05040001: return "client/server command specifier not valid or unknown";
-    case 0x05040002: return "invalid block size";
+    case 0x05040002: return "invalid block size (block mode only)";
+    case 0x05040003: return "invalid sequence number (block mode only)";
+    case 0x05040004: return "CRC error (block mode only)";
     case 0x05040005: return "out of memory";
     case 0x06010000: return "unsupported access to an object";
     case 0x06010001: return "attempt to read a write only object";
@@ -250,14 +252,160 @@ const char* sdo_abort_text(std::uint32_t code) noexcept {
   }
 }
 
+std::uint16_t sdo_block_crc(std::span<const std::uint8_t> data, std::uint16_t crc) noexcept {
+  for (const std::uint8_t b : data) {
+    crc = static_cast<std::uint16_t>(crc ^ (static_cast<std::uint16_t>(b) << 8));
+    for (int i = 0; i < 8; ++i) {
+      crc = (crc & 0x8000U) != 0 ? static_cast<std::uint16_t>((crc << 1) ^ 0x1021U) : static_cast<std::uint16_t>(crc << 1);
+    }
+  }
+  return crc;
+}
+
+namespace {
+// Block transfer frames (f: 8 zero bytes on the right COB-ID). False for other kinds.
+bool make_sdo_block(const SdoMessage& m, CanFrame& f) noexcept {
+  using K = SdoMessage::Kind;
+  const auto crc_bit = static_cast<std::uint8_t>(m.crc ? 0x04 : 0);
+  const auto unused = static_cast<std::uint8_t>((m.unused > 6 ? 6 : m.unused) << 2);
+  auto mux = [&] {
+    write_le(f.data, 1, 2, m.index);
+    f.data[3] = m.subindex;
+  };
+  switch (m.kind) {
+    case K::kBlockDownloadInitiate:
+    case K::kBlockUploadResponse:
+      f.data[0] = static_cast<std::uint8_t>(0xC0 | crc_bit | (m.size_known ? 0x02 : 0));
+      mux();
+      write_le(f.data, 4, 4, m.size_known ? m.value : 0);
+      return true;
+    case K::kBlockDownloadResponse:
+      f.data[0] = static_cast<std::uint8_t>(0xA0 | crc_bit);
+      mux();
+      f.data[4] = m.blksize;
+      return true;
+    case K::kBlockUploadInitiate:
+      f.data[0] = static_cast<std::uint8_t>(0xA0 | crc_bit);
+      mux();
+      f.data[4] = m.blksize;
+      f.data[5] = m.pst;
+      return true;
+    case K::kBlockDownloadSegment:
+    case K::kBlockUploadSegment:
+      f.data[0] = static_cast<std::uint8_t>((m.last ? 0x80 : 0) | (m.seqno & 0x7F));
+      std::memcpy(&f.data[1], m.segment.data(), 7);
+      return true;
+    case K::kBlockDownloadAck:
+    case K::kBlockUploadAck:
+      f.data[0] = 0xA2;
+      f.data[1] = m.seqno;
+      f.data[2] = m.blksize;
+      return true;
+    case K::kBlockDownloadEnd:
+    case K::kBlockUploadEnd:
+      f.data[0] = static_cast<std::uint8_t>(0xC1 | unused);
+      write_le(f.data, 1, 2, m.crc16);
+      return true;
+    case K::kBlockDownloadEndResponse:
+    case K::kBlockUploadEndResponse: f.data[0] = 0xA1; return true;
+    case K::kBlockUploadStart: f.data[0] = 0xA3; return true;
+    default: return false;
+  }
+}
+
+// Block transfer commands (ccs/scs 5 and 6); the multiplexer, if any, is already in m.
+Parse parse_sdo_block(const CanFrame& f, bool to_server, std::uint8_t cs, SdoMessage& m) noexcept {
+  using K = SdoMessage::Kind;
+  const std::uint8_t b0 = f.data[0];
+  const bool crc = (b0 & 0x04) != 0;
+  auto seq_ok = [](std::uint8_t v) { return v <= kSdoMaxBlockSize; };
+  auto blk_ok = [](std::uint8_t v) { return v >= 1 && v <= kSdoMaxBlockSize; };
+  // 0xC0 frames: to the server block download initiate / end, to the client block upload
+  // response / end. 0xA0 frames: the other commands of both.
+  if (cs == 6) {
+    if ((b0 & 0x01) == 0) {           // initiate (to server) or initiate response (to client)
+      if ((b0 & 0x18) != 0) return Parse::kBadValue;
+      m.kind = to_server ? K::kBlockDownloadInitiate : K::kBlockUploadResponse;
+      m.crc = crc;
+      m.size_known = (b0 & 0x02) != 0;
+      if (!m.size_known) m.value = 0;
+      return Parse::kOk;
+    }
+    if ((b0 & 0x02) != 0) return Parse::kBadValue;
+    m.kind = to_server ? K::kBlockDownloadEnd : K::kBlockUploadEnd;
+    m.unused = static_cast<std::uint8_t>((b0 >> 2) & 0x07);
+    if (m.unused > 6) return Parse::kBadValue;
+    m.crc16 = static_cast<std::uint16_t>(read_le(f.data, 1, 2));
+    m.index = 0;
+    m.subindex = 0;
+    m.value = 0;
+    return Parse::kOk;
+  }
+  // The 0xA0 frames.
+  const std::uint8_t ss = b0 & 0x03;
+  if (ss == 0) {
+    if ((b0 & 0x18) != 0) return Parse::kBadValue;
+    m.crc = crc;
+    m.blksize = f.data[4];
+    if (!blk_ok(m.blksize)) return Parse::kBadValue;
+    if (to_server) {
+      m.kind = K::kBlockUploadInitiate;
+      m.pst = f.data[5];
+    } else {
+      m.kind = K::kBlockDownloadResponse;
+    }
+    m.value = 0;
+    return Parse::kOk;
+  }
+  if ((b0 & 0x1C) != 0) return Parse::kBadValue;
+  m.index = 0;
+  m.subindex = 0;
+  m.value = 0;
+  if (ss == 1) {
+    m.kind = to_server ? K::kBlockUploadEndResponse : K::kBlockDownloadEndResponse;
+    return Parse::kOk;
+  }
+  if (ss == 2) {
+    m.kind = to_server ? K::kBlockUploadAck : K::kBlockDownloadAck;
+    m.seqno = f.data[1];
+    m.blksize = f.data[2];
+    if (!seq_ok(m.seqno) || !blk_ok(m.blksize)) return Parse::kBadValue;
+    return Parse::kOk;
+  }
+  if (!to_server) return Parse::kBadValue;
+  m.kind = K::kBlockUploadStart;
+  return Parse::kOk;
+}
+}  // namespace
+
+Parse parse_sdo_block_segment(const CanFrame& f, std::uint8_t node, bool to_server, SdoMessage& m) noexcept {
+  const std::uint32_t id = to_server ? sdo_rx_cob_id(node) : sdo_tx_cob_id(node);
+  if (f.id != id || f.is_extended() || (f.flags & CanFrame::kRemote) != 0) return Parse::kWrongId;
+  if (f.is_fd() || f.len != 8) return Parse::kBadLength;
+  m = SdoMessage{};
+  if (f.data[0] == 0x80 && read_le(f.data, 4, 4) != 0) {  // an abort, not segment 0 with c = 1
+    m.kind = SdoMessage::Kind::kAbort;
+    m.index = static_cast<std::uint16_t>(read_le(f.data, 1, 2));
+    m.subindex = f.data[3];
+    m.value = read_le(f.data, 4, 4);
+    return Parse::kOk;
+  }
+  m.kind = to_server ? SdoMessage::Kind::kBlockDownloadSegment : SdoMessage::Kind::kBlockUploadSegment;
+  m.seqno = f.data[0] & 0x7F;
+  m.last = (f.data[0] & 0x80) != 0;
+  m.segment_len = 7;
+  std::memcpy(m.segment.data(), &f.data[1], 7);
+  return m.seqno == 0 ? Parse::kBadValue : Parse::kOk;
+}
+
 CanFrame make_sdo(std::uint8_t node, const SdoMessage& m, bool abort_to_server) noexcept {
   using K = SdoMessage::Kind;
   const bool to_server = m.to_server() || (m.kind == K::kAbort && abort_to_server);
   CanFrame f = classic(to_server ? sdo_rx_cob_id(node) : sdo_tx_cob_id(node), 8);
   if (m.kind == K::kDownloadSegment || m.kind == K::kUploadSegment) {
     const std::uint8_t len = m.segment_len > 7 ? 7 : m.segment_len;
-    const std::uint8_t cs = m.kind == K::kDownloadSegment ? 0x00 : 0x00;  // ccs 0 / scs 0
-    f.data[0] = static_cast<std::uint8_t>(cs | (m.toggle ? 0x10 : 0) | ((7 - len) << 1) | (m.last ? 1 : 0));
+    // ccs 0 / scs 0
+    f.data[0] = static_cast<std::uint8_t>((m.toggle ? 0x10 : 0) | ((7 - len) << 1) | (m.last ? 1 : 0));
     std::memcpy(&f.data[1], m.segment.data(), len);  // unused bytes stay zero
     return f;
   }
@@ -265,6 +413,7 @@ CanFrame make_sdo(std::uint8_t node, const SdoMessage& m, bool abort_to_server) 
     f.data[0] = static_cast<std::uint8_t>((m.kind == K::kDownloadSegmentAck ? 0x20 : 0x60) | (m.toggle ? 0x10 : 0));
     return f;
   }
+  if (make_sdo_block(m, f)) return f;
   const std::uint8_t size = (m.size >= 1 && m.size <= 4) ? m.size : 4;
   const auto n_bits = static_cast<std::uint8_t>((4 - size) << 2);
   switch (m.kind) {
@@ -346,7 +495,7 @@ Parse parse_sdo(const CanFrame& f, std::uint8_t node, bool to_server, SdoMessage
       m.value = 0;
       return Parse::kOk;
     }
-    return cs == 5 || cs == 6 ? Parse::kUnsupported : Parse::kBadValue;
+    return cs == 5 || cs == 6 ? parse_sdo_block(f, true, cs, m) : Parse::kBadValue;
   }
   if (cs == 3) {
     if ((b0 & 0x1F) != 0) return Parse::kBadValue;
@@ -367,7 +516,7 @@ Parse parse_sdo(const CanFrame& f, std::uint8_t node, bool to_server, SdoMessage
     if (m.size != 0 && m.size < 4) m.value &= (1U << (8 * m.size)) - 1U;
     return Parse::kOk;
   }
-  return cs == 5 || cs == 6 ? Parse::kUnsupported : Parse::kBadValue;
+  return cs == 5 || cs == 6 ? parse_sdo_block(f, false, cs, m) : Parse::kBadValue;
 }
 
 const char* to_string(SdoClient::Status s) noexcept {
@@ -389,18 +538,34 @@ void SdoClient::abort(std::uint32_t code, Status s) noexcept {
   status_ = s;
 }
 
+bool SdoClient::begin(bool upload, std::uint16_t index, std::uint8_t sub) noexcept {
+  if (status_ == Status::kBusy || transport_ == nullptr) return false;
+  upload_ = upload;
+  segmented_ = false;
+  block_ = Block::kNone;
+  segments_ = 0;
+  sub_blocks_ = 0;
+  repeated_ = 0;
+  crc_used_ = false;
+  last_seen_ = false;
+  index_ = index;
+  sub_ = sub;
+  size_ = 0;
+  value_ = 0;
+  len_ = 0;
+  sent_ = 0;
+  toggle_ = false;
+  abort_code_ = 0;
+  progress_ = false;
+  return true;
+}
+
 SdoClient::Status SdoClient::start_download(std::uint16_t index, std::uint8_t sub,
                                             std::uint32_t value, std::uint8_t size,
                                             std::int64_t now_ns) noexcept {
-  if (status_ == Status::kBusy || transport_ == nullptr) return Status::kBusy;
-  upload_ = false;
-  segmented_ = false;
-  segments_ = 0;
-  index_ = index;
-  sub_ = sub;
+  if (!begin(false, index, sub)) return Status::kBusy;
   size_ = size;
   value_ = value;
-  abort_code_ = 0;
   const CanFrame f = make_sdo(node_, {SdoMessage::Kind::kDownloadRequest, index, sub, size, value});
   if (transport_->send(f) != CanStatus::kOk) return status_ = Status::kSendFailed;
   deadline_ns_ = now_ns + timeout_ns_;
@@ -414,18 +579,10 @@ SdoClient::Status SdoClient::start_download_data(std::uint16_t index, std::uint8
     return start_download(index, sub, read_le(data, 0, data.size()), static_cast<std::uint8_t>(data.size()), now_ns);
   }
   if (data.size() > kMaxData) return status_ = Status::kProtocolError;
-  upload_ = false;
+  (void)begin(false, index, sub);
   segmented_ = true;
-  segments_ = 0;
-  index_ = index;
-  sub_ = sub;
-  size_ = 0;
-  value_ = 0;
-  abort_code_ = 0;
   std::memcpy(buf_.data(), data.data(), data.size());
   len_ = data.size();
-  sent_ = 0;
-  toggle_ = false;
   SdoMessage m{SdoMessage::Kind::kInitiateDownloadSegmented, index, sub, 0, static_cast<std::uint32_t>(data.size())};
   if (transport_->send(make_sdo(node_, m)) != CanStatus::kOk) return status_ = Status::kSendFailed;
   deadline_ns_ = now_ns + timeout_ns_;
@@ -434,18 +591,40 @@ SdoClient::Status SdoClient::start_download_data(std::uint16_t index, std::uint8
 
 SdoClient::Status SdoClient::start_upload(std::uint16_t index, std::uint8_t sub,
                                           std::int64_t now_ns) noexcept {
-  if (status_ == Status::kBusy || transport_ == nullptr) return Status::kBusy;
-  upload_ = true;
-  segmented_ = false;
-  segments_ = 0;
-  index_ = index;
-  sub_ = sub;
-  size_ = 0;
-  value_ = 0;
-  len_ = 0;
-  abort_code_ = 0;
+  if (!begin(true, index, sub)) return Status::kBusy;
   const CanFrame f = make_sdo(node_, {SdoMessage::Kind::kUploadRequest, index, sub, 0, 0});
   if (transport_->send(f) != CanStatus::kOk) return status_ = Status::kSendFailed;
+  deadline_ns_ = now_ns + timeout_ns_;
+  return status_ = Status::kBusy;
+}
+
+SdoClient::Status SdoClient::start_block_upload(std::uint16_t index, std::uint8_t sub, std::int64_t now_ns,
+                                                std::uint8_t blksize) noexcept {
+  if (blksize < 1 || blksize > kSdoMaxBlockSize) return status_ == Status::kBusy ? Status::kBusy : (status_ = Status::kProtocolError);
+  if (!begin(true, index, sub)) return Status::kBusy;
+  block_ = Block::kInitiate;
+  blksize_ = blksize;
+  SdoMessage m{SdoMessage::Kind::kBlockUploadInitiate, index, sub, 0, 0};
+  m.crc = true;
+  m.blksize = blksize;
+  m.pst = 0;
+  if (transport_->send(make_sdo(node_, m)) != CanStatus::kOk) return status_ = Status::kSendFailed;
+  deadline_ns_ = now_ns + timeout_ns_;
+  return status_ = Status::kBusy;
+}
+
+SdoClient::Status SdoClient::start_block_download(std::uint16_t index, std::uint8_t sub,
+                                                  std::span<const std::uint8_t> data, std::int64_t now_ns) noexcept {
+  if (status_ == Status::kBusy || transport_ == nullptr) return Status::kBusy;
+  if (data.empty() || data.size() > kMaxData) return status_ = Status::kProtocolError;
+  (void)begin(false, index, sub);
+  block_ = Block::kInitiate;
+  std::memcpy(buf_.data(), data.data(), data.size());
+  len_ = data.size();
+  SdoMessage m{SdoMessage::Kind::kBlockDownloadInitiate, index, sub, 0, static_cast<std::uint32_t>(data.size())};
+  m.crc = true;
+  m.size_known = true;
+  if (transport_->send(make_sdo(node_, m)) != CanStatus::kOk) return status_ = Status::kSendFailed;
   deadline_ns_ = now_ns + timeout_ns_;
   return status_ = Status::kBusy;
 }
@@ -463,10 +642,161 @@ bool SdoClient::send_next_segment() noexcept {
   return transport_->send(make_sdo(node_, m)) == CanStatus::kOk;
 }
 
+bool SdoClient::request_upload_segment() noexcept {
+  SdoMessage r;
+  r.kind = SdoMessage::Kind::kUploadSegmentRequest;
+  r.toggle = toggle_;
+  return transport_->send(make_sdo(node_, r)) == CanStatus::kOk;
+}
+
+// Block download: the segments of one sub-block, from block_start_ (seqno 1..).
+bool SdoClient::send_sub_block() noexcept {
+  ++sub_blocks_;
+  std::size_t pos = block_start_;
+  for (std::uint8_t seq = 1; seq <= blksize_ && pos < len_; ++seq) {
+    SdoMessage m;
+    m.kind = SdoMessage::Kind::kBlockDownloadSegment;
+    m.seqno = seq;
+    const std::size_t n = len_ - pos > 7 ? 7 : len_ - pos;
+    std::memcpy(m.segment.data(), buf_.data() + pos, n);
+    pos += n;
+    m.last = pos >= len_;
+    ++segments_;
+    if (transport_->send(make_sdo(node_, m)) != CanStatus::kOk) return false;
+  }
+  sent_ = pos;
+  return true;
+}
+
+// Frames of a block transfer (block_ != kNone). True = consumed.
+bool SdoClient::on_block_frame(const CanFrame& f) noexcept {
+  using K = SdoMessage::Kind;
+  SdoMessage m;
+  const bool sub_block_in = upload_ && block_ == Block::kSubBlock;
+  const Parse p = sub_block_in ? parse_sdo_block_segment(f, node_, false, m) : parse_sdo(f, node_, false, m);
+  if (p != Parse::kOk) {
+    abort(sub_block_in && p == Parse::kBadValue ? sdo_abort::kInvalidSequence : sdo_abort::kBadCommand,
+          Status::kProtocolError);
+    return true;
+  }
+  const bool has_mux = m.kind == K::kAbort || m.kind == K::kBlockUploadResponse || m.kind == K::kBlockDownloadResponse ||
+                       m.kind == K::kUploadResponse || m.kind == K::kInitiateUploadSegmented;
+  if (has_mux && (m.index != index_ || m.subindex != sub_)) return true;  // stale reply to an earlier request
+  progress_ = true;
+  if (m.kind == K::kAbort) {
+    abort_code_ = m.value;
+    status_ = Status::kAborted;
+    return true;
+  }
+  if (upload_) {
+    if (block_ == Block::kInitiate && m.kind == K::kBlockUploadResponse) {
+      if (m.size_known && m.value > kMaxData) {
+        abort(sdo_abort::kOutOfMemory, Status::kAborted);
+        return true;
+      }
+      crc_used_ = m.crc;
+      block_ = Block::kSubBlock;
+      ackseq_ = 0;
+      value_ = m.size_known ? m.value : 0;  // expected size until the end
+      size_ = m.size_known ? 1 : 0;
+      SdoMessage r{K::kBlockUploadStart, index_, sub_, 0, 0};
+      if (transport_->send(make_sdo(node_, r, true)) != CanStatus::kOk) status_ = Status::kSendFailed;
+      return true;
+    }
+    if (block_ == Block::kInitiate && (m.kind == K::kUploadResponse || m.kind == K::kInitiateUploadSegmented)) {
+      block_ = Block::kNone;  // the server chose an expedited/segmented transfer (CiA 301 allows it)
+      progress_ = false;
+      return on_frame(f);
+    }
+    if (block_ == Block::kSubBlock && m.kind == K::kBlockUploadSegment) {
+      if (m.seqno == ackseq_ + 1 && !last_seen_) {
+        if (len_ + 7 > buf_.size()) {
+          abort(sdo_abort::kOutOfMemory, Status::kAborted);
+          return true;
+        }
+        std::memcpy(buf_.data() + len_, m.segment.data(), 7);
+        len_ += 7;
+        ++ackseq_;
+        ++segments_;
+        last_seen_ = m.last;
+      } else {
+        ++repeated_;  // out of sequence after a loss: discarded, the server repeats it
+      }
+      if (m.last || m.seqno == blksize_) {
+        ++sub_blocks_;
+        SdoMessage r{K::kBlockUploadAck, index_, sub_, 0, 0};
+        r.seqno = ackseq_;
+        r.blksize = blksize_;
+        ackseq_ = 0;
+        if (last_seen_) block_ = Block::kEnd;
+        if (transport_->send(make_sdo(node_, r, true)) != CanStatus::kOk) status_ = Status::kSendFailed;
+      }
+      return true;
+    }
+    if (block_ == Block::kEnd && m.kind == K::kBlockUploadEnd) {
+      if (m.unused > len_ || len_ - m.unused > kMaxData) {
+        abort(sdo_abort::kBadCommand, Status::kProtocolError);
+        return true;
+      }
+      len_ -= m.unused;
+      if (size_ != 0 && value_ != len_) {
+        abort(sdo_abort::kLengthMismatch, Status::kProtocolError);
+        return true;
+      }
+      if (crc_used_ && sdo_block_crc({buf_.data(), len_}) != m.crc16) {
+        abort(sdo_abort::kCrcError, Status::kProtocolError);
+        return true;
+      }
+      value_ = read_le(buf_, 0, len_ < 4 ? len_ : 4);
+      size_ = static_cast<std::uint8_t>(len_ < 4 ? len_ : 4);
+      SdoMessage r{K::kBlockUploadEndResponse, index_, sub_, 0, 0};
+      status_ = transport_->send(make_sdo(node_, r, true)) == CanStatus::kOk ? Status::kDone : Status::kSendFailed;
+      return true;
+    }
+  } else {
+    if (block_ == Block::kInitiate && m.kind == K::kBlockDownloadResponse) {
+      crc_used_ = m.crc;
+      blksize_ = m.blksize;
+      block_start_ = 0;
+      block_ = Block::kSubBlock;
+      if (!send_sub_block()) status_ = Status::kSendFailed;
+      return true;
+    }
+    if (block_ == Block::kSubBlock && m.kind == K::kBlockDownloadAck) {
+      const std::size_t in_block = (sent_ - block_start_ + 6) / 7;
+      if (m.seqno > in_block) {
+        abort(sdo_abort::kInvalidSequence, Status::kProtocolError);
+        return true;
+      }
+      repeated_ += static_cast<std::uint32_t>(in_block - m.seqno);
+      const std::size_t acked = block_start_ + 7U * m.seqno;
+      block_start_ = acked < len_ ? acked : len_;
+      blksize_ = m.blksize;
+      if (block_start_ < len_) {
+        if (!send_sub_block()) status_ = Status::kSendFailed;
+        return true;
+      }
+      block_ = Block::kEnd;
+      SdoMessage r{K::kBlockDownloadEnd, index_, sub_, 0, 0};
+      r.unused = static_cast<std::uint8_t>((7 - len_ % 7) % 7);
+      r.crc16 = crc_used_ ? sdo_block_crc({buf_.data(), len_}) : 0;
+      if (transport_->send(make_sdo(node_, r)) != CanStatus::kOk) status_ = Status::kSendFailed;
+      return true;
+    }
+    if (block_ == Block::kEnd && m.kind == K::kBlockDownloadEndResponse) {
+      status_ = Status::kDone;
+      return true;
+    }
+  }
+  abort(sdo_abort::kBadCommand, Status::kProtocolError);
+  return true;
+}
+
 bool SdoClient::on_frame(const CanFrame& f) noexcept {
   using K = SdoMessage::Kind;
   if (f.id != sdo_tx_cob_id(node_)) return false;
   if (status_ != Status::kBusy) return true;  // late reply to a finished transfer: ignore
+  if (block_ != Block::kNone) return on_block_frame(f);
   SdoMessage m;
   const Parse p = parse_sdo(f, node_, false, m);
   if (p != Parse::kOk) {
@@ -513,53 +843,39 @@ bool SdoClient::on_frame(const CanFrame& f) noexcept {
         status_ = Status::kDone;
       }
       return true;
-    case K::kInitiateUploadSegmented: {
+    case K::kInitiateUploadSegmented:
       if (!upload_ || segmented_) {
         abort(sdo_abort::kBadCommand, Status::kProtocolError);
-        return true;
-      }
-      if (m.size_known && m.value > kMaxData) {
+      } else if (m.size_known && m.value > kMaxData) {
         abort(sdo_abort::kOutOfMemory, Status::kAborted);
-        return true;
+      } else {
+        segmented_ = true;
+        toggle_ = false;
+        len_ = 0;
+        if (!request_upload_segment()) status_ = Status::kSendFailed;
       }
-      segmented_ = true;
-      toggle_ = false;
-      len_ = 0;
-      SdoMessage r;
-      r.kind = K::kUploadSegmentRequest;
-      r.toggle = toggle_;
-      if (transport_->send(make_sdo(node_, r)) != CanStatus::kOk) status_ = Status::kSendFailed;
       return true;
-    }
-    case K::kUploadSegment: {
+    case K::kUploadSegment:
       if (!upload_ || !segmented_) {
         abort(sdo_abort::kBadCommand, Status::kProtocolError);
-        return true;
-      }
-      if (m.toggle != toggle_) {
+      } else if (m.toggle != toggle_) {
         abort(sdo_abort::kToggleBit, Status::kProtocolError);
-        return true;
-      }
-      if (len_ + m.segment_len > kMaxData) {
+      } else if (len_ + m.segment_len > kMaxData) {
         abort(sdo_abort::kOutOfMemory, Status::kAborted);
-        return true;
+      } else {
+        std::memcpy(buf_.data() + len_, m.segment.data(), m.segment_len);
+        len_ += m.segment_len;
+        ++segments_;
+        if (m.last) {
+          value_ = read_le(buf_, 0, len_ < 4 ? len_ : 4);
+          size_ = static_cast<std::uint8_t>(len_ < 4 ? len_ : 4);
+          status_ = Status::kDone;
+        } else {
+          toggle_ = !toggle_;
+          if (!request_upload_segment()) status_ = Status::kSendFailed;
+        }
       }
-      std::memcpy(buf_.data() + len_, m.segment.data(), m.segment_len);
-      len_ += m.segment_len;
-      ++segments_;
-      if (m.last) {
-        value_ = read_le(buf_, 0, len_ < 4 ? len_ : 4);
-        size_ = static_cast<std::uint8_t>(len_ < 4 ? len_ : 4);
-        status_ = Status::kDone;
-        return true;
-      }
-      toggle_ = !toggle_;
-      SdoMessage r;
-      r.kind = K::kUploadSegmentRequest;
-      r.toggle = toggle_;
-      if (transport_->send(make_sdo(node_, r)) != CanStatus::kOk) status_ = Status::kSendFailed;
       return true;
-    }
     default:
       abort(sdo_abort::kBadCommand, Status::kProtocolError);
       return true;

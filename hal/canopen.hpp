@@ -1,6 +1,6 @@
 #pragma once
 // CANopen (CiA 301) subset: COB-IDs of the predefined connection set, NMT, SYNC, heartbeat, EMCY,
-// expedited SDO (codec and client state machine), PDO mapping entries and little-endian packing.
+// SDO expedited, segmented and block (codec and client state machine), PDO mapping entries and little-endian packing.
 // Every encoder/decoder is noexcept, allocation-free and validates length, id and command bytes.
 
 #include <array>
@@ -80,6 +80,9 @@ std::size_t format_emcy(const Emcy& e, std::span<char> out) noexcept;
 namespace sdo_abort {
 inline constexpr std::uint32_t kToggleBit = 0x05030000;
 inline constexpr std::uint32_t kTimeout = 0x05040000;
+inline constexpr std::uint32_t kInvalidBlockSize = 0x05040002;
+inline constexpr std::uint32_t kInvalidSequence = 0x05040003;
+inline constexpr std::uint32_t kCrcError = 0x05040004;
 inline constexpr std::uint32_t kOutOfMemory = 0x05040005;
 inline constexpr std::uint32_t kBadCommand = 0x05040001;
 inline constexpr std::uint32_t kUnsupportedAccess = 0x06010000;
@@ -109,6 +112,21 @@ struct SdoMessage {
     kDownloadSegmentAck,  // server -> client: toggle
     kUploadSegmentRequest,  // client -> server: toggle
     kUploadSegment,     // server -> client: toggle, last, segment[0..segment_len)
+    // Block transfer (CiA 301 §7.2.4.3.9-16). Sub-block segments carry no command specifier
+    // (byte 0 = c | seqno): parse them with parse_sdo_block_segment() while a sub-block is due.
+    kBlockDownloadInitiate,   // client -> server: crc, size_known, value = size
+    kBlockDownloadResponse,   // server -> client: crc, blksize
+    kBlockDownloadSegment,    // client -> server: seqno, last, segment[0..7)
+    kBlockDownloadAck,        // server -> client: ackseq, blksize (of the next sub-block)
+    kBlockDownloadEnd,        // client -> server: unused (bytes of the last segment), crc16
+    kBlockDownloadEndResponse,  // server -> client
+    kBlockUploadInitiate,     // client -> server: crc, blksize, pst (protocol switch threshold)
+    kBlockUploadResponse,     // server -> client: crc, size_known, value = size
+    kBlockUploadStart,        // client -> server
+    kBlockUploadSegment,      // server -> client: seqno, last, segment[0..7)
+    kBlockUploadAck,          // client -> server: ackseq, blksize
+    kBlockUploadEnd,          // server -> client: unused, crc16
+    kBlockUploadEndResponse,  // client -> server
   };
   Kind kind = Kind::kAbort;
   std::uint16_t index = 0;
@@ -120,25 +138,50 @@ struct SdoMessage {
   bool last = false;          // segment: no more segments follow (bit c)
   std::uint8_t segment_len = 0;
   std::array<std::uint8_t, 7> segment{};
+  // Block transfer fields.
+  bool crc = false;            // initiate: the sender supports CRC (cc / sc)
+  std::uint8_t seqno = 0;      // block segment: 1..127; block ack: ackseq (0..127)
+  std::uint8_t blksize = 0;    // 1..127 segments per sub-block
+  std::uint8_t pst = 0;        // block upload initiate: 0 = no switch to segmented
+  std::uint8_t unused = 0;     // block end: bytes of the last segment without data (0..6)
+  std::uint16_t crc16 = 0;     // block end: CRC-16-CCITT of the data (0 if not used)
   [[nodiscard]] bool to_server() const noexcept {
-    return kind == Kind::kDownloadRequest || kind == Kind::kUploadRequest ||
-           kind == Kind::kInitiateDownloadSegmented || kind == Kind::kDownloadSegment ||
-           kind == Kind::kUploadSegmentRequest;
+    switch (kind) {
+      case Kind::kDownloadRequest: case Kind::kUploadRequest: case Kind::kInitiateDownloadSegmented:
+      case Kind::kDownloadSegment: case Kind::kUploadSegmentRequest: case Kind::kBlockDownloadInitiate:
+      case Kind::kBlockDownloadSegment: case Kind::kBlockDownloadEnd: case Kind::kBlockUploadInitiate:
+      case Kind::kBlockUploadStart: case Kind::kBlockUploadAck: case Kind::kBlockUploadEndResponse:
+        return true;
+      default:
+        return false;
+    }
   }
 };
+// CRC of an SDO block transfer: CRC-16-CCITT, polynomial x^16 + x^12 + x^5 + 1, initial 0.
+[[nodiscard]] std::uint16_t sdo_block_crc(std::span<const std::uint8_t> data, std::uint16_t crc = 0) noexcept;
+inline constexpr std::uint8_t kSdoMaxBlockSize = 127;
 // Encode a message on the COB-ID for its direction (requests to 0x600+node, replies to 0x580+node;
 // an abort goes to the server if abort_to_server, else to the client).
 [[nodiscard]] CanFrame make_sdo(std::uint8_t node, const SdoMessage& m,
                                 bool abort_to_server = false) noexcept;
-// Decode. to_server selects which COB-ID is expected (0x600+node if true). Block transfers parse
-// as kUnsupported.
+// Decode. to_server selects which COB-ID is expected (0x600+node if true). Sub-block segments of a
+// block transfer cannot be told from other frames by their content: use parse_sdo_block_segment
+// for the frames of a sub-block in progress.
 [[nodiscard]] Parse parse_sdo(const CanFrame& f, std::uint8_t node, bool to_server,
                               SdoMessage& m) noexcept;
+// A sub-block segment (kBlockDownloadSegment to the server, kBlockUploadSegment to the client);
+// seqno 0 is kBadValue. An abort (0x80 with a non-zero code in bytes 4..7) still parses as kAbort.
+[[nodiscard]] Parse parse_sdo_block_segment(const CanFrame& f, std::uint8_t node, bool to_server,
+                                            SdoMessage& m) noexcept;
 
 // SDO client for one server node: expedited, and segmented when the data does not fit 4 bytes
-// (upload: the server decides; download: start_download_data with more than 4 bytes). Drive it with
-// on_frame() for every received frame and poll() each cycle; a missing reply after timeout_ns
-// (per request/segment) aborts with 0x05040000, a toggle error with 0x05030000. Real-time safe.
+// (upload: the server decides; download: start_download_data with more than 4 bytes), and block
+// transfer (start_block_upload / start_block_download: sub-blocks of up to 127 segments, lost
+// segments repeated from the server's/client's acknowledged sequence number, CRC checked when both
+// sides support it; a server that answers a block upload with a plain upload response is followed).
+// Drive it with on_frame() for every received frame and poll() each cycle; a missing reply after
+// timeout_ns (per request/segment/sub-block) aborts with 0x05040000, a toggle error with
+// 0x05030000, a CRC mismatch with 0x05040004. Real-time safe.
 class SdoClient {
  public:
   static constexpr std::size_t kMaxData = 256;  // bytes of one segmented transfer
@@ -154,6 +197,11 @@ class SdoClient {
   // Download of any length up to kMaxData (expedited up to 4 bytes, segmented above).
   [[nodiscard]] Status start_download_data(std::uint16_t index, std::uint8_t sub, std::span<const std::uint8_t> data,
                                            std::int64_t now_ns) noexcept;
+  // Block transfers; blksize = segments per sub-block the client accepts (upload, 1..127).
+  [[nodiscard]] Status start_block_upload(std::uint16_t index, std::uint8_t sub, std::int64_t now_ns,
+                                          std::uint8_t blksize = kSdoMaxBlockSize) noexcept;
+  [[nodiscard]] Status start_block_download(std::uint16_t index, std::uint8_t sub,
+                                            std::span<const std::uint8_t> data, std::int64_t now_ns) noexcept;
   // True if the frame was this server's SDO reply (consumed).
   bool on_frame(const CanFrame& f) noexcept;
   Status poll(std::int64_t now_ns) noexcept;
@@ -165,6 +213,11 @@ class SdoClient {
   // kMaxData; a longer object aborts with 0x05040005 out of memory).
   [[nodiscard]] std::span<const std::uint8_t> data() const noexcept { return {buf_.data(), len_}; }
   [[nodiscard]] std::uint32_t segments() const noexcept { return segments_; }  // of the last transfer
+  // Block transfers: sub-blocks of the last transfer and segments sent/received again after a
+  // loss (block download: repeated by this client; block upload: discarded out of sequence).
+  [[nodiscard]] std::uint32_t sub_blocks() const noexcept { return sub_blocks_; }
+  [[nodiscard]] std::uint32_t repeated_segments() const noexcept { return repeated_; }
+  [[nodiscard]] bool crc_used() const noexcept { return crc_used_; }
   [[nodiscard]] std::uint32_t abort_code() const noexcept { return abort_code_; }
   [[nodiscard]] std::uint8_t node() const noexcept { return node_; }
 
@@ -186,8 +239,21 @@ class SdoClient {
   std::size_t len_ = 0;    // upload: bytes received; download: bytes to send
   std::size_t sent_ = 0;   // download: bytes sent
   std::uint32_t segments_ = 0;
-  std::array<std::uint8_t, kMaxData> buf_{};
+  std::array<std::uint8_t, kMaxData + 7> buf_{};  // + the padding of a last block segment
+  // Block transfer state.
+  enum class Block : std::uint8_t { kNone, kInitiate, kSubBlock, kEnd } block_ = Block::kNone;
+  std::uint8_t blksize_ = 0;      // current sub-block size
+  std::uint8_t ackseq_ = 0;       // upload: last segment received in sequence
+  std::size_t block_start_ = 0;   // download: offset of the current sub-block
+  bool crc_used_ = false;
+  bool last_seen_ = false;        // upload: the segment with c = 1 was received
+  std::uint32_t sub_blocks_ = 0;
+  std::uint32_t repeated_ = 0;
+  bool begin(bool upload, std::uint16_t index, std::uint8_t sub) noexcept;
   bool send_next_segment() noexcept;
+  bool request_upload_segment() noexcept;
+  bool send_sub_block() noexcept;
+  bool on_block_frame(const CanFrame& f) noexcept;
   void abort(std::uint32_t code, Status s) noexcept;
 };
 [[nodiscard]] const char* to_string(SdoClient::Status s) noexcept;

@@ -179,6 +179,21 @@ std::string decode(const CanFrame& f) {
         break;
       case K::kDownloadSegmentAck: o << "segment ack t=" << m.toggle; break;
       case K::kUploadSegmentRequest: o << "segment request t=" << m.toggle; break;
+      // Block transfer: the command frames (sub-block segments carry no command byte and are
+      // shown as what their first byte would mean outside a sub-block).
+      case K::kBlockDownloadInitiate: o << "block write " << obj << ", " << m.value << " bytes" << (m.crc ? ", crc" : ""); break;
+      case K::kBlockDownloadResponse: o << "block write " << obj << " ok, blksize " << int(m.blksize); break;
+      case K::kBlockUploadInitiate: o << "block read " << obj << ", blksize " << int(m.blksize) << (m.crc ? ", crc" : ""); break;
+      case K::kBlockUploadResponse: o << "block read " << obj << ", " << m.value << " bytes"; break;
+      case K::kBlockUploadStart: o << "block read start"; break;
+      case K::kBlockDownloadAck:
+      case K::kBlockUploadAck: o << "block ack seq " << int(m.seqno) << ", blksize " << int(m.blksize); break;
+      case K::kBlockDownloadEnd:
+      case K::kBlockUploadEnd: o << "block end, " << int(m.unused) << " unused, crc " << hex(m.crc16, 4); break;
+      case K::kBlockDownloadEndResponse:
+      case K::kBlockUploadEndResponse: o << "block end ok"; break;
+      case K::kBlockDownloadSegment:
+      case K::kBlockUploadSegment: o << "block segment " << int(m.seqno); break;
     }
     return o.str();
   }

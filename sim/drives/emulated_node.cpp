@@ -292,7 +292,7 @@ bool EmulatedNode::handle_segmented(const co::SdoMessage& m) noexcept {
       abort_seg(ab::kReadOnly);
     } else if (!e->is_string()) {
       abort_seg(ab::kLengthMismatch);  // numbers fit an expedited transfer
-    } else if (m.size_known && m.value > seg_.data.size()) {
+    } else if (m.size_known && m.value > kMaxString) {
       abort_seg(0x06070012);  // length too high
     } else {
       seg_.active = true;
@@ -303,7 +303,7 @@ bool EmulatedNode::handle_segmented(const co::SdoMessage& m) noexcept {
     return true;
   }
   if (m.kind == K::kUploadSegmentRequest) {
-    if (!seg_.active || !seg_.upload) {
+    if (!seg_.active || !seg_.upload || seg_.block != Segmented::Block::kNone) {
       abort_seg(ab::kBadCommand);
     } else if (m.toggle != seg_.toggle) {
       abort_seg(ab::kToggleBit);
@@ -323,11 +323,11 @@ bool EmulatedNode::handle_segmented(const co::SdoMessage& m) noexcept {
     return true;
   }
   if (m.kind == K::kDownloadSegment) {
-    if (!seg_.active || seg_.upload) {
+    if (!seg_.active || seg_.upload || seg_.block != Segmented::Block::kNone) {
       abort_seg(ab::kBadCommand);
     } else if (m.toggle != seg_.toggle) {
       abort_seg(ab::kToggleBit);
-    } else if (seg_.pos + m.segment_len > seg_.data.size()) {
+    } else if (seg_.pos + m.segment_len > kMaxString) {
       abort_seg(0x06070012);
     } else {
       std::copy_n(m.segment.begin(), m.segment_len, seg_.data.begin() + static_cast<std::ptrdiff_t>(seg_.pos));
@@ -354,28 +354,225 @@ bool EmulatedNode::handle_segmented(const co::SdoMessage& m) noexcept {
   return false;
 }
 
+void EmulatedNode::send_sub_block() noexcept {
+  // Block upload: seg_.pos = first byte of the sub-block; segments 1..blksize.
+  std::size_t pos = seg_.pos;
+  for (std::uint8_t seq = 1; seq <= seg_.blksize && pos < seg_.len; ++seq) {
+    co::SdoMessage r;
+    r.kind = co::SdoMessage::Kind::kBlockUploadSegment;
+    r.seqno = seq;
+    const std::size_t n = std::min<std::size_t>(seg_.len - pos, 7);
+    std::copy_n(seg_.data.begin() + static_cast<std::ptrdiff_t>(pos), n, r.segment.begin());
+    pos += n;
+    r.last = pos >= seg_.len;
+    (void)send(co::make_sdo(id_, r));
+  }
+}
+
+// Block upload and download (CiA 301 §7.2.4.3.9-16). True if m belonged to a block transfer.
+bool EmulatedNode::handle_block(const co::SdoMessage& m) noexcept {
+  using K = co::SdoMessage::Kind;
+  using B = Segmented::Block;
+  auto abort_block = [&](std::uint32_t code) {
+    ++counters_.sdo_aborts;
+    seg_.active = false;
+    seg_.block = B::kNone;
+    (void)send(co::make_sdo(id_, {K::kAbort, seg_.index, seg_.sub, 0, code}));
+  };
+  const bool in_block = seg_.active && seg_.block != B::kNone;
+  switch (m.kind) {
+    case K::kBlockUploadInitiate: {
+      seg_ = {};
+      seg_.index = m.index;
+      seg_.sub = m.subindex;
+      const hal::eds::Entry* e = od_->find(m.index, m.subindex);
+      if (e != nullptr && e->is_string() && e->readable()) {
+        const Stored* st = stored(m.index, m.subindex);
+        if (st == nullptr) {
+          abort_block(ab::kUnsupportedAccess);
+          return true;
+        }
+        seg_.len = st->str_len;
+        std::copy_n(st->str.begin(), st->str_len, seg_.data.begin());
+      } else {
+        std::uint32_t value = 0;
+        std::uint8_t size = 0;
+        const std::uint32_t code = read_object(m.index, m.subindex, value, size);
+        if (code != 0) {
+          abort_block(code);
+          return true;
+        }
+        seg_.len = size == 0 ? 4 : size;
+        for (std::size_t i = 0; i < seg_.len; ++i) seg_.data[i] = static_cast<std::uint8_t>(value >> (8 * i));
+      }
+      if (seg_.len == 0) {  // an empty string: nothing to put in a segment
+        abort_block(ab::kUnsupportedAccess);
+        return true;
+      }
+      seg_.active = true;
+      seg_.upload = true;
+      seg_.block = B::kUploadStart;
+      seg_.crc = m.crc;
+      seg_.blksize = m.blksize;
+      co::SdoMessage r{K::kBlockUploadResponse, m.index, m.subindex, 0, static_cast<std::uint32_t>(seg_.len)};
+      r.crc = true;
+      r.size_known = true;
+      (void)send(co::make_sdo(id_, r));
+      return true;
+    }
+    case K::kBlockUploadStart:
+      if (!in_block || !seg_.upload || seg_.block != B::kUploadStart) {
+        abort_block(ab::kBadCommand);
+      } else {
+        seg_.block = B::kSubBlock;
+        send_sub_block();
+      }
+      return true;
+    case K::kBlockUploadAck: {
+      if (!in_block || !seg_.upload || seg_.block != B::kSubBlock) {
+        abort_block(ab::kBadCommand);
+        return true;
+      }
+      const std::size_t sent = std::min<std::size_t>(seg_.len - seg_.pos, 7U * seg_.blksize);
+      if (7U * m.seqno > sent + 6) {
+        abort_block(ab::kInvalidSequence);
+        return true;
+      }
+      seg_.pos = std::min(seg_.len, seg_.pos + 7U * m.seqno);
+      seg_.blksize = m.blksize;
+      if (seg_.pos < seg_.len) {
+        send_sub_block();
+        return true;
+      }
+      seg_.block = B::kEnd;
+      co::SdoMessage r{K::kBlockUploadEnd, 0, 0, 0, 0};
+      r.unused = static_cast<std::uint8_t>((7 - seg_.len % 7) % 7);
+      r.crc16 = seg_.crc ? co::sdo_block_crc({seg_.data.data(), seg_.len}) : 0;
+      (void)send(co::make_sdo(id_, r));
+      return true;
+    }
+    case K::kBlockUploadEndResponse:
+      if (!in_block || !seg_.upload || seg_.block != B::kEnd) {
+        abort_block(ab::kBadCommand);
+      } else {
+        seg_.active = false;
+        seg_.block = B::kNone;
+      }
+      return true;
+    case K::kBlockDownloadInitiate: {
+      seg_ = {};
+      seg_.index = m.index;
+      seg_.sub = m.subindex;
+      const hal::eds::Entry* e = od_->find(m.index, m.subindex);
+      if (e == nullptr) {
+        abort_block(od_->object(m.index) != nullptr ? ab::kNoSubindex : ab::kNoObject);
+      } else if (!e->writable()) {
+        abort_block(ab::kReadOnly);
+      } else if (!e->is_string()) {
+        abort_block(ab::kLengthMismatch);  // numbers fit an expedited transfer
+      } else if (m.size_known && m.value > kMaxString) {
+        abort_block(0x06070012);  // length too high
+      } else {
+        seg_.active = true;
+        seg_.upload = false;
+        seg_.block = B::kSubBlock;
+        seg_.crc = m.crc;
+        seg_.size_known = m.size_known;
+        seg_.len = m.size_known ? m.value : 0;
+        seg_.blksize = sdo_block_size >= 1 && sdo_block_size <= co::kSdoMaxBlockSize ? sdo_block_size : co::kSdoMaxBlockSize;
+        co::SdoMessage r{K::kBlockDownloadResponse, m.index, m.subindex, 0, 0};
+        r.crc = true;
+        r.blksize = seg_.blksize;
+        (void)send(co::make_sdo(id_, r));
+      }
+      return true;
+    }
+    case K::kBlockDownloadSegment:
+      if (!in_block || seg_.upload || seg_.block != B::kSubBlock) {
+        abort_block(ab::kBadCommand);
+        return true;
+      }
+      if (m.seqno == seg_.ackseq + 1 && !seg_.last_seen) {
+        if (seg_.pos + 7 > seg_.data.size()) {
+          abort_block(0x06070012);
+          return true;
+        }
+        std::copy_n(m.segment.begin(), 7, seg_.data.begin() + static_cast<std::ptrdiff_t>(seg_.pos));
+        seg_.pos += 7;
+        ++seg_.ackseq;
+        seg_.last_seen = m.last;
+      }  // else out of sequence after a loss: discarded, the client repeats it after the ack
+      if (m.last || m.seqno == seg_.blksize) {
+        co::SdoMessage r{K::kBlockDownloadAck, 0, 0, 0, 0};
+        r.seqno = seg_.ackseq;
+        r.blksize = seg_.blksize;
+        seg_.ackseq = 0;
+        if (seg_.last_seen) seg_.block = B::kEnd;
+        (void)send(co::make_sdo(id_, r));
+      }
+      return true;
+    case K::kBlockDownloadEnd: {
+      if (!in_block || seg_.upload || seg_.block != B::kEnd) {
+        abort_block(ab::kBadCommand);
+        return true;
+      }
+      const std::size_t len = seg_.pos - std::min<std::size_t>(seg_.pos, m.unused);
+      if (len > kMaxString || (seg_.size_known && len != seg_.len)) {
+        abort_block(ab::kLengthMismatch);
+        return true;
+      }
+      if (seg_.crc && co::sdo_block_crc({seg_.data.data(), len}) != m.crc16) {
+        abort_block(ab::kCrcError);
+        return true;
+      }
+      if (Stored* st = stored(seg_.index, seg_.sub)) {
+        st->str_len = static_cast<std::uint8_t>(len);
+        std::copy_n(seg_.data.begin(), len, st->str.begin());
+      }
+      seg_.active = false;
+      seg_.block = B::kNone;
+      (void)send(co::make_sdo(id_, {K::kBlockDownloadEndResponse, seg_.index, seg_.sub, 0, 0}));
+      return true;
+    }
+    default:
+      return false;
+  }
+}
+
 void EmulatedNode::handle_sdo(const CanFrame& f) noexcept {
   co::SdoMessage m;
-  const co::Parse p = co::parse_sdo(f, id_, true, m);
+  // Inside a block download's sub-block every frame is a segment (they carry no command byte).
+  const bool sub_block = seg_.active && !seg_.upload && seg_.block == Segmented::Block::kSubBlock;
+  const co::Parse p = sub_block ? co::parse_sdo_block_segment(f, id_, true, m) : co::parse_sdo(f, id_, true, m);
   ++counters_.sdo_requests;
   auto reply_abort = [&](std::uint32_t code) {
     ++counters_.sdo_aborts;
     (void)send(co::make_sdo(id_, {co::SdoMessage::Kind::kAbort, m.index, m.subindex, 0, code}));
   };
   if (p != co::Parse::kOk) {
-    if (f.len == 8) reply_abort(ab::kBadCommand);
+    if (sub_block) {  // segment number 0: the transfer cannot continue
+      m.index = seg_.index;
+      m.subindex = seg_.sub;
+      seg_.active = false;
+      seg_.block = Segmented::Block::kNone;
+      reply_abort(ab::kInvalidSequence);
+    } else if (f.len == 8) {
+      reply_abort(ab::kBadCommand);
+    }
     return;
   }
   if (m.kind == co::SdoMessage::Kind::kAbort) {  // client gave up
     seg_.active = false;
     return;
   }
+  if (handle_block(m)) return;
   if (handle_segmented(m)) return;
   if (m.kind != co::SdoMessage::Kind::kUploadRequest && m.kind != co::SdoMessage::Kind::kDownloadRequest) {
     reply_abort(ab::kBadCommand);
     return;
   }
-  seg_.active = false;  // a new request ends any segmented transfer
+  seg_.active = false;  // a new request ends any segmented or block transfer
+  seg_.block = Segmented::Block::kNone;
   if (m.kind == co::SdoMessage::Kind::kUploadRequest) {
     std::uint32_t value = 0;
     std::uint8_t size = 0;

@@ -1,6 +1,6 @@
 #pragma once
 // Emulated CANopen nodes on a CAN transport, exactly as docs/can-protocol.md specifies: boot-up,
-// NMT, an SDO server (expedited and segmented) whose object dictionary is the node's EDS
+// NMT, an SDO server (expedited, segmented and block) whose object dictionary is the node's EDS
 // (hal/eds.hpp: which objects and sub-indices exist, their access, PDO mappability, defaults,
 // identity, number of PDOs), heartbeat producer, SYNC-driven TPDOs (with
 // transmission type n and SYNC start values), synchronous RPDOs applied at the next SYNC, RPDO
@@ -67,6 +67,8 @@ class EmulatedNode {
   [[nodiscard]] std::uint8_t error_register() const noexcept { return error_register_; }
   [[nodiscard]] const hal::eds::DeviceDescription& object_dictionary() const noexcept { return *od_; }
   NodeFaults faults;
+  // Segments per sub-block this server accepts in a block download (1..127).
+  std::uint8_t sdo_block_size = hal::canopen::kSdoMaxBlockSize;
 
  protected:
   // Application objects (profile area). Return 0 or an SDO abort code.
@@ -129,7 +131,8 @@ class EmulatedNode {
   std::vector<Stored> stored_defaults_;  // EDS values (ParameterValue, else DefaultValue)
   std::array<std::uint8_t, 8> tpdo_max_entries_{};  // mapping sub-indices the EDS offers
   std::uint8_t rpdo_max_entries_ = 0;
-  // Segmented SDO transfer in progress (one at a time, as a CiA 301 server).
+  // Segmented or block SDO transfer in progress (one at a time, as a CiA 301 server).
+  static constexpr std::size_t kMaxString = 64;  // Stored::str
   struct Segmented {
     bool active = false;
     bool upload = false;
@@ -137,8 +140,17 @@ class EmulatedNode {
     std::uint16_t index = 0;
     std::uint8_t sub = 0;
     std::size_t len = 0, pos = 0;
-    std::array<std::uint8_t, 64> data{};
+    std::array<std::uint8_t, kMaxString + 7> data{};  // + the padding of a last block segment
+    // Block transfer: phase, sub-block size, segments of the current sub-block in sequence.
+    enum class Block : std::uint8_t { kNone, kUploadStart, kSubBlock, kEnd } block = Block::kNone;
+    bool crc = false;         // both sides support CRC
+    bool size_known = false;  // download: len is the announced size
+    bool last_seen = false;   // download: the segment with c = 1 arrived
+    std::uint8_t blksize = 0;
+    std::uint8_t ackseq = 0;
   } seg_;
+  bool handle_block(const hal::canopen::SdoMessage& m) noexcept;
+  void send_sub_block() noexcept;
   hal::canopen::NmtState nmt_ = hal::canopen::NmtState::kBootUp;
   std::uint16_t heartbeat_ms_ = 0;
   std::uint8_t sync_overflow_ = 0;

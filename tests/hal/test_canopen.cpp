@@ -171,8 +171,12 @@ TEST(Sdo, MalformedAndUnsupportedTransfers) {
   EXPECT_EQ(m.kind, SdoMessage::Kind::kInitiateDownloadSegmented);
   f.data[0] = 0x25;  // n without e
   EXPECT_EQ(parse_sdo(f, 4, true, m), Parse::kBadValue);
-  f.data[0] = 0xC0;  // block download
-  EXPECT_EQ(parse_sdo(f, 4, true, m), Parse::kUnsupported);
+  f.data[0] = 0xC0;  // block download initiate, size not indicated
+  EXPECT_EQ(parse_sdo(f, 4, true, m), Parse::kOk);
+  EXPECT_EQ(m.kind, SdoMessage::Kind::kBlockDownloadInitiate);
+  EXPECT_FALSE(m.size_known);
+  f.data[0] = 0xC8;  // block download initiate with a reserved bit
+  EXPECT_EQ(parse_sdo(f, 4, true, m), Parse::kBadValue);
   f.data[0] = 0xE0;  // cs = 7 does not exist
   EXPECT_EQ(parse_sdo(f, 4, true, m), Parse::kBadValue);
   f.data[0] = 0x44;  // upload request with reserved bits set
@@ -182,8 +186,16 @@ TEST(Sdo, MalformedAndUnsupportedTransfers) {
   EXPECT_EQ(parse_sdo(r, 4, false, m), Parse::kOk);
   EXPECT_EQ(m.kind, SdoMessage::Kind::kInitiateUploadSegmented);
   EXPECT_EQ(m.value, 1U);
-  r.data[0] = 0xA0;  // block upload
-  EXPECT_EQ(parse_sdo(r, 4, false, m), Parse::kUnsupported);
+  r.data[0] = 0xA0;  // block download response, blksize 1 in byte 4
+  EXPECT_EQ(parse_sdo(r, 4, false, m), Parse::kOk);
+  EXPECT_EQ(m.kind, SdoMessage::Kind::kBlockDownloadResponse);
+  EXPECT_EQ(m.blksize, 1);
+  r.data[4] = 0;  // blksize 0 is invalid
+  EXPECT_EQ(parse_sdo(r, 4, false, m), Parse::kBadValue);
+  r.data[4] = 128;
+  EXPECT_EQ(parse_sdo(r, 4, false, m), Parse::kBadValue);
+  r.data[0] = 0xA3;  // ss = 3 exists only client -> server (start upload)
+  EXPECT_EQ(parse_sdo(r, 4, false, m), Parse::kBadValue);
   r.data[0] = 0x2F;  // download segment ack with reserved bits
   EXPECT_EQ(parse_sdo(r, 4, false, m), Parse::kBadValue);
   EXPECT_STREQ(sdo_abort_text(0x06020000), "object does not exist in the object dictionary");
@@ -226,6 +238,87 @@ TEST(Sdo, SegmentsRoundTrip) {
   EXPECT_EQ(d.kind, SdoMessage::Kind::kDownloadSegment);
   EXPECT_FALSE(d.last);
   EXPECT_EQ(d.segment_len, 7);
+}
+
+TEST(SdoBlock, CrcIsCrc16Ccitt) {
+  const std::string check = "123456789";
+  const std::span<const std::uint8_t> bytes(reinterpret_cast<const std::uint8_t*>(check.data()), check.size());
+  EXPECT_EQ(sdo_block_crc(bytes), 0x31C3);  // the CRC-16/XMODEM check value
+  EXPECT_EQ(sdo_block_crc(bytes.subspan(4), sdo_block_crc(bytes.first(4))), 0x31C3);  // incremental
+  EXPECT_EQ(sdo_block_crc({}), 0);
+}
+
+TEST(SdoBlock, CommandBytesPerCiA301AndRoundTrip) {
+  using K = SdoMessage::Kind;
+  struct Case {
+    SdoMessage m;
+    std::uint8_t b0;
+  };
+  auto with = [](K k, auto set) {
+    SdoMessage m{k, 0x1008, 0, 0, 0};
+    set(m);
+    return m;
+  };
+  const Case cases[] = {
+      {with(K::kBlockDownloadInitiate, [](SdoMessage& m) { m.crc = true; m.size_known = true; m.value = 42; }), 0xC6},
+      {with(K::kBlockDownloadResponse, [](SdoMessage& m) { m.crc = true; m.blksize = 127; }), 0xA4},
+      {with(K::kBlockDownloadSegment, [](SdoMessage& m) { m.seqno = 5; m.last = true; m.segment = {1, 2, 3, 4, 5, 6, 7}; }), 0x85},
+      {with(K::kBlockDownloadAck, [](SdoMessage& m) { m.seqno = 4; m.blksize = 10; }), 0xA2},
+      {with(K::kBlockDownloadEnd, [](SdoMessage& m) { m.unused = 3; m.crc16 = 0xBEEF; }), 0xCD},
+      {with(K::kBlockDownloadEndResponse, [](SdoMessage&) {}), 0xA1},
+      {with(K::kBlockUploadInitiate, [](SdoMessage& m) { m.crc = true; m.blksize = 16; m.pst = 4; }), 0xA4},
+      {with(K::kBlockUploadResponse, [](SdoMessage& m) { m.size_known = true; m.value = 34; }), 0xC2},
+      {with(K::kBlockUploadStart, [](SdoMessage&) {}), 0xA3},
+      {with(K::kBlockUploadSegment, [](SdoMessage& m) { m.seqno = 127; m.segment = {9, 9, 9, 9, 9, 9, 9}; }), 0x7F},
+      {with(K::kBlockUploadAck, [](SdoMessage& m) { m.seqno = 0; m.blksize = 1; }), 0xA2},
+      {with(K::kBlockUploadEnd, [](SdoMessage& m) { m.unused = 6; m.crc16 = 0x1234; }), 0xD9},
+      {with(K::kBlockUploadEndResponse, [](SdoMessage&) {}), 0xA1},
+  };
+  for (const Case& c : cases) {
+    const CanFrame f = make_sdo(7, c.m);
+    SCOPED_TRACE(static_cast<int>(c.m.kind));
+    EXPECT_EQ(f.id, c.m.to_server() ? 0x607U : 0x587U);
+    EXPECT_EQ(f.len, 8);
+    EXPECT_EQ(f.data[0], c.b0);
+    SdoMessage d;
+    const bool segment = c.m.kind == K::kBlockDownloadSegment || c.m.kind == K::kBlockUploadSegment;
+    ASSERT_EQ(segment ? parse_sdo_block_segment(f, 7, c.m.to_server(), d) : parse_sdo(f, 7, c.m.to_server(), d), Parse::kOk);
+    EXPECT_EQ(d.kind, c.m.kind);
+    EXPECT_EQ(d.crc, c.m.crc);
+    EXPECT_EQ(d.seqno, c.m.seqno);
+    EXPECT_EQ(d.last, c.m.last);
+    EXPECT_EQ(d.unused, c.m.unused);
+    EXPECT_EQ(d.crc16, c.m.crc16);
+    if (segment) {
+      EXPECT_EQ(d.segment, c.m.segment);
+    }
+    if (c.m.kind == K::kBlockDownloadInitiate || c.m.kind == K::kBlockUploadResponse ||
+        c.m.kind == K::kBlockUploadInitiate || c.m.kind == K::kBlockDownloadResponse) {
+      EXPECT_EQ(d.index, 0x1008);
+      EXPECT_EQ(d.value, c.m.value);
+      EXPECT_EQ(d.blksize, c.m.blksize);
+      EXPECT_EQ(d.pst, c.m.pst);
+    }
+    if (c.m.kind == K::kBlockDownloadAck || c.m.kind == K::kBlockUploadAck) {
+      EXPECT_EQ(d.blksize, c.m.blksize);
+    }
+  }
+  // Segment 0 does not exist; an abort inside a sub-block is still an abort.
+  SdoMessage d;
+  CanFrame zero = make_sdo(7, with(K::kBlockUploadSegment, [](SdoMessage& m) { m.seqno = 0; }));
+  EXPECT_EQ(parse_sdo_block_segment(zero, 7, false, d), Parse::kBadValue);
+  const CanFrame ab = make_sdo(7, {K::kAbort, 0x1008, 0, 0, sdo_abort::kCrcError}, true);
+  ASSERT_EQ(parse_sdo_block_segment(ab, 7, true, d), Parse::kOk);
+  EXPECT_EQ(d.kind, K::kAbort);
+  EXPECT_EQ(d.value, sdo_abort::kCrcError);
+  EXPECT_STREQ(sdo_abort_text(sdo_abort::kCrcError), "CRC error (block mode only)");
+  // End with 7 unused bytes and an ack with an invalid block size are malformed.
+  CanFrame end = make_sdo(7, with(K::kBlockUploadEnd, [](SdoMessage&) {}));
+  end.data[0] = 0xC1 | (7 << 2);
+  EXPECT_EQ(parse_sdo(end, 7, false, d), Parse::kBadValue);
+  CanFrame ack = make_sdo(7, with(K::kBlockUploadAck, [](SdoMessage& m) { m.blksize = 1; }));
+  ack.data[2] = 0;
+  EXPECT_EQ(parse_sdo(ack, 7, true, d), Parse::kBadValue);
 }
 
 class SdoClientTest : public ::testing::Test {
@@ -308,6 +401,81 @@ TEST_F(SdoClientTest, MalformedReplyIsAProtocolErrorAndOtherIdsAreNotConsumed) {
   EXPECT_EQ(client.status(), SdoClient::Status::kProtocolError);
   CanFrame other = make_sdo(6, {SdoMessage::Kind::kUploadResponse, 0x6061, 0, 1, 10});
   EXPECT_FALSE(client.on_frame(other));
+}
+
+TEST_F(SdoClientTest, BlockUploadFollowsAServerThatAnswersExpedited) {
+  // CiA 301: a server may answer a block upload initiate with an expedited/segmented upload.
+  ASSERT_EQ(client.start_block_upload(0x1017, 0, 0), SdoClient::Status::kBusy);
+  const SdoMessage req = server_receive();
+  EXPECT_EQ(req.kind, SdoMessage::Kind::kBlockUploadInitiate);
+  EXPECT_TRUE(req.crc);
+  EXPECT_EQ(req.blksize, kSdoMaxBlockSize);
+  reply({SdoMessage::Kind::kUploadResponse, 0x1017, 0, 2, 100});
+  EXPECT_EQ(client.status(), SdoClient::Status::kDone);
+  EXPECT_EQ(client.value(), 100U);
+}
+
+TEST_F(SdoClientTest, BlockUploadWithAWrongCrcAborts) {
+  ASSERT_EQ(client.start_block_upload(0x1008, 0, 0, 4), SdoClient::Status::kBusy);
+  (void)server_receive();
+  SdoMessage r{SdoMessage::Kind::kBlockUploadResponse, 0x1008, 0, 0, 9};
+  r.crc = true;
+  r.size_known = true;
+  reply(r);
+  EXPECT_EQ(server_receive().kind, SdoMessage::Kind::kBlockUploadStart);
+  const std::string text = "abcdefghi";  // 9 bytes: segments 1 (7) and 2 (2, last)
+  for (std::uint8_t seq = 1; seq <= 2; ++seq) {
+    SdoMessage seg{SdoMessage::Kind::kBlockUploadSegment, 0, 0, 0, 0};
+    seg.seqno = seq;
+    seg.last = seq == 2;
+    for (std::size_t i = 0; i < 7 && (seq - 1U) * 7 + i < text.size(); ++i) seg.segment[i] = static_cast<std::uint8_t>(text[(seq - 1U) * 7 + i]);
+    reply(seg);
+  }
+  CanFrame f;
+  ASSERT_EQ(server->receive(f, nanoseconds(0)), CanStatus::kOk);  // the ack
+  SdoMessage ack;
+  ASSERT_EQ(parse_sdo(f, 5, true, ack), Parse::kOk);
+  EXPECT_EQ(ack.kind, SdoMessage::Kind::kBlockUploadAck);
+  EXPECT_EQ(ack.seqno, 2);
+  const std::span<const std::uint8_t> bytes(reinterpret_cast<const std::uint8_t*>(text.data()), text.size());
+  SdoMessage end{SdoMessage::Kind::kBlockUploadEnd, 0, 0, 0, 0};
+  end.unused = 5;
+  end.crc16 = static_cast<std::uint16_t>(sdo_block_crc(bytes) ^ 1U);
+  reply(end);
+  EXPECT_EQ(client.status(), SdoClient::Status::kProtocolError);
+  EXPECT_EQ(client.abort_code(), sdo_abort::kCrcError);
+  const SdoMessage abort = server_receive();
+  EXPECT_EQ(abort.kind, SdoMessage::Kind::kAbort);
+  EXPECT_EQ(abort.value, sdo_abort::kCrcError);
+  EXPECT_EQ(abort.index, 0x1008);
+}
+
+TEST_F(SdoClientTest, BlockDownloadAckBeyondTheSubBlockIsAnInvalidSequence) {
+  const std::uint8_t data[10] = {1, 2, 3, 4, 5, 6, 7, 8, 9, 10};
+  ASSERT_EQ(client.start_block_download(0x1008, 0, data, 0), SdoClient::Status::kBusy);
+  const SdoMessage req = server_receive();
+  EXPECT_EQ(req.kind, SdoMessage::Kind::kBlockDownloadInitiate);
+  EXPECT_TRUE(req.size_known);
+  EXPECT_EQ(req.value, 10U);
+  SdoMessage r{SdoMessage::Kind::kBlockDownloadResponse, 0x1008, 0, 0, 0};
+  r.blksize = 127;
+  reply(r);
+  CanFrame f;
+  int segments = 0;
+  while (server->receive(f, nanoseconds(0)) == CanStatus::kOk) {
+    SdoMessage seg;
+    ASSERT_EQ(parse_sdo_block_segment(f, 5, true, seg), Parse::kOk);
+    EXPECT_EQ(seg.seqno, ++segments);
+    EXPECT_EQ(seg.last, segments == 2);
+  }
+  EXPECT_EQ(segments, 2);
+  SdoMessage ack{SdoMessage::Kind::kBlockDownloadAck, 0, 0, 0, 0};
+  ack.seqno = 3;  // only 2 were sent
+  ack.blksize = 127;
+  reply(ack);
+  EXPECT_EQ(client.status(), SdoClient::Status::kProtocolError);
+  EXPECT_EQ(client.abort_code(), sdo_abort::kInvalidSequence);
+  EXPECT_EQ(client.start_block_download(0x1008, 0, std::span<const std::uint8_t>{}, 0), SdoClient::Status::kProtocolError);
 }
 
 TEST(Pdo, MappingEntryEncodingAndOffsets) {

@@ -5,6 +5,7 @@
 #include <gtest/gtest.h>
 
 #include <filesystem>
+#include <functional>
 #include <fstream>
 #include <memory>
 #include <string>
@@ -286,11 +287,22 @@ class SegmentedSdo : public ::testing::Test {
   co::SdoClient client{*master, 9, 10'000'000};
   std::int64_t t = 0;
 
+  // Frames in transit; a filter returns false to lose the frame (it may also change it).
+  std::function<bool(hal::CanFrame&)> to_server = [](hal::CanFrame&) { return true; };
+  std::function<bool(hal::CanFrame&)> to_client = [](hal::CanFrame&) { return true; };
+  int frames_to_server = 0, frames_to_client = 0;
+
   co::SdoClient::Status run() {
     for (int i = 0; i < 100; ++i) {
       hal::CanFrame f;
-      while (wire->receive(f, std::chrono::nanoseconds(0)) == hal::CanStatus::kOk) drive.on_frame(f, t);
-      while (master->receive(f, std::chrono::nanoseconds(0)) == hal::CanStatus::kOk) (void)client.on_frame(f);
+      while (wire->receive(f, std::chrono::nanoseconds(0)) == hal::CanStatus::kOk) {
+        ++frames_to_server;
+        if (to_server(f)) drive.on_frame(f, t);
+      }
+      while (master->receive(f, std::chrono::nanoseconds(0)) == hal::CanStatus::kOk) {
+        ++frames_to_client;
+        if (to_client(f)) (void)client.on_frame(f);
+      }
       t += 1'000'000;
       if (client.poll(t) != co::SdoClient::Status::kBusy) break;
     }
@@ -382,6 +394,164 @@ TEST_F(SegmentedSdo, EachSegmentHasItsOwnTimeout) {
   }
   EXPECT_EQ(client.status(), co::SdoClient::Status::kDone);
   EXPECT_EQ(client.data().size(), 34U);
+}
+
+// ---- SDO block transfer (CiA 301 §7.2.4.3.9-16), client against the emulated server
+using BlockSdo = SegmentedSdo;
+
+std::string text_of(std::span<const std::uint8_t> d) { return {reinterpret_cast<const char*>(d.data()), d.size()}; }
+std::span<const std::uint8_t> bytes_of(const std::string& s) {
+  return {reinterpret_cast<const std::uint8_t*>(s.data()), s.size()};
+}
+
+TEST_F(BlockSdo, UploadAndDownloadInSubBlocksWithCrc) {
+  // 34 bytes = 5 segments in one sub-block of 127.
+  ASSERT_EQ(client.start_block_upload(0x1008, 0, t), co::SdoClient::Status::kBusy);
+  ASSERT_EQ(run(), co::SdoClient::Status::kDone);
+  EXPECT_EQ(text_of(client.data()), "comand generic CiA 402 servo drive");
+  EXPECT_EQ(client.segments(), 5U);
+  EXPECT_EQ(client.sub_blocks(), 1U);
+  EXPECT_TRUE(client.crc_used());
+  // Initiate, response, start, 5 segments, ack, end (the end response is still on its way).
+  EXPECT_EQ(frames_to_server + frames_to_client, 10);
+
+  // The same with 2 segments per sub-block: 3 sub-blocks.
+  ASSERT_EQ(client.start_block_upload(0x1008, 0, t, 2), co::SdoClient::Status::kBusy);
+  ASSERT_EQ(run(), co::SdoClient::Status::kDone);
+  EXPECT_EQ(text_of(client.data()), "comand generic CiA 402 servo drive");
+  EXPECT_EQ(client.sub_blocks(), 3U);
+
+  // Download of 50 bytes (8 segments) into a server that takes 3 per sub-block: 3 sub-blocks.
+  drive.sdo_block_size = 3;
+  const std::string text = "RKneeSag drive, serial 4711, block-written by SDO.";
+  ASSERT_EQ(text.size(), 50U);
+  ASSERT_EQ(client.start_block_download(0x1008, 0, bytes_of(text), t), co::SdoClient::Status::kBusy);
+  ASSERT_EQ(run(), co::SdoClient::Status::kDone);
+  EXPECT_EQ(client.segments(), 8U);
+  EXPECT_EQ(client.sub_blocks(), 3U);
+  EXPECT_EQ(client.repeated_segments(), 0U);
+  // Read back both ways: segmented and block.
+  ASSERT_EQ(client.start_upload(0x1008, 0, t), co::SdoClient::Status::kBusy);
+  ASSERT_EQ(run(), co::SdoClient::Status::kDone);
+  EXPECT_EQ(text_of(client.data()), text);
+  ASSERT_EQ(client.start_block_upload(0x1008, 0, t), co::SdoClient::Status::kBusy);
+  ASSERT_EQ(run(), co::SdoClient::Status::kDone);
+  EXPECT_EQ(text_of(client.data()), text);
+  // A number by block upload: its bytes.
+  ASSERT_EQ(client.start_block_upload(0x1018, 1, t), co::SdoClient::Status::kBusy);
+  ASSERT_EQ(run(), co::SdoClient::Status::kDone);
+  EXPECT_EQ(client.data().size(), 4U);
+  EXPECT_EQ(client.value(), 0x00C0FFEEU);
+}
+
+TEST_F(BlockSdo, LostSegmentsAreRepeatedFromTheAcknowledgedOne) {
+  // Upload: the 3rd segment the server sends is lost once; the client acks 2 of 5, the server
+  // repeats from the 3rd in a new sub-block.
+  int upload_segments = 0;
+  bool in_sub_block = false;
+  to_client = [&](hal::CanFrame& f) {
+    if ((f.data[0] & 0xE0) == 0xC0) in_sub_block = false;  // response or end
+    if (in_sub_block && ++upload_segments == 3) return false;
+    return true;
+  };
+  to_server = [&](hal::CanFrame& f) {
+    if (f.data[0] == 0xA3) in_sub_block = true;  // start upload
+    return true;
+  };
+  ASSERT_EQ(client.start_block_upload(0x1008, 0, t), co::SdoClient::Status::kBusy);
+  ASSERT_EQ(run(), co::SdoClient::Status::kDone);
+  EXPECT_EQ(text_of(client.data()), "comand generic CiA 402 servo drive");
+  EXPECT_EQ(client.sub_blocks(), 2U);
+  EXPECT_EQ(client.repeated_segments(), 2U);  // segments 4 and 5 of the first sub-block discarded
+
+  // Download: the 2nd segment the client sends is lost once.
+  to_client = [](hal::CanFrame&) { return true; };
+  int download_segments = 0;
+  bool downloading = false;
+  to_server = [&](hal::CanFrame& f) {
+    if ((f.data[0] & 0xE1) == 0xC0) {  // block download initiate
+      downloading = true;
+      return true;
+    }
+    if ((f.data[0] & 0xE1) == 0xC1) downloading = false;  // end
+    if (downloading && ++download_segments == 2) return false;
+    return true;
+  };
+  const std::string text = "LAnkLat drive, 48 V, block download with a loss";
+  ASSERT_EQ(client.start_block_download(0x1008, 0, bytes_of(text), t), co::SdoClient::Status::kBusy);
+  ASSERT_EQ(run(), co::SdoClient::Status::kDone);
+  EXPECT_EQ(client.sub_blocks(), 2U);
+  EXPECT_EQ(client.repeated_segments(), 6U);  // 7 segments, only the 1st acknowledged
+  to_server = [](hal::CanFrame&) { return true; };
+  ASSERT_EQ(client.start_upload(0x1008, 0, t), co::SdoClient::Status::kBusy);
+  ASSERT_EQ(run(), co::SdoClient::Status::kDone);
+  EXPECT_EQ(text_of(client.data()), text);
+}
+
+TEST_F(BlockSdo, CorruptedDataFailsTheCrcOnBothSides) {
+  // Upload: one data byte changed on the wire -> the client's CRC check aborts.
+  bool flipped = false;
+  bool in_sub_block = false;
+  to_server = [&](hal::CanFrame& f) {
+    if (f.data[0] == 0xA3) in_sub_block = true;
+    return true;
+  };
+  to_client = [&](hal::CanFrame& f) {
+    if (in_sub_block && !flipped) {
+      f.data[3] ^= 0x20;
+      flipped = true;
+    }
+    return true;
+  };
+  ASSERT_EQ(client.start_block_upload(0x1008, 0, t), co::SdoClient::Status::kBusy);
+  EXPECT_EQ(run(), co::SdoClient::Status::kProtocolError);
+  EXPECT_EQ(client.abort_code(), co::sdo_abort::kCrcError);
+  EXPECT_STREQ(co::sdo_abort_text(client.abort_code()), "CRC error (block mode only)");
+
+  // Download: the server's CRC check aborts and the object keeps its old value.
+  to_client = [](hal::CanFrame&) { return true; };
+  flipped = false;
+  bool downloading = false;
+  to_server = [&](hal::CanFrame& f) {
+    if ((f.data[0] & 0xE1) == 0xC0) {
+      downloading = true;
+    } else if (downloading && !flipped) {
+      f.data[5] ^= 0x01;
+      flipped = true;
+    }
+    return true;
+  };
+  ASSERT_EQ(client.start_block_download(0x1008, 0, bytes_of("this text will not arrive intact"), t), co::SdoClient::Status::kBusy);
+  EXPECT_EQ(run(), co::SdoClient::Status::kAborted);
+  EXPECT_EQ(client.abort_code(), co::sdo_abort::kCrcError);
+  to_server = [](hal::CanFrame&) { return true; };
+  ASSERT_EQ(client.start_block_upload(0x1008, 0, t), co::SdoClient::Status::kBusy);
+  ASSERT_EQ(run(), co::SdoClient::Status::kDone);
+  EXPECT_EQ(text_of(client.data()), "comand generic CiA 402 servo drive");
+}
+
+TEST_F(BlockSdo, ServerRefusesWhatItCannotTake) {
+  ASSERT_EQ(client.start_block_download(0x100A, 0, bytes_of("2.0-beta"), t), co::SdoClient::Status::kBusy);  // const
+  EXPECT_EQ(run(), co::SdoClient::Status::kAborted);
+  EXPECT_EQ(client.abort_code(), co::sdo_abort::kReadOnly);
+  ASSERT_EQ(client.start_block_download(0x1008, 0, bytes_of(std::string(65, 'x')), t), co::SdoClient::Status::kBusy);
+  EXPECT_EQ(run(), co::SdoClient::Status::kAborted);
+  EXPECT_EQ(client.abort_code(), 0x06070012U);  // length too high
+  ASSERT_EQ(client.start_block_upload(0x1003, 0, t), co::SdoClient::Status::kBusy);  // not in this EDS
+  EXPECT_EQ(run(), co::SdoClient::Status::kAborted);
+  EXPECT_EQ(client.abort_code(), co::sdo_abort::kNoObject);
+  // A lone block segment outside a transfer is not a valid command.
+  co::SdoMessage ack{co::SdoMessage::Kind::kBlockUploadAck, 0, 0, 0, 0};
+  ack.seqno = 1;
+  ack.blksize = 1;
+  ASSERT_EQ(master->send(co::make_sdo(9, ack)), hal::CanStatus::kOk);
+  hal::CanFrame f;
+  while (wire->receive(f, std::chrono::nanoseconds(0)) == hal::CanStatus::kOk) drive.on_frame(f, t);
+  ASSERT_EQ(master->receive(f, std::chrono::nanoseconds(0)), hal::CanStatus::kOk);
+  co::SdoMessage m;
+  ASSERT_EQ(co::parse_sdo(f, 9, false, m), co::Parse::kOk);
+  EXPECT_EQ(m.kind, co::SdoMessage::Kind::kAbort);
+  EXPECT_EQ(m.value, co::sdo_abort::kBadCommand);
 }
 
 }  // namespace

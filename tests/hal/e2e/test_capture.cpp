@@ -3,7 +3,8 @@
 // 1 kHz cycles in lockstep, and every frame is written in candump -L format (hal/can_log.*).
 // Debian's tshark decodes the capture with its CANopen dissector: no malformed frame, SYNC at
 // 1 kHz with its counter, TPDOs at the planned rates, SDO/NMT/heartbeat present. The measured
-// load (exact stuff bits of the real frames) is below the planned worst case.
+// load (exact stuff bits of the real frames) is below the planned worst case. A block upload
+// (SDO block transfer with CRC) is in the capture and tshark names its command frames.
 #include <gtest/gtest.h>
 #include <unistd.h>
 
@@ -68,6 +69,22 @@ TEST(Capture, ClassicPlanTrafficDecodesAsCanopenInTshark) {
   hal::RobotHardware hw(plan, m, o);
   net.power_on(t_ns);
   hw.configure();
+  // A block upload (CiA 301 block transfer with CRC) of the first drive's device name, logged.
+  const hal::JointConfig& j0 = plan.joints[0];
+  {
+    hal::canopen::SdoClient c(*m[static_cast<std::size_t>(j0.bus)], j0.node, 50'000'000);
+    ASSERT_EQ(c.start_block_upload(0x1008, 0, t_ns), hal::canopen::SdoClient::Status::kBusy);
+    for (int i = 0; i < 100 && c.status() == hal::canopen::SdoClient::Status::kBusy; ++i) {
+      o.wait_hook();
+      hal::CanFrame f;
+      while (m[static_cast<std::size_t>(j0.bus)]->receive(f, std::chrono::nanoseconds(0)) == hal::CanStatus::kOk) (void)c.on_frame(f);
+      (void)c.poll(t_ns);
+    }
+    ASSERT_EQ(c.status(), hal::canopen::SdoClient::Status::kDone);
+    EXPECT_TRUE(c.crc_used());
+    EXPECT_EQ(std::string(reinterpret_cast<const char*>(c.data().data()), c.data().size()), "comand generic CiA 402 servo drive");
+    o.wait_hook();  // the end response reaches the drive
+  }
   hw.activate();
 
   // 1 s of cycles; the traffic of exactly these cycles is measured.
@@ -135,12 +152,24 @@ TEST(Capture, ClassicPlanTrafficDecodesAsCanopenInTshark) {
     EXPECT_EQ(in_window[0x280U + j.node], expected) << j.name << " TPDO2";
     EXPECT_EQ(in_window[0x200U + j.node], expected) << j.name << " RPDO1";
     EXPECT_GT(total[0x600U + j.node], 10U) << j.name << " SDO requests at boot";
-    EXPECT_EQ(total[0x600U + j.node], total[0x580U + j.node]) << j.name << " every SDO request answered";
+    // Every SDO request answered; the block upload adds 4 frames to the drive (initiate, start,
+    // ack, end response) and 7 from it (response, 5 segments, end).
+    EXPECT_EQ(total[0x600U + j.node] + (j.node == j0.node ? 3U : 0U), total[0x580U + j.node]) << j.name << " every SDO request answered";
     EXPECT_GE(total[0x700U + j.node], 1U) << j.name << " boot-up/heartbeat";
   }
   for (std::uint32_t t : {0x180U, 0x280U, 0x380U}) EXPECT_EQ(in_window[t + plan.imu.node], static_cast<std::uint64_t>(kCycles));
   EXPECT_EQ(in_window[0x77F], plan.buses.size() * 100U);  // master heartbeat every 10 ms
   EXPECT_GE(total[0x000], plan.buses.size() * 3U);        // NMT reset, start, pre-operational
+  // tshark names the six command frames of the block upload (initiate, response, start, ack,
+  // end, end response). Its dissector is stateless, so the 5 sub-block segments (no command byte)
+  // are shown as whatever their first byte would mean outside a block: not malformed (above).
+  char filter[96];
+  std::snprintf(filter, sizeof(filter), "canopen.cob_id == 0x%X || canopen.cob_id == 0x%X", 0x580U + j0.node, 0x600U + j0.node);
+  const std::string sdo = run("tshark -r " + file.string() + " -d can.subdissector,canopen -Y '" + filter +
+                              "' -T fields -e _ws.col.Info 2>/dev/null");
+  std::size_t block_frames = 0;
+  for (std::size_t p = sdo.find("Block upload"); p != std::string::npos; p = sdo.find("Block upload", p + 1)) ++block_frames;
+  EXPECT_EQ(block_frames, 6U) << sdo;
   std::filesystem::remove(file);
 }
 
