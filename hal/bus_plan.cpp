@@ -117,10 +117,11 @@ class EdsCache {
 
 // The node's description must fit what the profile does with it at boot.
 void check_description(const BusPlan& plan, const std::string& who, int bus, int node,
-                       const eds::DeviceDescription& d, NodeRole role, int divider) {
+                       const eds::DeviceDescription& d, NodeRole role, int divider,
+                       std::int8_t mode = cia402::kModeCyclicSyncTorque) {
   const bool fd = plan.buses[static_cast<std::size_t>(bus)].fd();
-  const protocol::PdoSet pdos = role == NodeRole::kDrive ? protocol::drive_pdos(fd) : protocol::imu_pdos(fd);
-  const std::vector<std::string> problems = check_node_description(d, pdos, role, plan.master_heartbeat_ms > 0, divider > 1);
+  const protocol::PdoSet pdos = role == NodeRole::kDrive ? protocol::drive_pdos(fd, mode) : protocol::imu_pdos(fd);
+  const std::vector<std::string> problems = check_node_description(d, pdos, role, plan.master_heartbeat_ms > 0, divider > 1, mode);
   const std::string head = plan.source + ": " + who + " (" + to_string(role) + ", bus '" +
                            plan.buses[static_cast<std::size_t>(bus)].name + "' node " + std::to_string(node) + "): " + d.source;
   if (!problems.empty()) {
@@ -241,6 +242,18 @@ BusPlan parse_bus_plan(const std::string& yaml_text, const std::string& source) 
     const double max_default = c.scaling.rated_torque_nm;
     c.max_torque_nm = get_double(j, "max_torque_nm", path, source, 0.0, 32.0 * c.scaling.rated_torque_nm, &max_default);
     c.rate_divider = divider(j, path, source);
+    if (j["mode"].IsDefined()) {
+      const std::string mode = get_string(j, "mode", path, source);
+      if (mode == "cst") {
+        c.mode = cia402::kModeCyclicSyncTorque;
+      } else if (mode == "csv") {
+        c.mode = cia402::kModeCyclicSyncVelocity;
+      } else if (mode == "csp") {
+        c.mode = cia402::kModeCyclicSyncPosition;
+      } else {
+        fail(source, path + "mode", mode, "cst (cyclic synchronous torque), csv (velocity) or csp (position)");
+      }
+    }
     if (const YAML::Node h = j["homing"]; h.IsDefined() && !h.IsNull()) {
       if (!h.IsMap()) fail(source, path + "homing", text(h), "a mapping {method, offset_counts, timeout_ms}");
       const std::string hp = path + "homing.";
@@ -289,7 +302,7 @@ BusPlan parse_bus_plan(const std::string& yaml_text, const std::string& source) 
   }
   for (std::size_t i = 0; i < plan.joints.size(); ++i) {
     const JointConfig& c = plan.joints[i];
-    check_description(plan, "joints[" + std::to_string(i) + "] " + c.name, c.bus, c.node, *c.eds, NodeRole::kDrive, c.rate_divider);
+    check_description(plan, "joints[" + std::to_string(i) + "] " + c.name, c.bus, c.node, *c.eds, NodeRole::kDrive, c.rate_divider, c.mode);
   }
   if (plan.imu.present) {
     check_description(plan, "imu " + plan.imu.name, plan.imu.bus, plan.imu.node, *plan.imu.eds, NodeRole::kImu, plan.imu.rate_divider);
@@ -351,7 +364,7 @@ std::vector<BusBudget> budgets(const BusPlan& plan) {
     ++bb.nodes;
   };
   for (const JointConfig& j : plan.joints) {
-    add(j.bus, j.rate_divider, j.phase, protocol::drive_pdos(plan.buses[static_cast<std::size_t>(j.bus)].fd()));
+    add(j.bus, j.rate_divider, j.phase, protocol::drive_pdos(plan.buses[static_cast<std::size_t>(j.bus)].fd(), j.mode));
   }
   if (plan.imu.present) add(plan.imu.bus, plan.imu.rate_divider, plan.imu.phase, protocol::imu_pdos(plan.buses[static_cast<std::size_t>(plan.imu.bus)].fd()));
   if (plan.master_heartbeat_ms > 0) {
@@ -385,7 +398,7 @@ void plan_phases(BusPlan& plan) {
   // Full-rate nodes first (they occupy every slot), then divided nodes by decreasing rate.
   for (int div = 1; div <= kSlots; ++div) {
     for (JointConfig& j : plan.joints) {
-      if (j.rate_divider == div) j.phase = place(j.bus, div, protocol::drive_pdos(plan.buses[static_cast<std::size_t>(j.bus)].fd()));
+      if (j.rate_divider == div) j.phase = place(j.bus, div, protocol::drive_pdos(plan.buses[static_cast<std::size_t>(j.bus)].fd(), j.mode));
     }
     if (plan.imu.present && plan.imu.rate_divider == div) {
       plan.imu.phase = place(plan.imu.bus, div, protocol::imu_pdos(plan.buses[static_cast<std::size_t>(plan.imu.bus)].fd()));

@@ -31,6 +31,10 @@ struct JointConfig {
   double max_torque_nm = 0.0;  // written to 0x6072 (joint side)
   int rate_divider = 1;        // TPDO/RPDO every n-th SYNC (CANopen transmission type n)
   int phase = 0;               // SYNC slot 0..n-1 assigned by plan_phases()
+  // CiA 402 mode of operation (key mode: cst, csv, csp): cyclic synchronous torque (the
+  // controller's torque), velocity or position (the drive's own loop follows a target velocity /
+  // position). It decides RPDO1's target object (hal/protocol.hpp).
+  std::int8_t mode = cia402::kModeCyclicSyncTorque;
   // Device description (EDS or DCF, key 'eds'; default: the plan's drive_eds, else the built-in
   // generic CiA 402 drive). Never null after parsing.
   std::shared_ptr<const eds::DeviceDescription> eds;

@@ -6,6 +6,16 @@
 
 namespace comand::hal::cia402 {
 
+const char* mode_name(std::int8_t mode) noexcept {
+  switch (mode) {
+    case kModeCyclicSyncPosition: return "CSP";
+    case kModeCyclicSyncVelocity: return "CSV";
+    case kModeCyclicSyncTorque: return "CST";
+    case kModeHoming: return "homing";
+    default: return "unknown mode";
+  }
+}
+
 const char* to_string(State s) noexcept {
   switch (s) {
     case State::kNotReadyToSwitchOn: return "not ready to switch on";

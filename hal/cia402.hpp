@@ -18,11 +18,25 @@ inline constexpr std::uint16_t kTargetTorque = 0x6071;     // int16, per mille o
 inline constexpr std::uint16_t kMaxTorque = 0x6072;        // uint16, per mille of rated torque
 inline constexpr std::uint16_t kMotorRatedTorque = 0x6076; // uint32, mN·m
 inline constexpr std::uint16_t kTorqueActual = 0x6077;     // int16, per mille of rated torque
+inline constexpr std::uint16_t kTargetPosition = 0x607A;   // int32, encoder counts (CSP)
 inline constexpr std::uint16_t kHomeOffset = 0x607C;       // int32, position counts after homing
 inline constexpr std::uint16_t kHomingMethod = 0x6098;     // int8 (CiA 402-2 §10.4; 35/37 = current position)
-inline constexpr std::uint16_t kSupportedModes = 0x6502;   // uint32, bit 5 homing, bit 9 CST
+inline constexpr std::uint16_t kTargetVelocity = 0x60FF;   // int32, counts/s (CSV)
+// uint32: bit 5 homing, bit 7 CSP, bit 8 CSV, bit 9 CST
+inline constexpr std::uint16_t kSupportedModes = 0x6502;
 inline constexpr std::int8_t kModeHoming = 6;
+inline constexpr std::int8_t kModeCyclicSyncPosition = 8;
+inline constexpr std::int8_t kModeCyclicSyncVelocity = 9;
 inline constexpr std::int8_t kModeCyclicSyncTorque = 10;
+// The 0x6502 bit of a mode of operation (1..10), 0 for others.
+[[nodiscard]] constexpr std::uint32_t supported_mode_bit(std::int8_t mode) noexcept {
+  return mode >= 1 && mode <= 10 ? (1U << (mode - 1)) : 0U;
+}
+// "CSP", "CSV", "CST", "homing" or "mode N".
+[[nodiscard]] const char* mode_name(std::int8_t mode) noexcept;
+[[nodiscard]] inline bool is_cyclic_mode(std::int8_t mode) noexcept {
+  return mode == kModeCyclicSyncPosition || mode == kModeCyclicSyncVelocity || mode == kModeCyclicSyncTorque;
+}
 inline constexpr std::uint16_t kCwHomingStart = 0x0010;      // controlword bit 4 in homing mode
 inline constexpr std::uint16_t kSwHomingAttained = 0x1000;   // statusword bit 12 in homing mode
 inline constexpr std::uint16_t kSwHomingError = 0x2000;      // statusword bit 13 in homing mode

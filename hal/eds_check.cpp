@@ -71,7 +71,7 @@ struct Checker {
 }  // namespace
 
 std::vector<std::string> check_node_description(const eds::DeviceDescription& d, const protocol::PdoSet& pdos,
-                                                NodeRole role, bool master_heartbeat, bool divided) {
+                                                NodeRole role, bool master_heartbeat, bool divided, std::int8_t mode) {
   Checker c{d, divided, {}};
   if (const eds::Entry* e = c.need(protocol::kDeviceType, 0, "device type, checked at boot")) {
     const auto v = d.value(protocol::kDeviceType, 0);
@@ -100,6 +100,16 @@ std::vector<std::string> check_node_description(const eds::DeviceDescription& d,
     c.writable(cia402::kModesOfOperation, 0, "mode of operation, written at boot");
     (void)c.need(cia402::kModesOfOperationDisplay, 0, "mode of operation display, read back at boot");
     c.writable(cia402::kMaxTorque, 0, "max torque, written at boot");
+    if (const eds::Entry* e = d.find(cia402::kSupportedModes, 0)) {
+      const auto modes = d.value(cia402::kSupportedModes, 0);
+      const std::uint32_t bit = cia402::supported_mode_bit(mode);
+      if (modes && (*modes & bit) == 0) {
+        char b[200];
+        std::snprintf(b, sizeof(b), "supported drive modes 0x6502 = 0x%08llX at %s has no %s (bit %d), the plan's mode for this drive",
+                      static_cast<unsigned long long>(*modes), d.where(*e).c_str(), cia402::mode_name(mode), mode - 1);
+        c.problems.emplace_back(b);
+      }
+    }
     if (master_heartbeat) {
       c.writable(protocol::kConsumerHeartbeat, 1, "consumer heartbeat of the master, written at boot");
       c.writable(protocol::kAbortConnectionOption, 0, "reaction to a lost master heartbeat, written at boot");

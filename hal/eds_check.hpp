@@ -17,9 +17,11 @@ enum class NodeRole : std::uint8_t { kDrive, kImu };
 
 // Every problem found, one sentence each naming the object and where the EDS defines it; empty
 // if the description fits. divided: the node's rate divider is above 1 (its TPDOs need the SYNC
-// start value 0x180x:06).
+// start value 0x180x:06). mode: a drive's cyclic mode of operation (its 0x6502 bit must be set
+// where the EDS has 0x6502).
 [[nodiscard]] std::vector<std::string> check_node_description(const eds::DeviceDescription& d,
                                                               const protocol::PdoSet& pdos, NodeRole role,
-                                                              bool master_heartbeat, bool divided);
+                                                              bool master_heartbeat, bool divided,
+                                                              std::int8_t mode = cia402::kModeCyclicSyncTorque);
 
 }  // namespace comand::hal

@@ -13,7 +13,7 @@ PdoMapping mapping(std::initializer_list<PdoEntry> e) noexcept {
 }
 }  // namespace
 
-PdoSet drive_pdos(bool fd) noexcept {
+PdoSet drive_pdos(bool fd, std::int8_t mode) noexcept {
   PdoSet s;
   const PdoEntry sw{cia402::kStatusword, 0, 16};
   const PdoEntry pos{cia402::kPositionActual, 0, 32};
@@ -27,7 +27,10 @@ PdoSet drive_pdos(bool fd) noexcept {
     s.tpdo[1] = mapping({vel, tq});
     s.tpdo_count = 2;
   }
-  s.rpdo = mapping({{cia402::kControlword, 0, 16}, {cia402::kTargetTorque, 0, 16}});
+  const PdoEntry target = mode == cia402::kModeCyclicSyncPosition   ? PdoEntry{cia402::kTargetPosition, 0, 32}
+                          : mode == cia402::kModeCyclicSyncVelocity ? PdoEntry{cia402::kTargetVelocity, 0, 32}
+                                                                    : PdoEntry{cia402::kTargetTorque, 0, 16};
+  s.rpdo = mapping({{cia402::kControlword, 0, 16}, target});
   s.rpdo_count = 1;
   return s;
 }

@@ -80,7 +80,8 @@ RobotHardware::RobotHardware(BusPlan plan, std::vector<CanTransport*> buses, Rob
     n.joint = static_cast<int>(j);
     n.divider = c.rate_divider;
     n.phase = c.phase;
-    n.pdos = pr::drive_pdos(plan_.buses[static_cast<std::size_t>(c.bus)].fd());
+    n.pdos = pr::drive_pdos(plan_.buses[static_cast<std::size_t>(c.bus)].fd(), c.mode);
+    n.mode = c.mode;
     n.scaling = c.scaling;
     n.max_permille = static_cast<std::int16_t>(std::min(32767.0, c.max_torque_nm / c.scaling.rated_torque_nm * 1000.0));
     n.sdo = co::SdoClient(*buses_[static_cast<std::size_t>(c.bus)], c.node, static_cast<std::int64_t>(c.sdo_timeout_ms) * 1'000'000);
@@ -208,7 +209,10 @@ void RobotHardware::handle_tpdo(Node& n, int which, const CanFrame& f) noexcept 
     off += e.bits / 8U;
     switch (e.index) {
       case cia402::kStatusword: n.statusword = static_cast<std::uint16_t>(v); break;
-      case cia402::kPositionActual: n.pos = static_cast<std::int32_t>(v); break;
+      case cia402::kPositionActual:
+        n.pos = static_cast<std::int32_t>(v);
+        n.pos_seen = true;
+        break;
       case cia402::kVelocityActual: n.vel = static_cast<std::int32_t>(v); break;
       case cia402::kTorqueActual: n.tq = static_cast<std::int16_t>(static_cast<std::uint16_t>(v)); break;
       case pr::kImuOrientation:
@@ -473,18 +477,39 @@ CycleStatus RobotHardware::read(HardwareState& out) noexcept {
   return missing ? CycleStatus::kIncomplete : CycleStatus::kOk;
 }
 
-CycleStatus RobotHardware::write(std::span<const double> torque_nm) noexcept {
+CycleStatus RobotHardware::write(std::span<const double> torque_nm, std::span<const double> position_rad,
+                                 std::span<const double> velocity_rad_s) noexcept {
   if (!active_) return CycleStatus::kNotActive;
   CycleStatus st = CycleStatus::kOk;
   for (Node& n : nodes_) {
     if (n.joint < 0 || !active_in_cycle(n)) continue;
     const auto j = static_cast<std::size_t>(n.joint);
     const std::uint16_t cw = n.seq.next(n.state);
+    const bool enabled = n.state == cia402::State::kOperationEnabled;
     std::int16_t tq = 0;
-    if (j < torque_nm.size() && !std::isfinite(torque_nm[j])) {
-      emit(HalEventKind::kInvalidTorque, n.bus, &n, 0);
-    } else if (n.state == cia402::State::kOperationEnabled && j < torque_nm.size()) {
-      tq = std::clamp(n.scaling.torque_permille(torque_nm[j]), static_cast<std::int16_t>(-n.max_permille), n.max_permille);
+    std::int32_t target_vel = 0;
+    if (n.mode == cia402::kModeCyclicSyncTorque) {
+      if (j < torque_nm.size() && !std::isfinite(torque_nm[j])) {
+        emit(HalEventKind::kInvalidTorque, n.bus, &n, 0);
+      } else if (enabled && j < torque_nm.size()) {
+        tq = std::clamp(n.scaling.torque_permille(torque_nm[j]), static_cast<std::int16_t>(-n.max_permille), n.max_permille);
+      }
+    } else if (n.mode == cia402::kModeCyclicSyncPosition) {
+      if (!enabled) {
+        if (n.pos_seen) n.target_pos = n.pos;  // follow the actual position until enabled
+      } else if (j < position_rad.size()) {
+        if (std::isfinite(position_rad[j])) {
+          n.target_pos = n.scaling.position_counts(position_rad[j]);
+        } else {
+          emit(HalEventKind::kInvalidTorque, n.bus, &n, 1);
+        }
+      }
+    } else if (j < velocity_rad_s.size()) {
+      if (!std::isfinite(velocity_rad_s[j])) {
+        emit(HalEventKind::kInvalidTorque, n.bus, &n, 2);
+      } else if (enabled) {
+        target_vel = n.scaling.velocity_counts_per_s(velocity_rad_s[j]);
+      }
     }
     CanFrame f;
     f.id = co::rpdo_cob_id(1, n.id);
@@ -495,7 +520,14 @@ CycleStatus RobotHardware::write(std::span<const double> torque_nm) noexcept {
     if (fd) f.flags = CanFrame::kFd | CanFrame::kBrs;
     std::size_t off = 0;
     for (std::uint8_t e = 0; e < m.count; ++e) {
-      const std::uint32_t v = m.entries[e].index == cia402::kControlword ? cw : static_cast<std::uint16_t>(tq);
+      std::uint32_t v = 0;
+      switch (m.entries[e].index) {
+        case cia402::kControlword: v = cw; break;
+        case cia402::kTargetTorque: v = static_cast<std::uint16_t>(tq); break;
+        case cia402::kTargetPosition: v = static_cast<std::uint32_t>(n.target_pos); break;
+        case cia402::kTargetVelocity: v = static_cast<std::uint32_t>(target_vel); break;
+        default: break;
+      }
       co::write_le(f.data, off, m.entries[e].bits / 8U, v);
       off += m.entries[e].bits / 8U;
     }

@@ -2,7 +2,8 @@
 // RobotHardware: the CANopen master over the buses of a bus plan (ros2_control-style lifecycle).
 //   configure()  boot every node (NMT reset, boot-up), check its device type by profile and its
 //                identity (0x1018) against its EDS/DCF, configure heartbeats, SYNC counter, PDO
-//                mappings and CiA 402 mode 10 by SDO, then read everything back; home the joints
+//                mappings and each joint's CiA 402 mode (CST 10, CSV 9, CSP 8) by SDO, then read
+//                everything back; home the joints
 //                that have a homing method (mode 6, by SDO) (throws on error)
 //   activate()   NMT start, SYNC, drives to Operation Enabled via controlword (throws on error)
 //   cycle        sync() -> [drives sample and answer] -> read() -> controller -> write()
@@ -131,7 +132,14 @@ class RobotHardware {
   [[nodiscard]] CycleStatus sync() noexcept;
   [[nodiscard]] CycleStatus read(HardwareState& out) noexcept;
   // A non-finite torque is never sent: the joint gets zero torque and kInvalidTorque is raised.
-  [[nodiscard]] CycleStatus write(std::span<const double> torque_nm) noexcept;
+  // CSP/CSV joints (JointConfig::mode) get their target from position_rad / velocity_rad_s (plan
+  // order, like torque_nm): while a drive is not Operation Enabled a CSP target is its actual
+  // position (no jump at enable); a CSP joint without a target (span too short) or with a
+  // non-finite one holds its last target, a CSV joint gets 0 (non-finite targets also raise
+  // kInvalidTorque, code 1 position, 2 velocity). write(torque) = write(torque, {}, {}).
+  [[nodiscard]] CycleStatus write(std::span<const double> torque_nm) noexcept { return write(torque_nm, {}, {}); }
+  [[nodiscard]] CycleStatus write(std::span<const double> torque_nm, std::span<const double> position_rad,
+                                  std::span<const double> velocity_rad_s) noexcept;
   // The fault conditions present after the last read() (noexcept, allocation-free).
   [[nodiscard]] HalFaultStatus fault_status() const noexcept;
 
@@ -139,6 +147,15 @@ class RobotHardware {
   void request_fault_reset() noexcept;  // every drive in Fault gets a reset edge; lost flags clear on data
   void quick_stop() noexcept;           // CiA 402 quick stop on every drive
   void enable() noexcept;               // goal Operation Enabled on every drive
+  // Switch a joint's mode of operation (CiA 402 0x6060: CSP 8, CSV 9, CST 10) in a defined state:
+  // configured and not active (after configure() or deactivate(): the drives disabled, the nodes
+  // pre-operational). Checks the drive's EDS (0x6502, RPDO objects) and the bus load with the new
+  // RPDO, then remaps the joint's RPDO1 and writes 0x6060 by SDO and reads both back. Throws
+  // std::runtime_error naming the joint and the reason; a failed SDO leaves the hardware
+  // unconfigured (configure() again).
+  void set_joint_mode(int joint, std::int8_t mode);
+  [[nodiscard]] std::int8_t joint_mode(int joint) const noexcept;
+
   // Fault injection (tests, HIL drills): stop / resume the master's own heartbeat.
   void set_master_heartbeat(bool on) noexcept { master_heartbeat_on_ = on; }
 
@@ -182,6 +199,9 @@ class RobotHardware {
     std::int16_t max_permille = 1000;
     std::int32_t pos = 0, vel = 0;
     std::int16_t tq = 0;
+    std::int8_t mode = cia402::kModeCyclicSyncTorque;  // joints: CSP, CSV or CST
+    std::int32_t target_pos = 0;  // CSP: last target sent, counts
+    bool pos_seen = false;        // a TPDO with the position arrived since activation
     std::array<std::int16_t, 10> imu_raw{};
     std::uint64_t malformed_last_cycle = 0;
     canopen::SdoClient sdo;
@@ -214,6 +234,8 @@ class RobotHardware {
   void receive_all(std::int64_t wait_ns) noexcept;
   void run_sdo_script(const std::vector<std::vector<SdoStep>>& scripts);
   void add_identity_checks(const Node& n, std::vector<SdoStep>& steps) const;
+  // RPDO1 (disabled, mapped, parameters, enabled) and a drive's 0x6060: writes into c, read-backs into v.
+  void add_rpdo_and_mode(const Node& n, std::vector<SdoStep>& c, std::vector<SdoStep>& v) const;
   [[nodiscard]] std::string describe(const Node& n) const;
 
   BusPlan plan_;

@@ -2,6 +2,7 @@
 // activate() and deactivate(). Not real-time: these allocate, log and throw. The cyclic PDO path
 // (sync/read/write) is in robot_hardware.cpp.
 #include "hal/robot_hardware.hpp"
+#include "hal/eds_check.hpp"
 
 #include <spdlog/spdlog.h>
 
@@ -148,6 +149,89 @@ void RobotHardware::add_identity_checks(const Node& n, std::vector<SdoStep>& s) 
   }
 }
 
+void RobotHardware::add_rpdo_and_mode(const Node& n, std::vector<SdoStep>& c, std::vector<SdoStep>& v) const {
+  auto w = [&](std::uint16_t idx, std::uint8_t sub, std::uint32_t val, std::uint32_t size) {
+    c.push_back({SdoStep::Op::kWrite, idx, sub, val, static_cast<std::uint8_t>(size), 0xFFFFFFFFU, {}});
+  };
+  auto r = [&](std::uint16_t idx, std::uint8_t sub, std::uint32_t val, std::uint32_t size) {
+    v.push_back({SdoStep::Op::kVerify, idx, sub, val, static_cast<std::uint8_t>(size), 0xFFFFFFFFU, {}});
+  };
+  if (n.pdos.rpdo_count > 0) {
+    const std::uint32_t cob = co::rpdo_cob_id(1, n.id);
+    const co::PdoMapping& m = n.pdos.rpdo;
+    w(pr::kRpdoComm, pr::kCommCobId, co::kPdoInvalid | cob, 4);
+    w(pr::kRpdoMap, 0, 0, 1);
+    for (std::uint8_t e = 0; e < m.count; ++e) w(pr::kRpdoMap, static_cast<std::uint8_t>(e + 1), m.entries[e].encode(), 4);
+    w(pr::kRpdoMap, 0, m.count, 1);
+    w(pr::kRpdoComm, pr::kCommTransmissionType, 1, 1);
+    w(pr::kRpdoComm, pr::kCommEventTimer, static_cast<std::uint32_t>(plan_.rpdo_timeout_ms), 2);
+    w(pr::kRpdoComm, pr::kCommCobId, cob, 4);
+    for (std::uint8_t e = 0; e < m.count; ++e) r(pr::kRpdoMap, static_cast<std::uint8_t>(e + 1), m.entries[e].encode(), 4);
+    r(pr::kRpdoMap, 0, m.count, 1);
+    r(pr::kRpdoComm, pr::kCommEventTimer, static_cast<std::uint32_t>(plan_.rpdo_timeout_ms), 2);
+    r(pr::kRpdoComm, pr::kCommCobId, cob, 4);
+  }
+  if (n.joint >= 0) {
+    w(cia402::kModesOfOperation, 0, static_cast<std::uint8_t>(n.mode), 1);
+    r(cia402::kModesOfOperationDisplay, 0, static_cast<std::uint8_t>(n.mode), 1);
+  }
+}
+
+std::int8_t RobotHardware::joint_mode(int joint) const noexcept {
+  if (joint < 0 || static_cast<std::size_t>(joint) >= plan_.joints.size()) return 0;
+  return nodes_[static_cast<std::size_t>(joint)].mode;
+}
+
+void RobotHardware::set_joint_mode(int joint, std::int8_t mode) {
+  if (joint < 0 || static_cast<std::size_t>(joint) >= plan_.joints.size()) {
+    throw std::runtime_error(plan_.source + ": set_joint_mode: no joint " + std::to_string(joint) + " (the plan has " +
+                             std::to_string(plan_.joints.size()) + ")");
+  }
+  Node& n = nodes_[static_cast<std::size_t>(joint)];
+  const std::string who = describe(n) + ": mode " + cia402::mode_name(n.mode) + " -> " + cia402::mode_name(mode);
+  if (!cia402::is_cyclic_mode(mode)) {
+    throw std::runtime_error(who + ": not a cyclic mode (CSP 8, CSV 9 or CST 10)");
+  }
+  if (active_) throw std::runtime_error(who + ": only while the drives are not active (deactivate() first)");
+  if (!configured_) throw std::runtime_error(who + ": only after configure()");
+  if (mode == n.mode) return;
+  BusPlan next = plan_;
+  next.joints[static_cast<std::size_t>(joint)].mode = mode;
+  const bool fd = plan_.buses[static_cast<std::size_t>(n.bus)].fd();
+  const pr::PdoSet pdos = pr::drive_pdos(fd, mode);
+  const std::vector<std::string> problems =
+      check_node_description(*n.eds, pdos, NodeRole::kDrive, plan_.master_heartbeat_ms > 0, n.divider > 1, mode);
+  if (!problems.empty()) {
+    std::string all;
+    for (const std::string& p : problems) all += (all.empty() ? "" : "; ") + p;
+    throw std::runtime_error(who + ": " + n.eds->source + " does not allow it: " + all);
+  }
+  const std::vector<BusLoad> loads = compute_bus_loads(next);
+  try {
+    for (const std::string& warning : check_bus_loads(loads, next)) spdlog::warn("{}", warning);
+  } catch (const std::runtime_error& e) {
+    throw std::runtime_error(who + ": " + e.what());
+  }
+  const Node before = n;
+  n.mode = mode;
+  n.pdos.rpdo = pdos.rpdo;
+  std::vector<std::vector<SdoStep>> config(nodes_.size()), verify(nodes_.size());
+  add_rpdo_and_mode(n, config[static_cast<std::size_t>(joint)], verify[static_cast<std::size_t>(joint)]);
+  configured_ = false;  // until the drive has confirmed the new mapping and mode
+  try {
+    run_sdo_script(config);
+    run_sdo_script(verify);
+  } catch (const std::runtime_error& e) {
+    n.mode = before.mode;
+    n.pdos = before.pdos;
+    throw std::runtime_error(who + " failed, configure() again: " + e.what());
+  }
+  plan_ = std::move(next);
+  loads_ = loads;
+  configured_ = true;
+  spdlog::info("{}", who + " (RPDO1 remapped, 0x6061 read back)");
+}
+
 void RobotHardware::configure() {
   configured_ = false;
   active_ = false;
@@ -220,21 +304,7 @@ void RobotHardware::configure() {
       if (n.divider > 1) r(comm, pr::kCommSyncStart, static_cast<std::uint32_t>(n.phase + 1), 1);
       r(comm, pr::kCommCobId, cob, 4);
     }
-    if (n.pdos.rpdo_count > 0) {
-      const std::uint32_t cob = co::rpdo_cob_id(1, n.id);
-      const co::PdoMapping& m = n.pdos.rpdo;
-      w(pr::kRpdoComm, pr::kCommCobId, co::kPdoInvalid | cob, 4);
-      w(pr::kRpdoMap, 0, 0, 1);
-      for (std::uint8_t e = 0; e < m.count; ++e) w(pr::kRpdoMap, static_cast<std::uint8_t>(e + 1), m.entries[e].encode(), 4);
-      w(pr::kRpdoMap, 0, m.count, 1);
-      w(pr::kRpdoComm, pr::kCommTransmissionType, 1, 1);
-      w(pr::kRpdoComm, pr::kCommEventTimer, static_cast<std::uint32_t>(plan_.rpdo_timeout_ms), 2);
-      w(pr::kRpdoComm, pr::kCommCobId, cob, 4);
-      for (std::uint8_t e = 0; e < m.count; ++e) r(pr::kRpdoMap, static_cast<std::uint8_t>(e + 1), m.entries[e].encode(), 4);
-      r(pr::kRpdoMap, 0, m.count, 1);
-      r(pr::kRpdoComm, pr::kCommEventTimer, static_cast<std::uint32_t>(plan_.rpdo_timeout_ms), 2);
-      r(pr::kRpdoComm, pr::kCommCobId, cob, 4);
-    }
+    add_rpdo_and_mode(n, c, v);
     if (n.joint >= 0 && plan_.master_heartbeat_ms > 0) {
       // The drive watches the master: no master heartbeat for the consumer time → Fault.
       const std::uint32_t consumer = static_cast<std::uint32_t>(pr::kMasterNodeId) << 16 |
@@ -245,9 +315,7 @@ void RobotHardware::configure() {
       r(pr::kAbortConnectionOption, 0, 1, 2);
     }
     if (n.joint >= 0) {
-      w(cia402::kModesOfOperation, 0, static_cast<std::uint8_t>(cia402::kModeCyclicSyncTorque), 1);
       w(cia402::kMaxTorque, 0, static_cast<std::uint32_t>(n.max_permille), 2);
-      r(cia402::kModesOfOperationDisplay, 0, static_cast<std::uint8_t>(cia402::kModeCyclicSyncTorque), 1);
       r(cia402::kMaxTorque, 0, static_cast<std::uint32_t>(n.max_permille), 2);
     }
     r(pr::kProducerHeartbeat, 0, static_cast<std::uint32_t>(plan_.heartbeat_producer_ms), 2);
@@ -263,7 +331,7 @@ void RobotHardware::configure() {
   }
   run_sdo_script(config);
   run_sdo_script(verify);
-  // 5. Homing (incremental encoders): mode 6 by SDO, then back to mode 10.
+  // 5. Homing (incremental encoders): mode 6 by SDO, then back to the joint's mode.
   std::vector<std::vector<SdoStep>> homing(nodes_.size());
   bool any_homing = false;
   for (std::size_t i = 0; i < nodes_.size(); ++i) {
@@ -284,8 +352,8 @@ void RobotHardware::configure() {
     }
     h.push_back({SdoStep::Op::kWaitHoming, cia402::kStatusword, 0, static_cast<std::uint32_t>(j.homing_timeout_ms), 2, 0, what});
     w(cia402::kControlword, cia402::kCwShutdown, 2);
-    w(cia402::kModesOfOperation, static_cast<std::uint8_t>(cia402::kModeCyclicSyncTorque), 1);
-    h.push_back({SdoStep::Op::kVerify, cia402::kModesOfOperationDisplay, 0, static_cast<std::uint8_t>(cia402::kModeCyclicSyncTorque), 1,
+    w(cia402::kModesOfOperation, static_cast<std::uint8_t>(n.mode), 1);
+    h.push_back({SdoStep::Op::kVerify, cia402::kModesOfOperationDisplay, 0, static_cast<std::uint8_t>(n.mode), 1,
                  0xFFFFFFFFU, {}});
   }
   if (any_homing) {
@@ -315,6 +383,7 @@ void RobotHardware::activate() {
     n.nmt = co::NmtState::kOperational;
     n.misses = 0;
     n.lost = false;
+    n.pos_seen = false;
     n.seq.set_goal(cia402::DriveSequencer::Goal::kOperationEnabled);
   }
   active_ = true;

@@ -125,7 +125,15 @@ void EmulatedNode::on_frame(const CanFrame& f, std::int64_t now_ns) noexcept {
     if (co::parse_nmt(f, cmd, target) != co::Parse::kOk) return;
     if (target != 0 && target != id_) return;
     switch (cmd) {
-      case co::NmtCommand::kStart: nmt_ = co::NmtState::kOperational; break;
+      case co::NmtCommand::kStart:
+        if (nmt_ != co::NmtState::kOperational) {
+          // Entering operational (again, e.g. after the master's deactivate): the RPDO deadline
+          // and the master-heartbeat watch start anew with the first RPDO / heartbeat.
+          rpdo_monitoring_ = false;
+          consumer_seen_ = false;
+        }
+        nmt_ = co::NmtState::kOperational;
+        break;
       case co::NmtCommand::kStop: nmt_ = co::NmtState::kStopped; break;
       case co::NmtCommand::kEnterPreOperational: nmt_ = co::NmtState::kPreOperational; break;
       case co::NmtCommand::kResetNode:
@@ -800,6 +808,8 @@ void EmulatedDrive::on_reset_app() noexcept {
   mode_ = 0;
   controlword_ = pending_cw_ = 0;
   target_permille_ = pending_target_ = 0;
+  target_position_ = pending_position_ = 0;
+  target_velocity_ = pending_velocity_ = 0;
   max_permille_ = 1000;
   abort_option_ = 1;
   abort_quick_stop_ = false;
@@ -847,13 +857,39 @@ void EmulatedDrive::on_heartbeat_lost() noexcept {
   }
 }
 
+DriveLoopGains EmulatedDrive::loop_gains() noexcept {
+  DriveLoopGains g;
+  const hal::eds::DeviceDescription& od = object_dictionary();
+  if (od.find(0x2300, 1) != nullptr) g.kp_permille_per_rad = parameter(0x2300, 1);
+  if (od.find(0x2300, 2) != nullptr) g.kd_permille_per_rad_s = parameter(0x2300, 2);
+  if (od.find(0x2300, 3) != nullptr) g.kv_permille_per_rad_s = parameter(0x2300, 3);
+  return g;
+}
+
 void EmulatedDrive::update_torque() noexcept {
-  if (!sm_.torque_enabled() || mode_ != cia::kModeCyclicSyncTorque) {
+  if (!sm_.torque_enabled() || !cia::is_cyclic_mode(mode_)) {
     applied_nm_ = 0.0;
     return;
   }
-  const int lim = max_permille_;
-  const int t = std::clamp<int>(target_permille_, -lim, lim);
+  const double lim = max_permille_;
+  double permille = target_permille_;
+  if (mode_ != cia::kModeCyclicSyncTorque) {
+    // The drive's own loop, in joint units: counts -> rad with the drive's scaling (homing shift
+    // included for the position), the result in per mille of the rated torque.
+    const DriveLoopGains g = loop_gains();
+    const double dir = scaling_.direction;
+    const double q_dot = sample_.velocity_rad_s;
+    if (mode_ == cia::kModeCyclicSyncPosition) {
+      const double error = dir * static_cast<double>(static_cast<std::int64_t>(target_position_) -
+                                                     static_cast<std::int64_t>(position_counts())) *
+                           scaling_.rad_per_count();
+      permille = dir * (g.kp_permille_per_rad * error - g.kd_permille_per_rad_s * q_dot);  // joint side -> drive side
+    } else {
+      const double target = scaling_.velocity_rad_s(target_velocity_);
+      permille = dir * g.kv_permille_per_rad_s * (target - q_dot);
+    }
+  }
+  const double t = std::clamp(std::nearbyint(permille), -lim, lim);
   applied_nm_ = scaling_.torque_nm(static_cast<std::int16_t>(t));
 }
 
@@ -868,6 +904,8 @@ void EmulatedDrive::on_sync_app(bool new_rpdo) noexcept {
   if (new_rpdo) {
     controlword_ = pending_cw_;
     target_permille_ = pending_target_;
+    target_position_ = pending_position_;
+    target_velocity_ = pending_velocity_;
     on_controlword(controlword_);
   }
   sm_.step();
@@ -884,6 +922,8 @@ void EmulatedDrive::rpdo_value(std::uint16_t index, std::uint8_t sub, std::uint3
   if (sub != 0) return;
   if (index == cia::kControlword) pending_cw_ = static_cast<std::uint16_t>(value);
   if (index == cia::kTargetTorque) pending_target_ = static_cast<std::int16_t>(static_cast<std::uint16_t>(value));
+  if (index == cia::kTargetPosition) pending_position_ = static_cast<std::int32_t>(value);
+  if (index == cia::kTargetVelocity) pending_velocity_ = static_cast<std::int32_t>(value);
 }
 
 bool EmulatedDrive::tpdo_mappable(const co::PdoEntry& e) const noexcept {
@@ -900,7 +940,8 @@ bool EmulatedDrive::tpdo_mappable(const co::PdoEntry& e) const noexcept {
 
 bool EmulatedDrive::rpdo_mappable(const co::PdoEntry& e) const noexcept {
   if (e.subindex != 0) return false;
-  return (e.index == cia::kControlword && e.bits == 16) || (e.index == cia::kTargetTorque && e.bits == 16);
+  return (e.index == cia::kControlword && e.bits == 16) || (e.index == cia::kTargetTorque && e.bits == 16) ||
+         (e.index == cia::kTargetPosition && e.bits == 32) || (e.index == cia::kTargetVelocity && e.bits == 32);
 }
 
 std::uint32_t EmulatedDrive::tpdo_value(std::uint16_t index, std::uint8_t /*sub*/) const noexcept {
@@ -923,6 +964,7 @@ std::uint32_t EmulatedDrive::read_app(std::uint16_t index, std::uint8_t sub, std
       case cia::kControlword: case cia::kStatusword: case cia::kModesOfOperation:
       case cia::kModesOfOperationDisplay: case cia::kPositionActual: case cia::kVelocityActual:
       case cia::kTargetTorque: case cia::kMaxTorque: case cia::kMotorRatedTorque: case cia::kTorqueActual:
+      case cia::kTargetPosition: case cia::kTargetVelocity:
         return ab::kNoSubindex;
       default: return ab::kNoObject;
     }
@@ -939,6 +981,8 @@ std::uint32_t EmulatedDrive::read_app(std::uint16_t index, std::uint8_t sub, std
       size = index == cia::kTorqueActual ? 2 : 4;
       return 0;
     case cia::kTargetTorque: value = static_cast<std::uint16_t>(target_permille_); size = 2; return 0;
+    case cia::kTargetPosition: value = static_cast<std::uint32_t>(target_position_); size = 4; return 0;
+    case cia::kTargetVelocity: value = static_cast<std::uint32_t>(target_velocity_); size = 4; return 0;
     case cia::kMaxTorque: value = max_permille_; size = 2; return 0;
     case cia::kMotorRatedTorque:
       value = static_cast<std::uint32_t>(std::lround(scaling_.rated_torque_nm * 1000.0));
@@ -962,15 +1006,23 @@ std::uint32_t EmulatedDrive::write_app(std::uint16_t index, std::uint8_t sub, st
       return 0;
     case cia::kModesOfOperation: {
       const auto m = static_cast<std::int8_t>(value);
-      // The modes 0x6502 of the EDS offers and this emulation has: CST (bit 9), homing (bit 5).
-      const bool ok = (m == cia::kModeCyclicSyncTorque && ((supported_modes_ >> 9) & 1U) != 0) ||
-                      (m == cia::kModeHoming && ((supported_modes_ >> 5) & 1U) != 0);
+      // The modes 0x6502 of the EDS offers and this emulation has: CST, CSV, CSP (bits 9, 8, 7),
+      // homing (bit 5).
+      const bool ok = (cia::is_cyclic_mode(m) || m == cia::kModeHoming) && (supported_modes_ & cia::supported_mode_bit(m)) != 0;
       if (!ok) return ab::kValueRange;
+      // A defined state for a mode switch: not while the drive is enabled (its loop would jump).
+      if (m != mode_ && sm_.state() == cia::State::kOperationEnabled) return ab::kDeviceState;
       mode_ = m;
       return 0;
     }
     case cia::kTargetTorque:
       target_permille_ = static_cast<std::int16_t>(static_cast<std::uint16_t>(value));
+      return 0;
+    case cia::kTargetPosition:
+      target_position_ = static_cast<std::int32_t>(value);
+      return 0;
+    case cia::kTargetVelocity:
+      target_velocity_ = static_cast<std::int32_t>(value);
       return 0;
     case cia::kMaxTorque:
       if (value > 32767) return ab::kValueRange;

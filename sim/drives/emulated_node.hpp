@@ -174,8 +174,18 @@ class EmulatedNode {
   std::uint8_t error_register_ = 0;
 };
 
-// CiA 402 servo drive, mode 10 (cyclic synchronous torque). Torque in per mille of the joint-side
-// rated torque; position and velocity in encoder counts (hal::cia402::JointScaling).
+// CiA 402 servo drive: cyclic synchronous torque (mode 10), velocity (9) and position (8) and
+// homing (6), as far as the EDS's 0x6502 offers them. Torque in per mille of the joint-side rated
+// torque; position and velocity in encoder counts (hal::cia402::JointScaling). In CSV/CSP the
+// drive's own loop runs at every SYNC on the state sampled there, gains from the EDS's 0x2300
+// (per mille of rated torque per rad and per rad/s; defaults 100000, 1000, 1000):
+//   CSP  torque = kp (target - q) - kd q'        CSV  torque = kv (target' - q')
+// saturated at 0x6072. 0x6060 cannot change while Operation Enabled (abort 0x08000022).
+struct DriveLoopGains {
+  double kp_permille_per_rad = 100000.0;
+  double kd_permille_per_rad_s = 1000.0;
+  double kv_permille_per_rad_s = 1000.0;
+};
 class EmulatedDrive final : public EmulatedNode {
  public:
   // od: default the built-in generic CiA 402 drive (config/hal/eds/comand_cia402_drive.eds).
@@ -188,6 +198,8 @@ class EmulatedDrive final : public EmulatedNode {
   [[nodiscard]] double applied_torque_nm() const noexcept { return applied_nm_; }
   [[nodiscard]] hal::cia402::State state() const noexcept { return sm_.state(); }
   [[nodiscard]] std::int8_t mode() const noexcept { return mode_; }
+  // The loop gains the drive uses now (EDS 0x2300, or what was written there by SDO).
+  [[nodiscard]] DriveLoopGains loop_gains() noexcept;
   // Homing (mode 6) done since power-on: position actual = counts - home shift (incremental
   // encoder). Methods 35 and 37 (home on the current position) are emulated; others fail with
   // statusword bit 13 (homing error).
@@ -225,6 +237,8 @@ class EmulatedDrive final : public EmulatedNode {
   std::int16_t target_permille_ = 0;
   std::uint16_t pending_cw_ = 0;
   std::int16_t pending_target_ = 0;
+  std::int32_t target_position_ = 0, pending_position_ = 0;  // CSP, counts
+  std::int32_t target_velocity_ = 0, pending_velocity_ = 0;  // CSV, counts/s
   std::uint16_t max_permille_ = 1000;
   double applied_nm_ = 0.0;
   bool was_fault_ = false;

@@ -10,6 +10,7 @@
 #include <unistd.h>
 
 #include "hal/can_frame.hpp"
+#include "hal/protocol.hpp"
 #include "tests/support/paths.hpp"
 
 namespace comand::hal {
@@ -265,11 +266,51 @@ TEST(BusPlanEds, HomingNeedsADriveThatCanHome) {
                "joints[0].homing.method", "a CiA 402 homing method");
   const EdsPlanDir d;
   std::string t = eds::generic_drive_text();
-  t.replace(t.find("DefaultValue=0x00000220"), 23, "DefaultValue=0x00000200");
+  t.replace(t.find("DefaultValue=0x000003A0"), 23, "DefaultValue=0x00000200");
   d.write("cst_only.eds", t);
   const std::string err = d.error(plan_yaml(kClassic, "  - {name: a, bus: b0, node: 1, gear_ratio: 100, encoder_counts_per_rev: 4096, "
                                                       "direction: 1, rated_torque_nm: 40, eds: cst_only.eds, homing: {method: 37}}\n"));
   EXPECT_NE(err.find("key 'joints[0].homing.method' = '37': expected a drive with homing mode (0x6502 bit 5;"), std::string::npos) << err;
+}
+
+TEST(BusPlanModes, ModePerJointSetsTheRpdoAndTheLoad) {
+  auto with_mode = [](const std::string& name, int node, const std::string& mode) {
+    return "  - {name: " + name + ", bus: b0, node: " + std::to_string(node) +
+           ", gear_ratio: 100, encoder_counts_per_rev: 4096, direction: 1, rated_torque_nm: 40, mode: " + mode + "}\n";
+  };
+  const BusPlan p = parse_bus_plan(plan_yaml(kClassic, with_mode("a", 1, "csp") + with_mode("b", 2, "csv")), "modes.yaml");
+  EXPECT_EQ(p.joints[0].mode, cia402::kModeCyclicSyncPosition);
+  EXPECT_EQ(p.joints[1].mode, cia402::kModeCyclicSyncVelocity);
+  EXPECT_EQ(parse_bus_plan(plan_yaml(kClassic, joint("c", 3)), "cst.yaml").joints[0].mode, cia402::kModeCyclicSyncTorque);
+  // RPDO1 = controlword + 32-bit target (6 bytes, 115 bits) instead of + 16-bit torque (95 bits).
+  const protocol::PdoSet csp = protocol::drive_pdos(false, cia402::kModeCyclicSyncPosition);
+  EXPECT_EQ(csp.rpdo.byte_size(), 6);
+  EXPECT_EQ(csp.rpdo.entries[1].encode(), 0x607A0020U);
+  EXPECT_EQ(protocol::drive_pdos(true, cia402::kModeCyclicSyncVelocity).rpdo.entries[1].encode(), 0x60FF0020U);
+  EXPECT_EQ(protocol::drive_pdos(false).rpdo.entries[1].encode(), 0x60710010U);
+  const auto loads = compute_bus_loads(p);
+  EXPECT_NEAR(loads[0].peak, (65 + 2 * (115 + 115 + 115) + 135) / 1000.0, 1e-9);  // 89 %, was 85 % in CST
+  expect_error(plan_yaml(kClassic, with_mode("a", 1, "pp")), "joints[0].mode", "cst (cyclic synchronous torque), csv (velocity) or csp (position)");
+}
+
+TEST(BusPlanModes, ADriveWithoutTheModeOrItsTargetObjectIsRefused) {
+  const EdsPlanDir d;
+  std::string t = eds::generic_drive_text();
+  t.replace(t.find("DefaultValue=0x000003A0"), 23, "DefaultValue=0x00000220");  // CST and homing only
+  d.write("cst_only.eds", t);
+  const std::string err = d.error(plan_yaml(kClassic, "  - {name: a, bus: b0, node: 1, gear_ratio: 100, encoder_counts_per_rev: 4096, "
+                                                      "direction: 1, rated_torque_nm: 40, eds: cst_only.eds, mode: csp}\n"));
+  EXPECT_NE(err.find("supported drive modes 0x6502 = 0x00000220 at " + (d.dir / "cst_only.eds").string() + ":"), std::string::npos) << err;
+  EXPECT_NE(err.find("has no CSP (bit 7), the plan's mode for this drive"), std::string::npos) << err;
+  std::string u = eds::generic_drive_text();
+  const std::string tv = "[60FF]\nParameterName=Target velocity\nObjectType=0x7\nDataType=0x0004\nAccessType=rw\nDefaultValue=0\nPDOMapping=1";
+  ASSERT_NE(u.find(tv), std::string::npos);
+  u.replace(u.find(tv), tv.size(), tv.substr(0, tv.size() - 1) + "0");
+  d.write("no_csv_pdo.eds", u);
+  const std::string e2 = d.error(plan_yaml(kClassic, "  - {name: a, bus: b0, node: 1, gear_ratio: 100, encoder_counts_per_rev: 4096, "
+                                                     "direction: 1, rated_torque_nm: 40, eds: no_csv_pdo.eds, mode: csv}\n"));
+  EXPECT_NE(e2.find("object 0x60FF:00 'Target velocity' is not PDO-mappable"), std::string::npos) << e2;
+  EXPECT_NE(e2.find("needed in RPDO1"), std::string::npos) << e2;
 }
 
 }  // namespace

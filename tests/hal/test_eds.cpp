@@ -82,7 +82,10 @@ TEST(Eds, GenericDriveIsACia402ServoWithTheProfilePdos) {
   EXPECT_EQ(d->value(0x1A00, 0), 2U);              // default TPDO1: statusword, position
   EXPECT_EQ(d->value(0x1A00, 2), 0x60640020U);
   EXPECT_EQ(d->string_value(0x1008, 0), "comand generic CiA 402 servo drive");
-  EXPECT_EQ(d->value(0x6502, 0), 0x220U);  // cyclic synchronous torque and homing
+  EXPECT_EQ(d->value(0x6502, 0), 0x3A0U);  // cyclic synchronous torque, velocity, position; homing
+  EXPECT_TRUE(d->find(0x607A, 0)->pdo_mapping);  // target position (CSP)
+  EXPECT_TRUE(d->find(0x60FF, 0)->pdo_mapping);  // target velocity (CSV)
+  EXPECT_EQ(d->value(0x2300, 1), 100000U);        // the emulation's CSP stiffness
   EXPECT_NE(d->where(*d->find(0x1018, 2)).find("[1018sub2]"), std::string::npos);
 }
 

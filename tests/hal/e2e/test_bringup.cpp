@@ -6,8 +6,11 @@
 
 #include <filesystem>
 #include <functional>
+#include <cmath>
+#include <cstdio>
 #include <fstream>
 #include <memory>
+#include <numbers>
 #include <string>
 #include <vector>
 
@@ -268,7 +271,7 @@ TEST(BringUp, HomingMethodTheDriveCannotRunFailsTheBoot) {
   // A drive without homing mode refuses mode 6 (0x6502 of its EDS).
   const std::string key = "[6502]\nParameterName=Supported drive modes\nObjectType=0x7\nDataType=0x0007\nAccessType=ro\nDefaultValue=";
   plan.joints[3].homing_method = 37;
-  Rig no_homing(plan, {{3, parsed(generic_with(key + "0x00000220", key + "0x00000200"), "cst_only.eds")}});
+  Rig no_homing(plan, {{3, parsed(generic_with(key + "0x000003A0", key + "0x00000200"), "cst_only.eds")}});
   EXPECT_EQ(no_homing.configure_error(),
             "bus 'legs_b' (vcan1) node 4 (joint LKneeSag): homing (method 37): SDO write 0x6060:00 = 0x6 aborted: 0x06090030 "
             "invalid value for parameter");
@@ -552,6 +555,151 @@ TEST_F(BlockSdo, ServerRefusesWhatItCannotTake) {
   ASSERT_EQ(co::parse_sdo(f, 9, false, m), co::Parse::kOk);
   EXPECT_EQ(m.kind, co::SdoMessage::Kind::kAbort);
   EXPECT_EQ(m.value, co::sdo_abort::kBadCommand);
+}
+
+// ---- CiA 402 cyclic synchronous position / velocity modes (the drive's own loop)
+namespace cia = hal::cia402;
+
+struct ModeRun {
+  double worst_position_error = 0, worst_velocity_error = 0;
+};
+
+// Cycles in lockstep: joint `csp` follows q(t) = q0 + 0.2 sin(pi t), joint `csv` the velocity
+// 0.5 cos(pi t) rad/s, the others get zero torque. Errors are measured after `settle` s.
+ModeRun run_modes(Rig& rig, int cycles, std::size_t csp, std::size_t csv, double q0, double settle = 0.5) {
+  hal::HardwareState st = rig.hw->make_state();
+  const std::size_t n = rig.plan.joints.size();
+  std::vector<double> tq(n, 0.0), pos(n, 0.0), vel(n, 0.0);
+  ModeRun r;
+  for (int c = 0; c < cycles; ++c) {
+    const double t = c * 1e-3;
+    (void)rig.hw->sync();
+    rig.step();
+    EXPECT_EQ(rig.hw->read(st), hal::CycleStatus::kOk) << "cycle " << c;
+    // The targets of the previous cycle act from this SYNC on (one period of transport delay).
+    const double t_prev = t - 1e-3;
+    if (t > settle) {
+      r.worst_position_error = std::max(r.worst_position_error, std::abs(st.position_rad[csp] - (q0 + 0.2 * std::sin(std::numbers::pi * t_prev))));
+      r.worst_velocity_error = std::max(r.worst_velocity_error, std::abs(st.velocity_rad_s[csv] - 0.5 * std::cos(std::numbers::pi * t_prev)));
+    }
+    pos[csp] = q0 + 0.2 * std::sin(std::numbers::pi * t);
+    vel[csv] = 0.5 * std::cos(std::numbers::pi * t);
+    EXPECT_EQ(rig.hw->write(tq, pos, vel), hal::CycleStatus::kOk);
+  }
+  return r;
+}
+
+TEST(Modes, CspAndCsvJointsFollowTheirTargetsWithTheDrivesOwnLoop) {
+  hal::BusPlan plan = hal::load_bus_plan(comand::test::source_dir() / "config/hal/coman_classic.yaml");
+  plan.joints[0].mode = cia::kModeCyclicSyncPosition;  // LHipSag, rated 40 N m
+  plan.joints[3].mode = cia::kModeCyclicSyncVelocity;  // LKneeSag
+  Rig rig(plan, {}, {{0, 0.3}});
+  rig.hw->configure();
+  EXPECT_EQ(rig.net->drive(0).mode(), cia::kModeCyclicSyncPosition);
+  EXPECT_EQ(rig.net->drive(3).mode(), cia::kModeCyclicSyncVelocity);
+  EXPECT_EQ(rig.net->drive(1).mode(), cia::kModeCyclicSyncTorque);
+  rig.hw->activate();
+  // Enabled without a jump: the CSP target was the actual position until Operation Enabled.
+  EXPECT_NEAR(rig.physics->positions()[0], 0.3, 1e-3);
+  const ModeRun r = run_modes(rig, 2000, 0, 3, 0.3);
+  // Analytic lag of the loop: kd/kp * max|q'| = 1000/100000 * 0.2 pi = 6.3 mrad (+ 0.6 mrad
+  // of the one-period delay); CSV: (physics damping 0.5 + inertia 0.05 * 0.5 pi) / kv (40 N m s)
+  // = 8 mrad/s.
+  std::printf("CSP worst position error %.2f mrad, CSV worst velocity error %.2f mrad/s\n",
+              1e3 * r.worst_position_error, 1e3 * r.worst_velocity_error);
+  EXPECT_LT(r.worst_position_error, 0.010);
+  EXPECT_LT(r.worst_velocity_error, 0.012);
+  EXPECT_GT(r.worst_position_error, 0.003);  // a real loop with a lag, not a teleport
+  // The ground truth agrees with what the master read; the CST joints got no torque and rest.
+  EXPECT_NEAR(rig.physics->positions()[0], 0.3 + 0.2 * std::sin(std::numbers::pi * 1.999), 0.010);
+  EXPECT_NEAR(rig.physics->positions()[1], 0.0, 1e-12);
+  EXPECT_EQ(rig.hw->event_count(hal::HalEventKind::kTpdoMissed), 0U);
+}
+
+TEST(Modes, SwitchingOnlyInADefinedStateAndCheckedAgainstTheEds) {
+  hal::BusPlan plan = default_plan();
+  plan.joints[0].mode = cia::kModeCyclicSyncPosition;
+  const Eds cst_only = parsed(generic_with("DefaultValue=0x000003A0", "DefaultValue=0x00000200"), "cst_only.eds");
+  plan.joints[7].eds = cst_only;  // the plan knows this drive has CST only
+  Rig rig(plan, {{5, cst_only}});  // this one the plan believes generic
+  rig.hw->configure();
+  rig.hw->activate();
+  try {
+    rig.hw->set_joint_mode(0, cia::kModeCyclicSyncTorque);
+    ADD_FAILURE() << "switched while active";
+  } catch (const std::runtime_error& e) {
+    EXPECT_STREQ(e.what(), "bus 'legs_a' (vcan0) node 1 (joint LHipSag): mode CSP -> CST: only while the drives are not active (deactivate() first)");
+  }
+  // The drive refuses it too while Operation Enabled (0x08000022).
+  co::SdoClient c(*rig.master_ends[0], 1, 50'000'000);
+  ASSERT_EQ(c.start_download(cia::kModesOfOperation, 0, 10, 1, rig.t_ns), co::SdoClient::Status::kBusy);
+  for (int i = 0; i < 20 && c.status() == co::SdoClient::Status::kBusy; ++i) {
+    (void)rig.hw->sync();
+    rig.step();
+    hal::CanFrame f;
+    while (rig.master_ends[0]->receive(f, std::chrono::nanoseconds(0)) == hal::CanStatus::kOk) (void)c.on_frame(f);
+    (void)c.poll(rig.t_ns);
+  }
+  EXPECT_EQ(c.status(), co::SdoClient::Status::kAborted);
+  EXPECT_EQ(c.abort_code(), co::sdo_abort::kDeviceState);
+  rig.hw->deactivate();
+
+  // Defined state: CSP -> CST, RPDO1 remapped (4 bytes), the joint now obeys torque.
+  rig.hw->set_joint_mode(0, cia::kModeCyclicSyncTorque);
+  EXPECT_EQ(rig.hw->joint_mode(0), cia::kModeCyclicSyncTorque);
+  EXPECT_EQ(rig.net->drive(0).mode(), cia::kModeCyclicSyncTorque);
+  EXPECT_EQ(rig.hw->plan().joints[0].mode, cia::kModeCyclicSyncTorque);
+  rig.hw->activate();
+  hal::HardwareState st = rig.hw->make_state();
+  std::vector<double> tq(plan.joints.size(), 0.0);
+  tq[0] = 4.0;
+  for (int c2 = 0; c2 < 100; ++c2) {
+    (void)rig.hw->sync();
+    rig.step();
+    ASSERT_EQ(rig.hw->read(st), hal::CycleStatus::kOk);
+    ASSERT_EQ(rig.hw->write(tq), hal::CycleStatus::kOk);
+  }
+  EXPECT_NEAR(rig.physics->applied()[0], 4.0, 0.04);  // 1 per mille of 40 N m
+  EXPECT_GT(st.velocity_rad_s[0], 1.0);
+  rig.hw->deactivate();
+
+  // Refused before any SDO: the plan's EDS has no CSV; a non-cyclic mode; an unknown joint.
+  try {
+    rig.hw->set_joint_mode(7, cia::kModeCyclicSyncVelocity);
+    ADD_FAILURE() << "CSV on a CST-only drive";
+  } catch (const std::runtime_error& e) {
+    EXPECT_NE(std::string(e.what()).find("node 8 (joint RHipLat): mode CST -> CSV: cst_only.eds does not allow it: supported drive modes "
+                                         "0x6502 = 0x00000200 at cst_only.eds:"),
+              std::string::npos)
+        << e.what();
+    EXPECT_NE(std::string(e.what()).find("has no CSV (bit 8)"), std::string::npos) << e.what();
+  }
+  EXPECT_EQ(rig.hw->joint_mode(7), cia::kModeCyclicSyncTorque);
+  EXPECT_THROW(rig.hw->set_joint_mode(1, cia::kModeHoming), std::runtime_error);
+  EXPECT_THROW(rig.hw->set_joint_mode(99, cia::kModeCyclicSyncTorque), std::runtime_error);
+  // Refused by the drive itself (its real EDS has no CSV): the mode stays, configure() again.
+  try {
+    rig.hw->set_joint_mode(5, cia::kModeCyclicSyncVelocity);
+    ADD_FAILURE() << "the drive took CSV";
+  } catch (const std::runtime_error& e) {
+    EXPECT_STREQ(e.what(), "bus 'legs_b' (vcan1) node 6 (joint LAnkSag): mode CST -> CSV failed, configure() again: bus 'legs_b' "
+                           "(vcan1) node 6 (joint LAnkSag): SDO write 0x6060:00 = 0x9 aborted: 0x06090030 invalid value for parameter");
+  }
+  EXPECT_EQ(rig.hw->joint_mode(5), cia::kModeCyclicSyncTorque);
+  EXPECT_THROW(rig.hw->activate(), std::runtime_error);  // not configured any more
+  rig.hw->configure();
+  // Back to CSP: holds where it stands when enabled without targets.
+  rig.hw->set_joint_mode(0, cia::kModeCyclicSyncPosition);
+  rig.hw->activate();
+  const double q_enabled = rig.physics->positions()[0];
+  for (int c3 = 0; c3 < 500; ++c3) {
+    (void)rig.hw->sync();
+    rig.step();
+    ASSERT_EQ(rig.hw->read(st), hal::CycleStatus::kOk);
+    ASSERT_EQ(rig.hw->write(std::vector<double>(plan.joints.size(), 0.0)), hal::CycleStatus::kOk);
+  }
+  EXPECT_NEAR(rig.physics->positions()[0], q_enabled, 0.01);
+  EXPECT_NEAR(rig.physics->velocities()[0], 0.0, 0.01);
 }
 
 }  // namespace

@@ -148,7 +148,11 @@ TEST_F(Drive, SdoServerAnswersAndAbortsPerCiA301) {
   EXPECT_EQ(write(0x2345, 0, 1, 4), ab::kNoObject);
   EXPECT_EQ(write(0x6040, 3, 1, 2), ab::kNoSubindex);
   EXPECT_EQ(write(0x1017, 0, 100, 4), ab::kLengthMismatch);  // u16 written with 4 bytes
-  EXPECT_EQ(write(cia::kModesOfOperation, 0, 8, 1), ab::kValueRange);  // only CST
+  EXPECT_EQ(write(cia::kModesOfOperation, 0, 7, 1), ab::kValueRange);  // interpolated position: not offered
+  EXPECT_EQ(write(cia::kModesOfOperation, 0, 3, 1), ab::kValueRange);  // profile velocity: not offered
+  EXPECT_EQ(write(cia::kModesOfOperation, 0, 8, 1), 0U);               // CSP (0x6502 bit 7)
+  EXPECT_EQ(write(cia::kModesOfOperation, 0, 9, 1), 0U);               // CSV (bit 8)
+  EXPECT_EQ(write(cia::kModesOfOperation, 0, 10, 1), 0U);              // CST (bit 9)
   EXPECT_EQ(write(pr::kSyncOverflow, 0, 1, 1), ab::kValueRange);
   EXPECT_EQ(write(pr::kTpdoComm, 2, 0, 1), ab::kValueRange);  // acyclic types unsupported
   // Mapping rules: PDO must be invalid, count 0 while editing, objects mappable, length fits.
