@@ -1,5 +1,7 @@
 #include "hal/bus_plan.hpp"
 
+#include "hal/calibration.hpp"
+
 #include <yaml-cpp/yaml.h>
 
 #include <algorithm>
@@ -299,6 +301,20 @@ BusPlan parse_bus_plan(const std::string& yaml_text, const std::string& source) 
     plan.imu.eds = imu["eds"].IsDefined() ? eds_files.get(imu, "eds", path, source) : imu_eds;
     plan.imu.sdo_timeout_ms = get_int(imu, "sdo_timeout_ms", path, source, 1, 10000, &plan.sdo_timeout_ms);
     plan.imu.sdo_retries = get_int(imu, "sdo_retries", path, source, 0, 10, &plan.sdo_retries);
+  }
+  if (root["offsets_file"].IsDefined()) {
+    const std::string rel = get_string(root, "offsets_file", "", source);
+    const std::filesystem::path dir = std::filesystem::path(source).parent_path();
+    plan.offsets_file = std::filesystem::path(rel).is_absolute() ? std::filesystem::path(rel) : dir / rel;
+    std::map<std::string, double> offsets;
+    try {
+      offsets = load_offsets(plan.offsets_file, plan);
+    } catch (const std::runtime_error& e) {
+      throw std::runtime_error(source + ": key 'offsets_file' = '" + rel + "': " + e.what());
+    }
+    for (JointConfig& j : plan.joints) {
+      if (const auto it = offsets.find(j.name); it != offsets.end()) j.scaling.offset_rad = it->second;
+    }
   }
   for (std::size_t i = 0; i < plan.joints.size(); ++i) {
     const JointConfig& c = plan.joints[i];

@@ -78,6 +78,9 @@ struct BusPlan {
   std::vector<BusConfig> buses;
   std::vector<JointConfig> joints;
   ImuConfig imu;
+  // Calibrated offsets (key offsets_file, relative to the plan; hal/calibration.hpp): they replace
+  // the offset_rad of the joints they list. Empty: none.
+  std::filesystem::path offsets_file;
 
   [[nodiscard]] int bus_index(const std::string& name) const noexcept;
 };

@@ -155,6 +155,9 @@ class RobotHardware {
   // unconfigured (configure() again).
   void set_joint_mode(int joint, std::int8_t mode);
   [[nodiscard]] std::int8_t joint_mode(int joint) const noexcept;
+  // Position actual value (0x6064, counts) of every drive read by SDO, plan order: configured and
+  // not active (calibration, hal/calibration.hpp: the drives stay disabled). Throws naming the node.
+  [[nodiscard]] std::vector<std::int32_t> read_position_counts();
 
   // Fault injection (tests, HIL drills): stop / resume the master's own heartbeat.
   void set_master_heartbeat(bool on) noexcept { master_heartbeat_on_ = on; }
@@ -208,12 +211,14 @@ class RobotHardware {
     int sdo_retries = 0;
     std::shared_ptr<const eds::DeviceDescription> eds;
     std::string device_name;  // 0x1008 as read at boot (empty if the EDS has none)
+    std::uint32_t read_value = 0;  // the last SdoStep::Op::kRead
   };
   // One SDO transfer of the boot script. kCheck compares (value & mask) and names `what`.
   struct SdoStep {
     // kWaitHoming: read the statusword until homing attained (bit 12) or error (bit 13), at most
     // `value` ms.
-    enum class Op : std::uint8_t { kWrite, kVerify, kCheck, kReadString, kWaitHoming } op = Op::kWrite;
+    // kRead: store the value read in the node's read_value.
+    enum class Op : std::uint8_t { kWrite, kVerify, kCheck, kReadString, kWaitHoming, kRead } op = Op::kWrite;
     std::uint16_t index = 0;
     std::uint8_t sub = 0;
     std::uint32_t value = 0;

@@ -103,6 +103,7 @@ void RobotHardware::run_sdo_script(const std::vector<std::vector<SdoStep>>& scri
         }
         wait_start[i] = -1;
       }
+      if (step.op == SdoStep::Op::kRead) n.read_value = n.sdo.value();
       if (step.op == SdoStep::Op::kReadString) {
         const auto d = n.sdo.data();
         n.device_name.assign(reinterpret_cast<const char*>(d.data()), d.size());
@@ -230,6 +231,21 @@ void RobotHardware::set_joint_mode(int joint, std::int8_t mode) {
   loads_ = loads;
   configured_ = true;
   spdlog::info("{}", who + " (RPDO1 remapped, 0x6061 read back)");
+}
+
+std::vector<std::int32_t> RobotHardware::read_position_counts() {
+  if (active_) throw std::runtime_error(plan_.source + ": read_position_counts: only while the drives are not active");
+  if (!configured_) throw std::runtime_error(plan_.source + ": read_position_counts: only after configure()");
+  std::vector<std::vector<SdoStep>> read(nodes_.size());
+  for (std::size_t i = 0; i < nodes_.size(); ++i) {
+    if (nodes_[i].joint >= 0) read[i].push_back({SdoStep::Op::kRead, cia402::kPositionActual, 0, 0, 4, 0xFFFFFFFFU, "position actual"});
+  }
+  run_sdo_script(read);
+  std::vector<std::int32_t> out(plan_.joints.size(), 0);
+  for (const Node& n : nodes_) {
+    if (n.joint >= 0) out[static_cast<std::size_t>(n.joint)] = static_cast<std::int32_t>(n.read_value);
+  }
+  return out;
 }
 
 void RobotHardware::configure() {

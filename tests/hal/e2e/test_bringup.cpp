@@ -10,11 +10,15 @@
 #include <cstdio>
 #include <fstream>
 #include <memory>
+#include <unistd.h>
+#include <sstream>
+#include <map>
 #include <numbers>
 #include <string>
 #include <vector>
 
 #include "hal/bus_plan.hpp"
+#include "hal/calibration.hpp"
 #include "hal/eds.hpp"
 #include "hal/inproc_bus.hpp"
 #include "hal/robot_hardware.hpp"
@@ -50,8 +54,10 @@ struct Rig {
   std::int64_t t_ns = 1'000'000'000;
   std::function<void()> on_step;
 
+  // edit_sim: changes to the plan the emulated drives are built from (how they really are).
   explicit Rig(hal::BusPlan p, const std::vector<std::pair<std::size_t, Eds>>& emulated = {},
-               const std::vector<std::pair<std::size_t, double>>& start_q = {})
+               const std::vector<std::pair<std::size_t, double>>& start_q = {},
+               const std::function<void(hal::BusPlan&)>& edit_sim = {})
       : plan(std::move(p)) {
     for (const hal::BusConfig& b : plan.buses) {
       buses.push_back(std::make_unique<hal::InprocBus>(b.name));
@@ -63,6 +69,7 @@ struct Rig {
     for (auto& e : sim_ends) s.push_back(e.get());
     hal::BusPlan sim_plan = plan;  // the drives as they really are
     for (const auto& [j, eds] : emulated) sim_plan.joints[j].eds = eds;
+    if (edit_sim) edit_sim(sim_plan);
     physics = std::make_unique<sim::IntegratorPhysics>(plan.joints.size(), 0.05, 0.5, 0.0);
     for (const auto& [j, q] : start_q) physics->positions()[j] = q;
     net = std::make_unique<sim::DriveNetwork>(sim_plan, s, *physics);
@@ -700,6 +707,82 @@ TEST(Modes, SwitchingOnlyInADefinedStateAndCheckedAgainstTheEds) {
   }
   EXPECT_NEAR(rig.physics->positions()[0], q_enabled, 0.01);
   EXPECT_NEAR(rig.physics->velocities()[0], 0.0, 0.01);
+}
+
+// ---- Offset calibration: positions read by SDO at a known pose, offsets file, plan key
+TEST(Calibration, OffsetsFromAPoseMakeTheMasterReadThePose) {
+  const std::filesystem::path dir = std::filesystem::temp_directory_path() / ("comand_calib_" + std::to_string(::getpid()));
+  std::filesystem::create_directories(dir);
+  const std::filesystem::path src = comand::test::source_dir() / "config/hal/coman_sim.yaml";
+  std::ifstream in(src);
+  std::stringstream text;
+  text << in.rdbuf();
+  const hal::BusPlan plan = hal::parse_bus_plan(text.str(), (dir / "plan.yaml").string());
+  // The drives as mounted: encoder zero at offset 0.05 * (j + 1) - 0.6 rad (the plan says 0); the
+  // robot held in the calibration pose q_j = 0.02 * j.
+  std::string pose_yaml = "joints:\n";
+  std::vector<std::pair<std::size_t, double>> start_q;
+  for (std::size_t j = 0; j < plan.joints.size(); ++j) {
+    pose_yaml += "  " + plan.joints[j].name + ": " + std::to_string(0.02 * static_cast<double>(j)) + "\n";
+    start_q.emplace_back(j, 0.02 * static_cast<double>(j));
+  }
+  auto mounted = [](hal::BusPlan& p) {
+    for (std::size_t j = 0; j < p.joints.size(); ++j) p.joints[j].scaling.offset_rad = 0.05 * static_cast<double>(j + 1) - 0.6;
+  };
+  std::ofstream(dir / "pose.yaml") << pose_yaml;
+  const std::map<std::string, double> pose = hal::load_pose(dir / "pose.yaml", plan);
+  std::vector<hal::JointOffset> offsets;
+  {
+    Rig rig(plan, {}, start_q, mounted);
+    rig.hw->configure();
+    const std::vector<std::int32_t> counts = rig.hw->read_position_counts();
+    ASSERT_EQ(counts.size(), plan.joints.size());
+    offsets = hal::compute_offsets(plan, counts, pose);
+    const double count_rad = plan.joints[0].scaling.rad_per_count();
+    for (std::size_t j = 0; j < offsets.size(); ++j) {
+      EXPECT_NEAR(offsets[j].offset_rad, 0.05 * static_cast<double>(j + 1) - 0.6, count_rad) << offsets[j].joint;
+      EXPECT_EQ(offsets[j].previous_rad, 0.0);
+    }
+    rig.hw->activate();
+    EXPECT_THROW((void)rig.hw->read_position_counts(), std::runtime_error);  // not while active
+  }
+  std::ofstream(dir / "offsets.yaml") << hal::format_offsets(offsets, "test pose");
+  const hal::BusPlan calibrated = hal::parse_bus_plan(text.str() + "offsets_file: offsets.yaml\n", (dir / "plan.yaml").string());
+  EXPECT_EQ(calibrated.offsets_file, dir / "offsets.yaml");
+  Rig rig(calibrated, {}, start_q, mounted);
+  rig.hw->configure();
+  rig.hw->activate();
+  hal::HardwareState st = rig.hw->make_state();
+  for (int c = 0; c < 8; ++c) {  // every 250 Hz joint has reported
+    (void)rig.hw->sync();
+    rig.step();
+    ASSERT_EQ(rig.hw->read(st), hal::CycleStatus::kOk);
+    ASSERT_EQ(rig.hw->write(std::vector<double>(plan.joints.size(), 0.0)), hal::CycleStatus::kOk);
+  }
+  for (std::size_t j = 0; j < plan.joints.size(); ++j) {
+    EXPECT_NEAR(st.position_rad[j], 0.02 * static_cast<double>(j), 2 * plan.joints[j].scaling.rad_per_count()) << plan.joints[j].name;
+  }
+
+  // Errors name the file and the key.
+  std::ofstream(dir / "bad_pose.yaml") << "joints: {LHipSag: 0.1}\n";
+  try {
+    (void)hal::load_pose(dir / "bad_pose.yaml", plan);
+    ADD_FAILURE() << "incomplete pose accepted";
+  } catch (const std::runtime_error& e) {
+    EXPECT_NE(std::string(e.what()).find("bad_pose.yaml: key 'joints': the pose must give every joint; missing: LHipLat, LHipYaw"),
+              std::string::npos)
+        << e.what();
+  }
+  std::ofstream(dir / "bad_offsets.yaml") << "offsets: {LHipSag: 0.1, Tail: 0.2}\n";
+  try {
+    (void)hal::parse_bus_plan(text.str() + "offsets_file: bad_offsets.yaml\n", (dir / "plan.yaml").string());
+    ADD_FAILURE() << "unknown joint accepted";
+  } catch (const std::runtime_error& e) {
+    EXPECT_NE(std::string(e.what()).find("plan.yaml: key 'offsets_file' = 'bad_offsets.yaml': "), std::string::npos) << e.what();
+    EXPECT_NE(std::string(e.what()).find("bad_offsets.yaml: key 'offsets.Tail': not a joint of the bus plan"), std::string::npos) << e.what();
+  }
+  EXPECT_THROW((void)hal::parse_bus_plan(text.str() + "offsets_file: none.yaml\n", (dir / "plan.yaml").string()), std::runtime_error);
+  std::filesystem::remove_all(dir);
 }
 
 }  // namespace
