@@ -6,6 +6,8 @@
 //     gains load PATH
 //     fault drive-fault JOINT | fault silence NODE | fault bus-off BUS | fault imu-fault [--code C]
 //     fault imu-bad-data | fault clear        (testing only: the daemon refuses unless testing.fault_injection)
+//     calibrate --bus-plan PLAN [--pose POSE] [--out FILE] [--interface-prefix P] [--emulate] [--dry-run]
+//                                             (no daemon: with comand stopped, talks to the drives itself)
 //
 // Exit codes (daemon/tools/tool_cli.hpp): 0 ok, 1 the daemon refused the request, 2 bad command
 // line, 3 cannot reach the daemon (not running, timeout, malformed response).
@@ -15,6 +17,7 @@
 
 #include "daemon/control_client.hpp"
 #include "daemon/control_protocol.hpp"
+#include "daemon/tools/comanctl_calibrate.hpp"
 #include "daemon/tools/tool_cli.hpp"
 
 #include <CLI/CLI.hpp>
@@ -323,9 +326,20 @@ static int run_comanctl(int argc, char** argv) {
   fault->add_option("--code", fault_code, "imu-fault: EMCY error code (default 0x5000)")
       ->check(CLI::Range(1, 65535));
 
+  auto* calibrate = app.add_subcommand(
+      "calibrate", "store joint offsets from a known pose (comand stopped: talks to the drives itself)");
+  comand::tools::CalibrateArgs cal;
+  calibrate->add_option("--bus-plan", cal.plan, "bus plan YAML")->required();
+  calibrate->add_option("--pose", cal.pose, "pose YAML {joints: {NAME: rad}} (default: every joint at 0)");
+  calibrate->add_option("--out", cal.out, "offsets file to write (default: the plan's offsets_file)");
+  calibrate->add_option("--interface-prefix", cal.interface_prefix, "plan bus k on interface PREFIX<k>");
+  calibrate->add_flag("--emulate", cal.emulate, "emulated drives at the pose instead of the CAN buses (dry run)");
+  calibrate->add_flag("--dry-run", cal.dry_run, "print the offsets, write nothing");
+
   std::string cmd;
   json args = json::object();
   if (const auto rc = comand::tools::parse(app, "comanctl", argc, argv)) return *rc;
+  if (*calibrate) return comand::tools::run_calibrate(cal);
   try {
     // Paths are resolved here: the daemon's working directory is not the user's.
     const auto absolute = [](const std::string& p) {

@@ -9,6 +9,7 @@
 #include <gmock/gmock.h>
 #include <gtest/gtest.h>
 #include <nlohmann/json.hpp>
+#include <yaml-cpp/yaml.h>
 
 #include <sys/socket.h>
 #include <sys/un.h>
@@ -504,16 +505,16 @@ TEST_F(Comanctl, UnknownCommandSuggestsTheClosest) {
   const std::vector<Case> cases = {
       {"wlak --vx 0.2",
        "comanctl: unknown command 'wlak' (did you mean 'walk'?); commands: status, walk, stop, "
-       "estop, reset, bus, log-level, gains, fault\nRun 'comanctl --help' for usage.\n"},
+       "estop, reset, bus, log-level, gains, fault, calibrate\nRun 'comanctl --help' for usage.\n"},
       {"--timeout-ms 500 stauts",
        "comanctl: unknown command 'stauts' (did you mean 'status'?); commands: status, walk, stop, "
-       "estop, reset, bus, log-level, gains, fault\nRun 'comanctl --help' for usage.\n"},
+       "estop, reset, bus, log-level, gains, fault, calibrate\nRun 'comanctl --help' for usage.\n"},
       {"gains lsit",
        "comanctl: unknown command 'gains lsit' (did you mean 'gains list'?); 'gains' takes: list, "
        "get, set, save, load\nRun 'comanctl --help' for usage.\n"},
       {"fly",
        "comanctl: unknown command 'fly'; commands: status, walk, stop, estop, reset, bus, "
-       "log-level, gains, fault\nRun 'comanctl --help' for usage.\n"},
+       "log-level, gains, fault, calibrate\nRun 'comanctl --help' for usage.\n"},
   };
   for (const Case& c : cases) {
     const CliRun r = run(c.args);
@@ -522,6 +523,51 @@ TEST_F(Comanctl, UnknownCommandSuggestsTheClosest) {
     EXPECT_EQ(r.out, "");
   }
   EXPECT_TRUE(calls().empty());
+}
+
+TEST_F(Comanctl, CalibrateWritesTheOffsetsOfAPoseAtomicallyWithoutTheDaemon) {
+  // Emulated drives mounted as the plan says (offsets from its offsets_file) standing at the pose:
+  // the offsets comanctl computes from their counts are the plan's own.
+  std::ifstream in(test::source_dir() / "config/hal/coman_sim.yaml");
+  std::stringstream plan;
+  plan << in.rdbuf();
+  std::ofstream(dir_ / "plan.yaml") << plan.str() << "offsets_file: mounted.yaml\n";
+  std::ofstream(dir_ / "mounted.yaml") << "offsets: {LHipSag: 0.25, RElbj: -0.125}\n";
+  std::ofstream(dir_ / "pose.yaml") << "joints: {LHipSag: 0.1, LHipLat: 0, LHipYaw: 0, LKneeSag: 0.3, LAnkLat: 0, LAnkSag: 0, "
+                                       "RHipSag: 0, RHipLat: 0, RHipYaw: 0, RKneeSag: 0, RAnkLat: 0, RAnkSag: 0, WaistLat: 0, "
+                                       "WaistSag: 0, WaistYaw: 0, LShSag: 0, LShLat: 0, LShYaw: 0, LElbj: 0, RShSag: 0, "
+                                       "RShLat: 0, RShYaw: 0, RElbj: -0.5}\n";
+  const std::string plan_file = (dir_ / "plan.yaml").string();
+  CliRun r = run("calibrate --emulate --bus-plan " + plan_file + " --pose " + (dir_ / "pose.yaml").string() + " --out " +
+                 (dir_ / "offsets.yaml").string());
+  ASSERT_EQ(r.status, 0) << r.err;
+  EXPECT_THAT(r.out, HasSubstr("wrote " + (dir_ / "offsets.yaml").string() + " (23 joints)"));
+  EXPECT_TRUE(calls().empty());  // the daemon is not involved
+  const YAML::Node written = YAML::LoadFile((dir_ / "offsets.yaml").string());
+  const double count_rad = 2 * 3.14159265358979 / (4096.0 * 100.0);
+  EXPECT_NEAR(written["offsets"]["LHipSag"].as<double>(), 0.25, count_rad);
+  EXPECT_NEAR(written["offsets"]["RElbj"].as<double>(), -0.125, count_rad);
+  EXPECT_NEAR(written["offsets"]["LKneeSag"].as<double>(), 0.0, count_rad);
+  EXPECT_EQ(written["offsets"].size(), 23U);
+  for (const auto& e : std::filesystem::directory_iterator(dir_)) {
+    EXPECT_EQ(e.path().filename().string().find(".tmp"), std::string::npos) << e.path();  // no temporary left
+  }
+  // Default --out: the plan's offsets_file, replaced in place; the plan loads it.
+  r = run("calibrate --emulate --bus-plan " + plan_file + " --pose " + (dir_ / "pose.yaml").string());
+  ASSERT_EQ(r.status, 0) << r.err;
+  EXPECT_THAT(slurp(dir_ / "mounted.yaml"), HasSubstr("written by comanctl calibrate"));
+  EXPECT_NEAR(YAML::LoadFile((dir_ / "mounted.yaml").string())["offsets"]["LHipSag"].as<double>(), 0.25, count_rad);
+  // Errors: an incomplete pose (exit 1, nothing written), no plan (exit 2).
+  std::ofstream(dir_ / "half.yaml") << "joints: {LHipSag: 0.1}\n";
+  r = run("calibrate --emulate --bus-plan " + plan_file + " --pose " + (dir_ / "half.yaml").string() + " --out " +
+          (dir_ / "never.yaml").string());
+  EXPECT_EQ(r.status, 1);
+  EXPECT_THAT(r.err, HasSubstr("comanctl: calibrate: " + (dir_ / "half.yaml").string() +
+                               ": key 'joints': the pose must give every joint; missing: LHipLat"));
+  EXPECT_FALSE(std::filesystem::exists(dir_ / "never.yaml"));
+  r = run("calibrate --emulate");
+  EXPECT_EQ(r.status, 2);
+  EXPECT_THAT(r.err, HasSubstr("--bus-plan is required"));
 }
 
 }  // namespace
