@@ -125,7 +125,15 @@ void EmulatedNode::on_frame(const CanFrame& f, std::int64_t now_ns) noexcept {
     if (co::parse_nmt(f, cmd, target) != co::Parse::kOk) return;
     if (target != 0 && target != id_) return;
     switch (cmd) {
-      case co::NmtCommand::kStart: nmt_ = co::NmtState::kOperational; break;
+      case co::NmtCommand::kStart:
+        if (nmt_ != co::NmtState::kOperational) {
+          // Entering operational (again, e.g. after the master's deactivate): the RPDO deadline
+          // and the master-heartbeat watch start anew with the first RPDO / heartbeat.
+          rpdo_monitoring_ = false;
+          consumer_seen_ = false;
+        }
+        nmt_ = co::NmtState::kOperational;
+        break;
       case co::NmtCommand::kStop: nmt_ = co::NmtState::kStopped; break;
       case co::NmtCommand::kEnterPreOperational: nmt_ = co::NmtState::kPreOperational; break;
       case co::NmtCommand::kResetNode:
@@ -292,7 +300,7 @@ bool EmulatedNode::handle_segmented(const co::SdoMessage& m) noexcept {
       abort_seg(ab::kReadOnly);
     } else if (!e->is_string()) {
       abort_seg(ab::kLengthMismatch);  // numbers fit an expedited transfer
-    } else if (m.size_known && m.value > seg_.data.size()) {
+    } else if (m.size_known && m.value > kMaxString) {
       abort_seg(0x06070012);  // length too high
     } else {
       seg_.active = true;
@@ -303,7 +311,7 @@ bool EmulatedNode::handle_segmented(const co::SdoMessage& m) noexcept {
     return true;
   }
   if (m.kind == K::kUploadSegmentRequest) {
-    if (!seg_.active || !seg_.upload) {
+    if (!seg_.active || !seg_.upload || seg_.block != Segmented::Block::kNone) {
       abort_seg(ab::kBadCommand);
     } else if (m.toggle != seg_.toggle) {
       abort_seg(ab::kToggleBit);
@@ -323,11 +331,11 @@ bool EmulatedNode::handle_segmented(const co::SdoMessage& m) noexcept {
     return true;
   }
   if (m.kind == K::kDownloadSegment) {
-    if (!seg_.active || seg_.upload) {
+    if (!seg_.active || seg_.upload || seg_.block != Segmented::Block::kNone) {
       abort_seg(ab::kBadCommand);
     } else if (m.toggle != seg_.toggle) {
       abort_seg(ab::kToggleBit);
-    } else if (seg_.pos + m.segment_len > seg_.data.size()) {
+    } else if (seg_.pos + m.segment_len > kMaxString) {
       abort_seg(0x06070012);
     } else {
       std::copy_n(m.segment.begin(), m.segment_len, seg_.data.begin() + static_cast<std::ptrdiff_t>(seg_.pos));
@@ -354,28 +362,225 @@ bool EmulatedNode::handle_segmented(const co::SdoMessage& m) noexcept {
   return false;
 }
 
+void EmulatedNode::send_sub_block() noexcept {
+  // Block upload: seg_.pos = first byte of the sub-block; segments 1..blksize.
+  std::size_t pos = seg_.pos;
+  for (std::uint8_t seq = 1; seq <= seg_.blksize && pos < seg_.len; ++seq) {
+    co::SdoMessage r;
+    r.kind = co::SdoMessage::Kind::kBlockUploadSegment;
+    r.seqno = seq;
+    const std::size_t n = std::min<std::size_t>(seg_.len - pos, 7);
+    std::copy_n(seg_.data.begin() + static_cast<std::ptrdiff_t>(pos), n, r.segment.begin());
+    pos += n;
+    r.last = pos >= seg_.len;
+    (void)send(co::make_sdo(id_, r));
+  }
+}
+
+// Block upload and download (CiA 301 §7.2.4.3.9-16). True if m belonged to a block transfer.
+bool EmulatedNode::handle_block(const co::SdoMessage& m) noexcept {
+  using K = co::SdoMessage::Kind;
+  using B = Segmented::Block;
+  auto abort_block = [&](std::uint32_t code) {
+    ++counters_.sdo_aborts;
+    seg_.active = false;
+    seg_.block = B::kNone;
+    (void)send(co::make_sdo(id_, {K::kAbort, seg_.index, seg_.sub, 0, code}));
+  };
+  const bool in_block = seg_.active && seg_.block != B::kNone;
+  switch (m.kind) {
+    case K::kBlockUploadInitiate: {
+      seg_ = {};
+      seg_.index = m.index;
+      seg_.sub = m.subindex;
+      const hal::eds::Entry* e = od_->find(m.index, m.subindex);
+      if (e != nullptr && e->is_string() && e->readable()) {
+        const Stored* st = stored(m.index, m.subindex);
+        if (st == nullptr) {
+          abort_block(ab::kUnsupportedAccess);
+          return true;
+        }
+        seg_.len = st->str_len;
+        std::copy_n(st->str.begin(), st->str_len, seg_.data.begin());
+      } else {
+        std::uint32_t value = 0;
+        std::uint8_t size = 0;
+        const std::uint32_t code = read_object(m.index, m.subindex, value, size);
+        if (code != 0) {
+          abort_block(code);
+          return true;
+        }
+        seg_.len = size == 0 ? 4 : size;
+        for (std::size_t i = 0; i < seg_.len; ++i) seg_.data[i] = static_cast<std::uint8_t>(value >> (8 * i));
+      }
+      if (seg_.len == 0) {  // an empty string: nothing to put in a segment
+        abort_block(ab::kUnsupportedAccess);
+        return true;
+      }
+      seg_.active = true;
+      seg_.upload = true;
+      seg_.block = B::kUploadStart;
+      seg_.crc = m.crc;
+      seg_.blksize = m.blksize;
+      co::SdoMessage r{K::kBlockUploadResponse, m.index, m.subindex, 0, static_cast<std::uint32_t>(seg_.len)};
+      r.crc = true;
+      r.size_known = true;
+      (void)send(co::make_sdo(id_, r));
+      return true;
+    }
+    case K::kBlockUploadStart:
+      if (!in_block || !seg_.upload || seg_.block != B::kUploadStart) {
+        abort_block(ab::kBadCommand);
+      } else {
+        seg_.block = B::kSubBlock;
+        send_sub_block();
+      }
+      return true;
+    case K::kBlockUploadAck: {
+      if (!in_block || !seg_.upload || seg_.block != B::kSubBlock) {
+        abort_block(ab::kBadCommand);
+        return true;
+      }
+      const std::size_t sent = std::min<std::size_t>(seg_.len - seg_.pos, 7U * seg_.blksize);
+      if (7U * m.seqno > sent + 6) {
+        abort_block(ab::kInvalidSequence);
+        return true;
+      }
+      seg_.pos = std::min(seg_.len, seg_.pos + 7U * m.seqno);
+      seg_.blksize = m.blksize;
+      if (seg_.pos < seg_.len) {
+        send_sub_block();
+        return true;
+      }
+      seg_.block = B::kEnd;
+      co::SdoMessage r{K::kBlockUploadEnd, 0, 0, 0, 0};
+      r.unused = static_cast<std::uint8_t>((7 - seg_.len % 7) % 7);
+      r.crc16 = seg_.crc ? co::sdo_block_crc({seg_.data.data(), seg_.len}) : 0;
+      (void)send(co::make_sdo(id_, r));
+      return true;
+    }
+    case K::kBlockUploadEndResponse:
+      if (!in_block || !seg_.upload || seg_.block != B::kEnd) {
+        abort_block(ab::kBadCommand);
+      } else {
+        seg_.active = false;
+        seg_.block = B::kNone;
+      }
+      return true;
+    case K::kBlockDownloadInitiate: {
+      seg_ = {};
+      seg_.index = m.index;
+      seg_.sub = m.subindex;
+      const hal::eds::Entry* e = od_->find(m.index, m.subindex);
+      if (e == nullptr) {
+        abort_block(od_->object(m.index) != nullptr ? ab::kNoSubindex : ab::kNoObject);
+      } else if (!e->writable()) {
+        abort_block(ab::kReadOnly);
+      } else if (!e->is_string()) {
+        abort_block(ab::kLengthMismatch);  // numbers fit an expedited transfer
+      } else if (m.size_known && m.value > kMaxString) {
+        abort_block(0x06070012);  // length too high
+      } else {
+        seg_.active = true;
+        seg_.upload = false;
+        seg_.block = B::kSubBlock;
+        seg_.crc = m.crc;
+        seg_.size_known = m.size_known;
+        seg_.len = m.size_known ? m.value : 0;
+        seg_.blksize = sdo_block_size >= 1 && sdo_block_size <= co::kSdoMaxBlockSize ? sdo_block_size : co::kSdoMaxBlockSize;
+        co::SdoMessage r{K::kBlockDownloadResponse, m.index, m.subindex, 0, 0};
+        r.crc = true;
+        r.blksize = seg_.blksize;
+        (void)send(co::make_sdo(id_, r));
+      }
+      return true;
+    }
+    case K::kBlockDownloadSegment:
+      if (!in_block || seg_.upload || seg_.block != B::kSubBlock) {
+        abort_block(ab::kBadCommand);
+        return true;
+      }
+      if (m.seqno == seg_.ackseq + 1 && !seg_.last_seen) {
+        if (seg_.pos + 7 > seg_.data.size()) {
+          abort_block(0x06070012);
+          return true;
+        }
+        std::copy_n(m.segment.begin(), 7, seg_.data.begin() + static_cast<std::ptrdiff_t>(seg_.pos));
+        seg_.pos += 7;
+        ++seg_.ackseq;
+        seg_.last_seen = m.last;
+      }  // else out of sequence after a loss: discarded, the client repeats it after the ack
+      if (m.last || m.seqno == seg_.blksize) {
+        co::SdoMessage r{K::kBlockDownloadAck, 0, 0, 0, 0};
+        r.seqno = seg_.ackseq;
+        r.blksize = seg_.blksize;
+        seg_.ackseq = 0;
+        if (seg_.last_seen) seg_.block = B::kEnd;
+        (void)send(co::make_sdo(id_, r));
+      }
+      return true;
+    case K::kBlockDownloadEnd: {
+      if (!in_block || seg_.upload || seg_.block != B::kEnd) {
+        abort_block(ab::kBadCommand);
+        return true;
+      }
+      const std::size_t len = seg_.pos - std::min<std::size_t>(seg_.pos, m.unused);
+      if (len > kMaxString || (seg_.size_known && len != seg_.len)) {
+        abort_block(ab::kLengthMismatch);
+        return true;
+      }
+      if (seg_.crc && co::sdo_block_crc({seg_.data.data(), len}) != m.crc16) {
+        abort_block(ab::kCrcError);
+        return true;
+      }
+      if (Stored* st = stored(seg_.index, seg_.sub)) {
+        st->str_len = static_cast<std::uint8_t>(len);
+        std::copy_n(seg_.data.begin(), len, st->str.begin());
+      }
+      seg_.active = false;
+      seg_.block = B::kNone;
+      (void)send(co::make_sdo(id_, {K::kBlockDownloadEndResponse, seg_.index, seg_.sub, 0, 0}));
+      return true;
+    }
+    default:
+      return false;
+  }
+}
+
 void EmulatedNode::handle_sdo(const CanFrame& f) noexcept {
   co::SdoMessage m;
-  const co::Parse p = co::parse_sdo(f, id_, true, m);
+  // Inside a block download's sub-block every frame is a segment (they carry no command byte).
+  const bool sub_block = seg_.active && !seg_.upload && seg_.block == Segmented::Block::kSubBlock;
+  const co::Parse p = sub_block ? co::parse_sdo_block_segment(f, id_, true, m) : co::parse_sdo(f, id_, true, m);
   ++counters_.sdo_requests;
   auto reply_abort = [&](std::uint32_t code) {
     ++counters_.sdo_aborts;
     (void)send(co::make_sdo(id_, {co::SdoMessage::Kind::kAbort, m.index, m.subindex, 0, code}));
   };
   if (p != co::Parse::kOk) {
-    if (f.len == 8) reply_abort(ab::kBadCommand);
+    if (sub_block) {  // segment number 0: the transfer cannot continue
+      m.index = seg_.index;
+      m.subindex = seg_.sub;
+      seg_.active = false;
+      seg_.block = Segmented::Block::kNone;
+      reply_abort(ab::kInvalidSequence);
+    } else if (f.len == 8) {
+      reply_abort(ab::kBadCommand);
+    }
     return;
   }
   if (m.kind == co::SdoMessage::Kind::kAbort) {  // client gave up
     seg_.active = false;
     return;
   }
+  if (handle_block(m)) return;
   if (handle_segmented(m)) return;
   if (m.kind != co::SdoMessage::Kind::kUploadRequest && m.kind != co::SdoMessage::Kind::kDownloadRequest) {
     reply_abort(ab::kBadCommand);
     return;
   }
-  seg_.active = false;  // a new request ends any segmented transfer
+  seg_.active = false;  // a new request ends any segmented or block transfer
+  seg_.block = Segmented::Block::kNone;
   if (m.kind == co::SdoMessage::Kind::kUploadRequest) {
     std::uint32_t value = 0;
     std::uint8_t size = 0;
@@ -603,6 +808,8 @@ void EmulatedDrive::on_reset_app() noexcept {
   mode_ = 0;
   controlword_ = pending_cw_ = 0;
   target_permille_ = pending_target_ = 0;
+  target_position_ = pending_position_ = 0;
+  target_velocity_ = pending_velocity_ = 0;
   max_permille_ = 1000;
   abort_option_ = 1;
   abort_quick_stop_ = false;
@@ -650,13 +857,39 @@ void EmulatedDrive::on_heartbeat_lost() noexcept {
   }
 }
 
+DriveLoopGains EmulatedDrive::loop_gains() noexcept {
+  DriveLoopGains g;
+  const hal::eds::DeviceDescription& od = object_dictionary();
+  if (od.find(0x2300, 1) != nullptr) g.kp_permille_per_rad = parameter(0x2300, 1);
+  if (od.find(0x2300, 2) != nullptr) g.kd_permille_per_rad_s = parameter(0x2300, 2);
+  if (od.find(0x2300, 3) != nullptr) g.kv_permille_per_rad_s = parameter(0x2300, 3);
+  return g;
+}
+
 void EmulatedDrive::update_torque() noexcept {
-  if (!sm_.torque_enabled() || mode_ != cia::kModeCyclicSyncTorque) {
+  if (!sm_.torque_enabled() || !cia::is_cyclic_mode(mode_)) {
     applied_nm_ = 0.0;
     return;
   }
-  const int lim = max_permille_;
-  const int t = std::clamp<int>(target_permille_, -lim, lim);
+  const double lim = max_permille_;
+  double permille = target_permille_;
+  if (mode_ != cia::kModeCyclicSyncTorque) {
+    // The drive's own loop, in joint units: counts -> rad with the drive's scaling (homing shift
+    // included for the position), the result in per mille of the rated torque.
+    const DriveLoopGains g = loop_gains();
+    const double dir = scaling_.direction;
+    const double q_dot = sample_.velocity_rad_s;
+    if (mode_ == cia::kModeCyclicSyncPosition) {
+      const double error = dir * static_cast<double>(static_cast<std::int64_t>(target_position_) -
+                                                     static_cast<std::int64_t>(position_counts())) *
+                           scaling_.rad_per_count();
+      permille = dir * (g.kp_permille_per_rad * error - g.kd_permille_per_rad_s * q_dot);  // joint side -> drive side
+    } else {
+      const double target = scaling_.velocity_rad_s(target_velocity_);
+      permille = dir * g.kv_permille_per_rad_s * (target - q_dot);
+    }
+  }
+  const double t = std::clamp(std::nearbyint(permille), -lim, lim);
   applied_nm_ = scaling_.torque_nm(static_cast<std::int16_t>(t));
 }
 
@@ -671,6 +904,8 @@ void EmulatedDrive::on_sync_app(bool new_rpdo) noexcept {
   if (new_rpdo) {
     controlword_ = pending_cw_;
     target_permille_ = pending_target_;
+    target_position_ = pending_position_;
+    target_velocity_ = pending_velocity_;
     on_controlword(controlword_);
   }
   sm_.step();
@@ -687,6 +922,8 @@ void EmulatedDrive::rpdo_value(std::uint16_t index, std::uint8_t sub, std::uint3
   if (sub != 0) return;
   if (index == cia::kControlword) pending_cw_ = static_cast<std::uint16_t>(value);
   if (index == cia::kTargetTorque) pending_target_ = static_cast<std::int16_t>(static_cast<std::uint16_t>(value));
+  if (index == cia::kTargetPosition) pending_position_ = static_cast<std::int32_t>(value);
+  if (index == cia::kTargetVelocity) pending_velocity_ = static_cast<std::int32_t>(value);
 }
 
 bool EmulatedDrive::tpdo_mappable(const co::PdoEntry& e) const noexcept {
@@ -703,7 +940,8 @@ bool EmulatedDrive::tpdo_mappable(const co::PdoEntry& e) const noexcept {
 
 bool EmulatedDrive::rpdo_mappable(const co::PdoEntry& e) const noexcept {
   if (e.subindex != 0) return false;
-  return (e.index == cia::kControlword && e.bits == 16) || (e.index == cia::kTargetTorque && e.bits == 16);
+  return (e.index == cia::kControlword && e.bits == 16) || (e.index == cia::kTargetTorque && e.bits == 16) ||
+         (e.index == cia::kTargetPosition && e.bits == 32) || (e.index == cia::kTargetVelocity && e.bits == 32);
 }
 
 std::uint32_t EmulatedDrive::tpdo_value(std::uint16_t index, std::uint8_t /*sub*/) const noexcept {
@@ -726,6 +964,7 @@ std::uint32_t EmulatedDrive::read_app(std::uint16_t index, std::uint8_t sub, std
       case cia::kControlword: case cia::kStatusword: case cia::kModesOfOperation:
       case cia::kModesOfOperationDisplay: case cia::kPositionActual: case cia::kVelocityActual:
       case cia::kTargetTorque: case cia::kMaxTorque: case cia::kMotorRatedTorque: case cia::kTorqueActual:
+      case cia::kTargetPosition: case cia::kTargetVelocity:
         return ab::kNoSubindex;
       default: return ab::kNoObject;
     }
@@ -742,6 +981,8 @@ std::uint32_t EmulatedDrive::read_app(std::uint16_t index, std::uint8_t sub, std
       size = index == cia::kTorqueActual ? 2 : 4;
       return 0;
     case cia::kTargetTorque: value = static_cast<std::uint16_t>(target_permille_); size = 2; return 0;
+    case cia::kTargetPosition: value = static_cast<std::uint32_t>(target_position_); size = 4; return 0;
+    case cia::kTargetVelocity: value = static_cast<std::uint32_t>(target_velocity_); size = 4; return 0;
     case cia::kMaxTorque: value = max_permille_; size = 2; return 0;
     case cia::kMotorRatedTorque:
       value = static_cast<std::uint32_t>(std::lround(scaling_.rated_torque_nm * 1000.0));
@@ -765,15 +1006,23 @@ std::uint32_t EmulatedDrive::write_app(std::uint16_t index, std::uint8_t sub, st
       return 0;
     case cia::kModesOfOperation: {
       const auto m = static_cast<std::int8_t>(value);
-      // The modes 0x6502 of the EDS offers and this emulation has: CST (bit 9), homing (bit 5).
-      const bool ok = (m == cia::kModeCyclicSyncTorque && ((supported_modes_ >> 9) & 1U) != 0) ||
-                      (m == cia::kModeHoming && ((supported_modes_ >> 5) & 1U) != 0);
+      // The modes 0x6502 of the EDS offers and this emulation has: CST, CSV, CSP (bits 9, 8, 7),
+      // homing (bit 5).
+      const bool ok = (cia::is_cyclic_mode(m) || m == cia::kModeHoming) && (supported_modes_ & cia::supported_mode_bit(m)) != 0;
       if (!ok) return ab::kValueRange;
+      // A defined state for a mode switch: not while the drive is enabled (its loop would jump).
+      if (m != mode_ && sm_.state() == cia::State::kOperationEnabled) return ab::kDeviceState;
       mode_ = m;
       return 0;
     }
     case cia::kTargetTorque:
       target_permille_ = static_cast<std::int16_t>(static_cast<std::uint16_t>(value));
+      return 0;
+    case cia::kTargetPosition:
+      target_position_ = static_cast<std::int32_t>(value);
+      return 0;
+    case cia::kTargetVelocity:
+      target_velocity_ = static_cast<std::int32_t>(value);
       return 0;
     case cia::kMaxTorque:
       if (value > 32767) return ab::kValueRange;

@@ -1,6 +1,6 @@
 #pragma once
 // Emulated CANopen nodes on a CAN transport, exactly as docs/can-protocol.md specifies: boot-up,
-// NMT, an SDO server (expedited and segmented) whose object dictionary is the node's EDS
+// NMT, an SDO server (expedited, segmented and block) whose object dictionary is the node's EDS
 // (hal/eds.hpp: which objects and sub-indices exist, their access, PDO mappability, defaults,
 // identity, number of PDOs), heartbeat producer, SYNC-driven TPDOs (with
 // transmission type n and SYNC start values), synchronous RPDOs applied at the next SYNC, RPDO
@@ -67,6 +67,8 @@ class EmulatedNode {
   [[nodiscard]] std::uint8_t error_register() const noexcept { return error_register_; }
   [[nodiscard]] const hal::eds::DeviceDescription& object_dictionary() const noexcept { return *od_; }
   NodeFaults faults;
+  // Segments per sub-block this server accepts in a block download (1..127).
+  std::uint8_t sdo_block_size = hal::canopen::kSdoMaxBlockSize;
 
  protected:
   // Application objects (profile area). Return 0 or an SDO abort code.
@@ -129,7 +131,8 @@ class EmulatedNode {
   std::vector<Stored> stored_defaults_;  // EDS values (ParameterValue, else DefaultValue)
   std::array<std::uint8_t, 8> tpdo_max_entries_{};  // mapping sub-indices the EDS offers
   std::uint8_t rpdo_max_entries_ = 0;
-  // Segmented SDO transfer in progress (one at a time, as a CiA 301 server).
+  // Segmented or block SDO transfer in progress (one at a time, as a CiA 301 server).
+  static constexpr std::size_t kMaxString = 64;  // Stored::str
   struct Segmented {
     bool active = false;
     bool upload = false;
@@ -137,8 +140,17 @@ class EmulatedNode {
     std::uint16_t index = 0;
     std::uint8_t sub = 0;
     std::size_t len = 0, pos = 0;
-    std::array<std::uint8_t, 64> data{};
+    std::array<std::uint8_t, kMaxString + 7> data{};  // + the padding of a last block segment
+    // Block transfer: phase, sub-block size, segments of the current sub-block in sequence.
+    enum class Block : std::uint8_t { kNone, kUploadStart, kSubBlock, kEnd } block = Block::kNone;
+    bool crc = false;         // both sides support CRC
+    bool size_known = false;  // download: len is the announced size
+    bool last_seen = false;   // download: the segment with c = 1 arrived
+    std::uint8_t blksize = 0;
+    std::uint8_t ackseq = 0;
   } seg_;
+  bool handle_block(const hal::canopen::SdoMessage& m) noexcept;
+  void send_sub_block() noexcept;
   hal::canopen::NmtState nmt_ = hal::canopen::NmtState::kBootUp;
   std::uint16_t heartbeat_ms_ = 0;
   std::uint8_t sync_overflow_ = 0;
@@ -162,8 +174,18 @@ class EmulatedNode {
   std::uint8_t error_register_ = 0;
 };
 
-// CiA 402 servo drive, mode 10 (cyclic synchronous torque). Torque in per mille of the joint-side
-// rated torque; position and velocity in encoder counts (hal::cia402::JointScaling).
+// CiA 402 servo drive: cyclic synchronous torque (mode 10), velocity (9) and position (8) and
+// homing (6), as far as the EDS's 0x6502 offers them. Torque in per mille of the joint-side rated
+// torque; position and velocity in encoder counts (hal::cia402::JointScaling). In CSV/CSP the
+// drive's own loop runs at every SYNC on the state sampled there, gains from the EDS's 0x2300
+// (per mille of rated torque per rad and per rad/s; defaults 100000, 1000, 1000):
+//   CSP  torque = kp (target - q) - kd q'        CSV  torque = kv (target' - q')
+// saturated at 0x6072. 0x6060 cannot change while Operation Enabled (abort 0x08000022).
+struct DriveLoopGains {
+  double kp_permille_per_rad = 100000.0;
+  double kd_permille_per_rad_s = 1000.0;
+  double kv_permille_per_rad_s = 1000.0;
+};
 class EmulatedDrive final : public EmulatedNode {
  public:
   // od: default the built-in generic CiA 402 drive (config/hal/eds/comand_cia402_drive.eds).
@@ -176,6 +198,8 @@ class EmulatedDrive final : public EmulatedNode {
   [[nodiscard]] double applied_torque_nm() const noexcept { return applied_nm_; }
   [[nodiscard]] hal::cia402::State state() const noexcept { return sm_.state(); }
   [[nodiscard]] std::int8_t mode() const noexcept { return mode_; }
+  // The loop gains the drive uses now (EDS 0x2300, or what was written there by SDO).
+  [[nodiscard]] DriveLoopGains loop_gains() noexcept;
   // Homing (mode 6) done since power-on: position actual = counts - home shift (incremental
   // encoder). Methods 35 and 37 (home on the current position) are emulated; others fail with
   // statusword bit 13 (homing error).
@@ -213,6 +237,8 @@ class EmulatedDrive final : public EmulatedNode {
   std::int16_t target_permille_ = 0;
   std::uint16_t pending_cw_ = 0;
   std::int16_t pending_target_ = 0;
+  std::int32_t target_position_ = 0, pending_position_ = 0;  // CSP, counts
+  std::int32_t target_velocity_ = 0, pending_velocity_ = 0;  // CSV, counts/s
   std::uint16_t max_permille_ = 1000;
   double applied_nm_ = 0.0;
   bool was_fault_ = false;

@@ -5,12 +5,20 @@
 #include <gtest/gtest.h>
 
 #include <filesystem>
+#include <functional>
+#include <cmath>
+#include <cstdio>
 #include <fstream>
 #include <memory>
+#include <unistd.h>
+#include <sstream>
+#include <map>
+#include <numbers>
 #include <string>
 #include <vector>
 
 #include "hal/bus_plan.hpp"
+#include "hal/calibration.hpp"
 #include "hal/eds.hpp"
 #include "hal/inproc_bus.hpp"
 #include "hal/robot_hardware.hpp"
@@ -46,8 +54,10 @@ struct Rig {
   std::int64_t t_ns = 1'000'000'000;
   std::function<void()> on_step;
 
+  // edit_sim: changes to the plan the emulated drives are built from (how they really are).
   explicit Rig(hal::BusPlan p, const std::vector<std::pair<std::size_t, Eds>>& emulated = {},
-               const std::vector<std::pair<std::size_t, double>>& start_q = {})
+               const std::vector<std::pair<std::size_t, double>>& start_q = {},
+               const std::function<void(hal::BusPlan&)>& edit_sim = {})
       : plan(std::move(p)) {
     for (const hal::BusConfig& b : plan.buses) {
       buses.push_back(std::make_unique<hal::InprocBus>(b.name));
@@ -59,6 +69,7 @@ struct Rig {
     for (auto& e : sim_ends) s.push_back(e.get());
     hal::BusPlan sim_plan = plan;  // the drives as they really are
     for (const auto& [j, eds] : emulated) sim_plan.joints[j].eds = eds;
+    if (edit_sim) edit_sim(sim_plan);
     physics = std::make_unique<sim::IntegratorPhysics>(plan.joints.size(), 0.05, 0.5, 0.0);
     for (const auto& [j, q] : start_q) physics->positions()[j] = q;
     net = std::make_unique<sim::DriveNetwork>(sim_plan, s, *physics);
@@ -267,7 +278,7 @@ TEST(BringUp, HomingMethodTheDriveCannotRunFailsTheBoot) {
   // A drive without homing mode refuses mode 6 (0x6502 of its EDS).
   const std::string key = "[6502]\nParameterName=Supported drive modes\nObjectType=0x7\nDataType=0x0007\nAccessType=ro\nDefaultValue=";
   plan.joints[3].homing_method = 37;
-  Rig no_homing(plan, {{3, parsed(generic_with(key + "0x00000220", key + "0x00000200"), "cst_only.eds")}});
+  Rig no_homing(plan, {{3, parsed(generic_with(key + "0x000003A0", key + "0x00000200"), "cst_only.eds")}});
   EXPECT_EQ(no_homing.configure_error(),
             "bus 'legs_b' (vcan1) node 4 (joint LKneeSag): homing (method 37): SDO write 0x6060:00 = 0x6 aborted: 0x06090030 "
             "invalid value for parameter");
@@ -286,11 +297,22 @@ class SegmentedSdo : public ::testing::Test {
   co::SdoClient client{*master, 9, 10'000'000};
   std::int64_t t = 0;
 
+  // Frames in transit; a filter returns false to lose the frame (it may also change it).
+  std::function<bool(hal::CanFrame&)> to_server = [](hal::CanFrame&) { return true; };
+  std::function<bool(hal::CanFrame&)> to_client = [](hal::CanFrame&) { return true; };
+  int frames_to_server = 0, frames_to_client = 0;
+
   co::SdoClient::Status run() {
     for (int i = 0; i < 100; ++i) {
       hal::CanFrame f;
-      while (wire->receive(f, std::chrono::nanoseconds(0)) == hal::CanStatus::kOk) drive.on_frame(f, t);
-      while (master->receive(f, std::chrono::nanoseconds(0)) == hal::CanStatus::kOk) (void)client.on_frame(f);
+      while (wire->receive(f, std::chrono::nanoseconds(0)) == hal::CanStatus::kOk) {
+        ++frames_to_server;
+        if (to_server(f)) drive.on_frame(f, t);
+      }
+      while (master->receive(f, std::chrono::nanoseconds(0)) == hal::CanStatus::kOk) {
+        ++frames_to_client;
+        if (to_client(f)) (void)client.on_frame(f);
+      }
       t += 1'000'000;
       if (client.poll(t) != co::SdoClient::Status::kBusy) break;
     }
@@ -382,6 +404,385 @@ TEST_F(SegmentedSdo, EachSegmentHasItsOwnTimeout) {
   }
   EXPECT_EQ(client.status(), co::SdoClient::Status::kDone);
   EXPECT_EQ(client.data().size(), 34U);
+}
+
+// ---- SDO block transfer (CiA 301 §7.2.4.3.9-16), client against the emulated server
+using BlockSdo = SegmentedSdo;
+
+std::string text_of(std::span<const std::uint8_t> d) { return {reinterpret_cast<const char*>(d.data()), d.size()}; }
+std::span<const std::uint8_t> bytes_of(const std::string& s) {
+  return {reinterpret_cast<const std::uint8_t*>(s.data()), s.size()};
+}
+
+TEST_F(BlockSdo, UploadAndDownloadInSubBlocksWithCrc) {
+  // 34 bytes = 5 segments in one sub-block of 127.
+  ASSERT_EQ(client.start_block_upload(0x1008, 0, t), co::SdoClient::Status::kBusy);
+  ASSERT_EQ(run(), co::SdoClient::Status::kDone);
+  EXPECT_EQ(text_of(client.data()), "comand generic CiA 402 servo drive");
+  EXPECT_EQ(client.segments(), 5U);
+  EXPECT_EQ(client.sub_blocks(), 1U);
+  EXPECT_TRUE(client.crc_used());
+  // Initiate, response, start, 5 segments, ack, end (the end response is still on its way).
+  EXPECT_EQ(frames_to_server + frames_to_client, 10);
+
+  // The same with 2 segments per sub-block: 3 sub-blocks.
+  ASSERT_EQ(client.start_block_upload(0x1008, 0, t, 2), co::SdoClient::Status::kBusy);
+  ASSERT_EQ(run(), co::SdoClient::Status::kDone);
+  EXPECT_EQ(text_of(client.data()), "comand generic CiA 402 servo drive");
+  EXPECT_EQ(client.sub_blocks(), 3U);
+
+  // Download of 50 bytes (8 segments) into a server that takes 3 per sub-block: 3 sub-blocks.
+  drive.sdo_block_size = 3;
+  const std::string text = "RKneeSag drive, serial 4711, block-written by SDO.";
+  ASSERT_EQ(text.size(), 50U);
+  ASSERT_EQ(client.start_block_download(0x1008, 0, bytes_of(text), t), co::SdoClient::Status::kBusy);
+  ASSERT_EQ(run(), co::SdoClient::Status::kDone);
+  EXPECT_EQ(client.segments(), 8U);
+  EXPECT_EQ(client.sub_blocks(), 3U);
+  EXPECT_EQ(client.repeated_segments(), 0U);
+  // Read back both ways: segmented and block.
+  ASSERT_EQ(client.start_upload(0x1008, 0, t), co::SdoClient::Status::kBusy);
+  ASSERT_EQ(run(), co::SdoClient::Status::kDone);
+  EXPECT_EQ(text_of(client.data()), text);
+  ASSERT_EQ(client.start_block_upload(0x1008, 0, t), co::SdoClient::Status::kBusy);
+  ASSERT_EQ(run(), co::SdoClient::Status::kDone);
+  EXPECT_EQ(text_of(client.data()), text);
+  // A number by block upload: its bytes.
+  ASSERT_EQ(client.start_block_upload(0x1018, 1, t), co::SdoClient::Status::kBusy);
+  ASSERT_EQ(run(), co::SdoClient::Status::kDone);
+  EXPECT_EQ(client.data().size(), 4U);
+  EXPECT_EQ(client.value(), 0x00C0FFEEU);
+}
+
+TEST_F(BlockSdo, LostSegmentsAreRepeatedFromTheAcknowledgedOne) {
+  // Upload: the 3rd segment the server sends is lost once; the client acks 2 of 5, the server
+  // repeats from the 3rd in a new sub-block.
+  int upload_segments = 0;
+  bool in_sub_block = false;
+  to_client = [&](hal::CanFrame& f) {
+    if ((f.data[0] & 0xE0) == 0xC0) in_sub_block = false;  // response or end
+    if (in_sub_block && ++upload_segments == 3) return false;
+    return true;
+  };
+  to_server = [&](hal::CanFrame& f) {
+    if (f.data[0] == 0xA3) in_sub_block = true;  // start upload
+    return true;
+  };
+  ASSERT_EQ(client.start_block_upload(0x1008, 0, t), co::SdoClient::Status::kBusy);
+  ASSERT_EQ(run(), co::SdoClient::Status::kDone);
+  EXPECT_EQ(text_of(client.data()), "comand generic CiA 402 servo drive");
+  EXPECT_EQ(client.sub_blocks(), 2U);
+  EXPECT_EQ(client.repeated_segments(), 2U);  // segments 4 and 5 of the first sub-block discarded
+
+  // Download: the 2nd segment the client sends is lost once.
+  to_client = [](hal::CanFrame&) { return true; };
+  int download_segments = 0;
+  bool downloading = false;
+  to_server = [&](hal::CanFrame& f) {
+    if ((f.data[0] & 0xE1) == 0xC0) {  // block download initiate
+      downloading = true;
+      return true;
+    }
+    if ((f.data[0] & 0xE1) == 0xC1) downloading = false;  // end
+    if (downloading && ++download_segments == 2) return false;
+    return true;
+  };
+  const std::string text = "LAnkLat drive, 48 V, block download with a loss";
+  ASSERT_EQ(client.start_block_download(0x1008, 0, bytes_of(text), t), co::SdoClient::Status::kBusy);
+  ASSERT_EQ(run(), co::SdoClient::Status::kDone);
+  EXPECT_EQ(client.sub_blocks(), 2U);
+  EXPECT_EQ(client.repeated_segments(), 6U);  // 7 segments, only the 1st acknowledged
+  to_server = [](hal::CanFrame&) { return true; };
+  ASSERT_EQ(client.start_upload(0x1008, 0, t), co::SdoClient::Status::kBusy);
+  ASSERT_EQ(run(), co::SdoClient::Status::kDone);
+  EXPECT_EQ(text_of(client.data()), text);
+}
+
+TEST_F(BlockSdo, CorruptedDataFailsTheCrcOnBothSides) {
+  // Upload: one data byte changed on the wire -> the client's CRC check aborts.
+  bool flipped = false;
+  bool in_sub_block = false;
+  to_server = [&](hal::CanFrame& f) {
+    if (f.data[0] == 0xA3) in_sub_block = true;
+    return true;
+  };
+  to_client = [&](hal::CanFrame& f) {
+    if (in_sub_block && !flipped) {
+      f.data[3] ^= 0x20;
+      flipped = true;
+    }
+    return true;
+  };
+  ASSERT_EQ(client.start_block_upload(0x1008, 0, t), co::SdoClient::Status::kBusy);
+  EXPECT_EQ(run(), co::SdoClient::Status::kProtocolError);
+  EXPECT_EQ(client.abort_code(), co::sdo_abort::kCrcError);
+  EXPECT_STREQ(co::sdo_abort_text(client.abort_code()), "CRC error (block mode only)");
+
+  // Download: the server's CRC check aborts and the object keeps its old value.
+  to_client = [](hal::CanFrame&) { return true; };
+  flipped = false;
+  bool downloading = false;
+  to_server = [&](hal::CanFrame& f) {
+    if ((f.data[0] & 0xE1) == 0xC0) {
+      downloading = true;
+    } else if (downloading && !flipped) {
+      f.data[5] ^= 0x01;
+      flipped = true;
+    }
+    return true;
+  };
+  ASSERT_EQ(client.start_block_download(0x1008, 0, bytes_of("this text will not arrive intact"), t), co::SdoClient::Status::kBusy);
+  EXPECT_EQ(run(), co::SdoClient::Status::kAborted);
+  EXPECT_EQ(client.abort_code(), co::sdo_abort::kCrcError);
+  to_server = [](hal::CanFrame&) { return true; };
+  ASSERT_EQ(client.start_block_upload(0x1008, 0, t), co::SdoClient::Status::kBusy);
+  ASSERT_EQ(run(), co::SdoClient::Status::kDone);
+  EXPECT_EQ(text_of(client.data()), "comand generic CiA 402 servo drive");
+}
+
+TEST_F(BlockSdo, ServerRefusesWhatItCannotTake) {
+  ASSERT_EQ(client.start_block_download(0x100A, 0, bytes_of("2.0-beta"), t), co::SdoClient::Status::kBusy);  // const
+  EXPECT_EQ(run(), co::SdoClient::Status::kAborted);
+  EXPECT_EQ(client.abort_code(), co::sdo_abort::kReadOnly);
+  ASSERT_EQ(client.start_block_download(0x1008, 0, bytes_of(std::string(65, 'x')), t), co::SdoClient::Status::kBusy);
+  EXPECT_EQ(run(), co::SdoClient::Status::kAborted);
+  EXPECT_EQ(client.abort_code(), 0x06070012U);  // length too high
+  ASSERT_EQ(client.start_block_upload(0x1003, 0, t), co::SdoClient::Status::kBusy);  // not in this EDS
+  EXPECT_EQ(run(), co::SdoClient::Status::kAborted);
+  EXPECT_EQ(client.abort_code(), co::sdo_abort::kNoObject);
+  // A lone block segment outside a transfer is not a valid command.
+  co::SdoMessage ack{co::SdoMessage::Kind::kBlockUploadAck, 0, 0, 0, 0};
+  ack.seqno = 1;
+  ack.blksize = 1;
+  ASSERT_EQ(master->send(co::make_sdo(9, ack)), hal::CanStatus::kOk);
+  hal::CanFrame f;
+  while (wire->receive(f, std::chrono::nanoseconds(0)) == hal::CanStatus::kOk) drive.on_frame(f, t);
+  ASSERT_EQ(master->receive(f, std::chrono::nanoseconds(0)), hal::CanStatus::kOk);
+  co::SdoMessage m;
+  ASSERT_EQ(co::parse_sdo(f, 9, false, m), co::Parse::kOk);
+  EXPECT_EQ(m.kind, co::SdoMessage::Kind::kAbort);
+  EXPECT_EQ(m.value, co::sdo_abort::kBadCommand);
+}
+
+// ---- CiA 402 cyclic synchronous position / velocity modes (the drive's own loop)
+namespace cia = hal::cia402;
+
+struct ModeRun {
+  double worst_position_error = 0, worst_velocity_error = 0;
+};
+
+// Cycles in lockstep: joint `csp` follows q(t) = q0 + 0.2 sin(pi t), joint `csv` the velocity
+// 0.5 cos(pi t) rad/s, the others get zero torque. Errors are measured after `settle` s.
+ModeRun run_modes(Rig& rig, int cycles, std::size_t csp, std::size_t csv, double q0, double settle = 0.5) {
+  hal::HardwareState st = rig.hw->make_state();
+  const std::size_t n = rig.plan.joints.size();
+  std::vector<double> tq(n, 0.0), pos(n, 0.0), vel(n, 0.0);
+  ModeRun r;
+  for (int c = 0; c < cycles; ++c) {
+    const double t = c * 1e-3;
+    (void)rig.hw->sync();
+    rig.step();
+    EXPECT_EQ(rig.hw->read(st), hal::CycleStatus::kOk) << "cycle " << c;
+    // The targets of the previous cycle act from this SYNC on (one period of transport delay).
+    const double t_prev = t - 1e-3;
+    if (t > settle) {
+      r.worst_position_error = std::max(r.worst_position_error, std::abs(st.position_rad[csp] - (q0 + 0.2 * std::sin(std::numbers::pi * t_prev))));
+      r.worst_velocity_error = std::max(r.worst_velocity_error, std::abs(st.velocity_rad_s[csv] - 0.5 * std::cos(std::numbers::pi * t_prev)));
+    }
+    pos[csp] = q0 + 0.2 * std::sin(std::numbers::pi * t);
+    vel[csv] = 0.5 * std::cos(std::numbers::pi * t);
+    EXPECT_EQ(rig.hw->write(tq, pos, vel), hal::CycleStatus::kOk);
+  }
+  return r;
+}
+
+TEST(Modes, CspAndCsvJointsFollowTheirTargetsWithTheDrivesOwnLoop) {
+  hal::BusPlan plan = hal::load_bus_plan(comand::test::source_dir() / "config/hal/coman_classic.yaml");
+  plan.joints[0].mode = cia::kModeCyclicSyncPosition;  // LHipSag, rated 40 N m
+  plan.joints[3].mode = cia::kModeCyclicSyncVelocity;  // LKneeSag
+  Rig rig(plan, {}, {{0, 0.3}});
+  rig.hw->configure();
+  EXPECT_EQ(rig.net->drive(0).mode(), cia::kModeCyclicSyncPosition);
+  EXPECT_EQ(rig.net->drive(3).mode(), cia::kModeCyclicSyncVelocity);
+  EXPECT_EQ(rig.net->drive(1).mode(), cia::kModeCyclicSyncTorque);
+  rig.hw->activate();
+  // Enabled without a jump: the CSP target was the actual position until Operation Enabled.
+  EXPECT_NEAR(rig.physics->positions()[0], 0.3, 1e-3);
+  const ModeRun r = run_modes(rig, 2000, 0, 3, 0.3);
+  // Analytic lag of the loop: kd/kp * max|q'| = 1000/100000 * 0.2 pi = 6.3 mrad (+ 0.6 mrad
+  // of the one-period delay); CSV: (physics damping 0.5 + inertia 0.05 * 0.5 pi) / kv (40 N m s)
+  // = 8 mrad/s.
+  std::printf("CSP worst position error %.2f mrad, CSV worst velocity error %.2f mrad/s\n",
+              1e3 * r.worst_position_error, 1e3 * r.worst_velocity_error);
+  EXPECT_LT(r.worst_position_error, 0.010);
+  EXPECT_LT(r.worst_velocity_error, 0.012);
+  EXPECT_GT(r.worst_position_error, 0.003);  // a real loop with a lag, not a teleport
+  // The ground truth agrees with what the master read; the CST joints got no torque and rest.
+  EXPECT_NEAR(rig.physics->positions()[0], 0.3 + 0.2 * std::sin(std::numbers::pi * 1.999), 0.010);
+  EXPECT_NEAR(rig.physics->positions()[1], 0.0, 1e-12);
+  EXPECT_EQ(rig.hw->event_count(hal::HalEventKind::kTpdoMissed), 0U);
+}
+
+TEST(Modes, SwitchingOnlyInADefinedStateAndCheckedAgainstTheEds) {
+  hal::BusPlan plan = default_plan();
+  plan.joints[0].mode = cia::kModeCyclicSyncPosition;
+  const Eds cst_only = parsed(generic_with("DefaultValue=0x000003A0", "DefaultValue=0x00000200"), "cst_only.eds");
+  plan.joints[7].eds = cst_only;  // the plan knows this drive has CST only
+  Rig rig(plan, {{5, cst_only}});  // this one the plan believes generic
+  rig.hw->configure();
+  rig.hw->activate();
+  try {
+    rig.hw->set_joint_mode(0, cia::kModeCyclicSyncTorque);
+    ADD_FAILURE() << "switched while active";
+  } catch (const std::runtime_error& e) {
+    EXPECT_STREQ(e.what(), "bus 'legs_a' (vcan0) node 1 (joint LHipSag): mode CSP -> CST: only while the drives are not active (deactivate() first)");
+  }
+  // The drive refuses it too while Operation Enabled (0x08000022).
+  co::SdoClient c(*rig.master_ends[0], 1, 50'000'000);
+  ASSERT_EQ(c.start_download(cia::kModesOfOperation, 0, 10, 1, rig.t_ns), co::SdoClient::Status::kBusy);
+  for (int i = 0; i < 20 && c.status() == co::SdoClient::Status::kBusy; ++i) {
+    (void)rig.hw->sync();
+    rig.step();
+    hal::CanFrame f;
+    while (rig.master_ends[0]->receive(f, std::chrono::nanoseconds(0)) == hal::CanStatus::kOk) (void)c.on_frame(f);
+    (void)c.poll(rig.t_ns);
+  }
+  EXPECT_EQ(c.status(), co::SdoClient::Status::kAborted);
+  EXPECT_EQ(c.abort_code(), co::sdo_abort::kDeviceState);
+  rig.hw->deactivate();
+
+  // Defined state: CSP -> CST, RPDO1 remapped (4 bytes), the joint now obeys torque.
+  rig.hw->set_joint_mode(0, cia::kModeCyclicSyncTorque);
+  EXPECT_EQ(rig.hw->joint_mode(0), cia::kModeCyclicSyncTorque);
+  EXPECT_EQ(rig.net->drive(0).mode(), cia::kModeCyclicSyncTorque);
+  EXPECT_EQ(rig.hw->plan().joints[0].mode, cia::kModeCyclicSyncTorque);
+  rig.hw->activate();
+  hal::HardwareState st = rig.hw->make_state();
+  std::vector<double> tq(plan.joints.size(), 0.0);
+  tq[0] = 4.0;
+  for (int c2 = 0; c2 < 100; ++c2) {
+    (void)rig.hw->sync();
+    rig.step();
+    ASSERT_EQ(rig.hw->read(st), hal::CycleStatus::kOk);
+    ASSERT_EQ(rig.hw->write(tq), hal::CycleStatus::kOk);
+  }
+  EXPECT_NEAR(rig.physics->applied()[0], 4.0, 0.04);  // 1 per mille of 40 N m
+  EXPECT_GT(st.velocity_rad_s[0], 1.0);
+  rig.hw->deactivate();
+
+  // Refused before any SDO: the plan's EDS has no CSV; a non-cyclic mode; an unknown joint.
+  try {
+    rig.hw->set_joint_mode(7, cia::kModeCyclicSyncVelocity);
+    ADD_FAILURE() << "CSV on a CST-only drive";
+  } catch (const std::runtime_error& e) {
+    EXPECT_NE(std::string(e.what()).find("node 8 (joint RHipLat): mode CST -> CSV: cst_only.eds does not allow it: supported drive modes "
+                                         "0x6502 = 0x00000200 at cst_only.eds:"),
+              std::string::npos)
+        << e.what();
+    EXPECT_NE(std::string(e.what()).find("has no CSV (bit 8)"), std::string::npos) << e.what();
+  }
+  EXPECT_EQ(rig.hw->joint_mode(7), cia::kModeCyclicSyncTorque);
+  EXPECT_THROW(rig.hw->set_joint_mode(1, cia::kModeHoming), std::runtime_error);
+  EXPECT_THROW(rig.hw->set_joint_mode(99, cia::kModeCyclicSyncTorque), std::runtime_error);
+  // Refused by the drive itself (its real EDS has no CSV): the mode stays, configure() again.
+  try {
+    rig.hw->set_joint_mode(5, cia::kModeCyclicSyncVelocity);
+    ADD_FAILURE() << "the drive took CSV";
+  } catch (const std::runtime_error& e) {
+    EXPECT_STREQ(e.what(), "bus 'legs_b' (vcan1) node 6 (joint LAnkSag): mode CST -> CSV failed, configure() again: bus 'legs_b' "
+                           "(vcan1) node 6 (joint LAnkSag): SDO write 0x6060:00 = 0x9 aborted: 0x06090030 invalid value for parameter");
+  }
+  EXPECT_EQ(rig.hw->joint_mode(5), cia::kModeCyclicSyncTorque);
+  EXPECT_THROW(rig.hw->activate(), std::runtime_error);  // not configured any more
+  rig.hw->configure();
+  // Back to CSP: holds where it stands when enabled without targets.
+  rig.hw->set_joint_mode(0, cia::kModeCyclicSyncPosition);
+  rig.hw->activate();
+  const double q_enabled = rig.physics->positions()[0];
+  for (int c3 = 0; c3 < 500; ++c3) {
+    (void)rig.hw->sync();
+    rig.step();
+    ASSERT_EQ(rig.hw->read(st), hal::CycleStatus::kOk);
+    ASSERT_EQ(rig.hw->write(std::vector<double>(plan.joints.size(), 0.0)), hal::CycleStatus::kOk);
+  }
+  EXPECT_NEAR(rig.physics->positions()[0], q_enabled, 0.01);
+  EXPECT_NEAR(rig.physics->velocities()[0], 0.0, 0.01);
+}
+
+// ---- Offset calibration: positions read by SDO at a known pose, offsets file, plan key
+TEST(Calibration, OffsetsFromAPoseMakeTheMasterReadThePose) {
+  const std::filesystem::path dir = std::filesystem::temp_directory_path() / ("comand_calib_" + std::to_string(::getpid()));
+  std::filesystem::create_directories(dir);
+  const std::filesystem::path src = comand::test::source_dir() / "config/hal/coman_sim.yaml";
+  std::ifstream in(src);
+  std::stringstream text;
+  text << in.rdbuf();
+  const hal::BusPlan plan = hal::parse_bus_plan(text.str(), (dir / "plan.yaml").string());
+  // The drives as mounted: encoder zero at offset 0.05 * (j + 1) - 0.6 rad (the plan says 0); the
+  // robot held in the calibration pose q_j = 0.02 * j.
+  std::string pose_yaml = "joints:\n";
+  std::vector<std::pair<std::size_t, double>> start_q;
+  for (std::size_t j = 0; j < plan.joints.size(); ++j) {
+    pose_yaml += "  " + plan.joints[j].name + ": " + std::to_string(0.02 * static_cast<double>(j)) + "\n";
+    start_q.emplace_back(j, 0.02 * static_cast<double>(j));
+  }
+  auto mounted = [](hal::BusPlan& p) {
+    for (std::size_t j = 0; j < p.joints.size(); ++j) p.joints[j].scaling.offset_rad = 0.05 * static_cast<double>(j + 1) - 0.6;
+  };
+  std::ofstream(dir / "pose.yaml") << pose_yaml;
+  const std::map<std::string, double> pose = hal::load_pose(dir / "pose.yaml", plan);
+  std::vector<hal::JointOffset> offsets;
+  {
+    Rig rig(plan, {}, start_q, mounted);
+    rig.hw->configure();
+    const std::vector<std::int32_t> counts = rig.hw->read_position_counts();
+    ASSERT_EQ(counts.size(), plan.joints.size());
+    offsets = hal::compute_offsets(plan, counts, pose);
+    const double count_rad = plan.joints[0].scaling.rad_per_count();
+    for (std::size_t j = 0; j < offsets.size(); ++j) {
+      EXPECT_NEAR(offsets[j].offset_rad, 0.05 * static_cast<double>(j + 1) - 0.6, count_rad) << offsets[j].joint;
+      EXPECT_EQ(offsets[j].previous_rad, 0.0);
+    }
+    rig.hw->activate();
+    EXPECT_THROW((void)rig.hw->read_position_counts(), std::runtime_error);  // not while active
+  }
+  std::ofstream(dir / "offsets.yaml") << hal::format_offsets(offsets, "test pose");
+  const hal::BusPlan calibrated = hal::parse_bus_plan(text.str() + "offsets_file: offsets.yaml\n", (dir / "plan.yaml").string());
+  EXPECT_EQ(calibrated.offsets_file, dir / "offsets.yaml");
+  Rig rig(calibrated, {}, start_q, mounted);
+  rig.hw->configure();
+  rig.hw->activate();
+  hal::HardwareState st = rig.hw->make_state();
+  for (int c = 0; c < 8; ++c) {  // every 250 Hz joint has reported
+    (void)rig.hw->sync();
+    rig.step();
+    ASSERT_EQ(rig.hw->read(st), hal::CycleStatus::kOk);
+    ASSERT_EQ(rig.hw->write(std::vector<double>(plan.joints.size(), 0.0)), hal::CycleStatus::kOk);
+  }
+  for (std::size_t j = 0; j < plan.joints.size(); ++j) {
+    EXPECT_NEAR(st.position_rad[j], 0.02 * static_cast<double>(j), 2 * plan.joints[j].scaling.rad_per_count()) << plan.joints[j].name;
+  }
+
+  // Errors name the file and the key.
+  std::ofstream(dir / "bad_pose.yaml") << "joints: {LHipSag: 0.1}\n";
+  try {
+    (void)hal::load_pose(dir / "bad_pose.yaml", plan);
+    ADD_FAILURE() << "incomplete pose accepted";
+  } catch (const std::runtime_error& e) {
+    EXPECT_NE(std::string(e.what()).find("bad_pose.yaml: key 'joints': the pose must give every joint; missing: LHipLat, LHipYaw"),
+              std::string::npos)
+        << e.what();
+  }
+  std::ofstream(dir / "bad_offsets.yaml") << "offsets: {LHipSag: 0.1, Tail: 0.2}\n";
+  try {
+    (void)hal::parse_bus_plan(text.str() + "offsets_file: bad_offsets.yaml\n", (dir / "plan.yaml").string());
+    ADD_FAILURE() << "unknown joint accepted";
+  } catch (const std::runtime_error& e) {
+    EXPECT_NE(std::string(e.what()).find("plan.yaml: key 'offsets_file' = 'bad_offsets.yaml': "), std::string::npos) << e.what();
+    EXPECT_NE(std::string(e.what()).find("bad_offsets.yaml: key 'offsets.Tail': not a joint of the bus plan"), std::string::npos) << e.what();
+  }
+  EXPECT_THROW((void)hal::parse_bus_plan(text.str() + "offsets_file: none.yaml\n", (dir / "plan.yaml").string()), std::runtime_error);
+  std::filesystem::remove_all(dir);
 }
 
 }  // namespace
