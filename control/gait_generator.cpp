@@ -17,6 +17,11 @@ void require(bool ok, const char* name, double value, const char* expected) {
   }
 }
 
+// A finite value in [lo, hi]; `expected` says so in the error.
+void require_in(double value, double lo, double hi, const char* name, const char* expected) {
+  require(std::isfinite(value) && value >= lo && value <= hi, name, value, expected);
+}
+
 void require_gains(const Eigen::Vector3d& g, const char* name, double max) {
   for (int k = 0; k < 3; ++k) {
     require(std::isfinite(g(k)) && g(k) >= 0.0 && g(k) <= max, name, g(k),
@@ -54,57 +59,28 @@ const char* to_string(GaitPhase phase) noexcept {
 
 void validate(const GaitParams& p) {
   FootstepMpc check(p.mpc);  // validates the MPC parameters
-  require(std::isfinite(p.start_shift_s) && p.start_shift_s >= 0.05 && p.start_shift_s <= 5.0,
-          "start_shift_s", p.start_shift_s, "in [0.05, 5] s");
-  require(std::isfinite(p.stop_shift_s) && p.stop_shift_s >= 0.05 && p.stop_shift_s <= 5.0,
-          "stop_shift_s", p.stop_shift_s, "in [0.05, 5] s");
+  require_in(p.start_shift_s, 0.05, 5.0, "start_shift_s", "in [0.05, 5] s");
+  require_in(p.stop_shift_s, 0.05, 5.0, "stop_shift_s", "in [0.05, 5] s");
   require(p.stop_phases >= 1 && p.stop_phases <= 10, "stop_phases", p.stop_phases, "in [1, 10]");
-  require(std::isfinite(p.swing_clearance_m) && p.swing_clearance_m >= 0.0 &&
-              p.swing_clearance_m <= 0.3,
-          "swing_clearance_m", p.swing_clearance_m, "in [0, 0.3] m");
-  require(std::isfinite(p.max_terrain_tilt_rad) && p.max_terrain_tilt_rad >= 0.0 &&
-              p.max_terrain_tilt_rad <= 0.8,
-          "max_terrain_tilt_rad", p.max_terrain_tilt_rad, "in [0, 0.8] rad");
-  require(std::isfinite(p.heading_gain) && p.heading_gain >= 0.0 && p.heading_gain <= 10.0,
-          "heading_gain", p.heading_gain, "in [0, 10] 1/s");
-  require(std::isfinite(p.max_heading_correction_radps) && p.max_heading_correction_radps >= 0.0 &&
-              p.max_heading_correction_radps <= 2.0,
-          "max_heading_correction_radps", p.max_heading_correction_radps, "in [0, 2] rad/s");
-  require(std::isfinite(p.speed_correction_gain) && p.speed_correction_gain >= 0.0 &&
-              p.speed_correction_gain <= 1.0,
-          "speed_correction_gain", p.speed_correction_gain, "in [0, 1]");
-  require(std::isfinite(p.max_speed_error_mps) && p.max_speed_error_mps >= 0.0 &&
-              p.max_speed_error_mps <= 1.0,
-          "max_speed_error_mps", p.max_speed_error_mps, "in [0, 1] m/s");
-  require(std::isfinite(p.max_speed_correction_mps) && p.max_speed_correction_mps >= 0.0 &&
-              p.max_speed_correction_mps <= 0.5,
-          "max_speed_correction_mps", p.max_speed_correction_mps, "in [0, 0.5] m/s");
+  require_in(p.swing_clearance_m, 0.0, 0.3, "swing_clearance_m", "in [0, 0.3] m");
+  require_in(p.max_terrain_tilt_rad, 0.0, 0.8, "max_terrain_tilt_rad", "in [0, 0.8] rad");
+  require_in(p.heading_gain, 0.0, 10.0, "heading_gain", "in [0, 10] 1/s");
+  require_in(p.max_heading_correction_radps, 0.0, 2.0, "max_heading_correction_radps", "in [0, 2] rad/s");
+  require_in(p.speed_correction_gain, 0.0, 1.0, "speed_correction_gain", "in [0, 1]");
+  require_in(p.max_speed_error_mps, 0.0, 1.0, "max_speed_error_mps", "in [0, 1] m/s");
+  require_in(p.max_speed_correction_mps, 0.0, 0.5, "max_speed_correction_mps", "in [0, 0.5] m/s");
   require(std::isfinite(p.swing_freeze_s) && p.swing_freeze_s >= 0.0 &&
               p.swing_freeze_s < p.mpc.step_duration_s,
           "swing_freeze_s", p.swing_freeze_s, "in [0, step_duration_s) s");
-  require(std::isfinite(p.touchdown_min_progress) && p.touchdown_min_progress >= 0.0 &&
-              p.touchdown_min_progress <= 1.0,
-          "touchdown_min_progress", p.touchdown_min_progress, "in [0, 1]");
-  require(std::isfinite(p.late_touchdown_max_s) && p.late_touchdown_max_s >= 0.0 &&
-              p.late_touchdown_max_s <= 1.0,
-          "late_touchdown_max_s", p.late_touchdown_max_s, "in [0, 1] s");
-  require(std::isfinite(p.touchdown_speed_mps) && p.touchdown_speed_mps >= 0.0 &&
-              p.touchdown_speed_mps <= 2.0,
-          "touchdown_speed_mps", p.touchdown_speed_mps, "in [0, 2] m/s");
-  require(std::isfinite(p.min_step_fraction) && p.min_step_fraction >= 0.25 &&
-              p.min_step_fraction <= 1.0,
-          "min_step_fraction", p.min_step_fraction, "in [0.25, 1]");
-  require(std::isfinite(p.max_step_fraction) && p.max_step_fraction >= 1.0 &&
-              p.max_step_fraction <= 2.0,
-          "max_step_fraction", p.max_step_fraction, "in [1, 2]");
-  require(std::isfinite(p.step_timing_resolution_s) && p.step_timing_resolution_s >= 0.001 &&
-              p.step_timing_resolution_s <= 0.2,
-          "step_timing_resolution_s", p.step_timing_resolution_s, "in [0.001, 0.2] s");
+  require_in(p.touchdown_min_progress, 0.0, 1.0, "touchdown_min_progress", "in [0, 1]");
+  require_in(p.late_touchdown_max_s, 0.0, 1.0, "late_touchdown_max_s", "in [0, 1] s");
+  require_in(p.touchdown_speed_mps, 0.0, 2.0, "touchdown_speed_mps", "in [0, 2] m/s");
+  require_in(p.min_step_fraction, 0.25, 1.0, "min_step_fraction", "in [0.25, 1]");
+  require_in(p.max_step_fraction, 1.0, 2.0, "max_step_fraction", "in [1, 2]");
+  require_in(p.step_timing_resolution_s, 0.001, 0.2, "step_timing_resolution_s", "in [0.001, 0.2] s");
   require(p.step_timing_candidates >= 0 && p.step_timing_candidates <= kMaxStepTimingCandidates,
           "step_timing_candidates", p.step_timing_candidates, "in [0, 20]");
-  require(std::isfinite(p.step_timing_weight) && p.step_timing_weight >= 0.0 &&
-              p.step_timing_weight <= 1e6,
-          "step_timing_weight", p.step_timing_weight, "in [0, 1e6]");
+  require_in(p.step_timing_weight, 0.0, 1e6, "step_timing_weight", "in [0, 1e6]");
   require_gains(p.com_kp, "com_kp", 1e4);
   require_gains(p.com_kd, "com_kd", 1e3);
   require_gains(p.base_kp, "base_kp", 1e4);
