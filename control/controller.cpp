@@ -37,9 +37,11 @@ WbcStructure wbc_structure(const Robot& robot) {
     s.leg_joints.insert(s.leg_joints.end(), leg.begin(), leg.end());
   s.upper_joints = robot.indices.upper_body_joints;
   s.sole_frame = robot.indices.sole_frames;
-  const SoleRectangle& r = robot.description.sole;
-  s.sole_center = Eigen::Vector2d(0.5 * (r.x_min_m + r.x_max_m), 0.5 * (r.y_min_m + r.y_max_m));
-  s.sole_half_size = Eigen::Vector2d(0.5 * (r.x_max_m - r.x_min_m), 0.5 * (r.y_max_m - r.y_min_m));
+  for (std::size_t f = 0; f < 2; ++f) {
+    const SoleRectangle& r = robot.description.soles[f];
+    s.sole_center[f] = Eigen::Vector2d(0.5 * (r.x_min_m + r.x_max_m), 0.5 * (r.y_min_m + r.y_max_m));
+    s.sole_half_size[f] = Eigen::Vector2d(0.5 * (r.x_max_m - r.x_min_m), 0.5 * (r.y_max_m - r.y_min_m));
+  }
   return s;
 }
 
@@ -78,7 +80,54 @@ GaitParams Controller::gait_params(const Robot& robot, const ControllerConfig& c
                data.frame_placement(robot.indices.sole_frames[1]).translation.z());
     p.mpc.com_height_m = data.com().z() - sole_z + config.com_height_offset_m;
   }
+  if (config.step_geometry_from_model) {
+    const StepGeometry g = step_geometry(robot);
+    p.mpc.half_step_width_m = g.half_step_width_m;
+    p.mpc.min_step_width_m = g.min_step_width_m;
+    p.mpc.max_step_length_m = g.max_step_length_m;
+    p.mpc.max_step_width_m = g.max_step_width_m;
+  }
   return p;
+}
+
+StepGeometry step_geometry(const Robot& robot) {
+  Data data(robot.model);
+  Eigen::VectorXd q = robot.indices.nominal_q;
+  q.head<7>() << 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 1.0;
+  if (forward_kinematics(robot.model, data, q) != DynamicsStatus::ok) {
+    throw std::invalid_argument("controller: the nominal posture of robot.yaml is not a valid configuration");
+  }
+  StepGeometry g;
+  double sole_half_width = 0.0;
+  double sole_width_sum = 0.0;
+  std::array<double, 2> centre_y{};
+  for (std::size_t f = 0; f < 2; ++f) {
+    const SoleRectangle& r = robot.description.soles[f];
+    const Se3& sole = data.frame_placement(robot.indices.sole_frames[f]);
+    centre_y[f] = (sole.translation + sole.rotation * Vector3(0.5 * (r.x_min_m + r.x_max_m),
+                                                              0.5 * (r.y_min_m + r.y_max_m), 0.0)).y();
+    sole_half_width = std::max(sole_half_width, 0.5 * (r.y_max_m - r.y_min_m));
+    sole_width_sum += r.y_max_m - r.y_min_m;
+  }
+  g.half_step_width_m = 0.5 * std::abs(centre_y[0] - centre_y[1]);
+  // Feet under the hips at the nominal posture, but the soles' inner edges kept kSoleGap apart.
+  g.half_step_width_m = std::max(g.half_step_width_m, sole_half_width + 0.5 * StepGeometry::kSoleGap_m);
+  g.min_step_width_m = 0.5 * sole_width_sum + StepGeometry::kCrossingClearance_m;
+  // Leg length: height of the first leg joint above the sole, straight legs (all joints at zero).
+  const Eigen::VectorXd zero = robot.model.neutral_configuration();
+  if (forward_kinematics(robot.model, data, zero) != DynamicsStatus::ok) {
+    throw std::logic_error("forward_kinematics failed on the neutral configuration");
+  }
+  double leg = 0.0;
+  for (std::size_t f = 0; f < 2; ++f) {
+    const Vector3 hip = data.body_placement(robot.indices.leg_joints[f].front() + 1).translation;
+    const Vector3 sole = data.frame_placement(robot.indices.sole_frames[f]).translation;
+    leg += 0.5 * (hip.z() - sole.z());
+  }
+  g.leg_length_m = leg;
+  g.max_step_length_m = StepGeometry::kStepLengthPerLeg * leg;
+  g.max_step_width_m = 2.0 * g.half_step_width_m + StepGeometry::kStepOutwardPerLeg * leg;
+  return g;
 }
 
 Controller::Controller(const Robot& robot, const ControllerConfig& config)
@@ -139,6 +188,7 @@ bool same_mpc(const FootstepMpcParams& a, const FootstepMpcParams& b) noexcept {
 
 bool Controller::is_live_change(const ControllerConfig& from, const ControllerConfig& to) noexcept {
   return to.period_s == from.period_s && to.com_height_from_model == from.com_height_from_model &&
+         to.step_geometry_from_model == from.step_geometry_from_model &&
          to.com_height_offset_m == from.com_height_offset_m &&
          same_mpc(to.gait.mpc, from.gait.mpc);
 }
@@ -300,10 +350,12 @@ ControllerStatus Controller::update(const ControllerInput& in, const VelocityCom
       auto& cp = contact_point_[static_cast<std::size_t>(f)];
       if (config_.contact_point_odometry && contact_est_.ready() && contact_est_.normal_force(f) >
                                       contact_est_.params().liftoff_fraction * contact_est_.params().touchdown_force_n) {
-        const Eigen::Vector2d cop = contact_est_.cop(f).cwiseMax(-st.sole_half_size).cwiseMin(st.sole_half_size);
-        cp = st.sole_center + cop;
+        const auto fi = static_cast<std::size_t>(f);
+        const Eigen::Vector2d cop =
+            contact_est_.cop(f).cwiseMax(-st.sole_half_size[fi]).cwiseMin(st.sole_half_size[fi]);
+        cp = st.sole_center[fi] + cop;
       } else {
-        cp = st.sole_center;
+        cp = st.sole_center[static_cast<std::size_t>(f)];
       }
     }
   }

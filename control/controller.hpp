@@ -40,6 +40,9 @@ struct ControllerConfig {
   // Added to the model's CoM height when com_height_from_model (negative: walk and stand with
   // more bent knees than the nominal posture, which leaves the legs reach for longer steps), m.
   double com_height_offset_m = -0.03;
+  // Derive the footstep geometry from the robot (Controller::step_geometry, docs/new-robot.md)
+  // instead of the gait.mpc values: half step width, minimum step width, step reach.
+  bool step_geometry_from_model = true;
   // Known delay of the loop (sensor age + actuation), s: the controller predicts the whole state
   // (q, v) over it from the joint accelerations it commanded since (a Smith predictor on the
   // model), and gives the estimator the contact schedule and the observer the torques of that long
@@ -48,6 +51,12 @@ struct ControllerConfig {
   // Leg odometry anchored at each stance foot's estimated centre of pressure (from the contact
   // estimator) instead of the sole origin.
   bool contact_point_odometry = true;
+  // Largest walking command the daemon accepts (|vx|, |vy|, |wz|); a `walk` beyond is refused.
+  struct WalkLimits {
+    double max_vx_m_s = 0.6;
+    double max_vy_m_s = 0.3;
+    double max_wz_rad_s = 1.0;
+  } walk{};
   EstimatorParams estimator = default_controller_estimator_params();
   ContactEstimatorParams contact{};
   GaitParams gait{};
@@ -86,6 +95,28 @@ struct ControllerTimings {
   double wbc_us = 0.0;   // model update + QP build + solve
   double cycle_us = 0.0;
 };
+
+// Footstep geometry derived from the robot (used when controller.step_geometry_from_model):
+//  - half step width: half the lateral distance of the sole-rectangle centres at the nominal
+//    posture (feet under the hips), at least the wider sole's half width + kSoleGap_m / 2;
+//  - minimum step width (crossing constraint): the mean sole width + kCrossingClearance_m;
+//  - reach box: step length kStepLengthPerLeg × leg length, outward width 2 × half step width +
+//    kStepOutwardPerLeg × leg length (leg length: height of the first leg joint above the sole,
+//    legs straight).
+// For the project COMAN these give the former built-in 0.08 / 0.11 m and a reach of 0.222 / 0.269 m
+// (built-in 0.22 / 0.27 m).
+struct StepGeometry {
+  static constexpr double kSoleGap_m = 0.06;
+  static constexpr double kCrossingClearance_m = 0.01;
+  static constexpr double kStepLengthPerLeg = 0.43;
+  static constexpr double kStepOutwardPerLeg = 0.21;
+  double half_step_width_m = 0.0;
+  double min_step_width_m = 0.0;
+  double max_step_length_m = 0.0;
+  double max_step_width_m = 0.0;
+  double leg_length_m = 0.0;
+};
+[[nodiscard]] StepGeometry step_geometry(const Robot& robot);
 
 // The whole-body controller's view of the robot (leg and upper-body joints, soles) from robot.yaml.
 [[nodiscard]] WbcStructure wbc_structure(const Robot& robot);

@@ -2,6 +2,7 @@
 
 #include "control/robot_description.hpp"
 
+#include <algorithm>
 #include <cmath>
 #include <numbers>
 #include <sstream>
@@ -73,11 +74,19 @@ StateEstimator::StateEstimator(const Model& model, const RobotIndices& indices, 
   check_frame(indices.sole_frames[kLeft], "left sole");
   check_frame(indices.sole_frames[kRight], "right sole");
   const FrameInfo& imu = model.frame(indices.imu_frame);
-  if (imu.body != 0) {
-    throw std::invalid_argument("estimator: IMU frame '" + imu.name + "' moves with body '" + model.body_link(imu.body) +
-                                "', expected it rigidly attached to the floating base '" + model.body_link(0) + "'");
+  // The IMU may sit on any body but a leg (e.g. on the torso behind waist joints): its pose and
+  // rate relative to the base come from the measured joints in every update.
+  for (int b = imu.body; b != 0; b = model.parent(b)) {
+    for (const auto& leg : indices.leg_joints) {
+      if (std::find(leg.begin(), leg.end(), b - 1) != leg.end()) {
+        throw std::invalid_argument("estimator: IMU frame '" + imu.name + "' moves with leg joint '" +
+                                    model.joint(b - 1).name + "'; mount it on the base link '" + model.body_link(0) +
+                                    "' or on the upper body");
+      }
+    }
   }
   imu_frame_ = indices.imu_frame;
+  imu_on_base_ = imu.body == 0;
   sole_frame_ = indices.sole_frames;
   base_R_imu_ = imu.placement.rotation;
   base_p_imu_ = imu.placement.translation;
@@ -195,13 +204,25 @@ EstimatorStatus StateEstimator::update(const EstimatorInput& in, EstimatorOutput
     r_c[f] = r[f] + offset;
     r_c_dot[f] = r_dot[f] + vel.tail<3>().cross(offset);
   }
+  // IMU off the base (torso): its placement and its angular velocity relative to the base from
+  // the measured joints (base at the origin, so world axes are base axes here).
+  Vector3 omega_rel = Vector3::Zero();  // IMU body rate relative to the base, base axes
+  if (!imu_on_base_) {
+    Vector6 vel;
+    if (frame_velocity(model_, data_, imu_frame_, ReferenceFrame::local_world_aligned, vel) != DynamicsStatus::ok) {
+      return reject(EstimatorStatus::kinematics_failed);
+    }
+    base_R_imu_ = data_.frame_placement(imu_frame_).rotation;
+    base_p_imu_ = data_.frame_placement(imu_frame_).translation;
+    omega_rel = vel.tail<3>();
+  }
   qd = v_rel_.tail(static_cast<Eigen::Index>(n));
   q_filtered_ = q_rel_.tail(static_cast<Eigen::Index>(n));
 
   // Orientation: world_R_base = world_R_imu · imu_R_base; gyro rotated into the base frame.
   const Eigen::Quaterniond q_imu = in.imu_orientation.normalized();
   const Eigen::Quaterniond q_meas(q_imu.toRotationMatrix() * base_R_imu_.transpose());
-  const Vector3 omega = base_R_imu_ * in.imu_angular_velocity_rad_s;  // base frame
+  const Vector3 omega = base_R_imu_ * in.imu_angular_velocity_rad_s - omega_rel;  // base frame
   if (params_.orientation_time_constant_s > 0.0 && !first_sample_) {
     // Trapezoidal gyro integration (body frame), then a first-order pull towards the IMU.
     Eigen::Quaterniond predicted = base_orientation_ * quat_exp(0.5 * (omega + omega_prev_) * dt);
@@ -261,7 +282,8 @@ EstimatorStatus StateEstimator::update(const EstimatorInput& in, EstimatorOutput
   Vector3 velocity;
   if (params_.use_kalman) {
     // Predict with the IMU: world acceleration of the IMU origin, moved to the base origin by
-    // removing the centripetal term of the lever arm (ω̇ × r is not measured and neglected).
+    // removing the centripetal term of the lever arm (ω̇ × r is not measured and neglected, and so
+    // is the acceleration of an upper-body IMU relative to the base).
     const Matrix3 R_imu = R * base_R_imu_;
     const Vector3 lever = R * base_p_imu_;
     const Vector3 a_imu = R_imu * in.imu_linear_acceleration_m_s2 + model_.gravity();

@@ -4,10 +4,12 @@
 // pelvis IMU (orientation of the IMU frame in the world, gyro and specific force in the IMU frame).
 // It never reads simulator ground truth.
 //
-//  - Base orientation: IMU orientation through the fixed IMU-to-base rotation (the model's placement
-//    of the IMU frame on the base body); optionally a complementary filter that integrates the gyro
-//    and pulls slowly towards the IMU orientation (orientation_time_constant_s).
-//  - Base angular velocity: the gyro rotated into the base frame.
+//  - Base orientation: IMU orientation through the IMU-to-base rotation (the model's placement of
+//    the IMU frame; an IMU on the upper body, behind waist joints, is placed by FK of the measured
+//    joints each sample); optionally a complementary filter that integrates the gyro and pulls
+//    slowly towards the IMU orientation (orientation_time_constant_s).
+//  - Base angular velocity: the gyro rotated into the base frame, minus the IMU body's rate
+//    relative to the base from the measured joint rates (zero for an IMU on the base).
 //  - Leg odometry: the contact point of a foot in contact (EstimatorInput::contact_point, e.g. its
 //    centre of pressure; default the sole origin) is assumed fixed in the world: a foot that rocks
 //    turns about it, and its latched sole-origin position rolls with the foot's rotation. Base position
@@ -138,7 +140,7 @@ struct EstimatorOutput {
 class StateEstimator {
  public:
   // Throws std::invalid_argument for invalid parameters, frames not in the model, or an IMU frame
-  // not rigidly attached to the base body. Keeps a reference to the model (must outlive this).
+  // moved by a leg joint. Keeps a reference to the model (must outlive this).
   StateEstimator(const Model& model, const RobotIndices& indices, const EstimatorParams& params);
 
   // Starts from a configuration guess (nq; e.g. the nominal standing pose) with the given feet in
@@ -168,8 +170,9 @@ class StateEstimator {
   EstimatorParams params_;
   std::array<int, 2> sole_frame_{};
   int imu_frame_ = -1;
-  Matrix3 base_R_imu_ = Matrix3::Identity();  // IMU axes in the base frame
-  Vector3 base_p_imu_ = Vector3::Zero();      // IMU origin in the base frame
+  bool imu_on_base_ = true;                   // false: IMU on the upper body (pose from the joints)
+  Matrix3 base_R_imu_ = Matrix3::Identity();  // IMU axes in the base frame (last sample)
+  Vector3 base_p_imu_ = Vector3::Zero();      // IMU origin in the base frame (last sample)
 
   Data data_;               // FK of the measured joints with the base at the origin
   Eigen::VectorXd q_rel_;   // nq: base at identity, measured joints

@@ -273,12 +273,22 @@ std::vector<ParamSpec> build_specs() {
   add<double>(v, "controller.com_height_offset_m", "m", -0.2, 0.05,
               "added to the model's CoM height (negative: more bent knees, longer reach)",
               [](Cfg& c) -> double& { return c.com_height_offset_m; });
+  add<bool>(v, "controller.step_geometry_from_model", "-", 0, 1,
+            "derive gait.mpc half_step_width_m, min_step_width_m, max_step_length_m and max_step_width_m from the robot",
+            [](Cfg& c) -> bool& { return c.step_geometry_from_model; });
   add<double>(v, "controller.delay_compensation_s", "s", 0.0, 0.063,
               "known loop delay (sensor age + actuation): the state is predicted over it",
               [](Cfg& c) -> double& { return c.delay_compensation_s; });
   add<bool>(v, "controller.contact_point_odometry", "-", 0, 1,
             "leg odometry anchored at each stance foot's estimated centre of pressure (false: sole origin)",
             [](Cfg& c) -> bool& { return c.contact_point_odometry; });
+  // Walk command limits (the daemon refuses a walk request beyond them).
+  add<double>(v, "walk.max_vx_m_s", "m/s", 0.0, 5.0, "largest |forward velocity| a walk command may ask",
+              [](Cfg& c) -> double& { return c.walk.max_vx_m_s; });
+  add<double>(v, "walk.max_vy_m_s", "m/s", 0.0, 5.0, "largest |lateral velocity| a walk command may ask",
+              [](Cfg& c) -> double& { return c.walk.max_vy_m_s; });
+  add<double>(v, "walk.max_wz_rad_s", "rad/s", 0.0, 10.0, "largest |yaw rate| a walk command may ask",
+              [](Cfg& c) -> double& { return c.walk.max_wz_rad_s; });
   // Contact estimator (momentum observer).
   add<double>(v, "contact.observer_gain", "1/s", 1e-3, 1000.0,
               "bandwidth of the momentum observer's external-force estimate",

@@ -4,6 +4,7 @@
 
 #include <yaml-cpp/yaml.h>
 
+#include <algorithm>
 #include <cmath>
 #include <fstream>
 #include <set>
@@ -98,7 +99,7 @@ RobotDescription parse_robot_description(const std::string& yaml_text, const std
   }
   const YAML::Node& root = loaded;
   r.check_keys(root, "", {"name", "urdf", "base_link", "imu", "legs", "upper_body", "feet", "sole", "nominal_posture"},
-               {"meshes", "collision_boxes"});
+               {"meshes", "collision_boxes", "controller"});
   // Simulator-only keys (sim/robot_description.cpp checks their content).
   if (root["meshes"]) r.check_keys(root["meshes"], "meshes", {}, {"paths", "missing"});
   if (const YAML::Node boxes = root["collision_boxes"]; boxes && !boxes.IsMap())
@@ -109,6 +110,10 @@ RobotDescription parse_robot_description(const std::string& yaml_text, const std
   const std::filesystem::path urdf = r.string(root["urdf"], "urdf");
   d.urdf = urdf.is_absolute() ? urdf : source.parent_path() / urdf;
   d.base_link = r.string(root["base_link"], "base_link");
+  if (root["controller"]) {
+    const std::filesystem::path params = r.string(root["controller"], "controller");
+    d.controller_params = params.is_absolute() ? params : source.parent_path() / params;
+  }
   r.check_keys(root["imu"], "imu", {"frame"});
   d.imu_frame = r.string(root["imu"]["frame"], "imu.frame");
 
@@ -226,9 +231,6 @@ RobotIndices resolve_robot(const RobotDescription& d, const Model& model) {
   if (model.body_link(0) != d.base_link || !model.find_frame(d.base_link))
     fail(d, "base_link", d.base_link, "the model's floating-base link '" + model.body_link(0) + "' (load the model with this base_link)");
   idx.imu_frame = frame(d.imu_frame, "imu.frame");
-  if (model.frame(idx.imu_frame).body != 0)
-    fail(d, "imu.frame", d.imu_frame, "a frame rigidly attached to the base link '" + d.base_link + "' (it moves with joint '" +
-                                          model.joint(model.frame(idx.imu_frame).body - 1).name + "')");
 
   std::set<int> used;
   const char* sides[2] = {"left", "right"};
@@ -257,6 +259,14 @@ RobotIndices resolve_robot(const RobotDescription& d, const Model& model) {
     idx.sole_frames[side] = frame(foot.sole_frame, key + ".sole_frame");
     if (model.frame(idx.sole_frames[side]).body != parent_body)
       fail(d, key + ".sole_frame", foot.sole_frame, "a frame rigidly attached to the foot link '" + foot.link + "'");
+  }
+  // The IMU on the base link or the upper body (behind waist joints), never on a leg.
+  for (int b = model.frame(idx.imu_frame).body; b != 0; b = model.parent(b)) {
+    for (const auto& leg : idx.leg_joints)
+      if (std::find(leg.begin(), leg.end(), b - 1) != leg.end())
+        fail(d, "imu.frame", d.imu_frame,
+             "a link on the base link '" + d.base_link + "' or the upper body (it moves with leg joint '" +
+                 model.joint(b - 1).name + "')");
   }
   for (std::size_t k = 0; k < d.upper_body.size(); ++k) {
     const std::string key = "upper_body[" + std::to_string(k) + "]";

@@ -54,6 +54,10 @@ struct RobotDescription {
   // or the intersection of the two when robot.yaml gives one per foot.
   SoleRectangle sole;
   std::vector<std::pair<std::string, double>> nominal_posture;  // joint -> rad, file order
+  // `controller:` the robot's own controller parameter file (docs/parameters.md), resolved against
+  // the YAML file's folder; empty: the built-in defaults. A daemon configuration's
+  // controller_params or coman-scenario --params replace it.
+  std::filesystem::path controller_params;
 };
 
 // The description resolved against a Model: indices for the real-time code.

@@ -115,8 +115,10 @@ WholeBodyController::WholeBodyController(const Model& model, const WbcStructure&
                                   " out of range");
     }
   }
-  if (!(structure.sole_half_size.array() > params.cop_margin_m).all()) {
-    throw std::invalid_argument("whole-body controller: sole half size must exceed the CoP margin");
+  for (const Eigen::Vector2d& h : structure.sole_half_size) {
+    if (!(h.array() > params.cop_margin_m).all()) {
+      throw std::invalid_argument("whole-body controller: sole half size must exceed the CoP margin");
+    }
   }
   reduced_index_.resize(static_cast<std::size_t>(nr_));
   for (int k = 0; k < 6; ++k) reduced_index_[static_cast<std::size_t>(k)] = k;
@@ -145,10 +147,12 @@ WholeBodyController::WholeBodyController(const Model& model, const WbcStructure&
 
 void WholeBodyController::set_params(const WbcParams& params) {
   validate(params);
-  if (!(structure_.sole_half_size.array() > params.cop_margin_m).all()) {
-    throw std::invalid_argument(
-        "whole-body controller parameter 'cop_margin_m' = " + std::to_string(params.cop_margin_m) +
-        ": expected below the sole half size");
+  for (const Eigen::Vector2d& h : structure_.sole_half_size) {
+    if (!(h.array() > params.cop_margin_m).all()) {
+      throw std::invalid_argument(
+          "whole-body controller parameter 'cop_margin_m' = " + std::to_string(params.cop_margin_m) +
+          ": expected below the sole half size");
+    }
   }
   params_ = params;
   settings_.max_iterations = params_.qp_max_iterations;
@@ -171,7 +175,7 @@ void WholeBodyController::foot_terms(int foot) noexcept {
   // Move the reference point from the sole frame origin to the sole centre (offset r, world).
   const Se3& sole = data_.frame_placement(frame);
   const Vector3 r =
-      sole.rotation * Vector3(structure_.sole_center.x(), structure_.sole_center.y(), 0.0);
+      sole.rotation * Vector3(structure_.sole_center[fi].x(), structure_.sole_center[fi].y(), 0.0);
   const Matrix3 rx = skew(r);
   jac.topRows<3>().noalias() -= rx * jac.bottomRows<3>();  // rows do not overlap
   const Vector3 w = vel.tail<3>();
@@ -350,13 +354,13 @@ void WholeBodyController::build_qp(const WbcTask& task) noexcept {
   // Contact inequalities in the foot frame, coefficients rotated to the world-axes wrench.
   const double mu = params_.friction_mu;
   const double mu_rot = params_.yaw_friction_mu;
-  const double hx = structure_.sole_half_size.x() - params_.cop_margin_m;
-  const double hy = structure_.sole_half_size.y() - params_.cop_margin_m;
   int irow = 0;
   for (int f = 0; f < kNumFeet; ++f) {
     const auto fi = static_cast<std::size_t>(f);
     const int o = wrench_offset_[fi];
     if (o < 0) continue;
+    const double hx = structure_.sole_half_size[fi].x() - params_.cop_margin_m;
+    const double hy = structure_.sole_half_size[fi].y() - params_.cop_margin_m;
     const Matrix3& rot = foot_pose_[fi].rotation;
     // Local rows over [f; m] (foot frame): coefficient vectors and bounds.
     Eigen::Matrix<double, kRowsPerContact, 6> a_local =

@@ -12,7 +12,7 @@
 // little damping against drift); soft CoM dynamics
 // Σ f_i − σ = m (p̈_com,des − g) (g the gravity vector, i.e. + g e_z for gravity −g e_z).
 // Inequalities per contact, in the foot frame: f_z ≥ f_min, friction pyramid |f_x|,|f_y| ≤ μ f_z,
-// CoP inside the sole rectangle, |m_z| ≤ μ_rot f_z; leg torque limits.
+// CoP inside that foot's sole rectangle, |m_z| ≤ μ_rot f_z; leg torque limits.
 // The swing-foot task J q̈ + J̇q̇ = ẍ_des is a heavily weighted cost rather than the paper's hard
 // equality: a swing demand that the torque limits cannot meet then degrades the swing tracking
 // instead of making the whole QP infeasible (docs/wbc.md).
@@ -41,8 +41,10 @@ struct WbcStructure {
   std::vector<int> leg_joints;    // model joint indices (0-based, v index 6 + j), both legs
   std::vector<int> upper_joints;  // held fixed
   std::array<int, kNumFeet> sole_frame{-1, -1};  // model frame ids of the sole frames (left, right)
-  Eigen::Vector2d sole_center{0.0, 0.0};         // centre of the sole rectangle in the sole frame
-  Eigen::Vector2d sole_half_size{0.1, 0.05};     // half lengths of the rectangle (x, y), m
+  // Per foot [left, right]: centre of its contact rectangle in its sole frame and the half lengths
+  // (x, y) of the rectangle, m (robot.yaml may give the feet different rectangles).
+  std::array<Eigen::Vector2d, kNumFeet> sole_center{Eigen::Vector2d(0.0, 0.0), Eigen::Vector2d(0.0, 0.0)};
+  std::array<Eigen::Vector2d, kNumFeet> sole_half_size{Eigen::Vector2d(0.1, 0.05), Eigen::Vector2d(0.1, 0.05)};
 };
 
 struct WbcParams {

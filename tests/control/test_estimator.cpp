@@ -167,6 +167,71 @@ TEST(Estimator, RecoversKnownStateSingleSupport) {
   EXPECT_LT(worst_com, 1e-9);
 }
 
+// An IMU on the torso (strider: the IMU on the chest behind the waist yaw joint, mounted turned):
+// the base orientation and rate come from the IMU through the measured joint angles and rates.
+TEST(Estimator, RecoversBaseStateFromATorsoImu) {
+  static const Robot rb = load_robot(test::source_dir() / "tests/data/robots/strider/robot.yaml");
+  const int imu = rb.indices.imu_frame;
+  ASSERT_NE(rb.model.frame(imu).body, 0) << "the strider's IMU is expected on the torso";
+  const int right = rb.indices.sole_frames[kRight];
+  std::mt19937_64 rng(21);
+  std::uniform_real_distribution<double> u(-1.0, 1.0);
+  double worst_rot = 0.0, worst_w = 0.0, worst_v = 0.0, worst_p = 0.0;
+  for (int trial = 0; trial < 20; ++trial) {
+    Eigen::VectorXd q = rb.indices.nominal_q;
+    q.segment<4>(3) = Eigen::Vector4d(u(rng), u(rng), u(rng), u(rng) + 2.0).normalized();
+    for (int j = 0; j < rb.model.num_joints(); ++j) q(7 + j) += 0.3 * u(rng);
+    Data data(rb.model);
+    ASSERT_EQ(forward_kinematics(rb.model, data, q), DynamicsStatus::ok);
+    q.head<3>() -= data.frame_placement(right).translation;  // right sole at the origin
+    Eigen::VectorXd v(rb.model.nv());
+    for (int i = 0; i < v.size(); ++i) v(i) = u(rng);
+    // Base linear velocity that keeps the right sole still.
+    ASSERT_EQ(forward_kinematics(rb.model, data, q), DynamicsStatus::ok);
+    Matrix6X J(6, rb.model.nv());
+    ASSERT_EQ(frame_jacobian(rb.model, data, right, ReferenceFrame::local_world_aligned, J), DynamicsStatus::ok);
+    v.head<3>() = J.topLeftCorner(3, 3).fullPivLu().solve(-J.topRightCorner(3, J.cols() - 3) * v.tail(v.size() - 3));
+    // What the torso IMU reads.
+    ASSERT_EQ(forward_kinematics(rb.model, data, q, v), DynamicsStatus::ok);
+    Vector6 vel;
+    ASSERT_EQ(frame_velocity(rb.model, data, imu, ReferenceFrame::local, vel), DynamicsStatus::ok);
+    const int n = rb.model.num_joints();
+    const std::vector<double> qj(q.data() + 7, q.data() + 7 + n), qdj(v.data() + 6, v.data() + 6 + n);
+    EstimatorInput in;
+    in.joint_position_rad = qj;
+    in.joint_velocity_rad_s = qdj;
+    in.imu_orientation = Eigen::Quaterniond(data.frame_placement(imu).rotation);
+    in.imu_angular_velocity_rad_s = vel.tail<3>();
+    in.imu_linear_acceleration_m_s2 = data.frame_placement(imu).rotation.transpose() * -rb.model.gravity();
+    in.contact = {false, true};
+
+    StateEstimator est(rb.model, rb.indices, EstimatorParams{.use_kalman = false});
+    ASSERT_EQ(est.reset(q, {false, true}), EstimatorStatus::ok);
+    EstimatorOutput out(rb.model);
+    ASSERT_EQ(est.update(in, out), EstimatorStatus::ok);
+    const Eigen::Quaterniond a(out.q(6), out.q(3), out.q(4), out.q(5)), b(q(6), q(3), q(4), q(5));
+    worst_rot = std::max(worst_rot, a.angularDistance(b));
+    worst_w = std::max(worst_w, (out.v.segment<3>(3) - v.segment<3>(3)).norm());
+    worst_v = std::max(worst_v, (out.v.head<3>() - v.head<3>()).norm());
+    worst_p = std::max(worst_p, (out.q.head<3>() - q.head<3>()).norm());
+  }
+  std::printf("torso IMU: orientation %.2e rad, angular velocity %.2e rad/s, velocity %.2e m/s, position %.2e m\n",
+              worst_rot, worst_w, worst_v, worst_p);
+  EXPECT_LT(worst_rot, 1e-9);
+  EXPECT_LT(worst_w, 1e-9);
+  EXPECT_LT(worst_v, 1e-9);
+  EXPECT_LT(worst_p, 1e-9);
+  // An IMU on a leg is refused, naming the leg joint.
+  RobotIndices on_leg = rb.indices;
+  on_leg.imu_frame = rb.indices.foot_frames[kLeft];
+  try {
+    StateEstimator est(rb.model, on_leg, EstimatorParams{});
+    ADD_FAILURE() << "IMU on the foot accepted";
+  } catch (const std::invalid_argument& e) {
+    EXPECT_NE(std::string(e.what()).find("leg joint"), std::string::npos) << e.what();
+  }
+}
+
 TEST(Estimator, RecoversKnownStateDoubleSupportWeighted) {
   const Robot& rb = robot();
   std::mt19937_64 rng(12);

@@ -139,7 +139,7 @@ INSTANTIATE_TEST_SUITE_P(
         BadYaml{"foot on the wrong leg", "link: LFoot", "link: RFoot", "feet.left.link", "rigidly attached after the last leg joint"},
         BadYaml{"sole frame on the other foot", "sole_frame: l_sole", "sole_frame: r_sole", "feet.left.sole_frame", "rigidly attached to the foot"},
         BadYaml{"unknown imu frame", "frame: imu_link", "frame: imu", "imu.frame': value 'imu'", "a link of the URDF"},
-        BadYaml{"imu not on the pelvis", "frame: imu_link", "frame: LFoot", "imu.frame", "rigidly attached to the base link"},
+        BadYaml{"imu on a leg", "frame: imu_link", "frame: LFoot", "imu.frame", "moves with leg joint"},
         BadYaml{"empty sole rectangle", "x_min: -0.07", "x_min: 0.2", "sole.x_min", "x_min < x_max"},
         BadYaml{"sole value not a number", "y_max: 0.05", "y_max: wide", "sole.y_max': value 'wide'", "finite number"},
         BadYaml{"posture outside the limits", "LKneeSag: 0.60", "LKneeSag: 3.0", "nominal_posture.LKneeSag", "within the joint limits"},

@@ -12,6 +12,7 @@
 #include <numbers>
 #include <string>
 
+#include "control/controller.hpp"
 #include "control/dynamics.hpp"
 #include "control/robot_description.hpp"
 #include "tests/support/paths.hpp"
@@ -149,6 +150,28 @@ nominal_posture: {}
   EXPECT_DOUBLE_EQ(d.sole.x_min_m, -0.06);
   EXPECT_DOUBLE_EQ(d.sole.y_min_m, -0.04);
   EXPECT_DOUBLE_EQ(d.sole.y_max_m, 0.04);
+}
+
+// Controller defaults from the robot: the footstep geometry (controller.step_geometry_from_model).
+TEST(RobotZoo, StepGeometryIsDerivedFromTheRobot) {
+  // The project COMAN: hips 0.0726 m off the centre, soles 0.10 m wide: the 6 cm gap between the
+  // soles' inner edges decides, as the former built-in 0.08 m; crossing: sole width + 1 cm.
+  const StepGeometry c = step_geometry(coman());
+  EXPECT_NEAR(c.half_step_width_m, 0.08, 1e-12);
+  EXPECT_NEAR(c.min_step_width_m, 0.11, 1e-12);
+  EXPECT_NEAR(c.leg_length_m, 0.1024 + 0.1234 + 0.201 + 0.09, 1e-9);
+  EXPECT_NEAR(c.max_step_length_m, 0.22, 0.005);
+  EXPECT_NEAR(c.max_step_width_m, 0.27, 0.005);
+  // strider: hips 0.085 m off the centre, legs 0.25 + 0.24 + 0.07 m.
+  const StepGeometry s = step_geometry(strider());
+  EXPECT_NEAR(s.half_step_width_m, 0.085, 1e-9);
+  EXPECT_NEAR(s.min_step_width_m, 0.12, 1e-12);
+  EXPECT_NEAR(s.leg_length_m, 0.56, 1e-9);
+  // The controller uses them unless told not to.
+  ControllerConfig cfg;
+  EXPECT_NEAR(Controller(strider(), cfg).gait_generator().params().mpc.half_step_width_m, 0.085, 1e-9);
+  cfg.step_geometry_from_model = false;
+  EXPECT_NEAR(Controller(strider(), cfg).gait_generator().params().mpc.half_step_width_m, cfg.gait.mpc.half_step_width_m, 1e-12);
 }
 
 TEST(RobotZoo, ZeroInertiasAreRaisedToTheFloorWithAWarning) {

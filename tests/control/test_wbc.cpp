@@ -35,8 +35,8 @@ struct Fixture {
       }
     }
     structure.sole_frame = {model.frame_id("l_sole"), model.frame_id("r_sole")};
-    structure.sole_center = {0.03, 0.0};
-    structure.sole_half_size = {0.10, 0.05};
+    structure.sole_center = {Eigen::Vector2d(0.03, 0.0), Eigen::Vector2d(0.03, 0.0)};
+    structure.sole_half_size = {Eigen::Vector2d(0.10, 0.05), Eigen::Vector2d(0.10, 0.05)};
     q_nominal = model.neutral_configuration();
     auto set = [&](const char* name, double value) { q_nominal(7 + model.joint_id(name)) = value; };
     for (const char* side : {"L", "R"}) {
@@ -71,7 +71,7 @@ double eom_residual(const WholeBodyController& wbc, const Eigen::VectorXd& q,
         frame_jacobian(model, data, s.sole_frame[f], ReferenceFrame::local_world_aligned, jac),
         DynamicsStatus::ok);
     const Vector3 r = data.frame_placement(s.sole_frame[f]).rotation *
-                      Vector3(s.sole_center.x(), s.sole_center.y(), 0);
+                      Vector3(s.sole_center[f].x(), s.sole_center[f].y(), 0);
     jac.topRows<3>() -= skew(r) * jac.bottomRows<3>();
     residual -= jac.transpose() * wbc.contact_wrench(f);
   }
@@ -97,8 +97,8 @@ double contact_violation(const WholeBodyController& wbc, const WbcParams& p, con
     const Matrix3 rt = wbc.foot_pose(f).rotation.transpose();
     const Vector3 force = rt * w.head<3>(), moment = rt * w.tail<3>();
     const double fz = force.z();
-    const double hx = s.sole_half_size.x() - p.cop_margin_m,
-                 hy = s.sole_half_size.y() - p.cop_margin_m;
+    const double hx = s.sole_half_size[f].x() - p.cop_margin_m,
+                 hy = s.sole_half_size[f].y() - p.cop_margin_m;
     worst =
         std::max({worst, p.min_normal_force_n - fz, std::abs(force.x()) - p.friction_mu * fz,
                   std::abs(force.y()) - p.friction_mu * fz, std::abs(moment.y()) - hx * fz,
@@ -202,6 +202,36 @@ TEST(WholeBodyController, EveryConstraintHoldsAtRandomStatesAndTasks) {
     EXPECT_LT(wbc.qp_info().kkt.max(), 1e-6) << "trial " << trial;
   }
   EXPECT_EQ(solved, 60);
+}
+
+// robot.yaml may give each foot its own contact rectangle: the CoP of each foot stays in its own.
+TEST(WholeBodyController, EachFootKeepsItsCopInsideItsOwnRectangle) {
+  Fixture& fx = fixture();
+  WbcStructure st = fx.structure;
+  st.sole_center[1] = {0.01, 0.0};     // the right foot: a short rectangle, shifted back
+  st.sole_half_size[1] = {0.03, 0.03};
+  const WbcParams p;
+  WholeBodyController wbc(fx.model, st, p);
+  const Eigen::VectorXd v = Eigen::VectorXd::Zero(fx.model.nv());
+  std::array<double, kNumFeet> largest_cop_x{};
+  for (int f = 0; f < kNumFeet; ++f) {
+    for (const double ax : {-3.0, 3.0}) {
+      WbcTask task;
+      task.contact = {f == 0, f == 1};
+      task.com_acc = {ax, 0.0, 0.0};
+      ASSERT_EQ(wbc.update(fx.q_nominal, v, task, fx.upper_posture), WbcStatus::kOk);
+      const Matrix3 rt = wbc.foot_pose(f).rotation.transpose();
+      const Vector3 force = rt * wbc.contact_wrench(f).head<3>(), moment = rt * wbc.contact_wrench(f).tail<3>();
+      ASSERT_GT(force.z(), 0.0);
+      const double cop_x = -moment.y() / force.z(), cop_y = moment.x() / force.z();  // from the rectangle centre
+      EXPECT_LE(std::abs(cop_x), st.sole_half_size[f].x() - p.cop_margin_m + 1e-7) << "foot " << f << " a_x " << ax;
+      EXPECT_LE(std::abs(cop_y), st.sole_half_size[f].y() - p.cop_margin_m + 1e-7) << "foot " << f << " a_x " << ax;
+      largest_cop_x[f] = std::max(largest_cop_x[f], std::abs(cop_x));
+    }
+  }
+  // The demand drives both CoPs to their bounds: the left one beyond the right rectangle's.
+  EXPECT_NEAR(largest_cop_x[1], st.sole_half_size[1].x() - p.cop_margin_m, 1e-6);
+  EXPECT_GT(largest_cop_x[0], st.sole_half_size[1].x() + 0.02);
 }
 
 TEST(WholeBodyController, InfeasibleCoMAccelerationIsAbsorbedBySlack) {

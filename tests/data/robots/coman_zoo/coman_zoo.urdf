@@ -19,6 +19,15 @@
         <box size="0.12 0.18 0.10" />
       </geometry>
     </collision>
+    <visual>
+      <origin xyz="-0.02 0 0.045" rpy="0 0 0" />
+      <geometry>
+        <box size="0.12 0.18 0.10" />
+      </geometry>
+      <material name="comand_body">
+        <color rgba="0.75 0.75 0.78 1" />
+      </material>
+    </visual>
   </link>
   <link name="imu_link">
     <inertial>
@@ -38,6 +47,15 @@
       <mass value="0.54588774" />
       <inertia ixx="9.7126578e-4" ixy="-7.2101244e-7" ixz="1.1440119e-6" iyy="7.4686706e-4" iyz="-1.7450917e-4" izz="6.2196235e-4" />
     </inertial>
+    <visual>
+      <origin xyz="4.2999707e-4 -0.0097650317 0.033011157" rpy="0 0 0" />
+      <geometry>
+        <sphere radius="0.03" />
+      </geometry>
+      <material name="comand_motor">
+        <color rgba="0.25 0.25 0.28 1" />
+      </material>
+    </visual>
   </link>
   <joint name="WaistLat" type="revolute">
     <parent link="Waist" />
@@ -53,6 +71,15 @@
       <mass value="0.75398402" />
       <inertia ixx="3.4093348e-4" ixy="-6.2120042e-6" ixz="-1.3863473e-6" iyy="3.9581916e-4" iyz="1.443019e-6" izz="3.7449753e-4" />
     </inertial>
+    <visual>
+      <origin xyz="-0.0021273416 0.0033575235 -0.0010076896" rpy="0 0 0" />
+      <geometry>
+        <sphere radius="0.03" />
+      </geometry>
+      <material name="comand_motor">
+        <color rgba="0.25 0.25 0.28 1" />
+      </material>
+    </visual>
   </link>
   <joint name="WaistSag" type="revolute">
     <parent link="DWL" />
@@ -74,6 +101,15 @@
         <box size="0.14 0.20 0.20" />
       </geometry>
     </collision>
+    <visual>
+      <origin xyz="-0.03 0 0.10" rpy="0 0 0" />
+      <geometry>
+        <box size="0.14 0.20 0.20" />
+      </geometry>
+      <material name="comand_body">
+        <color rgba="0.75 0.75 0.78 1" />
+      </material>
+    </visual>
   </link>
   <joint name="WaistYaw" type="revolute">
     <parent link="DWS" />
@@ -95,6 +131,15 @@
       <mass value="0.39" />
       <inertia ixx="0.01" ixy="3.34e-7" ixz="-2.66e-4" iyy="0.009" iyz="1.97e-6" izz="5.1e-4" />
     </inertial>
+    <visual>
+      <origin xyz="0.03 0 0.09" rpy="0 0 0" />
+      <geometry>
+        <sphere radius="0.07" />
+      </geometry>
+      <material name="comand_motor">
+        <color rgba="0.25 0.25 0.28 1" />
+      </material>
+    </visual>
   </link>
   <joint name="head_joint" type="fixed">
     <parent link="DWYTorso" />
@@ -119,6 +164,15 @@
       <mass value="0.56782202" />
       <inertia ixx="7.8337456e-4" ixy="1.9035768e-4" ixz="-3.0037676e-6" iyy="6.3399921e-4" iyz="4.3840774e-6" izz="0.001008054" />
     </inertial>
+    <visual>
+      <origin xyz="0.0099500565 -0.038682024 1.6446924e-4" rpy="0 0 0" />
+      <geometry>
+        <sphere radius="0.03" />
+      </geometry>
+      <material name="comand_motor">
+        <color rgba="0.25 0.25 0.28 1" />
+      </material>
+    </visual>
   </link>
   <joint name="RShSag" type="revolute">
     <parent link="DWYTorso" />
@@ -134,6 +188,15 @@
       <mass value="0.77683752" />
       <inertia ixx="4.5812904e-4" ixy="-2.4111086e-7" ixz="9.2521185e-6" iyy="4.3089204e-4" iyz="-4.721695e-7" izz="3.4174855e-4" />
     </inertial>
+    <visual>
+      <origin xyz="-0.0038936743 2.2022151e-6 -0.0048616005" rpy="0 0 0" />
+      <geometry>
+        <sphere radius="0.03" />
+      </geometry>
+      <material name="comand_motor">
+        <color rgba="0.25 0.25 0.28 1" />
+      </material>
+    </visual>
   </link>
   <joint name="RShLat" type="revolute">
     <parent link="RShp" />
@@ -155,6 +218,15 @@
         <cylinder radius="0.03" length="0.10" />
       </geometry>
     </collision>
+    <visual>
+      <origin xyz="0 0 -0.07" rpy="0 0 0" />
+      <geometry>
+        <cylinder radius="0.03" length="0.10" />
+      </geometry>
+      <material name="comand_body">
+        <color rgba="0.75 0.75 0.78 1" />
+      </material>
+    </visual>
   </link>
   <joint name="RShYaw" type="revolute">
     <parent link="RShr" />
@@ -170,6 +242,15 @@
       <mass value="0.63306933" />
       <inertia ixx="2.2599075e-4" ixy="-2.637647e-7" ixz="-9.8007285e-6" iyy="2.7781302e-4" iyz="-2.0435288e-6" izz="2.1878992e-4" />
     </inertial>
+    <visual>
+      <origin xyz="-6.5553403e-4 -9.3464748e-4 -9.3101289e-4" rpy="0 0 0" />
+      <geometry>
+        <sphere radius="0.03" />
+      </geometry>
+      <material name="comand_motor">
+        <color rgba="0.25 0.25 0.28 1" />
+      </material>
+    </visual>
   </link>
   <joint name="RElbj" type="revolute">
     <parent link="RShy" />
@@ -191,6 +272,15 @@
         <cylinder radius="0.03" length="0.14" />
       </geometry>
     </collision>
+    <visual>
+      <origin xyz="0 0 -0.02" rpy="0 0 0" />
+      <geometry>
+        <cylinder radius="0.03" length="0.14" />
+      </geometry>
+      <material name="comand_body">
+        <color rgba="0.75 0.75 0.78 1" />
+      </material>
+    </visual>
   </link>
   <joint name="RForearmPlate" type="fixed">
     <parent link="RElb" />
@@ -203,6 +293,15 @@
       <mass value="0.26070556" />
       <inertia ixx="1.32e-4" ixy="0" ixz="0" iyy="1.32e-4" iyz="0" izz="5.213e-5" />
     </inertial>
+    <visual>
+      <origin xyz="0 0 0" rpy="0 0 0" />
+      <geometry>
+        <sphere radius="0.03" />
+      </geometry>
+      <material name="comand_motor">
+        <color rgba="0.25 0.25 0.28 1" />
+      </material>
+    </visual>
   </link>
   <joint name="RWrj1" type="fixed">
     <parent link="RForearm" />
@@ -239,6 +338,15 @@
         <sphere radius="0.04" />
       </geometry>
     </collision>
+    <visual>
+      <origin xyz="0 0 0" rpy="0 0 0" />
+      <geometry>
+        <sphere radius="0.04" />
+      </geometry>
+      <material name="comand_body">
+        <color rgba="0.75 0.75 0.78 1" />
+      </material>
+    </visual>
   </link>
   <joint name="r_handj" type="fixed">
     <parent link="RWrMot3" />
@@ -251,6 +359,15 @@
       <mass value="0.56782202" />
       <inertia ixx="7.8337456e-4" ixy="-1.9035768e-4" ixz="-3.0037676e-6" iyy="6.3399921e-4" iyz="-4.3840774e-6" izz="0.001008054" />
     </inertial>
+    <visual>
+      <origin xyz="0.0099500565 0.038682024 1.6446924e-4" rpy="0 0 0" />
+      <geometry>
+        <sphere radius="0.03" />
+      </geometry>
+      <material name="comand_motor">
+        <color rgba="0.25 0.25 0.28 1" />
+      </material>
+    </visual>
   </link>
   <joint name="LShSag" type="revolute">
     <parent link="DWYTorso" />
@@ -266,6 +383,15 @@
       <mass value="0.77683752" />
       <inertia ixx="4.5812904e-4" ixy="2.4111086e-7" ixz="9.2521185e-6" iyy="4.3089204e-4" iyz="4.721695e-7" izz="3.4174855e-4" />
     </inertial>
+    <visual>
+      <origin xyz="-0.0038936743 -2.2022151e-6 -0.0048616005" rpy="0 0 0" />
+      <geometry>
+        <sphere radius="0.03" />
+      </geometry>
+      <material name="comand_motor">
+        <color rgba="0.25 0.25 0.28 1" />
+      </material>
+    </visual>
   </link>
   <joint name="LShLat" type="revolute">
     <parent link="LShp" />
@@ -287,6 +413,15 @@
         <cylinder radius="0.03" length="0.10" />
       </geometry>
     </collision>
+    <visual>
+      <origin xyz="0 0 -0.07" rpy="0 0 0" />
+      <geometry>
+        <cylinder radius="0.03" length="0.10" />
+      </geometry>
+      <material name="comand_body">
+        <color rgba="0.75 0.75 0.78 1" />
+      </material>
+    </visual>
   </link>
   <joint name="LShYaw" type="revolute">
     <parent link="LShr" />
@@ -302,6 +437,15 @@
       <mass value="0.63306933" />
       <inertia ixx="2.2599075e-4" ixy="2.637647e-7" ixz="-9.8007285e-6" iyy="2.7781302e-4" iyz="2.0435288e-6" izz="2.1878992e-4" />
     </inertial>
+    <visual>
+      <origin xyz="-6.5553403e-4 9.3464748e-4 -9.3101289e-4" rpy="0 0 0" />
+      <geometry>
+        <sphere radius="0.03" />
+      </geometry>
+      <material name="comand_motor">
+        <color rgba="0.25 0.25 0.28 1" />
+      </material>
+    </visual>
   </link>
   <joint name="LElbj" type="revolute">
     <parent link="LShy" />
@@ -323,6 +467,15 @@
         <cylinder radius="0.03" length="0.14" />
       </geometry>
     </collision>
+    <visual>
+      <origin xyz="0 0 -0.02" rpy="0 0 0" />
+      <geometry>
+        <cylinder radius="0.03" length="0.14" />
+      </geometry>
+      <material name="comand_body">
+        <color rgba="0.75 0.75 0.78 1" />
+      </material>
+    </visual>
   </link>
   <joint name="LForearmPlate" type="fixed">
     <parent link="LElb" />
@@ -335,6 +488,15 @@
       <mass value="0.26070556" />
       <inertia ixx="1.32e-4" ixy="0" ixz="0" iyy="1.32e-4" iyz="0" izz="5.213e-5" />
     </inertial>
+    <visual>
+      <origin xyz="0 0 0" rpy="0 0 0" />
+      <geometry>
+        <sphere radius="0.03" />
+      </geometry>
+      <material name="comand_motor">
+        <color rgba="0.25 0.25 0.28 1" />
+      </material>
+    </visual>
   </link>
   <joint name="LWrj1" type="fixed">
     <parent link="LForearm" />
@@ -371,6 +533,15 @@
         <sphere radius="0.04" />
       </geometry>
     </collision>
+    <visual>
+      <origin xyz="0 0 0" rpy="0 0 0" />
+      <geometry>
+        <sphere radius="0.04" />
+      </geometry>
+      <material name="comand_body">
+        <color rgba="0.75 0.75 0.78 1" />
+      </material>
+    </visual>
   </link>
   <joint name="l_handj" type="fixed">
     <parent link="LWrMot3" />
@@ -383,6 +554,15 @@
       <mass value="0.89258227" />
       <inertia ixx="0" ixy="0" ixz="0" iyy="0" iyz="0" izz="0" />
     </inertial>
+    <visual>
+      <origin xyz="-3.269678e-4 -0.023587321 -2.6496509e-4" rpy="0 0 0" />
+      <geometry>
+        <sphere radius="0.03" />
+      </geometry>
+      <material name="comand_motor">
+        <color rgba="0.25 0.25 0.28 1" />
+      </material>
+    </visual>
   </link>
   <joint name="RHipSag" type="revolute">
     <parent link="Waist" />
@@ -398,6 +578,15 @@
       <mass value="1.0246101" />
       <inertia ixx="9.165719e-4" ixy="-1.4449904e-6" ixz="-1.6685011e-5" iyy="0.00104849584" iyz="2.5492874e-5" izz="6.8637197e-4" />
     </inertial>
+    <visual>
+      <origin xyz="0.0012591632 -0.016896372 -0.058903336" rpy="0 0 0" />
+      <geometry>
+        <sphere radius="0.03" />
+      </geometry>
+      <material name="comand_motor">
+        <color rgba="0.25 0.25 0.28 1" />
+      </material>
+    </visual>
   </link>
   <joint name="RHipLat" type="revolute">
     <parent link="RHipMot" />
@@ -419,6 +608,15 @@
         <cylinder radius="0.04" length="0.12" />
       </geometry>
     </collision>
+    <visual>
+      <origin xyz="0 0 -0.06" rpy="0 0 0" />
+      <geometry>
+        <cylinder radius="0.04" length="0.12" />
+      </geometry>
+      <material name="comand_body">
+        <color rgba="0.75 0.75 0.78 1" />
+      </material>
+    </visual>
   </link>
   <joint name="RHipYaw" type="revolute">
     <parent link="RThighUpLeg" />
@@ -440,6 +638,15 @@
         <mesh filename="package://coman_zoo/meshes/shank.stl" scale="1 1 1" />
       </geometry>
     </collision>
+    <visual>
+      <origin xyz="0 0 -0.09" rpy="0 0 0" />
+      <geometry>
+        <cylinder radius="0.035" length="0.12" />
+      </geometry>
+      <material name="comand_body">
+        <color rgba="0.75 0.75 0.78 1" />
+      </material>
+    </visual>
   </link>
   <joint name="RKneeSag" type="revolute">
     <parent link="RThighLowLeg" />
@@ -455,6 +662,15 @@
       <mass value="0.72992131" />
       <inertia ixx="3.2034425e-4" ixy="7.6346303e-6" ixz="2.5430158e-7" iyy="3.6584358e-4" iyz="-3.6889276e-6" izz="3.6065156e-4" />
     </inertial>
+    <visual>
+      <origin xyz="8.8067281e-4 -9.2224881e-4 2.3038476e-4" rpy="0 0 0" />
+      <geometry>
+        <sphere radius="0.03" />
+      </geometry>
+      <material name="comand_motor">
+        <color rgba="0.25 0.25 0.28 1" />
+      </material>
+    </visual>
   </link>
   <joint name="RAnkLat" type="revolute">
     <parent link="RLowLeg" />
@@ -476,6 +692,15 @@
         <mesh filename="package://coman_zoo/meshes/foot.stl" scale="1 1 1" />
       </geometry>
     </collision>
+    <visual>
+      <origin xyz="0.03 0 -0.07" rpy="0 0 0" />
+      <geometry>
+        <box size="0.2 0.1 0.04" />
+      </geometry>
+      <material name="comand_foot">
+        <color rgba="0.15 0.35 0.75 1" />
+      </material>
+    </visual>
   </link>
   <joint name="RAnkSag" type="revolute">
     <parent link="RFootmot" />
@@ -497,6 +722,15 @@
       <mass value="0.89258227" />
       <inertia ixx="0" ixy="0" ixz="0" iyy="0" iyz="0" izz="0" />
     </inertial>
+    <visual>
+      <origin xyz="-3.269678e-4 0.023587321 -2.6496509e-4" rpy="0 0 0" />
+      <geometry>
+        <sphere radius="0.03" />
+      </geometry>
+      <material name="comand_motor">
+        <color rgba="0.25 0.25 0.28 1" />
+      </material>
+    </visual>
   </link>
   <joint name="LHipSag" type="revolute">
     <parent link="Waist" />
@@ -512,6 +746,15 @@
       <mass value="1.0246101" />
       <inertia ixx="9.165719e-4" ixy="1.4449904e-6" ixz="-1.6685011e-5" iyy="0.00104849584" iyz="-2.5492874e-5" izz="6.8637197e-4" />
     </inertial>
+    <visual>
+      <origin xyz="0.0012591632 0.016896372 -0.058903336" rpy="0 0 0" />
+      <geometry>
+        <sphere radius="0.03" />
+      </geometry>
+      <material name="comand_motor">
+        <color rgba="0.25 0.25 0.28 1" />
+      </material>
+    </visual>
   </link>
   <joint name="LHipLat" type="revolute">
     <parent link="LHipMot" />
@@ -533,6 +776,15 @@
         <cylinder radius="0.04" length="0.12" />
       </geometry>
     </collision>
+    <visual>
+      <origin xyz="0 0 -0.06" rpy="0 0 0" />
+      <geometry>
+        <cylinder radius="0.04" length="0.12" />
+      </geometry>
+      <material name="comand_body">
+        <color rgba="0.75 0.75 0.78 1" />
+      </material>
+    </visual>
   </link>
   <joint name="LHipYaw" type="revolute">
     <parent link="LThighUpLeg" />
@@ -554,6 +806,15 @@
         <mesh filename="package://coman_zoo/meshes/shank.stl" scale="1 1 1" />
       </geometry>
     </collision>
+    <visual>
+      <origin xyz="0 0 -0.09" rpy="0 0 0" />
+      <geometry>
+        <cylinder radius="0.035" length="0.12" />
+      </geometry>
+      <material name="comand_body">
+        <color rgba="0.75 0.75 0.78 1" />
+      </material>
+    </visual>
   </link>
   <joint name="LKneeSag" type="revolute">
     <parent link="LThighLowLeg" />
@@ -569,6 +830,15 @@
       <mass value="0.72992131" />
       <inertia ixx="3.2034425e-4" ixy="-7.6346303e-6" ixz="2.5430158e-7" iyy="3.6584358e-4" iyz="3.6889276e-6" izz="3.6065156e-4" />
     </inertial>
+    <visual>
+      <origin xyz="8.8067281e-4 9.2224881e-4 2.3038476e-4" rpy="0 0 0" />
+      <geometry>
+        <sphere radius="0.03" />
+      </geometry>
+      <material name="comand_motor">
+        <color rgba="0.25 0.25 0.28 1" />
+      </material>
+    </visual>
   </link>
   <joint name="LAnkLat" type="revolute">
     <parent link="LLowLeg" />
@@ -590,6 +860,15 @@
         <mesh filename="package://coman_zoo/meshes/foot.stl" scale="1 1 1" />
       </geometry>
     </collision>
+    <visual>
+      <origin xyz="0.03 0 -0.07" rpy="0 0 0" />
+      <geometry>
+        <box size="0.2 0.1 0.04" />
+      </geometry>
+      <material name="comand_foot">
+        <color rgba="0.15 0.35 0.75 1" />
+      </material>
+    </visual>
   </link>
   <joint name="LAnkSag" type="revolute">
     <parent link="LFootmot" />

@@ -37,9 +37,9 @@
   </joint>
   <link name="imu" />
   <joint name="imu_fixed" type="fixed">
-    <parent link="pelvis" />
+    <parent link="chest" />
     <child link="imu" />
-    <origin xyz="0.02 0 0.05" rpy="0 0 0" />
+    <origin xyz="0.03 0.01 0.12" rpy="0 1.570796327 1.570796327" />
   </joint>
   <link name="r_arm">
     <inertial>
