@@ -274,7 +274,7 @@ std::vector<ParamSpec> build_specs() {
               "added to the model's CoM height (negative: more bent knees, longer reach)",
               [](Cfg& c) -> double& { return c.com_height_offset_m; });
   add<bool>(v, "controller.step_geometry_from_model", "-", 0, 1,
-            "derive gait.mpc half_step_width_m, min_step_width_m, max_step_length_m and max_step_width_m from the robot",
+            "derive gait.mpc.half_step_width_m, gait.mpc.min_step_width_m, gait.mpc.max_step_length_m and gait.mpc.max_step_width_m from the robot",
             [](Cfg& c) -> bool& { return c.step_geometry_from_model; });
   add<double>(v, "controller.delay_compensation_s", "s", 0.0, 0.063,
               "known loop delay (sensor age + actuation): the state is predicted over it",

@@ -179,11 +179,12 @@ DaemonConfig parse_daemon_config(const std::string& yaml_text, const fs::path& o
                          "log_level"});
   DaemonConfig c;
   c.source = origin;
-  for (const char* required : {"robot", "bus_plan", "backend"}) {
+  for (const char* required : {"robot", "backend"}) {
     if (!root[required]) r.fail(required, "missing (required)");
   }
   c.robot = r.path(root["robot"], "robot", true);
-  c.bus_plan = r.path(root["bus_plan"], "bus_plan", true);
+  // No bus_plan: one is generated from the robot description (daemon/bus_plan_generator.hpp).
+  if (root["bus_plan"]) c.bus_plan = r.path(root["bus_plan"], "bus_plan", true);
   if (root["controller_params"]) {
     c.controller_params = r.path(root["controller_params"], "controller_params", true);
     std::ifstream in(c.controller_params);

@@ -85,7 +85,7 @@ struct ViewerConfig {
 struct DaemonConfig {
   std::filesystem::path source;
   std::filesystem::path robot;              // robot.yaml
-  std::filesystem::path bus_plan;           // hal bus plan
+  std::filesystem::path bus_plan;           // hal bus plan ("" = generated from the robot description)
   std::filesystem::path controller_params;  // optional gains file ("" = defaults); gains save target
   Backend backend = Backend::kInprocSim;
   std::filesystem::path scenario;           // kInprocSim: the simulated world

@@ -13,6 +13,7 @@
 #include <stdexcept>
 #include <thread>
 
+#include "daemon/bus_plan_generator.hpp"
 #include "daemon/runtime_internal.hpp"
 #include "hal/bus_transports.hpp"
 #include "sim/drives/drive_network.hpp"
@@ -23,12 +24,17 @@ namespace comand::daemon {
 
 namespace {
 
-control::ControllerConfig initial_params(const DaemonConfig& c, const RuntimeOptions& o) {
+// The controller parameters: given by the caller (coman-scenario), else the daemon
+// configuration's controller_params, else the robot's own file (robot.yaml `controller:`), else the
+// built-in defaults.
+control::ControllerConfig initial_params(const DaemonConfig& c, const RuntimeOptions& o, const control::Robot& robot) {
   control::ControllerConfig p;
   if (o.controller) {
     p = *o.controller;
   } else if (!c.controller_params.empty()) {
     p = load_controller_params_strict(c.controller_params, p);
+  } else if (!robot.description.controller_params.empty()) {
+    p = load_controller_params_strict(robot.description.controller_params, p);
   }
   p.period_s = c.period_s;
   control::validate(p);
@@ -41,7 +47,8 @@ Runtime::Runtime(DaemonConfig config, RuntimeOptions options)
     : config_(std::move(config)),
       options_(std::move(options)),
       robot_(std::make_unique<control::Robot>(control::load_robot(config_.robot))),
-      plan_(hal::load_bus_plan(config_.bus_plan)),
+      plan_(config_.bus_plan.empty() ? generate_bus_plan(*robot_, 1.0 / config_.period_s)
+                                     : hal::load_bus_plan(config_.bus_plan)),
       supervisor_(config_.supervisor),
       monitor_(robot_->model, robot_->indices, control::default_controller_estimator_params()),
       monitor_out_(robot_->model) {
@@ -51,7 +58,7 @@ Runtime::Runtime(DaemonConfig config, RuntimeOptions options)
     const int b = plan_.bus_index(bus);
     if (b < 0) {
       throw std::runtime_error(where + ": key 'interfaces." + bus + "': no bus '" + bus +
-                               "' in the bus plan " + config_.bus_plan.string());
+                               "' in the bus plan " + plan_.source);
     }
     plan_.buses[static_cast<std::size_t>(b)].interface = iface;
   }
@@ -59,7 +66,7 @@ Runtime::Runtime(DaemonConfig config, RuntimeOptions options)
   if (std::abs(plan_period - config_.period_s) > 1e-9) {
     throw std::runtime_error(where + ": key 'period_s': " + std::to_string(config_.period_s) +
                              " s differs from the SYNC period of the bus plan " +
-                             config_.bus_plan.string() + " (" + std::to_string(plan_period) + " s)");
+                             plan_.source + " (" + std::to_string(plan_period) + " s)");
   }
   // Joints: the plan must drive exactly the model's joints.
   const control::Model& model = robot_->model;
@@ -71,22 +78,22 @@ Runtime::Runtime(DaemonConfig config, RuntimeOptions options)
       if (model.joint(j).name == plan_.joints[p].name) found = j;
     }
     if (found < 0) {
-      throw std::runtime_error(config_.bus_plan.string() + ": joint '" + plan_.joints[p].name +
+      throw std::runtime_error(plan_.source + ": joint '" + plan_.joints[p].name +
                                "' is not a joint of the robot " + config_.robot.string());
     }
     plan_of_model_[static_cast<std::size_t>(found)] = static_cast<int>(p);
   }
   for (int j = 0; j < nj; ++j) {
     if (plan_of_model_[static_cast<std::size_t>(j)] < 0) {
-      throw std::runtime_error(config_.bus_plan.string() + ": robot joint '" + model.joint(j).name +
+      throw std::runtime_error(plan_.source + ": robot joint '" + model.joint(j).name +
                                "' has no drive in the bus plan");
     }
   }
   if (!plan_.imu.present) {
-    throw std::runtime_error(config_.bus_plan.string() + ": the plan has no IMU (imu.present)");
+    throw std::runtime_error(plan_.source + ": the plan has no IMU (imu.present)");
   }
 
-  current_params_ = initial_params(config_, options_);
+  current_params_ = initial_params(config_, options_, *robot_);
   controller_ = std::make_unique<control::Controller>(*robot_, current_params_);
   monitor_.set_params(current_params_.estimator);
   monitor_q_ = robot_->indices.nominal_q;

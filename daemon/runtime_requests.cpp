@@ -33,8 +33,10 @@ RequestOutcome Runtime::request_walk(const control::VelocityCommand& c) {
     double limit;
     const char* unit;
   };
-  for (const Bound& b : {Bound{"vx", c.vx_mps, 0.6, "m/s"}, Bound{"vy", c.vy_mps, 0.3, "m/s"},
-                         Bound{"wz", c.wz_radps, 1.0, "rad/s"}}) {
+  // Limits from the controller parameters (walk.max_*; current_params_ is guarded by request_mutex_).
+  const auto& lim = current_params_.walk;
+  for (const Bound& b : {Bound{"vx", c.vx_mps, lim.max_vx_m_s, "m/s"}, Bound{"vy", c.vy_mps, lim.max_vy_m_s, "m/s"},
+                         Bound{"wz", c.wz_radps, lim.max_wz_rad_s, "rad/s"}}) {
     if (!std::isfinite(b.value) || std::abs(b.value) > b.limit) {
       return RequestFailure{"invalid_argument", std::string("walk: ") + b.name + " = " +
                                                     std::to_string(b.value) + ": expected |" +

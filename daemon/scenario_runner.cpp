@@ -67,6 +67,8 @@ std::string to_json(const ScenarioReport& r, bool with_timings) {
   j["qp_failures"] = r.qp_failures;
   j["estimator_failures"] = r.estimator_failures;
   j["path"] = r.path;
+  j["daemon_config"] = r.daemon_config;
+  j["bus_plan"] = r.bus_plan;
   nlohmann::ordered_json episodes = nlohmann::ordered_json::array();
   for (const DampingEpisode& e : r.damping_episodes) {
     episodes.push_back({{"state", e.state},
@@ -158,6 +160,8 @@ const char* fall_reason(const sim::GroundTruth& truth, const sim::Terrain& terra
 void ScenarioSession::finish(ScenarioReport& r) {
   (void)runtime_.service();
   r.path = "daemon";
+  r.daemon_config = runtime_.config().source.string();
+  r.bus_plan = runtime_.bus_plan().source;
   r.supervisor_state = to_string(runtime_.supervisor().state());
   r.supervisor_fault = fault_;
   r.supervisor_fault_time_s = fault_time_s_;
@@ -184,7 +188,14 @@ DaemonConfig ScenarioSession::make_config(const sim::Scenario& s, const Scenario
     }
     file = (s.source.parent_path() / "../comand/sim.yaml").lexically_normal();
   }
-  DaemonConfig c = load_daemon_config(file);
+  // A robot without a daemon configuration of its own: the defaults, and a bus plan generated
+  // from its robot description (docs/new-robot.md).
+  DaemonConfig c = o.daemon_config.empty() && !std::filesystem::exists(file)
+                       ? parse_daemon_config("robot: '" + std::filesystem::absolute(s.robot_yaml).string() +
+                                                 "'\nbackend: inproc_sim\nsimulation: {scenario: '" +
+                                                 std::filesystem::absolute(s.source).string() + "'}\n",
+                                             s.source.parent_path() / "(built-in daemon defaults)")
+                       : load_daemon_config(file);
   c.backend = Backend::kInprocSim;
   c.robot = s.robot_yaml;
   c.period_s = s.physics.control_period_s;

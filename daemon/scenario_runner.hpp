@@ -59,6 +59,8 @@ struct ScenarioReport {
   std::uint64_t qp_failures = 0;  // cycles whose controller update failed
   std::uint64_t estimator_failures = 0;
   std::string path = "daemon";          // always the daemon runtime (kept for report readers)
+  std::string daemon_config;            // the daemon configuration file, or "(built-in daemon defaults)"
+  std::string bus_plan;                 // the plan file, or "bus plan generated from <robot.yaml>"
   std::string supervisor_state;         // at the end
   std::string supervisor_fault;         // first fault cause, "" if none
   double supervisor_fault_time_s = -1.0;

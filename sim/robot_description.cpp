@@ -385,7 +385,7 @@ RobotDescription load_urdf_description(const std::filesystem::path& urdf_path, c
 
 namespace {
 
-const std::vector<std::string> kRobotYamlKeys = {"name", "urdf", "base_link", "imu", "legs", "upper_body", "feet",
+const std::vector<std::string> kRobotYamlKeys = {"name", "urdf", "base_link", "imu", "legs", "upper_body", "feet", "controller",
                                                  "sole", "nominal_posture", "meshes", "collision_boxes"};
 
 MeshOptions read_mesh_options(const YAML::Node& root, const std::filesystem::path& robot_yaml) {

@@ -1,6 +1,7 @@
 // coman-model: inspect a robot model and evaluate its dynamics from the command line.
 //
 //   coman-model info URDF [--robot robot.yaml] [--base-link LINK] [--json]
+//   coman-model check robot.yaml [--json]
 //   coman-model dynamics URDF [--robot robot.yaml] [--q ...] [--v ...] [--state state.json]
 //                             [--frames a,b|all] [--normalize]
 //
@@ -11,14 +12,18 @@
 #include "control/model.hpp"
 #include "control/robot_description.hpp"
 #include "daemon/tools/tool_cli.hpp"
+#include "sim/robot_description.hpp"
 
 #include <CLI/CLI.hpp>
 #include <nlohmann/json.hpp>
 
+#include <algorithm>
 #include <cmath>
+#include <filesystem>
 #include <cstdio>
 #include <fstream>
 #include <iostream>
+#include <numbers>
 #include <optional>
 #include <sstream>
 #include <stdexcept>
@@ -285,6 +290,121 @@ int run_dynamics(const std::string& urdf, const std::string& robot_yaml, const s
 
 }  // namespace
 
+
+// `check`: what is missing or suspicious in a robot before anyone runs it. Each finding is an
+// error (the robot cannot run as described) or a warning (it may run, but look at it).
+struct Finding {
+  std::string severity;  // "error" or "warning"
+  std::string what;      // "inertia", "limits", "feet", "imu", "model", "simulator", "controller"
+  std::string message;
+};
+
+int run_check(const std::string& robot_yaml, bool as_json) {
+  if (robot_yaml.empty()) throw InputError("check needs a robot.yaml");
+  std::vector<Finding> findings;
+  const auto add = [&](const char* severity, const char* what, const std::string& message) {
+    findings.push_back({severity, what, message});
+  };
+  // Loading errors (unknown names, bad chains, mimic/floating joints, invalid inertias) are fatal.
+  const Robot robot = comand::control::load_robot(robot_yaml);
+  const Model& m = robot.model;
+  const auto& d = robot.description;
+  const auto& idx = robot.indices;
+  for (const std::string& w : m.warnings()) add("warning", "inertia", w);
+  // The simulator's reading of the same files (meshes, collision shapes).
+  try {
+    const comand::sim::RobotDescription sd = comand::sim::load_robot_description(robot_yaml);
+    for (const std::string& w : sd.warnings)
+      if (std::find(m.warnings().begin(), m.warnings().end(), w) == m.warnings().end()) add("warning", "simulator", w);
+  } catch (const std::exception& e) {
+    add("error", "simulator", e.what());
+  }
+  // Joint limits.
+  for (int j = 0; j < m.num_joints(); ++j) {
+    const auto& info = m.joint(j);
+    if (!(info.effort_limit > 0.0))
+      add("error", "limits", "joint '" + info.name + "': no effort limit (<limit effort>): it is the torque limit of the QP, the simulator and the generated bus plan");
+    if (!(info.velocity_limit > 0.0)) add("warning", "limits", "joint '" + info.name + "': no velocity limit (<limit velocity>)");
+    if (info.type != comand::control::JointType::continuous && !(info.lower < info.upper))
+      add("error", "limits", "joint '" + info.name + "': lower limit " + std::to_string(info.lower) + " is not below upper " + std::to_string(info.upper));
+    const double q = idx.nominal_q(7 + j);
+    if (std::isfinite(info.lower) && std::isfinite(info.upper) && (q - info.lower < 0.05 || info.upper - q < 0.05))
+      add("warning", "limits", "joint '" + info.name + "': nominal posture " + std::to_string(q) + " rad is within 0.05 rad of a limit [" +
+                                   std::to_string(info.lower) + ", " + std::to_string(info.upper) + "]");
+  }
+  // Inertias: light movable bodies.
+  for (int b = 1; b < m.num_bodies(); ++b)
+    if (m.body_mass(b) < 0.01)
+      add("warning", "inertia", "body '" + m.body_link(b) + "' (joint '" + m.joint(b - 1).name + "') has " + std::to_string(m.body_mass(b)) +
+                                    " kg: very light bodies make the simulation stiff");
+  // Feet at the nominal posture: flat, level, apart; one leg able to carry the robot.
+  Data data(m);
+  Eigen::VectorXd q = idx.nominal_q;
+  if (comand::control::forward_kinematics(m, data, q) != DynamicsStatus::ok)
+    throw std::runtime_error("forward kinematics failed at the nominal posture");
+  const char* side[2] = {"left", "right"};
+  const double weight = m.total_mass() * m.gravity().norm();
+  for (std::size_t f = 0; f < 2; ++f) {
+    const auto& sole = data.frame_placement(idx.sole_frames[f]);
+    const double tilt = std::acos(std::clamp(sole.rotation(2, 2), -1.0, 1.0));
+    if (tilt > 0.01)
+      add("warning", "feet", std::string(side[f]) + " sole frame '" + d.feet[f].sole_frame + "' is tilted " + std::to_string(tilt * 180.0 / std::numbers::pi) +
+                                 " deg from level at the nominal posture (soles flat: hip + knee + ankle pitch = 0)");
+    if (sole.rotation(0, 0) < 0.9)
+      add("warning", "feet", std::string(side[f]) + " sole frame '" + d.feet[f].sole_frame + "': its x axis does not point forward (x forward, y left, z up)");
+    const auto& r = d.soles[f];
+    if (r.x_max_m - r.x_min_m < 0.05 || r.y_max_m - r.y_min_m < 0.03)
+      add("warning", "feet", std::string(side[f]) + " sole rectangle is only " + std::to_string(r.x_max_m - r.x_min_m) + " x " +
+                                 std::to_string(r.y_max_m - r.y_min_m) + " m");
+    // Torques to carry the whole weight on this sole (static, nominal posture).
+    comand::control::Matrix6X J(6, m.nv());
+    if (comand::control::frame_jacobian(m, data, idx.sole_frames[f], ReferenceFrame::local_world_aligned, J) != DynamicsStatus::ok)
+      throw std::runtime_error("frame Jacobian failed at the nominal posture");
+    comand::control::Vector6 wrench = comand::control::Vector6::Zero();
+    wrench(2) = weight;
+    const Eigen::VectorXd tau = J.transpose() * wrench;
+    for (int j : idx.leg_joints[f]) {
+      const auto& info = m.joint(j);
+      const double need = std::abs(tau(6 + j));
+      if (info.effort_limit > 0.0 && need > 0.8 * info.effort_limit)
+        add("warning", "limits", "joint '" + info.name + "': standing on the " + side[f] + " leg at the nominal posture needs " + std::to_string(need) +
+                                     " N m, " + std::to_string(100.0 * need / info.effort_limit) + " % of its effort limit " +
+                                     std::to_string(info.effort_limit) + " N m (walking needs more)");
+    }
+  }
+  const double dz = data.frame_placement(idx.sole_frames[0]).translation.z() - data.frame_placement(idx.sole_frames[1]).translation.z();
+  if (std::abs(dz) > 0.002)
+    add("warning", "feet", "the soles are " + std::to_string(std::abs(dz) * 1000.0) + " mm apart in height at the nominal posture");
+  const double dy = data.frame_placement(idx.sole_frames[0]).translation.y() - data.frame_placement(idx.sole_frames[1]).translation.y();
+  if (dy < 0.5 * ((d.soles[0].y_max_m - d.soles[0].y_min_m) + (d.soles[1].y_max_m - d.soles[1].y_min_m)))
+    add("error", "feet", "the left sole is not left of the right one by more than a sole width at the nominal posture (" + std::to_string(dy) + " m)");
+  // IMU.
+  const auto& imu = m.frame(idx.imu_frame);
+  if (imu.body != 0)
+    add("warning", "imu", "IMU frame '" + d.imu_frame + "' is on '" + m.body_link(imu.body) + "', behind joint '" + m.joint(imu.body - 1).name +
+                              "': the estimator places it through the measured joints (its acceleration relative to the base is neglected)");
+  if (!d.controller_params.empty() && !std::filesystem::exists(d.controller_params))
+    add("error", "controller", "controller parameter file '" + d.controller_params.string() + "' (robot.yaml 'controller') does not exist");
+
+  int errors = 0;
+  for (const Finding& f : findings) errors += f.severity == "error" ? 1 : 0;
+  if (as_json) {
+    json out;
+    out["robot"] = d.source.string();
+    out["errors"] = errors;
+    json list = json::array();
+    for (const Finding& f : findings) list.push_back({{"severity", f.severity}, {"what", f.what}, {"message", f.message}});
+    out["findings"] = list;
+    std::cout << out.dump(2) << "\n";
+  } else {
+    std::printf("robot %s: %s, %d joints, %.2f kg, base link %s, IMU on %s\n", d.source.string().c_str(), m.name().c_str(),
+                m.num_joints(), m.total_mass(), m.body_link(0).c_str(), m.body_link(imu.body).c_str());
+    for (const Finding& f : findings) std::printf("%s: %s: %s\n", f.severity.c_str(), f.what.c_str(), f.message.c_str());
+    std::printf("%d error(s), %zu warning(s)\n", errors, findings.size() - static_cast<std::size_t>(errors));
+  }
+  return errors > 0 ? comand::tools::kExitInput : 0;
+}
+
 int main(int argc, char** argv) {
   CLI::App app{"coman-model: inspect a robot model (URDF [+ robot.yaml]) and evaluate its rigid-body dynamics"};
   app.require_subcommand(1);
@@ -314,11 +434,16 @@ int main(int argc, char** argv) {
   dyn->add_option("--frames", frame_names, "frames to report (URDF link names, comma separated, or 'all')")->delimiter(',');
   dyn->add_flag("--normalize", normalize, "normalise a non-unit base quaternion instead of rejecting it");
 
-  app.footer("Exit codes: 0 ok, 1 bad input (model, robot.yaml, state or frame), 2 bad command line.");
+  CLI::App* chk = app.add_subcommand("check", "what is missing or suspicious in a robot (inertias, limits, feet, IMU) before running it");
+  chk->add_option("robot", robot_yaml, "robot.yaml")->required();
+  chk->add_flag("--json", as_json, "print JSON instead of text");
+
+  app.footer("Exit codes: 0 ok, 1 bad input (model, robot.yaml, state or frame; check: errors found), 2 bad command line.");
   comand::tools::init_app(app, "coman-model");
   if (const auto rc = comand::tools::parse(app, "coman-model", argc, argv)) return *rc;
   try {
     if (info->parsed()) return run_info(urdf, robot_yaml, base_link, as_json);
+    if (chk->parsed()) return run_check(robot_yaml, as_json);
     if (dyn->parsed()) return run_dynamics(urdf, robot_yaml, base_link, q_in, v_in, state_file, frame_names, normalize);
   } catch (const std::exception& e) {
     std::fprintf(stderr, "coman-model: %s\n", e.what());

@@ -202,6 +202,14 @@ int main(int argc, char** argv) {
   try {
     comand::sim::Scenario scenario = comand::sim::load_scenario(scenario_file);
     if (seed_given) scenario.seed = seed;
+    // No --params: the robot's own parameter file (robot.yaml `controller:`), if it names one.
+    if (params_file.empty()) {
+      const std::filesystem::path own = comand::control::load_robot_description(scenario.robot_yaml).controller_params;
+      if (!own.empty()) {
+        params_file = own.string();
+        std::cerr << "coman-scenario: controller parameters from " << params_file << " (robot.yaml 'controller')\n";
+      }
+    }
     if (!dump_dir.empty()) {
       comand::control::ControllerConfig config;
       if (!params_file.empty()) config = comand::control::load_controller_params(params_file, config);

@@ -10,10 +10,13 @@
 #include <nlohmann/json.hpp>
 
 #include <cstdio>
+#include <filesystem>
+#include <fstream>
 #include <random>
 #include <sstream>
 #include <string>
 #include <sys/wait.h>
+#include <unistd.h>
 
 namespace comand::control {
 namespace {
@@ -54,6 +57,38 @@ TEST_F(ComanModelCli, InfoReportsModel) {
   ASSERT_EQ(text.status, 0);
   EXPECT_NE(text.out.find("total mass"), std::string::npos);
   EXPECT_NE(text.out.find("CoM at the nominal posture"), std::string::npos);
+}
+
+// `coman-model check`: what is missing or suspicious, before running a robot.
+TEST_F(ComanModelCli, CheckListsFindingsAndFailsOnErrors) {
+  const std::filesystem::path strider = test::source_dir() / "tests/data/robots/strider/robot.yaml";
+  Result r = run("check " + strider.string() + " --json");
+  ASSERT_EQ(r.status, 0) << r.out;
+  nlohmann::json j = nlohmann::json::parse(r.out);
+  EXPECT_EQ(j["errors"], 0);
+  bool imu_noted = false;
+  for (const auto& f : j["findings"]) imu_noted = imu_noted || (f["what"] == "imu" && f["message"].get<std::string>().find("chest") != std::string::npos);
+  EXPECT_TRUE(imu_noted) << r.out;  // the IMU on the torso, behind a joint
+  // The same robot with the knee's effort limit removed and a right knee too weak to carry it.
+  const std::filesystem::path dir = std::filesystem::temp_directory_path() / ("comand_check_" + std::to_string(::getpid()));
+  std::filesystem::create_directories(dir);
+  std::ifstream in(strider.parent_path() / "strider.urdf");
+  std::string urdf{std::istreambuf_iterator<char>(in), std::istreambuf_iterator<char>()};
+  const auto knee = urdf.find("effort=\"110\"", urdf.find("name=\"l_knee\""));
+  ASSERT_NE(knee, std::string::npos);
+  urdf.replace(knee, 12, "effort=\"0\"");
+  const auto other_knee = urdf.find("effort=\"110\"", urdf.find("name=\"r_knee\""));
+  ASSERT_NE(other_knee, std::string::npos);
+  urdf.replace(other_knee, 12, "effort=\"20\"");
+  std::ofstream(dir / "strider.urdf") << urdf;
+  std::ifstream yin(strider);
+  std::string yaml{std::istreambuf_iterator<char>(yin), std::istreambuf_iterator<char>()};
+  std::ofstream(dir / "robot.yaml") << yaml;
+  r = run("check " + (dir / "robot.yaml").string());
+  EXPECT_EQ(r.status, 1) << r.out;
+  EXPECT_NE(r.out.find("error: limits: joint 'l_knee': no effort limit"), std::string::npos) << r.out;
+  EXPECT_NE(r.out.find("joint 'r_knee': standing on the right leg"), std::string::npos) << r.out;
+  std::filesystem::remove_all(dir);
 }
 
 TEST_F(ComanModelCli, DynamicsEqualsLibrary) {

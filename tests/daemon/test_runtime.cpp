@@ -80,6 +80,16 @@ TEST(Runtime, WalkRequestsAreValidated) {
   r = rt.request_walk({0.0, std::nan(""), 0.0});
   ASSERT_TRUE(r);
   EXPECT_EQ(r->code, "invalid_argument");
+  // The limits are controller parameters (walk.max_*): lowered, a command within the default
+  // 0.6 m/s is refused, naming the new limit.
+  ASSERT_FALSE(rt.set_params({{"walk.max_vx_m_s", 0.15}, {"walk.max_wz_rad_s", 0.2}}));
+  r = rt.request_walk({0.2, 0.0, 0.0});
+  ASSERT_TRUE(r);
+  EXPECT_EQ(r->code, "invalid_argument");
+  EXPECT_NE(r->message.find("0.15"), std::string::npos) << r->message;
+  r = rt.request_walk({0.1, 0.0, 0.3});
+  ASSERT_TRUE(r);
+  EXPECT_NE(r->message.find("wz"), std::string::npos) << r->message;
   r = rt.request_reset();
   EXPECT_FALSE(r);
   run_until(rt, [&] { return rt.supervisor().state() == S::kStanding; }, 3000);

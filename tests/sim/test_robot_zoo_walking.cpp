@@ -2,7 +2,8 @@
 // daemon path: `coman-scenario` (daemon runtime, emulated CiA 402 drives on in-process CAN,
 // supervisor, controller) with the built-in controller defaults and each robot's own daemon
 // configuration and bus plan. A walk must not fall, keep the supervisor in standing/walking and
-// reach the command within 10 % (mean over the second half, heading frame).
+// reach the command within 10 % (mean over the second half, heading frame). coman_big runs
+// without a daemon configuration or bus plan of its own (generated from its robot description).
 
 #include <gtest/gtest.h>
 #include <unistd.h>
@@ -60,6 +61,34 @@ TEST(RobotZooWalking, ComanZooFromAPublishedStyleUrdfWalks0p3For30s) {
 TEST(RobotZooWalking, PublishedComanUrdfUneditedWalks0p3For30s) {
   // tests/data/reference/coman/coman.urdf as published (29 joints, meshes absent, 3 N m s/rad damping).
   expect_walked(run("coman_published/scenarios/walk_0p3_30s.yaml"), 0.3);
+}
+
+// COMAN scaled to 1.6 m / 90 kg with yaw-roll-pitch hips, with no daemon configuration and no
+// bus plan of its own: the daemon defaults and a bus plan generated from its robot description
+// (torque limits from the URDF, up to 261 N m), controller defaults derived from the robot.
+void expect_generated_setup(const nlohmann::json& j) {
+  ASSERT_TRUE(j.is_object());
+  EXPECT_NE(j["bus_plan"].get<std::string>().find("bus plan generated from"), std::string::npos) << j.dump();
+  EXPECT_NE(j["daemon_config"].get<std::string>().find("built-in daemon defaults"), std::string::npos) << j.dump();
+}
+
+TEST(RobotZooWalking, ScaledComanWithYawRollPitchHipsWalks0p3For60s) {
+  const nlohmann::json j = run("coman_big/scenarios/walk_0p3_60s.yaml");
+  expect_generated_setup(j);
+  expect_walked(j, 0.3);
+}
+
+TEST(RobotZooWalking, ScaledComanTurnsAt0p3RadPerSecond) {
+  const nlohmann::json j = run("coman_big/scenarios/turn_0p3_20s.yaml");
+  expect_generated_setup(j);
+  ASSERT_TRUE(j.is_object());
+  EXPECT_FALSE(j["fell"].get<bool>()) << j.dump();
+  EXPECT_FALSE(j["supervisor"]["left_standing_walking"].get<bool>()) << j.dump();
+  EXPECT_EQ(j["qp_failures"].get<int>(), 0) << j.dump();
+  const double wz = j["mean_velocity"]["yaw"].get<double>();
+  std::cout << j["scenario"] << ": mean yaw rate " << wz << " rad/s (command 0.3), vx " << j["mean_velocity"]["x"] << "\n";
+  EXPECT_NEAR(wz, 0.3, 0.03) << j.dump();
+  EXPECT_NEAR(j["mean_velocity"]["x"].get<double>(), 0.15, 0.015) << j.dump();
 }
 
 }  // namespace
