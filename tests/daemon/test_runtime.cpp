@@ -3,10 +3,12 @@
 // node), QP failures, deadline misses, estop and re-arm, gains at run time, zero allocations per
 // RT cycle, determinism, configuration errors.
 #include <gtest/gtest.h>
+#include <unistd.h>
 
 #include <cmath>
 #include <filesystem>
 #include <fstream>
+#include <string>
 
 #include "control/params.hpp"
 #include "daemon/runtime.hpp"
@@ -96,6 +98,35 @@ TEST(Runtime, WalkRequestsAreValidated) {
   r = rt.request_reset();
   ASSERT_TRUE(r);
   EXPECT_EQ(r->code, "wrong_state");
+}
+
+// robot.yaml `controller:` names the robot's own parameter file: the daemon starts with it when
+// its configuration gives no controller_params (which would take precedence).
+TEST(Runtime, RobotYamlControllerKeyNamesTheRobotsParameterFile) {
+  const fs::path dir = fs::temp_directory_path() / ("comand_robot_params_" + std::to_string(::getpid()));
+  fs::create_directories(dir);
+  std::ifstream in(comand::test::source_dir() / "config/robots/coman/robot.yaml");
+  std::string yaml{std::istreambuf_iterator<char>(in), std::istreambuf_iterator<char>()};
+  const auto urdf = yaml.find("urdf: coman.urdf");
+  ASSERT_NE(urdf, std::string::npos);
+  yaml.replace(urdf, 16, "urdf: " + (comand::test::source_dir() / "config/robots/coman/coman.urdf").string() +
+                             "\ncontroller: own_gains.yaml");
+  std::ofstream(dir / "robot.yaml") << yaml;
+  std::ofstream(dir / "own_gains.yaml") << "walk: {max_vx_m_s: 0.25}\nwbc.w_sigma: 1234\n";
+  DaemonConfig c = sim_config();
+  c.robot = dir / "robot.yaml";
+  c.controller_params.clear();
+  {
+    Runtime rt(c, lockstep());
+    EXPECT_DOUBLE_EQ(rt.params().walk.max_vx_m_s, 0.25);
+    EXPECT_DOUBLE_EQ(rt.params().wbc.w_sigma, 1234.0);
+  }
+  c.controller_params = comand::test::source_dir() / "config/controller/coman.yaml";
+  {
+    Runtime rt(c, lockstep());
+    EXPECT_DOUBLE_EQ(rt.params().walk.max_vx_m_s, control::ControllerConfig{}.walk.max_vx_m_s);
+  }
+  fs::remove_all(dir);
 }
 
 // A fault appears on the bus in cycle k: the same cycle already commands damping torques.
