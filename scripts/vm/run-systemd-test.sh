@@ -5,6 +5,7 @@
 # guest-test.sh inside, and asserts on their results, which leave the VM on its second serial port.
 #
 #   run-systemd-test.sh --build BUILD_DIR [--work DIR] [--install cmake|deb:FILE] [--timeout S] [--smp N]
+#                       [--clock icount|host]
 #
 # The base root file system is built once per build tree by scripts/vm/build-image.sh (mmdebstrap
 # from the host's Debian mirror) and cached in BUILD_DIR/vm-systemd/base.tar; each run unpacks it,
@@ -12,6 +13,15 @@
 # the .deb), configures it as docs/robot-pc.md tells an integrator, packs it into an ext4 disk and
 # boots the host's Debian kernel on it with a busybox initramfs that loads virtio/ext4 and hands
 # over to /lib/systemd/systemd.
+#
+# --clock icount (default): the guest's clocks count executed instructions (qemu -icount shift=0,
+# sleep=off: 1 ns of guest time per emulated instruction; an idle guest jumps to its next timer),
+# so what the guest sees does not depend on how loaded the host is: a host that gives the VM less
+# CPU makes the run take longer in wall time, never makes comand or coman-sim miss a deadline the
+# guest would have met. Single-threaded TCG (icount excludes multi-threaded TCG), so one host core.
+# --clock host: the guest's clocks follow the host's (multi-threaded TCG, or KVM where /dev/kvm is
+# usable): faster on an idle host, but under TCG on a loaded one the emulated pair misses its CAN
+# deadlines (measured: 7-12 cycles/s, nodes lost, the robot fell; docs/robot-pc.md "Measured").
 #
 # Exit status: 0 every check passed, 1 a check failed or the VM misbehaved, 77 skipped (qemu, the
 # kernel, mmdebstrap or the network to the Debian mirror missing; the reason is printed).
@@ -23,7 +33,8 @@ build=""
 work=""
 install_mode=cmake
 timeout_s=1200
-smp=2
+smp=""
+clock=icount
 while (($#)); do
   case "$1" in
     --build) build=$(cd "$2" && pwd); shift 2 ;;
@@ -31,10 +42,12 @@ while (($#)); do
     --install) install_mode=$2; shift 2 ;;
     --timeout) timeout_s=$2; shift 2 ;;
     --smp) smp=$2; shift 2 ;;
-    *) echo "usage: $0 --build BUILD_DIR [--work DIR] [--install cmake|deb:FILE] [--timeout S] [--smp N]" >&2; exit 2 ;;
+    --clock) clock=$2; shift 2 ;;
+    *) echo "usage: $0 --build BUILD_DIR [--work DIR] [--install cmake|deb:FILE] [--timeout S] [--smp N] [--clock icount|host]" >&2; exit 2 ;;
   esac
 done
 [[ -n $build ]] || { echo "$0: --build BUILD_DIR is required" >&2; exit 2; }
+[[ $clock == icount || $clock == host ]] || { echo "$0: --clock: expected icount or host, got '$clock'" >&2; exit 2; }
 [[ -n $work ]] || work=$build/vm-systemd
 skip() { echo "SKIP: $*"; exit 77; }
 fail() { echo "FAIL: $*" >&2; exit 1; }
@@ -231,13 +244,25 @@ echo "run-systemd-test.sh: image $(du -sh --apparent-size "$disk" | cut -f1) (us
 console=$work/console.log
 results=$work/results.log
 rm -f "$console" "$results"
-accel=tcg
-[[ -w /dev/kvm ]] && accel=kvm:tcg
+# The guest's clock (see --clock above). With a usable /dev/kvm the guest runs at the host's
+# speed and keeps the host's clock either way. icount: one vCPU by default (single-threaded TCG
+# runs every vCPU on one host thread in turn anyway); host: two, multi-threaded TCG.
+if [[ -w /dev/kvm ]]; then
+  accel_opts=(-accel kvm)
+  smp=${smp:-2}
+elif [[ $clock == icount ]]; then
+  accel_opts=(-accel tcg -icount shift=0,sleep=off)
+  smp=${smp:-1}
+else
+  accel_opts=(-accel tcg,thread=multi)
+  smp=${smp:-2}
+fi
+echo "run-systemd-test.sh: qemu ${accel_opts[*]} -smp $smp"
 # systemd.default_device_timeout_sec: coman-sim.service waits for the five vcan devices, which
 # networkd creates; on a loaded host the emulated boot took ~85 s to get there, close to the
 # default 90 s after which the unit would fail its Requires= (TCG VM only, not a shipped setting).
 set +e
-timeout "$timeout_s" "$qemu" -machine q35,accel=$accel -cpu max -smp "$smp" -m 1536 -display none -no-reboot \
+timeout "$timeout_s" "$qemu" -machine q35 "${accel_opts[@]}" -cpu max -smp "$smp" -m 1536 -display none -no-reboot \
   -monitor none -nic none \
   -serial "file:$console" -serial "file:$results" \
   -drive "file=$disk,if=virtio,format=raw,cache=unsafe" \
