@@ -26,18 +26,17 @@ endif()
 # networkd, coman-sim.service and comand.service come up on their own; tests/daemon/systemd_vm/
 # guest-test.sh checks them as an engineer would (comanctl as a comand-group user and an outsider,
 # walk, gains, reload, systemctl stop while walking, the watchdog after SIGSTOP). Skips (77) only
-# where qemu, the kernel, mmdebstrap or the Debian mirror cannot be had.
-# NOT YET PASSING end to end here (docs/robot-pc.md "Measured", issue 20): every systemd check
-# passed (watchdog restart included, since the HAL resets the drives' latched faults at boot), but
-# under TCG on this loaded 2-core host the emulated pair ran at 7-12 cycles/s, nodes were lost and
-# the robot damped during the walk; a run takes 25-30 min here and the base image 246 s on a fresh
-# machine, beyond the suite's budget. So it is registered only with -DCOMAND_SYSTEMD_VM_TEST=ON.
-option(COMAND_SYSTEMD_VM_TEST "register the systemd robot-PC VM test (issue 20, slow)" OFF)
+# where qemu, the kernel, busybox-static, mmdebstrap or the Debian mirror cannot be had, or when
+# not run as root. The guest's clock counts emulated instructions (qemu -icount, see the script), so
+# a loaded host slows the run down but cannot make the emulated robot miss its deadlines: it needs
+# one host core and may run beside other tests (no RUN_SERIAL). Wall time: docs/robot-pc.md
+# "Measured". -DCOMAND_SYSTEMD_VM_TEST=OFF leaves it out.
+option(COMAND_SYSTEMD_VM_TEST "register the systemd robot-PC VM test (issue 20; ctest -L systemd)" ON)
 if(COMAND_SYSTEMD_VM_TEST AND TARGET comand AND TARGET coman-sim AND TARGET comanctl)
   add_test(NAME daemon_systemd_robot_pc_vm
-           COMMAND ${PROJECT_SOURCE_DIR}/scripts/vm/run-systemd-test.sh --build ${CMAKE_BINARY_DIR} --timeout 1400)
+           COMMAND ${PROJECT_SOURCE_DIR}/scripts/vm/run-systemd-test.sh --build ${CMAKE_BINARY_DIR} --timeout 3000)
   set_tests_properties(daemon_systemd_robot_pc_vm PROPERTIES LABELS "daemon;vm;systemd" SKIP_RETURN_CODE 77
-                       TIMEOUT 1500 RUN_SERIAL TRUE)
+                       TIMEOUT 3100)
 endif()
 
 # libFuzzer smoke runs (clang + ASan/UBSan; a fixed seed and run count, not a time limit) of what

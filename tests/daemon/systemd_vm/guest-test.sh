@@ -247,11 +247,16 @@ controlled() {
 check systemctl_stop_walking "from $was: rc $rc_sysstop, Result $result, exit $code; $shutdown_log" controlled
 
 # --- systemctl start after the stop: the drives the stop disabled are booted again -------------
+# NRestarts counts the automatic restarts since the last manual start, so systemd resets it to 0
+# on `systemctl start` (seen: 1 -> 0); that the start needed no automatic restart is: NRestarts 0
+# and no new "Scheduled restart job" line in the journal.
+sched0=$(journalctl -b -u comand -o cat | grep -c 'Scheduled restart job')
 systemctl start comand
 rc_start=$?
 until_true 300 cycles_at_least 200
-check start_after_stop "start rc $rc_start, $(prop comand ActiveState), NRestarts $restarts2 -> $(prop comand NRestarts), state $(state)" \
-  test "$rc_start" -eq 0 -a "$(prop comand ActiveState)" = active -a "$(prop comand NRestarts)" = "$restarts2" -a "$(state)" = ready
+sched1=$(journalctl -b -u comand -o cat | grep -c 'Scheduled restart job')
+check start_after_stop "start rc $rc_start, $(prop comand ActiveState), NRestarts $restarts2 before the stop, $(prop comand NRestarts) after the start, scheduled restarts $sched0 -> $sched1, state $(state)" \
+  test "$rc_start" -eq 0 -a "$(prop comand ActiveState)" = active -a "$(prop comand NRestarts)" = 0 -a "$sched1" = "$sched0" -a "$(state)" = ready
 
 say "---- comand exits and restarts (systemd)"
 journalctl -b --no-pager -o short-monotonic -u comand | grep -E 'systemd\[1\]|boot failed|critical' | tail -n 40 >"$OUT"
