@@ -29,9 +29,12 @@ endif()
 # where qemu, the kernel, busybox-static, mmdebstrap or the Debian mirror cannot be had, or when
 # not run as root. The guest's clock counts emulated instructions (qemu -icount, see the script), so
 # a loaded host slows the run down but cannot make the emulated robot miss its deadlines: it needs
-# one host core and may run beside other tests (no RUN_SERIAL). Wall time: docs/robot-pc.md
-# "Measured". -DCOMAND_SYSTEMD_VM_TEST=OFF leaves it out.
-option(COMAND_SYSTEMD_VM_TEST "register the systemd robot-PC VM test (issue 20; ctest -L systemd)" ON)
+# one host core and may run beside other tests (no RUN_SERIAL). At host load 10-13 every daemon and
+# unit check passed (docs/robot-pc.md "Measured").
+# Opt-in (-DCOMAND_SYSTEMD_VM_TEST=ON): on a fresh CI machine it costs ~11 min of one core (base
+# image 246 s, staging 19 s, the VM ~400 s of CPU), which does not fit the suite's 30 min budget
+# next to the ~25 min it already takes (docs/robot-pc.md "Status and budget").
+option(COMAND_SYSTEMD_VM_TEST "register the systemd robot-PC VM test (issue 20; ctest -L systemd; ~11 min of one core)" OFF)
 if(COMAND_SYSTEMD_VM_TEST AND TARGET comand AND TARGET coman-sim AND TARGET comanctl)
   add_test(NAME daemon_systemd_robot_pc_vm
            COMMAND ${PROJECT_SOURCE_DIR}/scripts/vm/run-systemd-test.sh --build ${CMAKE_BINARY_DIR} --timeout 3000)
