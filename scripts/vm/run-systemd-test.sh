@@ -147,7 +147,10 @@ configure_image() {
   # ran comand at ~10 cycles/s with stalls of several seconds; the upper-body drives (an RPDO every
   # 4th cycle) timed out at 2 s and drive heartbeats were missed for over 10 s. The RPDO deadline
   # stays well below the watchdog's 20 s, so that the drives fault on their own while a stalled
-  # daemon waits to be killed (drives_safe_while_down).
+  # daemon waits to be killed (drives_safe_while_down). These values date from --clock host; with
+  # the instruction-counting clock the guest no longer stalls for the host's load, but its CPU
+  # still runs the pair at ~460 cycles per guest second (every cycle overruns), so the relaxed
+  # supervisor rules stay, and the CAN deadlines were kept as they were measured to pass.
   local plan=$s$etc/bus_plan.yaml
   sed -e 's/^heartbeat_producer_ms: .*/heartbeat_producer_ms: 500/' \
       -e 's/^heartbeat_timeout_ms: .*/heartbeat_timeout_ms: 30000/' \
