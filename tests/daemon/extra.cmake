@@ -29,8 +29,9 @@ endif()
 # where qemu, the kernel, busybox-static, mmdebstrap or the Debian mirror cannot be had, or when
 # not run as root. The guest's clock counts emulated instructions (qemu -icount, see the script), so
 # a loaded host slows the run down but cannot make the emulated robot miss its deadlines: it needs
-# one host core and may run beside other tests (no RUN_SERIAL). At host load 10-13 every daemon and
-# unit check passed (docs/robot-pc.md "Measured").
+# one host core and may run beside other tests (no RUN_SERIAL). At host load 10-15 each check passed
+# in at least one run, but no run passed all: after the watchdog restart nothing holds the simulated
+# robot until `comanctl reset`, and it fell once (docs/robot-pc.md "Measured", run 8).
 # Opt-in (-DCOMAND_SYSTEMD_VM_TEST=ON): on a fresh CI machine it costs ~11 min of one core (base
 # image 246 s, staging 19 s, the VM ~400 s of CPU), which does not fit the suite's 30 min budget
 # next to the ~25 min it already takes (docs/robot-pc.md "Status and budget").
