@@ -491,7 +491,11 @@ TelemetryWriter::TelemetryWriter(TelemetryOptions options) : options_(std::move(
     throw std::runtime_error("telemetry directory '" + dir +
                              "' is not writable: " + std::strerror(errno));
   }
-  ring_ = std::make_unique<Ring>();
+  if (options_.inline_writes) {
+    inline_entry_ = std::make_unique<Entry>();
+  } else {
+    ring_ = std::make_unique<Ring>();
+  }
   sink_ = std::make_unique<Sink>(options_, *this);
 }
 
@@ -517,6 +521,7 @@ bool TelemetryWriter::publish(const TelemetryRecord& record) noexcept {
     decimated_.fetch_add(1, std::memory_order_relaxed);
     return true;
   }
+  if (options_.inline_writes) return write_inline(record);
   const std::uint64_t dropped = dropped_.load(std::memory_order_relaxed);
   const bool pushed = ring_->try_push_with([&](Entry& slot) {
     slot.record = record;
@@ -526,16 +531,37 @@ bool TelemetryWriter::publish(const TelemetryRecord& record) noexcept {
   return pushed;
 }
 
+bool TelemetryWriter::write_inline(const TelemetryRecord& record) noexcept {
+  if (!started_ || stopped_) {
+    dropped_.fetch_add(1, std::memory_order_relaxed);
+    return false;
+  }
+  const std::uint64_t before = written_.load(std::memory_order_relaxed);
+  try {
+    inline_entry_->record = record;
+    inline_entry_->dropped_before = dropped_.load(std::memory_order_relaxed);
+    sink_->write(*inline_entry_);
+  } catch (const std::exception&) {
+    write_errors_.fetch_add(1, std::memory_order_relaxed);
+  }
+  return written_.load(std::memory_order_relaxed) != before;
+}
+
 void TelemetryWriter::start() {
   if (started_) throw std::logic_error("TelemetryWriter::start() called twice");
   started_ = true;
   sink_->open_initial();
+  if (options_.inline_writes) return;
   thread_ = std::thread([this] { run(); });
 }
 
 void TelemetryWriter::stop() {
   if (!started_ || stopped_) return;
   stopped_ = true;
+  if (options_.inline_writes) {
+    sink_->close();
+    return;
+  }
   stop_requested_.store(true, std::memory_order_release);
   if (thread_.joinable()) thread_.join();
 }

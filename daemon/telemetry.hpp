@@ -94,6 +94,10 @@ struct TelemetryOptions {
   // Written into every file's sidecar <file>.meta.json (with the wall-clock start of the run and
   // the units and enum legends of the columns). Empty: one is made at construction.
   std::string run_id;
+  // false (the daemon): a writer thread drains the ring. true (lockstep tools such as
+  // coman-scenario --log, which run faster than real time and must not drop records): no thread,
+  // publish() formats and writes the record on the calling thread — then not real-time safe.
+  bool inline_writes = false;
 };
 
 struct TelemetryStats {
@@ -130,11 +134,13 @@ class TelemetryWriter {
 
   // RT side, one producer thread only: copies the record into the ring. Lock-free, no allocation,
   // never blocks. False when the record was dropped (ring full, counted). A record skipped by
-  // decimation returns true.
+  // decimation returns true. With inline_writes: writes the row at once (after start(), before
+  // stop(); not real-time safe); false when it was not written (not started, or a write error).
   bool publish(const TelemetryRecord& record) noexcept;
 
-  // Starts the writer thread: an existing non-empty <basename>.csv from an earlier run is rotated
-  // away first, so a restart keeps the previous log. Throws std::logic_error when called twice.
+  // Starts the writer thread (inline_writes: only opens the file): an existing non-empty
+  // <basename>.csv from an earlier run is rotated away first, so a restart keeps the previous log.
+  // Throws std::logic_error when called twice.
   void start();
   // Writes what is still queued, flushes, closes the file and joins. Idempotent.
   void stop();
@@ -153,9 +159,11 @@ class TelemetryWriter {
   class Sink;
 
   void run();
+  bool write_inline(const TelemetryRecord& record) noexcept;
 
   TelemetryOptions options_;
-  std::unique_ptr<Ring> ring_;  // ~2 MB, allocated once in the constructor
+  std::unique_ptr<Ring> ring_;  // ~2 MB, allocated once in the constructor (not with inline_writes)
+  std::unique_ptr<Entry> inline_entry_;  // inline_writes: the row being written
   std::unique_ptr<Sink> sink_;
   std::thread thread_;
   std::atomic<bool> stop_requested_{false};

@@ -1,6 +1,9 @@
-// coman-scenario SCENARIO.yaml [--seed N] [--report FILE] [--log FILE]: runs a scenario
+// coman-scenario SCENARIO.yaml [--seed N] [--report FILE] [--log FILE.csv]: runs a scenario
 // headless, as fast as the machine allows, through the daemon runtime (emulated drives on
 // in-process CAN, RobotHardware, supervisor, controller) and prints (or writes) the JSON report.
+// --log writes the daemon's telemetry log (TelemetryWriter, docs/telemetry.md: CSV + sidecar)
+// of every cycle of the scenario, so coman-view and coman-plot open it; --trace writes the
+// scenario runner's own diagnostic CSV (docs/scenarios.md).
 // With --dump-qp DIR it also writes the whole-body QP of every --dump-every-th cycle as
 // DIR/wbc_<cycle>.qps (the QPS format that coman-qp reads), then prints a summary JSON instead of
 // the report. Both go through the daemon runtime.
@@ -20,6 +23,7 @@
 #include <fstream>
 #include <iomanip>
 #include <iostream>
+#include <limits>
 #include <memory>
 #include <string>
 #include <thread>
@@ -33,6 +37,7 @@
 #include "daemon/control_handler.hpp"
 #include "daemon/control_protocol.hpp"
 #include "daemon/scenario_runner.hpp"
+#include "daemon/telemetry.hpp"
 #include "daemon/tools/tool_cli.hpp"
 #include "daemon/web/viewer_server.hpp"
 
@@ -71,6 +76,44 @@ struct ScenarioView {
     if (pace > 0.0) {
       std::this_thread::sleep_until(wall0 + std::chrono::duration_cast<std::chrono::steady_clock::duration>(
                                                 std::chrono::duration<double>(t / pace)));
+    }
+  }
+};
+
+// --log: the runtime's telemetry record of every scenario step through the daemon's own writer
+// (inline: lockstep runs faster than real time and must not drop records). Created at the first
+// step, when the runtime (joint names, run id) exists.
+struct ScenarioLog {
+  std::filesystem::path file;  // <dir>/<basename>.csv
+  int decimation = 1;
+  std::unique_ptr<comand::daemon::TelemetryWriter> writer;
+
+  void on_step(comand::daemon::ScenarioSession& session) {
+    comand::daemon::Runtime& rt = session.runtime();
+    if (!writer) {
+      comand::daemon::TelemetryOptions o;
+      o.directory = file.parent_path().empty() ? std::filesystem::path(".") : file.parent_path();
+      o.basename = file.stem().string();
+      o.max_file_bytes = std::numeric_limits<std::size_t>::max();  // one file, never rotated
+      o.max_files = 1;                                              // an earlier file is replaced
+      o.decimation = decimation;
+      o.run_id = rt.run_id();
+      o.inline_writes = true;
+      const comand::control::Model& m = rt.robot().model;
+      for (int j = 0; j < m.num_joints(); ++j) o.joint_names.push_back(m.joint(j).name);
+      writer = std::make_unique<comand::daemon::TelemetryWriter>(o);
+      writer->start();
+    }
+    (void)writer->publish(rt.live_record());
+  }
+  // Closes the file; throws when rows were lost.
+  void finish() {
+    if (!writer) return;
+    writer->stop();
+    const comand::daemon::TelemetryStats st = writer->stats();
+    if (st.write_errors > 0 || st.dropped > 0) {
+      throw std::runtime_error("cannot write log file '" + file.string() + "': " +
+                               std::to_string(st.write_errors) + " write errors");
     }
   }
 };
@@ -134,7 +177,21 @@ int main(int argc, char** argv) {
       "--seed", [&](std::uint64_t s) { seed = s, seed_given = true; },
       "override the scenario's seed");
   app.add_option("--report", report_file, "write the JSON report to this file (default: stdout)");
-  app.add_option("--log", log_file, "write a per-cycle CSV log to this file");
+  ScenarioLog scenario_log;
+  std::string trace_file;
+  app.add_option("--log", log_file,
+                 "write the telemetry log (docs/telemetry.md: CSV + LOG.meta.json sidecar, as comand "
+                 "writes; coman-view and coman-plot read it) to this .csv file")
+      ->check([](const std::string& f) {
+        return std::filesystem::path(f).extension() == ".csv" && std::filesystem::path(f).stem() != ""
+                   ? std::string()
+                   : "the log file name must end in .csv (its sidecar is NAME.meta.json)";
+      });
+  app.add_option("--log-decimation", scenario_log.decimation, "with --log: write every N-th cycle")
+      ->check(CLI::Range(1, 1000000));
+  app.add_option("--trace", trace_file,
+                 "write the scenario runner's diagnostic per-cycle CSV (ground truth, contact "
+                 "estimator; docs/scenarios.md) to this file");
   app.add_flag("--no-timings", no_timings, "omit wall-clock fields (for comparing runs)");
   bool direct = false;
   app.add_flag("--direct", direct, "removed: every run goes through the daemon runtime");
@@ -172,6 +229,9 @@ int main(int argc, char** argv) {
     return comand::tools::usage_error("coman-scenario", "--view-port and --view-hold need --view");
   }
   if (view && !dump_dir.empty()) return comand::tools::usage_error("coman-scenario", "--view and --dump-qp exclude each other");
+  if (!dump_dir.empty() && (!log_file.empty() || !trace_file.empty())) {
+    return comand::tools::usage_error("coman-scenario", "--log and --trace do not apply to --dump-qp");
+  }
   if (direct) {
     return comand::tools::usage_error(
         "coman-scenario", "--direct was removed: every scenario runs through the daemon runtime "
@@ -181,10 +241,17 @@ int main(int argc, char** argv) {
   spdlog::set_level(spdlog::level::from_str(log_level));
   run_options.daemon_config = daemon_config;
   viewer.serve = view;
-  if (view || viewer.pace > 0.0) {
-    run_options.on_step = [&viewer](comand::daemon::ScenarioSession& session, double t) { viewer.on_step(session, t); };
+  scenario_log.file = log_file;
+  const bool paced_or_viewed = view || viewer.pace > 0.0;
+  if (paced_or_viewed || !log_file.empty()) {
+    run_options.on_step = [&viewer, &scenario_log, paced_or_viewed](comand::daemon::ScenarioSession& session,
+                                                                    double t) {
+      if (!scenario_log.file.empty()) scenario_log.on_step(session);
+      if (paced_or_viewed) viewer.on_step(session, t);
+    };
     // The server reads the session's runtime: it stops before run_scenario() destroys it.
-    run_options.on_finish = [&viewer, view_hold](comand::daemon::ScenarioSession&) {
+    run_options.on_finish = [&viewer, &scenario_log, view_hold](comand::daemon::ScenarioSession&) {
+      scenario_log.finish();
       if (!viewer.server) return;
       if (view_hold) {
         struct sigaction sa {};
@@ -209,10 +276,10 @@ int main(int argc, char** argv) {
       return dump_qps(scenario, config, dump_dir, dump_every, dump_first, dump_max);
     }
     std::FILE* log = nullptr;
-    if (!log_file.empty()) {
-      log = std::fopen(log_file.c_str(), "w");
+    if (!trace_file.empty()) {
+      log = std::fopen(trace_file.c_str(), "w");
       if (log == nullptr)
-        throw std::runtime_error("cannot open log file '" + log_file + "' for writing");
+        throw std::runtime_error("cannot open trace file '" + trace_file + "' for writing");
     }
     comand::control::ControllerConfig config;
     if (!params_file.empty()) config = comand::control::load_controller_params(params_file, config);

@@ -562,6 +562,54 @@ TEST(Telemetry, DecimationWritesEveryNthRecord) {
   for (std::size_t i = 0; i < 10; ++i) EXPECT_EQ(csv.at(i, "cycle"), std::to_string(3 * i));
 }
 
+// Lockstep tools (coman-scenario --log) write on the calling thread: nothing is dropped however
+// fast records come (more than the ring holds, without a reader), and the rows are those the
+// writer thread makes of the same records.
+TEST(Telemetry, InlineWritesKeepEveryRecordInTheThreadedFormat) {
+  TempDir dir;
+  const std::size_t n = kTelemetryRingCapacity + 1000;
+  std::vector<TelemetryRecord> records;
+  std::mt19937 rng(8);
+  for (std::size_t i = 0; i < n; ++i) records.push_back(random_record(i, rng, 3));
+  TelemetryOptions threaded = options_in(dir, {"a", "b", "c"});
+  threaded.basename = "threaded";
+  TelemetryOptions inlined = threaded;
+  inlined.basename = "inline";
+  inlined.inline_writes = true;
+  TelemetryWriter inline_writer(inlined);
+  EXPECT_FALSE(inline_writer.publish(records[0])) << "a row before start() is not written";
+  EXPECT_EQ(inline_writer.stats().dropped, 1U);
+  inline_writer.start();
+  for (const TelemetryRecord& r : records) ASSERT_TRUE(inline_writer.publish(r));
+  EXPECT_EQ(inline_writer.stats().written, n) << "written at publish(), before stop()";
+  inline_writer.stop();
+  EXPECT_FALSE(inline_writer.publish(records[0])) << "a row after stop() is not written";
+  TelemetryWriter thread_writer(threaded);
+  thread_writer.start();
+  for (const TelemetryRecord& r : records) {
+    while (!thread_writer.publish(r)) std::this_thread::sleep_for(std::chrono::milliseconds(1));
+  }
+  thread_writer.stop();
+  const TelemetryStats s = inline_writer.stats();
+  EXPECT_EQ(s.written, n);
+  EXPECT_EQ(s.write_errors, 0U);
+  // The threaded writer saw drops while its ring was full (the `dropped` column); compare the
+  // rows without that column.
+  const Csv a = read_csv(s.current_file);
+  const Csv b = read_csv(thread_writer.stats().current_file);
+  ASSERT_EQ(a.header, b.header);
+  ASSERT_EQ(a.rows.size(), b.rows.size());
+  const std::size_t dropped_col = a.index.at("dropped");
+  for (std::size_t i = 0; i < n; ++i) {
+    std::vector<std::string> ra = a.rows[i], rb = b.rows[i];
+    EXPECT_EQ(ra[dropped_col], "0");
+    ra.erase(ra.begin() + static_cast<std::ptrdiff_t>(dropped_col));
+    rb.erase(rb.begin() + static_cast<std::ptrdiff_t>(dropped_col));
+    ASSERT_EQ(ra, rb) << "row " << i;
+  }
+  EXPECT_TRUE(fs::exists(inline_writer.meta_path(0)));
+}
+
 TEST(Telemetry, PublishAllocatesNothing) {
   TempDir dir;
   std::mt19937 rng(6);
