@@ -28,7 +28,7 @@ install(FILES ${PROJECT_BINARY_DIR}/comandConfig.cmake ${PROJECT_BINARY_DIR}/com
 
 # ---- documentation ---------------------------------------------------------------------------
 set(_docdir ${CMAKE_INSTALL_DATADIR}/doc/comand)
-install(FILES ${PROJECT_SOURCE_DIR}/README.md ${PROJECT_SOURCE_DIR}/packaging/copyright
+install(FILES ${PROJECT_SOURCE_DIR}/README.md ${PROJECT_SOURCE_DIR}/LICENSE ${PROJECT_SOURCE_DIR}/packaging/copyright
         DESTINATION ${_docdir})
 file(GLOB _docs CONFIGURE_DEPENDS ${PROJECT_SOURCE_DIR}/docs/*.md)
 install(FILES ${_docs} DESTINATION ${_docdir}/docs)

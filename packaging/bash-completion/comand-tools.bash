@@ -59,4 +59,4 @@ _comand_complete() {
     fi
 }
 
-complete -F _comand_complete comand comanctl coman-sim coman-scenario coman-model coman-qp coman-campaign rt-jitter
+complete -F _comand_complete comand comanctl coman-sim coman-scenario coman-model coman-qp coman-campaign coman-view coman-can rt-jitter

@@ -22,7 +22,19 @@ complete_words() {  # complete_words WORD... : completes the last word
 [[ $(complete_words comand --jit) == --jitter-report ]] || fail "comand --jit -> '$(complete_words comand --jit)'"
 [[ $(complete_words coman-model d) == dynamics ]] || fail "coman-model d -> '$(complete_words coman-model d)'"
 [[ $(complete_words coman-campaign ex) == export ]] || fail "coman-campaign ex -> '$(complete_words coman-campaign ex)'"
-for t in comand comanctl coman-sim coman-scenario coman-model coman-qp coman-campaign rt-jitter; do
+[[ $(complete_words coman-view --export-m) == --export-mcap ]] || fail "coman-view --export-m -> '$(complete_words coman-view --export-m)'"
+[[ $(complete_words coman-scenario --log-d) == --log-decimation ]] || fail "coman-scenario --log-d -> '$(complete_words coman-scenario --log-d)'"
+# Every installed program is registered with `complete` by this file (bash-completion loads
+# completions/<program>, which is this file, and then needs the program registered).
+[[ $(complete_words coman-can sc) == scan ]] || fail "coman-can sc -> '$(complete_words coman-can sc)'"
+for t in comand comanctl coman-sim coman-scenario coman-model coman-qp coman-campaign coman-view rt-jitter; do
+  [[ -x $1/$t ]] || fail "$t is not a built program in $1"
+  complete -p "$t" 2>/dev/null | grep -q _comand_complete || fail "$t is not registered with complete"
   [[ $(complete_words "$t" --vers) == --version ]] || fail "$t --vers -> '$(complete_words "$t" --vers)'"
+done
+# ... and no built program is left out.
+for exe in "$1"/coman* "$1"/rt-jitter; do
+  t=$(basename "$exe")
+  complete -p "$t" 2>/dev/null | grep -q _comand_complete || fail "built program $t has no completion"
 done
 echo "completion test: ok"

@@ -35,7 +35,15 @@ for f in /usr/bin/comand /usr/bin/comanctl /usr/bin/coman-sim /usr/bin/coman-sce
          /usr/share/comand/config/robots/coman/robot.yaml /usr/share/comand/config/comand/hil_vcan.yaml \
          /usr/share/man/man1/comanctl.1.gz /usr/share/man/man1/comand.1.gz \
          /usr/share/bash-completion/completions/comanctl \
-         /usr/share/doc/comand/README.md /usr/share/doc/comand/copyright /usr/share/doc/comand/docs/deployment.md \
+         /usr/share/doc/comand/README.md /usr/share/doc/comand/copyright /usr/share/doc/comand/LICENSE \
+         /usr/share/doc/comand/docs/deployment.md /usr/share/doc/comand/docs/viewer.md \
+         /usr/bin/coman-view /usr/share/man/man1/coman-view.1.gz /usr/share/bash-completion/completions/coman-view \
+         /usr/share/comand/web/index.html /usr/share/comand/web/app.js /usr/share/comand/web/foxglove.js \
+         /usr/share/comand/web/style.css /usr/share/comand/web/node_modules/three/build/three.module.js \
+         /usr/share/comand/web/node_modules/three/examples/jsm/loaders/STLLoader.js \
+         /usr/share/comand/web/node_modules/three/examples/jsm/loaders/ColladaLoader.js \
+         /usr/share/comand/web/node_modules/urdf-loader/src/URDFLoader.js \
+         /usr/share/comand/web/node_modules/uplot/dist/uPlot.esm.js \
          /usr/include/comand/daemon/runtime.hpp; do
   grep -qx -- "$f" "$work/contents" || fail "$f is not in the package"
 done
@@ -46,6 +54,41 @@ dpkg-deb --fsys-tarfile "$deb" | tar -x -C "$work/x" ./usr/lib/systemd/system/co
 grep -qx 'ExecStart=/usr/bin/comand --config /etc/comand/comand.yaml' "$work/x/usr/lib/systemd/system/comand.service" \
   || fail "packaged comand.service: $(grep ExecStart "$work/x/usr/lib/systemd/system/comand.service")"
 grep -q '^bus_plan: /usr/share/comand/config/hal/coman_sim.yaml' "$work/x/etc/comand/comand.yaml" || fail "packaged comand.yaml paths"
+# The licence: BSD-3-Clause in LICENSE, and a machine-readable Debian copyright file
+# (copyright-format 1.0) naming it and the licences of the page's npm packages.
+dpkg-deb --fsys-tarfile "$deb" | tar -x -C "$work/x" ./usr/share/doc/comand/copyright ./usr/share/doc/comand/LICENSE \
+  ./usr/share/comand/web/index.html
+grep -q '^BSD 3-Clause License$' "$work/x/usr/share/doc/comand/LICENSE" || fail "LICENSE is not the BSD 3-Clause licence"
+grep -q '^Copyright (c) 2026, the comand authors$' "$work/x/usr/share/doc/comand/LICENSE" || fail "LICENSE copyright line"
+python3 - "$work/x/usr/share/doc/comand/copyright" <<'PY' || fail "copyright file"
+import sys, os
+paras = [p for p in open(sys.argv[1]).read().split("\n\n") if p.strip()]
+def fields(p):
+    out, key = {}, None
+    for line in p.split("\n"):
+        if line.startswith((" ", "\t")):
+            assert key, f"continuation line without a field: {line!r}"
+            out[key] += "\n" + line
+        else:
+            key, _, value = line.partition(":")
+            assert _, f"not a field: {line!r}"
+            out[key] = value.strip()
+    return out
+ps = [fields(p) for p in paras]
+assert ps[0].get("Format") == "https://www.debian.org/doc/packaging-manuals/copyright-format/1.0/", "Format field"
+files = [p for p in ps[1:] if "Files" in p]
+assert files and files[0]["Files"] == "*" and files[0]["License"] == "BSD-3-Clause", f"Files: * stanza {files[:1]}"
+assert "the comand authors" in files[0]["Copyright"], "copyright holder"
+standalone = {p["License"].split("\n")[0] for p in ps[1:] if "Files" not in p}
+for f in files:
+    assert "Copyright" in f and "License" in f, f"Files stanza {f['Files']} lacks Copyright or License"
+    name = f["License"].split("\n")[0]
+    assert name in standalone or "\n" in f["License"] or os.path.exists("/usr/share/common-licenses/" + name), \
+        f"licence {name} of {f['Files']} has no text"
+for pkg in ("three", "uplot", "urdf-loader"):
+    assert any(pkg in f["Files"] for f in files), f"no stanza for the page's {pkg}"
+print("copyright: ok,", len(files), "Files stanzas")
+PY
 
 # Control archive: conffiles and maintainer scripts.
 dpkg-deb -e "$deb" "$work/control"
