@@ -163,8 +163,11 @@ function countVisuals(robot) {
 async function loadRobot() {
   const urdf = await (await fetch('robot.urdf')).text();
   const loader = new URDFLoader();
-  const robot = loader.parse(urdf);
-  const truth = loader.parse(urdf);
+  // Mesh visuals: package://PKG/rest and names relative to the URDF, served by comand from the
+  // robot's mesh folders (docs/viewer.md "Meshes").
+  loader.packages = (pkg) => `mesh/package/${encodeURIComponent(pkg)}`;
+  const robot = loader.parse(urdf, 'mesh/urdf/');
+  const truth = loader.parse(urdf, 'mesh/urdf/');
   truth.traverse((o) => {
     if (o.isMesh) {
       o.material = new THREE.MeshStandardMaterial({ color: 0x40c0ff, transparent: true, opacity: 0.25, depthWrite: false });

@@ -13,6 +13,7 @@
 #include <sstream>
 
 #include "daemon/web/foxglove_protocol.hpp"
+#include "daemon/web/mesh_files.hpp"
 
 namespace comand::daemon::web {
 
@@ -40,6 +41,8 @@ std::string mime_of(const fs::path& p) {
   if (e == ".svg") return "image/svg+xml";
   if (e == ".urdf" || e == ".xml" || e == ".dae") return "application/xml";
   if (e == ".stl") return "model/stl";
+  if (e == ".obj") return "text/plain";
+  if (e == ".jpg" || e == ".jpeg") return "image/jpeg";
   return "application/octet-stream";
 }
 
@@ -91,7 +94,8 @@ struct ViewerServer::Impl {
         acceptor(io),
         timer(io),
         scene(source->robot()),
-        terrain(terrain_json(source->terrain()).dump()) {
+        terrain(terrain_json(source->terrain()).dump()),
+        meshes(mesh_roots(source->robot().description)) {
     const json ts = terrain_scene(source->terrain());
     if (!ts.is_null()) terrain_scene_msg = ts.dump();
   }
@@ -104,6 +108,7 @@ struct ViewerServer::Impl {
   asio::steady_timer timer;
   SceneBuilder scene;
   std::string terrain;  // /terrain.json, built once (the ground does not change)
+  MeshRoots meshes;     // the folders /mesh/ serves from (robot.yaml meshes.paths, the URDF folder)
   std::string terrain_scene_msg;  // the "terrain" entity, sent once per /scene subscription
   std::set<std::shared_ptr<WsSession>> sessions;
   std::uint64_t last_live = 0;
@@ -352,6 +357,14 @@ class HttpSession : public std::enable_shared_from_this<HttpSession> {
              {"http_requests", server_.http_requests.load()}, {"requests", server_.requests.load()},
              {"unauthorized", server_.unauthorized.load()}};
       return reply(http::status::ok, "application/json", c.dump());
+    }
+    if (target.rfind("/mesh/", 0) == 0) {
+      const MeshFile mesh = resolve_mesh_request(target, server_.meshes);
+      if (mesh.result == MeshLookup::kBadPath) return reply(http::status::bad_request, "text/plain", "bad mesh path: " + mesh.reason + "\n");
+      std::optional<std::string> body;
+      if (mesh.result == MeshLookup::kOk) body = read_file(mesh.file);
+      if (!body) return reply(http::status::not_found, "text/plain", "mesh not found\n");
+      return reply(http::status::ok, mime_of(mesh.file), std::move(*body));
     }
     if (target == "/" || target.empty()) target = "/index.html";
     const fs::path rel = fs::path(target.substr(1)).lexically_normal();

@@ -593,8 +593,8 @@ TEST(Telemetry, InlineWritesKeepEveryRecordInTheThreadedFormat) {
   const TelemetryStats s = inline_writer.stats();
   EXPECT_EQ(s.written, n);
   EXPECT_EQ(s.write_errors, 0U);
-  // The threaded writer saw drops while its ring was full (the `dropped` column); compare the
-  // rows without that column.
+  // The threaded writer saw drops while its ring was full (the `dropped` column), the inline one
+  // the record before start(); compare the rows without that column.
   const Csv a = read_csv(s.current_file);
   const Csv b = read_csv(thread_writer.stats().current_file);
   ASSERT_EQ(a.header, b.header);
@@ -602,7 +602,7 @@ TEST(Telemetry, InlineWritesKeepEveryRecordInTheThreadedFormat) {
   const std::size_t dropped_col = a.index.at("dropped");
   for (std::size_t i = 0; i < n; ++i) {
     std::vector<std::string> ra = a.rows[i], rb = b.rows[i];
-    EXPECT_EQ(ra[dropped_col], "0");
+    EXPECT_EQ(ra[dropped_col], "1") << "the record published before start() counts as dropped";
     ra.erase(ra.begin() + static_cast<std::ptrdiff_t>(dropped_col));
     rb.erase(rb.begin() + static_cast<std::ptrdiff_t>(dropped_col));
     ASSERT_EQ(ra, rb) << "row " << i;

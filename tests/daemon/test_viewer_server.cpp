@@ -8,6 +8,9 @@
 #include <boost/beast/core.hpp>
 #include <boost/beast/http.hpp>
 #include <boost/beast/websocket.hpp>
+#include <unistd.h>
+
+#include <filesystem>
 #include <fstream>
 #include <sstream>
 #include <string>
@@ -16,6 +19,8 @@
 #include "daemon/daemon_config.hpp"
 #include "daemon/runtime.hpp"
 #include "daemon/web/foxglove_protocol.hpp"
+#include "daemon/web/mesh_files.hpp"
+#include "daemon/web/viewer_source.hpp"
 #include "daemon/web/viewer_server.hpp"
 #include "sim/world.hpp"
 #include "tests/support/alloc_counter.hpp"
@@ -367,6 +372,99 @@ TEST(ViewerServer, StalledClientCostsTheCycleNothing) {
   EXPECT_EQ(rt.live_records() - live0, static_cast<std::uint64_t>(cycles + 2000));
   EXPECT_EQ(rt.supervisor().state(), SupervisorState::kWalking);
   EXPECT_EQ(server.stats().clients, 1U);
+  server.stop();
+}
+
+// ---- meshes ----
+
+// A robot whose URDF names meshes: the project's coman_zoo (package://coman_zoo/meshes/*.stl,
+// robot.yaml meshes.paths: [.]) in a temporary copy, beside a secret file and a symbolic link that
+// points out of the mesh folder.
+class ZooCopy {
+ public:
+  ZooCopy() {
+    const auto* info = ::testing::UnitTest::GetInstance()->current_test_info();
+    root_ = std::filesystem::temp_directory_path() / ("comand_mesh_" + std::string(info->name()) + "_" + std::to_string(::getpid()));
+    std::filesystem::remove_all(root_);
+    std::filesystem::create_directories(root_);
+    std::filesystem::copy(test::source_dir() / "tests/data/robots/coman_zoo", root_ / "zoo",
+                          std::filesystem::copy_options::recursive);
+    std::ofstream(root_ / "secret.stl") << "solid secret\n";
+    std::filesystem::create_symlink(root_ / "secret.stl", root_ / "zoo/meshes/escape.stl");
+  }
+  ~ZooCopy() {
+    std::error_code ec;
+    std::filesystem::remove_all(root_, ec);
+  }
+  ZooCopy(const ZooCopy&) = delete;
+  ZooCopy& operator=(const ZooCopy&) = delete;
+  [[nodiscard]] std::filesystem::path robot_yaml() const { return root_ / "zoo/robot.yaml"; }
+  [[nodiscard]] std::filesystem::path mesh(const std::string& name) const { return root_ / "zoo/meshes" / name; }
+
+ private:
+  std::filesystem::path root_;
+};
+
+TEST(ViewerMeshes, PackageAndRelativeNamesResolveInsideTheMeshFoldersOnly) {
+  ZooCopy zoo;
+  const control::Robot robot = control::load_robot(zoo.robot_yaml());
+  const MeshRoots roots = mesh_roots(robot.description);
+  ASSERT_EQ(roots.search_paths.size(), 1U);
+  EXPECT_EQ(std::filesystem::canonical(roots.search_paths[0]), std::filesystem::canonical(zoo.robot_yaml().parent_path()));
+  // The URDF's own names.
+  MeshFile f = resolve_mesh_request("/mesh/package/coman_zoo/meshes/foot.stl", roots);
+  ASSERT_EQ(f.result, MeshLookup::kOk) << f.reason;
+  EXPECT_EQ(std::filesystem::canonical(f.file), std::filesystem::canonical(zoo.mesh("foot.stl")));
+  f = resolve_mesh_request("/mesh/urdf/meshes/shank.stl", roots);
+  ASSERT_EQ(f.result, MeshLookup::kOk) << f.reason;
+  EXPECT_EQ(std::filesystem::canonical(f.file), std::filesystem::canonical(zoo.mesh("shank.stl")));
+  EXPECT_EQ(resolve_mesh_request("/mesh/package/coman_zoo/meshes/fo%6Ft.stl", roots).result, MeshLookup::kOk);
+  // Hostile names: traversal (plain, %-encoded, double-encoded), absolute, backslash, NUL, not a
+  // mesh, malformed escapes, a symbolic link out of the folder.
+  for (const char* t : {"/mesh/package/coman_zoo/../../secret.stl", "/mesh/package/coman_zoo/meshes/%2e%2e/%2e%2e/secret.stl",
+                        "/mesh/package/coman_zoo/meshes/..%2F..%2F..%2Fsecret.stl", "/mesh/urdf/../secret.stl",
+                        "/mesh/urdf//etc/passwd.stl", "/mesh/urdf/%2Fetc%2Fpasswd.stl", "/mesh/urdf/meshes\\..\\..\\secret.stl",
+                        "/mesh/urdf/foot%00.stl", "/mesh/urdf/robot.yaml", "/mesh/urdf/coman_zoo.urdf",
+                        "/mesh/package/coman_zoo/meshes/foot.stl%", "/mesh/urdf/%zz.stl", "/mesh/package/foot.stl",
+                        "/mesh/../robot.urdf", "/mesh/urdf/./meshes/foot.stl"}) {
+    SCOPED_TRACE(t);
+    EXPECT_EQ(resolve_mesh_request(t, roots).result, MeshLookup::kBadPath);
+  }
+  f = resolve_mesh_request("/mesh/package/coman_zoo/meshes/%252e%252e/secret.stl", roots);
+  EXPECT_NE(f.result, MeshLookup::kOk);
+  f = resolve_mesh_request("/mesh/package/coman_zoo/meshes/escape.stl", roots);
+  EXPECT_EQ(f.result, MeshLookup::kNotFound) << "a link out of the mesh folder is not served";
+  EXPECT_EQ(f.reason, "outside the mesh folders");
+  EXPECT_EQ(resolve_mesh_request("/mesh/package/coman_zoo/meshes/none.stl", roots).result, MeshLookup::kNotFound);
+  // No folders configured (the project's COMAN): nothing is served, whatever the name.
+  const control::Robot coman = control::load_robot(test::source_dir() / "config/robots/coman/robot.yaml");
+  EXPECT_TRUE(mesh_roots(coman.description).search_paths.empty());
+  EXPECT_EQ(resolve_mesh_request("/mesh/package/coman_zoo/meshes/foot.stl", mesh_roots(coman.description)).result,
+            MeshLookup::kNotFound);
+}
+
+TEST(ViewerMeshes, ServedOverHttpWithTheFilesBytes) {
+  ZooCopy zoo;
+  auto robot = std::make_shared<const control::Robot>(control::load_robot(zoo.robot_yaml()));
+  TelemetryLog log;
+  for (int j = 0; j < robot->model.num_joints(); ++j) log.joint_names.push_back(robot->model.joint(j).name);
+  TelemetryRecord r;
+  r.num_joints = static_cast<std::uint8_t>(robot->model.num_joints());
+  log.records.push_back(r);
+  auto source = std::make_shared<ReplaySource>(std::move(log), robot, nullptr, false);
+  DaemonConfig c = sim_config();
+  ViewerServer server(c.viewer, source, [](const Request&) { return nlohmann::json::object(); });
+  server.start();
+  std::ifstream in(zoo.mesh("foot.stl"), std::ios::binary);
+  const std::string bytes((std::istreambuf_iterator<char>(in)), {});
+  ASSERT_GT(bytes.size(), 84U);
+  EXPECT_EQ(http_body(server.port(), "/mesh/package/coman_zoo/meshes/foot.stl"), bytes);
+  EXPECT_EQ(http_body(server.port(), "/mesh/urdf/meshes/foot.stl?x=1"), bytes);
+  EXPECT_EQ(http_status(server.port(), "/mesh/package/coman_zoo/../../secret.stl"), 400);
+  EXPECT_EQ(http_status(server.port(), "/mesh/package/coman_zoo/meshes/%2e%2e/%2e%2e/secret.stl"), 400);
+  EXPECT_EQ(http_status(server.port(), "/mesh/package/coman_zoo/meshes/escape.stl"), 404);
+  EXPECT_EQ(http_status(server.port(), "/mesh/urdf/robot.yaml"), 400);
+  EXPECT_EQ(http_status(server.port(), "/mesh/package/coman_zoo/meshes/none.stl"), 404);
   server.stop();
 }
 
