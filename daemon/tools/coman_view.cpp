@@ -94,7 +94,7 @@ int main(int argc, char** argv) {
     if (!mcap_file.empty()) {
       const daemon::web::McapExportStats s = daemon::web::export_mcap(log, *robot, mcap_file, mcap_rate);
       std::cout << "coman-view: wrote " << mcap_file << ": " << s.records << " of " << log.records.size()
-                << " records, " << s.messages << " messages, " << s.bytes << " bytes" << std::endl;
+                << " records, " << s.messages << " messages in " << s.chunks << " chunks, " << s.bytes << " bytes" << std::endl;
       return 0;
     }
     const std::size_t n = log.records.size();

@@ -21,7 +21,10 @@ using nlohmann::json;
 
 // MCAP opcodes (https://mcap.dev/spec).
 constexpr std::uint8_t kHeader = 0x01, kFooter = 0x02, kSchema = 0x03, kChannel = 0x04, kMessage = 0x05,
-                       kStatistics = 0x0B, kSummaryOffset = 0x0E, kDataEnd = 0x0F;
+                       kChunk = 0x06, kMessageIndex = 0x07, kChunkIndex = 0x08, kStatistics = 0x0B,
+                       kSummaryOffset = 0x0E, kDataEnd = 0x0F;
+// A chunk is closed once its records reach this size (uncompressed: readers need no codec).
+constexpr std::size_t kChunkBytes = std::size_t{1} << 20;
 constexpr std::string_view kMagic("\x89MCAP0\r\n", 8);
 
 // Little-endian record content.
@@ -36,6 +39,14 @@ class Bytes {
     s_.append(v);
   }
   void raw(std::string_view v) { s_.append(v); }
+  // One record (opcode, content length, content) inside this buffer (a chunk's records).
+  void record(std::uint8_t op, const Bytes& content) {
+    u8(op);
+    u64(content.data().size());
+    raw(content.data());
+  }
+  void clear() noexcept { s_.clear(); }
+  [[nodiscard]] std::size_t size() const noexcept { return s_.size(); }
   [[nodiscard]] const std::string& data() const noexcept { return s_; }
 
  private:
@@ -135,6 +146,51 @@ McapExportStats export_mcap(const TelemetryLog& log, const control::Robot& robot
   std::map<std::uint16_t, std::uint64_t> per_channel;
   std::uint32_t sequence = 0;
   std::uint64_t first_ns = 0, last_ns = 0;
+
+  // Chunks (uncompressed) of Message records, each followed by one MessageIndex per channel; the
+  // summary gets a ChunkIndex per chunk (what indexed readers seek with).
+  struct ChunkIndex {
+    std::uint64_t start_ns, end_ns, offset, length, uncompressed;
+    std::map<std::uint16_t, std::uint64_t> index_offsets;
+    std::uint64_t index_length;
+  };
+  std::vector<ChunkIndex> chunk_indexes;
+  Bytes chunk;
+  std::map<std::uint16_t, std::vector<std::pair<std::uint64_t, std::uint64_t>>> chunk_messages;  // time, offset
+  std::uint64_t chunk_start_ns = 0, chunk_end_ns = 0;
+  const auto flush_chunk = [&] {
+    if (chunk.size() == 0) return;
+    boost::crc_32_type crc;
+    crc.process_bytes(chunk.data().data(), chunk.size());
+    Bytes c;
+    c.u64(chunk_start_ns);
+    c.u64(chunk_end_ns);
+    c.u64(chunk.size());
+    c.u32(crc.checksum());
+    c.str("");  // compression: none
+    c.u64(chunk.size());
+    c.raw(chunk.data());
+    ChunkIndex ix{chunk_start_ns, chunk_end_ns, f.pos(), 0, chunk.size(), {}, 0};
+    f.record(kChunk, c);
+    ix.length = f.pos() - ix.offset;
+    const std::uint64_t index_start = f.pos();
+    for (const auto& [channel, entries] : chunk_messages) {
+      Bytes m;
+      m.u16(channel);
+      m.u32(static_cast<std::uint32_t>(entries.size() * 16));
+      for (const auto& [t, off] : entries) {
+        m.u64(t);
+        m.u64(off);
+      }
+      ix.index_offsets[channel] = f.pos();
+      f.record(kMessageIndex, m);
+    }
+    ix.index_length = f.pos() - index_start;
+    chunk_indexes.push_back(std::move(ix));
+    chunk.clear();
+    chunk_messages.clear();
+  };
+
   double next_t = -1e300;
   for (const TelemetryRecord& r : log.records) {
     if (rate_hz > 0.0) {  // at most one record per period (after a gap: from the next record on)
@@ -152,6 +208,8 @@ McapExportStats export_mcap(const TelemetryLog& log, const control::Robot& robot
     if (!truth.is_null()) messages.emplace_back(id_of(Channel::kTruth), truth.dump());
     messages.emplace_back(id_of(Channel::kScene), scene.scene(r).dump());
     messages.emplace_back(id_of(Channel::kState), scene.state(r, replay_status(r)).dump());
+    if (chunk.size() == 0) chunk_start_ns = ns;
+    chunk_end_ns = ns;
     for (const auto& [channel, payload] : messages) {
       Bytes m;
       m.u16(channel);
@@ -159,17 +217,21 @@ McapExportStats export_mcap(const TelemetryLog& log, const control::Robot& robot
       m.u64(ns);  // log time
       m.u64(ns);  // publish time
       m.raw(payload);
-      f.record(kMessage, m);
+      chunk_messages[channel].emplace_back(ns, chunk.size());
+      chunk.record(kMessage, m);
       ++per_channel[channel];
       ++stats.messages;
     }
+    if (chunk.size() >= kChunkBytes) flush_chunk();
   }
+  flush_chunk();
+  stats.chunks = chunk_indexes.size();
   // Data end: the CRC-32 of everything before it (magic, header, data records).
   Bytes data_end;
   data_end.u32(f.crc());
   f.record(kDataEnd, data_end);
 
-  // Summary: schemas, channels, statistics, each group indexed by a summary offset.
+  // Summary: schemas, channels, statistics, chunk indexes, each group indexed by a summary offset.
   f.reset_crc();
   const std::uint64_t summary_start = f.pos();
   struct Group {
@@ -190,7 +252,7 @@ McapExportStats export_mcap(const TelemetryLog& log, const control::Robot& robot
   st.u32(static_cast<std::uint32_t>(channels.size()));
   st.u32(0);  // attachments
   st.u32(0);  // metadata
-  st.u32(0);  // chunks
+  st.u32(static_cast<std::uint32_t>(chunk_indexes.size()));
   st.u64(first_ns);
   st.u64(last_ns);
   st.u32(static_cast<std::uint32_t>(per_channel.size() * (2 + 8)));
@@ -200,6 +262,25 @@ McapExportStats export_mcap(const TelemetryLog& log, const control::Robot& robot
   }
   f.record(kStatistics, st);
   groups.push_back({kStatistics, at, f.pos() - at});
+  at = f.pos();
+  for (const ChunkIndex& ix : chunk_indexes) {
+    Bytes c;
+    c.u64(ix.start_ns);
+    c.u64(ix.end_ns);
+    c.u64(ix.offset);
+    c.u64(ix.length);
+    c.u32(static_cast<std::uint32_t>(ix.index_offsets.size() * (2 + 8)));
+    for (const auto& [channel, off] : ix.index_offsets) {
+      c.u16(channel);
+      c.u64(off);
+    }
+    c.u64(ix.index_length);
+    c.str("");             // compression
+    c.u64(ix.uncompressed);  // compressed size (= uncompressed)
+    c.u64(ix.uncompressed);
+    f.record(kChunkIndex, c);
+  }
+  if (!chunk_indexes.empty()) groups.push_back({kChunkIndex, at, f.pos() - at});
   const std::uint64_t summary_offset_start = f.pos();
   for (const Group& g : groups) {
     Bytes o;

@@ -2,10 +2,11 @@
 // MCAP export of a recorded run (docs/viewer.md "MCAP"): the live view's channels (/tf,
 // /truth/tf, /scene, /comand/state; JSON messages with JSON schemas, the Foxglove schema names) for
 // every record of a telemetry log, in an MCAP file (https://mcap.dev/spec, version 0: magic,
-// Header, Schema, Channel and Message records, DataEnd with the data section's CRC-32, a Summary
-// section with the schemas, channels and Statistics, Footer, magic). Unchunked and without
-// message indexes: readers read it front to back (Foxglove, the mcap CLI, @mcap/core). Not
-// real-time code.
+// Header, Schema and Channel records, uncompressed Chunks of Message records each followed by its
+// MessageIndex records, DataEnd with the data section's CRC-32, a Summary section with the
+// schemas, channels, Statistics and a ChunkIndex per chunk, SummaryOffsets, Footer, magic):
+// indexed readers (Foxglove, the mcap CLI, @mcap/core's McapIndexedReader) seek by time, stream
+// readers read it front to back. Not real-time code.
 
 #include <cstdint>
 #include <filesystem>
@@ -20,6 +21,7 @@ namespace comand::daemon::web {
 struct McapExportStats {
   std::uint64_t records = 0;   // log records exported
   std::uint64_t messages = 0;  // MCAP messages written
+  std::uint64_t chunks = 0;    // chunks (about 1 MiB of messages each)
   std::uint64_t bytes = 0;     // file size
 };
 

@@ -23,3 +23,12 @@ if(Python3_Interpreter_FOUND)
   set_tests_properties(python_comand_client PROPERTIES LABELS "python;daemon" TIMEOUT 300
                        ENVIRONMENT "COMAND_BIN=${CMAKE_BINARY_DIR}/bin")
 endif()
+
+# The docs test: every shell command shown in README.md and docs/*.md runs as shown or is listed
+# with a reason (tests/docs/commands.txt); the comanctl examples against a comand on the simulator.
+if(TARGET comand AND TARGET comanctl AND TARGET coman-scenario AND TARGET coman-view AND TARGET coman-qp)
+  add_test(NAME docs_commands
+           COMMAND /usr/bin/python3 ${PROJECT_SOURCE_DIR}/tests/docs/docs_commands.py ${PROJECT_SOURCE_DIR}
+                   ${CMAKE_BINARY_DIR} ${CMAKE_BINARY_DIR}/docs-test)
+  set_tests_properties(docs_commands PROPERTIES LABELS docs TIMEOUT 300 RESOURCE_LOCK comand_live)
+endif()

@@ -1,7 +1,8 @@
 #!/usr/bin/python3
-"""coman-plot on a telemetry log of a real walk (the browser test's): the figures exist as PNG and
-SVG, and the plotted data equal the log's (read here independently with the csv module).
-  test_coman_plot.py COMAN_PLOT TELEMETRY_DIR OUT_DIR"""
+"""coman-plot on a telemetry log of a real walk (the browser test's comand log, or the
+coman-scenario --log of scripts/walk-figures.sh): the figures exist as PNG and SVG, and the plotted
+data equal the log's (read here independently with the csv module).
+  test_coman_plot.py COMAN_PLOT LOG OUT_DIR     (LOG: a .csv file, or a directory holding comand.csv)"""
 import csv
 import json
 import math
@@ -11,7 +12,7 @@ import sys
 
 plot, tel, out = sys.argv[1:4]
 os.makedirs(out, exist_ok=True)
-log = os.path.join(tel, "comand.csv")
+log = tel if tel.endswith(".csv") else os.path.join(tel, "comand.csv")
 failures = 0
 
 
@@ -22,12 +23,12 @@ def check(cond, msg):
 
 
 if not os.path.exists(log):
-    # The browser test (its fixture) skipped: no node, chromium or web/node_modules.
-    print(f"skip: no telemetry of the browser test's walk ({log})")
+    # The test that writes it (its fixture) skipped: no node, chromium or web/node_modules.
+    print(f"skip: no telemetry log of a walk ({log})")
     sys.exit(77)
 with open(log, newline="") as f:
     rows = list(csv.DictReader(f))
-meta = json.load(open(os.path.join(tel, "comand.meta.json")))
+meta = json.load(open(log[:-len(".csv")] + ".meta.json"))
 check(len(meta["run_id"]) == 16 and meta["start_utc"].endswith("Z"), f"sidecar: run id {meta['run_id']}, start {meta['start_utc']}")
 units = {c["name"]: c["unit"] for c in meta["columns"]}
 check(list(units) == list(rows[0].keys()), "sidecar names every column of the header, in order")
@@ -36,7 +37,7 @@ check(units["com_x"] == "m" and units["foot_l_yaw"] == "rad" and units["tau_LKne
 check(meta["enums"]["supervisor_state"]["4"] == "walking" and meta["enums"]["gait_phase"]["2"] == "single_support",
       f"enum legends: supervisor_state 4 = {meta['enums']['supervisor_state'].get('4')}, gait_phase 2 = {meta['enums']['gait_phase'].get('2')}")
 
-for kind, ext in (("steps", "svg"), ("timeseries", "png"), ("steps", "png")):
+for kind, ext in (("steps", "svg"), ("timeseries", "png"), ("steps", "png"), ("torques", "png")):
     fig = os.path.join(out, f"{kind}.{ext}")
     data = os.path.join(out, f"{kind}.json")
     r = subprocess.run([plot, kind, log, "--out", fig, "--data", data], capture_output=True, text=True)
@@ -61,6 +62,12 @@ for kind, ext in (("steps", "svg"), ("timeseries", "png"), ("steps", "png")):
         # A planned step lands within 5 cm of the footprint that followed it (the log is consistent).
         near = sum(1 for p in d["planned"] if min(math.hypot(p[0] - f[1], p[1] - f[2]) for f in feet) < 0.05)
         check(near >= 0.8 * len(d["planned"]), f"{near} of {len(d['planned'])} planned steps within 5 cm of a footprint")
+    elif kind == "torques":
+        legs = [c[4:] for c in rows[0] if c.startswith("tau_") and c[4] in "LR" and any(k in c for k in ("Hip", "Knee", "Ank"))]
+        check(sorted(d["tau"]) == sorted(legs) and len(legs) == 12, f"torques of the 12 leg joints: {sorted(d['tau'])}")
+        check(d["t"] == [float(r["time_s"]) for r in active] and all(d["tau"][j] == [float(r["tau_" + j]) for r in active] for j in legs),
+              "plotted torques = the log's tau_<joint> columns")
+        check(max(abs(v) for v in d["tau"]["LKneeSag"]) > 5, f"the knee carries load (up to {max(abs(v) for v in d['tau']['LKneeSag']):.1f} N*m)")
     else:
         check(d["t"] == [float(r["time_s"]) for r in active] and d["cmd_vx"] == [float(r["cmd_vx"]) for r in active],
               "time series t, cmd_vx = the log's")
@@ -69,6 +76,9 @@ for kind, ext in (("steps", "svg"), ("timeseries", "png"), ("steps", "png")):
         zx = [(a * float(r["cop_l_x"]) + b * float(r["cop_r_x"])) / (a + b) if a + b > 1 else None for a, b, r in zip(fl, fr, active)]
         same = all((z is None and math.isnan(p)) or (z is not None and abs(z - p) < 1e-12) for z, p in zip(zx, d["zmp_x"]))
         check(same and len(zx) == len(d["zmp_x"]), "ZMP x = the force-weighted CoP of the log's feet")
+        vf = [math.cos(float(r["base_yaw"])) * float(r["com_vel_x"]) + math.sin(float(r["base_yaw"])) * float(r["com_vel_y"]) for r in active]
+        check(len(vf) == len(d["v_forward"]) and all(abs(a - b) < 1e-12 for a, b in zip(vf, d["v_forward"])),
+              "forward velocity = the log's CoM velocity turned by the base yaw")
         check(max(d["cmd_vx"]) > 0.15, f"the log walks (cmd_vx up to {max(d['cmd_vx'])} m/s)")
 print(f"{0 if failures else 1} passed, {1 if failures else 0} failed")
 sys.exit(1 if failures else 0)

@@ -17,10 +17,10 @@ if(COMAND_NODE AND TARGET comand AND TARGET comanctl)
                        RESOURCE_LOCK comand_live)
   add_test(NAME web_mcap_export
            COMMAND ${PROJECT_SOURCE_DIR}/tests/web/run_node_test.sh ${COMAND_NODE} ${_web}/tests/mcap_test.mjs
-                   ${CMAKE_BINARY_DIR}/bin ${PROJECT_SOURCE_DIR} ${CMAKE_BINARY_DIR}/web-test/browser/telemetry
+                   ${CMAKE_BINARY_DIR}/bin ${PROJECT_SOURCE_DIR} ${CMAKE_BINARY_DIR}/web-test/walk-figures/log/walk.csv
                    ${CMAKE_BINARY_DIR}/web-test/mcap)
   set_tests_properties(web_mcap_export PROPERTIES LABELS web SKIP_RETURN_CODE 77 TIMEOUT 120
-                       FIXTURES_REQUIRED viewer_walk_log)
+                       FIXTURES_REQUIRED scenario_walk_log)
   add_test(NAME coman_plot_telemetry
            COMMAND /usr/bin/python3 ${PROJECT_SOURCE_DIR}/tests/web/test_coman_plot.py
                    ${PROJECT_SOURCE_DIR}/scripts/coman-plot ${CMAKE_BINARY_DIR}/web-test/browser/telemetry
@@ -33,6 +33,21 @@ endif()
 if(TARGET test_daemon_viewer_server)
   find_package(Boost 1.74 REQUIRED)
   target_link_libraries(test_daemon_viewer_server PRIVATE Boost::headers)
+endif()
+
+# scripts/walk-figures.sh (docs/walking.md's figures): coman-scenario --log in comand's telemetry
+# format, coman-plot on it; the log is then checked by coman-plot's data test and the MCAP export.
+if(TARGET coman-scenario AND TARGET coman-view)
+  add_test(NAME walk_figures
+           COMMAND /usr/bin/python3 ${PROJECT_SOURCE_DIR}/tests/web/test_walk_figures.py ${PROJECT_SOURCE_DIR}
+                   ${CMAKE_BINARY_DIR} ${CMAKE_BINARY_DIR}/web-test/walk-figures)
+  set_tests_properties(walk_figures PROPERTIES LABELS web TIMEOUT 180 FIXTURES_SETUP scenario_walk_log)
+  add_test(NAME coman_plot_scenario_log
+           COMMAND /usr/bin/python3 ${PROJECT_SOURCE_DIR}/tests/web/test_coman_plot.py
+                   ${PROJECT_SOURCE_DIR}/scripts/coman-plot ${CMAKE_BINARY_DIR}/web-test/walk-figures/log/walk.csv
+                   ${CMAKE_BINARY_DIR}/web-test/plots-scenario)
+  set_tests_properties(coman_plot_scenario_log PROPERTIES LABELS web TIMEOUT 120 SKIP_RETURN_CODE 77
+                       FIXTURES_REQUIRED scenario_walk_log)
 endif()
 
 # coman-scenario --view: the view of a scenario run, and the same report as without it.
