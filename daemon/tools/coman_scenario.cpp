@@ -106,14 +106,16 @@ struct ScenarioLog {
     }
     (void)writer->publish(rt.live_record());
   }
-  // Closes the file; throws when rows were lost.
-  void finish() {
+  std::string error;  // set by finish() when rows were lost (reported after the run)
+  // Closes the file. Does not throw: it runs in on_finish, while the live view may still read the
+  // runtime.
+  void finish() noexcept {
     if (!writer) return;
     writer->stop();
     const comand::daemon::TelemetryStats st = writer->stats();
     if (st.write_errors > 0 || st.dropped > 0) {
-      throw std::runtime_error("cannot write log file '" + file.string() + "': " +
-                               std::to_string(st.write_errors) + " write errors");
+      error = "cannot write log file '" + file.string() + "': " + std::to_string(st.write_errors) +
+              " write errors, " + std::to_string(st.dropped) + " rows lost";
     }
   }
 };
@@ -287,6 +289,7 @@ int main(int argc, char** argv) {
     const comand::daemon::ScenarioReport report =
         comand::daemon::run_scenario(scenario, config, log, run_options);
     if (log != nullptr) std::fclose(log);
+    if (!scenario_log.error.empty()) throw std::runtime_error(scenario_log.error);
     const std::string json = comand::daemon::to_json(report, !no_timings);
     if (report_file.empty()) {
       std::cout << json << "\n";

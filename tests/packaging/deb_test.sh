@@ -65,7 +65,7 @@ import sys, os
 paras = [p for p in open(sys.argv[1]).read().split("\n\n") if p.strip()]
 def fields(p):
     out, key = {}, None
-    for line in p.split("\n"):
+    for line in p.strip("\n").split("\n"):
         if line.startswith((" ", "\t")):
             assert key, f"continuation line without a field: {line!r}"
             out[key] += "\n" + line

@@ -48,5 +48,12 @@ check(not report["fell"] and report["steps"] > 20, f"the walk: {report['steps']}
 r = subprocess.run([os.path.join(build, "bin/coman-view"), log, "--config", os.path.join(src, "config/comand/sim.yaml"),
                     "--export-mcap", os.path.join(work, "open.mcap"), "--mcap-rate", "1"], capture_output=True, text=True)
 check(r.returncode == 0 and "records" in r.stdout, f"coman-view opens the scenario's log: {r.stdout.strip()} {r.stderr.strip()}")
+# --log refuses a name without .csv (bad command line: 2) and names a folder it cannot create (1).
+tool = os.path.join(build, "bin/coman-scenario")
+stand = os.path.join(src, "config/scenarios/stand_flat.yaml")
+r = subprocess.run([tool, stand, "--log", os.path.join(work, "x.txt")], capture_output=True, text=True)
+check(r.returncode == 2 and "must end in .csv" in r.stderr, f"--log x.txt: exit {r.returncode}, {r.stderr.strip()}")
+r = subprocess.run([tool, stand, "--log", "/proc/comand-no/x.csv"], capture_output=True, text=True)
+check(r.returncode == 1 and "'/proc/comand-no' cannot be created" in r.stderr, f"--log /proc/comand-no/x.csv: exit {r.returncode}, {r.stderr.strip()}")
 print(f"{0 if failures else 1} passed, {1 if failures else 0} failed")
 sys.exit(1 if failures else 0)
