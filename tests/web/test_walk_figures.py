@@ -24,7 +24,7 @@ def check(cond, msg):
 img, logs = os.path.join(work, "img"), os.path.join(work, "log")
 env = dict(os.environ, COMAND_BUILD_DIR=build)
 r = subprocess.run([os.path.join(src, "scripts/walk-figures.sh"), img,
-                    os.path.join(src, "config/scenarios/walk_turn_0p2_30s.yaml"), logs],
+                    os.path.join(src, "config/scenarios/walk_0p3.yaml"), logs],  # 12 s (the docs' figures: the 30 s turn)
                    env=env, capture_output=True, text=True)
 check(r.returncode == 0, f"scripts/walk-figures.sh exits 0 ({r.returncode}): {r.stdout.strip()} {r.stderr.strip()[-500:]}")
 if r.returncode != 0:
