@@ -58,6 +58,49 @@ TEST(BusPlan, DefaultPlanStaysBelowSeventyPercentAndLegsRunAtOneKilohertz) {
   std::printf("%s", format_bus_loads(loads, plan).c_str());
 }
 
+// The robot's default (config/comand/robot.yaml names it): classic CAN, every bus below the 70 %
+// warning with the legs and the IMU at 1 kHz and the upper body at 250 Hz; the hand computation of
+// docs/hal.md "Classic-CAN budget": a 1 kHz drive alone 65 + 325 + 135 = 525 bit times, four
+// 250 Hz drives in four slots the same, the IMU alone 65 + 365 + 135 = 565.
+TEST(BusPlan, ClassicDefaultPlanFitsBelowSeventyPercentAtTheFdPlansRates) {
+  const std::filesystem::path classic = comand::test::source_dir() / "config/hal/coman_classic.yaml";
+  {
+    std::ifstream robot_cfg(comand::test::source_dir() / "config/comand/robot.yaml");
+    const std::string text{std::istreambuf_iterator<char>(robot_cfg), std::istreambuf_iterator<char>()};
+    EXPECT_NE(text.find("\nbus_plan: ../hal/coman_classic.yaml\n"), std::string::npos) << "robot.yaml's default plan";
+  }
+  const BusPlan plan = load_bus_plan(classic);
+  const BusPlan fd = load_bus_plan(kPlan);
+  ASSERT_EQ(plan.joints.size(), fd.joints.size());
+  for (const BusConfig& b : plan.buses) {
+    EXPECT_FALSE(b.fd()) << b.name;
+    EXPECT_EQ(b.bitrate, 1000000) << b.name;
+  }
+  for (std::size_t j = 0; j < plan.joints.size(); ++j) {
+    EXPECT_EQ(plan.joints[j].name, fd.joints[j].name);
+    EXPECT_EQ(plan.joints[j].rate_divider, fd.joints[j].rate_divider) << plan.joints[j].name;
+  }
+  EXPECT_EQ(plan.imu.rate_divider, 1);
+  const std::vector<BusLoad> loads = compute_bus_loads(plan);
+  EXPECT_TRUE(check_bus_loads(loads, plan).empty());
+  double worst = 0;
+  for (const BusLoad& l : loads) {
+    const bool imu_bus = plan.imu.present && plan.buses[static_cast<std::size_t>(plan.imu.bus)].name == l.bus;
+    EXPECT_NEAR(l.peak, imu_bus ? 0.565 : 0.525, 1e-9) << l.bus;
+    worst = std::max(worst, l.peak);
+  }
+  EXPECT_LT(worst, kBusLoadWarn);
+  EXPECT_EQ(plan.buses.size(), 16U);
+  // Two 1 kHz drives on one classic bus are 85 %: above the warning, hence one per bus.
+  BusPlan two = plan;
+  two.joints[1].bus = two.joints[0].bus;
+  plan_phases(two);
+  const std::vector<BusLoad> l2 = compute_bus_loads(two);
+  EXPECT_NEAR(l2[static_cast<std::size_t>(two.joints[0].bus)].peak, 0.850, 1e-9);
+  EXPECT_EQ(check_bus_loads(l2, two).size(), 1U);
+  std::printf("%s", format_bus_loads(loads, plan).c_str());
+}
+
 // One leg bus, computed by hand: SYNC (classic, 1 byte) 65 bits; per drive an FD+BRS TPDO of 12
 // bytes (34 nominal + 154 data bits) and RPDO of 4 bytes (34 + 74); one 8-byte classic frame
 // reserve (135 bits).
