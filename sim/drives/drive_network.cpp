@@ -57,15 +57,7 @@ void DriveNetwork::advance() noexcept {
   for (Bus& b : buses_) b.synced = false;
 }
 
-void DriveNetwork::on_sync(std::size_t bus, std::uint8_t counter, std::int64_t now_ns) noexcept {
-  Bus& b = buses_[bus];
-  last_sync_ns_ = now_ns;
-  free_next_ns_ = 0;
-  if (b.synced) advance();  // a new cycle began before every bus saw the last one (silent bus)
-  if (!sampled_) {
-    physics_.sample(samples_, imu_sample_);
-    sampled_ = true;
-  }
+void DriveNetwork::serve_sync(Bus& b, std::uint8_t counter, std::int64_t now_ns) noexcept {
   for (std::size_t j : b.drives) {
     drives_[j]->set_sample(samples_[j]);
     drives_[j]->on_sync(counter, now_ns);
@@ -74,11 +66,50 @@ void DriveNetwork::on_sync(std::size_t bus, std::uint8_t counter, std::int64_t n
     imu_->set_sample(imu_sample_);
     imu_->on_sync(counter, now_ns);
   }
+}
+
+void DriveNetwork::on_sync(std::size_t bus, std::uint8_t counter, std::int64_t now_ns) noexcept {
+  Bus& b = buses_[bus];
+  last_sync_ns_ = now_ns;
+  free_next_ns_ = 0;
+  if (counter == 0) {
+    // A SYNC without counter: cycles are told apart by a bus seeing its second SYNC.
+    if (b.synced) advance();  // a new cycle began before every bus saw the last one (silent bus)
+  } else if (!have_cycle_ || counter != cycle_counter_) {
+    constexpr int kWrap = hal::protocol::kSyncCounterOverflow;
+    // How far this counter is behind the cycle in progress (0: not behind).
+    const int behind = have_cycle_ ? ((cycle_counter_ - counter) % kWrap + kWrap) % kWrap : 0;
+    if (behind >= 1 && behind <= kMaxSyncBacklog) {
+      // An older cycle's SYNC queued on this bus (this process lagged behind the master): the
+      // nodes answer it (a drive answers every SYNC) from the current sample; the physics has
+      // already moved past that cycle. Further behind is a new master counting from 1 again.
+      if (!sampled_) {
+        physics_.sample(samples_, imu_sample_);
+        sampled_ = true;
+      }
+      serve_sync(b, counter, now_ns);
+      return;
+    }
+    // The next cycle: the one in progress ends here if some bus never saw its SYNC.
+    if (have_cycle_ && !cycle_advanced_) advance();
+    have_cycle_ = true;
+    cycle_counter_ = counter;
+    cycle_advanced_ = false;
+    for (Bus& x : buses_) x.synced = false;
+  } else if (b.synced || cycle_advanced_) {
+    return;  // the same counter twice on one bus, or after the cycle's step: nothing new
+  }
+  if (!sampled_) {
+    physics_.sample(samples_, imu_sample_);
+    sampled_ = true;
+  }
+  serve_sync(b, counter, now_ns);
   b.synced = true;
   for (const Bus& x : buses_) {
     if (!x.synced && (!x.drives.empty() || x.has_imu)) return;
   }
   advance();
+  cycle_advanced_ = counter != 0;
 }
 
 std::size_t DriveNetwork::poll(std::int64_t now_ns, std::chrono::nanoseconds wait) noexcept {

@@ -55,6 +55,7 @@ class DriveNetwork {
     bool has_imu = false;
     bool synced = false;
   };
+  void serve_sync(Bus& b, std::uint8_t counter, std::int64_t now_ns) noexcept;
   double period_s_;
   JointPhysicsPort& physics_;
   std::vector<Bus> buses_;
@@ -64,6 +65,13 @@ class DriveNetwork {
   std::vector<double> torques_;
   ImuSample imu_sample_{};
   bool sampled_ = false;
+  // The cycle in progress, by its SYNC counter (1..240): a SYNC with a newer counter starts the
+  // next cycle (advancing the physics once if some bus missed the last one), a SYNC with an older
+  // one is a bus's backlog: its nodes answer it, the physics does not move.
+  static constexpr int kMaxSyncBacklog = 32;  // SYNCs a lagging bus may hold before a restart is assumed
+  bool have_cycle_ = false;
+  bool cycle_advanced_ = false;
+  std::uint8_t cycle_counter_ = 0;
   std::uint64_t steps_ = 0;
   std::uint64_t bad_syncs_ = 0;
   std::int64_t free_run_after_ns_ = 0;

@@ -8,7 +8,10 @@
 #include "hal/cia402.hpp"
 #include "hal/inproc_bus.hpp"
 #include "hal/protocol.hpp"
+#include "hal/bus_plan.hpp"
+#include "sim/drives/drive_network.hpp"
 #include "sim/drives/emulated_node.hpp"
+#include "tests/support/paths.hpp"
 
 namespace comand::sim {
 namespace {
@@ -407,6 +410,47 @@ TEST_F(Drive, QuickStopAbortCannotBeUndoneByAStuckMaster) {
   }
   EXPECT_EQ(drive.state(), cia::State::kSwitchOnDisabled);
   EXPECT_EQ(drive.applied_torque_nm(), 0.0);
+}
+
+// The network of the classic plan (16 buses) fed by a master that ran ahead: each bus holds the
+// SYNCs of three cycles (counters 101, 102, 103) when the network polls. The physics advances once per
+// cycle, three times, not once per queued SYNC per bus (the bug seen in the VM: a lagging coman-sim
+// stepped its world 15 times per master cycle and the robot fell); every node still answers every
+// SYNC. Then a new master counting from 1 again starts a new cycle at once.
+TEST(DriveNetworkSync, QueuedSyncsOfALaggingBusAdvanceThePhysicsOncePerCycle) {
+  const hal::BusPlan plan = hal::load_bus_plan(comand::test::source_dir() / "config/hal/coman_classic.yaml");
+  ASSERT_EQ(plan.buses.size(), 16U);
+  hal::InprocBus wire_of[16];
+  std::vector<std::unique_ptr<hal::InprocEndpoint>> masters, nodes;
+  std::vector<hal::CanTransport*> raw;
+  for (auto& w : wire_of) {
+    masters.push_back(w.open({.fd = false}));
+    nodes.push_back(w.open({.fd = false}));
+    raw.push_back(nodes.back().get());
+  }
+  IntegratorPhysics physics(plan.joints.size());
+  DriveNetwork net(plan, raw, physics);
+  net.power_on(0);
+  (void)net.poll(0);
+  for (std::uint8_t c : {101, 102, 103}) {
+    for (auto& m : masters) ASSERT_EQ(m->send(co::make_sync(c)), hal::CanStatus::kOk);
+  }
+  (void)net.poll(1'000'000);
+  // Two cycles ended by the next one's SYNC, the third by its SYNC on every bus.
+  EXPECT_EQ(net.steps(), 3U);
+  // A new master: counter 1 again, far behind 103 → a new cycle, not a backlog.
+  for (auto& m : masters) ASSERT_EQ(m->send(co::make_sync(1)), hal::CanStatus::kOk);
+  (void)net.poll(2'000'000);
+  EXPECT_EQ(net.steps(), 4U);
+  // A bus that misses a SYNC (leg_05 silent in cycle 2): the cycle ends when cycle 3 begins.
+  for (std::size_t b = 0; b < masters.size(); ++b) {
+    if (b != 4) ASSERT_EQ(masters[b]->send(co::make_sync(2)), hal::CanStatus::kOk);
+  }
+  (void)net.poll(3'000'000);
+  EXPECT_EQ(net.steps(), 4U);
+  for (auto& m : masters) ASSERT_EQ(m->send(co::make_sync(3)), hal::CanStatus::kOk);
+  (void)net.poll(4'000'000);
+  EXPECT_EQ(net.steps(), 6U);
 }
 
 }  // namespace
