@@ -278,7 +278,17 @@ RequestHandler make_runtime_handler(Runtime& rt, std::function<json()> extra_sta
       for (std::size_t k = 0; k < hal::kHalEventKinds; ++k) {
         events[hal::to_string(static_cast<hal::HalEventKind>(k))] = s.hal_events[k];
       }
-      return json{{"buses", buses}, {"events", events}, {"incomplete_cycles", s.hal_incomplete_cycles}};
+      // Per node: cycles in which its TPDOs were due and did not all arrive by the read deadline.
+      json nodes = json::array();
+      auto node_row = [&](const std::string& name, int bus, int id, std::size_t index) {
+        nodes.push_back({{"name", name},
+                         {"bus", plan.buses[static_cast<std::size_t>(bus)].name},
+                         {"node", id},
+                         {"tpdo_misses", index < RuntimeStatus::kStatusNodes ? json(s.hal_tpdo_misses[index]) : json(nullptr)}});
+      };
+      for (std::size_t j = 0; j < plan.joints.size(); ++j) node_row(plan.joints[j].name, plan.joints[j].bus, plan.joints[j].node, j);
+      if (plan.imu.present) node_row(plan.imu.name, plan.imu.bus, plan.imu.node, plan.joints.size());
+      return json{{"buses", buses}, {"nodes", nodes}, {"events", events}, {"incomplete_cycles", s.hal_incomplete_cycles}};
     }
     if (req.cmd == "fault") {
       const std::string kind = a.at("kind").get<std::string>();

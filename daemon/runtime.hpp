@@ -124,6 +124,10 @@ struct RuntimeStatus {
   std::uint64_t estimator_failures = 0;
   std::uint64_t hal_incomplete_cycles = 0;
   std::array<std::uint64_t, hal::kHalEventKinds> hal_events{};
+  // TPDO misses per node (RobotHardware::tpdo_misses): plan joint j at j, the IMU at the index
+  // after the last joint; the first kStatusNodes nodes (the bus request reports them per node).
+  static constexpr std::size_t kStatusNodes = 64;
+  std::array<std::uint64_t, kStatusNodes> hal_tpdo_misses{};
   std::uint64_t requests_deferred = 0;
   std::uint64_t params_applied = 0;
   // Live in every state: in arming/standing/walking from the controller's estimator, otherwise

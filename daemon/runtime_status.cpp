@@ -54,6 +54,15 @@ void Runtime::publish(const SupervisorState state, bool overrun, double cycle_us
   for (std::size_t k = 0; k < hal::kHalEventKinds; ++k) {
     s.hal_events[k] = hw_->event_count(static_cast<hal::HalEventKind>(k));
   }
+  {
+    const std::size_t joints = hw_->plan().joints.size();
+    for (std::size_t j = 0; j < joints && j < RuntimeStatus::kStatusNodes; ++j) {
+      s.hal_tpdo_misses[j] = hw_->tpdo_misses(static_cast<int>(j));
+    }
+    if (hw_->plan().imu.present && joints < RuntimeStatus::kStatusNodes) {
+      s.hal_tpdo_misses[joints] = hw_->tpdo_misses(hal::kImuJoint);
+    }
+  }
   const bool active = controller_active(state);
   // The estimate is live in every state: the controller's while it runs, else the monitor's.
   const control::EstimatorOutput* est = nullptr;

@@ -145,6 +145,12 @@ co::Emcy RobotHardware::last_emcy(int joint) const noexcept {
   return nodes_[static_cast<std::size_t>(joint)].last_emcy;
 }
 
+std::uint64_t RobotHardware::tpdo_misses(int joint) const noexcept {
+  if (joint == kImuJoint) return imu_index_ >= 0 ? nodes_[static_cast<std::size_t>(imu_index_)].tpdo_misses : 0;
+  if (joint < 0 || static_cast<std::size_t>(joint) >= plan_.joints.size()) return 0;
+  return nodes_[static_cast<std::size_t>(joint)].tpdo_misses;
+}
+
 HardwareState RobotHardware::make_state() const {
   HardwareState s;
   const std::size_t n = plan_.joints.size();
@@ -417,6 +423,7 @@ CycleStatus RobotHardware::read(HardwareState& out) noexcept {
     if (n.expected_mask != 0) {
       if (!fresh) {
         missing = true;
+        ++n.tpdo_misses;
         emit(HalEventKind::kTpdoMissed, n.bus, &n, static_cast<std::uint32_t>(n.expected_mask & ~n.received_mask));
         if (++n.misses == plan_.tpdo_miss_limit) {
           n.lost = true;

@@ -175,6 +175,9 @@ class RobotHardware {
   [[nodiscard]] std::string device_name(int joint) const;
   // Last EMCY of a joint (kImuJoint for the IMU), for the supervisor's text (emcy_code_text()).
   [[nodiscard]] canopen::Emcy last_emcy(int joint) const noexcept;
+  // Cycles in which a joint's node (kImuJoint: the IMU) was expected to send its TPDOs and at
+  // least one had not arrived by the read deadline (one kTpdoMissed event each), since construction.
+  [[nodiscard]] std::uint64_t tpdo_misses(int joint) const noexcept;
 
  private:
   struct Node {
@@ -187,7 +190,8 @@ class RobotHardware {
     std::array<std::uint32_t, 3> tpdo_cob{};
     std::uint8_t expected_mask = 0;
     std::uint8_t received_mask = 0;
-    int misses = 0;
+    int misses = 0;                // consecutive, for tpdo_miss_limit
+    std::uint64_t tpdo_misses = 0;  // total (tpdo_misses())
     bool lost = false;
     std::int64_t last_heartbeat_ns = 0;
     bool heartbeat_timed_out = false;

@@ -76,6 +76,16 @@ TEST(ComandCli, CheckValidatesASocketCanConfigWithoutCanHardware) {
   EXPECT_NE(r.out.find("is valid (socketcan, 23 joints on 5 buses)"), std::string::npos) << r.out;
 }
 
+TEST(ComandCli, ShippedRobotConfigChecksOnTheClassicPlanWithoutCanHardware) {
+  // robot.yaml names can0..can15 (config/hal/coman_classic.yaml): no socket is opened.
+  const Result r = run(bin("comand") + " --config " + (test::source_dir() / "config/comand/robot.yaml").string() + " --check");
+  EXPECT_EQ(r.status, 0) << r.out;
+  EXPECT_NE(r.out.find("is valid (socketcan, 23 joints on 16 buses)"), std::string::npos) << r.out;
+  EXPECT_NE(r.out.find("bus leg_01 (can0, classic 1000/1000 kbit/s, 1 nodes, 1000 Hz SYNC): worst-case 52.5 %"), std::string::npos) << r.out;
+  EXPECT_NE(r.out.find("bus imu (can15, classic"), std::string::npos) << r.out;
+  EXPECT_EQ(r.out.find("above 70 %"), std::string::npos) << r.out;
+}
+
 struct BadConfig {
   const char* name;
   const char* from;
@@ -369,6 +379,10 @@ TEST_F(LiveDaemon, CommandsGainsAndShutdown) {
       EXPECT_EQ(bus["state"], "error active") << bus.dump();
       EXPECT_EQ(bus["errors"]["bus_off"], 0) << bus.dump();
     }
+    // Per node: no TPDO missed in lockstep.
+    ASSERT_EQ(b["nodes"].size(), 24U) << r.out;
+    for (const auto& n : b["nodes"]) EXPECT_EQ(n["tpdo_misses"], 0) << n.dump();
+    EXPECT_EQ(b["nodes"][23]["name"], "pelvis_imu") << r.out;
   }
   r = ctl("log-level debug");
   EXPECT_EQ(r.status, 0) << r.out;
@@ -386,6 +400,27 @@ TEST_F(LiveDaemon, CommandsGainsAndShutdown) {
   s = status();
   EXPECT_EQ(s.value("fault", ""), "drive_fault") << s.dump();
   EXPECT_EQ(s["testing"]["injected_faults"], 1) << s.dump();
+  // A silenced node: its TPDO misses count in `comanctl bus`, nobody else's.
+  r = ctl("fault silence LAnkSag");
+  EXPECT_EQ(r.status, 0) << r.out;
+  nlohmann::json nodes;
+  for (int i = 0; i < 200; ++i) {  // polls the counter (each bus request spans 250 ms of control time)
+    r = ctl("--json bus");
+    ASSERT_EQ(r.status, 0) << r.out;
+    nodes = nlohmann::json::parse(r.out.substr(r.out.find('{')))["nodes"];
+    if (nodes[5]["tpdo_misses"].get<std::uint64_t>() >= 10) break;
+  }
+  EXPECT_EQ(nodes[5]["name"], "LAnkSag") << nodes.dump();
+  EXPECT_EQ(nodes[5]["bus"], "legs_b") << nodes.dump();
+  EXPECT_EQ(nodes[5]["node"], 6) << nodes.dump();
+  EXPECT_GE(nodes[5]["tpdo_misses"].get<std::uint64_t>(), 10U) << nodes.dump();
+  for (std::size_t i = 0; i < nodes.size(); ++i) {
+    if (i != 5) EXPECT_EQ(nodes[i]["tpdo_misses"], 0) << nodes[i].dump();
+  }
+  r = ctl("bus");
+  EXPECT_NE(r.out.find("tpdo_misses"), std::string::npos) << r.out;  // the text table has the column
+  r = ctl("fault clear");
+  EXPECT_EQ(r.status, 0) << r.out;
 
   // Emergency stop, refused requests, re-arm.
   r = ctl("estop");
