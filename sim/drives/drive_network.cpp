@@ -112,6 +112,28 @@ void DriveNetwork::on_sync(std::size_t bus, std::uint8_t counter, std::int64_t n
   cycle_advanced_ = counter != 0;
 }
 
+void DriveNetwork::handle(std::size_t bus, const hal::CanFrame& f, std::int64_t now_ns) noexcept {
+  Bus& b = buses_[bus];
+  if (f.id == co::kSyncCobId) {
+    std::uint8_t counter = 0;
+    if (co::parse_sync(f, counter) != co::Parse::kOk) {
+      ++bad_syncs_;
+      return;
+    }
+    on_sync(bus, counter, now_ns);
+    return;
+  }
+  // NMT and the master's heartbeat (consumed by every node, 0x1016) go to every node.
+  if (f.id == co::kNmtCobId || f.id == 0x700U + hal::protocol::kMasterNodeId) {
+    for (EmulatedNode* n : b.by_id) {
+      if (n != nullptr) n->on_frame(f, now_ns);
+    }
+    return;
+  }
+  const std::uint32_t node = f.id & 0x7F;
+  if (EmulatedNode* n = b.by_id[node]) n->on_frame(f, now_ns);
+}
+
 std::size_t DriveNetwork::poll(std::int64_t now_ns, std::chrono::nanoseconds wait) noexcept {
   std::size_t handled = 0;
   for (std::size_t i = 0; i < buses_.size(); ++i) {
@@ -121,27 +143,31 @@ std::size_t DriveNetwork::poll(std::int64_t now_ns, std::chrono::nanoseconds wai
     while (b.transport->receive(f, w) == hal::CanStatus::kOk) {
       w = std::chrono::nanoseconds(0);
       ++handled;
-      if (f.id == co::kSyncCobId) {
-        std::uint8_t counter = 0;
-        if (co::parse_sync(f, counter) != co::Parse::kOk) {
-          ++bad_syncs_;
-          continue;
-        }
-        on_sync(i, counter, now_ns);
-        continue;
-      }
-      // NMT and the master's heartbeat (consumed by every node, 0x1016) go to every node.
-      if (f.id == co::kNmtCobId || f.id == 0x700U + hal::protocol::kMasterNodeId) {
-        for (EmulatedNode* n : b.by_id) {
-          if (n != nullptr) n->on_frame(f, now_ns);
-        }
-        continue;
-      }
-      const std::uint32_t node = f.id & 0x7F;
-      if (EmulatedNode* n = b.by_id[node]) n->on_frame(f, now_ns);
+      handle(i, f, now_ns);
     }
     hal::CanBusEvent ev;
     while (b.transport->poll_event(ev)) {
+    }
+  }
+  // A cycle began on some buses (the master sends its SYNCs one bus after the other): wait, within
+  // `wait`, for its SYNC on the others, so that every node answers in this call rather than after
+  // the next wait on the first bus (with 16 buses that cost several waits per cycle).
+  if (wait.count() > 0 && have_cycle_ && !cycle_advanced_) {
+    const auto deadline = std::chrono::steady_clock::now() + wait;
+    while (!cycle_advanced_ && std::chrono::steady_clock::now() < deadline) {
+      bool any = false;
+      for (std::size_t i = 0; i < buses_.size() && !cycle_advanced_; ++i) {
+        Bus& b = buses_[i];
+        if (b.synced || (b.drives.empty() && !b.has_imu)) continue;
+        hal::CanFrame f;
+        std::chrono::nanoseconds w = any ? std::chrono::nanoseconds(0) : std::chrono::nanoseconds(100'000);
+        while (b.transport->receive(f, w) == hal::CanStatus::kOk) {
+          w = std::chrono::nanoseconds(0);
+          any = true;
+          ++handled;
+          handle(i, f, now_ns);
+        }
+      }
     }
   }
   for (auto& d : drives_) d->poll(now_ns);

@@ -56,6 +56,7 @@ class DriveNetwork {
     bool synced = false;
   };
   void serve_sync(Bus& b, std::uint8_t counter, std::int64_t now_ns) noexcept;
+  void handle(std::size_t bus, const hal::CanFrame& f, std::int64_t now_ns) noexcept;
   double period_s_;
   JointPhysicsPort& physics_;
   std::vector<Bus> buses_;
