@@ -5,12 +5,17 @@
 # kernel's can/can-raw/can-dev/vcan modules, the test binaries and their shared libraries (ldd),
 # and the repository's config/ (at the same absolute path the tests were compiled with).
 #
-#   run-vm-test.sh [--work DIR] [--vcan N] [--timeout S] [--smp N] [--skip-if-native] [--pack FILE]... -- BINARY[:GTEST_FILTER] ...
+#   run-vm-test.sh [--work DIR] [--vcan N] [--timeout S] [--smp N] [--skip-if-native] [--pack FILE]...
+#                  [--export DIR] -- BINARY[:GTEST_FILTER] ...
 #
 # --smp N gives the VM N virtual CPUs (default 1); the HIL test uses 2 so that comand and
 # coman-sim do not take turns on one emulated CPU.
 # --pack FILE copies a program the tests start themselves (e.g. coman-sim) and its shared libraries
 # into the VM at its host path, without running it.
+# --vcan N creates vcan0..vcan(N-1) (default 16: the classic plan config/hal/coman_classic.yaml).
+# --export DIR: the tests see COMAND_VM_EXPORT=/export; whatever they leave there is written as a
+# tar stream to a virtio disk (virtio_blk and its modules are loaded for it) and unpacked into DIR
+# on the host after the VM ends, e.g. a CAN capture for a host-side decoder (tshark).
 #
 # Exit status: 0 all tests passed, 1 a test failed or the VM misbehaved, 77 skipped (qemu, kernel
 # or modules missing; the reason is printed).
@@ -19,11 +24,12 @@ set -euo pipefail
 here=$(cd "$(dirname "$0")" && pwd)
 repo=$(cd "$here/../.." && pwd)
 work=""
-vcan=5
+vcan=16
 timeout_s=600
 smp=1
 skip_if_native=0
 packs=()
+export_dir=""
 while (($#)); do
   case "$1" in
     --skip-if-native) skip_if_native=1; shift ;;
@@ -32,6 +38,7 @@ while (($#)); do
     --timeout) timeout_s=$2; shift 2 ;;
     --smp) smp=$2; shift 2 ;;
     --pack) packs+=("$2"); shift 2 ;;
+    --export) export_dir=$2; shift 2 ;;
     --) shift; break ;;
     *) break ;;
   esac
@@ -69,13 +76,18 @@ root=$work/root
 rm -rf "$root"
 mkdir -p "$root"/{bin,sbin,proc,sys,dev,tmp,lib/modules,etc}
 cp "$busybox" "$root/bin/busybox"
-for applet in sh mount insmod ip poweroff cat echo sleep timeout mkdir ls uname; do
+for applet in sh mount insmod ip poweroff cat echo sleep timeout mkdir ls uname tar sync; do
   ln -sf busybox "$root/bin/$applet"
 done
 
 # Modules in dependency order; decompress .ko.xz / .ko.zst (busybox insmod wants plain ELF).
 mods=()
-for m in net/can/can net/can/can-raw drivers/net/can/dev/can-dev drivers/net/can/vcan; do
+modlist=(net/can/can net/can/can-raw drivers/net/can/dev/can-dev drivers/net/can/vcan)
+if [[ -n $export_dir ]]; then
+  modlist+=(drivers/virtio/virtio_ring drivers/virtio/virtio drivers/virtio/virtio_pci_legacy_dev
+            drivers/virtio/virtio_pci_modern_dev drivers/virtio/virtio_pci drivers/block/virtio_blk)
+fi
+for m in "${modlist[@]}"; do
   src=$(ls "$modroot/$m".ko* 2>/dev/null | head -n1 || true)
   [[ -n $src ]] || skip "module $m missing under $modroot"
   dst=$root/lib/modules/$(basename "$m").ko
@@ -128,6 +140,7 @@ cp -r "$repo/config" "$root$repo/config"
   echo '  i=$((i+1)); done'
   echo 'ip link set lo up'
   echo 'status=0'
+  if [[ -n $export_dir ]]; then echo 'mkdir -p /export; export COMAND_VM_EXPORT=/export'; fi
   for r in "${runs[@]}"; do
     bin=${r%%|*}
     filter=${r#*|}
@@ -138,6 +151,7 @@ cp -r "$repo/config" "$root$repo/config"
     echo "echo \"COMAND_VM_RESULT $(basename "$bin") rc=\$rc\""
     echo '[ $rc -eq 0 ] || status=1'
   done
+  [[ -z $export_dir ]] || echo 'if [ -b /dev/vda ]; then tar -cf /dev/vda -C /export . && sync && echo "comand-vm: exported $(ls /export)"; else echo "comand-vm: no /dev/vda for the export"; status=1; fi'
   echo 'echo "COMAND_VM_DONE status=$status"'
   echo 'poweroff -f'
 } >"$root/init"
@@ -149,9 +163,15 @@ echo "comand-vm: kernel $kernel, initramfs $(du -h "$work/initramfs.cpio.gz" | c
 log=$work/console.log
 accel=tcg
 [[ -w /dev/kvm ]] && accel=kvm:tcg
+disk=()
+if [[ -n $export_dir ]]; then
+  rm -f "$work/export.img"
+  truncate -s 1G "$work/export.img"  # sparse; the guest writes a tar stream from sector 0
+  disk=(-drive "file=$work/export.img,format=raw,if=virtio")
+fi
 set +e
 timeout "$timeout_s" "$qemu" -machine q35,accel=$accel -cpu max -smp "$smp" -m 1024 -nographic -no-reboot \
-  -kernel "$kernel" -initrd "$work/initramfs.cpio.gz" \
+  -kernel "$kernel" -initrd "$work/initramfs.cpio.gz" ${disk[@]+"${disk[@]}"} \
   -append "console=ttyS0 panic=-1 quiet loglevel=3 rdinit=/init" </dev/null >"$log" 2>&1
 qrc=$?
 set -e
@@ -167,6 +187,13 @@ if ! grep -q "COMAND_VM_DONE" "$log"; then
   exit 1
 fi
 if grep -q "COMAND_VM_DONE status=0" "$log"; then
+  if [[ -n $export_dir ]]; then
+    rm -rf "$export_dir"
+    mkdir -p "$export_dir"
+    tar -xf "$work/export.img" -C "$export_dir" || { echo "FAIL: the export disk $work/export.img holds no tar stream" >&2; exit 1; }
+    rm -f "$work/export.img"
+    echo "comand-vm: exported into $export_dir: $(ls "$export_dir" | tr '\n' ' ')"
+  fi
   echo "PASS: all VM tests passed"
   exit 0
 fi

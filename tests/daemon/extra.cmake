@@ -1,6 +1,8 @@
 # Special daemon tests (included from tests/CMakeLists.txt inside comand_add_tests(daemon)).
 #
-# HIL over real kernel vcan inside the qemu VM (scripts/vm/run-vm-test.sh, docs/hal.md "HIL"):
+# HIL over real kernel vcan inside the qemu VM (tests/daemon/hil_vcan_vm.sh, docs/hal.md "HIL"):
+# the robot's default bus plan (classic CAN, 16 buses vcan0..15); the walk's --can-log capture is
+# exported from the VM (run-vm-test.sh --export) and decoded on the host by tshark (HilCapture.*).
 # test_daemon_hil_vcan starts coman-sim and comand as separate processes and drives comand with
 # comanctl (stand, walk 10 s of simulated time at 0.2 m/s, stop; SIGKILL mid-walk; fault drills
 # with `comanctl fault` on a comand whose configuration copy enables testing.fault_injection); the
@@ -14,9 +16,9 @@
 # with the upper-body RPDO every 4th cycle at ~10 cycles/s), before any of this change's steps.
 if(TARGET test_daemon_hil_vcan)
   add_test(NAME daemon_hil_vcan_vm
-           COMMAND ${PROJECT_SOURCE_DIR}/scripts/vm/run-vm-test.sh --work ${CMAKE_BINARY_DIR}/vm-hil --timeout 3000 --smp 2 --skip-if-native
-                   --pack $<TARGET_FILE:comand> --pack $<TARGET_FILE:coman-sim> --pack $<TARGET_FILE:comanctl>
-                   -- $<TARGET_FILE:test_daemon_hil_vcan>:HilVcan.*)
+           COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/daemon/hil_vcan_vm.sh ${CMAKE_BINARY_DIR}/vm-hil/export $<TARGET_FILE:test_daemon_hil_vcan>
+                   --work ${CMAKE_BINARY_DIR}/vm-hil --timeout 3000 --smp 2 --skip-if-native
+                   --pack $<TARGET_FILE:comand> --pack $<TARGET_FILE:coman-sim> --pack $<TARGET_FILE:comanctl>)
   set_tests_properties(daemon_hil_vcan_vm PROPERTIES LABELS "daemon;vm" SKIP_RETURN_CODE 77 TIMEOUT 3100 RUN_SERIAL TRUE)
 endif()
 

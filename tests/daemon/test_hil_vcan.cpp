@@ -55,6 +55,7 @@
 #include <vector>
 
 #include "hal/bus_plan.hpp"
+#include "tests/daemon/hil_capture.hpp"
 #include "hal/can_frame.hpp"
 #include "hal/socketcan.hpp"
 #include "tests/support/paths.hpp"
@@ -243,11 +244,12 @@ struct CtlResult {
 class HilVcan : public ::testing::Test {
  protected:
   void SetUp() override {
-    const fs::path plan = comand::test::source_dir() / "config/hal/coman_sim.yaml";
+    // The default plan: the one the shipped robot configuration names (classic CAN, 16 buses).
+    const fs::path plan = comand::test::default_bus_plan();
     if (!fs::exists(bin("comand")) || !fs::exists(bin("coman-sim")) || !fs::exists(bin("comanctl")))
       GTEST_SKIP() << "comand, coman-sim or comanctl not built under " << bin("");
     if (!have_vcan(plan))
-      GTEST_SKIP() << "no vcan0..4 on this kernel (ctest daemon_hil_vcan_vm runs this in a VM)";
+      GTEST_SKIP() << "no vcan interfaces of " << plan << " on this kernel (ctest daemon_hil_vcan_vm runs this in a VM)";
     dir_ = fs::temp_directory_path() / ("comand_hil_" + std::to_string(::getpid()));
     fs::remove_all(dir_);
     fs::create_directories(dir_);
@@ -263,11 +265,15 @@ class HilVcan : public ::testing::Test {
     set_line(p, "boot_timeout_ms", "10000");
     set_line(p, "tpdo_miss_limit", "100");
     std::ofstream(dir_ / "bus_plan.yaml") << p;
+    std::string interfaces = "{";
+    for (const auto& b : comand::hal::load_bus_plan(plan).buses)
+      interfaces += (interfaces.size() > 1 ? ", " : "") + b.name + ": " + b.interface;
+    interfaces += "}";
 
     std::ofstream(dir_ / "coman_sim.yaml")
         << "scenario: " << cfg << "/scenarios/stand_flat.yaml\n"
         << "bus_plan: " << (dir_ / "bus_plan.yaml").string() << "\n"
-        << "interfaces: {legs_a: vcan0, legs_b: vcan1, legs_c: vcan2, legs_d: vcan3, upper: vcan4}\n"
+        << "interfaces: " << interfaces << "\n"
         << "log_level: info\nstatus_period_s: 5\n"
         << "hold_until_enabled: true\nhold_release_delay_s: " << kArmRampS << "\n";
     // The same with the physics running on without SYNC (a dead comand lets the robot fall) and
@@ -284,6 +290,7 @@ class HilVcan : public ::testing::Test {
     for (std::size_t at = c.find(": ../"); at != std::string::npos; at = c.find(": ../"))
       c.replace(at, 5, ": " + cfg + "/");
     set_line(c, "bus_plan", (dir_ / "bus_plan.yaml").string());
+    set_line(c, "interfaces", interfaces);
     set_line(c, "read_timeout_us", "100000");
     replace_once(c, "deadline_miss_streak: 50", "deadline_miss_streak: 100000");
     replace_once(c, "deadline_window_cycles: 1000, deadline_window_misses: 100",
@@ -386,14 +393,25 @@ class HilVcan : public ::testing::Test {
 };
 
 TEST_F(HilVcan, StandWalkTenSecondsAtPointTwoAndStopWithoutFault) {
+  // The 250 Hz drives of the classic plan get an RPDO every 4th cycle: at 200 ms per cycle under
+  // TCG on a loaded host plus a stall, 2 s passed between two of them (EMCY 0x8250 seen in the VM).
+  // This test faults nothing on purpose; the deadline stays 2 s for the SIGKILL test.
+  {
+    std::string p = read(dir_ / "bus_plan.yaml");
+    set_line(p, "rpdo_timeout_ms", "10000");
+    std::ofstream(dir_ / "bus_plan.yaml") << p;
+  }
   sim_ = std::make_unique<Process>(bin("coman-sim"),
                                    std::vector<std::string>{"--config", (dir_ / "coman_sim.yaml").string()},
                                    dir_ / "coman_sim.log");
   ASSERT_TRUE(sim_->wait_for("coman-sim ready", 300s)) << logs();
 
+  // Every frame comand sends or receives, in candump -L format: decoded by tshark below (natively)
+  // or on the host after the VM (COMAND_VM_EXPORT, test HilCapture).
   std::vector<std::string> args{"--config",        (dir_ / "comand.yaml").string(),
                                 "--socket",        socket_.string(),
-                                "--telemetry-dir", (dir_ / "telemetry").string()};
+                                "--telemetry-dir", (dir_ / "telemetry").string(),
+                                "--can-log",       (dir_ / "can.log").string()};
   // Normal scheduling even as root (the VM runs as root): this test asserts behaviour, not
   // timing, and a SCHED_FIFO 80 comand on an emulated CPU preempts coman-sim at every frame it
   // waits for, which slows the pair down and starves the test's comanctl calls.
@@ -498,6 +516,27 @@ TEST_F(HilVcan, StandWalkTenSecondsAtPointTwoAndStopWithoutFault) {
               final_status["counters"].value("hal_incomplete_cycles", 0ULL),
               final_status["counters"].value("qp_failures", 0ULL),
               final_status["timing_us"].dump().c_str(), st[0].str().c_str(), g[0].str().c_str());
+
+  // The capture of the whole run (boot, stand, walk, stop, shutdown).
+  ASSERT_GT(fs::file_size(dir_ / "can.log"), 0U);
+  if (const char* ex = std::getenv("COMAND_VM_EXPORT"); ex != nullptr && *ex != '\0') {
+    fs::copy_file(dir_ / "can.log", fs::path(ex) / "can.log", fs::copy_options::overwrite_existing);
+    fs::copy_file(dir_ / "bus_plan.yaml", fs::path(ex) / "bus_plan.yaml", fs::copy_options::overwrite_existing);
+    std::printf("HIL: capture exported (%ju bytes) for the host's tshark check\n",
+                static_cast<std::uintmax_t>(fs::file_size(dir_ / "can.log")));
+  }
+  if (comand::test::have_tshark()) comand::test::check_hil_capture(dir_ / "can.log", dir_ / "bus_plan.yaml");
+}
+
+// The capture of the walk above, exported from the VM (ctest daemon_hil_vcan_vm,
+// tests/daemon/hil_vcan_vm.sh) and decoded here on the host by Debian's tshark.
+TEST(HilCapture, TheWalkOverClassicCanDecodesAsCanopenAtThePlannedRates) {
+  const char* d = std::getenv("COMAND_HIL_CAPTURE_DIR");
+  if (d == nullptr || *d == '\0') GTEST_SKIP() << "COMAND_HIL_CAPTURE_DIR not set (tests/daemon/hil_vcan_vm.sh sets it)";
+  if (!comand::test::have_tshark()) GTEST_SKIP() << "tshark not installed (scripts/install-deps.sh)";
+  const fs::path dir(d);
+  ASSERT_TRUE(fs::exists(dir / "can.log")) << dir;
+  comand::test::check_hil_capture(dir / "can.log", dir / "bus_plan.yaml");
 }
 
 // comand is killed (SIGKILL) mid-walk: every drive ends in Fault (RPDO deadline, master
