@@ -244,8 +244,14 @@ struct CtlResult {
 class HilVcan : public ::testing::Test {
  protected:
   void SetUp() override {
-    // The default plan: the one the shipped robot configuration names (classic CAN, 16 buses).
-    const fs::path plan = comand::test::default_bus_plan();
+    // The walk runs the default plan, the one the shipped robot configuration names (classic CAN,
+    // 16 buses: the issue-16 evidence, ~55 ms per cycle under TCG here). The SIGKILL and fault
+    // drills test the daemon's reactions, not the plan: they keep hil_vcan.yaml's CAN FD plan on
+    // vcan0..4 (~3x fewer frames per cycle), which keeps the VM test's time in bounds.
+    const std::string test_name = ::testing::UnitTest::GetInstance()->current_test_info()->name();
+    const fs::path plan = test_name == "StandWalkTenSecondsAtPointTwoAndStopWithoutFault"
+                              ? comand::test::default_bus_plan()
+                              : comand::test::source_dir() / "config/hal/coman_sim.yaml";
     if (!fs::exists(bin("comand")) || !fs::exists(bin("coman-sim")) || !fs::exists(bin("comanctl")))
       GTEST_SKIP() << "comand, coman-sim or comanctl not built under " << bin("");
     if (!have_vcan(plan))
