@@ -53,9 +53,8 @@ inline std::string run_capture_command(const std::string& cmd) {
 // Asserts: tshark decodes every frame of the log as CANopen with zero malformed; per bus one SYNC
 // per cycle (the same count on every bus); per drive TPDO1, TPDO2 and RPDO1 once per SYNC at
 // rate_divider 1 and once per 4 SYNCs at 4; the IMU's three TPDOs once per SYNC; the master's
-// heartbeat on every bus; NMT on every bus; every SDO request answered. The tolerance of the
-// rates is the cycles in which SYNC runs while the nodes are not operational (activation and
-// shutdown): at most 2 % of a run with 10 s of walking.
+// heartbeat on every bus; NMT on every bus; every SDO request answered. The master sends SYNC
+// only while active (the nodes operational), so each PDO count is its SYNC slots' within one.
 inline void check_hil_capture(const std::filesystem::path& log, const std::filesystem::path& plan_file) {
   const hal::BusPlan plan = hal::load_bus_plan(plan_file);
   for (const hal::BusConfig& b : plan.buses) ASSERT_FALSE(b.fd()) << b.name << ": the default plan is classic CAN";
@@ -109,14 +108,15 @@ inline void check_hil_capture(const std::filesystem::path& log, const std::files
     EXPECT_GE(count[b.interface][0x77F], 1U) << b.name << " master heartbeat";
     EXPECT_GE(count[b.interface][0x000], 3U) << b.name << " NMT reset, start, pre-operational";
   }
-  const double min_share = 0.98;
   auto expect_rate = [&](const std::string& bus, std::uint32_t cob, int divider, const std::string& what) {
     const std::uint64_t n = count[bus][cob];
     const double per_sync = static_cast<double>(n) * divider / static_cast<double>(sync[bus]);
     std::printf("  %-22s 0x%03X on %-7s %7llu frames = 1/%d per SYNC x %.4f\n", what.c_str(), cob, bus.c_str(),
                 static_cast<unsigned long long>(n), divider, per_sync);
-    EXPECT_LE(n, sync[bus] / static_cast<std::uint64_t>(divider) + 1) << what << ": more than one per " << divider << " SYNC";
-    EXPECT_GE(per_sync, min_share) << what;
+    // SYNC runs only while the nodes are operational (after activation, before deactivation), and
+    // the node answers every SYNC of its slot: the count is that of its slots, within one.
+    const auto expected = static_cast<double>(sync[bus]) / divider;
+    EXPECT_NEAR(static_cast<double>(n), expected, 1.0) << what << ": 1/" << divider << " per SYNC";
   };
   for (const hal::JointConfig& j : plan.joints) {
     const std::string& bus = plan.buses[static_cast<std::size_t>(j.bus)].interface;
