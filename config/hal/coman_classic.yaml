@@ -17,8 +17,8 @@
 # in four different SYNC slots (the HAL staggers them: one drive per slot, 52.5 %) on upper_1
 # (waist), upper_2 (left arm), upper_3 (right arm); the IMU alone on `imu` at 1 kHz (56.5 %).
 # Sixteen buses (e.g. four 4-channel PCIe/M.2 CAN cards); the control rate of every joint is that
-# of the CAN FD plan. `comanctl bus` shows the load measured from the traffic (~60-65 % of the
-# worst case in the capture test).
+# of the CAN FD plan. `comanctl bus` shows the load measured from the traffic: 35.6-36.5 % on the
+# leg buses, 28.6-36.1 % on the upper-body buses, 39.8 % on the IMU bus (tests/hal/e2e/test_capture.cpp).
 # Gear ratios, encoder resolutions and rated torques are the simulator's values: replace them
 # with the drive data sheets before using this plan on the robot. No 'eds' keys: every node is the
 # built-in generic CiA 402 drive / IMU (config/hal/eds/), which is what the simulator emulates.
