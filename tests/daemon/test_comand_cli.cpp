@@ -415,7 +415,9 @@ TEST_F(LiveDaemon, CommandsGainsAndShutdown) {
   EXPECT_EQ(nodes[5]["node"], 6) << nodes.dump();
   EXPECT_GE(nodes[5]["tpdo_misses"].get<std::uint64_t>(), 10U) << nodes.dump();
   for (std::size_t i = 0; i < nodes.size(); ++i) {
-    if (i != 5) EXPECT_EQ(nodes[i]["tpdo_misses"], 0) << nodes[i].dump();
+    if (i != 5) {
+      EXPECT_EQ(nodes[i]["tpdo_misses"], 0) << nodes[i].dump();
+    }
   }
   r = ctl("bus");
   EXPECT_NE(r.out.find("tpdo_misses"), std::string::npos) << r.out;  // the text table has the column

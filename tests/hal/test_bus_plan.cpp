@@ -148,7 +148,7 @@ TEST(BusPlan, ClassicBusWarnsAboveSeventyAndRefusesAboveHundredPercent) {
 
 TEST(BusPlan, PhasesSpreadDividedNodesOverSyncSlots) {
   std::string js;
-  for (int i = 1; i <= 4; ++i) js += joint("j" + std::to_string(i), i, "b0", 4);
+  for (int i = 1; i <= 4; ++i) js += joint(std::string("j").append(std::to_string(i)), i, "b0", 4);  // not "j" + ...: GCC 12 -Wrestrict false positive
   const BusPlan p = parse_bus_plan(plan_yaml(kClassic, js), "x.yaml");
   std::set<int> phases;
   for (const JointConfig& j : p.joints) phases.insert(j.phase);

@@ -444,7 +444,9 @@ TEST(DriveNetworkSync, QueuedSyncsOfALaggingBusAdvanceThePhysicsOncePerCycle) {
   EXPECT_EQ(net.steps(), 4U);
   // A bus that misses a SYNC (leg_05 silent in cycle 2): the cycle ends when cycle 3 begins.
   for (std::size_t b = 0; b < masters.size(); ++b) {
-    if (b != 4) ASSERT_EQ(masters[b]->send(co::make_sync(2)), hal::CanStatus::kOk);
+    if (b != 4) {
+      ASSERT_EQ(masters[b]->send(co::make_sync(2)), hal::CanStatus::kOk);
+    }
   }
   (void)net.poll(3'000'000);
   EXPECT_EQ(net.steps(), 4U);
