@@ -57,15 +57,7 @@ void DriveNetwork::advance() noexcept {
   for (Bus& b : buses_) b.synced = false;
 }
 
-void DriveNetwork::on_sync(std::size_t bus, std::uint8_t counter, std::int64_t now_ns) noexcept {
-  Bus& b = buses_[bus];
-  last_sync_ns_ = now_ns;
-  free_next_ns_ = 0;
-  if (b.synced) advance();  // a new cycle began before every bus saw the last one (silent bus)
-  if (!sampled_) {
-    physics_.sample(samples_, imu_sample_);
-    sampled_ = true;
-  }
+void DriveNetwork::serve_sync(Bus& b, std::uint8_t counter, std::int64_t now_ns) noexcept {
   for (std::size_t j : b.drives) {
     drives_[j]->set_sample(samples_[j]);
     drives_[j]->on_sync(counter, now_ns);
@@ -74,11 +66,72 @@ void DriveNetwork::on_sync(std::size_t bus, std::uint8_t counter, std::int64_t n
     imu_->set_sample(imu_sample_);
     imu_->on_sync(counter, now_ns);
   }
+}
+
+void DriveNetwork::on_sync(std::size_t bus, std::uint8_t counter, std::int64_t now_ns) noexcept {
+  Bus& b = buses_[bus];
+  last_sync_ns_ = now_ns;
+  free_next_ns_ = 0;
+  if (counter == 0) {
+    // A SYNC without counter: cycles are told apart by a bus seeing its second SYNC.
+    if (b.synced) advance();  // a new cycle began before every bus saw the last one (silent bus)
+  } else if (!have_cycle_ || counter != cycle_counter_) {
+    constexpr int kWrap = hal::protocol::kSyncCounterOverflow;
+    // How far this counter is behind the cycle in progress (0: not behind).
+    const int behind = have_cycle_ ? ((cycle_counter_ - counter) % kWrap + kWrap) % kWrap : 0;
+    if (behind >= 1 && behind <= kMaxSyncBacklog) {
+      // An older cycle's SYNC queued on this bus (this process lagged behind the master): the
+      // nodes answer it (a drive answers every SYNC) from the current sample; the physics has
+      // already moved past that cycle. Further behind is a new master counting from 1 again.
+      if (!sampled_) {
+        physics_.sample(samples_, imu_sample_);
+        sampled_ = true;
+      }
+      serve_sync(b, counter, now_ns);
+      return;
+    }
+    // The next cycle: the one in progress ends here if some bus never saw its SYNC.
+    if (have_cycle_ && !cycle_advanced_) advance();
+    have_cycle_ = true;
+    cycle_counter_ = counter;
+    cycle_advanced_ = false;
+    for (Bus& x : buses_) x.synced = false;
+  } else if (b.synced || cycle_advanced_) {
+    return;  // the same counter twice on one bus, or after the cycle's step: nothing new
+  }
+  if (!sampled_) {
+    physics_.sample(samples_, imu_sample_);
+    sampled_ = true;
+  }
+  serve_sync(b, counter, now_ns);
   b.synced = true;
   for (const Bus& x : buses_) {
     if (!x.synced && (!x.drives.empty() || x.has_imu)) return;
   }
   advance();
+  cycle_advanced_ = counter != 0;
+}
+
+void DriveNetwork::handle(std::size_t bus, const hal::CanFrame& f, std::int64_t now_ns) noexcept {
+  Bus& b = buses_[bus];
+  if (f.id == co::kSyncCobId) {
+    std::uint8_t counter = 0;
+    if (co::parse_sync(f, counter) != co::Parse::kOk) {
+      ++bad_syncs_;
+      return;
+    }
+    on_sync(bus, counter, now_ns);
+    return;
+  }
+  // NMT and the master's heartbeat (consumed by every node, 0x1016) go to every node.
+  if (f.id == co::kNmtCobId || f.id == 0x700U + hal::protocol::kMasterNodeId) {
+    for (EmulatedNode* n : b.by_id) {
+      if (n != nullptr) n->on_frame(f, now_ns);
+    }
+    return;
+  }
+  const std::uint32_t node = f.id & 0x7F;
+  if (EmulatedNode* n = b.by_id[node]) n->on_frame(f, now_ns);
 }
 
 std::size_t DriveNetwork::poll(std::int64_t now_ns, std::chrono::nanoseconds wait) noexcept {
@@ -90,27 +143,31 @@ std::size_t DriveNetwork::poll(std::int64_t now_ns, std::chrono::nanoseconds wai
     while (b.transport->receive(f, w) == hal::CanStatus::kOk) {
       w = std::chrono::nanoseconds(0);
       ++handled;
-      if (f.id == co::kSyncCobId) {
-        std::uint8_t counter = 0;
-        if (co::parse_sync(f, counter) != co::Parse::kOk) {
-          ++bad_syncs_;
-          continue;
-        }
-        on_sync(i, counter, now_ns);
-        continue;
-      }
-      // NMT and the master's heartbeat (consumed by every node, 0x1016) go to every node.
-      if (f.id == co::kNmtCobId || f.id == 0x700U + hal::protocol::kMasterNodeId) {
-        for (EmulatedNode* n : b.by_id) {
-          if (n != nullptr) n->on_frame(f, now_ns);
-        }
-        continue;
-      }
-      const std::uint32_t node = f.id & 0x7F;
-      if (EmulatedNode* n = b.by_id[node]) n->on_frame(f, now_ns);
+      handle(i, f, now_ns);
     }
     hal::CanBusEvent ev;
     while (b.transport->poll_event(ev)) {
+    }
+  }
+  // A cycle began on some buses (the master sends its SYNCs one bus after the other): wait, within
+  // `wait`, for its SYNC on the others, so that every node answers in this call rather than after
+  // the next wait on the first bus (with 16 buses that cost several waits per cycle).
+  if (wait.count() > 0 && have_cycle_ && !cycle_advanced_) {
+    const auto deadline = std::chrono::steady_clock::now() + wait;
+    while (!cycle_advanced_ && std::chrono::steady_clock::now() < deadline) {
+      bool any = false;
+      for (std::size_t i = 0; i < buses_.size() && !cycle_advanced_; ++i) {
+        Bus& b = buses_[i];
+        if (b.synced || (b.drives.empty() && !b.has_imu)) continue;
+        hal::CanFrame f;
+        std::chrono::nanoseconds w = any ? std::chrono::nanoseconds(0) : std::chrono::nanoseconds(100'000);
+        while (b.transport->receive(f, w) == hal::CanStatus::kOk) {
+          w = std::chrono::nanoseconds(0);
+          any = true;
+          ++handled;
+          handle(i, f, now_ns);
+        }
+      }
     }
   }
   for (auto& d : drives_) d->poll(now_ns);
