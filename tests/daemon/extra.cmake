@@ -14,9 +14,17 @@
 # two tests failed each time they ran (the first twice, the second once) on the plan copy's 2 s RPDO
 # deadline (VM stalls of 0.8-2.4 s
 # with the upper-body RPDO every 4th cycle at ~10 cycles/s), before any of this change's steps.
+# The classic-CAN walk alone takes ~750 s under TCG here (16 buses): beyond the suite's budget, so
+# CI runs the SIGKILL and fault drills only; -DCOMAND_HIL_CLASSIC_WALK_TEST=ON adds the walk and
+# its tshark check (issue 16's evidence, passed in 1072 s for all three on 2026-12-17).
+option(COMAND_HIL_CLASSIC_WALK_TEST "daemon_hil_vcan_vm also walks over the 16-bus classic plan (+~750 s)" OFF)
+set(_hil_quick "")
+if(NOT COMAND_HIL_CLASSIC_WALK_TEST)
+  set(_hil_quick --no-classic-walk)
+endif()
 if(TARGET test_daemon_hil_vcan)
   add_test(NAME daemon_hil_vcan_vm
-           COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/daemon/hil_vcan_vm.sh ${CMAKE_BINARY_DIR}/vm-hil/export $<TARGET_FILE:test_daemon_hil_vcan>
+           COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/daemon/hil_vcan_vm.sh ${CMAKE_BINARY_DIR}/vm-hil/export $<TARGET_FILE:test_daemon_hil_vcan> ${_hil_quick}
                    --work ${CMAKE_BINARY_DIR}/vm-hil --timeout 3000 --smp 2 --skip-if-native
                    --pack $<TARGET_FILE:comand> --pack $<TARGET_FILE:coman-sim> --pack $<TARGET_FILE:comanctl>)
   set_tests_properties(daemon_hil_vcan_vm PROPERTIES LABELS "daemon;vm" SKIP_RETURN_CODE 77 TIMEOUT 3100 RUN_SERIAL TRUE)

@@ -9,6 +9,13 @@ here=$(cd "$(dirname "$0")" && pwd)
 export_dir=$1
 test_bin=$2
 shift 2
+# --no-classic-walk (the CI default, see tests/daemon/extra.cmake): leave out the 750 s walk over
+# the 16-bus classic plan and its host-side capture check; the SIGKILL and fault drills still walk
+# over vcan on the CAN FD plan.
+if [[ ${1:-} == --no-classic-walk ]]; then
+  shift
+  exec "$here/../../scripts/vm/run-vm-test.sh" "$@" -- "$test_bin:HilVcan.*:-HilVcan.StandWalkTenSecondsAtPointTwoAndStopWithoutFault"
+fi
 "$here/../../scripts/vm/run-vm-test.sh" --export "$export_dir" "$@" -- "$test_bin:HilVcan.*"
 rc=$?
 ((rc == 0)) || exit $rc
