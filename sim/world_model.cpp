@@ -248,7 +248,11 @@ void World::build() {
   // a foot gets 1-3 points that change from step to step, and its force chatters (0 to 800 N while
   // standing still). There the bottom face of each foot box is resolved by a grid of small
   // spheres (one manifold each, stable sphere-triangle contacts) whose lowest points lie on the
-  // face; the box itself is raised by kSoleSphereLift and still catches what rises between them.
+  // face, and the box itself is left out: Bullet's box-triangle contacts (GJK/EPA against a
+  // zero-thickness triangle) come with normals along the ground and depths of 5-14 mm when a box
+  // edge grazes a triangle, and each such contact threw the robot with 2-10 kN for a step (a
+  // perfectly flat heightfield made COMAN fall at 2.9 s; with spheres only it walks like on the
+  // plane). The grid (spacing below 2.5 cm) leaves no gap a smooth terrain can rise through.
   const bool sole_spheres = terrain_->kind() == TerrainSettings::Kind::rough;
   auto foot_link_body = [&](const FootDescription& f) {
     const int k = robot_.link_index(f.link);
@@ -264,7 +268,7 @@ void World::build() {
       switch (c.kind) {
         case CollisionPrimitive::Kind::box:
           if (sole_spheres && foot) {
-            constexpr double kRadius = 0.004, kSpacing = 0.025, kSoleSphereLift = 0.001;
+            constexpr double kRadius = 0.004, kSpacing = 0.025;
             const btTransform S = T * bt(c.origin);  // the box in the body's link frame
             const btVector3 size = bt(c.box_size_m);
             // The box axis most aligned with the link's z is the sole normal; its lower face the sole.
@@ -288,14 +292,6 @@ void World::build() {
                 im.shapes.push_back(std::move(sphere));
               }
             }
-            btVector3 lift(0, 0, 0);
-            lift[up] = -down * 0.5 * kSoleSphereLift;
-            btVector3 half = 0.5 * size;
-            half[up] -= 0.5 * kSoleSphereLift;
-            auto box = std::make_unique<btBoxShape>(half);
-            box->setMargin(kShapeMargin_m);
-            compound->addChildShape(b.com.inverse() * S * btTransform(btQuaternion::getIdentity(), lift), box.get());
-            im.shapes.push_back(std::move(box));
             continue;
           }
           s = std::make_unique<btBoxShape>(0.5 * bt(c.box_size_m));

@@ -49,6 +49,22 @@ TEST_P(StrongPush, EverySixPushesAreSurvivedWithoutDampingOrQpFailure) {
   EXPECT_GT(r.steps, static_cast<int>(1.5 * (s.duration_s - 2.0)));
 }
 
+// The simulator's feet on a heightfield: a perfectly flat heightfield must walk like the plane.
+// (Bullet's box-triangle contacts came with normals along the ground and 1 cm depths when a
+// tilted swing foot's edge grazed a triangle, 2-10 kN for a step: COMAN fell at 2.9 s.)
+TEST(HeightfieldFeet, AFlatHeightfieldWalksLikeThePlane) {
+  sim::Scenario s = load("rough_5cm.yaml");
+  ASSERT_EQ(s.terrain.kind, sim::TerrainSettings::Kind::rough);
+  s.terrain.rough_amplitude_m = 0.0;
+  s.duration_s = 8.0;
+  const daemon::ScenarioReport r = daemon::run_scenario(s, control::ControllerConfig{});
+  ASSERT_FALSE(r.fell) << r.fall_reason << " at " << r.fall_time_s << " s";
+  EXPECT_EQ(r.qp_failures, 0U);
+  EXPECT_EQ(r.supervisor_state, "walking");
+  EXPECT_LT(r.max_tilt_deg, 5.0);
+  EXPECT_GT(r.steps, 14);
+}
+
 INSTANTIATE_TEST_SUITE_P(EightDirections, StrongPush,
                          ::testing::Values("fwd", "fwd_left", "left", "back_left", "back",
                                            "back_right", "right", "fwd_right"));
