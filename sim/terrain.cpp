@@ -123,6 +123,36 @@ double Terrain::height_m(double x, double y) const noexcept {
   return 0.0;
 }
 
+std::array<double, 3> Terrain::surface_normal(double x, double y) const noexcept {
+  if (settings_.kind != TerrainSettings::Kind::rough) {
+    if (settings_.kind == TerrainSettings::Kind::slope && settings_.slope_has_start) {
+      const double d = settings_.slope_direction_deg * std::numbers::pi / 180.0;
+      if (x * std::cos(d) + y * std::sin(d) < settings_.slope_start_m) return {0.0, 0.0, 1.0};
+    }
+    return plane_normal();
+  }
+  const double dx = settings_.rough_resolution_m;
+  const double half = 0.5 * (nx_ - 1) * dx;
+  const double fx = (x + half) / dx, fy = (y + half) / dx;
+  if (fx < 0.0 || fy < 0.0 || fx > nx_ - 1 || fy > ny_ - 1) return {0.0, 0.0, 1.0};
+  const int i = std::min(static_cast<int>(fx), nx_ - 2), j = std::min(static_cast<int>(fy), ny_ - 2);
+  const double u = fx - i, v = fy - j;
+  auto h = [&](int a, int b) {
+    return heights_[static_cast<std::size_t>(b) * static_cast<std::size_t>(nx_) + static_cast<std::size_t>(a)];
+  };
+  // The gradient of height_m() on the triangle (same split as there).
+  double gx = 0.0, gy = 0.0;
+  if (u + v <= 1.0) {
+    gx = (h(i + 1, j) - h(i, j)) / dx;
+    gy = (h(i, j + 1) - h(i, j)) / dx;
+  } else {
+    gx = (h(i + 1, j + 1) - h(i, j + 1)) / dx;
+    gy = (h(i + 1, j + 1) - h(i + 1, j)) / dx;
+  }
+  const double n = std::sqrt(1.0 + gx * gx + gy * gy);
+  return {-gx / n, -gy / n, 1.0 / n};
+}
+
 std::array<double, 3> Terrain::plane_normal() const noexcept {
   if (settings_.kind != TerrainSettings::Kind::slope) return {0.0, 0.0, 1.0};
   const double a = settings_.slope_angle_deg * std::numbers::pi / 180.0;

@@ -24,6 +24,11 @@ class Terrain {
   // Plane terrains: unit normal (flat: +z).
   [[nodiscard]] std::array<double, 3> plane_normal() const noexcept;
 
+  // Unit normal of the surface height_m() describes at (x, y): the normal of the heightfield
+  // triangle under the point (rough), the plane's (flat, slope; a slope's kink belongs to the
+  // incline). Real-time safe.
+  [[nodiscard]] std::array<double, 3> surface_normal(double x_m, double y_m) const noexcept;
+
   // Rough terrain grid: cells_x() * cells_y() samples, sample (i, j) at
   // x = (i - (nx - 1) / 2) * resolution, y = (j - (ny - 1) / 2) * resolution, stored at j * nx + i.
   [[nodiscard]] int samples_x() const noexcept { return nx_; }

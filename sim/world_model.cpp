@@ -1,6 +1,7 @@
 // World model building: bodies from the link tree (fixed links merged), the Bullet multibody,
 // colliders (primitives and convex hulls of meshes), terrain objects, disturbances, sensor rings.
 #include <algorithm>
+#include <mutex>
 #include <cmath>
 #include <numbers>
 #include <stdexcept>
@@ -9,6 +10,44 @@
 
 namespace comand::sim {
 namespace {
+
+// Sphere contacts on the heightfield get the normal and distance of the terrain surface under
+// the sphere's centre. Bullet's sphere-triangle test reports, for a triangle next to the one the
+// sphere stands on, a contact on the shared edge whose normal points from the edge to the centre
+// (up to 45 degrees off the ground normal); its persistent manifold then keeps that normal while
+// the sphere slides, so a foot moving over flat heightfield ground met a 45-degree ramp at every
+// triangle edge (the toe "caught" at lift-off, the foot pitched 37 degrees; a standing foot
+// was pushed sideways). The surface under the centre is the triangle height_m() describes, so the
+// corrected contact is the one an exact smooth-sided test would give for that triangle.
+bool terrain_contact_added(btManifoldPoint& cp, const btCollisionObjectWrapper* w0, int, int,
+                           const btCollisionObjectWrapper* w1, int, int) {
+  const bool terrain_is_0 = w0->getCollisionObject()->getCollisionShape()->getShapeType() == TERRAIN_SHAPE_PROXYTYPE;
+  const bool terrain_is_1 = w1->getCollisionObject()->getCollisionShape()->getShapeType() == TERRAIN_SHAPE_PROXYTYPE;
+  if (terrain_is_0 == terrain_is_1) return false;
+  const btCollisionObjectWrapper* tw = terrain_is_0 ? w0 : w1;
+  const btCollisionObjectWrapper* rw = terrain_is_0 ? w1 : w0;
+  const auto* terrain = static_cast<const Terrain*>(tw->getCollisionObject()->getUserPointer());
+  if (terrain == nullptr || rw->getCollisionShape()->getShapeType() != SPHERE_SHAPE_PROXYTYPE) return false;
+  const double r = static_cast<const btSphereShape*>(rw->getCollisionShape())->getRadius();
+  const btVector3 c = rw->getWorldTransform().getOrigin();
+  const std::array<double, 3> nn = terrain->surface_normal(c.x(), c.y());
+  const btVector3 n(nn[0], nn[1], nn[2]);  // up, out of the ground
+  const btVector3 ground(c.x(), c.y(), terrain->height_m(c.x(), c.y()));
+  const double d = (c - ground).dot(n) - r;  // signed gap of the sphere to the triangle's plane
+  const btVector3 on_sphere = c - r * n;
+  const btVector3 on_ground = on_sphere - d * n;
+  // Bullet's convention: positionWorldOnA = positionWorldOnB + normalWorldOnB * distance.
+  const btVector3 pa = terrain_is_0 ? on_ground : on_sphere;
+  const btVector3 pb = terrain_is_0 ? on_sphere : on_ground;
+  cp.m_normalWorldOnB = terrain_is_0 ? -n : n;
+  cp.m_distance1 = d;
+  cp.m_positionWorldOnA = pa;
+  cp.m_positionWorldOnB = pb;
+  cp.m_localPointA = w0->getCollisionObject()->getWorldTransform().invXform(pa);
+  cp.m_localPointB = w1->getCollisionObject()->getWorldTransform().invXform(pb);
+  return true;
+}
+
 
 // Inertia tensor from URDF order ixx ixy ixz iyy iyz izz.
 btMatrix3x3 tensor(const std::array<double, 6>& i) {
@@ -371,6 +410,13 @@ void World::build() {
     im.world->addCollisionObject(im.floor_object.get(), kTerrainGroup, btBroadphaseProxy::AllFilter ^ kTerrainGroup);
   } else {
     im.terrain_shape = std::make_unique<btStaticPlaneShape>(bt(terrain_->plane_normal()), 0.0);
+  }
+  if (terrain_->kind() == TerrainSettings::Kind::rough) {
+    static std::once_flag installed;
+    std::call_once(installed, [] { gContactAddedCallback = &terrain_contact_added; });
+    im.terrain_object->setUserPointer(const_cast<Terrain*>(terrain_.get()));
+    im.terrain_object->setCollisionFlags(im.terrain_object->getCollisionFlags() |
+                                         btCollisionObject::CF_CUSTOM_MATERIAL_CALLBACK);
   }
   im.terrain_object->setCollisionShape(im.terrain_shape.get());
   im.terrain_object->setWorldTransform(terrain_tr);

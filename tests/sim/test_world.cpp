@@ -3,6 +3,8 @@
 
 #include <gtest/gtest.h>
 
+#include <numbers>
+
 #include <algorithm>
 #include <cmath>
 #include <numeric>
@@ -455,6 +457,41 @@ TEST(World, SameScenarioAndInputsGiveBitIdenticalStates) {
   for (std::size_t i = 0; i < a.size(); ++i) EXPECT_EQ(a[i], b[i]) << "element " << i;  // exact
   const auto c = run_closed_loop(noisy_rough_scenario(8), 600);
   EXPECT_NE(a, c);  // another seed: other noise and terrain
+}
+
+// Foot contacts on a heightfield carry the normal of the triangle under the contact (Terrain::
+// surface_normal), not Bullet's sphere-triangle edge normals (up to 45 degrees off, which caught
+// a lifting toe like a ramp and pushed standing feet sideways).
+TEST(World, FootContactsOnAHeightfieldHaveTheTerrainNormal) {
+  Scenario s = noisy_rough_scenario(7);
+  s.terrain.rough_flat_radius_m = 0.0;  // bumps under the feet from the start
+  World w(s, coman());
+  GroundTruth g = w.make_ground_truth();
+  SensorFrame f;
+  std::vector<double> tau(w.joint_count(), 0.0);
+  std::size_t checked = 0;
+  double worst_deg = 0.0;
+  for (int k = 0; k < 800; ++k) {
+    w.read_sensors(f);
+    for (std::size_t j = 0; j < tau.size(); ++j)
+      tau[j] = 300.0 * (w.robot().nominal_posture_rad[j] - f.joint_position_rad[j]) - 5.0 * f.joint_velocity_rad_s[j];
+    ASSERT_EQ(w.set_joint_torques(tau), SimStatus::ok);
+    ASSERT_EQ(w.step(), SimStatus::ok);
+    w.ground_truth(g);
+    for (const FootContact* fc : {&g.left_foot, &g.right_foot}) {
+      for (std::size_t p = 0; p < fc->point_count; ++p) {
+        const ContactPoint& cp = fc->points[p];
+        const auto n = w.terrain().surface_normal(cp.position_m[0], cp.position_m[1]);
+        const double dot = cp.normal[0] * n[0] + cp.normal[1] * n[1] + cp.normal[2] * n[2];
+        worst_deg = std::max(worst_deg, std::acos(std::clamp(dot, -1.0, 1.0)) * 180.0 / std::numbers::pi);
+        // The contact lies on the surface height_m() describes.
+        EXPECT_NEAR(cp.position_m[2], w.terrain().height_m(cp.position_m[0], cp.position_m[1]), 1e-4);
+        ++checked;
+      }
+    }
+  }
+  EXPECT_GT(checked, 1000U);
+  EXPECT_LT(worst_deg, 3.0);  // the triangle under the sphere centre vs under the contact point
 }
 
 TEST(World, SteadyStepDoesNotAllocate) {
