@@ -51,7 +51,7 @@ struct WbcParams {
   double min_normal_force_n = 5.0;  // f_z ≥ this on every contact foot
   double cop_margin_m = 0.005;      // CoP kept this far inside the sole rectangle
   double torque_limit_scale = 1.0;  // fraction of the URDF effort limits used
-  double stance_damping = 10.0;     // k_d of the stance-foot no-slip constraint, 1/s
+  double stance_damping = 70.0;     // k_d of the stance-foot no-slip constraint, 1/s (docs/walking.md)
   // Diagonal cost weights (½ w x²).
   double w_qdd = 1e-4;             // joint and base-linear accelerations
   double w_base_angular = 10.0;    // base angular acceleration tracking

@@ -94,7 +94,7 @@ wbc:
   min_normal_force_n: 5  # a number in [0, 200] N; f_z lower bound on every contact foot
   cop_margin_m: 0.005  # a number in [0, 0.04] m; CoP kept this far inside the sole rectangle
   torque_limit_scale: 1  # a number in [0.05, 1]; fraction of the URDF effort limits used
-  stance_damping: 10  # a number in [0, 1000] 1/s; k_d of the stance-foot no-slip acceleration constraint
+  stance_damping: 70  # a number in [0, 1000] 1/s; k_d of the stance-foot no-slip acceleration constraint
   w_qdd: 1e-04  # a number in [1e-09, 1000]; cost weight of joint and base-linear accelerations
   w_base_angular: 10  # a number in [0, 10000]; cost weight of base angular acceleration tracking
   w_torque: 0.001  # a number in [0, 100]; cost weight of leg torques
