@@ -1,6 +1,7 @@
 // World model building: bodies from the link tree (fixed links merged), the Bullet multibody,
 // colliders (primitives and convex hulls of meshes), terrain objects, disturbances, sensor rings.
 #include <algorithm>
+#include <mutex>
 #include <cmath>
 #include <numbers>
 #include <stdexcept>
@@ -9,6 +10,44 @@
 
 namespace comand::sim {
 namespace {
+
+// Sphere contacts on the heightfield get the normal and distance of the terrain surface under
+// the sphere's centre. Bullet's sphere-triangle test reports, for a triangle next to the one the
+// sphere stands on, a contact on the shared edge whose normal points from the edge to the centre
+// (up to 45 degrees off the ground normal); its persistent manifold then keeps that normal while
+// the sphere slides, so a foot moving over flat heightfield ground met a 45-degree ramp at every
+// triangle edge (the toe "caught" at lift-off, the foot pitched 37 degrees; a standing foot
+// was pushed sideways). The surface under the centre is the triangle height_m() describes, so the
+// corrected contact is the one an exact smooth-sided test would give for that triangle.
+bool terrain_contact_added(btManifoldPoint& cp, const btCollisionObjectWrapper* w0, int, int,
+                           const btCollisionObjectWrapper* w1, int, int) {
+  const bool terrain_is_0 = w0->getCollisionObject()->getCollisionShape()->getShapeType() == TERRAIN_SHAPE_PROXYTYPE;
+  const bool terrain_is_1 = w1->getCollisionObject()->getCollisionShape()->getShapeType() == TERRAIN_SHAPE_PROXYTYPE;
+  if (terrain_is_0 == terrain_is_1) return false;
+  const btCollisionObjectWrapper* tw = terrain_is_0 ? w0 : w1;
+  const btCollisionObjectWrapper* rw = terrain_is_0 ? w1 : w0;
+  const auto* terrain = static_cast<const Terrain*>(tw->getCollisionObject()->getUserPointer());
+  if (terrain == nullptr || rw->getCollisionShape()->getShapeType() != SPHERE_SHAPE_PROXYTYPE) return false;
+  const double r = static_cast<const btSphereShape*>(rw->getCollisionShape())->getRadius();
+  const btVector3 c = rw->getWorldTransform().getOrigin();
+  const std::array<double, 3> nn = terrain->surface_normal(c.x(), c.y());
+  const btVector3 n(nn[0], nn[1], nn[2]);  // up, out of the ground
+  const btVector3 ground(c.x(), c.y(), terrain->height_m(c.x(), c.y()));
+  const double d = (c - ground).dot(n) - r;  // signed gap of the sphere to the triangle's plane
+  const btVector3 on_sphere = c - r * n;
+  const btVector3 on_ground = on_sphere - d * n;
+  // Bullet's convention: positionWorldOnA = positionWorldOnB + normalWorldOnB * distance.
+  const btVector3 pa = terrain_is_0 ? on_ground : on_sphere;
+  const btVector3 pb = terrain_is_0 ? on_sphere : on_ground;
+  cp.m_normalWorldOnB = terrain_is_0 ? -n : n;
+  cp.m_distance1 = d;
+  cp.m_positionWorldOnA = pa;
+  cp.m_positionWorldOnB = pb;
+  cp.m_localPointA = w0->getCollisionObject()->getWorldTransform().invXform(pa);
+  cp.m_localPointB = w1->getCollisionObject()->getWorldTransform().invXform(pb);
+  return true;
+}
+
 
 // Inertia tensor from URDF order ixx ixy ixz iyy iyz izz.
 btMatrix3x3 tensor(const std::array<double, 6>& i) {
@@ -248,7 +287,11 @@ void World::build() {
   // a foot gets 1-3 points that change from step to step, and its force chatters (0 to 800 N while
   // standing still). There the bottom face of each foot box is resolved by a grid of small
   // spheres (one manifold each, stable sphere-triangle contacts) whose lowest points lie on the
-  // face; the box itself is raised by kSoleSphereLift and still catches what rises between them.
+  // face, and the box itself is left out: Bullet's box-triangle contacts (GJK/EPA against a
+  // zero-thickness triangle) come with normals along the ground and depths of 5-14 mm when a box
+  // edge grazes a triangle, and each such contact threw the robot with 2-10 kN for a step (a
+  // perfectly flat heightfield made COMAN fall at 2.9 s; with spheres only it walks like on the
+  // plane). The grid (spacing below 2.5 cm) leaves no gap a smooth terrain can rise through.
   const bool sole_spheres = terrain_->kind() == TerrainSettings::Kind::rough;
   auto foot_link_body = [&](const FootDescription& f) {
     const int k = robot_.link_index(f.link);
@@ -264,7 +307,7 @@ void World::build() {
       switch (c.kind) {
         case CollisionPrimitive::Kind::box:
           if (sole_spheres && foot) {
-            constexpr double kRadius = 0.004, kSpacing = 0.025, kSoleSphereLift = 0.001;
+            constexpr double kRadius = 0.004, kSpacing = 0.025;
             const btTransform S = T * bt(c.origin);  // the box in the body's link frame
             const btVector3 size = bt(c.box_size_m);
             // The box axis most aligned with the link's z is the sole normal; its lower face the sole.
@@ -288,14 +331,6 @@ void World::build() {
                 im.shapes.push_back(std::move(sphere));
               }
             }
-            btVector3 lift(0, 0, 0);
-            lift[up] = -down * 0.5 * kSoleSphereLift;
-            btVector3 half = 0.5 * size;
-            half[up] -= 0.5 * kSoleSphereLift;
-            auto box = std::make_unique<btBoxShape>(half);
-            box->setMargin(kShapeMargin_m);
-            compound->addChildShape(b.com.inverse() * S * btTransform(btQuaternion::getIdentity(), lift), box.get());
-            im.shapes.push_back(std::move(box));
             continue;
           }
           s = std::make_unique<btBoxShape>(0.5 * bt(c.box_size_m));
@@ -375,6 +410,13 @@ void World::build() {
     im.world->addCollisionObject(im.floor_object.get(), kTerrainGroup, btBroadphaseProxy::AllFilter ^ kTerrainGroup);
   } else {
     im.terrain_shape = std::make_unique<btStaticPlaneShape>(bt(terrain_->plane_normal()), 0.0);
+  }
+  if (terrain_->kind() == TerrainSettings::Kind::rough) {
+    static std::once_flag installed;
+    std::call_once(installed, [] { gContactAddedCallback = &terrain_contact_added; });
+    im.terrain_object->setUserPointer(const_cast<Terrain*>(terrain_.get()));
+    im.terrain_object->setCollisionFlags(im.terrain_object->getCollisionFlags() |
+                                         btCollisionObject::CF_CUSTOM_MATERIAL_CALLBACK);
   }
   im.terrain_object->setCollisionShape(im.terrain_shape.get());
   im.terrain_object->setWorldTransform(terrain_tr);
