@@ -21,7 +21,13 @@ std::string generated_bus_plan_yaml(const control::Robot& robot, double cycle_ra
     const std::vector<int>& leg = robot.indices.leg_joints[s];
     const std::size_t n_bus = (leg.size() + kLegJointsPerBus - 1) / kLegJointsPerBus;
     for (std::size_t b = 0; b < n_bus; ++b) {
-      Bus bus{std::string(side[s]) + (n_bus > 1 ? "_" + std::string(1, static_cast<char>('a' + b)) : ""), {}, 1};
+      // (std::string appends, not "literal" + string: GCC 12 reports a false -Wrestrict there.)
+      std::string name(side[s]);
+      if (n_bus > 1) {
+        name.push_back('_');
+        name.push_back(static_cast<char>('a' + b));
+      }
+      Bus bus{name, {}, 1};
       for (std::size_t k = b * kLegJointsPerBus; k < std::min(leg.size(), (b + 1) * kLegJointsPerBus); ++k)
         bus.joints.push_back(leg[k]);
       buses.push_back(bus);
@@ -30,8 +36,9 @@ std::string generated_bus_plan_yaml(const control::Robot& robot, double cycle_ra
   const std::vector<int>& upper = robot.indices.upper_body_joints;
   const std::size_t first_upper = buses.size();
   for (std::size_t k = 0; k < upper.size(); k += kUpperJointsPerBus) {
-    Bus bus{"upper" + (upper.size() > kUpperJointsPerBus ? "_" + std::to_string(k / kUpperJointsPerBus) : std::string()), {},
-            kUpperRateDivider};
+    std::string name("upper");
+    if (upper.size() > kUpperJointsPerBus) name.append("_").append(std::to_string(k / kUpperJointsPerBus));
+    Bus bus{name, {}, kUpperRateDivider};
     for (std::size_t i = k; i < std::min(upper.size(), k + kUpperJointsPerBus); ++i) bus.joints.push_back(upper[i]);
     buses.push_back(bus);
   }
