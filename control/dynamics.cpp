@@ -33,7 +33,6 @@ struct DataAccess {
   static auto& f(Data& d) noexcept { return d.f_; }
   static auto& y_crb(Data& d) noexcept { return d.y_crb_; }
   static auto& o_s(Data& d) noexcept { return d.o_s_; }
-  static auto& b_m_i(Data& d) noexcept { return d.b_m_i_; }
   static auto& subtree_mass(Data& d) noexcept { return d.subtree_mass_; }
   static auto& subtree_mass_com(Data& d) noexcept { return d.subtree_mass_com_; }
   static auto& mass_matrix(Data& d) noexcept { return d.mass_matrix_; }
@@ -70,12 +69,55 @@ bool base_placement(const VecRef& q, Se3& base) noexcept {
   return true;
 }
 
-// Pose of body i in its parent at joint position qi: tree placement times the joint motion.
-Se3 body_in_parent(const Model& model, int body, double qi) noexcept {
+// sin and cos of one angle in one libm call where the C library has it (GCC does not always merge
+// the two calls itself).
+void sin_cos(double x, double& s, double& c) noexcept {
+#if defined(__GLIBC__)
+  ::sincos(x, &s, &c);
+#else
+  s = std::sin(x);
+  c = std::cos(x);
+#endif
+}
+
+// r := r · (rotation by the angle with cosine c and sine s about coordinate axis k), with a, b the
+// two other axes in cyclic order: only columns a and b change (12 products instead of 27).
+void rotate_columns(Matrix3& r, int a, int b, double c, double s) noexcept {
+  const Vector3 ca = r.col(a);
+  const Vector3 cb = r.col(b);
+  r.col(a) = c * ca + s * cb;
+  r.col(b) = c * cb - s * ca;
+}
+
+// Pose of body i in its parent and in the world. A revolute joint about a coordinate axis k turns
+// two columns of the rotation: with the tree rotation T, oR_i = (oR_p T) R_k(q), so with T = I (the
+// usual URDF case) the world rotation needs no 3 x 3 product at all.
+void place_body(const Model& model, int body, double qi, const Se3& o_m_p, Se3& l_m_i, Se3& o_m_i) noexcept {
   const Se3& tree = model.tree_placement(body);
-  const Vector6& s = model.subspace(body);
-  if (model.is_prismatic(body)) return {tree.rotation, tree.translation + tree.rotation * (s.head<3>() * qi)};
-  return {tree.rotation * axis_rotation(s.tail<3>(), qi), tree.translation};
+  const JointKind kind = model.joint_kind(body);
+  if (kind <= JointKind::revolute_z) {
+    const int k = static_cast<int>(kind);
+    const int a = (k + 1) % 3;
+    const int b = (k + 2) % 3;
+    double s = 0.0;
+    double c = 1.0;
+    sin_cos(qi, s, c);
+    l_m_i.rotation = tree.rotation;
+    rotate_columns(l_m_i.rotation, a, b, c, s);
+    l_m_i.translation = tree.translation;
+    o_m_i.translation = o_m_p.rotation * tree.translation + o_m_p.translation;
+    if (model.tree_rotation_is_identity(body))
+      o_m_i.rotation = o_m_p.rotation;
+    else
+      o_m_i.rotation = o_m_p.rotation * tree.rotation;
+    rotate_columns(o_m_i.rotation, a, b, c, s);
+    return;
+  }
+  if (kind == JointKind::prismatic)
+    l_m_i = Se3{tree.rotation, tree.translation + tree.rotation * (model.subspace(body).head<3>() * qi)};
+  else
+    l_m_i = Se3{tree.rotation * axis_rotation(model.subspace(body).tail<3>(), qi), tree.translation};
+  o_m_i = o_m_p * l_m_i;
 }
 
 DynamicsStatus check_q(const Model& model, const VecRef& q) noexcept {
@@ -83,8 +125,8 @@ DynamicsStatus check_q(const Model& model, const VecRef& q) noexcept {
   return DynamicsStatus::ok;
 }
 
-// Placements of bodies and frames (a frame on its body's origin is a copy, no product).
-DynamicsStatus placements(const Model& model, Data& data, const VecRef& q) noexcept {
+// Placements of bodies and (with_frames) frames (a frame on its body's origin is a copy, no product).
+DynamicsStatus placements(const Model& model, Data& data, const VecRef& q, bool with_frames = true) noexcept {
   if (!A::fits(model, data)) return DynamicsStatus::data_mismatch;
   if (const DynamicsStatus s = check_q(model, q); s != DynamicsStatus::ok) return s;
   auto& l_m_i = A::l_m_i(data);
@@ -93,9 +135,9 @@ DynamicsStatus placements(const Model& model, Data& data, const VecRef& q) noexc
   l_m_i[0] = o_m_i[0];
   const int nb = model.num_bodies();
   for (int i = 1; i < nb; ++i) {
-    l_m_i[at(i)] = body_in_parent(model, i, q(7 + i - 1));
-    o_m_i[at(i)] = o_m_i[at(model.parent(i))] * l_m_i[at(i)];
+    place_body(model, i, q(7 + i - 1), o_m_i[at(model.parent(i))], l_m_i[at(i)], o_m_i[at(i)]);
   }
+  if (!with_frames) return DynamicsStatus::ok;
   auto& o_m_f = A::o_m_f(data);
   for (int f = 0; f < model.num_frames(); ++f) {
     const FrameInfo& fr = model.frames()[at(f)];
@@ -304,42 +346,57 @@ DynamicsStatus com_jacobian(const Model& model, Data& data) noexcept {
 
 namespace {
 
-// CRBA with l_m_i already computed, in base axes about the base origin (Featherstone's CRBA
-// with all quantities in one frame, Pinocchio's "world convention" with the base as that frame, so
-// M does not depend on the base pose even in rounding): composite inertias bY_i and joint subspaces
-// bS_i, so M(a, i) = bS_aᵀ bY_i bS_i needs no force transform along the chain. Only ancestor
-// pairs are non-zero; each value is written to both triangles (the others keep the zero of Data's
-// constructor).
+// CRBA with the body placements already computed (Featherstone's CRBA with all quantities in one
+// frame, Pinocchio's "world convention"), in world axes about the base origin: body poses there
+// are the world rotations with the base position subtracted (no second kinematic chain), and no
+// quantity grows with the distance of the robot from the world origin. Composite inertias Y_i and
+// joint subspaces S_i in that frame give M(a, i) = S_aᵀ Y_i S_i without force transforms along the
+// chain; the base rows/columns are rotated into base axes (the base twist is in the base frame).
+// Only ancestor pairs are non-zero; each value is written to both triangles (the others keep the
+// zero of Data's constructor).
 void crba_passes(const Model& model, Data& data) noexcept {
-  const auto& l_m_i = A::l_m_i(data);
-  auto& b_m_i = A::b_m_i(data);
   auto& y = A::y_crb(data);
-  auto& bs = A::o_s(data);
+  auto& js = A::o_s(data);
   auto& m = A::mass_matrix(data);
   const int nb = model.num_bodies();
-  b_m_i[0] = Se3::identity();
-  y[0] = model.rigid_inertia(0);
+  const Se3& base = data.body_placement(0);
+  const Matrix3& r0 = base.rotation;
+  y[0] = RigidInertia{};  // the children's composite; the base's own inertia is added in base axes
   for (int i = 1; i < nb; ++i) {
     const std::size_t k = at(i);
-    b_m_i[k] = b_m_i[at(model.parent(i))] * l_m_i[k];
-    y[k] = model.rigid_inertia(i).act(b_m_i[k]);
-    bs[k] = motion_act(b_m_i[k], model.subspace(i));
+    const Se3& o = data.body_placement(i);
+    const Se3 rel{o.rotation, o.translation - base.translation};
+    y[k] = model.rigid_inertia(i).act(rel);
+    const JointKind kind = model.joint_kind(i);
+    if (kind <= JointKind::revolute_z) {  // [p x w; w] with w the rotation's column k
+      const Vector3 w = rel.rotation.col(static_cast<int>(kind));
+      js[k].head<3>() = rel.translation.cross(w);
+      js[k].tail<3>() = w;
+    } else {
+      js[k] = motion_act(rel, model.subspace(i));
+    }
   }
+  const Matrix3 r0t = r0.transpose();
   for (int i = nb - 1; i >= 1; --i) {
     const std::size_t k = at(i);
     const int col = 6 + i - 1;
-    const Vector6 force = y[k] * bs[k];
-    m(col, col) = bs[k].dot(force);
+    const Vector6 force = y[k] * js[k];
+    m(col, col) = js[k].dot(force);
     for (int b = model.parent(i); b != 0; b = model.parent(b)) {
-      const double value = bs[at(b)].dot(force);
+      const double value = js[at(b)].dot(force);
       m(6 + b - 1, col) = value;
       m(col, 6 + b - 1) = value;
     }
-    m.block<6, 1>(0, col) = force;
-    m.block<1, 6>(col, 0) = force.transpose();
+    Vector6 base_force;  // the same force in base axes (same origin)
+    base_force.head<3>() = r0t * force.head<3>();
+    base_force.tail<3>() = r0t * force.tail<3>();
+    m.block<6, 1>(0, col) = base_force;
+    m.block<1, 6>(col, 0) = base_force.transpose();
     y[at(model.parent(i))] += y[k];
   }
-  m.topLeftCorner<6, 6>() = y[0].matrix();
+  RigidInertia base_block = y[0].act(Se3{r0t, Vector3::Zero()});
+  base_block += model.rigid_inertia(0);
+  m.topLeftCorner<6, 6>() = base_block.matrix();
 }
 
 // g(q) from the subtree masses and mass-weighted CoMs of com_terms: the gravity wrench on the
@@ -412,7 +469,7 @@ DynamicsStatus com_jdot_qdot(const Model& model, const Data& data, Vector3& jdot
 }
 
 DynamicsStatus crba(const Model& model, Data& data, const VecRef& q) noexcept {
-  if (const DynamicsStatus s = placements(model, data, q); s != DynamicsStatus::ok) return s;
+  if (const DynamicsStatus s = placements(model, data, q, false); s != DynamicsStatus::ok) return s;
   A::has_velocity(data) = false;
   crba_passes(model, data);
   return DynamicsStatus::ok;
@@ -421,7 +478,7 @@ DynamicsStatus crba(const Model& model, Data& data, const VecRef& q) noexcept {
 DynamicsStatus rnea(const Model& model, Data& data, const VecRef& q, const VecRef& v, const VecRef& a) noexcept {
   if (const DynamicsStatus s = check_qv(model, q, v); s != DynamicsStatus::ok) return s;
   if (a.size() != model.nv()) return DynamicsStatus::wrong_a_size;
-  if (const DynamicsStatus s = placements(model, data, q); s != DynamicsStatus::ok) return s;
+  if (const DynamicsStatus s = placements(model, data, q, false); s != DynamicsStatus::ok) return s;
   A::has_velocity(data) = false;
   rnea_passes(model, data, v, a, true, A::tau(data));
   return DynamicsStatus::ok;
@@ -429,7 +486,7 @@ DynamicsStatus rnea(const Model& model, Data& data, const VecRef& q, const VecRe
 
 DynamicsStatus nonlinear_effects(const Model& model, Data& data, const VecRef& q, const VecRef& v) noexcept {
   if (const DynamicsStatus s = check_qv(model, q, v); s != DynamicsStatus::ok) return s;
-  if (const DynamicsStatus s = placements(model, data, q); s != DynamicsStatus::ok) return s;
+  if (const DynamicsStatus s = placements(model, data, q, false); s != DynamicsStatus::ok) return s;
   A::has_velocity(data) = false;
   // The same arithmetic as compute_all_terms (bit-identical h): gravity pass + velocity terms.
   com_terms(model, data);
@@ -440,7 +497,7 @@ DynamicsStatus nonlinear_effects(const Model& model, Data& data, const VecRef& q
 }
 
 DynamicsStatus generalized_gravity(const Model& model, Data& data, const VecRef& q) noexcept {
-  if (const DynamicsStatus s = placements(model, data, q); s != DynamicsStatus::ok) return s;
+  if (const DynamicsStatus s = placements(model, data, q, false); s != DynamicsStatus::ok) return s;
   A::has_velocity(data) = false;
   com_terms(model, data);
   gravity_from_com_terms(model, data, A::gravity(data));

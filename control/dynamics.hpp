@@ -5,6 +5,9 @@
 // base quaternion and return a status; on failure Data is left unchanged or partially updated and
 // must not be used. The base quaternion is normalised internally (any finite non-zero norm);
 // a zero or non-finite quaternion is `invalid_quaternion`. Conventions: docs/model.md.
+// crba, rnea, nonlinear_effects and generalized_gravity update the body placements but not the frame
+// placements (as in Pinocchio): frame_jacobian and frame_placement need forward_kinematics or
+// compute_all_terms.
 
 #include "control/model.hpp"
 
@@ -62,7 +65,7 @@ enum class ReferenceFrame : std::uint8_t { local, local_world_aligned };
 // forward_kinematics with v).
 [[nodiscard]] DynamicsStatus com_jdot_qdot(const Model& model, const Data& data, Vector3& jdot_qdot) noexcept;
 
-// Joint-space mass matrix M(q), full symmetric, into data.mass_matrix() (also updates placements).
+// Joint-space mass matrix M(q), full symmetric, into data.mass_matrix() (also updates body placements).
 [[nodiscard]] DynamicsStatus crba(const Model& model, Data& data, const Eigen::Ref<const Eigen::VectorXd>& q) noexcept;
 
 // Inverse dynamics τ = M(q) a + h(q, v) (gravity included) into data.tau(); base rows are the

@@ -290,6 +290,19 @@ class ModelBuilder {
     for (double m : model_.mass_) total += m;
     model_.total_mass_ = total;
     if (!(total > 0.0)) throw std::runtime_error(source_ + ": total mass is zero; expected links with <inertial> mass");
+    model_.joint_kind_.assign(nb, JointKind::revolute);
+    model_.tree_rotation_identity_.assign(nb, 0);
+    for (std::size_t i = 0; i < nb; ++i)
+      model_.tree_rotation_identity_[i] = model_.tree_[i].rotation == Matrix3::Identity() ? 1 : 0;
+    for (std::size_t i = 1; i < nb; ++i) {
+      const Vector6& s = model_.subspace_[i];
+      if (model_.prismatic_[i] != 0) {
+        model_.joint_kind_[i] = JointKind::prismatic;
+        continue;
+      }
+      for (int k = 0; k < 3; ++k)
+        if (s.tail<3>() == Vector3::Unit(k)) model_.joint_kind_[i] = static_cast<JointKind>(k);
+    }
     model_.frame_is_body_.clear();
     for (const FrameInfo& f : model_.frames_) {
       const bool identity = f.placement.rotation == Matrix3::Identity() && f.placement.translation == Vector3::Zero();
@@ -402,7 +415,6 @@ Data::Data(const Model& model) {
   f_.assign(nb, Vector6::Zero());
   y_crb_.assign(nb, RigidInertia{});
   o_s_.assign(nb, Vector6::Zero());
-  b_m_i_.resize(nb);
   subtree_mass_.assign(nb, 0.0);
   subtree_mass_com_.assign(nb, Vector3::Zero());
   mass_matrix_ = Eigen::MatrixXd::Zero(nv, nv);

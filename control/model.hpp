@@ -68,6 +68,10 @@ struct ModelOptions {
 // simulator applies the same floor (sim/robot_description.hpp).
 inline constexpr double kMinInertiaRadius_m = 0.005;
 
+// Joint of a body, for the kinematics kernels: a revolute joint about a coordinate axis of the body
+// frame (+x, +y or +z exactly, the usual URDF case) has a closed-form rotation and subspace.
+enum class JointKind : std::uint8_t { revolute_x, revolute_y, revolute_z, revolute, prismatic };
+
 class Model {
  public:
   // Load a URDF file or string. Throws std::runtime_error naming the source, element and problem
@@ -105,6 +109,12 @@ class Model {
   // Motion subspace of the joint of body i >= 1 in the body frame ([0; axis] revolute, [axis; 0] prismatic).
   [[nodiscard]] const Vector6& subspace(int body) const noexcept { return subspace_[static_cast<std::size_t>(body)]; }
   [[nodiscard]] bool is_prismatic(int body) const noexcept { return prismatic_[static_cast<std::size_t>(body)] != 0; }
+  // Kind of the joint of body i >= 1 (consistent with subspace() and is_prismatic()).
+  [[nodiscard]] JointKind joint_kind(int body) const noexcept { return joint_kind_[static_cast<std::size_t>(body)]; }
+  // True when tree_placement(body).rotation is exactly the identity.
+  [[nodiscard]] bool tree_rotation_is_identity(int body) const noexcept {
+    return tree_rotation_identity_[static_cast<std::size_t>(body)] != 0;
+  }
   [[nodiscard]] const Matrix6& inertia(int body) const noexcept { return inertia_[static_cast<std::size_t>(body)]; }
   // The same spatial inertia in compact form (mass, first moment, rotational inertia about the origin).
   [[nodiscard]] const RigidInertia& rigid_inertia(int body) const noexcept {
@@ -138,6 +148,8 @@ class Model {
   std::vector<Se3> tree_;
   std::vector<Vector6, Eigen::aligned_allocator<Vector6>> subspace_;
   std::vector<std::uint8_t> prismatic_;
+  std::vector<JointKind> joint_kind_;
+  std::vector<std::uint8_t> tree_rotation_identity_;
   std::vector<Matrix6, Eigen::aligned_allocator<Matrix6>> inertia_;
   std::vector<RigidInertia> rigid_inertia_;
   std::vector<double> mass_;
@@ -191,9 +203,8 @@ class Data {
   Vector6Vector v_rnea_;  // rnea body velocity (kept apart from v_ so rnea leaves kinematics intact)
   Vector6Vector a_;   // rnea body acceleration (gravity included)
   Vector6Vector f_;   // rnea body force / crba column force
-  std::vector<RigidInertia> y_crb_;  // crba: composite inertia of each subtree, world frame
-  Vector6Vector o_s_;  // crba: joint motion subspace of each body in base axes, at the base origin
-  Se3Vector b_m_i_;    // crba: body pose in the base frame
+  std::vector<RigidInertia> y_crb_;  // crba: composite inertia of each subtree, world axes about the base origin
+  Vector6Vector o_s_;  // crba: joint motion subspace of each body, world axes, at the base origin
   std::vector<double> subtree_mass_;
   std::vector<Vector3> subtree_mass_com_;  // sum of m * com (world) over the subtree
   Eigen::MatrixXd mass_matrix_;
