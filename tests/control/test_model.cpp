@@ -122,6 +122,59 @@ TEST(Model, TiltedAxisIsNormalisedAndKept) {
   EXPECT_TRUE(s.head<3>().isZero());
 }
 
+// Revolute joints about +x, +y or +z use closed-form rotations (Model::joint_kind); the same robot
+// with every such axis negated goes through the general Rodrigues path. With those joint angles
+// negated too, placements, M and g must agree (M and g with the signs of the flipped coordinates).
+TEST(Model, CoordinateAxisJointsAgreeWithTheGeneralPath) {
+  COMAND_REQUIRE_PATH(project_urdf());
+  const std::string text = read_text(project_urdf());
+  std::string flipped = text;
+  for (const char* axis : {"1 0 0", "0 1 0", "0 0 1"}) {
+    const std::string from = std::string("<axis xyz=\"") + axis + "\"";
+    std::string to = std::string("<axis xyz=\"") + axis + "\"";
+    to.replace(to.find('1'), 1, "-1");
+    for (std::size_t at = flipped.find(from); at != std::string::npos; at = flipped.find(from, at + to.size()))
+      flipped.replace(at, from.size(), to);
+  }
+  const Model fast = Model::from_urdf_string(text, "coman");
+  const Model general = Model::from_urdf_string(flipped, "coman_flipped");
+  ASSERT_EQ(fast.num_joints(), general.num_joints());
+  Eigen::VectorXd sign = Eigen::VectorXd::Ones(fast.nv());
+  int coordinate = 0;
+  for (int b = 1; b < fast.num_bodies(); ++b) {
+    const JointKind kind = fast.joint_kind(b);
+    EXPECT_EQ(general.joint_kind(b), fast.is_prismatic(b) ? JointKind::prismatic : JointKind::revolute) << b;
+    if (kind == JointKind::revolute_x || kind == JointKind::revolute_y || kind == JointKind::revolute_z) {
+      EXPECT_EQ(fast.subspace(b).tail<3>(), Vector3::Unit(static_cast<int>(kind))) << b;
+      sign(6 + b - 1) = -1.0;
+      ++coordinate;
+    }
+    EXPECT_EQ(fast.tree_rotation_is_identity(b), fast.tree_placement(b).rotation == Matrix3::Identity()) << b;
+  }
+  EXPECT_EQ(coordinate, fast.num_joints() - 1);  // all but the tilted waist joint
+  Data d_fast(fast);
+  Data d_general(general);
+  Eigen::VectorXd q = fast.neutral_configuration();
+  for (int j = 0; j < fast.num_joints(); ++j) q(7 + j) = 0.3 * std::sin(1.7 * j + 0.4);
+  q.segment<4>(3) = Eigen::Vector4d(0.1, -0.2, 0.3, 0.9).normalized();
+  Eigen::VectorXd q_general = q;
+  q_general.tail(fast.num_joints()).array() *= sign.tail(fast.num_joints()).array();
+  ASSERT_EQ(forward_kinematics(fast, d_fast, q), DynamicsStatus::ok);
+  ASSERT_EQ(forward_kinematics(general, d_general, q_general), DynamicsStatus::ok);
+  for (int f = 0; f < fast.num_frames(); ++f) {
+    EXPECT_LT((d_fast.frame_placement(f).rotation - d_general.frame_placement(f).rotation).cwiseAbs().maxCoeff(), 1e-14);
+    EXPECT_LT((d_fast.frame_placement(f).translation - d_general.frame_placement(f).translation).cwiseAbs().maxCoeff(), 1e-14);
+  }
+  ASSERT_EQ(crba(fast, d_fast, q), DynamicsStatus::ok);
+  ASSERT_EQ(crba(general, d_general, q_general), DynamicsStatus::ok);
+  const Eigen::MatrixXd m_general = sign.asDiagonal() * d_general.mass_matrix() * sign.asDiagonal();
+  EXPECT_LT((d_fast.mass_matrix() - m_general).cwiseAbs().maxCoeff(), 1e-13 * d_fast.mass_matrix().cwiseAbs().maxCoeff());
+  ASSERT_EQ(generalized_gravity(fast, d_fast, q), DynamicsStatus::ok);
+  ASSERT_EQ(generalized_gravity(general, d_general, q_general), DynamicsStatus::ok);
+  const Eigen::VectorXd g_general = sign.asDiagonal() * d_general.generalized_gravity();
+  EXPECT_LT((d_fast.generalized_gravity() - g_general).cwiseAbs().maxCoeff(), 1e-12);
+}
+
 TEST(Model, MixedJointTypes) {
   const Model model = Model::from_urdf_file(data_urdf("mixed_joints.urdf"));
   ASSERT_EQ(model.num_joints(), 3);
