@@ -62,12 +62,25 @@ void World::place_initial_state() {
     for (int body : {im.left_body, im.right_body}) {
       const btTransform link = im.body_link_world(body);
       const btVector3 down = link.getBasis().transpose() * btVector3(0, 0, -1);
-      for (const auto& [T, c] : im.bodies[static_cast<std::size_t>(body)].shapes)
+      for (const auto& [T, c] : im.bodies[static_cast<std::size_t>(body)].shapes) {
+        if (terrain_->kind() == TerrainSettings::Kind::rough && c.kind == CollisionPrimitive::Kind::box) {
+          // The foot's sole spheres (build()): the vertical distance that brings each onto the
+          // plane of the triangle under its centre, as the contacts measure it (terrain_contact_added).
+          const btTransform S = T * bt(c.origin);
+          for (const btVector3& at : sole_sphere_centres(S, bt(c.box_size_m))) {
+            const btVector3 centre = link * (S * at);
+            const auto n = terrain_->surface_normal(centre.x(), centre.y());
+            const double h = terrain_->height_m(centre.x(), centre.y());
+            gap = std::min(gap, centre.z() - h - kSoleSphereRadius_m / n[2]);  // vertical: the base moves up
+          }
+          continue;
+        }
         for (const btVector3& q : shape_points(c, T.getBasis().transpose() * down)) {
           const btVector3 p = link * (T * q);
           const double margin = c.kind == CollisionPrimitive::Kind::convex_hull ? kShapeMargin_m : 0.0;
           gap = std::min(gap, p.z() - margin - terrain_->height_m(p.x(), p.y()));
         }
+      }
     }
     base_pose.translation[2] += -gap + scenario_.initial.drop_height_m;
     set_state(base_pose, q0, zero);

@@ -45,6 +45,11 @@ struct MassPart {
 // the sphere's lowest point along -z of `down_in_link`), for the initial height.
 std::vector<btVector3> shape_points(const CollisionPrimitive& c, const btVector3& down_in_link);
 
+// On a heightfield each foot box's bottom face is a grid of spheres (world_model.cpp, build()):
+// their radius and centres, in the frame the box's transform S (link frame) maps from.
+inline constexpr double kSoleSphereRadius_m = 0.004;
+std::vector<btVector3> sole_sphere_centres(const btTransform& S, const btVector3& size);
+
 struct World::Impl {
   // One Bullet body per movable link (the base and each movable joint's child link); fixed
   // children are merged into their body (exact: mass, CoM, inertia and shapes combined).

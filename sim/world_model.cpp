@@ -107,6 +107,30 @@ std::vector<btVector3> shape_points(const CollisionPrimitive& c, const btVector3
   return pts;
 }
 
+std::vector<btVector3> sole_sphere_centres(const btTransform& S, const btVector3& size) {
+  constexpr double kRadius = kSoleSphereRadius_m, kSpacing = 0.025;
+  // The box axis most aligned with the link's z is the sole normal; its lower face the sole.
+  const btMatrix3x3& R = S.getBasis();
+  int up = 0;
+  for (int a = 1; a < 3; ++a)
+    if (std::abs(R[2][a]) > std::abs(R[2][up])) up = a;
+  const double down = R[2][up] > 0.0 ? -1.0 : 1.0;
+  const int u = (up + 1) % 3, v = (up + 2) % 3;
+  const int nu = std::max(2, 1 + static_cast<int>(std::ceil((size[u] - 2 * kRadius) / kSpacing)));
+  const int nv = std::max(2, 1 + static_cast<int>(std::ceil((size[v] - 2 * kRadius) / kSpacing)));
+  std::vector<btVector3> centres;
+  for (int iu = 0; iu < nu; ++iu) {
+    for (int iv = 0; iv < nv; ++iv) {
+      btVector3 at(0, 0, 0);
+      at[u] = -0.5 * size[u] + kRadius + iu * (size[u] - 2 * kRadius) / (nu - 1);
+      at[v] = -0.5 * size[v] + kRadius + iv * (size[v] - 2 * kRadius) / (nv - 1);
+      at[up] = down * (0.5 * size[up] - kRadius);
+      centres.push_back(at);
+    }
+  }
+  return centres;
+}
+
 void World::build() {
   Impl& im = *impl_;
   const PhysicsSettings& ph = scenario_.physics;
@@ -307,29 +331,11 @@ void World::build() {
       switch (c.kind) {
         case CollisionPrimitive::Kind::box:
           if (sole_spheres && foot) {
-            constexpr double kRadius = 0.004, kSpacing = 0.025;
             const btTransform S = T * bt(c.origin);  // the box in the body's link frame
-            const btVector3 size = bt(c.box_size_m);
-            // The box axis most aligned with the link's z is the sole normal; its lower face the sole.
-            const btMatrix3x3& R = S.getBasis();
-            int up = 0;
-            for (int a = 1; a < 3; ++a)
-              if (std::abs(R[2][a]) > std::abs(R[2][up])) up = a;
-            const double down = R[2][up] > 0.0 ? -1.0 : 1.0;
-            const int u = (up + 1) % 3, v = (up + 2) % 3;
-            const int nu = std::max(2, 1 + static_cast<int>(std::ceil((size[u] - 2 * kRadius) / kSpacing)));
-            const int nv = std::max(2, 1 + static_cast<int>(std::ceil((size[v] - 2 * kRadius) / kSpacing)));
-            for (int iu = 0; iu < nu; ++iu) {
-              for (int iv = 0; iv < nv; ++iv) {
-                btVector3 at(0, 0, 0);
-                at[u] = -0.5 * size[u] + kRadius + iu * (size[u] - 2 * kRadius) / (nu - 1);
-                at[v] = -0.5 * size[v] + kRadius + iv * (size[v] - 2 * kRadius) / (nv - 1);
-                at[up] = down * (0.5 * size[up] - kRadius);
-                auto sphere = std::make_unique<btSphereShape>(kRadius);
-                compound->addChildShape(b.com.inverse() * S * btTransform(btQuaternion::getIdentity(), at),
-                                        sphere.get());
-                im.shapes.push_back(std::move(sphere));
-              }
+            for (const btVector3& at : sole_sphere_centres(S, bt(c.box_size_m))) {
+              auto sphere = std::make_unique<btSphereShape>(kSoleSphereRadius_m);
+              compound->addChildShape(b.com.inverse() * S * btTransform(btQuaternion::getIdentity(), at), sphere.get());
+              im.shapes.push_back(std::move(sphere));
             }
             continue;
           }
