@@ -25,6 +25,7 @@
 #include "hal/eds_check.hpp"
 #include "hal/protocol.hpp"
 #include "hal/socketcan.hpp"
+#include "daemon/tools/tool_cli.hpp"
 
 namespace {
 
@@ -421,6 +422,8 @@ int scan(const std::string& iface, int timeout_ms) {
 int main(int argc, char** argv) {
   CLI::App app{"coman-can: CANopen bus and device description tools"};
   app.require_subcommand(1);
+  app.footer("Exit codes: 0 ok, 1 bad input (file, interface, object or a device's answer), 2 bad command line.");
+  comand::tools::init_app(app, "coman-can");
   std::string file, iface, object, value, nmt_cmd;
   int node = 0, size = 4, timeout_ms = 100;
   auto* e = app.add_subcommand("eds", "device descriptions (EDS/DCF)");
@@ -448,11 +451,7 @@ int main(int argc, char** argv) {
   n->add_option("-i,--interface", iface, "SocketCAN interface")->required();
   n->add_option("COMMAND", nmt_cmd, "start, stop, preop, reset, reset-comm")->required()->check(CLI::IsMember({"start", "stop", "preop", "reset", "reset-comm"}));
   n->add_option("-n,--node", node, "node id, 0 = all")->check(CLI::Range(0, 127));
-  try {
-    app.parse(argc, argv);
-  } catch (const CLI::ParseError& err) {
-    return app.exit(err) == 0 ? 0 : 2;
-  }
+  if (const auto rc = comand::tools::parse(app, "coman-can", argc, argv)) return *rc;
   try {
     if (*info) return eds_info(file);
     if (*d) return dump(file);
@@ -462,7 +461,7 @@ int main(int argc, char** argv) {
     if (*n) return nmt(iface, nmt_cmd, node);
   } catch (const std::exception& ex) {
     std::cerr << "coman-can: " << ex.what() << "\n";
-    return 1;
+    return comand::tools::kExitInput;
   }
-  return 2;
+  return comand::tools::kExitUsage;
 }

@@ -36,7 +36,8 @@ fs::path temp_file(const std::string& name, const std::string& text) {
 }
 
 const std::vector<std::string> kTools = {"comand",      "comanctl", "coman-sim",      "coman-scenario",
-                                         "coman-model", "coman-qp", "coman-campaign", "rt-jitter"};
+                                         "coman-model", "coman-qp", "coman-campaign", "rt-jitter",
+                                         "coman-can",   "coman-view"};
 
 TEST(ToolCli, VersionHelpAndBadOptionsAreTheSameEverywhere) {
   for (const std::string& t : kTools) {
@@ -74,6 +75,8 @@ TEST(ToolCli, MissingOrMalformedArgumentsExitTwo) {
       "rt-jitter --seconds 0",
       "coman-campaign export /nonexistent.sqlite --csv",
       "comanctl walk --vx",
+      "coman-can",                                    // a subcommand is required
+      "coman-can sdo read -n 300 -i vcan0 0x1000",    // node out of range
   };
   for (const std::string& c : commands) {
     const test::CommandResult r = test::run_command(bin(c.substr(0, c.find(' '))) +
@@ -98,6 +101,7 @@ TEST(ToolCli, BadInputExitsOneNamingIt) {
       {"coman-model", "info /nonexistent/robot.urdf", "/nonexistent/robot.urdf"},
       {"coman-qp", bad_qps.string(), bad_qps.string() + ":5"},
       {"coman-campaign", "list " + bad_yaml.string(), bad_yaml.string()},
+      {"coman-can", "eds info /nonexistent/drive.eds", "/nonexistent/drive.eds"},
   };
   for (const Case& c : cases) {
     const test::CommandResult r = test::run_command(bin(c.tool) + " " + c.args);
