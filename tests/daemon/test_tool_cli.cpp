@@ -116,7 +116,7 @@ TEST(ToolCli, UnknownSubcommandsGetSuggestions) {
   test::CommandResult r = test::run_command(bin("coman-model") + " infoo config/robots/coman/coman.urdf");
   EXPECT_EQ(r.status, 2) << r.out;
   EXPECT_EQ(r.out,
-            "coman-model: unknown command 'infoo' (did you mean 'info'?); commands: info, dynamics\n"
+            "coman-model: unknown command 'infoo' (did you mean 'info'?); commands: info, dynamics, check\n"
             "Run 'coman-model --help' for usage.\n");
   r = test::run_command(bin("coman-campaign") + " sumary x.sqlite");  // a campaign file 'sumary'
   EXPECT_EQ(r.status, 2) << r.out;
