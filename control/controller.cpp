@@ -60,8 +60,10 @@ int Controller::delay_cycles() const noexcept {
   return std::clamp(d, 0, kMaxDelayCycles - 1);
 }
 
-GaitParams Controller::gait_params(const Robot& robot, const ControllerConfig& config) {
+GaitParams Controller::gait_params(const Robot& robot, const ControllerConfig& config,
+                                   const GainScaling& scale) {
   GaitParams p = config.gait;
+  if (config.gains_from_model) scale_gains(scale, p);
   if (!(std::isfinite(config.com_height_offset_m) && config.com_height_offset_m >= -0.2 &&
         config.com_height_offset_m <= 0.05)) {
     throw std::invalid_argument("controller parameter 'com_height_offset_m' = " +
@@ -87,6 +89,18 @@ GaitParams Controller::gait_params(const Robot& robot, const ControllerConfig& c
     p.mpc.max_step_length_m = g.max_step_length_m;
     p.mpc.max_step_width_m = g.max_step_width_m;
   }
+  return p;
+}
+
+WbcParams Controller::wbc_params(const ControllerConfig& config) const noexcept {
+  WbcParams p = config.wbc;
+  if (config.gains_from_model) scale_gains(scale_, p);
+  return p;
+}
+
+ContactEstimatorParams Controller::contact_params(const ControllerConfig& config) const noexcept {
+  ContactEstimatorParams p = config.contact;
+  if (config.gains_from_model) scale_gains(scale_, p);
   return p;
 }
 
@@ -134,11 +148,12 @@ Controller::Controller(const Robot& robot, const ControllerConfig& config)
     : robot_(robot),
       wbc_structure_(wbc_structure(robot)),
       config_(config),
+      scale_(control::gain_scaling(robot)),
       estimator_(robot.model, robot.indices, config.estimator),
-      gait_(gait_params(robot, config)),
-      wbc_(robot.model, wbc_structure_, config.wbc),
+      gait_(gait_params(robot, config, scale_)),
+      wbc_(robot.model, wbc_structure_, wbc_params(config)),
       estimate_(robot.model),
-      contact_est_(robot.model.nv(), config.contact),
+      contact_est_(robot.model.nv(), contact_params(config)),
       torque_history_(Eigen::MatrixXd::Zero(robot.model.num_joints(), kMaxDelayCycles)),
       qdd_history_(Eigen::MatrixXd::Zero(robot.model.nv(), kMaxDelayCycles)),
       q_pred_(robot.indices.nominal_q),
@@ -158,15 +173,17 @@ void Controller::set_params(const ControllerConfig& config) {
     throw std::invalid_argument("controller parameter 'period_s' cannot change at run time");
   }
   // Validate everything before changing anything.
+  const WbcParams wbc = wbc_params(config);
+  const ContactEstimatorParams contact = contact_params(config);
   validate(config.estimator);
-  validate(config.contact);
+  validate(contact);
   validate_delay(config);
-  const GaitParams gait = gait_params(robot_, config);
+  const GaitParams gait = gait_params(robot_, config, scale_);
   validate(gait);
-  validate(config.wbc);
-  wbc_.set_params(config.wbc);
+  validate(wbc);
+  wbc_.set_params(wbc);
   estimator_.set_params(config.estimator);
-  contact_est_.set_params(config.contact);
+  contact_est_.set_params(contact);
   gait_.set_params(gait);
   config_ = config;
 }
@@ -189,6 +206,7 @@ bool same_mpc(const FootstepMpcParams& a, const FootstepMpcParams& b) noexcept {
 bool Controller::is_live_change(const ControllerConfig& from, const ControllerConfig& to) noexcept {
   return to.period_s == from.period_s && to.com_height_from_model == from.com_height_from_model &&
          to.step_geometry_from_model == from.step_geometry_from_model &&
+         to.gains_from_model == from.gains_from_model &&
          to.com_height_offset_m == from.com_height_offset_m &&
          same_mpc(to.gait.mpc, from.gait.mpc);
 }
@@ -197,10 +215,12 @@ bool Controller::set_live_params(const ControllerConfig& config) noexcept {
   if (!is_live_change(config_, config)) return false;
   // Validated by the caller: these setters copy and do not throw or allocate for valid values.
   try {
-    wbc_.set_params(config.wbc);
+    wbc_.set_params(wbc_params(config));
     estimator_.set_params(config.estimator);
-    contact_est_.set_params(config.contact);
-    gait_.set_params_keep_mpc(config.gait);
+    contact_est_.set_params(contact_params(config));
+    GaitParams gait = config.gait;
+    if (config.gains_from_model) scale_gains(scale_, gait);
+    gait_.set_params_keep_mpc(gait);
   } catch (...) {
     return false;
   }

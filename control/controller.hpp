@@ -15,6 +15,7 @@
 
 #include "control/contact_estimator.hpp"
 #include "control/estimator.hpp"
+#include "control/gain_scaling.hpp"
 #include "control/gait_generator.hpp"
 #include "control/robot_description.hpp"
 #include "control/wbc.hpp"
@@ -43,6 +44,9 @@ struct ControllerConfig {
   // Derive the footstep geometry from the robot (Controller::step_geometry, docs/new-robot.md)
   // instead of the gait.mpc values: half step width, minimum step width, step reach.
   bool step_geometry_from_model = true;
+  // Scale the gait and QP gains to the robot's size and mass (control/gain_scaling.hpp,
+  // docs/new-robot.md): the parameters are then the reference robot's (the project COMAN's).
+  bool gains_from_model = true;
   // Known delay of the loop (sensor age + actuation), s: the controller predicts the whole state
   // (q, v) over it from the joint accelerations it commanded since (a Smith predictor on the
   // model), and gives the estimator the contact schedule and the observer the torques of that long
@@ -152,6 +156,8 @@ class Controller {
   [[nodiscard]] const ControllerTimings& timings() const noexcept { return timings_; }
   [[nodiscard]] const Robot& robot() const noexcept { return robot_; }
   [[nodiscard]] const ControllerConfig& config() const noexcept { return config_; }
+  // The robot's gain-scaling ratios (control/gain_scaling.hpp; used when gains_from_model).
+  [[nodiscard]] const GainScaling& gain_scaling() const noexcept { return scale_; }
 
   // New parameters (period_s must not change). set_params() is configuration-time code (the
   // footstep MPC is re-factored; throws std::invalid_argument and keeps the old parameters).
@@ -166,13 +172,18 @@ class Controller {
 
  private:
   [[nodiscard]] EstimatorStatus estimate(const ControllerInput& input) noexcept;
-  [[nodiscard]] static GaitParams gait_params(const Robot& robot, const ControllerConfig& config);
+  [[nodiscard]] static GaitParams gait_params(const Robot& robot, const ControllerConfig& config,
+                                              const GainScaling& scale);
+  // config's wbc / contact parameters, scaled to the robot when gains_from_model. Real-time safe.
+  [[nodiscard]] WbcParams wbc_params(const ControllerConfig& config) const noexcept;
+  [[nodiscard]] ContactEstimatorParams contact_params(const ControllerConfig& config) const noexcept;
   static void validate_delay(const ControllerConfig& config);
   void gait_input(const VelocityCommand& command, bool walk) noexcept;
 
   const Robot& robot_;
   WbcStructure wbc_structure_;
   ControllerConfig config_;
+  GainScaling scale_;  // the robot's ratios to the reference (applied when gains_from_model)
   StateEstimator estimator_;
   GaitGenerator gait_;
   WholeBodyController wbc_;

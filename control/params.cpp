@@ -276,6 +276,9 @@ std::vector<ParamSpec> build_specs() {
   add<bool>(v, "controller.step_geometry_from_model", "-", 0, 1,
             "derive gait.mpc.half_step_width_m, gait.mpc.min_step_width_m, gait.mpc.max_step_length_m and gait.mpc.max_step_width_m from the robot",
             [](Cfg& c) -> bool& { return c.step_geometry_from_model; });
+  add<bool>(v, "controller.gains_from_model", "-", 0, 1,
+            "scale the gait and QP gains, timing and force thresholds from the reference robot (the project COMAN) to this robot's leg length, mass and sole length",
+            [](Cfg& c) -> bool& { return c.gains_from_model; });
   add<double>(v, "controller.delay_compensation_s", "s", 0.0, 0.063,
               "known loop delay (sensor age + actuation): the state is predicted over it",
               [](Cfg& c) -> double& { return c.delay_compensation_s; });
