@@ -10,6 +10,7 @@
 
 #include "control/dynamics.hpp"
 #include "control/model.hpp"
+#include "control/params.hpp"
 #include "control/robot_description.hpp"
 #include "daemon/tools/tool_cli.hpp"
 #include "sim/robot_description.hpp"
@@ -371,6 +372,27 @@ int run_check(const std::string& robot_yaml, bool as_json) {
                                      " N m, " + std::to_string(100.0 * need / info.effort_limit) + " % of its effort limit " +
                                      std::to_string(info.effort_limit) + " N m (walking needs more)");
     }
+  }
+  // Turning: a leg must be able to turn its sole about the vertical relative to the pelvis (a hip
+  // yaw joint); without, every yaw-rate command makes the feet slip or the robot fall.
+  double max_wz = comand::control::ControllerConfig{}.walk.max_wz_rad_s;
+  if (!d.controller_params.empty() && std::filesystem::exists(d.controller_params)) {
+    try {
+      max_wz = comand::control::load_controller_params(d.controller_params, comand::control::ControllerConfig{}).walk.max_wz_rad_s;
+    } catch (const std::exception& e) {
+      add("error", "controller", e.what());
+    }
+  }
+  for (std::size_t f = 0; f < 2; ++f) {
+    comand::control::Matrix6X J(6, m.nv());
+    if (comand::control::frame_jacobian(m, data, idx.sole_frames[f], ReferenceFrame::local_world_aligned, J) != DynamicsStatus::ok)
+      throw std::runtime_error("frame Jacobian failed at the nominal posture");
+    double yaw = 0.0;
+    for (int j : idx.leg_joints[f]) yaw = std::max(yaw, std::abs(J(5, 6 + j)));
+    if (yaw < 0.2 && max_wz > 0.0)
+      add("warning", "turning", std::string("the ") + side[f] + " leg has no joint that turns the sole about the vertical (largest yaw rate per joint rate " +
+                                    std::to_string(yaw) + " at the nominal posture): the robot cannot turn on its feet, but walk.max_wz_rad_s is " +
+                                    std::to_string(max_wz) + " rad/s; set walk.max_wz_rad_s: 0 in its controller file (robot.yaml 'controller')");
   }
   const double dz = data.frame_placement(idx.sole_frames[0]).translation.z() - data.frame_placement(idx.sole_frames[1]).translation.z();
   if (std::abs(dz) > 0.002)

@@ -69,6 +69,9 @@ TEST_F(ComanModelCli, CheckListsFindingsAndFailsOnErrors) {
   bool imu_noted = false;
   for (const auto& f : j["findings"]) imu_noted = imu_noted || (f["what"] == "imu" && f["message"].get<std::string>().find("chest") != std::string::npos);
   EXPECT_TRUE(imu_noted) << r.out;  // the IMU on the torso, behind a joint
+  // strider's legs have no hip yaw: its controller file (robot.yaml 'controller') sets
+  // walk.max_wz_rad_s 0, so it is not asked to turn and nothing is said about turning ...
+  for (const auto& f : j["findings"]) EXPECT_NE(f["what"], "turning") << r.out;
   // The same robot with the knee's effort limit removed and a right knee too weak to carry it.
   const std::filesystem::path dir = std::filesystem::temp_directory_path() / ("comand_check_" + std::to_string(::getpid()));
   std::filesystem::create_directories(dir);
@@ -84,7 +87,15 @@ TEST_F(ComanModelCli, CheckListsFindingsAndFailsOnErrors) {
   std::ifstream yin(strider);
   std::string yaml{std::istreambuf_iterator<char>(yin), std::istreambuf_iterator<char>()};
   std::ofstream(dir / "robot.yaml") << yaml;
+  // ... but without that file it would be asked to turn with the default 1 rad/s limit.
+  std::filesystem::copy_file(strider.parent_path() / "strider_limits.yaml", dir / "strider_limits.yaml");
   r = run("check " + (dir / "robot.yaml").string());
+  EXPECT_EQ(r.out.find("warning: turning"), std::string::npos) << r.out;
+  std::filesystem::remove(dir / "strider_limits.yaml");
+  r = run("check " + (dir / "robot.yaml").string());
+  EXPECT_NE(r.out.find("error: controller: controller parameter file"), std::string::npos) << r.out;
+  EXPECT_NE(r.out.find("warning: turning: the left leg has no joint that turns the sole about the vertical"), std::string::npos) << r.out;
+  EXPECT_NE(r.out.find("warning: turning: the right leg"), std::string::npos) << r.out;
   EXPECT_EQ(r.status, 1) << r.out;
   EXPECT_NE(r.out.find("error: limits: joint 'l_knee': no effort limit"), std::string::npos) << r.out;
   EXPECT_NE(r.out.find("joint 'r_knee': standing on the right leg"), std::string::npos) << r.out;

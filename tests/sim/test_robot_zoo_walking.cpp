@@ -1,14 +1,19 @@
-// The robot zoo (tests/data/robots/, docs/new-robot.md) stands and walks through the default
-// daemon path: `coman-scenario` (daemon runtime, emulated CiA 402 drives on in-process CAN,
-// supervisor, controller) with the built-in controller defaults and each robot's own daemon
-// configuration and bus plan. A walk must not fall, keep the supervisor in standing/walking and
-// reach the command within 10 % (mean over the second half, heading frame). coman_big runs
-// without a daemon configuration or bus plan of its own (generated from its robot description).
+// The robot zoo (tests/data/robots/, docs/new-robot.md) stands, walks and turns through the
+// default daemon path: `coman-scenario` (daemon runtime, emulated CiA 402 drives on in-process
+// CAN, supervisor, controller) with the controller defaults derived from each robot (gains scaled
+// to its size and mass, controller.gains_from_model; no robot has a gains file) and each robot's
+// own daemon configuration and bus plan. A walk must not fall, keep the supervisor in
+// standing/walking and reach the command within 10 % (mean over the second half, heading frame).
+// coman_big runs without a daemon configuration or bus plan of its own (generated from its robot
+// description). The 60 s walks of strider, coman_zoo and coman_published (35-45 s each on the
+// shared 2-core machine) run only with COMAND_ZOO_LONG=1 (docs/new-robot.md lists their results);
+// their 30 s walks run always.
 
 #include <gtest/gtest.h>
 #include <unistd.h>
 
 #include <cmath>
+#include <cstdlib>
 #include <filesystem>
 #include <fstream>
 #include <nlohmann/json.hpp>
@@ -50,8 +55,46 @@ void expect_walked(const nlohmann::json& j, double vx) {
   EXPECT_NEAR(j["mean_velocity"]["y"].get<double>(), 0.0, 0.05) << j.dump();
 }
 
-TEST(RobotZooWalking, StriderWithFiveJointLegsWalks0p25For30s) {
-  expect_walked(run("strider/scenarios/walk_0p25_30s.yaml"), 0.25);
+void expect_turned(const nlohmann::json& j) {
+  ASSERT_TRUE(j.is_object());
+  EXPECT_FALSE(j["fell"].get<bool>()) << j.dump();
+  EXPECT_FALSE(j["supervisor"]["left_standing_walking"].get<bool>()) << j.dump();
+  EXPECT_EQ(j["qp_failures"].get<int>(), 0) << j.dump();
+  const double wz = j["mean_velocity"]["yaw"].get<double>();
+  std::cout << j["scenario"] << ": mean yaw rate " << wz << " rad/s (command 0.3), vx " << j["mean_velocity"]["x"]
+            << " m/s (command 0.15), steps " << j["steps"] << ", max tilt " << j["max_tilt_deg"] << " deg\n";
+  EXPECT_NEAR(wz, 0.3, 0.03) << j.dump();
+  EXPECT_NEAR(j["mean_velocity"]["x"].get<double>(), 0.15, 0.015) << j.dump();
+}
+
+bool long_runs() {
+  const char* e = std::getenv("COMAND_ZOO_LONG");
+  return e != nullptr && std::string(e) == "1";
+}
+
+TEST(RobotZooWalking, StriderWithFiveJointLegsWalks0p3For30s) {
+  expect_walked(run("strider/scenarios/walk_0p3_30s.yaml"), 0.3);
+}
+
+TEST(RobotZooWalking, StriderWalks0p3For60s) {
+  if (!long_runs()) GTEST_SKIP() << "60 s run: set COMAND_ZOO_LONG=1";
+  expect_walked(run("strider/scenarios/walk_0p3_60s.yaml"), 0.3);
+}
+
+TEST(RobotZooWalking, ComanZooWalks0p3For60s) {
+  if (!long_runs()) GTEST_SKIP() << "60 s run: set COMAND_ZOO_LONG=1";
+  expect_walked(run("coman_zoo/scenarios/walk_0p3_60s.yaml"), 0.3);
+}
+
+TEST(RobotZooWalking, PublishedComanWalks0p3For60s) {
+  if (!long_runs()) GTEST_SKIP() << "60 s run: set COMAND_ZOO_LONG=1";
+  expect_walked(run("coman_published/scenarios/walk_0p3_60s.yaml"), 0.3);
+}
+
+TEST(RobotZooWalking, ComanZooTurnsAt0p3RadPerSecond) { expect_turned(run("coman_zoo/scenarios/turn_0p3_20s.yaml")); }
+
+TEST(RobotZooWalking, PublishedComanTurnsAt0p3RadPerSecond) {
+  expect_turned(run("coman_published/scenarios/turn_0p3_20s.yaml"));
 }
 
 TEST(RobotZooWalking, ComanZooFromAPublishedStyleUrdfWalks0p3For30s) {
@@ -81,14 +124,7 @@ TEST(RobotZooWalking, ScaledComanWithYawRollPitchHipsWalks0p3For60s) {
 TEST(RobotZooWalking, ScaledComanTurnsAt0p3RadPerSecond) {
   const nlohmann::json j = run("coman_big/scenarios/turn_0p3_20s.yaml");
   expect_generated_setup(j);
-  ASSERT_TRUE(j.is_object());
-  EXPECT_FALSE(j["fell"].get<bool>()) << j.dump();
-  EXPECT_FALSE(j["supervisor"]["left_standing_walking"].get<bool>()) << j.dump();
-  EXPECT_EQ(j["qp_failures"].get<int>(), 0) << j.dump();
-  const double wz = j["mean_velocity"]["yaw"].get<double>();
-  std::cout << j["scenario"] << ": mean yaw rate " << wz << " rad/s (command 0.3), vx " << j["mean_velocity"]["x"] << "\n";
-  EXPECT_NEAR(wz, 0.3, 0.03) << j.dump();
-  EXPECT_NEAR(j["mean_velocity"]["x"].get<double>(), 0.15, 0.015) << j.dump();
+  expect_turned(j);
 }
 
 }  // namespace

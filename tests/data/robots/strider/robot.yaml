@@ -3,6 +3,7 @@ name: strider
 urdf: strider.urdf
 base_link: pelvis
 imu: {frame: imu}
+controller: strider_limits.yaml   # no hip yaw: cannot turn (walk.max_wz_rad_s 0)
 legs:
   left: [l_hip_roll, l_hip_pitch, l_knee, l_ankle_pitch, l_ankle_roll]
   right: [r_hip_roll, r_hip_pitch, r_knee, r_ankle_pitch, r_ankle_roll]

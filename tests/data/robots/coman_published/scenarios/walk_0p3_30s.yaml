@@ -1,4 +1,4 @@
-# 30 s at 0.3 m/s on flat ground with the built-in controller defaults: standing start, 1 s ramp.
+# 30 s at 0.3 m/s on flat ground with the derived controller defaults: standing start, 1 s ramp.
 name: coman_published_walk_0p3_30s
 robot: ../robot.yaml
 duration_s: 30.0

@@ -1,8 +1,0 @@
-# 30 s at 0.25 m/s on flat ground with the built-in controller defaults: standing start, 1 s ramp.
-name: strider_walk_0p25_30s
-robot: ../robot.yaml
-duration_s: 30.0
-seed: 5
-terrain: {type: flat, friction: 0.8}
-command:
-  - {time_s: 1.0, vx_m_s: 0.25, ramp_s: 1.0}
