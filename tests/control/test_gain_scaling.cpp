@@ -93,6 +93,15 @@ TEST(GainScaling, ReferenceComanKeepsEveryBuiltInValueExactly) {
   }
 }
 
+TEST(GainScaling, ComanFromPublishedStyleUrdfsRoundsToTheReference) {
+  for (const char* r : {"coman_zoo", "coman_published"}) {
+    const GainScaling s = gain_scaling(load_robot(comand::test::source_dir() / "tests/data/robots" / r / "robot.yaml"));
+    EXPECT_EQ(s.length, 1.0) << r;
+    EXPECT_EQ(s.mass, 1.0) << r;
+    EXPECT_EQ(s.sole, 1.0) << r;
+  }
+}
+
 TEST(GainScaling, ScaledComanGetsEachGainScaledByItsRule) {
   const GainScaling s = gain_scaling(big());
   // coman_big is COMAN × 1.693 in length and 90 kg (tests/data/robots/make_robots.py).
