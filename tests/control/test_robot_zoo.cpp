@@ -14,6 +14,7 @@
 
 #include "control/controller.hpp"
 #include "control/dynamics.hpp"
+#include "control/params.hpp"
 #include "control/robot_description.hpp"
 #include "tests/support/paths.hpp"
 
@@ -172,6 +173,27 @@ TEST(RobotZoo, StepGeometryIsDerivedFromTheRobot) {
   EXPECT_NEAR(Controller(strider(), cfg).gait_generator().params().mpc.half_step_width_m, 0.085, 1e-9);
   cfg.step_geometry_from_model = false;
   EXPECT_NEAR(Controller(strider(), cfg).gait_generator().params().mpc.half_step_width_m, cfg.gait.mpc.half_step_width_m, 1e-12);
+}
+
+// strider's legs have no hip yaw: a stance sole cannot turn relative to the pelvis. Its own
+// controller file (robot.yaml 'controller') sets the yaw-rate limit to 0 (the daemon refuses any
+// turn) and nothing else: its gains are the derived ones.
+TEST(RobotZoo, StriderWithoutHipYawIsNotAskedToTurn) {
+  const Robot& r = strider();
+  for (const auto& leg : r.indices.leg_joints) {
+    for (int j : leg) {
+      EXPECT_EQ(r.model.joint(j).name.find("yaw"), std::string::npos) << r.model.joint(j).name;
+    }
+  }
+  ASSERT_EQ(r.description.controller_params.filename(), "strider_limits.yaml");
+  const ControllerConfig builtin;
+  const ControllerConfig own = load_controller_params(r.description.controller_params, builtin);
+  EXPECT_EQ(own.walk.max_wz_rad_s, 0.0);
+  for (const ParamSpec& p : controller_param_specs()) {
+    if (p.name != "walk.max_wz_rad_s") {
+      EXPECT_EQ(p.get(own), p.get(builtin)) << p.name;
+    }
+  }
 }
 
 TEST(RobotZoo, ZeroInertiasAreRaisedToTheFloorWithAWarning) {
