@@ -5,8 +5,8 @@
 // own daemon configuration and bus plan. A walk must not fall, keep the supervisor in
 // standing/walking and reach the command within 10 % (mean over the second half, heading frame).
 // coman_big runs without a daemon configuration or bus plan of its own (generated from its robot
-// description). The 60 s walks of strider, coman_zoo and coman_published (35-45 s each on the
-// shared 2-core machine) run only with COMAND_ZOO_LONG=1 (docs/new-robot.md lists their results);
+// description). The 60 s walks of strider, coman_zoo and coman_published (29-85 s each on the
+// shared, loaded 2-core machine) run only with COMAND_ZOO_LONG=1 (docs/new-robot.md lists their results);
 // their 30 s walks run always.
 
 #include <gtest/gtest.h>
