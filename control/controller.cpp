@@ -241,6 +241,24 @@ EstimatorStatus Controller::estimate(const ControllerInput& in) noexcept {
       history_[static_cast<std::size_t>((history_head_ - delay_cycles() + kMaxDelayCycles) % kMaxDelayCycles)];
   ei.contact = then.contact;
   ei.contact_weight = then.weight;
+  if (config_.load_weighted_odometry && contact_est_.ready()) {
+    // Feet that carry load (contact estimator of the previous cycle, the same sensor age): a
+    // landing foot still in the air is not a no-slip contact yet, a lifted foot still carrying
+    // the robot is one still; velocities weighted by the normal forces.
+    const double level = contact_est_.params().liftoff_fraction * contact_est_.params().touchdown_force_n;
+    std::array<bool, 2> c{false, false};
+    std::array<double, 2> w{0.0, 0.0};
+    for (std::size_t f = 0; f < 2; ++f) {
+      const double fz = contact_est_.normal_force(static_cast<int>(f));
+      c[f] = (then.contact[f] || odometry_contact_[f]) && fz > level;
+      w[f] = c[f] ? fz : 0.0;
+    }
+    if (c[0] || c[1]) {
+      ei.contact = c;
+      ei.contact_weight = w;
+    }
+  }
+  odometry_contact_ = ei.contact;
   if (config_.contact_point_odometry) ei.contact_point = then.contact_point;
   return estimator_.update(ei, estimate_);
 }
@@ -256,6 +274,7 @@ ControllerStatus Controller::reset(const ControllerInput& in) noexcept {
   q = robot_.indices.nominal_q;
   for (int j = 0; j < nj; ++j) q(7 + j) = in.joint_position_rad[static_cast<std::size_t>(j)];
   contact_ = {true, true};
+  odometry_contact_ = {true, true};
   contact_weight_ = {0.5, 0.5};
   contact_point_ = {Eigen::Vector2d::Zero(), Eigen::Vector2d::Zero()};
   history_.fill(DelayedCycle{});

@@ -55,6 +55,12 @@ struct ControllerConfig {
   // Leg odometry anchored at each stance foot's estimated centre of pressure (from the contact
   // estimator) instead of the sole origin.
   bool contact_point_odometry = true;
+  // Leg odometry from the feet that carry load: a scheduled stance foot counts from the cycle its
+  // estimated normal force (contact estimator) rises above the lift-off level, a foot the
+  // schedule has lifted while it still carries that load stays a contact, and the velocities of
+  // the contact feet are weighted by their normal forces. false: the gait's contact schedule
+  // and support weights as they are (docs/walking.md).
+  bool load_weighted_odometry = true;
   // Largest walking command the daemon accepts (|vx|, |vy|, |wz|); a `walk` beyond is refused.
   struct WalkLimits {
     double max_vx_m_s = 0.6;
@@ -211,6 +217,7 @@ class Controller {
   WbcStatus wbc_status_ = WbcStatus::kOk;
   std::vector<double> upper_posture_;
   std::array<bool, 2> contact_{true, true};
+  std::array<bool, 2> odometry_contact_{true, true};  // contacts given to the estimator last cycle
   std::array<double, 2> contact_weight_{0.5, 0.5};
   ControllerTimings timings_{};
   bool reset_done_ = false;

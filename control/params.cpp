@@ -285,6 +285,9 @@ std::vector<ParamSpec> build_specs() {
   add<bool>(v, "controller.contact_point_odometry", "-", 0, 1,
             "leg odometry anchored at each stance foot's estimated centre of pressure (false: sole origin)",
             [](Cfg& c) -> bool& { return c.contact_point_odometry; });
+  add<bool>(v, "controller.load_weighted_odometry", "-", 0, 1,
+            "leg odometry from the loaded feet, weighted by their estimated normal forces (false: contact schedule)",
+            [](Cfg& c) -> bool& { return c.load_weighted_odometry; });
   // Walk command limits (the daemon refuses a walk request beyond them).
   add<double>(v, "walk.max_vx_m_s", "m/s", 0.0, 5.0, "largest |forward velocity| a walk command may ask",
               [](Cfg& c) -> double& { return c.walk.max_vx_m_s; });

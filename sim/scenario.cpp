@@ -184,7 +184,7 @@ Scenario parse_scenario(const std::string& yaml_text, const std::string& origin,
   reject_duplicate_keys(root, "", origin);
   r.allow_keys(root, "", {"name", "robot", "duration_s", "seed", "physics", "terrain", "initial",
                           "pushes", "extra_masses", "friction_changes", "sensors", "actuators",
-                          "command", "parameters"});
+                          "command", "random_command", "parameters"});
   Scenario s;
   if (root["name"]) s.name = r.string(root["name"], "name");
   if (!root["robot"]) r.fail("robot", "missing (expected the path of a robot.yaml)");
@@ -420,7 +420,55 @@ Scenario parse_scenario(const std::string& yaml_text, const std::string& origin,
       s.command.push_back(c);
     }
   }
+  if (const YAML::Node rc = root["random_command"]) {
+    if (root["command"]) r.fail("random_command", "given together with 'command' (use one of them)");
+    r.allow_keys(rc, "random_command", {"start_s", "period_s", "ramp_s", "vx_m_s", "vy_m_s", "wz_rad_s"});
+    RandomCommand c;
+    r.opt(rc, "random_command", "start_s", c.start_s, 0.0, 1e6);
+    r.opt(rc, "random_command", "period_s", c.period_s, 0.01, 1e6);
+    r.opt(rc, "random_command", "ramp_s", c.ramp_s, 0.0, 1e6);
+    if (c.ramp_s > c.period_s) r.fail("random_command.ramp_s", "longer than period_s");
+    const auto range = [&](const char* k, std::array<double, 2>& out, double bound) {
+      if (const YAML::Node n = rc[k]) {
+        const std::string path = std::string("random_command.") + k;
+        out = r.vec<2>(n, path, -bound, bound);
+        if (out[0] > out[1]) r.fail(path, "expected [lo, hi] with lo <= hi, got " + r.show(n));
+      }
+    };
+    range("vx_m_s", c.vx_m_s, 5.0);
+    range("vy_m_s", c.vy_m_s, 5.0);
+    range("wz_rad_s", c.wz_rad_s, 10.0);
+    s.random_command = c;
+    expand_random_command(s);
+  }
   return s;
+}
+
+void expand_random_command(Scenario& s) {
+  if (!s.random_command) return;
+  const RandomCommand& c = *s.random_command;
+  // splitmix64 and a 53-bit uniform: the same draws on every platform and standard library.
+  std::uint64_t state = s.seed ^ 0x5eed'c0de'0000'0001ULL;
+  const auto next = [&state]() {
+    std::uint64_t z = (state += 0x9e3779b97f4a7c15ULL);
+    z = (z ^ (z >> 30)) * 0xbf58476d1ce4e5b9ULL;
+    z = (z ^ (z >> 27)) * 0x94d049bb133111ebULL;
+    return z ^ (z >> 31);
+  };
+  const auto uniform = [&](const std::array<double, 2>& lohi) {
+    const double u = static_cast<double>(next() >> 11) * 0x1.0p-53;
+    return lohi[0] + u * (lohi[1] - lohi[0]);
+  };
+  s.command.clear();
+  for (double t = c.start_s; t < s.duration_s; t += c.period_s) {
+    CommandPoint p;
+    p.time_s = t;
+    p.ramp_s = c.ramp_s;
+    p.vx_m_s = uniform(c.vx_m_s);
+    p.vy_m_s = uniform(c.vy_m_s);
+    p.wz_rad_s = uniform(c.wz_rad_s);
+    s.command.push_back(p);
+  }
 }
 
 Scenario load_scenario(const std::filesystem::path& file) {

@@ -7,6 +7,7 @@
 #include <cstdint>
 #include <filesystem>
 #include <map>
+#include <optional>
 #include <string>
 #include <utility>
 #include <vector>
@@ -102,6 +103,18 @@ struct CommandPoint {
   double ramp_s{0.0};
 };
 
+// Random steering (issue 12's long runs): from start_s on, a new set-point every period_s, each
+// component drawn uniformly from its [lo, hi] and reached by a ramp of ramp_s. The draws come from
+// the scenario seed (expand_random_command), so a run is reproducible and --seed varies it.
+struct RandomCommand {
+  double start_s{1.0};
+  double period_s{5.0};
+  double ramp_s{1.0};
+  std::array<double, 2> vx_m_s{0.0, 0.0};
+  std::array<double, 2> vy_m_s{0.0, 0.0};
+  std::array<double, 2> wz_rad_s{0.0, 0.0};
+};
+
 struct VelocityCommand {
   double vx_m_s{0.0};
   double vy_m_s{0.0};
@@ -126,10 +139,15 @@ struct Scenario {
   SensorNoise sensors;
   ActuatorSettings actuators;
   std::vector<CommandPoint> command;
+  std::optional<RandomCommand> random_command;  // exclusive with an explicit command list
   // Controller parameters of this robot setup, by registry name (docs/parameters.md), applied by
   // the scenario runner on top of its controller configuration. In file order.
   std::vector<std::pair<std::string, double>> controller_params;
 };
+
+// Regenerates `command` from `random_command` and `seed` (no-op without random_command). Called by
+// parse_scenario; call it again after changing the seed.
+void expand_random_command(Scenario& s);
 
 // Parses a scenario file. Paths inside it are relative to the file. Throws std::runtime_error
 // naming the file, key, value and what was expected.

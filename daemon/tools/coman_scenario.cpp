@@ -270,7 +270,10 @@ int main(int argc, char** argv) {
   }
   try {
     comand::sim::Scenario scenario = comand::sim::load_scenario(scenario_file);
-    if (seed_given) scenario.seed = seed;
+    if (seed_given) {
+      scenario.seed = seed;
+      comand::sim::expand_random_command(scenario);
+    }
     // No --params: the robot's own parameter file (robot.yaml `controller:`), if it names one.
     if (params_file.empty()) {
       const std::filesystem::path own = comand::control::load_robot_description(scenario.robot_yaml).controller_params;

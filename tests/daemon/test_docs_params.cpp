@@ -6,6 +6,8 @@
 
 #include <gtest/gtest.h>
 
+#include <algorithm>
+#include <cmath>
 #include <filesystem>
 #include <fstream>
 #include <iterator>
@@ -75,6 +77,37 @@ TEST(DocsParams, EveryShownParameterExists) {
     }
   }
   EXPECT_GT(checked, 50) << "the pattern found too few names: it no longer matches the docs";
+}
+
+// The table of docs/parameters.md (scripts/gen-parameters-doc.py) lists every parameter with its
+// built-in default: a default changed in the code without regenerating the table fails here.
+TEST(DocsParams, TheParameterTableShowsEveryDefault) {
+  std::ifstream file(test::source_dir() / "docs" / "parameters.md");
+  const std::regex row(R"(^\| `([a-z_.0-9]+)` \| ([^|]+) \|)");
+  const control::ControllerConfig defaults{};
+  std::set<std::string> seen;
+  for (std::string line; std::getline(file, line);) {
+    std::smatch m;
+    if (!std::regex_search(line, m, row)) continue;
+    const std::string name = m[1];
+    std::string shown = m[2];
+    while (!shown.empty() && shown.back() == ' ') shown.pop_back();
+    const control::ParamSpec* spec = control::find_controller_param(name);
+    ASSERT_NE(spec, nullptr) << "docs/parameters.md lists unknown parameter '" << name << "'";
+    seen.insert(name);
+    const double value = spec->get(defaults);
+    if (spec->kind == control::ParamKind::kBoolean) {
+      EXPECT_EQ(shown, value != 0.0 ? "true" : "false") << name;
+    } else {
+      double parsed = 0.0;
+      ASSERT_NO_THROW(parsed = std::stod(shown)) << name << ": '" << shown << "'";
+      EXPECT_NEAR(parsed, value, 1e-6 * std::max(1.0, std::abs(value)))
+          << "docs/parameters.md shows " << shown << " as the default of " << name
+          << ", the registry has " << value << " (run scripts/gen-parameters-doc.py)";
+    }
+  }
+  for (const auto& s : control::controller_param_specs())
+    EXPECT_EQ(seen.count(s.name), 1U) << s.name << " is missing from the table of docs/parameters.md";
 }
 
 }  // namespace

@@ -155,6 +155,57 @@ Vec3 rotate(const Quat& q, const Vec3& v) {
           v[2] + w * t[2] + (x * t[1] - y * t[0])};
 }
 
+TEST(Scenario, RandomCommandDrawsSeededSetPointsInsideTheirRanges) {
+  const std::string text =
+      "robot: r.yaml\n"
+      "duration_s: 600\n"
+      "seed: 3\n"
+      "random_command: {start_s: 2.0, period_s: 5.0, ramp_s: 1.0, vx_m_s: [-0.2, 0.4],\n"
+      "                 vy_m_s: [-0.1, 0.1], wz_rad_s: [-0.5, 0.5]}\n";
+  Scenario s = parse_scenario(text, "rc.yaml", ".");
+  ASSERT_EQ(s.command.size(), 120U);  // 2, 7, ..., 597 s
+  double lo = 1e9, hi = -1e9, mean = 0.0;
+  for (std::size_t i = 0; i < s.command.size(); ++i) {
+    const CommandPoint& p = s.command[i];
+    EXPECT_DOUBLE_EQ(p.time_s, 2.0 + 5.0 * static_cast<double>(i));
+    EXPECT_DOUBLE_EQ(p.ramp_s, 1.0);
+    EXPECT_GE(p.vx_m_s, -0.2);
+    EXPECT_LE(p.vx_m_s, 0.4);
+    EXPECT_GE(p.vy_m_s, -0.1);
+    EXPECT_LE(p.vy_m_s, 0.1);
+    EXPECT_GE(p.wz_rad_s, -0.5);
+    EXPECT_LE(p.wz_rad_s, 0.5);
+    lo = std::min(lo, p.vx_m_s), hi = std::max(hi, p.vx_m_s), mean += p.vx_m_s / 120.0;
+  }
+  // Spread over the range, not constant: 120 uniform draws cover most of [-0.2, 0.4].
+  EXPECT_LT(lo, -0.15);
+  EXPECT_GT(hi, 0.35);
+  EXPECT_NEAR(mean, 0.1, 0.05);
+  // Same seed: same profile; another seed: another one.
+  const Scenario again = parse_scenario(text, "rc.yaml", ".");
+  EXPECT_EQ(again.command[17].vx_m_s, s.command[17].vx_m_s);
+  const double before = s.command[17].wz_rad_s;
+  s.seed = 4;
+  expand_random_command(s);
+  ASSERT_EQ(s.command.size(), 120U);
+  EXPECT_NE(s.command[17].wz_rad_s, before);
+  // Errors name the key.
+  const auto error_of = [](const std::string& t) {
+    try {
+      (void)parse_scenario(t, "bad.yaml", ".");
+    } catch (const std::runtime_error& e) {
+      return std::string(e.what());
+    }
+    return std::string("no error");
+  };
+  EXPECT_NE(error_of("robot: r.yaml\nrandom_command: {vx_m_s: [0.4, -0.2]}\n").find("random_command.vx_m_s"),
+            std::string::npos);
+  EXPECT_NE(error_of("robot: r.yaml\nrandom_command: {period_s: 1, ramp_s: 2}\n").find("random_command.ramp_s"),
+            std::string::npos);
+  EXPECT_NE(error_of("robot: r.yaml\ncommand: []\nrandom_command: {}\n").find("given together"),
+            std::string::npos);
+}
+
 TEST(Scenario, FeetOnTerrainPlacesBothSolesFlatOnASlopeWithTheBaseUpright) {
   // Sole-rectangle centres of the nominal posture on flat ground.
   std::array<double, 2> flat_left_centre{}, flat_right_centre{};
