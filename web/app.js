@@ -3,6 +3,9 @@
 // reference), status, controls, gains and live plots. docs/viewer.md.
 import * as THREE from 'three';
 import { OrbitControls } from 'three/examples/jsm/controls/OrbitControls.js';
+import { STLLoader } from 'three/examples/jsm/loaders/STLLoader.js';
+import { ColladaLoader } from 'three/examples/jsm/loaders/ColladaLoader.js';
+import { OBJLoader } from 'three/examples/jsm/loaders/OBJLoader.js';
 import URDFLoader from 'urdf-loader';
 import uPlot from 'uplot';
 import { FoxgloveConnection } from './foxglove.js';
@@ -126,6 +129,8 @@ const viewer = {
   entities: new Map(),
   frozen: false,
   visualMeshes: 0,
+  meshWarnings: [],   // {link, file, reason} of every mesh visual that could not be drawn
+  meshesSettled: false,
   lastReply: null,
   lastGainReply: null,
 };
@@ -160,32 +165,185 @@ function countVisuals(robot) {
   return n;
 }
 
+// Mesh visuals: STL, Collada (.dae) and OBJ, fetched from comand's /mesh/ (docs/viewer.md
+// "Meshes"). A mesh that cannot be loaded (missing, refused, unreadable, no loader for its
+// format) leaves its visual empty with a marker; once every load has ended the page lists each
+// such visual with its link, file and reason (meshWarnings, the warnings box), and draws the rest.
+const meshLoads = { pending: 0, waiters: [] };
+function meshLoadEnded() {
+  meshLoads.pending -= 1;
+  if (meshLoads.pending === 0) for (const w of meshLoads.waiters.splice(0)) w();
+}
+function meshesSettled() {
+  return meshLoads.pending === 0 ? Promise.resolve() : new Promise((r) => meshLoads.waiters.push(r));
+}
+function loadMesh(url, manager, done) {
+  meshLoads.pending += 1;
+  const failed = (reason) => {
+    const marker = new THREE.Group();
+    marker.name = 'mesh-not-loaded';
+    marker.userData.meshError = { url, reason };
+    done(marker);
+    meshLoadEnded();
+  };
+  const ok = (obj) => {
+    if (!obj) { failed('the file holds no geometry'); return; }
+    // A mesh without normals (Collada and OBJ files may have none) would be drawn black.
+    obj.traverse((o) => { if (o.isMesh && !o.geometry.attributes.normal) o.geometry.computeVertexNormals(); });
+    done(obj);
+    meshLoadEnded();
+  };
+  const error = (e) => failed(e?.response
+    ? `HTTP ${e.response.status} ${e.response.statusText} for ${new URL(e.response.url || url, location.href).pathname}`
+    : (e?.message ?? String(e)));
+  const ext = (url.match(/\.([A-Za-z0-9]+)$/)?.[1] ?? '').toLowerCase();
+  if (ext === 'stl') {
+    // Normals from the triangles' winding: many STL writers leave the stored ones zero, which
+    // would draw the mesh black.
+    new STLLoader(manager).load(url, (g) => { g.computeVertexNormals(); ok(new THREE.Mesh(g, new THREE.MeshPhongMaterial())); }, undefined, error);
+  } else if (ext === 'dae') {
+    new ColladaLoader(manager).load(url, (d) => ok(d?.scene), undefined, error);
+  } else if (ext === 'obj') {
+    new OBJLoader(manager).load(url, ok, undefined, error);
+  } else {
+    failed(`no loader for '.${ext}' files (STL, Collada .dae and OBJ are drawn)`);
+  }
+}
+
+// Every mesh visual that has no geometry after the loads ended, with its link and file.
+function meshWarnings(robot) {
+  const out = [];
+  robot.traverse((v) => {
+    if (!v.isURDFVisual) return;
+    const mesh = v.urdfNode?.querySelector('geometry > mesh');
+    if (!mesh) return;
+    const link = v.parent?.urdfName ?? '?';
+    const file = mesh.getAttribute('filename');
+    const marker = v.children.find((c) => c.userData.meshError);
+    if (marker) out.push({ link, file, reason: marker.userData.meshError.reason });
+    else if (v.children.length === 0) out.push({ link, file, reason: 'its package:// name could not be resolved' });
+  });
+  return out;
+}
+
+function showMeshWarnings(list) {
+  const el = $('warnings');
+  el.hidden = list.length === 0;
+  el.innerHTML = list.map((w) => `<div>link <b>${w.link}</b>: mesh ${w.file} not drawn: ${w.reason}</div>`).join('');
+  for (const w of list) console.warn(`comand viewer: link ${w.link}: mesh ${w.file} not drawn: ${w.reason}`);
+}
+
 async function loadRobot() {
   const urdf = await (await fetch('robot.urdf')).text();
   const loader = new URDFLoader();
   // Mesh visuals: package://PKG/rest and names relative to the URDF, served by comand from the
   // robot's mesh folders (docs/viewer.md "Meshes").
   loader.packages = (pkg) => `mesh/package/${encodeURIComponent(pkg)}`;
+  loader.loadMeshCb = loadMesh;
   const robot = loader.parse(urdf, 'mesh/urdf/');
-  const truth = loader.parse(urdf, 'mesh/urdf/');
-  truth.traverse((o) => {
-    if (o.isMesh) {
-      o.material = new THREE.MeshStandardMaterial({ color: 0x40c0ff, transparent: true, opacity: 0.25, depthWrite: false });
-    }
-  });
-  truth.visible = false;
   scene.add(robot);
-  scene.add(truth);
   viewer.robot = robot;
-  viewer.truth = truth;
   viewer.visualMeshes = countVisuals(robot);
+  // The ground-truth ghost: a copy (meshes shared, not fetched twice) once the meshes are in.
+  meshesSettled().then(() => {
+    viewer.meshWarnings = meshWarnings(robot);
+    showMeshWarnings(viewer.meshWarnings);
+    const truth = robot.clone(true);
+    truth.traverse((o) => {
+      if (o.isMesh) {
+        o.material = new THREE.MeshStandardMaterial({ color: 0x40c0ff, transparent: true, opacity: 0.25, depthWrite: false });
+      }
+    });
+    truth.visible = false;
+    scene.add(truth);
+    viewer.truth = truth;
+    viewer.meshesSettled = true;
+  });
 }
 
+// The state's base pose is that of the robot's base frame: its base link (robot.yaml base_link,
+// which need not be the URDF's root) turned by base_rotation (/config.json, the model's
+// sole-aligned base axes). The root is placed so that the base link lands where that pose says.
+const poseTmp = { world: new THREE.Matrix4(), rootToBase: new THREE.Matrix4(), baseRot: new THREE.Matrix4(),
+  p: new THREE.Vector3(), q: new THREE.Quaternion(), one: new THREE.Vector3(1, 1, 1) };
 function applyPose(robot, pos, quatWxyz, names, q) {
-  robot.position.set(pos[0], pos[1], pos[2]);
-  robot.quaternion.set(quatWxyz[1], quatWxyz[2], quatWxyz[3], quatWxyz[0]).normalize();
   for (let i = 0; i < names.length; i += 1) robot.setJointValue(names[i], q[i]);
+  const t = poseTmp;
+  t.p.set(pos[0], pos[1], pos[2]);
+  t.q.set(quatWxyz[1], quatWxyz[2], quatWxyz[3], quatWxyz[0]).normalize();
+  t.world.compose(t.p, t.q, t.one);
+  const r = viewer.config?.base_rotation_xyzw;
+  if (r) t.world.multiply(t.baseRot.makeRotationFromQuaternion(t.q.set(r[0], r[1], r[2], r[3]).normalize()).transpose());
+  // The base link's pose relative to the root, at these joint angles.
+  t.rootToBase.identity();
+  const base = robot.links[viewer.config?.base_link];
+  for (let o = base; o && o !== robot; o = o.parent) {
+    o.updateMatrix();
+    t.rootToBase.premultiply(o.matrix);
+  }
+  t.world.multiply(t.rootToBase.invert());
+  t.world.decompose(robot.position, robot.quaternion, t.p);
 }
+
+// Mesh visuals as drawn (tests): link, file, vertex count, world-space bounds and vertex centroid.
+viewer.meshVisuals = () => {
+  const out = [];
+  if (!viewer.robot) return out;
+  viewer.robot.updateMatrixWorld(true);
+  const p = new THREE.Vector3();
+  viewer.robot.traverse((v) => {
+    if (!v.isURDFVisual) return;
+    const mesh = v.urdfNode?.querySelector('geometry > mesh');
+    if (!mesh) return;
+    const r = { link: v.parent?.urdfName, file: mesh.getAttribute('filename'), vertices: 0, meshes: 0,
+      min: [Infinity, Infinity, Infinity], max: [-Infinity, -Infinity, -Infinity], centroid: [0, 0, 0] };
+    v.traverse((o) => {
+      if (!o.isMesh) return;
+      r.meshes += 1;
+      const pos = o.geometry.attributes.position;
+      for (let i = 0; i < pos.count; i += 1) {
+        p.fromBufferAttribute(pos, i).applyMatrix4(o.matrixWorld);
+        const a = p.toArray();
+        for (let k = 0; k < 3; k += 1) {
+          r.min[k] = Math.min(r.min[k], a[k]); r.max[k] = Math.max(r.max[k], a[k]); r.centroid[k] += a[k];
+        }
+      }
+      r.vertices += pos.count;
+    });
+    if (r.vertices) r.centroid = r.centroid.map((c) => c / r.vertices);
+    out.push(r);
+  });
+  return out;
+};
+
+// Renders only the mesh visual(s) of `link` (tests): how many pixels of the 3D view they cover
+// and whether the pixel at their vertex centroid is drawn. The next frame draws everything again.
+viewer.drawnPixels = (link) => {
+  const hidden = [];
+  const hide = (o) => { if (o.visible) { o.visible = false; hidden.push(o); } };
+  for (const o of scene.children) if (o !== viewer.robot && !o.isLight) hide(o);
+  viewer.robot.traverse((v) => { if (v.isURDFVisual && v.parent?.urdfName !== link) hide(v); });
+  const bg = scene.background;
+  scene.background = new THREE.Color(0, 0, 0);
+  renderer.render(scene, camera);
+  const c = renderer.domElement;
+  const g = Object.assign(document.createElement('canvas'), { width: c.width, height: c.height }).getContext('2d');
+  g.drawImage(c, 0, 0);
+  const d = g.getImageData(0, 0, c.width, c.height).data;
+  let lit = 0;
+  for (let i = 0; i < d.length; i += 4) if (d[i] + d[i + 1] + d[i + 2] > 0) lit += 1;
+  const mv = viewer.meshVisuals().find((m) => m.link === link);
+  let centre = false;
+  if (mv) {
+    const s = new THREE.Vector3(...mv.centroid).project(camera);
+    const x = Math.round((s.x + 1) / 2 * c.width), y = Math.round((1 - s.y) / 2 * c.height);
+    const k = 4 * (y * c.width + x);
+    centre = x >= 0 && y >= 0 && x < c.width && y < c.height && d[k] + d[k + 1] + d[k + 2] > 0;
+  }
+  scene.background = bg;
+  for (const o of hidden) o.visible = true;
+  return { lit, centre };
+};
 
 // ---- SceneUpdate entities ----
 const trails = { swing: [], com: [] };
@@ -485,7 +643,9 @@ function handleMessage(topic, m) {
   } else if (topic === '/tf') {
     if (viewer.frozen) return;
     const links = {};
-    for (const t of m.transforms) links[t.child_frame_id] = [t.translation.x, t.translation.y, t.translation.z];
+    for (const t of m.transforms) {
+      links[t.child_frame_id] = [t.translation.x, t.translation.y, t.translation.z, t.rotation.x, t.rotation.y, t.rotation.z, t.rotation.w];
+    }
     const time = m.transforms.length ? m.transforms[0].timestamp.sec + m.transforms[0].timestamp.nsec * 1e-9 : 0;
     viewer.tf.set(time.toFixed(6), links);
     if (viewer.tf.size > 20) viewer.tf.delete(viewer.tf.keys().next().value);

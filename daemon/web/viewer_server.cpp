@@ -6,6 +6,7 @@
 #include <boost/beast/core.hpp>
 #include <boost/beast/http.hpp>
 #include <boost/beast/websocket.hpp>
+#include <Eigen/Geometry>
 #include <chrono>
 #include <deque>
 #include <fstream>
@@ -344,8 +345,13 @@ class HttpSession : public std::enable_shared_from_this<HttpSession> {
       const control::Model& m = server_.source->robot().model;
       json joints = json::array();
       for (int j = 0; j < m.num_joints(); ++j) joints.push_back(m.joint(j).name);
+      // The state's base pose is that of the base frame: the base link turned by base_rotation
+      // (control/robot_description.hpp); the page needs both to place the URDF.
+      const Eigen::Quaterniond br(server_.source->robot().indices.base_rotation);
       json c{{"run_id", server_.source->run_id()}, {"read_only", server_.config.read_only},
+             {"base_rotation_xyzw", {br.x(), br.y(), br.z(), br.w()}},
              {"rate_hz", server_.config.rate_hz}, {"joint_names", joints},
+             {"base_link", server_.source->robot().description.base_link},
              {"simulated", server_.source->simulated()}};
       c.update(server_.source->extra_config());
       return reply(http::status::ok, "application/json", c.dump());

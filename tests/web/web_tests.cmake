@@ -10,6 +10,11 @@ if(COMAND_NODE AND TARGET comand AND TARGET comanctl)
                    ${CMAKE_BINARY_DIR}/bin ${PROJECT_SOURCE_DIR} ${CMAKE_BINARY_DIR}/web-test/browser)
   set_tests_properties(web_browser PROPERTIES LABELS web SKIP_RETURN_CODE 77 TIMEOUT 300
                        FIXTURES_SETUP viewer_walk_log RESOURCE_LOCK comand_live)
+  add_test(NAME web_browser_meshes
+           COMMAND ${PROJECT_SOURCE_DIR}/tests/web/run_node_test.sh ${COMAND_NODE} ${_web}/tests/mesh_test.mjs
+                   ${CMAKE_BINARY_DIR}/bin ${PROJECT_SOURCE_DIR} ${CMAKE_BINARY_DIR}/web-test/meshes)
+  set_tests_properties(web_browser_meshes PROPERTIES LABELS web SKIP_RETURN_CODE 77 TIMEOUT 180
+                       RESOURCE_LOCK comand_live)
   add_test(NAME web_foxglove_client
            COMMAND ${PROJECT_SOURCE_DIR}/tests/web/run_node_test.sh ${COMAND_NODE} ${_web}/tests/foxglove_client_test.mjs
                    ${CMAKE_BINARY_DIR}/bin ${PROJECT_SOURCE_DIR} ${CMAKE_BINARY_DIR}/web-test/foxglove)

@@ -19,29 +19,35 @@ export function check(cond, msg) {
 // The shipped sim.yaml made runnable from `work`: absolute paths, a private gains file, the
 // deadline rules relaxed (an unprivileged daemon on a loaded 2-core machine misses deadlines;
 // real-time behaviour is measured by rt-jitter, not here), as tests/daemon/test_comand_cli.cpp does.
+export function relaxDeadlines(text) {
+  return text.replace('deadline_miss_streak: 20', 'deadline_miss_streak: 100000')
+    .replace('deadline_window_misses: 100', 'deadline_window_misses: 1000')
+    .replace('stall_timeout_s: 1.0', 'stall_timeout_s: 5.0');
+}
+
 export function writeConfig(src, work) {
   const dir = path.join(src, 'config/comand');
   let text = fs.readFileSync(path.join(dir, 'sim.yaml'), 'utf8');
   text = text.replaceAll(': ../', `: ${dir}/../`).replace('[../controller]', `[${work}, ${dir}/../controller]`);
   fs.copyFileSync(path.join(src, 'config/controller/coman.yaml'), path.join(work, 'gains.yaml'));
   text = text.replace(/^controller_params: .*$/m, `controller_params: ${work}/gains.yaml`);
-  text = text.replace('deadline_miss_streak: 20', 'deadline_miss_streak: 100000');
-  text = text.replace('deadline_window_misses: 100', 'deadline_window_misses: 1000');
-  text = text.replace('stall_timeout_s: 1.0', 'stall_timeout_s: 5.0');
+  text = relaxDeadlines(text);
   const file = path.join(work, 'sim.yaml');
   fs.writeFileSync(file, text);
   return file;
 }
 
 export class Daemon {
-  constructor(bin, src, work) {
+  // `makeConfig(src, work)` writes the daemon configuration into `work` and returns its path
+  // (default: the shipped sim.yaml, writeConfig).
+  constructor(bin, src, work, makeConfig = writeConfig) {
     this.bin = bin;
     this.work = work;
     fs.rmSync(work, { recursive: true, force: true });
     fs.mkdirSync(work, { recursive: true });
     this.socket = path.join(work, 'comand.sock');
     this.telemetry = path.join(work, 'telemetry');
-    this.config = writeConfig(src, work);
+    this.config = makeConfig(src, work);
     this.log = '';
   }
 
