@@ -125,6 +125,7 @@ const viewer = {
   truth: null,
   state: null,
   stateTimes: [],     // receive times (ms) of the last state messages
+  stateCount: 0,      // state messages received
   tf: new Map(),      // time_s -> {link: [x, y, z]} of the daemon's forward kinematics
   entities: new Map(),
   frozen: false,
@@ -493,7 +494,8 @@ $('stop').onclick = () => send('stop');
 $('walk').onclick = () => send('walk', { vx: +$('vx').value, vy: +$('vy').value, wz: +$('wz').value });
 
 const keys = new Set();
-let lastWalk = '';
+// The gamepad's last command: a pad at rest (sticks in the dead zone) sends nothing until moved.
+let lastWalk = JSON.stringify({ vx: 0, vy: 0, wz: 0 });
 function keyCommand() {
   const vx = (keys.has('w') ? 0.2 : 0) - (keys.has('s') ? 0.1 : 0);
   const vy = (keys.has('a') ? 0.1 : 0) - (keys.has('d') ? 0.1 : 0);
@@ -612,6 +614,7 @@ function onMessage(topic, m) {
 }
 function handleMessage(topic, m) {
   if (topic === '/comand/state') {
+    viewer.stateCount += 1;
     viewer.stateTimes.push(performance.now());
     if (viewer.stateTimes.length > 100) viewer.stateTimes.shift();
     if (viewer.frozen) return;

@@ -7,6 +7,7 @@
 #include <boost/beast/http.hpp>
 #include <boost/beast/websocket.hpp>
 #include <Eigen/Geometry>
+#include <algorithm>
 #include <chrono>
 #include <deque>
 #include <fstream>
@@ -107,6 +108,7 @@ struct ViewerServer::Impl {
   asio::io_context io;
   tcp::acceptor acceptor;
   asio::steady_timer timer;
+  std::chrono::steady_clock::time_point next_tick{};  // when the next frames are due
   SceneBuilder scene;
   std::string terrain;  // /terrain.json, built once (the ground does not change)
   MeshRoots meshes;     // the folders /mesh/ serves from (robot.yaml meshes.paths, the URDF folder)
@@ -142,7 +144,8 @@ struct ViewerServer::Impl {
 // One WebSocket client: Foxglove protocol, bounded send queue, one write in flight.
 class WsSession : public std::enable_shared_from_this<WsSession> {
  public:
-  WsSession(tcp::socket socket, ViewerServer::Impl& server) : ws_(std::move(socket)), server_(server) {}
+  WsSession(tcp::socket socket, ViewerServer::Impl& server, std::uint64_t number)
+      : ws_(std::move(socket)), server_(server), number_(number) {}
 
   void run(http::request<http::string_body> req) {
     beast::get_lowest_layer(ws_).expires_never();  // the websocket stream keeps its own timeouts
@@ -174,17 +177,27 @@ class WsSession : public std::enable_shared_from_this<WsSession> {
       if (queue_[i].channel == static_cast<std::uint32_t>(channel)) {
         queue_[i].data = std::move(frame);
         server_.frames_dropped.fetch_add(1, std::memory_order_relaxed);
+        ++dropped_;
         return;
       }
     }
     if (queue_.size() >= kMaxQueuedFrames) {
       server_.frames_dropped.fetch_add(1, std::memory_order_relaxed);
+      ++dropped_;
       return;
     }
     server_.frames_sent.fetch_add(1, std::memory_order_relaxed);
+    ++sent_;
     push(std::move(frame), true, static_cast<std::uint32_t>(channel));
   }
   [[nodiscard]] bool subscribed(Channel c) const { return subscription_.count(static_cast<std::uint32_t>(c)) > 0; }
+  // This client's counters (/stats.json "sessions").
+  [[nodiscard]] json stats() const {
+    json subs = json::array();
+    for (const auto& [channel, id] : subscription_) subs.push_back(channel);
+    return json{{"session", number_}, {"channels", subs}, {"frames_sent", sent_}, {"frames_dropped", dropped_},
+                {"queued", queue_.size()}};
+  }
 
   void close() {
     if (closed_) return;
@@ -289,6 +302,9 @@ class WsSession : public std::enable_shared_from_this<WsSession> {
   std::map<std::uint32_t, std::uint32_t> subscription_;  // channel -> subscription id
   bool open_ = false;
   bool closed_ = false;
+  std::uint64_t number_;         // 1, 2, ... in the order the sessions were accepted
+  std::uint64_t sent_ = 0;       // channel frames queued for this client
+  std::uint64_t dropped_ = 0;    // channel frames replaced or not queued (the client was behind)
 };
 
 // One HTTP connection: files of the page, /robot.urdf, /config.json; upgrades to WsSession.
@@ -323,10 +339,10 @@ class HttpSession : public std::enable_shared_from_this<HttpSession> {
       if (server_.sessions.size() >= static_cast<std::size_t>(server_.config.max_clients)) {
         return reply(http::status::service_unavailable, "text/plain", "comand viewer: too many clients\n");
       }
-      auto ws = std::make_shared<WsSession>(stream_.release_socket(), server_);
+      const std::uint64_t number = server_.sessions_total.fetch_add(1, std::memory_order_relaxed) + 1;
+      auto ws = std::make_shared<WsSession>(stream_.release_socket(), server_, number);
       server_.sessions.insert(ws);
       server_.clients.store(server_.sessions.size());
-      server_.sessions_total.fetch_add(1, std::memory_order_relaxed);
       ws->run(std::move(req_));
       return;
     }
@@ -362,6 +378,10 @@ class HttpSession : public std::enable_shared_from_this<HttpSession> {
              {"frames_sent", server_.frames_sent.load()}, {"frames_dropped", server_.frames_dropped.load()},
              {"http_requests", server_.http_requests.load()}, {"requests", server_.requests.load()},
              {"unauthorized", server_.unauthorized.load()}};
+      json per = json::array();
+      for (const auto& w : server_.sessions) per.push_back(w->stats());
+      std::sort(per.begin(), per.end(), [](const json& a, const json& b) { return a["session"] < b["session"]; });
+      c["sessions"] = per;
       return reply(http::status::ok, "application/json", c.dump());
     }
     if (target.rfind("/mesh/", 0) == 0) {
@@ -418,8 +438,14 @@ void ViewerServer::Impl::accept() {
 }
 
 void ViewerServer::Impl::tick() {
-  const auto period = std::chrono::duration<double>(1.0 / config.rate_hz);
-  timer.expires_after(std::chrono::duration_cast<std::chrono::steady_clock::duration>(period));
+  // A fixed rate: the next tick is one period after the last one was due, not after its work
+  // ended (the work would otherwise lower the rate: 50 Hz became 45); a server that fell more
+  // than a period behind (a stalled machine) starts over from now instead of sending a burst.
+  const auto period = std::chrono::duration_cast<std::chrono::steady_clock::duration>(
+      std::chrono::duration<double>(1.0 / config.rate_hz));
+  const auto now = std::chrono::steady_clock::now();
+  next_tick = next_tick.time_since_epoch().count() == 0 || now - next_tick > period ? now + period : next_tick + period;
+  timer.expires_at(next_tick);
   timer.async_wait([this](beast::error_code ec) {
     if (ec) return;
     if (!sessions.empty()) {

@@ -230,6 +230,12 @@ TEST(ViewerServer, LiveBusLoadsAndTerrain) {
   EXPECT_EQ(terrain["kind"], to_string_kind(rt.world()->terrain().kind()));
   const json config = json::parse(http_body(server.port(), "/config.json"));
   EXPECT_EQ(config["mode"], "live");
+  // The base frame the state's base pose is of: the base link turned by the model's base rotation.
+  EXPECT_EQ(config["base_link"], rt.robot().description.base_link);
+  const Eigen::Quaterniond br(rt.robot().indices.base_rotation);
+  ASSERT_EQ(config["base_rotation_xyzw"].size(), 4U);
+  EXPECT_NEAR(config["base_rotation_xyzw"][3].get<double>(), br.w(), 1e-12);
+  EXPECT_NEAR(config["base_rotation_xyzw"][2].get<double>(), br.z(), 1e-12);
   EXPECT_EQ(config["buses"].size(), rt.bus_plan().buses.size());
   // A subscribed client gets the loads in the state.
   Client cl(server.port());
@@ -372,6 +378,12 @@ TEST(ViewerServer, StalledClientCostsTheCycleNothing) {
   EXPECT_EQ(rt.live_records() - live0, static_cast<std::uint64_t>(cycles + 2000));
   EXPECT_EQ(rt.supervisor().state(), SupervisorState::kWalking);
   EXPECT_EQ(server.stats().clients, 1U);
+  // /stats.json names the session that is behind: its drops, a bounded queue, its channels.
+  const json st = json::parse(http_body(server.port(), "/stats.json"));
+  ASSERT_EQ(st["sessions"].size(), 1U);
+  EXPECT_GE(st["sessions"][0]["frames_dropped"].get<std::uint64_t>(), 50U);
+  EXPECT_LE(st["sessions"][0]["queued"].get<std::uint64_t>(), 8U);
+  EXPECT_EQ(st["sessions"][0]["channels"].size(), 4U);
   server.stop();
 }
 

@@ -117,6 +117,8 @@ try {
   const errors = [];
   page.on('pageerror', (e) => errors.push(String(e)));
   page.on('console', (m) => { if (m.type() === 'error') errors.push(m.text()); });
+  // A gamepad for the Gamepad API: window.testPad (null: none connected) is what the page polls.
+  await page.addInitScript(() => { window.testPad = null; navigator.getGamepads = () => [window.testPad]; });
   // Software rendering (swiftshader): no multisampling, the page's frame rate adapts anyway.
   await page.goto(url + (process.env.VIEWER_QUERY ?? '?aa=0'));
   await page.waitForFunction(() => window.comandViewer?.connected && window.comandViewer.state && window.comandViewer.ready,
@@ -129,15 +131,20 @@ try {
   const drawn = await page.evaluate(() => window.comandViewer.visualMeshes);
   check(visuals > 20 && drawn === visuals, `robot model drawn: ${drawn} visual meshes for ${visuals} URDF visuals`);
 
-  // State rate: 100 messages received, their span gives the rate.
-  await page.waitForFunction(() => window.comandViewer.stateTimes.length >= 100, null, { timeout: 30000 });
-  const rate = await page.evaluate(() => window.comandViewer.stateRateHz());
+  // State rate over the next 150 state messages (~3 s at 50 Hz), by the page's clock and by the
+  // daemon's (the messages' time_s): messages that queued while the page was loading arrive in a
+  // burst, which only the page's clock would count as a high rate; the lower of the two counts.
+  await page.waitForFunction(() => window.comandViewer.stateCount >= 100, null, { timeout: 30000 });
+  const sample = () => page.evaluate(() => ({ n: window.comandViewer.stateCount, t: performance.now(), time: window.comandViewer.state.time_s }));
+  const r0 = await sample();
+  await page.waitForFunction((n) => window.comandViewer.stateCount >= n + 150, r0.n, { timeout: 30000 });
+  const r1 = await sample();
+  const pageRate = (1000 * (r1.n - r0.n)) / (r1.t - r0.t), daemonRate = (r1.n - r0.n) / (r1.time - r0.time);
+  const rate = Math.min(pageRate, daemonRate);
   const stats = await (await fetch(`${url}stats.json`)).json();
   console.log(`server: ${JSON.stringify(stats)}`);
   console.log(`page: ${JSON.stringify(await page.evaluate(() => window.comandViewer.perf))}`);
-  // A measurement, not an assertion (a rate depends on the host's load; docs/viewer.md has the
-  // numbers): 100 state messages arrived above, and the cycle advancing is checked below.
-  console.log(`state arrives at ${rate.toFixed(1)} Hz (measured)`);
+  check(rate >= 30, `state arrives at ${rate.toFixed(1)} Hz in the page (>= 30; ${r1.n - r0.n} messages in ${((r1.t - r0.t) / 1000).toFixed(2)} s of the page, ${(r1.time - r0.time).toFixed(2)} s of the daemon)`);
 
   // Values update.
   const c0 = await page.evaluate(() => window.comandViewer.state.cycle);
@@ -155,6 +162,23 @@ try {
   check(steps.meshes >= 1 && steps.meshes <= 4, `footstep plan drawn: ${steps.meshes} footprints (plan has ${steps.plan})`);
   await page.waitForFunction(() => window.comandViewer.state.steps >= 4, null, { timeout: 90000 })
     .catch(() => fail('the robot did not take 4 steps'));
+
+  // The gamepad: at rest it sends nothing; the left stick forward (axis 1 = -0.5) and the right
+  // stick (axis 2 = -0.5) walk at vx 0.2 m/s, wz 0.3 rad/s; back to rest it sends walk 0.
+  const command = () => JSON.parse(daemon.ctl('status').out).command;
+  await page.evaluate(() => { window.testPad = { axes: [0.05, -0.1, 0.1, 0], buttons: [{ pressed: false }, { pressed: false }] }; });
+  // Three drawn frames (each polls the pad) later the walk command is still the page's.
+  await page.evaluate(async () => { const n = window.comandViewer.perf.frames; while (window.comandViewer.perf.frames < n + 3) await new Promise((r) => setTimeout(r, 20)); });
+  const rest = command();
+  check(Math.abs(rest.vx - 0.2) < 1e-9 && rest.wz === 0, `a gamepad at rest (inside the dead zone) sends nothing (command ${JSON.stringify(rest)})`);
+  await page.evaluate(() => { window.testPad = { axes: [0, -0.5, -0.5, 0], buttons: [{ pressed: false }, { pressed: false }] }; });
+  await daemon.waitState(() => { const c = command(); return Math.abs(c.vx - 0.2) < 1e-9 && Math.abs(c.wz - 0.3) < 1e-9; }, 'the gamepad command vx 0.2, wz 0.3');
+  check(true, `the gamepad's sticks command the walk: ${JSON.stringify(command())}`);
+  await page.evaluate(() => { window.testPad = { axes: [0, 0, 0, 0], buttons: [{ pressed: false }, { pressed: false }] }; });
+  await daemon.waitState(() => { const c = command(); return c.vx === 0 && c.wz === 0; }, 'the gamepad back at rest: walk 0');
+  check(true, 'the gamepad back at rest commands walk 0');
+  await page.evaluate(() => { window.testPad = null; });
+  await page.evaluate(() => window.comandViewer.send('walk', { vx: 0.2, vy: 0, wz: 0 }));
 
   // Link poses in the page against the daemon's forward kinematics of the same record.
   await page.evaluate(() => window.comandViewer.subscribe('/tf'));

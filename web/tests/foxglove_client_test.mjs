@@ -77,6 +77,52 @@ try {
     result.scenes.slice(1).every((m) => !m.entities.some((e) => e.id === 'terrain')),
     `/scene: the terrain entity first and once (${tri?.points.length} points, ${tri?.indices.length / 3} triangles at z = 0)`);
   check(result.rate >= 30, `transforms arrive at ${result.rate.toFixed(1)} Hz (>= 30)`);
+
+  // A stalled client (subscribed to every channel, never reads its socket) beside readers: the
+  // server drops frames for it once its socket buffers are full, and every reader still gets
+  // state at >= 30 Hz.
+  const stalled = new WebSocket(wsUrl, [FoxgloveClient.SUPPORTED_SUBPROTOCOL]);
+  await new Promise((resolve) => stalled.on('message', (data, binary) => {
+    if (binary) return;
+    const m = JSON.parse(data.toString());
+    if (m.op !== 'advertise') return;
+    stalled.send(JSON.stringify({ op: 'subscribe', subscriptions: m.channels.map((c) => ({ id: c.id, channelId: c.id })) }));
+    stalled._socket.pause();  // reads nothing from now on
+    resolve();
+  }));
+  const stats = async () => (await fetch(`${url}stats.json`)).json();
+  const stalledId = (await stats()).sessions_total;
+  let st = null;
+  for (let i = 0; i < 5000; i += 1) {  // polls until its buffers are full and frames are dropped
+    st = (await stats()).sessions.find((x) => x.session === stalledId);
+    if (st && st.frames_dropped >= 50) break;
+    await new Promise((r) => setTimeout(r, 10));
+  }
+  check(st && st.frames_dropped >= 50 && st.queued <= 8 && st.channels.length === 4,
+    `stalled client: ${st?.frames_dropped} frames dropped, ${st?.queued} queued (bounded), ${st?.frames_sent} sent before`);
+  const reader = () => new Promise((resolve, reject) => {
+    const c = new FoxgloveClient({ ws: new WebSocket(wsUrl, [FoxgloveClient.SUPPORTED_SUBPROTOCOL]) });
+    const t = [];
+    let sub = null, last = -1, distinct = 0;
+    c.on('error', (e) => reject(new Error(`reader: ${e}`)));
+    c.on('advertise', (list) => { sub = c.subscribe(list.find((x) => x.topic === '/comand/state').id); });
+    c.on('message', ({ subscriptionId, data }) => {
+      if (subscriptionId !== sub) return;
+      const m = JSON.parse(new TextDecoder().decode(data));
+      t.push(performance.now());
+      if (m.cycle !== last) distinct += 1;
+      last = m.cycle;
+      if (t.length === 150) { c.close(); resolve({ rate: (1000 * (t.length - 1)) / (t[t.length - 1] - t[0]), distinct }); }
+    });
+  });
+  const readers = await Promise.all([reader(), reader(), reader()]);
+  check(readers.every((r) => r.rate >= 30 && r.distinct >= 140),
+    `3 readers beside the stalled client: state at ${readers.map((r) => r.rate.toFixed(1)).join(', ')} Hz (>= 30), ${readers.map((r) => r.distinct).join(', ')} of 150 distinct`);
+  const st2 = (await stats()).sessions.find((x) => x.session === stalledId);
+  check(st2 && st2.frames_dropped > st.frames_dropped && st2.queued <= 8,
+    `the stalled client is still connected, still dropped (${st2?.frames_dropped}), ${st2?.queued} queued`);
+  check(daemon.state() === 'standing', 'the daemon still stands');
+  stalled.terminate();
 } catch (e) {
   if (!process.exitCode) process.exitCode = 1;
   console.error(e);

@@ -12,10 +12,12 @@
 // vertices through the link's /tf pose, the visual's origin and scale, within 0.1 mm); drawn alone
 // it covers pixels of the 3D view, its centroid among them; the missing mesh shows a warning
 // naming the link, the file and the HTTP status, and the rest of the page works (state updates,
-// every other visual drawn, no page errors).
+// every other visual drawn, no page errors). Then the gamepad's estop button (Gamepad API). Then
+// coman-view replays the run over a 15 degree slope: the drawn ground equals the slope.
 import fs from 'node:fs';
 import path from 'node:path';
 import { chromium } from 'playwright-core';
+import { spawn } from 'node:child_process';
 import { Daemon, check, fail, relaxDeadlines } from './daemon.mjs';
 
 const [bin, src, work] = process.argv.slice(2).map((p) => path.resolve(p));
@@ -119,6 +121,40 @@ function writeMeshRobot(srcDir, workDir) {
   return file;
 }
 
+// The replay (coman-view) of this run's telemetry over a slope (a scenario's terrain): the ground
+// drawn equals the slope's plane, flat before its start line.
+async function slopePhase(browser, errors, missingUrl) {
+  const scenario = path.join(src, 'config/scenarios/slope_15deg.yaml');
+  viewProc = spawn(path.join(bin, 'coman-view'), [daemon.telemetry, '--config', daemon.config, '--port', '0', '--paused', '--scenario', scenario],
+    { stdio: ['ignore', 'pipe', 'pipe'] });
+  let out = '';
+  const url = await new Promise((resolve, reject) => {
+    viewProc.stdout.on('data', (d) => { out += d; const m = out.match(/serving (http:\/\/[0-9.]+:\d+\/)/); if (m) resolve(m[1]); });
+    viewProc.stderr.on('data', (d) => { out += d; });
+    viewProc.on('exit', (c) => reject(new Error(`coman-view exited (${c}): ${out}`)));
+  });
+  const page = await browser.newPage({ viewport: { width: 1000, height: 700 } });
+  page.on('pageerror', (e) => errors.push(String(e)));
+  page.on('console', (m) => { if (m.type() === 'error' && !(m.location().url ?? '').endsWith(missingUrl)) errors.push(m.text()); });
+  await page.goto(`${url}?aa=0`);
+  await page.waitForFunction(() => window.comandViewer?.connected && window.comandViewer.ready && window.comandViewer.state?.replay,
+    null, { timeout: 60000 }).catch(() => fail(`replay page did not connect: ${errors.join('; ')}`));
+  const t = await (await fetch(`${url}terrain.json`)).json();
+  check(t.kind === 'slope' && t.angle_deg === 15 && t.start_m === 0.4, `terrain of ${path.basename(scenario)}: ${JSON.stringify(t)}`);
+  const a = (t.angle_deg * Math.PI) / 180, d = (t.direction_deg * Math.PI) / 180;
+  const probes = [[0.1, 0.3], [0.39, -1.0], [0.41, 0.5], [1.0, 0.0], [2.5, -2.0]].map(([x, y]) => {
+    const u = x * Math.cos(d) + y * Math.sin(d);
+    return { x, y, h: u < t.start_m ? 0 : Math.tan(a) * (u - t.start_m) };
+  });
+  const drawn = await page.evaluate((ps) => ps.map((p) => window.comandViewer.groundHeight(p.x, p.y)), probes);
+  const worst = Math.max(...probes.map((p, k) => Math.abs(drawn[k] - p.h)));
+  check(drawn.every((h) => h !== null) && worst < 1e-4 && probes.at(-1).h > 0.5,
+    `the drawn slope equals the terrain: ${probes.length} probes (heights ${probes.map((p) => p.h.toFixed(3)).join(', ')} m), worst ${(worst * 1e3).toFixed(4)} mm`);
+  check(errors.length === 0, `no page errors in the replay (${errors.join('; ')})`);
+  await page.close();
+}
+
+let viewProc = null;
 const daemon = new Daemon(bin, src, work, writeMeshRobot);
 let browser;
 try {
@@ -141,6 +177,7 @@ try {
     if (m.type() === 'error' && !(m.location().url ?? '').endsWith(missingUrl)) errors.push(m.text());
     if (m.type() === 'warning') warnings.push(m.text());
   });
+  await page.addInitScript(() => { window.testPad = null; navigator.getGamepads = () => [window.testPad]; });
   await page.goto(`${url}?aa=0`);
   await page.waitForFunction(() => window.comandViewer?.connected && window.comandViewer.state && window.comandViewer.ready &&
     window.comandViewer.meshesSettled, null, { timeout: 60000 }).catch(() => fail(`page did not load: ${errors.join('; ')}`));
@@ -214,12 +251,21 @@ try {
   await page.waitForFunction((c) => window.comandViewer.state.cycle > c, c0, { timeout: 20000 });
   check(true, 'state values update');
   await page.screenshot({ path: path.join(work, 'meshes.png') });
+
+  // The gamepad's button 1 is an estop (Gamepad API, polled every drawn frame).
+  await page.evaluate(() => { window.testPad = { axes: [0, 0, 0, 0], buttons: [{ pressed: false }, { pressed: true }] }; });
+  await daemon.waitState((s) => s === 'estop', 'estop from the gamepad');
+  check(true, 'the gamepad\'s button 1 puts the daemon in estop');
   check(errors.length === 0, `no page errors (${errors.join('; ')})`);
+  await page.close();
+  await daemon.stop();
+  await slopePhase(browser, errors, missingUrl);
 } catch (e) {
   if (!process.exitCode) process.exitCode = 1;
   console.error(e);
   console.error(daemon.log.split('\n').slice(-30).join('\n'));
 } finally {
+  if (viewProc && viewProc.exitCode === null) viewProc.kill('SIGTERM');
   if (browser) await browser.close();
   const code = await daemon.stop();
   console.log(`comand exited with ${code}`);
