@@ -126,7 +126,8 @@ const viewer = {
   state: null,
   stateTimes: [],     // receive times (ms) of the last state messages
   stateCount: 0,      // state messages received
-  tf: new Map(),      // time_s -> {link: [x, y, z]} of the daemon's forward kinematics
+  tf: new Map(),      // time_s -> {link: [x, y, z, qx, qy, qz, qw]} of the daemon's forward kinematics
+  truthTf: new Map(), // the same for the simulator's ground truth (/truth/tf, on demand)
   entities: new Map(),
   frozen: false,
   visualMeshes: 0,
@@ -139,12 +140,13 @@ window.comandViewer = viewer;
 viewer.groundHeight = groundHeight;
 
 // World positions of every URDF link as the page draws it.
-viewer.linkPositions = () => {
+viewer.linkPositions = (which = 'robot') => {
   const out = {};
-  if (!viewer.robot) return out;
-  viewer.robot.updateMatrixWorld(true);
+  const robot = which === 'truth' ? viewer.truth : viewer.robot;
+  if (!robot) return out;
+  robot.updateMatrixWorld(true);
   const p = new THREE.Vector3();
-  for (const [name, link] of Object.entries(viewer.robot.links)) {
+  for (const [name, link] of Object.entries(robot.links)) {
     link.getWorldPosition(p);
     out[name] = [p.x, p.y, p.z];
   }
@@ -636,6 +638,11 @@ function handleMessage(topic, m) {
       }
       applyPose(viewer.robot, m.base_pos, m.base_quat_wxyz, m.joints.names, m.joints.q);
     }
+    // The simulator's ground truth, posed from the same message (the ghost matches the state).
+    if (viewer.truth && m.truth) {
+      viewer.truth.visible = true;
+      applyPose(viewer.truth, m.truth.base_pos, m.truth.base_quat_wxyz, m.joints.names, m.truth.q);
+    }
     if (m.gait_phase === 'single_support') {
       trails.swing.push(m.swing_ref);
       if (trails.swing.length > 400) trails.swing.shift();
@@ -643,15 +650,16 @@ function handleMessage(topic, m) {
     trails.com.push([m.com[0], m.com[1], Math.min(m.foot_l[2], m.foot_r[2]) + 0.002]);
     if (trails.com.length > 1500) trails.com.shift();
     recordSeries(m);
-  } else if (topic === '/tf') {
+  } else if (topic === '/tf' || topic === '/truth/tf') {
     if (viewer.frozen) return;
     const links = {};
     for (const t of m.transforms) {
-      links[t.child_frame_id] = [t.translation.x, t.translation.y, t.translation.z, t.rotation.x, t.rotation.y, t.rotation.z, t.rotation.w];
+      links[t.child_frame_id.replace(/^truth\//, '')] = [t.translation.x, t.translation.y, t.translation.z, t.rotation.x, t.rotation.y, t.rotation.z, t.rotation.w];
     }
     const time = m.transforms.length ? m.transforms[0].timestamp.sec + m.transforms[0].timestamp.nsec * 1e-9 : 0;
-    viewer.tf.set(time.toFixed(6), links);
-    if (viewer.tf.size > 20) viewer.tf.delete(viewer.tf.keys().next().value);
+    const map = topic === '/tf' ? viewer.tf : viewer.truthTf;
+    map.set(time.toFixed(6), links);
+    if (map.size > 20) map.delete(map.keys().next().value);
   } else if (topic === '/scene') {
     if (viewer.frozen) return;
     pendingScene = m;
@@ -705,10 +713,6 @@ function animate(now) {
     pendingScene = null;
   }
   const m = pendingState;
-  if (m && viewer.truth && m.truth) {
-    viewer.truth.visible = true;
-    applyPose(viewer.truth, m.truth.base_pos, m.truth.base_quat_wxyz, m.joints.names, m.truth.q);
-  }
   if (m && now - lastPanel > 100) {
     lastPanel = now;
     showState(m);

@@ -131,20 +131,27 @@ try {
   const drawn = await page.evaluate(() => window.comandViewer.visualMeshes);
   check(visuals > 20 && drawn === visuals, `robot model drawn: ${drawn} visual meshes for ${visuals} URDF visuals`);
 
-  // State rate over the next 150 state messages (~3 s at 50 Hz), by the page's clock and by the
-  // daemon's (the messages' time_s): messages that queued while the page was loading arrive in a
-  // burst, which only the page's clock would count as a high rate; the lower of the two counts.
-  await page.waitForFunction(() => window.comandViewer.stateCount >= 100, null, { timeout: 30000 });
+  // State rate: 150 messages by the page's clock, once the page has caught up with the daemon
+  // (what queued in the socket while the page was loading arrives in a burst first, and would
+  // count as a high rate): its latest state is at most 0.1 s behind the daemon's time. At the end
+  // of the window it is less than 0.5 s behind: it keeps up.
+  const lag = async () => {  // the daemon's time first: a page that keeps up has passed it when asked
+    const daemonTime = JSON.parse(daemon.ctl('status').out).time_s;
+    return daemonTime - await page.evaluate(() => window.comandViewer.state.time_s);
+  };
+  let lag0 = Infinity;
+  for (let i = 0; i < 1000 && lag0 > 0.1; i += 1) lag0 = await lag();
+  check(lag0 <= 0.1, `the page has caught up with the daemon (${(lag0 * 1000).toFixed(0)} ms behind)`);
   const sample = () => page.evaluate(() => ({ n: window.comandViewer.stateCount, t: performance.now(), time: window.comandViewer.state.time_s }));
   const r0 = await sample();
   await page.waitForFunction((n) => window.comandViewer.stateCount >= n + 150, r0.n, { timeout: 30000 });
   const r1 = await sample();
-  const pageRate = (1000 * (r1.n - r0.n)) / (r1.t - r0.t), daemonRate = (r1.n - r0.n) / (r1.time - r0.time);
-  const rate = Math.min(pageRate, daemonRate);
+  const rate = (1000 * (r1.n - r0.n)) / (r1.t - r0.t);
+  const lag1 = await lag();
   const stats = await (await fetch(`${url}stats.json`)).json();
   console.log(`server: ${JSON.stringify(stats)}`);
   console.log(`page: ${JSON.stringify(await page.evaluate(() => window.comandViewer.perf))}`);
-  check(rate >= 30, `state arrives at ${rate.toFixed(1)} Hz in the page (>= 30; ${r1.n - r0.n} messages in ${((r1.t - r0.t) / 1000).toFixed(2)} s of the page, ${(r1.time - r0.time).toFixed(2)} s of the daemon)`);
+  check(rate >= 30 && lag1 < 0.5, `state arrives at ${rate.toFixed(1)} Hz in the page (>= 30; ${r1.n - r0.n} messages in ${((r1.t - r0.t) / 1000).toFixed(2)} s, ${(r1.time - r0.time).toFixed(2)} s of the daemon's time; ${(lag1 * 1000).toFixed(0)} ms behind it after)`);
 
   // Values update.
   const c0 = await page.evaluate(() => window.comandViewer.state.cycle);
@@ -162,6 +169,16 @@ try {
   check(steps.meshes >= 1 && steps.meshes <= 4, `footstep plan drawn: ${steps.meshes} footprints (plan has ${steps.plan})`);
   await page.waitForFunction(() => window.comandViewer.state.steps >= 4, null, { timeout: 90000 })
     .catch(() => fail('the robot did not take 4 steps'));
+  // Layer 2's swing reference: the scene's swing entity and the trail of the swing foot's
+  // reference over the steps, which rises above the stance foot.
+  const swing = await page.evaluate(() => {
+    const g = window.comandViewer.entities.get('swing_trail');
+    const pos = g?.children[0]?.geometry.attributes.position;
+    let zmin = Infinity, zmax = -Infinity;
+    for (let i = 0; pos && i < pos.count; i += 1) { zmin = Math.min(zmin, pos.getZ(i)); zmax = Math.max(zmax, pos.getZ(i)); }
+    return { entity: window.comandViewer.entities.has('swing'), points: pos?.count ?? 0, rise: zmax - zmin };
+  });
+  check(swing.entity && swing.points > 20 && swing.rise > 0.01, `swing trajectory drawn: ${swing.points} trail points, rising ${(swing.rise * 100).toFixed(1)} cm`);
 
   // The gamepad: at rest it sends nothing; the left stick forward (axis 1 = -0.5) and the right
   // stick (axis 2 = -0.5) walk at vx 0.2 m/s, wz 0.3 rad/s; back to rest it sends walk 0.
@@ -239,6 +256,14 @@ try {
   const cli = daemon.ctl('gains', 'set', `wbc.friction_mu=${bad}`);
   const cliMessage = cli.err.trim().replace(/^comanctl: /, '');
   check(cli.code !== 0 && shown === cliMessage, `out-of-range gain refused as by comanctl: "${shown}"`);
+  // A valid value typed into the panel is applied (at a cycle boundary): comanctl reads it back.
+  const good = spec.value === 0.7 ? '0.65' : '0.7';
+  await page.fill('#gains input[data-name="wbc.friction_mu"]', good);
+  await page.evaluate(() => { window.comandViewer.lastGainReply = null; });
+  await page.click('#gains button[data-set="wbc.friction_mu"]');
+  await page.waitForFunction(() => window.comandViewer.lastGainReply, null, { timeout: 10000 });
+  await daemon.waitState(() => JSON.parse(daemon.ctl('gains', 'get', 'wbc.friction_mu').out).value === Number(good), `wbc.friction_mu = ${good}`);
+  check(/ok/.test(await page.textContent('#gain_reply')), `a valid gain from the panel is applied: comanctl gains get wbc.friction_mu = ${good}`);
 
   // Live bus loads: measured ones in the state and in the panel, for every bus of the plan.
   await page.waitForFunction(() => (window.comandViewer.state.buses ?? []).length > 0, null, { timeout: 10000 });

@@ -198,15 +198,17 @@ try {
   check(await page.evaluate(() => window.comandViewer.visualMeshes) === total, `${total} URDF visuals in the page`);
 
   // Loaded meshes against the daemon's forward kinematics of the same record.
-  await page.evaluate(() => window.comandViewer.subscribe('/tf'));
-  await page.waitForFunction(() => window.comandViewer.tf.size > 3, null, { timeout: 20000 });
+  await page.evaluate(() => { window.comandViewer.subscribe('/tf'); window.comandViewer.subscribe('/truth/tf'); });
+  await page.waitForFunction(() => window.comandViewer.tf.size > 3 && window.comandViewer.truthTf.size > 3, null, { timeout: 20000 });
   const drawn = await page.evaluate(async () => {
     const v = window.comandViewer;
     for (let i = 0; i < 500; i += 1) {
       v.frozen = true;
-      const tf = v.tf.get(v.state.time_s.toFixed(6));
-      if (tf) {
-        const out = { tf, meshes: v.meshVisuals(), time: v.state.time_s, links: v.linkPositions() };
+      const tf = v.tf.get(v.state.time_s.toFixed(6)), truthTf = v.truthTf.get(v.state.time_s.toFixed(6));
+      if (tf && truthTf) {
+        const out = { tf, truthTf, meshes: v.meshVisuals(), time: v.state.time_s, links: v.linkPositions(),
+          truth: v.linkPositions('truth'), truthVisible: v.truth.visible, truthMeshes: 0 };
+        v.truth.traverse((o) => { if (o.isMesh && o.material.opacity < 1) out.truthMeshes += 1; });
         v.frozen = false;
         return out;
       }
@@ -226,6 +228,16 @@ try {
   }
   check(Object.keys(drawn.links).filter((n) => drawn.tf[n]).length >= 30 && worstLink < 1e-3,
     `link positions equal the forward kinematics (worst ${(worstLink * 1e3).toFixed(4)} mm, ${worstName})`);
+  // The simulator's ground truth beside the estimate: the ghost's links where the daemon's
+  // kinematics of the true configuration (/truth/tf) puts them.
+  let worstTruth = 0, apart = 0;
+  for (const [name, p] of Object.entries(drawn.truth)) {
+    const q = drawn.truthTf[name], e = drawn.links[name];
+    if (q) worstTruth = Math.max(worstTruth, Math.hypot(p[0] - q[0], p[1] - q[1], p[2] - q[2]));
+    if (e) apart = Math.max(apart, Math.hypot(p[0] - e[0], p[1] - e[1], p[2] - e[2]));
+  }
+  check(drawn.truthVisible && drawn.truthMeshes >= 30 && Object.keys(drawn.truth).filter((n) => drawn.truthTf[n]).length >= 30 && worstTruth < 1e-3,
+    `the ground-truth ghost (${drawn.truthMeshes} translucent meshes) equals /truth/tf: worst ${(worstTruth * 1e3).toFixed(4)} mm (estimate and truth up to ${(apart * 1e3).toFixed(1)} mm apart)`);
   for (const v of visuals.filter((x) => !x.missing)) {
     const m = drawn.meshes.find((x) => x.link === v.link);
     const verts = meshVertices(path.join(work, 'zoo/meshes', v.file));
