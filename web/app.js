@@ -126,6 +126,7 @@ const viewer = {
   state: null,
   stateTimes: [],     // receive times (ms) of the last state messages
   stateCount: 0,      // state messages received
+  stateLog: [],       // [received, sent_unix_s] of the last 400 state messages
   tf: new Map(),      // time_s -> {link: [x, y, z, qx, qy, qz, qw]} of the daemon's forward kinematics
   truthTf: new Map(), // the same for the simulator's ground truth (/truth/tf, on demand)
   entities: new Map(),
@@ -156,6 +157,7 @@ viewer.stateRateHz = () => {
   const t = viewer.stateTimes;
   return t.length < 2 ? 0 : (1000 * (t.length - 1)) / (t[t.length - 1] - t[0]);
 };
+viewer.plots = null;  // set below (the live plots: keys, raw data, the uPlot)
 viewer.entityMeshes = (id) => {
   const g = viewer.entities.get(id);
   return g ? g.children.length : 0;
@@ -426,6 +428,7 @@ function showState(s) {
 const plotWindow = 500; // samples (10 s at 50 Hz)
 const series = { t: [] };
 const plots = [];
+viewer.plots = plots;
 function flatten(obj, prefix, out) {
   for (const [k, v] of Object.entries(obj)) {
     const key = prefix ? `${prefix}.${k}` : k;
@@ -617,6 +620,9 @@ function onMessage(topic, m) {
 function handleMessage(topic, m) {
   if (topic === '/comand/state') {
     viewer.stateCount += 1;
+    // [received, sent] Unix times (s) of the last messages: the rate they were sent at, how late.
+    viewer.stateLog.push([Date.now() / 1000, m.sent_unix_s]);
+    if (viewer.stateLog.length > 400) viewer.stateLog.shift();
     viewer.stateTimes.push(performance.now());
     if (viewer.stateTimes.length > 100) viewer.stateTimes.shift();
     if (viewer.frozen) return;

@@ -32,6 +32,7 @@ namespace {
 constexpr std::size_t kMaxQueuedFrames = 8;  // per client; beyond this channel frames are dropped
 constexpr std::size_t kMaxQueuedReplies = 64;  // replies beyond this close the session
 constexpr std::size_t kMaxMessageBytes = 64 * 1024;
+constexpr int kSendBufferBytes = 64 * 1024;  // SO_SNDBUF of a WebSocket (Linux doubles it)
 
 std::string mime_of(const fs::path& p) {
   const std::string e = p.extension().string();
@@ -149,6 +150,11 @@ class WsSession : public std::enable_shared_from_this<WsSession> {
 
   void run(http::request<http::string_body> req) {
     beast::get_lowest_layer(ws_).expires_never();  // the websocket stream keeps its own timeouts
+    // A small kernel send buffer: a client that reads slowly fills it within a few frames and
+    // the bounded queue's latest-wins rule takes over, instead of megabytes (seconds) of stale
+    // frames waiting in the socket (loopback autotunes it to 4 MB).
+    beast::error_code buffer_ec;  // best effort: without it the queue still bounds the memory
+    beast::get_lowest_layer(ws_).socket().set_option(asio::socket_base::send_buffer_size(kSendBufferBytes), buffer_ec);
     ws_.set_option(websocket::stream_base::timeout::suggested(beast::role_type::server));
     ws_.read_message_max(kMaxMessageBytes);
     const bool foxglove = beast::string_view(req[http::field::sec_websocket_protocol]).find(
@@ -468,6 +474,10 @@ void ViewerServer::Impl::tick() {
       if (st) {
         json state = scene.state(r, s);
         state.update(source->extra_state());
+        // When the server sent it (Unix time, s): a client on the same clock sees how late a
+        // message arrives and the rate at which they were sent, whatever the control clock does.
+        state["sent_unix_s"] =
+            std::chrono::duration<double>(std::chrono::system_clock::now().time_since_epoch()).count();
         state_msg = state.dump();
       }
       const std::vector<std::shared_ptr<WsSession>> targets(sessions.begin(), sessions.end());

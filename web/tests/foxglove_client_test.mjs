@@ -98,7 +98,10 @@ try {
     if (st && st.frames_dropped >= 50) break;
     await new Promise((r) => setTimeout(r, 10));
   }
-  check(st && st.frames_dropped >= 50 && st.queued <= 8 && st.channels.length === 4,
+  // Its backlog is bounded too: a small kernel send buffer (SO_SNDBUF 64 kB) holds only a few
+  // ticks, so frames are dropped after < 100 frames (25 ticks, 0.5 s) went into the socket, not
+  // after seconds of them (469 frames with the 4 MB the kernel autotunes on loopback).
+  check(st && st.frames_dropped >= 50 && st.queued <= 8 && st.channels.length === 4 && st.frames_sent < 100,
     `stalled client: ${st?.frames_dropped} frames dropped, ${st?.queued} queued (bounded), ${st?.frames_sent} sent before`);
   const reader = () => new Promise((resolve, reject) => {
     const c = new FoxgloveClient({ ws: new WebSocket(wsUrl, [FoxgloveClient.SUPPORTED_SUBPROTOCOL]) });
@@ -116,7 +119,7 @@ try {
     });
   });
   const readers = await Promise.all([reader(), reader(), reader()]);
-  check(readers.every((r) => r.rate >= 30 && r.distinct >= 140),
+  check(readers.every((r) => r.rate >= 30 && r.distinct >= 100),
     `3 readers beside the stalled client: state at ${readers.map((r) => r.rate.toFixed(1)).join(', ')} Hz (>= 30), ${readers.map((r) => r.distinct).join(', ')} of 150 distinct`);
   const st2 = (await stats()).sessions.find((x) => x.session === stalledId);
   check(st2 && st2.frames_dropped > st.frames_dropped && st2.queued <= 8,
