@@ -184,7 +184,10 @@ function meshesSettled() {
 }
 function loadMesh(url, manager, done) {
   meshLoads.pending += 1;
+  let ended = false;  // a loader's onLoad that throws calls onError too: end each load once
   const failed = (reason) => {
+    if (ended) return;
+    ended = true;
     const marker = new THREE.Group();
     marker.name = 'mesh-not-loaded';
     marker.userData.meshError = { url, reason };
@@ -192,11 +195,16 @@ function loadMesh(url, manager, done) {
     meshLoadEnded();
   };
   const ok = (obj) => {
+    if (ended) return;
     if (!obj) { failed('the file holds no geometry'); return; }
-    // A mesh without normals (Collada and OBJ files may have none) would be drawn black.
-    obj.traverse((o) => { if (o.isMesh && !o.geometry.attributes.normal) o.geometry.computeVertexNormals(); });
-    done(obj);
-    meshLoadEnded();
+    ended = true;
+    try {
+      // A mesh without normals (Collada and OBJ files may have none) would be drawn black.
+      obj.traverse((o) => { if (o.isMesh && !o.geometry.attributes.normal) o.geometry.computeVertexNormals(); });
+      done(obj);
+    } finally {
+      meshLoadEnded();
+    }
   };
   const error = (e) => failed(e?.response
     ? `HTTP ${e.response.status} ${e.response.statusText} for ${new URL(e.response.url || url, location.href).pathname}`

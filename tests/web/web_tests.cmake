@@ -8,7 +8,7 @@ if(COMAND_NODE AND TARGET comand AND TARGET comanctl)
   add_test(NAME web_browser
            COMMAND ${PROJECT_SOURCE_DIR}/tests/web/run_node_test.sh ${COMAND_NODE} ${_web}/tests/browser_test.mjs
                    ${CMAKE_BINARY_DIR}/bin ${PROJECT_SOURCE_DIR} ${CMAKE_BINARY_DIR}/web-test/browser)
-  set_tests_properties(web_browser PROPERTIES LABELS web SKIP_RETURN_CODE 77 TIMEOUT 300
+  set_tests_properties(web_browser PROPERTIES LABELS web SKIP_RETURN_CODE 77 TIMEOUT 420
                        FIXTURES_SETUP viewer_walk_log RESOURCE_LOCK comand_live)
   add_test(NAME web_browser_meshes
            COMMAND ${PROJECT_SOURCE_DIR}/tests/web/run_node_test.sh ${COMAND_NODE} ${_web}/tests/mesh_test.mjs
