@@ -547,7 +547,7 @@ async function listGains() {
   if (!r.ok) { reply($('gain_reply'), r, 'gains'); return; }
   const rows = r.result.params.map((p) => `<tr><td title="${p.doc}">${p.name}</td>` +
     `<td><input data-name="${p.name}" value="${p.value}"></td><td>${p.unit}</td><td>[${p.min}, ${p.max}]</td>` +
-    `<td><button data-set="${p.name}">set</button></td></tr>`).join('');
+    `<td><button data-set="${p.name}"${viewer.config?.read_only ? ' disabled title="read-only viewer"' : ''}>set</button></td></tr>`).join('');
   $('gains').innerHTML = `<table>${rows}</table>`;
   for (const b of $('gains').querySelectorAll('button[data-set]')) {
     b.onclick = () => setGain(b.dataset.set, $('gains').querySelector(`input[data-name="${b.dataset.set}"]`).value);

@@ -115,7 +115,8 @@ function writeMeshRobot(srcDir, workDir) {
   let text = fs.readFileSync(path.join(cfgDir, 'sim.yaml'), 'utf8');
   text = text.replace(/^bus_plan: .*$/m, `bus_plan: ${path.join(srcDir, 'config/hal/coman_sim.yaml')}`);
   text = relaxDeadlines(text);
-  text += `viewer: {enabled: true, address: 127.0.0.1, port: 8765, web_root: ${path.join(srcDir, 'web')}}\n`;
+  // Read-only (observers): the page may only look, and estop.
+  text += `viewer: {enabled: true, address: 127.0.0.1, port: 8765, read_only: true, web_root: ${path.join(srcDir, 'web')}}\n`;
   const file = path.join(cfgDir, 'sim.yaml');
   fs.writeFileSync(file, text);
   return file;
@@ -264,10 +265,24 @@ try {
   check(true, 'state values update');
   await page.screenshot({ path: path.join(work, 'meshes.png') });
 
-  // The gamepad's button 1 is an estop (Gamepad API, polled every drawn frame).
+  // Read-only: the page shows it, its commands are disabled (gains too) and the daemon refuses
+  // them anyway; estop stays.
+  await page.waitForSelector('#gains button[data-set]', { timeout: 30000 });
+  const ro = await page.evaluate(async () => ({
+    label: document.getElementById('ro').textContent,
+    disabled: ['reset', 'stop', 'walk'].every((id) => document.getElementById(id).disabled),
+    gains: [...document.querySelectorAll('#gains button[data-set]')].every((b) => b.disabled),
+    estop: !document.getElementById('estop').disabled,
+    walk: await window.comandViewer.send('walk', { vx: 0.1, vy: 0, wz: 0 }),
+    reply: document.getElementById('reply').textContent,
+  }));
+  check(ro.label.includes('read-only') && ro.disabled && ro.gains && ro.estop && ro.walk?.error?.code === 'permission_denied' &&
+    ro.reply.includes('read-only'), `read-only: commands and gains disabled, estop enabled, walk refused: "${ro.reply}"`);
+
+  // The gamepad's button 1 is an estop (Gamepad API, polled every drawn frame), also read-only.
   await page.evaluate(() => { window.testPad = { axes: [0, 0, 0, 0], buttons: [{ pressed: false }, { pressed: true }] }; });
   await daemon.waitState((s) => s === 'estop', 'estop from the gamepad');
-  check(true, 'the gamepad\'s button 1 puts the daemon in estop');
+  check(true, 'the gamepad\'s button 1 puts the read-only page\'s daemon in estop');
   check(errors.length === 0, `no page errors (${errors.join('; ')})`);
   await page.close();
   await daemon.stop();
