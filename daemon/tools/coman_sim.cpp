@@ -6,6 +6,10 @@
 // With hold_until_enabled (the HIL "virtual gantry", like comand's in-process simulator) the
 // physics is frozen until every drive is Operation Enabled and the master commands a non-zero
 // torque, plus hold_release_delay_s of SYNC periods (the master's arm ramp), or until SIGUSR1.
+// SIGUSR2 hangs the robot on the gantry again (with or without hold_until_enabled): from the next
+// SYNC the physics is frozen in the pose the robot has then, until the master arms anew (a drive
+// out of Operation Enabled or zero torque on every joint first, then the release rule above), as a
+// lab lifts the robot on its gantry while the controller restarts (docs/hal.md, "coman-sim").
 //
 //   coman-sim --config config/sim/coman_sim.yaml
 //   coman-sim --config config/sim/coman_sim.yaml --interface-prefix vcan --log-level debug
@@ -204,7 +208,10 @@ SimConfig load_sim_config(const fs::path& file) {
 // held, advance() does not step the world (the robot hangs in its initial posture, as comand's
 // in-process FreezablePort does); released once every drive is Operation Enabled and a non-zero
 // torque was applied, after `delay_periods` more SYNC periods (the master's arm ramp, so the robot
-// is dropped at full torque), or on release(). Real-time safe (runs on the runner thread).
+// is dropped at full torque), or on release(). rehold() hangs it up again at the next SYNC, where
+// it is; the next release then needs a new arming: the master must first have left the armed
+// state (a drive not Operation Enabled, or zero torque on every joint) before a torque counts.
+// Real-time safe (runs on the runner thread).
 class HoldPort final : public comand::sim::JointPhysicsPort {
  public:
   HoldPort(comand::sim::World& world, comand::sim::WorldPhysicsPort& inner, bool hold,
@@ -223,21 +230,46 @@ class HoldPort final : public comand::sim::JointPhysicsPort {
   }
   void apply(std::span<const double> torque_nm) noexcept override {
     inner_.apply(torque_nm);
-    for (const double t : torque_nm) torque_seen_ = torque_seen_ || t != 0.0;
+    bool any = false;
+    for (const double t : torque_nm) any = any || t != 0.0;
+    if (await_disarm_) {
+      if (!any) await_disarm_ = false;  // the master let go: its next torque is a new arming
+    } else {
+      torque_seen_ = torque_seen_ || any;
+    }
   }
   void advance(double period_s) noexcept override {
     ++syncs_;
+    if (rehold_requested_.exchange(false, std::memory_order_acq_rel)) {
+      held_.store(true);
+      release_requested_.store(false);
+      torque_seen_ = false;
+      armed_periods_ = 0;
+      await_disarm_ = true;
+      hold_sync_.store(syncs_, std::memory_order_relaxed);
+      holds_.fetch_add(1, std::memory_order_release);
+      publish();
+    }
     if (held_.load(std::memory_order_relaxed) && !release_due()) return;
-    if (held_.exchange(false)) release_sync_.store(syncs_, std::memory_order_relaxed);
+    if (held_.exchange(false)) {
+      release_sync_.store(syncs_, std::memory_order_relaxed);
+      releases_.fetch_add(1, std::memory_order_release);
+    }
     inner_.advance(period_s);
     if (++steps_ % 10 == 0) publish();
   }
 
   // Explicit release (SIGUSR1); any thread.
   void release() noexcept { release_requested_.store(true); }
+  // Hang the robot up again at the next SYNC (SIGUSR2); any thread.
+  void rehold() noexcept { rehold_requested_.store(true, std::memory_order_release); }
   [[nodiscard]] bool held() const noexcept { return held_.load(); }
-  // SYNC periods (advance calls) before the release; 0 when never held or not yet released.
+  // SYNC periods (advance calls) before the last release; 0 when never held or not yet released.
   [[nodiscard]] std::uint64_t release_sync() const noexcept { return release_sync_.load(); }
+  // Releases so far, and holds engaged again by rehold() with the SYNC of the last one.
+  [[nodiscard]] std::uint64_t releases() const noexcept { return releases_.load(); }
+  [[nodiscard]] std::uint64_t reholds() const noexcept { return holds_.load(); }
+  [[nodiscard]] std::uint64_t rehold_sync() const noexcept { return hold_sync_.load(); }
   [[nodiscard]] std::uint64_t steps() const noexcept { return steps_published_.load(); }
   [[nodiscard]] double time_s() const noexcept { return time_s_.load(); }
   [[nodiscard]] comand::sim::Vec3 base() const noexcept {
@@ -256,6 +288,7 @@ class HoldPort final : public comand::sim::JointPhysicsPort {
     if (!enabled) {  // a drive dropped out again: wait for the next arming
       torque_seen_ = false;
       armed_periods_ = 0;
+      await_disarm_ = false;
       return false;
     }
     if (!torque_seen_) return false;
@@ -274,7 +307,12 @@ class HoldPort final : public comand::sim::JointPhysicsPort {
   comand::sim::DriveNetwork* net_ = nullptr;
   std::atomic<bool> held_;
   std::atomic<bool> release_requested_{false};
+  std::atomic<bool> rehold_requested_{false};
   std::atomic<std::uint64_t> release_sync_{0};
+  std::atomic<std::uint64_t> releases_{0};
+  std::atomic<std::uint64_t> holds_{0};
+  std::atomic<std::uint64_t> hold_sync_{0};
+  bool await_disarm_ = false;
   const std::uint64_t delay_periods_;
   bool torque_seen_ = false;
   std::uint64_t armed_periods_ = 0;
@@ -286,6 +324,19 @@ class HoldPort final : public comand::sim::JointPhysicsPort {
   std::atomic<double> time_s_{0.0};
   std::atomic<std::uint64_t> steps_published_{0};
 };
+
+// The gantry's part of the final report.
+std::string hold_summary(bool hold_until_enabled, const HoldPort& hold) {
+  if (!hold_until_enabled && hold.reholds() == 0) return "no hold";
+  const std::string last =
+      hold.release_sync() > 0
+          ? "released after " + std::to_string(hold.release_sync()) + " SYNC periods"
+          : std::string("never released");
+  std::string out = hold.held() ? "still held (" + last + ")" : "hold " + last;
+  if (hold.reholds() > 0)
+    out += ", SIGUSR2 holds: " + std::to_string(hold.reholds());
+  return out;
+}
 
 // Interface overrides: first the config's map, then --interface-prefix, then --interface BUS=IFACE.
 void apply_interfaces(comand::hal::BusPlan& plan, const std::map<std::string, std::string>& by_bus,
@@ -321,6 +372,7 @@ sigset_t stop_signals() {
   sigaddset(&s, SIGINT);
   sigaddset(&s, SIGTERM);
   sigaddset(&s, SIGUSR1);  // releases the hold
+  sigaddset(&s, SIGUSR2);  // holds the robot again (until the next arming)
   return s;
 }
 
@@ -350,8 +402,10 @@ int main(int argc, char** argv) {
   app.add_option("--rt-priority", rt_priority,
                  "SCHED_FIFO priority of the emulation thread, with mlockall (0: off)")
       ->check(CLI::Range(0, 99));
-  app.footer("Exit codes: 0 clean shutdown, 1 bad input (configuration, bus plan, scenario) or a "
-             "SocketCAN error, 2 bad command line.");
+  app.footer("Signals: SIGINT/SIGTERM stop; SIGUSR1 releases the gantry hold now; SIGUSR2 holds "
+             "the robot again where it is until the master arms anew.\nExit codes: 0 clean "
+             "shutdown, 1 bad input (configuration, bus plan, scenario) or a SocketCAN error, 2 bad "
+             "command line.");
   comand::tools::init_app(app, "coman-sim");
   if (const auto rc = comand::tools::parse(app, "coman-sim", argc, argv)) return *rc;
   comand::tools::setup_logging("coman-sim");
@@ -475,7 +529,7 @@ int main(int argc, char** argv) {
     if (cfg.hold_until_enabled) {
       spdlog::info(
           "hold: physics frozen until every drive is Operation Enabled and a torque is commanded, "
-          "then {} s (SIGUSR1 releases now)",
+          "then {} s (SIGUSR1 releases now, SIGUSR2 holds again)",
           cfg.hold_release_delay_s);
     }
     spdlog::default_logger()->flush();
@@ -484,7 +538,8 @@ int main(int argc, char** argv) {
     auto next_status = t0 + std::chrono::duration<double>(cfg.status_period_s);
     std::uint64_t last_frames = 0;
     int stop_signal = 0;
-    bool hold_reported = false;
+    std::uint64_t releases_reported = 0;
+    std::uint64_t reholds_reported = 0;
     for (;;) {
       const auto now = std::chrono::steady_clock::now();
       if (duration_s > 0.0 && now - t0 >= std::chrono::duration<double>(duration_s)) break;
@@ -498,8 +553,20 @@ int main(int argc, char** argv) {
         hold.release();
         spdlog::info("SIGUSR1 received: releasing the hold at the next SYNC");
       }
-      if (!hold_reported && hold.release_sync() > 0) {
-        hold_reported = true;
+      if (s == SIGUSR2) {
+        hold.rehold();
+        spdlog::info(
+            "SIGUSR2 received: holding the robot again from the next SYNC, where it is, until "
+            "the master arms anew");
+      }
+      if (const std::uint64_t h = hold.reholds(); h != reholds_reported) {
+        reholds_reported = h;
+        spdlog::info("hold engaged again at SYNC {} (base at {:.3f} m): physics frozen until the "
+                     "next arming",
+                     hold.rehold_sync(), hold.base()[2]);
+      }
+      if (const std::uint64_t r = hold.releases(); r != releases_reported) {
+        releases_reported = r;
         spdlog::info("hold released after {} SYNC periods", hold.release_sync());
       }
       if (cfg.status_period_s > 0.0 && std::chrono::steady_clock::now() >= next_status) {
@@ -544,11 +611,7 @@ int main(int argc, char** argv) {
         gt.base.translation[0] - b0[0], gt.base.translation[1] - b0[1], b0[0], b0[1], b0[2],
         gt.base.translation[0], gt.base.translation[1], gt.base.translation[2],
         yaw * 180.0 / std::numbers::pi,
-        cfg.hold_until_enabled
-            ? (hold.release_sync() > 0
-                   ? "hold released after " + std::to_string(hold.release_sync()) + " SYNC periods"
-                   : std::string("still held (never released)"))
-            : std::string("no hold"),
+        hold_summary(cfg.hold_until_enabled, hold), 
         gt.other_contact_points);
     return 0;
   } catch (const std::exception& e) {

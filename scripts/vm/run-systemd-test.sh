@@ -264,6 +264,18 @@ echo "run-systemd-test.sh: qemu ${accel_opts[*]} -smp $smp"
 # systemd.default_device_timeout_sec: coman-sim.service waits for the five vcan devices, which
 # networkd creates; on a loaded host the emulated boot took ~85 s to get there, close to the
 # default 90 s after which the unit would fail its Requires= (TCG VM only, not a shipped setting).
+# Wall-time stamps of the checks' lines as they leave the VM (seconds since qemu started), for the
+# cost table in docs/robot-pc.md: boot = the "VMTEST START" line, then each check.
+: >"$results"
+( n=0
+  while :; do
+    while IFS= read -r line; do  # complete lines only: a partial last one is read again next time
+      n=$((n + 1))
+      printf '%4d s  %s\n' "$(($(printf '%(%s)T' -1) - t_staged))" "${line%$'\r'}"
+    done < <(tail -n +$((n + 1)) "$results")
+    sleep 1
+  done >"$work/results.times" ) &
+stamper=$!
 set +e
 timeout "$timeout_s" "$qemu" -machine q35 "${accel_opts[@]}" -cpu max -smp "$smp" -m 1536 -display none -no-reboot \
   -monitor none -nic none \
@@ -274,6 +286,9 @@ timeout "$timeout_s" "$qemu" -machine q35 "${accel_opts[@]}" -cpu max -smp "$smp
 qrc=$?
 set -e
 t_end=$(date +%s)
+sleep 2  # the stamper reads once a second: its last lines
+kill "$stamper" 2>/dev/null || true
+wait "$stamper" 2>/dev/null || true
 tr -d '\r' <"$results" >"$results.txt" 2>/dev/null || true
 # The guest's whole journal (written at the end of guest-test.sh), read from the disk image.
 rm -f "$work/journal.txt"
@@ -281,6 +296,10 @@ debugfs -R "dump /var/log/vmtest-journal.txt $work/journal.txt" "$disk" >/dev/nu
 [[ -s $work/journal.txt ]] && echo "run-systemd-test.sh: the guest's journal: $work/journal.txt"
 
 cat "$results.txt"
+if [[ -s $work/results.times ]]; then
+  echo "run-systemd-test.sh: wall time of each step (s after qemu started; $work/results.times):"
+  grep -E ' (VMTEST|CHECK [a-z_]+ (PASS|FAIL))' "$work/results.times" | cut -c1-110
+fi
 echo "run-systemd-test.sh: VM ran $((t_end - t_staged)) s; total $((t_end - t_start)) s (qemu exit $qrc; console $console)"
 ((qrc == 124)) && fail "the VM did not finish within ${timeout_s} s (console: $console)"
 grep -q '^VMTEST DONE' "$results.txt" || { tail -n 40 "$console" >&2; fail "the VM stopped without a result (console: $console)"; }

@@ -382,4 +382,98 @@ TEST(ComanSimVcan, RobotHardwareMasterBootsAndRunsTheSimulatorForTwoSeconds) {
   EXPECT_NEAR(std::stod(m[1].str()), (static_cast<double>(syncs) - released) * 1e-3, 2e-3) << r.output;
 }
 
+// SIGUSR2 hangs the robot on the gantry again: the physics stops at the next SYNC, stays frozen
+// while the master keeps commanding torque (no new arming yet), and is released only after the
+// master has let go (zero torque on every joint) and armed again, hold_release_delay_s later.
+TEST(ComanSimVcan, Sigusr2HoldsTheRobotAgainUntilTheMasterArmsAnew) {
+  REQUIRE_PROGRAM();
+  if (!have_plan_interfaces()) GTEST_SKIP() << "no vcan0..4 here (see ctest sim_vcan_vm)";
+  Child sim({"--config", (comand::test::source_dir() / "config/sim/coman_sim.yaml").string(),
+             "--log-level", "info"});
+  ASSERT_TRUE(sim.started());
+  ASSERT_TRUE(sim.wait_for("coman-sim ready", std::chrono::seconds(120))) << sim.output();
+
+  comand::hal::BusPlan plan = comand::hal::load_bus_plan(plan_path());
+  // As in the test above (a shared machine or a TCG VM stalls for tens of ms).
+  plan.rpdo_timeout_ms = 2000;
+  plan.heartbeat_producer_ms = 500;
+  plan.heartbeat_timeout_ms = 5000;
+  plan.master_heartbeat_timeout_ms = 5000;
+  plan.boot_timeout_ms = 10000;
+  plan.sdo_timeout_ms = 1000;
+  auto master_sock = comand::hal::open_socketcan_buses(plan);
+  comand::hal::RobotHardwareOptions o;
+  o.read_timeout_ns = 500'000'000;
+  o.activation_max_cycles = 5000;
+  o.wait_hook = [] { std::this_thread::sleep_for(std::chrono::milliseconds(1)); };
+  comand::hal::RobotHardware hw(plan, comand::hal::raw(master_sock), o);
+  hw.configure();
+  hw.activate();
+  comand::hal::HardwareState s = hw.make_state();
+  const std::size_t n = plan.joints.size();
+  std::vector<double> tau(n, 0.0), q_hold(n, 0.0);
+  // Phases (cycles): zero torque, torque (first release), SIGUSR2 with the torque kept on, zero
+  // torque (the master lets go), torque again (second release), end.
+  constexpr int kTorque1 = 1000, kRehold = 2000, kLetGo = 3000, kTorque2 = 3200, kEnd = 4200;
+  std::uint64_t sync_rehold = 0, sync_let_go = 0, sync_torque2 = 0;
+  timespec next{};
+  clock_gettime(CLOCK_MONOTONIC, &next);
+  for (int c = 0; c < kEnd; ++c) {
+    next.tv_nsec += 1'000'000;
+    if (next.tv_nsec >= 1'000'000'000) {
+      next.tv_nsec -= 1'000'000'000;
+      ++next.tv_sec;
+    }
+    clock_nanosleep(CLOCK_MONOTONIC, TIMER_ABSTIME, &next, nullptr);
+    (void)hw.sync();
+    if (c == kRehold) {
+      sync_rehold = hw.cycle();
+      sim.signal(SIGUSR2);
+    }
+    if (c == kLetGo) sync_let_go = hw.cycle();
+    if (c == kTorque2) sync_torque2 = hw.cycle();
+    (void)hw.read(s);
+    if (c == kTorque1 - 1) q_hold.assign(s.position_rad.begin(), s.position_rad.end());
+    const bool torque = (c >= kTorque1 && c < kLetGo) || c >= kTorque2;
+    for (std::size_t j = 0; j < n; ++j)
+      tau[j] = torque ? 60.0 * (q_hold[j] - s.position_rad[j]) - 1.0 * s.velocity_rad_s[j] + 2.0
+                      : 0.0;
+    (void)hw.write(tau);
+  }
+  hw.deactivate();
+  const std::uint64_t syncs = hw.cycle();
+  std::this_thread::sleep_for(std::chrono::seconds(1));  // let the simulator drain its queues
+  sim.signal(SIGTERM);
+  const Outcome r = sim.finish(std::chrono::seconds(30));
+  EXPECT_EQ(r.exit_code, 0) << r.output;
+  EXPECT_NE(r.output.find("in fault 0"), std::string::npos) << r.output;
+  EXPECT_NE(r.output.find("SIGUSR2 received"), std::string::npos) << r.output;
+
+  std::vector<double> released;
+  const std::regex rel("hold released after ([0-9]+) SYNC periods\n");
+  for (auto it = std::sregex_iterator(r.output.begin(), r.output.end(), rel);
+       it != std::sregex_iterator(); ++it)
+    released.push_back(std::stod((*it)[1].str()));
+  ASSERT_EQ(released.size(), 2U) << r.output;  // once after each arming, never while torque stayed on
+  std::smatch m;
+  ASSERT_TRUE(std::regex_search(r.output, m, std::regex("hold engaged again at SYNC ([0-9]+)")))
+      << r.output;
+  const auto engaged = std::stod(m[1].str());
+  // The main thread takes the signal within its 200 ms wait; the hold engages at the next SYNC.
+  EXPECT_GT(engaged, static_cast<double>(sync_rehold)) << r.output;
+  EXPECT_LT(engaged, static_cast<double>(sync_let_go)) << r.output;
+  EXPECT_GT(released[1], static_cast<double>(sync_let_go)) << r.output;
+  // Released hold_release_delay_s (500 SYNCs) after the new arming's first torque, not before.
+  EXPECT_GE(released[1], static_cast<double>(sync_torque2) + 500.0) << r.output;
+  EXPECT_LE(released[1], static_cast<double>(sync_torque2) + 505.0) << r.output;
+  // The world advanced only while not held: from the first release to the re-hold, and from the
+  // second release to the end.
+  ASSERT_TRUE(std::regex_search(
+      r.output, m, std::regex("coman-sim stopped: [^\\n]*physics steps \\(([0-9.]+) s simulated\\)")))
+      << r.output;
+  const double stepped = (engaged - released[0]) + (static_cast<double>(syncs) - released[1]);
+  EXPECT_NEAR(std::stod(m[1].str()), stepped * 1e-3, 3e-3) << r.output;
+  EXPECT_NE(r.output.find("SIGUSR2 holds: 1;"), std::string::npos) << r.output;
+}
+
 }  // namespace

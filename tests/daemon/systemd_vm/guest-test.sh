@@ -176,8 +176,18 @@ check reload "reload rc $rc_reload, wbc.w_sigma $got after editing $ETC/gains.ya
 
 
 # --- watchdog: SIGSTOP stalls the RT loop; systemd kills and restarts the daemon -----------------
-# From standing (after the stop above). The buses meanwhile: every drive's EMCY frames (COB-ID
-# 0x81..0xFF) and the NMT commands (0x000).
+# From standing (after the stop above). First the robot goes back on its gantry, as in a lab before
+# a restart drill: SIGUSR2 makes coman-sim hold it where it stands from the next SYNC until the
+# master arms anew (docs/deployment.md, "HIL on one machine"). Without it the restarted daemon's
+# zero-torque cycles in `ready` let the simulated robot sag, and whether the arming catches it
+# depends on how soon `comanctl reset` comes (docs/robot-pc.md, run 8).
+holds0=$(journalctl -b -u coman-sim -o cat | grep -c 'hold engaged again')
+released0=$(journalctl -b -u coman-sim -o cat | grep -c 'hold released after')
+systemctl kill --kill-who=main -s SIGUSR2 coman-sim
+rehold_seen() { (($(journalctl -b -u coman-sim -o cat | grep -c 'hold engaged again') > holds0)); }
+POLL_S=0.5 until_true 120 rehold_seen
+rehold_line=$(journalctl -b -u coman-sim -o cat | grep 'hold engaged again' | tail -n1)
+# The buses meanwhile: every drive's EMCY frames (COB-ID 0x81..0xFF) and the NMT commands (0x000).
 restarts0=$(prop comand NRestarts)
 wd0=$(journalctl -b -u comand -o cat | grep -c 'Watchdog timeout')
 old_pid=$(prop comand MainPID)
@@ -213,17 +223,20 @@ safe=${#faulted[@]}
 check drives_safe_while_down "$safe of $drives drives sent a fault EMCY before the restarted daemon's NMT reset" test "$safe" -eq "$drives"
 
 # The restarted daemon booted the faulted drives again and waits in ready for `comanctl reset`:
-# it never resumes by itself. Reset at once: the robot is not held any more (coman-sim's gantry
-# lets go only once), and from READY on every cycle steps the physics with zero torque, so the
-# robot sags until the arming; an arming before every node has delivered data waits for it
-# (arm blocker no_data), so no 200-cycle wait here.
+# it never resumes by itself. The robot hangs on the gantry (SIGUSR2 above) until the reset's
+# arming has ramped the torque up, then coman-sim lets it go (a second "hold released" line).
 POLL_S=0.5 until_true 300 state_is ready
 st_before=$(state)
+held_before=$(journalctl -b -u coman-sim -o cat | grep -c 'hold released after')
 ctl reset >/dev/null
 rc_reset=$?
 wait_state standing 300
-check restarted_standing "before reset: $st_before; reset rc $rc_reset, then $(state), fault $(ctl --json status | json_field fault)" \
-  test "$st_before" = ready -a "$rc_reset" -eq 0 -a "$(state)" = standing
+released_again() { (($(journalctl -b -u coman-sim -o cat | grep -c 'hold released after') > released0)); }
+POLL_S=0.5 until_true 60 released_again
+released1=$(journalctl -b -u coman-sim -o cat | grep -c 'hold released after')
+check restarted_standing "gantry: ${rehold_line:-no re-hold line}; before reset: $st_before, hold releases $released0 -> $held_before; reset rc $rc_reset, then $(state), fault $(ctl --json status | json_field fault), hold releases $released1" \
+  test -n "$rehold_line" -a "$held_before" = "$released0" -a "$released1" -eq $((released0 + 1)) \
+       -a "$st_before" = ready -a "$rc_reset" -eq 0 -a "$(state)" = standing
 
 # --- systemctl stop while walking: a controlled stop ---------------------------------------------
 t0=$(time_s)
