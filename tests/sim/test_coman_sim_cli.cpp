@@ -459,8 +459,10 @@ TEST(ComanSimVcan, Sigusr2HoldsTheRobotAgainUntilTheMasterArmsAnew) {
   ASSERT_TRUE(std::regex_search(r.output, m, std::regex("hold engaged again at SYNC ([0-9]+)")))
       << r.output;
   const auto engaged = std::stod(m[1].str());
-  // The main thread takes the signal within its 200 ms wait; the hold engages at the next SYNC.
-  EXPECT_GT(engaged, static_cast<double>(sync_rehold)) << r.output;
+  // The main thread takes the signal within its 200 ms wait; the hold engages at the next physics
+  // step, which can be that of the SYNC sent just before the signal (a step is counted when the
+  // cycle's frames are all in, seen: SYNC 2016 for a signal after the master's SYNC 2017).
+  EXPECT_GE(engaged, static_cast<double>(sync_rehold) - 1.0) << r.output;
   EXPECT_LT(engaged, static_cast<double>(sync_let_go)) << r.output;
   EXPECT_GT(released[1], static_cast<double>(sync_let_go)) << r.output;
   // Released hold_release_delay_s (500 SYNCs) after the new arming's first torque, not before.
