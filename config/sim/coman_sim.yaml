@@ -11,7 +11,8 @@
 # status_period_s  a status line every this many seconds (0: none)
 # hold_until_enabled    the HIL "virtual gantry": physics frozen until every drive is Operation
 #                       Enabled and the master commands a non-zero torque (then the delay below),
-#                       so the robot does not fall while comand boots and arms; SIGUSR1 releases it
+#                       so the robot does not fall while comand boots and arms; SIGUSR1 releases it,
+#                       SIGUSR2 holds it again where it is until the master's next arming
 # hold_release_delay_s  SYNC time from the first torque to the release: the master's arm ramp
 #                       (config/comand/hil_vcan.yaml supervisor.arm_ramp_s), so the robot is let go
 #                       at full torque
