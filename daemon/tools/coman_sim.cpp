@@ -9,7 +9,7 @@
 // SIGUSR2 hangs the robot on the gantry again (with or without hold_until_enabled): from the next
 // SYNC the physics is frozen in the pose the robot has then, until the master arms anew (a drive
 // out of Operation Enabled or zero torque on every joint first, then the release rule above), as a
-// lab lifts the robot on its gantry while the controller restarts (docs/hal.md, "coman-sim").
+// lab lifts the robot on its gantry while the controller restarts (docs/hal.md, "The gantry").
 //
 //   coman-sim --config config/sim/coman_sim.yaml
 //   coman-sim --config config/sim/coman_sim.yaml --interface-prefix vcan --log-level debug
