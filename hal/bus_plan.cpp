@@ -93,6 +93,26 @@ int divider(const YAML::Node& parent, const std::string& path, const std::string
   return d;
 }
 
+// The optional key 'role' of a joint (drive) or the IMU (imu): it may only confirm where the
+// node is listed.
+void check_role(const YAML::Node& parent, const std::string& path, const std::string& source, const std::string& role,
+                const std::string& listed) {
+  if (!parent["role"].IsDefined()) return;
+  const std::string r = get_string(parent, "role", path, source);
+  if (r != role) fail(source, path + "role", r, "'" + role + "' for a node listed under '" + listed + "' (other nodes go under 'nodes' with role: other)");
+}
+
+// "0xIIII:SS" (hex index and sub-index) of a TPDO entry.
+bool parse_object(const std::string& s, std::uint16_t& index, std::uint8_t& sub) {
+  unsigned i = 0, k = 0;
+  char tail = 0;
+  if (std::sscanf(s.c_str(), "0x%4x:%2x%c", &i, &k, &tail) != 2) return false;
+  if (s.size() != 9 && s.size() != 8) return false;
+  index = static_cast<std::uint16_t>(i);
+  sub = static_cast<std::uint8_t>(k);
+  return true;
+}
+
 // EDS/DCF files of one plan, each parsed once; paths relative to the plan's folder.
 class EdsCache {
  public:
@@ -118,11 +138,8 @@ class EdsCache {
 };
 
 // The node's description must fit what the profile does with it at boot.
-void check_description(const BusPlan& plan, const std::string& who, int bus, int node,
-                       const eds::DeviceDescription& d, NodeRole role, int divider,
-                       std::int8_t mode = cia402::kModeCyclicSyncTorque) {
-  const bool fd = plan.buses[static_cast<std::size_t>(bus)].fd();
-  const protocol::PdoSet pdos = role == NodeRole::kDrive ? protocol::drive_pdos(fd, mode) : protocol::imu_pdos(fd);
+void check_description(const BusPlan& plan, const std::string& who, int bus, int node, const eds::DeviceDescription& d,
+                       NodeRole role, int divider, const protocol::PdoSet& pdos, std::int8_t mode) {
   const std::vector<std::string> problems = check_node_description(d, pdos, role, plan.master_heartbeat_ms > 0, divider > 1, mode);
   const std::string head = plan.source + ": " + who + " (" + to_string(role) + ", bus '" +
                            plan.buses[static_cast<std::size_t>(bus)].name + "' node " + std::to_string(node) + "): " + d.source;
@@ -137,7 +154,23 @@ void check_description(const BusPlan& plan, const std::string& who, int bus, int
   }
 }
 
+void check_description(const BusPlan& plan, const std::string& who, int bus, int node,
+                       const eds::DeviceDescription& d, NodeRole role, int divider,
+                       std::int8_t mode = cia402::kModeCyclicSyncTorque) {
+  if (role == NodeRole::kOther) return;  // other nodes: their own PDO set (below)
+  const bool fd = plan.buses[static_cast<std::size_t>(bus)].fd();
+  const protocol::PdoSet pdos = role == NodeRole::kDrive ? protocol::drive_pdos(fd, mode) : protocol::imu_pdos(fd);
+  check_description(plan, who, bus, node, d, role, divider, pdos, mode);
+}
+
 }  // namespace
+
+protocol::PdoSet other_node_pdos(const OtherNodeConfig& c) {
+  protocol::PdoSet s;
+  for (std::size_t t = 0; t < c.tpdos.size() && t < s.tpdo.size(); ++t) s.tpdo[t] = c.tpdos[t];
+  s.tpdo_count = static_cast<std::uint8_t>(std::min(c.tpdos.size(), s.tpdo.size()));
+  return s;
+}
 
 int BusPlan::bus_index(const std::string& name) const noexcept {
   for (std::size_t i = 0; i < buses.size(); ++i) {
@@ -211,6 +244,7 @@ BusPlan parse_bus_plan(const std::string& yaml_text, const std::string& source) 
     const std::string path = "joints[" + std::to_string(i) + "].";
     JointConfig c;
     c.name = get_string(j, "name", path, source);
+    check_role(j, path, source, "drive", "joints");
     if (!joint_names.insert(c.name).second) fail(source, path + "name", c.name, "a unique joint name");
     const std::string bus = get_string(j, "bus", path, source);
     c.bus = plan.bus_index(bus);
@@ -289,6 +323,7 @@ BusPlan parse_bus_plan(const std::string& yaml_text, const std::string& source) 
   if (imu.IsDefined() && !imu.IsNull()) {
     const std::string path = "imu.";
     plan.imu.present = true;
+    check_role(imu, path, source, "imu", "imu");
     if (imu["name"].IsDefined()) plan.imu.name = get_string(imu, "name", path, source);
     const std::string bus = get_string(imu, "bus", path, source);
     plan.imu.bus = plan.bus_index(bus);
@@ -301,6 +336,76 @@ BusPlan parse_bus_plan(const std::string& yaml_text, const std::string& source) 
     plan.imu.eds = imu["eds"].IsDefined() ? eds_files.get(imu, "eds", path, source) : imu_eds;
     plan.imu.sdo_timeout_ms = get_int(imu, "sdo_timeout_ms", path, source, 1, 10000, &plan.sdo_timeout_ms);
     plan.imu.sdo_retries = get_int(imu, "sdo_retries", path, source, 0, 10, &plan.sdo_retries);
+  }
+  if (const YAML::Node others = root["nodes"]; others.IsDefined() && !others.IsNull()) {
+    if (!others.IsSequence()) fail(source, "nodes", text(others), "a list of nodes {name, role: other, bus, node, eds, tpdos}");
+    for (std::size_t i = 0; i < others.size(); ++i) {
+      const YAML::Node o = others[i];
+      const std::string path = "nodes[" + std::to_string(i) + "].";
+      OtherNodeConfig c;
+      c.name = get_string(o, "name", path, source);
+      if (!joint_names.insert(c.name).second || (plan.imu.present && c.name == plan.imu.name)) {
+        fail(source, path + "name", c.name, "a name not used by a joint, the IMU or another node");
+      }
+      const std::string role = get_string(o, "role", path, source);
+      if (role != "other") {
+        fail(source, path + "role", role, role == "drive" || role == "imu"
+                                              ? "'other' (drives are listed under 'joints', the IMU under 'imu')"
+                                              : "'other' (the roles are drive: under 'joints', imu: under 'imu', other: here)");
+      }
+      const std::string bus = get_string(o, "bus", path, source);
+      c.bus = plan.bus_index(bus);
+      if (c.bus < 0) fail(source, path + "bus", bus, "the name of a bus listed under 'buses'");
+      c.node = static_cast<std::uint8_t>(get_int(o, "node", path, source, 1, 127, nullptr));
+      if (c.node == protocol::kMasterNodeId) fail(source, path + "node", "127", "a node id 1..126 (127 is the master's heartbeat)");
+      if (!nodes.insert({c.bus, c.node}).second) {
+        fail(source, path + "node", std::to_string(c.node), "a node id not used by another node on bus " + bus);
+      }
+      c.rate_divider = divider(o, path, source);
+      if (!o["eds"].IsDefined()) fail(source, path + "eds", "", "the node's EDS or DCF file (a node of role other has no built-in description)");
+      c.eds = eds_files.get(o, "eds", path, source);
+      c.sdo_timeout_ms = get_int(o, "sdo_timeout_ms", path, source, 1, 10000, &plan.sdo_timeout_ms);
+      c.sdo_retries = get_int(o, "sdo_retries", path, source, 0, 10, &plan.sdo_retries);
+      const YAML::Node tp = o["tpdos"];
+      const bool fd = plan.buses[static_cast<std::size_t>(c.bus)].fd();
+      if (tp.IsDefined() && !tp.IsNull()) {
+        if (!tp.IsSequence() || tp.size() > 3) fail(source, path + "tpdos", text(tp), "a list of at most 3 TPDOs, each a list of objects \"0xIIII:SS\"");
+        for (std::size_t t = 0; t < tp.size(); ++t) {
+          const std::string tpath = path + "tpdos[" + std::to_string(t) + "]";
+          if (!tp[t].IsSequence() || tp[t].size() == 0 || tp[t].size() > canopen::kMaxPdoEntries) {
+            fail(source, tpath, text(tp[t]), "a list of 1.." + std::to_string(canopen::kMaxPdoEntries) + " objects \"0xIIII:SS\"");
+          }
+          canopen::PdoMapping m;
+          unsigned bits = 0;
+          for (std::size_t e = 0; e < tp[t].size(); ++e) {
+            const std::string epath = tpath + "[" + std::to_string(e) + "]";
+            const std::string obj = tp[t][e].IsScalar() ? tp[t][e].Scalar() : text(tp[t][e]);
+            std::uint16_t index = 0;
+            std::uint8_t sub = 0;
+            if (!parse_object(obj, index, sub)) fail(source, epath, obj, "an object \"0xIIII:SS\" (hex index and sub-index, e.g. \"0x6401:01\")");
+            const eds::Entry* entry = c.eds->find(index, sub);
+            if (entry == nullptr) fail(source, epath, obj, "an object of " + c.eds->source + " (it has no " + obj + ")");
+            const unsigned b = entry->bits();
+            if (b != 8 && b != 16 && b != 32) {
+              fail(source, epath, obj, std::string("an object of 8, 16 or 32 bits (") + c.eds->source + " gives it type " +
+                                           eds::data_type_name(entry->data_type) + ")");
+            }
+            m.entries[m.count++] = canopen::PdoEntry{index, sub, static_cast<std::uint8_t>(b)};
+            bits += b;
+            c.values.push_back({entry->name, obj, entry->data_type});
+          }
+          if (bits > (fd ? 512U : 64U)) {
+            fail(source, tpath, text(tp[t]), std::string("at most ") + (fd ? "64" : "8") + " bytes in one TPDO on a " +
+                                                 (fd ? "CAN FD" : "classic") + " bus (these are " + std::to_string(bits / 8) + ")");
+          }
+          c.tpdos.push_back(m);
+        }
+      }
+      if (c.values.size() > kMaxOtherNodeValues) {
+        fail(source, path + "tpdos", text(tp), "at most " + std::to_string(kMaxOtherNodeValues) + " mapped objects per node");
+      }
+      plan.nodes.push_back(c);
+    }
   }
   if (root["offsets_file"].IsDefined()) {
     const std::string rel = get_string(root, "offsets_file", "", source);
@@ -322,6 +427,11 @@ BusPlan parse_bus_plan(const std::string& yaml_text, const std::string& source) 
   }
   if (plan.imu.present) {
     check_description(plan, "imu " + plan.imu.name, plan.imu.bus, plan.imu.node, *plan.imu.eds, NodeRole::kImu, plan.imu.rate_divider);
+  }
+  for (std::size_t i = 0; i < plan.nodes.size(); ++i) {
+    const OtherNodeConfig& c = plan.nodes[i];
+    check_description(plan, "nodes[" + std::to_string(i) + "] " + c.name, c.bus, c.node, *c.eds, NodeRole::kOther, c.rate_divider,
+                      other_node_pdos(c), 0);
   }
   plan_phases(plan);
   return plan;
@@ -383,6 +493,7 @@ std::vector<BusBudget> budgets(const BusPlan& plan) {
     add(j.bus, j.rate_divider, j.phase, protocol::drive_pdos(plan.buses[static_cast<std::size_t>(j.bus)].fd(), j.mode));
   }
   if (plan.imu.present) add(plan.imu.bus, plan.imu.rate_divider, plan.imu.phase, protocol::imu_pdos(plan.buses[static_cast<std::size_t>(plan.imu.bus)].fd()));
+  for (const OtherNodeConfig& c : plan.nodes) add(c.bus, c.rate_divider, c.phase, other_node_pdos(c));
   if (plan.master_heartbeat_ms > 0) {
     for (std::size_t i = 0; i < plan.buses.size(); ++i) {
       out[i].average_s += frame_time(plan.buses[i], false, 1) * period * 1000.0 / plan.master_heartbeat_ms;
@@ -418,6 +529,9 @@ void plan_phases(BusPlan& plan) {
     }
     if (plan.imu.present && plan.imu.rate_divider == div) {
       plan.imu.phase = place(plan.imu.bus, div, protocol::imu_pdos(plan.buses[static_cast<std::size_t>(plan.imu.bus)].fd()));
+    }
+    for (OtherNodeConfig& c : plan.nodes) {
+      if (c.rate_divider == div) c.phase = place(c.bus, div, other_node_pdos(c));
     }
   }
 }

@@ -10,8 +10,10 @@
 #include <string>
 #include <vector>
 
+#include "hal/canopen.hpp"
 #include "hal/cia402.hpp"
 #include "hal/eds.hpp"
+#include "hal/protocol.hpp"
 
 namespace comand::hal {
 
@@ -60,6 +62,35 @@ struct ImuConfig {
   int sdo_retries = 2;
 };
 
+// A node that is neither a drive nor the IMU (role "other", plan key `nodes`): an I/O module, a
+// force/torque sensor, a battery monitor, ... It is booted like the others (identity and device
+// type by profile against its EDS/DCF, heartbeat, TPDO mapping written by SDO and read back),
+// monitored (heartbeat, TPDO deadlines, EMCY) and its mapped TPDO data is published in
+// HardwareState::nodes. No RPDO, no CiA 402 state machine.
+struct OtherNodeConfig {
+  std::string name;
+  int bus = 0;
+  std::uint8_t node = 0;
+  int rate_divider = 1;
+  int phase = 0;
+  std::shared_ptr<const eds::DeviceDescription> eds;  // required (key eds)
+  // TPDO1..n mappings (key tpdos: a list of lists of "0xIIII:SS"; sizes from the EDS).
+  std::vector<canopen::PdoMapping> tpdos;
+  // Every mapped entry in TPDO order (the order of HardwareState::nodes[k].value): its EDS name,
+  // data type and "0xIIII:SS".
+  struct Value {
+    std::string name;
+    std::string object;
+    std::uint16_t data_type = 0;
+  };
+  std::vector<Value> values;
+  int sdo_timeout_ms = 50;
+  int sdo_retries = 2;
+};
+// Mapped values of one other node at most (3 TPDOs of 8 one-byte objects on classic CAN; on CAN
+// FD the plan refuses more).
+inline constexpr std::size_t kMaxOtherNodeValues = 24;
+
 struct BusPlan {
   std::string source;                 // file the plan came from (for messages)
   double cycle_rate_hz = 1000.0;      // SYNC rate
@@ -78,12 +109,16 @@ struct BusPlan {
   std::vector<BusConfig> buses;
   std::vector<JointConfig> joints;
   ImuConfig imu;
+  std::vector<OtherNodeConfig> nodes;  // role "other" (key nodes)
   // Calibrated offsets (key offsets_file, relative to the plan; hal/calibration.hpp): they replace
   // the offset_rad of the joints they list. Empty: none.
   std::filesystem::path offsets_file;
 
   [[nodiscard]] int bus_index(const std::string& name) const noexcept;
 };
+
+// The TPDOs of an other node as the HAL configures them.
+[[nodiscard]] protocol::PdoSet other_node_pdos(const OtherNodeConfig& c);
 
 // Parse a plan from YAML text; `source` names it in error messages (and EDS paths are relative to
 // its folder). Loads every node's EDS/DCF and checks it offers what the plan needs

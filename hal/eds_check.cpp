@@ -8,6 +8,7 @@ const char* to_string(NodeRole r) noexcept {
   switch (r) {
     case NodeRole::kDrive: return "drive";
     case NodeRole::kImu: return "IMU";
+    case NodeRole::kOther: return "other";
   }
   return "?";
 }
@@ -95,7 +96,7 @@ std::vector<std::string> check_node_description(const eds::DeviceDescription& d,
   for (int k = 0; k < pdos.tpdo_count && k < d.tpdo_count(); ++k) c.pdo(true, k, pdos.tpdo[static_cast<std::size_t>(k)]);
   if (pdos.rpdo_count > 0 && d.rpdo_count() > 0) c.pdo(false, 0, pdos.rpdo);
   c.writable(protocol::kProducerHeartbeat, 0, "heartbeat producer time, written at boot");
-  c.writable(protocol::kSyncOverflow, 0, "SYNC counter overflow, written at boot");
+  if (role != NodeRole::kOther || divided) c.writable(protocol::kSyncOverflow, 0, "SYNC counter overflow, written at boot");
   if (role == NodeRole::kDrive) {
     c.writable(cia402::kModesOfOperation, 0, "mode of operation, written at boot");
     (void)c.need(cia402::kModesOfOperationDisplay, 0, "mode of operation display, read back at boot");

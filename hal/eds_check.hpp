@@ -12,7 +12,9 @@
 
 namespace comand::hal {
 
-enum class NodeRole : std::uint8_t { kDrive, kImu };
+// kOther: any other node (plan key nodes): device type by the profile its EDS gives, no CiA 402
+// objects, 0x1019 only where it is divided (its TPDOs need the SYNC counter).
+enum class NodeRole : std::uint8_t { kDrive, kImu, kOther };
 [[nodiscard]] const char* to_string(NodeRole r) noexcept;
 
 // Every problem found, one sentence each naming the object and where the EDS defines it; empty

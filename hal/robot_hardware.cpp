@@ -6,6 +6,7 @@
 #include <chrono>
 #include <cmath>
 #include <cstdio>
+#include <cstring>
 #include <stdexcept>
 #include <thread>
 
@@ -71,7 +72,7 @@ RobotHardware::RobotHardware(BusPlan plan, std::vector<CanTransport*> buses, Rob
 
   by_id_.assign(buses_.size(), {});
   for (auto& t : by_id_) t.fill(-1);
-  nodes_.reserve(plan_.joints.size() + 1);
+  nodes_.reserve(plan_.joints.size() + 1 + plan_.nodes.size());
   for (std::size_t j = 0; j < plan_.joints.size(); ++j) {
     const JointConfig& c = plan_.joints[j];
     Node n;
@@ -103,6 +104,26 @@ RobotHardware::RobotHardware(BusPlan plan, std::vector<CanTransport*> buses, Rob
     imu_index_ = static_cast<int>(nodes_.size());
     nodes_.push_back(n);
   }
+  for (std::size_t k = 0; k < plan_.nodes.size(); ++k) {
+    const OtherNodeConfig& c = plan_.nodes[k];
+    Node n;
+    n.bus = c.bus;
+    n.id = c.node;
+    n.other = static_cast<int>(k);
+    n.divider = c.rate_divider;
+    n.phase = c.phase;
+    n.pdos = other_node_pdos(c);
+    n.sdo = co::SdoClient(*buses_[static_cast<std::size_t>(c.bus)], c.node, static_cast<std::int64_t>(c.sdo_timeout_ms) * 1'000'000);
+    n.sdo_retries = c.sdo_retries;
+    n.eds = c.eds;
+    std::size_t v = 0;
+    for (int t = 0; t < n.pdos.tpdo_count; ++t) {
+      n.first_value[static_cast<std::size_t>(t)] = static_cast<std::uint8_t>(v);
+      v += n.pdos.tpdo[static_cast<std::size_t>(t)].count;
+    }
+    for (std::size_t e = 0; e < c.values.size() && e < n.value_types.size(); ++e) n.value_types[e] = c.values[e].data_type;
+    nodes_.push_back(n);
+  }
   for (std::size_t i = 0; i < nodes_.size(); ++i) {
     Node& n = nodes_[i];
     for (int t = 0; t < n.pdos.tpdo_count; ++t) n.tpdo_cob[static_cast<std::size_t>(t)] = co::tpdo_cob_id(t + 1, n.id);
@@ -126,29 +147,39 @@ void RobotHardware::wait_step() {
   }
 }
 
+const RobotHardware::Node* RobotHardware::node_of(int ref) const noexcept {
+  if (ref == kImuJoint) return imu_index_ >= 0 ? &nodes_[static_cast<std::size_t>(imu_index_)] : nullptr;
+  if (const int k = other_node_index(ref); k >= 0) {
+    for (const Node& n : nodes_) {
+      if (n.other == k) return &n;
+    }
+    return nullptr;
+  }
+  if (ref < 0 || static_cast<std::size_t>(ref) >= plan_.joints.size()) return nullptr;
+  return &nodes_[static_cast<std::size_t>(ref)];
+}
+
 std::string RobotHardware::describe(const Node& n) const {
-  const std::string who = n.joint >= 0 ? "joint " + plan_.joints[static_cast<std::size_t>(n.joint)].name
-                                       : "IMU " + plan_.imu.name;
+  const std::string who = n.joint >= 0   ? "joint " + plan_.joints[static_cast<std::size_t>(n.joint)].name
+                          : n.other >= 0 ? "node " + plan_.nodes[static_cast<std::size_t>(n.other)].name
+                                         : "IMU " + plan_.imu.name;
   return "bus '" + plan_.buses[static_cast<std::size_t>(n.bus)].name + "' (" +
          plan_.buses[static_cast<std::size_t>(n.bus)].interface + ") node " + std::to_string(n.id) + " (" + who + ")";
 }
 
 std::string RobotHardware::device_name(int joint) const {
-  if (joint == kImuJoint) return imu_index_ >= 0 ? nodes_[static_cast<std::size_t>(imu_index_)].device_name : std::string();
-  if (joint < 0 || static_cast<std::size_t>(joint) >= plan_.joints.size()) return {};
-  return nodes_[static_cast<std::size_t>(joint)].device_name;
+  const Node* n = node_of(joint);
+  return n != nullptr ? n->device_name : std::string();
 }
 
 co::Emcy RobotHardware::last_emcy(int joint) const noexcept {
-  if (joint == kImuJoint) return imu_index_ >= 0 ? nodes_[static_cast<std::size_t>(imu_index_)].last_emcy : co::Emcy{};
-  if (joint < 0 || static_cast<std::size_t>(joint) >= plan_.joints.size()) return {};
-  return nodes_[static_cast<std::size_t>(joint)].last_emcy;
+  const Node* n = node_of(joint);
+  return n != nullptr ? n->last_emcy : co::Emcy{};
 }
 
 std::uint64_t RobotHardware::tpdo_misses(int joint) const noexcept {
-  if (joint == kImuJoint) return imu_index_ >= 0 ? nodes_[static_cast<std::size_t>(imu_index_)].tpdo_misses : 0;
-  if (joint < 0 || static_cast<std::size_t>(joint) >= plan_.joints.size()) return 0;
-  return nodes_[static_cast<std::size_t>(joint)].tpdo_misses;
+  const Node* n = node_of(joint);
+  return n != nullptr ? n->tpdo_misses : 0;
 }
 
 HardwareState RobotHardware::make_state() const {
@@ -161,6 +192,8 @@ HardwareState RobotHardware::make_state() const {
   s.valid.assign(n, 0);
   s.current.assign(n, 0);
   s.drive_state.assign(n, cia402::State::kUnknown);
+  s.nodes.resize(plan_.nodes.size());
+  for (std::size_t k = 0; k < plan_.nodes.size(); ++k) s.nodes[k].count = static_cast<std::uint8_t>(plan_.nodes[k].values.size());
   return s;
 }
 
@@ -173,7 +206,7 @@ void RobotHardware::emit(HalEventKind k, int bus, const Node* n, std::uint32_t c
   HalEvent& e = events_[(ev_head_ + ev_size_) % events_.size()];
   e.kind = k;
   e.bus = static_cast<std::int16_t>(bus);
-  e.joint = n == nullptr ? std::int16_t{-1} : (n->joint >= 0 ? static_cast<std::int16_t>(n->joint) : kImuJoint);
+  e.joint = n == nullptr ? std::int16_t{-1} : n->ref();
   e.node = n == nullptr ? 0 : n->id;
   e.code = code;
   e.cycle = cycle_;
@@ -200,6 +233,24 @@ void RobotHardware::malformed(int bus, Node* n, std::uint32_t code) noexcept {
   emit(HalEventKind::kMalformedFrame, bus, n, code);
 }
 
+namespace {
+// A mapped object's raw bits as a number: signed types sign-extended, REAL32 as the float.
+double decode_value(std::uint16_t type, std::uint8_t bits, std::uint32_t v) noexcept {
+  switch (type) {
+    case eds::type::kInteger8: return static_cast<std::int8_t>(static_cast<std::uint8_t>(v));
+    case eds::type::kInteger16: return static_cast<std::int16_t>(static_cast<std::uint16_t>(v));
+    case eds::type::kInteger32: return static_cast<std::int32_t>(v);
+    case eds::type::kReal32: {
+      float x = 0;
+      static_assert(sizeof(x) == sizeof(v));
+      std::memcpy(&x, &v, sizeof(x));
+      return x;
+    }
+    default: return bits >= 32 ? static_cast<double>(v) : static_cast<double>(v & ((1U << bits) - 1U));
+  }
+}
+}  // namespace
+
 void RobotHardware::handle_tpdo(Node& n, int which, const CanFrame& f) noexcept {
   const co::PdoMapping& m = n.pdos.tpdo[static_cast<std::size_t>(which)];
   const std::uint8_t size = m.byte_size();
@@ -209,6 +260,17 @@ void RobotHardware::handle_tpdo(Node& n, int which, const CanFrame& f) noexcept 
     return;
   }
   std::size_t off = 0;
+  if (n.other >= 0) {
+    for (std::uint8_t i = 0; i < m.count; ++i) {
+      const co::PdoEntry& e = m.entries[i];
+      const std::uint32_t v = co::read_le(f.payload(), off, e.bits / 8U);
+      off += e.bits / 8U;
+      const std::size_t k = n.first_value[static_cast<std::size_t>(which)] + i;
+      if (k < n.values.size()) n.values[k] = decode_value(n.value_types[k], e.bits, v);
+    }
+    n.received_mask = static_cast<std::uint8_t>(n.received_mask | (1U << which));
+    return;
+  }
   for (std::uint8_t i = 0; i < m.count; ++i) {
     const co::PdoEntry& e = m.entries[i];
     const std::uint32_t v = co::read_le(f.payload(), off, e.bits / 8U);
@@ -462,6 +524,16 @@ CycleStatus RobotHardware::read(HardwareState& out) noexcept {
       out.current[j] = (out.valid[j] != 0 && n.misses == 0) ? 1 : 0;
       out.drive_state[j] = n.state;
       if (n.state == cia402::State::kFault || n.state == cia402::State::kFaultReactionActive) fault = true;
+    } else if (n.other >= 0) {
+      OtherNodeData& d = out.nodes[static_cast<std::size_t>(n.other)];
+      if (fresh) {
+        for (std::size_t k = 0; k < d.count && k < n.values.size(); ++k) d.value[k] = n.values[k];
+        n.data_seen = true;
+      }
+      d.fresh = fresh;
+      d.valid = !n.lost && !n.heartbeat_timed_out && (n.data_seen || n.pdos.tpdo_count == 0);
+      d.error = n.emcy_active;
+      if (n.emcy_active) fault = true;
     } else {
       if (fresh) {
         for (int k = 0; k < 4; ++k) out.imu_orientation_wxyz[static_cast<std::size_t>(k)] = n.imu_raw[static_cast<std::size_t>(k)] * pr::kImuQuaternionScale;
@@ -552,7 +624,7 @@ CycleStatus RobotHardware::write(std::span<const double> torque_nm, std::span<co
 HalFaultStatus RobotHardware::fault_status() const noexcept {
   HalFaultStatus f;
   auto mark = [&f](bool& flag, const Node& n) {
-    if (!f.any()) f.joint = n.joint >= 0 ? static_cast<std::int16_t>(n.joint) : kImuJoint;
+    if (!f.any()) f.joint = n.ref();
     flag = true;
   };
   if (!active_) return f;
@@ -562,7 +634,8 @@ HalFaultStatus RobotHardware::fault_status() const noexcept {
     }
     if (n.lost) mark(f.node_lost, n);
     if (n.heartbeat_timed_out) mark(f.heartbeat_timeout, n);
-    if (n.joint < 0 && n.emcy_active) mark(f.imu_fault, n);
+    if (n.is_imu() && n.emcy_active) mark(f.imu_fault, n);
+    if (n.other >= 0 && n.emcy_active) mark(f.node_fault, n);
   }
   for (std::uint8_t b : bus_off_) {
     if (b != 0) {

@@ -53,12 +53,26 @@ inline constexpr std::size_t kHalEventKinds = static_cast<std::size_t>(HalEventK
 struct HalEvent {
   HalEventKind kind = HalEventKind::kMalformedFrame;
   std::int16_t bus = -1;
-  std::int16_t joint = -1;  // joint index in plan order, -1 for bus-level events, kImuJoint for the IMU
+  std::int16_t joint = -1;  // joint index in plan order, -1 for bus-level events, kImuJoint for the IMU, other_node_ref(k)
   std::uint8_t node = 0;
   std::uint32_t code = 0;   // kind-specific detail
   std::uint64_t cycle = 0;
 };
 inline constexpr std::int16_t kImuJoint = -2;
+// The joint reference of plan.nodes[k] (role other) in events and fault status: -3 - k.
+[[nodiscard]] constexpr std::int16_t other_node_ref(int k) noexcept { return static_cast<std::int16_t>(-3 - k); }
+// plan.nodes index of a joint reference, -1 if it is no other node.
+[[nodiscard]] constexpr int other_node_index(int ref) noexcept { return ref <= -3 ? -3 - ref : -1; }
+
+// The mapped TPDO data of one other node (plan.nodes[k]), in the order of
+// OtherNodeConfig::values: integers as their value, REAL32 as the float.
+struct OtherNodeData {
+  std::array<double, kMaxOtherNodeValues> value{};
+  std::uint8_t count = 0;  // mapped values
+  bool fresh = false;      // its TPDOs arrived this cycle
+  bool valid = false;      // data seen since activation and the node not lost
+  bool error = false;      // its last EMCY reported an error (cleared by EMCY 0x0000 or boot-up)
+};
 
 // What the controller reads each cycle. Sized by RobotHardware::make_state().
 struct HardwareState {
@@ -76,6 +90,7 @@ struct HardwareState {
   std::array<double, 3> imu_acceleration_m_s2{};
   bool imu_fresh = false;
   bool imu_valid = false;
+  std::vector<OtherNodeData> nodes;  // plan.nodes order
   std::uint64_t cycle = 0;
 };
 
@@ -90,9 +105,10 @@ struct HalFaultStatus {
   bool heartbeat_timeout = false;
   bool bus_off = false;
   bool imu_fault = false;
-  std::int16_t joint = -1;
+  bool node_fault = false;  // an other node (plan.nodes) reported an error by EMCY
+  std::int16_t joint = -1;  // other nodes: other_node_ref(k)
   [[nodiscard]] bool any() const noexcept {
-    return drive_fault || node_lost || heartbeat_timeout || bus_off || imu_fault;
+    return drive_fault || node_lost || heartbeat_timeout || bus_off || imu_fault || node_fault;
   }
 };
 
@@ -171,6 +187,8 @@ class RobotHardware {
   [[nodiscard]] const std::vector<BusLoad>& bus_loads() const noexcept { return loads_; }
   [[nodiscard]] bool active() const noexcept { return active_; }
   [[nodiscard]] std::uint64_t cycle() const noexcept { return cycle_; }
+  // The accessors below take a joint index, kImuJoint for the IMU or other_node_ref(k) for
+  // plan.nodes[k].
   // Manufacturer device name (0x1008) a joint's node (kImuJoint: the IMU) reported at boot.
   [[nodiscard]] std::string device_name(int joint) const;
   // Last EMCY of a joint (kImuJoint for the IMU), for the supervisor's text (emcy_code_text()).
@@ -183,7 +201,12 @@ class RobotHardware {
   struct Node {
     int bus = 0;
     std::uint8_t id = 0;
-    int joint = -1;  // -1: IMU
+    int joint = -1;  // -1: IMU or other node
+    int other = -1;  // plan.nodes index of an other node
+    [[nodiscard]] bool is_imu() const noexcept { return joint < 0 && other < 0; }
+    [[nodiscard]] std::int16_t ref() const noexcept {
+      return joint >= 0 ? static_cast<std::int16_t>(joint) : other >= 0 ? other_node_ref(other) : kImuJoint;
+    }
     int divider = 1;
     int phase = 0;
     protocol::PdoSet pdos;
@@ -210,6 +233,11 @@ class RobotHardware {
     std::int32_t target_pos = 0;  // CSP: last target sent, counts
     bool pos_seen = false;        // a TPDO with the position arrived since activation
     std::array<std::int16_t, 10> imu_raw{};
+    // Other nodes: decoded values (TPDO order), their data types, the first value of each TPDO.
+    std::array<double, kMaxOtherNodeValues> values{};
+    std::array<std::uint16_t, kMaxOtherNodeValues> value_types{};
+    std::array<std::uint8_t, 3> first_value{};
+    bool data_seen = false;
     std::uint64_t malformed_last_cycle = 0;
     canopen::SdoClient sdo;
     int sdo_retries = 0;
@@ -246,6 +274,7 @@ class RobotHardware {
   // RPDO1 (disabled, mapped, parameters, enabled) and a drive's 0x6060: writes into c, read-backs into v.
   void add_rpdo_and_mode(const Node& n, std::vector<SdoStep>& c, std::vector<SdoStep>& v) const;
   [[nodiscard]] std::string describe(const Node& n) const;
+  [[nodiscard]] const Node* node_of(int ref) const noexcept;
 
   BusPlan plan_;
   std::vector<CanTransport*> buses_;

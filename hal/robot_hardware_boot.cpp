@@ -127,6 +127,12 @@ void RobotHardware::add_identity_checks(const Node& n, std::vector<SdoStep>& s) 
     // the vendor's business.
     s.push_back({SdoStep::Op::kCheck, pr::kDeviceType, 0, cia402::kDeviceTypeServo, 4, 0x0000FFFFU,
                  "device type 0x1000:00 (profile 402 in the low word, CiA 402 drive)"});
+  } else if (n.other >= 0) {
+    // Any other node: the profile (low word) its EDS/DCF gives, e.g. 401 for an I/O module; the
+    // additional information (high word: which I/O functions) may differ between variants.
+    const auto type = static_cast<std::uint32_t>(d.value(pr::kDeviceType, 0).value_or(0));
+    s.push_back({SdoStep::Op::kCheck, pr::kDeviceType, 0, type, 4, 0x0000FFFFU,
+                 "device type 0x1000:00 (profile " + std::to_string(type & 0xFFFFU) + " in the low word" + from + ")"});
   } else {
     s.push_back({SdoStep::Op::kCheck, pr::kDeviceType, 0, static_cast<std::uint32_t>(d.value(pr::kDeviceType, 0).value_or(0)), 4,
                  0xFFFFFFFFU, "device type 0x1000:00" + from});
@@ -299,11 +305,16 @@ void RobotHardware::configure() {
     };
     add_identity_checks(n, check[i]);
     w(pr::kProducerHeartbeat, 0, static_cast<std::uint32_t>(plan_.heartbeat_producer_ms), 2);
-    w(pr::kSyncOverflow, 0, pr::kSyncCounterOverflow, 1);
+    // Other nodes: the SYNC counter only where their EDS has it (divided ones must, eds_check).
+    const eds::Entry* overflow = n.eds->find(pr::kSyncOverflow, 0);
+    const bool sync_counter = n.other < 0 || (overflow != nullptr && overflow->writable());
+    if (sync_counter) w(pr::kSyncOverflow, 0, pr::kSyncCounterOverflow, 1);
     for (int t = 0; t < 3; ++t) {
       const auto comm = static_cast<std::uint16_t>(pr::kTpdoComm + t);
       const auto map = static_cast<std::uint16_t>(pr::kTpdoMap + t);
       const std::uint32_t cob = co::tpdo_cob_id(t + 1, n.id);
+      // Every TPDO the node has is disabled first; one its EDS does not list does not exist.
+      if (t >= n.pdos.tpdo_count && n.eds->find(comm, pr::kCommCobId) == nullptr) continue;
       w(comm, pr::kCommCobId, co::kPdoInvalid | cob, 4);
       if (t >= n.pdos.tpdo_count) continue;
       const co::PdoMapping& m = n.pdos.tpdo[static_cast<std::size_t>(t)];
@@ -335,7 +346,7 @@ void RobotHardware::configure() {
       r(cia402::kMaxTorque, 0, static_cast<std::uint32_t>(n.max_permille), 2);
     }
     r(pr::kProducerHeartbeat, 0, static_cast<std::uint32_t>(plan_.heartbeat_producer_ms), 2);
-    r(pr::kSyncOverflow, 0, pr::kSyncCounterOverflow, 1);
+    if (sync_counter) r(pr::kSyncOverflow, 0, pr::kSyncCounterOverflow, 1);
   }
   // 2. Device type and identity, 3. configure by SDO, 4. verify by reading everything back.
   run_sdo_script(check);
@@ -400,6 +411,7 @@ void RobotHardware::activate() {
     n.misses = 0;
     n.lost = false;
     n.pos_seen = false;
+    n.data_seen = false;
     n.seq.set_goal(cia402::DriveSequencer::Goal::kOperationEnabled);
     // A drive may still be in the Fault it latched when the previous master fell silent (its RPDO
     // deadline or master-heartbeat reaction, e.g. after a watchdog restart of the daemon): this
@@ -417,6 +429,7 @@ void RobotHardware::activate() {
     (void)write(zero);
     bool all = true;
     for (std::size_t j = 0; j < plan_.joints.size(); ++j) all = all && s.drive_state[j] == cia402::State::kOperationEnabled;
+    for (const OtherNodeData& d : s.nodes) all = all && d.valid;
     if (all && (!plan_.imu.present || s.imu_valid)) {
       spdlog::info("{}: all {} drives in Operation Enabled after {} cycles", plan_.source, plan_.joints.size(), c + 1);
       return;
@@ -428,8 +441,14 @@ void RobotHardware::activate() {
       bad += (bad.empty() ? "" : "; ") + describe(nodes_[j]) + " is " + cia402::to_string(s.drive_state[j]);
     }
   }
+  const bool drives_bad = !bad.empty();
+  for (const Node& n : nodes_) {
+    if (n.other >= 0 && !s.nodes[static_cast<std::size_t>(n.other)].valid) {
+      bad += (bad.empty() ? "" : "; ") + describe(n) + (n.heartbeat_timed_out ? " sends no heartbeat" : " sent no TPDO");
+    }
+  }
   active_ = false;
-  throw std::runtime_error(plan_.source + ": drives not in Operation Enabled after " +
+  throw std::runtime_error(plan_.source + (drives_bad ? ": drives not in Operation Enabled after " : ": nodes without data after ") +
                            std::to_string(options_.activation_max_cycles) + " cycles: " + bad);
 }
 

@@ -36,6 +36,13 @@ DriveNetwork::DriveNetwork(const hal::BusPlan& plan, std::span<hal::CanTransport
     b.by_id[plan.imu.node] = imu_.get();
     b.has_imu = true;
   }
+  for (std::size_t k = 0; k < plan.nodes.size(); ++k) {
+    const hal::OtherNodeConfig& c = plan.nodes[k];
+    Bus& b = buses_[static_cast<std::size_t>(c.bus)];
+    others_.push_back(std::make_unique<EmulatedGenericNode>(*b.transport, c.node, c.eds));
+    b.by_id[c.node] = others_.back().get();
+    b.others.push_back(k);
+  }
   samples_.resize(plan.joints.size());
   torques_.resize(plan.joints.size(), 0.0);
 }
@@ -46,6 +53,7 @@ void DriveNetwork::power_on(std::int64_t now_ns) noexcept {
   for (std::size_t j = 0; j < drives_.size(); ++j) drives_[j]->set_sample(samples_[j]);
   for (auto& d : drives_) d->power_on(now_ns);
   if (imu_) imu_->power_on(now_ns);
+  for (auto& o : others_) o->power_on(now_ns);
 }
 
 void DriveNetwork::advance() noexcept {
@@ -66,6 +74,7 @@ void DriveNetwork::serve_sync(Bus& b, std::uint8_t counter, std::int64_t now_ns)
     imu_->set_sample(imu_sample_);
     imu_->on_sync(counter, now_ns);
   }
+  for (std::size_t k : b.others) others_[k]->on_sync(counter, now_ns);
 }
 
 void DriveNetwork::on_sync(std::size_t bus, std::uint8_t counter, std::int64_t now_ns) noexcept {
@@ -106,7 +115,7 @@ void DriveNetwork::on_sync(std::size_t bus, std::uint8_t counter, std::int64_t n
   serve_sync(b, counter, now_ns);
   b.synced = true;
   for (const Bus& x : buses_) {
-    if (!x.synced && (!x.drives.empty() || x.has_imu)) return;
+    if (!x.synced && x.has_nodes()) return;
   }
   advance();
   cycle_advanced_ = counter != 0;
@@ -158,7 +167,7 @@ std::size_t DriveNetwork::poll(std::int64_t now_ns, std::chrono::nanoseconds wai
       bool any = false;
       for (std::size_t i = 0; i < buses_.size() && !cycle_advanced_; ++i) {
         Bus& b = buses_[i];
-        if (b.synced || (b.drives.empty() && !b.has_imu)) continue;
+        if (b.synced || !b.has_nodes()) continue;
         hal::CanFrame f;
         std::chrono::nanoseconds w = any ? std::chrono::nanoseconds(0) : std::chrono::nanoseconds(100'000);
         while (b.transport->receive(f, w) == hal::CanStatus::kOk) {
@@ -172,6 +181,7 @@ std::size_t DriveNetwork::poll(std::int64_t now_ns, std::chrono::nanoseconds wai
   }
   for (auto& d : drives_) d->poll(now_ns);
   if (imu_) imu_->poll(now_ns);
+  for (auto& o : others_) o->poll(now_ns);
   if (free_run_after_ns_ > 0 && last_sync_ns_ != 0 && now_ns - last_sync_ns_ > free_run_after_ns_) {
     const auto period_ns = static_cast<std::int64_t>(period_s_ * 1e9 + 0.5);
     if (free_next_ns_ == 0) free_next_ns_ = now_ns;

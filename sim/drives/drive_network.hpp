@@ -32,6 +32,9 @@ class DriveNetwork {
   [[nodiscard]] EmulatedDrive& drive(std::size_t joint) noexcept { return *drives_[joint]; }
   [[nodiscard]] std::size_t drive_count() const noexcept { return drives_.size(); }
   [[nodiscard]] EmulatedImu* imu() noexcept { return imu_.get(); }
+  // The plan's other nodes (plan.nodes order).
+  [[nodiscard]] EmulatedGenericNode& other(std::size_t k) noexcept { return *others_[k]; }
+  [[nodiscard]] std::size_t other_count() const noexcept { return others_.size(); }
   // Physics periods advanced so far.
   [[nodiscard]] std::uint64_t steps() const noexcept { return steps_; }
   // Keep real time without SYNC: once a SYNC has been seen and then none for after_ns, poll()
@@ -53,7 +56,9 @@ class DriveNetwork {
     std::array<EmulatedNode*, 128> by_id{};
     std::vector<std::size_t> drives;  // joint indices on this bus
     bool has_imu = false;
+    std::vector<std::size_t> others;  // plan.nodes indices on this bus
     bool synced = false;
+    [[nodiscard]] bool has_nodes() const noexcept { return !drives.empty() || has_imu || !others.empty(); }
   };
   void serve_sync(Bus& b, std::uint8_t counter, std::int64_t now_ns) noexcept;
   void handle(std::size_t bus, const hal::CanFrame& f, std::int64_t now_ns) noexcept;
@@ -62,6 +67,7 @@ class DriveNetwork {
   std::vector<Bus> buses_;
   std::vector<std::unique_ptr<EmulatedDrive>> drives_;
   std::unique_ptr<EmulatedImu> imu_;
+  std::vector<std::unique_ptr<EmulatedGenericNode>> others_;
   std::vector<JointSample> samples_;
   std::vector<double> torques_;
   ImuSample imu_sample_{};

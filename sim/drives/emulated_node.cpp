@@ -62,6 +62,20 @@ std::uint32_t EmulatedNode::parameter(std::uint16_t index, std::uint8_t sub) noe
   return st != nullptr ? st->value : 0;
 }
 
+std::uint32_t EmulatedNode::parameter_value(std::uint16_t index, std::uint8_t sub) const noexcept {
+  for (const Stored& st : stored_) {
+    if (st.index == index && st.sub == sub) return st.value;
+  }
+  return 0;
+}
+
+bool EmulatedNode::set_parameter(std::uint16_t index, std::uint8_t sub, std::uint32_t value) noexcept {
+  Stored* st = stored(index, sub);
+  if (st == nullptr || st->size == 0) return false;
+  st->value = st->size >= 4 ? value : value & ((1U << (8U * st->size)) - 1U);
+  return true;
+}
+
 EmulatedNode::Stored* EmulatedNode::stored(std::uint16_t index, std::uint8_t sub) noexcept {
   for (Stored& st : stored_) {
     if (st.index == index && st.sub == sub) return &st;
@@ -1098,6 +1112,28 @@ std::uint32_t EmulatedImu::write_app(std::uint16_t index, std::uint8_t /*sub*/, 
     return ab::kReadOnly;
   }
   return ab::kNoObject;
+}
+
+EmulatedGenericNode::EmulatedGenericNode(hal::CanTransport& bus, std::uint8_t node_id,
+                                         std::shared_ptr<const hal::eds::DeviceDescription> od)
+    : EmulatedNode(bus, node_id, std::move(od)) {}
+
+std::uint32_t EmulatedGenericNode::read_app(std::uint16_t, std::uint8_t, std::uint32_t&, std::uint8_t&) noexcept {
+  return ab::kNoObject;  // every object is a stored EDS entry
+}
+
+std::uint32_t EmulatedGenericNode::write_app(std::uint16_t, std::uint8_t, std::uint32_t, std::uint8_t) noexcept {
+  return ab::kNoObject;
+}
+
+void EmulatedGenericNode::inject_fault(std::uint16_t emcy_code) noexcept {
+  error_register_ = 0x81;
+  send_emcy(emcy_code, error_register_);
+}
+
+void EmulatedGenericNode::clear_fault() noexcept {
+  error_register_ = 0;
+  send_emcy(0x0000, 0);
 }
 
 }  // namespace comand::sim

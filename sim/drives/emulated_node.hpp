@@ -95,6 +95,10 @@ class EmulatedNode {
   // The value of an EDS parameter the emulation has no behaviour for (0 if absent).
   [[nodiscard]] std::uint32_t parameter(std::uint16_t index, std::uint8_t sub) noexcept;
   [[nodiscard]] bool operational() const noexcept { return nmt_ == hal::canopen::NmtState::kOperational; }
+  // The current value of an EDS entry without emulated behaviour (0 if absent), and setting it
+  // (false if the EDS has no such numeric entry).
+  [[nodiscard]] std::uint32_t parameter_value(std::uint16_t index, std::uint8_t sub) const noexcept;
+  bool set_parameter(std::uint16_t index, std::uint8_t sub, std::uint32_t value) noexcept;
 
  private:
   void reset_communication() noexcept;
@@ -271,6 +275,30 @@ class EmulatedImu final : public EmulatedNode {
 
  private:
   ImuSample sample_{};
+};
+
+// Any other node (bus plan role "other": an I/O module, a sensor): no application behaviour, its
+// object dictionary is the EDS (every PDO-mappable readable entry can go into its TPDOs, with the
+// value it holds); a test sets its process data (inputs) with set_value and raises errors by EMCY.
+class EmulatedGenericNode final : public EmulatedNode {
+ public:
+  EmulatedGenericNode(hal::CanTransport& bus, std::uint8_t node_id, std::shared_ptr<const hal::eds::DeviceDescription> od);
+  // The node's own value of an object (e.g. an input it measured): false if the EDS has no such
+  // numeric entry.
+  bool set_value(std::uint16_t index, std::uint8_t sub, std::uint32_t value) noexcept { return set_parameter(index, sub, value); }
+  [[nodiscard]] std::uint32_t value(std::uint16_t index, std::uint8_t sub) const noexcept { return parameter_value(index, sub); }
+  // An error (EMCY with the code, error register 0x81) and its end (EMCY 0x0000, register 0).
+  void inject_fault(std::uint16_t emcy_code) noexcept;
+  void clear_fault() noexcept;
+
+ protected:
+  std::uint32_t read_app(std::uint16_t, std::uint8_t, std::uint32_t&, std::uint8_t&) noexcept override;
+  std::uint32_t write_app(std::uint16_t, std::uint8_t, std::uint32_t, std::uint8_t) noexcept override;
+  [[nodiscard]] bool tpdo_mappable(const hal::canopen::PdoEntry&) const noexcept override { return true; }
+  [[nodiscard]] bool rpdo_mappable(const hal::canopen::PdoEntry&) const noexcept override { return false; }
+  [[nodiscard]] std::uint32_t tpdo_value(std::uint16_t index, std::uint8_t sub) const noexcept override {
+    return parameter_value(index, sub);
+  }
 };
 
 }  // namespace comand::sim

@@ -1,0 +1,328 @@
+// Nodes of role "other" (bus plan key nodes, issue 16): a CiA 401 I/O module described by an EDS
+// the HAL did not write (tests/data/eds/io_module_401.eds) is booted like a drive (identity,
+// device type by its profile, TPDO mapping by SDO and read back, heartbeat), monitored (heartbeat,
+// TPDO deadlines, EMCY -> fault condition) and its mapped TPDO data is published in
+// HardwareState::nodes. Master and emulation on in-process buses, lockstep.
+#include <gtest/gtest.h>
+
+#include <cstring>
+#include <filesystem>
+#include <fstream>
+#include <sstream>
+#include <functional>
+#include <memory>
+#include <string>
+#include <vector>
+
+#include "hal/bus_plan.hpp"
+#include "hal/eds.hpp"
+#include "hal/inproc_bus.hpp"
+#include "hal/robot_hardware.hpp"
+#include "sim/drives/drive_network.hpp"
+#include "tests/support/paths.hpp"
+
+namespace comand {
+namespace {
+
+using Eds = std::shared_ptr<const hal::eds::DeviceDescription>;
+
+std::string plan_source() { return (comand::test::source_dir() / "tests/data/eds/other_nodes_plan.yaml").string(); }
+
+// One classic bus with a drive (node 1) and the I/O module (node 5); `node` replaces the module's entry.
+std::string plan_yaml(const std::string& node = "") {
+  return std::string(R"(
+cycle_rate_hz: 1000
+heartbeat_producer_ms: 100
+heartbeat_timeout_ms: 250
+rpdo_timeout_ms: 20
+buses:
+  - {name: io, interface: vcan0, bitrate: 1000000}
+joints:
+  - {name: J1, bus: io, node: 1, gear_ratio: 100, encoder_counts_per_rev: 4096, direction: 1, rated_torque_nm: 10}
+nodes:
+)") + (node.empty() ? R"(  - {name: hand_io, role: other, bus: io, node: 5, eds: io_module_401.eds,
+     tpdos: [["0x6000:01", "0x6000:02", "0x6401:01", "0x6401:02"], ["0x2000:00"]]}
+)"
+                      : node);
+}
+
+hal::BusPlan plan(const std::string& node = "") { return hal::parse_bus_plan(plan_yaml(node), plan_source()); }
+
+std::string plan_error(const std::string& node) {
+  try {
+    (void)plan(node);
+  } catch (const std::runtime_error& e) {
+    return e.what();
+  }
+  return "(no error)";
+}
+
+Eds module_eds_with(const std::string& from, const std::string& to) {
+  const std::filesystem::path f = comand::test::source_dir() / "tests/data/eds/io_module_401.eds";
+  std::ifstream in(f);
+  std::stringstream ss;
+  ss << in.rdbuf();
+  std::string t = ss.str();
+  const std::size_t p = t.find(from);
+  EXPECT_NE(p, std::string::npos) << from;
+  if (p != std::string::npos) t.replace(p, from.size(), to);
+  return std::make_shared<const hal::eds::DeviceDescription>(hal::eds::parse(t, "emulated_io.eds"));
+}
+
+struct Rig {
+  hal::BusPlan plan;
+  std::vector<std::unique_ptr<hal::InprocBus>> buses;
+  std::vector<std::unique_ptr<hal::CanTransport>> master_ends, sim_ends;
+  std::unique_ptr<sim::IntegratorPhysics> physics;
+  std::unique_ptr<sim::DriveNetwork> net;
+  std::unique_ptr<hal::RobotHardware> hw;
+  std::int64_t t_ns = 1'000'000'000;
+
+  // emulated: the module's EDS as it really is (default: the plan's).
+  explicit Rig(hal::BusPlan p, Eds emulated = nullptr) : plan(std::move(p)) {
+    for (const hal::BusConfig& b : plan.buses) {
+      buses.push_back(std::make_unique<hal::InprocBus>(b.name));
+      master_ends.push_back(buses.back()->open({.fd = b.fd(), .rx_capacity = 512}));
+      sim_ends.push_back(buses.back()->open({.fd = b.fd(), .rx_capacity = 512}));
+    }
+    std::vector<hal::CanTransport*> m, s;
+    for (auto& e : master_ends) m.push_back(e.get());
+    for (auto& e : sim_ends) s.push_back(e.get());
+    hal::BusPlan sim_plan = plan;
+    if (emulated) sim_plan.nodes[0].eds = emulated;
+    physics = std::make_unique<sim::IntegratorPhysics>(plan.joints.size(), 0.05, 0.5, 0.0);
+    net = std::make_unique<sim::DriveNetwork>(sim_plan, s, *physics);
+    hal::RobotHardwareOptions o;
+    o.clock = [this] { return t_ns; };
+    o.wait_hook = [this] {
+      t_ns += 1'000'000;
+      (void)net->poll(t_ns);
+    };
+    hw = std::make_unique<hal::RobotHardware>(plan, m, o);
+    net->power_on(t_ns);
+  }
+  std::string configure_error() {
+    try {
+      hw->configure();
+    } catch (const std::runtime_error& e) {
+      return e.what();
+    }
+    return "(no error)";
+  }
+  // One lockstep cycle with zero torque.
+  hal::CycleStatus cycle(hal::HardwareState& s) {
+    (void)hw->sync();
+    t_ns += 1'000'000;
+    (void)net->poll(t_ns);
+    const hal::CycleStatus st = hw->read(s);
+    const std::vector<double> tau(plan.joints.size(), 0.0);
+    (void)hw->write(tau);
+    return st;
+  }
+};
+
+std::uint32_t float_bits(float f) {
+  std::uint32_t u = 0;
+  std::memcpy(&u, &f, sizeof(u));
+  return u;
+}
+
+TEST(OtherNode, PlanReadsRoleEdsAndTpdosWithSizesAndNamesFromTheEds) {
+  const hal::BusPlan p = plan();
+  ASSERT_EQ(p.nodes.size(), 1U);
+  const hal::OtherNodeConfig& n = p.nodes[0];
+  EXPECT_EQ(n.name, "hand_io");
+  EXPECT_EQ(n.node, 5);
+  ASSERT_EQ(n.tpdos.size(), 2U);
+  EXPECT_EQ(n.tpdos[0].byte_size(), 6);  // 8 + 8 + 16 + 16 bits
+  EXPECT_EQ(n.tpdos[1].byte_size(), 4);  // REAL32
+  ASSERT_EQ(n.values.size(), 5U);
+  EXPECT_EQ(n.values[2].name, "Analogue input 1");
+  EXPECT_EQ(n.values[2].object, "0x6401:01");
+  EXPECT_EQ(n.values[4].data_type, hal::eds::type::kReal32);
+  // The module's TPDOs count in the bus load: SYNC 65 + drive 325 + module (115 + 95) + sporadic 135 bits.
+  const std::vector<hal::BusLoad> loads = hal::compute_bus_loads(p);
+  ASSERT_EQ(loads.size(), 1U);
+  EXPECT_EQ(loads[0].nodes, 2);
+  EXPECT_NEAR(loads[0].peak, (65 + 325 + 115 + 95 + 135) / 1000.0, 1e-9);
+}
+
+TEST(OtherNode, BadPlanEntriesAreRefusedNamingKeyAndReason) {
+  const std::string src = plan_source();
+  EXPECT_EQ(plan_error("  - {name: hand_io, role: drive, bus: io, node: 5, eds: io_module_401.eds}\n"),
+            src + ": key 'nodes[0].role' = 'drive': expected 'other' (drives are listed under 'joints', the IMU under 'imu')");
+  EXPECT_EQ(plan_error("  - {name: hand_io, role: other, bus: io, node: 5}\n"),
+            src + ": key 'nodes[0].eds' is missing: expected the node's EDS or DCF file (a node of role other has no built-in description)");
+  EXPECT_EQ(plan_error("  - {name: hand_io, role: other, bus: io, node: 1, eds: io_module_401.eds}\n"),
+            src + ": key 'nodes[0].node' = '1': expected a node id not used by another node on bus io");
+  EXPECT_EQ(plan_error("  - {name: J1, role: other, bus: io, node: 5, eds: io_module_401.eds}\n"),
+            src + ": key 'nodes[0].name' = 'J1': expected a name not used by a joint, the IMU or another node");
+  EXPECT_EQ(plan_error("  - {name: hand_io, role: other, bus: io, node: 5, eds: io_module_401.eds, tpdos: [[\"0x6402:01\"]]}\n"),
+            src + ": key 'nodes[0].tpdos[0][0]' = '0x6402:01': expected an object of " + (comand::test::source_dir() / "tests/data/eds/io_module_401.eds").string() +
+                " (it has no 0x6402:01)");
+  EXPECT_EQ(plan_error("  - {name: hand_io, role: other, bus: io, node: 5, eds: io_module_401.eds, tpdos: [[\"6401:01\"]]}\n"),
+            src + ": key 'nodes[0].tpdos[0][0]' = '6401:01': expected an object \"0xIIII:SS\" (hex index and sub-index, e.g. \"0x6401:01\")");
+  EXPECT_EQ(plan_error("  - {name: hand_io, role: other, bus: io, node: 5, eds: io_module_401.eds,\n"
+                       "     tpdos: [[\"0x6401:01\", \"0x6401:02\", \"0x6401:03\", \"0x6401:04\", \"0x6000:01\"]]}\n"),
+            src + ": key 'nodes[0].tpdos[0]' = '[0x6401:01, 0x6401:02, 0x6401:03, 0x6401:04, 0x6000:01]': expected at most 8 bytes in one "
+                  "TPDO on a classic bus (these are 9)");
+  // The EDS decides what can be mapped: 0x1001 is mappable, the identity is not.
+  const std::string not_mappable = plan_error("  - {name: hand_io, role: other, bus: io, node: 5, eds: io_module_401.eds, tpdos: [[\"0x1018:01\"]]}\n");
+  EXPECT_NE(not_mappable.find("nodes[0] hand_io (other, bus 'io' node 5)"), std::string::npos) << not_mappable;
+  EXPECT_NE(not_mappable.find("object 0x1018:01 'Vendor-ID' is not PDO-mappable (PDOMapping=0 at "), std::string::npos) << not_mappable;
+  // Three TPDOs asked of a module that offers two.
+  const std::string three = plan_error("  - {name: hand_io, role: other, bus: io, node: 5, eds: io_module_401.eds,\n"
+                                       "     tpdos: [[\"0x6000:01\"], [\"0x6000:02\"], [\"0x6401:01\"]]}\n");
+  EXPECT_NE(three.find("offers 2 TPDOs, the plan needs 3"), std::string::npos) << three;
+  // A divided node needs the SYNC counter, which this module does not have.
+  const std::string divided = plan_error("  - {name: hand_io, role: other, bus: io, node: 5, eds: io_module_401.eds, rate_divider: 4,\n"
+                                         "     tpdos: [[\"0x6000:01\"]]}\n");
+  EXPECT_NE(divided.find("object 0x1019:00 is missing (SYNC counter overflow, written at boot)"), std::string::npos) << divided;
+  // role, where given for a joint or the IMU, must say what the list says.
+  std::string y = plan_yaml();
+  y.replace(y.find("direction: 1,"), 13, "direction: 1, role: imu,");
+  try {
+    (void)hal::parse_bus_plan(y, src);
+    ADD_FAILURE() << "no error";
+  } catch (const std::runtime_error& e) {
+    EXPECT_EQ(std::string(e.what()), src + ": key 'joints[0].role' = 'imu': expected 'drive' for a node listed under 'joints' (other "
+                                           "nodes go under 'nodes' with role: other)");
+  }
+}
+
+TEST(OtherNode, BootsFromItsEdsAndPublishesItsMappedInputsEveryCycle) {
+  Rig rig(plan());
+  rig.hw->configure();
+  EXPECT_EQ(rig.hw->device_name(hal::other_node_ref(0)), "EIO-401 mixed I/O");  // 17 bytes: segmented upload
+  rig.hw->activate();
+  sim::EmulatedGenericNode& io = rig.net->other(0);
+  EXPECT_EQ(io.nmt_state(), hal::canopen::NmtState::kOperational);
+  hal::HardwareState s = rig.hw->make_state();
+  ASSERT_EQ(s.nodes.size(), 1U);
+  EXPECT_EQ(s.nodes[0].count, 5);
+  ASSERT_TRUE(io.set_value(0x6000, 1, 0xA5));
+  ASSERT_TRUE(io.set_value(0x6000, 2, 0x03));
+  ASSERT_TRUE(io.set_value(0x6401, 1, static_cast<std::uint16_t>(-1234)));  // INTEGER16
+  ASSERT_TRUE(io.set_value(0x6401, 2, 20000));
+  ASSERT_TRUE(io.set_value(0x2000, 0, float_bits(36.5F)));  // REAL32
+  EXPECT_FALSE(io.set_value(0x6401, 7, 1));                 // not in its EDS
+  for (int c = 0; c < 10; ++c) EXPECT_EQ(rig.cycle(s), hal::CycleStatus::kOk) << c;
+  EXPECT_TRUE(s.nodes[0].fresh);
+  EXPECT_TRUE(s.nodes[0].valid);
+  EXPECT_FALSE(s.nodes[0].error);
+  EXPECT_EQ(s.nodes[0].value[0], 165.0);
+  EXPECT_EQ(s.nodes[0].value[1], 3.0);
+  EXPECT_EQ(s.nodes[0].value[2], -1234.0);
+  EXPECT_EQ(s.nodes[0].value[3], 20000.0);
+  EXPECT_EQ(s.nodes[0].value[4], 36.5);
+  // A changed input is seen in the next cycle.
+  ASSERT_TRUE(io.set_value(0x6401, 2, static_cast<std::uint16_t>(-7)));
+  EXPECT_EQ(rig.cycle(s), hal::CycleStatus::kOk);
+  EXPECT_EQ(s.nodes[0].value[3], -7.0);
+  // The mapping the master wrote (and read back) is what the module sends: 2 TPDOs per SYNC.
+  EXPECT_GE(io.counters().tpdos_sent, 22U);
+  EXPECT_EQ(rig.hw->tpdo_misses(hal::other_node_ref(0)), 0U);
+  EXPECT_FALSE(rig.hw->fault_status().any());
+}
+
+TEST(OtherNode, DeviceTypeIsCheckedByProfileAndIdentityNamingTheNode) {
+  {  // Another profile (0x0195 = 405) in the low word: refused.
+    Rig rig(plan(), module_eds_with("DefaultValue=0x000F0191", "DefaultValue=0x000F0195"));
+    const std::string src = plan_source();
+    EXPECT_EQ(rig.configure_error(),
+              "bus 'io' (vcan0) node 5 (node hand_io): device type 0x1000:00 (profile 401 in the low word from " +
+                  (comand::test::source_dir() / "tests/data/eds/io_module_401.eds").string() +
+                  "): expected 0x000F0191, seen 0x000F0195 (bits 0x0000FFFF compared)");
+  }
+  {  // Only the additional information (high word: which I/O functions) differs: boots.
+    Rig rig(plan(), module_eds_with("DefaultValue=0x000F0191", "DefaultValue=0x00030191"));
+    EXPECT_EQ(rig.configure_error(), "(no error)");
+  }
+  {  // Another product.
+    Rig rig(plan(), module_eds_with("DefaultValue=0x00004010", "DefaultValue=0x00004020"));
+    const std::string e = rig.configure_error();
+    EXPECT_NE(e.find("bus 'io' (vcan0) node 5 (node hand_io): identity 0x1018:02 (product code) from "), std::string::npos) << e;
+    EXPECT_NE(e.find("expected 0x00004010, seen 0x00004020"), std::string::npos) << e;
+  }
+  {  // Its TPDO mapping cannot take the object the plan maps (the real module is a variant without it).
+    Rig rig(plan(), module_eds_with("ParameterName=Analogue input 2\nObjectType=0x7\nDataType=0x0003\nAccessType=ro\nDefaultValue=0\nPDOMapping=1",
+                                    "ParameterName=Analogue input 2\nObjectType=0x7\nDataType=0x0003\nAccessType=ro\nDefaultValue=0\nPDOMapping=0"));
+    const std::string e = rig.configure_error();
+    EXPECT_NE(e.find("bus 'io' (vcan0) node 5 (node hand_io): SDO write 0x1A00:04 = 0x64010210 aborted: 0x06040041 object cannot be mapped to the PDO"), std::string::npos) << e;
+  }
+}
+
+TEST(OtherNode, HeartbeatLossTpdoSilenceAndEmcyAreFaultConditionsOfThatNode) {
+  Rig rig(plan());
+  rig.hw->configure();
+  rig.hw->activate();
+  sim::EmulatedGenericNode& io = rig.net->other(0);
+  hal::HardwareState s = rig.hw->make_state();
+  for (int c = 0; c < 5; ++c) (void)rig.cycle(s);
+  ASSERT_FALSE(rig.hw->fault_status().any());
+
+  // EMCY with an error: a fault condition of the node until it reports "no error".
+  io.inject_fault(0xFF10);
+  (void)rig.cycle(s);
+  hal::HalFaultStatus f = rig.hw->fault_status();
+  EXPECT_TRUE(f.node_fault);
+  EXPECT_FALSE(f.imu_fault);
+  EXPECT_EQ(f.joint, hal::other_node_ref(0));
+  EXPECT_TRUE(s.nodes[0].error);
+  EXPECT_EQ(rig.hw->last_emcy(hal::other_node_ref(0)).error_code, 0xFF10);
+  bool emcy_event = false;
+  hal::HalEvent e;
+  while (rig.hw->poll_event(e)) {
+    if (e.kind == hal::HalEventKind::kEmcy) {
+      emcy_event = true;
+      EXPECT_EQ(e.joint, hal::other_node_ref(0));
+      EXPECT_EQ(e.node, 5);
+      EXPECT_EQ(e.code, 0xFF10U | (0x81U << 16));
+    }
+  }
+  EXPECT_TRUE(emcy_event);
+  io.clear_fault();
+  (void)rig.cycle(s);
+  EXPECT_FALSE(rig.hw->fault_status().any());
+  EXPECT_FALSE(s.nodes[0].error);
+
+  // Heartbeat stopped (TPDOs still coming): heartbeat timeout after 250 ms, data no longer valid.
+  io.faults.heartbeat_stopped = true;
+  for (int c = 0; c < 400; ++c) (void)rig.cycle(s);
+  f = rig.hw->fault_status();
+  EXPECT_TRUE(f.heartbeat_timeout);
+  EXPECT_FALSE(f.node_lost);
+  EXPECT_EQ(f.joint, hal::other_node_ref(0));
+  EXPECT_FALSE(s.nodes[0].valid);
+  EXPECT_EQ(rig.hw->event_count(hal::HalEventKind::kHeartbeatTimeout), 1U);
+  io.faults.heartbeat_stopped = false;
+  for (int c = 0; c < 200; ++c) (void)rig.cycle(s);
+  EXPECT_FALSE(rig.hw->fault_status().any());
+  EXPECT_TRUE(s.nodes[0].valid);
+
+  // Cut off the bus: TPDOs missed, lost after tpdo_miss_limit (5) cycles, held values not fresh.
+  io.faults.silent = true;
+  for (int c = 0; c < 5; ++c) EXPECT_NE(rig.cycle(s), hal::CycleStatus::kOk);
+  f = rig.hw->fault_status();
+  EXPECT_TRUE(f.node_lost);
+  EXPECT_EQ(f.joint, hal::other_node_ref(0));
+  EXPECT_FALSE(s.nodes[0].fresh);
+  EXPECT_FALSE(s.nodes[0].valid);
+  EXPECT_EQ(rig.hw->tpdo_misses(hal::other_node_ref(0)), 5U);
+  EXPECT_EQ(rig.hw->tpdo_misses(0), 0U);  // the drive on the same bus is fine
+}
+
+TEST(OtherNode, ActivationWaitsForTheNodesDataAndNamesASilentOne) {
+  Rig rig(plan());
+  rig.hw->configure();
+  rig.net->other(0).faults.drop_tpdos = 1'000'000;
+  try {
+    rig.hw->activate();
+    ADD_FAILURE() << "activated without the module's data";
+  } catch (const std::runtime_error& e) {
+    EXPECT_EQ(std::string(e.what()), plan_source() + ": nodes without data after 500 cycles: bus 'io' (vcan0) node 5 (node hand_io) sent no TPDO");
+  }
+}
+
+}  // namespace
+}  // namespace comand
