@@ -154,6 +154,11 @@ Runtime::Runtime(DaemonConfig config, RuntimeOptions options)
   tau_model_.assign(q_.size(), 0.0);
   tau_applied_.assign(q_.size(), 0.0);
   tau_plan_.assign(plan_.joints.size(), 0.0);
+  for (const hal::JointConfig& j : plan_.joints) target_modes_ = target_modes_ || j.mode != hal::cia402::kModeCyclicSyncTorque;
+  q_des_.assign(q_.size(), 0.0);
+  v_des_.assign(q_.size(), 0.0);
+  pos_plan_.assign(plan_.joints.size(), 0.0);
+  vel_plan_.assign(plan_.joints.size(), 0.0);
   ever_fresh_.assign(plan_.joints.size(), 0);
 
   run_id_ = make_run_id();

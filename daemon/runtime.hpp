@@ -280,6 +280,9 @@ class Runtime {
   [[nodiscard]] ArmBlocker arm_blocker(std::int16_t& joint, const hal::HalFaultStatus& hf) const noexcept;
   [[nodiscard]] double stall_s(std::int64_t t0, std::int64_t latency_ns) noexcept;
   void damping_torques() noexcept;
+  // Targets of the CSP/CSV joints: from the controller (integrated accelerations) or, when it is
+  // not in charge, the measured position and zero velocity (the drives' loops then damp).
+  void drive_targets(bool from_controller) noexcept;
   void update_monitor(SupervisorState state) noexcept;
   [[nodiscard]] double shutdown_scale(SupervisorState state, SupervisorInput& in) noexcept;
   RequestOutcome apply_config(const control::ControllerConfig& next);
@@ -308,6 +311,10 @@ class Runtime {
   // RT-side working data.
   std::vector<double> q_, qd_, tau_model_, tau_plan_;
   std::vector<double> tau_applied_;  // model order: what was written to the drives last cycle
+  // CSP/CSV joints (bus plan key mode): the desired motion (model order), the controller's joint
+  // accelerations integrated from the measured state at arming, and the targets (plan order).
+  bool target_modes_ = false;
+  std::vector<double> q_des_, v_des_, pos_plan_, vel_plan_;
   std::vector<std::uint8_t> ever_fresh_;  // per plan joint: a TPDO arrived since boot
   control::StateEstimator monitor_;       // live estimate while the controller is inactive
   control::EstimatorOutput monitor_out_;

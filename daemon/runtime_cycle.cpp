@@ -152,6 +152,7 @@ FaultCause cause_of(const hal::HalFaultStatus& f) noexcept {
   if (f.heartbeat_timeout) return FaultCause::kHeartbeatTimeout;
   if (f.bus_off) return FaultCause::kBusOff;
   if (f.imu_fault) return FaultCause::kImuFault;
+  if (f.node_fault) return FaultCause::kHalFault;  // an other node (bus plan nodes) reported an error
   return FaultCause::kNone;
 }
 
@@ -206,6 +207,38 @@ void Runtime::damping_torques() noexcept {
     const bool usable = hw_state_.current[p] != 0 && std::isfinite(v) &&
                         hw_state_.drive_state[p] == hal::cia402::State::kOperationEnabled;
     tau_plan_[p] = usable ? std::clamp(-kd * v, -lim, lim) : 0.0;
+  }
+}
+
+void Runtime::drive_targets(bool from_controller) noexcept {
+  if (!target_modes_) return;
+  if (from_controller) {
+    // The whole-body controller's accelerations (v index 6 + j; the upper-body posture PD
+    // included) integrated into the desired motion the drives' own loops follow.
+    // The desired motion never leads the measurement by more than a window (anti-windup: while
+    // the world is held on the gantry, a joint sits at its limit or a drive saturates, the
+    // integral would run away and the drive jump when released).
+    constexpr double kWindow_rad = 0.05, kWindow_rad_s = 0.5;
+    const Eigen::VectorXd& qdd = controller_->wbc().joint_acceleration();
+    const double dt = config_.period_s;
+    for (std::size_t j = 0; j < q_des_.size(); ++j) {
+      const double a = qdd(static_cast<Eigen::Index>(6 + j));
+      q_des_[j] = std::clamp(q_des_[j] + v_des_[j] * dt + 0.5 * a * dt * dt, q_[j] - kWindow_rad, q_[j] + kWindow_rad);
+      v_des_[j] = std::clamp(v_des_[j] + a * dt, qd_[j] - kWindow_rad_s, qd_[j] + kWindow_rad_s);
+      const auto p = static_cast<std::size_t>(plan_of_model_[j]);
+      pos_plan_[p] = q_des_[j];
+      vel_plan_[p] = v_des_[j];
+    }
+    return;
+  }
+  // Re-anchored on the measurement, so the controller's next cycle starts without a jump.
+  for (std::size_t j = 0; j < q_des_.size(); ++j) {
+    q_des_[j] = q_[j];
+    v_des_[j] = qd_[j];
+  }
+  for (std::size_t p = 0; p < pos_plan_.size(); ++p) {
+    pos_plan_[p] = hw_state_.position_rad[p];
+    vel_plan_[p] = 0.0;
   }
 }
 
@@ -353,15 +386,18 @@ void Runtime::cycle(std::int64_t latency_ns, bool overrun) noexcept {
         for (std::size_t j = 0; j < tau_model_.size(); ++j) {
           tau_plan_[static_cast<std::size_t>(plan_of_model_[j])] = scale * tau_model_[j];
         }
+        drive_targets(!supervisor_.arm_started());
       } else if (++failed_cycles_ == 1) {
         ++stat_.held_cycles;  // one failed cycle (below the streak limit) holds the previous command
       } else {
         damping_torques();  // never hold a torque longer: damp until the controller recovers
+        drive_targets(false);
       }
       break;
     }
     case SupervisorState::kDamping:
       damping_torques();
+      drive_targets(false);
       break;
     case SupervisorState::kEstop:
       if (before != SupervisorState::kEstop) {  // on entry only: a reset re-enables meanwhile
@@ -369,10 +405,12 @@ void Runtime::cycle(std::int64_t latency_ns, bool overrun) noexcept {
         estop_sent_ = true;
       }
       std::fill(tau_plan_.begin(), tau_plan_.end(), 0.0);
+      drive_targets(false);
       break;
     case SupervisorState::kInit:
     case SupervisorState::kReady:
       std::fill(tau_plan_.begin(), tau_plan_.end(), 0.0);
+      drive_targets(false);
       break;
   }
   // Nothing but finite torques reaches the drives: a NaN/inf is a fault, damped this cycle.
@@ -387,10 +425,12 @@ void Runtime::cycle(std::int64_t latency_ns, bool overrun) noexcept {
     } else {
       damping_torques();
     }
+    drive_targets(false);
   }
   if (!controller_active(state)) arm_intent_.store(false);
   state_pub_.store(state, std::memory_order_release);
-  (void)hw_->write(tau_plan_);
+  // CSP/CSV joints get pos_plan_ / vel_plan_ (the HAL takes each joint's target by its mode).
+  (void)hw_->write(tau_plan_, pos_plan_, vel_plan_);
   update_monitor(state);
 
   SupervisorTransition t;
