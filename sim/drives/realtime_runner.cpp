@@ -9,12 +9,14 @@ std::int64_t DriveNetworkRunner::now_ns() noexcept {
       .count();
 }
 
-void DriveNetworkRunner::start() {
+void DriveNetworkRunner::start(bool power_on) {
   if (run_.exchange(true)) return;
-  net_.power_on(now_ns());
+  if (power_on) net_.power_on(now_ns());
+  steps_.store(net_.steps(), std::memory_order_release);
   thread_ = std::thread([this] {
     while (run_.load(std::memory_order_relaxed)) {
       frames_.fetch_add(net_.poll(now_ns(), std::chrono::milliseconds(1)), std::memory_order_relaxed);
+      steps_.store(net_.steps(), std::memory_order_release);
     }
   });
 }

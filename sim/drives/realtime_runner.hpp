@@ -18,11 +18,15 @@ class DriveNetworkRunner {
   DriveNetworkRunner(const DriveNetworkRunner&) = delete;
   DriveNetworkRunner& operator=(const DriveNetworkRunner&) = delete;
 
-  // Powers on every node and starts the thread.
-  void start();
+  // Powers on every node (power_on false: the nodes keep the state the caller brought them to,
+  // e.g. booted in lockstep) and starts the thread.
+  void start(bool power_on = true);
   // Stops and joins the thread (idempotent).
   void stop();
   [[nodiscard]] std::uint64_t frames() const noexcept { return frames_.load(std::memory_order_relaxed); }
+  // DriveNetwork::steps() as of the thread's last poll (physics periods advanced: every node of
+  // those cycles has answered their SYNC), readable from any thread.
+  [[nodiscard]] std::uint64_t steps() const noexcept { return steps_.load(std::memory_order_acquire); }
 
   // Monotonic time in ns (the clock the runner hands to the nodes).
   [[nodiscard]] static std::int64_t now_ns() noexcept;
@@ -31,6 +35,7 @@ class DriveNetworkRunner {
   DriveNetwork& net_;
   std::atomic<bool> run_{false};
   std::atomic<std::uint64_t> frames_{0};
+  std::atomic<std::uint64_t> steps_{0};
   std::thread thread_;
 };
 

@@ -1,8 +1,11 @@
 // Real-time pacing: the emulation runs on its own thread (sim/drives/realtime_runner.*, the core of
 // coman-sim) and the master paces its cycles with absolute deadlines on CLOCK_MONOTONIC. Same
 // DriveNetwork and RobotHardware code as the lockstep tests. Over the in-process bus (two threads)
-// and over vcan where the kernel has it (natively or in the VM test). No timing is asserted: only
-// that every frame arrives within the bounded read wait and that physics follows the SYNCs.
+// and over vcan where the kernel has it (natively or in the VM test). No timing is asserted: the
+// master synchronises on the emulation's state (the SYNCs it has answered), not on a wall-clock
+// bound, and the test checks that every frame arrives in its cycle and that physics follows the
+// SYNCs. (The 200 ms read bound once failed here: this shared host left the emulation thread off
+// the CPU for 204 ms, 15 TPDOs missed in one cycle; its usual stalls are 10-20 ms.)
 #include <gtest/gtest.h>
 #include <net/if.h>
 #include <time.h>
@@ -52,23 +55,36 @@ TEST_P(RealTime, TwoThousandPacedCyclesWithTheEmulationOnItsOwnThread) {
   sim::IntegratorPhysics physics(plan.joints.size());
   sim::DriveNetwork net(plan, sim_side, physics);
   sim::DriveNetworkRunner runner(net);
+  // Boot and shutdown in lockstep on this thread (the SDO, boot-up and activation waits then never
+  // depend on when the scheduler runs another thread); the paced cycles with the runner's thread.
+  bool runner_on = false;
   hal::RobotHardwareOptions o;
   o.clock = &sim::DriveNetworkRunner::now_ns;  // both sides on CLOCK_MONOTONIC
   o.read_timeout_ns = 200'000'000;             // bound of the wait for a cycle's TPDOs
-  o.wait_hook = [] { std::this_thread::sleep_for(std::chrono::milliseconds(1)); };
+  o.wait_hook = [&] {
+    if (runner_on) {
+      std::this_thread::sleep_for(std::chrono::milliseconds(1));
+    } else {
+      (void)net.poll(sim::DriveNetworkRunner::now_ns(), std::chrono::microseconds(200));
+    }
+  };
   hal::RobotHardware hw(plan, master, o);
-  runner.start();
+  net.power_on(sim::DriveNetworkRunner::now_ns());
   hw.configure();
   hw.activate();
   const std::uint64_t missed0 = hw.event_count(hal::HalEventKind::kTpdoMissed);
+  const std::uint64_t steps0 = net.steps(), cycle0 = hw.cycle();
+  runner_on = true;
+  runner.start(false);
   hal::HardwareState s = hw.make_state();
   std::vector<double> tau(plan.joints.size(), 0.0);
   timespec next{};
   clock_gettime(CLOCK_MONOTONIC, &next);
   const int cycles = 2000;
   int ok = 0;
+  bool hung = false;
   std::int64_t last_write = 0, max_gap_ns = 0;
-  for (int c = 0; c < cycles; ++c) {
+  for (int c = 0; c < cycles && !hung; ++c) {
     next.tv_nsec += 1'000'000;
     if (next.tv_nsec >= 1'000'000'000) {
       next.tv_nsec -= 1'000'000'000;
@@ -76,6 +92,17 @@ TEST_P(RealTime, TwoThousandPacedCyclesWithTheEmulationOnItsOwnThread) {
     }
     clock_nanosleep(CLOCK_MONOTONIC, TIMER_ABSTIME, &next, nullptr);
     (void)hw.sync();
+    // The emulation thread has answered this cycle's SYNC on every bus once the physics stepped.
+    const std::uint64_t due = steps0 + (hw.cycle() - cycle0);
+    const auto guard = std::chrono::steady_clock::now() + std::chrono::seconds(60);  // a hang, not a timing bound
+    while (runner.steps() < due) {
+      if (std::chrono::steady_clock::now() > guard) {
+        hung = true;
+        ADD_FAILURE() << "the emulation did not answer the SYNC of cycle " << hw.cycle() << " within 60 s";
+        break;
+      }
+      std::this_thread::yield();
+    }
     if (hw.read(s) == hal::CycleStatus::kOk) ++ok;
     for (std::size_t j = 0; j < tau.size(); ++j) tau[j] = -20.0 * s.position_rad[j] - 1.0 * s.velocity_rad_s[j];
     (void)hw.write(tau);
@@ -91,8 +118,9 @@ TEST_P(RealTime, TwoThousandPacedCyclesWithTheEmulationOnItsOwnThread) {
                   static_cast<unsigned long long>(e.cycle));
     }
   }
-  hw.deactivate();
   runner.stop();
+  runner_on = false;
+  hw.deactivate();
   for (int i = 0; i < 10; ++i) (void)net.poll(sim::DriveNetworkRunner::now_ns());  // what is still queued
   const std::uint64_t syncs = hw.cycle();
   EXPECT_EQ(ok, cycles);
@@ -101,7 +129,7 @@ TEST_P(RealTime, TwoThousandPacedCyclesWithTheEmulationOnItsOwnThread) {
   EXPECT_EQ(hw.event_count(hal::HalEventKind::kDriveFault), 0U);
   // Physics advanced once per SYNC (activation and deactivation cycles included).
   EXPECT_EQ(net.steps(), syncs);
-  // Per cycle at least 5 SYNCs + 12 leg RPDOs + 11/4 upper-body RPDOs reached the emulation.
+  // Per paced cycle at least 5 SYNCs + 12 leg RPDOs + 11/4 upper-body RPDOs reached the emulation thread.
   EXPECT_GE(static_cast<double>(runner.frames()), cycles * (5 + 12 + 11 / 4.0));
 }
 
