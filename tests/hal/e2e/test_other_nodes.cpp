@@ -19,6 +19,7 @@
 #include "hal/inproc_bus.hpp"
 #include "hal/robot_hardware.hpp"
 #include "sim/drives/drive_network.hpp"
+#include "tests/support/alloc_counter.hpp"
 #include "tests/support/paths.hpp"
 
 namespace comand {
@@ -223,6 +224,21 @@ TEST(OtherNode, BootsFromItsEdsAndPublishesItsMappedInputsEveryCycle) {
   EXPECT_GE(io.counters().tpdos_sent, 22U);
   EXPECT_EQ(rig.hw->tpdo_misses(hal::other_node_ref(0)), 0U);
   EXPECT_FALSE(rig.hw->fault_status().any());
+  // The cycle with an other node (master and emulation) allocates nothing.
+  const std::vector<double> tau(rig.plan.joints.size(), 0.0);
+  int ok = 0;
+  {
+    comand::test::AllocationCounter alloc;
+    for (int c = 0; c < 1000; ++c) {
+      (void)rig.hw->sync();
+      rig.t_ns += 1'000'000;
+      (void)rig.net->poll(rig.t_ns);
+      if (rig.hw->read(s) == hal::CycleStatus::kOk && s.nodes[0].fresh) ++ok;
+      (void)rig.hw->write(tau);
+    }
+    EXPECT_EQ(alloc.count(), 0U);
+  }
+  EXPECT_EQ(ok, 1000);
 }
 
 TEST(OtherNode, DeviceTypeIsCheckedByProfileAndIdentityNamingTheNode) {
