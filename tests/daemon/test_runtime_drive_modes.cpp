@@ -16,6 +16,7 @@
 #include "hal/cia402.hpp"
 #include "sim/drives/drive_network.hpp"
 #include "sim/world.hpp"
+#include "tests/support/alloc_counter.hpp"
 #include "tests/support/paths.hpp"
 #include "tests/support/runtime_fixture.hpp"
 
@@ -100,7 +101,13 @@ TEST_F(DriveModes, CspAndCsvArmJointsFollowTheControllersPostureThroughTheDrives
   EXPECT_EQ(rt.drives()->drive(static_cast<std::size_t>(relb)).mode(), hal::cia402::kModeCyclicSyncPosition);
   EXPECT_EQ(rt.drives()->drive(static_cast<std::size_t>(lsh)).mode(), hal::cia402::kModeCyclicSyncVelocity);
   EXPECT_EQ(rt.drives()->drive(static_cast<std::size_t>(knee)).mode(), hal::cia402::kModeCyclicSyncTorque);
-  run(rt, 3000);
+  run(rt, 2000);
+  {
+    // The CSP/CSV target path of the RT cycle allocates nothing either.
+    comand::test::AllocationCounter alloc;
+    run(rt, 1000);
+    EXPECT_EQ(alloc.count(), 0U);
+  }
   ASSERT_EQ(rt.supervisor().state(), S::kStanding) << describe(rt);
   const sim::GroundTruth t = truth(rt);
   const sim::World& w = *rt.world();
