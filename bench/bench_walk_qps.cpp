@@ -85,6 +85,7 @@ void replay(benchmark::State& state, Mode mode) {
   double x_err = 0.0;
   double previous_factor = 0.0;
   double refinement = 0.0;
+  double factored = 0.0;
   for (auto _ : state) {
     const QpProblem& p = r.problems[k].problem;
     QpSettings s;
@@ -101,6 +102,7 @@ void replay(benchmark::State& state, Mode mode) {
     warm_adds += solver.info().warm_start_adds;
     previous_factor += solver.info().previous_factor_used;
     refinement += solver.info().refinement_steps;
+    factored += solver.info().working_set_factored;
     x_err = std::max(x_err, (solver.x() - r.x[k]).lpNorm<Eigen::Infinity>() /
                                 (1.0 + r.x[k].lpNorm<Eigen::Infinity>()));
     const double ref = r.objective[k];
@@ -115,6 +117,7 @@ void replay(benchmark::State& state, Mode mode) {
   state.counters["x_err"] = x_err;
   state.counters["prev_factor"] = previous_factor / runs;
   state.counters["refine_steps"] = refinement / runs;
+  state.counters["ws_factored"] = factored / runs;
   state.counters["problems"] = static_cast<double>(r.problems.size());
   lat.report(state);
 }

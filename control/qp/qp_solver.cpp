@@ -173,17 +173,48 @@ QpSolver::Factor QpSolver::cholesky(const QpProblem& p, double shift) noexcept {
 }
 
 bool QpSolver::definite(const QpProblem& p) noexcept {
-  // The same test as cholesky(p, 0) (every pivot > pd_tol·max H_ii), with Eigen's blocked
-  // in-place factorisation (faster; U_ then holds the factor in its upper triangle only).
+  // The same test as cholesky(p, 0) (every pivot > pd_tol·max H_ii), as a right-looking
+  // factorisation H = LLᵀ into the lower triangle of U_ (contiguous column updates that the
+  // compiler vectorises; U_'s upper triangle is left as it was, see factor_to_upper()).
   const int n = dims_.n;
   if (n == 0) return true;
   const auto H = p.H();
-  auto U = U_.topLeftCorner(n, n);
-  U.triangularView<Eigen::Upper>() = H.triangularView<Eigen::Upper>();
   const double max_diag = H.diagonal().cwiseAbs().maxCoeff();
-  const Eigen::LLT<Eigen::Ref<Eigen::MatrixXd>, Eigen::Upper> llt(U);
-  if (llt.info() != Eigen::Success) return false;
-  return U.diagonal().cwiseAbs2().minCoeff() > factor_pd_tol_ * max_diag;
+  const double threshold = factor_pd_tol_ * max_diag;
+  const Eigen::Index ld = U_.outerStride();
+  double* L = U_.data();
+  for (int j = 0; j < n; ++j) {
+    const double* h = H.col(j).data();
+    double* l = L + j * ld;
+    for (int i = j; i < n; ++i) l[i] = h[i];
+  }
+  for (int k = 0; k < n; ++k) {
+    double* lk = L + k * ld;
+    const double pivot = lk[k];
+    if (!(pivot > threshold)) return false;
+    const double d = std::sqrt(pivot);
+    lk[k] = d;
+    const double inv = 1.0 / d;
+    for (int i = k + 1; i < n; ++i) lk[i] *= inv;
+    for (int j = k + 1; j < n; ++j) {
+      const double f = lk[j];
+      if (f == 0.0) continue;
+      double* lj = L + j * ld;
+      for (int i = j; i < n; ++i) lj[i] -= f * lk[i];
+    }
+  }
+  return true;
+}
+
+void QpSolver::factor_to_upper() noexcept {
+  // U = Lᵀ from definite()'s lower triangle, as cholesky() leaves it (upper, zero below).
+  const int n = dims_.n;
+  for (int j = 0; j < n; ++j) {
+    for (int i = 0; i < j; ++i) U_(i, j) = U_(j, i);
+  }
+  for (int j = 0; j < n; ++j) {
+    for (int i = j + 1; i < n; ++i) U_(i, j) = 0.0;
+  }
 }
 
 void QpSolver::invert_factor() noexcept {
@@ -528,14 +559,9 @@ void QpSolver::solve_factored(Eigen::Ref<const Eigen::VectorXd> gv,
   R.solveInPlace(uo);
 }
 
-bool QpSolver::solve_on_previous_factor(const QpProblem& p, const QpSettings& s) noexcept {
-  // The previous solve left J, R with Jᵀ H_f J = I and Jᵀ N_f = [R; 0] for its H_f and active
-  // normals N_f. The KKT system of the new problem on the same working set,
-  //   H x + g = N u,  Nᵀ x = b_W,
-  // is solved by iterative refinement with that factorisation as the solver of a nearby system:
-  // (x, u) ← (x, u) + S(H x + g − N u, b_W − Nᵀ x), S the exact solve with H_f, N_f. It converges
-  // when the data changed little since the factorisation; it is accepted only if the residual
-  // reaches the rounding level within the step limit and the result is optimal.
+bool QpSolver::load_working_set(const QpProblem& p) noexcept {
+  // The previous solve's working set (active_[0, ref_q_), its states still marked) as rows of the
+  // new problem: N (normals as rows, sides with their sign) and b_W.
   const int n = dims_.n;
   const int q = ref_q_;
   q_ = q;
@@ -561,6 +587,21 @@ bool QpSolver::solve_on_previous_factor(const QpProblem& p, const QpSettings& s)
         break;
     }
   }
+  return true;
+}
+
+bool QpSolver::refine_on_previous_factor(const QpProblem& p, const QpSettings& s) noexcept {
+  // The previous solve left J, R with Jᵀ H_f J = I and Jᵀ N_f = [R; 0] for its H_f and active
+  // normals N_f. The KKT system of the new problem on the same working set,
+  //   H x + g = N u,  Nᵀ x = b_W,
+  // is solved by iterative refinement with that factorisation as the solver of a nearby system:
+  // (x, u) ← (x, u) + S(H x + g − N u, b_W − Nᵀ x), S the exact solve with H_f, N_f. It converges
+  // when the data changed little since the factorisation; true if the residual reaches the
+  // rounding level within the step limit.
+  const int n = dims_.n;
+  const int q = q_;
+  const auto b_w = rhs_cache_.head(q);
+  const auto N = Nt_.topLeftCorner(q, n);
   auto x = x_.head(n);
   auto u = u_.head(q);
   auto rs = res_s_.head(n);
@@ -573,7 +614,6 @@ bool QpSolver::solve_on_previous_factor(const QpProblem& p, const QpSettings& s)
   const double g_norm = n > 0 ? g.lpNorm<Eigen::Infinity>() : 0.0;
   const double b_norm = q > 0 ? b_w.lpNorm<Eigen::Infinity>() : 0.0;
   double previous = kInf;
-  bool converged = false;
   for (int step = 0;; ++step) {
     rs.noalias() = H * x;
     const double hx_norm = n > 0 ? rs.lpNorm<Eigen::Infinity>() : 0.0;
@@ -586,27 +626,127 @@ bool QpSolver::solve_on_previous_factor(const QpProblem& p, const QpSettings& s)
     const double e = std::max(e_s, e_p);
     if (!std::isfinite(e)) return false;
     if (e <= kRefinementTol) {
-      converged = true;
       info_.refinement_steps = step;
-      break;
+      return true;
     }
     // Too far from the factored problem: refactor instead. The error contracts by about the same
     // factor every step, so after the first step the number of steps to the tolerance is known:
     // stop as soon as it exceeds the limit (no steps wasted before the refactorisation).
-    if (step >= s.warm_refinement_steps) break;
+    if (step >= s.warm_refinement_steps) return false;
     if (step > 0) {
       const double ratio = e / previous;
-      if (!(ratio < 0.5)) break;
-      if (step + std::log(kRefinementTol / e) / std::log(ratio) > s.warm_refinement_steps + 0.5) break;
+      if (!(ratio < 0.5)) return false;
+      if (step + std::log(kRefinementTol / e) / std::log(ratio) > s.warm_refinement_steps + 0.5) {
+        return false;
+      }
     }
     previous = e;
     solve_factored(rs, rp, dx, du);
     x += dx;
     u += du;
   }
-  if (!converged) return false;
+}
+
+bool QpSolver::factor_working_set(const QpSettings& s, Eigen::Ref<const Eigen::VectorXd> g) noexcept {
+  // Direct solve of H x + g = N u, Nᵀx = b_W with H = LLᵀ (L in U_'s lower triangle, from
+  // definite()): W = L⁻¹N = Q [R; 0] (Householder QR, reflectors stored below R's diagonal in
+  // B_), then with ĝ = L⁻¹g and c = Qᵀĝ:  u = R⁻¹(R⁻ᵀb_W + c₁),  x = L⁻ᵀ Q [R⁻ᵀb_W; −c₂]
+  // (the formula of recompute_primal_dual() with J = L⁻ᵀQ, without forming J).
+  const int n = dims_.n;
+  const int q = q_;
+  const Eigen::Index ld = U_.outerStride();
+  const double* L = U_.data();
+  // y ← L⁻¹ y (column-oriented forward substitution; leading zeros, e.g. of a bound's normal,
+  // cost nothing).
+  const auto forward = [&](double* y) noexcept {
+    for (int i = 0; i < n; ++i) {
+      const double* li = L + i * ld;
+      const double t = y[i] / li[i];
+      y[i] = t;
+      if (t == 0.0) continue;
+      for (int r = i + 1; r < n; ++r) y[r] -= t * li[r];
+    }
+  };
+  auto W = B_.topLeftCorner(n, q);
+  W = Nt_.topLeftCorner(q, n).transpose();
+  for (int k = 0; k < q; ++k) forward(W.col(k).data());
+  auto tau = du_.head(q);
+  for (int k = 0; k < q; ++k) {
+    const int m = n - k;
+    auto col = W.col(k).tail(m);
+    const double alpha = col(0);
+    const double sigma = col.tail(m - 1).squaredNorm();
+    const double norm = std::sqrt(alpha * alpha + sigma);
+    // Dependent on the earlier normals (the test of the dual method, ‖d₂‖ ≤ dependency_tol·‖d‖,
+    // ‖d‖ = ‖W_k‖): this working set is not regular for the new problem.
+    const double full = std::sqrt(norm * norm + W.col(k).head(k).squaredNorm());
+    if (!(norm > s.dependency_tol * full)) return false;
+    if (sigma == 0.0) {
+      tau(k) = 0.0;
+      continue;
+    }
+    const double beta = alpha >= 0.0 ? -norm : norm;
+    const double tk = (beta - alpha) / beta;
+    tau(k) = tk;
+    const double scale = 1.0 / (alpha - beta);
+    double* v = col.data();  // v = [1; col.tail / (α − β)], stored below the diagonal
+    for (int i = 1; i < m; ++i) v[i] *= scale;
+    v[0] = beta;
+    // Apply I − τ v vᵀ to the remaining columns.
+    for (int c = k + 1; c < q; ++c) {
+      double* w = W.col(c).data() + k;
+      double dot = w[0];
+      for (int i = 1; i < m; ++i) dot += v[i] * w[i];
+      dot *= tk;
+      w[0] -= dot;
+      for (int i = 1; i < m; ++i) w[i] -= dot * v[i];
+    }
+  }
+  // Applies H_k = I − τ_k v_k v_kᵀ to a vector.
+  const auto reflect = [&](double* y, int k) noexcept {
+    const double* v = W.col(k).data() + k;
+    double* seg = y + k;
+    const int m = n - k;
+    double dot = seg[0];
+    for (int i = 1; i < m; ++i) dot += v[i] * seg[i];
+    dot *= tau(k);
+    seg[0] -= dot;
+    for (int i = 1; i < m; ++i) seg[i] -= dot * v[i];
+  };
+  auto c = res_s_.head(n);
+  c = g;
+  forward(c.data());
+  for (int k = 0; k < q; ++k) reflect(c.data(), k);
+  const auto R = W.topRows(q).triangularView<Eigen::Upper>();
+  auto v = v_.head(q);
+  v = rhs_cache_.head(q);
+  R.transpose().solveInPlace(v);
+  auto u = u_.head(q);
+  u = v + c.head(q);
+  R.solveInPlace(u);
+  auto x = x_.head(n);
+  x.head(q) = v;
+  x.tail(n - q) = -c.tail(n - q);
+  for (int k = q - 1; k >= 0; --k) reflect(x.data(), k);
+  // x ← L⁻ᵀ x (back substitution, contiguous dot products with L's columns).
+  double* xp = x.data();
+  for (int i = n - 1; i >= 0; --i) {
+    const double* li = L + i * ld;
+    double t = xp[i];
+    for (int r = i + 1; r < n; ++r) t -= li[r] * xp[r];
+    xp[i] = t / li[i];
+  }
+  return x.allFinite() && u.allFinite();
+}
+
+bool QpSolver::optimal_on_working_set(const QpProblem& p, const QpSettings& s) noexcept {
   // Optimality on the new problem: inequality multipliers ≥ 0 (to rounding), nothing violated,
   // dependent equality rows still consistent.
+  const int n = dims_.n;
+  const int q = q_;
+  auto x = x_.head(n);
+  const auto u = u_.head(q);
+  const double g_norm = n > 0 ? p.g().lpNorm<Eigen::Infinity>() : 0.0;
   const double u_tol = kRefinementTol * (1.0 + g_norm);
   for (int k = n_eq_active_; k < q; ++k) {
     if (!(u(k) >= -u_tol)) return false;
@@ -903,11 +1043,22 @@ QpStatus QpSolver::solve(const QpProblem& p, const QpSettings& s) noexcept {
       definite = this->definite(p);
       h_factored = definite;
     }
-    if (definite && solve_on_previous_factor(p, s)) {
+    bool solved = false;
+    if (definite && load_working_set(p)) {
+      if (h_factored && s.warm_working_set_factor) {
+        // H changed: factor the working set's KKT system with the new Cholesky factor.
+        solved = factor_working_set(s, p.g()) && optimal_on_working_set(p, s);
+        info_.working_set_factored = solved;
+      } else {
+        // H unchanged (or the direct solve disabled): refine on the previous factorisation.
+        solved = refine_on_previous_factor(p, s) && optimal_on_working_set(p, s);
+        info_.previous_factor_used = solved;
+      }
+    }
+    if (solved) {
       // J0 = U⁻¹ belongs to an older H when this one was factored (not inverted).
       if (h_factored) factor_n_ = -1;
       info_.factorization_reused = !h_factored;
-      info_.previous_factor_used = true;
       info_.rho = 0.0;
       info_.regularized = false;
       info_.iterations = 0;
@@ -932,7 +1083,12 @@ QpStatus QpSolver::solve(const QpProblem& p, const QpSettings& s) noexcept {
     factor_pd_tol_ = s.pd_tol;
     factor_n_ = -1;
     double rho = 0.0;
-    Factor f = h_factored ? Factor::kPositiveDefinite : cholesky(p, 0.0);
+    Factor f = Factor::kPositiveDefinite;
+    if (h_factored) {
+      factor_to_upper();
+    } else {
+      f = cholesky(p, 0.0);
+    }
     if (f == Factor::kSingular) {
       double max_diag = 1.0;
       for (int i = 0; i < n; ++i) max_diag = std::max(max_diag, std::abs(p.H()(i, i)));

@@ -62,6 +62,11 @@ struct QpSettings {
   // the optimality test, else the solver refactors and runs the warm-started dual active-set
   // method (docs/qp.md, "Warm start with the previous factorisation"). 0 disables.
   int warm_refinement_steps = 6;
+  // Warm start on the previous solve's own working set when H changed (not hessian_unchanged):
+  // solve the KKT system of that working set directly (H = UᵀU, the Cholesky factor of the
+  // definiteness test, and a Householder QR of U⁻ᵀN: no J = L⁻ᵀQ, no main loop); accepted only
+  // if the result passes the same optimality test (docs/qp.md). Needs warm_refinement_steps > 0.
+  bool warm_working_set_factor = true;
   // H is bit-identical to the previous solve with the same n: reuse its factorisation.
   bool hessian_unchanged = false;
 };
@@ -101,6 +106,9 @@ struct QpInfo {
   // factorisation update), with refinement_steps steps of iterative refinement.
   bool previous_factor_used = false;
   int refinement_steps = 0;
+  // Solved on the previous working set with a fresh factorisation of its KKT system (Cholesky of
+  // H, QR of the normals in the H metric) instead of the dual method: warm start, H changed.
+  bool working_set_factored = false;
   double rho = 0.0;
   double objective = 0.0;       // ½ xᵀHx + gᵀx of the original problem when optimal, else NaN
   KktResiduals kkt;
@@ -142,8 +150,10 @@ class QpSolver {
 
   [[nodiscard]] QpStatus check_input(const QpProblem& p) const noexcept;
   [[nodiscard]] Factor cholesky(const QpProblem& p, double shift) noexcept;
-  // H positive definite by the pivot test of cholesky(p, 0); leaves the factor in U_'s upper part.
+  // H positive definite by the pivot test of cholesky(p, 0); leaves H = LLᵀ in U_'s lower part.
   [[nodiscard]] bool definite(const QpProblem& p) noexcept;
+  // Turns definite()'s L into the U = Lᵀ of cholesky() (upper part, zeros below).
+  void factor_to_upper() noexcept;
   void invert_factor() noexcept;
   [[nodiscard]] QpStatus run_dual(const QpProblem& p, const QpSettings& s, bool warm,
                                   Eigen::Ref<const Eigen::VectorXd> g) noexcept;
@@ -165,7 +175,15 @@ class QpSolver {
   [[nodiscard]] bool same_working_set() const noexcept;
   // Warm start on the previous working set with the previous factorisation (J_, R_ kept from the
   // last solve) and iterative refinement; true if the result is optimal for `p`.
-  [[nodiscard]] bool solve_on_previous_factor(const QpProblem& p, const QpSettings& s) noexcept;
+  // Loads the previous working set's rows of `p` (Nt_, rhs_cache_); false if a side became infinite.
+  [[nodiscard]] bool load_working_set(const QpProblem& p) noexcept;
+  [[nodiscard]] bool refine_on_previous_factor(const QpProblem& p, const QpSettings& s) noexcept;
+  // Warm start on the previous working set with a fresh factorisation of its KKT system: H = LLᵀ
+  // (from definite()) and a Householder QR of L⁻¹N; false if the set is not regular.
+  [[nodiscard]] bool factor_working_set(const QpSettings& s,
+                                        Eigen::Ref<const Eigen::VectorXd> g) noexcept;
+  // (x_, u_) on the working set is optimal for `p` (multiplier signs, feasibility, dependent rows).
+  [[nodiscard]] bool optimal_on_working_set(const QpProblem& p, const QpSettings& s) noexcept;
   // (x, u) with H_f x + gv = N_f u, N_fᵀ x = bv for the factored H_f, N_f (J_, R_, q_ columns).
   void solve_factored(Eigen::Ref<const Eigen::VectorXd> gv, Eigen::Ref<const Eigen::VectorXd> bv,
                       Eigen::Ref<Eigen::VectorXd> xo, Eigen::Ref<Eigen::VectorXd> uo) noexcept;

@@ -476,9 +476,9 @@ TEST(Qps, RecordedWalkingQpsWarmStartedInOrderMatchCold) {
     EXPECT_LE(warm.info().kkt.max(), 1e-8);
     if (k > 0 && problems[k - 1].problem.dims() == p.dims()) {
       ++same_size;
-      on_previous += warm.info().previous_factor_used;
+      on_previous += warm.info().previous_factor_used || warm.info().working_set_factored;
     } else {
-      EXPECT_FALSE(warm.info().previous_factor_used);
+      EXPECT_FALSE(warm.info().previous_factor_used || warm.info().working_set_factored);
     }
   }
   EXPECT_GE(same_size, 4);

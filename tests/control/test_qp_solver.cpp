@@ -472,8 +472,9 @@ TEST(QpSolver, WarmStartGivesSameSolutionInFewerIterations) {
     ASSERT_EQ(warm.solve(p, warm_settings), QpStatus::kOptimal);
     EXPECT_LE((cold.x() - warm.x()).lpNorm<Eigen::Infinity>(), 1e-9);
     // The warm set was used: re-added to a fresh factorisation, or (same working set) solved on
-    // the previous solve's factorisation.
-    EXPECT_TRUE(warm.info().warm_start_adds > 0 || warm.info().previous_factor_used);
+    // it directly or on the previous solve's factorisation.
+    EXPECT_TRUE(warm.info().warm_start_adds > 0 || warm.info().previous_factor_used ||
+                warm.info().working_set_factored);
     expect_kkt(p, warm);
     cold_iterations += cold.info().iterations;
     warm_iterations += warm.info().iterations;
@@ -505,9 +506,12 @@ TEST(QpSolver, WarmStartFromWrongActiveSetStillOptimal) {
   expect_kkt(p, s);
 }
 
-// Warm start on the previous solve's factorisation (issue 17): consecutive control cycles change
-// every matrix a little; the warm solve must give the cold optimum, on the previous factorisation.
-TEST(QpSolver, WarmStartOnNearbyProblemsUsesThePreviousFactorAndMatchesCold) {
+// Warm start on the previous working set (issue 17): consecutive control cycles change every
+// matrix a little; the warm solve must give the cold optimum without the dual method, either by
+// factoring the working set's KKT system directly (default, H changed) or by refinement on the
+// previous solve's factorisation (warm_working_set_factor = false).
+void nearby_problems_on_the_previous_working_set(bool factor_working_set) {
+  SCOPED_TRACE(factor_working_set ? "working set factored" : "refined on the previous factor");
   std::mt19937 rng(2024);
   std::normal_distribution<double> normal(0.0, 1.0);
   QpProblem p({40, 12, 40});
@@ -515,6 +519,7 @@ TEST(QpSolver, WarmStartOnNearbyProblemsUsesThePreviousFactorAndMatchesCold) {
   QpSolver cold({40, 12, 40});
   QpSettings settings;
   settings.warm_start = true;
+  settings.warm_working_set_factor = factor_working_set;
   int on_previous = 0;
   int cycles = 0;
   for (int trial = 0; trial < 4; ++trial) {
@@ -547,24 +552,82 @@ TEST(QpSolver, WarmStartOnNearbyProblemsUsesThePreviousFactorAndMatchesCold) {
       EXPECT_LE((warm.z() - cold.z()).lpNorm<Eigen::Infinity>(),
                 1e-8 * (1.0 + cold.z().lpNorm<Eigen::Infinity>()));
       expect_kkt(p, warm);
-      on_previous += warm.info().previous_factor_used;
-      if (warm.info().previous_factor_used) {
+      // Exactly one of the two paths, the one the setting selects.
+      EXPECT_FALSE(warm.info().previous_factor_used && warm.info().working_set_factored);
+      if (factor_working_set) {
+        EXPECT_FALSE(warm.info().previous_factor_used);
+        on_previous += warm.info().working_set_factored;
+      } else {
+        EXPECT_FALSE(warm.info().working_set_factored);
+        on_previous += warm.info().previous_factor_used;
+      }
+      if (warm.info().previous_factor_used || warm.info().working_set_factored) {
         EXPECT_EQ(warm.info().iterations, 0);
+        EXPECT_EQ(warm.info().warm_start_adds, 0);
         EXPECT_LE(warm.info().refinement_steps, settings.warm_refinement_steps);
       }
       ++cycles;
     }
   }
-  std::cout << "[ info     ] solved on the previous factorisation: " << on_previous << " of "
+  std::cout << "[ info     ] solved on the previous working set: " << on_previous << " of "
             << cycles << "\n";
-  EXPECT_GE(on_previous, cycles * 3 / 4);
+  // The direct solve applies whenever the working set stays optimal; the refinement also needs
+  // the data to stay close to the factored problem.
+  EXPECT_GE(on_previous, factor_working_set ? cycles * 9 / 10 : cycles * 3 / 4);
   // Disabled by the setting: the full warm-started solve, same optimum.
   settings.warm_refinement_steps = 0;
   p.g()(0) += 1e-6;
   ASSERT_EQ(warm.solve(p, settings), QpStatus::kOptimal);
   EXPECT_FALSE(warm.info().previous_factor_used);
+  EXPECT_FALSE(warm.info().working_set_factored);
   ASSERT_EQ(cold.solve(p, {}), QpStatus::kOptimal);
   EXPECT_LE((warm.x() - cold.x()).lpNorm<Eigen::Infinity>(), 1e-10 * (1.0 + cold.x().lpNorm<Eigen::Infinity>()));
+}
+
+TEST(QpSolver, WarmStartOnNearbyProblemsFactorsThePreviousWorkingSetAndMatchesCold) {
+  nearby_problems_on_the_previous_working_set(true);
+}
+
+TEST(QpSolver, WarmStartOnNearbyProblemsRefinesOnThePreviousFactorAndMatchesCold) {
+  nearby_problems_on_the_previous_working_set(false);
+}
+
+// Two equality rows that become identical: the previous working set is not regular any more. The
+// direct working-set solve must notice it (the QR's dependency test) and leave the problem to the
+// dual method, which drops the consistent duplicate.
+TEST(QpSolver, WarmStartOnAWorkingSetThatBecameDependentFallsBackToTheDualMethod) {
+  // Equality rows only: the working set is the same in every solve, so only the dependency
+  // decides between the direct solve and the dual method.
+  std::mt19937 rng(5150);
+  QpProblem p({12, 3, 0});
+  random_problem(rng, 12, 3, 0, p);
+  p.x_lower().setConstant(-kInf);
+  p.x_upper().setConstant(kInf);
+  QpSolver warm({12, 3, 0});
+  QpSolver cold({12, 3, 0});
+  QpSettings settings;
+  settings.warm_start = true;
+  ASSERT_EQ(warm.solve(p, settings), QpStatus::kOptimal);
+  ASSERT_EQ(warm.solve(p, settings), QpStatus::kOptimal);
+  EXPECT_TRUE(warm.info().working_set_factored);  // the same problem: the direct solve applies
+  EXPECT_EQ(warm.info().redundant_equalities, 0);
+  // Row 2 = row 1 up to 1e-13 relative: dependent by the solver's test (dependency_tol 1e-10),
+  // but a QR without that test would still find a regular, finite, wildly scaled system.
+  std::normal_distribution<double> normal(0.0, 1.0);
+  for (int j = 0; j < 12; ++j) p.A()(2, j) = p.A()(1, j) * (1.0 + 1e-13 * normal(rng));
+  p.b()(2) = p.b()(1);
+  p.H()(0, 0) += 1e-3;  // H changed too (not hessian_unchanged)
+  ASSERT_EQ(cold.solve(p, {}), QpStatus::kOptimal);
+  ASSERT_EQ(cold.info().redundant_equalities, 1);
+  ASSERT_EQ(warm.solve(p, settings), QpStatus::kOptimal);
+  EXPECT_FALSE(warm.info().working_set_factored);
+  EXPECT_FALSE(warm.info().previous_factor_used);
+  EXPECT_EQ(warm.info().redundant_equalities, 1);
+  EXPECT_LE((warm.x() - cold.x()).lpNorm<Eigen::Infinity>(),
+            1e-10 * (1.0 + cold.x().lpNorm<Eigen::Infinity>()));
+  EXPECT_LE((warm.y() - cold.y()).lpNorm<Eigen::Infinity>(),
+            1e-8 * (1.0 + cold.y().lpNorm<Eigen::Infinity>()));
+  expect_kkt(p, warm);
 }
 
 // min ½‖x − t‖² s.t. x0 + x1 + x2 = 1, C: x0 ≤ 0.6, bound x1 ≥ 0: the working set of one cycle is
@@ -594,21 +657,21 @@ TEST(QpSolver, WarmStartWhenTheWorkingSetChangesStillReachesTheOptimum) {
   };
   // x = (0.6, 0, 0.4): row and bound active.
   check({2.0, -1.0, 0.0}, 3);
-  // Same working set, nearby data: solved on the previous factorisation.
+  // Same working set, nearby data: solved on that working set without the dual method.
   check({2.1, -1.1, 0.05}, 3);
-  EXPECT_TRUE(warm.info().previous_factor_used);
+  EXPECT_TRUE(warm.info().working_set_factored);
   // The row's and the bound's multipliers would be negative now: both must leave the set.
   check({0.2, 0.3, 0.1}, 1);
-  EXPECT_FALSE(warm.info().previous_factor_used);
+  EXPECT_FALSE(warm.info().previous_factor_used || warm.info().working_set_factored);
   EXPECT_NEAR(warm.x()(0), 0.2 + 0.4 / 3.0, 1e-14);
   // On the new (equality-only) set, the unconstrained-by-rows point violates the row again.
   check({3.0, 0.3, 0.1}, 2);
-  EXPECT_FALSE(warm.info().previous_factor_used);
+  EXPECT_FALSE(warm.info().previous_factor_used || warm.info().working_set_factored);
   EXPECT_NEAR(warm.x()(0), 0.6, 1e-14);
   // An active side that becomes infinite is no constraint any more (the bound takes over).
   p.u()(0) = kInf;
   check({3.0, 0.3, 0.1}, 2);
-  EXPECT_FALSE(warm.info().previous_factor_used);
+  EXPECT_FALSE(warm.info().previous_factor_used || warm.info().working_set_factored);
   EXPECT_NEAR(warm.x()(0), 1.95, 1e-14);
   EXPECT_EQ(warm.x()(1), 0.0);
 }
@@ -633,7 +696,7 @@ TEST(QpSolver, WarmStartOnThePreviousFactorKeepsTheResultsOfAColdSolve) {
     QpSolver cold({3, 1, 0});
     EXPECT_EQ(cold.solve(p, {}), QpStatus::kNonConvex);
     EXPECT_EQ(s.solve(p, settings), QpStatus::kNonConvex);
-    EXPECT_FALSE(s.info().previous_factor_used);
+    EXPECT_FALSE(s.info().previous_factor_used || s.info().working_set_factored);
   }
   std::mt19937 rng(99);
   QpProblem p({20, 5, 20});
@@ -642,21 +705,30 @@ TEST(QpSolver, WarmStartOnThePreviousFactorKeepsTheResultsOfAColdSolve) {
   QpSolver cold({20, 5, 20});
   ASSERT_EQ(s.solve(p, settings), QpStatus::kOptimal);
   ASSERT_EQ(s.solve(p, settings), QpStatus::kOptimal);
-  EXPECT_TRUE(s.info().previous_factor_used);
-  EXPECT_EQ(s.info().refinement_steps, 0);  // the same problem: exact without refinement
+  EXPECT_TRUE(s.info().working_set_factored);
+  {
+    // Refined on the previous factor instead: the same problem is exact without refinement.
+    QpSolver r({20, 5, 20});
+    QpSettings refine = settings;
+    refine.warm_working_set_factor = false;
+    ASSERT_EQ(r.solve(p, refine), QpStatus::kOptimal);
+    ASSERT_EQ(r.solve(p, refine), QpStatus::kOptimal);
+    EXPECT_TRUE(r.info().previous_factor_used);
+    EXPECT_EQ(r.info().refinement_steps, 0);
+  }
   // A caller-given warm set was not factored by the last solve.
   const std::vector<ActiveConstraint> set(s.active_set().begin(), s.active_set().end());
   ASSERT_TRUE(s.set_warm_start(set));
   ASSERT_EQ(s.solve(p, settings), QpStatus::kOptimal);
-  EXPECT_FALSE(s.info().previous_factor_used);
+  EXPECT_FALSE(s.info().previous_factor_used || s.info().working_set_factored);
   s.invalidate_factorization();
   ASSERT_EQ(s.solve(p, settings), QpStatus::kOptimal);
-  EXPECT_FALSE(s.info().previous_factor_used);
+  EXPECT_FALSE(s.info().previous_factor_used || s.info().working_set_factored);
   // H changes (solved on the previous factor, H factored only as the definiteness test), then the
   // caller reports it unchanged: the solver must not reuse the factor of the older H.
   p.H() *= 1.001;
   ASSERT_EQ(s.solve(p, settings), QpStatus::kOptimal);
-  EXPECT_TRUE(s.info().previous_factor_used);
+  EXPECT_TRUE(s.info().working_set_factored);
   EXPECT_FALSE(s.info().factorization_reused);
   QpSettings reuse;
   reuse.hessian_unchanged = true;
@@ -675,7 +747,7 @@ TEST(QpSolver, WarmStartOnThePreviousFactorKeepsTheResultsOfAColdSolve) {
   // Another size: the previous factorisation does not apply.
   ASSERT_TRUE(p.resize({20, 4, 20}));
   ASSERT_EQ(s.solve(p, settings), QpStatus::kOptimal);
-  EXPECT_FALSE(s.info().previous_factor_used);
+  EXPECT_FALSE(s.info().previous_factor_used || s.info().working_set_factored);
   ASSERT_EQ(cold.solve(p, {}), QpStatus::kOptimal);
   EXPECT_LE((s.x() - cold.x()).lpNorm<Eigen::Infinity>(), 1e-10 * (1.0 + cold.x().lpNorm<Eigen::Infinity>()));
 }
@@ -949,8 +1021,13 @@ TEST(QpSolver, SolveDoesNotAllocate) {
   QpStatus d = s.solve(psd, {});
   QpStatus e = s.solve(psd, warm);
   QpStatus g = s.solve(p, warm);
-  p.g()(0) += 1e-6;  // a nearby problem: solved on the previous factorisation
+  p.g()(0) += 1e-6;  // a nearby problem: solved on the previous working set, factored directly
   QpStatus h = s.solve(p, warm);
+  const bool working_set_factored = s.info().working_set_factored;
+  QpSettings reuse_warm = reuse;  // H unchanged: refined on the previous factorisation
+  reuse_warm.warm_start = true;
+  p.g()(1) += 1e-6;
+  QpStatus k = s.solve(p, reuse_warm);
   const bool previous_factor = s.info().previous_factor_used;
   ASSERT_TRUE(p.resize({30, 10, 20}));
   QpStatus f = s.solve(p, warm);
@@ -958,6 +1035,8 @@ TEST(QpSolver, SolveDoesNotAllocate) {
   EXPECT_EQ(allocations, 0U);
   EXPECT_EQ(g, QpStatus::kOptimal);
   EXPECT_EQ(h, QpStatus::kOptimal);
+  EXPECT_EQ(k, QpStatus::kOptimal);
+  EXPECT_TRUE(working_set_factored);
   EXPECT_TRUE(previous_factor);
   EXPECT_EQ(a, QpStatus::kOptimal);
   EXPECT_EQ(b, QpStatus::kOptimal);
