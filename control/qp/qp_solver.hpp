@@ -57,10 +57,11 @@ struct QpSettings {
   // Start from the active set of the previous solve (or of set_warm_start()).
   bool warm_start = false;
   // Warm start on the previous solve's own working set (definite H, same sizes): first try to
-  // solve the new problem on that working set with the previous solve's factorisation and at most
-  // this many steps of iterative refinement (each O(n²)); accepted only if it converges and passes
-  // the optimality test, else the solver refactors and runs the warm-started dual active-set
-  // method (docs/qp.md, "Warm start with the previous factorisation"). 0 disables.
+  // solve the new problem on that working set without the dual method — factored directly when H
+  // changed (warm_working_set_factor), else by at most this many steps of iterative refinement on
+  // the previous solve's factorisation (each O(n²)); accepted only if the result passes the
+  // optimality test, else the solver refactors and runs the warm-started dual active-set method
+  // (docs/qp.md, "Warm start on the previous working set"). 0 disables both.
   int warm_refinement_steps = 6;
   // Warm start on the previous solve's own working set when H changed (not hessian_unchanged):
   // solve the KKT system of that working set directly (H = UᵀU, the Cholesky factor of the
