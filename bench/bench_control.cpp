@@ -69,12 +69,12 @@ void BM_WholeBodyCycle(benchmark::State& state) {
     lat.time([&] { st = wbc.update(q, v, task, posture); });
     if (st != WbcStatus::kOk) ++failures;
     iterations += wbc.qp_info().iterations;
-    previous_factor += wbc.qp_info().previous_factor_used;
+    previous_factor += wbc.qp_info().previous_factor_used || wbc.qp_info().working_set_factored;
   }
   lat.report(state);
   state.counters["qp_failures"] = failures;
   state.counters["qp_iterations"] = iterations / static_cast<double>(state.iterations());
-  // Share of cycles whose QP ended on the previous cycle's factorisation (warm start, docs/qp.md).
+  // Share of cycles whose QP ended on the previous cycle's working set (warm start, docs/qp.md).
   state.counters["qp_prev_factor"] = previous_factor / static_cast<double>(state.iterations());
   state.SetLabel(state.range(0) == 1 ? "single support" : "double support");
 }

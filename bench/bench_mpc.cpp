@@ -10,6 +10,7 @@
 #include <cmath>
 #include <vector>
 
+#include "bench/latency.hpp"
 #include "control/footstep_mpc.hpp"
 
 namespace {
@@ -88,8 +89,9 @@ void run(benchmark::State& state, const FootstepMpcParams& p,
   FootstepPlan plan;
   std::size_t i = 0;
   double active = 0, inactive = 0, fallback = 0, iterations = 0, solves = 0;
+  comand::bench::Latency lat;
   for (auto _ : state) {
-    benchmark::DoNotOptimize(mpc.solve(inputs[i], plan));
+    lat.time([&] { benchmark::DoNotOptimize(mpc.solve(inputs[i], plan)); });
     benchmark::DoNotOptimize(plan.footstep_m[1]);
     active += plan.constraint_status == FootstepConstraintStatus::kActive;
     inactive += plan.constraint_status == FootstepConstraintStatus::kInactive;
@@ -104,6 +106,7 @@ void run(benchmark::State& state, const FootstepMpcParams& p,
   state.counters["fallback"] = fallback / solves;
   state.counters["qp_iter"] = iterations / solves;
   state.counters["cycles"] = static_cast<double>(inputs.size());
+  lat.report(state);
 }
 
 // Constraints off: the precomputed solution operator, one matrix-vector product.
