@@ -117,6 +117,8 @@ try {
   const errors = [];
   page.on('pageerror', (e) => errors.push(String(e)));
   page.on('console', (m) => { if (m.type() === 'error') errors.push(m.text()); });
+  // A gamepad for the Gamepad API: window.testPad (null: none connected) is what the page polls.
+  await page.addInitScript(() => { window.testPad = null; navigator.getGamepads = () => [window.testPad]; });
   // Software rendering (swiftshader): no multisampling, the page's frame rate adapts anyway.
   await page.goto(url + (process.env.VIEWER_QUERY ?? '?aa=0'));
   await page.waitForFunction(() => window.comandViewer?.connected && window.comandViewer.state && window.comandViewer.ready,
@@ -129,15 +131,23 @@ try {
   const drawn = await page.evaluate(() => window.comandViewer.visualMeshes);
   check(visuals > 20 && drawn === visuals, `robot model drawn: ${drawn} visual meshes for ${visuals} URDF visuals`);
 
-  // State rate: 100 messages received, their span gives the rate.
-  await page.waitForFunction(() => window.comandViewer.stateTimes.length >= 100, null, { timeout: 30000 });
-  const rate = await page.evaluate(() => window.comandViewer.stateRateHz());
+  // State rate: 150 messages in a row as the page received them, with the server's send times
+  // (sent_unix_s, same machine clock): the rate they were sent at to this page (the server drops
+  // frames for a page that does not read them in time), and how late they arrived (measured, not
+  // asserted: on a heavily loaded machine the software-rendered page falls seconds behind, the
+  // backlog sitting in the browser's socket buffers; docs/viewer.md). The window starts after the
+  // first 100 messages (what queued while the page was loading arrives first, in a burst).
+  await page.waitForFunction(() => window.comandViewer.stateCount >= 100, null, { timeout: 60000 });
+  const n0 = await page.evaluate(() => window.comandViewer.stateCount);
+  await page.waitForFunction((n) => window.comandViewer.stateCount >= n + 150, n0, { timeout: 30000 });
+  const win = await page.evaluate((n) => window.comandViewer.stateLog.slice(-(window.comandViewer.stateCount - n)), n0);
+  const rate = (win.length - 1) / (win.at(-1)[1] - win[0][1]);
+  const late = Math.max(...win.map(([rx, tx]) => rx - tx));
+  const pageRate = (win.length - 1) / (win.at(-1)[0] - win[0][0]);
   const stats = await (await fetch(`${url}stats.json`)).json();
   console.log(`server: ${JSON.stringify(stats)}`);
   console.log(`page: ${JSON.stringify(await page.evaluate(() => window.comandViewer.perf))}`);
-  // A measurement, not an assertion (a rate depends on the host's load; docs/viewer.md has the
-  // numbers): 100 state messages arrived above, and the cycle advancing is checked below.
-  console.log(`state arrives at ${rate.toFixed(1)} Hz (measured)`);
+  check(rate >= 30, `state arrives at ${rate.toFixed(1)} Hz in the page (>= 30; ${win.length} messages in a row, sent over ${(win.at(-1)[1] - win[0][1]).toFixed(2)} s, received over ${(win.at(-1)[0] - win[0][0]).toFixed(2)} s (${pageRate.toFixed(1)} Hz), at most ${(late * 1000).toFixed(0)} ms after being sent)`);
 
   // Values update.
   const c0 = await page.evaluate(() => window.comandViewer.state.cycle);
@@ -155,6 +165,51 @@ try {
   check(steps.meshes >= 1 && steps.meshes <= 4, `footstep plan drawn: ${steps.meshes} footprints (plan has ${steps.plan})`);
   await page.waitForFunction(() => window.comandViewer.state.steps >= 4, null, { timeout: 90000 })
     .catch(() => fail('the robot did not take 4 steps'));
+  // Layer 2's swing reference: the scene's swing entity and the trail of the swing foot's
+  // reference over the steps, which rises above the stance foot.
+  const swing = await page.evaluate(() => {
+    const g = window.comandViewer.entities.get('swing_trail');
+    const pos = g?.children[0]?.geometry.attributes.position;
+    let zmin = Infinity, zmax = -Infinity;
+    for (let i = 0; pos && i < pos.count; i += 1) { zmin = Math.min(zmin, pos.getZ(i)); zmax = Math.max(zmax, pos.getZ(i)); }
+    return { entity: window.comandViewer.entities.has('swing'), points: pos?.count ?? 0, rise: zmax - zmin };
+  });
+  check(swing.entity && swing.points > 20 && swing.rise > 0.01, `swing trajectory drawn: ${swing.points} trail points, rising ${(swing.rise * 100).toFixed(1)} cm`);
+  // The rest of /scene: soles, CoP and contact force per foot; the support polygon; CoM, its
+  // ground projection and the MPC's CoM reference (with the line between CoM and projection).
+  const ents = await page.evaluate(() => Object.fromEntries(['feet', 'support_polygon', 'com'].map((id) => [id, window.comandViewer.entityMeshes(id)])));
+  check(ents.feet >= 3 && ents.support_polygon >= 1 && ents.com >= 4, `scene drawn: feet ${ents.feet}, support polygon ${ents.support_polygon}, CoM ${ents.com} objects`);
+  // A live plot of any channel: a joint's angle added from the channel list plots the state's values.
+  await page.selectOption('#channel', 'q.LKneeSag');
+  await page.click('#add_plot');
+  await page.waitForFunction(() => { const p = window.comandViewer.plots.at(-1); return p.keys[0] === 'q.LKneeSag' && p.u.data[1].filter((x) => x !== null).length > 10; },
+    null, { timeout: 30000 });
+  const plotted = await page.evaluate(() => {
+    const v = window.comandViewer;
+    v.frozen = true;
+    const p = v.plots.at(-1);
+    const out = { last: p.data[0].at(-1), q: v.state.joints.q[v.state.joints.names.indexOf('LKneeSag')], drawn: p.u.data[1].filter((x) => x !== null).length };
+    v.frozen = false;
+    return out;
+  });
+  check(plotted.last === plotted.q, `plot of q.LKneeSag: ${plotted.drawn} points drawn, the last equals the state's ${plotted.q}`);
+
+  // The gamepad: at rest it sends nothing; the left stick forward (axis 1 = -0.5) and the right
+  // stick (axis 2 = -0.5) walk at vx 0.2 m/s, wz 0.3 rad/s; back to rest it sends walk 0.
+  const command = () => JSON.parse(daemon.ctl('status').out).command;
+  await page.evaluate(() => { window.testPad = { axes: [0.05, -0.1, 0.1, 0], buttons: [{ pressed: false }, { pressed: false }] }; });
+  // Three drawn frames (each polls the pad) later the walk command is still the page's.
+  await page.evaluate(async () => { const n = window.comandViewer.perf.frames; while (window.comandViewer.perf.frames < n + 3) await new Promise((r) => setTimeout(r, 20)); });
+  const rest = command();
+  check(Math.abs(rest.vx - 0.2) < 1e-9 && rest.wz === 0, `a gamepad at rest (inside the dead zone) sends nothing (command ${JSON.stringify(rest)})`);
+  await page.evaluate(() => { window.testPad = { axes: [0, -0.5, -0.5, 0], buttons: [{ pressed: false }, { pressed: false }] }; });
+  await daemon.waitState(() => { const c = command(); return Math.abs(c.vx - 0.2) < 1e-9 && Math.abs(c.wz - 0.3) < 1e-9; }, 'the gamepad command vx 0.2, wz 0.3');
+  check(true, `the gamepad's sticks command the walk: ${JSON.stringify(command())}`);
+  await page.evaluate(() => { window.testPad = { axes: [0, 0, 0, 0], buttons: [{ pressed: false }, { pressed: false }] }; });
+  await daemon.waitState(() => { const c = command(); return c.vx === 0 && c.wz === 0; }, 'the gamepad back at rest: walk 0');
+  check(true, 'the gamepad back at rest commands walk 0');
+  await page.evaluate(() => { window.testPad = null; });
+  await page.evaluate(() => window.comandViewer.send('walk', { vx: 0.2, vy: 0, wz: 0 }));
 
   // Link poses in the page against the daemon's forward kinematics of the same record.
   await page.evaluate(() => window.comandViewer.subscribe('/tf'));
@@ -205,16 +260,24 @@ try {
 
   // Gains: an out-of-range value typed into the panel is refused with comanctl's message.
   await page.evaluate(() => window.comandViewer.listGains());
-  await page.waitForSelector('#gains input[data-name="wbc.friction_mu"]', { timeout: 10000 });
+  await page.waitForSelector('#gains input[data-name="wbc.friction_mu"]', { timeout: 30000 });
   const spec = JSON.parse(daemon.ctl('gains', 'get', 'wbc.friction_mu').out);
   const bad = String(spec.max * 10 + 1);
   await page.fill('#gains input[data-name="wbc.friction_mu"]', bad);
   await page.click('#gains button[data-set="wbc.friction_mu"]');
-  await page.waitForFunction(() => window.comandViewer.lastGainReply, null, { timeout: 10000 });
+  await page.waitForFunction(() => window.comandViewer.lastGainReply, null, { timeout: 30000 });
   const shown = (await page.textContent('#gain_reply')).trim();
   const cli = daemon.ctl('gains', 'set', `wbc.friction_mu=${bad}`);
   const cliMessage = cli.err.trim().replace(/^comanctl: /, '');
   check(cli.code !== 0 && shown === cliMessage, `out-of-range gain refused as by comanctl: "${shown}"`);
+  // A valid value typed into the panel is applied (at a cycle boundary): comanctl reads it back.
+  const good = spec.value === 0.7 ? '0.65' : '0.7';
+  await page.fill('#gains input[data-name="wbc.friction_mu"]', good);
+  await page.evaluate(() => { window.comandViewer.lastGainReply = null; });
+  await page.click('#gains button[data-set="wbc.friction_mu"]');
+  await page.waitForFunction(() => window.comandViewer.lastGainReply, null, { timeout: 30000 });
+  await daemon.waitState(() => JSON.parse(daemon.ctl('gains', 'get', 'wbc.friction_mu').out).value === Number(good), `wbc.friction_mu = ${good}`);
+  check(/ok/.test(await page.textContent('#gain_reply')), `a valid gain from the panel is applied: comanctl gains get wbc.friction_mu = ${good}`);
 
   // Live bus loads: measured ones in the state and in the panel, for every bus of the plan.
   await page.waitForFunction(() => (window.comandViewer.state.buses ?? []).length > 0, null, { timeout: 10000 });
@@ -223,6 +286,11 @@ try {
   check(buses.state.length === buses.plan.length && buses.state.every((b, i) => b.load_percent > 1 && b.load_percent <= buses.plan[i].peak_load_percent),
     `live bus loads: ${buses.state.map((b) => `${b.name} ${b.load_percent} %`).join(', ')} (plan peak ${buses.plan.map((b) => b.peak_load_percent.toFixed(1)).join(', ')} %)`);
   check(buses.cells.length === buses.plan.length && buses.cells.every((c) => c !== '-'), `bus panel shows the loads (${buses.cells.join(', ')})`);
+
+  // Stop from the page: the robot finishes its steps and stands.
+  await page.click('#stop');
+  await daemon.waitState((st) => st === 'standing', 'standing after stop');
+  check(true, 'the page\'s stop button stops the walk (standing)');
 
   // Estop from the page.
   await page.click('#estop');
