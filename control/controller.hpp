@@ -59,8 +59,9 @@ struct ControllerConfig {
   // estimated normal force (contact estimator) rises above the lift-off level, a foot the
   // schedule has lifted while it still carries that load stays a contact, and the velocities of
   // the contact feet are weighted by their normal forces. false: the gait's contact schedule
-  // and support weights as they are (docs/walking.md).
-  bool load_weighted_odometry = true;
+  // and support weights as they are. Off by default: it halves the estimator error on rough
+  // ground but walked fewer terrain seeds (docs/walking.md).
+  bool load_weighted_odometry = false;
   // Largest walking command the daemon accepts (|vx|, |vy|, |wz|); a `walk` beyond is refused.
   struct WalkLimits {
     double max_vx_m_s = 0.6;

@@ -114,7 +114,7 @@ controller:
   com_height_offset_m: -0.03  # a number in [-0.2, 0.05] m; added to the model's CoM height (negative: more bent knees, longer reach)
   delay_compensation_s: 0  # a number in [0, 0.063] s; known loop delay (sensor age + actuation): the state is predicted over it
   contact_point_odometry: true  # true or false; leg odometry anchored at each stance foot's estimated centre of pressure (false: sole origin)
-  load_weighted_odometry: true  # true or false; leg odometry from the loaded feet, weighted by their estimated normal forces (false: contact schedule)
+  load_weighted_odometry: false  # true or false; leg odometry from the loaded feet, weighted by their estimated normal forces (false: contact schedule)
 contact:
   observer_gain: 60  # a number in [0.001, 1000] 1/s; bandwidth of the momentum observer's external-force estimate
   touchdown_force_n: 60  # a number in [0.001, 10000] N; estimated normal force above which a foot is in contact
