@@ -1,5 +1,7 @@
 #include "sim/scenario.hpp"
 
+#include "sim/rng.hpp"
+
 #include <yaml-cpp/yaml.h>
 
 #include <algorithm>
@@ -447,17 +449,10 @@ Scenario parse_scenario(const std::string& yaml_text, const std::string& origin,
 void expand_random_command(Scenario& s) {
   if (!s.random_command) return;
   const RandomCommand& c = *s.random_command;
-  // splitmix64 and a 53-bit uniform: the same draws on every platform and standard library.
-  std::uint64_t state = s.seed ^ 0x5eed'c0de'0000'0001ULL;
-  const auto next = [&state]() {
-    std::uint64_t z = (state += 0x9e3779b97f4a7c15ULL);
-    z = (z ^ (z >> 30)) * 0xbf58476d1ce4e5b9ULL;
-    z = (z ^ (z >> 27)) * 0x94d049bb133111ebULL;
-    return z ^ (z >> 31);
-  };
-  const auto uniform = [&](const std::array<double, 2>& lohi) {
-    const double u = static_cast<double>(next() >> 11) * 0x1.0p-53;
-    return lohi[0] + u * (lohi[1] - lohi[0]);
+  // The simulator's own generator (sim/rng.hpp): the same draws with every standard library.
+  Rng rng(s.seed ^ 0x5eed'c0de'0000'0001ULL);
+  const auto uniform = [&rng](const std::array<double, 2>& lohi) {
+    return lohi[0] + rng.uniform() * (lohi[1] - lohi[0]);
   };
   s.command.clear();
   for (double t = c.start_s; t < s.duration_s; t += c.period_s) {
