@@ -1,5 +1,6 @@
 #include "control/dynamics.hpp"
 
+#include <algorithm>
 #include <cmath>
 
 namespace comand::control {
@@ -80,40 +81,49 @@ void sin_cos(double x, double& s, double& c) noexcept {
 #endif
 }
 
-// r := r · (rotation by the angle with cosine c and sine s about coordinate axis k), with a, b the
-// two other axes in cyclic order: only columns a and b change (12 products instead of 27).
-void rotate_columns(Matrix3& r, int a, int b, double c, double s) noexcept {
+// r := r · (rotation by the angle with cosine c and sine s about coordinate axis K): with a, b the
+// two other axes in cyclic order only columns a and b change (12 products instead of 27).
+template <int K>
+void rotate_columns(Matrix3& r, double c, double s) noexcept {
+  constexpr int a = (K + 1) % 3;
+  constexpr int b = (K + 2) % 3;
   const Vector3 ca = r.col(a);
   const Vector3 cb = r.col(b);
   r.col(a) = c * ca + s * cb;
   r.col(b) = c * cb - s * ca;
 }
 
-// Pose of body i in its parent and in the world. A revolute joint about a coordinate axis k turns
-// two columns of the rotation: with the tree rotation T, oR_i = (oR_p T) R_k(q), so with T = I (the
-// usual URDF case) the world rotation needs no 3 x 3 product at all.
-void place_body(const Model& model, int body, double qi, const Se3& o_m_p, Se3& l_m_i, Se3& o_m_i) noexcept {
+// A revolute joint about coordinate axis K turns two columns of the rotation: with the tree
+// rotation T, oR_i = (oR_p T) R_K(q), so with T = I (the usual URDF case) the world rotation needs
+// no 3 x 3 product at all.
+template <int K>
+void place_coordinate_axis_body(const Model& model, int body, double qi, const Se3& o_m_p, Se3& l_m_i,
+                                Se3& o_m_i) noexcept {
   const Se3& tree = model.tree_placement(body);
-  const JointKind kind = model.joint_kind(body);
-  if (kind <= JointKind::revolute_z) {
-    const int k = static_cast<int>(kind);
-    const int a = (k + 1) % 3;
-    const int b = (k + 2) % 3;
-    double s = 0.0;
-    double c = 1.0;
-    sin_cos(qi, s, c);
-    l_m_i.rotation = tree.rotation;
-    rotate_columns(l_m_i.rotation, a, b, c, s);
-    l_m_i.translation = tree.translation;
-    o_m_i.translation = o_m_p.rotation * tree.translation + o_m_p.translation;
-    if (model.tree_rotation_is_identity(body))
-      o_m_i.rotation = o_m_p.rotation;
-    else
-      o_m_i.rotation = o_m_p.rotation * tree.rotation;
-    rotate_columns(o_m_i.rotation, a, b, c, s);
-    return;
+  double s = 0.0;
+  double c = 1.0;
+  sin_cos(qi, s, c);
+  l_m_i.rotation = tree.rotation;
+  rotate_columns<K>(l_m_i.rotation, c, s);
+  l_m_i.translation = tree.translation;
+  o_m_i.translation = o_m_p.rotation * tree.translation + o_m_p.translation;
+  if (model.tree_rotation_is_identity(body))
+    o_m_i.rotation = o_m_p.rotation;
+  else
+    o_m_i.rotation = o_m_p.rotation * tree.rotation;
+  rotate_columns<K>(o_m_i.rotation, c, s);
+}
+
+// Pose of body i in its parent and in the world.
+void place_body(const Model& model, int body, double qi, const Se3& o_m_p, Se3& l_m_i, Se3& o_m_i) noexcept {
+  switch (model.joint_kind(body)) {
+    case JointKind::revolute_x: place_coordinate_axis_body<0>(model, body, qi, o_m_p, l_m_i, o_m_i); return;
+    case JointKind::revolute_y: place_coordinate_axis_body<1>(model, body, qi, o_m_p, l_m_i, o_m_i); return;
+    case JointKind::revolute_z: place_coordinate_axis_body<2>(model, body, qi, o_m_p, l_m_i, o_m_i); return;
+    default: break;
   }
-  if (kind == JointKind::prismatic)
+  const Se3& tree = model.tree_placement(body);
+  if (model.joint_kind(body) == JointKind::prismatic)
     l_m_i = Se3{tree.rotation, tree.translation + tree.rotation * (model.subspace(body).head<3>() * qi)};
   else
     l_m_i = Se3{tree.rotation * axis_rotation(model.subspace(body).tail<3>(), qi), tree.translation};
@@ -346,57 +356,135 @@ DynamicsStatus com_jacobian(const Model& model, Data& data) noexcept {
 
 namespace {
 
-// CRBA with the body placements already computed (Featherstone's CRBA with all quantities in one
-// frame, Pinocchio's "world convention"), in world axes about the base origin: body poses there
-// are the world rotations with the base position subtracted (no second kinematic chain), and no
-// quantity grows with the distance of the robot from the world origin. Composite inertias Y_i and
-// joint subspaces S_i in that frame give M(a, i) = S_aᵀ Y_i S_i without force transforms along the
-// chain; the base rows/columns are rotated into base axes (the base twist is in the base frame).
-// Only ancestor pairs are non-zero; each value is written to both triangles (the others keep the
-// zero of Data's constructor).
+// Y (given in the frame of body c) expressed in its parent's frame, for a joint about coordinate
+// axis K with the identity tree rotation: l_m_c = (R_K(q), t) with c = cos q, s = sin q. The
+// rotation turns only the a-b plane (a, b the other two axes in cyclic order), so R I Rᵀ costs ~12
+// products instead of ~45; the shift by t is RigidInertia::act's (the result is exactly symmetric).
+template <int K>
+void add_coordinate_axis_act(const RigidInertia& y, double c, double s, const Vector3& t, RigidInertia& out) noexcept {
+  constexpr int a = (K + 1) % 3;
+  constexpr int b = (K + 2) % 3;
+  const Matrix3& in = y.rotational;
+  Vector3 h;
+  h(K) = y.first_moment(K);
+  h(a) = c * y.first_moment(a) - s * y.first_moment(b);
+  h(b) = s * y.first_moment(a) + c * y.first_moment(b);
+  const double cc = c * c;
+  const double ss = s * s;
+  const double cs = c * s;
+  Matrix3 ri;  // R I Rᵀ (upper triangle)
+  ri(K, K) = in(K, K);
+  ri(std::min(K, a), std::max(K, a)) = c * in(K, a) - s * in(K, b);
+  ri(std::min(K, b), std::max(K, b)) = s * in(K, a) + c * in(K, b);
+  ri(a, a) = cc * in(a, a) - 2.0 * cs * in(a, b) + ss * in(b, b);
+  ri(b, b) = ss * in(a, a) + 2.0 * cs * in(a, b) + cc * in(b, b);
+  ri(std::min(a, b), std::max(a, b)) = cs * (in(a, a) - in(b, b)) + (cc - ss) * in(a, b);
+  const Vector3 mt = y.mass * t;
+  const Vector3 k2 = 2.0 * h + mt;
+  const double diag = t.dot(k2);
+  out.mass += y.mass;
+  out.first_moment += h + mt;
+  for (int col = 0; col < 3; ++col) {
+    for (int row = 0; row <= col; ++row) {
+      double v = ri(row, col) - h(row) * t(col) - t(row) * (h(col) + mt(col));
+      if (row == col) v += diag;
+      out.rotational(row, col) += v;
+      if (row != col) out.rotational(col, row) += v;
+    }
+  }
+}
+
+// Y S for S = [0; e_K] (revolute joint about coordinate axis K): [e_K x h; I e_K].
+template <int K>
+void coordinate_axis_force(const RigidInertia& y, Vector6& f) noexcept {
+  constexpr int a = (K + 1) % 3;
+  constexpr int b = (K + 2) % 3;
+  f(K) = 0.0;
+  f(a) = -y.first_moment(b);
+  f(b) = y.first_moment(a);
+  f.tail<3>() = y.rotational.col(K);
+}
+
+// CRBA with the body placements already computed. Composite inertias Y_i are accumulated in each
+// body's own frame (Featherstone's CRBA): adding a child about a coordinate axis turns only one
+// plane of its inertia (act_coordinate_axis), and the joint force F_i = Y_i S_i is then a column of
+// Y_i. F_i and the joint subspaces S_i are expressed in world axes about the base origin (the world
+// placements with the base position subtracted: nothing depends on the distance from the world
+// origin), so M(i, j) = S_iᵀ F_j for every descendant j of i: with depth-first numbering the
+// descendants of i are the contiguous bodies j > i whose parent is ≥ i, so each row is one forward
+// scan (no walk up the ancestor chains). Each value is written to both triangles; the entries of
+// pairs that are not ancestor and descendant keep the zero of Data's constructor. The base block is
+// the base's composite in base axes, the base rows the forces F_i rotated into base axes (the base
+// twist is in the base frame).
 void crba_passes(const Model& model, Data& data) noexcept {
   auto& y = A::y_crb(data);
   auto& js = A::o_s(data);
+  auto& force = A::f(data);
+  const auto& l_m_i = A::l_m_i(data);
   auto& m = A::mass_matrix(data);
   const int nb = model.num_bodies();
   const Se3& base = data.body_placement(0);
   const Matrix3& r0 = base.rotation;
-  y[0] = RigidInertia{};  // the children's composite; the base's own inertia is added in base axes
+  y[0] = model.rigid_inertia(0);
   for (int i = 1; i < nb; ++i) {
     const std::size_t k = at(i);
     const Se3& o = data.body_placement(i);
-    const Se3 rel{o.rotation, o.translation - base.translation};
-    y[k] = model.rigid_inertia(i).act(rel);
+    y[k] = model.rigid_inertia(i);
     const JointKind kind = model.joint_kind(i);
+    const Vector3 p = o.translation - base.translation;
     if (kind <= JointKind::revolute_z) {  // [p x w; w] with w the rotation's column k
-      const Vector3 w = rel.rotation.col(static_cast<int>(kind));
-      js[k].head<3>() = rel.translation.cross(w);
+      const Vector3 w = o.rotation.col(static_cast<int>(kind));
+      js[k].head<3>() = p.cross(w);
       js[k].tail<3>() = w;
     } else {
-      js[k] = motion_act(rel, model.subspace(i));
+      js[k] = motion_act(Se3{o.rotation, p}, model.subspace(i));
     }
   }
   const Matrix3 r0t = r0.transpose();
   for (int i = nb - 1; i >= 1; --i) {
     const std::size_t k = at(i);
     const int col = 6 + i - 1;
-    const Vector6 force = y[k] * js[k];
-    m(col, col) = js[k].dot(force);
-    for (int b = model.parent(i); b != 0; b = model.parent(b)) {
-      const double value = js[at(b)].dot(force);
-      m(6 + b - 1, col) = value;
-      m(col, 6 + b - 1) = value;
+    const Se3& o = data.body_placement(i);
+    const RigidInertia& yi = y[k];
+    const JointKind kind = model.joint_kind(i);
+    const bool axis = kind <= JointKind::revolute_z;
+    const int ax = static_cast<int>(kind);
+    Vector6 local;  // F_i = Y_i S_i in the body frame
+    switch (kind) {
+      case JointKind::revolute_x: coordinate_axis_force<0>(yi, local); break;
+      case JointKind::revolute_y: coordinate_axis_force<1>(yi, local); break;
+      case JointKind::revolute_z: coordinate_axis_force<2>(yi, local); break;
+      default: local = yi * model.subspace(i); break;
+    }
+    m(col, col) = axis ? yi.rotational(ax, ax) : model.subspace(i).dot(local);
+    Vector6& f = force[k];  // world axes, about the base origin
+    f.head<3>() = o.rotation * local.head<3>();
+    f.tail<3>() = o.rotation * local.tail<3>() + (o.translation - base.translation).cross(f.head<3>());
+    const Vector6& si = js[k];
+    for (int j = i + 1; j < nb && model.parent(j) >= i; ++j) {
+      const double value = si.dot(force[at(j)]);
+      m(col, 6 + j - 1) = value;
+      m(6 + j - 1, col) = value;
     }
     Vector6 base_force;  // the same force in base axes (same origin)
-    base_force.head<3>() = r0t * force.head<3>();
-    base_force.tail<3>() = r0t * force.tail<3>();
+    base_force.head<3>() = r0t * f.head<3>();
+    base_force.tail<3>() = r0t * f.tail<3>();
     m.block<6, 1>(0, col) = base_force;
     m.block<1, 6>(col, 0) = base_force.transpose();
-    y[at(model.parent(i))] += y[k];
+    const Se3& lm = l_m_i[k];
+    const std::size_t parent = at(model.parent(i));
+    if (axis && model.tree_rotation_is_identity(i)) {
+      // l_m_i.rotation = R_k(q): (a, a) holds cos q and (b, a) sin q (a, b = k + 1, k + 2 mod 3).
+      switch (kind) {
+        case JointKind::revolute_x: add_coordinate_axis_act<0>(yi, lm.rotation(1, 1), lm.rotation(2, 1), lm.translation, y[parent]); break;
+        case JointKind::revolute_y: add_coordinate_axis_act<1>(yi, lm.rotation(2, 2), lm.rotation(0, 2), lm.translation, y[parent]); break;
+        default: add_coordinate_axis_act<2>(yi, lm.rotation(0, 0), lm.rotation(1, 0), lm.translation, y[parent]); break;
+      }
+    } else {
+      y[parent] += yi.act(lm);
+    }
   }
-  RigidInertia base_block = y[0].act(Se3{r0t, Vector3::Zero()});
-  base_block += model.rigid_inertia(0);
-  m.topLeftCorner<6, 6>() = base_block.matrix();
+  m.topLeftCorner<6, 6>() = y[0].matrix();
 }
 
 // g(q) from the subtree masses and mass-weighted CoMs of com_terms: the gravity wrench on the
