@@ -1046,9 +1046,22 @@ QpStatus QpSolver::solve(const QpProblem& p, const QpSettings& s) noexcept {
     bool solved = false;
     if (definite && load_working_set(p)) {
       if (h_factored && s.warm_working_set_factor) {
-        // H changed: factor the working set's KKT system with the new Cholesky factor.
-        solved = factor_working_set(s, p.g()) && optimal_on_working_set(p, s);
-        info_.working_set_factored = solved;
+        // H changed: refine on the last dual solve's factorisation while that keeps converging,
+        // else (or when it does not converge) factor the working set's KKT system with the new
+        // Cholesky factor.
+        bool refined = false;
+        if (refine_first_ && s.warm_refine_first) {
+          refined = refine_on_previous_factor(p, s) && optimal_on_working_set(p, s);
+          refine_first_ = refined;
+        }
+        if (refined) {
+          solved = true;
+          info_.previous_factor_used = true;
+        } else {
+          info_.refinement_steps = 0;
+          solved = factor_working_set(s, p.g()) && optimal_on_working_set(p, s);
+          info_.working_set_factored = solved;
+        }
       } else {
         // H unchanged (or the direct solve disabled): refine on the previous factorisation.
         solved = refine_on_previous_factor(p, s) && optimal_on_working_set(p, s);
@@ -1167,6 +1180,7 @@ QpStatus QpSolver::solve(const QpProblem& p, const QpSettings& s) noexcept {
     if (factor_rho_ == 0.0) {
       // J_, R_ and the working set stay for the next warm start (solve_on_previous_factor).
       ref_valid_ = true;
+      refine_first_ = true;
       ref_dims_ = dims_;
       ref_q_ = q_;
     }

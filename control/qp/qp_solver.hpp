@@ -67,7 +67,14 @@ struct QpSettings {
   // solve the KKT system of that working set directly (H = UᵀU, the Cholesky factor of the
   // definiteness test, and a Householder QR of U⁻ᵀN: no J = L⁻ᵀQ, no main loop); accepted only
   // if the result passes the same optimality test (docs/qp.md). Needs warm_refinement_steps > 0.
+
   bool warm_working_set_factor = true;
+  // With warm_working_set_factor and a changed H: first refine on the factorisation of the last
+  // dual solve (at most warm_refinement_steps steps, each O(n²), cheaper than the direct solve when
+  // the data changed little since that solve), with the direct solve as the fallback. After a
+  // refinement that does not converge the direct solve comes first until the next dual solve
+  // (QpInfo::previous_factor_used / working_set_factored tell which path was taken).
+  bool warm_refine_first = true;
   // H is bit-identical to the previous solve with the same n: reuse its factorisation.
   bool hessian_unchanged = false;
 };
@@ -228,6 +235,11 @@ class QpSolver {
   QpDimensions ref_dims_{};
   int ref_q_ = 0;
   int h_definite_n_ = -1;  // the last solve's H (size n) was positive definite
+  // Warm start with a changed H: refine on the factorisation of the last dual solve first (cheap
+  // while that factorisation is close to the new problem), set after a dual solve or a converged
+  // refinement; cleared when a refinement does not converge, so the working set is then factored
+  // directly until the next dual solve refreshes the factorisation.
+  bool refine_first_ = true;
 };
 
 }  // namespace comand::control::qp

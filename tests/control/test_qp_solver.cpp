@@ -520,6 +520,7 @@ void nearby_problems_on_the_previous_working_set(bool factor_working_set) {
   QpSettings settings;
   settings.warm_start = true;
   settings.warm_working_set_factor = factor_working_set;
+  settings.warm_refine_first = false;  // each path on its own
   int on_previous = 0;
   int cycles = 0;
   for (int trial = 0; trial < 4; ++trial) {
@@ -592,6 +593,59 @@ TEST(QpSolver, WarmStartOnNearbyProblemsRefinesOnThePreviousFactorAndMatchesCold
   nearby_problems_on_the_previous_working_set(false);
 }
 
+// A changed H with the working set unchanged (equality rows only): the warm solve refines on the
+// last dual solve's factorisation first while that converges, falls back to the direct working-set
+// solve when it does not, and refines first again after the next dual solve.
+TEST(QpSolver, WarmStartRefinesFirstWhileThatConvergesElseFactorsTheWorkingSet) {
+  std::mt19937 rng(4711);
+  std::normal_distribution<double> normal(0.0, 1.0);
+  QpProblem p({16, 5, 0});
+  random_problem(rng, 16, 5, 0, p);
+  p.x_lower().setConstant(-kInf);
+  p.x_upper().setConstant(kInf);
+  QpSolver warm({16, 5, 0});
+  QpSolver cold({16, 5, 0});
+  QpSettings settings;
+  settings.warm_start = true;
+  const auto solve_and_compare = [&] {
+    ASSERT_EQ(cold.solve(p, {}), QpStatus::kOptimal);
+    ASSERT_EQ(warm.solve(p, settings), QpStatus::kOptimal);
+    EXPECT_LE((warm.x() - cold.x()).lpNorm<Eigen::Infinity>(), 1e-10 * (1.0 + cold.x().lpNorm<Eigen::Infinity>()));
+    EXPECT_NEAR(warm.info().objective, cold.info().objective, 1e-11 * (1.0 + std::abs(cold.info().objective)));
+    expect_kkt(p, warm);
+  };
+  const auto perturb_h = [&](double size) {
+    Eigen::MatrixXd d(16, 16);
+    for (int j = 0; j < 16; ++j) {
+      for (int i = 0; i < 16; ++i) d(i, j) = size * normal(rng);
+    }
+    p.H() += d * d.transpose();  // stays positive definite
+  };
+  ASSERT_EQ(warm.solve(p, settings), QpStatus::kOptimal);  // dual solve
+  perturb_h(1e-6);
+  solve_and_compare();
+  EXPECT_TRUE(warm.info().previous_factor_used);
+  EXPECT_FALSE(warm.info().working_set_factored);
+  EXPECT_LE(warm.info().refinement_steps, settings.warm_refinement_steps);
+  // H far from the factored one: the refinement does not converge, the working set is factored.
+  perturb_h(1.0);
+  solve_and_compare();
+  EXPECT_FALSE(warm.info().previous_factor_used);
+  EXPECT_TRUE(warm.info().working_set_factored);
+  perturb_h(1e-6);
+  solve_and_compare();
+  EXPECT_FALSE(warm.info().previous_factor_used);
+  EXPECT_TRUE(warm.info().working_set_factored);
+  // A dual solve refreshes the factorisation: the next nearby problem is refined again.
+  warm.invalidate_factorization();
+  ASSERT_EQ(warm.solve(p, settings), QpStatus::kOptimal);
+  EXPECT_FALSE(warm.info().previous_factor_used || warm.info().working_set_factored);
+  perturb_h(1e-6);
+  solve_and_compare();
+  EXPECT_TRUE(warm.info().previous_factor_used);
+  EXPECT_FALSE(warm.info().working_set_factored);
+}
+
 // Two equality rows that become identical: the previous working set is not regular any more. The
 // direct working-set solve must notice it (the QR's dependency test) and leave the problem to the
 // dual method, which drops the consistent duplicate.
@@ -607,6 +661,7 @@ TEST(QpSolver, WarmStartOnAWorkingSetThatBecameDependentFallsBackToTheDualMethod
   QpSolver cold({12, 3, 0});
   QpSettings settings;
   settings.warm_start = true;
+  settings.warm_refine_first = false;  // the direct solve's dependency test
   ASSERT_EQ(warm.solve(p, settings), QpStatus::kOptimal);
   ASSERT_EQ(warm.solve(p, settings), QpStatus::kOptimal);
   EXPECT_TRUE(warm.info().working_set_factored);  // the same problem: the direct solve applies
@@ -645,6 +700,7 @@ TEST(QpSolver, WarmStartWhenTheWorkingSetChangesStillReachesTheOptimum) {
   QpSolver cold({3, 1, 1});
   QpSettings settings;
   settings.warm_start = true;
+  settings.warm_refine_first = false;  // the direct working-set solve
   const auto check = [&](const Eigen::Vector3d& t, int expected_active) {
     SCOPED_TRACE(t.transpose());
     p.g() = -t;
@@ -681,6 +737,7 @@ TEST(QpSolver, WarmStartWhenTheWorkingSetChangesStillReachesTheOptimum) {
 TEST(QpSolver, WarmStartOnThePreviousFactorKeepsTheResultsOfAColdSolve) {
   QpSettings settings;
   settings.warm_start = true;
+  settings.warm_refine_first = false;  // the direct working-set solve where H changed
   {
     // x0 = 1 fixed by an equality; H(0,0) becomes −1e-2: the working-set system stays regular
     // (x0 is constrained), but the problem is not convex any more.
@@ -1011,6 +1068,9 @@ TEST(QpSolver, SolveDoesNotAllocate) {
   psd.x_upper().setConstant(3.0);
   QpSettings warm;
   warm.warm_start = true;
+  warm.warm_refine_first = false;
+  QpSettings refine_first = warm;
+  refine_first.warm_refine_first = true;
   QpSettings reuse = warm;
   reuse.hessian_unchanged = true;
   ASSERT_EQ(s.solve(p, {}), QpStatus::kOptimal);  // not required, but the test is stricter after one
@@ -1024,6 +1084,9 @@ TEST(QpSolver, SolveDoesNotAllocate) {
   p.g()(0) += 1e-6;  // a nearby problem: solved on the previous working set, factored directly
   QpStatus h = s.solve(p, warm);
   const bool working_set_factored = s.info().working_set_factored;
+  p.H()(0, 0) *= 1.0 + 1e-9;  // H changed a little: refined on the last dual solve's factorisation
+  QpStatus r = s.solve(p, refine_first);
+  const bool refined_first = s.info().previous_factor_used;
   QpSettings reuse_warm = reuse;  // H unchanged: refined on the previous factorisation
   reuse_warm.warm_start = true;
   p.g()(1) += 1e-6;
@@ -1037,6 +1100,8 @@ TEST(QpSolver, SolveDoesNotAllocate) {
   EXPECT_EQ(h, QpStatus::kOptimal);
   EXPECT_EQ(k, QpStatus::kOptimal);
   EXPECT_TRUE(working_set_factored);
+  EXPECT_EQ(r, QpStatus::kOptimal);
+  EXPECT_TRUE(refined_first);
   EXPECT_TRUE(previous_factor);
   EXPECT_EQ(a, QpStatus::kOptimal);
   EXPECT_EQ(b, QpStatus::kOptimal);
