@@ -202,8 +202,8 @@ class Data {
   Vector6Vector a_bias_;  // body acceleration at zero joint/base acceleration, no gravity
   Vector6Vector v_rnea_;  // rnea body velocity (kept apart from v_ so rnea leaves kinematics intact)
   Vector6Vector a_;   // rnea body acceleration (gravity included)
-  Vector6Vector f_;   // rnea body force / crba column force
-  std::vector<RigidInertia> y_crb_;  // crba: composite inertia of each subtree, world axes about the base origin
+  Vector6Vector f_;   // rnea body force / crba joint force Y_i S_i (world axes, base origin)
+  std::vector<RigidInertia> y_crb_;  // crba: composite inertia of each subtree, body frame
   Vector6Vector o_s_;  // crba: joint motion subspace of each body, world axes, at the base origin
   std::vector<double> subtree_mass_;
   std::vector<Vector3> subtree_mass_com_;  // sum of m * com (world) over the subtree
