@@ -273,6 +273,11 @@ ControllerStatus Controller::reset(const ControllerInput& in) noexcept {
   Eigen::VectorXd& q = estimate_.q;  // sized for the model; used as scratch here
   q = robot_.indices.nominal_q;
   for (int j = 0; j < nj; ++j) q(7 + j) = in.joint_position_rad[static_cast<std::size_t>(j)];
+  if (!robot_.model.mimic_joints().empty()) {
+    Eigen::VectorXd& v = estimate_.v;  // scratch as q
+    v.setZero();
+    robot_.model.apply_mimic(q.tail(nj), v.tail(nj));
+  }
   contact_ = {true, true};
   odometry_contact_ = {true, true};
   contact_weight_ = {0.5, 0.5};

@@ -182,6 +182,8 @@ EstimatorStatus StateEstimator::update(const EstimatorInput& in, EstimatorOutput
   } else {
     q_rel_.tail(static_cast<Eigen::Index>(n)) = qj;
   }
+  // Mimic joints have no sensor of their own: they follow their leaders (q_m = k q_l + b).
+  model_.apply_mimic(q_rel_.tail(static_cast<Eigen::Index>(n)), v_rel_.tail(static_cast<Eigen::Index>(n)));
   if (forward_kinematics(model_, data_, q_rel_, v_rel_) != DynamicsStatus::ok ||
       center_of_mass(model_, data_) != DynamicsStatus::ok) {
     return reject(EstimatorStatus::kinematics_failed);

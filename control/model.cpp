@@ -98,6 +98,7 @@ class ModelBuilder {
     add_body(-1, Se3::identity(), Vector6::Zero(), false, root->name);
     visit(*root, 0, Se3::identity());
     add_extra_frames();
+    resolve_mimic();
     if (!options_.base_link.empty() || options_.base_rotation != Matrix3::Identity())
       reroot_base(options_.base_link.empty() ? root->name : options_.base_link, options_.base_rotation);
     finish();
@@ -151,10 +152,9 @@ class ModelBuilder {
       if (!child) throw std::runtime_error(source_ + ": joint '" + joint.name + "' child link '" + joint.child_link_name + "' not found");
       const Se3 joint_in_body = link_in_body * to_se3(joint.parent_to_joint_origin_transform);
       const std::string where = source_ + ": joint '" + joint.name + "'";
-      if (joint.mimic)
-        throw std::runtime_error(where + " mimics '" + joint.mimic->joint_name +
-                                 "': mimic joints are not supported (neither the model nor the simulator couples "
-                                 "joints); make it a fixed joint or an independently actuated one");
+      if (joint.mimic && joint.type == urdf::Joint::FIXED)
+        throw std::runtime_error(where + " is fixed and mimics '" + joint.mimic->joint_name +
+                                 "': expected a revolute, continuous or prismatic mimic joint");
       switch (joint.type) {
         case urdf::Joint::FIXED:
           visit(*child, body, joint_in_body);
@@ -201,6 +201,15 @@ class ModelBuilder {
               throw std::runtime_error(where + " <dynamics> damping " + fmt(info.damping) + ", friction " +
                                        fmt(info.friction) + ": expected values >= 0");
           }
+          if (joint.mimic) {
+            const urdf::JointMimic& mimic = *joint.mimic;
+            if (!std::isfinite(mimic.multiplier) || !std::isfinite(mimic.offset) || mimic.multiplier == 0.0)
+              throw std::runtime_error(where + " <mimic joint='" + mimic.joint_name + "' multiplier='" +
+                                       fmt(mimic.multiplier) + "' offset='" + fmt(mimic.offset) +
+                                       "'>: expected a finite, non-zero multiplier and a finite offset "
+                                       "(a multiplier of 0 is a fixed joint)");
+            mimic_.push_back({static_cast<int>(model_.joints_.size()), mimic.joint_name, mimic.multiplier, mimic.offset});
+          }
           model_.joints_.push_back(info);
           const int child_body = add_body(body, joint_in_body, s, prismatic, child->name);
           visit(*child, child_body, Se3::identity());
@@ -216,6 +225,51 @@ class ModelBuilder {
           throw std::runtime_error(where + " has an unknown type; expected revolute, continuous, prismatic or fixed");
       }
     }
+  }
+
+  // Every mimic joint onto its independent leader: chains composed (q_a = k1 q_b + b1 with
+  // q_b = k2 q_c + b2 gives q_a = k1 k2 q_c + k1 b2 + b1); a missing or fixed leader and a
+  // cycle are errors naming the joints.
+  void resolve_mimic() {
+    std::vector<int> raw(model_.joints_.size(), -1);  // index into mimic_ per joint
+    for (std::size_t i = 0; i < mimic_.size(); ++i) raw[static_cast<std::size_t>(mimic_[i].joint)] = static_cast<int>(i);
+    auto leader_of = [&](const RawMimic& m) {
+      const std::string where = source_ + ": joint '" + model_.joints_[static_cast<std::size_t>(m.joint)].name + "'";
+      for (std::size_t j = 0; j < model_.joints_.size(); ++j)
+        if (model_.joints_[j].name == m.leader) return static_cast<int>(j);
+      const urdf::JointConstSharedPtr other = urdf_.getJoint(m.leader);
+      if (other)
+        throw std::runtime_error(where + " mimics '" + m.leader +
+                                 "', which is not a movable joint (fixed or floating); expected a revolute, "
+                                 "continuous or prismatic joint to follow");
+      throw std::runtime_error(where + " mimics '" + m.leader + "': no joint of that name in the URDF");
+    };
+    for (const RawMimic& m : mimic_) {
+      double k = 1.0;
+      double b = 0.0;
+      int j = m.joint;
+      std::vector<int> chain;
+      while (raw[static_cast<std::size_t>(j)] >= 0) {
+        const RawMimic& step = mimic_[static_cast<std::size_t>(raw[static_cast<std::size_t>(j)])];
+        chain.push_back(j);
+        b += k * step.offset;
+        k *= step.multiplier;
+        j = leader_of(step);
+        if (std::find(chain.begin(), chain.end(), j) != chain.end()) {
+          std::string names;
+          for (int c : chain) names += "'" + model_.joints_[static_cast<std::size_t>(c)].name + "' -> ";
+          throw std::runtime_error(source_ + ": joint '" + model_.joints_[static_cast<std::size_t>(m.joint)].name +
+                                   "': mimic cycle " + names + "'" + model_.joints_[static_cast<std::size_t>(j)].name +
+                                   "'; expected every chain of mimic joints to end at an independent joint");
+        }
+      }
+      JointInfo& info = model_.joints_[static_cast<std::size_t>(m.joint)];
+      info.mimic_leader = j;
+      info.mimic_multiplier = k;
+      info.mimic_offset = b;
+      model_.mimic_joints_.push_back(m.joint);
+    }
+    std::sort(model_.mimic_joints_.begin(), model_.mimic_joints_.end());
   }
 
   void add_extra_frames() {
@@ -337,6 +391,13 @@ class ModelBuilder {
   const ModelOptions& options_;
   Model model_;
   std::vector<MassAccumulator> acc_;
+  struct RawMimic {
+    int joint;           // model joint index of the mimic joint
+    std::string leader;  // <mimic joint=...> as written
+    double multiplier;
+    double offset;
+  };
+  std::vector<RawMimic> mimic_;
 };
 
 Model Model::from_urdf_string(const std::string& xml, const std::string& source_name, const ModelOptions& options) {
@@ -391,12 +452,24 @@ int Model::frame_id(std::string_view name) const {
   throw std::out_of_range("model '" + name_ + "' (" + source_ + "): no frame (link) named '" + std::string(name) + "'");
 }
 
+void Model::apply_mimic(Eigen::Ref<Eigen::VectorXd> joint_q, Eigen::Ref<Eigen::VectorXd> joint_v) const noexcept {
+  for (const int m : mimic_joints_) {
+    const JointInfo& info = joints_[static_cast<std::size_t>(m)];
+    joint_q(m) = info.mimic_multiplier * joint_q(info.mimic_leader) + info.mimic_offset;
+    joint_v(m) = info.mimic_multiplier * joint_v(info.mimic_leader);
+  }
+}
+
 Eigen::VectorXd Model::neutral_configuration() const {
   Eigen::VectorXd q(nq());
   q << Vector3::Zero(), Eigen::Vector4d(0.0, 0.0, 0.0, 1.0), Eigen::VectorXd::Zero(num_joints());  // quaternion x y z w
   for (int j = 0; j < num_joints(); ++j) {
     const JointInfo& info = joints_[static_cast<std::size_t>(j)];
     q.coeffRef(7 + j) = std::clamp(0.0, info.lower, info.upper);
+  }
+  for (const int m : mimic_joints_) {
+    const JointInfo& info = joints_[static_cast<std::size_t>(m)];
+    q.coeffRef(7 + m) = info.mimic_multiplier * q(7 + info.mimic_leader) + info.mimic_offset;
   }
   return q;
 }

@@ -42,6 +42,14 @@ struct JointInfo {
   double effort_limit = 0.0;    // N m or N, 0 if the URDF gives none
   double damping = 0.0;         // URDF <dynamics damping>, N m s/rad (N s/m); the simulator applies it
   double friction = 0.0;        // URDF <dynamics friction> (Coulomb), N m (N)
+  // URDF <mimic joint= multiplier= offset=>: a dependent coordinate, q = mimic_multiplier *
+  // q[mimic_leader] + mimic_offset (a chain of mimic joints is composed onto its independent
+  // joint). It has no actuator: the mechanism (gear, linkage) moves it; the controller prescribes
+  // its acceleration from the leader's and maps its torque onto the leader. -1: independent.
+  int mimic_leader = -1;
+  double mimic_multiplier = 1.0;
+  double mimic_offset = 0.0;
+  [[nodiscard]] bool is_mimic() const noexcept { return mimic_leader >= 0; }
 };
 
 // A frame that is not a URDF link: rigidly attached to `parent_link` at `placement`.
@@ -75,8 +83,9 @@ enum class JointKind : std::uint8_t { revolute_x, revolute_y, revolute_z, revolu
 class Model {
  public:
   // Load a URDF file or string. Throws std::runtime_error naming the source, element and problem
-  // for unsupported or invalid content (floating/planar joints, mimic joints, multiple roots,
-  // negative masses, massless movable subtrees, zero joint axes). Geometry (meshes) is ignored.
+  // for unsupported or invalid content (floating/planar joints, mimic joints whose leader is
+  // missing, fixed or part of a mimic cycle, multiple roots, negative masses, massless movable
+  // subtrees, zero joint axes). Geometry (meshes) is ignored.
   [[nodiscard]] static Model from_urdf_file(const std::filesystem::path& path, const ModelOptions& options = {});
   [[nodiscard]] static Model from_urdf_string(const std::string& xml, const std::string& source_name,
                                               const ModelOptions& options = {});
@@ -98,6 +107,11 @@ class Model {
   // Joint index 0..n-1 (q index 7 + j, v index 6 + j) or nullopt.
   [[nodiscard]] std::optional<int> find_joint(std::string_view name) const noexcept;
   [[nodiscard]] std::optional<int> find_frame(std::string_view name) const noexcept;
+  // Joints that mimic another (JointInfo::is_mimic), in joint order; empty for most robots.
+  [[nodiscard]] const std::vector<int>& mimic_joints() const noexcept { return mimic_joints_; }
+  // Sets the mimic joints of joint-space vectors (size num_joints(): positions, rates) from their
+  // leaders: q_m = k q_l + b, v_m = k v_l. Real-time safe; sizes are the caller's duty.
+  void apply_mimic(Eigen::Ref<Eigen::VectorXd> joint_q, Eigen::Ref<Eigen::VectorXd> joint_v) const noexcept;
   // As find_*, but throw std::out_of_range naming the model and the unknown name.
   [[nodiscard]] int joint_id(std::string_view name) const;
   [[nodiscard]] int frame_id(std::string_view name) const;
@@ -142,6 +156,7 @@ class Model {
   std::string source_;
   std::string root_link_;
   std::vector<JointInfo> joints_;
+  std::vector<int> mimic_joints_;
   std::vector<FrameInfo> frames_;
   std::vector<std::uint8_t> frame_is_body_;
   std::vector<int> parent_;

@@ -243,6 +243,13 @@ RobotIndices resolve_robot(const RobotDescription& d, const Model& model) {
       const std::string& name = d.legs[side][k];
       const int j = joint(name, key);
       if (!used.insert(j).second) fail(d, key, name, "each joint listed once in legs and upper_body");
+      if (model.joint(j).is_mimic())
+        fail(d, key, name, "an independent joint (it mimics '" + model.joint(model.joint(j).mimic_leader).name +
+                               "'; mimic joints are supported in the upper body only)");
+      for (const int m : model.mimic_joints())
+        if (model.joint(m).mimic_leader == j)
+          fail(d, key, name, "a leg joint no other joint mimics ('" + model.joint(m).name +
+                                 "' mimics it; mimic joints are supported in the upper body only)");
       if (model.parent(j + 1) != parent_body)
         fail(d, key, name,
              k == 0 ? "the first leg joint to hang from the base link '" + d.base_link + "' (it hangs from '" + model.joint(j).parent_link + "')"
@@ -274,6 +281,10 @@ RobotIndices resolve_robot(const RobotDescription& d, const Model& model) {
     if (!used.insert(j).second) fail(d, key, d.upper_body[k], "each joint listed once in legs and upper_body");
     idx.upper_body_joints.push_back(j);
   }
+  // Mimic joints follow their leaders (upper-body joints, as legs refuse them): robot.yaml need
+  // not list them; those it leaves out join the upper body here.
+  for (const int m : model.mimic_joints())
+    if (used.insert(m).second) idx.upper_body_joints.push_back(m);
   std::string unlisted;
   for (int j = 0; j < model.num_joints(); ++j)
     if (used.count(j) == 0) unlisted += (unlisted.empty() ? "" : ", ") + model.joint(j).name;
@@ -286,6 +297,9 @@ RobotIndices resolve_robot(const RobotDescription& d, const Model& model) {
     const std::string key = "nominal_posture." + name;
     const int j = joint(name, key);
     const JointInfo& info = model.joint(j);
+    if (info.is_mimic())
+      fail(d, key, name, "an independent joint (it mimics '" + model.joint(info.mimic_leader).name +
+                             "' and follows its angle; give that joint's angle)");
     if (value < info.lower || value > info.upper) {
       std::ostringstream s;
       std::ostringstream v;
@@ -294,6 +308,10 @@ RobotIndices resolve_robot(const RobotDescription& d, const Model& model) {
       fail(d, key, v.str(), s.str());
     }
     idx.nominal_q(7 + j) = value;
+  }
+  {
+    Eigen::VectorXd v = Eigen::VectorXd::Zero(model.num_joints());
+    model.apply_mimic(idx.nominal_q.tail(model.num_joints()), v);
   }
   Data data(model);
   if (forward_kinematics(model, data, idx.nominal_q) != DynamicsStatus::ok)

@@ -125,6 +125,18 @@ WholeBodyController::WholeBodyController(const Model& model, const WbcStructure&
   for (std::size_t i = 0; i < structure.leg_joints.size(); ++i)
     reduced_index_[6 + i] = 6 + structure.leg_joints[i];
   for (int j : structure.upper_joints) upper_v_index_.push_back(6 + j);
+  upper_is_mimic_.assign(structure.upper_joints.size(), 0);
+  for (std::size_t i = 0; i < structure.upper_joints.size(); ++i) {
+    const JointInfo& info = model.joint(structure.upper_joints[i]);
+    if (!info.is_mimic()) continue;
+    const auto it = std::find(structure.upper_joints.begin(), structure.upper_joints.end(), info.mimic_leader);
+    if (it == structure.upper_joints.end())
+      throw std::invalid_argument("whole-body controller: mimic joint '" + info.name + "' follows '" +
+                                  model.joint(info.mimic_leader).name +
+                                  "', which is not an upper-body joint (mimic joints are supported in the upper body only)");
+    upper_mimic_.push_back({i, static_cast<std::size_t>(it - structure.upper_joints.begin()), info.mimic_multiplier});
+    upper_is_mimic_[i] = 1;
+  }
 
   torque_limit_.resize(nj);
   for (int j = 0; j < nj; ++j) {
@@ -213,9 +225,12 @@ WbcStatus WholeBodyController::solve(const WbcTask& task, std::span<const double
   qdd_upper_.setZero();
   for (std::size_t i = 0; i < upper_v_index_.size(); ++i) {
     const int vi = upper_v_index_[i];
+    if (upper_is_mimic_[i] != 0) continue;
     qdd_upper_(vi) =
         params_.upper_acc_kp * (upper_posture[i] - q_(vi + 1)) - params_.upper_acc_kd * v_(vi);
   }
+  for (const UpperMimic& um : upper_mimic_)  // leaders are independent joints: set above
+    qdd_upper_(upper_v_index_[um.joint]) = um.multiplier * qdd_upper_(upper_v_index_[um.leader]);
   build_qp(task);
   const qp::QpStatus st = solver_.solve(problem_, settings_);
   if (st != qp::QpStatus::kOptimal) return WbcStatus::kQpFailed;
@@ -261,9 +276,20 @@ WbcStatus WholeBodyController::solve(const WbcTask& task, std::span<const double
       const auto fi = static_cast<std::size_t>(f);
       if (wrench_offset_[fi] >= 0) t -= jac_[fi].col(vi).dot(wrench_[fi]);
     }
-    t += params_.upper_kp * (upper_posture[i] - q(vi + 1)) - params_.upper_kd * v(vi);
+    if (upper_is_mimic_[i] == 0) t += params_.upper_kp * (upper_posture[i] - q(vi + 1)) - params_.upper_kd * v(vi);
+    torque_(vi - 6) = t;
+  }
+  // A mimic joint's torque is the mechanism's: by virtual work (δq_m = k δq_l) the leader's
+  // actuator supplies k τ_m, and the mimic joint gets no command of its own.
+  for (const UpperMimic& um : upper_mimic_) {
+    const int jm = upper_v_index_[um.joint] - 6;
+    const int jl = upper_v_index_[um.leader] - 6;
+    torque_(jl) += um.multiplier * torque_(jm);
+    torque_(jm) = 0.0;
+  }
+  for (const int vi : upper_v_index_) {
     const int j = vi - 6;
-    torque_(j) = std::clamp(t, -torque_limit_(j), torque_limit_(j));
+    torque_(j) = std::clamp(torque_(j), -torque_limit_(j), torque_limit_(j));
   }
   return WbcStatus::kOk;
 }

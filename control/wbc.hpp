@@ -170,6 +170,16 @@ class WholeBodyController {
   int nr_ = 0;                      // reduced dofs: 6 + legs
   std::vector<int> reduced_index_;  // v index of each reduced dof
   std::vector<int> upper_v_index_;
+  // Mimic joints among the upper body (Model JointInfo::mimic_leader): positions in upper_v_index_
+  // of the mimic joint and of its leader, and the multiplier. Their acceleration is k times the
+  // leader's, their torque (the mechanism's) is carried by the leader's actuator.
+  struct UpperMimic {
+    std::size_t joint;
+    std::size_t leader;
+    double multiplier;
+  };
+  std::vector<UpperMimic> upper_mimic_;
+  std::vector<std::uint8_t> upper_is_mimic_;  // per upper_v_index_ entry
   Eigen::VectorXd torque_limit_;  // per model joint
   // Per-foot kinematics at the sole centre (world-aligned).
   std::array<Matrix6X, kNumFeet> jac_{};

@@ -33,7 +33,10 @@ std::string generated_bus_plan_yaml(const control::Robot& robot, double cycle_ra
       buses.push_back(bus);
     }
   }
-  const std::vector<int>& upper = robot.indices.upper_body_joints;
+  // Mimic joints have no actuator of their own (their leader's drives them through the mechanism).
+  std::vector<int> upper;
+  for (const int j : robot.indices.upper_body_joints)
+    if (!robot.model.joint(j).is_mimic()) upper.push_back(j);
   const std::size_t first_upper = buses.size();
   for (std::size_t k = 0; k < upper.size(); k += kUpperJointsPerBus) {
     std::string name("upper");

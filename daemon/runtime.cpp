@@ -81,10 +81,15 @@ Runtime::Runtime(DaemonConfig config, RuntimeOptions options)
       throw std::runtime_error(plan_.source + ": joint '" + plan_.joints[p].name +
                                "' is not a joint of the robot " + config_.robot.string());
     }
+    if (model.joint(found).is_mimic()) {
+      throw std::runtime_error(plan_.source + ": joint '" + plan_.joints[p].name + "' mimics '" +
+                               model.joint(model.joint(found).mimic_leader).name +
+                               "' (URDF <mimic>): it has no drive of its own; remove it from the bus plan");
+    }
     plan_of_model_[static_cast<std::size_t>(found)] = static_cast<int>(p);
   }
   for (int j = 0; j < nj; ++j) {
-    if (plan_of_model_[static_cast<std::size_t>(j)] < 0) {
+    if (plan_of_model_[static_cast<std::size_t>(j)] < 0 && !model.joint(j).is_mimic()) {
       throw std::runtime_error(plan_.source + ": robot joint '" + model.joint(j).name +
                                "' has no drive in the bus plan");
     }

@@ -110,9 +110,16 @@ ArmBlocker Runtime::arm_blocker(std::int16_t& joint, const hal::HalFaultStatus& 
 
 void Runtime::build_input() noexcept {
   for (std::size_t j = 0; j < q_.size(); ++j) {
+    if (plan_of_model_[j] < 0) continue;  // a mimic joint: below
     const auto p = static_cast<std::size_t>(plan_of_model_[j]);
     q_[j] = hw_state_.position_rad[p];
     qd_[j] = hw_state_.velocity_rad_s[p];
+  }
+  for (const int m : robot_->model.mimic_joints()) {  // follows its leader (no sensor of its own)
+    const control::JointInfo& info = robot_->model.joint(m);
+    const auto l = static_cast<std::size_t>(info.mimic_leader);
+    q_[static_cast<std::size_t>(m)] = info.mimic_multiplier * q_[l] + info.mimic_offset;
+    qd_[static_cast<std::size_t>(m)] = info.mimic_multiplier * qd_[l];
   }
   input_.joint_position_rad = q_;
   input_.joint_velocity_rad_s = qd_;
@@ -125,8 +132,8 @@ void Runtime::build_input() noexcept {
   // The torques that acted since the previous sample (after ramps, damping, zeroing): the
   // controller's contact estimator needs them, not its own command.
   for (std::size_t j = 0; j < q_.size(); ++j) {
-    const auto p = static_cast<std::size_t>(plan_of_model_[j]);
-    tau_applied_[j] = p < tau_plan_.size() ? tau_plan_[p] : 0.0;
+    const int p = plan_of_model_[j];  // -1: a mimic joint, no actuator
+    tau_applied_[j] = p >= 0 && static_cast<std::size_t>(p) < tau_plan_.size() ? tau_plan_[static_cast<std::size_t>(p)] : 0.0;
   }
   input_.applied_torque_nm = tau_applied_;
 }
@@ -225,6 +232,7 @@ void Runtime::drive_targets(bool from_controller) noexcept {
       const double a = qdd(static_cast<Eigen::Index>(6 + j));
       q_des_[j] = std::clamp(q_des_[j] + v_des_[j] * dt + 0.5 * a * dt * dt, q_[j] - kWindow_rad, q_[j] + kWindow_rad);
       v_des_[j] = std::clamp(v_des_[j] + a * dt, qd_[j] - kWindow_rad_s, qd_[j] + kWindow_rad_s);
+      if (plan_of_model_[j] < 0) continue;  // a mimic joint
       const auto p = static_cast<std::size_t>(plan_of_model_[j]);
       pos_plan_[p] = q_des_[j];
       vel_plan_[p] = v_des_[j];
@@ -384,7 +392,7 @@ void Runtime::cycle(std::int64_t latency_ns, bool overrun) noexcept {
         failed_cycles_ = 0;
         const double scale = supervisor_.torque_scale() * shutdown;
         for (std::size_t j = 0; j < tau_model_.size(); ++j) {
-          tau_plan_[static_cast<std::size_t>(plan_of_model_[j])] = scale * tau_model_[j];
+          if (plan_of_model_[j] >= 0) tau_plan_[static_cast<std::size_t>(plan_of_model_[j])] = scale * tau_model_[j];
         }
         drive_targets(!supervisor_.arm_started());
       } else if (++failed_cycles_ == 1) {

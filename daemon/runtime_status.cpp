@@ -155,7 +155,7 @@ void Runtime::publish(const SupervisorState state, bool overrun, double cycle_us
   for (std::size_t j = 0; j < n; ++j) {
     r.q[j] = static_cast<float>(q_[j]);
     r.qd[j] = static_cast<float>(qd_[j]);
-    r.tau[j] = static_cast<float>(tau_plan_[static_cast<std::size_t>(plan_of_model_[j])]);
+    r.tau[j] = plan_of_model_[j] >= 0 ? static_cast<float>(tau_plan_[static_cast<std::size_t>(plan_of_model_[j])]) : 0.0f;
   }
   if (sim_ && truth_) {
     sim::GroundTruth& t = *truth_;

@@ -221,10 +221,18 @@ void read_joint(const urdf::Joint& j, const std::filesystem::path& urdf_path, Li
   ld.joint_name = j.name;
   ld.joint_origin = to_pose(j.parent_to_joint_origin_transform);
   const std::string where = "joint '" + j.name + "'";
-  if (j.mimic)
-    fail(urdf_path, where + " mimics '" + j.mimic->joint_name +
-                        "': mimic joints are not supported (neither the model nor the simulator couples joints); "
-                        "make it a fixed joint or an independently actuated one");
+  if (j.mimic) {
+    if (j.type == urdf::Joint::FIXED)
+      fail(urdf_path, where + " is fixed and mimics '" + j.mimic->joint_name +
+                          "': expected a revolute, continuous or prismatic mimic joint");
+    if (!std::isfinite(j.mimic->multiplier) || !std::isfinite(j.mimic->offset) || j.mimic->multiplier == 0.0)
+      fail(urdf_path, where + " <mimic joint='" + j.mimic->joint_name + "' multiplier='" +
+                          std::to_string(j.mimic->multiplier) + "' offset='" + std::to_string(j.mimic->offset) +
+                          "'>: expected a finite, non-zero multiplier and a finite offset (a multiplier of 0 is a fixed joint)");
+    ld.mimic_joint = j.mimic->joint_name;
+    ld.mimic_multiplier = j.mimic->multiplier;
+    ld.mimic_offset = j.mimic->offset;
+  }
   switch (j.type) {
     case urdf::Joint::FIXED:
       ld.joint_kind = JointKind::fixed;
@@ -262,7 +270,7 @@ void read_joint(const urdf::Joint& j, const std::filesystem::path& urdf_path, Li
   } else {
     ld.effort_nm = std::numeric_limits<double>::infinity();  // a continuous joint without <limit>
   }
-  if (!(ld.effort_nm > 0.0))
+  if (!(ld.effort_nm > 0.0) && ld.mimic_joint.empty())  // a mimic joint has no actuator
     fail(urdf_path, where + ": effort limit must be > 0 (the simulated actuator's torque limit), got " +
                         std::to_string(ld.effort_nm));
   if (j.dynamics) {
@@ -274,6 +282,53 @@ void read_joint(const urdf::Joint& j, const std::filesystem::path& urdf_path, Li
 }
 
 }  // namespace
+
+namespace {
+
+// Every mimic joint onto its independent leader (the model's rules, control/model.cpp): chains
+// composed, a missing or fixed leader and a cycle are errors naming the joints.
+void resolve_mimics(RobotDescription& d, const std::filesystem::path& urdf_path, const urdf::ModelInterface& urdf) {
+  const auto link_of = [&](std::size_t j) -> const LinkDescription& {
+    return d.links[static_cast<std::size_t>(d.joint_link[j])];
+  };
+  for (std::size_t j = 0; j < d.joint_names.size(); ++j) {
+    if (link_of(j).mimic_joint.empty()) continue;
+    MimicJoint m;
+    m.joint = static_cast<int>(j);
+    std::vector<std::size_t> chain;
+    std::size_t at = j;
+    while (!link_of(at).mimic_joint.empty()) {
+      chain.push_back(at);
+      const LinkDescription& l = link_of(at);
+      const int leader = d.joint_index(l.mimic_joint);
+      const std::string where = "joint '" + l.joint_name + "' mimics '" + l.mimic_joint + "'";
+      if (leader < 0) {
+        if (urdf.getJoint(l.mimic_joint))
+          fail(urdf_path, where + ", which is not a movable joint (fixed or floating); expected a revolute, "
+                                  "continuous or prismatic joint to follow");
+        fail(urdf_path, where + ": no joint of that name in the URDF");
+      }
+      m.offset += m.multiplier * l.mimic_offset;
+      m.multiplier *= l.mimic_multiplier;
+      at = static_cast<std::size_t>(leader);
+      if (std::find(chain.begin(), chain.end(), at) != chain.end()) {
+        std::string names;
+        for (std::size_t c : chain) names += "'" + d.joint_names[c] + "' -> ";
+        fail(urdf_path, "joint '" + d.joint_names[j] + "': mimic cycle " + names + "'" + d.joint_names[at] +
+                            "'; expected every chain of mimic joints to end at an independent joint");
+      }
+    }
+    m.leader = static_cast<int>(at);
+    d.mimics.push_back(m);
+  }
+}
+
+}  // namespace
+
+void RobotDescription::apply_mimic(std::vector<double>& q, bool rates) const noexcept {
+  for (const MimicJoint& m : mimics)
+    q[static_cast<std::size_t>(m.joint)] = m.multiplier * q[static_cast<std::size_t>(m.leader)] + (rates ? 0.0 : m.offset);
+}
 
 RobotDescription load_urdf_description(const std::filesystem::path& urdf_path, const MeshOptions& meshes) {
   const urdf::ModelInterfaceSharedPtr model = urdf::parseURDFFile(urdf_path.string());
@@ -379,7 +434,9 @@ RobotDescription load_urdf_description(const std::filesystem::path& urdf_path, c
     if (link < 0) fail(urdf_path, "joint '" + j.name + "' is not in the tree under the root link");
     d.joint_link.push_back(link);
   }
+  resolve_mimics(d, urdf_path, *model);
   d.nominal_posture_rad.assign(d.joint_names.size(), 0.0);
+  d.apply_mimic(d.nominal_posture_rad);
   return d;
 }
 
@@ -537,10 +594,15 @@ RobotDescription load_robot_description(const std::filesystem::path& robot_yaml)
       if (j < 0)
         throw std::runtime_error(yaml_where(robot_yaml, "nominal_posture." + name) +
                                  ": not a movable joint of " + urdf.string());
+      if (!d.links[static_cast<std::size_t>(d.joint_link[static_cast<std::size_t>(j)])].mimic_joint.empty())
+        throw std::runtime_error(yaml_where(robot_yaml, "nominal_posture." + name) + ": joint '" + name + "' mimics '" +
+                                 d.links[static_cast<std::size_t>(d.joint_link[static_cast<std::size_t>(j)])].mimic_joint +
+                                 "' and follows its angle; give that joint's angle");
       d.nominal_posture_rad[static_cast<std::size_t>(j)] =
           read_double(kv.second, robot_yaml, "nominal_posture." + name);
     }
   }
+  d.apply_mimic(d.nominal_posture_rad);
   return d;
 }
 

@@ -53,10 +53,25 @@ struct LinkDescription {
   double velocity_rad_s{0.0};
   double damping_nms_rad{0.0};       // viscous, N m s/rad
   double friction_nm{0.0};           // Coulomb, N m
+  // URDF <mimic joint= multiplier= offset=> as written (empty: none); RobotDescription::mimics
+  // holds the resolved relation.
+  std::string mimic_joint;
+  double mimic_multiplier{1.0};
+  double mimic_offset{0.0};
   double mass_kg{0.0};
   Pose inertial_origin;              // CoM frame in the link frame
   std::array<double, 6> inertia_kgm2{0.0, 0.0, 0.0, 0.0, 0.0, 0.0};  // ixx ixy ixz iyy iyz izz, CoM frame
   std::vector<CollisionPrimitive> collisions;
+};
+
+// A mimic joint resolved onto its independent leader (chains composed):
+// q[joint] = multiplier * q[leader] + offset. The simulator couples the two with a gear
+// constraint; the mimic joint has no actuator (a bus plan cannot name it).
+struct MimicJoint {
+  int joint{-1};   // joint index (RobotDescription::joint_names)
+  int leader{-1};  // joint index of the independent joint it follows
+  double multiplier{1.0};
+  double offset{0.0};
 };
 
 struct FootDescription {
@@ -87,6 +102,7 @@ struct RobotDescription {
   // Movable joints in URDF document order: index = joint index of the simulator API.
   std::vector<std::string> joint_names;
   std::vector<int> joint_link;         // link index whose parent joint is joint i
+  std::vector<MimicJoint> mimics;      // the mimic joints, in joint order
   std::string imu_frame;
   FootDescription left_foot;
   FootDescription right_foot;
@@ -97,12 +113,15 @@ struct RobotDescription {
   [[nodiscard]] int link_index(const std::string& link_name) const noexcept;   // -1 if absent
   [[nodiscard]] int joint_index(const std::string& joint_name) const noexcept; // -1 if absent
   [[nodiscard]] double total_mass_kg() const noexcept;
+  // Sets the mimic joints of a joint vector (size joint_names) from their leaders; rates: offset 0.
+  void apply_mimic(std::vector<double>& q, bool rates = false) const noexcept;
   [[nodiscard]] const FootDescription& foot(int side) const noexcept { return side == 0 ? left_foot : right_foot; }
 };
 
 // Loads robot.yaml and the URDF it names (relative to the yaml file). Throws std::runtime_error
 // naming the file, key and value on anything malformed or inconsistent (unknown names, a missing
-// mesh, a mimic joint, a floating/planar joint, a base link behind a movable joint).
+// mesh, a mimic joint whose leader is missing or fixed or that is part of a mimic cycle, a
+// floating/planar joint, a base link behind a movable joint).
 [[nodiscard]] RobotDescription load_robot_description(const std::filesystem::path& robot_yaml);
 
 // Loads only a URDF (no robot.yaml: feet/IMU/sole fields stay empty).

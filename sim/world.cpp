@@ -48,6 +48,7 @@ void World::place_initial_state() {
                                robot_.urdf_path.string());
     q0[static_cast<std::size_t>(j)] = value;
   }
+  robot_.apply_mimic(q0);  // a mimic joint starts where its leader puts it
   Pose base_pose;
   const double yaw = scenario_.initial.base_yaw_rad;
   base_pose.rotation = {0.0, 0.0, std::sin(0.5 * yaw), std::cos(0.5 * yaw)};
@@ -95,6 +96,7 @@ World::~World() {
   if (im.world) {
     for (std::size_t j = 0; j < im.limits.size(); ++j)
       if (im.limit_active[j] != 0) im.world->removeMultiBodyConstraint(im.limits[j].get());
+    for (auto& g : im.gears) im.world->removeMultiBodyConstraint(g.get());
     for (auto& c : im.colliders) im.world->removeCollisionObject(c.get());
     if (im.terrain_object) im.world->removeCollisionObject(im.terrain_object.get());
     if (im.floor_object) im.world->removeCollisionObject(im.floor_object.get());

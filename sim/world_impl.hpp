@@ -34,6 +34,8 @@ inline constexpr double kShapeMargin_m = 0.001;
 
 // Coulomb friction reaches its full value above this joint speed (linear below).
 inline constexpr double kFrictionVelocity_rad_s = 0.05;
+// Position-error correction per step of the mimic joints' gear constraints (Bullet's erp).
+inline constexpr double kMimicErp = 0.2;
 
 struct MassPart {
   double m;
@@ -100,6 +102,8 @@ struct World::Impl {
   std::vector<std::unique_ptr<btMultiBodyLinkCollider>> colliders;
   std::vector<std::unique_ptr<btMultiBodyJointLimitConstraint>> limits;  // null: no limit (continuous)
   std::vector<char> limit_active;
+  // Mimic joints (RobotDescription::mimics): one gear constraint each, always in the solver.
+  std::vector<std::unique_ptr<btMultiBodyGearConstraint>> gears;
   std::vector<double> lower, upper, friction;
   std::unique_ptr<btCollisionShape> terrain_shape;
   std::unique_ptr<btCollisionShape> floor_shape;

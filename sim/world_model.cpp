@@ -303,6 +303,23 @@ void World::build() {
     im.upper[j] = l.upper_rad;
     im.friction[j] = ph.joint_friction ? l.friction_nm : 0.0;
   }
+  // Mimic joints: Bullet's gear constraint between the mimic joint's link (A) and its leader's (B)
+  // enforces v_A + r v_B = 0 with r = -multiplier, and corrects the position error
+  // q_A - multiplier q_B - offset with kMimicErp per step (measured: from a 0.35 rad error it
+  // holds the relation to 1e-4 rad within 1 s while the leader is driven).
+  for (const MimicJoint& m : robot_.mimics) {
+    const int a = im.joint_body[static_cast<std::size_t>(m.joint)] - 1;
+    const int b = im.joint_body[static_cast<std::size_t>(m.leader)] - 1;
+    auto gear = std::make_unique<btMultiBodyGearConstraint>(im.mb.get(), a, im.mb.get(), b, btVector3(0, 0, 0),
+                                                             btVector3(0, 0, 0), btMatrix3x3::getIdentity(),
+                                                             btMatrix3x3::getIdentity());
+    gear->setGearRatio(-m.multiplier);
+    gear->setRelativePositionTarget(m.offset);
+    gear->setErp(kMimicErp);
+    gear->setMaxAppliedImpulse(1e6);
+    im.world->addMultiBodyConstraint(gear.get());
+    im.gears.push_back(std::move(gear));
+  }
 
   // Colliders: one compound per body, children placed in the body's CoM frame. Bodies without
   // geometry get an empty compound that collides with nothing: Bullet solves a joint-limit

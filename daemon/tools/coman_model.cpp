@@ -119,6 +119,9 @@ int run_info(const std::string& urdf, const std::string& robot_yaml, const std::
                       {"upper", std::isfinite(info.upper) ? json(info.upper) : json(nullptr)},
                       {"velocity_limit", info.velocity_limit}, {"effort_limit", info.effort_limit},
                       {"body_mass_kg", m.body_mass(j + 1)}});
+    if (info.is_mimic())
+      joints.back()["mimic"] = {{"leader", m.joint(info.mimic_leader).name}, {"multiplier", info.mimic_multiplier},
+                                {"offset", info.mimic_offset}};
   }
   out["joints"] = joints;
   json frames = json::array();
@@ -149,6 +152,11 @@ int run_info(const std::string& urdf, const std::string& robot_yaml, const std::
     std::printf("%-4d %-4d %-4d %-16s %-10s %-16s %-16s %10.4f %10.4f %9.4f\n", j, 7 + j, 6 + j, info.name.c_str(),
                 comand::control::to_string(info.type), info.parent_link.c_str(), info.child_link.c_str(), info.lower,
                 info.upper, m.body_mass(j + 1));
+  }
+  for (const int j : m.mimic_joints()) {
+    const auto& info = m.joint(j);
+    std::printf("mimic: %s = %g * %s + %g (no actuator: follows its leader)\n", info.name.c_str(), info.mimic_multiplier,
+                m.joint(info.mimic_leader).name.c_str(), info.mimic_offset);
   }
   std::printf("\nbase body mass %.4f kg (links fixed to %s)\n", m.body_mass(0), m.body_link(0).c_str());
   std::printf("frames (link -> body link):");
@@ -320,17 +328,35 @@ int run_check(const std::string& robot_yaml, bool as_json) {
   } catch (const std::exception& e) {
     add("error", "simulator", e.what());
   }
+  // Mimic joints: dependent coordinates without an actuator, driven through their leader.
+  json mimic = json::array();
+  for (const int j : m.mimic_joints()) {
+    const auto& info = m.joint(j);
+    const auto& leader = m.joint(info.mimic_leader);
+    mimic.push_back({{"joint", info.name}, {"leader", leader.name}, {"multiplier", info.mimic_multiplier}, {"offset", info.mimic_offset}});
+    if (std::isfinite(leader.lower) && std::isfinite(leader.upper) && std::isfinite(info.lower) && std::isfinite(info.upper)) {
+      const double a = info.mimic_multiplier * leader.lower + info.mimic_offset;
+      const double b = info.mimic_multiplier * leader.upper + info.mimic_offset;
+      if (std::min(a, b) < info.lower - 1e-9 || std::max(a, b) > info.upper + 1e-9)
+        add("warning", "mimic", "joint '" + info.name + "' mimics '" + leader.name + "': the leader's range [" + std::to_string(leader.lower) + ", " +
+                                    std::to_string(leader.upper) + "] moves it over [" + std::to_string(std::min(a, b)) + ", " +
+                                    std::to_string(std::max(a, b)) + "], beyond its own limits [" + std::to_string(info.lower) + ", " +
+                                    std::to_string(info.upper) + "] (its limit stops the leader there)");
+    }
+  }
   // Joint limits.
   for (int j = 0; j < m.num_joints(); ++j) {
     const auto& info = m.joint(j);
-    if (!(info.effort_limit > 0.0))
+    if (!(info.effort_limit > 0.0) && !info.is_mimic())
       add("error", "limits", "joint '" + info.name + "': no effort limit (<limit effort>): it is the torque limit of the QP, the simulator and the generated bus plan");
     if (!(info.velocity_limit > 0.0)) add("warning", "limits", "joint '" + info.name + "': no velocity limit (<limit velocity>)");
     if (info.type != comand::control::JointType::continuous && !(info.lower < info.upper))
       add("error", "limits", "joint '" + info.name + "': lower limit " + std::to_string(info.lower) + " is not below upper " + std::to_string(info.upper));
     const double q = idx.nominal_q(7 + j);
-    if (std::isfinite(info.lower) && std::isfinite(info.upper) && (q - info.lower < 0.05 || info.upper - q < 0.05))
-      add("warning", "limits", "joint '" + info.name + "': nominal posture " + std::to_string(q) + " rad is within 0.05 rad of a limit [" +
+    // 0.05 rad, or a tenth of a short range (a gripper finger's centimetres).
+    const double margin = std::min(0.05, 0.1 * (info.upper - info.lower));
+    if (std::isfinite(info.lower) && std::isfinite(info.upper) && (q - info.lower < margin || info.upper - q < margin))
+      add("warning", "limits", "joint '" + info.name + "': nominal posture " + std::to_string(q) + " is within " + std::to_string(margin) + " of a limit [" +
                                    std::to_string(info.lower) + ", " + std::to_string(info.upper) + "]");
   }
   // Inertias: light movable bodies.
@@ -417,10 +443,15 @@ int run_check(const std::string& robot_yaml, bool as_json) {
     json list = json::array();
     for (const Finding& f : findings) list.push_back({{"severity", f.severity}, {"what", f.what}, {"message", f.message}});
     out["findings"] = list;
+    out["mimic_joints"] = mimic;
     std::cout << out.dump(2) << "\n";
   } else {
     std::printf("robot %s: %s, %d joints, %.2f kg, base link %s, IMU on %s\n", d.source.string().c_str(), m.name().c_str(),
                 m.num_joints(), m.total_mass(), m.body_link(0).c_str(), m.body_link(imu.body).c_str());
+    for (const auto& mj : mimic)
+      std::printf("mimic joint: %s = %g * %s + %g (no drive: moved by its leader through the mechanism)\n",
+                  mj["joint"].get<std::string>().c_str(), mj["multiplier"].get<double>(), mj["leader"].get<std::string>().c_str(),
+                  mj["offset"].get<double>());
     for (const Finding& f : findings) std::printf("%s: %s: %s\n", f.severity.c_str(), f.what.c_str(), f.message.c_str());
     std::printf("%d error(s), %zu warning(s)\n", errors, findings.size() - static_cast<std::size_t>(errors));
   }

@@ -1,5 +1,5 @@
 // The bus plan generated from a robot description (daemon/bus_plan_generator.*) when a daemon
-// configuration names none: every joint driven with its URDF torque limit, the IMU present, bus
+// configuration names none: every joint but the mimic joints driven with its URDF torque limit, the IMU present, bus
 // loads within the limit; a joint without an effort limit is refused naming it.
 #include "daemon/bus_plan_generator.hpp"
 
@@ -25,10 +25,15 @@ TEST(BusPlanGenerator, EveryJointGetsADriveWithItsUrdfTorqueLimit) {
     const hal::BusPlan plan = generate_bus_plan(robot, 1000.0);
     EXPECT_NE(plan.source.find("generated from"), std::string::npos) << plan.source;
     EXPECT_NE(plan.source.find(std::string(name) + "/robot.yaml"), std::string::npos) << plan.source;
-    ASSERT_EQ(plan.joints.size(), static_cast<std::size_t>(robot.model.num_joints())) << name;
+    // Every joint but the mimic joints (strider's elbows and gripper mirror: no drive of their own).
+    ASSERT_EQ(plan.joints.size(), static_cast<std::size_t>(robot.model.num_joints()) - robot.model.mimic_joints().size()) << name;
+    if (std::string(name) == "strider") {
+      EXPECT_EQ(robot.model.mimic_joints().size(), 3U);
+    }
     std::set<int> nodes;
     for (const hal::JointConfig& j : plan.joints) {
       const control::JointInfo& info = robot.model.joint(robot.model.joint_id(j.name));
+      EXPECT_FALSE(info.is_mimic()) << name << " " << j.name;
       EXPECT_DOUBLE_EQ(j.max_torque_nm, info.effort_limit) << name << " " << j.name;
       EXPECT_TRUE(nodes.insert(j.node).second) << "node id used twice: " << int(j.node);
     }

@@ -1,7 +1,7 @@
 // The simulator on robots unlike the project's COMAN (tests/data/robots/, docs/new-robot.md):
 // <transmission> blocks, STL collision meshes (package:// paths, missing files), a base link fixed
 // to the URDF root with a backward pelvis frame, zero inertias, prismatic/continuous joints,
-// mimic joints, more than 32 joints, 5-joint legs and a foot box below its sole frame.
+// mimic joints (model, simulator, errors), more than 32 joints, 5-joint legs and a foot box below its sole frame.
 
 #include <gtest/gtest.h>
 #include <unistd.h>
@@ -292,25 +292,106 @@ TEST(RobotZoo, PrismaticAndContinuousJointsAgreeWithTheModel) {
   EXPECT_LT(worst, 1e-8) << "worst joint acceleration error " << worst << " rad/s^2";
 }
 
-TEST(RobotZoo, MimicJointsAreRefusedNamingTheJoint) {
-  const fs::path d = scratch("mimic");
+// mixed_joints.urdf with `slide` mimicking `shoulder` (and, with `chain`, `spin` mimicking `slide`).
+std::string mimic_urdf(const std::string& slide_mimic, const std::string& spin_mimic = "") {
   std::string urdf = read(comand::test::source_dir() / "tests/data/urdf/mixed_joints.urdf");
   urdf = std::regex_replace(urdf, std::regex("<limit lower=\"-0.1\" upper=\"0.3\" effort=\"50\" velocity=\"1\"/>"),
-                            "<limit lower=\"-0.1\" upper=\"0.3\" effort=\"50\" velocity=\"1\"/><mimic joint=\"shoulder\" multiplier=\"0.1\"/>");
-  write(d / "mimic.urdf", urdf);
+                            "<limit lower=\"-0.1\" upper=\"0.3\" effort=\"50\" velocity=\"1\"/>" + slide_mimic);
+  if (!spin_mimic.empty())
+    urdf = std::regex_replace(urdf, std::regex("<axis xyz=\"0 0 1\"/>\n  </joint>\n  <joint name=\"tip_fix\""),
+                              "<axis xyz=\"0 0 1\"/>" + spin_mimic + "\n  </joint>\n  <joint name=\"tip_fix\"");
+  return urdf;
+}
+
+// Both loaders must refuse the URDF with a message containing `expected`.
+void expect_refused(const std::string& name, const std::string& urdf, const std::string& expected) {
+  const fs::path d = scratch(name);
+  write(d / "m.urdf", urdf);
   try {
-    (void)load_urdf_description(d / "mimic.urdf");
-    FAIL() << "expected an error";
+    (void)load_urdf_description(d / "m.urdf");
+    ADD_FAILURE() << "simulator: expected an error containing " << expected;
   } catch (const std::runtime_error& e) {
-    EXPECT_NE(std::string(e.what()).find("joint 'slide' mimics 'shoulder'"), std::string::npos) << e.what();
+    EXPECT_NE(std::string(e.what()).find(expected), std::string::npos) << e.what();
   }
   try {
-    (void)comand::control::Model::from_urdf_file(d / "mimic.urdf");
-    FAIL() << "expected an error";
+    (void)comand::control::Model::from_urdf_file(d / "m.urdf");
+    ADD_FAILURE() << "model: expected an error containing " << expected;
   } catch (const std::runtime_error& e) {
-    EXPECT_NE(std::string(e.what()).find("joint 'slide' mimics 'shoulder'"), std::string::npos) << e.what();
+    EXPECT_NE(std::string(e.what()).find(expected), std::string::npos) << e.what();
   }
   fs::remove_all(d);
+}
+
+TEST(RobotZoo, MimicJointsAreDependentCoordinatesInModelAndSimulator) {
+  // spin = 2 slide - 0.1 and slide = 0.1 shoulder + 0.05: spin = 0.2 shoulder + 0 (composed).
+  const fs::path d = scratch("mimic");
+  write(d / "m.urdf", mimic_urdf("<mimic joint=\"shoulder\" multiplier=\"0.1\" offset=\"0.05\"/>",
+                                 "<mimic joint=\"slide\" multiplier=\"2\" offset=\"-0.1\"/>"));
+  const comand::control::Model model = comand::control::Model::from_urdf_file(d / "m.urdf");
+  ASSERT_EQ(model.mimic_joints().size(), 2U);
+  const int shoulder = model.joint_id("shoulder");
+  const auto& slide = model.joint(model.joint_id("slide"));
+  const auto& spin = model.joint(model.joint_id("spin"));
+  EXPECT_FALSE(model.joint(shoulder).is_mimic());
+  EXPECT_EQ(slide.mimic_leader, shoulder);
+  EXPECT_DOUBLE_EQ(slide.mimic_multiplier, 0.1);
+  EXPECT_DOUBLE_EQ(slide.mimic_offset, 0.05);
+  EXPECT_EQ(spin.mimic_leader, shoulder);  // the chain ends at the independent joint
+  EXPECT_DOUBLE_EQ(spin.mimic_multiplier, 0.2);
+  EXPECT_NEAR(spin.mimic_offset, 0.0, 1e-15);
+  Eigen::VectorXd q = Eigen::VectorXd::Zero(model.num_joints());
+  Eigen::VectorXd v = Eigen::VectorXd::Zero(model.num_joints());
+  q(shoulder) = 0.7;
+  v(shoulder) = -1.5;
+  model.apply_mimic(q, v);
+  EXPECT_DOUBLE_EQ(q(model.joint_id("slide")), 0.1 * 0.7 + 0.05);
+  EXPECT_DOUBLE_EQ(v(model.joint_id("slide")), 0.1 * -1.5);
+  EXPECT_NEAR(q(model.joint_id("spin")), 0.2 * 0.7, 1e-15);
+  EXPECT_DOUBLE_EQ(model.neutral_configuration()(7 + model.joint_id("slide")), 0.05);
+
+  // The simulator reads the same relation and its gear constraints enforce it while the leader
+  // is driven (fixed base, no gravity; the mimic joints get no torque).
+  const RobotDescription rd = load_urdf_description(d / "m.urdf");
+  ASSERT_EQ(rd.mimics.size(), 2U);
+  const int s_sh = rd.joint_index("shoulder");
+  const int s_sl = rd.joint_index("slide");
+  const int s_sp = rd.joint_index("spin");
+  EXPECT_EQ(rd.mimics[0].leader, s_sh);
+  EXPECT_EQ(rd.mimics[1].leader, s_sh);
+  Scenario sc;
+  sc.physics.fixed_base = true;
+  sc.physics.gravity_m_s2 = {0.0, 0.0, 0.0};
+  World w(sc, rd);
+  GroundTruth g = w.make_ground_truth();
+  w.ground_truth(g);
+  EXPECT_NEAR(g.joint_position_rad[static_cast<std::size_t>(s_sl)], 0.05, 1e-9);  // starts on the relation
+  std::vector<double> tau(w.joint_count(), 0.0);
+  double worst = 0.0, travel = 0.0;
+  for (int k = 0; k < 2000; ++k) {
+    tau[static_cast<std::size_t>(s_sh)] = 2.0 * (0.8 * std::sin(0.003 * k) - g.joint_position_rad[static_cast<std::size_t>(s_sh)]) -
+                                          0.2 * g.joint_velocity_rad_s[static_cast<std::size_t>(s_sh)];
+    ASSERT_EQ(w.set_joint_torques(tau), SimStatus::ok);
+    ASSERT_EQ(w.step(), SimStatus::ok);
+    w.ground_truth(g);
+    const double qs = g.joint_position_rad[static_cast<std::size_t>(s_sh)];
+    travel = std::max(travel, std::abs(qs));
+    worst = std::max(worst, std::abs(g.joint_position_rad[static_cast<std::size_t>(s_sl)] - (0.1 * qs + 0.05)));
+    worst = std::max(worst, std::abs(g.joint_position_rad[static_cast<std::size_t>(s_sp)] - 0.2 * qs));
+  }
+  EXPECT_GT(travel, 0.3);  // the leader moved
+  EXPECT_LT(worst, 1e-3) << "largest deviation from the mimic relation " << worst;
+  fs::remove_all(d);
+}
+
+TEST(RobotZoo, MimicErrorsNameTheJoint) {
+  expect_refused("mimic_missing", mimic_urdf("<mimic joint=\"elbow\" multiplier=\"0.1\"/>"),
+                 "joint 'slide' mimics 'elbow': no joint of that name");
+  expect_refused("mimic_fixed", mimic_urdf("<mimic joint=\"plate_fix\" multiplier=\"0.1\"/>"),
+                 "joint 'slide' mimics 'plate_fix', which is not a movable joint");
+  expect_refused("mimic_cycle",
+                 mimic_urdf("<mimic joint=\"spin\" multiplier=\"0.1\"/>", "<mimic joint=\"slide\" multiplier=\"2\"/>"),
+                 "mimic cycle 'slide' -> 'spin' -> 'slide'");
+  expect_refused("mimic_zero", mimic_urdf("<mimic joint=\"shoulder\" multiplier=\"0\"/>"), "joint 'slide' <mimic joint='shoulder'");
 }
 
 TEST(RobotZoo, MoreThan32JointsAreSupported) {

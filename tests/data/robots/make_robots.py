@@ -9,8 +9,9 @@
               offsets from the feet in robot.yaml).
   strider/    a biped written for the tests, unlike COMAN: 5-joint legs (hip roll, hip pitch,
               knee, ankle pitch, ankle roll), other masses and lengths, a torso on a waist yaw
-              joint carrying the IMU (mounted turned), one-joint arms, joints in another
-              document order.
+              joint carrying the IMU (mounted turned), arms whose elbows follow the shoulders
+              (<mimic> 0.5, offset 0.3 rad: a linkage) and a parallel gripper on the right hand
+              (a prismatic finger and its <mimic> -1 mirror), joints in another document order.
 
   coman_big/  the project COMAN scaled to 1.6 m and 90 kg (lengths x 1.693, masses x 2.81,
               inertias x m L^2, torque limits and joint damping x m L), hips yaw-roll-pitch.
@@ -222,14 +223,17 @@ def collision(parent, xyz, shape, **attrs):
     ET.SubElement(g, shape, **attrs)
 
 
-def joint(robot, name, parent, child, xyz, axis, lower, upper, effort, damping=0.05, friction=0.02):
-    j = ET.SubElement(robot, "joint", name=name, type="revolute")
+def joint(robot, name, parent, child, xyz, axis, lower, upper, effort, damping=0.05, friction=0.02,
+          kind="revolute", mimic=None):
+    j = ET.SubElement(robot, "joint", name=name, type=kind)
     ET.SubElement(j, "parent", link=parent)
     ET.SubElement(j, "child", link=child)
     ET.SubElement(j, "origin", xyz=vec_str(xyz), rpy="0 0 0")
     ET.SubElement(j, "axis", xyz=vec_str(axis))
     ET.SubElement(j, "limit", lower=fmt(lower), upper=fmt(upper), effort=fmt(effort), velocity="8")
     ET.SubElement(j, "dynamics", damping=fmt(damping), friction=fmt(friction))
+    if mimic is not None:  # (leader, multiplier, offset)
+        ET.SubElement(j, "mimic", joint=mimic[0], multiplier=fmt(mimic[1]), offset=fmt(mimic[2]))
 
 
 def fixed(robot, name, parent, child, xyz, rpy=(0, 0, 0)):
@@ -260,9 +264,24 @@ def make_strider():
     for side, sy in (("right", -1.0), ("left", 1.0)):
         s = side[0]
         arm = ET.SubElement(robot, "link", name="%s_arm" % s)
-        inertial(arm, 1.6, (0, 0, -0.2), 0.02, 0.02, 0.002)
-        collision(arm, (0, 0, -0.2), "cylinder", radius="0.035", length="0.36")
+        inertial(arm, 1.0, (0, 0, -0.1), 0.004, 0.004, 0.001)
+        collision(arm, (0, 0, -0.1), "cylinder", radius="0.035", length="0.16")
         joint(robot, "%s_shoulder" % s, "chest", "%s_arm" % s, (0, sy * 0.17, 0.27), (0, 1, 0), -1.5, 1.5, 30)
+        # The elbow is driven by a linkage from the shoulder (URDF <mimic>): it has no motor
+        # of its own and bends 0.5 rad per shoulder radian, 0.3 rad at shoulder 0.
+        forearm = ET.SubElement(robot, "link", name="%s_forearm" % s)
+        inertial(forearm, 0.6, (0, 0, -0.09), 0.002, 0.002, 0.0005)
+        collision(forearm, (0, 0, -0.1), "cylinder", radius="0.03", length="0.12")
+        joint(robot, "%s_elbow" % s, "%s_arm" % s, "%s_forearm" % s, (0, 0, -0.2), (0, 1, 0), -0.6, 1.2, 20,
+              mimic=("%s_shoulder" % s, 0.5, 0.3))
+    # A parallel gripper on the right forearm: one actuated finger, the other mirrors it (<mimic>
+    # multiplier -1, a prismatic pair).
+    for finger, sy in (("r_finger_a", 1.0), ("r_finger_b", -1.0)):
+        link = ET.SubElement(robot, "link", name=finger)
+        inertial(link, 0.05, (0, 0, -0.02), 1e-5, 1e-5, 1e-5)
+        joint(robot, "r_grip" if finger == "r_finger_a" else "r_grip_mirror", "r_forearm", finger,
+              (0, sy * 0.02, -0.17), (0, 1, 0), -0.015, 0.015, 20, kind="prismatic",
+              mimic=None if finger == "r_finger_a" else ("r_grip", -1.0, 0.0))
     for side, sy in (("right", -1.0), ("left", 1.0)):
         s = side[0]
         names = ["%s_hip_roll" % s, "%s_hip_pitch" % s, "%s_knee" % s, "%s_ankle_pitch" % s, "%s_ankle_roll" % s]

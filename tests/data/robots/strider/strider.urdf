@@ -43,14 +43,14 @@
   </joint>
   <link name="r_arm">
     <inertial>
-      <origin xyz="0 0 -0.2" rpy="0 0 0" />
-      <mass value="1.6" />
-      <inertia ixx="0.02" ixy="0" ixz="0" iyy="0.02" iyz="0" izz="0.002" />
+      <origin xyz="0 0 -0.1" rpy="0 0 0" />
+      <mass value="1" />
+      <inertia ixx="0.004" ixy="0" ixz="0" iyy="0.004" iyz="0" izz="0.001" />
     </inertial>
     <collision>
-      <origin xyz="0 0 -0.2" rpy="0 0 0" />
+      <origin xyz="0 0 -0.1" rpy="0 0 0" />
       <geometry>
-        <cylinder radius="0.035" length="0.36" />
+        <cylinder radius="0.035" length="0.16" />
       </geometry>
     </collision>
   </link>
@@ -62,16 +62,38 @@
     <limit lower="-1.5" upper="1.5" effort="30" velocity="8" />
     <dynamics damping="0.05" friction="0.02" />
   </joint>
-  <link name="l_arm">
+  <link name="r_forearm">
     <inertial>
-      <origin xyz="0 0 -0.2" rpy="0 0 0" />
-      <mass value="1.6" />
-      <inertia ixx="0.02" ixy="0" ixz="0" iyy="0.02" iyz="0" izz="0.002" />
+      <origin xyz="0 0 -0.09" rpy="0 0 0" />
+      <mass value="0.6" />
+      <inertia ixx="0.002" ixy="0" ixz="0" iyy="0.002" iyz="0" izz="0.0005" />
     </inertial>
     <collision>
-      <origin xyz="0 0 -0.2" rpy="0 0 0" />
+      <origin xyz="0 0 -0.1" rpy="0 0 0" />
       <geometry>
-        <cylinder radius="0.035" length="0.36" />
+        <cylinder radius="0.03" length="0.12" />
+      </geometry>
+    </collision>
+  </link>
+  <joint name="r_elbow" type="revolute">
+    <parent link="r_arm" />
+    <child link="r_forearm" />
+    <origin xyz="0 0 -0.2" rpy="0 0 0" />
+    <axis xyz="0 1 0" />
+    <limit lower="-0.6" upper="1.2" effort="20" velocity="8" />
+    <dynamics damping="0.05" friction="0.02" />
+    <mimic joint="r_shoulder" multiplier="0.5" offset="0.3" />
+  </joint>
+  <link name="l_arm">
+    <inertial>
+      <origin xyz="0 0 -0.1" rpy="0 0 0" />
+      <mass value="1" />
+      <inertia ixx="0.004" ixy="0" ixz="0" iyy="0.004" iyz="0" izz="0.001" />
+    </inertial>
+    <collision>
+      <origin xyz="0 0 -0.1" rpy="0 0 0" />
+      <geometry>
+        <cylinder radius="0.035" length="0.16" />
       </geometry>
     </collision>
   </link>
@@ -82,6 +104,59 @@
     <axis xyz="0 1 0" />
     <limit lower="-1.5" upper="1.5" effort="30" velocity="8" />
     <dynamics damping="0.05" friction="0.02" />
+  </joint>
+  <link name="l_forearm">
+    <inertial>
+      <origin xyz="0 0 -0.09" rpy="0 0 0" />
+      <mass value="0.6" />
+      <inertia ixx="0.002" ixy="0" ixz="0" iyy="0.002" iyz="0" izz="0.0005" />
+    </inertial>
+    <collision>
+      <origin xyz="0 0 -0.1" rpy="0 0 0" />
+      <geometry>
+        <cylinder radius="0.03" length="0.12" />
+      </geometry>
+    </collision>
+  </link>
+  <joint name="l_elbow" type="revolute">
+    <parent link="l_arm" />
+    <child link="l_forearm" />
+    <origin xyz="0 0 -0.2" rpy="0 0 0" />
+    <axis xyz="0 1 0" />
+    <limit lower="-0.6" upper="1.2" effort="20" velocity="8" />
+    <dynamics damping="0.05" friction="0.02" />
+    <mimic joint="l_shoulder" multiplier="0.5" offset="0.3" />
+  </joint>
+  <link name="r_finger_a">
+    <inertial>
+      <origin xyz="0 0 -0.02" rpy="0 0 0" />
+      <mass value="0.05" />
+      <inertia ixx="1e-05" ixy="0" ixz="0" iyy="1e-05" iyz="0" izz="1e-05" />
+    </inertial>
+  </link>
+  <joint name="r_grip" type="prismatic">
+    <parent link="r_forearm" />
+    <child link="r_finger_a" />
+    <origin xyz="0 0.02 -0.17" rpy="0 0 0" />
+    <axis xyz="0 1 0" />
+    <limit lower="-0.015" upper="0.015" effort="20" velocity="8" />
+    <dynamics damping="0.05" friction="0.02" />
+  </joint>
+  <link name="r_finger_b">
+    <inertial>
+      <origin xyz="0 0 -0.02" rpy="0 0 0" />
+      <mass value="0.05" />
+      <inertia ixx="1e-05" ixy="0" ixz="0" iyy="1e-05" iyz="0" izz="1e-05" />
+    </inertial>
+  </link>
+  <joint name="r_grip_mirror" type="prismatic">
+    <parent link="r_forearm" />
+    <child link="r_finger_b" />
+    <origin xyz="0 -0.02 -0.17" rpy="0 0 0" />
+    <axis xyz="0 1 0" />
+    <limit lower="-0.015" upper="0.015" effort="20" velocity="8" />
+    <dynamics damping="0.05" friction="0.02" />
+    <mimic joint="r_grip" multiplier="-1" offset="0" />
   </joint>
   <link name="r_hip">
     <inertial>

@@ -1,5 +1,6 @@
 # Bus plan of the test biped strider (simulation): each leg on its own CAN FD bus at 1 kHz, torso
-# and arms on a third at 250 Hz with the IMU. Rated/max torques match the URDF effort limits.
+# and arms on a third at 250 Hz with the IMU. Rated/max torques match the URDF effort limits. The
+# mimic joints (elbows, r_grip_mirror) have no drive: their leaders move them.
 cycle_rate_hz: 1000
 heartbeat_producer_ms: 100
 heartbeat_timeout_ms: 250
@@ -29,5 +30,6 @@ joints:
   - {name: torso_yaw,     bus: upper,     node: 11, gear_ratio: 100, encoder_counts_per_rev: 4096, direction: 1, offset_rad: 0.0, rated_torque_nm: 40, max_torque_nm: 60, rate_divider: 4}
   - {name: l_shoulder,    bus: upper,     node: 12, gear_ratio: 100, encoder_counts_per_rev: 4096, direction: 1, offset_rad: 0.0, rated_torque_nm: 20, max_torque_nm: 30, rate_divider: 4}
   - {name: r_shoulder,    bus: upper,     node: 13, gear_ratio: 100, encoder_counts_per_rev: 4096, direction: 1, offset_rad: 0.0, rated_torque_nm: 20, max_torque_nm: 30, rate_divider: 4}
+  - {name: r_grip,        bus: upper,     node: 14, gear_ratio: 100, encoder_counts_per_rev: 4096, direction: 1, offset_rad: 0.0, rated_torque_nm: 15, max_torque_nm: 20, rate_divider: 4}
 
 imu: {name: pelvis_imu, bus: upper, node: 40, rate_divider: 1}
