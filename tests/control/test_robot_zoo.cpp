@@ -1,7 +1,7 @@
 // The model and robot.yaml on robots unlike the project's COMAN (tests/data/robots/,
 // docs/new-robot.md): 5-joint legs in another joint order, a backward pelvis frame on a base link
 // fixed to the URDF root, sole frames as offsets from the feet, one rectangle per foot, zero
-// inertias, URDF joint damping.
+// inertias, URDF joint damping, mimic joints (strider's linkage elbows and mirrored gripper).
 
 #include <gtest/gtest.h>
 
@@ -16,6 +16,7 @@
 #include "control/dynamics.hpp"
 #include "control/params.hpp"
 #include "control/robot_description.hpp"
+#include "control/wbc.hpp"
 #include "tests/support/paths.hpp"
 
 namespace {
@@ -65,7 +66,7 @@ TEST(RobotZoo, FiveJointLegsAreIdentifiedByTheirChain) {
   }
   EXPECT_EQ(r.model.joint(r.indices.leg_joints[kLeft][0]).name, "l_hip_roll");
   EXPECT_EQ(r.model.joint(r.indices.leg_joints[kRight][4]).name, "r_ankle_roll");
-  EXPECT_NEAR(r.model.total_mass(), 33.0, 1e-9);
+  EXPECT_NEAR(r.model.total_mass(), 33.1, 1e-9);  // with its 0.05 kg gripper fingers
 }
 
 TEST(RobotZoo, LegsOutOfChainOrderOrOfWrongLengthAreRefused) {
@@ -222,6 +223,109 @@ TEST(RobotZoo, JointDampingAndFrictionAreKnownToTheModel) {
   const JointInfo& waist = coman().model.joint(coman().model.joint_id("WaistYaw"));
   EXPECT_DOUBLE_EQ(waist.damping, 0.1);
   EXPECT_DOUBLE_EQ(waist.friction, 0.05);
+}
+
+}  // namespace
+
+namespace {
+
+// strider's mimic joints: elbows = 0.5 shoulder + 0.3, r_grip_mirror = -r_grip.
+TEST(RobotZoo, MimicJointsJoinTheUpperBodyAndFollowTheirLeaders) {
+  const Robot& r = strider();
+  const Model& m = r.model;
+  ASSERT_EQ(m.mimic_joints().size(), 3U);
+  const int elbow = m.joint_id("l_elbow");
+  EXPECT_EQ(m.joint(elbow).mimic_leader, m.joint_id("l_shoulder"));
+  EXPECT_DOUBLE_EQ(m.joint(elbow).mimic_multiplier, 0.5);
+  EXPECT_DOUBLE_EQ(m.joint(elbow).mimic_offset, 0.3);
+  EXPECT_EQ(m.joint(m.joint_id("r_grip_mirror")).mimic_leader, m.joint_id("r_grip"));
+  // Not listed in robot.yaml, they join the upper body; the nominal posture puts them on the relation.
+  for (const int j : m.mimic_joints())
+    EXPECT_NE(std::find(r.indices.upper_body_joints.begin(), r.indices.upper_body_joints.end(), j),
+              r.indices.upper_body_joints.end()) << m.joint(j).name;
+  EXPECT_DOUBLE_EQ(r.indices.nominal_q(7 + elbow), 0.3);
+}
+
+TEST(RobotZoo, MimicJointsInLegsOrInTheNominalPostureAreRefused) {
+  std::ifstream in(robots() / "strider/robot.yaml");
+  const std::string text{std::istreambuf_iterator<char>(in), std::istreambuf_iterator<char>()};
+  const fs::path yaml = robots() / "strider/robot.yaml";
+  auto expect_error = [&](const std::string& changed, const std::string& expected) {
+    RobotDescription d = parse_robot_description(changed, yaml);
+    const Model model = Model::from_urdf_file(d.urdf, model_options(d));
+    try {
+      (void)resolve_robot(d, model);
+      ADD_FAILURE() << "expected an error containing " << expected;
+    } catch (const std::runtime_error& e) {
+      EXPECT_NE(std::string(e.what()).find(expected), std::string::npos) << e.what();
+    }
+  };
+  auto posture = text;
+  posture.replace(posture.find("  l_hip_pitch: -0.35"), 0, "  l_elbow: 0.4\n");
+  expect_error(posture, "key 'nominal_posture.l_elbow': value 'l_elbow': expected an independent joint (it mimics 'l_shoulder'");
+}
+
+// The whole-body controller prescribes a mimic joint's acceleration from its leader's and puts
+// its torque (the mechanism's) on the leader's actuator: by virtual work τ_l' = τ_l + k τ_m.
+TEST(RobotZoo, WholeBodyControllerMapsMimicTorquesOntoTheLeader) {
+  const Robot& r = strider();
+  const Model& m = r.model;
+  WbcStructure st;
+  for (const auto& leg : r.indices.leg_joints) st.leg_joints.insert(st.leg_joints.end(), leg.begin(), leg.end());
+  st.upper_joints = r.indices.upper_body_joints;
+  st.sole_frame = r.indices.sole_frames;
+  for (std::size_t f = 0; f < 2; ++f) {
+    const SoleRectangle& s = r.description.soles[f];
+    st.sole_center[f] = Eigen::Vector2d(0.5 * (s.x_min_m + s.x_max_m), 0.5 * (s.y_min_m + s.y_max_m));
+    st.sole_half_size[f] = Eigen::Vector2d(0.5 * (s.x_max_m - s.x_min_m), 0.5 * (s.y_max_m - s.y_min_m));
+  }
+  WbcParams p;  // upper_kp = upper_kd = 0: upper torques are the model's exactly
+  ASSERT_EQ(p.upper_kp, 0.0);
+  WholeBodyController wbc(m, st, p);
+  // Arms swinging and the gripper closing: the posture task accelerates the leaders.
+  Eigen::VectorXd q = r.indices.nominal_q;
+  Eigen::VectorXd v = Eigen::VectorXd::Zero(m.nv());
+  const int ls = m.joint_id("l_shoulder"), rs = m.joint_id("r_shoulder"), grip = m.joint_id("r_grip");
+  q(7 + ls) = 0.4;
+  q(7 + rs) = -0.3;
+  q(7 + grip) = 0.01;
+  v(6 + ls) = 0.8;
+  v(6 + grip) = -0.02;
+  m.apply_mimic(q.tail(m.num_joints()), v.tail(m.num_joints()));
+  std::vector<double> posture;
+  for (const int j : st.upper_joints) posture.push_back(r.indices.nominal_q(7 + j));
+  WbcTask task;
+  ASSERT_EQ(wbc.update(q, v, task, posture), WbcStatus::kOk);
+  const Eigen::VectorXd& qdd = wbc.joint_acceleration();
+  // Full equation of motion at the solution: the generalized force each coordinate needs.
+  Data d(m);
+  ASSERT_EQ(compute_all_terms(m, d, q, v), DynamicsStatus::ok);
+  Eigen::VectorXd need = d.mass_matrix() * qdd + d.nonlinear_effects();
+  for (int f = 0; f < 2; ++f) {
+    Matrix6X jac(6, m.nv());
+    ASSERT_EQ(frame_jacobian(m, d, st.sole_frame[static_cast<std::size_t>(f)], ReferenceFrame::local_world_aligned, jac),
+              DynamicsStatus::ok);
+    const Vector3 c = d.frame_placement(st.sole_frame[static_cast<std::size_t>(f)]).rotation *
+                      Vector3(st.sole_center[static_cast<std::size_t>(f)].x(), st.sole_center[static_cast<std::size_t>(f)].y(), 0.0);
+    jac.topRows<3>() -= skew(c) * jac.bottomRows<3>();
+    need -= jac.transpose() * wbc.contact_wrench(f);
+  }
+  double leader_acc = 0.0;
+  for (const int j : m.mimic_joints()) {
+    const JointInfo& info = m.joint(j);
+    const int l = info.mimic_leader;
+    EXPECT_EQ(wbc.torque()(j), 0.0) << info.name;  // no actuator
+    EXPECT_NEAR(qdd(6 + j), info.mimic_multiplier * qdd(6 + l), 1e-12) << info.name;
+    leader_acc = std::max(leader_acc, std::abs(qdd(6 + l)));
+  }
+  EXPECT_GT(leader_acc, 1.0);  // the leaders do accelerate (posture task), so the mapping is exercised
+  for (const int l : {ls, rs, grip}) {
+    double expected = need(6 + l);
+    for (const int j : m.mimic_joints())
+      if (m.joint(j).mimic_leader == l) expected += m.joint(j).mimic_multiplier * need(6 + j);
+    EXPECT_NEAR(wbc.torque()(l), expected, 1e-9 * (1.0 + std::abs(expected))) << m.joint(l).name;
+    EXPECT_GT(std::abs(expected - need(6 + l)), 1e-4) << m.joint(l).name << ": the mimic joint's share is not negligible";
+  }
 }
 
 }  // namespace

@@ -228,7 +228,7 @@ TEST(RobotZoo, StartHeightComesFromTheFootCollisionShapes) {
 
 TEST(RobotZoo, FiveJointLegsStandUnderPd) {
   World w(scenario_for(strider_yaml()));
-  ASSERT_EQ(w.joint_count(), 13U);
+  ASSERT_EQ(w.joint_count(), 17U);  // 14 actuated joints and 3 mimic joints (elbows, gripper mirror)
   GroundTruth g = w.make_ground_truth();
   const double z0 = g.com_m[2];
   std::vector<double> tau(w.joint_count(), 0.0);

@@ -3,17 +3,16 @@
 // CAN, supervisor, controller) with the controller defaults derived from each robot (gains scaled
 // to its size and mass, controller.gains_from_model; no robot has a gains file) and each robot's
 // own daemon configuration and bus plan. A walk must not fall, keep the supervisor in
-// standing/walking and reach the command within 10 % (mean over the second half, heading frame).
-// coman_big runs without a daemon configuration or bus plan of its own (generated from its robot
-// description). The 60 s walks of strider, coman_zoo and coman_published (29-85 s each on the
-// shared, loaded 2-core machine) run only with COMAND_ZOO_LONG=1 (docs/new-robot.md lists their results);
-// their 30 s walks run always.
+// standing/walking and reach the command within 10 % (mean over the second half, heading frame)
+// for 60 s. coman_big runs without a daemon configuration or bus plan of its own (generated from
+// its robot description); strider has mimic joints (elbows driven by the shoulders, a mirrored
+// gripper finger) that no drive of its bus plan names. Each run is its own ctest test (gtest
+// case), so `ctest -j2` runs two at a time.
 
 #include <gtest/gtest.h>
 #include <unistd.h>
 
 #include <cmath>
-#include <cstdlib>
 #include <filesystem>
 #include <fstream>
 #include <nlohmann/json.hpp>
@@ -67,27 +66,19 @@ void expect_turned(const nlohmann::json& j) {
   EXPECT_NEAR(j["mean_velocity"]["x"].get<double>(), 0.15, 0.015) << j.dump();
 }
 
-bool long_runs() {
-  const char* e = std::getenv("COMAND_ZOO_LONG");
-  return e != nullptr && std::string(e) == "1";
+TEST(RobotZooWalking, StriderWithFiveJointLegsAndMimicJointsWalks0p3For60s) {
+  const nlohmann::json j = run("strider/scenarios/walk_0p3_60s.yaml");
+  // Its own bus plan, which names no mimic joint (the runtime refuses a drive on one).
+  EXPECT_NE(j["bus_plan"].get<std::string>().find("strider/hal/bus.yaml"), std::string::npos) << j.dump();
+  expect_walked(j, 0.3);
 }
 
-TEST(RobotZooWalking, StriderWithFiveJointLegsWalks0p3For30s) {
-  expect_walked(run("strider/scenarios/walk_0p3_30s.yaml"), 0.3);
-}
-
-TEST(RobotZooWalking, StriderWalks0p3For60s) {
-  if (!long_runs()) GTEST_SKIP() << "60 s run: set COMAND_ZOO_LONG=1";
-  expect_walked(run("strider/scenarios/walk_0p3_60s.yaml"), 0.3);
-}
-
-TEST(RobotZooWalking, ComanZooWalks0p3For60s) {
-  if (!long_runs()) GTEST_SKIP() << "60 s run: set COMAND_ZOO_LONG=1";
+TEST(RobotZooWalking, ComanZooFromAPublishedStyleUrdfWalks0p3For60s) {
   expect_walked(run("coman_zoo/scenarios/walk_0p3_60s.yaml"), 0.3);
 }
 
-TEST(RobotZooWalking, PublishedComanWalks0p3For60s) {
-  if (!long_runs()) GTEST_SKIP() << "60 s run: set COMAND_ZOO_LONG=1";
+TEST(RobotZooWalking, PublishedComanUrdfUneditedWalks0p3For60s) {
+  // tests/data/reference/coman/coman.urdf as published (29 joints, meshes absent, 3 N m s/rad damping).
   expect_walked(run("coman_published/scenarios/walk_0p3_60s.yaml"), 0.3);
 }
 
@@ -95,15 +86,6 @@ TEST(RobotZooWalking, ComanZooTurnsAt0p3RadPerSecond) { expect_turned(run("coman
 
 TEST(RobotZooWalking, PublishedComanTurnsAt0p3RadPerSecond) {
   expect_turned(run("coman_published/scenarios/turn_0p3_20s.yaml"));
-}
-
-TEST(RobotZooWalking, ComanZooFromAPublishedStyleUrdfWalks0p3For30s) {
-  expect_walked(run("coman_zoo/scenarios/walk_0p3_30s.yaml"), 0.3);
-}
-
-TEST(RobotZooWalking, PublishedComanUrdfUneditedWalks0p3For30s) {
-  // tests/data/reference/coman/coman.urdf as published (29 joints, meshes absent, 3 N m s/rad damping).
-  expect_walked(run("coman_published/scenarios/walk_0p3_30s.yaml"), 0.3);
 }
 
 // COMAN scaled to 1.6 m / 90 kg with yaw-roll-pitch hips, with no daemon configuration and no
