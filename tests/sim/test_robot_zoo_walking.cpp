@@ -73,6 +73,29 @@ TEST(RobotZooWalking, StriderWithFiveJointLegsAndMimicJointsWalks0p3For60s) {
   expect_walked(j, 0.3);
 }
 
+TEST(RobotZooWalking, ABusPlanDrivingAMimicJointIsRefusedNamingIt) {
+  // A copy of strider whose bus plan gives the linkage-driven elbow a drive of its own.
+  const fs::path src = comand::test::source_dir() / "tests/data/robots/strider";
+  const fs::path dir = fs::temp_directory_path() / ("comand_zoo_mimic_plan_" + std::to_string(::getpid()));
+  fs::remove_all(dir);
+  fs::copy(src, dir, fs::copy_options::recursive);
+  {
+    std::ifstream in(dir / "hal/bus.yaml");
+    std::string plan{std::istreambuf_iterator<char>(in), std::istreambuf_iterator<char>()};
+    const auto at = plan.find("\nimu:");
+    ASSERT_NE(at, std::string::npos);
+    plan.insert(at, "\n  - {name: l_elbow, bus: upper, node: 15, gear_ratio: 100, encoder_counts_per_rev: 4096, direction: 1, "
+                    "offset_rad: 0.0, rated_torque_nm: 15, max_torque_nm: 20, rate_divider: 4}");
+    std::ofstream(dir / "hal/bus.yaml") << plan;
+  }
+  const fs::path program = comand::test::binary_dir() / "bin/coman-scenario";
+  const auto r = comand::test::run_command(program.string() + " " + (dir / "scenarios/stand.yaml").string() + " --no-timings");
+  EXPECT_NE(r.status, 0) << r.out;
+  EXPECT_NE(r.out.find("joint 'l_elbow' mimics 'l_shoulder' (URDF <mimic>): it has no drive of its own"), std::string::npos)
+      << r.out;
+  fs::remove_all(dir);
+}
+
 TEST(RobotZooWalking, ComanZooFromAPublishedStyleUrdfWalks0p3For60s) {
   expect_walked(run("coman_zoo/scenarios/walk_0p3_60s.yaml"), 0.3);
 }
