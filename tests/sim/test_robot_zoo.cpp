@@ -9,6 +9,7 @@
 #include <Eigen/Core>
 #include <cmath>
 #include <fstream>
+#include <iostream>
 #include <numbers>
 #include <regex>
 #include <string>
@@ -378,6 +379,7 @@ TEST(RobotZoo, MimicJointsAreDependentCoordinatesInModelAndSimulator) {
     worst = std::max(worst, std::abs(g.joint_position_rad[static_cast<std::size_t>(s_sl)] - (0.1 * qs + 0.05)));
     worst = std::max(worst, std::abs(g.joint_position_rad[static_cast<std::size_t>(s_sp)] - 0.2 * qs));
   }
+  std::cout << "mimic relation: largest deviation " << worst << " while the leader travelled to " << travel << " rad\n";
   EXPECT_GT(travel, 0.3);  // the leader moved
   EXPECT_LT(worst, 1e-3) << "largest deviation from the mimic relation " << worst;
   fs::remove_all(d);
