@@ -17,6 +17,7 @@
 #include "control/params.hpp"
 #include "control/robot_description.hpp"
 #include "control/wbc.hpp"
+#include "tests/support/alloc_counter.hpp"
 #include "tests/support/paths.hpp"
 
 namespace {
@@ -326,6 +327,14 @@ TEST(RobotZoo, WholeBodyControllerMapsMimicTorquesOntoTheLeader) {
     EXPECT_NEAR(wbc.torque()(l), expected, 1e-9 * (1.0 + std::abs(expected))) << m.joint(l).name;
     EXPECT_GT(std::abs(expected - need(6 + l)), 1e-4) << m.joint(l).name << ": the mimic joint's share is not negligible";
   }
+  // Real-time code: the mimic paths allocate nothing.
+  comand::test::AllocationCounter counter;
+  for (int k = 0; k < 10; ++k) {
+    v(6 + ls) = 0.1 * k;
+    m.apply_mimic(q.tail(m.num_joints()), v.tail(m.num_joints()));
+    ASSERT_EQ(wbc.update(q, v, task, posture), WbcStatus::kOk);
+  }
+  EXPECT_EQ(counter.count(), 0U);
 }
 
 }  // namespace
