@@ -67,6 +67,25 @@ GainsFilePolicy gains_policy(const DaemonConfig& c) {
   return p;
 }
 
+// The mapped values of other node k (plan.nodes, role other) as {"0xIIII:SS": value} in TPDO
+// order, with its flags: what `comanctl status` and `comanctl bus` show of it.
+json other_node_json(const hal::BusPlan& plan, const RuntimeStatus& s, std::size_t k) {
+  const hal::OtherNodeConfig& c = plan.nodes[k];
+  json j{{"name", c.name}, {"bus", plan.buses[static_cast<std::size_t>(c.bus)].name}, {"node", c.node}};
+  if (k >= RuntimeStatus::kStatusOtherNodes) {
+    j["values"] = nullptr;  // beyond the status record's capacity
+    return j;
+  }
+  const hal::OtherNodeData& d = s.other_nodes[k];
+  j["valid"] = d.valid;
+  j["fresh"] = d.fresh;
+  j["error"] = d.error;
+  json values = json::object();
+  for (std::size_t i = 0; i < c.values.size() && i < d.count; ++i) values[c.values[i].object] = d.value[i];
+  j["values"] = values;
+  return j;
+}
+
 }  // namespace
 
 json status_json(const Runtime& rt) {
@@ -108,6 +127,11 @@ json status_json(const Runtime& rt) {
                    {"invalid_torques", s.invalid_torques},
                    {"max_stall_s", s.max_stall_s},
                    {"params_applied", s.params_applied}};
+  if (const hal::BusPlan& plan = rt.bus_plan(); !plan.nodes.empty()) {
+    json nodes = json::array();
+    for (std::size_t k = 0; k < plan.nodes.size(); ++k) nodes.push_back(other_node_json(plan, s, k));
+    j["nodes"] = nodes;
+  }
   if (const auto t = rt.telemetry_stats()) {
     j["telemetry"] = {{"file", t->current_file.string()},
                       {"written", t->written},
@@ -280,14 +304,24 @@ RequestHandler make_runtime_handler(Runtime& rt, std::function<json()> extra_sta
       }
       // Per node: cycles in which its TPDOs were due and did not all arrive by the read deadline.
       json nodes = json::array();
-      auto node_row = [&](const std::string& name, int bus, int id, std::size_t index) {
+      auto node_row = [&](const std::string& name, const char* role, int bus, int id, std::size_t index) {
         nodes.push_back({{"name", name},
+                         {"role", role},
                          {"bus", plan.buses[static_cast<std::size_t>(bus)].name},
                          {"node", id},
                          {"tpdo_misses", index < RuntimeStatus::kStatusNodes ? json(s.hal_tpdo_misses[index]) : json(nullptr)}});
       };
-      for (std::size_t j = 0; j < plan.joints.size(); ++j) node_row(plan.joints[j].name, plan.joints[j].bus, plan.joints[j].node, j);
-      if (plan.imu.present) node_row(plan.imu.name, plan.imu.bus, plan.imu.node, plan.joints.size());
+      for (std::size_t j = 0; j < plan.joints.size(); ++j) node_row(plan.joints[j].name, "drive", plan.joints[j].bus, plan.joints[j].node, j);
+      if (plan.imu.present) node_row(plan.imu.name, "imu", plan.imu.bus, plan.imu.node, plan.joints.size());
+      // Other nodes: also their values (as in status).
+      const std::size_t first_other = plan.joints.size() + (plan.imu.present ? 1 : 0);
+      for (std::size_t k = 0; k < plan.nodes.size(); ++k) {
+        node_row(plan.nodes[k].name, "other", plan.nodes[k].bus, plan.nodes[k].node, first_other + k);
+        const json o = other_node_json(plan, s, k);
+        for (const char* key : {"valid", "error", "values"}) {
+          if (o.contains(key)) nodes.back()[key] = o[key];
+        }
+      }
       return json{{"buses", buses}, {"nodes", nodes}, {"events", events}, {"incomplete_cycles", s.hal_incomplete_cycles}};
     }
     if (req.cmd == "fault") {

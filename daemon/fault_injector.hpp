@@ -62,6 +62,9 @@ class FaultInjectingTransport final : public hal::CanTransport {
   }
   [[nodiscard]] const hal::CanCounters& counters() const noexcept override { return inner_.counters(); }
   [[nodiscard]] bool fd_enabled() const noexcept override { return inner_.fd_enabled(); }
+  // The synthesised EMCYs count as buffered frames, so hal::CanWaitSet sees them.
+  [[nodiscard]] int wait_handle() const noexcept override { return inner_.wait_handle(); }
+  [[nodiscard]] bool has_buffered() const noexcept override { return synth_size_ > 0 || inner_.has_buffered(); }
 
  private:
   void queue_emcy(std::uint8_t node, std::uint16_t code, std::uint8_t reg) noexcept;

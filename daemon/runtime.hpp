@@ -128,6 +128,11 @@ struct RuntimeStatus {
   // after the last joint; the first kStatusNodes nodes (the bus request reports them per node).
   static constexpr std::size_t kStatusNodes = 64;
   std::array<std::uint64_t, kStatusNodes> hal_tpdo_misses{};
+  // The mapped TPDO values of the plan's other nodes (role other, plan.nodes order; the first
+  // kStatusOtherNodes), as read this cycle (hal::HardwareState::nodes). Their TPDO misses are in
+  // hal_tpdo_misses after the joints and the IMU.
+  static constexpr std::size_t kStatusOtherNodes = 8;
+  std::array<hal::OtherNodeData, kStatusOtherNodes> other_nodes{};
   std::uint64_t requests_deferred = 0;
   std::uint64_t params_applied = 0;
   // Live in every state: in arming/standing/walking from the controller's estimator, otherwise

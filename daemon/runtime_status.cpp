@@ -62,6 +62,13 @@ void Runtime::publish(const SupervisorState state, bool overrun, double cycle_us
     if (hw_->plan().imu.present && joints < RuntimeStatus::kStatusNodes) {
       s.hal_tpdo_misses[joints] = hw_->tpdo_misses(hal::kImuJoint);
     }
+    const std::size_t first_other = joints + (hw_->plan().imu.present ? 1 : 0);
+    for (std::size_t k = 0; k < hw_state_.nodes.size() && k < RuntimeStatus::kStatusOtherNodes; ++k) {
+      s.other_nodes[k] = hw_state_.nodes[k];
+      if (first_other + k < RuntimeStatus::kStatusNodes) {
+        s.hal_tpdo_misses[first_other + k] = hw_->tpdo_misses(hal::other_node_ref(static_cast<int>(k)));
+      }
+    }
   }
   const bool active = controller_active(state);
   // The estimate is live in every state: the controller's while it runs, else the monitor's.

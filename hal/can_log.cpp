@@ -140,13 +140,20 @@ bool CanLog::record(int bus, const CanFrame& f) noexcept {
 
 void CanLog::run() {
   char line[256];
+  bool dirty = false;
   for (;;) {
     const std::uint64_t head = head_.load(std::memory_order_acquire);
     std::uint64_t tail = tail_.load(std::memory_order_relaxed);
     if (tail == head) {
+      if (dirty) {
+        std::fflush(out_);
+        dirty = false;
+      }
+      flushed_.store(tail, std::memory_order_release);
       if (stop_.load(std::memory_order_acquire) && head_.load(std::memory_order_acquire) == tail) break;
-      std::fflush(out_);
-      std::this_thread::sleep_for(std::chrono::milliseconds(1));
+      // 10 ms: the ring holds 32768 frames (~0.5 s of the 16-bus plan at 1 kHz); a 1 ms poll woke
+      // this thread ~55 times per ~55 ms control cycle of the 16-bus plan in the TCG VM.
+      std::this_thread::sleep_for(std::chrono::milliseconds(10));
       continue;
     }
     for (; tail != head; ++tail) {
@@ -156,17 +163,18 @@ void CanLog::run() {
       line[n] = '\n';
       std::fwrite(line, 1, n + 1, out_);
     }
+    dirty = true;
     tail_.store(tail, std::memory_order_release);
   }
   std::fflush(out_);
 }
 
 void CanLog::flush() {
-  while (tail_.load(std::memory_order_acquire) != head_.load(std::memory_order_acquire)) {
+  // Until every frame recorded so far is written and flushed by the writer.
+  const std::uint64_t target = head_.load(std::memory_order_acquire);
+  while (flushed_.load(std::memory_order_acquire) < target) {
     std::this_thread::sleep_for(std::chrono::milliseconds(1));
   }
-  // The writer flushes whenever it finds the ring empty; wait for one more idle pass.
-  std::this_thread::sleep_for(std::chrono::milliseconds(5));
 }
 
 LoggingTransport::LoggingTransport(CanTransport& inner, CanLog* log, const std::string& iface)

@@ -68,7 +68,7 @@ class CanLog {
   std::FILE* out_ = nullptr;
   std::vector<std::string> ifaces_;
   std::vector<Record> ring_;
-  std::atomic<std::uint64_t> head_{0}, tail_{0}, dropped_{0};
+  std::atomic<std::uint64_t> head_{0}, tail_{0}, dropped_{0}, flushed_{0};
   std::atomic<bool> stop_{false};
   std::thread writer_;
 };
@@ -96,6 +96,8 @@ class LoggingTransport final : public CanTransport {
   BusState bus_state() const noexcept override { return inner_.bus_state(); }
   const CanCounters& counters() const noexcept override { return inner_.counters(); }
   bool fd_enabled() const noexcept override { return inner_.fd_enabled(); }
+  int wait_handle() const noexcept override { return inner_.wait_handle(); }
+  bool has_buffered() const noexcept override { return inner_.has_buffered(); }
   // Frames and bits sent and received through this endpoint so far (atomic reads: any thread).
   [[nodiscard]] BusTraffic traffic() const noexcept;
 

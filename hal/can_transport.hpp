@@ -92,6 +92,13 @@ class CanTransport {
   [[nodiscard]] virtual BusState bus_state() const noexcept = 0;
   [[nodiscard]] virtual const CanCounters& counters() const noexcept = 0;
   [[nodiscard]] virtual bool fd_enabled() const noexcept = 0;
+
+  // A file descriptor that polls readable (POLLIN) while a frame may be waiting, or -1 when the
+  // transport has none (in-process bus). Used by CanWaitSet to wait on many buses in one call.
+  [[nodiscard]] virtual int wait_handle() const noexcept { return -1; }
+  // True while frames already taken from the kernel wait in the transport's own buffer (they do
+  // not make wait_handle() readable). Real-time safe.
+  [[nodiscard]] virtual bool has_buffered() const noexcept { return false; }
 };
 
 // Fixed-capacity ring of bus events (overwrites nothing; counts what it could not keep).

@@ -39,7 +39,7 @@ const char* to_string(HalEventKind k) noexcept {
 }
 
 RobotHardware::RobotHardware(BusPlan plan, std::vector<CanTransport*> buses, RobotHardwareOptions options)
-    : plan_(std::move(plan)), buses_(std::move(buses)), options_(std::move(options)) {
+    : plan_(std::move(plan)), buses_(std::move(buses)), wait_set_(buses_), options_(std::move(options)) {
   if (buses_.size() != plan_.buses.size()) {
     throw std::runtime_error(plan_.source + ": " + std::to_string(plan_.buses.size()) +
                              " buses planned but " + std::to_string(buses_.size()) + " transports given");
@@ -409,6 +409,22 @@ bool RobotHardware::cycle_complete() const noexcept {
 void RobotHardware::receive_all(std::int64_t wait_ns) noexcept {
   // The bound of the I/O wait is real (steady) time even when the control clock is simulated.
   const auto deadline = std::chrono::steady_clock::now() + std::chrono::nanoseconds(wait_ns);
+  if (wait_set_.usable()) {
+    // SocketCAN: one ppoll over every bus per pass, reads only where something arrived (each a
+    // recvmmsg batch), instead of a read per bus per pass (docs/hal.md, "One wait over all buses").
+    std::chrono::nanoseconds wait(0);
+    for (;;) {
+      const std::uint64_t ready = wait_set_.wait(wait);
+      for (std::size_t b = 0; b < buses_.size(); ++b) {
+        if ((ready & (std::uint64_t{1} << b)) == 0) continue;
+        CanFrame f;
+        while (buses_[b]->receive(f, std::chrono::nanoseconds(0)) == CanStatus::kOk) handle_frame(static_cast<int>(b), f);
+      }
+      if (active_ && cycle_complete()) return;
+      wait = std::chrono::duration_cast<std::chrono::nanoseconds>(deadline - std::chrono::steady_clock::now());
+      if (wait.count() <= 0) return;
+    }
+  }
   for (;;) {
     bool any = false;
     for (std::size_t b = 0; b < buses_.size(); ++b) {

@@ -21,6 +21,7 @@
 
 #include "hal/bus_plan.hpp"
 #include "hal/can_transport.hpp"
+#include "hal/can_wait.hpp"
 #include "hal/canopen.hpp"
 #include "hal/cia402.hpp"
 #include "hal/eds.hpp"
@@ -278,6 +279,7 @@ class RobotHardware {
 
   BusPlan plan_;
   std::vector<CanTransport*> buses_;
+  CanWaitSet wait_set_;  // one ppoll over every bus when all are SocketCAN
   RobotHardwareOptions options_;
   std::vector<BusLoad> loads_;
   std::vector<Node> nodes_;

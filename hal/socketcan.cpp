@@ -15,7 +15,16 @@
 #include <stdexcept>
 
 namespace comand::hal {
+
+struct SocketCanTransport::Slot {
+  canfd_frame raw;
+  iovec iov;
+  alignas(cmsghdr) char control[kControlBytes];
+};
+static_assert(CMSG_SPACE(sizeof(timespec)) + CMSG_SPACE(sizeof(std::uint32_t)) <= 64);
+
 namespace {
+
 
 [[noreturn]] void fail(const std::string& iface, const char* what, int err) {
   throw std::runtime_error("SocketCAN interface '" + iface + "': " + what + " failed: " +
@@ -31,7 +40,8 @@ bool SocketCanTransport::kernel_supports_can() noexcept {
   return true;
 }
 
-SocketCanTransport::SocketCanTransport(const SocketCanOptions& options) : options_(options) {
+SocketCanTransport::SocketCanTransport(const SocketCanOptions& options)
+    : options_(options), slots_(std::make_unique<Slot[]>(kBatch)) {
   if (options_.interface.empty() || options_.interface.size() >= IFNAMSIZ) {
     throw std::runtime_error("SocketCAN interface name '" + options_.interface +
                              "' is invalid: expected 1.." + std::to_string(IFNAMSIZ - 1) +
@@ -189,84 +199,112 @@ void SocketCanTransport::handle_error_frame(std::uint32_t can_id, const std::uin
   }
 }
 
+bool SocketCanTransport::fill(int& err) noexcept {
+  mmsghdr msgs[kBatch];
+  for (std::size_t i = 0; i < kBatch; ++i) {
+    Slot& sl = slots_[i];
+    sl.iov = iovec{&sl.raw, sizeof(sl.raw)};
+    msgs[i] = mmsghdr{};
+    msgs[i].msg_hdr.msg_iov = &sl.iov;
+    msgs[i].msg_hdr.msg_iovlen = 1;
+    msgs[i].msg_hdr.msg_control = sl.control;
+    msgs[i].msg_hdr.msg_controllen = sizeof(sl.control);
+  }
+  for (;;) {
+    const int n = ::recvmmsg(fd_, msgs, static_cast<unsigned>(kBatch), MSG_DONTWAIT, nullptr);
+    if (n > 0) {
+      for (int i = 0; i < n; ++i) {
+        // Keep what each message brought: take() decodes them in order.
+        lens_[static_cast<std::size_t>(i)] = msgs[i].msg_len;
+        controllens_[static_cast<std::size_t>(i)] = msgs[i].msg_hdr.msg_controllen;
+      }
+      next_ = 0;
+      count_ = static_cast<std::size_t>(n);
+      return true;
+    }
+    err = n < 0 ? errno : EAGAIN;
+    if (err != EINTR) return false;
+  }
+}
+
+bool SocketCanTransport::take(std::size_t i, CanFrame& out) noexcept {
+  Slot& sl = slots_[i];
+  msghdr msg{};
+  msg.msg_control = sl.control;
+  msg.msg_controllen = controllens_[i];
+  const std::size_t n = lens_[i];
+  std::int64_t stamp = 0;
+  for (cmsghdr* c = CMSG_FIRSTHDR(&msg); c != nullptr; c = CMSG_NXTHDR(&msg, c)) {
+    if (c->cmsg_level != SOL_SOCKET) continue;
+    if (c->cmsg_type == SO_TIMESTAMPNS) {
+      timespec t{};
+      std::memcpy(&t, CMSG_DATA(c), sizeof(t));
+      stamp = static_cast<std::int64_t>(t.tv_sec) * 1000000000 + t.tv_nsec;
+    } else if (c->cmsg_type == SO_RXQ_OVFL) {
+      std::uint32_t drops = 0;
+      std::memcpy(&drops, CMSG_DATA(c), sizeof(drops));
+      if (have_ovfl_ && drops != last_ovfl_) {
+        const std::uint32_t delta = drops - last_ovfl_;
+        counters_.rx_dropped += delta;
+        push_event(CanBusEvent::Kind::kRxOverflow, delta, stamp);
+      } else if (!have_ovfl_ && drops != 0) {
+        counters_.rx_dropped += drops;
+        push_event(CanBusEvent::Kind::kRxOverflow, drops, stamp);
+      }
+      last_ovfl_ = drops;
+      have_ovfl_ = true;
+    }
+  }
+  const canfd_frame& raw = sl.raw;
+  if (n != CAN_MTU && n != CANFD_MTU) {
+    ++counters_.rx_errors;  // cannot happen with raw sockets; count and skip
+    return false;
+  }
+  if ((raw.can_id & CAN_ERR_FLAG) != 0) {
+    handle_error_frame(raw.can_id, raw.data, stamp);
+    return false;
+  }
+  out.flags = 0;
+  if ((raw.can_id & CAN_EFF_FLAG) != 0) {
+    out.flags |= CanFrame::kExtended;
+    out.id = raw.can_id & CAN_EFF_MASK;
+  } else {
+    out.id = raw.can_id & CAN_SFF_MASK;
+  }
+  if ((raw.can_id & CAN_RTR_FLAG) != 0) out.flags |= CanFrame::kRemote;
+  if (n == CANFD_MTU) {
+    out.flags |= CanFrame::kFd;
+    if ((raw.flags & CANFD_BRS) != 0) out.flags |= CanFrame::kBrs;
+    if ((raw.flags & CANFD_ESI) != 0) out.flags |= CanFrame::kEsi;
+  }
+  out.len = raw.len > 64 ? 64 : raw.len;
+  std::memcpy(out.data.data(), raw.data, out.len);
+  out.timestamp_ns = stamp;
+  ++counters_.rx_frames;
+  return true;
+}
+
 CanStatus SocketCanTransport::receive(CanFrame& out, std::chrono::nanoseconds timeout) noexcept {
   if (fd_ < 0) return CanStatus::kClosed;
   const auto deadline = std::chrono::steady_clock::now() + timeout;
   for (;;) {
-    canfd_frame raw{};
-    iovec iov{&raw, sizeof(raw)};
-    alignas(cmsghdr) char control[CMSG_SPACE(sizeof(timespec)) + CMSG_SPACE(sizeof(std::uint32_t))];
-    msghdr msg{};
-    msg.msg_iov = &iov;
-    msg.msg_iovlen = 1;
-    msg.msg_control = control;
-    msg.msg_controllen = sizeof(control);
-    const ssize_t n = ::recvmsg(fd_, &msg, MSG_DONTWAIT);
-    if (n < 0) {
-      const int err = errno;
-      if (err == EINTR) continue;
-      if (err != EAGAIN && err != EWOULDBLOCK) {
-        counters_.last_errno = err;
-        return CanStatus::kIoError;
-      }
-      const auto now = std::chrono::steady_clock::now();
-      if (timeout.count() <= 0) return CanStatus::kWouldBlock;
-      if (now >= deadline) return CanStatus::kTimeout;
-      const auto left = std::chrono::duration_cast<std::chrono::nanoseconds>(deadline - now);
-      timespec ts{static_cast<time_t>(left.count() / 1000000000),
-                  static_cast<long>(left.count() % 1000000000)};
-      pollfd p{fd_, POLLIN, 0};
-      (void)::ppoll(&p, 1, &ts, nullptr);
-      continue;
+    while (next_ < count_) {
+      if (take(next_++, out)) return CanStatus::kOk;
     }
-    std::int64_t stamp = 0;
-    for (cmsghdr* c = CMSG_FIRSTHDR(&msg); c != nullptr; c = CMSG_NXTHDR(&msg, c)) {
-      if (c->cmsg_level != SOL_SOCKET) continue;
-      if (c->cmsg_type == SO_TIMESTAMPNS) {
-        timespec t{};
-        std::memcpy(&t, CMSG_DATA(c), sizeof(t));
-        stamp = static_cast<std::int64_t>(t.tv_sec) * 1000000000 + t.tv_nsec;
-      } else if (c->cmsg_type == SO_RXQ_OVFL) {
-        std::uint32_t drops = 0;
-        std::memcpy(&drops, CMSG_DATA(c), sizeof(drops));
-        if (have_ovfl_ && drops != last_ovfl_) {
-          const std::uint32_t delta = drops - last_ovfl_;
-          counters_.rx_dropped += delta;
-          push_event(CanBusEvent::Kind::kRxOverflow, delta, stamp);
-        } else if (!have_ovfl_ && drops != 0) {
-          counters_.rx_dropped += drops;
-          push_event(CanBusEvent::Kind::kRxOverflow, drops, stamp);
-        }
-        last_ovfl_ = drops;
-        have_ovfl_ = true;
-      }
+    int err = 0;
+    if (fill(err)) continue;
+    if (err != EAGAIN && err != EWOULDBLOCK) {
+      counters_.last_errno = err;
+      return CanStatus::kIoError;
     }
-    if (n != static_cast<ssize_t>(CAN_MTU) && n != static_cast<ssize_t>(CANFD_MTU)) {
-      ++counters_.rx_errors;  // cannot happen with raw sockets; count and skip
-      continue;
-    }
-    if ((raw.can_id & CAN_ERR_FLAG) != 0) {
-      handle_error_frame(raw.can_id, raw.data, stamp);
-      continue;
-    }
-    out.flags = 0;
-    if ((raw.can_id & CAN_EFF_FLAG) != 0) {
-      out.flags |= CanFrame::kExtended;
-      out.id = raw.can_id & CAN_EFF_MASK;
-    } else {
-      out.id = raw.can_id & CAN_SFF_MASK;
-    }
-    if ((raw.can_id & CAN_RTR_FLAG) != 0) out.flags |= CanFrame::kRemote;
-    if (n == static_cast<ssize_t>(CANFD_MTU)) {
-      out.flags |= CanFrame::kFd;
-      if ((raw.flags & CANFD_BRS) != 0) out.flags |= CanFrame::kBrs;
-      if ((raw.flags & CANFD_ESI) != 0) out.flags |= CanFrame::kEsi;
-    }
-    out.len = raw.len > 64 ? 64 : raw.len;
-    std::memcpy(out.data.data(), raw.data, out.len);
-    out.timestamp_ns = stamp;
-    ++counters_.rx_frames;
-    return CanStatus::kOk;
+    if (timeout.count() <= 0) return CanStatus::kWouldBlock;
+    const auto now = std::chrono::steady_clock::now();
+    if (now >= deadline) return CanStatus::kTimeout;
+    const auto left = std::chrono::duration_cast<std::chrono::nanoseconds>(deadline - now);
+    timespec ts{static_cast<time_t>(left.count() / 1000000000),
+                static_cast<long>(left.count() % 1000000000)};
+    pollfd p{fd_, POLLIN, 0};
+    (void)::ppoll(&p, 1, &ts, nullptr);
   }
 }
 

@@ -4,6 +4,7 @@
 // timestamps, a small send buffer so a full TX queue returns EAGAIN instead of queueing stale
 // commands (like can-utils and lely-core).
 
+#include <memory>
 #include <string>
 #include <vector>
 
@@ -33,6 +34,8 @@ class SocketCanTransport final : public CanTransport {
   [[nodiscard]] BusState bus_state() const noexcept override { return state_; }
   [[nodiscard]] const CanCounters& counters() const noexcept override { return counters_; }
   [[nodiscard]] bool fd_enabled() const noexcept override { return options_.fd; }
+  [[nodiscard]] int wait_handle() const noexcept override { return fd_; }
+  [[nodiscard]] bool has_buffered() const noexcept override { return next_ < count_; }
 
   [[nodiscard]] int native_handle() const noexcept { return fd_; }
   [[nodiscard]] const std::string& interface_name() const noexcept { return options_.interface; }
@@ -43,6 +46,11 @@ class SocketCanTransport final : public CanTransport {
  private:
   void handle_error_frame(std::uint32_t can_id, const std::uint8_t* data, std::int64_t ts) noexcept;
   void push_event(CanBusEvent::Kind k, std::uint32_t detail, std::int64_t ts) noexcept;
+  // One recvmmsg(2) for up to kBatch queued frames; false if none (errno in `err`).
+  bool fill(int& err) noexcept;
+  // Decodes slot i of the batch: true for a data frame (written to out), false when it was an
+  // error frame or of unexpected size (consumed).
+  bool take(std::size_t i, CanFrame& out) noexcept;
 
   SocketCanOptions options_;
   int fd_ = -1;
@@ -51,6 +59,15 @@ class SocketCanTransport final : public CanTransport {
   CanCounters counters_;
   CanEventRing<64> events_;
   BusState state_ = BusState::kErrorActive;
+
+  // Receive batch: frames taken from the kernel by one recvmmsg and not yet returned.
+  static constexpr std::size_t kBatch = 32;
+  static constexpr std::size_t kControlBytes = 64;  // SO_TIMESTAMPNS + SO_RXQ_OVFL cmsgs
+  struct Slot;
+  std::unique_ptr<Slot[]> slots_;  // kBatch entries, allocated by the constructor
+  std::size_t lens_[kBatch]{};
+  std::size_t controllens_[kBatch]{};
+  std::size_t next_ = 0, count_ = 0;
 };
 
 // Pure decoding of an error frame (CAN_ERR_FLAG set) into events; exposed for unit tests and the

@@ -11,7 +11,7 @@ namespace co = hal::canopen;
 
 DriveNetwork::DriveNetwork(const hal::BusPlan& plan, std::span<hal::CanTransport* const> buses,
                            JointPhysicsPort& physics)
-    : period_s_(1.0 / plan.cycle_rate_hz), physics_(physics) {
+    : period_s_(1.0 / plan.cycle_rate_hz), physics_(physics), wait_set_(buses) {
   if (buses.size() != plan.buses.size()) {
     throw std::invalid_argument("DriveNetwork: " + std::to_string(buses.size()) + " transports for " +
                                 std::to_string(plan.buses.size()) + " buses in " + plan.source);
@@ -145,6 +145,31 @@ void DriveNetwork::handle(std::size_t bus, const hal::CanFrame& f, std::int64_t 
 
 std::size_t DriveNetwork::poll(std::int64_t now_ns, std::chrono::nanoseconds wait) noexcept {
   std::size_t handled = 0;
+  if (wait_set_.usable()) {
+    handled = receive_waiting(now_ns, wait);
+  } else {
+    handled = receive_sweeping(now_ns, wait);
+  }
+  for (auto& d : drives_) d->poll(now_ns);
+  if (imu_) imu_->poll(now_ns);
+  for (auto& o : others_) o->poll(now_ns);
+  if (free_run_after_ns_ > 0 && last_sync_ns_ != 0 && now_ns - last_sync_ns_ > free_run_after_ns_) {
+    const auto period_ns = static_cast<std::int64_t>(period_s_ * 1e9 + 0.5);
+    if (free_next_ns_ == 0) free_next_ns_ = now_ns;
+    // Real time, but never a burst of more than 100 periods after a stall of this process.
+    if (now_ns - free_next_ns_ > 100 * period_ns) free_next_ns_ = now_ns - 100 * period_ns;
+    while (free_next_ns_ <= now_ns) {
+      advance();
+      ++free_run_steps_;
+      free_next_ns_ += period_ns;
+      for (auto& d : drives_) d->poll(free_next_ns_);
+    }
+  }
+  return handled;
+}
+
+std::size_t DriveNetwork::receive_sweeping(std::int64_t now_ns, std::chrono::nanoseconds wait) noexcept {
+  std::size_t handled = 0;
   for (std::size_t i = 0; i < buses_.size(); ++i) {
     Bus& b = buses_[i];
     hal::CanFrame f;
@@ -179,20 +204,43 @@ std::size_t DriveNetwork::poll(std::int64_t now_ns, std::chrono::nanoseconds wai
       }
     }
   }
-  for (auto& d : drives_) d->poll(now_ns);
-  if (imu_) imu_->poll(now_ns);
-  for (auto& o : others_) o->poll(now_ns);
-  if (free_run_after_ns_ > 0 && last_sync_ns_ != 0 && now_ns - last_sync_ns_ > free_run_after_ns_) {
-    const auto period_ns = static_cast<std::int64_t>(period_s_ * 1e9 + 0.5);
-    if (free_next_ns_ == 0) free_next_ns_ = now_ns;
-    // Real time, but never a burst of more than 100 periods after a stall of this process.
-    if (now_ns - free_next_ns_ > 100 * period_ns) free_next_ns_ = now_ns - 100 * period_ns;
-    while (free_next_ns_ <= now_ns) {
-      advance();
-      ++free_run_steps_;
-      free_next_ns_ += period_ns;
-      for (auto& d : drives_) d->poll(free_next_ns_);
+  return handled;
+}
+
+std::size_t DriveNetwork::receive_waiting(std::int64_t now_ns, std::chrono::nanoseconds wait) noexcept {
+  // SocketCAN: one ppoll over every bus, reads (recvmmsg batches) only where frames arrived. It
+  // returns once something was handled and no cycle is half served, else waits on within `wait`
+  // from the first frame (as the sweep below does for a cycle whose SYNC is still missing somewhere).
+  std::size_t handled = 0;
+  bool extended = false;
+  auto deadline = std::chrono::steady_clock::now() + wait;
+  std::chrono::nanoseconds w(0);
+  for (;;) {
+    const std::uint64_t ready = wait_set_.wait(w);
+    bool any = false;
+    for (std::size_t i = 0; i < buses_.size(); ++i) {
+      if ((ready & (std::uint64_t{1} << i)) == 0) continue;
+      hal::CanFrame f;
+      while (buses_[i].transport->receive(f, std::chrono::nanoseconds(0)) == hal::CanStatus::kOk) {
+        any = true;
+        ++handled;
+        handle(i, f, now_ns);
+      }
     }
+    for (Bus& b : buses_) {
+      hal::CanBusEvent ev;
+      while (b.transport->poll_event(ev)) {
+      }
+    }
+    if (wait.count() <= 0) break;
+    const bool cycle_open = have_cycle_ && !cycle_advanced_;
+    if (any && cycle_open && !extended) {
+      deadline = std::chrono::steady_clock::now() + wait;
+      extended = true;
+    }
+    if (handled > 0 && !cycle_open) break;
+    w = std::chrono::duration_cast<std::chrono::nanoseconds>(deadline - std::chrono::steady_clock::now());
+    if (w.count() <= 0) break;
   }
   return handled;
 }

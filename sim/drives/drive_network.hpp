@@ -11,6 +11,7 @@
 
 #include "hal/bus_plan.hpp"
 #include "hal/can_transport.hpp"
+#include "hal/can_wait.hpp"
 #include "sim/drives/emulated_node.hpp"
 #include "sim/drives/joint_physics_port.hpp"
 
@@ -60,11 +61,15 @@ class DriveNetwork {
     bool synced = false;
     [[nodiscard]] bool has_nodes() const noexcept { return !drives.empty() || has_imu || !others.empty(); }
   };
+  // poll()'s receive part: one ppoll over every bus (SocketCAN) or a sweep of every transport.
+  std::size_t receive_waiting(std::int64_t now_ns, std::chrono::nanoseconds wait) noexcept;
+  std::size_t receive_sweeping(std::int64_t now_ns, std::chrono::nanoseconds wait) noexcept;
   void serve_sync(Bus& b, std::uint8_t counter, std::int64_t now_ns) noexcept;
   void handle(std::size_t bus, const hal::CanFrame& f, std::int64_t now_ns) noexcept;
   double period_s_;
   JointPhysicsPort& physics_;
   std::vector<Bus> buses_;
+  hal::CanWaitSet wait_set_;  // one ppoll over every bus when all are SocketCAN
   std::vector<std::unique_ptr<EmulatedDrive>> drives_;
   std::unique_ptr<EmulatedImu> imu_;
   std::vector<std::unique_ptr<EmulatedGenericNode>> others_;

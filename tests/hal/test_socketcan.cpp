@@ -2,6 +2,10 @@
 // has CAN (natively, or inside the VM of tests/hal/extra.cmake). Skips with a message otherwise.
 #include "hal/socketcan.hpp"
 
+#include "hal/can_log.hpp"
+#include "hal/can_wait.hpp"
+#include "hal/inproc_bus.hpp"
+
 #include <linux/can.h>
 #include <linux/can/error.h>
 #include <net/if.h>
@@ -154,6 +158,76 @@ TEST_F(SocketCanVcan, CycleSendReceiveDoesNotAllocate) {
   }
   EXPECT_EQ(counter.count(), 0U);
   EXPECT_EQ(got, 200);
+}
+
+// One ppoll over many buses (hal/can_wait.*) and the recvmmsg batch behind receive().
+TEST_F(SocketCanVcan, WaitSetReportsTheBusesWithFramesAndReadsComeInBatchesInOrder) {
+  const std::string other = iface_ == "vcan0" ? "vcan1" : "vcan0";
+  if (if_nametoindex(other.c_str()) == 0) GTEST_SKIP() << "no second interface " << other;
+  SocketCanTransport tx0({.interface = iface_});
+  SocketCanTransport tx1({.interface = other});
+  SocketCanTransport rx0({.interface = iface_});
+  SocketCanTransport rx1({.interface = other});
+  CanLog log("/tmp/comand_waitset_test.log", nullptr);
+  LoggingTransport logged1(rx1, &log, other);  // the wait set sees through the logging wrapper
+  CanTransport* const buses[] = {&rx0, &logged1};
+  CanWaitSet ws(buses);
+  ASSERT_TRUE(ws.usable());
+  ASSERT_EQ(ws.size(), 2U);
+  CanFrame out;
+  while (rx0.receive(out, nanoseconds(0)) == CanStatus::kOk) {
+  }
+  while (rx1.receive(out, nanoseconds(0)) == CanStatus::kOk) {
+  }
+  // Nothing queued: the wait elapses and reports no bus.
+  const auto t0 = std::chrono::steady_clock::now();
+  EXPECT_EQ(ws.wait(milliseconds(20)), 0U);
+  EXPECT_GE(std::chrono::steady_clock::now() - t0, milliseconds(20));
+  // 40 frames on the first bus only: bit 0, then more than one batch of 32, in order.
+  CanFrame f;
+  f.len = 2;
+  for (int i = 0; i < 40; ++i) {
+    f.id = 0x100U + static_cast<std::uint32_t>(i);
+    f.data[0] = static_cast<std::uint8_t>(i);
+    ASSERT_EQ(tx0.send(f), CanStatus::kOk) << i;
+  }
+  EXPECT_EQ(ws.wait(milliseconds(1000)), 1U);
+  ASSERT_EQ(rx0.receive(out, nanoseconds(0)), CanStatus::kOk);
+  EXPECT_EQ(out.id, 0x100U);
+  // The rest of the batch waits in the transport: reported at once, even with nothing in the kernel.
+  EXPECT_TRUE(rx0.has_buffered());
+  EXPECT_EQ(ws.wait(nanoseconds(0)) & 1U, 1U);
+  comand::test::AllocationCounter alloc;
+  int got = 1;
+  std::uint64_t bad_order = 0;
+  while (rx0.receive(out, milliseconds(100)) == CanStatus::kOk) {
+    if (out.id != 0x100U + static_cast<std::uint32_t>(got) || out.data[0] != got) ++bad_order;
+    ++got;
+    if (got == 40) break;
+  }
+  EXPECT_EQ(alloc.count(), 0U);
+  EXPECT_EQ(got, 40);
+  EXPECT_EQ(bad_order, 0U);
+  EXPECT_FALSE(rx0.has_buffered());
+  EXPECT_EQ(rx0.counters().rx_frames, 40U);
+  // A frame on the second bus: bit 1 only, read through the logging wrapper.
+  f.id = 0x181;
+  ASSERT_EQ(tx1.send(f), CanStatus::kOk);
+  EXPECT_EQ(ws.wait(milliseconds(1000)), 2U);
+  ASSERT_EQ(logged1.receive(out, nanoseconds(0)), CanStatus::kOk);
+  EXPECT_EQ(out.id, 0x181U);
+  EXPECT_EQ(logged1.receive(out, nanoseconds(0)), CanStatus::kWouldBlock);
+  std::error_code ec;
+  std::filesystem::remove("/tmp/comand_waitset_test.log", ec);
+}
+
+TEST(CanWaitSet, NotUsableWithoutADescriptorForEveryBus) {
+  InprocBus bus("b");
+  auto a = bus.open({});
+  CanTransport* const one[] = {a.get()};
+  EXPECT_FALSE(CanWaitSet(one).usable());  // the in-process bus has no descriptor
+  EXPECT_EQ(CanWaitSet(one).wait(milliseconds(1)), 0U);
+  EXPECT_FALSE(CanWaitSet(std::span<CanTransport* const>{}).usable());
 }
 
 }  // namespace
