@@ -151,9 +151,10 @@ void CanLog::run() {
       }
       flushed_.store(tail, std::memory_order_release);
       if (stop_.load(std::memory_order_acquire) && head_.load(std::memory_order_acquire) == tail) break;
-      // 10 ms: the ring holds 32768 frames (~0.5 s of the 16-bus plan at 1 kHz); a 1 ms poll woke
-      // this thread ~55 times per ~55 ms control cycle of the 16-bus plan in the TCG VM.
-      std::this_thread::sleep_for(std::chrono::milliseconds(10));
+      // 50 ms: the ring holds 32768 frames (~0.5 s of the 16-bus plan at 1 kHz). Every wake-up
+      // costs: in the TCG VM of the HIL test ~0.7 ms of system time each (a 1 ms poll woke this
+      // thread ~55 times per control cycle; at 10 ms it still took 26 s of a 326 s run).
+      std::this_thread::sleep_for(std::chrono::milliseconds(50));
       continue;
     }
     for (; tail != head; ++tail) {

@@ -14,13 +14,13 @@
 # two tests failed each time they ran (the first twice, the second once) on the plan copy's 2 s RPDO
 # deadline (VM stalls of 0.8-2.4 s
 # with the upper-body RPDO every 4th cycle at ~10 cycles/s), before any of this change's steps.
-# The classic-CAN walk alone takes ~750 s under TCG here (16 buses): beyond the suite's budget, so
-# CI runs the SIGKILL and fault drills only; -DCOMAND_HIL_CLASSIC_WALK_TEST=ON adds the walk and
-# its tshark check (issue 16's evidence, passed in 1072 s for all three on 2026-12-17).
-option(COMAND_HIL_CLASSIC_WALK_TEST "daemon_hil_vcan_vm also walks over the 16-bus classic plan (+~750 s)" OFF)
+# CI runs a 2 s walk over the classic plan (its capture decoded by tshark on the host), the SIGKILL
+# and the fault drills: 386 s wall at host load 8-12 (walk 181 s, SIGKILL 118 s, drills 36 s,
+# tshark 11 s); -DCOMAND_HIL_CLASSIC_WALK_TEST=ON adds the 10 s classic walk (docs/hal.md "HIL").
+option(COMAND_HIL_CLASSIC_WALK_TEST "daemon_hil_vcan_vm also walks 10 s over the 16-bus classic plan" OFF)
 set(_hil_quick "")
 if(NOT COMAND_HIL_CLASSIC_WALK_TEST)
-  set(_hil_quick --no-classic-walk)
+  set(_hil_quick --no-long-walk)
 endif()
 if(TARGET test_daemon_hil_vcan)
   add_test(NAME daemon_hil_vcan_vm

@@ -55,7 +55,9 @@ inline std::string run_capture_command(const std::string& cmd) {
 // rate_divider 1 and once per 4 SYNCs at 4; the IMU's three TPDOs once per SYNC; the master's
 // heartbeat on every bus; NMT on every bus; every SDO request answered. The master sends SYNC
 // only while active (the nodes operational), so each PDO count is its SYNC slots' within one.
-inline void check_hil_capture(const std::filesystem::path& log, const std::filesystem::path& plan_file) {
+// walk_s: the simulated seconds walked; the capture must hold at least that many cycles' SYNCs.
+inline void check_hil_capture(const std::filesystem::path& log, const std::filesystem::path& plan_file,
+                              double walk_s) {
   const hal::BusPlan plan = hal::load_bus_plan(plan_file);
   for (const hal::BusConfig& b : plan.buses) ASSERT_FALSE(b.fd()) << b.name << ": the default plan is classic CAN";
   // The interface of each line, in file order (tshark's candump reader does not report it).
@@ -99,7 +101,7 @@ inline void check_hil_capture(const std::filesystem::path& log, const std::files
   std::map<std::string, std::uint64_t> sync;
   for (const hal::BusConfig& b : plan.buses) sync[b.interface] = count[b.interface][0x080];
   const std::uint64_t s0 = sync[plan.buses[0].interface];
-  ASSERT_GT(s0, 10000U) << "fewer SYNCs than 10 s of walking";
+  ASSERT_GT(static_cast<double>(s0), walk_s * plan.cycle_rate_hz) << "fewer SYNCs than " << walk_s << " s of walking";
   std::printf("HIL capture: %zu frames (tshark, CANopen, %zu malformed), %llu SYNCs per bus on %zu buses\n",
               frames, malformed, static_cast<unsigned long long>(s0), plan.buses.size());
   for (const hal::BusConfig& b : plan.buses) {

@@ -9,14 +9,15 @@ here=$(cd "$(dirname "$0")" && pwd)
 export_dir=$1
 test_bin=$2
 shift 2
-# --no-classic-walk (the CI default, see tests/daemon/extra.cmake): leave out the 750 s walk over
-# the 16-bus classic plan and its host-side capture check; the SIGKILL and fault drills still walk
-# over vcan on the CAN FD plan.
-if [[ ${1:-} == --no-classic-walk ]]; then
+# --no-long-walk (the CI default, see tests/daemon/extra.cmake): leave out the 10 s walk over the
+# classic plan; the 2 s classic walk (its capture checked below), the SIGKILL and the fault drills
+# run.
+filter="HilVcan.*"
+if [[ ${1:-} == --no-long-walk ]]; then
   shift
-  exec "$here/../../scripts/vm/run-vm-test.sh" "$@" -- "$test_bin:HilVcan.*:-HilVcan.StandWalkTenSecondsAtPointTwoAndStopWithoutFault"
+  filter="HilVcan.*:-HilVcan.StandWalkTenSecondsAtPointTwoAndStopWithoutFault"
 fi
-"$here/../../scripts/vm/run-vm-test.sh" --export "$export_dir" "$@" -- "$test_bin:HilVcan.*"
+"$here/../../scripts/vm/run-vm-test.sh" --export "$export_dir" "$@" -- "$test_bin:$filter"
 rc=$?
 ((rc == 0)) || exit $rc
 [[ -s $export_dir/can.log ]] || { echo "FAIL: the VM exported no can.log into $export_dir" >&2; exit 1; }

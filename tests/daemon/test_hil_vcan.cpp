@@ -38,6 +38,7 @@
 #include <net/if.h>
 #include <signal.h>
 #include <spawn.h>
+#include <sys/resource.h>
 #include <sys/wait.h>
 #include <unistd.h>
 
@@ -50,10 +51,12 @@
 #include <nlohmann/json.hpp>
 #include <regex>
 #include <set>
+#include <sstream>
 #include <string>
 #include <thread>
 #include <vector>
 
+#include "daemon/control_client.hpp"
 #include "hal/bus_plan.hpp"
 #include "tests/daemon/hil_capture.hpp"
 #include "hal/can_frame.hpp"
@@ -67,7 +70,8 @@ namespace {
 namespace fs = std::filesystem;
 using namespace std::chrono_literals;
 
-constexpr double kWalkSeconds = 10.0;  // simulated
+constexpr double kWalkSeconds = 10.0;  // simulated (the opt-in long walk)
+constexpr double kShortWalkSeconds = 2.0;  // simulated (the walk CI runs, see walk_and_capture)
 constexpr double kWalkVx = 0.2;        // m/s
 constexpr double kArmRampS = 0.5;      // hil_vcan.yaml supervisor.arm_ramp_s = coman-sim hold delay
 // Liveness bound: the test fails if comand's cycle counter does not advance for this long (wall
@@ -221,6 +225,34 @@ class Process {
     return exit_code_;
   }
   [[nodiscard]] std::string log() const { return read(log_); }
+  // CPU time (user, system) and context switches (voluntary, involuntary) per thread so far, from
+  // /proc: where the wall time of a HIL cycle goes (docs/hal.md "HIL").
+  [[nodiscard]] std::string cpu_report() const {
+    if (pid_ <= 0) return "(not running)";
+    std::string out;
+    const double tick = static_cast<double>(::sysconf(_SC_CLK_TCK));
+    std::error_code ec;
+    for (const auto& t : fs::directory_iterator("/proc/" + std::to_string(pid_) + "/task", ec)) {
+      const std::string stat = read(t.path() / "stat");
+      const std::size_t l = stat.find('('), r = stat.rfind(')');
+      if (l == std::string::npos || r == std::string::npos) continue;
+      std::istringstream f(stat.substr(r + 2));
+      std::vector<std::string> v;
+      for (std::string x; f >> x;) v.push_back(x);
+      if (v.size() < 13) continue;  // fields 3.. : utime is field 14, stime 15
+      const std::string st = read(t.path() / "status");
+      auto field = [&](const std::string& key) {
+        const std::size_t a = st.find(key + ":");
+        return a == std::string::npos ? std::string("?") : std::to_string(std::stoll(st.substr(a + key.size() + 1)));
+      };
+      char line[256];
+      std::snprintf(line, sizeof line, "  %-16s user %7.2f s  sys %7.2f s  ctx switches vol %s invol %s\n",
+                    stat.substr(l + 1, r - l - 1).c_str(), std::stod(v[11]) / tick, std::stod(v[12]) / tick,
+                    field("voluntary_ctxt_switches").c_str(), field("nonvoluntary_ctxt_switches").c_str());
+      out += line;
+    }
+    return out;
+  }
   // SIGKILL now (a crashed daemon), reaped.
   void kill_now() {
     if (pid_ > 0) {
@@ -249,8 +281,9 @@ class HilVcan : public ::testing::Test {
     // drills test the daemon's reactions, not the plan: they keep hil_vcan.yaml's CAN FD plan on
     // vcan0..4 (~3x fewer frames per cycle), which keeps the VM test's time in bounds.
     const std::string test_name = ::testing::UnitTest::GetInstance()->current_test_info()->name();
-    const fs::path plan = test_name == "StandWalkTenSecondsAtPointTwoAndStopWithoutFault"
-                              ? comand::test::default_bus_plan()
+    const bool walk = test_name == "StandWalkTenSecondsAtPointTwoAndStopWithoutFault" ||
+                      test_name == "StandWalkTwoSecondsOverClassicCanCaptured";
+    const fs::path plan = walk ? comand::test::default_bus_plan()
                               : comand::test::source_dir() / "config/hal/coman_sim.yaml";
     if (!fs::exists(bin("comand")) || !fs::exists(bin("coman-sim")) || !fs::exists(bin("comanctl")))
       GTEST_SKIP() << "comand, coman-sim or comanctl not built under " << bin("");
@@ -336,10 +369,16 @@ class HilVcan : public ::testing::Test {
     return r;
   }
   // comanctl --json status; records every state seen. Null json when comanctl failed.
+  // Over one connection of the control protocol (ControlClient, what comanctl uses), not a
+  // comanctl process per poll: under TCG those cost 128 s of CPU in a 326 s run, 20 % of the VM.
   nlohmann::json status() {
-    const CtlResult r = ctl("--json status");
-    if (r.status != 0) return nullptr;
-    nlohmann::json j = nlohmann::json::parse(r.out, nullptr, false);
+    if (!client_) client_ = std::make_unique<comand::daemon::ControlClient>(socket_, 10s);
+    nlohmann::json j;
+    try {
+      j = client_->call("status");
+    } catch (const std::exception&) {
+      return nullptr;  // not up yet, or a timeout: the next poll reconnects
+    }
     if (!j.is_object()) return nullptr;
     states_.insert(j.value("state", "?"));
     faults_.insert(j.value("fault", "?"));
@@ -390,7 +429,13 @@ class HilVcan : public ::testing::Test {
            "\n--- coman-sim log ---\n" + (sim_ ? sim_->log() : "");
   }
 
+  // Stand `stand_s`, walk `walk_s` of simulated time at 0.2 m/s, stop, no fault; the --can-log
+  // capture exported from the VM with the walk's length (walk_seconds) for the host's tshark
+  // check (HilCapture), or checked here when tshark is installed.
+  void walk_and_capture(double stand_s, double walk_s, int min_steps);
+
   fs::path dir_, socket_;
+  std::unique_ptr<comand::daemon::ControlClient> client_;
   std::unique_ptr<Process> sim_, comand_;
   std::set<std::string> states_, faults_;
   bool allow_damping_ = false;  // poll_until: damping is expected (fault drills)
@@ -398,7 +443,18 @@ class HilVcan : public ::testing::Test {
   std::chrono::steady_clock::time_point last_progress_{};
 };
 
+// The CI's classic-CAN walk: the issue-16 evidence in the default suite (2 s of walking, ~5 200
+// control cycles; docs/hal.md "HIL" has the wall times).
+TEST_F(HilVcan, StandWalkTwoSecondsOverClassicCanCaptured) {
+  walk_and_capture(0.5, kShortWalkSeconds, 2);
+}
+
+// The long walk (opt-in: -DCOMAND_HIL_CLASSIC_WALK_TEST=ON).
 TEST_F(HilVcan, StandWalkTenSecondsAtPointTwoAndStopWithoutFault) {
+  walk_and_capture(1.0, kWalkSeconds, 15);
+}
+
+void HilVcan::walk_and_capture(double stand_s, double walk_s, int min_steps) {
   // The 250 Hz drives of the classic plan get an RPDO every 4th cycle: at 200 ms per cycle under
   // TCG on a loaded host plus a stall, 2 s passed between two of them (EMCY 0x8250 seen in the VM).
   // This test faults nothing on purpose; the deadline stays 2 s for the SIGKILL test.
@@ -422,6 +478,7 @@ TEST_F(HilVcan, StandWalkTenSecondsAtPointTwoAndStopWithoutFault) {
   // timing, and a SCHED_FIFO 80 comand on an emulated CPU preempts coman-sim at every frame it
   // waits for, which slows the pair down and starves the test's comanctl calls.
   args.emplace_back("--no-realtime");
+  const auto comand_start = std::chrono::steady_clock::now();
   comand_ = std::make_unique<Process>(bin("comand"), args, dir_ / "comand.log");
   ASSERT_TRUE(comand_->wait_for("comand: running", 300s)) << logs();
 
@@ -440,13 +497,13 @@ TEST_F(HilVcan, StandWalkTenSecondsAtPointTwoAndStopWithoutFault) {
                          s, "standing"))
       << logs();
   const double t_standing = s.value("time_s", 0.0);
-  // Stand one simulated second before walking (the hold is released at the end of the ramp).
-  ASSERT_TRUE(poll_until([&](const nlohmann::json& j) { return j.value("time_s", 0.0) >= t_standing + 1.0; },
-                         s, "one second of standing"))
+  // Stand before walking (the hold is released at the end of the ramp).
+  ASSERT_TRUE(poll_until([&](const nlohmann::json& j) { return j.value("time_s", 0.0) >= t_standing + stand_s; },
+                         s, "standing"))
       << logs();
   ASSERT_EQ(s.value("state", ""), "standing") << s.dump() << logs();
 
-  // Walk 10 s of simulated time at 0.2 m/s.
+  // Walk walk_s of simulated time at 0.2 m/s.
   r = ctl("walk --vx " + std::to_string(kWalkVx));
   ASSERT_EQ(r.status, 0) << r.out << logs();
   ASSERT_TRUE(poll_until([](const nlohmann::json& j) { return j.value("state", "") == "walking"; }, s,
@@ -454,13 +511,13 @@ TEST_F(HilVcan, StandWalkTenSecondsAtPointTwoAndStopWithoutFault) {
       << logs();
   const double t_walk = s.value("time_s", 0.0);
   const int steps_walk = s["gait"].value("steps", 0);
-  ASSERT_TRUE(poll_until([&](const nlohmann::json& j) { return j.value("time_s", 0.0) >= t_walk + kWalkSeconds; },
-                         s, "10 s of walking"))
+  ASSERT_TRUE(poll_until([&](const nlohmann::json& j) { return j.value("time_s", 0.0) >= t_walk + walk_s; },
+                         s, "the walk"))
       << logs();
   EXPECT_EQ(s.value("state", ""), "walking") << s.dump();
   EXPECT_NEAR(s["command"].value("vx", 0.0), kWalkVx, 1e-9) << s.dump();
   const int steps = s["gait"].value("steps", 0) - steps_walk;
-  EXPECT_GT(steps, 15) << s.dump();
+  EXPECT_GT(steps, min_steps) << s.dump();
 
   // Stop: the gait finishes its step and stands.
   r = ctl("stop");
@@ -478,6 +535,21 @@ TEST_F(HilVcan, StandWalkTenSecondsAtPointTwoAndStopWithoutFault) {
   // Both stop cleanly on SIGTERM. comand's last frames put every node into NMT pre-operational
   // (after disabling the drives); coman-sim is stopped only once every node's heartbeat says so,
   // i.e. it has taken every frame comand sent.
+  std::printf("HIL: CPU per thread after cycle %llu (%.0f s wall since comand started):\ncomand\n%scoman-sim\n%s",
+              final_status.value("cycle", 0ULL),
+              std::chrono::duration<double>(std::chrono::steady_clock::now() - comand_start).count(),
+              comand_->cpu_report().c_str(), sim_->cpu_report().c_str());
+  {
+    rusage ru{};
+    ::getrusage(RUSAGE_CHILDREN, &ru);  // the comanctl calls so far (reaped), with their shells
+    rusage self{};
+    ::getrusage(RUSAGE_SELF, &self);
+    std::printf("HIL: comanctl calls user %.2f s sys %.2f s; this test process user %.2f s sys %.2f s\n",
+                static_cast<double>(ru.ru_utime.tv_sec) + 1e-6 * static_cast<double>(ru.ru_utime.tv_usec),
+                static_cast<double>(ru.ru_stime.tv_sec) + 1e-6 * static_cast<double>(ru.ru_stime.tv_usec),
+                static_cast<double>(self.ru_utime.tv_sec) + 1e-6 * static_cast<double>(self.ru_utime.tv_usec),
+                static_cast<double>(self.ru_stime.tv_sec) + 1e-6 * static_cast<double>(self.ru_stime.tv_usec));
+  }
   HeartbeatWatch heartbeats(comand::hal::load_bus_plan(dir_ / "bus_plan.yaml"));
   const int comand_rc = comand_->terminate(120s);
   const auto hb_from = std::chrono::steady_clock::now();
@@ -508,8 +580,8 @@ TEST_F(HilVcan, StandWalkTenSecondsAtPointTwoAndStopWithoutFault) {
   const double dx = std::stod(m[1].str());
   const double z0 = std::stod(m[5].str());
   const double z1 = std::stod(m[8].str());
-  // 0.2 m/s for 10 s is 2 m commanded; the gait starts and stops within that, so at least half.
-  EXPECT_GT(dx, 0.5 * kWalkVx * kWalkSeconds) << sim_log;
+  // 0.2 m/s for walk_s is commanded; the gait starts and stops within that, so at least half.
+  EXPECT_GT(dx, 0.5 * kWalkVx * walk_s) << sim_log;
   EXPECT_GT(z1, z0 - 0.1) << "the pelvis dropped: the robot fell\n" << sim_log;
   std::smatch g;
   ASSERT_TRUE(std::regex_search(sim_log, g, std::regex("coman-sim ground truth: [^\n]*"))) << sim_log;
@@ -517,7 +589,7 @@ TEST_F(HilVcan, StandWalkTenSecondsAtPointTwoAndStopWithoutFault) {
   ASSERT_TRUE(std::regex_search(sim_log, st, std::regex("coman-sim stopped: [^\n]*"))) << sim_log;
   std::printf("HIL: %d steps in %.1f s of walking; final status: cycle %llu, time_s %.3f, overruns "
               "%llu, hal_incomplete_cycles %llu, qp_failures %llu, timing_us %s\n%s\n%s\n",
-              steps, kWalkSeconds, final_status.value("cycle", 0ULL), final_status.value("time_s", 0.0),
+              steps, walk_s, final_status.value("cycle", 0ULL), final_status.value("time_s", 0.0),
               final_status["counters"].value("overruns", 0ULL),
               final_status["counters"].value("hal_incomplete_cycles", 0ULL),
               final_status["counters"].value("qp_failures", 0ULL),
@@ -528,10 +600,11 @@ TEST_F(HilVcan, StandWalkTenSecondsAtPointTwoAndStopWithoutFault) {
   if (const char* ex = std::getenv("COMAND_VM_EXPORT"); ex != nullptr && *ex != '\0') {
     fs::copy_file(dir_ / "can.log", fs::path(ex) / "can.log", fs::copy_options::overwrite_existing);
     fs::copy_file(dir_ / "bus_plan.yaml", fs::path(ex) / "bus_plan.yaml", fs::copy_options::overwrite_existing);
+    std::ofstream(fs::path(ex) / "walk_seconds") << walk_s << "\n";
     std::printf("HIL: capture exported (%ju bytes) for the host's tshark check\n",
                 static_cast<std::uintmax_t>(fs::file_size(dir_ / "can.log")));
   }
-  if (comand::test::have_tshark()) comand::test::check_hil_capture(dir_ / "can.log", dir_ / "bus_plan.yaml");
+  if (comand::test::have_tshark()) comand::test::check_hil_capture(dir_ / "can.log", dir_ / "bus_plan.yaml", walk_s);
 }
 
 // The capture of the walk above, exported from the VM (ctest daemon_hil_vcan_vm,
@@ -542,7 +615,9 @@ TEST(HilCapture, TheWalkOverClassicCanDecodesAsCanopenAtThePlannedRates) {
   if (!comand::test::have_tshark()) GTEST_SKIP() << "tshark not installed (scripts/install-deps.sh)";
   const fs::path dir(d);
   ASSERT_TRUE(fs::exists(dir / "can.log")) << dir;
-  comand::test::check_hil_capture(dir / "can.log", dir / "bus_plan.yaml");
+  double walk_s = 0;
+  ASSERT_TRUE(static_cast<bool>(std::ifstream(dir / "walk_seconds") >> walk_s)) << dir / "walk_seconds";
+  comand::test::check_hil_capture(dir / "can.log", dir / "bus_plan.yaml", walk_s);
 }
 
 // comand is killed (SIGKILL) mid-walk: every drive ends in Fault (RPDO deadline, master
