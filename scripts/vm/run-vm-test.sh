@@ -172,7 +172,7 @@ fi
 set +e
 timeout "$timeout_s" "$qemu" -machine q35,accel=$accel -cpu max -smp "$smp" -m 1024 -nographic -no-reboot \
   -kernel "$kernel" -initrd "$work/initramfs.cpio.gz" ${disk[@]+"${disk[@]}"} \
-  -append "console=ttyS0 panic=-1 quiet loglevel=3 rdinit=/init" </dev/null >"$log" 2>&1
+  -append "console=ttyS0 panic=-1 quiet loglevel=3 mitigations=off rdinit=/init" </dev/null >"$log" 2>&1
 qrc=$?
 set -e
 # Show the tests' output (not the kernel's boot messages).
