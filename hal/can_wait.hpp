@@ -1,8 +1,7 @@
 #pragma once
 // One wait over many CAN transports: a single ppoll(2) over the sockets of every bus instead of a
-// sweep of non-blocking reads plus a wait on one of them. With 16 classic buses the sweep cost 16
-// system calls per pass; under qemu TCG (tens of µs per call) that dominated the control cycle
-// (docs/hal.md, "One wait over all buses").
+// sweep of non-blocking reads plus a wait on one of them (16 reads per pass on the classic plan).
+// docs/hal.md, "One wait over all buses"; its effect on the HIL VM's cycle: "The classic walk in CI".
 
 #include <poll.h>
 
