@@ -15,7 +15,7 @@
 set -euo pipefail
 
 # Bump when the image recipe changes in a way the key below does not capture.
-recipe_version=1
+recipe_version=2
 out=""
 suite=bookworm
 mirror_opt=
@@ -85,8 +85,15 @@ rm -f "$probe"
 echo "build-image.sh: building $out/base.tar from $mirror ($suite): $packages"
 t0=$(date +%s)
 rm -f "$out/base.tar" "$out/base.key"
-# Essential packages plus the list.
+# Essential packages plus the list. What a robot PC's test image never reads is not unpacked
+# (documentation, manual pages, translations: a third less to unpack, pack and copy), dpkg does not
+# fsync each file (the image is rebuilt from scratch if anything goes wrong), and apt fetches no
+# translated package descriptions.
 mmdebstrap --variant=essential --format=tar --include="$packages" \
+  --dpkgopt='path-exclude=/usr/share/doc/*' --dpkgopt='path-include=/usr/share/doc/*/copyright' \
+  --dpkgopt='path-exclude=/usr/share/man/*' --dpkgopt='path-exclude=/usr/share/info/*' \
+  --dpkgopt='path-exclude=/usr/share/locale/*' --dpkgopt='path-include=/usr/share/locale/locale.alias' \
+  --dpkgopt='force-unsafe-io' --aptopt='Acquire::Languages "none"' \
   "$suite" "$out/base.tar.part" "${sources[@]}"
 mv "$out/base.tar.part" "$out/base.tar"
 printf '%s' "$key" >"$out/base.key"

@@ -80,6 +80,14 @@ done
 
 t_start=$(date +%s)
 mkdir -p "$work"
+# Host CPU (user + system s) of this script's finished children so far: the cost of each phase.
+# (`times` itself in this shell: in a pipe or $(...) it would report a subshell's.)
+# cpu_s VAR: sets VAR.
+cpu_s() {
+  times >"$work/.times"
+  printf -v "$1" '%s' "$(awk 'END { for (i = 1; i <= 2; i++) { split($i, a, /[ms]/); t += a[1] * 60 + a[2] } printf "%.0f", t }' "$work/.times")"
+}
+mkdir -p "$work"
 set +e
 "$here/build-image.sh" --out "$work" -- "$build/bin/comand" "$build/bin/coman-sim" "$build/bin/comanctl"
 rc=$?
@@ -87,6 +95,7 @@ set -e
 ((rc == 77)) && exit 77
 ((rc == 0)) || fail "the base image could not be built (build-image.sh exit $rc)"
 t_image=$(date +%s)
+cpu_s cpu_image
 
 stage=$work/stage
 rm -rf "$stage"
@@ -138,6 +147,9 @@ configure_image() {
   systemctl --root="$s" enable systemd-networkd.service coman-sim.service comand.service >/dev/null 2>&1
   # Minimal image: no getty competing for the console, no network waiting.
   systemctl --root="$s" mask serial-getty@ttyS0.service getty@tty1.service systemd-networkd-wait-online.service >/dev/null 2>&1
+  # CPU accounting for the cost line of guest-test.sh (cpu.stat of each unit's cgroup).
+  mkdir -p "$s/etc/systemd/system.conf.d"
+  printf '# robot-PC test VM only\n[Manager]\nDefaultCPUAccounting=yes\n' >"$s/etc/systemd/system.conf.d/50-vmtest-accounting.conf"
 
   # HIL configuration: comand on vcan0..4 against coman-sim. Deviations from the shipped files,
   # all because a TCG VM cannot hold 1 kHz (as in tests/daemon/test_hil_vcan.cpp, which says why
@@ -242,7 +254,8 @@ done < <(for m in virtio_pci virtio_blk ext4 crc32c_generic; do modprobe -S "$kv
 chmod +x "$ird/init"
 (cd "$ird" && find . | cpio -o -H newc --quiet | gzip -1) >"$work/initramfs.cpio.gz"
 t_staged=$(date +%s)
-echo "run-systemd-test.sh: image $(du -sh --apparent-size "$disk" | cut -f1) (used $(du -sh "$stage" | cut -f1)), kernel $kver; image ready after $((t_staged - t_start)) s (base $((t_image - t_start)) s)"
+cpu_s cpu_staged
+echo "run-systemd-test.sh: image $(du -sh --apparent-size "$disk" | cut -f1) (used $(du -sh "$stage" | cut -f1)), kernel $kver; image ready after $((t_staged - t_start)) s (base $((t_image - t_start)) s; host CPU $cpu_image s for the base, $((cpu_staged - cpu_image)) s for staging)"
 
 console=$work/console.log
 results=$work/results.log
@@ -261,34 +274,43 @@ else
   smp=${smp:-2}
 fi
 echo "run-systemd-test.sh: qemu ${accel_opts[*]} -smp $smp"
-# systemd.default_device_timeout_sec: coman-sim.service waits for the five vcan devices, which
+# mitigations=off: no speculative-execution mitigations in the emulated kernel (a throwaway test
+# VM; every emulated instruction costs host CPU). systemd.default_device_timeout_sec: coman-sim.service waits for the five vcan devices, which
 # networkd creates; on a loaded host the emulated boot took ~85 s to get there, close to the
 # default 90 s after which the unit would fail its Requires= (TCG VM only, not a shipped setting).
 # Wall-time stamps of the checks' lines as they leave the VM (seconds since qemu started), for the
 # cost table in docs/robot-pc.md: boot = the "VMTEST START" line, then each check.
 : >"$results"
-( n=0
+: >"$console"
+stamp() {  # stamp FILE: its lines with the wall seconds since qemu started, as they arrive
+  local n=0 line
   while :; do
     while IFS= read -r line; do  # complete lines only: a partial last one is read again next time
       n=$((n + 1))
       printf '%4d s  %s\n' "$(($(printf '%(%s)T' -1) - t_staged))" "${line%$'\r'}"
-    done < <(tail -n +$((n + 1)) "$results")
+    done < <(tail -n +$((n + 1)) "$1")
     sleep 1
-  done >"$work/results.times" ) &
+  done
+}
+stamp "$results" >"$work/results.times" &
 stamper=$!
+stamp "$console" >"$work/console.times" &
+stamper2=$!
 set +e
 timeout "$timeout_s" "$qemu" -machine q35 "${accel_opts[@]}" -cpu max -smp "$smp" -m 1536 -display none -no-reboot \
   -monitor none -nic none \
   -serial "file:$console" -serial "file:$results" \
   -drive "file=$disk,if=virtio,format=raw,cache=unsafe" \
   -kernel "$kernel" -initrd "$work/initramfs.cpio.gz" \
-  -append "console=ttyS0 root=/dev/vda rw panic=-1 loglevel=4 systemd.show_status=1 systemd.default_device_timeout_sec=600" </dev/null
+  -append "console=ttyS0 root=/dev/vda rw panic=-1 loglevel=4 systemd.show_status=1 systemd.default_device_timeout_sec=600 mitigations=off" </dev/null
 qrc=$?
 set -e
 t_end=$(date +%s)
 sleep 2  # the stamper reads once a second: its last lines
-kill "$stamper" 2>/dev/null || true
-wait "$stamper" 2>/dev/null || true
+kill "$stamper" "$stamper2" 2>/dev/null || true
+wait "$stamper" "$stamper2" 2>/dev/null || true
+cpu_s cpu_end
+cpu_vm=$((cpu_end - cpu_staged))
 tr -d '\r' <"$results" >"$results.txt" 2>/dev/null || true
 # The guest's whole journal (written at the end of guest-test.sh), read from the disk image.
 rm -f "$work/journal.txt"
@@ -298,9 +320,14 @@ debugfs -R "dump /var/log/vmtest-journal.txt $work/journal.txt" "$disk" >/dev/nu
 cat "$results.txt"
 if [[ -s $work/results.times ]]; then
   echo "run-systemd-test.sh: wall time of each step (s after qemu started; $work/results.times):"
-  grep -E ' (VMTEST|CHECK [a-z_]+ (PASS|FAIL))' "$work/results.times" | cut -c1-110
+  grep -E ' (VMTEST|CHECK [a-z_]+ (PASS|FAIL)|COST)' "$work/results.times" | cut -c1-110
+  grep -m1 -E 'COST' "$work/results.times" || true
 fi
-echo "run-systemd-test.sh: VM ran $((t_end - t_staged)) s; total $((t_end - t_start)) s (qemu exit $qrc; console $console)"
+# The boot's milestones on the console: systemd's first line, the daemon's READY=1.
+if [[ -s $work/console.times ]]; then
+  grep -m2 -E 'Welcome to|Started .*comand\.service' "$work/console.times" | sed 's/\x1b\[[0-9;]*m//g' | cut -c1-110 || true
+fi
+echo "run-systemd-test.sh: VM ran $((t_end - t_staged)) s wall, $cpu_vm s of host CPU; total $((t_end - t_start)) s wall, $((cpu_image + (cpu_staged - cpu_image) + cpu_vm)) s of host CPU (qemu exit $qrc; console $console)"
 ((qrc == 124)) && fail "the VM did not finish within ${timeout_s} s (console: $console)"
 grep -q '^VMTEST DONE' "$results.txt" || { tail -n 40 "$console" >&2; fail "the VM stopped without a result (console: $console)"; }
 

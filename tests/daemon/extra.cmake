@@ -39,19 +39,16 @@ endif()
 # where qemu, the kernel, busybox-static, mmdebstrap or the Debian mirror cannot be had, or when
 # not run as root. The guest's clock counts emulated instructions (qemu -icount, see the script), so
 # a loaded host slows the run down but cannot make the emulated robot miss its deadlines: it needs
-# one host core and may run beside other tests (no RUN_SERIAL). Before its watchdog drill the guest
-# hangs the simulated robot on coman-sim's gantry again (SIGUSR2), so the restarted daemon's reset
-# finds it standing; with that, all 19 checks passed in two runs in a row at host load 13-15
-# (docs/robot-pc.md "Measured", runs 9 and 10).
-# Opt-in (-DCOMAND_SYSTEMD_VM_TEST=ON): on a fresh CI machine it costs ~12-13 min of one core (base
-# image 246 s, staging 19-47 s, the VM 465-541 s of CPU; ~8-9 min with the image cached), beyond the ~5 min
-# that fit beside the rest of the suite in its 30 min budget (docs/robot-pc.md "Status and budget").
-option(COMAND_SYSTEMD_VM_TEST "register the systemd robot-PC VM test (issue 20; ctest -L systemd; ~12 min of one core)" OFF)
+# one host core and runs beside the other tests (no RUN_SERIAL). Its cost (docs/robot-pc.md "Cost",
+# docs/deployment.md section 11) is the longest of the suite's tests, so COST puts it first in
+# ctest's order: it then runs on one core while the other tests share the second, instead of
+# starting last and running alone. -DCOMAND_SYSTEMD_VM_TEST=OFF leaves it out.
+option(COMAND_SYSTEMD_VM_TEST "register the systemd robot-PC VM test (issue 20; ctest -L systemd)" ON)
 if(COMAND_SYSTEMD_VM_TEST AND TARGET comand AND TARGET coman-sim AND TARGET comanctl)
   add_test(NAME daemon_systemd_robot_pc_vm
-           COMMAND ${PROJECT_SOURCE_DIR}/scripts/vm/run-systemd-test.sh --build ${CMAKE_BINARY_DIR} --timeout 3000)
+           COMMAND ${PROJECT_SOURCE_DIR}/scripts/vm/run-systemd-test.sh --build ${CMAKE_BINARY_DIR} --timeout 2400)
   set_tests_properties(daemon_systemd_robot_pc_vm PROPERTIES LABELS "daemon;vm;systemd" SKIP_RETURN_CODE 77
-                       TIMEOUT 3100)
+                       TIMEOUT 2700 COST 100000 PROCESSORS 1)
 endif()
 
 # libFuzzer smoke runs (clang + ASan/UBSan; a fixed seed and run count, not a time limit) of what
