@@ -82,6 +82,12 @@ if ! timeout 60 /usr/lib/apt/apt-helper download-file "$mirror/dists/$suite/Rele
 fi
 rm -f "$probe"
 
+# Debs this machine's apt already downloaded (scripts/install-deps.sh on a fresh machine leaves
+# those it installed in /var/cache/apt/archives): hard-linked into the image's apt cache, where apt
+# checks each against the mirror's index (size and hash) and downloads only what is missing or
+# different. A cache on another file system is left alone (no copying). The links are removed
+# from the image before it is packed.
+seed_hook='mkdir -p "$1/var/cache/apt/archives" && { find /var/cache/apt/archives -maxdepth 1 -name "*.deb" -exec ln -f -t "$1/var/cache/apt/archives" {} + 2>/dev/null || true; }'
 echo "build-image.sh: building $out/base.tar from $mirror ($suite): $packages"
 t0=$(date +%s)
 rm -f "$out/base.tar" "$out/base.key"
@@ -94,6 +100,7 @@ mmdebstrap --variant=essential --format=tar --include="$packages" \
   --dpkgopt='path-exclude=/usr/share/man/*' --dpkgopt='path-exclude=/usr/share/info/*' \
   --dpkgopt='path-exclude=/usr/share/locale/*' --dpkgopt='path-include=/usr/share/locale/locale.alias' \
   --dpkgopt='force-unsafe-io' --aptopt='Acquire::Languages "none"' \
+  --setup-hook="$seed_hook" --customize-hook='find "$1/var/cache/apt/archives" -maxdepth 1 -name "*.deb" -delete' \
   "$suite" "$out/base.tar.part" "${sources[@]}"
 mv "$out/base.tar.part" "$out/base.tar"
 printf '%s' "$key" >"$out/base.key"
