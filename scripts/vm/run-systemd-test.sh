@@ -49,6 +49,9 @@ done
 [[ -n $build ]] || { echo "$0: --build BUILD_DIR is required" >&2; exit 2; }
 [[ $clock == icount || $clock == host ]] || { echo "$0: --clock: expected icount or host, got '$clock'" >&2; exit 2; }
 [[ -n $work ]] || work=$build/vm-systemd
+# Absolute: the module copy below runs from /lib/modules (a relative --work put the CAN modules
+# outside the image, and networkd could not create the vcans).
+work=$(realpath -m "$work")
 skip() { echo "SKIP: $*"; exit 77; }
 fail() { echo "FAIL: $*" >&2; exit 1; }
 
@@ -147,9 +150,14 @@ configure_image() {
   systemctl --root="$s" enable systemd-networkd.service coman-sim.service comand.service >/dev/null 2>&1
   # Minimal image: no getty competing for the console, no network waiting.
   systemctl --root="$s" mask serial-getty@ttyS0.service getty@tty1.service systemd-networkd-wait-online.service >/dev/null 2>&1
-  # CPU accounting for the cost line of guest-test.sh (cpu.stat of each unit's cgroup).
+  # CPU accounting for the cost line of guest-test.sh (cpu.stat of each unit's cgroup), and
+  # DefaultDeviceTimeoutSec: coman-sim.service waits for the five vcan devices, which networkd
+  # creates; on a loaded host the emulated boot took ~85 s to get there, close to the default 90 s
+  # after which the unit would fail its Requires= (systemd 252 reads this from system.conf only;
+  # the kernel command line's systemd.default_device_timeout_sec of earlier runs was ignored).
   mkdir -p "$s/etc/systemd/system.conf.d"
-  printf '# robot-PC test VM only\n[Manager]\nDefaultCPUAccounting=yes\n' >"$s/etc/systemd/system.conf.d/50-vmtest-accounting.conf"
+  printf '# robot-PC test VM only (scripts/vm/run-systemd-test.sh)\n[Manager]\nDefaultCPUAccounting=yes\nDefaultDeviceTimeoutSec=600s\n' \
+    >"$s/etc/systemd/system.conf.d/50-vmtest.conf"
 
   # HIL configuration: comand on vcan0..4 against coman-sim. Deviations from the shipped files,
   # all because a TCG VM cannot hold 1 kHz (as in tests/daemon/test_hil_vcan.cpp, which says why
@@ -275,9 +283,7 @@ else
 fi
 echo "run-systemd-test.sh: qemu ${accel_opts[*]} -smp $smp"
 # mitigations=off: no speculative-execution mitigations in the emulated kernel (a throwaway test
-# VM; every emulated instruction costs host CPU). systemd.default_device_timeout_sec: coman-sim.service waits for the five vcan devices, which
-# networkd creates; on a loaded host the emulated boot took ~85 s to get there, close to the
-# default 90 s after which the unit would fail its Requires= (TCG VM only, not a shipped setting).
+# VM; every emulated instruction costs host CPU).
 # Wall-time stamps of the checks' lines as they leave the VM (seconds since qemu started), for the
 # cost table in docs/robot-pc.md: boot = the "VMTEST START" line, then each check.
 : >"$results"
@@ -302,7 +308,7 @@ timeout "$timeout_s" "$qemu" -machine q35 "${accel_opts[@]}" -cpu max -smp "$smp
   -serial "file:$console" -serial "file:$results" \
   -drive "file=$disk,if=virtio,format=raw,cache=unsafe" \
   -kernel "$kernel" -initrd "$work/initramfs.cpio.gz" \
-  -append "console=ttyS0 root=/dev/vda rw panic=-1 loglevel=4 systemd.show_status=1 systemd.default_device_timeout_sec=600 mitigations=off" </dev/null
+  -append "console=ttyS0 root=/dev/vda rw panic=-1 loglevel=4 systemd.show_status=1 mitigations=off" </dev/null
 qrc=$?
 set -e
 t_end=$(date +%s)

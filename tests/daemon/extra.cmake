@@ -39,11 +39,14 @@ endif()
 # where qemu, the kernel, busybox-static, mmdebstrap or the Debian mirror cannot be had, or when
 # not run as root. The guest's clock counts emulated instructions (qemu -icount, see the script), so
 # a loaded host slows the run down but cannot make the emulated robot miss its deadlines: it needs
-# one host core and runs beside the other tests (no RUN_SERIAL). Its cost (docs/robot-pc.md "Cost",
-# docs/deployment.md section 11) is the longest of the suite's tests, so COST puts it first in
-# ctest's order: it then runs on one core while the other tests share the second, instead of
-# starting last and running alone. -DCOMAND_SYSTEMD_VM_TEST=OFF leaves it out.
-option(COMAND_SYSTEMD_VM_TEST "register the systemd robot-PC VM test (issue 20; ctest -L systemd)" ON)
+# one host core and runs beside the other tests (no RUN_SERIAL). It is the longest test of the
+# suite, so COST puts it first in ctest's order: it then runs on one core while the other tests
+# share the second, instead of starting last and running alone.
+# Opt-in (-DCOMAND_SYSTEMD_VM_TEST=ON): on a fresh machine it still holds one ctest slot for
+# ~10 min (base image ~4 min, mostly download, 72-79 s of CPU; the VM ~340 s of CPU, single-
+# threaded qemu), and the suite's four RUN_SERIAL tests cannot run beside it, so it would add
+# about 5 min or more to the CI's test phase, more than its margin (docs/robot-pc.md "Cost").
+option(COMAND_SYSTEMD_VM_TEST "register the systemd robot-PC VM test (issue 20; ctest -L systemd; ~10 min of one ctest slot)" OFF)
 if(COMAND_SYSTEMD_VM_TEST AND TARGET comand AND TARGET coman-sim AND TARGET comanctl)
   add_test(NAME daemon_systemd_robot_pc_vm
            COMMAND ${PROJECT_SOURCE_DIR}/scripts/vm/run-systemd-test.sh --build ${CMAKE_BINARY_DIR} --timeout 2400)

@@ -66,7 +66,7 @@ status_field() {
   out=$(ctl --json status 2>/dev/null) || return 1
   [[ $out =~ $'\n'\ *\"$1\":\ *\"?([^\",$'\n']*)\"?,?($'\n'|$) ]] && printf '%s' "${BASH_REMATCH[1]}"
 }
-state() { status_field state; }
+state() { ctl --json status 2>/dev/null | json_field state; }
 state_is() { [[ $(state) == "$1" ]]; }
 # wait_state CURSOR STATE BOUND_S: waits for the supervisor's transition to STATE logged after
 # CURSOR (or to damping or estop: then it gives up at once), then asks comanctl.
@@ -228,9 +228,11 @@ dump_pid=$!
 cur=$(jcursor)
 kill -STOP "$old_pid"
 stall_at=$(date +%s.%N)
-# systemd's watchdog kill, then its "Started" line at the restarted daemon's READY=1.
-wd_line=$(jwait 600 "$cur" comand 'Watchdog timeout') && jwait 600 "$cur" comand '^Started comand' >/dev/null
-POLL_S=0.25 until_true 60 unit_active comand
+# systemd's watchdog kill and restart: polled (NRestarts up and the unit active again), as in
+# runs 9 and 10; waiting on the journal here in the checks' own shell hung twice (runs 11, 12:
+# not understood, see docs/robot-pc.md "Cost").
+restarted() { (($(prop comand NRestarts) > restarts0)) && unit_active comand; }
+POLL_S=0.5 until_true 600 restarted
 new_pid=$(prop comand MainPID)
 restarts1=$(prop comand NRestarts)
 wd=$(journalctl -b -u comand -o cat | grep -c 'Watchdog timeout')
@@ -259,15 +261,16 @@ check drives_safe_while_down "$safe of $drives drives sent a fault EMCY before t
 # The restarted daemon booted the faulted drives again and waits in ready for `comanctl reset`:
 # it never resumes by itself. The robot hangs on the gantry (SIGUSR2 above) until the reset's
 # arming has ramped the torque up, then coman-sim lets it go (a second "hold released" line).
-# Reset after 200 cycles, as in the first session (the restarted daemon is in ready from its
-# READY=1 on; if it is not, the check fails at once instead of waiting).
-POLL_S=0.25 until_true 300 cycles_at_least 200
+# Polled, as in runs 9 and 10.
+POLL_S=0.5 until_true 300 state_is ready
 st_before=$(state)
 held_before=$(journalctl -b -u coman-sim -o cat | grep -c 'hold released after')
-cur=$(jcursor)
 ctl reset >/dev/null
 rc_reset=$?
-((rc_reset == 0)) && wait_state "$cur" standing 300 && jwait 60 "$cur" coman-sim 'hold released after' >/dev/null
+standing_or_down() { local st; st=$(state); [[ $st == standing || $st == damping || $st == estop ]]; }
+POLL_S=0.5 until_true 300 standing_or_down
+released_again() { (($(journalctl -b -u coman-sim -o cat | grep -c 'hold released after') > released0)); }
+POLL_S=0.5 until_true 60 released_again
 released1=$(journalctl -b -u coman-sim -o cat | grep -c 'hold released after')
 check restarted_standing "gantry: ${rehold_line:-no re-hold line}; before reset: $st_before, hold releases $released0 -> $held_before; reset rc $rc_reset, then $(state), fault $(ctl --json status | json_field fault), hold releases $released1" \
   test -n "$rehold_line" -a "$held_before" = "$released0" -a "$released1" -eq $((released0 + 1)) \
