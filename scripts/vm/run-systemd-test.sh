@@ -150,6 +150,14 @@ configure_image() {
   systemctl --root="$s" enable systemd-networkd.service coman-sim.service comand.service >/dev/null 2>&1
   # Minimal image: no getty competing for the console, no network waiting.
   systemctl --root="$s" mask serial-getty@ttyS0.service getty@tty1.service systemd-networkd-wait-online.service >/dev/null 2>&1
+  # CPU accounting for the cost line of guest-test.sh (cpu.stat of each unit's cgroup), and
+  # DefaultDeviceTimeoutSec: coman-sim.service waits for the five vcan devices, which networkd
+  # creates; on a loaded host the emulated boot took ~85 s to get there, close to the default 90 s
+  # after which the unit would fail its Requires= (systemd 252 reads this from system.conf only;
+  # the kernel command line's systemd.default_device_timeout_sec of earlier runs was ignored).
+  mkdir -p "$s/etc/systemd/system.conf.d"
+  printf '# robot-PC test VM only (scripts/vm/run-systemd-test.sh)\n[Manager]\nDefaultCPUAccounting=yes\nDefaultDeviceTimeoutSec=600s\n' \
+    >"$s/etc/systemd/system.conf.d/50-vmtest.conf"
 
   # HIL configuration: comand on vcan0..4 against coman-sim. Deviations from the shipped files,
   # all because a TCG VM cannot hold 1 kHz (as in tests/daemon/test_hil_vcan.cpp, which says why
@@ -318,7 +326,8 @@ debugfs -R "dump /var/log/vmtest-journal.txt $work/journal.txt" "$disk" >/dev/nu
 cat "$results.txt"
 if [[ -s $work/results.times ]]; then
   echo "run-systemd-test.sh: wall time of each step (s after qemu started; $work/results.times):"
-  grep -E ' (VMTEST|CHECK [a-z_]+ (PASS|FAIL))' "$work/results.times" | cut -c1-110
+  grep -E ' (VMTEST|CHECK [a-z_]+ (PASS|FAIL)|COST)' "$work/results.times" | cut -c1-110
+  grep -m1 -E 'COST' "$work/results.times" || true
 fi
 # The boot's milestones on the console: systemd's first line, the daemon's READY=1.
 if [[ -s $work/console.times ]]; then

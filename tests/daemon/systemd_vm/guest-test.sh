@@ -4,8 +4,11 @@
 # comand.service did on their own, then commands the robot with comanctl as a user of the comand
 # group, stops the daemon while walking, stalls it (SIGSTOP) for systemd's watchdog and reloads
 # its gains. One line per check on /dev/ttyS1: "CHECK <name> PASS|FAIL <detail>"; the host asserts
-# that every expected check passed. Waits poll state with liveness bounds (a TCG VM is slow), never
-# sleep for a fixed time as synchronisation.
+# that every expected check passed. Waits follow the journal (journalctl -f from a cursor taken
+# before the action: event-driven, no polling) where the awaited event is logged, and otherwise
+# poll state; all with liveness bounds in guest time, never a fixed sleep as synchronisation.
+# Every process started here costs emulated CPU that comand and coman-sim need (and host CPU: the
+# VM's cost is the instructions it executes, docs/robot-pc.md "Cost"), so the checks start few.
 set -u
 ETC=@ETC@
 BIN=@BINDIR@
@@ -23,15 +26,32 @@ check() {  # check NAME DETAIL CMD...
   shift 2
   if "$@"; then pass "$name" "$detail"; else failc "$name" "$detail"; fi
 }
-# until_true BOUND_S CMD...: polls CMD every 2 s until it succeeds; false after BOUND_S. Every
-# process costs the emulated CPUs that comand and coman-sim need.
+# until_true BOUND_S CMD...: polls CMD every POLL_S (0.5) s until it succeeds; false after BOUND_S.
 until_true() {
   local bound=$1 t0=$SECONDS
   shift
   until "$@"; do
     ((SECONDS - t0 >= bound)) && return 1
-    sleep "${POLL_S:-2}"
+    sleep "${POLL_S:-0.5}"
   done
+}
+# The journal's position now (the cursor of its last entry), for jwait.
+jcursor() { journalctl -q -n 1 --show-cursor -o cat 2>/dev/null | sed -n 's/^-- cursor: //p'; }
+# jwait BOUND_S CURSOR UNIT ERE: follows UNIT's journal (its own lines and systemd's about it) from
+# after CURSOR until a line matches ERE, which it prints; false after BOUND_S without one.
+jwait() {
+  local bound=$1 cur=$2 unit=$3 re=$4 line left rc=1 t0=$SECONDS
+  coproc JW { exec journalctl -q -f --no-tail --no-pager -o cat -u "$unit" --after-cursor="$cur" 2>/dev/null; }
+  local jpid=$JW_PID jfd=${JW[0]}
+  while :; do
+    left=$((bound - (SECONDS - t0)))
+    ((left > 0)) || break
+    IFS= read -r -t "$left" line <&"$jfd" || break
+    if [[ $line =~ $re ]]; then printf '%s\n' "$line"; rc=0; break; fi
+  done
+  kill "$jpid" 2>/dev/null
+  wait "$jpid" 2>/dev/null
+  return $rc
 }
 prop() { systemctl show -p "$2" --value "$1"; }
 unit_active() { [[ $(prop "$1" ActiveState) == active ]]; }
@@ -40,25 +60,30 @@ ctl() { as_user alice "$BIN/comanctl" "$@"; }
 # A login's credentials (uid, primary group, supplementary groups from /etc/group), without PAM.
 as_user() { local u=$1; shift; setpriv --reuid="$u" --regid="$(id -g "$u")" --init-groups -- "$@"; }
 json_field() { sed -n "s/^ *\"$1\": *\"\{0,1\}\([^\",]*\)\"\{0,1\},\{0,1\}$/\1/p" | head -n1; }
+# A top-level field of `comanctl --json status` (one comanctl, parsed in the shell).
+status_field() {
+  local out
+  out=$(ctl --json status 2>/dev/null) || return 1
+  [[ $out =~ $'\n'\ *\"$1\":\ *\"?([^\",$'\n']*)\"?,?($'\n'|$) ]] && printf '%s' "${BASH_REMATCH[1]}"
+}
 state() { ctl --json status 2>/dev/null | json_field state; }
 state_is() { [[ $(state) == "$1" ]]; }
-# wait_state STATE BOUND_S: polls comanctl's state; gives up at once in damping or estop.
+# wait_state CURSOR STATE BOUND_S: waits for the supervisor's transition to STATE logged after
+# CURSOR (or to damping or estop: then it gives up at once), then asks comanctl.
 wait_state() {
-  local want=$1 bound=$2 t0=$SECONDS st
-  while :; do
-    st=$(state)
-    [[ $st == "$want" ]] && return 0
-    [[ $st == damping || $st == estop ]] && { say "state $st while waiting for $want"; return 1; }
-    ((SECONDS - t0 >= bound)) && return 1
-    sleep 2
-  done
+  local cur=$1 want=$2 bound=$3 line
+  line=$(jwait "$bound" "$cur" comand "supervisor: [a-z_]+ -> ($want|damping|estop) ") ||
+    { say "no transition to $want within $bound s (state $(state))"; return 1; }
+  [[ $line == *"-> $want "* ]] || { say "$line while waiting for $want"; return 1; }
+  state_is "$want"
 }
-cycle() { ctl --json status 2>/dev/null | json_field cycle; }
+cycle() { status_field cycle; }
 cycles_at_least() { local c; c=$(cycle); [[ -n $c ]] && ((c >= $1)); }
-time_s() { ctl --json status 2>/dev/null | json_field time_s; }
+# wait_cycles N: polls (every 0.25 s of guest time) until the daemon has run N more control cycles
+# (N ms of simulated time: period_s 0.001, coman-sim steps the physics once per SYNC).
+wait_cycles() { local c0; c0=$(cycle) && [[ -n $c0 ]] && POLL_S=0.25 until_true 600 cycles_at_least $((c0 + $1)); }
 status_text_state() { prop comand StatusText | cut -d' ' -f1 | tr -d ','; }
 status_follows() { local s; s=$(state); [[ -n $s && $(status_text_state) == "$s" ]]; }
-sim_time_at_least() { awk -v t="$(time_s)" -v m="$1" 'BEGIN { exit !(t + 0 >= m + 0) }'; }
 journal_has() { journalctl -b --no-pager -o cat -u "$1" | grep -q -- "$2"; }
 mono_us() { prop "$1" "$2"; }
 
@@ -73,12 +98,13 @@ check boot "system ${sysstate:-?}; pid 1 $(cat /proc/1/comm); failed: ${failed_u
   test "$(cat /proc/1/comm)" = systemd -a -z "$failed_units"
 
 # --- CAN links from networkd ---------------------------------------------------------------------
+# vcan0..4 "configured" in networkctl, UP with MTU 72 in ip (one call of each for all five).
 vcan_ok() {
-  local i
+  local nl il i
+  nl=$(networkctl list --no-legend 2>/dev/null) && il=$(ip -o link show 2>/dev/null) || return 1
   for i in 0 1 2 3 4; do
-    networkctl list --no-legend "vcan$i" 2>/dev/null | grep -q configured || return 1
-    ip -d link show "vcan$i" | grep -q "mtu 72 " || return 1
-    ip link show "vcan$i" | grep -q ",UP" || return 1
+    [[ $nl =~ (^|$'\n')\ *[0-9]+\ +vcan$i\ +[^\ ]+\ +[^\ ]+\ +configured($|$'\n'|\ ) ]] || return 1
+    [[ $il =~ (^|$'\n')[0-9]+:\ vcan$i:\ \<[^\>]*,UP[,\>][^$'\n']*\ mtu\ 72\  ]] || return 1
   done
 }
 until_true 60 vcan_ok
@@ -135,34 +161,41 @@ check hardening "CapEff $caps NoNewPrivs $nnp Seccomp $seccomp /usr $usr_ro user
 # --- engineer's session: reset, walk, gains, stop -----------------------------------------------
 status_seen=""
 status_ok=1
-seen() { if until_true 30 status_follows; then status_seen+="$(status_text_state) "; else status_ok=0; status_seen+="($(state)/$(prop comand StatusText)) "; fi; }
+seen() { if POLL_S=0.25 until_true 30 status_follows; then status_seen+="$(status_text_state) "; else status_ok=0; status_seen+="($(state)/$(prop comand StatusText)) "; fi; }
 seen
 # Arm after 200 cycles, as tests/daemon/test_hil_vcan.cpp does (a VM stall in the very first cycles
 # leaves the controller without measured positions; see there).
-until_true 300 cycles_at_least 200
-ctl reset >/dev/null
-wait_state standing 300
+POLL_S=0.25 until_true 300 cycles_at_least 200
+cur=$(jcursor)
+ctl reset >/dev/null && wait_state "$cur" standing 300
 seen
-t0=$(time_s)
-until_true 300 sim_time_at_least "$(awk -v t="$t0" 'BEGIN { print t + 1 }')"
+# One simulated second of standing before the walk (the gantry lets go at the end of the arming
+# ramp), as tests/daemon/test_hil_vcan.cpp does.
+wait_cycles 1000
+cur=$(jcursor)
 ctl walk --vx 0.2 >/dev/null
 rc_walk=$?
-wait_state walking 120
+((rc_walk == 0)) && wait_state "$cur" walking 120
 walking=$(state)
 seen
-t0=$(time_s)
-until_true 600 sim_time_at_least "$(awk -v t="$t0" 'BEGIN { print t + 2 }')"
-check walk "walk rc $rc_walk, state $walking, then $(state) after 2 s simulated" test "$rc_walk" -eq 0 -a "$walking" = walking -a "$(state)" = walking
-
+# The gains are set while it walks; then it must still be walking one simulated second after the
+# walk began.
+c_walk=$(cycle)
 ctl gains set wbc.w_sigma=1200 >/dev/null
 rc_set=$?
 got=$(ctl --json gains get wbc.w_sigma | json_field value)
-check gains_set "gains set rc $rc_set, wbc.w_sigma now $got, state $(state)" \
-  test "$rc_set" -eq 0 -a "${got%.0}" = 1200 -a "$(state)" = walking
+st_set=$(state)
+POLL_S=0.25 until_true 600 cycles_at_least $((c_walk + 1000))
+st_walk=$(state)
+check walk "walk rc $rc_walk, state $walking, then $st_walk after 1 s simulated (cycles $c_walk -> $(cycle))" \
+  test "$rc_walk" -eq 0 -a "$walking" = walking -a "$st_walk" = walking
+check gains_set "gains set rc $rc_set, wbc.w_sigma now $got, state $st_set" \
+  test "$rc_set" -eq 0 -a "${got%.0}" = 1200 -a "$st_set" = walking
 
+cur=$(jcursor)
 ctl stop >/dev/null
 rc_stop=$?
-wait_state standing 300
+((rc_stop == 0)) && wait_state "$cur" standing 300
 seen
 check stop_command "stop rc $rc_stop, state $(state)" test "$rc_stop" -eq 0 -a "$(state)" = standing
 check status_follows "STATUS= = comanctl state at each step: $status_seen" test "$status_ok" -eq 1 -a "${status_seen#* }" = "standing walking standing "
@@ -181,20 +214,23 @@ check reload "reload rc $rc_reload, wbc.w_sigma $got after editing $ETC/gains.ya
 # master arms anew (docs/deployment.md, "HIL on one machine"). Without it the restarted daemon's
 # zero-torque cycles in `ready` let the simulated robot sag, and whether the arming catches it
 # depends on how soon `comanctl reset` comes (docs/robot-pc.md, run 8).
-holds0=$(journalctl -b -u coman-sim -o cat | grep -c 'hold engaged again')
 released0=$(journalctl -b -u coman-sim -o cat | grep -c 'hold released after')
+cur=$(jcursor)
 systemctl kill --kill-who=main -s SIGUSR2 coman-sim
-rehold_seen() { (($(journalctl -b -u coman-sim -o cat | grep -c 'hold engaged again') > holds0)); }
-POLL_S=0.5 until_true 120 rehold_seen
-rehold_line=$(journalctl -b -u coman-sim -o cat | grep 'hold engaged again' | tail -n1)
+rehold_line=$(jwait 120 "$cur" coman-sim 'hold engaged again')
 # The buses meanwhile: every drive's EMCY frames (COB-ID 0x81..0xFF) and the NMT commands (0x000).
 restarts0=$(prop comand NRestarts)
 wd0=$(journalctl -b -u comand -o cat | grep -c 'Watchdog timeout')
 old_pid=$(prop comand MainPID)
+cpu_comand1=$(prop comand CPUUsageNSec)
 candump -L any,080:780,000:7FF >/tmp/emcy.log 2>/dev/null &
 dump_pid=$!
+cur=$(jcursor)
 kill -STOP "$old_pid"
 stall_at=$(date +%s.%N)
+# systemd's watchdog kill and restart: polled (NRestarts up and the unit active again), as in
+# runs 9 and 10; waiting on the journal here in the checks' own shell hung twice (runs 11, 12:
+# not understood, see docs/robot-pc.md "Cost").
 restarted() { (($(prop comand NRestarts) > restarts0)) && unit_active comand; }
 POLL_S=0.5 until_true 600 restarted
 new_pid=$(prop comand MainPID)
@@ -225,12 +261,14 @@ check drives_safe_while_down "$safe of $drives drives sent a fault EMCY before t
 # The restarted daemon booted the faulted drives again and waits in ready for `comanctl reset`:
 # it never resumes by itself. The robot hangs on the gantry (SIGUSR2 above) until the reset's
 # arming has ramped the torque up, then coman-sim lets it go (a second "hold released" line).
+# Polled, as in runs 9 and 10.
 POLL_S=0.5 until_true 300 state_is ready
 st_before=$(state)
 held_before=$(journalctl -b -u coman-sim -o cat | grep -c 'hold released after')
 ctl reset >/dev/null
 rc_reset=$?
-wait_state standing 300
+standing_or_down() { local st; st=$(state); [[ $st == standing || $st == damping || $st == estop ]]; }
+POLL_S=0.5 until_true 300 standing_or_down
 released_again() { (($(journalctl -b -u coman-sim -o cat | grep -c 'hold released after') > released0)); }
 POLL_S=0.5 until_true 60 released_again
 released1=$(journalctl -b -u coman-sim -o cat | grep -c 'hold released after')
@@ -239,13 +277,11 @@ check restarted_standing "gantry: ${rehold_line:-no re-hold line}; before reset:
        -a "$st_before" = ready -a "$rc_reset" -eq 0 -a "$(state)" = standing
 
 # --- systemctl stop while walking: a controlled stop ---------------------------------------------
-t0=$(time_s)
-until_true 300 sim_time_at_least "$(awk -v t="$t0" 'BEGIN { print t + 1 }')"
-ctl walk --vx 0.2 >/dev/null
-wait_state walking 120
-t0=$(time_s)
-until_true 300 sim_time_at_least "$(awk -v t="$t0" 'BEGIN { print t + 0.5 }')"
+wait_cycles 1000
+cur=$(jcursor)
+ctl walk --vx 0.2 >/dev/null && wait_state "$cur" walking 120 && wait_cycles 500
 was=$(state)
+cpu_comand2=$(prop comand CPUUsageNSec)
 stop_from=$(journalctl -b -u comand -o cat | wc -l)
 restarts2=$(prop comand NRestarts)
 systemctl stop comand
@@ -266,11 +302,16 @@ check systemctl_stop_walking "from $was: rc $rc_sysstop, Result $result, exit $c
 sched0=$(journalctl -b -u comand -o cat | grep -c 'Scheduled restart job')
 systemctl start comand
 rc_start=$?
-until_true 300 cycles_at_least 200
+POLL_S=0.25 until_true 300 cycles_at_least 200
 sched1=$(journalctl -b -u comand -o cat | grep -c 'Scheduled restart job')
 check start_after_stop "start rc $rc_start, $(prop comand ActiveState), NRestarts $restarts2 before the stop, $(prop comand NRestarts) after the start, scheduled restarts $sched0 -> $sched1, state $(state)" \
   test "$rc_start" -eq 0 -a "$(prop comand ActiveState)" = active -a "$(prop comand NRestarts)" = 0 -a "$sched1" = "$sched0" -a "$(state)" = ready
 
+# Where the guest's CPU went (docs/robot-pc.md "Cost"): per unit (comand per instance: the first
+# until the SIGSTOP, the restarted one until systemctl stop, the third), the checks' own
+# processes, and the kernel's totals (/proc/stat, clock ticks).
+ns_s() { awk -v n="${1:-0}" 'BEGIN { printf "%.1f", n / 1e9 }'; }
+say "COST guest s: uptime $(cut -d' ' -f1 /proc/uptime); comand $(ns_s "$cpu_comand1") + $(ns_s "$cpu_comand2") + $(ns_s "$(prop comand CPUUsageNSec)"), coman-sim $(ns_s "$(prop coman-sim CPUUsageNSec)"), checks $(ns_s "$(prop comand-vmtest CPUUsageNSec)"), journald $(ns_s "$(prop systemd-journald CPUUsageNSec)"), init.scope $(ns_s "$(systemctl show -p CPUUsageNSec --value init.scope)"); /proc/stat $(head -n1 /proc/stat)"
 say "---- comand exits and restarts (systemd)"
 journalctl -b --no-pager -o short-monotonic -u comand | grep -E 'systemd\[1\]|boot failed|critical' | tail -n 40 >"$OUT"
 say "---- journal comand"
