@@ -42,11 +42,11 @@ endif()
 # one host core and runs beside the other tests (no RUN_SERIAL). It is the longest test of the
 # suite, so COST puts it first in ctest's order: it then runs on one core while the other tests
 # share the second, instead of starting last and running alone.
-# Opt-in (-DCOMAND_SYSTEMD_VM_TEST=ON): on a fresh machine it holds one ctest slot for ~10 min
-# (base image ~4 min, mostly download, 72-79 s of CPU; the VM ~325 s of CPU in run 15,
+# Opt-in (-DCOMAND_SYSTEMD_VM_TEST=ON): on a fresh machine it holds one ctest slot for ~9 min
+# (base image ~4 min, mostly download, 72-79 s of CPU; the VM 289-325 s of CPU in runs 15-16,
 # single-threaded qemu), and the suite's four RUN_SERIAL tests cannot run beside it, so it would
-# add ~5 min or more, all the margin the CI's budget leaves (docs/robot-pc.md "Status and budget").
-option(COMAND_SYSTEMD_VM_TEST "register the systemd robot-PC VM test (issue 20; ctest -L systemd; ~10 min of one ctest slot)" OFF)
+# add ~4.5 min or more, all the margin the CI's budget leaves (docs/robot-pc.md "Status and budget").
+option(COMAND_SYSTEMD_VM_TEST "register the systemd robot-PC VM test (issue 20; ctest -L systemd; ~9 min of one ctest slot)" OFF)
 if(COMAND_SYSTEMD_VM_TEST AND TARGET comand AND TARGET coman-sim AND TARGET comanctl)
   add_test(NAME daemon_systemd_robot_pc_vm
            COMMAND ${PROJECT_SOURCE_DIR}/scripts/vm/run-systemd-test.sh --build ${CMAKE_BINARY_DIR} --timeout 2400)
