@@ -271,15 +271,7 @@ TEST(RobotZoo, MimicJointsInLegsOrInTheNominalPostureAreRefused) {
 TEST(RobotZoo, WholeBodyControllerMapsMimicTorquesOntoTheLeader) {
   const Robot& r = strider();
   const Model& m = r.model;
-  WbcStructure st;
-  for (const auto& leg : r.indices.leg_joints) st.leg_joints.insert(st.leg_joints.end(), leg.begin(), leg.end());
-  st.upper_joints = r.indices.upper_body_joints;
-  st.sole_frame = r.indices.sole_frames;
-  for (std::size_t f = 0; f < 2; ++f) {
-    const SoleRectangle& s = r.description.soles[f];
-    st.sole_center[f] = Eigen::Vector2d(0.5 * (s.x_min_m + s.x_max_m), 0.5 * (s.y_min_m + s.y_max_m));
-    st.sole_half_size[f] = Eigen::Vector2d(0.5 * (s.x_max_m - s.x_min_m), 0.5 * (s.y_max_m - s.y_min_m));
-  }
+  const WbcStructure st = wbc_structure(r);  // the controller's own mapping (control/controller.hpp)
   WbcParams p;  // upper_kp = upper_kd = 0: upper torques are the model's exactly
   ASSERT_EQ(p.upper_kp, 0.0);
   WholeBodyController wbc(m, st, p);
