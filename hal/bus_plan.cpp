@@ -7,6 +7,8 @@
 #include <algorithm>
 #include <cmath>
 #include <cstdio>
+#include <cstdlib>
+#include <cstring>
 #include <fstream>
 #include <map>
 #include <optional>
@@ -113,6 +115,50 @@ bool parse_object(const std::string& s, std::uint16_t& index, std::uint8_t& sub)
   return true;
 }
 
+// The range of values of an EDS data type (8, 16, 32-bit integers, REAL32).
+void type_range(std::uint16_t type, unsigned bits, double& lo, double& hi) {
+  switch (type) {
+    case eds::type::kInteger8:
+    case eds::type::kInteger16:
+    case eds::type::kInteger32:
+      lo = -std::ldexp(1.0, static_cast<int>(bits) - 1);
+      hi = std::ldexp(1.0, static_cast<int>(bits) - 1) - 1.0;
+      return;
+    case eds::type::kReal32:
+      lo = -3.4028234663852886e38;
+      hi = 3.4028234663852886e38;
+      return;
+    default:
+      lo = 0.0;
+      hi = std::ldexp(1.0, static_cast<int>(bits)) - 1.0;
+      return;
+  }
+}
+
+bool is_signed_type(std::uint16_t type) {
+  return type == eds::type::kInteger8 || type == eds::type::kInteger16 || type == eds::type::kInteger32;
+}
+
+// An EDS integer (LowLimit, HighLimit, DefaultValue) as a number of the entry's type: negative
+// decimals as written, a hex value of a signed type read as its two's complement bits.
+std::optional<double> eds_number(const std::string& text, std::uint16_t type, unsigned bits) {
+  if (text.empty()) return std::nullopt;
+  if (type == eds::type::kReal32) {
+    char* end = nullptr;
+    const double v = std::strtod(text.c_str(), &end);
+    if (end == text.c_str()) return std::nullopt;
+    return v;
+  }
+  const auto v = eds::parse_integer(text);
+  if (!v) return std::nullopt;
+  if (!is_signed_type(type)) return static_cast<double>(bits >= 64 ? *v : (*v & ((std::uint64_t{1} << bits) - 1U)));
+  const auto s = static_cast<std::int64_t>(*v);
+  if (s >= 0 && bits < 64 && s >= (std::int64_t{1} << (bits - 1)) && s < (std::int64_t{1} << bits)) {
+    return static_cast<double>(s - (std::int64_t{1} << bits));
+  }
+  return static_cast<double>(s);
+}
+
 // EDS/DCF files of one plan, each parsed once; paths relative to the plan's folder.
 class EdsCache {
  public:
@@ -169,7 +215,82 @@ protocol::PdoSet other_node_pdos(const OtherNodeConfig& c) {
   protocol::PdoSet s;
   for (std::size_t t = 0; t < c.tpdos.size() && t < s.tpdo.size(); ++t) s.tpdo[t] = c.tpdos[t];
   s.tpdo_count = static_cast<std::uint8_t>(std::min(c.tpdos.size(), s.tpdo.size()));
+  s.rpdo = c.rpdo;
+  s.rpdo_count = c.rpdo.count > 0 ? 1 : 0;
   return s;
+}
+
+std::uint32_t encode_output(std::uint16_t data_type, double value) noexcept {
+  if (data_type == eds::type::kReal32) {
+    const auto f = static_cast<float>(value);
+    std::uint32_t v = 0;
+    static_assert(sizeof(f) == sizeof(v));
+    std::memcpy(&v, &f, sizeof(v));
+    return v;
+  }
+  if (!std::isfinite(value)) return 0;
+  const double r = std::round(value);
+  if (is_signed_type(data_type)) return static_cast<std::uint32_t>(static_cast<std::int32_t>(std::clamp(r, -2147483648.0, 2147483647.0)));
+  return static_cast<std::uint32_t>(std::clamp(r, 0.0, 4294967295.0));
+}
+
+OutputTarget resolve_output(const BusPlan& plan, const std::string& node, const std::string& object, double value) {
+  OutputTarget t;
+  for (std::size_t k = 0; k < plan.nodes.size(); ++k) {
+    if (plan.nodes[k].name == node) t.node = static_cast<int>(k);
+  }
+  if (t.node < 0) {
+    std::string known;
+    for (const OtherNodeConfig& c : plan.nodes) {
+      if (!c.outputs.empty()) known += (known.empty() ? "" : ", ") + c.name;
+    }
+    std::string why = "no node '" + node + "' of role other in " + plan.source;
+    for (const JointConfig& j : plan.joints) {
+      if (j.name == node) why = "'" + node + "' is a drive (role drive), not a node of role other with outputs";
+    }
+    if (plan.imu.present && plan.imu.name == node) why = "'" + node + "' is the IMU, not a node of role other with outputs";
+    throw std::invalid_argument(why + " (nodes with outputs: " + (known.empty() ? "none" : known) + ")");
+  }
+  const OtherNodeConfig& c = plan.nodes[static_cast<std::size_t>(t.node)];
+  std::string mapped;
+  for (const OtherNodeConfig::Output& o : c.outputs) mapped += (mapped.empty() ? "" : ", ") + o.object;
+  if (mapped.empty()) mapped = "none";
+  std::uint16_t index = 0;
+  std::uint8_t sub = 0;
+  if (!parse_object(object, index, sub)) {
+    throw std::invalid_argument("node " + node + ": '" + object + "' is not an object \"0xIIII:SS\" (its outputs: " + mapped + ")");
+  }
+  const eds::Entry* e = c.eds->find(index, sub);
+  if (e == nullptr) {
+    throw std::invalid_argument("node " + node + ": " + c.eds->source + " has no object " + object + " (its outputs: " + mapped + ")");
+  }
+  if (!e->writable()) {
+    throw std::invalid_argument("node " + node + ": object " + object + " '" + e->name + "' is read-only (" +
+                                eds::to_string(e->access) + " at " + c.eds->where(*e) + "), an output must be writable");
+  }
+  for (std::size_t i = 0; i < c.outputs.size(); ++i) {
+    if (c.outputs[i].index == index && c.outputs[i].sub == sub) t.output = static_cast<int>(i);
+  }
+  if (t.output < 0) {
+    throw std::invalid_argument("node " + node + ": object " + object + " '" + e->name + "' is not mapped in the node's rpdo in " +
+                                plan.source + " (its outputs: " + mapped + ")");
+  }
+  const OtherNodeConfig::Output& o = c.outputs[static_cast<std::size_t>(t.output)];
+  char range[96];
+  std::snprintf(range, sizeof(range), "[%.9g, %.9g]", o.min, o.max);
+  const std::string what = "node " + node + ": output " + object + " '" + o.name + "' (" + eds::data_type_name(o.data_type) + ")";
+  char given[40];
+  std::snprintf(given, sizeof(given), "%.9g", value);
+  if (!std::isfinite(value)) throw std::invalid_argument(what + ": value " + given + " is not a finite number");
+  if (o.data_type != eds::type::kReal32 && value != std::floor(value)) {
+    throw std::invalid_argument(what + ": value " + given + " is not an integer");
+  }
+  if (value < o.min || value > o.max) {
+    throw std::invalid_argument(what + ": value " + given + " is out of range " + range);
+  }
+  t.value = value;
+  t.raw = encode_output(o.data_type, value);
+  return t;
 }
 
 int BusPlan::bus_index(const std::string& name) const noexcept {
@@ -338,7 +459,7 @@ BusPlan parse_bus_plan(const std::string& yaml_text, const std::string& source) 
     plan.imu.sdo_retries = get_int(imu, "sdo_retries", path, source, 0, 10, &plan.sdo_retries);
   }
   if (const YAML::Node others = root["nodes"]; others.IsDefined() && !others.IsNull()) {
-    if (!others.IsSequence()) fail(source, "nodes", text(others), "a list of nodes {name, role: other, bus, node, eds, tpdos}");
+    if (!others.IsSequence()) fail(source, "nodes", text(others), "a list of nodes {name, role: other, bus, node, eds, tpdos, rpdo}");
     for (std::size_t i = 0; i < others.size(); ++i) {
       const YAML::Node o = others[i];
       const std::string path = "nodes[" + std::to_string(i) + "].";
@@ -399,6 +520,53 @@ BusPlan parse_bus_plan(const std::string& yaml_text, const std::string& source) 
                                                  (fd ? "CAN FD" : "classic") + " bus (these are " + std::to_string(bits / 8) + ")");
           }
           c.tpdos.push_back(m);
+        }
+      }
+      if (const YAML::Node rp = o["rpdo"]; rp.IsDefined() && !rp.IsNull()) {
+        const std::string rpath = path + "rpdo";
+        if (!rp.IsSequence() || rp.size() == 0 || rp.size() > kMaxOtherNodeOutputs) {
+          fail(source, rpath, text(rp), "a list of 1.." + std::to_string(kMaxOtherNodeOutputs) +
+                                            " output objects \"0xIIII:SS\" (the node's RPDO1)");
+        }
+        unsigned bits = 0;
+        for (std::size_t e = 0; e < rp.size(); ++e) {
+          const std::string epath = rpath + "[" + std::to_string(e) + "]";
+          const std::string obj = rp[e].IsScalar() ? rp[e].Scalar() : text(rp[e]);
+          std::uint16_t index = 0;
+          std::uint8_t sub = 0;
+          if (!parse_object(obj, index, sub)) fail(source, epath, obj, "an object \"0xIIII:SS\" (hex index and sub-index, e.g. \"0x6200:01\")");
+          const eds::Entry* entry = c.eds->find(index, sub);
+          if (entry == nullptr) fail(source, epath, obj, "an object of " + c.eds->source + " (it has no " + obj + ")");
+          const unsigned b = entry->bits();
+          if (b != 8 && b != 16 && b != 32) {
+            fail(source, epath, obj, std::string("an object of 8, 16 or 32 bits (") + c.eds->source + " gives it type " +
+                                         eds::data_type_name(entry->data_type) + ")");
+          }
+          for (const OtherNodeConfig::Output& prev : c.outputs) {
+            if (prev.index == index && prev.sub == sub) fail(source, epath, obj, "an object not mapped twice in the rpdo");
+          }
+          c.rpdo.entries[c.rpdo.count++] = canopen::PdoEntry{index, sub, static_cast<std::uint8_t>(b)};
+          bits += b;
+          OtherNodeConfig::Output out;
+          out.name = entry->name;
+          out.object = obj;
+          out.index = index;
+          out.sub = sub;
+          out.data_type = entry->data_type;
+          type_range(entry->data_type, b, out.min, out.max);
+          if (const auto lo = eds_number(entry->low_limit, entry->data_type, b)) out.min = std::max(out.min, *lo);
+          if (const auto hi = eds_number(entry->high_limit, entry->data_type, b)) out.max = std::min(out.max, *hi);
+          if (out.min > out.max) {
+            fail(source, epath, obj, "an object with LowLimit <= HighLimit (" + c.eds->where(*entry) + ")");
+          }
+          const std::string& dv = entry->parameter_value.empty() ? entry->default_value : entry->parameter_value;
+          if (const auto d0 = eds_number(dv, entry->data_type, b)) out.initial = std::clamp(*d0, out.min, out.max);
+          else out.initial = std::clamp(0.0, out.min, out.max);
+          c.outputs.push_back(out);
+        }
+        if (bits > (fd ? 512U : 64U)) {
+          fail(source, rpath, text(rp), std::string("at most ") + (fd ? "64" : "8") + " bytes in one RPDO on a " +
+                                            (fd ? "CAN FD" : "classic") + " bus (these are " + std::to_string(bits / 8) + ")");
         }
       }
       if (c.values.size() > kMaxOtherNodeValues) {

@@ -84,12 +84,49 @@ struct OtherNodeConfig {
     std::uint16_t data_type = 0;
   };
   std::vector<Value> values;
+  // RPDO1 (key rpdo: a list of objects "0xIIII:SS", sizes from the EDS): the node's outputs (a
+  // digital output block, an LED, a gripper setpoint), written by the master in every cycle of
+  // the node's SYNC slot (synchronous, applied by the node at the next SYNC). count 0: no RPDO.
+  canopen::PdoMapping rpdo;
+  // Every RPDO entry in mapping order (the order of RobotHardware::set_output and of
+  // OtherNodeData::output): name, "0xIIII:SS", data type, the range a value must lie in (the
+  // EDS's LowLimit/HighLimit where given, else the data type's) and the value sent until the
+  // first set_output (the EDS's DefaultValue, else 0).
+  struct Output {
+    std::string name;
+    std::string object;
+    std::uint16_t index = 0;
+    std::uint8_t sub = 0;
+    std::uint16_t data_type = 0;
+    double min = 0.0, max = 0.0;
+    double initial = 0.0;
+  };
+  std::vector<Output> outputs;
   int sdo_timeout_ms = 50;
   int sdo_retries = 2;
 };
 // Mapped values of one other node at most (3 TPDOs of 8 one-byte objects on classic CAN; on CAN
 // FD the plan refuses more).
 inline constexpr std::size_t kMaxOtherNodeValues = 24;
+// Mapped outputs of one other node at most (one RPDO of 8 one-byte objects on classic CAN).
+inline constexpr std::size_t kMaxOtherNodeOutputs = 8;
+
+struct BusPlan;
+// An output of an other node resolved and checked for RobotHardware::set_output.
+struct OutputTarget {
+  int node = -1;         // plan.nodes index
+  int output = -1;       // OtherNodeConfig::outputs index
+  std::uint32_t raw = 0; // the bits the RPDO carries (two's complement; REAL32 as the float's bits)
+  double value = 0.0;    // the value as given (integers exact)
+};
+// "Set output `object` ("0xIIII:SS") of node `node` (a plan.nodes name) to `value`": throws
+// std::invalid_argument naming what is wrong: an unknown node (or a drive/IMU name), an object the
+// node's EDS does not have, a read-only object, an object the plan does not map in the node's
+// rpdo, a value outside its range or not an integer for an integer type, a non-finite value.
+[[nodiscard]] OutputTarget resolve_output(const BusPlan& plan, const std::string& node, const std::string& object,
+                                          double value);
+// The RPDO bits of a value of an EDS data type (integers rounded, REAL32 as float).
+[[nodiscard]] std::uint32_t encode_output(std::uint16_t data_type, double value) noexcept;
 
 struct BusPlan {
   std::string source;                 // file the plan came from (for messages)

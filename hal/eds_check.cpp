@@ -24,6 +24,7 @@ std::string obj(std::uint16_t index, std::uint8_t sub) {
 struct Checker {
   const eds::DeviceDescription& d;
   bool divided = false;
+  bool rpdo_deadline = true;  // drives: 0x1400:5 must be writable; other nodes: written where it is
   std::vector<std::string> problems;
 
   const eds::Entry* need(std::uint16_t index, std::uint8_t sub, const std::string& why) {
@@ -62,7 +63,7 @@ struct Checker {
     writable(comm, protocol::kCommCobId, why);
     writable(comm, protocol::kCommTransmissionType, why);
     if (tpdo && divided) writable(comm, protocol::kCommSyncStart, why + " (SYNC start value of a divided node)");
-    if (!tpdo) writable(comm, protocol::kCommEventTimer, why + " (RPDO deadline)");
+    if (!tpdo && rpdo_deadline) writable(comm, protocol::kCommEventTimer, why + " (RPDO deadline)");
     writable(map, 0, why);
     for (std::uint8_t e = 0; e < m.count; ++e) writable(map, static_cast<std::uint8_t>(e + 1), why);
     for (std::uint8_t e = 0; e < m.count; ++e) mappable(m.entries[e], tpdo, k + 1);
@@ -73,7 +74,7 @@ struct Checker {
 
 std::vector<std::string> check_node_description(const eds::DeviceDescription& d, const protocol::PdoSet& pdos,
                                                 NodeRole role, bool master_heartbeat, bool divided, std::int8_t mode) {
-  Checker c{d, divided, {}};
+  Checker c{d, divided, role != NodeRole::kOther, {}};
   if (const eds::Entry* e = c.need(protocol::kDeviceType, 0, "device type, checked at boot")) {
     const auto v = d.value(protocol::kDeviceType, 0);
     if (!v) {

@@ -122,6 +122,15 @@ RobotHardware::RobotHardware(BusPlan plan, std::vector<CanTransport*> buses, Rob
       v += n.pdos.tpdo[static_cast<std::size_t>(t)].count;
     }
     for (std::size_t e = 0; e < c.values.size() && e < n.value_types.size(); ++e) n.value_types[e] = c.values[e].data_type;
+    for (std::size_t e = 0; e < c.outputs.size() && e < n.out_raw.size(); ++e) {
+      n.out_value[e] = c.outputs[e].initial;
+      n.out_raw[e] = encode_output(c.outputs[e].data_type, c.outputs[e].initial);
+    }
+    if (!c.outputs.empty() && plan_.rpdo_timeout_ms <= 2.0 * c.rate_divider * period_ms) {
+      throw std::runtime_error(plan_.source + ": key 'rpdo_timeout_ms' = '" + std::to_string(plan_.rpdo_timeout_ms) +
+                               "': expected more than two RPDO periods of node " + c.name + " (" +
+                               std::to_string(2.0 * c.rate_divider * period_ms) + " ms)");
+    }
     nodes_.push_back(n);
   }
   for (std::size_t i = 0; i < nodes_.size(); ++i) {
@@ -193,7 +202,11 @@ HardwareState RobotHardware::make_state() const {
   s.current.assign(n, 0);
   s.drive_state.assign(n, cia402::State::kUnknown);
   s.nodes.resize(plan_.nodes.size());
-  for (std::size_t k = 0; k < plan_.nodes.size(); ++k) s.nodes[k].count = static_cast<std::uint8_t>(plan_.nodes[k].values.size());
+  for (std::size_t k = 0; k < plan_.nodes.size(); ++k) {
+    s.nodes[k].count = static_cast<std::uint8_t>(plan_.nodes[k].values.size());
+    s.nodes[k].output_count = static_cast<std::uint8_t>(std::min(plan_.nodes[k].outputs.size(), kMaxOtherNodeOutputs));
+    for (std::size_t e = 0; e < s.nodes[k].output_count; ++e) s.nodes[k].output[e] = plan_.nodes[k].outputs[e].initial;
+  }
   return s;
 }
 
@@ -546,6 +559,7 @@ CycleStatus RobotHardware::read(HardwareState& out) noexcept {
         for (std::size_t k = 0; k < d.count && k < n.values.size(); ++k) d.value[k] = n.values[k];
         n.data_seen = true;
       }
+      for (std::size_t k = 0; k < d.output_count && k < n.out_value.size(); ++k) d.output[k] = n.out_value[k];
       d.fresh = fresh;
       d.valid = !n.lost && !n.heartbeat_timed_out && (n.data_seen || n.pdos.tpdo_count == 0);
       d.error = n.emcy_active;
@@ -577,6 +591,29 @@ CycleStatus RobotHardware::write(std::span<const double> torque_nm, std::span<co
   if (!active_) return CycleStatus::kNotActive;
   CycleStatus st = CycleStatus::kOk;
   for (Node& n : nodes_) {
+    if (n.other >= 0 && n.pdos.rpdo_count > 0 && active_in_cycle(n)) {
+      // An other node's outputs: its RPDO1 with the values set (set_output) or the initial ones.
+      CanFrame f;
+      f.id = co::rpdo_cob_id(1, n.id);
+      const co::PdoMapping& m = n.pdos.rpdo;
+      const std::uint8_t size = m.byte_size();
+      const bool fd = plan_.buses[static_cast<std::size_t>(n.bus)].fd();
+      f.len = fd ? fd_round_up_length(size) : size;
+      if (fd) f.flags = CanFrame::kFd | CanFrame::kBrs;
+      std::size_t off = 0;
+      for (std::uint8_t e = 0; e < m.count && e < n.out_raw.size(); ++e) {
+        co::write_le(f.data, off, m.entries[e].bits / 8U, n.out_raw[e]);
+        off += m.entries[e].bits / 8U;
+      }
+      const CanStatus s = buses_[static_cast<std::size_t>(n.bus)]->send(f);
+      if (s == CanStatus::kWouldBlock) {
+        emit(HalEventKind::kTxDropped, n.bus, &n, f.id);
+        st = CycleStatus::kIncomplete;
+      } else if (s != CanStatus::kOk) {
+        st = CycleStatus::kIncomplete;
+      }
+      continue;
+    }
     if (n.joint < 0 || !active_in_cycle(n)) continue;
     const auto j = static_cast<std::size_t>(n.joint);
     const std::uint16_t cw = n.seq.next(n.state);
@@ -660,6 +697,21 @@ HalFaultStatus RobotHardware::fault_status() const noexcept {
     }
   }
   return f;
+}
+
+bool RobotHardware::set_output(int node, int output, std::uint32_t raw, double value) noexcept {
+  if (node < 0 || static_cast<std::size_t>(node) >= plan_.nodes.size()) return false;
+  if (output < 0 || static_cast<std::size_t>(output) >= plan_.nodes[static_cast<std::size_t>(node)].outputs.size() ||
+      static_cast<std::size_t>(output) >= kMaxOtherNodeOutputs) {
+    return false;
+  }
+  for (Node& n : nodes_) {
+    if (n.other != node) continue;
+    n.out_raw[static_cast<std::size_t>(output)] = raw;
+    n.out_value[static_cast<std::size_t>(output)] = value;
+    return true;
+  }
+  return false;
 }
 
 void RobotHardware::request_fault_reset() noexcept {

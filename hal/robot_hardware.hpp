@@ -70,6 +70,9 @@ inline constexpr std::int16_t kImuJoint = -2;
 struct OtherNodeData {
   std::array<double, kMaxOtherNodeValues> value{};
   std::uint8_t count = 0;  // mapped values
+  // Its outputs (RPDO, OtherNodeConfig::outputs order): the values the master sends now.
+  std::array<double, kMaxOtherNodeOutputs> output{};
+  std::uint8_t output_count = 0;
   bool fresh = false;      // its TPDOs arrived this cycle
   bool valid = false;      // data seen since activation and the node not lost
   bool error = false;      // its last EMCY reported an error (cleared by EMCY 0x0000 or boot-up)
@@ -159,6 +162,12 @@ class RobotHardware {
                                   std::span<const double> velocity_rad_s) noexcept;
   // The fault conditions present after the last read() (noexcept, allocation-free).
   [[nodiscard]] HalFaultStatus fault_status() const noexcept;
+  // Output `output` of plan.nodes[node] (its rpdo, OtherNodeConfig::outputs order) carries `raw`
+  // from the next write() on, in every cycle of the node's slot, until set again; `value` is what
+  // read() reports in OtherNodeData::output. Validate first with resolve_output() (bus_plan.hpp):
+  // this only refuses (false) indices that do not exist. noexcept, allocation-free: callable from
+  // the control cycle.
+  bool set_output(int node, int output, std::uint32_t raw, double value) noexcept;
 
   // Commands taking effect with the next write().
   void request_fault_reset() noexcept;  // every drive in Fault gets a reset edge; lost flags clear on data
@@ -238,6 +247,9 @@ class RobotHardware {
     std::array<double, kMaxOtherNodeValues> values{};
     std::array<std::uint16_t, kMaxOtherNodeValues> value_types{};
     std::array<std::uint8_t, 3> first_value{};
+    // Other nodes' outputs (their RPDO): the raw bits sent and the value they stand for.
+    std::array<std::uint32_t, kMaxOtherNodeOutputs> out_raw{};
+    std::array<double, kMaxOtherNodeOutputs> out_value{};
     bool data_seen = false;
     std::uint64_t malformed_last_cycle = 0;
     canopen::SdoClient sdo;

@@ -171,11 +171,16 @@ void RobotHardware::add_rpdo_and_mode(const Node& n, std::vector<SdoStep>& c, st
     for (std::uint8_t e = 0; e < m.count; ++e) w(pr::kRpdoMap, static_cast<std::uint8_t>(e + 1), m.entries[e].encode(), 4);
     w(pr::kRpdoMap, 0, m.count, 1);
     w(pr::kRpdoComm, pr::kCommTransmissionType, 1, 1);
-    w(pr::kRpdoComm, pr::kCommEventTimer, static_cast<std::uint32_t>(plan_.rpdo_timeout_ms), 2);
+    // RPDO deadline monitoring: every drive has it (eds_check); an other node where its EDS has
+    // a writable event timer 0x1400:05.
+    const eds::Entry* timer = n.eds->find(pr::kRpdoComm, pr::kCommEventTimer);
+    const bool deadline = n.other < 0 || (timer != nullptr && timer->writable());
+    if (deadline) w(pr::kRpdoComm, pr::kCommEventTimer, static_cast<std::uint32_t>(plan_.rpdo_timeout_ms), 2);
     w(pr::kRpdoComm, pr::kCommCobId, cob, 4);
     for (std::uint8_t e = 0; e < m.count; ++e) r(pr::kRpdoMap, static_cast<std::uint8_t>(e + 1), m.entries[e].encode(), 4);
     r(pr::kRpdoMap, 0, m.count, 1);
-    r(pr::kRpdoComm, pr::kCommEventTimer, static_cast<std::uint32_t>(plan_.rpdo_timeout_ms), 2);
+    r(pr::kRpdoComm, pr::kCommTransmissionType, 1, 1);
+    if (deadline) r(pr::kRpdoComm, pr::kCommEventTimer, static_cast<std::uint32_t>(plan_.rpdo_timeout_ms), 2);
     r(pr::kRpdoComm, pr::kCommCobId, cob, 4);
   }
   if (n.joint >= 0) {

@@ -1126,6 +1126,30 @@ std::uint32_t EmulatedGenericNode::write_app(std::uint16_t, std::uint8_t, std::u
   return ab::kNoObject;
 }
 
+void EmulatedGenericNode::rpdo_value(std::uint16_t index, std::uint8_t sub, std::uint32_t value) noexcept {
+  if (rpdo_transmission_type() == 0xFF) {
+    (void)set_parameter(index, sub, value);
+    return;
+  }
+  for (std::size_t i = 0; i < latched_count_; ++i) {
+    if (latched_[i].index == index && latched_[i].sub == sub) {
+      latched_[i].value = value;
+      return;
+    }
+  }
+  if (latched_count_ < latched_.size()) latched_[latched_count_++] = {index, sub, value};
+}
+
+void EmulatedGenericNode::on_sync_app(bool /*new_rpdo*/) noexcept {
+  for (std::size_t i = 0; i < latched_count_; ++i) (void)set_parameter(latched_[i].index, latched_[i].sub, latched_[i].value);
+  latched_count_ = 0;
+}
+
+void EmulatedGenericNode::on_rpdo_timeout() noexcept {
+  error_register_ = 0x11;
+  send_emcy(pr::kEmcyRpdoTimeout, error_register_);
+}
+
 void EmulatedGenericNode::inject_fault(std::uint16_t emcy_code) noexcept {
   error_register_ = 0x81;
   send_emcy(emcy_code, error_register_);

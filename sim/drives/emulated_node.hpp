@@ -176,6 +176,8 @@ class EmulatedNode {
 
  protected:
   std::uint8_t error_register_ = 0;
+  // RPDO1's transmission type (0x1400:2): 1..240 synchronous, 254/255 event-driven.
+  [[nodiscard]] std::uint8_t rpdo_transmission_type() const noexcept { return rpdo_comm_.transmission_type; }
 };
 
 // CiA 402 servo drive: cyclic synchronous torque (mode 10), velocity (9) and position (8) and
@@ -295,10 +297,27 @@ class EmulatedGenericNode final : public EmulatedNode {
   std::uint32_t read_app(std::uint16_t, std::uint8_t, std::uint32_t&, std::uint8_t&) noexcept override;
   std::uint32_t write_app(std::uint16_t, std::uint8_t, std::uint32_t, std::uint8_t) noexcept override;
   [[nodiscard]] bool tpdo_mappable(const hal::canopen::PdoEntry&) const noexcept override { return true; }
-  [[nodiscard]] bool rpdo_mappable(const hal::canopen::PdoEntry&) const noexcept override { return false; }
+  // Outputs: every PDO-mappable writable EDS entry can go into its RPDO (the EDS decides).
+  [[nodiscard]] bool rpdo_mappable(const hal::canopen::PdoEntry&) const noexcept override { return true; }
   [[nodiscard]] std::uint32_t tpdo_value(std::uint16_t index, std::uint8_t sub) const noexcept override {
     return parameter_value(index, sub);
   }
+  // A received RPDO's values are latched and become the objects' values at the next SYNC
+  // (synchronous RPDO, transmission type 1-240) or at once (255, event-driven).
+  void rpdo_value(std::uint16_t index, std::uint8_t sub, std::uint32_t value) noexcept override;
+  void on_sync_app(bool new_rpdo) noexcept override;
+  // RPDO deadline (0x1400:5) expired: EMCY 0x8250 (RPDO timeout), error register 0x11.
+  void on_rpdo_timeout() noexcept override;
+  void on_reset_app() noexcept override { latched_count_ = 0; }
+
+ private:
+  struct Latched {
+    std::uint16_t index = 0;
+    std::uint8_t sub = 0;
+    std::uint32_t value = 0;
+  };
+  std::array<Latched, hal::canopen::kMaxPdoEntries> latched_{};
+  std::size_t latched_count_ = 0;
 };
 
 }  // namespace comand::sim

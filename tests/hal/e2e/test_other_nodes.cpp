@@ -5,6 +5,8 @@
 // HardwareState::nodes. Master and emulation on in-process buses, lockstep.
 #include <gtest/gtest.h>
 
+#include <chrono>
+#include <cmath>
 #include <cstring>
 #include <filesystem>
 #include <fstream>
@@ -338,6 +340,189 @@ TEST(OtherNode, ActivationWaitsForTheNodesDataAndNamesASilentOne) {
   } catch (const std::runtime_error& e) {
     EXPECT_EQ(std::string(e.what()), plan_source() + ": nodes without data after 500 cycles: bus 'io' (vcan0) node 5 (node hand_io) sent no TPDO");
   }
+}
+
+// ---- outputs (RPDO) ------------------------------------------------------------------------
+
+// The module with inputs as above and three outputs in its RPDO1: the digital output block (u8),
+// an analogue output with LowLimit/HighLimit -1000..1000 (INTEGER16) and the REAL32 gripper setpoint.
+const char* kWithOutputs = R"(  - {name: hand_io, role: other, bus: io, node: 5, eds: io_module_401.eds,
+     tpdos: [["0x6000:01", "0x6000:02", "0x6401:01", "0x6401:02"], ["0x2000:00"]],
+     rpdo: ["0x6200:01", "0x6411:01", "0x6411:03"]}
+)";
+
+std::string output_error(const hal::BusPlan& p, const std::string& node, const std::string& object, double v) {
+  try {
+    (void)hal::resolve_output(p, node, object, v);
+  } catch (const std::invalid_argument& e) {
+    return e.what();
+  }
+  return "(no error)";
+}
+
+TEST(OtherNodeOutputs, PlanMapsTheRpdoWithRangesFromTheEdsAndCountsItInTheBusLoad) {
+  const hal::BusPlan p = plan(kWithOutputs);
+  const hal::OtherNodeConfig& n = p.nodes[0];
+  ASSERT_EQ(n.outputs.size(), 3U);
+  EXPECT_EQ(n.rpdo.count, 3);
+  EXPECT_EQ(n.rpdo.byte_size(), 7);  // 8 + 16 + 32 bits
+  EXPECT_EQ(n.outputs[0].name, "Write output 1h to 8h");
+  EXPECT_EQ(n.outputs[0].min, 0.0);
+  EXPECT_EQ(n.outputs[0].max, 255.0);
+  EXPECT_EQ(n.outputs[1].object, "0x6411:01");
+  EXPECT_EQ(n.outputs[1].min, -1000.0);  // LowLimit / HighLimit of the EDS
+  EXPECT_EQ(n.outputs[1].max, 1000.0);
+  EXPECT_EQ(n.outputs[2].data_type, hal::eds::type::kReal32);
+  const hal::protocol::PdoSet pdos = hal::other_node_pdos(n);
+  EXPECT_EQ(pdos.rpdo_count, 1);
+  // SYNC 65 + drive 325 + module TPDOs (115 + 95) + its 7-byte RPDO (47 + 56 + 22 = 125) + sporadic 135 bits.
+  const std::vector<hal::BusLoad> loads = hal::compute_bus_loads(p);
+  EXPECT_NEAR(loads[0].peak, (65 + 325 + 115 + 95 + 125 + 135) / 1000.0, 1e-9);
+}
+
+TEST(OtherNodeOutputs, BadRpdoEntriesAreRefusedNamingKeyAndReason) {
+  const std::string src = plan_source();
+  const std::string eds = (comand::test::source_dir() / "tests/data/eds/io_module_401.eds").string();
+  EXPECT_EQ(plan_error("  - {name: hand_io, role: other, bus: io, node: 5, eds: io_module_401.eds, rpdo: [\"0x6412:01\"]}\n"),
+            src + ": key 'nodes[0].rpdo[0]' = '0x6412:01': expected an object of " + eds + " (it has no 0x6412:01)");
+  EXPECT_EQ(plan_error("  - {name: hand_io, role: other, bus: io, node: 5, eds: io_module_401.eds, rpdo: [\"6200:01\"]}\n"),
+            src + ": key 'nodes[0].rpdo[0]' = '6200:01': expected an object \"0xIIII:SS\" (hex index and sub-index, e.g. \"0x6200:01\")");
+  EXPECT_EQ(plan_error("  - {name: hand_io, role: other, bus: io, node: 5, eds: io_module_401.eds, rpdo: []}\n"),
+            src + ": key 'nodes[0].rpdo' = '[]': expected a list of 1..8 output objects \"0xIIII:SS\" (the node's RPDO1)");
+  EXPECT_EQ(plan_error("  - {name: hand_io, role: other, bus: io, node: 5, eds: io_module_401.eds, rpdo: [\"0x6200:01\", \"0x6200:01\"]}\n"),
+            src + ": key 'nodes[0].rpdo[1]' = '0x6200:01': expected an object not mapped twice in the rpdo");
+  EXPECT_EQ(plan_error("  - {name: hand_io, role: other, bus: io, node: 5, eds: io_module_401.eds,\n"
+                       "     rpdo: [\"0x6411:01\", \"0x6411:02\", \"0x6411:03\", \"0x6200:01\"]}\n"),
+            src + ": key 'nodes[0].rpdo' = '[0x6411:01, 0x6411:02, 0x6411:03, 0x6200:01]': expected at most 8 bytes in one RPDO on a "
+                  "classic bus (these are 9)");
+  // An input cannot be an output: the EDS says it is read-only.
+  const std::string ro = plan_error("  - {name: hand_io, role: other, bus: io, node: 5, eds: io_module_401.eds, rpdo: [\"0x6000:01\"]}\n");
+  EXPECT_NE(ro.find("nodes[0] hand_io (other, bus 'io' node 5)"), std::string::npos) << ro;
+  EXPECT_NE(ro.find("object 0x6000:01 'Read input 1h to 8h' is ro at " + eds + ":"), std::string::npos) << ro;
+  EXPECT_NE(ro.find("RPDO1 needs it writable"), std::string::npos) << ro;
+}
+
+TEST(OtherNodeOutputs, SetRequestsAreCheckedForNodeObjectAccessMappingAndRange) {
+  const hal::BusPlan p = plan(kWithOutputs);
+  const std::string src = plan_source();
+  const std::string eds = (comand::test::source_dir() / "tests/data/eds/io_module_401.eds").string();
+  EXPECT_EQ(output_error(p, "gripper", "0x6200:01", 1),
+            "no node 'gripper' of role other in " + src + " (nodes with outputs: hand_io)");
+  EXPECT_EQ(output_error(p, "J1", "0x6200:01", 1),
+            "'J1' is a drive (role drive), not a node of role other with outputs (nodes with outputs: hand_io)");
+  EXPECT_EQ(output_error(p, "hand_io", "0x6300:01", 1),
+            "node hand_io: " + eds + " has no object 0x6300:01 (its outputs: 0x6200:01, 0x6411:01, 0x6411:03)");
+  EXPECT_EQ(output_error(p, "hand_io", "6200", 1),
+            "node hand_io: '6200' is not an object \"0xIIII:SS\" (its outputs: 0x6200:01, 0x6411:01, 0x6411:03)");
+  const std::string ro = output_error(p, "hand_io", "0x6000:01", 1);
+  EXPECT_EQ(ro.rfind("node hand_io: object 0x6000:01 'Read input 1h to 8h' is read-only (ro at " + eds + ":", 0), 0U) << ro;
+  EXPECT_NE(ro.find("), an output must be writable"), std::string::npos) << ro;
+  EXPECT_EQ(output_error(p, "hand_io", "0x6411:02", 1),
+            "node hand_io: object 0x6411:02 'Analogue output 2' is not mapped in the node's rpdo in " + src +
+                " (its outputs: 0x6200:01, 0x6411:01, 0x6411:03)");
+  EXPECT_EQ(output_error(p, "hand_io", "0x6411:01", 1001),
+            "node hand_io: output 0x6411:01 'Analogue output 1' (INTEGER16): value 1001 is out of range [-1000, 1000]");
+  EXPECT_EQ(output_error(p, "hand_io", "0x6200:01", 256),
+            "node hand_io: output 0x6200:01 'Write output 1h to 8h' (UNSIGNED8): value 256 is out of range [0, 255]");
+  EXPECT_EQ(output_error(p, "hand_io", "0x6200:01", -1),
+            "node hand_io: output 0x6200:01 'Write output 1h to 8h' (UNSIGNED8): value -1 is out of range [0, 255]");
+  EXPECT_EQ(output_error(p, "hand_io", "0x6200:01", 1.5),
+            "node hand_io: output 0x6200:01 'Write output 1h to 8h' (UNSIGNED8): value 1.5 is not an integer");
+  EXPECT_EQ(output_error(p, "hand_io", "0x6411:03", std::nan("")),
+            "node hand_io: output 0x6411:03 'Gripper setpoint (REAL32, mm)' (REAL32): value nan is not a finite number");
+  const hal::OutputTarget a = hal::resolve_output(p, "hand_io", "0x6411:01", -1000);
+  EXPECT_EQ(a.node, 0);
+  EXPECT_EQ(a.output, 1);
+  EXPECT_EQ(a.raw, static_cast<std::uint32_t>(-1000));
+  const hal::OutputTarget g = hal::resolve_output(p, "hand_io", "0x6411:03", 12.25);
+  EXPECT_EQ(g.output, 2);
+  EXPECT_EQ(g.raw, float_bits(12.25F));
+}
+
+TEST(OtherNodeOutputs, OutputsGoOutInTheRpdoEveryCycleAndTheModuleAppliesThemAtTheNextSync) {
+  Rig rig(plan(kWithOutputs));
+  // A listener on the bus sees what the master sends to the module (COB-ID 0x200 + 5).
+  std::unique_ptr<hal::InprocEndpoint> wire = rig.buses[0]->open({.fd = false, .rx_capacity = 4096});
+  const hal::CanFilter rpdo_only[] = {{0x205, 0x7FF, false}};
+  ASSERT_EQ(wire->set_filters(rpdo_only), hal::CanStatus::kOk);
+  rig.hw->configure();
+  rig.hw->activate();
+  sim::EmulatedGenericNode& io = rig.net->other(0);
+  hal::HardwareState s = rig.hw->make_state();
+  ASSERT_EQ(s.nodes[0].output_count, 3);
+  ASSERT_TRUE(io.set_value(0x6200, 1, 0x5A));  // whatever the module held before: the master's value wins
+  for (int c = 0; c < 3; ++c) ASSERT_EQ(rig.cycle(s), hal::CycleStatus::kOk);
+  EXPECT_EQ(io.value(0x6200, 1), 0U);  // the initial value (the EDS's DefaultValue) is sent from activation on
+  hal::CanFrame f;
+  while (wire->receive(f, std::chrono::nanoseconds(0)) == hal::CanStatus::kOk) {
+  }
+  const hal::OutputTarget d = hal::resolve_output(rig.plan, "hand_io", "0x6200:01", 0xA5);
+  const hal::OutputTarget a = hal::resolve_output(rig.plan, "hand_io", "0x6411:01", -321);
+  const hal::OutputTarget g = hal::resolve_output(rig.plan, "hand_io", "0x6411:03", 12.25);
+  for (const hal::OutputTarget& o : {d, a, g}) ASSERT_TRUE(rig.hw->set_output(o.node, o.output, o.raw, o.value));
+  EXPECT_FALSE(rig.hw->set_output(0, 3, 0, 0.0));  // no fourth output
+  EXPECT_FALSE(rig.hw->set_output(1, 0, 0, 0.0));  // no second node
+  ASSERT_EQ(rig.cycle(s), hal::CycleStatus::kOk);
+  // The frame on the wire: 7 bytes, u8, INTEGER16 and REAL32 little endian.
+  ASSERT_EQ(wire->receive(f, std::chrono::nanoseconds(0)), hal::CanStatus::kOk);
+  EXPECT_EQ(f.id, 0x205U);
+  EXPECT_FALSE(f.is_fd());
+  ASSERT_EQ(f.len, 7);
+  EXPECT_EQ(f.data[0], 0xA5);
+  EXPECT_EQ(static_cast<std::int16_t>(f.data[1] | (f.data[2] << 8)), -321);
+  float grip = 0.0F;
+  std::memcpy(&grip, &f.data[3], sizeof(grip));
+  EXPECT_EQ(grip, 12.25F);
+  EXPECT_EQ(wire->receive(f, std::chrono::nanoseconds(0)), hal::CanStatus::kWouldBlock);  // one RPDO per cycle
+  // Synchronous RPDO: the module applies it at the next SYNC.
+  EXPECT_EQ(io.value(0x6200, 1), 0U);
+  ASSERT_EQ(rig.cycle(s), hal::CycleStatus::kOk);
+  EXPECT_EQ(io.value(0x6200, 1), 0xA5U);
+  EXPECT_EQ(io.value(0x6411, 1), static_cast<std::uint16_t>(-321));
+  EXPECT_EQ(io.value(0x6411, 3), float_bits(12.25F));
+  EXPECT_EQ(s.nodes[0].output[0], 165.0);
+  EXPECT_EQ(s.nodes[0].output[1], -321.0);
+  EXPECT_EQ(s.nodes[0].output[2], 12.25);
+  // Sent every cycle, also unchanged; setting outputs in the cycle allocates nothing.
+  while (wire->receive(f, std::chrono::nanoseconds(0)) == hal::CanStatus::kOk) {
+  }
+  const std::vector<double> tau(rig.plan.joints.size(), 0.0);
+  int frames = 0;
+  {
+    comand::test::AllocationCounter alloc;
+    for (int c = 0; c < 1000; ++c) {
+      (void)rig.hw->sync();
+      rig.t_ns += 1'000'000;
+      (void)rig.net->poll(rig.t_ns);
+      (void)rig.hw->read(s);
+      (void)rig.hw->set_output(d.node, d.output, static_cast<std::uint32_t>(c % 256), c % 256);
+      (void)rig.hw->write(tau);
+      while (wire->receive(f, std::chrono::nanoseconds(0)) == hal::CanStatus::kOk) ++frames;
+    }
+    EXPECT_EQ(alloc.count(), 0U);
+  }
+  EXPECT_EQ(frames, 1000);
+  EXPECT_EQ(f.data[0], 999 % 256);
+  EXPECT_FALSE(rig.hw->fault_status().any());
+}
+
+TEST(OtherNodeOutputs, TheModulesRpdoDeadlineFaultsItWhenTheMasterStopsSending) {
+  Rig rig(plan(kWithOutputs));
+  rig.hw->configure();
+  rig.hw->activate();
+  hal::HardwareState s = rig.hw->make_state();
+  for (int c = 0; c < 5; ++c) ASSERT_EQ(rig.cycle(s), hal::CycleStatus::kOk);
+  // The master keeps SYNCing but its RPDOs stop (no write()): after rpdo_timeout_ms = 20 the module
+  // reports EMCY 0x8250 (RPDO timeout), the node's fault condition.
+  for (int c = 0; c < 30; ++c) {
+    (void)rig.hw->sync();
+    rig.t_ns += 1'000'000;
+    (void)rig.net->poll(rig.t_ns);
+    (void)rig.hw->read(s);
+  }
+  EXPECT_TRUE(rig.hw->fault_status().node_fault);
+  EXPECT_EQ(rig.hw->last_emcy(hal::other_node_ref(0)).error_code, hal::protocol::kEmcyRpdoTimeout);
+  EXPECT_TRUE(s.nodes[0].error);
 }
 
 }  // namespace
