@@ -83,6 +83,11 @@ json other_node_json(const hal::BusPlan& plan, const RuntimeStatus& s, std::size
   json values = json::object();
   for (std::size_t i = 0; i < c.values.size() && i < d.count; ++i) values[c.values[i].object] = d.value[i];
   j["values"] = values;
+  if (!c.outputs.empty()) {
+    json outputs = json::object();  // what the master sends in the node's RPDO now
+    for (std::size_t i = 0; i < c.outputs.size() && i < d.output_count; ++i) outputs[c.outputs[i].object] = d.output[i];
+    j["outputs"] = outputs;
+  }
   return j;
 }
 
@@ -342,6 +347,22 @@ RequestHandler make_runtime_handler(Runtime& rt, std::function<json()> extra_sta
       json j = accepted(rt);
       j["fault"] = kind;
       if (!target.empty()) j["target"] = target;
+      return j;
+    }
+    if (req.cmd == "output") {
+      const std::string node = a.at("node").get<std::string>();
+      const std::string object = a.at("object").get<std::string>();
+      const double value = a.at("value").get<double>();
+      check(rt.request_output(node, object, value));
+      const hal::OutputTarget t = hal::resolve_output(rt.bus_plan(), node, object, value);
+      const hal::OtherNodeConfig::Output& o =
+          rt.bus_plan().nodes[static_cast<std::size_t>(t.node)].outputs[static_cast<std::size_t>(t.output)];
+      spdlog::info("request from uid {}: output {} {} '{}' = {}", req.peer.uid, node, o.object, o.name, value);
+      json j = accepted(rt);
+      j["node"] = node;
+      j["object"] = o.object;
+      j["name"] = o.name;
+      j["value"] = value;
       return j;
     }
     if (req.cmd == "log_level") {

@@ -38,7 +38,13 @@ constexpr std::array<ArgSpec, 3> kFaultArgs{{
     {"code", ArgType::number, false},
 }};
 
-constexpr std::array<CommandSpec, 13> kCommands{{
+constexpr std::array<ArgSpec, 3> kOutputArgs{{
+    {"node", ArgType::string, true},
+    {"object", ArgType::string, true},
+    {"value", ArgType::number, true},
+}};
+
+constexpr std::array<CommandSpec, 14> kCommands{{
     {"status", {}, "supervisor state, estimate, command, timing"},
     {"walk", kWalkArgs, "walk with velocity vx, vy (m/s) and yaw rate wz (rad/s)"},
     {"stop", {}, "stop walking and stand"},
@@ -54,6 +60,8 @@ constexpr std::array<CommandSpec, 13> kCommands{{
     {"fault", kFaultArgs,
      "inject a fault (drive_fault, silence, bus_off, imu_fault) or clear them; only with "
      "testing.fault_injection"},
+    {"output", kOutputArgs,
+     "set an output (bus plan nodes[].rpdo object) of a node of role other, sent every cycle"},
 }};
 
 constexpr std::array<std::string_view, 7> kLogLevels{"trace", "debug",    "info", "warn",

@@ -271,6 +271,11 @@ class Runtime {
   // (zero orientation quaternion, no EMCY), clear (every injected fault ends; no target). Thread-safe; takes effect in the next cycle.
   RequestOutcome request_fault(const std::string& kind, const std::string& target,
                                std::uint16_t code = 0);
+  // Set output `object` ("0xIIII:SS") of the other node `node` (bus plan nodes[].rpdo) to
+  // `value`: checked here (hal::resolve_output: unknown node or object, read-only, not mapped,
+  // out of range → invalid_argument), then handed to the RT side, which sends it from the next
+  // cycle on in the node's RPDO, in every state of the supervisor. Thread-safe.
+  RequestOutcome request_output(const std::string& node, const std::string& object, double value);
 
  private:
   [[nodiscard]] std::int64_t now_ns() const noexcept;
@@ -365,6 +370,14 @@ class Runtime {
     std::uint16_t code = 0;
   };
   SpscRing<PendingInjection, 32> injections_;  // request threads (under request_mutex_) -> RT
+  struct PendingOutput {
+    int node = -1;
+    int output = -1;
+    std::uint32_t raw = 0;
+    double value = 0.0;
+  };
+  SpscRing<PendingOutput, 64> outputs_;  // request threads (under request_mutex_) -> RT
+  void apply_outputs() noexcept;
   // Live view: the cycle's telemetry record (lock-free triple buffer, one reader at a time).
   mutable Latest<TelemetryRecord> live_;
   mutable std::mutex live_read_mutex_;

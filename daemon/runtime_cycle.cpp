@@ -32,6 +32,11 @@ void Runtime::apply_injections() noexcept {
   stat_.injected_faults = active;
 }
 
+void Runtime::apply_outputs() noexcept {
+  PendingOutput p;
+  while (outputs_.try_pop(p)) (void)hw_->set_output(p.node, p.output, p.raw, p.value);
+}
+
 void Runtime::apply_requests(SupervisorInput& in) noexcept {
   const RequestMailbox::Taken r = mailbox_.take();
   if (r.estop) {
@@ -322,6 +327,7 @@ void Runtime::cycle(std::int64_t latency_ns, bool overrun) noexcept {
   const std::int64_t t0 = detail::monotonic_ns();
   ++cycle_;
   if (!injectors_.empty()) apply_injections();
+  apply_outputs();  // other nodes' outputs: sent by this cycle's write()
   if (sim_) sim_->tick();
   (void)hw_->sync();
   if (sim_) sim_->poll();

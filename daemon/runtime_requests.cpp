@@ -132,6 +132,20 @@ RequestOutcome Runtime::request_fault(const std::string& kind, const std::string
   return std::nullopt;
 }
 
+RequestOutcome Runtime::request_output(const std::string& node, const std::string& object, double value) {
+  const std::lock_guard lock(request_mutex_);
+  hal::OutputTarget t;
+  try {
+    t = hal::resolve_output(plan_, node, object, value);
+  } catch (const std::invalid_argument& e) {
+    return RequestFailure{"invalid_argument", std::string("output: ") + e.what()};
+  }
+  if (!outputs_.try_push({t.node, t.output, t.raw, t.value})) {
+    return RequestFailure{"wrong_state", "output: too many outputs pending (the RT loop is not cycling)"};
+  }
+  return std::nullopt;
+}
+
 RequestOutcome Runtime::request_stop() {
   const std::lock_guard lock(request_mutex_);
   mailbox_.post_stop();

@@ -6,6 +6,7 @@
 //     gains load PATH
 //     fault drive-fault JOINT | fault silence NODE | fault bus-off BUS | fault imu-fault [--code C]
 //     fault imu-bad-data | fault clear        (testing only: the daemon refuses unless testing.fault_injection)
+//     output NODE OBJECT VALUE                (an output of a node of role other: bus plan nodes[].rpdo)
 //     calibrate --bus-plan PLAN [--pose POSE] [--out FILE] [--interface-prefix P] [--emulate] [--dry-run]
 //                                             (no daemon: with comand stopped, talks to the drives itself)
 //
@@ -238,6 +239,27 @@ void print_table(const json& array) {
   for (const auto& line : cells) print_line(line);
 }
 
+// VALUE of `comanctl output`: a finite number, or an integer in 0x hex.
+double parse_output_value(const std::string& text) {
+  const bool hex = text.size() > 2 && text[0] == '0' && (text[1] == 'x' || text[1] == 'X');
+  if (hex) {
+    std::uint64_t v = 0;
+    const char* end = text.data() + text.size();
+    const auto r = std::from_chars(text.data() + 2, end, v, 16);
+    if (r.ec != std::errc() || r.ptr != end || v > 0xFFFFFFFFULL) {
+      throw UsageError("output: VALUE '" + text + "' is not a hex integer 0x0..0xFFFFFFFF");
+    }
+    return static_cast<double>(v);
+  }
+  char* end = nullptr;
+  errno = 0;
+  const double v = std::strtod(text.c_str(), &end);
+  if (text.empty() || end != text.c_str() + text.size() || errno == ERANGE || !std::isfinite(v)) {
+    throw UsageError("output: VALUE '" + text + "' is not a finite number");
+  }
+  return v;
+}
+
 void print_human(const json& result) {
   Row rows;
   std::vector<std::pair<std::string, const json*>> tables;
@@ -326,6 +348,17 @@ static int run_comanctl(int argc, char** argv) {
   fault->add_option("--code", fault_code, "imu-fault: EMCY error code (default 0x5000)")
       ->check(CLI::Range(1, 65535));
 
+  auto* output = app.add_subcommand(
+      "output", "set an output of a node of role other (its bus plan rpdo), sent every cycle");
+  output->footer(
+      "OBJECT is \"0xIIII:SS\" as in the bus plan's rpdo; VALUE a number (decimal, or 0x hex for "
+      "integers). The daemon checks the node, the object (in its EDS, writable, mapped) and the "
+      "range (the EDS's LowLimit/HighLimit, else the data type's).");
+  std::string output_node, output_object, output_value;
+  output->add_option("NODE", output_node, "node name (bus plan nodes[].name)")->required();
+  output->add_option("OBJECT", output_object, "object \"0xIIII:SS\"")->required();
+  output->add_option("VALUE", output_value, "the value")->required();
+
   auto* calibrate = app.add_subcommand(
       "calibrate", "store joint offsets from a known pose (comand stopped: talks to the drives itself)");
   comand::tools::CalibrateArgs cal;
@@ -394,6 +427,9 @@ static int run_comanctl(int argc, char** argv) {
       args = {{"kind", kind}};
       if (fault_target) args["target"] = *fault_target;
       if (fault_code) args["code"] = *fault_code;
+    } else if (*output) {
+      cmd = "output";
+      args = {{"node", output_node}, {"object", output_object}, {"value", parse_output_value(output_value)}};
     }
   } catch (const UsageError& e) {
     return comand::tools::usage_error("comanctl", e.what());

@@ -256,6 +256,39 @@ TEST_F(Comanctl, FaultSendsKindTargetAndCode) {
   EXPECT_THAT(r.err, HasSubstr("wrong_state: fault drive_fault: fault injection is disabled"));
 }
 
+TEST_F(Comanctl, OutputSendsNodeObjectAndValue) {
+  struct Case {
+    std::string args;
+    json expected;
+  };
+  for (const Case& c : {Case{"output hand_io 0x6200:01 0xA5", {{"node", "hand_io"}, {"object", "0x6200:01"}, {"value", 165.0}}},
+                        Case{"output hand_io 0x6411:03 12.25", {{"node", "hand_io"}, {"object", "0x6411:03"}, {"value", 12.25}}},
+                        Case{"output hand_io 0x6411:01 -- -300", {{"node", "hand_io"}, {"object", "0x6411:01"}, {"value", -300.0}}}}) {
+    reset_calls();
+    const CliRun r = run(c.args);
+    ASSERT_EQ(r.status, 0) << c.args << ": " << r.err;
+    const Request call = only_call();
+    EXPECT_EQ(call.cmd, "output") << c.args;
+    EXPECT_EQ(call.args, c.expected) << c.args << ": " << call.args.dump();
+  }
+  // Checked before anything is sent: exit 2.
+  for (const std::string bad : {"output", "output hand_io", "output hand_io 0x6200:01", "output hand_io 0x6200:01 on",
+                                "output hand_io 0x6200:01 0x1FFFFFFFF", "output hand_io 0x6200:01 0xZZ",
+                                "output hand_io 0x6200:01 1e999"}) {
+    reset_calls();
+    const CliRun r = run(bad);
+    EXPECT_EQ(r.status, 2) << bad << ": " << r.err;
+    EXPECT_TRUE(calls().empty()) << bad;
+  }
+  const CliRun on = run("output hand_io 0x6200:01 on");
+  EXPECT_THAT(on.err, HasSubstr("comanctl: output: VALUE 'on' is not a finite number"));
+  // The daemon's refusal (its reason) is printed and exits 1.
+  refuse("output", "output: node hand_io: output 0x6200:01 'Write output 1h to 8h' (UNSIGNED8): value 256 is out of range [0, 255]");
+  const CliRun r = run("output hand_io 0x6200:01 256");
+  EXPECT_EQ(r.status, 1);
+  EXPECT_THAT(r.err, HasSubstr("value 256 is out of range [0, 255]"));
+}
+
 TEST_F(Comanctl, LogLevel) {
   const CliRun r = run("log-level debug");
   ASSERT_EQ(r.status, 0) << r.err;
@@ -505,16 +538,16 @@ TEST_F(Comanctl, UnknownCommandSuggestsTheClosest) {
   const std::vector<Case> cases = {
       {"wlak --vx 0.2",
        "comanctl: unknown command 'wlak' (did you mean 'walk'?); commands: status, walk, stop, "
-       "estop, reset, bus, log-level, gains, fault, calibrate\nRun 'comanctl --help' for usage.\n"},
+       "estop, reset, bus, log-level, gains, fault, output, calibrate\nRun 'comanctl --help' for usage.\n"},
       {"--timeout-ms 500 stauts",
        "comanctl: unknown command 'stauts' (did you mean 'status'?); commands: status, walk, stop, "
-       "estop, reset, bus, log-level, gains, fault, calibrate\nRun 'comanctl --help' for usage.\n"},
+       "estop, reset, bus, log-level, gains, fault, output, calibrate\nRun 'comanctl --help' for usage.\n"},
       {"gains lsit",
        "comanctl: unknown command 'gains lsit' (did you mean 'gains list'?); 'gains' takes: list, "
        "get, set, save, load\nRun 'comanctl --help' for usage.\n"},
       {"fly",
        "comanctl: unknown command 'fly'; commands: status, walk, stop, estop, reset, bus, "
-       "log-level, gains, fault, calibrate\nRun 'comanctl --help' for usage.\n"},
+       "log-level, gains, fault, output, calibrate\nRun 'comanctl --help' for usage.\n"},
   };
   for (const Case& c : cases) {
     const CliRun r = run(c.args);

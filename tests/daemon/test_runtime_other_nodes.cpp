@@ -129,6 +129,90 @@ TEST_F(OtherNodesStatus, StatusAndBusShowTheModulesValuesEachCycle) {
   EXPECT_EQ(row["values"]["0x2000:00"], 36.5) << row.dump();
 }
 
+// The module's outputs (plan key rpdo) set through the control protocol's `output` request
+// (`comanctl output`): validated, handed to the RT cycle, sent in the module's RPDO every cycle and
+// applied by the emulated module at the next SYNC; the values sent are in status.
+class OtherNodesOutputs : public OtherNodesStatus {
+ protected:
+  void SetUp() override {
+    OtherNodesStatus::SetUp();
+    const fs::path src = comand::test::source_dir();
+    std::ofstream(dir_ / "plan.yaml")
+        << read(src / "config/hal/coman_sim.yaml")
+        << "nodes:\n"
+           "  - {name: hand_io, role: other, bus: upper, node: 30, eds: io_module_401.eds,\n"
+           "     tpdos: [[\"0x6000:01\"]], rpdo: [\"0x6200:01\", \"0x6411:01\", \"0x6411:03\"]}\n";
+  }
+};
+
+nlohmann::json output_request(const RequestHandler& h, const std::string& node, const std::string& object, double v) {
+  const nlohmann::json req{{"cmd", "output"}, {"args", {{"node", node}, {"object", object}, {"value", v}}}};
+  return respond(req.dump(), {}, h);
+}
+
+TEST_F(OtherNodesOutputs, OutputRequestsAreCheckedAndTheValuesReachTheModuleInItsRpdo) {
+  DaemonConfig c = sim_config();
+  c.bus_plan = dir_ / "plan.yaml";
+  Runtime rt(c, lockstep());
+  arm(rt);
+  sim::EmulatedGenericNode& io = rt.drives()->other(0);
+  const RequestHandler h = make_runtime_handler(rt);
+  run(rt, 2);
+  EXPECT_EQ(status_json(rt)["nodes"][0]["outputs"],
+            (nlohmann::json{{"0x6200:01", 0.0}, {"0x6411:01", 0.0}, {"0x6411:03", 0.0}}));
+
+  nlohmann::json r = output_request(h, "hand_io", "0x6200:01", 0xA5);
+  ASSERT_EQ(r["ok"], true) << r.dump();
+  EXPECT_EQ(r["result"]["name"], "Write output 1h to 8h");
+  EXPECT_EQ(r["result"]["value"], 165.0);
+  ASSERT_EQ(output_request(h, "hand_io", "0x6411:03", 12.25)["ok"], true);
+  EXPECT_EQ(io.value(0x6200, 1), 0U);  // not before the RT cycle took it
+  run(rt, 1);                          // sent in this cycle's RPDO ...
+  EXPECT_EQ(io.value(0x6200, 1), 0U);
+  run(rt, 1);                          // ... applied by the module at the next SYNC
+  EXPECT_EQ(io.value(0x6200, 1), 0xA5U);
+  EXPECT_EQ(io.value(0x6411, 3), float_bits(12.25F));
+  EXPECT_EQ(status_json(rt)["nodes"][0]["outputs"],
+            (nlohmann::json{{"0x6200:01", 165.0}, {"0x6411:01", 0.0}, {"0x6411:03", 12.25}}));
+
+  // Refused with invalid_argument and the reason; nothing reaches the module.
+  const std::string eds = (dir_ / "io_module_401.eds").string();
+  const std::pair<nlohmann::json, std::string> bad[] = {
+      {output_request(h, "gripper", "0x6200:01", 1),
+       "output: no node 'gripper' of role other in " + (dir_ / "plan.yaml").string() + " (nodes with outputs: hand_io)"},
+      {output_request(h, "hand_io", "0x6300:01", 1),
+       "output: node hand_io: " + eds + " has no object 0x6300:01 (its outputs: 0x6200:01, 0x6411:01, 0x6411:03)"},
+      {output_request(h, "hand_io", "0x6411:01", -1001),
+       "output: node hand_io: output 0x6411:01 'Analogue output 1' (INTEGER16): value -1001 is out of range [-1000, 1000]"},
+  };
+  for (const auto& [resp, message] : bad) {
+    EXPECT_EQ(resp["ok"], false) << resp.dump();
+    EXPECT_EQ(resp["error"]["code"], "invalid_argument") << resp.dump();
+    EXPECT_EQ(resp["error"]["message"], message) << resp.dump();
+  }
+  const nlohmann::json ro = output_request(h, "hand_io", "0x6000:01", 1);
+  EXPECT_EQ(ro["ok"], false);
+  EXPECT_NE(ro["error"]["message"].get<std::string>().find("'Read input 1h to 8h' is read-only (ro at "), std::string::npos) << ro.dump();
+  // Missing arguments are refused by the protocol.
+  const nlohmann::json missing = respond(R"({"cmd":"output","args":{"node":"hand_io","value":1}})", {}, h);
+  EXPECT_EQ(missing["ok"], false);
+  EXPECT_EQ(missing["error"]["code"], "bad_request") << missing.dump();
+  run(rt, 3);
+  EXPECT_EQ(io.value(0x6411, 1), 0U);
+
+  // Taking and sending outputs costs the RT cycle no allocation (the requests are made before).
+  ASSERT_FALSE(rt.request_output("hand_io", "0x6411:01", -1000));
+  ASSERT_FALSE(rt.request_output("hand_io", "0x6200:01", 7));
+  {
+    comand::test::AllocationCounter alloc;
+    run(rt, 200);
+    EXPECT_EQ(alloc.count(), 0U);
+  }
+  EXPECT_EQ(io.value(0x6411, 1), static_cast<std::uint16_t>(-1000));
+  EXPECT_EQ(io.value(0x6200, 1), 7U);
+  EXPECT_EQ(rt.supervisor().state(), S::kStanding) << describe(rt);
+}
+
 TEST(OtherNodesStatusAbsent, StatusHasNoNodesTableWithoutOtherNodes) {
   Runtime rt(sim_config(), lockstep());
   arm(rt);
