@@ -202,10 +202,10 @@ void check_description(const BusPlan& plan, const std::string& who, int bus, int
 
 void check_description(const BusPlan& plan, const std::string& who, int bus, int node,
                        const eds::DeviceDescription& d, NodeRole role, int divider,
-                       std::int8_t mode = cia402::kModeCyclicSyncTorque) {
+                       std::int8_t mode = cia402::kModeCyclicSyncTorque, bool torque_offset = false) {
   if (role == NodeRole::kOther) return;  // other nodes: their own PDO set (below)
   const bool fd = plan.buses[static_cast<std::size_t>(bus)].fd();
-  const protocol::PdoSet pdos = role == NodeRole::kDrive ? protocol::drive_pdos(fd, mode) : protocol::imu_pdos(fd);
+  const protocol::PdoSet pdos = role == NodeRole::kDrive ? protocol::drive_pdos(fd, mode, torque_offset) : protocol::imu_pdos(fd);
   check_description(plan, who, bus, node, d, role, divider, pdos, mode);
 }
 
@@ -411,6 +411,14 @@ BusPlan parse_bus_plan(const std::string& yaml_text, const std::string& source) 
         fail(source, path + "mode", mode, "cst (cyclic synchronous torque), csv (velocity) or csp (position)");
       }
     }
+    if (const YAML::Node ff = j["torque_feedforward"]; ff.IsDefined()) {
+      bool on = false;
+      if (!ff.IsScalar() || !YAML::convert<bool>::decode(ff, on)) fail(source, path + "torque_feedforward", text(ff), "true or false");
+      if (on && c.mode == cia402::kModeCyclicSyncTorque) {
+        fail(source, path + "torque_feedforward", "true", "false for a CST joint (the torque is its target already; it is for mode csp or csv)");
+      }
+      c.torque_feedforward = on;
+    }
     if (const YAML::Node h = j["homing"]; h.IsDefined() && !h.IsNull()) {
       if (!h.IsMap()) fail(source, path + "homing", text(h), "a mapping {method, offset_counts, timeout_ms}");
       const std::string hp = path + "homing.";
@@ -591,7 +599,8 @@ BusPlan parse_bus_plan(const std::string& yaml_text, const std::string& source) 
   }
   for (std::size_t i = 0; i < plan.joints.size(); ++i) {
     const JointConfig& c = plan.joints[i];
-    check_description(plan, "joints[" + std::to_string(i) + "] " + c.name, c.bus, c.node, *c.eds, NodeRole::kDrive, c.rate_divider, c.mode);
+    check_description(plan, "joints[" + std::to_string(i) + "] " + c.name, c.bus, c.node, *c.eds, NodeRole::kDrive, c.rate_divider, c.mode,
+                      c.torque_feedforward);
   }
   if (plan.imu.present) {
     check_description(plan, "imu " + plan.imu.name, plan.imu.bus, plan.imu.node, *plan.imu.eds, NodeRole::kImu, plan.imu.rate_divider);
@@ -658,7 +667,7 @@ std::vector<BusBudget> budgets(const BusPlan& plan) {
     ++bb.nodes;
   };
   for (const JointConfig& j : plan.joints) {
-    add(j.bus, j.rate_divider, j.phase, protocol::drive_pdos(plan.buses[static_cast<std::size_t>(j.bus)].fd(), j.mode));
+    add(j.bus, j.rate_divider, j.phase, protocol::drive_pdos(plan.buses[static_cast<std::size_t>(j.bus)].fd(), j.mode, j.torque_feedforward));
   }
   if (plan.imu.present) add(plan.imu.bus, plan.imu.rate_divider, plan.imu.phase, protocol::imu_pdos(plan.buses[static_cast<std::size_t>(plan.imu.bus)].fd()));
   for (const OtherNodeConfig& c : plan.nodes) add(c.bus, c.rate_divider, c.phase, other_node_pdos(c));
@@ -693,7 +702,7 @@ void plan_phases(BusPlan& plan) {
   // Full-rate nodes first (they occupy every slot), then divided nodes by decreasing rate.
   for (int div = 1; div <= kSlots; ++div) {
     for (JointConfig& j : plan.joints) {
-      if (j.rate_divider == div) j.phase = place(j.bus, div, protocol::drive_pdos(plan.buses[static_cast<std::size_t>(j.bus)].fd(), j.mode));
+      if (j.rate_divider == div) j.phase = place(j.bus, div, protocol::drive_pdos(plan.buses[static_cast<std::size_t>(j.bus)].fd(), j.mode, j.torque_feedforward));
     }
     if (plan.imu.present && plan.imu.rate_divider == div) {
       plan.imu.phase = place(plan.imu.bus, div, protocol::imu_pdos(plan.buses[static_cast<std::size_t>(plan.imu.bus)].fd()));

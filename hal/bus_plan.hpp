@@ -37,6 +37,9 @@ struct JointConfig {
   // controller's torque), velocity or position (the drive's own loop follows a target velocity /
   // position). It decides RPDO1's target object (hal/protocol.hpp).
   std::int8_t mode = cia402::kModeCyclicSyncTorque;
+  // CSP/CSV only (key torque_feedforward): RPDO1 also carries the torque offset 0x60B2, the
+  // controller's torque as feed-forward to the drive's own loop (write()'s torque_nm).
+  bool torque_feedforward = false;
   // Device description (EDS or DCF, key 'eds'; default: the plan's drive_eds, else the built-in
   // generic CiA 402 drive). Never null after parsing.
   std::shared_ptr<const eds::DeviceDescription> eds;

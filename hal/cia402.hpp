@@ -22,6 +22,7 @@ inline constexpr std::uint16_t kTargetPosition = 0x607A;   // int32, encoder cou
 inline constexpr std::uint16_t kHomeOffset = 0x607C;       // int32, position counts after homing
 inline constexpr std::uint16_t kHomingMethod = 0x6098;     // int8 (CiA 402-2 §10.4; 35/37 = current position)
 inline constexpr std::uint16_t kTargetVelocity = 0x60FF;   // int32, counts/s (CSV)
+inline constexpr std::uint16_t kTorqueOffset = 0x60B2;     // int16, per mille: CSP/CSV torque feed-forward
 // uint32: bit 5 homing, bit 7 CSP, bit 8 CSV, bit 9 CST
 inline constexpr std::uint16_t kSupportedModes = 0x6502;
 inline constexpr std::int8_t kModeHoming = 6;

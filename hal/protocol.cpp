@@ -13,7 +13,7 @@ PdoMapping mapping(std::initializer_list<PdoEntry> e) noexcept {
 }
 }  // namespace
 
-PdoSet drive_pdos(bool fd, std::int8_t mode) noexcept {
+PdoSet drive_pdos(bool fd, std::int8_t mode, bool torque_offset) noexcept {
   PdoSet s;
   const PdoEntry sw{cia402::kStatusword, 0, 16};
   const PdoEntry pos{cia402::kPositionActual, 0, 32};
@@ -31,6 +31,7 @@ PdoSet drive_pdos(bool fd, std::int8_t mode) noexcept {
                           : mode == cia402::kModeCyclicSyncVelocity ? PdoEntry{cia402::kTargetVelocity, 0, 32}
                                                                     : PdoEntry{cia402::kTargetTorque, 0, 16};
   s.rpdo = mapping({{cia402::kControlword, 0, 16}, target});
+  if (torque_offset && mode != cia402::kModeCyclicSyncTorque) s.rpdo.entries[s.rpdo.count++] = PdoEntry{cia402::kTorqueOffset, 0, 16};
   s.rpdo_count = 1;
   return s;
 }

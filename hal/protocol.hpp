@@ -25,8 +25,11 @@ struct PdoSet {
 // CiA 402 drive. On a CAN FD bus: TPDO1 = statusword, position, velocity, torque (12 bytes).
 // On a classic bus: TPDO1 = statusword, position (6 bytes); TPDO2 = velocity, torque (6 bytes).
 // RPDO1 = controlword and the target of the joint's mode of operation: target torque 0x6071
-// (CST, 4 bytes), target velocity 0x60FF (CSV, 6 bytes) or target position 0x607A (CSP, 6 bytes).
-[[nodiscard]] PdoSet drive_pdos(bool fd, std::int8_t mode = cia402::kModeCyclicSyncTorque) noexcept;
+// (CST, 4 bytes), target velocity 0x60FF (CSV, 6 bytes) or target position 0x607A (CSP, 6 bytes);
+// with torque_offset (CSP/CSV only) also the torque offset 0x60B2 (CiA 402 torque feed-forward,
+// int16 per mille): 8 bytes.
+[[nodiscard]] PdoSet drive_pdos(bool fd, std::int8_t mode = cia402::kModeCyclicSyncTorque,
+                                bool torque_offset = false) noexcept;
 
 // IMU node (vendor objects 0x2100..0x2102): orientation quaternion w,x,y,z (int16, 2^-14),
 // angular velocity x,y,z (int16, 1e-3 rad/s), linear acceleration x,y,z (int16, 2e-3 m/s^2), all

@@ -81,8 +81,9 @@ RobotHardware::RobotHardware(BusPlan plan, std::vector<CanTransport*> buses, Rob
     n.joint = static_cast<int>(j);
     n.divider = c.rate_divider;
     n.phase = c.phase;
-    n.pdos = pr::drive_pdos(plan_.buses[static_cast<std::size_t>(c.bus)].fd(), c.mode);
+    n.pdos = pr::drive_pdos(plan_.buses[static_cast<std::size_t>(c.bus)].fd(), c.mode, c.torque_feedforward);
     n.mode = c.mode;
+    n.torque_offset = c.torque_feedforward && c.mode != cia402::kModeCyclicSyncTorque;
     n.scaling = c.scaling;
     n.max_permille = static_cast<std::int16_t>(std::min(32767.0, c.max_torque_nm / c.scaling.rated_torque_nm * 1000.0));
     n.sdo = co::SdoClient(*buses_[static_cast<std::size_t>(c.bus)], c.node, static_cast<std::int64_t>(c.sdo_timeout_ms) * 1'000'000);
@@ -620,6 +621,14 @@ CycleStatus RobotHardware::write(std::span<const double> torque_nm, std::span<co
     const bool enabled = n.state == cia402::State::kOperationEnabled;
     std::int16_t tq = 0;
     std::int32_t target_vel = 0;
+    // CST: the target torque; CSP/CSV with the torque offset 0x60B2 mapped: the feed-forward.
+    if (n.mode != cia402::kModeCyclicSyncTorque && n.torque_offset) {
+      if (j < torque_nm.size() && !std::isfinite(torque_nm[j])) {
+        emit(HalEventKind::kInvalidTorque, n.bus, &n, 0);
+      } else if (enabled && j < torque_nm.size()) {
+        tq = std::clamp(n.scaling.torque_permille(torque_nm[j]), static_cast<std::int16_t>(-n.max_permille), n.max_permille);
+      }
+    }
     if (n.mode == cia402::kModeCyclicSyncTorque) {
       if (j < torque_nm.size() && !std::isfinite(torque_nm[j])) {
         emit(HalEventKind::kInvalidTorque, n.bus, &n, 0);
@@ -655,7 +664,8 @@ CycleStatus RobotHardware::write(std::span<const double> torque_nm, std::span<co
       std::uint32_t v = 0;
       switch (m.entries[e].index) {
         case cia402::kControlword: v = cw; break;
-        case cia402::kTargetTorque: v = static_cast<std::uint16_t>(tq); break;
+        case cia402::kTargetTorque:
+        case cia402::kTorqueOffset: v = static_cast<std::uint16_t>(tq); break;
         case cia402::kTargetPosition: v = static_cast<std::uint32_t>(n.target_pos); break;
         case cia402::kTargetVelocity: v = static_cast<std::uint32_t>(target_vel); break;
         default: break;

@@ -153,7 +153,8 @@ class RobotHardware {
   [[nodiscard]] CycleStatus read(HardwareState& out) noexcept;
   // A non-finite torque is never sent: the joint gets zero torque and kInvalidTorque is raised.
   // CSP/CSV joints (JointConfig::mode) get their target from position_rad / velocity_rad_s (plan
-  // order, like torque_nm): while a drive is not Operation Enabled a CSP target is its actual
+  // order, like torque_nm), and with JointConfig::torque_feedforward torque_nm as the torque
+  // offset 0x60B2 (0 until Operation Enabled, clamped like a CST torque): while a drive is not Operation Enabled a CSP target is its actual
   // position (no jump at enable); a CSP joint without a target (span too short) or with a
   // non-finite one holds its last target, a CSV joint gets 0 (non-finite targets also raise
   // kInvalidTorque, code 1 position, 2 velocity). write(torque) = write(torque, {}, {}).
@@ -240,6 +241,7 @@ class RobotHardware {
     std::int32_t pos = 0, vel = 0;
     std::int16_t tq = 0;
     std::int8_t mode = cia402::kModeCyclicSyncTorque;  // joints: CSP, CSV or CST
+    bool torque_offset = false;   // CSP/CSV: RPDO1 carries the torque feed-forward 0x60B2
     std::int32_t target_pos = 0;  // CSP: last target sent, counts
     bool pos_seen = false;        // a TPDO with the position arrived since activation
     std::array<std::int16_t, 10> imu_raw{};

@@ -210,7 +210,8 @@ void RobotHardware::set_joint_mode(int joint, std::int8_t mode) {
   BusPlan next = plan_;
   next.joints[static_cast<std::size_t>(joint)].mode = mode;
   const bool fd = plan_.buses[static_cast<std::size_t>(n.bus)].fd();
-  const pr::PdoSet pdos = pr::drive_pdos(fd, mode);
+  const bool offset = plan_.joints[static_cast<std::size_t>(joint)].torque_feedforward && mode != cia402::kModeCyclicSyncTorque;
+  const pr::PdoSet pdos = pr::drive_pdos(fd, mode, offset);
   const std::vector<std::string> problems =
       check_node_description(*n.eds, pdos, NodeRole::kDrive, plan_.master_heartbeat_ms > 0, n.divider > 1, mode);
   if (!problems.empty()) {
@@ -226,6 +227,7 @@ void RobotHardware::set_joint_mode(int joint, std::int8_t mode) {
   }
   const Node before = n;
   n.mode = mode;
+  n.torque_offset = offset;
   n.pdos.rpdo = pdos.rpdo;
   std::vector<std::vector<SdoStep>> config(nodes_.size()), verify(nodes_.size());
   add_rpdo_and_mode(n, config[static_cast<std::size_t>(joint)], verify[static_cast<std::size_t>(joint)]);
@@ -236,6 +238,7 @@ void RobotHardware::set_joint_mode(int joint, std::int8_t mode) {
   } catch (const std::runtime_error& e) {
     n.mode = before.mode;
     n.pdos = before.pdos;
+    n.torque_offset = before.torque_offset;
     throw std::runtime_error(who + " failed, configure() again: " + e.what());
   }
   plan_ = std::move(next);

@@ -205,9 +205,10 @@ void EmulatedNode::handle_rpdo(const CanFrame& f, std::int64_t now_ns) noexcept 
   last_rpdo_ns_ = now_ns;
 }
 
-void EmulatedNode::on_sync(std::uint8_t counter, std::int64_t /*now_ns*/) noexcept {
+void EmulatedNode::on_sync(std::uint8_t counter, std::int64_t now_ns) noexcept {
   if (faults.silent || !powered_) return;
   ++counters_.syncs;
+  sync_ns_ = now_ns;
   on_sync_app(rpdo_pending_);
   rpdo_pending_ = false;
   if (!operational()) return;
@@ -824,6 +825,9 @@ void EmulatedDrive::on_reset_app() noexcept {
   target_permille_ = pending_target_ = 0;
   target_position_ = pending_position_ = 0;
   target_velocity_ = pending_velocity_ = 0;
+  torque_offset_ = pending_offset_ = 0;
+  target_velocity_ff_rad_s_ = 0.0;
+  target_position_ns_ = -1;
   max_permille_ = 1000;
   abort_option_ = 1;
   abort_quick_stop_ = false;
@@ -877,6 +881,7 @@ DriveLoopGains EmulatedDrive::loop_gains() noexcept {
   if (od.find(0x2300, 1) != nullptr) g.kp_permille_per_rad = parameter(0x2300, 1);
   if (od.find(0x2300, 2) != nullptr) g.kd_permille_per_rad_s = parameter(0x2300, 2);
   if (od.find(0x2300, 3) != nullptr) g.kv_permille_per_rad_s = parameter(0x2300, 3);
+  if (od.find(0x2300, 4) != nullptr) g.velocity_ff_permille = parameter(0x2300, 4);
   return g;
 }
 
@@ -888,6 +893,7 @@ void EmulatedDrive::update_torque() noexcept {
   const double lim = max_permille_;
   double permille = target_permille_;
   if (mode_ != cia::kModeCyclicSyncTorque) {
+    permille = torque_offset_;  // the feed-forward 0x60B2 (0 unless mapped), then the drive's loop
     // The drive's own loop, in joint units: counts -> rad with the drive's scaling (homing shift
     // included for the position), the result in per mille of the rated torque.
     const DriveLoopGains g = loop_gains();
@@ -897,10 +903,12 @@ void EmulatedDrive::update_torque() noexcept {
       const double error = dir * static_cast<double>(static_cast<std::int64_t>(target_position_) -
                                                      static_cast<std::int64_t>(position_counts())) *
                            scaling_.rad_per_count();
-      permille = dir * (g.kp_permille_per_rad * error - g.kd_permille_per_rad_s * q_dot);  // joint side -> drive side
+      // Damping on the velocity error: the target's own rate (velocity feed-forward, as a drive's
+      // interpolator derives it) minus the measured velocity.
+      permille += dir * (g.kp_permille_per_rad * error + g.kd_permille_per_rad_s * (g.velocity_ff_permille * 1e-3 * target_velocity_ff_rad_s_ - q_dot));  // joint side -> drive side
     } else {
       const double target = scaling_.velocity_rad_s(target_velocity_);
-      permille = dir * g.kv_permille_per_rad_s * (target - q_dot);
+      permille += dir * g.kv_permille_per_rad_s * (target - q_dot);
     }
   }
   const double t = std::clamp(std::nearbyint(permille), -lim, lim);
@@ -918,8 +926,17 @@ void EmulatedDrive::on_sync_app(bool new_rpdo) noexcept {
   if (new_rpdo) {
     controlword_ = pending_cw_;
     target_permille_ = pending_target_;
+    if (mode_ == cia::kModeCyclicSyncPosition && target_position_ns_ >= 0 && sync_ns_ > target_position_ns_) {
+      target_velocity_ff_rad_s_ = scaling_.direction * static_cast<double>(static_cast<std::int64_t>(pending_position_) -
+                                                                          static_cast<std::int64_t>(target_position_)) *
+                                  scaling_.rad_per_count() * 1e9 / static_cast<double>(sync_ns_ - target_position_ns_);
+    } else {
+      target_velocity_ff_rad_s_ = 0.0;
+    }
+    target_position_ns_ = sync_ns_;
     target_position_ = pending_position_;
     target_velocity_ = pending_velocity_;
+    torque_offset_ = pending_offset_;
     on_controlword(controlword_);
   }
   sm_.step();
@@ -938,6 +955,7 @@ void EmulatedDrive::rpdo_value(std::uint16_t index, std::uint8_t sub, std::uint3
   if (index == cia::kTargetTorque) pending_target_ = static_cast<std::int16_t>(static_cast<std::uint16_t>(value));
   if (index == cia::kTargetPosition) pending_position_ = static_cast<std::int32_t>(value);
   if (index == cia::kTargetVelocity) pending_velocity_ = static_cast<std::int32_t>(value);
+  if (index == cia::kTorqueOffset) pending_offset_ = static_cast<std::int16_t>(static_cast<std::uint16_t>(value));
 }
 
 bool EmulatedDrive::tpdo_mappable(const co::PdoEntry& e) const noexcept {
@@ -955,7 +973,8 @@ bool EmulatedDrive::tpdo_mappable(const co::PdoEntry& e) const noexcept {
 bool EmulatedDrive::rpdo_mappable(const co::PdoEntry& e) const noexcept {
   if (e.subindex != 0) return false;
   return (e.index == cia::kControlword && e.bits == 16) || (e.index == cia::kTargetTorque && e.bits == 16) ||
-         (e.index == cia::kTargetPosition && e.bits == 32) || (e.index == cia::kTargetVelocity && e.bits == 32);
+         (e.index == cia::kTargetPosition && e.bits == 32) || (e.index == cia::kTargetVelocity && e.bits == 32) ||
+         (e.index == cia::kTorqueOffset && e.bits == 16);
 }
 
 std::uint32_t EmulatedDrive::tpdo_value(std::uint16_t index, std::uint8_t /*sub*/) const noexcept {

@@ -176,6 +176,7 @@ class EmulatedNode {
 
  protected:
   std::uint8_t error_register_ = 0;
+  std::int64_t sync_ns_ = 0;  // time of the SYNC being handled (set before on_sync_app)
   // RPDO1's transmission type (0x1400:2): 1..240 synchronous, 254/255 event-driven.
   [[nodiscard]] std::uint8_t rpdo_transmission_type() const noexcept { return rpdo_comm_.transmission_type; }
 };
@@ -191,6 +192,9 @@ struct DriveLoopGains {
   double kp_permille_per_rad = 100000.0;
   double kd_permille_per_rad_s = 1000.0;
   double kv_permille_per_rad_s = 1000.0;
+  // 0x2300:04: CSP damps on (ff * target rate - measured velocity), the target's rate taken from
+  // the last two targets latched (a drive interpolator's velocity feed-forward); default 0.
+  double velocity_ff_permille = 0.0;
 };
 class EmulatedDrive final : public EmulatedNode {
  public:
@@ -245,6 +249,10 @@ class EmulatedDrive final : public EmulatedNode {
   std::int16_t pending_target_ = 0;
   std::int32_t target_position_ = 0, pending_position_ = 0;  // CSP, counts
   std::int32_t target_velocity_ = 0, pending_velocity_ = 0;  // CSV, counts/s
+  std::int16_t torque_offset_ = 0, pending_offset_ = 0;       // 0x60B2 (CSP/CSV feed-forward), per mille
+  // CSP velocity feed-forward: the target's rate of change between the last two targets latched.
+  double target_velocity_ff_rad_s_ = 0.0;
+  std::int64_t target_position_ns_ = -1;  // SYNC time the current target position was latched
   std::uint16_t max_permille_ = 1000;
   double applied_nm_ = 0.0;
   bool was_fault_ = false;

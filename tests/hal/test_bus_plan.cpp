@@ -334,6 +334,18 @@ TEST(BusPlanModes, ModePerJointSetsTheRpdoAndTheLoad) {
   const auto loads = compute_bus_loads(p);
   EXPECT_NEAR(loads[0].peak, (65 + 2 * (115 + 115 + 115) + 135) / 1000.0, 1e-9);  // 89 %, was 85 % in CST
   expect_error(plan_yaml(kClassic, with_mode("a", 1, "pp")), "joints[0].mode", "cst (cyclic synchronous torque), csv (velocity) or csp (position)");
+  // torque_feedforward: the torque offset 0x60B2 in RPDO1 (8 bytes, 135 bits) of a CSP/CSV joint.
+  auto with_ff = [](const std::string& mode, const std::string& ff) {
+    return "  - {name: a, bus: b0, node: 1, gear_ratio: 100, encoder_counts_per_rev: 4096, direction: 1, rated_torque_nm: 40, mode: " +
+           mode + ", torque_feedforward: " + ff + "}\n";
+  };
+  const BusPlan f = parse_bus_plan(plan_yaml(kClassic, with_ff("csv", "true")), "ff.yaml");
+  EXPECT_TRUE(f.joints[0].torque_feedforward);
+  EXPECT_NEAR(compute_bus_loads(f)[0].peak, (65 + 115 + 115 + 135 + 135) / 1000.0, 1e-9);
+  EXPECT_FALSE(parse_bus_plan(plan_yaml(kClassic, with_ff("csp", "false")), "ff.yaml").joints[0].torque_feedforward);
+  expect_error(plan_yaml(kClassic, with_ff("cst", "true")), "joints[0].torque_feedforward",
+               "false for a CST joint (the torque is its target already; it is for mode csp or csv)");
+  expect_error(plan_yaml(kClassic, with_ff("csp", "maybe")), "joints[0].torque_feedforward", "true or false");
 }
 
 TEST(BusPlanModes, ADriveWithoutTheModeOrItsTargetObjectIsRefused) {

@@ -623,6 +623,60 @@ TEST(Modes, CspAndCsvJointsFollowTheirTargetsWithTheDrivesOwnLoop) {
   EXPECT_EQ(rig.hw->event_count(hal::HalEventKind::kTpdoMissed), 0U);
 }
 
+// CSP with the torque offset 0x60B2 in RPDO1 (plan key torque_feedforward) and the drive's
+// velocity feed-forward (0x2300:04): the master's torque (here the exact inverse dynamics of the
+// independent test joint, I q'' + b q') is the feed-forward and the drive's loop only corrects.
+TEST(Modes, CspWithTorqueAndVelocityFeedForwardFollowsWithoutTheLoopsLag) {
+  hal::BusPlan plan = hal::load_bus_plan(comand::test::source_dir() / "config/hal/coman_classic.yaml");
+  plan.joints[0].mode = cia::kModeCyclicSyncPosition;  // LHipSag, rated 40 N m, alone on leg_01
+  plan.joints[0].torque_feedforward = true;
+  const Eds ff = parsed(generic_with("[2300sub4]\nParameterName=Position loop velocity feed-forward (per mille of the target's rate)\n"
+                                     "ObjectType=0x7\nDataType=0x0007\nAccessType=rw\nDefaultValue=0",
+                                     "[2300sub4]\nParameterName=Position loop velocity feed-forward (per mille of the target's rate)\n"
+                                     "ObjectType=0x7\nDataType=0x0007\nAccessType=rw\nDefaultValue=1000"),
+                      "ff_drive.eds");
+  plan.joints[0].eds = ff;
+  // The 8-byte RPDO (controlword, target position, torque offset) counts in the bus load.
+  const hal::protocol::PdoSet pdos = hal::protocol::drive_pdos(false, cia::kModeCyclicSyncPosition, true);
+  ASSERT_EQ(pdos.rpdo.count, 3);
+  EXPECT_EQ(pdos.rpdo.entries[2].encode(), 0x60B20010U);
+  EXPECT_NEAR(hal::compute_bus_loads(plan)[0].peak, (65 + 115 + 115 + 135 + 135) / 1000.0, 1e-9);  // 56.5 %
+  Rig rig(plan, {}, {{0, 0.3}});
+  std::unique_ptr<hal::InprocEndpoint> wire = rig.buses[0]->open({.fd = false, .rx_capacity = 8192});
+  const hal::CanFilter rpdo_only[] = {{0x201, 0x7FF, false}};
+  ASSERT_EQ(wire->set_filters(rpdo_only), hal::CanStatus::kOk);
+  rig.hw->configure();
+  rig.hw->activate();
+  hal::HardwareState st = rig.hw->make_state();
+  const std::size_t n = rig.plan.joints.size();
+  std::vector<double> tq(n, 0.0), pos(n, 0.0), vel(n, 0.0);
+  const double pi = std::numbers::pi, inertia = 0.05, damping = 0.5;  // IntegratorPhysics of the Rig
+  double worst = 0.0;
+  for (int c = 0; c < 2000; ++c) {
+    const double t = c * 1e-3;
+    (void)rig.hw->sync();
+    rig.step();
+    ASSERT_EQ(rig.hw->read(st), hal::CycleStatus::kOk) << "cycle " << c;
+    if (t > 0.5) worst = std::max(worst, std::abs(st.position_rad[0] - (0.3 + 0.2 * std::sin(pi * (t - 1e-3)))));
+    pos[0] = 0.3 + 0.2 * std::sin(pi * t);
+    tq[0] = inertia * -0.2 * pi * pi * std::sin(pi * t) + damping * 0.2 * pi * std::cos(pi * t);
+    ASSERT_EQ(rig.hw->write(tq, pos, vel), hal::CycleStatus::kOk);
+  }
+  // Without the feed-forwards the loop lags kd/kp * max|q'| = 6.3 mrad (the test above).
+  std::printf("CSP with torque and velocity feed-forward: worst position error %.3f mrad\n", 1e3 * worst);
+  EXPECT_LT(worst, 0.0015);
+  // On the wire: 8 bytes, the torque offset in per mille of the 40 N m rated torque.
+  hal::CanFrame f, last;
+  int frames = 0;
+  while (wire->receive(f, std::chrono::nanoseconds(0)) == hal::CanStatus::kOk) {
+    last = f;
+    ++frames;
+  }
+  EXPECT_GE(frames, 2000);
+  ASSERT_EQ(last.len, 8);
+  EXPECT_EQ(static_cast<std::int16_t>(last.data[6] | (last.data[7] << 8)), rig.hw->plan().joints[0].scaling.torque_permille(tq[0]));
+}
+
 TEST(Modes, SwitchingOnlyInADefinedStateAndCheckedAgainstTheEds) {
   hal::BusPlan plan = default_plan();
   plan.joints[0].mode = cia::kModeCyclicSyncPosition;
