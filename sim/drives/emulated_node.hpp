@@ -208,6 +208,8 @@ class EmulatedDrive final : public EmulatedNode {
   [[nodiscard]] double applied_torque_nm() const noexcept { return applied_nm_; }
   [[nodiscard]] hal::cia402::State state() const noexcept { return sm_.state(); }
   [[nodiscard]] std::int8_t mode() const noexcept { return mode_; }
+  // The torque offset 0x60B2 latched at the last SYNC (CSP/CSV feed-forward), per mille.
+  [[nodiscard]] std::int16_t torque_offset_permille() const noexcept { return torque_offset_; }
   // The loop gains the drive uses now (EDS 0x2300, or what was written there by SDO).
   [[nodiscard]] DriveLoopGains loop_gains() noexcept;
   // Homing (mode 6) done since power-on: position actual = counts - home shift (incremental

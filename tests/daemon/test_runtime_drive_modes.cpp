@@ -6,6 +6,7 @@
 #include <gtest/gtest.h>
 #include <unistd.h>
 
+#include <algorithm>
 #include <cmath>
 #include <filesystem>
 #include <fstream>
@@ -33,11 +34,11 @@ std::string read(const fs::path& p) {
   return ss.str();
 }
 
-// The generic drive EDS with other loop gains (0x2300:01..03, as a commissioned drive's DCF gives).
-std::string drive_eds_with_gains(int kp, int kd, int kv) {
+// The generic drive EDS with other loop gains (0x2300:01..04, as a commissioned drive's DCF gives).
+std::string drive_eds_with_gains(int kp, int kd, int kv, int velocity_ff = 0) {
   std::string t = read(comand::test::source_dir() / "config/hal/eds/comand_cia402_drive.eds");
-  const int v[] = {kp, kd, kv};
-  for (int sub = 1; sub <= 3; ++sub) {
+  const int v[] = {kp, kd, kv, velocity_ff};
+  for (int sub = 1; sub <= 4; ++sub) {
     const std::size_t at = t.find("[2300sub" + std::to_string(sub) + "]");
     EXPECT_NE(at, std::string::npos);
     const std::size_t dv = t.find("DefaultValue=", at);
@@ -46,14 +47,17 @@ std::string drive_eds_with_gains(int kp, int kd, int kv) {
   return t;
 }
 
-// The shipped simulation plan with `mode: M` added to the listed joints.
-std::string plan_with_modes(const std::vector<std::pair<std::string, std::string>>& modes) {
+// The shipped simulation plan with `mode: M` added to the listed joints (their drives described by
+// `eds`, a file written next to the plan).
+std::string plan_with_modes(const std::vector<std::pair<std::string, std::string>>& modes,
+                            const std::string& eds = "arm_drive.eds", bool feedforward = false) {
   std::string t = read(comand::test::source_dir() / "config/hal/coman_sim.yaml");
   for (const auto& [joint, mode] : modes) {
     const std::size_t at = t.find("{name: " + joint + ",");
     EXPECT_NE(at, std::string::npos) << joint;
     const std::size_t end = t.find('}', at);
-    t.insert(end, ", mode: " + mode + (mode == "cst" ? std::string() : ", eds: arm_drive.eds"));
+    t.insert(end, ", mode: " + mode + (mode == "cst" ? std::string() : ", eds: " + eds) +
+                      (feedforward ? ", torque_feedforward: true" : ""));
   }
   return t;
 }
@@ -120,6 +124,99 @@ TEST_F(DriveModes, CspAndCsvArmJointsFollowTheControllersPostureThroughTheDrives
   EXPECT_EQ(rt.drives()->drive(static_cast<std::size_t>(lelb)).state(), hal::cia402::State::kOperationEnabled);
   EXPECT_EQ(t.other_contact_points, 0U);  // standing on its feet
   EXPECT_GT(t.com_m[2], 0.4);
+}
+
+// ---- Leg joints in CSP/CSV while walking (torque feed-forward) ----------------------------------
+// The controller's torque goes to the drive as the torque offset 0x60B2 (plan key
+// torque_feedforward) and its desired motion (the QP's accelerations integrated) as the target;
+// the drive's loop (CSP: stiffness and damping with velocity feed-forward 0x2300:04; CSV: velocity
+// gain) only corrects the deviation from the desired motion.
+
+const std::vector<std::string> kLegJoints = {"LHipSag", "LHipLat", "LHipYaw", "LKneeSag", "LAnkLat", "LAnkSag",
+                                             "RHipSag", "RHipLat", "RHipYaw", "RKneeSag", "RAnkLat", "RAnkSag"};
+
+std::vector<std::pair<std::string, std::string>> legs_in(const std::string& mode) {
+  std::vector<std::pair<std::string, std::string>> m;
+  for (const std::string& j : kLegJoints) m.emplace_back(j, mode);
+  return m;
+}
+
+struct WalkResult {
+  double dx = 0.0;
+  int steps = 0;
+  S state = S::kInit;
+  std::size_t other_contacts = 0;
+  double com_z = 0.0;
+  int leg_drives_in_mode = 0;      // leg drives in the plan's mode and Operation Enabled at the end
+  int knee_offset_permille = 0;    // the left knee's torque offset latched at the end
+  std::uint64_t allocations = 0;   // in the last 500 cycles
+  std::string why;
+};
+
+// Arms the simulated robot (in-process buses, lockstep, seeded scenario) and walks at 0.2 m/s for
+// `cycles` control cycles.
+WalkResult walk_with(const fs::path& plan, std::int8_t leg_mode, int cycles) {
+  DaemonConfig c = sim_config();
+  c.bus_plan = plan;
+  Runtime rt(c, lockstep());
+  arm(rt);
+  WalkResult r;
+  const sim::GroundTruth t0 = truth(rt);
+  EXPECT_FALSE(rt.request_walk({0.2, 0.0, 0.0}));
+  int k = 0;
+  for (; k < cycles - 500 && (k == 0 || rt.supervisor().state() == S::kWalking); ++k) rt.cycle();
+  {
+    comand::test::AllocationCounter alloc;
+    for (; k < cycles && rt.supervisor().state() == S::kWalking; ++k) rt.cycle();
+    r.allocations = alloc.count();
+  }
+  const sim::GroundTruth t1 = truth(rt);
+  r.dx = t1.com_m[0] - t0.com_m[0];
+  r.steps = rt.status().steps;
+  r.state = rt.supervisor().state();
+  r.other_contacts = t1.other_contact_points;
+  r.com_z = t1.com_m[2];
+  const hal::BusPlan& p = rt.hardware().plan();
+  for (std::size_t j = 0; j < p.joints.size(); ++j) {
+    const sim::EmulatedDrive& d = rt.drives()->drive(j);
+    const bool leg = std::find(kLegJoints.begin(), kLegJoints.end(), p.joints[j].name) != kLegJoints.end();
+    if (leg && d.mode() == leg_mode && d.state() == hal::cia402::State::kOperationEnabled) ++r.leg_drives_in_mode;
+    if (p.joints[j].name == "LKneeSag") r.knee_offset_permille = d.torque_offset_permille();
+  }
+  r.why = describe(rt);
+  std::printf("walk: state %s, %d steps, dx %.3f m, CoM height %.3f m, other contacts %zu, knee offset %d permille\n",
+              to_string(r.state), r.steps, r.dx, r.com_z, r.other_contacts, r.knee_offset_permille);
+  return r;
+}
+
+TEST_F(DriveModes, AllLegJointsInCspWithTorqueFeedForwardWalk) {
+  // Stiffness 2 rated torques per rad (80 N m/rad on a 40 N m joint), damping 0.1 rated per rad/s,
+  // full velocity feed-forward. Stiffer loops fell in the simulation (measured, docs/hal.md).
+  write("leg_drive.eds", drive_eds_with_gains(2000, 100, 100, 1000));
+  const WalkResult r = walk_with(write("plan.yaml", plan_with_modes(legs_in("csp"), "leg_drive.eds", true)),
+                                 hal::cia402::kModeCyclicSyncPosition, 3000);
+  EXPECT_EQ(r.state, S::kWalking) << r.why;
+  EXPECT_EQ(r.leg_drives_in_mode, 12);
+  EXPECT_GE(r.steps, 6);     // CST over the same 3 s: 7 steps, 0.46 m
+  EXPECT_GT(r.dx, 0.35);
+  EXPECT_GT(r.com_z, 0.45);  // upright, on its feet
+  EXPECT_EQ(r.other_contacts, 0U);
+  EXPECT_NE(r.knee_offset_permille, 0);  // the controller's torque reached the drive as feed-forward
+  EXPECT_EQ(r.allocations, 0U);
+}
+
+TEST_F(DriveModes, AllLegJointsInCsvWithTorqueFeedForwardWalk) {
+  write("leg_drive.eds", drive_eds_with_gains(2000, 100, 100, 1000));  // velocity gain 0.1 rated per rad/s
+  const WalkResult r = walk_with(write("plan.yaml", plan_with_modes(legs_in("csv"), "leg_drive.eds", true)),
+                                 hal::cia402::kModeCyclicSyncVelocity, 3000);
+  EXPECT_EQ(r.state, S::kWalking) << r.why;
+  EXPECT_EQ(r.leg_drives_in_mode, 12);
+  EXPECT_GE(r.steps, 6);
+  EXPECT_GT(r.dx, 0.35);
+  EXPECT_GT(r.com_z, 0.45);
+  EXPECT_EQ(r.other_contacts, 0U);
+  EXPECT_NE(r.knee_offset_permille, 0);
+  EXPECT_EQ(r.allocations, 0U);
 }
 
 TEST_F(DriveModes, AModeTheDrivesEdsDoesNotOfferStopsTheDaemonNamingJointAndObject) {
