@@ -222,7 +222,7 @@ TEST(ControlProtocol, CommandTableHasTheContractCommands) {
   for (const CommandSpec& c : commands()) names.emplace_back(c.name);
   EXPECT_THAT(names, ::testing::ElementsAre("status", "walk", "stop", "estop", "reset",
                                             "gains_list", "gains_get", "gains_set", "gains_save",
-                                            "gains_load", "bus", "log_level", "fault"));
+                                            "gains_load", "bus", "log_level", "fault", "output"));
   ASSERT_NE(find_command("gains_set"), nullptr);
   EXPECT_EQ(find_command("gains_set")->args.size(), 1u);
   EXPECT_EQ(find_command("fly"), nullptr);
