@@ -307,8 +307,23 @@ EstimatorStatus StateEstimator::update(const EstimatorInput& in, EstimatorOutput
       Q.bottomRightCorner<3, 3>().diagonal().setConstant(s2 * dt * dt);
       kf_p_ = F * kf_p_ * F.transpose() + Q;
     }
-    const double rp = params_.kf_position_noise_m * params_.kf_position_noise_m;
-    const double rv = params_.kf_velocity_noise_m_s * params_.kf_velocity_noise_m_s;
+    double rp = params_.kf_position_noise_m * params_.kf_position_noise_m;
+    double rv = params_.kf_velocity_noise_m_s * params_.kf_velocity_noise_m_s;
+    if (any_contact && params_.kf_innovation_gate > 0.0 && !first_sample_) {
+      // Mahalanobis distance of the velocity innovation against its predicted spread; beyond the
+      // gate both odometry noises are scaled by d / gate (Huber weight).
+      Eigen::Matrix3d S = kf_p_.bottomRightCorner<3, 3>();
+      S.diagonal().array() += rv;
+      const Vector3 nu = v_odo - kf_x_.tail<3>();
+      const double d2 = nu.dot(S.inverse() * nu);
+      const double gate = params_.kf_innovation_gate;
+      if (d2 > gate * gate) {
+        const double scale = std::sqrt(d2) / gate;
+        rp *= scale;
+        rv *= scale;
+        ++gated_;
+      }
+    }
     if (have_position) {
       Vector6d z;
       z << p_odo, v_odo;

@@ -54,6 +54,12 @@ struct EstimatorParams {
   // Complementary filter on joint positions: integrate the measured joint rates, pull towards
   // the encoders with this time constant (lag-free for consistent data); 0: encoders as is.
   double joint_position_time_constant_s = 0.0;
+  // Robust odometry update: a velocity innovation whose Mahalanobis distance d exceeds this gate
+  // (in standard deviations of its predicted spread) has its measurement noise scaled by d / gate
+  // (a Huber weight: the correction stays bounded, so the filter still converges after a real
+  // jump). It is what keeps a foot that is not yet on the ground, slips or rocks from dragging the
+  // estimate. 0: off (plain Kalman update).
+  double kf_innovation_gate = 0.0;
 };
 
 // Registration of the tunable double parameters: name, unit, bounds (inclusive) and doc.
@@ -67,7 +73,7 @@ struct EstimatorParamInfo {
   double EstimatorParams::* field;
 };
 
-inline constexpr std::array<EstimatorParamInfo, 9> kEstimatorParamInfo{{
+inline constexpr std::array<EstimatorParamInfo, 10> kEstimatorParamInfo{{
     {"orientation_time_constant_s", "s", 0.0, 10.0,
      "complementary filter time constant (gyro integration pulled towards the IMU orientation); 0 = IMU as is",
      &EstimatorParams::orientation_time_constant_s},
@@ -88,6 +94,9 @@ inline constexpr std::array<EstimatorParamInfo, 9> kEstimatorParamInfo{{
     {"joint_position_time_constant_s", "s", 0.0, 1.0,
      "complementary filter on joint positions (joint rates integrated, pulled towards the encoders); 0 = encoders as is",
      &EstimatorParams::joint_position_time_constant_s},
+    {"kf_innovation_gate", "-", 0.0, 100.0,
+     "Kalman odometry gate in standard deviations: a larger velocity innovation has its noise scaled by distance / gate; 0 = off",
+     &EstimatorParams::kf_innovation_gate},
 }};
 
 // Throws std::invalid_argument naming the parameter, its value and the bounds (non-finite included).
@@ -159,6 +168,8 @@ class StateEstimator {
   // Counters since construction.
   [[nodiscard]] std::uint64_t rejected_samples() const noexcept { return rejected_; }
   [[nodiscard]] std::uint64_t no_contact_samples() const noexcept { return no_contact_; }
+  // Odometry samples whose noise the innovation gate inflated.
+  [[nodiscard]] std::uint64_t gated_samples() const noexcept { return gated_; }
 
  private:
   using Vector6d = Eigen::Matrix<double, 6, 1>;
@@ -195,6 +206,7 @@ class StateEstimator {
 
   std::uint64_t rejected_ = 0;
   std::uint64_t no_contact_ = 0;
+  std::uint64_t gated_ = 0;
 };
 
 }  // namespace comand::control

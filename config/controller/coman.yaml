@@ -11,6 +11,7 @@ estimator:
   kf_initial_velocity_std_m_s: 0.1  # a number in [1e-09, 10] m/s; Kalman initial velocity std at reset
   max_imu_quaternion_norm_error: 0.1  # a number in [0, 0.9]; IMU quaternions whose norm is further than this from 1 are refused
   joint_position_time_constant_s: 0.02  # a number in [0, 1] s; complementary filter on joint positions (joint rates integrated, pulled towards the encoders); 0 = encoders as is
+  kf_innovation_gate: 0  # a number in [0, 100]; Kalman odometry gate in standard deviations: a larger velocity innovation has its noise scaled by distance / gate; 0 = off
 gait:
   start_shift_s: 0.4  # a number in [0.05, 5] s; duration of the initial double support that shifts the CoM before the first step
   stop_shift_s: 0.6  # a number in [0.05, 5] s; duration of the final double support that brings the CoM between the feet

@@ -575,6 +575,63 @@ TEST(Estimator, PaperNoiseKalmanReducesVelocityError) {
   EXPECT_NEAR(rms[0].rot_deg(), 3.0 * std::sqrt(3.0), 0.3);
 }
 
+// The innovation gate: a stance foot that moves for a few ms (landed late, slipping) makes the
+// odometry report a base velocity far from the accelerometer's prediction; the gated update
+// keeps most of that out of the estimate, leaves consistent data alone, and still converges
+// after the prediction itself went wrong (a Huber weight, not a hard rejection).
+TEST(Estimator, InnovationGateKeepsAMovingStanceFootOutOfTheVelocity) {
+  const Robot& rb = robot();
+  const std::vector<Sample>& samples = trajectory_samples();
+  const Trajectory traj;
+  const std::vector<int>& leg = rb.indices.leg_joints[kRight];  // the stance leg of segment 0
+  ASSERT_GE(leg.size(), 4U);
+  const int knee = leg[3];
+  auto run = [&](double gate, bool faults, bool accel_bias, double* worst_fault, double* worst_clean,
+                 double* late_after_bias, std::uint64_t* gated) {
+    StateEstimator est(rb.model, rb.indices, EstimatorParams{.use_kalman = true, .kf_innovation_gate = gate});
+    EXPECT_EQ(est.reset(place_frame(rb.indices.nominal_q, Trajectory::sole(kRight), traj.right_anchor), {false, true}),
+              EstimatorStatus::ok);
+    EstimatorOutput out(rb.model);
+    *worst_fault = *worst_clean = *late_after_bias = 0.0;
+    for (std::size_t k = 0; k < samples.size(); ++k) {
+      const double t = 0.001 * static_cast<double>(k);
+      Sensors s = samples[k].sensors;
+      // 15 ms of a knee rate 3 rad/s off (the foot seen moving at ~0.6 m/s), three times in the
+      // right stance.
+      const bool fault = faults && (std::fmod(t, 0.3) < 0.015) && t > 0.35 && t < 1.1;
+      if (fault) s.qdj[static_cast<std::size_t>(knee)] += 3.0;
+      // A wrong accelerometer (1.5 m/s² forward) for 0.2 s in the left stance.
+      if (accel_bias && t > 1.7 && t < 1.9) s.accel += samples[k].sensors.imu_q.inverse() * Vector3(1.5, 0.0, 0.0);
+      EXPECT_EQ(est.update(s.input(0.001, samples[k].contact), out), EstimatorStatus::ok);
+      const Sample& x = samples[k];
+      const Vector3 v_world = Eigen::Quaterniond(x.q(6), x.q(3), x.q(4), x.q(5)) * Vector3(x.v.head<3>());
+      const double e = (out.base_velocity_world - v_world).norm();
+      if (t > 0.35 && t < 1.15) *worst_fault = std::max(*worst_fault, e);
+      if (t > 0.3 && std::abs(t - traj.t_right_end) > 0.2 && t - traj.t_double_end > 0.2 && (t < 1.7 || t > 2.2)) {
+        *worst_clean = std::max(*worst_clean, (t > 0.35 && t < 1.15) ? 0.0 : e);
+      }
+      if (t > 2.2) *late_after_bias = std::max(*late_after_bias, e);
+    }
+    *gated = est.gated_samples();
+  };
+  double fault_plain = 0, clean_plain = 0, late_plain = 0, fault_gate = 0, clean_gate = 0, late_gate = 0;
+  std::uint64_t gated_plain = 0, gated_gate = 0, gated_clean = 0;
+  run(0.0, true, true, &fault_plain, &clean_plain, &late_plain, &gated_plain);
+  run(3.0, true, true, &fault_gate, &clean_gate, &late_gate, &gated_gate);
+  double fault_c = 0, clean_c = 0, late_c = 0;
+  run(3.0, false, false, &fault_c, &clean_c, &late_c, &gated_clean);
+  std::printf("moving stance foot: worst velocity error %.3f m/s plain, %.3f gated (%llu gated samples); "
+              "clean data %.2e / %.2e; 0.3 s after a wrong accelerometer %.2e / %.2e\n",
+              fault_plain, fault_gate, static_cast<unsigned long long>(gated_gate), clean_plain, clean_gate,
+              late_plain, late_gate);
+  EXPECT_EQ(gated_plain, 0U);
+  EXPECT_GT(gated_gate, 0U);
+  EXPECT_LT(fault_gate, 0.5 * fault_plain);  // the faults are mostly kept out
+  EXPECT_LT(clean_gate, 2e-2);                // consistent data: as good as the plain filter's bound
+  EXPECT_LT(late_gate, 2e-2);                 // and it re-converges after the accelerometer was wrong
+  EXPECT_LT(clean_c, 2e-2);
+}
+
 // ---------------------------------------------------------------------------------------------
 // (5) update() is allocation-free in every configuration, through contact switches.
 
