@@ -772,7 +772,7 @@ bool QpSolver::optimal_on_working_set(const QpProblem& p, const QpSettings& s) n
 }
 
 QpStatus QpSolver::run_dual(const QpProblem& p, const QpSettings& s, bool warm,
-                            Eigen::Ref<const Eigen::VectorXd> g) noexcept {
+                            Eigen::Ref<const Eigen::VectorXd> g, bool resume) noexcept {
   const int n = dims_.n;
   const int n_eq = dims_.n_eq;
   const int n_ineq = dims_.n_ineq;
@@ -780,6 +780,21 @@ QpStatus QpSolver::run_dual(const QpProblem& p, const QpSettings& s, bool warm,
   const double feas_tol = s.feasibility_tol;
   const int max_iter =
       s.max_iterations > 0 ? s.max_iterations : 10 * (2 * n + n_eq + n_ineq) + 100;
+
+  if (resume) {
+    // Next proximal step of the same problem: J_, R_ and the working set of the last run belong
+    // to the same H + ρI and normals (only g changed), so the run starts on them as they are, the
+    // state a warm start would rebuild with q factor updates (the equalities' consistency was
+    // checked by the first run).
+    if (q_ > 0) {
+      for (int k = 0; k < q_; ++k) rhs_cache_(k) = rhs(p, active_[static_cast<std::size_t>(k)]);
+      if (!recompute_primal_dual(g)) return QpStatus::kNumericalFailure;
+    } else {
+      work_.head(n).noalias() = J_.topLeftCorner(n, n).transpose() * g;
+      x_.head(n).noalias() = -(J_.topLeftCorner(n, n) * work_.head(n));
+    }
+    return run_main_loop(p, g, max_iter, dep_tol, feas_tol);
+  }
 
   J_.topLeftCorner(n, n) = J0_.topLeftCorner(n, n);
   reset_active();
@@ -842,8 +857,15 @@ QpStatus QpSolver::run_dual(const QpProblem& p, const QpSettings& s, bool warm,
       return QpStatus::kInfeasible;
     }
   }
-  if (warm) {
-    // Release the most negative multiplier and step back to its zero (the GI step reversed).
+  return run_main_loop(p, g, max_iter, dep_tol, feas_tol);
+}
+
+QpStatus QpSolver::run_main_loop(const QpProblem& p, Eigen::Ref<const Eigen::VectorXd> g,
+                                 int max_iter, double dep_tol, double feas_tol) noexcept {
+  const int n = dims_.n;
+  {
+    // Warm start or resumed run: release the most negative multiplier and step back to its zero
+    // (the GI step reversed).
     for (;;) {
       int k = -1;
       double most = 0.0;
@@ -1145,7 +1167,9 @@ QpStatus QpSolver::solve(const QpProblem& p, const QpSettings& s) noexcept {
     for (int k = 0; k < s.max_proximal_iterations; ++k) {
       g_eff_.head(n) = p.g() - rho * x_prev;
       ++info_.proximal_iterations;
-      const QpStatus inner = run_dual(p, s, k > 0 || s.warm_start, g_eff_.head(n));
+      // From the second step on, the dual method resumes on the last step's factorisation.
+      const QpStatus inner = run_dual(p, s, k > 0 || s.warm_start, g_eff_.head(n),
+                                      k > 0 && s.proximal_resume);
       if (inner != QpStatus::kOptimal) {
         status = inner;
         break;

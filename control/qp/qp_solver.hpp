@@ -54,6 +54,10 @@ struct QpSettings {
   // set of the last proximal step passes the KKT test (docs/qp.md).
   double proximal_tol = 1e-12;
   int max_proximal_iterations = 200;
+  // Each proximal step after the first resumes the dual method on the factorisation and working
+  // set the previous step ended with (only the linear term changes between steps), instead of
+  // re-adding that working set to a fresh factorisation (q updates of O(n²) each).
+  bool proximal_resume = true;
   // Start from the active set of the previous solve (or of set_warm_start()).
   bool warm_start = false;
   // Warm start on the previous solve's own working set (definite H, same sizes): first try to
@@ -163,8 +167,14 @@ class QpSolver {
   // Turns definite()'s L into the U = Lᵀ of cholesky() (upper part, zeros below).
   void factor_to_upper() noexcept;
   void invert_factor() noexcept;
+  // resume: start on J_, R_ and the working set left by the last run for the same H + ρI and
+  // constraints (next proximal step), instead of J = J0 and q factor updates.
   [[nodiscard]] QpStatus run_dual(const QpProblem& p, const QpSettings& s, bool warm,
-                                  Eigen::Ref<const Eigen::VectorXd> g) noexcept;
+                                  Eigen::Ref<const Eigen::VectorXd> g, bool resume = false) noexcept;
+  // From a factored working set with (x, u) for g: drop negative multipliers, then the
+  // Goldfarb–Idnani main loop.
+  [[nodiscard]] QpStatus run_main_loop(const QpProblem& p, Eigen::Ref<const Eigen::VectorXd> g,
+                                       int max_iter, double dep_tol, double feas_tol) noexcept;
   void reset_active() noexcept;
   void compute_d(const QpProblem& p, ActiveConstraint c) noexcept;
   [[nodiscard]] double slack(const QpProblem& p, ActiveConstraint c) const noexcept;
