@@ -38,6 +38,11 @@ void rotate_columns(Eigen::MatrixXd& J, int n, int a, int b, double c, double s)
   }
 }
 
+// Rows with fewer than n / kSparseRowDensity nonzeros take the sparse product Jᵀa when
+// n ≥ kSparseRowMinN (below that the dense product is as fast and the scan would only add).
+constexpr int kSparseRowMinN = 64;
+constexpr int kSparseRowDensity = 4;
+
 // Relative KKT residual on the working set at which the warm refinement counts as converged.
 constexpr double kRefinementTol = 1e-13;
 
@@ -109,6 +114,8 @@ QpSolver::QpSolver(QpDimensions max) : max_(max), dims_{} {
   du_.setZero(n);
   jg_.setZero(n);
   v_.setZero(n);
+  nz_value_.setZero(n);
+  nz_index_.assign(static_cast<std::size_t>(n), 0);
   active_.resize(static_cast<std::size_t>(n));
   final_active_.resize(static_cast<std::size_t>(n));
   prox_active_.resize(static_cast<std::size_t>(n));
@@ -247,10 +254,51 @@ void QpSolver::reset_active() noexcept {
   std::fill(eq_redundant_.begin(), eq_redundant_.end(), std::int8_t{0});
 }
 
+bool QpSolver::sparse_row_product(const double* row) noexcept {
+  // d = Jᵀa for a row a with few nonzeros (the rows of sparse test sets such as Maros–Meszaros):
+  // gathers of J's columns at the nonzeros, O(n·nnz) instead of the dense O(n²) product.
+  const int n = dims_.n;
+  if (n < kSparseRowMinN) return false;
+  const int limit = n / kSparseRowDensity;
+  int nnz = 0;
+  for (int j = 0; j < n; ++j) {
+    if (row[j] == 0.0) continue;
+    if (nnz == limit) return false;
+    nz_index_[static_cast<std::size_t>(nnz)] = j;
+    nz_value_(nnz) = row[j];
+    ++nnz;
+  }
+  const Eigen::Index ld = J_.outerStride();
+  const double* J = J_.data();
+  const int* idx = nz_index_.data();
+  const double* val = nz_value_.data();
+  double* d = d_.data();
+  for (int k = 0; k < n; ++k) {
+    const double* col = J + k * ld;
+    double sum = 0.0;
+    for (int t = 0; t < nnz; ++t) sum += val[t] * col[idx[t]];
+    d[k] = sum;
+  }
+  return true;
+}
+
 void QpSolver::compute_d(const QpProblem& p, ActiveConstraint c) noexcept {
   const int n = dims_.n;
   const auto J = J_.topLeftCorner(n, n);
   auto d = d_.head(n);
+  switch (c.kind) {
+    case ActiveKind::kEquality:
+      if (sparse_row_product(p.A().row(c.index).data())) return;
+      break;
+    case ActiveKind::kLower:
+    case ActiveKind::kUpper:
+      if (sparse_row_product(p.C().row(c.index).data())) {
+        if (c.kind == ActiveKind::kUpper) d = -d;
+        return;
+      }
+      break;
+    default: break;
+  }
   switch (c.kind) {
     case ActiveKind::kEquality:
       d.noalias() = J.transpose() * p.A().row(c.index).transpose();

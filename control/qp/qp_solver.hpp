@@ -177,6 +177,8 @@ class QpSolver {
                                        int max_iter, double dep_tol, double feas_tol) noexcept;
   void reset_active() noexcept;
   void compute_d(const QpProblem& p, ActiveConstraint c) noexcept;
+  // d_ = Jᵀa for a sparse row a (n values); false (d_ untouched) if a is too dense for it.
+  [[nodiscard]] bool sparse_row_product(const double* row) noexcept;
   [[nodiscard]] double slack(const QpProblem& p, ActiveConstraint c) const noexcept;
   [[nodiscard]] double rhs(const QpProblem& p, ActiveConstraint c) const noexcept;
   // Step directions for a constraint whose J'n is in d_: z_ = J2 d2, r_ = R⁻¹ d1; returns ‖d2‖.
@@ -227,6 +229,8 @@ class QpSolver {
   Eigen::VectorXd x_, y_, z_, w_;
   Eigen::VectorXd d_, zdir_, r_, u_, work_, g_eff_, x_prev_, cx_, row_norm_, rhs_cache_;
   Eigen::VectorXd res_s_, res_p_, dx_, du_, jg_, v_;
+  Eigen::VectorXd nz_value_;  // nonzeros of one constraint row (sparse_row_product)
+  std::vector<int> nz_index_;
   std::vector<ActiveConstraint> active_;        // size n_max; first q_ entries used
   std::vector<ActiveConstraint> final_active_;  // warm-start set
   std::vector<ActiveConstraint> prox_active_;   // working set of the previous proximal step

@@ -1242,5 +1242,153 @@ TEST(QpSolver, IterationCapBoundsEverySolveAndReportsNoObjective) {
   EXPECT_TRUE(std::isnan(s.info().objective));
 }
 
+// Sparse semidefinite problem like the Maros–Meszaros ones the issue measured: a rank-deficient
+// least-squares H (rank n/2), free variables, a few equalities and two-sided rows of 4–5
+// nonzeros each, the linear term in the range of H (bounded below).
+void sparse_semidefinite_problem(std::mt19937& rng, int n, QpProblem& p) {
+  std::uniform_real_distribution<double> unit(-1.0, 1.0);
+  std::uniform_int_distribution<int> col(0, n - 1);
+  const int n_eq = n / 8;
+  const int n_ineq = n / 2;
+  ASSERT_TRUE(p.resize({n, n_eq, n_ineq}));
+  p.set_zero();
+  Eigen::MatrixXd D = Eigen::MatrixXd::Zero(n / 2, n);
+  for (int r = 0; r < n / 2; ++r) {
+    for (int t = 0; t < 4; ++t) D(r, col(rng)) = unit(rng);
+  }
+  p.H() = D.transpose() * D;
+  Eigen::VectorXd c(n / 2);
+  for (int r = 0; r < n / 2; ++r) c(r) = unit(rng);
+  p.g() = D.transpose() * c;
+  Eigen::VectorXd x0(n);
+  for (int j = 0; j < n; ++j) x0(j) = unit(rng);
+  for (int r = 0; r < n_eq; ++r) {
+    for (int t = 0; t < 5; ++t) p.A()(r, col(rng)) = unit(rng);
+  }
+  p.b() = p.A() * x0;
+  for (int r = 0; r < n_ineq; ++r) {
+    for (int t = 0; t < 5; ++t) p.C()(r, col(rng)) = unit(rng);
+    const double v = p.C().row(r).dot(x0);
+    p.l()(r) = v - 0.15 * (1.0 + unit(rng));
+    p.u()(r) = v + 0.15 * (1.0 + unit(rng));
+  }
+  for (int j = 0; j < n; j += 3) {
+    p.x_lower()(j) = x0(j) - 1.0;
+    p.x_upper()(j) = x0(j) + 1.0;
+  }
+}
+
+// Issue 17: each proximal step after the first resumes the dual method on the factorisation and
+// working set of the step before (no working set re-added: warm_start_adds stays 0), with the
+// same result as re-adding it (proximal_resume off) and the KKT conditions of the unregularised
+// problem.
+TEST(QpSolver, ProximalStepsResumeOnThePreviousStepsFactorisation) {
+  std::mt19937 rng(1717);
+  QpProblem p({100, 12, 50});
+  QpSolver resumed({100, 12, 50});
+  QpSolver readded({100, 12, 50});
+  QpSettings off;
+  off.proximal_resume = false;
+  int checked = 0;
+  for (int trial = 0; trial < 4; ++trial) {
+    const int n = 40 + 20 * trial;
+    sparse_semidefinite_problem(rng, n, p);
+    SCOPED_TRACE(testing::Message() << "n=" << n);
+    ASSERT_EQ(resumed.solve(p, {}), QpStatus::kOptimal);
+    ASSERT_EQ(readded.solve(p, off), QpStatus::kOptimal);
+    EXPECT_TRUE(resumed.info().regularized);
+    ASSERT_GE(resumed.info().proximal_iterations, 2);
+    EXPECT_EQ(resumed.info().warm_start_adds, 0);
+    // Without resuming, every step after the first re-adds the active inequalities.
+    EXPECT_GT(readded.info().warm_start_adds, 0);
+    EXPECT_EQ(resumed.info().proximal_iterations, readded.info().proximal_iterations);
+    const double obj = readded.info().objective;
+    EXPECT_NEAR(resumed.info().objective, obj, 1e-10 * (1.0 + std::abs(obj)));
+    EXPECT_LT((resumed.x() - readded.x()).lpNorm<Eigen::Infinity>(),
+              1e-8 * (1.0 + readded.x().lpNorm<Eigen::Infinity>()));
+    expect_kkt(p, resumed);
+    ++checked;
+  }
+  EXPECT_EQ(checked, 4);
+}
+
+// Sparse rows (n ≥ 64, few nonzeros) take the sparse product Jᵀa; the same problem with every
+// zero of A and C replaced by 1e-300 (so no row is sparse) takes the dense product and gives the
+// same solution.
+TEST(QpSolver, SparseRowProductAgreesWithTheDenseProduct) {
+  std::mt19937 rng(64);
+  QpProblem sparse({120, 15, 60});
+  QpProblem dense({120, 15, 60});
+  QpSolver a({120, 15, 60});
+  QpSolver b({120, 15, 60});
+  for (int n : {64, 120}) {
+    sparse_semidefinite_problem(rng, n, sparse);
+    // A definite variant too (the dual method without proximal steps).
+    for (int variant = 0; variant < 2; ++variant) {
+      if (variant == 1) sparse.H().diagonal().array() += 0.5;
+      ASSERT_TRUE(dense.resize(sparse.dims()));
+      dense.H() = sparse.H();
+      dense.g() = sparse.g();
+      dense.b() = sparse.b();
+      dense.l() = sparse.l();
+      dense.u() = sparse.u();
+      dense.x_lower() = sparse.x_lower();
+      dense.x_upper() = sparse.x_upper();
+      dense.A() = sparse.A().unaryExpr([](double v) { return v == 0.0 ? 1e-300 : v; });
+      dense.C() = sparse.C().unaryExpr([](double v) { return v == 0.0 ? 1e-300 : v; });
+      SCOPED_TRACE(testing::Message() << "n=" << n << " variant=" << variant);
+      ASSERT_EQ(a.solve(sparse, {}), QpStatus::kOptimal);
+      ASSERT_EQ(b.solve(dense, {}), QpStatus::kOptimal);
+      EXPECT_EQ(a.info().regularized, variant == 0);
+      EXPECT_EQ(a.info().active_count, b.info().active_count);
+      const double obj = b.info().objective;
+      EXPECT_NEAR(a.info().objective, obj, 1e-10 * (1.0 + std::abs(obj)));
+      EXPECT_LT((a.x() - b.x()).lpNorm<Eigen::Infinity>(),
+                1e-8 * (1.0 + b.x().lpNorm<Eigen::Infinity>()));
+      expect_kkt(sparse, a);
+    }
+  }
+}
+
+// Generalised HS28 (Maros–Meszaros GENHS28 at n = 10, here also n = 100): min Σ(x_i + x_{i+1})²
+// s.t. x_i + 2x_{i+1} + 3x_{i+2} = 1, all variables free, H of rank n − 1. The optimum of an
+// equality-constrained QP solves its KKT system, computed here independently by a pivoted LU.
+TEST(QpSolver, GeneralisedHs28MatchesItsKktSystem) {
+  for (int n : {10, 100}) {
+    const int m = n - 2;
+    QpProblem p({n, m, 0});
+    p.set_zero();
+    for (int i = 0; i + 1 < n; ++i) {
+      p.H()(i, i) += 2.0;
+      p.H()(i + 1, i + 1) += 2.0;
+      p.H()(i, i + 1) += 2.0;
+      p.H()(i + 1, i) += 2.0;
+    }
+    for (int i = 0; i < m; ++i) {
+      p.A()(i, i) = 1.0;
+      p.A()(i, i + 1) = 2.0;
+      p.A()(i, i + 2) = 3.0;
+      p.b()(i) = 1.0;
+    }
+    Eigen::MatrixXd K = Eigen::MatrixXd::Zero(n + m, n + m);
+    K.topLeftCorner(n, n) = p.H();
+    K.topRightCorner(n, m) = p.A().transpose();
+    K.bottomLeftCorner(m, n) = p.A();
+    Eigen::VectorXd rhs(n + m);
+    rhs.head(n) = -p.g();
+    rhs.tail(m) = p.b();
+    const Eigen::VectorXd sol = K.fullPivLu().solve(rhs);
+    const Eigen::VectorXd x = sol.head(n);
+    const double expected = 0.5 * x.dot(p.H() * x);
+    QpSolver s({n, m, 0});
+    SCOPED_TRACE(testing::Message() << "n=" << n);
+    ASSERT_EQ(s.solve(p, {}), QpStatus::kOptimal);
+    EXPECT_TRUE(s.info().regularized);
+    EXPECT_NEAR(s.info().objective, expected, 1e-10 * expected);
+    EXPECT_LT((s.x() - x).lpNorm<Eigen::Infinity>(), 1e-8);
+    expect_kkt(p, s);
+  }
+}
+
 }  // namespace
 }  // namespace comand::control::qp
