@@ -38,7 +38,7 @@ void rotate_columns(Eigen::MatrixXd& J, int n, int a, int b, double c, double s)
   }
 }
 
-// Rows with fewer than n / kSparseRowDensity nonzeros take the sparse product Jᵀa when
+// Rows with at most n / kSparseRowDensity nonzeros take the sparse product Jᵀa when
 // n ≥ kSparseRowMinN (below that the dense product is as fast and the scan would only add).
 constexpr int kSparseRowMinN = 64;
 constexpr int kSparseRowDensity = 4;
