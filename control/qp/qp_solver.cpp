@@ -38,6 +38,11 @@ void rotate_columns(Eigen::MatrixXd& J, int n, int a, int b, double c, double s)
   }
 }
 
+// Rows with at most n / kSparseRowDensity nonzeros take the sparse product Jᵀa when
+// n ≥ kSparseRowMinN (below that the dense product is as fast and the scan would only add).
+constexpr int kSparseRowMinN = 64;
+constexpr int kSparseRowDensity = 4;
+
 // Relative KKT residual on the working set at which the warm refinement counts as converged.
 constexpr double kRefinementTol = 1e-13;
 
@@ -109,6 +114,8 @@ QpSolver::QpSolver(QpDimensions max) : max_(max), dims_{} {
   du_.setZero(n);
   jg_.setZero(n);
   v_.setZero(n);
+  nz_value_.setZero(n);
+  nz_index_.assign(static_cast<std::size_t>(n), 0);
   active_.resize(static_cast<std::size_t>(n));
   final_active_.resize(static_cast<std::size_t>(n));
   prox_active_.resize(static_cast<std::size_t>(n));
@@ -247,10 +254,51 @@ void QpSolver::reset_active() noexcept {
   std::fill(eq_redundant_.begin(), eq_redundant_.end(), std::int8_t{0});
 }
 
+bool QpSolver::sparse_row_product(const double* row) noexcept {
+  // d = Jᵀa for a row a with few nonzeros (the rows of sparse test sets such as Maros–Meszaros):
+  // gathers of J's columns at the nonzeros, O(n·nnz) instead of the dense O(n²) product.
+  const int n = dims_.n;
+  if (n < kSparseRowMinN) return false;
+  const int limit = n / kSparseRowDensity;
+  int nnz = 0;
+  for (int j = 0; j < n; ++j) {
+    if (row[j] == 0.0) continue;
+    if (nnz == limit) return false;
+    nz_index_[static_cast<std::size_t>(nnz)] = j;
+    nz_value_(nnz) = row[j];
+    ++nnz;
+  }
+  const Eigen::Index ld = J_.outerStride();
+  const double* J = J_.data();
+  const int* idx = nz_index_.data();
+  const double* val = nz_value_.data();
+  double* d = d_.data();
+  for (int k = 0; k < n; ++k) {
+    const double* col = J + k * ld;
+    double sum = 0.0;
+    for (int t = 0; t < nnz; ++t) sum += val[t] * col[idx[t]];
+    d[k] = sum;
+  }
+  return true;
+}
+
 void QpSolver::compute_d(const QpProblem& p, ActiveConstraint c) noexcept {
   const int n = dims_.n;
   const auto J = J_.topLeftCorner(n, n);
   auto d = d_.head(n);
+  switch (c.kind) {
+    case ActiveKind::kEquality:
+      if (sparse_row_product(p.A().row(c.index).data())) return;
+      break;
+    case ActiveKind::kLower:
+    case ActiveKind::kUpper:
+      if (sparse_row_product(p.C().row(c.index).data())) {
+        if (c.kind == ActiveKind::kUpper) d = -d;
+        return;
+      }
+      break;
+    default: break;
+  }
   switch (c.kind) {
     case ActiveKind::kEquality:
       d.noalias() = J.transpose() * p.A().row(c.index).transpose();
@@ -772,7 +820,7 @@ bool QpSolver::optimal_on_working_set(const QpProblem& p, const QpSettings& s) n
 }
 
 QpStatus QpSolver::run_dual(const QpProblem& p, const QpSettings& s, bool warm,
-                            Eigen::Ref<const Eigen::VectorXd> g) noexcept {
+                            Eigen::Ref<const Eigen::VectorXd> g, bool resume) noexcept {
   const int n = dims_.n;
   const int n_eq = dims_.n_eq;
   const int n_ineq = dims_.n_ineq;
@@ -780,6 +828,21 @@ QpStatus QpSolver::run_dual(const QpProblem& p, const QpSettings& s, bool warm,
   const double feas_tol = s.feasibility_tol;
   const int max_iter =
       s.max_iterations > 0 ? s.max_iterations : 10 * (2 * n + n_eq + n_ineq) + 100;
+
+  if (resume) {
+    // Next proximal step of the same problem: J_, R_ and the working set of the last run belong
+    // to the same H + ρI and normals (only g changed), so the run starts on them as they are, the
+    // state a warm start would rebuild with q factor updates (the equalities' consistency was
+    // checked by the first run).
+    if (q_ > 0) {
+      for (int k = 0; k < q_; ++k) rhs_cache_(k) = rhs(p, active_[static_cast<std::size_t>(k)]);
+      if (!recompute_primal_dual(g)) return QpStatus::kNumericalFailure;
+    } else {
+      work_.head(n).noalias() = J_.topLeftCorner(n, n).transpose() * g;
+      x_.head(n).noalias() = -(J_.topLeftCorner(n, n) * work_.head(n));
+    }
+    return run_main_loop(p, g, max_iter, dep_tol, feas_tol);
+  }
 
   J_.topLeftCorner(n, n) = J0_.topLeftCorner(n, n);
   reset_active();
@@ -842,8 +905,15 @@ QpStatus QpSolver::run_dual(const QpProblem& p, const QpSettings& s, bool warm,
       return QpStatus::kInfeasible;
     }
   }
-  if (warm) {
-    // Release the most negative multiplier and step back to its zero (the GI step reversed).
+  return run_main_loop(p, g, max_iter, dep_tol, feas_tol);
+}
+
+QpStatus QpSolver::run_main_loop(const QpProblem& p, Eigen::Ref<const Eigen::VectorXd> g,
+                                 int max_iter, double dep_tol, double feas_tol) noexcept {
+  const int n = dims_.n;
+  {
+    // Warm start or resumed run: release the most negative multiplier and step back to its zero
+    // (the GI step reversed).
     for (;;) {
       int k = -1;
       double most = 0.0;
@@ -1145,7 +1215,9 @@ QpStatus QpSolver::solve(const QpProblem& p, const QpSettings& s) noexcept {
     for (int k = 0; k < s.max_proximal_iterations; ++k) {
       g_eff_.head(n) = p.g() - rho * x_prev;
       ++info_.proximal_iterations;
-      const QpStatus inner = run_dual(p, s, k > 0 || s.warm_start, g_eff_.head(n));
+      // From the second step on, the dual method resumes on the last step's factorisation.
+      const QpStatus inner = run_dual(p, s, k > 0 || s.warm_start, g_eff_.head(n),
+                                      k > 0 && s.proximal_resume);
       if (inner != QpStatus::kOptimal) {
         status = inner;
         break;
