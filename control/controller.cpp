@@ -144,10 +144,47 @@ StepGeometry step_geometry(const Robot& robot) {
   return g;
 }
 
+TurnAuthority turn_authority(const Robot& robot) {
+  Data data(robot.model);
+  Eigen::VectorXd q = robot.indices.nominal_q;
+  q.head<7>() << 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 1.0;
+  if (forward_kinematics(robot.model, data, q) != DynamicsStatus::ok) {
+    throw std::invalid_argument("controller: the nominal posture of robot.yaml is not a valid configuration");
+  }
+  TurnAuthority t;
+  Matrix6X jac(6, robot.model.nv());
+  static constexpr std::array<const char*, 2> kSide{"left", "right"};
+  std::string legs;
+  for (std::size_t f = 0; f < 2; ++f) {
+    if (frame_jacobian(robot.model, data, robot.indices.sole_frames[f], ReferenceFrame::local_world_aligned, jac) !=
+        DynamicsStatus::ok) {
+      throw std::logic_error("frame_jacobian failed at the nominal posture");
+    }
+    for (int j : robot.indices.leg_joints[f]) t.per_leg[f] = std::max(t.per_leg[f], std::abs(jac(5, 6 + j)));
+    if (t.per_leg[f] < TurnAuthority::kMinTurnAuthority) {
+      std::string joints;
+      for (int j : robot.indices.leg_joints[f]) joints += (joints.empty() ? "" : ", ") + robot.model.joint(j).name;
+      legs += std::string(legs.empty() ? "" : "; ") + "the " + kSide[f] + " leg (" + joints + ") turns its sole about the vertical by at most " +
+              std::to_string(t.per_leg[f]) + " rad/s per rad/s of a joint";
+    }
+  }
+  t.can_turn = legs.empty();
+  if (!t.can_turn) {
+    t.reason = "robot '" + robot.description.name + "' cannot turn on its feet: " + legs +
+               " at the nominal posture (no hip yaw joint); only a yaw rate of 0 is accepted";
+  }
+  return t;
+}
+
 Controller::Controller(const Robot& robot, const ControllerConfig& config)
     : robot_(robot),
-      wbc_structure_(wbc_structure(robot)),
+      wbc_structure_([&] {
+        WbcStructure s = wbc_structure(robot);
+        s.period_s = config.period_s;
+        return s;
+      }()),
       config_(config),
+      turn_(turn_authority(robot)),
       scale_(control::gain_scaling(robot)),
       estimator_(robot.model, robot.indices, config.estimator),
       gait_(gait_params(robot, config, scale_)),
@@ -158,7 +195,8 @@ Controller::Controller(const Robot& robot, const ControllerConfig& config)
       qdd_history_(Eigen::MatrixXd::Zero(robot.model.nv(), kMaxDelayCycles)),
       q_pred_(robot.indices.nominal_q),
       v_pred_(Eigen::VectorXd::Zero(robot.model.nv())),
-      applied_torque_(Eigen::VectorXd::Zero(robot.model.num_joints())) {
+      applied_torque_(Eigen::VectorXd::Zero(robot.model.num_joints())),
+      passive_scratch_(Eigen::VectorXd::Zero(robot.model.num_joints())) {
   if (!(config.period_s > 0.0 && config.period_s <= 0.1)) {
     throw std::invalid_argument("controller parameter 'period_s' = " +
                                 std::to_string(config.period_s) + ": expected in (0, 0.1] s");
@@ -368,13 +406,21 @@ ControllerStatus Controller::update(const ControllerInput& in, const VelocityCom
     } else {
       applied_torque_ = torque_history_.col((history_head_ - delay_cycles() + kMaxDelayCycles) % kMaxDelayCycles);
     }
+    // The joints' own damping and friction (as far as the controller models them, WbcParams) act
+    // against the drives: what moved the robot is the applied torque minus them.
+    wbc_.passive_torque(estimate_.v, passive_scratch_);
+    applied_torque_ -= passive_scratch_;
     std::array<Eigen::Matrix3d, 2> rot{wbc_.foot_pose(0).rotation, wbc_.foot_pose(1).rotation};
     contact_est_.update(wbc_.data().mass_matrix(), wbc_.data().nonlinear_effects(), estimate_.v,
                     applied_torque_, {&wbc_.foot_jacobian(0), &wbc_.foot_jacobian(1)}, rot,
                     config_.period_s);
   }
   const auto t2 = Clock::now();
-  gait_input(command, walk);
+  if (turn_.can_turn) {
+    gait_input(command, walk);
+  } else {
+    gait_input(VelocityCommand{command.vx_mps, command.vy_mps, 0.0}, walk);  // it cannot turn: hold the heading
+  }
   gait_.update(gait_in_, config_.period_s, gait_out_);
   const auto t3 = Clock::now();
   task_.com_acc = gait_out_.com_acc;

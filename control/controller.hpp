@@ -8,6 +8,7 @@
 #include <array>
 #include <cstdint>
 #include <span>
+#include <string>
 #include <vector>
 
 #include <Eigen/Core>
@@ -129,6 +130,20 @@ struct StepGeometry {
 };
 [[nodiscard]] StepGeometry step_geometry(const Robot& robot);
 
+// Whether the legs can turn the soles about the vertical relative to the base, which turning on
+// the feet needs (a stance sole turns the pelvis above it): per leg, the largest yaw rate of the
+// sole (world vertical) per unit joint rate over its joints at the nominal posture (1 for a hip
+// yaw about the vertical, about 0 for legs of pitch and roll joints only). A robot whose weaker
+// leg stays below kMinTurnAuthority cannot turn: the controller holds the heading (a yaw-rate
+// command is taken as 0) and the daemon refuses a walk command with a yaw rate, with `reason`.
+struct TurnAuthority {
+  static constexpr double kMinTurnAuthority = 0.2;
+  std::array<double, 2> per_leg{0.0, 0.0};  // left, right
+  bool can_turn = false;
+  std::string reason;  // why not (names the robot and the legs' joints); empty when it can turn
+};
+[[nodiscard]] TurnAuthority turn_authority(const Robot& robot);
+
 // The whole-body controller's view of the robot (leg and upper-body joints, soles) from robot.yaml.
 [[nodiscard]] WbcStructure wbc_structure(const Robot& robot);
 
@@ -163,6 +178,9 @@ class Controller {
   [[nodiscard]] const ControllerTimings& timings() const noexcept { return timings_; }
   [[nodiscard]] const Robot& robot() const noexcept { return robot_; }
   [[nodiscard]] const ControllerConfig& config() const noexcept { return config_; }
+  // Whether the robot can turn on its feet (turn_authority); when not, update() takes every
+  // yaw-rate command as 0.
+  [[nodiscard]] const TurnAuthority& turn() const noexcept { return turn_; }
   // The robot's gain-scaling ratios (control/gain_scaling.hpp; used when gains_from_model).
   [[nodiscard]] const GainScaling& gain_scaling() const noexcept { return scale_; }
 
@@ -190,6 +208,7 @@ class Controller {
   const Robot& robot_;
   WbcStructure wbc_structure_;
   ControllerConfig config_;
+  TurnAuthority turn_;
   GainScaling scale_;  // the robot's ratios to the reference (applied when gains_from_model)
   StateEstimator estimator_;
   GaitGenerator gait_;
@@ -212,6 +231,7 @@ class Controller {
   Eigen::VectorXd v_pred_;          // nv
   int history_head_ = 0;            // index of the newest entry
   Eigen::VectorXd applied_torque_;  // num_joints, scratch
+  Eigen::VectorXd passive_scratch_;  // num_joints: the modelled joint damping/friction
   std::array<Eigen::Vector2d, 2> contact_point_{Eigen::Vector2d::Zero(), Eigen::Vector2d::Zero()};
   [[nodiscard]] int delay_cycles() const noexcept;
   void predict_state() noexcept;

@@ -266,6 +266,15 @@ std::vector<ParamSpec> build_specs() {
               [](Cfg& c) -> double& { return c.wbc.upper_kp; });
   add<double>(v, "wbc.upper_kd", "N m s/rad", 0.0, 500.0, "optional joint-level upper-body PD damping",
               [](Cfg& c) -> double& { return c.wbc.upper_kd; });
+  add<double>(v, "wbc.joint_damping_fraction", "-", 0.0, 1.5,
+              "fraction of the URDF joint damping the torques compensate (0: none)",
+              [](Cfg& c) -> double& { return c.wbc.joint_damping_fraction; });
+  add<double>(v, "wbc.joint_friction_fraction", "-", 0.0, 1.5,
+              "fraction of the URDF joint Coulomb friction the torques compensate (0: none)",
+              [](Cfg& c) -> double& { return c.wbc.joint_friction_fraction; });
+  add<double>(v, "wbc.friction_velocity_rad_s", "rad/s", 1e-4, 10.0,
+              "joint speed of the smooth friction sign tanh(qd / this)",
+              [](Cfg& c) -> double& { return c.wbc.friction_velocity_rad_s; });
   // Facade.
   add<bool>(v, "controller.com_height_from_model", "-", 0, 1,
             "use the CoM height of the nominal posture (robot.yaml) as z0 instead of gait.mpc.com_height_m",

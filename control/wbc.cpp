@@ -68,6 +68,12 @@ void validate(const WbcParams& p) {
   require(finite_in(p.upper_kd, 0.0, 500.0), "upper_kd", p.upper_kd, "in [0, 500] N m s/rad");
   require(finite_in(p.upper_acc_kp, 0.0, 1e4), "upper_acc_kp", p.upper_acc_kp, "in [0, 1e4] 1/s^2");
   require(finite_in(p.upper_acc_kd, 0.0, 1e3), "upper_acc_kd", p.upper_acc_kd, "in [0, 1e3] 1/s");
+  require(finite_in(p.joint_damping_fraction, 0.0, 1.5), "joint_damping_fraction", p.joint_damping_fraction,
+          "in [0, 1.5]");
+  require(finite_in(p.joint_friction_fraction, 0.0, 1.5), "joint_friction_fraction",
+          p.joint_friction_fraction, "in [0, 1.5]");
+  require(finite_in(p.friction_velocity_rad_s, 1e-4, 10.0), "friction_velocity_rad_s",
+          p.friction_velocity_rad_s, "in [1e-4, 10] rad/s");
 }
 
 WholeBodyController::WholeBodyController(const Model& model, const WbcStructure& structure,
@@ -149,6 +155,17 @@ WholeBodyController::WholeBodyController(const Model& model, const WbcStructure&
   torque_map_.setZero(nl, problem_.max_dims().n);
   torque_offset_.setZero(nl);
   torque_.setZero(nj);
+  passive_.setZero(nj);
+  if (!(std::isfinite(structure.period_s) && structure.period_s > 0.0 && structure.period_s <= 0.1))
+    throw std::invalid_argument("whole-body controller: period_s = " + std::to_string(structure.period_s) +
+                                ": expected in (0, 0.1] s");
+  damping_h_.setZero(nj);
+  for (int j = 0; j < nj; ++j) {
+    const double b = model.joint(j).damping;
+    const Vector6& s = model.subspace(j + 1);
+    const double inertia = s.dot(model.inertia(j + 1) * s);  // the joint's own body about its axis
+    damping_h_(j) = inertia > 0.0 ? b / (1.0 + structure.period_s * b / inertia) : 0.0;
+  }
   qdd_.setZero(nv_);
   qdd_upper_.setZero(nv_);
   q_.setZero(model.nq());
@@ -172,6 +189,18 @@ void WholeBodyController::set_params(const WbcParams& params) {
     const double e = model_.joint(j).effort_limit;
     torque_limit_(j) =
         e > 0.0 ? e * params.torque_limit_scale : std::numeric_limits<double>::infinity();
+  }
+}
+
+void WholeBodyController::passive_torque(const Eigen::Ref<const Eigen::VectorXd>& v,
+                                         Eigen::Ref<Eigen::VectorXd> out) const noexcept {
+  const double kd = params_.joint_damping_fraction;
+  const double kf = params_.joint_friction_fraction;
+  const double vs = params_.friction_velocity_rad_s;
+  for (int j = 0; j < model_.num_joints(); ++j) {
+    const JointInfo& info = model_.joint(j);
+    const double qd = v(6 + j);
+    out(j) = kd * damping_h_(j) * qd + (info.friction > 0.0 ? kf * info.friction * std::tanh(qd / vs) : 0.0);
   }
 }
 
@@ -214,6 +243,7 @@ WbcStatus WholeBodyController::prepare(const Eigen::Ref<const Eigen::VectorXd>& 
   for (int f = 0; f < kNumFeet; ++f) foot_terms(f);
   q_ = q;
   v_ = v;
+  passive_torque(v_, passive_);
   prepared_ = true;
   return WbcStatus::kOk;
 }
@@ -269,7 +299,7 @@ WbcStatus WholeBodyController::solve(const WbcTask& task, std::span<const double
   // Upper body: full-model compensation at the solved accelerations plus a posture PD.
   for (std::size_t i = 0; i < upper_v_index_.size(); ++i) {
     const int vi = upper_v_index_[i];
-    double t = h(vi);
+    double t = h(vi) + passive_(vi - 6);
     for (int k = 0; k < nr_; ++k) t += m(vi, reduced_index_[static_cast<std::size_t>(k)]) * x(k);
     for (const int vu : upper_v_index_) t += m(vi, vu) * qdd_upper_(vu);
     for (int f = 0; f < kNumFeet; ++f) {
@@ -335,7 +365,7 @@ void WholeBodyController::build_qp(const WbcTask& task) noexcept {
     const int vi = 6 + structure_.leg_joints[static_cast<std::size_t>(i)];
     for (int k = 0; k < nr_; ++k)
       torque_map_(i, k) = m(vi, reduced_index_[static_cast<std::size_t>(k)]);
-    torque_offset_(i) = h(vi);
+    torque_offset_(i) = h(vi) + passive_(vi - 6);
     for (const int vu : upper_v_index_) torque_offset_(i) += m(vi, vu) * qdd_upper_(vu);
   }
   int row = 6;

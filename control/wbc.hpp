@@ -45,6 +45,9 @@ struct WbcStructure {
   // (x, y) of the rectangle, m (robot.yaml may give the feet different rectangles).
   std::array<Eigen::Vector2d, kNumFeet> sole_center{Eigen::Vector2d(0.0, 0.0), Eigen::Vector2d(0.0, 0.0)};
   std::array<Eigen::Vector2d, kNumFeet> sole_half_size{Eigen::Vector2d(0.1, 0.05), Eigen::Vector2d(0.1, 0.05)};
+  // Control period h, s: the joint damping a torque held for one period can cancel (WbcParams
+  // joint_damping_fraction).
+  double period_s = 0.001;
 };
 
 struct WbcParams {
@@ -84,6 +87,20 @@ struct WbcParams {
   // within two steps through it (docs/daemon.md). Both paths pass every walking scenario at 100/20.
   double upper_acc_kp = 100.0;  // 1/s²
   double upper_acc_kd = 20.0;   // 1/s
+  // Joint damping b and Coulomb friction f of the URDF (<dynamics damping friction>, what the
+  // simulator applies and a real joint has): the equation of motion the QP and the torque output
+  // use is M q̈ + h + τ_p = S τ + Jᵀ λ with the passive torque
+  //   τ_p = damping_fraction · b_h q̇ + friction_fraction · f · tanh(q̇ / friction_velocity)
+  // per joint, so the commanded torque carries it and the leg torque limits hold for the sum.
+  // b_h = b / (1 + h b / I) with I the joint's own body's inertia about its axis and h the
+  // control period: the damping one period can take out of that body's motion (implicit Euler,
+  // as the simulator integrates it). Cancelling more (b itself when h b approaches I, e.g.
+  // 3 N m s/rad on a light forearm) is positive velocity feedback the sampled loop cannot hold.
+  // q̇ is the state the QP acts on (the estimate, predicted over delay_compensation_s).
+  // 0 / 0: the controller ignores the joint friction (as before issue 14).
+  double joint_damping_fraction = 1.0;
+  double joint_friction_fraction = 1.0;
+  double friction_velocity_rad_s = 0.05;  // rad/s (m/s): |q̇| where tanh reaches 0.76 of f
 };
 
 // Validates bounds; throws std::invalid_argument naming the parameter and its value.
@@ -146,6 +163,14 @@ class WholeBodyController {
   [[nodiscard]] int reduced_dofs() const noexcept { return nr_; }
   // Effort limit used for each model joint (N m).
   [[nodiscard]] const Eigen::VectorXd& torque_limit() const noexcept { return torque_limit_; }
+  // Passive joint torque τ_p (damping and friction, see WbcParams) the last prepare() computed,
+  // per model joint, N m: part of torque().
+  [[nodiscard]] const Eigen::VectorXd& passive_torque() const noexcept { return passive_; }
+  // b_h of each model joint (WbcParams), N m s/rad.
+  [[nodiscard]] const Eigen::VectorXd& sampled_damping() const noexcept { return damping_h_; }
+  // τ_p at joint velocities v (nv, the joint rows used) with the current parameters, into out
+  // (num_joints). Real-time safe.
+  void passive_torque(const Eigen::Ref<const Eigen::VectorXd>& v, Eigen::Ref<Eigen::VectorXd> out) const noexcept;
   // Sole-centre pose and velocity from the last update (world), for the layers above.
   [[nodiscard]] const Se3& foot_pose(int foot) const noexcept {
     return foot_pose_[static_cast<std::size_t>(foot)];
@@ -181,6 +206,8 @@ class WholeBodyController {
   std::vector<UpperMimic> upper_mimic_;
   std::vector<std::uint8_t> upper_is_mimic_;  // per upper_v_index_ entry
   Eigen::VectorXd torque_limit_;  // per model joint
+  Eigen::VectorXd passive_;       // per model joint: τ_p at the prepared state
+  Eigen::VectorXd damping_h_;     // per model joint: b_h, N m s/rad (before the fraction)
   // Per-foot kinematics at the sole centre (world-aligned).
   std::array<Matrix6X, kNumFeet> jac_{};
   std::array<Vector6, kNumFeet> jdot_qdot_{};

@@ -33,6 +33,11 @@ RequestOutcome Runtime::request_walk(const control::VelocityCommand& c) {
     double limit;
     const char* unit;
   };
+  // A robot whose legs cannot turn its soles (no hip yaw, control::turn_authority) cannot turn.
+  // Checked first: the reason is clearer than a yaw-rate limit of 0 in its controller file.
+  if (c.wz_radps != 0.0 && !controller_->turn().can_turn) {
+    return RequestFailure{"invalid_argument", "walk: wz = " + std::to_string(c.wz_radps) + " rad/s: " + controller_->turn().reason};
+  }
   // Limits from the controller parameters (walk.max_*; current_params_ is guarded by request_mutex_).
   const auto& lim = current_params_.walk;
   for (const Bound& b : {Bound{"vx", c.vx_mps, lim.max_vx_m_s, "m/s"}, Bound{"vy", c.vy_mps, lim.max_vy_m_s, "m/s"},

@@ -8,6 +8,7 @@
 #include <Eigen/Eigenvalues>
 #include <Eigen/Geometry>
 #include <cmath>
+#include <cstdio>
 #include <fstream>
 #include <numbers>
 #include <string>
@@ -226,6 +227,118 @@ TEST(RobotZoo, JointDampingAndFrictionAreKnownToTheModel) {
   EXPECT_DOUBLE_EQ(waist.friction, 0.05);
 }
 
+// Issue 14: the whole-body controller models the joint damping and friction the simulator (and a
+// real joint) applies: τ = M q̈ + h + τ_p − Jᵀλ with τ_p = b_h q̇ + f tanh(q̇ / v_s) on every joint,
+// b_h = b / (1 + h b / I) (I: the joint's own body about its axis, h: the control period).
+TEST(RobotZoo, WholeBodyControllerCompensatesTheUrdfJointDampingAndFriction) {
+  const Robot& r = zoo();  // leg damping 1.0 N m s/rad, friction 0.05 N m; upper body 0.1 / 0.05
+  const Model& m = r.model;
+  const WbcStructure st = wbc_structure(r);
+  ASSERT_DOUBLE_EQ(st.period_s, 0.001);
+  WbcParams p;
+  ASSERT_EQ(p.joint_damping_fraction, 1.0);  // on by default
+  ASSERT_EQ(p.joint_friction_fraction, 1.0);
+  WholeBodyController wbc(m, st, p);
+  Eigen::VectorXd q = r.indices.nominal_q;
+  Eigen::VectorXd v = Eigen::VectorXd::Zero(m.nv());
+  for (int j = 0; j < m.num_joints(); ++j) v(6 + j) = 0.9 * std::sin(1.7 * j + 0.3);  // +-0.9 rad/s
+  std::vector<double> posture;
+  for (const int j : st.upper_joints) posture.push_back(r.indices.nominal_q(7 + j));
+  WbcTask task;
+  ASSERT_EQ(wbc.update(q, v, task, posture), WbcStatus::kOk);
+  const Eigen::VectorXd tp = wbc.passive_torque();
+  int near_b = 0;
+  for (int j = 0; j < m.num_joints(); ++j) {
+    const JointInfo& info = m.joint(j);
+    const Vector6& sub = m.subspace(j + 1);
+    const double inertia = sub.dot(m.inertia(j + 1) * sub);
+    const double bh = info.damping / (1.0 + 0.001 * info.damping / inertia);
+    EXPECT_NEAR(wbc.sampled_damping()(j), bh, 1e-12) << info.name;
+    EXPECT_LE(wbc.sampled_damping()(j), info.damping) << info.name;
+    near_b += wbc.sampled_damping()(j) > 0.9 * info.damping ? 1 : 0;
+    std::printf("%s: b %.3f b_h %.3f (I %.2e)\n", info.name.c_str(), info.damping, wbc.sampled_damping()(j), inertia);
+    EXPECT_NEAR(tp(j), bh * v(6 + j) + info.friction * std::tanh(v(6 + j) / 0.05), 1e-12) << info.name;
+  }
+  EXPECT_GT(near_b, 0);  // joints heavy enough for b_h ≈ b
+  // The torques satisfy the equation of motion with the passive torque (legs: the QP's torque map;
+  // upper body: the model at the solved accelerations).
+  Data d(m);
+  ASSERT_EQ(compute_all_terms(m, d, q, v), DynamicsStatus::ok);
+  Eigen::VectorXd need = d.mass_matrix() * wbc.joint_acceleration() + d.nonlinear_effects();
+  need.tail(m.num_joints()) += tp;
+  for (int f = 0; f < 2; ++f) {
+    Matrix6X jac(6, m.nv());
+    const auto fi = static_cast<std::size_t>(f);
+    ASSERT_EQ(frame_jacobian(m, d, st.sole_frame[fi], ReferenceFrame::local_world_aligned, jac), DynamicsStatus::ok);
+    const Vector3 c = d.frame_placement(st.sole_frame[fi]).rotation * Vector3(st.sole_center[fi].x(), st.sole_center[fi].y(), 0.0);
+    jac.topRows<3>() -= skew(c) * jac.bottomRows<3>();
+    need -= jac.transpose() * wbc.contact_wrench(f);
+  }
+  for (int j = 0; j < m.num_joints(); ++j)
+    EXPECT_NEAR(wbc.torque()(j), need(6 + j), 1e-8 * (1.0 + std::abs(need(6 + j)))) << m.joint(j).name;
+  // The knee's damping at 0.9 rad/s is not negligible next to the 1e-8 above.
+  const int knee = m.joint_id("LKneeSag");
+  EXPECT_GT(std::abs(tp(knee)), 0.05);
+  // Switched off (parameter registry: wbc.joint_damping_fraction / joint_friction_fraction):
+  // no passive torque; half: half of it.
+  p.joint_damping_fraction = 0.0;
+  p.joint_friction_fraction = 0.0;
+  wbc.set_params(p);
+  ASSERT_EQ(wbc.update(q, v, task, posture), WbcStatus::kOk);
+  EXPECT_EQ(wbc.passive_torque().cwiseAbs().maxCoeff(), 0.0);
+  p.joint_damping_fraction = 0.5;
+  p.joint_friction_fraction = 0.5;
+  wbc.set_params(p);
+  ASSERT_EQ(wbc.update(q, v, task, posture), WbcStatus::kOk);
+  EXPECT_NEAR(wbc.passive_torque()(knee), 0.5 * tp(knee), 1e-12);
+  // Bad values are refused naming the parameter.
+  p.joint_damping_fraction = -0.1;
+  try {
+    wbc.set_params(p);
+    ADD_FAILURE() << "accepted a negative damping fraction";
+  } catch (const std::invalid_argument& e) {
+    EXPECT_NE(std::string(e.what()).find("joint_damping_fraction"), std::string::npos) << e.what();
+  }
+}
+
+// Issue 14: strider's legs (hip roll, hip pitch, knee, ankle pitch, ankle roll) cannot turn a sole
+// about the vertical, so it cannot turn on its feet: derived from the model, the controller takes
+// any yaw-rate command as 0 (the daemon refuses one, tests/daemon/test_scenario_runner.cpp).
+TEST(RobotZoo, ARobotWithoutHipYawCannotTurnAndHoldsItsHeading) {
+  const TurnAuthority s = turn_authority(strider());
+  EXPECT_FALSE(s.can_turn);
+  for (double a : s.per_leg) EXPECT_LT(a, TurnAuthority::kMinTurnAuthority);
+  EXPECT_NE(s.reason.find("robot 'strider' cannot turn"), std::string::npos) << s.reason;
+  EXPECT_NE(s.reason.find("l_hip_roll, l_hip_pitch, l_knee, l_ankle_pitch, l_ankle_roll"), std::string::npos) << s.reason;
+  for (const Robot* r : {&zoo(), &coman()}) {
+    const TurnAuthority t = turn_authority(*r);
+    EXPECT_TRUE(t.can_turn) << r->description.name;
+    EXPECT_TRUE(t.reason.empty()) << t.reason;
+    for (double a : t.per_leg) EXPECT_GT(a, 0.9) << r->description.name;  // a hip yaw about the vertical
+  }
+  // The controller: a walk command with a yaw rate walks straight (heading held).
+  for (const Robot* r : {&strider(), &zoo()}) {
+    Controller c(*r, ControllerConfig{});
+    const int nj = r->model.num_joints();
+    std::vector<double> q(static_cast<std::size_t>(nj)), v(static_cast<std::size_t>(nj), 0.0);
+    for (int j = 0; j < nj; ++j) q[static_cast<std::size_t>(j)] = r->indices.nominal_q(7 + j);
+    ControllerInput in;
+    in.joint_position_rad = q;
+    in.joint_velocity_rad_s = v;
+    Data d(r->model);
+    ASSERT_EQ(forward_kinematics(r->model, d, r->indices.nominal_q), DynamicsStatus::ok);
+    // The IMU at rest in its nominal orientation (the base level).
+    in.imu_orientation = Eigen::Quaterniond(d.frame_placement(r->indices.imu_frame).rotation);
+    in.imu_linear_acceleration_m_s2 = d.frame_placement(r->indices.imu_frame).rotation.transpose() * Vector3(0, 0, 9.81);
+    ASSERT_EQ(c.reset(in), ControllerStatus::kOk);
+    std::vector<double> tau(static_cast<std::size_t>(nj));
+    ASSERT_EQ(c.update(in, VelocityCommand{0.1, 0.0, 0.3}, true, tau), ControllerStatus::kOk);
+    EXPECT_EQ(c.turn().can_turn, r == &zoo());
+    EXPECT_DOUBLE_EQ(c.gait_input().command.vx_mps, 0.1);
+    EXPECT_DOUBLE_EQ(c.gait_input().command.wz_radps, r == &zoo() ? 0.3 : 0.0) << r->description.name;
+  }
+}
+
 }  // namespace
 
 namespace {
@@ -294,6 +407,7 @@ TEST(RobotZoo, WholeBodyControllerMapsMimicTorquesOntoTheLeader) {
   Data d(m);
   ASSERT_EQ(compute_all_terms(m, d, q, v), DynamicsStatus::ok);
   Eigen::VectorXd need = d.mass_matrix() * qdd + d.nonlinear_effects();
+  need.tail(m.num_joints()) += wbc.passive_torque();  // strider's joint damping and friction (compensated)
   for (int f = 0; f < 2; ++f) {
     Matrix6X jac(6, m.nv());
     ASSERT_EQ(frame_jacobian(m, d, st.sole_frame[static_cast<std::size_t>(f)], ReferenceFrame::local_world_aligned, jac),

@@ -124,5 +124,20 @@ TEST(ScenarioRunner, RejectsAPeriodMismatch) {
   EXPECT_THROW((void)run_scenario(s, c), std::runtime_error);
 }
 
+// Issue 14: strider has no hip yaw (control::turn_authority): the daemon refuses a walk command
+// with a yaw rate and says why, naming the robot and its legs' joints; straight walking is taken.
+TEST(ScenarioRunner, ARobotThatCannotTurnRefusesAYawRateNamingWhy) {
+  const sim::Scenario s = sim::load_scenario(test::source_dir() / "tests/data/robots/strider/scenarios/stand.yaml");
+  ScenarioSession session(s, control::ControllerConfig{});
+  const RequestOutcome refused = session.runtime().request_walk({0.1, 0.0, 0.3});
+  ASSERT_TRUE(refused.has_value());
+  EXPECT_EQ(refused->code, "invalid_argument");
+  EXPECT_NE(refused->message.find("walk: wz = 0.300000 rad/s: robot 'strider' cannot turn on its feet"), std::string::npos)
+      << refused->message;
+  EXPECT_NE(refused->message.find("r_hip_roll, r_hip_pitch, r_knee, r_ankle_pitch, r_ankle_roll"), std::string::npos)
+      << refused->message;
+  EXPECT_FALSE(session.runtime().request_walk({0.1, 0.0, 0.0}).has_value());
+}
+
 }  // namespace
 }  // namespace comand::daemon

@@ -25,14 +25,14 @@ namespace {
 
 namespace fs = std::filesystem;
 
-nlohmann::json run(const std::string& scenario) {
+nlohmann::json run(const std::string& scenario, const std::string& extra = "") {
   const fs::path program = comand::test::binary_dir() / "bin/coman-scenario";
   EXPECT_TRUE(fs::exists(program)) << "not built: " << program;
   const fs::path file = comand::test::source_dir() / "tests/data/robots" / scenario;
   EXPECT_TRUE(fs::exists(file)) << "missing: " << file;
-  const fs::path report = fs::temp_directory_path() /
-                          ("comand_zoo_" + std::to_string(::getpid()) + "_" + file.stem().string() + ".json");
-  const auto r = comand::test::run_command(program.string() + " " + file.string() + " --no-timings --report " + report.string());
+  const fs::path report = fs::temp_directory_path() / ("comand_zoo_" + std::to_string(::getpid()) + "_" + file.stem().string() +
+                                                      (extra.empty() ? "" : "_extra") + ".json");
+  const auto r = comand::test::run_command(program.string() + " " + file.string() + " --no-timings --report " + report.string() + extra);
   EXPECT_EQ(r.status, 0) << r.out;
   std::ifstream in(report);
   nlohmann::json j;
@@ -109,6 +109,27 @@ TEST(RobotZooWalking, ComanZooTurnsAt0p3RadPerSecond) { expect_turned(run("coman
 
 TEST(RobotZooWalking, PublishedComanTurnsAt0p3RadPerSecond) {
   expect_turned(run("coman_published/scenarios/turn_0p3_20s.yaml"));
+}
+
+// Issue 14: the published COMAN has 3 N m s/rad of damping on every leg joint, which the simulator
+// applies. The controller compensates it by default (wbc.joint_damping_fraction /
+// joint_friction_fraction 1); the same 30 s walk with the compensation switched off walks, but
+// tracks the command worse and tilts more (measured: velocity RMSE 0.023 vs 0.005 m/s, max tilt
+// 3.5 vs 0.9 deg).
+TEST(RobotZooWalking, CompensatingTheUrdfJointDampingWalksTheRobotCloserToTheCommand) {
+  const fs::path params = fs::temp_directory_path() / ("comand_zoo_" + std::to_string(::getpid()) + "_no_friction.yaml");
+  std::ofstream(params) << "wbc: {joint_damping_fraction: 0, joint_friction_fraction: 0}\n";
+  const nlohmann::json off = run("coman_published/scenarios/walk_0p3_30s.yaml", " --params " + params.string());
+  fs::remove(params);
+  const nlohmann::json on = run("coman_published/scenarios/walk_0p3_30s.yaml");
+  expect_walked(on, 0.3);
+  expect_walked(off, 0.3);
+  const double rmse_on = on["velocity_tracking_rmse"].get<double>(), rmse_off = off["velocity_tracking_rmse"].get<double>();
+  const double tilt_on = on["max_tilt_deg"].get<double>(), tilt_off = off["max_tilt_deg"].get<double>();
+  std::cout << "velocity RMSE " << rmse_on << " (compensated) vs " << rmse_off << " m/s; max tilt " << tilt_on << " vs " << tilt_off
+            << " deg\n";
+  EXPECT_LT(rmse_on, 0.5 * rmse_off);
+  EXPECT_LT(tilt_on, 0.5 * tilt_off);
 }
 
 // COMAN scaled to 1.6 m / 90 kg with yaw-roll-pitch hips, with no daemon configuration and no
