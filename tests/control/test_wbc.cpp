@@ -64,6 +64,8 @@ double eom_residual(const WholeBodyController& wbc, const Eigen::VectorXd& q,
   tau_full.tail(model.num_joints()) = wbc.torque();
   Eigen::VectorXd residual =
       data.mass_matrix() * wbc.joint_acceleration() + data.nonlinear_effects() - tau_full;
+  // The joints' damping and friction (URDF <dynamics>), which the controller compensates.
+  residual.tail(model.num_joints()) += wbc.passive_torque();
   const WbcStructure& s = fixture().structure;
   for (int f = 0; f < kNumFeet; ++f) {
     Matrix6X jac(6, model.nv());
