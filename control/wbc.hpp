@@ -97,9 +97,11 @@ struct WbcParams {
   // as the simulator integrates it). Cancelling more (b itself when h b approaches I, e.g.
   // 3 N m s/rad on a light forearm) is positive velocity feedback the sampled loop cannot hold.
   // q̇ is the state the QP acts on (the estimate, predicted over delay_compensation_s).
-  // 0 / 0: the controller ignores the joint friction (as before issue 14).
-  double joint_damping_fraction = 1.0;
-  double joint_friction_fraction = 1.0;
+  // 0 / 0 (the default): the controller ignores the joint friction. On (1 / 1) it tracks the
+  // command closer on flat ground and under delay, but falls in blind-terrain scenarios that
+  // walk without it (docs/new-robot.md "Joint damping and friction").
+  double joint_damping_fraction = 0.0;
+  double joint_friction_fraction = 0.0;
   double friction_velocity_rad_s = 0.05;  // rad/s (m/s): |q̇| where tanh reaches 0.76 of f
 };
 

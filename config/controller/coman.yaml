@@ -109,8 +109,8 @@ wbc:
   upper_acc_kd: 20  # a number in [0, 1000] 1/s; upper-body posture: acceleration PD damping
   upper_kp: 0  # a number in [0, 5000] N m/rad; optional joint-level upper-body PD stiffness on top (oscillates light arm joints under delay)
   upper_kd: 0  # a number in [0, 500] N m s/rad; optional joint-level upper-body PD damping
-  joint_damping_fraction: 1  # a number in [0, 1.5]; fraction of the URDF joint damping the torques compensate (0: none)
-  joint_friction_fraction: 1  # a number in [0, 1.5]; fraction of the URDF joint Coulomb friction the torques compensate (0: none)
+  joint_damping_fraction: 0  # a number in [0, 1.5]; fraction of the URDF joint damping the torques compensate (0: none)
+  joint_friction_fraction: 0  # a number in [0, 1.5]; fraction of the URDF joint Coulomb friction the torques compensate (0: none)
   friction_velocity_rad_s: 0.05  # a number in [1e-04, 10] rad/s; joint speed of the smooth friction sign tanh(qd / this)
 controller:
   com_height_from_model: true  # true or false; use the CoM height of the nominal posture (robot.yaml) as z0 instead of gait.mpc.com_height_m

@@ -236,8 +236,10 @@ TEST(RobotZoo, WholeBodyControllerCompensatesTheUrdfJointDampingAndFriction) {
   const WbcStructure st = wbc_structure(r);
   ASSERT_DOUBLE_EQ(st.period_s, 0.001);
   WbcParams p;
-  ASSERT_EQ(p.joint_damping_fraction, 1.0);  // on by default
-  ASSERT_EQ(p.joint_friction_fraction, 1.0);
+  EXPECT_EQ(p.joint_damping_fraction, 0.0);  // off by default (docs/new-robot.md)
+  EXPECT_EQ(p.joint_friction_fraction, 0.0);
+  p.joint_damping_fraction = 1.0;
+  p.joint_friction_fraction = 1.0;
   WholeBodyController wbc(m, st, p);
   Eigen::VectorXd q = r.indices.nominal_q;
   Eigen::VectorXd v = Eigen::VectorXd::Zero(m.nv());

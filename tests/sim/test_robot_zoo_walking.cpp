@@ -117,11 +117,17 @@ TEST(RobotZooWalking, PublishedComanTurnsAt0p3RadPerSecond) {
 // tracks the command worse and tilts more (measured: velocity RMSE 0.023 vs 0.005 m/s, max tilt
 // 3.5 vs 0.9 deg).
 TEST(RobotZooWalking, CompensatingTheUrdfJointDampingWalksTheRobotCloserToTheCommand) {
-  const fs::path params = fs::temp_directory_path() / ("comand_zoo_" + std::to_string(::getpid()) + "_no_friction.yaml");
-  std::ofstream(params) << "wbc: {joint_damping_fraction: 0, joint_friction_fraction: 0}\n";
-  const nlohmann::json off = run("coman_published/scenarios/walk_0p3_30s.yaml", " --params " + params.string());
-  fs::remove(params);
-  const nlohmann::json on = run("coman_published/scenarios/walk_0p3_30s.yaml");
+  auto with = [](const std::string& name, const std::string& text) {
+    const fs::path p = fs::temp_directory_path() / ("comand_zoo_" + std::to_string(::getpid()) + "_" + name + ".yaml");
+    std::ofstream(p) << text;
+    return p;
+  };
+  const fs::path off_file = with("friction_off", "wbc: {joint_damping_fraction: 0, joint_friction_fraction: 0}\n");
+  const fs::path on_file = with("friction_on", "wbc: {joint_damping_fraction: 1, joint_friction_fraction: 1}\n");
+  const nlohmann::json off = run("coman_published/scenarios/walk_0p3_30s.yaml", " --params " + off_file.string());
+  const nlohmann::json on = run("coman_published/scenarios/walk_0p3_30s.yaml", " --params " + on_file.string() + " ");
+  fs::remove(off_file);
+  fs::remove(on_file);
   expect_walked(on, 0.3);
   expect_walked(off, 0.3);
   const double rmse_on = on["velocity_tracking_rmse"].get<double>(), rmse_off = off["velocity_tracking_rmse"].get<double>();
