@@ -281,6 +281,11 @@ TEST(RobotZoo, WholeBodyControllerCompensatesTheUrdfJointDampingAndFriction) {
   // The knee's damping at 0.9 rad/s is not negligible next to the 1e-8 above.
   const int knee = m.joint_id("LKneeSag");
   EXPECT_GT(std::abs(tp(knee)), 0.05);
+  {  // Real-time code: the compensation allocates nothing.
+    comand::test::AllocationCounter counter;
+    for (int k = 0; k < 10; ++k) ASSERT_EQ(wbc.update(q, v, task, posture), WbcStatus::kOk);
+    EXPECT_EQ(counter.count(), 0U);
+  }
   // Switched off (parameter registry: wbc.joint_damping_fraction / joint_friction_fraction):
   // no passive torque; half: half of it.
   p.joint_damping_fraction = 0.0;
