@@ -37,21 +37,26 @@ endif()
 # guest-test.sh checks them as an engineer would (comanctl as a comand-group user and an outsider,
 # walk, gains, reload, systemctl stop while walking, the watchdog after SIGSTOP). Skips (77) only
 # where qemu, the kernel, busybox-static, mmdebstrap or the Debian mirror cannot be had, or when
-# not run as root. The guest's clock counts emulated instructions (qemu -icount, see the script), so
-# a loaded host slows the run down but cannot make the emulated robot miss its deadlines: it needs
-# one host core and runs beside the other tests (no RUN_SERIAL). It is the longest test of the
-# suite, so COST puts it first in ctest's order: it then runs on one core while the other tests
-# share the second, instead of starting last and running alone.
-# Opt-in (-DCOMAND_SYSTEMD_VM_TEST=ON): on a fresh machine it holds one ctest slot for ~9 min
-# (base image ~4 min, mostly download, 72-79 s of CPU; the VM 289-325 s of CPU in runs 15-16,
-# single-threaded qemu), and the suite's four RUN_SERIAL tests cannot run beside it, so it would
-# add ~4.5 min or more, all the margin the CI's budget leaves (docs/robot-pc.md "Status and budget").
-option(COMAND_SYSTEMD_VM_TEST "register the systemd robot-PC VM test (issue 20; ctest -L systemd; ~9 min of one ctest slot)" OFF)
+# not run as root. The guest's clock counts emulated instructions (qemu -icount), so a host that
+# gives the VM little CPU makes the run longer but cannot make the emulated robot miss a deadline.
+# That is used here (scripts/vm/systemd-test-bg.sh): daemon_systemd_robot_pc_vm_start, a fixture
+# setup that ctest runs first, starts the whole run in the background at nice 19 and returns; it
+# then takes the CPU the other tests leave idle (above all the second core while the four RUN_SERIAL
+# VM tests run, which it barely slows: nice 19 against their nice 0). daemon_systemd_robot_pc_vm,
+# RUN_SERIAL with a negative COST so that it is the very last test, raises the run to normal
+# priority, waits for it and reports its result. Measured in the clean-clone CI: docs/robot-pc.md
+# "Status and budget". -DCOMAND_SYSTEMD_VM_TEST=OFF leaves both out.
+option(COMAND_SYSTEMD_VM_TEST "register the systemd robot-PC VM test (issue 20; ctest -L systemd)" ON)
 if(COMAND_SYSTEMD_VM_TEST AND TARGET comand AND TARGET coman-sim AND TARGET comanctl)
+  add_test(NAME daemon_systemd_robot_pc_vm_start
+           COMMAND ${PROJECT_SOURCE_DIR}/scripts/vm/systemd-test-bg.sh start ${CMAKE_BINARY_DIR}/vm-systemd-run
+                   -- --build ${CMAKE_BINARY_DIR} --timeout 2400)
+  set_tests_properties(daemon_systemd_robot_pc_vm_start PROPERTIES LABELS "daemon;vm;systemd"
+                       FIXTURES_SETUP systemd_robot_pc_run TIMEOUT 180)
   add_test(NAME daemon_systemd_robot_pc_vm
-           COMMAND ${PROJECT_SOURCE_DIR}/scripts/vm/run-systemd-test.sh --build ${CMAKE_BINARY_DIR} --timeout 2400)
+           COMMAND ${PROJECT_SOURCE_DIR}/scripts/vm/systemd-test-bg.sh wait ${CMAKE_BINARY_DIR}/vm-systemd-run)
   set_tests_properties(daemon_systemd_robot_pc_vm PROPERTIES LABELS "daemon;vm;systemd" SKIP_RETURN_CODE 77
-                       TIMEOUT 2700 COST 100000 PROCESSORS 1)
+                       FIXTURES_REQUIRED systemd_robot_pc_run RUN_SERIAL TRUE COST -1000 TIMEOUT 2700)
 endif()
 
 # libFuzzer smoke runs (clang + ASan/UBSan; a fixed seed and run count, not a time limit) of what

@@ -4,9 +4,10 @@
 # comand.service did on their own, then commands the robot with comanctl as a user of the comand
 # group, stops the daemon while walking, stalls it (SIGSTOP) for systemd's watchdog and reloads
 # its gains. One line per check on /dev/ttyS1: "CHECK <name> PASS|FAIL <detail>"; the host asserts
-# that every expected check passed. Waits follow the journal (journalctl -f from a cursor taken
-# before the action: event-driven, no polling) where the awaited event is logged, and otherwise
-# poll state; all with liveness bounds in guest time, never a fixed sleep as synchronisation.
+# that every expected check passed. Every wait polls state (comanctl, systemctl, the journal) and
+# is bounded: in control cycles (simulated time) where the daemon runs, else in guest seconds; a
+# wait that gives up says so on the results port ("WAIT ... gave up ..."). No `journalctl -f`
+# (runs 11 and 12 hung in such a wait, docs/robot-pc.md), never a fixed sleep as synchronisation.
 # Every process started here costs emulated CPU that comand and coman-sim need (and host CPU: the
 # VM's cost is the instructions it executes, docs/robot-pc.md "Cost"), so the checks start few.
 set -u
@@ -27,32 +28,19 @@ check() {  # check NAME DETAIL CMD...
   if "$@"; then pass "$name" "$detail"; else failc "$name" "$detail"; fi
 }
 # until_true BOUND_S CMD...: polls CMD every POLL_S (0.5) s until it succeeds; false after BOUND_S.
+# Says so on the results port when it gives up (a bounded wait, never a hang).
 until_true() {
   local bound=$1 t0=$SECONDS
   shift
   until "$@"; do
-    ((SECONDS - t0 >= bound)) && return 1
+    ((SECONDS - t0 >= bound)) && { say "WAIT gave up after $bound s (guest): $*"; return 1; }
     sleep "${POLL_S:-0.5}"
   done
 }
-# The journal's position now (the cursor of its last entry), for jwait.
+# The journal's position now (the cursor of its last entry), for jlog_after.
 jcursor() { journalctl -q -n 1 --show-cursor -o cat 2>/dev/null | sed -n 's/^-- cursor: //p'; }
-# jwait BOUND_S CURSOR UNIT ERE: follows UNIT's journal (its own lines and systemd's about it) from
-# after CURSOR until a line matches ERE, which it prints; false after BOUND_S without one.
-jwait() {
-  local bound=$1 cur=$2 unit=$3 re=$4 line left rc=1 t0=$SECONDS
-  coproc JW { exec journalctl -q -f --no-tail --no-pager -o cat -u "$unit" --after-cursor="$cur" 2>/dev/null; }
-  local jpid=$JW_PID jfd=${JW[0]}
-  while :; do
-    left=$((bound - (SECONDS - t0)))
-    ((left > 0)) || break
-    IFS= read -r -t "$left" line <&"$jfd" || break
-    if [[ $line =~ $re ]]; then printf '%s\n' "$line"; rc=0; break; fi
-  done
-  kill "$jpid" 2>/dev/null
-  wait "$jpid" 2>/dev/null
-  return $rc
-}
+# jlog_after CURSOR UNIT ERE: UNIT's first journal line after CURSOR that matches ERE (false if none).
+jlog_after() { journalctl -q --no-pager -o cat -u "$2" --after-cursor="$1" 2>/dev/null | grep -m1 -E -- "$3"; }
 prop() { systemctl show -p "$2" --value "$1"; }
 unit_active() { [[ $(prop "$1" ActiveState) == active ]]; }
 # comanctl as user alice (member of the comand group).
@@ -68,16 +56,29 @@ status_field() {
 }
 state() { ctl --json status 2>/dev/null | json_field state; }
 state_is() { [[ $(state) == "$1" ]]; }
-# wait_state CURSOR STATE BOUND_S: waits for the supervisor's transition to STATE logged after
-# CURSOR (or to damping or estop: then it gives up at once), then asks comanctl.
-wait_state() {
-  local cur=$1 want=$2 bound=$3 line
-  line=$(jwait "$bound" "$cur" comand "supervisor: [a-z_]+ -> ($want|damping|estop) ") ||
-    { say "no transition to $want within $bound s (state $(state))"; return 1; }
-  [[ $line == *"-> $want "* ]] || { say "$line while waiting for $want"; return 1; }
-  state_is "$want"
-}
 cycle() { status_field cycle; }
+# wait_state STATE MAX_CYCLES: polls comanctl (every 0.25 s of guest time, one comanctl each)
+# until the supervisor is in STATE. Gives up at once in damping or estop, after MAX_CYCLES control
+# cycles (simulated ms) without reaching it, or after 120 guest seconds in which the daemon does
+# not answer or its cycle count does not advance; says which.
+wait_state() {
+  local want=$1 max=$2 out st c c0="" c_last="" t_seen=$SECONDS
+  while :; do
+    out=$(ctl --json status 2>/dev/null)
+    st=$(json_field state <<<"$out")
+    c=$(json_field cycle <<<"$out")
+    [[ $st == "$want" ]] && return 0
+    [[ $st == damping || $st == estop ]] && { say "WAIT state $st while waiting for $want"; return 1; }
+    if [[ -n $c ]]; then
+      [[ -n $c0 ]] || c0=$c
+      ((c - c0 > max)) && { say "WAIT no $want within $max cycles (state $st, cycle $c0 -> $c)"; return 1; }
+      [[ $c == "$c_last" ]] || t_seen=$SECONDS
+      c_last=$c
+    fi
+    ((SECONDS - t_seen >= 120)) && { say "WAIT no $want: no advancing daemon for 120 s (state ${st:-?}, cycle ${c:-?})"; return 1; }
+    sleep 0.25
+  done
+}
 cycles_at_least() { local c; c=$(cycle); [[ -n $c ]] && ((c >= $1)); }
 # wait_cycles N: polls (every 0.25 s of guest time) until the daemon has run N more control cycles
 # (N ms of simulated time: period_s 0.001, coman-sim steps the physics once per SYNC).
@@ -91,7 +92,8 @@ say "VMTEST START $(uname -r)"
 t_begin=$SECONDS
 
 # --- boot ---------------------------------------------------------------------------------------
-sysstate=$(systemctl is-system-running --wait 2>/dev/null)
+# Bounded (guest seconds): a boot that never settles fails the boot check instead of hanging.
+sysstate=$(timeout 600 systemctl is-system-running --wait 2>/dev/null)
 failed_units=$(systemctl list-units --failed --plain --no-legend | awk '{print $1}' | tr '\n' ' ')
 # The checks themselves are still running ("starting" is this oneshot), so running or degraded.
 check boot "system ${sysstate:-?}; pid 1 $(cat /proc/1/comm); failed: ${failed_units:-none}" \
@@ -166,16 +168,14 @@ seen
 # Arm after 200 cycles, as tests/daemon/test_hil_vcan.cpp does (a VM stall in the very first cycles
 # leaves the controller without measured positions; see there).
 POLL_S=0.25 until_true 300 cycles_at_least 200
-cur=$(jcursor)
-ctl reset >/dev/null && wait_state "$cur" standing 300
+ctl reset >/dev/null && wait_state standing 5000
 seen
 # One simulated second of standing before the walk (the gantry lets go at the end of the arming
 # ramp), as tests/daemon/test_hil_vcan.cpp does.
 wait_cycles 1000
-cur=$(jcursor)
 ctl walk --vx 0.2 >/dev/null
 rc_walk=$?
-((rc_walk == 0)) && wait_state "$cur" walking 120
+((rc_walk == 0)) && wait_state walking 2000
 walking=$(state)
 seen
 # The gains are set while it walks; then it must still be walking one simulated second after the
@@ -192,10 +192,9 @@ check walk "walk rc $rc_walk, state $walking, then $st_walk after 1 s simulated 
 check gains_set "gains set rc $rc_set, wbc.w_sigma now $got, state $st_set" \
   test "$rc_set" -eq 0 -a "${got%.0}" = 1200 -a "$st_set" = walking
 
-cur=$(jcursor)
 ctl stop >/dev/null
 rc_stop=$?
-((rc_stop == 0)) && wait_state "$cur" standing 300
+((rc_stop == 0)) && wait_state standing 10000
 seen
 check stop_command "stop rc $rc_stop, state $(state)" test "$rc_stop" -eq 0 -a "$(state)" = standing
 check status_follows "STATUS= = comanctl state at each step: $status_seen" test "$status_ok" -eq 1 -a "${status_seen#* }" = "standing walking standing "
@@ -217,7 +216,9 @@ check reload "reload rc $rc_reload, wbc.w_sigma $got after editing $ETC/gains.ya
 released0=$(journalctl -b -u coman-sim -o cat | grep -c 'hold released after')
 cur=$(jcursor)
 systemctl kill --kill-who=main -s SIGUSR2 coman-sim
-rehold_line=$(jwait 120 "$cur" coman-sim 'hold engaged again')
+rehold_logged() { rehold_line=$(jlog_after "$cur" coman-sim 'hold engaged again'); }
+rehold_line=""
+until_true 120 rehold_logged
 # The buses meanwhile: every drive's EMCY frames (COB-ID 0x81..0xFF) and the NMT commands (0x000).
 restarts0=$(prop comand NRestarts)
 wd0=$(journalctl -b -u comand -o cat | grep -c 'Watchdog timeout')
@@ -225,7 +226,6 @@ old_pid=$(prop comand MainPID)
 cpu_comand1=$(prop comand CPUUsageNSec)
 candump -L any,080:780,000:7FF >/tmp/emcy.log 2>/dev/null &
 dump_pid=$!
-cur=$(jcursor)
 kill -STOP "$old_pid"
 stall_at=$(date +%s.%N)
 # systemd's watchdog kill and restart: polled (NRestarts up and the unit active again), as in
@@ -278,8 +278,7 @@ check restarted_standing "gantry: ${rehold_line:-no re-hold line}; before reset:
 
 # --- systemctl stop while walking: a controlled stop ---------------------------------------------
 wait_cycles 1000
-cur=$(jcursor)
-ctl walk --vx 0.2 >/dev/null && wait_state "$cur" walking 120 && wait_cycles 500
+ctl walk --vx 0.2 >/dev/null && wait_state walking 2000 && wait_cycles 500
 was=$(state)
 cpu_comand2=$(prop comand CPUUsageNSec)
 stop_from=$(journalctl -b -u comand -o cat | wc -l)
