@@ -9,7 +9,7 @@
 # wait that gives up says so on the results port ("WAIT ... gave up ..."). No `journalctl -f`
 # (runs 11 and 12 hung in such a wait, docs/robot-pc.md), never a fixed sleep as synchronisation.
 # Every process started here costs emulated CPU that comand and coman-sim need (and host CPU: the
-# VM's cost is the instructions it executes, docs/robot-pc.md "Cost"), so the checks start few.
+# VM's cost is the instructions it executes, docs/robot-pc.md "Budget"), so the checks start few.
 set -u
 ETC=@ETC@
 BIN=@BINDIR@
@@ -229,8 +229,8 @@ dump_pid=$!
 kill -STOP "$old_pid"
 stall_at=$(date +%s.%N)
 # systemd's watchdog kill and restart: polled (NRestarts up and the unit active again), as in
-# runs 9 and 10; waiting on the journal here in the checks' own shell hung twice (runs 11, 12:
-# not understood, see docs/robot-pc.md "Cost").
+# runs 9 and 10 (runs 11 and 12 waited here with `journalctl -f` and hung; docs/robot-pc.md,
+# "The hang of runs 11 and 12").
 restarted() { (($(prop comand NRestarts) > restarts0)) && unit_active comand; }
 POLL_S=0.5 until_true 600 restarted
 new_pid=$(prop comand MainPID)
@@ -306,7 +306,7 @@ sched1=$(journalctl -b -u comand -o cat | grep -c 'Scheduled restart job')
 check start_after_stop "start rc $rc_start, $(prop comand ActiveState), NRestarts $restarts2 before the stop, $(prop comand NRestarts) after the start, scheduled restarts $sched0 -> $sched1, state $(state)" \
   test "$rc_start" -eq 0 -a "$(prop comand ActiveState)" = active -a "$(prop comand NRestarts)" = 0 -a "$sched1" = "$sched0" -a "$(state)" = ready
 
-# Where the guest's CPU went (docs/robot-pc.md "Cost"): per unit (comand per instance: the first
+# Where the guest's CPU went (docs/robot-pc.md "Budget"): per unit (comand per instance: the first
 # until the SIGSTOP, the restarted one until systemctl stop, the third), the checks' own
 # processes, and the kernel's totals (/proc/stat, clock ticks).
 ns_s() { awk -v n="${1:-0}" 'BEGIN { printf "%.1f", n / 1e9 }'; }
