@@ -104,13 +104,20 @@ ContactEstimatorParams Controller::contact_params(const ControllerConfig& config
   return p;
 }
 
-StepGeometry step_geometry(const Robot& robot) {
-  Data data(robot.model);
+namespace {
+// Forward kinematics of robot.yaml's nominal posture with the base at the origin.
+void nominal_kinematics(const Robot& robot, Data& data) {
   Eigen::VectorXd q = robot.indices.nominal_q;
   q.head<7>() << 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 1.0;
   if (forward_kinematics(robot.model, data, q) != DynamicsStatus::ok) {
     throw std::invalid_argument("controller: the nominal posture of robot.yaml is not a valid configuration");
   }
+}
+}  // namespace
+
+StepGeometry step_geometry(const Robot& robot) {
+  Data data(robot.model);
+  nominal_kinematics(robot, data);
   StepGeometry g;
   double sole_half_width = 0.0;
   double sole_width_sum = 0.0;
@@ -146,11 +153,7 @@ StepGeometry step_geometry(const Robot& robot) {
 
 TurnAuthority turn_authority(const Robot& robot) {
   Data data(robot.model);
-  Eigen::VectorXd q = robot.indices.nominal_q;
-  q.head<7>() << 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 1.0;
-  if (forward_kinematics(robot.model, data, q) != DynamicsStatus::ok) {
-    throw std::invalid_argument("controller: the nominal posture of robot.yaml is not a valid configuration");
-  }
+  nominal_kinematics(robot, data);
   TurnAuthority t;
   Matrix6X jac(6, robot.model.nv());
   static constexpr std::array<const char*, 2> kSide{"left", "right"};

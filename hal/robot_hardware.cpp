@@ -591,28 +591,32 @@ CycleStatus RobotHardware::write(std::span<const double> torque_nm, std::span<co
                                  std::span<const double> velocity_rad_s) noexcept {
   if (!active_) return CycleStatus::kNotActive;
   CycleStatus st = CycleStatus::kOk;
+  // RPDO1 of a node: id and length (CAN FD: rounded up to a valid FD length) for its bus.
+  auto rpdo_frame = [this](const Node& n) noexcept {
+    CanFrame f;
+    f.id = co::rpdo_cob_id(1, n.id);
+    const std::uint8_t size = n.pdos.rpdo.byte_size();
+    const bool fd = plan_.buses[static_cast<std::size_t>(n.bus)].fd();
+    f.len = fd ? fd_round_up_length(size) : size;
+    if (fd) f.flags = CanFrame::kFd | CanFrame::kBrs;
+    return f;
+  };
+  auto send_rpdo = [this, &st](Node& n, const CanFrame& f) noexcept {
+    const CanStatus s = buses_[static_cast<std::size_t>(n.bus)]->send(f);
+    if (s == CanStatus::kWouldBlock) emit(HalEventKind::kTxDropped, n.bus, &n, f.id);
+    if (s != CanStatus::kOk) st = CycleStatus::kIncomplete;
+  };
   for (Node& n : nodes_) {
     if (n.other >= 0 && n.pdos.rpdo_count > 0 && active_in_cycle(n)) {
       // An other node's outputs: its RPDO1 with the values set (set_output) or the initial ones.
-      CanFrame f;
-      f.id = co::rpdo_cob_id(1, n.id);
+      CanFrame f = rpdo_frame(n);
       const co::PdoMapping& m = n.pdos.rpdo;
-      const std::uint8_t size = m.byte_size();
-      const bool fd = plan_.buses[static_cast<std::size_t>(n.bus)].fd();
-      f.len = fd ? fd_round_up_length(size) : size;
-      if (fd) f.flags = CanFrame::kFd | CanFrame::kBrs;
       std::size_t off = 0;
       for (std::uint8_t e = 0; e < m.count && e < n.out_raw.size(); ++e) {
         co::write_le(f.data, off, m.entries[e].bits / 8U, n.out_raw[e]);
         off += m.entries[e].bits / 8U;
       }
-      const CanStatus s = buses_[static_cast<std::size_t>(n.bus)]->send(f);
-      if (s == CanStatus::kWouldBlock) {
-        emit(HalEventKind::kTxDropped, n.bus, &n, f.id);
-        st = CycleStatus::kIncomplete;
-      } else if (s != CanStatus::kOk) {
-        st = CycleStatus::kIncomplete;
-      }
+      send_rpdo(n, f);
       continue;
     }
     if (n.joint < 0 || !active_in_cycle(n)) continue;
@@ -652,13 +656,8 @@ CycleStatus RobotHardware::write(std::span<const double> torque_nm, std::span<co
         target_vel = n.scaling.velocity_counts_per_s(velocity_rad_s[j]);
       }
     }
-    CanFrame f;
-    f.id = co::rpdo_cob_id(1, n.id);
+    CanFrame f = rpdo_frame(n);
     const co::PdoMapping& m = n.pdos.rpdo;
-    const std::uint8_t size = m.byte_size();
-    const bool fd = plan_.buses[static_cast<std::size_t>(n.bus)].fd();
-    f.len = fd ? fd_round_up_length(size) : size;
-    if (fd) f.flags = CanFrame::kFd | CanFrame::kBrs;
     std::size_t off = 0;
     for (std::uint8_t e = 0; e < m.count; ++e) {
       std::uint32_t v = 0;
@@ -673,13 +672,7 @@ CycleStatus RobotHardware::write(std::span<const double> torque_nm, std::span<co
       co::write_le(f.data, off, m.entries[e].bits / 8U, v);
       off += m.entries[e].bits / 8U;
     }
-    const CanStatus s = buses_[static_cast<std::size_t>(n.bus)]->send(f);
-    if (s == CanStatus::kWouldBlock) {
-      emit(HalEventKind::kTxDropped, n.bus, &n, f.id);
-      st = CycleStatus::kIncomplete;
-    } else if (s != CanStatus::kOk) {
-      st = CycleStatus::kIncomplete;
-    }
+    send_rpdo(n, f);
   }
   return st;
 }
