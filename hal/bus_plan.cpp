@@ -159,6 +159,40 @@ std::optional<double> eds_number(const std::string& text, std::uint16_t type, un
   return static_cast<double>(s);
 }
 
+// The object list of one PDO of an other node (a TPDO of `tpdos`, or `rpdo`): every entry a
+// "0xIIII:SS" the node's EDS has, of 8, 16 or 32 bits, appended to `m`; `entry` is called for each
+// right after it was checked (its own checks may fail the plan there), then the PDO's length is
+// checked against the bus (8 bytes classic, 64 FD). `pdo` ("TPDO"/"RPDO") and `example` name them.
+template <typename OnEntry>
+void parse_pdo_objects(const YAML::Node& list, const std::string& path, const std::string& source,
+                       const eds::DeviceDescription& d, bool fd, const char* pdo, const char* example,
+                       canopen::PdoMapping& m, OnEntry&& entry) {
+  unsigned bits = 0;
+  for (std::size_t e = 0; e < list.size(); ++e) {
+    const std::string epath = path + "[" + std::to_string(e) + "]";
+    const std::string obj = list[e].IsScalar() ? list[e].Scalar() : text(list[e]);
+    std::uint16_t index = 0;
+    std::uint8_t sub = 0;
+    if (!parse_object(obj, index, sub)) {
+      fail(source, epath, obj, std::string("an object \"0xIIII:SS\" (hex index and sub-index, e.g. \"") + example + "\")");
+    }
+    const eds::Entry* found = d.find(index, sub);
+    if (found == nullptr) fail(source, epath, obj, "an object of " + d.source + " (it has no " + obj + ")");
+    const unsigned b = found->bits();
+    if (b != 8 && b != 16 && b != 32) {
+      fail(source, epath, obj, std::string("an object of 8, 16 or 32 bits (") + d.source + " gives it type " +
+                                   eds::data_type_name(found->data_type) + ")");
+    }
+    entry(*found, obj, epath, index, sub, b);
+    m.entries[m.count++] = canopen::PdoEntry{index, sub, static_cast<std::uint8_t>(b)};
+    bits += b;
+  }
+  if (bits > (fd ? 512U : 64U)) {
+    fail(source, path, text(list), std::string("at most ") + (fd ? "64" : "8") + " bytes in one " + pdo + " on a " +
+                                       (fd ? "CAN FD" : "classic") + " bus (these are " + std::to_string(bits / 8) + ")");
+  }
+}
+
 // EDS/DCF files of one plan, each parsed once; paths relative to the plan's folder.
 class EdsCache {
  public:
@@ -418,6 +452,29 @@ BusPlan parse_bus_plan(const std::string& yaml_text, const std::string& source) 
         fail(source, path + "torque_feedforward", "true", "false for a CST joint (the torque is its target already; it is for mode csp or csv)");
       }
       c.torque_feedforward = on;
+      // The offset goes into RPDO1: the drive's description must have it (checked here rather
+      // than among the RPDO problems below, to say what to do about it).
+      if (on) {
+        const eds::Entry* e = c.eds->find(cia402::kTorqueOffset, 0);
+        std::string why;
+        if (e == nullptr) {
+          why = "has no torque offset 0x60B2:00";
+        } else if (!e->pdo_mapping) {
+          why = "has the torque offset 0x60B2:00 not PDO-mappable (PDOMapping=0 at " + c.eds->where(*e) + ")";
+        } else if (!e->writable()) {
+          why = "has the torque offset 0x60B2:00 " + std::string(eds::to_string(e->access)) + " at " + c.eds->where(*e);
+        } else if (e->bits() != 16) {
+          why = "has the torque offset 0x60B2:00 as " + std::string(eds::data_type_name(e->data_type)) + " at " +
+                c.eds->where(*e) + " (CiA 402: INTEGER16)";
+        }
+        if (!why.empty()) {
+          fail(source, path + "torque_feedforward", "true",
+               "false for joint " + c.name + " (bus '" + bus + "' node " + std::to_string(c.node) + "): its description " +
+                   c.eds->source + " " + why + ", RPDO1 cannot carry the feed-forward; set torque_feedforward: false (the " +
+                   cia402::mode_name(c.mode) + " loop of the drive then builds the whole torque) or give the joint the EDS/DCF "
+                   "of a drive with an RPDO-mappable, writable INTEGER16 0x60B2");
+        }
+      }
     }
     if (const YAML::Node h = j["homing"]; h.IsDefined() && !h.IsNull()) {
       if (!h.IsMap()) fail(source, path + "homing", text(h), "a mapping {method, offset_counts, timeout_ms}");
@@ -505,28 +562,9 @@ BusPlan parse_bus_plan(const std::string& yaml_text, const std::string& source) 
             fail(source, tpath, text(tp[t]), "a list of 1.." + std::to_string(canopen::kMaxPdoEntries) + " objects \"0xIIII:SS\"");
           }
           canopen::PdoMapping m;
-          unsigned bits = 0;
-          for (std::size_t e = 0; e < tp[t].size(); ++e) {
-            const std::string epath = tpath + "[" + std::to_string(e) + "]";
-            const std::string obj = tp[t][e].IsScalar() ? tp[t][e].Scalar() : text(tp[t][e]);
-            std::uint16_t index = 0;
-            std::uint8_t sub = 0;
-            if (!parse_object(obj, index, sub)) fail(source, epath, obj, "an object \"0xIIII:SS\" (hex index and sub-index, e.g. \"0x6401:01\")");
-            const eds::Entry* entry = c.eds->find(index, sub);
-            if (entry == nullptr) fail(source, epath, obj, "an object of " + c.eds->source + " (it has no " + obj + ")");
-            const unsigned b = entry->bits();
-            if (b != 8 && b != 16 && b != 32) {
-              fail(source, epath, obj, std::string("an object of 8, 16 or 32 bits (") + c.eds->source + " gives it type " +
-                                           eds::data_type_name(entry->data_type) + ")");
-            }
-            m.entries[m.count++] = canopen::PdoEntry{index, sub, static_cast<std::uint8_t>(b)};
-            bits += b;
-            c.values.push_back({entry->name, obj, entry->data_type});
-          }
-          if (bits > (fd ? 512U : 64U)) {
-            fail(source, tpath, text(tp[t]), std::string("at most ") + (fd ? "64" : "8") + " bytes in one TPDO on a " +
-                                                 (fd ? "CAN FD" : "classic") + " bus (these are " + std::to_string(bits / 8) + ")");
-          }
+          parse_pdo_objects(tp[t], tpath, source, *c.eds, fd, "TPDO", "0x6401:01", m,
+                            [&](const eds::Entry& entry, const std::string& obj, const std::string&, std::uint16_t, std::uint8_t,
+                                unsigned) { c.values.push_back({entry.name, obj, entry.data_type}); });
           c.tpdos.push_back(m);
         }
       }
@@ -536,46 +574,29 @@ BusPlan parse_bus_plan(const std::string& yaml_text, const std::string& source) 
           fail(source, rpath, text(rp), "a list of 1.." + std::to_string(kMaxOtherNodeOutputs) +
                                             " output objects \"0xIIII:SS\" (the node's RPDO1)");
         }
-        unsigned bits = 0;
-        for (std::size_t e = 0; e < rp.size(); ++e) {
-          const std::string epath = rpath + "[" + std::to_string(e) + "]";
-          const std::string obj = rp[e].IsScalar() ? rp[e].Scalar() : text(rp[e]);
-          std::uint16_t index = 0;
-          std::uint8_t sub = 0;
-          if (!parse_object(obj, index, sub)) fail(source, epath, obj, "an object \"0xIIII:SS\" (hex index and sub-index, e.g. \"0x6200:01\")");
-          const eds::Entry* entry = c.eds->find(index, sub);
-          if (entry == nullptr) fail(source, epath, obj, "an object of " + c.eds->source + " (it has no " + obj + ")");
-          const unsigned b = entry->bits();
-          if (b != 8 && b != 16 && b != 32) {
-            fail(source, epath, obj, std::string("an object of 8, 16 or 32 bits (") + c.eds->source + " gives it type " +
-                                         eds::data_type_name(entry->data_type) + ")");
-          }
+        parse_pdo_objects(rp, rpath, source, *c.eds, fd, "RPDO", "0x6200:01", c.rpdo,
+                          [&](const eds::Entry& entry, const std::string& obj, const std::string& epath, std::uint16_t index,
+                              std::uint8_t sub, unsigned b) {
           for (const OtherNodeConfig::Output& prev : c.outputs) {
             if (prev.index == index && prev.sub == sub) fail(source, epath, obj, "an object not mapped twice in the rpdo");
           }
-          c.rpdo.entries[c.rpdo.count++] = canopen::PdoEntry{index, sub, static_cast<std::uint8_t>(b)};
-          bits += b;
           OtherNodeConfig::Output out;
-          out.name = entry->name;
+          out.name = entry.name;
           out.object = obj;
           out.index = index;
           out.sub = sub;
-          out.data_type = entry->data_type;
-          type_range(entry->data_type, b, out.min, out.max);
-          if (const auto lo = eds_number(entry->low_limit, entry->data_type, b)) out.min = std::max(out.min, *lo);
-          if (const auto hi = eds_number(entry->high_limit, entry->data_type, b)) out.max = std::min(out.max, *hi);
+          out.data_type = entry.data_type;
+          type_range(entry.data_type, b, out.min, out.max);
+          if (const auto lo = eds_number(entry.low_limit, entry.data_type, b)) out.min = std::max(out.min, *lo);
+          if (const auto hi = eds_number(entry.high_limit, entry.data_type, b)) out.max = std::min(out.max, *hi);
           if (out.min > out.max) {
-            fail(source, epath, obj, "an object with LowLimit <= HighLimit (" + c.eds->where(*entry) + ")");
+            fail(source, epath, obj, "an object with LowLimit <= HighLimit (" + c.eds->where(entry) + ")");
           }
-          const std::string& dv = entry->parameter_value.empty() ? entry->default_value : entry->parameter_value;
-          if (const auto d0 = eds_number(dv, entry->data_type, b)) out.initial = std::clamp(*d0, out.min, out.max);
+          const std::string& dv = entry.parameter_value.empty() ? entry.default_value : entry.parameter_value;
+          if (const auto d0 = eds_number(dv, entry.data_type, b)) out.initial = std::clamp(*d0, out.min, out.max);
           else out.initial = std::clamp(0.0, out.min, out.max);
           c.outputs.push_back(out);
-        }
-        if (bits > (fd ? 512U : 64U)) {
-          fail(source, rpath, text(rp), std::string("at most ") + (fd ? "64" : "8") + " bytes in one RPDO on a " +
-                                            (fd ? "CAN FD" : "classic") + " bus (these are " + std::to_string(bits / 8) + ")");
-        }
+        });
       }
       if (c.values.size() > kMaxOtherNodeValues) {
         fail(source, path + "tpdos", text(tp), "at most " + std::to_string(kMaxOtherNodeValues) + " mapped objects per node");

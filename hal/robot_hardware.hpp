@@ -272,6 +272,10 @@ class RobotHardware {
     std::uint8_t size = 0;
     std::uint32_t mask = 0xFFFFFFFFU;
     std::string what;  // kCheck: e.g. "identity 0x1018:02 (product code) from EDS x.eds"
+    std::string hint;  // appended to an abort or timeout: what to do about it
+    SdoStep(Op o, std::uint16_t i, std::uint8_t s, std::uint32_t v, std::uint8_t sz, std::uint32_t m = 0xFFFFFFFFU,
+            std::string w = {}, std::string h = {})
+        : op(o), index(i), sub(s), value(v), size(sz), mask(m), what(std::move(w)), hint(std::move(h)) {}
   };
 
   std::int64_t now() const noexcept;

@@ -61,7 +61,7 @@ void RobotHardware::run_sdo_script(const std::vector<std::vector<SdoStep>>& scri
         const std::string tries = retries[i] > 0 ? " (after " + std::to_string(retries[i] + 1) + " attempts)" : "";
         throw std::runtime_error(describe(n) + ": " + (step.what.empty() ? what : step.what + ": " + what) +
                                  (st == co::SdoClient::Status::kTimeout ? " timed out" + tries : " aborted") + ": " + code +
-                                 " " + co::sdo_abort_text(n.sdo.abort_code()));
+                                 " " + co::sdo_abort_text(n.sdo.abort_code()) + (step.hint.empty() ? "" : "; " + step.hint));
       }
       if (st != co::SdoClient::Status::kDone) {
         throw std::runtime_error(describe(n) + ": " + what + " failed: " + co::to_string(st));
@@ -168,7 +168,16 @@ void RobotHardware::add_rpdo_and_mode(const Node& n, std::vector<SdoStep>& c, st
     const co::PdoMapping& m = n.pdos.rpdo;
     w(pr::kRpdoComm, pr::kCommCobId, co::kPdoInvalid | cob, 4);
     w(pr::kRpdoMap, 0, 0, 1);
-    for (std::uint8_t e = 0; e < m.count; ++e) w(pr::kRpdoMap, static_cast<std::uint8_t>(e + 1), m.entries[e].encode(), 4);
+    for (std::uint8_t e = 0; e < m.count; ++e) {
+      w(pr::kRpdoMap, static_cast<std::uint8_t>(e + 1), m.entries[e].encode(), 4);
+      if (n.joint >= 0 && m.entries[e].index == cia402::kTorqueOffset) {
+        // The plan's EDS has it, the drive on the bus refuses it: say what to do.
+        c.back().what = "torque feed-forward 0x60B2 in RPDO1 (torque_feedforward: true)";
+        c.back().hint = "this drive cannot take the torque offset in a PDO although " + n.eds->source +
+                        " says it can: set torque_feedforward: false for the joint, or give it the EDS/DCF of the drive "
+                        "really fitted";
+      }
+    }
     w(pr::kRpdoMap, 0, m.count, 1);
     w(pr::kRpdoComm, pr::kCommTransmissionType, 1, 1);
     // RPDO deadline monitoring: every drive has it (eds_check); an other node where its EDS has

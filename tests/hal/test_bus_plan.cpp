@@ -348,6 +348,44 @@ TEST(BusPlanModes, ModePerJointSetsTheRpdoAndTheLoad) {
   expect_error(plan_yaml(kClassic, with_ff("csp", "maybe")), "joints[0].torque_feedforward", "true or false");
 }
 
+// torque_feedforward on a drive whose EDS lacks the torque offset 0x60B2 (or cannot map it): the
+// plan is refused at load (before boot) naming the joint, bus, node, EDS, the object and what to do.
+TEST(BusPlanModes, TorqueFeedForwardOnADriveWithoutTheTorqueOffsetIsRefusedSayingWhatToDo) {
+  const EdsPlanDir d;
+  std::string t = eds::generic_drive_text();
+  ASSERT_NE(t.find("[60B2]"), std::string::npos);
+  t.replace(t.find("[60B2]"), 6, "[60B3]");  // a vendor object instead
+  ASSERT_NE(t.find("=0x60B2\n"), std::string::npos);
+  t.replace(t.find("=0x60B2\n"), 8, "=0x60B3\n");
+  d.write("no_60b2.eds", t);
+  std::string u = eds::generic_drive_text();
+  const std::string key = "[60B2]\nParameterName=Torque offset\nObjectType=0x7\nDataType=0x0003\nAccessType=rw\nDefaultValue=0\nPDOMapping=1";
+  ASSERT_NE(u.find(key), std::string::npos);
+  u.replace(u.find(key), key.size(), key.substr(0, key.size() - 1) + "0");
+  d.write("60b2_not_mappable.eds", u);
+  auto joint_with = [](const std::string& eds, const std::string& mode) {
+    return "  - {name: knee, bus: b0, node: 4, gear_ratio: 100, encoder_counts_per_rev: 4096, direction: 1, rated_torque_nm: 40, "
+           "eds: " + eds + ", mode: " + mode + ", torque_feedforward: true}\n";
+  };
+  const std::string src = (d.dir / "plan.yaml").string();
+  const std::string eds1 = (d.dir / "no_60b2.eds").string();
+  EXPECT_EQ(d.error(plan_yaml(kClassic, joint_with("no_60b2.eds", "csp"))),
+            src + ": key 'joints[0].torque_feedforward' = 'true': expected false for joint knee (bus 'b0' node 4): its description " +
+                eds1 + " has no torque offset 0x60B2:00, RPDO1 cannot carry the feed-forward; set torque_feedforward: false (the CSP "
+                "loop of the drive then builds the whole torque) or give the joint the EDS/DCF of a drive with an RPDO-mappable, "
+                "writable INTEGER16 0x60B2");
+  const std::string e2 = d.error(plan_yaml(kClassic, joint_with("60b2_not_mappable.eds", "csv")));
+  EXPECT_EQ(e2.rfind(src + ": key 'joints[0].torque_feedforward' = 'true': expected false for joint knee (bus 'b0' node 4): its "
+                     "description " + (d.dir / "60b2_not_mappable.eds").string() +
+                         " has the torque offset 0x60B2:00 not PDO-mappable (PDOMapping=0 at " +
+                         (d.dir / "60b2_not_mappable.eds").string() + ":", 0), 0U) << e2;
+  EXPECT_NE(e2.find("set torque_feedforward: false (the CSV loop of the drive then builds the whole torque)"), std::string::npos) << e2;
+  // The same drives without the feed-forward are fine.
+  EXPECT_EQ(d.error(plan_yaml(kClassic, "  - {name: knee, bus: b0, node: 4, gear_ratio: 100, encoder_counts_per_rev: 4096, direction: 1, "
+                                        "rated_torque_nm: 40, eds: no_60b2.eds, mode: csp}\n")),
+            "(no error)");
+}
+
 TEST(BusPlanModes, ADriveWithoutTheModeOrItsTargetObjectIsRefused) {
   const EdsPlanDir d;
   std::string t = eds::generic_drive_text();

@@ -677,6 +677,31 @@ TEST(Modes, CspWithTorqueAndVelocityFeedForwardFollowsWithoutTheLoopsLag) {
   EXPECT_EQ(static_cast<std::int16_t>(last.data[6] | (last.data[7] << 8)), rig.hw->plan().joints[0].scaling.torque_permille(tq[0]));
 }
 
+// torque_feedforward: true where the plan's EDS has 0x60B2 but the drive on the bus cannot map
+// it (another unit than the EDS describes): the boot stops at the RPDO mapping, naming the node,
+// the object and what to do. (A plan whose EDS lacks 0x60B2 is refused at load:
+// BusPlanModes.TorqueFeedForwardOnADriveWithoutTheTorqueOffsetIsRefusedSayingWhatToDo.)
+TEST(Modes, TorqueFeedForwardOnADriveWithoutTheTorqueOffsetFailsTheBootSayingWhatToDo) {
+  hal::BusPlan plan = hal::load_bus_plan(comand::test::source_dir() / "config/hal/coman_classic.yaml");
+  plan.joints[3].mode = cia::kModeCyclicSyncPosition;  // LKneeSag
+  plan.joints[3].torque_feedforward = true;
+  std::string t = hal::eds::generic_drive_text();
+  ASSERT_NE(t.find("[60B2]"), std::string::npos);
+  t.replace(t.find("[60B2]"), 6, "[60B3]");
+  t.replace(t.find("=0x60B2\n"), 8, "=0x60B3\n");
+  Rig rig(plan, {{3, parsed(t, "no_60b2.eds")}});
+  EXPECT_EQ(rig.configure_error(),
+            "bus 'leg_04' (vcan3) node 4 (joint LKneeSag): torque feed-forward 0x60B2 in RPDO1 (torque_feedforward: true): "
+            "SDO write 0x1600:03 = 0x60B20010 aborted: 0x06040041 object cannot be mapped to the PDO; this drive cannot take "
+            "the torque offset in a PDO although config/hal/eds/comand_cia402_drive.eds says it can: set torque_feedforward: "
+            "false for the joint, or give it the EDS/DCF of the drive really fitted");
+  // Without the feed-forward the same drive boots in CSP.
+  plan.joints[3].torque_feedforward = false;
+  Rig plain(plan, {{3, parsed(t, "no_60b2.eds")}});
+  EXPECT_EQ(plain.configure_error(), "(no error)");
+  EXPECT_EQ(plain.net->drive(3).mode(), cia::kModeCyclicSyncPosition);
+}
+
 TEST(Modes, SwitchingOnlyInADefinedStateAndCheckedAgainstTheEds) {
   hal::BusPlan plan = default_plan();
   plan.joints[0].mode = cia::kModeCyclicSyncPosition;
