@@ -598,6 +598,28 @@ BusPlan parse_bus_plan(const std::string& yaml_text, const std::string& source) 
           c.outputs.push_back(out);
         });
       }
+      if (const YAML::Node rr = o["rpdo_refresh_ms"]; rr.IsDefined() && !rr.IsNull()) {
+        const std::string key = path + "rpdo_refresh_ms";
+        if (c.outputs.empty()) fail(source, key, text(rr), "no rpdo_refresh_ms on a node without rpdo (it paces the node's outputs)");
+        c.rpdo_refresh_ms = get_int(o, "rpdo_refresh_ms", path, source, 1, 60000, nullptr);
+        const double period_ms = 1000.0 * c.rate_divider / plan.cycle_rate_hz;
+        char b[256];
+        if (c.rpdo_refresh_ms < period_ms) {
+          std::snprintf(b, sizeof(b), "at least the node's RPDO period (%g ms at %g Hz, rate_divider %d)", period_ms,
+                        plan.cycle_rate_hz, c.rate_divider);
+          fail(source, key, text(rr), b);
+        }
+        // The node's deadline monitoring (0x1400:05 = rpdo_timeout_ms, written where its EDS has it
+        // writable) must not expire between two refreshes: a refresh goes out up to one period late.
+        const eds::Entry* timer = c.eds->find(protocol::kRpdoComm, protocol::kCommEventTimer);
+        if (timer != nullptr && timer->writable() && plan.rpdo_timeout_ms <= c.rpdo_refresh_ms + 2.0 * period_ms) {
+          std::snprintf(b, sizeof(b),
+                        "less than rpdo_timeout_ms = %d minus two of the node's RPDO periods (%g ms), or the node's RPDO "
+                        "deadline 0x1400:05 expires between refreshes",
+                        plan.rpdo_timeout_ms, 2.0 * period_ms);
+          fail(source, key, text(rr), b);
+        }
+      }
       if (c.values.size() > kMaxOtherNodeValues) {
         fail(source, path + "tpdos", text(tp), "at most " + std::to_string(kMaxOtherNodeValues) + " mapped objects per node");
       }

@@ -105,6 +105,11 @@ struct OtherNodeConfig {
     double initial = 0.0;
   };
   std::vector<Output> outputs;
+  // Key rpdo_refresh_ms: 0 (default) = RPDO1 in every cycle of the node's SYNC slot; N > 0 = send
+  // on change: in the first slot cycle after an output changed, else once N ms have passed since
+  // the last one (a frame lost on the wire is repaired within N ms, the node's deadline
+  // monitoring sees the master alive).
+  int rpdo_refresh_ms = 0;
   int sdo_timeout_ms = 50;
   int sdo_retries = 2;
 };

@@ -127,6 +127,9 @@ RobotHardware::RobotHardware(BusPlan plan, std::vector<CanTransport*> buses, Rob
       n.out_value[e] = c.outputs[e].initial;
       n.out_raw[e] = encode_output(c.outputs[e].data_type, c.outputs[e].initial);
     }
+    if (c.rpdo_refresh_ms > 0) {
+      n.refresh_cycles = static_cast<std::uint64_t>(std::ceil(c.rpdo_refresh_ms / period_ms - 1e-9));
+    }
     if (!c.outputs.empty() && plan_.rpdo_timeout_ms <= 2.0 * c.rate_divider * period_ms) {
       throw std::runtime_error(plan_.source + ": key 'rpdo_timeout_ms' = '" + std::to_string(plan_.rpdo_timeout_ms) +
                                "': expected more than two RPDO periods of node " + c.name + " (" +
@@ -364,6 +367,7 @@ void RobotHardware::handle_frame(int bus, const CanFrame& f) noexcept {
       if (s == co::NmtState::kBootUp) {
         n.booted = true;
         n.emcy_active = false;
+        n.rpdo_sent = false;  // a rebooted node lost its outputs: send them at its next slot
         if (active_) emit(HalEventKind::kNodeRebooted, bus, &n, 0);
         n.nmt = co::NmtState::kPreOperational;
         return;
@@ -605,18 +609,29 @@ CycleStatus RobotHardware::write(std::span<const double> torque_nm, std::span<co
     const CanStatus s = buses_[static_cast<std::size_t>(n.bus)]->send(f);
     if (s == CanStatus::kWouldBlock) emit(HalEventKind::kTxDropped, n.bus, &n, f.id);
     if (s != CanStatus::kOk) st = CycleStatus::kIncomplete;
+    return s == CanStatus::kOk;
   };
   for (Node& n : nodes_) {
     if (n.other >= 0 && n.pdos.rpdo_count > 0 && active_in_cycle(n)) {
-      // An other node's outputs: its RPDO1 with the values set (set_output) or the initial ones.
-      CanFrame f = rpdo_frame(n);
+      // An other node's outputs: its RPDO1 with the values set (set_output) or the initial ones;
+      // every slot cycle, or (send on change) when they changed or the refresh period is over.
       const co::PdoMapping& m = n.pdos.rpdo;
+      const std::size_t outs = std::min<std::size_t>(m.count, n.out_raw.size());
+      if (n.refresh_cycles > 0 && n.rpdo_sent && cycle_ - n.last_rpdo_cycle < n.refresh_cycles &&
+          std::equal(n.out_raw.begin(), n.out_raw.begin() + static_cast<std::ptrdiff_t>(outs), n.sent_raw.begin())) {
+        continue;
+      }
+      CanFrame f = rpdo_frame(n);
       std::size_t off = 0;
-      for (std::uint8_t e = 0; e < m.count && e < n.out_raw.size(); ++e) {
+      for (std::size_t e = 0; e < outs; ++e) {
         co::write_le(f.data, off, m.entries[e].bits / 8U, n.out_raw[e]);
         off += m.entries[e].bits / 8U;
       }
-      send_rpdo(n, f);
+      if (send_rpdo(n, f)) {  // a frame not sent goes out at the next slot
+        n.sent_raw = n.out_raw;
+        n.last_rpdo_cycle = cycle_;
+        n.rpdo_sent = true;
+      }
       continue;
     }
     if (n.joint < 0 || !active_in_cycle(n)) continue;
@@ -672,7 +687,7 @@ CycleStatus RobotHardware::write(std::span<const double> torque_nm, std::span<co
       co::write_le(f.data, off, m.entries[e].bits / 8U, v);
       off += m.entries[e].bits / 8U;
     }
-    send_rpdo(n, f);
+    (void)send_rpdo(n, f);
   }
   return st;
 }

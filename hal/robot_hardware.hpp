@@ -252,6 +252,12 @@ class RobotHardware {
     // Other nodes' outputs (their RPDO): the raw bits sent and the value they stand for.
     std::array<std::uint32_t, kMaxOtherNodeOutputs> out_raw{};
     std::array<double, kMaxOtherNodeOutputs> out_value{};
+    // Send on change (OtherNodeConfig::rpdo_refresh_ms > 0): the refresh period in cycles, what the
+    // last RPDO sent carried and in which cycle; rpdo_sent false = send at the next slot.
+    std::uint64_t refresh_cycles = 0;
+    std::array<std::uint32_t, kMaxOtherNodeOutputs> sent_raw{};
+    std::uint64_t last_rpdo_cycle = 0;
+    bool rpdo_sent = false;
     bool data_seen = false;
     std::uint64_t malformed_last_cycle = 0;
     canopen::SdoClient sdo;

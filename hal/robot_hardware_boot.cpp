@@ -429,6 +429,7 @@ void RobotHardware::activate() {
     n.lost = false;
     n.pos_seen = false;
     n.data_seen = false;
+    n.rpdo_sent = false;
     n.seq.set_goal(cia402::DriveSequencer::Goal::kOperationEnabled);
     // A drive may still be in the Fault it latched when the previous master fell silent (its RPDO
     // deadline or master-heartbeat reaction, e.g. after a watchdog restart of the daemon): this

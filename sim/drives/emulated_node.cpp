@@ -181,6 +181,10 @@ void EmulatedNode::on_frame(const CanFrame& f, std::int64_t now_ns) noexcept {
 
 void EmulatedNode::handle_rpdo(const CanFrame& f, std::int64_t now_ns) noexcept {
   if (!operational()) return;
+  if (faults.drop_rpdos > 0) {
+    --faults.drop_rpdos;
+    return;
+  }
   const std::uint8_t size = rpdo_map_.byte_size();
   if (size == 0) return;
   if (f.len < size) {

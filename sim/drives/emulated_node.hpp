@@ -27,6 +27,7 @@ struct NodeFaults {
   bool heartbeat_stopped = false;  // heartbeat producer dead, everything else alive
   int drop_tpdos = 0;              // skip the next n TPDO transmissions
   int malformed_tpdos = 0;         // send the next n TPDOs with a wrong length
+  int drop_rpdos = 0;              // lose the next n RPDOs received (a frame lost on the wire)
 };
 
 struct NodeCounters {

@@ -5,8 +5,10 @@
 // HardwareState::nodes. Master and emulation on in-process buses, lockstep.
 #include <gtest/gtest.h>
 
+#include <algorithm>
 #include <chrono>
 #include <cmath>
+#include <cstdio>
 #include <cstring>
 #include <filesystem>
 #include <fstream>
@@ -523,6 +525,121 @@ TEST(OtherNodeOutputs, TheModulesRpdoDeadlineFaultsItWhenTheMasterStopsSending) 
   EXPECT_TRUE(rig.hw->fault_status().node_fault);
   EXPECT_EQ(rig.hw->last_emcy(hal::other_node_ref(0)).error_code, hal::protocol::kEmcyRpdoTimeout);
   EXPECT_TRUE(s.nodes[0].error);
+}
+
+// ---- send on change (rpdo_refresh_ms) ------------------------------------------------------
+
+const char* kOnChange = R"(  - {name: hand_io, role: other, bus: io, node: 5, eds: io_module_401.eds,
+     tpdos: [["0x6000:01", "0x6000:02", "0x6401:01", "0x6401:02"], ["0x2000:00"]],
+     rpdo: ["0x6200:01", "0x6411:01", "0x6411:03"], rpdo_refresh_ms: 10}
+)";
+
+TEST(OtherNodeOutputs, RefreshPeriodIsCheckedAgainstTheNodesPeriodAndRpdoDeadline) {
+  const std::string src = plan_source();
+  EXPECT_EQ(plan(kOnChange).nodes[0].rpdo_refresh_ms, 10);
+  EXPECT_EQ(plan(kWithOutputs).nodes[0].rpdo_refresh_ms, 0);  // default: every cycle of its slot
+  EXPECT_EQ(plan_error("  - {name: hand_io, role: other, bus: io, node: 5, eds: io_module_401.eds, rpdo_refresh_ms: 10,\n"
+                       "     tpdos: [[\"0x6000:01\"]]}\n"),
+            src + ": key 'nodes[0].rpdo_refresh_ms' = '10': expected no rpdo_refresh_ms on a node without rpdo (it paces the "
+                  "node's outputs)");
+  EXPECT_EQ(plan_error("  - {name: hand_io, role: other, bus: io, node: 5, eds: io_module_401.eds, rate_divider: 4,\n"
+                       "     rpdo: [\"0x6200:01\"], rpdo_refresh_ms: 3}\n"),
+            src + ": key 'nodes[0].rpdo_refresh_ms' = '3': expected at least the node's RPDO period (4 ms at 1000 Hz, "
+                  "rate_divider 4)");
+  // The module's EDS has a writable event timer: rpdo_timeout_ms = 20 is its deadline.
+  EXPECT_EQ(plan_error("  - {name: hand_io, role: other, bus: io, node: 5, eds: io_module_401.eds,\n"
+                       "     rpdo: [\"0x6200:01\"], rpdo_refresh_ms: 18}\n"),
+            src + ": key 'nodes[0].rpdo_refresh_ms' = '18': expected less than rpdo_timeout_ms = 20 minus two of the node's "
+                  "RPDO periods (2 ms), or the node's RPDO deadline 0x1400:05 expires between refreshes");
+  EXPECT_EQ(plan_error("  - {name: hand_io, role: other, bus: io, node: 5, eds: io_module_401.eds,\n"
+                       "     rpdo: [\"0x6200:01\"], rpdo_refresh_ms: 17}\n"),
+            "(no error)");
+}
+
+// With rpdo_refresh_ms: 10 the RPDO goes out in the cycle an output changed and otherwise every
+// 10 cycles (1 kHz): 1000 cycles with set_output called every cycle and three changes give
+// ~100 frames instead of 1000; a frame lost on the wire is repaired by the next refresh; no
+// allocation; the module's 20 ms RPDO deadline never expires.
+TEST(OtherNodeOutputs, OnChangeTheRpdoGoesOutWhenAnOutputChangesAndEveryRefreshPeriod) {
+  Rig rig(plan(kOnChange));
+  std::unique_ptr<hal::InprocEndpoint> wire = rig.buses[0]->open({.fd = false, .rx_capacity = 4096});
+  const hal::CanFilter rpdo_only[] = {{0x205, 0x7FF, false}};
+  ASSERT_EQ(wire->set_filters(rpdo_only), hal::CanStatus::kOk);
+  rig.hw->configure();
+  rig.hw->activate();
+  sim::EmulatedGenericNode& io = rig.net->other(0);
+  hal::HardwareState s = rig.hw->make_state();
+  hal::CanFrame f;
+  int activation_frames = 0;
+  while (wire->receive(f, std::chrono::nanoseconds(0)) == hal::CanStatus::kOk) ++activation_frames;
+  EXPECT_GE(activation_frames, 1);  // the initial outputs went out at activation
+  // The analogue output's value in cycle c: 0, 100 from cycle 100, -200 from 101, 300 from 500,
+  // 7 from 700 (that frame is lost on the wire). Resolved before the cycles (resolve_output allocates).
+  const hal::OutputTarget v0 = hal::resolve_output(rig.plan, "hand_io", "0x6411:01", 0);
+  const hal::OutputTarget v100 = hal::resolve_output(rig.plan, "hand_io", "0x6411:01", 100);
+  const hal::OutputTarget v200 = hal::resolve_output(rig.plan, "hand_io", "0x6411:01", -200);
+  const hal::OutputTarget v300 = hal::resolve_output(rig.plan, "hand_io", "0x6411:01", 300);
+  const hal::OutputTarget v7 = hal::resolve_output(rig.plan, "hand_io", "0x6411:01", 7);
+  auto target_at = [&](int c) -> const hal::OutputTarget& {
+    return c >= 700 ? v7 : c >= 500 ? v300 : c >= 101 ? v200 : c >= 100 ? v100 : v0;
+  };
+  const std::vector<double> tau(rig.plan.joints.size(), 0.0);
+  std::vector<int> frame_cycles;
+  std::vector<std::int16_t> frame_values;
+  frame_cycles.reserve(2000);
+  frame_values.reserve(2000);
+  std::uint32_t module_at_705 = 0, module_at_712 = 0;
+  {
+    comand::test::AllocationCounter alloc;
+    for (int c = 0; c < 1000; ++c) {
+      (void)rig.hw->sync();
+      rig.t_ns += 1'000'000;
+      (void)rig.net->poll(rig.t_ns);
+      (void)rig.hw->read(s);
+      if (c == 705) module_at_705 = io.value(0x6411, 1);
+      if (c == 712) module_at_712 = io.value(0x6411, 1);
+      if (c == 700) io.faults.drop_rpdos = 1;
+      const hal::OutputTarget& o = target_at(c);
+      (void)rig.hw->set_output(o.node, o.output, o.raw, o.value);  // every cycle, mostly unchanged
+      (void)rig.hw->write(tau);
+      while (wire->receive(f, std::chrono::nanoseconds(0)) == hal::CanStatus::kOk) {
+        frame_cycles.push_back(c);
+        frame_values.push_back(static_cast<std::int16_t>(f.data[1] | (f.data[2] << 8)));
+      }
+    }
+    EXPECT_EQ(alloc.count(), 0U);
+  }
+  // One frame per cycle at most; one in each cycle whose value changed (carrying it); every other
+  // frame exactly 10 cycles after the one before; never more than 10 cycles without one.
+  ASSERT_FALSE(frame_cycles.empty());
+  EXPECT_LE(frame_cycles.front(), 9);
+  for (std::size_t i = 0; i < frame_cycles.size(); ++i) {
+    const int c = frame_cycles[i];
+    EXPECT_EQ(frame_values[i], static_cast<std::int16_t>(target_at(c).value)) << "cycle " << c;
+    if (i == 0) continue;
+    const int gap = c - frame_cycles[i - 1];
+    const bool changed = target_at(c).value != target_at(c - 1).value;
+    EXPECT_GE(gap, 1) << "two frames in cycle " << c;
+    if (!changed) {
+      EXPECT_EQ(gap, 10) << "unchanged frame in cycle " << c;
+    }
+    EXPECT_LE(gap, 10) << "no frame for " << gap << " cycles before cycle " << c;
+  }
+  for (int c : {100, 101, 500, 700}) {
+    EXPECT_NE(std::find(frame_cycles.begin(), frame_cycles.end(), c), frame_cycles.end()) << "no frame when the value changed in cycle " << c;
+  }
+  std::printf("send on change: %zu RPDOs in 1000 cycles (%d at activation), first at cycle %d\n", frame_cycles.size(),
+              activation_frames, frame_cycles.front());
+  EXPECT_GE(frame_cycles.size(), 100U);
+  EXPECT_LE(frame_cycles.size(), 104U);  // 1000 cycles, three changes between refreshes: not 1000
+  // The frame of cycle 700 was lost: the module still held 300 five cycles later; the refresh at
+  // cycle 710 repaired it (applied at the next SYNC).
+  EXPECT_EQ(module_at_705, static_cast<std::uint16_t>(300));
+  EXPECT_EQ(module_at_712, 7U);
+  EXPECT_EQ(io.value(0x6411, 1), 7U);
+  EXPECT_EQ(io.counters().rpdos_received, static_cast<std::uint64_t>(activation_frames) + frame_cycles.size() - 1);
+  EXPECT_FALSE(rig.hw->fault_status().any());  // the module's 20 ms deadline never expired
+  EXPECT_EQ(rig.hw->event_count(hal::HalEventKind::kEmcy), 0U);
 }
 
 }  // namespace
