@@ -15,6 +15,7 @@
 #include <set>
 #include <sstream>
 #include <stdexcept>
+#include <tuple>
 
 #include "hal/can_frame.hpp"
 #include "hal/eds_check.hpp"
@@ -492,6 +493,23 @@ BusPlan parse_bus_plan(const std::string& yaml_text, const std::string& source) 
           std::snprintf(b, sizeof(b), "a drive whose EDS has a writable %s 0x%04X (%s has %s)", what, idx, c.eds->source.c_str(),
                         e == nullptr ? "none" : "it read-only");
           fail(source, hp + "method", std::to_string(c.homing_method), b);
+        }
+      }
+      const double none = 0.0;
+      c.homing_speed_switch_rad_s = get_double(h, "speed_switch_rad_s", hp, source, 0.0, 100.0, &none);
+      c.homing_speed_zero_rad_s = get_double(h, "speed_zero_rad_s", hp, source, 0.0, 100.0, &none);
+      c.homing_acceleration_rad_s2 = get_double(h, "acceleration_rad_s2", hp, source, 0.0, 10000.0, &none);
+      for (auto [key, value, idx, sub] : {std::tuple<const char*, double, std::uint16_t, std::uint8_t>{
+                                              "speed_switch_rad_s", c.homing_speed_switch_rad_s, cia402::kHomingSpeeds, 1},
+                                          {"speed_zero_rad_s", c.homing_speed_zero_rad_s, cia402::kHomingSpeeds, 2},
+                                          {"acceleration_rad_s2", c.homing_acceleration_rad_s2, cia402::kHomingAcceleration, 0}}) {
+        if (value == 0.0) continue;
+        const eds::Entry* e = c.eds->find(idx, sub);
+        if (e == nullptr || !e->writable()) {
+          char b[200];
+          std::snprintf(b, sizeof(b), "a drive whose EDS has a writable 0x%04X:%02X (%s has %s), or no %s (the drive's own value)", idx, sub,
+                        c.eds->source.c_str(), e == nullptr ? "none" : "it read-only", key);
+          fail(source, hp + key, text(h[key]), b);
         }
       }
       const auto modes = c.eds->value(cia402::kSupportedModes, 0);

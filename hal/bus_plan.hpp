@@ -49,6 +49,12 @@ struct JointConfig {
   int homing_method = 0;
   std::int32_t home_offset_counts = 0;
   int homing_timeout_ms = 5000;
+  // Homing speeds and acceleration (keys homing.speed_switch_rad_s, speed_zero_rad_s,
+  // acceleration_rad_s2), joint side, written to 0x6099:01/:02 and 0x609A in counts/s and
+  // counts/s²; 0 = not written (the drive's own values, e.g. its DCF's).
+  double homing_speed_switch_rad_s = 0.0;
+  double homing_speed_zero_rad_s = 0.0;
+  double homing_acceleration_rad_s2 = 0.0;
   int sdo_timeout_ms = 50;     // per node (key sdo_timeout_ms, default: the plan's)
   int sdo_retries = 2;         // SDO requests repeated after a timeout (default: the plan's)
 };

@@ -21,6 +21,8 @@ inline constexpr std::uint16_t kTorqueActual = 0x6077;     // int16, per mille o
 inline constexpr std::uint16_t kTargetPosition = 0x607A;   // int32, encoder counts (CSP)
 inline constexpr std::uint16_t kHomeOffset = 0x607C;       // int32, position counts after homing
 inline constexpr std::uint16_t kHomingMethod = 0x6098;     // int8 (CiA 402-2 §10.4; 35/37 = current position)
+inline constexpr std::uint16_t kHomingSpeeds = 0x6099;     // :01 search for switch, :02 search for zero, uint32 counts/s
+inline constexpr std::uint16_t kHomingAcceleration = 0x609A;  // uint32, counts/s²
 inline constexpr std::uint16_t kTargetVelocity = 0x60FF;   // int32, counts/s (CSV)
 inline constexpr std::uint16_t kTorqueOffset = 0x60B2;     // int16, per mille: CSP/CSV torque feed-forward
 // uint32: bit 5 homing, bit 7 CSP, bit 8 CSV, bit 9 CST

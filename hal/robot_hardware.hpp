@@ -294,7 +294,8 @@ class RobotHardware {
   [[nodiscard]] bool active_in_cycle(const Node& n) const noexcept;
   [[nodiscard]] bool cycle_complete() const noexcept;
   void receive_all(std::int64_t wait_ns) noexcept;
-  void run_sdo_script(const std::vector<std::vector<SdoStep>>& scripts);
+  // send_sync: SYNC at the plan's rate while the scripts run (homing).
+  void run_sdo_script(const std::vector<std::vector<SdoStep>>& scripts, bool send_sync = false);
   void add_identity_checks(const Node& n, std::vector<SdoStep>& steps) const;
   // RPDO1 (disabled, mapped, parameters, enabled) and a drive's 0x6060: writes into c, read-backs into v.
   void add_rpdo_and_mode(const Node& n, std::vector<SdoStep>& c, std::vector<SdoStep>& v) const;

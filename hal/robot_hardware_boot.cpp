@@ -6,7 +6,9 @@
 
 #include <spdlog/spdlog.h>
 
+#include <algorithm>
 #include <chrono>
+#include <cmath>
 #include <cstdio>
 #include <stdexcept>
 
@@ -16,13 +18,14 @@ namespace co = canopen;
 namespace pr = protocol;
 // ---------------------------------------------------------------- configuration
 
-void RobotHardware::run_sdo_script(const std::vector<std::vector<SdoStep>>& scripts) {
+void RobotHardware::run_sdo_script(const std::vector<std::vector<SdoStep>>& scripts, bool send_sync) {
   // All nodes in parallel, one transfer per node at a time; a timed-out transfer is repeated up
   // to the node's sdo_retries times.
   std::vector<std::size_t> pos(nodes_.size(), 0);
   std::vector<bool> started(nodes_.size(), false);
   std::vector<int> retries(nodes_.size(), 0);
   std::vector<std::int64_t> wait_start(nodes_.size(), -1);
+  std::int64_t next_sync = 0;
   for (;;) {
     bool all_done = true;
     const std::int64_t t = now();
@@ -92,11 +95,14 @@ void RobotHardware::run_sdo_script(const std::vector<std::vector<SdoStep>>& scri
         if ((sw & cia402::kSwHomingError) != 0) {
           throw std::runtime_error(describe(n) + ": " + step.what + " failed: " + b + " (bit 13 homing error)");
         }
-        if ((sw & cia402::kSwHomingAttained) == 0) {
+        // Done: homing attained (bit 12) and the drive stopped (bit 10, target reached).
+        if ((sw & cia402::kSwHomingAttained) == 0 || (sw & cia402::kSwTargetReached) == 0) {
           if (wait_start[i] < 0) wait_start[i] = t;
           if (t - wait_start[i] > static_cast<std::int64_t>(step.value) * 1'000'000) {
+            const char* state = (sw & cia402::kSwHomingAttained) != 0 ? "home found, the drive has not stopped"
+                                                                       : "the drive is still searching";
             throw std::runtime_error(describe(n) + ": " + step.what + " not attained within " + std::to_string(step.value) +
-                                     " ms: " + b);
+                                     " ms (homing.timeout_ms): " + b + " (" + state + ")");
           }
           started[i] = false;  // read again
           continue;
@@ -114,6 +120,13 @@ void RobotHardware::run_sdo_script(const std::vector<std::vector<SdoStep>>& scri
       retries[i] = 0;
     }
     if (all_done) return;
+    if (send_sync && t >= next_sync) {
+      sync_counter_ = static_cast<std::uint8_t>(sync_counter_ % pr::kSyncCounterOverflow + 1);
+      const CanFrame f = co::make_sync(sync_counter_);
+      for (CanTransport* b : buses_) (void)b->send(f);
+      const auto period = static_cast<std::int64_t>(1e9 / plan_.cycle_rate_hz);
+      next_sync = next_sync + period > t ? next_sync + period : t + period;
+    }
     wait_step();
     receive_all(0);
   }
@@ -389,6 +402,17 @@ void RobotHardware::configure() {
     auto w = [&](std::uint16_t idx, std::uint32_t val, std::uint8_t size) { h.push_back({SdoStep::Op::kWrite, idx, 0, val, size, 0xFFFFFFFFU, what}); };
     w(cia402::kHomingMethod, static_cast<std::uint8_t>(static_cast<std::int8_t>(j.homing_method)), 1);
     w(cia402::kHomeOffset, static_cast<std::uint32_t>(j.home_offset_counts), 4);
+    // Speeds and acceleration where the plan gives them (joint side -> counts/s, counts/s²).
+    auto counts = [&](double per_s) {
+      return static_cast<std::uint32_t>(std::min(4294967295.0, std::round(per_s / j.scaling.rad_per_count())));
+    };
+    if (j.homing_speed_switch_rad_s > 0.0) {
+      h.push_back({SdoStep::Op::kWrite, cia402::kHomingSpeeds, 1, counts(j.homing_speed_switch_rad_s), 4, 0xFFFFFFFFU, what});
+    }
+    if (j.homing_speed_zero_rad_s > 0.0) {
+      h.push_back({SdoStep::Op::kWrite, cia402::kHomingSpeeds, 2, counts(j.homing_speed_zero_rad_s), 4, 0xFFFFFFFFU, what});
+    }
+    if (j.homing_acceleration_rad_s2 > 0.0) w(cia402::kHomingAcceleration, counts(j.homing_acceleration_rad_s2), 4);
     w(cia402::kModesOfOperation, static_cast<std::uint8_t>(cia402::kModeHoming), 1);
     for (std::uint16_t cw : {cia402::kCwShutdown, cia402::kCwSwitchOn, cia402::kCwEnableOperation,
                              static_cast<std::uint16_t>(cia402::kCwEnableOperation | cia402::kCwHomingStart)}) {
@@ -401,7 +425,9 @@ void RobotHardware::configure() {
                  0xFFFFFFFFU, {}});
   }
   if (any_homing) {
-    run_sdo_script(homing);
+    // SYNC runs while the drives home (CiA 301 allows it in pre-operational; the nodes send no
+    // PDOs there): a drive homes on its own, but the emulated ones move only on SYNC.
+    run_sdo_script(homing, true);
     for (const Node& n : nodes_) {
       if (n.joint >= 0 && plan_.joints[static_cast<std::size_t>(n.joint)].homing_method != 0) {
         spdlog::info("{}: homed (method {}, position {} counts)", describe(n), plan_.joints[static_cast<std::size_t>(n.joint)].homing_method,

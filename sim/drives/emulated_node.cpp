@@ -795,15 +795,154 @@ void EmulatedDrive::on_controlword(std::uint16_t cw) noexcept {
   const bool start_edge = (cw & cia::kCwHomingStart) != 0 && (last_cw_ & cia::kCwHomingStart) == 0;
   last_cw_ = cw;
   if (mode_ != cia::kModeHoming || !start_edge || !sm_.torque_enabled()) return;
-  const auto method = static_cast<std::int8_t>(parameter(cia::kHomingMethod, 0));
+  start_homing(static_cast<std::int8_t>(parameter(cia::kHomingMethod, 0)));
+}
+
+std::int64_t EmulatedDrive::raw_counts() const noexcept { return scaling_.position_counts(sample_.position_rad); }
+
+bool EmulatedDrive::switch_active(std::int64_t raw) const noexcept {
+  return homing_sense_ > 0 ? raw >= homing_edge_ : raw <= homing_edge_;
+}
+
+void EmulatedDrive::start_homing(std::int8_t method) noexcept {
   homing_attained_ = false;
   homing_error_ = false;
+  homing_stopped_ = false;
+  homing_phase_ = HomingPhase::kIdle;
+  homing_v_ref_ = 0.0;
+  homing_prev_ns_ = -1;
+  homing_target_limit_ = 0;
+  const std::int64_t raw = raw_counts();
+  homing_prev_raw_ = raw;
   if (method == 35 || method == 37) {  // home on the current position: it becomes the home offset
-    const auto offset = static_cast<std::int32_t>(parameter(cia::kHomeOffset, 0));
-    home_shift_ = static_cast<std::int64_t>(scaling_.position_counts(sample_.position_rad)) - offset;
-    homing_attained_ = true;
-  } else {
-    homing_error_ = true;  // needs switches or an index pulse: not emulated
+    homing_done(raw);
+    homing_stopped_ = true;
+    return;
+  }
+  const HomingFixture& fx = homing_fixture;
+  // Which switch (edge and sense), the direction of the last approach, index pulse or not.
+  double edge_rad = std::numeric_limits<double>::quiet_NaN();
+  homing_index_ = method <= 14 || method == 33 || method == 34;
+  switch (method) {
+    case 1: case 17: edge_rad = fx.negative_limit_rad; homing_sense_ = -1; homing_final_dir_ = 1; homing_target_limit_ = -1; break;
+    case 2: case 18: edge_rad = fx.positive_limit_rad; homing_sense_ = 1; homing_final_dir_ = -1; homing_target_limit_ = 1; break;
+    case 3: case 19: edge_rad = fx.home_switch_rad; homing_sense_ = 1; homing_final_dir_ = -1; break;
+    case 4: case 20: edge_rad = fx.home_switch_rad; homing_sense_ = 1; homing_final_dir_ = 1; break;
+    case 5: case 21: edge_rad = fx.home_switch_rad; homing_sense_ = -1; homing_final_dir_ = 1; break;
+    case 6: case 22: edge_rad = fx.home_switch_rad; homing_sense_ = -1; homing_final_dir_ = -1; break;
+    case 33: homing_final_dir_ = -1; break;
+    case 34: homing_final_dir_ = 1; break;
+    default:  // 7-14, 23-30 (home switch with reversal at a limit switch), vendor methods: not modelled
+      homing_fail();
+      return;
+  }
+  if (parameter(cia::kHomingSpeeds, 1) == 0 || parameter(cia::kHomingSpeeds, 2) == 0) {
+    homing_fail();  // a drive cannot search without speeds
+    return;
+  }
+  if (method == 33 || method == 34) {
+    homing_phase_ = HomingPhase::kIndex;
+    homing_dir_ = homing_final_dir_;
+    return;
+  }
+  // A switch that is not fitted: the drive searches on in the first direction (the master's
+  // timeout, or a limit switch, ends it). Its edge then lies beyond any count.
+  homing_edge_ = std::isfinite(edge_rad) ? scaling_.position_counts(edge_rad)
+                                         : (homing_sense_ > 0 ? std::numeric_limits<std::int64_t>::max()
+                                                              : std::numeric_limits<std::int64_t>::min());
+  homing_side_active_ = homing_final_dir_ * homing_sense_ < 0;
+  // First search: toward the edge, i.e. away from the side the switch is on now.
+  homing_dir_ = switch_active(raw) ? -homing_sense_ : homing_sense_;
+  homing_phase_ = HomingPhase::kSearch;
+}
+
+void EmulatedDrive::homing_done(std::int64_t home_raw) noexcept {
+  home_shift_ = home_raw - static_cast<std::int32_t>(parameter(cia::kHomeOffset, 0));
+  homing_attained_ = true;
+  homing_phase_ = HomingPhase::kStop;
+}
+
+void EmulatedDrive::homing_fail() noexcept {
+  homing_error_ = true;
+  homing_attained_ = false;
+  homing_phase_ = HomingPhase::kStop;
+}
+
+void EmulatedDrive::homing_step() noexcept {
+  if (homing_phase_ == HomingPhase::kIdle) return;
+  if (mode_ != cia::kModeHoming || !sm_.torque_enabled()) {
+    // Interrupted (disabled, or another mode): the search ends where it is.
+    if (homing_phase_ != HomingPhase::kStop) homing_attained_ = false;
+    homing_phase_ = HomingPhase::kIdle;
+    homing_v_ref_ = 0.0;
+    homing_stopped_ = true;
+    return;
+  }
+  const double dt = homing_prev_ns_ < 0 ? 0.0 : std::clamp(static_cast<double>(sync_ns_ - homing_prev_ns_) * 1e-9, 0.0, 0.01);
+  homing_prev_ns_ = sync_ns_;
+  const std::int64_t raw = raw_counts();
+  const std::int64_t prev = homing_prev_raw_;
+  homing_prev_raw_ = raw;
+  const HomingFixture& fx = homing_fixture;
+  std::int64_t index_from = prev;
+  // A limit switch in the direction of the search, where the method does not look for one.
+  if (homing_phase_ != HomingPhase::kStop) {
+    const bool neg = std::isfinite(fx.negative_limit_rad) && raw <= scaling_.position_counts(fx.negative_limit_rad);
+    const bool pos = std::isfinite(fx.positive_limit_rad) && raw >= scaling_.position_counts(fx.positive_limit_rad);
+    if ((homing_dir_ < 0 && neg && homing_target_limit_ != -1) || (homing_dir_ > 0 && pos && homing_target_limit_ != 1)) {
+      homing_fail();
+    }
+  }
+  switch (homing_phase_) {
+    case HomingPhase::kSearch:
+    case HomingPhase::kBack:
+    case HomingPhase::kFinal:
+      if (switch_active(prev) != switch_active(raw)) {
+        const bool on_active = switch_active(raw);
+        if (homing_phase_ == HomingPhase::kFinal) {
+          if (homing_index_) {
+            homing_phase_ = HomingPhase::kIndex;
+            index_from = homing_edge_;  // the first index pulse after the edge (maybe within this period)
+          } else {
+            homing_done(homing_edge_);
+          }
+        } else if (on_active == homing_side_active_) {
+          homing_phase_ = HomingPhase::kFinal;  // on the side the last approach starts from
+          homing_dir_ = homing_final_dir_;
+        } else {
+          homing_phase_ = HomingPhase::kBack;   // crossed to the wrong side: back across
+          homing_dir_ = -homing_final_dir_;
+        }
+      }
+      break;
+    default: break;
+  }
+  if (homing_phase_ == HomingPhase::kIndex && fx.index_pulse) {
+    const auto cpr = static_cast<std::int64_t>(std::llround(scaling_.counts_per_rev));
+    const std::int64_t from = index_from;
+    const std::int64_t phase = fx.index_phase_counts;
+    auto fmod = [cpr](std::int64_t a) { return ((a % cpr) + cpr) % cpr; };
+    if (cpr > 0 && homing_dir_ > 0) {
+      const std::int64_t p = from + 1 + fmod(phase - (from + 1));
+      if (p <= raw) homing_done(p);
+    } else if (cpr > 0 && homing_dir_ < 0) {
+      const std::int64_t p = from - 1 - fmod((from - 1) - phase);
+      if (p >= raw) homing_done(p);
+    }
+  }
+  // The speed profile: ramp at the homing acceleration toward the phase's speed (0 once stopping).
+  double target = 0.0;
+  if (homing_phase_ == HomingPhase::kSearch || homing_phase_ == HomingPhase::kBack) {
+    target = homing_dir_ * static_cast<double>(parameter(cia::kHomingSpeeds, 1));
+  } else if (homing_phase_ == HomingPhase::kFinal || homing_phase_ == HomingPhase::kIndex) {
+    target = homing_dir_ * static_cast<double>(parameter(cia::kHomingSpeeds, 2));
+  }
+  const double acc = static_cast<double>(parameter(cia::kHomingAcceleration, 0));
+  const double step = acc > 0.0 ? acc * dt : std::abs(target - homing_v_ref_);
+  homing_v_ref_ += std::clamp(target - homing_v_ref_, -step, step);
+  if (homing_phase_ == HomingPhase::kStop && homing_v_ref_ == 0.0 &&
+      std::abs(scaling_.velocity_counts_per_s(sample_.velocity_rad_s)) <= std::max(1.0, 0.01 * parameter(cia::kHomingSpeeds, 2))) {
+    homing_stopped_ = true;
   }
 }
 
@@ -815,8 +954,9 @@ std::int32_t EmulatedDrive::position_counts() const noexcept {
 std::uint16_t EmulatedDrive::statusword() const noexcept {
   std::uint16_t sw = sm_.statusword();
   if (mode_ == cia::kModeHoming) {
-    if (homing_attained_) sw = static_cast<std::uint16_t>(sw | cia::kSwHomingAttained | cia::kSwTargetReached);
+    if (homing_attained_) sw = static_cast<std::uint16_t>(sw | cia::kSwHomingAttained);
     if (homing_error_) sw = static_cast<std::uint16_t>(sw | cia::kSwHomingError);
+    if (homing_stopped_) sw = static_cast<std::uint16_t>(sw | cia::kSwTargetReached);
   }
   return sw;
 }
@@ -837,6 +977,9 @@ void EmulatedDrive::on_reset_app() noexcept {
   abort_quick_stop_ = false;
   home_shift_ = 0;  // an incremental encoder forgets its home at power-on / reset node
   homing_attained_ = homing_error_ = false;
+  homing_phase_ = HomingPhase::kIdle;
+  homing_stopped_ = true;
+  homing_v_ref_ = 0.0;
   last_cw_ = 0;
   applied_nm_ = 0.0;
   was_fault_ = false;
@@ -890,6 +1033,15 @@ DriveLoopGains EmulatedDrive::loop_gains() noexcept {
 }
 
 void EmulatedDrive::update_torque() noexcept {
+  if (mode_ == cia::kModeHoming && sm_.torque_enabled() && homing_phase_ != HomingPhase::kIdle) {
+    // The homing motion: the drive's velocity loop on the ramped speed (counts/s, drive side).
+    const double kv = loop_gains().kv_permille_per_rad_s;
+    const double target = scaling_.velocity_rad_s(static_cast<std::int32_t>(std::llround(homing_v_ref_)));
+    const double permille = scaling_.direction * kv * (target - sample_.velocity_rad_s);
+    const double lim = max_permille_;
+    applied_nm_ = scaling_.torque_nm(static_cast<std::int16_t>(std::clamp(std::nearbyint(permille), -lim, lim)));
+    return;
+  }
   if (!sm_.torque_enabled() || !cia::is_cyclic_mode(mode_)) {
     applied_nm_ = 0.0;
     return;
@@ -950,6 +1102,7 @@ void EmulatedDrive::on_sync_app(bool new_rpdo) noexcept {
     send_emcy(0x0000, 0);  // error reset
   }
   was_fault_ = is_fault || sm_.state() == cia::State::kFaultReactionActive;
+  homing_step();
   update_torque();
 }
 

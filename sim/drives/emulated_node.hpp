@@ -10,6 +10,7 @@
 
 #include <array>
 #include <cstdint>
+#include <limits>
 #include <memory>
 #include <vector>
 
@@ -197,6 +198,23 @@ struct DriveLoopGains {
   // the last two targets latched (a drive interpolator's velocity feed-forward); default 0.
   double velocity_ff_permille = 0.0;
 };
+// What an emulated drive's homing (mode 6) finds on the machine: limit switches, a home switch
+// and the encoder's index pulse, at joint angles as the physics gives them (NaN: not fitted).
+// Switches are tested on the drive's raw encoder count at each SYNC (the count of the angle, with
+// the drive's scaling): the negative limit switch is active at or below the count of
+// negative_limit_rad, the positive one at or above that of positive_limit_rad; the home switch
+// changes state at the count of home_switch_rad and is active above it for methods 3, 4, 19, 20
+// (a positive home switch) and below it for 5, 6, 21, 22 (a negative one), as each method
+// expects it wired. The index pulse comes once per motor revolution, where the raw count modulo
+// the counts per revolution is index_phase_counts.
+struct HomingFixture {
+  double negative_limit_rad = std::numeric_limits<double>::quiet_NaN();
+  double positive_limit_rad = std::numeric_limits<double>::quiet_NaN();
+  double home_switch_rad = std::numeric_limits<double>::quiet_NaN();
+  bool index_pulse = true;
+  std::int32_t index_phase_counts = 0;
+};
+
 class EmulatedDrive final : public EmulatedNode {
  public:
   // od: default the built-in generic CiA 402 drive (config/hal/eds/comand_cia402_drive.eds).
@@ -214,9 +232,16 @@ class EmulatedDrive final : public EmulatedNode {
   // The loop gains the drive uses now (EDS 0x2300, or what was written there by SDO).
   [[nodiscard]] DriveLoopGains loop_gains() noexcept;
   // Homing (mode 6) done since power-on: position actual = counts - home shift (incremental
-  // encoder). Methods 35 and 37 (home on the current position) are emulated; others fail with
-  // statusword bit 13 (homing error).
+  // encoder), so that the home position reads 0x607C (home offset). Methods 35 and 37 home on
+  // the current position; 1, 2, 17, 18 (limit switch, with / without index pulse), 3-6, 19-22
+  // (home switch) and 33, 34 (index pulse) move the joint: the drive's velocity loop (0x2300:03)
+  // follows a speed ramped at 0x609A to 0x6099:01 while it searches a switch and to 0x6099:02
+  // for the last approach and the index pulse, then stops. Statusword bits 13/12/10 as CiA 402:
+  // in progress 0/0/0, attained while stopping 0/1/0, done 0/1/1, error 1/0/x (x: stopped),
+  // not started or interrupted 0/0/1. Errors: a method not modelled (7-14, 23-30, vendor
+  // ones), no homing speeds, a limit switch reached where the method does not look for it.
   [[nodiscard]] bool homed() const noexcept { return homing_attained_; }
+  HomingFixture homing_fixture;
 
   // Fault injection: drive fault with an EMCY error code (e.g. 0x2310 over-current).
   void inject_fault(std::uint16_t emcy_code) noexcept;
@@ -267,6 +292,26 @@ class EmulatedDrive final : public EmulatedNode {
   std::int64_t home_shift_ = 0;        // counts subtracted from the encoder after homing
   bool homing_attained_ = false;
   bool homing_error_ = false;
+  // Homing with motion: phases of one search, see homed().
+  enum class HomingPhase : std::uint8_t { kIdle, kSearch, kBack, kFinal, kIndex, kStop };
+  void start_homing(std::int8_t method) noexcept;
+  void homing_step() noexcept;
+  void homing_done(std::int64_t home_raw) noexcept;
+  void homing_fail() noexcept;
+  [[nodiscard]] std::int64_t raw_counts() const noexcept;
+  [[nodiscard]] bool switch_active(std::int64_t raw) const noexcept;
+  HomingPhase homing_phase_ = HomingPhase::kIdle;
+  bool homing_stopped_ = true;     // statusword bit 10 in mode 6
+  int homing_dir_ = 0;             // current search direction in counts (+1, -1)
+  int homing_final_dir_ = 0;       // direction of the last approach (and the index search)
+  int homing_sense_ = 0;           // +1: the switch is active above its edge, -1: below
+  bool homing_side_active_ = false;  // the side of the switch the last approach starts from
+  bool homing_index_ = false;      // the home is the index pulse after the edge
+  int homing_target_limit_ = 0;    // -1 / +1: the method looks for that limit switch
+  std::int64_t homing_edge_ = 0;   // raw count of the switch edge
+  std::int64_t homing_prev_raw_ = 0;
+  std::int64_t homing_prev_ns_ = -1;
+  double homing_v_ref_ = 0.0;      // counts/s, signed
   std::uint16_t last_cw_ = 0;
 };
 

@@ -270,10 +270,10 @@ TEST(BringUp, HomingOnTheCurrentPositionSetsTheIncrementalEncodersZero) {
 
 TEST(BringUp, HomingMethodTheDriveCannotRunFailsTheBoot) {
   hal::BusPlan plan = default_plan();
-  plan.joints[3].homing_method = 1;  // limit switch and index pulse: the emulation has neither
+  plan.joints[3].homing_method = 7;  // home switch with reversal at a limit switch: not emulated
   Rig rig(plan);
   const std::string err = rig.configure_error();
-  EXPECT_NE(err.find("bus 'legs_b' (vcan1) node 4 (joint LKneeSag): homing (method 1) failed: statusword 0x"), std::string::npos) << err;
+  EXPECT_NE(err.find("bus 'legs_b' (vcan1) node 4 (joint LKneeSag): homing (method 7) failed: statusword 0x"), std::string::npos) << err;
   EXPECT_NE(err.find("(bit 13 homing error)"), std::string::npos) << err;
   // A drive without homing mode refuses mode 6 (0x6502 of its EDS).
   const std::string key = "[6502]\nParameterName=Supported drive modes\nObjectType=0x7\nDataType=0x0007\nAccessType=ro\nDefaultValue=";
@@ -282,6 +282,150 @@ TEST(BringUp, HomingMethodTheDriveCannotRunFailsTheBoot) {
   EXPECT_EQ(no_homing.configure_error(),
             "bus 'legs_b' (vcan1) node 4 (joint LKneeSag): homing (method 37): SDO write 0x6060:00 = 0x6 aborted: 0x06090030 "
             "invalid value for parameter");
+}
+
+// ---- homing methods that move the joint (limit switch, home switch, index pulse)
+struct HomingRun {
+  double q_min = 1e9, q_max = -1e9, v_max = 0.0;
+};
+
+// LKneeSag (joint 3, 4096 counts x gear 100, offset 0) homes with `method` from `q0`; the speeds
+// are 1 rad/s (switch), 0.1 rad/s (zero), 10 rad/s^2. `fixture` is the machine around the drive.
+struct HomingRig {
+  hal::BusPlan plan;
+  std::unique_ptr<Rig> rig;
+  HomingRun run;
+  HomingRig(int method, double q0, const sim::HomingFixture& fixture, std::int32_t offset_counts, int timeout_ms = 5000) {
+    plan = default_plan();
+    hal::JointConfig& j = plan.joints[3];
+    j.homing_method = method;
+    j.home_offset_counts = offset_counts;
+    j.homing_timeout_ms = timeout_ms;
+    j.homing_speed_switch_rad_s = 1.0;
+    j.homing_speed_zero_rad_s = 0.1;
+    j.homing_acceleration_rad_s2 = 10.0;
+    rig = std::make_unique<Rig>(plan, std::vector<std::pair<std::size_t, Eds>>{}, std::vector<std::pair<std::size_t, double>>{{3, q0}, {4, 0.2}});
+    rig->net->drive(3).homing_fixture = fixture;
+    rig->on_step = [this] {
+      const double q = rig->physics->positions()[3];
+      run.q_min = std::min(run.q_min, q);
+      run.q_max = std::max(run.q_max, q);
+      run.v_max = std::max(run.v_max, std::abs(rig->physics->velocities()[3]));
+    };
+  }
+  // The joint angle the master reads after activation.
+  double read_position() {
+    rig->hw->activate();
+    hal::HardwareState st = rig->hw->make_state();
+    (void)rig->hw->sync();
+    rig->step();
+    EXPECT_EQ(rig->hw->read(st), hal::CycleStatus::kOk);
+    return st.position_rad[3];
+  }
+};
+
+// The first index pulse after raw count `edge` in direction `dir` (4096 counts per revolution, phase `phase`).
+std::int64_t index_after(std::int64_t edge, int dir, std::int64_t phase = 0) {
+  std::int64_t p = edge + dir;
+  while (((p - phase) % 4096 + 4096) % 4096 != 0) p += dir;
+  return p;
+}
+
+TEST(Homing, OnTheNegativeLimitSwitchAndIndexPulseTheDriveMovesTheJointAndSetsTheHomeOffsetThere) {
+  // Method 1: toward the negative limit switch (at -0.5 rad) at 1 rad/s, back off it at 0.1 rad/s
+  // to the first index pulse to its right: that is the home, which reads 0x607C = 1000 counts.
+  sim::HomingFixture fx;
+  fx.negative_limit_rad = -0.5;
+  fx.index_phase_counts = 1234;
+  HomingRig h(1, 0.3, fx, 1000);
+  const hal::cia402::JointScaling& k = h.plan.joints[3].scaling;
+  h.rig->hw->configure();
+  sim::EmulatedDrive& d = h.rig->net->drive(3);
+  EXPECT_TRUE(d.homed());
+  EXPECT_FALSE(h.rig->net->drive(4).homed());
+  EXPECT_EQ(d.mode(), hal::cia402::kModeCyclicSyncTorque);  // back in the joint's mode
+  const std::int64_t edge = k.position_counts(-0.5);
+  const std::int64_t home = index_after(edge, +1, 1234);
+  const double q_home = k.position_rad(static_cast<std::int32_t>(home));
+  std::printf("homing method 1: from 0.3 rad to %.4f rad (switch at -0.5), home (index) at %.5f rad, ended at %.5f rad, max speed %.3f rad/s\n",
+              h.run.q_min, q_home, h.rig->physics->positions()[3], h.run.v_max);
+  EXPECT_LT(h.run.q_min, -0.5);                 // it went onto the switch
+  EXPECT_GT(q_home, -0.5);                      // the home is right of the switch's edge,
+  EXPECT_LT(q_home, -0.5 + k.rad_per_count() * 4096);  // within one motor revolution
+  EXPECT_LT(h.run.v_max, 1.0 * 1.05);           // at the switch search speed
+  EXPECT_GT(h.run.v_max, 0.9);
+  const double q_end = h.rig->physics->positions()[3];
+  EXPECT_NEAR(q_end, q_home, 0.002);            // stopped just past the home (0.1 rad/s at 10 rad/s^2: 0.5 mrad)
+  // What `comanctl calibrate` reads by SDO after the boot (0x6064, drives disabled): the home
+  // offset plus the counts the joint stopped past the home.
+  const std::vector<std::int32_t> counts = h.rig->hw->read_position_counts();
+  EXPECT_NEAR(counts[3], 1000 + (k.position_counts(q_end) - home), 1);
+  // The master reads the home offset at the home and follows the joint from there.
+  const double read = h.read_position();
+  EXPECT_NEAR(read, k.position_rad(1000) + (h.rig->physics->positions()[3] - q_home), 2 * k.rad_per_count());
+  EXPECT_NEAR(h.rig->physics->positions()[4], 0.2, 1e-9);  // the neighbour did not move
+}
+
+TEST(Homing, OnAPositiveHomeSwitchFromItsActiveSideTheDriveLeavesAndReapproachesIt) {
+  // Method 3: home = the first index pulse left of the home switch's edge (0.1 rad), always
+  // approached from the active (positive) side moving negative. Starting on the switch (0.3) the
+  // drive first leaves it (negative), comes back onto it, then makes the slow approach.
+  sim::HomingFixture fx;
+  fx.home_switch_rad = 0.1;
+  HomingRig h(3, 0.3, fx, 0);
+  const hal::cia402::JointScaling& k = h.plan.joints[3].scaling;
+  h.rig->hw->configure();
+  const std::int64_t home = index_after(k.position_counts(0.1), -1);
+  const double q_home = k.position_rad(static_cast<std::int32_t>(home));
+  std::printf("homing method 3: range %.4f..%.4f rad, home %.5f rad, ended at %.5f rad\n", h.run.q_min, h.run.q_max, q_home,
+              h.rig->physics->positions()[3]);
+  EXPECT_TRUE(h.rig->net->drive(3).homed());
+  EXPECT_LT(h.run.q_min, q_home);  // went past the edge and the index while leaving the switch
+  EXPECT_LT(q_home, 0.1);
+  EXPECT_NEAR(h.rig->physics->positions()[3], q_home, 0.002);
+  EXPECT_NEAR(h.read_position(), h.rig->physics->positions()[3] - q_home, 2 * k.rad_per_count());  // home offset 0
+}
+
+TEST(Homing, IndexPulseOnlyAndSwitchWithoutIndex) {
+  // Method 34: the first index pulse in the positive direction.
+  HomingRig idx(34, 0.3, sim::HomingFixture{}, 0);
+  const hal::cia402::JointScaling& k = idx.plan.joints[3].scaling;
+  idx.rig->hw->configure();
+  const double q_idx = k.position_rad(static_cast<std::int32_t>(index_after(k.position_counts(0.3), +1)));
+  EXPECT_NEAR(idx.rig->physics->positions()[3], q_idx, 0.002);
+  EXPECT_GE(idx.run.q_min, 0.3 - 1e-9);  // only forward
+  // Method 18: the edge of the positive limit switch (0.4 rad), left as the home at the slow speed.
+  sim::HomingFixture fx;
+  fx.positive_limit_rad = 0.4;
+  HomingRig lim(18, 0.3, fx, -500);
+  lim.rig->hw->configure();
+  EXPECT_GT(lim.run.q_max, 0.4);
+  EXPECT_NEAR(lim.rig->physics->positions()[3], k.position_rad(k.position_counts(0.4)), 0.002);
+  EXPECT_NEAR(lim.read_position(), k.position_rad(-500) + (lim.rig->physics->positions()[3] - k.position_rad(k.position_counts(0.4))),
+              2 * k.rad_per_count());
+}
+
+TEST(Homing, ALimitSwitchWhereTheMethodDoesNotExpectOneIsAHomingErrorNamingNodeAndMethod) {
+  // Method 3 with no home switch fitted: the drive searches positive and runs onto the positive
+  // limit switch (0.6 rad): homing error (statusword bit 13), the boot fails.
+  sim::HomingFixture fx;
+  fx.positive_limit_rad = 0.6;
+  HomingRig h(3, 0.3, fx, 0);
+  const std::string err = h.rig->configure_error();
+  EXPECT_EQ(err.rfind("bus 'legs_b' (vcan1) node 4 (joint LKneeSag): homing (method 3) failed: statusword 0x", 0), 0U) << err;
+  EXPECT_NE(err.find("(bit 13 homing error)"), std::string::npos) << err;
+  EXPECT_GT(h.run.q_max, 0.6);
+  EXPECT_LT(h.run.q_max, 0.7);  // it stopped there
+}
+
+TEST(Homing, ASwitchThatNeverComesIsATimeoutNamingNodeAndMethod) {
+  // Method 17 without a negative limit switch: the drive searches on until the master's 300 ms.
+  HomingRig h(17, 0.3, sim::HomingFixture{}, 0, 300);
+  const std::string err = h.rig->configure_error();
+  EXPECT_EQ(err.rfind("bus 'legs_b' (vcan1) node 4 (joint LKneeSag): homing (method 17) not attained within 300 ms "
+                      "(homing.timeout_ms): statusword 0x", 0), 0U) << err;
+  EXPECT_NE(err.find("(the drive is still searching)"), std::string::npos) << err;
+  EXPECT_LT(h.run.q_min, 0.3 - 0.1);  // it was moving (negative)
 }
 
 // ---- SDO client against the emulated server, segmented transfers
