@@ -506,10 +506,11 @@ BusPlan parse_bus_plan(const std::string& yaml_text, const std::string& source) 
         if (value == 0.0) continue;
         const eds::Entry* e = c.eds->find(idx, sub);
         if (e == nullptr || !e->writable()) {
-          char b[200];
-          std::snprintf(b, sizeof(b), "a drive whose EDS has a writable 0x%04X:%02X (%s has %s), or no %s (the drive's own value)", idx, sub,
-                        c.eds->source.c_str(), e == nullptr ? "none" : "it read-only", key);
-          fail(source, hp + key, text(h[key]), b);
+          char obj[16];
+          std::snprintf(obj, sizeof(obj), "0x%04X:%02X", idx, sub);
+          fail(source, hp + key, text(h[key]),
+               std::string("a drive whose EDS has a writable ") + obj + " (" + c.eds->source + " has " +
+                   (e == nullptr ? "none" : "it read-only") + "), or no " + key + " (the drive's own value)");
         }
       }
       const auto modes = c.eds->value(cia402::kSupportedModes, 0);

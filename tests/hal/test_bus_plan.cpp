@@ -314,6 +314,26 @@ TEST(BusPlanEds, HomingNeedsADriveThatCanHome) {
   const std::string err = d.error(plan_yaml(kClassic, "  - {name: a, bus: b0, node: 1, gear_ratio: 100, encoder_counts_per_rev: 4096, "
                                                       "direction: 1, rated_torque_nm: 40, eds: cst_only.eds, homing: {method: 37}}\n"));
   EXPECT_NE(err.find("key 'joints[0].homing.method' = '37': expected a drive with homing mode (0x6502 bit 5;"), std::string::npos) << err;
+  // Speeds and acceleration of a homing that moves (0x6099:01/:02, 0x609A); 0 = the drive's own.
+  const BusPlan m = parse_bus_plan(plan_yaml(kClassic, "  - {name: a, bus: b0, node: 1, gear_ratio: 100, encoder_counts_per_rev: 4096, "
+                                                       "direction: 1, rated_torque_nm: 40, homing: {method: 1, speed_switch_rad_s: 0.5, "
+                                                       "speed_zero_rad_s: 0.05, acceleration_rad_s2: 2}}\n"),
+                                   "homing.yaml");
+  EXPECT_EQ(m.joints[0].homing_speed_switch_rad_s, 0.5);
+  EXPECT_EQ(m.joints[0].homing_speed_zero_rad_s, 0.05);
+  EXPECT_EQ(m.joints[0].homing_acceleration_rad_s2, 2.0);
+  EXPECT_EQ(p.joints[0].homing_speed_switch_rad_s, 0.0);
+  std::string u = eds::generic_drive_text();
+  u.replace(u.find("[609A]"), 6, "[609B]");
+  u.replace(u.find("=0x609A\n"), 8, "=0x609B\n");
+  d.write("no_609a.eds", u);
+  EXPECT_EQ(d.error(plan_yaml(kClassic, "  - {name: a, bus: b0, node: 1, gear_ratio: 100, encoder_counts_per_rev: 4096, direction: 1, "
+                                        "rated_torque_nm: 40, eds: no_609a.eds, homing: {method: 1, acceleration_rad_s2: 2}}\n")),
+            (d.dir / "plan.yaml").string() + ": key 'joints[0].homing.acceleration_rad_s2' = '2': expected a drive whose EDS has a "
+            "writable 0x609A:00 (" + (d.dir / "no_609a.eds").string() + " has none), or no acceleration_rad_s2 (the drive's own value)");
+  EXPECT_EQ(d.error(plan_yaml(kClassic, "  - {name: a, bus: b0, node: 1, gear_ratio: 100, encoder_counts_per_rev: 4096, direction: 1, "
+                                        "rated_torque_nm: 40, eds: no_609a.eds, homing: {method: 1}}\n")),
+            "(no error)");
 }
 
 TEST(BusPlanModes, ModePerJointSetsTheRpdoAndTheLoad) {
