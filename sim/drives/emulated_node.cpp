@@ -817,6 +817,7 @@ void EmulatedDrive::start_homing(std::int8_t method) noexcept {
   if (method == 35 || method == 37) {  // home on the current position: it becomes the home offset
     homing_done(raw);
     homing_stopped_ = true;
+    homing_hold_raw_ = raw;
     return;
   }
   const HomingFixture& fx = homing_fixture;
@@ -940,9 +941,9 @@ void EmulatedDrive::homing_step() noexcept {
   const double acc = static_cast<double>(parameter(cia::kHomingAcceleration, 0));
   const double step = acc > 0.0 ? acc * dt : std::abs(target - homing_v_ref_);
   homing_v_ref_ += std::clamp(target - homing_v_ref_, -step, step);
-  if (homing_phase_ == HomingPhase::kStop && homing_v_ref_ == 0.0 &&
-      std::abs(scaling_.velocity_counts_per_s(sample_.velocity_rad_s)) <= std::max(1.0, 0.01 * parameter(cia::kHomingSpeeds, 2))) {
-    homing_stopped_ = true;
+  if (homing_phase_ == HomingPhase::kStop && homing_v_ref_ == 0.0 && !homing_stopped_) {
+    homing_stopped_ = true;  // the speed profile has stopped: the drive holds the position it reached
+    homing_hold_raw_ = raw;
   }
 }
 
@@ -1034,10 +1035,17 @@ DriveLoopGains EmulatedDrive::loop_gains() noexcept {
 
 void EmulatedDrive::update_torque() noexcept {
   if (mode_ == cia::kModeHoming && sm_.torque_enabled() && homing_phase_ != HomingPhase::kIdle) {
-    // The homing motion: the drive's velocity loop on the ramped speed (counts/s, drive side).
-    const double kv = loop_gains().kv_permille_per_rad_s;
-    const double target = scaling_.velocity_rad_s(static_cast<std::int32_t>(std::llround(homing_v_ref_)));
-    const double permille = scaling_.direction * kv * (target - sample_.velocity_rad_s);
+    // The homing motion: the drive's velocity loop on the ramped speed (counts/s, drive side);
+    // once stopped its position loop holds where the profile ended (gains 0x2300, as in CSP).
+    const DriveLoopGains g = loop_gains();
+    double permille = 0.0;
+    if (homing_stopped_) {
+      const double error = scaling_.direction * static_cast<double>(homing_hold_raw_ - raw_counts()) * scaling_.rad_per_count();
+      permille = scaling_.direction * (g.kp_permille_per_rad * error - g.kd_permille_per_rad_s * sample_.velocity_rad_s);
+    } else {
+      const double target = scaling_.velocity_rad_s(static_cast<std::int32_t>(std::llround(homing_v_ref_)));
+      permille = scaling_.direction * g.kv_permille_per_rad_s * (target - sample_.velocity_rad_s);
+    }
     const double lim = max_permille_;
     applied_nm_ = scaling_.torque_nm(static_cast<std::int16_t>(std::clamp(std::nearbyint(permille), -lim, lim)));
     return;

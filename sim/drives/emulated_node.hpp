@@ -240,6 +240,7 @@ class EmulatedDrive final : public EmulatedNode {
   // in progress 0/0/0, attained while stopping 0/1/0, done 0/1/1, error 1/0/x (x: stopped),
   // not started or interrupted 0/0/1. Errors: a method not modelled (7-14, 23-30, vendor
   // ones), no homing speeds, a limit switch reached where the method does not look for it.
+  // Once stopped (done or error) the drive holds that position with its position loop (0x2300).
   [[nodiscard]] bool homed() const noexcept { return homing_attained_; }
   HomingFixture homing_fixture;
 
@@ -312,6 +313,7 @@ class EmulatedDrive final : public EmulatedNode {
   std::int64_t homing_prev_raw_ = 0;
   std::int64_t homing_prev_ns_ = -1;
   double homing_v_ref_ = 0.0;      // counts/s, signed
+  std::int64_t homing_hold_raw_ = 0;  // raw count held once stopped
   std::uint16_t last_cw_ = 0;
 };
 
