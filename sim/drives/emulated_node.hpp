@@ -243,6 +243,8 @@ class EmulatedDrive final : public EmulatedNode {
   // Once stopped (done or error) the drive holds that position with its position loop (0x2300).
   [[nodiscard]] bool homed() const noexcept { return homing_attained_; }
   HomingFixture homing_fixture;
+  // The statusword the drive reports now (0x6041).
+  [[nodiscard]] std::uint16_t current_statusword() const noexcept { return statusword(); }
 
   // Fault injection: drive fault with an EMCY error code (e.g. 0x2310 over-current).
   void inject_fault(std::uint16_t emcy_code) noexcept;

@@ -287,6 +287,8 @@ TEST(BringUp, HomingMethodTheDriveCannotRunFailsTheBoot) {
 // ---- homing methods that move the joint (limit switch, home switch, index pulse)
 struct HomingRun {
   double q_min = 1e9, q_max = -1e9, v_max = 0.0;
+  // Statusword bits 13/12/10 in mode 6 as they changed, e.g. "001 000 010 011".
+  std::string bits;
 };
 
 // LKneeSag (joint 3, 4096 counts x gear 100, offset 0) homes with `method` from `q0`; the speeds
@@ -311,6 +313,12 @@ struct HomingRig {
       run.q_min = std::min(run.q_min, q);
       run.q_max = std::max(run.q_max, q);
       run.v_max = std::max(run.v_max, std::abs(rig->physics->velocities()[3]));
+      sim::EmulatedDrive& d = rig->net->drive(3);
+      if (d.mode() == hal::cia402::kModeHoming && d.state() == hal::cia402::State::kOperationEnabled) {
+        const std::uint16_t sw = d.current_statusword();
+        const std::string b = std::string((sw & 0x2000) != 0 ? "1" : "0") + ((sw & 0x1000) != 0 ? "1" : "0") + ((sw & 0x0400) != 0 ? "1" : "0");
+        if (run.bits.size() < 3 || run.bits.substr(run.bits.size() - 3) != b) run.bits += (run.bits.empty() ? "" : " ") + b;
+      }
     };
   }
   // The joint angle the master reads after activation.
@@ -349,6 +357,8 @@ TEST(Homing, OnTheNegativeLimitSwitchAndIndexPulseTheDriveMovesTheJointAndSetsTh
   const double q_home = k.position_rad(static_cast<std::int32_t>(home));
   std::printf("homing method 1: from 0.3 rad to %.4f rad (switch at -0.5), home (index) at %.5f rad, ended at %.5f rad, max speed %.3f rad/s\n",
               h.run.q_min, q_home, h.rig->physics->positions()[3], h.run.v_max);
+  // CiA 402 bits 13/12/10: not started, searching, home found while stopping, done.
+  EXPECT_EQ(h.run.bits, "001 000 010 011");
   EXPECT_LT(h.run.q_min, -0.5);                 // it went onto the switch
   EXPECT_GT(q_home, -0.5);                      // the home is right of the switch's edge,
   EXPECT_LT(q_home, -0.5 + k.rad_per_count() * 4096);  // within one motor revolution
@@ -416,6 +426,7 @@ TEST(Homing, ALimitSwitchWhereTheMethodDoesNotExpectOneIsAHomingErrorNamingNodeA
   EXPECT_NE(err.find("(bit 13 homing error)"), std::string::npos) << err;
   EXPECT_GT(h.run.q_max, 0.6);
   EXPECT_LT(h.run.q_max, 0.7);  // it stopped there
+  EXPECT_EQ(h.run.bits.substr(0, 11), "001 000 100");  // not started, searching, error while moving
 }
 
 TEST(Homing, ASwitchThatNeverComesIsATimeoutNamingNodeAndMethod) {
