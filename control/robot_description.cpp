@@ -212,6 +212,16 @@ namespace {
   throw std::runtime_error(d.source.string() + ": key '" + key + "': value '" + value + "': expected " + expected);
 }
 
+// What a user can do about a mimic joint (URDF <mimic>) in a leg chain or following a leg joint.
+std::string leg_mimic_advice(const std::string& mimic) {
+  return ". Mimic joints in a leg or following a leg joint are not supported: the whole-body QP gives every leg joint a torque of its own "
+         "(and the simulator's leg inverse kinematics for the initial posture moves each independently). If '" + mimic +
+         "' has a drive of its own on the robot, delete its <mimic> element in the URDF (it becomes an independent "
+         "joint: give it an effort limit and list it in legs or upper_body); if a linkage moves it, comand cannot walk this leg "
+         "yet. Mimic joints outside the legs (hands, grippers, linkage elbows) are supported "
+         "(docs/new-robot.md, 'Mimic joints')";
+}
+
 }  // namespace
 
 RobotIndices resolve_robot(const RobotDescription& d, const Model& model) {
@@ -232,6 +242,16 @@ RobotIndices resolve_robot(const RobotDescription& d, const Model& model) {
     fail(d, "base_link", d.base_link, "the model's floating-base link '" + model.body_link(0) + "' (load the model with this base_link)");
   idx.imu_frame = frame(d.imu_frame, "imu.frame");
 
+  // A mimic joint on the tree path from body `from` down to body `to` (`from` an ancestor), or -1:
+  // one left out of a leg's list shows up as a gap in its chain.
+  const auto mimic_between = [&](int from, int to) {
+    int b = to;
+    while (b > from) b = model.parent(b);
+    for (int c = to; b == from && c > from; c = model.parent(c))
+      if (model.joint(c - 1).is_mimic()) return c - 1;
+    return -1;
+  };
+
   std::set<int> used;
   const char* sides[2] = {"left", "right"};
   for (int s = 0; s < 2; ++s) {
@@ -244,12 +264,12 @@ RobotIndices resolve_robot(const RobotDescription& d, const Model& model) {
       const int j = joint(name, key);
       if (!used.insert(j).second) fail(d, key, name, "each joint listed once in legs and upper_body");
       if (model.joint(j).is_mimic())
-        fail(d, key, name, "an independent joint (it mimics '" + model.joint(model.joint(j).mimic_leader).name +
-                               "'; mimic joints are supported in the upper body only)");
-      for (const int m : model.mimic_joints())
-        if (model.joint(m).mimic_leader == j)
-          fail(d, key, name, "a leg joint no other joint mimics ('" + model.joint(m).name +
-                                 "' mimics it; mimic joints are supported in the upper body only)");
+        fail(d, key, name, "an independent leg joint: '" + name + "' mimics '" + model.joint(model.joint(j).mimic_leader).name + "'" +
+                               leg_mimic_advice(name));
+      if (const int m = mimic_between(parent_body, model.parent(j + 1)); m >= 0)
+        fail(d, key, name, "the child of '" + (k == 0 ? d.base_link : d.legs[side][k - 1]) + "' in the chain, but mimic joint '" +
+                               model.joint(m).name + "' (it mimics '" + model.joint(model.joint(m).mimic_leader).name +
+                               "') lies between them" + leg_mimic_advice(model.joint(m).name));
       if (model.parent(j + 1) != parent_body)
         fail(d, key, name,
              k == 0 ? "the first leg joint to hang from the base link '" + d.base_link + "' (it hangs from '" + model.joint(j).parent_link + "')"
@@ -261,12 +281,25 @@ RobotIndices resolve_robot(const RobotDescription& d, const Model& model) {
     const std::string key = std::string("feet.") + sides[s];
     const FootDescription& foot = d.feet[side];
     idx.foot_frames[side] = frame(foot.link, key + ".link");
+    if (const int m = mimic_between(parent_body, model.frame(idx.foot_frames[side]).body); m >= 0)
+      fail(d, key + ".link", foot.link, "a link rigidly attached after the last leg joint '" + d.legs[side].back() +
+                                            "', but mimic joint '" + model.joint(m).name + "' (it mimics '" +
+                                            model.joint(model.joint(m).mimic_leader).name + "') lies between them" +
+                                            leg_mimic_advice(model.joint(m).name));
     if (model.frame(idx.foot_frames[side]).body != parent_body)
       fail(d, key + ".link", foot.link, "a link rigidly attached after the last leg joint '" + d.legs[side].back() + "'");
     idx.sole_frames[side] = frame(foot.sole_frame, key + ".sole_frame");
     if (model.frame(idx.sole_frames[side]).body != parent_body)
       fail(d, key + ".sole_frame", foot.sole_frame, "a frame rigidly attached to the foot link '" + foot.link + "'");
   }
+  // Checked after the chains, which name a mimic joint inside a leg first.
+  for (int s = 0; s < 2; ++s)
+    for (std::size_t k = 0; k < d.legs[static_cast<std::size_t>(s)].size(); ++k)
+      for (const int m : model.mimic_joints())
+        if (model.joint(m).mimic_leader == idx.leg_joints[static_cast<std::size_t>(s)][k])
+          fail(d, std::string("legs.") + sides[s] + "[" + std::to_string(k) + "]", d.legs[static_cast<std::size_t>(s)][k],
+               "a leg joint no other joint mimics: '" + model.joint(m).name + "' (on link '" + model.joint(m).child_link +
+                   "') mimics it" + leg_mimic_advice(model.joint(m).name));
   // The IMU on the base link or the upper body (behind waist joints), never on a leg.
   for (int b = model.frame(idx.imu_frame).body; b != 0; b = model.parent(b)) {
     for (const auto& leg : idx.leg_joints)

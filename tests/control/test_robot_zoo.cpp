@@ -367,7 +367,7 @@ TEST(RobotZoo, MimicJointsJoinTheUpperBodyAndFollowTheirLeaders) {
   EXPECT_DOUBLE_EQ(r.indices.nominal_q(7 + elbow), 0.3);
 }
 
-TEST(RobotZoo, MimicJointsInLegsOrInTheNominalPostureAreRefused) {
+TEST(RobotZoo, MimicJointsInTheNominalPostureAreRefused) {
   std::ifstream in(robots() / "strider/robot.yaml");
   const std::string text{std::istreambuf_iterator<char>(in), std::istreambuf_iterator<char>()};
   const fs::path yaml = robots() / "strider/robot.yaml";
@@ -384,6 +384,63 @@ TEST(RobotZoo, MimicJointsInLegsOrInTheNominalPostureAreRefused) {
   auto posture = text;
   posture.replace(posture.find("  l_hip_pitch: -0.35"), 0, "  l_elbow: 0.4\n");
   expect_error(posture, "key 'nominal_posture.l_elbow': value 'l_elbow': expected an independent joint (it mimics 'l_shoulder'");
+}
+
+// coman_zoo with `joint` made a mimic of `leader` (its <mimic> after its <limit>), resolved with
+// legs.left replaced by `left_leg`: the error resolve_robot gives, "" if none.
+std::string zoo_mimic_error(const std::string& joint, const std::string& leader, const std::string& left_leg) {
+  const fs::path dir = robots() / "coman_zoo";
+  std::ifstream in(dir / "coman_zoo.urdf");
+  std::string urdf{std::istreambuf_iterator<char>(in), std::istreambuf_iterator<char>()};
+  const auto at = urdf.find("<limit", urdf.find("<joint name=\"" + joint + "\" type="));
+  EXPECT_NE(at, std::string::npos) << joint;
+  urdf.insert(at, "<mimic joint=\"" + leader + "\" multiplier=\"-0.5\" offset=\"0\"/>\n    ");
+  std::ifstream yin(dir / "robot.yaml");
+  std::string yaml{std::istreambuf_iterator<char>(yin), std::istreambuf_iterator<char>()};
+  const std::string leg = "[LHipSag, LHipLat, LHipYaw, LKneeSag, LAnkLat, LAnkSag]";
+  yaml.replace(yaml.find(leg), leg.size(), left_leg);
+  const RobotDescription d = parse_robot_description(yaml, dir / "robot.yaml");
+  const Model model = Model::from_urdf_string(urdf, "coman_zoo.urdf", model_options(d));
+  EXPECT_EQ(model.mimic_joints().size(), 1U);
+  try {
+    (void)resolve_robot(d, model);
+  } catch (const std::runtime_error& e) {
+    return e.what();
+  }
+  return "";
+}
+
+// Issue 14: a mimic joint in a leg (a linkage-driven ankle or knee) is refused, naming the key,
+// the joint and its leader and saying what the user can do, whether the leg lists it or not.
+TEST(RobotZoo, MimicJointsInALegChainAreRefusedSayingWhatToDo) {
+  const std::string advice = "Mimic joints in a leg or following a leg joint are not supported";
+  const std::string what_to_do = "delete its <mimic> element in the URDF";
+  // Listed in the leg.
+  std::string e = zoo_mimic_error("LAnkSag", "LKneeSag", "[LHipSag, LHipLat, LHipYaw, LKneeSag, LAnkLat, LAnkSag]");
+  EXPECT_NE(e.find("key 'legs.left[5]': value 'LAnkSag': expected an independent leg joint: 'LAnkSag' mimics 'LKneeSag'"),
+            std::string::npos) << e;
+  EXPECT_NE(e.find(advice), std::string::npos) << e;
+  EXPECT_NE(e.find("If 'LAnkSag' has a drive of its own on the robot, " + what_to_do), std::string::npos) << e;
+  // Left out of the list, between the last listed joint and the foot ...
+  e = zoo_mimic_error("LAnkSag", "LKneeSag", "[LHipSag, LHipLat, LHipYaw, LKneeSag, LAnkLat]");
+  EXPECT_NE(e.find("key 'feet.left.link': value 'LFoot': expected a link rigidly attached after the last leg joint 'LAnkLat', "
+                   "but mimic joint 'LAnkSag' (it mimics 'LKneeSag') lies between them"),
+            std::string::npos) << e;
+  EXPECT_NE(e.find(what_to_do), std::string::npos) << e;
+  // ... or between two listed joints (not reported as a chain-order mistake).
+  e = zoo_mimic_error("LHipYaw", "LHipLat", "[LHipSag, LHipLat, LKneeSag, LAnkLat, LAnkSag]");
+  EXPECT_NE(e.find("key 'legs.left[2]': value 'LKneeSag': expected the child of 'LHipLat' in the chain, but mimic joint "
+                   "'LHipYaw' (it mimics 'LHipLat') lies between them"),
+            std::string::npos) << e;
+  EXPECT_EQ(e.find("chain order"), std::string::npos) << e;
+  // A joint outside the legs that follows a leg joint.
+  e = zoo_mimic_error("LElbj", "LKneeSag", "[LHipSag, LHipLat, LHipYaw, LKneeSag, LAnkLat, LAnkSag]");
+  EXPECT_NE(e.find("key 'legs.left[3]': value 'LKneeSag': expected a leg joint no other joint mimics: 'LElbj' (on link 'LElb') mimics it"),
+            std::string::npos) << e;
+  EXPECT_NE(e.find(advice), std::string::npos) << e;
+  // The same mimic relation between two upper-body joints loads (held with the upper body).
+  e = zoo_mimic_error("LShYaw", "LShSag", "[LHipSag, LHipLat, LHipYaw, LKneeSag, LAnkLat, LAnkSag]");
+  EXPECT_EQ(e, "");
 }
 
 // The whole-body controller prescribes a mimic joint's acceleration from its leader's and puts
