@@ -8,6 +8,7 @@
 // Conventions (docs/model.md): q = [x y z, qx qy qz qw, joints in model order], v = [base linear,
 // base angular (base frame), joint rates]. Matrices are printed as lists of rows.
 
+#include "control/controller.hpp"
 #include "control/dynamics.hpp"
 #include "control/model.hpp"
 #include "control/params.hpp"
@@ -400,25 +401,18 @@ int run_check(const std::string& robot_yaml, bool as_json) {
     }
   }
   // Turning: a leg must be able to turn its sole about the vertical relative to the pelvis (a hip
-  // yaw joint); without, every yaw-rate command makes the feet slip or the robot fall.
-  double max_wz = comand::control::ControllerConfig{}.walk.max_wz_rad_s;
+  // yaw joint). Without, the daemon refuses every walk command with a yaw rate and the controller
+  // holds the heading (control::turn_authority), whatever walk.max_wz_rad_s says.
+  const comand::control::TurnAuthority turn = comand::control::turn_authority(robot);
+  if (!turn.can_turn)
+    add("warning", "turning", turn.reason + ": the daemon refuses walk commands with a yaw rate (comanctl walk --wz) and walks it straight, "
+                              "holding its heading; nothing to configure");
   if (!d.controller_params.empty() && std::filesystem::exists(d.controller_params)) {
     try {
-      max_wz = comand::control::load_controller_params(d.controller_params, comand::control::ControllerConfig{}).walk.max_wz_rad_s;
+      (void)comand::control::load_controller_params(d.controller_params, comand::control::ControllerConfig{});
     } catch (const std::exception& e) {
       add("error", "controller", e.what());
     }
-  }
-  for (std::size_t f = 0; f < 2; ++f) {
-    comand::control::Matrix6X J(6, m.nv());
-    if (comand::control::frame_jacobian(m, data, idx.sole_frames[f], ReferenceFrame::local_world_aligned, J) != DynamicsStatus::ok)
-      throw std::runtime_error("frame Jacobian failed at the nominal posture");
-    double yaw = 0.0;
-    for (int j : idx.leg_joints[f]) yaw = std::max(yaw, std::abs(J(5, 6 + j)));
-    if (yaw < 0.2 && max_wz > 0.0)
-      add("warning", "turning", std::string("the ") + side[f] + " leg has no joint that turns the sole about the vertical (largest yaw rate per joint rate " +
-                                    std::to_string(yaw) + " at the nominal posture): the robot cannot turn on its feet, but walk.max_wz_rad_s is " +
-                                    std::to_string(max_wz) + " rad/s; set walk.max_wz_rad_s: 0 in its controller file (robot.yaml 'controller')");
   }
   const double dz = data.frame_placement(idx.sole_frames[0]).translation.z() - data.frame_placement(idx.sole_frames[1]).translation.z();
   if (std::abs(dz) > 0.002)
@@ -444,6 +438,7 @@ int run_check(const std::string& robot_yaml, bool as_json) {
     for (const Finding& f : findings) list.push_back({{"severity", f.severity}, {"what", f.what}, {"message", f.message}});
     out["findings"] = list;
     out["mimic_joints"] = mimic;
+    out["turning"] = {{"can_turn", turn.can_turn}, {"per_leg", {turn.per_leg[0], turn.per_leg[1]}}, {"min", comand::control::TurnAuthority::kMinTurnAuthority}};
     std::cout << out.dump(2) << "\n";
   } else {
     std::printf("robot %s: %s, %d joints, %.2f kg, base link %s, IMU on %s\n", d.source.string().c_str(), m.name().c_str(),

@@ -69,9 +69,32 @@ TEST_F(ComanModelCli, CheckListsFindingsAndFailsOnErrors) {
   bool imu_noted = false;
   for (const auto& f : j["findings"]) imu_noted = imu_noted || (f["what"] == "imu" && f["message"].get<std::string>().find("chest") != std::string::npos);
   EXPECT_TRUE(imu_noted) << r.out;  // the IMU on the torso, behind a joint
-  // strider's legs have no hip yaw: its controller file (robot.yaml 'controller') sets
-  // walk.max_wz_rad_s 0, so it is not asked to turn and nothing is said about turning ...
-  for (const auto& f : j["findings"]) EXPECT_NE(f["what"], "turning") << r.out;
+  // strider's legs have no hip yaw: the check says it cannot turn and that the daemon refuses yaw
+  // commands by itself (control::turn_authority); it no longer asks for walk.max_wz_rad_s: 0.
+  int turning = 0;
+  for (const auto& f : j["findings"]) {
+    if (f["what"] != "turning") continue;
+    ++turning;
+    EXPECT_EQ(f["severity"], "warning");
+    const std::string m = f["message"].get<std::string>();
+    EXPECT_EQ(m.find("robot 'strider' cannot turn on its feet: the left leg (l_hip_roll, l_hip_pitch, l_knee, l_ankle_pitch, l_ankle_roll) "
+                     "turns its sole about the vertical by at most 0.000000 rad/s per rad/s of a joint; the right leg"),
+              0U) << m;
+    EXPECT_NE(m.find("the daemon refuses walk commands with a yaw rate (comanctl walk --wz) and walks it straight, holding its heading; "
+                     "nothing to configure"),
+              std::string::npos) << m;
+  }
+  EXPECT_EQ(turning, 1) << r.out;
+  EXPECT_EQ(r.out.find("max_wz_rad_s"), std::string::npos) << r.out;
+  EXPECT_EQ(j["turning"]["can_turn"], false);
+  EXPECT_NEAR(j["turning"]["per_leg"][0].get<double>(), 0.0, 1e-9);
+  // COMAN turns with its hip yaw: nothing said about turning.
+  const Result coman = run("check " + robot_yaml().string() + " --json");
+  ASSERT_EQ(coman.status, 0) << coman.out;
+  const nlohmann::json jc = nlohmann::json::parse(coman.out);
+  EXPECT_EQ(jc["turning"]["can_turn"], true);
+  EXPECT_NEAR(jc["turning"]["per_leg"][0].get<double>(), 1.0, 0.05);
+  for (const auto& f : jc["findings"]) EXPECT_NE(f["what"], "turning") << coman.out;
   // The same robot with the knee's effort limit removed and a right knee too weak to carry it.
   const std::filesystem::path dir = std::filesystem::temp_directory_path() / ("comand_check_" + std::to_string(::getpid()));
   std::filesystem::create_directories(dir);
@@ -87,15 +110,11 @@ TEST_F(ComanModelCli, CheckListsFindingsAndFailsOnErrors) {
   std::ifstream yin(strider);
   std::string yaml{std::istreambuf_iterator<char>(yin), std::istreambuf_iterator<char>()};
   std::ofstream(dir / "robot.yaml") << yaml;
-  // ... but without that file it would be asked to turn with the default 1 rad/s limit.
-  std::filesystem::copy_file(strider.parent_path() / "strider_limits.yaml", dir / "strider_limits.yaml");
-  r = run("check " + (dir / "robot.yaml").string());
-  EXPECT_EQ(r.out.find("warning: turning"), std::string::npos) << r.out;
-  std::filesystem::remove(dir / "strider_limits.yaml");
+  // Whether its controller file sets walk.max_wz_rad_s or not (here: missing) changes nothing about turning.
   r = run("check " + (dir / "robot.yaml").string());
   EXPECT_NE(r.out.find("error: controller: controller parameter file"), std::string::npos) << r.out;
-  EXPECT_NE(r.out.find("warning: turning: the left leg has no joint that turns the sole about the vertical"), std::string::npos) << r.out;
-  EXPECT_NE(r.out.find("warning: turning: the right leg"), std::string::npos) << r.out;
+  EXPECT_NE(r.out.find("warning: turning: robot 'strider' cannot turn on its feet"), std::string::npos) << r.out;
+  EXPECT_EQ(r.out.find("max_wz_rad_s"), std::string::npos) << r.out;
   EXPECT_EQ(r.status, 1) << r.out;
   EXPECT_NE(r.out.find("error: limits: joint 'l_knee': no effort limit"), std::string::npos) << r.out;
   EXPECT_NE(r.out.find("joint 'r_knee': standing on the right leg"), std::string::npos) << r.out;
