@@ -1,5 +1,7 @@
 #include "daemon/runtime_gantry.hpp"
 
+#include <spdlog/spdlog.h>
+
 #include <cmath>
 #include <stdexcept>
 #include <string>
@@ -42,6 +44,7 @@ InprocSimulator::InprocSimulator(const hal::BusPlan& plan, const sim::Scenario& 
                              " s differs from period_s of " + where);
   }
   world_ = std::make_unique<sim::World>(*scenario_);
+  for (const std::string& w : world_->robot().warnings) spdlog::warn("{}", w);  // e.g. meshes left out
   std::vector<std::string> names;
   for (const hal::JointConfig& j : plan.joints) names.push_back(j.name);
   world_port_ = std::make_unique<sim::WorldPhysicsPort>(*world_, names);

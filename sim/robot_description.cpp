@@ -395,10 +395,11 @@ RobotDescription load_urdf_description(const std::filesystem::path& urdf_path, c
                                          "' not found (searched the URDF's folder and " +
                                          std::to_string(meshes.search_paths.size()) +
                                          " robot.yaml meshes.paths; package://PKG/x is DIR/PKG/x or DIR/x)";
-                if (!meshes.skip_missing)
-                  fail(urdf_path, what + "; give robot.yaml meshes.paths, or meshes.missing: skip to leave it out, "
-                                         "or collision_boxes." + link->name + " to replace it by a box");
+                if (meshes.missing == MeshOptions::Missing::error)
+                  fail(urdf_path, what + "; give robot.yaml meshes.paths, or collision_boxes." + link->name +
+                                         " to replace it by a box, or drop meshes.missing: error to leave it out with a warning");
                 d.warnings.push_back(urdf_path.string() + ": " + what + ": collision left out");
+                ld.missing_meshes.push_back(m->filename);
                 continue;
               }
               prim.mesh_file = *file;
@@ -464,9 +465,10 @@ MeshOptions read_mesh_options(const YAML::Node& root, const std::filesystem::pat
   }
   if (const YAML::Node missing = node["missing"]; missing) {
     const std::string v = read_string(missing, robot_yaml, "meshes.missing");
-    if (v != "error" && v != "skip")
-      throw std::runtime_error(yaml_where(robot_yaml, "meshes.missing") + ": value '" + v + "': expected error or skip");
-    m.skip_missing = v == "skip";
+    // `skip` is the older name of `warn` (robot.yaml files written before warn became the default).
+    if (v != "warn" && v != "error" && v != "skip")
+      throw std::runtime_error(yaml_where(robot_yaml, "meshes.missing") + ": value '" + v + "': expected warn or error");
+    m.missing = v == "error" ? MeshOptions::Missing::error : MeshOptions::Missing::warn;
   }
   return m;
 }
@@ -518,6 +520,10 @@ RobotDescription load_robot_description(const std::filesystem::path& robot_yaml)
         if (!(s > 0.0)) throw std::runtime_error(yaml_where(robot_yaml, key + ".size") + ": expected positive edge lengths");
       box.origin = read_pose(kv.second, robot_yaml, key);
       d.links[static_cast<std::size_t>(k)].collisions = {box};
+      d.links[static_cast<std::size_t>(k)].missing_meshes.clear();
+      // The box replaces the link's mesh: its "left out" warning no longer holds.
+      const std::string left_out = d.urdf_path.string() + ": link '" + link + "': collision mesh '";
+      std::erase_if(d.warnings, [&](const std::string& w) { return w.starts_with(left_out); });
     }
   }
 
@@ -574,14 +580,25 @@ RobotDescription load_robot_description(const std::filesystem::path& robot_yaml)
       link = d.links[static_cast<std::size_t>(link)].parent;
     return link;
   };
+  // A foot without its collision mesh would stand on the rest of its shapes or sink: never left out.
   for (int f = 0; f < 2; ++f) {
+    const std::string key = std::string("feet.") + (f == 0 ? "left" : "right") + ".link";
     const int body = body_of(d.link_index(d.foot(f).link));
     bool any = false;
-    for (std::size_t k = 0; k < d.links.size(); ++k)
-      any = any || (!d.links[k].collisions.empty() && body_of(static_cast<int>(k)) == body);
+    for (std::size_t k = 0; k < d.links.size(); ++k) {
+      if (body_of(static_cast<int>(k)) != body) continue;
+      const LinkDescription& l = d.links[k];
+      if (!l.missing_meshes.empty())
+        throw std::runtime_error(yaml_where(robot_yaml, key) + ": foot '" + d.foot(f).link + "': link '" + l.name +
+                                 "': collision mesh '" + l.missing_meshes.front() + "' not found (searched the URDF's folder and " +
+                                 std::to_string(meshes.search_paths.size()) + " robot.yaml meshes.paths); a foot's collision "
+                                 "is never left out: give robot.yaml meshes.paths to find it, or give the foot a box: "
+                                 "collision_boxes: {" + l.name + ": {size: [x, y, z], xyz: [..], rpy: [..]}}");
+      any = any || !l.collisions.empty();
+    }
     if (!any)
-      throw std::runtime_error(yaml_where(robot_yaml, std::string("feet.") + (f == 0 ? "left" : "right") + ".link") +
-                               ": foot '" + d.foot(f).link + "' has no collision shape (a skipped mesh?); give it a box: "
+      throw std::runtime_error(yaml_where(robot_yaml, key) + ": foot '" + d.foot(f).link +
+                               "' has no collision shape; give it a box: "
                                "collision_boxes: {" + d.foot(f).link + ": {size: [x, y, z], xyz: [..], rpy: [..]}}");
   }
 

@@ -62,6 +62,8 @@ struct LinkDescription {
   Pose inertial_origin;              // CoM frame in the link frame
   std::array<double, 6> inertia_kgm2{0.0, 0.0, 0.0, 0.0, 0.0, 0.0};  // ixx ixy ixz iyy iyz izz, CoM frame
   std::vector<CollisionPrimitive> collisions;
+  // Collision mesh file names (as written in the URDF) that were not found and left out.
+  std::vector<std::string> missing_meshes;
 };
 
 // A mimic joint resolved onto its independent leader (chains composed):
@@ -89,9 +91,12 @@ struct MeshOptions {
   // Folders searched for `package://PKG/rest`: DIR/PKG/rest, then DIR/rest. Relative mesh file
   // names are resolved against the URDF's folder first.
   std::vector<std::filesystem::path> search_paths;
-  // A mesh file that cannot be found or read: false = error naming the file and the link (the
-  // default); true = that collision is left out with a warning (never on a foot).
-  bool skip_missing = false;
+  // A collision mesh file that cannot be found (robot.yaml `meshes.missing`): `warn` (the default)
+  // leaves that collision out with a warning naming the link and the file; `error` refuses it.
+  // On a foot (its link or a link fixed to it) a missing mesh is always an error
+  // (load_robot_description), unless collision_boxes replaces that link's collision.
+  enum class Missing { warn, error };
+  Missing missing = Missing::warn;
 };
 
 struct RobotDescription {
@@ -120,11 +125,11 @@ struct RobotDescription {
 
 // Loads robot.yaml and the URDF it names (relative to the yaml file). Throws std::runtime_error
 // naming the file, key and value on anything malformed or inconsistent (unknown names, a missing
-// mesh, a mimic joint whose leader is missing or fixed or that is part of a mimic cycle, a
+// mesh on a foot or, with meshes.missing: error, anywhere, a mimic joint whose leader is missing or fixed or that is part of a mimic cycle, a
 // floating/planar joint, a base link behind a movable joint).
 [[nodiscard]] RobotDescription load_robot_description(const std::filesystem::path& robot_yaml);
 
-// Loads only a URDF (no robot.yaml: feet/IMU/sole fields stay empty).
+// Loads only a URDF (no robot.yaml: feet/IMU/sole fields stay empty; no foot check for meshes).
 [[nodiscard]] RobotDescription load_urdf_description(const std::filesystem::path& urdf,
                                                      const MeshOptions& meshes = {});
 

@@ -471,6 +471,7 @@ int main(int argc, char** argv) {
                                num(sync_period_s) + " s)");
     }
     comand::sim::World world(scenario);
+    for (const std::string& w : world.robot().warnings) spdlog::warn("{}", w);  // e.g. meshes left out
     std::vector<std::string> joint_names;
     for (const auto& j : plan.joints) joint_names.push_back(j.name);
     comand::sim::WorldPhysicsPort port(world, joint_names);

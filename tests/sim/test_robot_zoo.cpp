@@ -121,7 +121,9 @@ TEST(RobotZoo, PackagePathsResolveAgainstTheSearchPaths) {
   EXPECT_TRUE(resolve_mesh_path("meshes/foot.stl", dir, {}));  // relative to the URDF's folder
 }
 
-TEST(RobotZoo, MissingMeshIsAnErrorNamingTheFileAndTheLink) {
+// A missing collision mesh is left out with a warning naming the link and the file (the default),
+// an error with meshes.missing: error, and on a foot always an error saying how to give it a box.
+TEST(RobotZoo, MissingMeshIsAWarningExceptOnAFootOrWhenStrict) {
   const fs::path d = scratch("missing");
   std::string urdf = read(robots() / "coman_zoo/coman_zoo.urdf");
   urdf = std::regex_replace(urdf, std::regex("meshes/shank.stl"), "meshes/gone.stl");
@@ -130,34 +132,51 @@ TEST(RobotZoo, MissingMeshIsAnErrorNamingTheFileAndTheLink) {
   fs::copy_file(robots() / "coman_zoo/meshes/foot.stl", d / "meshes/foot.stl");
   const std::string yaml = read(zoo_yaml());
   write(d / "robot.yaml", yaml);
+  // The default leaves the shank collisions out with a warning each.
+  const RobotDescription skipped = load_robot_description(d / "robot.yaml");
+  EXPECT_TRUE(skipped.links[static_cast<std::size_t>(skipped.link_index("LLowLeg"))].collisions.empty());
+  EXPECT_TRUE(skipped.links[static_cast<std::size_t>(skipped.link_index("RLowLeg"))].collisions.empty());
+  EXPECT_EQ(skipped.links[static_cast<std::size_t>(skipped.link_index("LLowLeg"))].missing_meshes,
+            std::vector<std::string>{"package://coman_zoo/meshes/gone.stl"});
+  ASSERT_EQ(skipped.warnings.size(), 2U);
+  for (const std::string& w : skipped.warnings) {
+    EXPECT_NE(w.find("LowLeg': collision mesh 'package://coman_zoo/meshes/gone.stl' not found"), std::string::npos) << w;
+    EXPECT_NE(w.find("collision left out"), std::string::npos) << w;
+  }
+  // meshes.missing: error refuses it, naming the file, the link and what to do.
+  const std::string strict = std::regex_replace(yaml, std::regex("meshes: \\{paths: \\[\\.\\]\\}"), "meshes: {paths: [.], missing: error}");
+  ASSERT_NE(strict, yaml);
+  write(d / "robot.yaml", strict);
   try {
     (void)load_robot_description(d / "robot.yaml");
     FAIL() << "expected an error";
   } catch (const std::runtime_error& e) {
     const std::string m = e.what();
     EXPECT_NE(m.find("package://coman_zoo/meshes/gone.stl"), std::string::npos) << m;
-    EXPECT_TRUE(m.find("link 'LLowLeg'") != std::string::npos || m.find("link 'RLowLeg'") != std::string::npos) << m;
-    EXPECT_NE(m.find("meshes.missing: skip"), std::string::npos) << m;
+    EXPECT_NE(m.find("link 'RLowLeg'"), std::string::npos) << m;  // first in document order
+    EXPECT_NE(m.find("collision_boxes.RLowLeg to replace it by a box"), std::string::npos) << m;
   }
-  // meshes.missing: skip leaves the shank collision out with a warning.
-  write(d / "robot.yaml", std::regex_replace(yaml, std::regex("meshes: \\{paths: \\[\\.\\]\\}"), "meshes: {paths: [.], missing: skip}"));
-  const RobotDescription skipped = load_robot_description(d / "robot.yaml");
-  EXPECT_TRUE(skipped.links[static_cast<std::size_t>(skipped.link_index("LLowLeg"))].collisions.empty());
-  EXPECT_TRUE(skipped.links[static_cast<std::size_t>(skipped.link_index("RLowLeg"))].collisions.empty());
-  ASSERT_EQ(skipped.warnings.size(), 2U);
-  EXPECT_NE(skipped.warnings[0].find("LowLeg'"), std::string::npos) << skipped.warnings[0];
-  // A foot without collision is an error that says how to give it a box ...
+  write(d / "robot.yaml", std::regex_replace(yaml, std::regex("meshes: \\{paths: \\[\\.\\]\\}"), "meshes: {paths: [.], missing: never}"));
+  try {
+    (void)load_robot_description(d / "robot.yaml");
+    FAIL() << "expected an error";
+  } catch (const std::runtime_error& e) {
+    EXPECT_NE(std::string(e.what()).find("key 'meshes.missing': value 'never': expected warn or error"), std::string::npos) << e.what();
+  }
+  // A foot's missing mesh is an error in the default mode too, saying how to give the foot a box ...
+  write(d / "robot.yaml", yaml);
   fs::remove(d / "meshes/foot.stl");
   try {
     (void)load_robot_description(d / "robot.yaml");
     FAIL() << "expected an error";
   } catch (const std::runtime_error& e) {
     const std::string m = e.what();
-    EXPECT_NE(m.find("feet.left.link"), std::string::npos) << m;
+    EXPECT_NE(m.find("key 'feet.left.link': foot 'LFoot': link 'LFoot': collision mesh 'package://coman_zoo/meshes/foot.stl' not found"),
+              std::string::npos) << m;
     EXPECT_NE(m.find("collision_boxes: {LFoot: {size:"), std::string::npos) << m;
   }
-  // ... and collision_boxes replaces it.
-  std::string boxed = std::regex_replace(yaml, std::regex("meshes: \\{paths: \\[\\.\\]\\}"), "meshes: {paths: [.], missing: skip}");
+  // ... and collision_boxes replaces it (the foot's "left out" warnings go: the box replaces the mesh).
+  std::string boxed = yaml;
   boxed += "collision_boxes:\n  LFoot: {size: [0.2, 0.1, 0.04], xyz: [0.03, 0, -0.07]}\n  RFoot: {size: [0.2, 0.1, 0.04], xyz: [0.03, 0, -0.07]}\n";
   write(d / "robot.yaml", boxed);
   const RobotDescription with_boxes = load_robot_description(d / "robot.yaml");
@@ -165,6 +184,8 @@ TEST(RobotZoo, MissingMeshIsAnErrorNamingTheFileAndTheLink) {
   ASSERT_EQ(c.size(), 1U);
   EXPECT_EQ(c[0].kind, CollisionPrimitive::Kind::box);
   EXPECT_DOUBLE_EQ(c[0].origin.translation[2], -0.07);
+  ASSERT_EQ(with_boxes.warnings.size(), 2U);
+  for (const std::string& w : with_boxes.warnings) EXPECT_NE(w.find("LowLeg'"), std::string::npos) << w;
   fs::remove_all(d);
 }
 

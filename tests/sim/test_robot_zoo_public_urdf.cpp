@@ -81,7 +81,7 @@ TEST(RobotZooPublicUrdf, TheFixtureHasWhatPublicUrdfsHave) {
   EXPECT_FALSE(fs::exists(quirks() / "meshes/visual"));
 }
 
-// As shipped (meshes.missing: skip): both loaders read the same 46 joints in document order, none
+// As shipped (missing meshes left out, the default): both loaders read the same 46 joints in document order, none
 // from the transmissions, Gazebo blocks or comments; the only findings are the two missing shin
 // meshes; the zero-inertia dummies need no inertia floor (they are merged into their bodies).
 TEST(RobotZooPublicUrdf, LoadsWithExactlyTheMissingShinMeshWarnings) {
@@ -190,42 +190,64 @@ TEST(RobotZooPublicUrdf, PackageMeshesResolveThroughTheSearchPathsAndScale) {
       EXPECT_NEAR(std::abs(p[2]), 0.02, 1e-6);
     }
   }
-  // Without the search path the package:// name is not found: with missing: skip the feet lose
-  // their collision, which is an error saying how to give a foot a box.
-  const std::string no_paths = replaced(read(quirks_yaml()), "meshes: {paths: [.], missing: skip}", "meshes: {missing: skip}");
+  // Without the search path the package:// name is not found: a foot's mesh is never left out, an
+  // error saying how to find it or give the foot a box.
+  const std::string no_paths = replaced(read(quirks_yaml()), "meshes: {paths: [.]}", "");
   const fs::path v = variant("no_paths", no_paths);
   EXPECT_EQ(sim_error(v / "robot.yaml"),
-            (v / "robot.yaml").string() + ": key 'feet.left.link': foot 'l_foot' has no collision shape (a skipped mesh?); give it a box: "
-                                          "collision_boxes: {l_foot: {size: [x, y, z], xyz: [..], rpy: [..]}}");
+            (v / "robot.yaml").string() + ": key 'feet.left.link': foot 'l_foot': link 'l_foot': collision mesh "
+                                          "'package://quirks_description/meshes/foot.stl' not found (searched the URDF's folder and 0 robot.yaml "
+                                          "meshes.paths); a foot's collision is never left out: give robot.yaml meshes.paths to find it, or give "
+                                          "the foot a box: collision_boxes: {l_foot: {size: [x, y, z], xyz: [..], rpy: [..]}}");
   fs::remove_all(v);
 }
 
-TEST(RobotZooPublicUrdf, MissingMeshesAreAnErrorOrAWarningAndAFootNeedsAShape) {
+TEST(RobotZooPublicUrdf, MissingMeshesAreAWarningOrWhenStrictAnErrorAndAlwaysOnAFoot) {
   const std::string yaml = read(quirks_yaml());
-  // meshes.missing: error (the default): the first missing collision mesh, its link and what to do.
-  const fs::path strict = variant("strict", replaced(yaml, "meshes: {paths: [.], missing: skip}", "meshes: {paths: [.]}"));
+  // meshes.missing: error (strict): the first missing collision mesh, its link and what to do.
+  const fs::path strict = variant("strict", replaced(yaml, "meshes: {paths: [.]}", "meshes: {paths: [.], missing: error}"));
   EXPECT_EQ(sim_error(strict / "robot.yaml"),
             (strict / "quirks.urdf").string() +
                 ": link 'l_shin': collision mesh 'package://quirks_description/meshes/shin.stl' not found (searched the URDF's folder "
                 "and 1 robot.yaml meshes.paths; package://PKG/x is DIR/PKG/x or DIR/x); give robot.yaml meshes.paths, or "
-                "meshes.missing: skip to leave it out, or collision_boxes.l_shin to replace it by a box");
+                "collision_boxes.l_shin to replace it by a box, or drop meshes.missing: error to leave it out with a warning");
   fs::remove_all(strict);
-  // A missing foot mesh with missing: skip: the foot is left without collision, an error on the foot.
+  // The older name `skip` is the default `warn`: the same two shin warnings.
+  const fs::path skip = variant("skip", yaml);
+  const std::vector<std::string> by_default = load_robot_description(skip / "robot.yaml").warnings;
+  EXPECT_EQ(by_default.size(), 2U);
+  std::ofstream(skip / "robot.yaml") << replaced(yaml, "meshes: {paths: [.]}", "meshes: {paths: [.], missing: skip}");
+  EXPECT_EQ(load_robot_description(skip / "robot.yaml").warnings, by_default);
+  fs::remove_all(skip);
+  // A missing foot mesh: an error on the foot in the default mode, naming the file and the box to give.
   const fs::path no_foot = variant("no_foot", yaml, false);
   EXPECT_EQ(sim_error(no_foot / "robot.yaml"),
-            (no_foot / "robot.yaml").string() + ": key 'feet.left.link': foot 'l_foot' has no collision shape (a skipped mesh?); give it "
-                                                "a box: collision_boxes: {l_foot: {size: [x, y, z], xyz: [..], rpy: [..]}}");
+            (no_foot / "robot.yaml").string() + ": key 'feet.left.link': foot 'l_foot': link 'l_foot': collision mesh "
+                                                "'package://quirks_description/meshes/foot.stl' not found (searched the URDF's folder and 1 "
+                                                "robot.yaml meshes.paths); a foot's collision is never left out: give robot.yaml meshes.paths "
+                                                "to find it, or give the foot a box: collision_boxes: {l_foot: {size: [x, y, z], xyz: [..], rpy: [..]}}");
   fs::remove_all(no_foot);
-  // With the boxes the message suggests, it loads: four warnings (two shins, two feet), box feet.
+  // A foot with no collision shape at all (none in the URDF) is refused the same way.
+  std::string urdf_no_foot = read(quirks() / "quirks.urdf");
+  const std::regex foot_collision("(<link name=\"r_foot\">[\\s\\S]*?)<collision>[\\s\\S]*?</collision>");
+  const std::string stripped = std::regex_replace(urdf_no_foot, foot_collision, "$1", std::regex_constants::format_first_only);
+  ASSERT_NE(stripped, urdf_no_foot);
+  const fs::path bare = variant("bare_foot", yaml);
+  std::ofstream(bare / "quirks.urdf") << stripped;
+  EXPECT_EQ(sim_error(bare / "robot.yaml"),
+            (bare / "robot.yaml").string() + ": key 'feet.right.link': foot 'r_foot' has no collision shape; give it a box: "
+                                             "collision_boxes: {r_foot: {size: [x, y, z], xyz: [..], rpy: [..]}}");
+  fs::remove_all(bare);
+  // With the boxes the message suggests, it loads: the two shin warnings (the boxes replace the
+  // foot meshes, so theirs go), box feet.
   const fs::path boxed = variant("boxed", yaml + "collision_boxes:\n  l_foot: {size: [0.22, 0.11, 0.04], xyz: [0.03, 0, -0.05]}\n"
                                                  "  r_foot: {size: [0.22, 0.11, 0.04], xyz: [0.03, 0, -0.05]}\n",
                                  false);
   const RobotDescription d = load_robot_description(boxed / "robot.yaml");
-  ASSERT_EQ(d.warnings.size(), 4U);
+  ASSERT_EQ(d.warnings.size(), 2U);
   for (const std::string& w : d.warnings) EXPECT_NE(w.find("collision left out"), std::string::npos) << w;
   EXPECT_NE(d.warnings[0].find("link 'l_shin'"), std::string::npos) << d.warnings[0];
-  EXPECT_NE(d.warnings[1].find("link 'l_foot': collision mesh 'package://quirks_description/meshes/foot.stl' not found"), std::string::npos)
-      << d.warnings[1];
+  EXPECT_NE(d.warnings[1].find("link 'r_shin'"), std::string::npos) << d.warnings[1];
   const auto& c = d.links[static_cast<std::size_t>(d.link_index("r_foot"))].collisions;
   ASSERT_EQ(c.size(), 1U);
   EXPECT_EQ(c[0].kind, CollisionPrimitive::Kind::box);

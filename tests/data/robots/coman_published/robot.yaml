@@ -1,10 +1,10 @@
 # The published COMAN URDF (tests/data/reference/coman/coman.urdf, verbatim, meshes absent) with
-# no URDF edit: what a new user writes. Feet get boxes because their meshes are missing
-# (docs/new-robot.md); the forearm/wrist joints of that URDF are held with the upper body.
+# no URDF edit: what a new user writes. The missing meshes are left out with a warning; the feet
+# get boxes, because a foot's missing mesh is an error (docs/new-robot.md); the forearm/wrist
+# joints of that URDF are held with the upper body.
 name: coman_published
 urdf: ../../reference/coman/coman.urdf
 base_link: Waist
-meshes: {missing: skip}
 collision_boxes:
   LFoot: {size: [0.2, 0.1, 0.04], xyz: [0.03, 0, -0.07]}
   RFoot: {size: [0.2, 0.1, 0.04], xyz: [0.03, 0, -0.07]}

@@ -4,7 +4,7 @@
 name: quirks
 urdf: quirks.urdf
 base_link: pelvis                        # fixed to the URDF root base_link
-meshes: {paths: [.], missing: skip}      # package://quirks_description/meshes/x -> ./meshes/x
+meshes: {paths: [.]}                     # package://quirks_description/meshes/x -> ./meshes/x
 imu: {frame: imu_link}
 legs:
   left: [l_hip_yaw, l_hip_roll, l_hip_pitch, l_knee, l_ankle_pitch, l_ankle_roll]
