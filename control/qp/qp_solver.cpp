@@ -116,6 +116,12 @@ QpSolver::QpSolver(QpDimensions max) : max_(max), dims_{} {
   v_.setZero(n);
   nz_value_.setZero(n);
   nz_index_.assign(static_cast<std::size_t>(n), 0);
+  if (n >= kSparseRowMinN && max.n_ineq > 0) {
+    const auto cap = static_cast<std::size_t>(max.n_ineq) * static_cast<std::size_t>(n / kSparseRowDensity);
+    c_ptr_.assign(static_cast<std::size_t>(max.n_ineq) + 1, 0);
+    c_col_.assign(cap, 0);
+    c_val_.assign(cap, 0.0);
+  }
   active_.resize(static_cast<std::size_t>(n));
   final_active_.resize(static_cast<std::size_t>(n));
   prox_active_.resize(static_cast<std::size_t>(n));
@@ -160,6 +166,23 @@ QpStatus QpSolver::check_input(const QpProblem& p) const noexcept {
 QpSolver::Factor QpSolver::cholesky(const QpProblem& p, double shift) noexcept {
   const int n = dims_.n;
   const auto H = p.H();
+  const Factor fail = shift > 0.0 ? Factor::kIndefinite : Factor::kSingular;
+  if (n >= kSparseRowMinN) {
+    // A sparse H (at most a quarter of the strict lower triangle nonzero, e.g. the banded or
+    // diagonal Hessians of test sets such as Maros–Meszaros) takes the right-looking
+    // factorisation of definite(), whose zero multipliers skip their column updates (a banded H
+    // costs O(n·band²) instead of n³/6); the result is transposed into U_.
+    long nnz = 0;
+    for (int j = 0; j < n; ++j) {
+      const double* h = H.col(j).data();
+      for (int i = j + 1; i < n; ++i) nnz += h[i] != 0.0 ? 1 : 0;
+    }
+    if (4 * nnz <= static_cast<long>(n) * (n - 1) / 2) {
+      if (!lower_cholesky(p, shift)) return fail;
+      factor_to_upper();
+      return Factor::kPositiveDefinite;
+    }
+  }
   // Pivots at the rounding level of the largest diagonal entry mean "singular"; the scale is H's
   // own so that a uniformly small but definite H stays definite.
   double max_diag = 0.0;
@@ -172,19 +195,15 @@ QpSolver::Factor QpSolver::cholesky(const QpProblem& p, double shift) noexcept {
       U_(i, j) = (H(i, j) - dot) / U_(i, i);
     }
     const double pivot = H(j, j) + shift - U_.col(j).head(j).squaredNorm();
-    if (!(pivot > threshold)) return shift > 0.0 ? Factor::kIndefinite : Factor::kSingular;
+    if (!(pivot > threshold)) return fail;
     U_(j, j) = std::sqrt(pivot);
     for (int i = j + 1; i < n; ++i) U_(i, j) = 0.0;
   }
   return Factor::kPositiveDefinite;
 }
 
-bool QpSolver::definite(const QpProblem& p) noexcept {
-  // The same test as cholesky(p, 0) (every pivot > pd_tol·max H_ii), as a right-looking
-  // factorisation H = LLᵀ into the lower triangle of U_ (contiguous column updates that the
-  // compiler vectorises; U_'s upper triangle is left as it was, see factor_to_upper()).
+bool QpSolver::lower_cholesky(const QpProblem& p, double shift) noexcept {
   const int n = dims_.n;
-  if (n == 0) return true;
   const auto H = p.H();
   const double max_diag = H.diagonal().cwiseAbs().maxCoeff();
   const double threshold = factor_pd_tol_ * max_diag;
@@ -194,6 +213,7 @@ bool QpSolver::definite(const QpProblem& p) noexcept {
     const double* h = H.col(j).data();
     double* l = L + j * ld;
     for (int i = j; i < n; ++i) l[i] = h[i];
+    l[j] += shift;
   }
   for (int k = 0; k < n; ++k) {
     double* lk = L + k * ld;
@@ -213,6 +233,13 @@ bool QpSolver::definite(const QpProblem& p) noexcept {
   return true;
 }
 
+bool QpSolver::definite(const QpProblem& p) noexcept {
+  // The pivot test of cholesky(p, 0), leaving H = LLᵀ in the lower triangle of U_ (U_'s upper
+  // triangle is left as it was, see factor_to_upper()).
+  if (dims_.n == 0) return true;
+  return lower_cholesky(p, 0.0);
+}
+
 void QpSolver::factor_to_upper() noexcept {
   // U = Lᵀ from definite()'s lower triangle, as cholesky() leaves it (upper, zero below).
   const int n = dims_.n;
@@ -226,12 +253,31 @@ void QpSolver::factor_to_upper() noexcept {
 
 void QpSolver::invert_factor() noexcept {
   const int n = dims_.n;
-  // J0 = U⁻¹ (upper triangular), column j solves U·x = e_j on the leading (j+1) block.
+  const Eigen::Index ldu = U_.outerStride();
+  const Eigen::Index ldj = J0_.outerStride();
+  const double* U = U_.data();
+  double* J0 = J0_.data();
+  // First nonzero row of each column of U (the profile of a banded U is its band), so that the
+  // updates below touch only the nonzero part of U's columns.
+  int* top = nz_index_.data();
+  for (int k = 0; k < n; ++k) {
+    const double* uk = U + k * ldu;
+    int t = 0;
+    while (t < k && uk[t] == 0.0) ++t;
+    top[k] = t;
+  }
+  // J0 = U⁻¹ (upper triangular): column j solves U x = e_j by column-oriented back substitution
+  // (x_k = b_k / U_kk, then b[top_k, k) −= x_k U[top_k, k), k = j … 0; contiguous axpys).
   for (int j = 0; j < n; ++j) {
-    auto col = J0_.col(j);
-    col.head(n).setZero();
-    col(j) = 1.0;
-    U_.topLeftCorner(j + 1, j + 1).triangularView<Eigen::Upper>().solveInPlace(col.head(j + 1));
+    double* x = J0 + j * ldj;
+    for (int i = 0; i < n; ++i) x[i] = 0.0;
+    x[j] = 1.0;
+    for (int k = j; k >= 0; --k) {
+      const double* uk = U + k * ldu;
+      const double xk = x[k] / uk[k];
+      x[k] = xk;
+      for (int i = top[k]; i < k; ++i) x[i] -= xk * uk[i];
+    }
   }
 }
 
@@ -438,6 +484,31 @@ bool QpSolver::recompute_primal_dual(Eigen::Ref<const Eigen::VectorXd> g) noexce
   return x_.head(n).allFinite() && u_.head(q).allFinite();
 }
 
+void QpSolver::load_sparse_rows(const QpProblem& p) noexcept {
+  // C in compressed rows when it is sparse enough (every row at most n / kSparseRowDensity
+  // nonzeros, n ≥ kSparseRowMinN): find_violated()'s C x then costs O(nnz) instead of O(n·n_ineq).
+  const int n = dims_.n;
+  const int m = dims_.n_ineq;
+  c_sparse_ = false;
+  if (n < kSparseRowMinN || m == 0 || c_ptr_.empty()) return;
+  const int limit = n / kSparseRowDensity;
+  int nnz = 0;
+  c_ptr_[0] = 0;
+  for (int i = 0; i < m; ++i) {
+    const double* row = p.C().row(i).data();
+    int in_row = 0;
+    for (int j = 0; j < n; ++j) {
+      if (row[j] == 0.0) continue;
+      if (++in_row > limit) return;
+      c_col_[static_cast<std::size_t>(nnz)] = j;
+      c_val_[static_cast<std::size_t>(nnz)] = row[j];
+      ++nnz;
+    }
+    c_ptr_[static_cast<std::size_t>(i) + 1] = nnz;
+  }
+  c_sparse_ = true;
+}
+
 bool QpSolver::find_violated(const QpProblem& p, double tol, ActiveConstraint& out) noexcept {
   const int n = dims_.n;
   const int m = dims_.n_ineq;
@@ -446,7 +517,19 @@ bool QpSolver::find_violated(const QpProblem& p, double tol, ActiveConstraint& o
   bool found = false;
   if (m > 0) {
     auto cx = cx_.head(m);
-    cx.noalias() = p.C() * x;
+    if (c_sparse_) {
+      const int* ptr = c_ptr_.data();
+      const int* col = c_col_.data();
+      const double* val = c_val_.data();
+      const double* xp = x.data();
+      for (int i = 0; i < m; ++i) {
+        double sum = 0.0;
+        for (int t = ptr[i]; t < ptr[i + 1]; ++t) sum += val[t] * xp[col[t]];
+        cx(i) = sum;
+      }
+    } else {
+      cx.noalias() = p.C() * x;
+    }
     const auto l = p.l();
     const auto u = p.u();
     for (int i = 0; i < m; ++i) {
@@ -1096,6 +1179,7 @@ QpStatus QpSolver::solve(const QpProblem& p, const QpSettings& s) noexcept {
     }
     row_norm_(i) = p.C().row(i).norm();
   }
+  load_sparse_rows(p);
   for (int j = 0; j < n; ++j) {
     if (p.x_lower()(j) > p.x_upper()(j) || p.x_lower()(j) == kInf || p.x_upper()(j) == -kInf) {
       info_.status = QpStatus::kInfeasible;

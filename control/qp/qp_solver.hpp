@@ -164,6 +164,8 @@ class QpSolver {
   [[nodiscard]] Factor cholesky(const QpProblem& p, double shift) noexcept;
   // H positive definite by the pivot test of cholesky(p, 0); leaves H = LLᵀ in U_'s lower part.
   [[nodiscard]] bool definite(const QpProblem& p) noexcept;
+  // H + shift·I = LLᵀ (right-looking) into U_'s lower triangle; false at a pivot ≤ pd_tol·max H_ii.
+  [[nodiscard]] bool lower_cholesky(const QpProblem& p, double shift) noexcept;
   // Turns definite()'s L into the U = Lᵀ of cholesky() (upper part, zeros below).
   void factor_to_upper() noexcept;
   void invert_factor() noexcept;
@@ -188,6 +190,7 @@ class QpSolver {
   void mark(ActiveConstraint c, std::int8_t state) noexcept;
   void save_active() noexcept;
   [[nodiscard]] bool recompute_primal_dual(Eigen::Ref<const Eigen::VectorXd> g) noexcept;
+  void load_sparse_rows(const QpProblem& p) noexcept;
   [[nodiscard]] bool find_violated(const QpProblem& p, double tol, ActiveConstraint& out) noexcept;
   // Semidefinite H: exact minimiser of the unregularised problem on the current working set
   // (reduced Hessian J2ᵀHJ2 = I − ρJ2ᵀJ2); true if it is a KKT point of the whole problem.
@@ -231,6 +234,10 @@ class QpSolver {
   Eigen::VectorXd res_s_, res_p_, dx_, du_, jg_, v_;
   Eigen::VectorXd nz_value_;  // nonzeros of one constraint row (sparse_row_product)
   std::vector<int> nz_index_;
+  // C in compressed rows (load_sparse_rows(); capacity n_ineq_max · n_max / 4, empty if n_max < 64).
+  std::vector<int> c_ptr_, c_col_;
+  std::vector<double> c_val_;
+  bool c_sparse_ = false;
   std::vector<ActiveConstraint> active_;        // size n_max; first q_ entries used
   std::vector<ActiveConstraint> final_active_;  // warm-start set
   std::vector<ActiveConstraint> prox_active_;   // working set of the previous proximal step
