@@ -38,6 +38,35 @@ void rotate_columns(Eigen::MatrixXd& J, int n, int a, int b, double c, double s)
   }
 }
 
+// J ← J − w vᵀ for the n × m column-major block J (leading dimension ld): four columns per pass
+// over w (one load of w per four column updates), contiguous and vectorisable.
+void rank_one_update(double* J, Eigen::Index ld, int n, int m, const double* w,
+                     const double* v) noexcept {
+  int j = 0;
+  for (; j + 4 <= m; j += 4) {
+    double* c0 = J + j * ld;
+    double* c1 = c0 + ld;
+    double* c2 = c1 + ld;
+    double* c3 = c2 + ld;
+    const double v0 = v[j];
+    const double v1 = v[j + 1];
+    const double v2 = v[j + 2];
+    const double v3 = v[j + 3];
+    for (int i = 0; i < n; ++i) {
+      const double wi = w[i];
+      c0[i] -= wi * v0;
+      c1[i] -= wi * v1;
+      c2[i] -= wi * v2;
+      c3[i] -= wi * v3;
+    }
+  }
+  for (; j < m; ++j) {
+    double* c = J + j * ld;
+    const double vj = v[j];
+    for (int i = 0; i < n; ++i) c[i] -= w[i] * vj;
+  }
+}
+
 // Rows with at most n / kSparseRowDensity nonzeros take the sparse product Jᵀa when
 // n ≥ kSparseRowMinN (below that the dense product is as fast and the scan would only add).
 constexpr int kSparseRowMinN = 64;
@@ -395,7 +424,7 @@ double QpSolver::directions() noexcept {
   return d2.norm();
 }
 
-void QpSolver::add_to_factor(ActiveConstraint c, double multiplier) noexcept {
+void QpSolver::add_to_factor(ActiveConstraint c, double multiplier, bool z_ready) noexcept {
   const int n = dims_.n;
   const int q = q_;
   const int m = n - q;
@@ -408,14 +437,21 @@ void QpSolver::add_to_factor(ActiveConstraint c, double multiplier) noexcept {
       const double norm = std::sqrt(alpha * alpha + sigma);
       const double beta = alpha >= 0.0 ? -norm : norm;
       const double tau = (beta - alpha) / beta;
+      auto w = work_.head(n);
+      if (z_ready) {
+        // v = (x − β e₁)/(α − β), so J2 v = (J2 x − β J2 e₁)/(α − β) with J2 x = z from
+        // directions(): no second product with J2.
+        w = (tau / (alpha - beta)) * (zdir_.head(n) - beta * J_.col(q));
+      }
       auto v = zdir_.head(m);  // scratch: v = x / (α − β), v(0) = 1
       v(0) = 1.0;
       v.tail(m - 1) = x.tail(m - 1) / (alpha - beta);
-      auto J2 = J_.block(0, q, n, m);
-      auto w = work_.head(n);
-      w.noalias() = J2 * v;
-      w *= tau;
-      J2.noalias() -= w * v.transpose();
+      if (!z_ready) {
+        w.noalias() = J_.block(0, q, n, m) * v;
+        w *= tau;
+      }
+      rank_one_update(J_.data() + static_cast<Eigen::Index>(q) * J_.outerStride(),
+                      J_.outerStride(), n, m, w.data(), v.data());
       x(0) = beta;
       x.tail(m - 1).setZero();
     }
@@ -1067,7 +1103,7 @@ QpStatus QpSolver::run_main_loop(const QpProblem& p, Eigen::Ref<const Eigen::Vec
       if (!std::isfinite(u_new) || !std::isfinite(t2)) {
         return QpStatus::kNumericalFailure;
       }
-      add_to_factor(np, u_new);
+      add_to_factor(np, u_new, /*z_ready=*/true);
       break;
     }
   }

@@ -185,7 +185,8 @@ class QpSolver {
   [[nodiscard]] double rhs(const QpProblem& p, ActiveConstraint c) const noexcept;
   // Step directions for a constraint whose J'n is in d_: z_ = J2 d2, r_ = R⁻¹ d1; returns ‖d2‖.
   [[nodiscard]] double directions() noexcept;
-  void add_to_factor(ActiveConstraint c, double multiplier) noexcept;
+  // z_ready: zdir_ holds J2 d2 for this d_ and J_ (from directions()), which saves a product.
+  void add_to_factor(ActiveConstraint c, double multiplier, bool z_ready = false) noexcept;
   void drop_from_factor(int k) noexcept;
   void mark(ActiveConstraint c, std::int8_t state) noexcept;
   void save_active() noexcept;

@@ -1312,9 +1312,11 @@ TEST(QpSolver, ProximalStepsResumeOnThePreviousStepsFactorisation) {
   EXPECT_EQ(checked, 4);
 }
 
-// Sparse rows (n ≥ 64, few nonzeros) take the sparse product Jᵀa; the same problem with every
-// zero of A and C replaced by 1e-300 (so no row is sparse) takes the dense product and gives the
-// same solution.
+// Sparse data (n ≥ 64, few nonzeros) take the sparse paths: the product Jᵀa for a sparse row, C x
+// over compressed rows, the right-looking Cholesky factorisation of a sparse H (zero multipliers
+// skipped) and J0 = U⁻¹ over U's profile; the same problem with every zero of H, A and C replaced
+// by 1e-300 (so nothing is sparse) takes the dense paths and gives the same solution, with the
+// same semidefinite/definite classification.
 TEST(QpSolver, SparseRowProductAgreesWithTheDenseProduct) {
   std::mt19937 rng(64);
   QpProblem sparse({120, 15, 60});
@@ -1327,7 +1329,7 @@ TEST(QpSolver, SparseRowProductAgreesWithTheDenseProduct) {
     for (int variant = 0; variant < 2; ++variant) {
       if (variant == 1) sparse.H().diagonal().array() += 0.5;
       ASSERT_TRUE(dense.resize(sparse.dims()));
-      dense.H() = sparse.H();
+      dense.H() = sparse.H().unaryExpr([](double v) { return v == 0.0 ? 1e-300 : v; });
       dense.g() = sparse.g();
       dense.b() = sparse.b();
       dense.l() = sparse.l();
@@ -1340,6 +1342,7 @@ TEST(QpSolver, SparseRowProductAgreesWithTheDenseProduct) {
       ASSERT_EQ(a.solve(sparse, {}), QpStatus::kOptimal);
       ASSERT_EQ(b.solve(dense, {}), QpStatus::kOptimal);
       EXPECT_EQ(a.info().regularized, variant == 0);
+      EXPECT_EQ(b.info().regularized, variant == 0);
       EXPECT_EQ(a.info().active_count, b.info().active_count);
       const double obj = b.info().objective;
       EXPECT_NEAR(a.info().objective, obj, 1e-10 * (1.0 + std::abs(obj)));
