@@ -441,7 +441,7 @@ void QpSolver::add_to_factor(ActiveConstraint c, double multiplier, bool z_ready
       if (z_ready) {
         // v = (x − β e₁)/(α − β), so J2 v = (J2 x − β J2 e₁)/(α − β) with J2 x = z from
         // directions(): no second product with J2.
-        w = (tau / (alpha - beta)) * (zdir_.head(n) - beta * J_.col(q));
+        w = (tau / (alpha - beta)) * (zdir_.head(n) - beta * J_.col(q).head(n));
       }
       auto v = zdir_.head(m);  // scratch: v = x / (α − β), v(0) = 1
       v(0) = 1.0;
