@@ -209,6 +209,7 @@ EstimatorStatus StateEstimator::update(const EstimatorInput& in, EstimatorOutput
   // IMU off the base (torso): its placement and its angular velocity relative to the base from
   // the measured joints (base at the origin, so world axes are base axes here).
   Vector3 omega_rel = Vector3::Zero();  // IMU body rate relative to the base, base axes
+  Vector3 imu_rel_velocity = Vector3::Zero();  // IMU origin's velocity relative to the base, base axes
   if (!imu_on_base_) {
     Vector6 vel;
     if (frame_velocity(model_, data_, imu_frame_, ReferenceFrame::local_world_aligned, vel) != DynamicsStatus::ok) {
@@ -217,6 +218,7 @@ EstimatorStatus StateEstimator::update(const EstimatorInput& in, EstimatorOutput
     base_R_imu_ = data_.frame_placement(imu_frame_).rotation;
     base_p_imu_ = data_.frame_placement(imu_frame_).translation;
     omega_rel = vel.tail<3>();
+    imu_rel_velocity = vel.head<3>();
   }
   qd = v_rel_.tail(static_cast<Eigen::Index>(n));
   q_filtered_ = q_rel_.tail(static_cast<Eigen::Index>(n));
@@ -283,13 +285,20 @@ EstimatorStatus StateEstimator::update(const EstimatorInput& in, EstimatorOutput
   Vector3 position;
   Vector3 velocity;
   if (params_.use_kalman) {
-    // Predict with the IMU: world acceleration of the IMU origin, moved to the base origin by
-    // removing the centripetal term of the lever arm (ω̇ × r is not measured and neglected, and so
-    // is the acceleration of an upper-body IMU relative to the base).
+    // Predict with the IMU: world acceleration of the IMU origin, moved to the base origin. The
+    // IMU point moves at v_imu = v_base + u with u = ω × R r_imu + R ṙ_imu (lever arm, and the
+    // motion of an upper-body IMU relative to the base); u's rate is taken as its difference over
+    // the sample, so the velocity it removes telescopes to exactly u_k − u_0. (Only the
+    // centripetal ω × (ω × r) was removed before: the tangential ω̇ × r of an impact — the pelvis
+    // gyro jumps by ~1 rad/s in a few ms when a foot lands hard — then stayed in the velocity as
+    // a Δω × r error of several cm/s.)
     const Matrix3 R_imu = R * base_R_imu_;
     const Vector3 lever = R * base_p_imu_;
     const Vector3 a_imu = R_imu * in.imu_linear_acceleration_m_s2 + model_.gravity();
-    const Vector3 a_base = a_imu - omega_world.cross(omega_world.cross(lever));
+    const Vector3 u = omega_world.cross(lever) + R * imu_rel_velocity;
+    const Vector3 a_base = first_sample_ ? Vector3(a_imu - omega_world.cross(omega_world.cross(lever)))
+                                         : Vector3(a_imu - (u - imu_lever_velocity_prev_) / dt);
+    imu_lever_velocity_prev_ = u;
     if (first_sample_) {
       // The reset guess only placed the anchors: start the filter on the first odometry sample.
       if (have_position) kf_x_.head<3>() = p_odo;

@@ -195,6 +195,7 @@ class StateEstimator {
   bool first_sample_ = true;
   Eigen::Quaterniond base_orientation_ = Eigen::Quaterniond::Identity();
   Vector3 omega_prev_ = Vector3::Zero();  // gyro of the last sample, base frame
+  Vector3 imu_lever_velocity_prev_ = Vector3::Zero();  // IMU point velocity relative to the base origin, world
   Vector3 position_ = Vector3::Zero();   // base origin, world
   Vector3 velocity_ = Vector3::Zero();   // base origin, world
   std::array<Vector3, 2> anchor_{};      // latched sole world positions

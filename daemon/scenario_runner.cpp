@@ -250,7 +250,8 @@ ScenarioReport run_scenario(const sim::Scenario& scenario, const control::Contro
         "phase_time_s,phase_duration_s,left_fz_est,right_fz_est,left_touchdown,right_touchdown,"
         "left_fz,right_fz,est_com_vx,est_com_vy,est_com_x,est_com_y,left_z,right_z,left_ground_z,"
         "right_ground_z,left_tilt_deg,right_tilt_deg,base_tilt_deg,swing_ref_z,est_left_z,"
-        "est_right_z,left_points,right_points\n");
+        "est_right_z,left_points,right_points,base_vx,base_vy,base_vz,est_base_vx,est_base_vy,"
+        "est_base_vz,est_contact_l,est_contact_r\n");
   }
   const auto wall0 = std::chrono::steady_clock::now();
   if (options.on_step) options.on_step(*stepper, 0.0);
@@ -316,7 +317,7 @@ ScenarioReport run_scenario(const sim::Scenario& scenario, const control::Contro
                    controller.gait_input().com_p.x(), controller.gait_input().com_p.y());
       const sim::Terrain& ground = stepper->terrain();
       constexpr double kDeg = 180.0 / std::numbers::pi;
-      std::fprintf(log, ",%.5f,%.5f,%.5f,%.5f,%.2f,%.2f,%.2f,%.5f,%.5f,%.5f,%zu,%zu\n",
+      std::fprintf(log, ",%.5f,%.5f,%.5f,%.5f,%.2f,%.2f,%.2f,%.5f,%.5f,%.5f,%zu,%zu",
                    truth.left_sole.translation[2], truth.right_sole.translation[2],
                    ground.height_m(truth.left_sole.translation[0], truth.left_sole.translation[1]),
                    ground.height_m(truth.right_sole.translation[0], truth.right_sole.translation[1]),
@@ -324,6 +325,10 @@ ScenarioReport run_scenario(const sim::Scenario& scenario, const control::Contro
                    tilt_of(truth.base.rotation) * kDeg, g.swing_ref.p.z(),
                    controller.gait_input().foot[0].p.z(), controller.gait_input().foot[1].p.z(),
                    truth.left_foot.point_count, truth.right_foot.point_count);
+      const Eigen::Vector3d& vb = controller.estimate().base_velocity_world;
+      std::fprintf(log, ",%.5f,%.5f,%.5f,%.5f,%.5f,%.5f,%d,%d\n", truth.base_linear_velocity_m_s[0],
+                   truth.base_linear_velocity_m_s[1], truth.base_linear_velocity_m_s[2], vb.x(), vb.y(),
+                   vb.z(), controller.estimate().contact[0] ? 1 : 0, controller.estimate().contact[1] ? 1 : 0);
     }
     const char* reason = fall_reason(truth, stepper->terrain(), h0);
     if (reason != nullptr) {

@@ -632,6 +632,78 @@ TEST(Estimator, InnovationGateKeepsAMovingStanceFootOutOfTheVelocity) {
   EXPECT_LT(clean_c, 2e-2);
 }
 
+// The base turns ever faster in the air (no contact: the velocity is the IMU prediction alone)
+// while its origin stays still. The IMU sits off the base origin (COMAN: 8.6 cm on the pelvis;
+// strider: on the torso, whose waist joints also accelerate), so it reads the tangential
+// acceleration ω̇ × r of the lever arm. The prediction must remove it: the integrated base velocity
+// stays zero (before, only ω × (ω × r) was removed and the base velocity drifted by Δω × r — about
+// 0.17 m/s here, the error a hard landing left in the estimate on rough ground).
+TEST(Estimator, ImuPredictionRemovesTheLeverArmOfAnAcceleratingBase) {
+  for (const char* yaml : {"config/robots/coman/robot.yaml", "tests/data/robots/strider/robot.yaml"}) {
+    SCOPED_TRACE(yaml);
+    const Robot rb = load_robot(test::source_dir() / yaml);
+    const Model& m = rb.model;
+    const int imu = rb.indices.imu_frame;
+    const int n = m.num_joints();
+    const double dt = 0.001;
+    const Vector3 axis = Vector3(0.3, -0.5, 1.0).normalized();
+    const double alpha = 20.0;  // rad/s², base angular acceleration (base frame)
+    Eigen::VectorXd q = rb.indices.nominal_q;
+    Eigen::VectorXd qdd_joints = Eigen::VectorXd::Zero(n);
+    if (m.frame(imu).body != 0) {
+      for (int j = 0; j < n; ++j) qdd_joints(j) = 5.0;  // the IMU body moves relative to the base too
+    }
+    auto v_at = [&](double t) {
+      Eigen::VectorXd v = Eigen::VectorXd::Zero(m.nv());
+      v.segment<3>(3) = alpha * t * axis;
+      v.tail(n) = qdd_joints * t;
+      return v;
+    };
+    auto imu_point_velocity = [&](const Eigen::VectorXd& qq, const Eigen::VectorXd& vv) {
+      Data data(m);
+      EXPECT_EQ(forward_kinematics(m, data, qq, vv), DynamicsStatus::ok);
+      Vector6 vel;
+      EXPECT_EQ(frame_velocity(m, data, imu, ReferenceFrame::local_world_aligned, vel), DynamicsStatus::ok);
+      return Vector3(vel.head<3>());
+    };
+    StateEstimator est(m, rb.indices, EstimatorParams{.use_kalman = true});
+    ASSERT_EQ(est.reset(q, {false, false}), EstimatorStatus::ok);
+    EstimatorOutput out(m);
+    Vector3 v_imu_prev = imu_point_velocity(q, v_at(0.0));
+    double worst = 0.0;
+    for (int k = 0; k <= 100; ++k) {
+      const double t = k * dt;
+      const Eigen::VectorXd v = v_at(t);
+      const Vector3 v_imu = imu_point_velocity(q, v);
+      // The accelerometer reads the mean acceleration of its point over the sample.
+      const Vector3 a_imu = k == 0 ? Vector3::Zero() : Vector3((v_imu - v_imu_prev) / dt);
+      v_imu_prev = v_imu;
+      Sensors si;
+      {
+        Data data(m);
+        ASSERT_EQ(forward_kinematics(m, data, q, v), DynamicsStatus::ok);
+        Vector6 vel;
+        ASSERT_EQ(frame_velocity(m, data, imu, ReferenceFrame::local, vel), DynamicsStatus::ok);
+        const Matrix3 R = data.frame_placement(imu).rotation;
+        si.qj.assign(q.data() + 7, q.data() + 7 + n);
+        si.qdj.assign(v.data() + 6, v.data() + 6 + n);
+        si.imu_q = Eigen::Quaterniond(R);
+        si.gyro = vel.tail<3>();
+        si.accel = R.transpose() * (a_imu - m.gravity());
+      }
+      EXPECT_EQ(est.update(si.input(dt, {false, false}), out), EstimatorStatus::no_contact);
+      const Vector3 v_true = Eigen::Quaterniond(q(6), q(3), q(4), q(5)) * Vector3(v.head<3>());
+      worst = std::max(worst, (out.base_velocity_world - v_true).norm());
+      // Next state: the base turns (and the joints move) with the velocity of the mid-sample.
+      Eigen::VectorXd next(m.nq());
+      ASSERT_EQ(integrate(m, q, v_at(t + 0.5 * dt), dt, next), DynamicsStatus::ok);
+      q = next;
+    }
+    std::printf("%s: base velocity error after 0.1 s of 20 rad/s² in the air: %.2e m/s\n", yaml, worst);
+    EXPECT_LT(worst, 1e-6);
+  }
+}
+
 // ---------------------------------------------------------------------------------------------
 // (5) update() is allocation-free in every configuration, through contact switches.
 
