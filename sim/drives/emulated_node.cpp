@@ -812,6 +812,7 @@ void EmulatedDrive::start_homing(std::int8_t method) noexcept {
   homing_v_ref_ = 0.0;
   homing_prev_ns_ = -1;
   homing_target_limit_ = 0;
+  homing_reverse_limit_ = 0;
   const std::int64_t raw = raw_counts();
   homing_prev_raw_ = raw;
   if (method == 35 || method == 37) {  // home on the current position: it becomes the home offset
@@ -833,9 +834,35 @@ void EmulatedDrive::start_homing(std::int8_t method) noexcept {
     case 6: case 22: edge_rad = fx.home_switch_rad; homing_sense_ = -1; homing_final_dir_ = -1; break;
     case 33: homing_final_dir_ = -1; break;
     case 34: homing_final_dir_ = 1; break;
-    default:  // 7-14, 23-30 (home switch with reversal at a limit switch), vendor methods: not modelled
-      homing_fail();
-      return;
+    default: {
+      // 7-14, 23-30: a home switch cam with reversal at a limit switch (CiA 402 / 402-2). Per
+      // method: the edge (lower or upper) and the direction of the last approach; 7-10, 23-26
+      // search the cam positive first, 11-14, 27-30 negative.
+      const int m = method >= 23 && method <= 30 ? method - 16 : method;
+      if (m < 7 || m > 14) {
+        homing_fail();  // 15, 16, 31, 32, 36 (reserved), vendor methods: not modelled
+        return;
+      }
+      static constexpr bool kUpper[8] = {false, false, true, true, true, true, false, false};
+      static constexpr int kFinal[8] = {-1, 1, -1, 1, 1, -1, 1, -1};
+      const bool upper = kUpper[m - 7];
+      homing_sense_ = upper ? -1 : 1;  // near its edge the cam is active below the upper, above the lower one
+      homing_final_dir_ = kFinal[m - 7];
+      homing_reverse_limit_ = m <= 10 ? 1 : -1;
+      if (std::isfinite(fx.home_switch_rad) && std::isfinite(fx.home_switch_upper_rad)) {
+        // Lower and upper in raw counts (the drive's direction, whatever the joint's sign).
+        const std::int64_t a = scaling_.position_counts(fx.home_switch_rad);
+        const std::int64_t b = scaling_.position_counts(fx.home_switch_upper_rad);
+        homing_cam_lo_ = std::min(a, b);
+        homing_cam_hi_ = std::max(a, b);
+        homing_edge_ = upper ? homing_cam_hi_ : homing_cam_lo_;
+      } else {
+        homing_cam_lo_ = 0;
+        homing_cam_hi_ = -1;  // not fitted: the search ends at the second limit switch (or the master's timeout)
+        homing_edge_ = upper ? std::numeric_limits<std::int64_t>::min() : std::numeric_limits<std::int64_t>::max();
+      }
+      break;
+    }
   }
   if (parameter(cia::kHomingSpeeds, 1) == 0 || parameter(cia::kHomingSpeeds, 2) == 0) {
     homing_fail();  // a drive cannot search without speeds
@@ -848,10 +875,17 @@ void EmulatedDrive::start_homing(std::int8_t method) noexcept {
   }
   // A switch that is not fitted: the drive searches on in the first direction (the master's
   // timeout, or a limit switch, ends it). Its edge then lies beyond any count.
-  homing_edge_ = std::isfinite(edge_rad) ? scaling_.position_counts(edge_rad)
-                                         : (homing_sense_ > 0 ? std::numeric_limits<std::int64_t>::max()
-                                                              : std::numeric_limits<std::int64_t>::min());
+  if (homing_reverse_limit_ == 0) {
+    homing_edge_ = std::isfinite(edge_rad) ? scaling_.position_counts(edge_rad)
+                                           : (homing_sense_ > 0 ? std::numeric_limits<std::int64_t>::max()
+                                                                : std::numeric_limits<std::int64_t>::min());
+  }
   homing_side_active_ = homing_final_dir_ * homing_sense_ < 0;
+  if (homing_reverse_limit_ != 0 && !(homing_cam_lo_ <= raw && raw <= homing_cam_hi_)) {
+    homing_dir_ = homing_reverse_limit_;  // search the cam in the method's initial direction
+    homing_phase_ = HomingPhase::kSeek;
+    return;
+  }
   // First search: toward the edge, i.e. away from the side the switch is on now.
   homing_dir_ = switch_active(raw) ? -homing_sense_ : homing_sense_;
   homing_phase_ = HomingPhase::kSearch;
@@ -890,8 +924,18 @@ void EmulatedDrive::homing_step() noexcept {
   if (homing_phase_ != HomingPhase::kStop) {
     const bool neg = std::isfinite(fx.negative_limit_rad) && raw <= scaling_.position_counts(fx.negative_limit_rad);
     const bool pos = std::isfinite(fx.positive_limit_rad) && raw >= scaling_.position_counts(fx.positive_limit_rad);
-    if ((homing_dir_ < 0 && neg && homing_target_limit_ != -1) || (homing_dir_ > 0 && pos && homing_target_limit_ != 1)) {
+    if (homing_phase_ == HomingPhase::kSeek && homing_dir_ == homing_reverse_limit_ && (homing_dir_ < 0 ? neg : pos)) {
+      homing_dir_ = -homing_dir_;  // the cam lies behind: reverse once, at the search speed
+    } else if ((homing_dir_ < 0 && neg && homing_target_limit_ != -1) || (homing_dir_ > 0 && pos && homing_target_limit_ != 1)) {
       homing_fail();
+    }
+  }
+  if (homing_phase_ == HomingPhase::kSeek) {
+    // The cam found (entered, or passed within this period): from here the method's edge is
+    // approached as for 3-6, the cam seen as active on its side of that edge.
+    if (homing_cam_lo_ <= homing_cam_hi_ && std::max(prev, raw) >= homing_cam_lo_ && std::min(prev, raw) <= homing_cam_hi_) {
+      homing_dir_ = switch_active(raw) ? -homing_sense_ : homing_sense_;
+      homing_phase_ = HomingPhase::kSearch;
     }
   }
   switch (homing_phase_) {
@@ -933,7 +977,7 @@ void EmulatedDrive::homing_step() noexcept {
   }
   // The speed profile: ramp at the homing acceleration toward the phase's speed (0 once stopping).
   double target = 0.0;
-  if (homing_phase_ == HomingPhase::kSearch || homing_phase_ == HomingPhase::kBack) {
+  if (homing_phase_ == HomingPhase::kSeek || homing_phase_ == HomingPhase::kSearch || homing_phase_ == HomingPhase::kBack) {
     target = homing_dir_ * static_cast<double>(parameter(cia::kHomingSpeeds, 1));
   } else if (homing_phase_ == HomingPhase::kFinal || homing_phase_ == HomingPhase::kIndex) {
     target = homing_dir_ * static_cast<double>(parameter(cia::kHomingSpeeds, 2));

@@ -205,12 +205,15 @@ struct DriveLoopGains {
 // negative_limit_rad, the positive one at or above that of positive_limit_rad; the home switch
 // changes state at the count of home_switch_rad and is active above it for methods 3, 4, 19, 20
 // (a positive home switch) and below it for 5, 6, 21, 22 (a negative one), as each method
-// expects it wired. The index pulse comes once per motor revolution, where the raw count modulo
-// the counts per revolution is index_phase_counts.
+// expects it wired. For methods 7-14 and 23-30 the home switch is a cam, active from the count
+// of home_switch_rad up to that of home_switch_upper_rad (its lower and upper edge; not fitted
+// unless both are set). The index pulse comes once per motor revolution, where the raw count
+// modulo the counts per revolution is index_phase_counts.
 struct HomingFixture {
   double negative_limit_rad = std::numeric_limits<double>::quiet_NaN();
   double positive_limit_rad = std::numeric_limits<double>::quiet_NaN();
   double home_switch_rad = std::numeric_limits<double>::quiet_NaN();
+  double home_switch_upper_rad = std::numeric_limits<double>::quiet_NaN();
   bool index_pulse = true;
   std::int32_t index_phase_counts = 0;
 };
@@ -238,8 +241,12 @@ class EmulatedDrive final : public EmulatedNode {
   // follows a speed ramped at 0x609A to 0x6099:01 while it searches a switch and to 0x6099:02
   // for the last approach and the index pulse, then stops. Statusword bits 13/12/10 as CiA 402:
   // in progress 0/0/0, attained while stopping 0/1/0, done 0/1/1, error 1/0/x (x: stopped),
-  // not started or interrupted 0/0/1. Errors: a method not modelled (7-14, 23-30, vendor
-  // ones), no homing speeds, a limit switch reached where the method does not look for it.
+  // not started or interrupted 0/0/1. Methods 7-14 and 23-30 (home switch cam, with / without
+  // index pulse) first search the cam in their initial direction (7-10, 23-26 positive; 11-14,
+  // 27-30 negative), reverse once at the limit switch in that direction, then approach the
+  // method's edge of the cam as 3-6 do; a cam active at the start is left toward that edge.
+  // Errors: a method not modelled (15, 16, 31, 32, 36, vendor ones), no homing speeds, a limit
+  // switch reached where the method does not look for it (for 7-14, 23-30: a second one).
   // Once stopped (done or error) the drive holds that position with its position loop (0x2300).
   [[nodiscard]] bool homed() const noexcept { return homing_attained_; }
   HomingFixture homing_fixture;
@@ -296,7 +303,7 @@ class EmulatedDrive final : public EmulatedNode {
   bool homing_attained_ = false;
   bool homing_error_ = false;
   // Homing with motion: phases of one search, see homed().
-  enum class HomingPhase : std::uint8_t { kIdle, kSearch, kBack, kFinal, kIndex, kStop };
+  enum class HomingPhase : std::uint8_t { kIdle, kSeek, kSearch, kBack, kFinal, kIndex, kStop };
   void start_homing(std::int8_t method) noexcept;
   void homing_step() noexcept;
   void homing_done(std::int64_t home_raw) noexcept;
@@ -311,6 +318,8 @@ class EmulatedDrive final : public EmulatedNode {
   bool homing_side_active_ = false;  // the side of the switch the last approach starts from
   bool homing_index_ = false;      // the home is the index pulse after the edge
   int homing_target_limit_ = 0;    // -1 / +1: the method looks for that limit switch
+  int homing_reverse_limit_ = 0;   // -1 / +1: kSeek reverses at that limit switch (7-14, 23-30)
+  std::int64_t homing_cam_lo_ = 0, homing_cam_hi_ = -1;  // raw counts of the cam (lo > hi: none)
   std::int64_t homing_edge_ = 0;   // raw count of the switch edge
   std::int64_t homing_prev_raw_ = 0;
   std::int64_t homing_prev_ns_ = -1;

@@ -6,6 +6,7 @@
 
 #include <filesystem>
 #include <functional>
+#include <limits>
 #include <cmath>
 #include <cstdio>
 #include <fstream>
@@ -270,10 +271,10 @@ TEST(BringUp, HomingOnTheCurrentPositionSetsTheIncrementalEncodersZero) {
 
 TEST(BringUp, HomingMethodTheDriveCannotRunFailsTheBoot) {
   hal::BusPlan plan = default_plan();
-  plan.joints[3].homing_method = 7;  // home switch with reversal at a limit switch: not emulated
+  plan.joints[3].homing_method = -3;  // a vendor's method: not emulated
   Rig rig(plan);
   const std::string err = rig.configure_error();
-  EXPECT_NE(err.find("bus 'legs_b' (vcan1) node 4 (joint LKneeSag): homing (method 7) failed: statusword 0x"), std::string::npos) << err;
+  EXPECT_NE(err.find("bus 'legs_b' (vcan1) node 4 (joint LKneeSag): homing (method -3) failed: statusword 0x"), std::string::npos) << err;
   EXPECT_NE(err.find("(bit 13 homing error)"), std::string::npos) << err;
   // A drive without homing mode refuses mode 6 (0x6502 of its EDS).
   const std::string key = "[6502]\nParameterName=Supported drive modes\nObjectType=0x7\nDataType=0x0007\nAccessType=ro\nDefaultValue=";
@@ -427,6 +428,105 @@ TEST(Homing, ALimitSwitchWhereTheMethodDoesNotExpectOneIsAHomingErrorNamingNodeA
   EXPECT_GT(h.run.q_max, 0.6);
   EXPECT_LT(h.run.q_max, 0.7);  // it stopped there
   EXPECT_EQ(h.run.bits.substr(0, 11), "001 000 100");  // not started, searching, error while moving
+}
+
+// The machine for methods 7-14 and 23-30: limit switches at -0.5 and +0.5 rad, a home switch
+// cam active from 0.0 to 0.2 rad, the index pulse at phase 1000 counts.
+sim::HomingFixture cam_fixture() {
+  sim::HomingFixture fx;
+  fx.index_phase_counts = 1000;
+  fx.negative_limit_rad = -0.5;
+  fx.positive_limit_rad = 0.5;
+  fx.home_switch_rad = 0.0;
+  fx.home_switch_upper_rad = 0.2;
+  return fx;
+}
+
+TEST(Homing, Method7FromBeyondTheHomeSwitchReversesAtThePositiveLimitSwitch) {
+  // Method 7 (CiA 402): search positive; the joint starts at 0.3 rad, above the cam, so the drive
+  // runs onto the positive limit switch (0.5), reverses, crosses the cam and homes on the first
+  // index pulse below its lower edge (0.0), approached moving negative.
+  HomingRig h(7, 0.3, cam_fixture(), 0);
+  const hal::cia402::JointScaling& k = h.plan.joints[3].scaling;
+  h.rig->hw->configure();
+  const std::int64_t home = index_after(k.position_counts(0.0), -1, 1000);
+  const double q_home = k.position_rad(static_cast<std::int32_t>(home));
+  std::printf("homing method 7: from 0.3 rad, range %.4f..%.4f rad, home (index) %.5f rad, ended at %.5f rad, max speed %.3f rad/s\n",
+              h.run.q_min, h.run.q_max, q_home, h.rig->physics->positions()[3], h.run.v_max);
+  EXPECT_TRUE(h.rig->net->drive(3).homed());
+  EXPECT_EQ(h.run.bits, "001 000 010 011");
+  EXPECT_GT(h.run.q_max, 0.5);   // onto the positive limit switch
+  EXPECT_LT(h.run.q_max, 0.6);   // and reversed there, no error
+  EXPECT_LT(h.run.q_min, 0.0);   // through the cam and out of its lower edge
+  EXPECT_LT(q_home, 0.0);
+  EXPECT_GT(q_home, -k.rad_per_count() * 4096);
+  EXPECT_NEAR(h.rig->physics->positions()[3], q_home, 0.002);
+  EXPECT_NEAR(h.read_position(), h.rig->physics->positions()[3] - q_home, 2 * k.rad_per_count());
+  // The same start with method 10 (upper edge, last approach positive): no index below the cam.
+  HomingRig up(10, 0.3, cam_fixture(), 0);
+  up.rig->hw->configure();
+  const double q_up = k.position_rad(static_cast<std::int32_t>(index_after(k.position_counts(0.2), +1, 1000)));
+  EXPECT_GT(up.run.q_max, 0.5);
+  EXPECT_GT(up.run.q_min, 0.0);  // never left the cam's lower edge
+  EXPECT_NEAR(up.rig->physics->positions()[3], q_up, 0.002);
+}
+
+TEST(Homing, Method12FromAboveEntersTheCamAndFromBelowReversesAtTheNegativeLimitSwitch) {
+  // Method 12: search negative, home = the first index pulse below the cam's upper edge (0.2),
+  // approached moving negative into the cam.
+  const hal::cia402::JointScaling k = default_plan().joints[3].scaling;
+  const double q_home = k.position_rad(static_cast<std::int32_t>(index_after(k.position_counts(0.2), -1, 1000)));
+  HomingRig above(12, 0.3, cam_fixture(), 0);
+  above.rig->hw->configure();
+  EXPECT_TRUE(above.rig->net->drive(3).homed());
+  EXPECT_EQ(above.run.bits, "001 000 010 011");
+  EXPECT_GT(above.run.q_min, 0.0);    // found the cam at its upper edge: no limit switch
+  EXPECT_LT(above.run.q_max, 0.3 + 0.06);  // left it above (stopping 0.05 rad) and re-entered
+  EXPECT_NEAR(above.rig->physics->positions()[3], q_home, 0.002);
+  // From -0.3 rad (below the cam): negative onto the limit switch (-0.5), reverse, through the cam.
+  HomingRig below(12, -0.3, cam_fixture(), 0);
+  below.rig->hw->configure();
+  std::printf("homing method 12 from -0.3 rad: range %.4f..%.4f rad, home (index) %.5f rad, ended at %.5f rad\n", below.run.q_min,
+              below.run.q_max, q_home, below.rig->physics->positions()[3]);
+  EXPECT_TRUE(below.rig->net->drive(3).homed());
+  EXPECT_LT(below.run.q_min, -0.5);
+  EXPECT_GT(below.run.q_min, -0.6);
+  EXPECT_GT(below.run.q_max, 0.2);
+  EXPECT_NEAR(below.rig->physics->positions()[3], q_home, 0.002);
+}
+
+TEST(Homing, Methods26And29HomeOnTheCamsEdgeWithoutIndexPulse) {
+  const hal::cia402::JointScaling k = default_plan().joints[3].scaling;
+  // Method 26 (CiA 402-2): the upper edge left moving positive. Starting on the cam (0.1 rad) the
+  // drive goes toward that edge at once (not toward the positive limit switch first).
+  HomingRig on(26, 0.1, cam_fixture(), 300);
+  on.rig->hw->configure();
+  const double q_up = k.position_rad(k.position_counts(0.2));
+  EXPECT_TRUE(on.rig->net->drive(3).homed());
+  EXPECT_EQ(on.run.bits, "001 000 010 011");
+  EXPECT_GE(on.run.q_min, 0.1 - 1e-9);
+  EXPECT_LT(on.run.q_max, 0.5);  // never at the limit switch
+  EXPECT_NEAR(on.rig->physics->positions()[3], q_up, 0.002);
+  EXPECT_NEAR(on.read_position(), k.position_rad(300) + (on.rig->physics->positions()[3] - q_up), 2 * k.rad_per_count());
+  // Method 29: search negative, the lower edge entered moving positive. From 0.3 rad the drive
+  // crosses the whole cam, leaves it below, and comes back onto it.
+  HomingRig low(29, 0.3, cam_fixture(), 0);
+  low.rig->hw->configure();
+  const double q_low = k.position_rad(k.position_counts(0.0));
+  EXPECT_TRUE(low.rig->net->drive(3).homed());
+  EXPECT_LT(low.run.q_min, 0.0);
+  EXPECT_GT(low.run.q_min, -0.5);
+  EXPECT_NEAR(low.rig->physics->positions()[3], q_low, 0.002);
+  // Method 30 without a home switch: reversed at the negative limit switch, the positive one is
+  // a homing error.
+  sim::HomingFixture none = cam_fixture();
+  none.home_switch_upper_rad = std::numeric_limits<double>::quiet_NaN();
+  HomingRig fail(30, 0.3, none, 0);
+  const std::string err = fail.rig->configure_error();
+  EXPECT_EQ(err.rfind("bus 'legs_b' (vcan1) node 4 (joint LKneeSag): homing (method 30) failed: statusword 0x", 0), 0U) << err;
+  EXPECT_LT(fail.run.q_min, -0.5);
+  EXPECT_GT(fail.run.q_max, 0.5);
+  EXPECT_EQ(fail.run.bits.substr(0, 11), "001 000 100");
 }
 
 TEST(Homing, ASwitchThatNeverComesIsATimeoutNamingNodeAndMethod) {
