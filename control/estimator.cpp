@@ -296,8 +296,7 @@ EstimatorStatus StateEstimator::update(const EstimatorInput& in, EstimatorOutput
     const Vector3 lever = R * base_p_imu_;
     const Vector3 a_imu = R_imu * in.imu_linear_acceleration_m_s2 + model_.gravity();
     const Vector3 u = omega_world.cross(lever) + R * imu_rel_velocity;
-    const Vector3 a_base = first_sample_ ? Vector3(a_imu - omega_world.cross(omega_world.cross(lever)))
-                                         : Vector3(a_imu - (u - imu_lever_velocity_prev_) / dt);
+    const Vector3 a_base = a_imu - (u - imu_lever_velocity_prev_) / dt;  // not used on the first sample
     imu_lever_velocity_prev_ = u;
     if (first_sample_) {
       // The reset guess only placed the anchors: start the filter on the first odometry sample.

@@ -70,6 +70,15 @@ std::string sim_error(const fs::path& yaml) {
   return "";
 }
 
+// The error for the left foot's missing collision mesh, with `paths` robot.yaml meshes.paths searched.
+std::string missing_foot_mesh_error(const fs::path& yaml, int paths) {
+  return yaml.string() + ": key 'feet.left.link': foot 'l_foot': link 'l_foot': collision mesh "
+                         "'package://quirks_description/meshes/foot.stl' not found (searched the URDF's folder and " +
+         std::to_string(paths) +
+         " robot.yaml meshes.paths); a foot's collision is never left out: give robot.yaml meshes.paths to find it, "
+         "or give the foot a box: collision_boxes: {l_foot: {size: [x, y, z], xyz: [..], rpy: [..]}}";
+}
+
 TEST(RobotZooPublicUrdf, TheFixtureHasWhatPublicUrdfsHave) {
   const std::string urdf = read(quirks() / "quirks.urdf");
   for (const char* s : {"<transmission", "<gazebo>", "<gazebo reference=\"l_knee\">", "<joint name=\"world_anchor\" type=\"fixed\">",
@@ -194,11 +203,7 @@ TEST(RobotZooPublicUrdf, PackageMeshesResolveThroughTheSearchPathsAndScale) {
   // error saying how to find it or give the foot a box.
   const std::string no_paths = replaced(read(quirks_yaml()), "meshes: {paths: [.]}", "");
   const fs::path v = variant("no_paths", no_paths);
-  EXPECT_EQ(sim_error(v / "robot.yaml"),
-            (v / "robot.yaml").string() + ": key 'feet.left.link': foot 'l_foot': link 'l_foot': collision mesh "
-                                          "'package://quirks_description/meshes/foot.stl' not found (searched the URDF's folder and 0 robot.yaml "
-                                          "meshes.paths); a foot's collision is never left out: give robot.yaml meshes.paths to find it, or give "
-                                          "the foot a box: collision_boxes: {l_foot: {size: [x, y, z], xyz: [..], rpy: [..]}}");
+  EXPECT_EQ(sim_error(v / "robot.yaml"), missing_foot_mesh_error(v / "robot.yaml", 0));
   fs::remove_all(v);
 }
 
@@ -221,11 +226,7 @@ TEST(RobotZooPublicUrdf, MissingMeshesAreAWarningOrWhenStrictAnErrorAndAlwaysOnA
   fs::remove_all(skip);
   // A missing foot mesh: an error on the foot in the default mode, naming the file and the box to give.
   const fs::path no_foot = variant("no_foot", yaml, false);
-  EXPECT_EQ(sim_error(no_foot / "robot.yaml"),
-            (no_foot / "robot.yaml").string() + ": key 'feet.left.link': foot 'l_foot': link 'l_foot': collision mesh "
-                                                "'package://quirks_description/meshes/foot.stl' not found (searched the URDF's folder and 1 "
-                                                "robot.yaml meshes.paths); a foot's collision is never left out: give robot.yaml meshes.paths "
-                                                "to find it, or give the foot a box: collision_boxes: {l_foot: {size: [x, y, z], xyz: [..], rpy: [..]}}");
+  EXPECT_EQ(sim_error(no_foot / "robot.yaml"), missing_foot_mesh_error(no_foot / "robot.yaml", 1));
   fs::remove_all(no_foot);
   // A foot with no collision shape at all (none in the URDF) is refused the same way.
   std::string urdf_no_foot = read(quirks() / "quirks.urdf");

@@ -106,6 +106,16 @@ struct Rig {
     hw = std::make_unique<hal::RobotHardware>(plan, m, o);
     net->power_on(t_ns);
   }
+  // A listener on bus 0 that sees only the master's RPDO to the module (COB-ID 0x200 + 5), then
+  // the master configured and activated.
+  std::unique_ptr<hal::InprocEndpoint> listen_rpdo_and_activate() {
+    std::unique_ptr<hal::InprocEndpoint> wire = buses[0]->open({.fd = false, .rx_capacity = 4096});
+    const hal::CanFilter rpdo_only[] = {{0x205, 0x7FF, false}};
+    EXPECT_EQ(wire->set_filters(rpdo_only), hal::CanStatus::kOk);
+    hw->configure();
+    hw->activate();
+    return wire;
+  }
   std::string configure_error() {
     try {
       hw->configure();
@@ -443,12 +453,8 @@ TEST(OtherNodeOutputs, SetRequestsAreCheckedForNodeObjectAccessMappingAndRange) 
 
 TEST(OtherNodeOutputs, OutputsGoOutInTheRpdoEveryCycleAndTheModuleAppliesThemAtTheNextSync) {
   Rig rig(plan(kWithOutputs));
-  // A listener on the bus sees what the master sends to the module (COB-ID 0x200 + 5).
-  std::unique_ptr<hal::InprocEndpoint> wire = rig.buses[0]->open({.fd = false, .rx_capacity = 4096});
-  const hal::CanFilter rpdo_only[] = {{0x205, 0x7FF, false}};
-  ASSERT_EQ(wire->set_filters(rpdo_only), hal::CanStatus::kOk);
-  rig.hw->configure();
-  rig.hw->activate();
+  // A listener on the bus sees what the master sends to the module.
+  std::unique_ptr<hal::InprocEndpoint> wire = rig.listen_rpdo_and_activate();
   sim::EmulatedGenericNode& io = rig.net->other(0);
   hal::HardwareState s = rig.hw->make_state();
   ASSERT_EQ(s.nodes[0].output_count, 3);
@@ -562,11 +568,7 @@ TEST(OtherNodeOutputs, RefreshPeriodIsCheckedAgainstTheNodesPeriodAndRpdoDeadlin
 // allocation; the module's 20 ms RPDO deadline never expires.
 TEST(OtherNodeOutputs, OnChangeTheRpdoGoesOutWhenAnOutputChangesAndEveryRefreshPeriod) {
   Rig rig(plan(kOnChange));
-  std::unique_ptr<hal::InprocEndpoint> wire = rig.buses[0]->open({.fd = false, .rx_capacity = 4096});
-  const hal::CanFilter rpdo_only[] = {{0x205, 0x7FF, false}};
-  ASSERT_EQ(wire->set_filters(rpdo_only), hal::CanStatus::kOk);
-  rig.hw->configure();
-  rig.hw->activate();
+  std::unique_ptr<hal::InprocEndpoint> wire = rig.listen_rpdo_and_activate();
   sim::EmulatedGenericNode& io = rig.net->other(0);
   hal::HardwareState s = rig.hw->make_state();
   hal::CanFrame f;
