@@ -199,7 +199,11 @@ Controller::Controller(const Robot& robot, const ControllerConfig& config)
       q_pred_(robot.indices.nominal_q),
       v_pred_(Eigen::VectorXd::Zero(robot.model.nv())),
       applied_torque_(Eigen::VectorXd::Zero(robot.model.num_joints())),
-      passive_scratch_(Eigen::VectorXd::Zero(robot.model.num_joints())) {
+      passive_scratch_(Eigen::VectorXd::Zero(robot.model.num_joints())),
+      held_response_(robot.model.nv()),
+      held_dtau_(Eigen::VectorXd::Zero(robot.model.num_joints())),
+      held_force_(Eigen::VectorXd::Zero(robot.model.nv())),
+      held_dqdd_(Eigen::VectorXd::Zero(robot.model.nv())) {
   if (!(config.period_s > 0.0 && config.period_s <= 0.1)) {
     throw std::invalid_argument("controller parameter 'period_s' = " +
                                 std::to_string(config.period_s) + ": expected in (0, 0.1] s");
@@ -464,6 +468,26 @@ ControllerStatus Controller::update(const ControllerInput& in, const VelocityCom
   history_head_ = (history_head_ + 1) % kMaxDelayCycles;
   torque_history_.col(history_head_) = tau;
   qdd_history_.col(history_head_) = wbc_.joint_acceleration();
+  // A joint commanded at a divided rate keeps its drive's last torque between its slots: replay the
+  // motion of the torques that act, not of the ones computed (the QP assumed all of them act).
+  const int nj = robot_.model.num_joints();
+  if (delay_cycles() > 0 && static_cast<int>(in.torque_commanded.size()) == nj &&
+      static_cast<int>(in.applied_torque_nm.size()) == nj) {
+    bool held = false;
+    for (int j = 0; j < nj; ++j) {
+      const auto u = static_cast<std::size_t>(j);
+      held_dtau_(j) = in.torque_commanded[u] != 0 ? 0.0 : in.applied_torque_nm[u] - tau(j);
+      held = held || held_dtau_(j) != 0.0;
+    }
+    if (held) {
+      torque_history_.col(history_head_) += held_dtau_;
+      held_force_.head(6).setZero();
+      held_force_.tail(nj) = held_dtau_;
+      if (held_response_.solve(wbc_.data().mass_matrix(), {&wbc_.foot_jacobian(0), &wbc_.foot_jacobian(1)},
+                               task_.contact, held_force_, held_dqdd_))
+        qdd_history_.col(history_head_) += held_dqdd_;
+    }
+  }
   DelayedCycle& h = history_[static_cast<std::size_t>(history_head_)];
   h.contact = contact_;
   h.weight = contact_weight_;

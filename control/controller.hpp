@@ -15,6 +15,7 @@
 #include <Eigen/Geometry>
 
 #include "control/contact_estimator.hpp"
+#include "control/contact_response.hpp"
 #include "control/estimator.hpp"
 #include "control/gain_scaling.hpp"
 #include "control/gait_generator.hpp"
@@ -88,6 +89,11 @@ struct ControllerInput {
   // Optional: the joint torques that acted since the previous sample (e.g. as written to the
   // drives, after any scaling). Empty: the controller's own command of the previous cycle.
   std::span<const double> applied_torque_nm;
+  // Optional, with applied_torque_nm: per joint, 0 when the torque computed in this cycle does not
+  // reach the drive in this cycle (a joint commanded at a divided rate, between its slots: its drive
+  // keeps acting with applied_torque_nm[j]), else 1. The delay compensation then replays the
+  // accelerations of the torques that really act. Empty: every joint is commanded every cycle.
+  std::span<const std::uint8_t> torque_commanded;
 };
 
 enum class ControllerStatus : std::uint8_t {
@@ -235,6 +241,10 @@ class Controller {
   std::array<Eigen::Vector2d, 2> contact_point_{Eigen::Vector2d::Zero(), Eigen::Vector2d::Zero()};
   [[nodiscard]] int delay_cycles() const noexcept;
   void predict_state() noexcept;
+  ContactResponse held_response_;  // what a drive's held torque does to the commanded motion
+  Eigen::VectorXd held_dtau_;      // num_joints: held minus computed torque
+  Eigen::VectorXd held_force_;     // nv: S^T held_dtau_
+  Eigen::VectorXd held_dqdd_;      // nv
   WbcStatus wbc_status_ = WbcStatus::kOk;
   std::vector<double> upper_posture_;
   std::array<bool, 2> contact_{true, true};

@@ -158,6 +158,8 @@ Runtime::Runtime(DaemonConfig config, RuntimeOptions options)
   qd_.assign(q_.size(), 0.0);
   tau_model_.assign(q_.size(), 0.0);
   tau_applied_.assign(q_.size(), 0.0);
+  commanded_.assign(q_.size(), 1);
+  tau_held_.assign(plan_.joints.size(), 0.0);
   tau_plan_.assign(plan_.joints.size(), 0.0);
   for (const hal::JointConfig& j : plan_.joints) target_modes_ = target_modes_ || j.mode != hal::cia402::kModeCyclicSyncTorque;
   q_des_.assign(q_.size(), 0.0);

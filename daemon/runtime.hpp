@@ -320,7 +320,9 @@ class Runtime {
 
   // RT-side working data.
   std::vector<double> q_, qd_, tau_model_, tau_plan_;
-  std::vector<double> tau_applied_;  // model order: what was written to the drives last cycle
+  std::vector<double> tau_applied_;  // model order: the torque each drive acts with (tau_held_)
+  std::vector<double> tau_held_;     // plan order: the last torque sent to each drive (kept between its slots)
+  std::vector<std::uint8_t> commanded_;  // model order: 1 if this cycle's write sends the joint's command
   // CSP/CSV joints (bus plan key mode): the desired motion (model order), the controller's joint
   // accelerations integrated from the measured state at arming, and the targets (plan order).
   bool target_modes_ = false;

@@ -134,13 +134,17 @@ void Runtime::build_input() noexcept {
   const auto& a = hw_state_.imu_acceleration_m_s2;
   input_.imu_angular_velocity_rad_s = {w[0], w[1], w[2]};
   input_.imu_linear_acceleration_m_s2 = {a[0], a[1], a[2]};
-  // The torques that acted since the previous sample (after ramps, damping, zeroing): the
-  // controller's contact estimator needs them, not its own command.
+  // The torques the drives act with (after ramps, damping, zeroing; a joint commanded at a divided
+  // rate keeps its last one between its slots): the controller's contact estimator needs them, not
+  // its own command, and its delay compensation which of this cycle's commands reach the drives.
   for (std::size_t j = 0; j < q_.size(); ++j) {
     const int p = plan_of_model_[j];  // -1: a mimic joint, no actuator
-    tau_applied_[j] = p >= 0 && static_cast<std::size_t>(p) < tau_plan_.size() ? tau_plan_[static_cast<std::size_t>(p)] : 0.0;
+    const bool actuated = p >= 0 && static_cast<std::size_t>(p) < tau_held_.size();
+    tau_applied_[j] = actuated ? tau_held_[static_cast<std::size_t>(p)] : 0.0;
+    commanded_[j] = !actuated || hw_->joint_commanded_in_cycle(p) ? 1 : 0;
   }
   input_.applied_torque_nm = tau_applied_;
+  input_.torque_commanded = commanded_;
 }
 
 namespace {
@@ -445,6 +449,9 @@ void Runtime::cycle(std::int64_t latency_ns, bool overrun) noexcept {
   state_pub_.store(state, std::memory_order_release);
   // CSP/CSV joints get pos_plan_ / vel_plan_ (the HAL takes each joint's target by its mode).
   (void)hw_->write(tau_plan_, pos_plan_, vel_plan_);
+  for (std::size_t p = 0; p < tau_held_.size(); ++p) {
+    if (hw_->joint_commanded_in_cycle(static_cast<int>(p))) tau_held_[p] = tau_plan_[p];
+  }
   update_monitor(state);
 
   SupervisorTransition t;

@@ -417,6 +417,11 @@ bool RobotHardware::active_in_cycle(const Node& n) const noexcept {
   return (static_cast<int>(sync_counter_) - 1) % n.divider == n.phase;
 }
 
+bool RobotHardware::joint_commanded_in_cycle(int joint) const noexcept {
+  if (joint < 0 || static_cast<std::size_t>(joint) >= plan_.joints.size()) return false;
+  return active_in_cycle(nodes_[static_cast<std::size_t>(joint)]);
+}
+
 bool RobotHardware::cycle_complete() const noexcept {
   for (const Node& n : nodes_) {
     if (n.received_mask != n.expected_mask) return false;

@@ -161,6 +161,10 @@ class RobotHardware {
   [[nodiscard]] CycleStatus write(std::span<const double> torque_nm) noexcept { return write(torque_nm, {}, {}); }
   [[nodiscard]] CycleStatus write(std::span<const double> torque_nm, std::span<const double> position_rad,
                                   std::span<const double> velocity_rad_s) noexcept;
+  // True when this cycle's write() (after sync()) sends joint `joint`'s command (plan order): a
+  // joint with rate_divider n is commanded in one cycle of n, and its drive keeps the last command
+  // in between. False for an unknown joint. noexcept, allocation-free.
+  [[nodiscard]] bool joint_commanded_in_cycle(int joint) const noexcept;
   // The fault conditions present after the last read() (noexcept, allocation-free).
   [[nodiscard]] HalFaultStatus fault_status() const noexcept;
   // Output `output` of plan.nodes[node] (its rpdo, OtherNodeConfig::outputs order) carries `raw`

@@ -11,6 +11,7 @@
 #include <string>
 #include <vector>
 
+#include "control/params.hpp"
 #include "daemon/scenario_runner.hpp"
 #include "sim/scenario.hpp"
 #include "tests/support/alloc_counter.hpp"
@@ -184,6 +185,33 @@ TEST(ClosedLoop, RuntimeCycleDoesNotAllocateWhileStandingAndWalking) {
   EXPECT_EQ(rt.supervisor().state(), daemon::SupervisorState::kWalking);
   EXPECT_GT(rt.controller().gait().steps, 3);  // it walked: single support, MPC, swing all ran
   EXPECT_EQ(allocations, 0U) << "over 3000 cycles";
+}
+
+// The same with the delay compensation on (20 ms sensor delay told to the controller): the
+// prediction replays the held torques of the upper-body drives (rate_divider 4) through the
+// contact-constrained response, every cycle, without allocating.
+TEST(ClosedLoop, RuntimeCycleWithDelayCompensationDoesNotAllocate) {
+  const sim::Scenario s = scenario("delay_20ms_0p2.yaml");
+  const control::ControllerConfig c = control::with_controller_params(control::ControllerConfig{}, s.controller_params);
+  ASSERT_GT(c.delay_compensation_s, 0.0);
+  daemon::ScenarioSession session(s, c);
+  daemon::Runtime& rt = session.runtime();
+  for (int k = 0; k < 200; ++k) rt.cycle();
+  std::size_t allocations = 0;
+  for (int k = 0; k < 2500; ++k) {
+    if (k == 300) {
+      ASSERT_FALSE(rt.request_walk({0.2, 0.0, 0.0}));
+    }
+    {
+      test::AllocationCounter counter;
+      rt.cycle();
+      allocations += counter.count();
+    }
+    ASSERT_EQ(rt.status().controller_status, control::ControllerStatus::kOk) << "cycle " << k;
+  }
+  EXPECT_EQ(rt.supervisor().state(), daemon::SupervisorState::kWalking);
+  EXPECT_GT(rt.controller().gait().steps, 3);
+  EXPECT_EQ(allocations, 0U) << "over 2500 cycles";
 }
 
 void expect_upright(const WalkResult& r) {

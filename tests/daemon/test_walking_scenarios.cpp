@@ -90,10 +90,12 @@ INSTANTIATE_TEST_SUITE_P(
       return n.substr(0, n.find('.'));
     });
 
-// Paper section V (Fig. 5): disturbances and model errors while walking at 0.2 m/s.
+// Paper section V (Fig. 5): disturbances and model errors while walking at 0.2 m/s, and twice the
+// paper's 10 ms delay (issue 12; the controller is told the delay, docs/walking.md).
 INSTANTIATE_TEST_SUITE_P(
     Robustness, WalkingScenario,
-    ::testing::Values(WalkCase{"delay_10ms.yaml", 0.2, 0.0}, WalkCase{"sensor_noise.yaml", 0.2, 0.0},
+    ::testing::Values(WalkCase{"delay_10ms.yaml", 0.2, 0.0}, WalkCase{"delay_20ms_0p2.yaml", 0.2, 0.0},
+                      WalkCase{"delay_split_20ms_0p4.yaml", 0.4, 0.0}, WalkCase{"sensor_noise.yaml", 0.2, 0.0},
                       WalkCase{"backpack_1kg.yaml", 0.2, 0.0},
                       WalkCase{"friction_change.yaml", 0.2, 0.0},
                       WalkCase{"push_recovery.yaml", 0.2, 0.0},

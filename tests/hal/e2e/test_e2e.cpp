@@ -410,6 +410,44 @@ TEST_F(FaultInjection, ALateTpdoIsNotTakenAsTheNextCyclesSample) {
   EXPECT_GT(every_cycle, 0);
 }
 
+// A joint with rate_divider n gets its command in one cycle of n and its drive keeps that torque
+// in between: joint_commanded_in_cycle() says which cycles (the runtime's delay compensation
+// replays the held torques, docs/walking.md).
+TEST_F(FaultInjection, JointCommandedInCycleTellsWhichWriteReachesTheDrive) {
+  const std::size_t nj = torque.size();
+  std::vector<double> held(nj, 0.0);
+  std::vector<int> commanded(nj, 0);
+  constexpr int kCycles = 12;
+  for (int c = 0; c < kCycles; ++c) {
+    (void)rig->hw->sync();
+    rig->step_sim();  // the drives act on what the previous cycle's write sent
+    if (c > 0) {
+      for (std::size_t j = 0; j < nj; ++j) {
+        EXPECT_NEAR(std::abs(rig->net->drive(j).applied_torque_nm()), std::abs(held[j]), 0.03)
+            << rig->plan.joints[j].name << " cycle " << c;
+      }
+    }
+    (void)rig->hw->read(state);
+    for (std::size_t j = 0; j < nj; ++j) {
+      torque[j] = 0.2 * (c + 1) * (j % 2 == 0 ? 1.0 : -1.0);
+      if (rig->hw->joint_commanded_in_cycle(static_cast<int>(j))) {
+        held[j] = torque[j];
+        ++commanded[j];
+      }
+    }
+    (void)rig->hw->write(torque);
+  }
+  int divided = 0;
+  for (std::size_t j = 0; j < nj; ++j) {
+    const int d = rig->plan.joints[j].rate_divider;
+    EXPECT_EQ(commanded[j], kCycles / d) << rig->plan.joints[j].name;
+    divided += d > 1 ? 1 : 0;
+  }
+  EXPECT_GT(divided, 0);  // the plan has joints at a divided rate
+  EXPECT_FALSE(rig->hw->joint_commanded_in_cycle(-1));
+  EXPECT_FALSE(rig->hw->joint_commanded_in_cycle(static_cast<int>(nj)));
+}
+
 // A dead master (no SYNC, no RPDO, no heartbeat): with free run on, the emulated robot keeps real
 // time, every drive faults (RPDO deadline and master heartbeat) and applies zero torque.
 TEST_F(FaultInjection, DeadMasterLetsTheDrivesFaultAndThePhysicsRunOn) {
