@@ -79,6 +79,8 @@ struct GroundTruth {
   std::size_t self_contact_points{0};   // robot-robot contacts (only with physics.self_collision)
   double max_penetration_m{0.0};
   std::uint64_t torque_saturations{0};  // joint-periods whose command was clipped to the limit
+  // Largest |q_m − k q_l − b| over the mimic joints now (0 without any), rad or m.
+  double mimic_error{0.0};
 };
 
 enum class SimStatus {

@@ -53,7 +53,7 @@ void World::place_feet_on_terrain(Pose& base_pose, std::vector<double>& q0) {
   set_state(base_pose, q0, zero);
   struct FootTarget {
     int sole_link = -1;
-    std::vector<std::size_t> joints;  // simulator joint indices on the path base -> sole
+    std::vector<std::size_t> joints;  // independent simulator joints on the path base -> sole
     btTransform target;
   };
   std::array<FootTarget, 2> feet;
@@ -66,6 +66,13 @@ void World::place_feet_on_terrain(Pose& base_pose, std::vector<double>& q0) {
       if (!is_movable(robot_.links[static_cast<std::size_t>(l)].joint_kind)) continue;
       for (std::size_t j = 0; j < robot_.joint_link.size(); ++j)
         if (robot_.joint_link[j] == l) ft.joints.push_back(j);
+    }
+    // A mimic joint on the path (a split knee) moves with its leader: the leader's column of
+    // the Jacobian below includes it (apply_mimic after every change), and it is no unknown.
+    for (const MimicJoint& m : robot_.mimics) {
+      const auto at = std::find(ft.joints.begin(), ft.joints.end(), static_cast<std::size_t>(m.joint));
+      if (at == ft.joints.end()) continue;
+      ft.joints.erase(at);
     }
     const SoleRectangle& r = robot_.soles[f];
     const btVector3 centre_local(0.5 * (r.x_min_m + r.x_max_m), 0.5 * (r.y_min_m + r.y_max_m), 0.0);
@@ -107,9 +114,11 @@ void World::place_feet_on_terrain(Pose& base_pose, std::vector<double>& q0) {
         const std::size_t j = ft.joints[static_cast<std::size_t>(k)];
         const double saved = q0[j];
         q0[j] = saved + kEps;
+        robot_.apply_mimic(q0);
         set_state(base_pose, q0, zero);
         const std::array<double, 6> e2 = pose_error(ft.target, im.link_world(ft.sole_link));
         q0[j] = saved;
+        robot_.apply_mimic(q0);
         for (int r = 0; r < 6; ++r)
           jac[static_cast<std::size_t>(r * n + k)] = -(e2[static_cast<std::size_t>(r)] - e[static_cast<std::size_t>(r)]) / kEps;
       }
@@ -130,6 +139,7 @@ void World::place_feet_on_terrain(Pose& base_pose, std::vector<double>& q0) {
         const LinkDescription& link = robot_.links[static_cast<std::size_t>(robot_.joint_link[j])];
         q0[j] = std::clamp(q0[j] + std::clamp(dq, -0.2, 0.2), link.lower_rad, link.upper_rad);
       }
+      robot_.apply_mimic(q0);
       set_state(base_pose, q0, zero);
     }
     if (err_norm > 1e-6) {

@@ -102,7 +102,8 @@ struct World::Impl {
   std::vector<std::unique_ptr<btMultiBodyLinkCollider>> colliders;
   std::vector<std::unique_ptr<btMultiBodyJointLimitConstraint>> limits;  // null: no limit (continuous)
   std::vector<char> limit_active;
-  // Mimic joints (RobotDescription::mimics): one gear constraint each, always in the solver.
+  // Mimic joints (RobotDescription::mimics): one coupling row each (MimicConstraint in
+  // world_model.cpp, a gear constraint with the exact effective mass), always in the solver.
   std::vector<std::unique_ptr<btMultiBodyGearConstraint>> gears;
   std::vector<double> lower, upper, friction;
   std::unique_ptr<btCollisionShape> terrain_shape;

@@ -49,6 +49,49 @@ bool terrain_contact_added(btManifoldPoint& cp, const btCollisionObjectWrapper* 
 }
 
 
+// A mimic joint's coupling q̇_m − k q̇_l = −erp (q_m − k q_l − b) / h as one row of the multibody.
+// Bullet's btMultiBodyGearConstraint puts the two joints' entries in its A and B Jacobians, and
+// fillMultiBodyConstraint then takes the row's effective mass as J_A M⁻¹ J_Aᵀ + J_B M⁻¹ J_Bᵀ:
+// for two joints of one multibody the cross term 2 J_A M⁻¹ J_Bᵀ is missing. Where the joints'
+// motions are strongly coupled in M⁻¹ (a split knee's light mid link: the cross term is nearly
+// minus the sum) each sequential-impulse pass then overshoots by nearly 100 % and the row never
+// converges (coman_knee fell within 0.11 s, mimic error 44 rad). Here both entries sit in the
+// A Jacobian (B is zero), which gives the exact effective mass Φ M⁻¹ Φᵀ with Φ = e_m − k e_l.
+class MimicConstraint final : public btMultiBodyGearConstraint {
+ public:
+  MimicConstraint(btMultiBody* mb, int mimic_link, int leader_link, double multiplier, double offset)
+      : btMultiBodyGearConstraint(mb, mimic_link, mb, leader_link, btVector3(0, 0, 0), btVector3(0, 0, 0),
+                                  btMatrix3x3::getIdentity(), btMatrix3x3::getIdentity()) {
+    setGearRatio(-multiplier);
+    setRelativePositionTarget(offset);
+  }
+
+  void createConstraintRows(btMultiBodyConstraintArray& rows, btMultiBodyJacobianData& data,
+                            const btContactSolverInfo& info) override {
+    if (m_numDofsFinalized != m_jacSizeBoth) finalizeMultiDof();
+    if (m_numDofsFinalized != m_jacSizeBoth || m_maxAppliedImpulse == 0.0) return;
+    const int a = 6 + m_bodyA->getLink(m_linkA).m_dofOffset;
+    const int b = 6 + m_bodyA->getLink(m_linkB).m_dofOffset;
+    btScalar* ja = jacobianA(0);
+    btScalar* jb = jacobianB(0);
+    for (int i = 0; i < m_jacSizeA; ++i) ja[i] = 0.0;
+    for (int i = 0; i < m_jacSizeBoth - m_jacSizeA; ++i) jb[i] = 0.0;
+    ja[a] = 1.0;
+    ja[b] += m_gearRatio;
+    const double error = m_bodyA->getJointPos(m_linkA) + m_gearRatio * m_bodyA->getJointPos(m_linkB) - m_relativePositionTarget;
+    const btVector3 zero(0, 0, 0);
+    btMultiBodySolverConstraint& row = rows.expandNonInitializing();
+    fillMultiBodyConstraint(row, data, ja, jb, zero, zero, zero, zero, m_erp * error, info, -m_maxAppliedImpulse,
+                            m_maxAppliedImpulse, false, 1.0, false, 0.0);
+    row.m_orgConstraint = this;
+    row.m_orgDofIndex = 0;
+    row.m_contactNormal1.setZero();
+    row.m_contactNormal2.setZero();
+    row.m_relpos1CrossNormal.setZero();
+    row.m_relpos2CrossNormal.setZero();
+  }
+};
+
 // Inertia tensor from URDF order ixx ixy ixz iyy iyz izz.
 btMatrix3x3 tensor(const std::array<double, 6>& i) {
   return btMatrix3x3(i[0], i[1], i[2], i[1], i[3], i[4], i[2], i[4], i[5]);
@@ -310,11 +353,7 @@ void World::build() {
   for (const MimicJoint& m : robot_.mimics) {
     const int a = im.joint_body[static_cast<std::size_t>(m.joint)] - 1;
     const int b = im.joint_body[static_cast<std::size_t>(m.leader)] - 1;
-    auto gear = std::make_unique<btMultiBodyGearConstraint>(im.mb.get(), a, im.mb.get(), b, btVector3(0, 0, 0),
-                                                             btVector3(0, 0, 0), btMatrix3x3::getIdentity(),
-                                                             btMatrix3x3::getIdentity());
-    gear->setGearRatio(-m.multiplier);
-    gear->setRelativePositionTarget(m.offset);
+    auto gear = std::make_unique<MimicConstraint>(im.mb.get(), a, b, m.multiplier, m.offset);
     gear->setErp(kMimicErp);
     gear->setMaxAppliedImpulse(1e6);
     im.world->addMultiBodyConstraint(gear.get());

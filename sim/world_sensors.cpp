@@ -1,4 +1,5 @@
 // Sensors: the end-of-period sample (noise, quantisation), delayed readings, ground truth.
+#include <algorithm>
 #include <cmath>
 
 #include "sim/world_impl.hpp"
@@ -139,6 +140,11 @@ void World::ground_truth(GroundTruth& out) const noexcept {
   out.self_contact_points = im.self_points;
   out.max_penetration_m = im.max_penetration;
   out.torque_saturations = im.saturations;
+  out.mimic_error = 0.0;
+  for (const MimicJoint& mj : robot_.mimics)
+    out.mimic_error = std::max(out.mimic_error, std::abs(im.mb->getJointPos(im.joint_body[static_cast<std::size_t>(mj.joint)] - 1) -
+                                                         mj.multiplier * im.mb->getJointPos(im.joint_body[static_cast<std::size_t>(mj.leader)] - 1) -
+                                                         mj.offset));
 }
 
 }  // namespace comand::sim
