@@ -48,6 +48,14 @@ void ContactEstimator::set_params(const ContactEstimatorParams& params) {
   params_ = params;
 }
 
+void ContactEstimator::set_mimic_joints(const Model& model) {
+  if (model.nv() != nv_) throw std::invalid_argument("contact estimator: the model's nv differs from the estimator's");
+  mimic_.clear();
+  for (const int m : model.mimic_joints())
+    mimic_.push_back({6 + m, 6 + model.joint(m).mimic_leader, model.joint(m).mimic_multiplier});
+  for (auto& j : jac_fold_) j.setZero(6, nv_);
+}
+
 void ContactEstimator::reset(const Eigen::MatrixXd& mass_matrix, const Eigen::VectorXd& v) noexcept {
   if (mass_matrix.rows() != nv_ || mass_matrix.cols() != nv_ || v.size() != nv_) {
     ready_ = false;
@@ -94,16 +102,34 @@ void ContactEstimator::update(const Eigen::MatrixXd& mass_matrix,
   }
 
   // Wrench fit: min ‖J_Lᵀ w_L + J_Rᵀ w_R − r‖² + λ ‖w‖².
-  const Matrix6X& jl = *foot_jacobian[0];
-  const Matrix6X& jr = *foot_jacobian[1];
+  const Eigen::VectorXd* r = &residual_;
+  std::array<const Matrix6X*, 2> jac = foot_jacobian;
+  if (!mimic_.empty()) {  // independent coordinates: δq_m = k δq_l
+    scratch_ = residual_;
+    for (std::size_t f = 0; f < 2; ++f) {
+      jac_fold_[f] = *foot_jacobian[f];
+      jac[f] = &jac_fold_[f];
+    }
+    for (const Mimic& m : mimic_) {
+      scratch_(m.leader_v) += m.multiplier * scratch_(m.v);
+      scratch_(m.v) = 0.0;
+      for (auto& j : jac_fold_) {
+        j.col(m.leader_v) += m.multiplier * j.col(m.v);
+        j.col(m.v).setZero();
+      }
+    }
+    r = &scratch_;
+  }
+  const Matrix6X& jl = *jac[0];
+  const Matrix6X& jr = *jac[1];
   Eigen::Matrix<double, 12, 12> n;
   n.topLeftCorner<6, 6>().noalias() = jl.lazyProduct(jl.transpose());
   n.topRightCorner<6, 6>().noalias() = jl.lazyProduct(jr.transpose());
   n.bottomLeftCorner<6, 6>() = n.topRightCorner<6, 6>().transpose();
   n.bottomRightCorner<6, 6>().noalias() = jr.lazyProduct(jr.transpose());
   Eigen::Matrix<double, 12, 1> rhs;
-  rhs.head<6>().noalias() = jl.lazyProduct(residual_);
-  rhs.tail<6>().noalias() = jr.lazyProduct(residual_);
+  rhs.head<6>().noalias() = jl.lazyProduct(*r);
+  rhs.tail<6>().noalias() = jr.lazyProduct(*r);
   const double damping = params_.wrench_damping * (n.trace() / 12.0) + 1e-12;
   n.diagonal().array() += damping;
   const Eigen::LDLT<Eigen::Matrix<double, 12, 12>> ldlt(n);

@@ -60,6 +60,11 @@ class ContactEstimator {
 
   void set_params(const ContactEstimatorParams& params);
   [[nodiscard]] const ContactEstimatorParams& params() const noexcept { return params_; }
+  // The model's mimic joints (q_m = k q_l + b): their mechanism's torque (μ on the mimic row,
+  // −k μ on the leader's) is part of the residual but no foot wrench; the wrench fit then works
+  // in the independent coordinates (residual and Jacobian column of each mimic joint folded onto
+  // its leader's, k times, which removes μ). Configuration time (allocates).
+  void set_mimic_joints(const Model& model);
 
   // Estimated external wrench on each foot [force; moment], world axes, at the sole centre.
   [[nodiscard]] const Vector6& wrench(int foot) const noexcept {
@@ -87,6 +92,13 @@ class ContactEstimator {
   Eigen::VectorXd p_hat_;
   Eigen::VectorXd residual_;
   Eigen::VectorXd scratch_;
+  struct Mimic {
+    int v;         // v index of the mimic joint
+    int leader_v;  // v index of its leader
+    double multiplier;
+  };
+  std::vector<Mimic> mimic_;
+  std::array<Matrix6X, 2> jac_fold_{};  // foot Jacobians with the mimic columns folded
   std::array<Vector6, 2> wrench_{};
   std::array<double, 2> normal_force_{0.0, 0.0};
   std::array<bool, 2> contact_{true, true};

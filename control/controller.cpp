@@ -205,6 +205,7 @@ Controller::Controller(const Robot& robot, const ControllerConfig& config)
                                 std::to_string(config.period_s) + ": expected in (0, 0.1] s");
   }
   validate_delay(config);
+  contact_est_.set_mimic_joints(robot.model);
   for (int j : robot.indices.upper_body_joints)
     upper_posture_.push_back(robot.indices.nominal_q(7 + j));
 }

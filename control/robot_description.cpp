@@ -212,14 +212,10 @@ namespace {
   throw std::runtime_error(d.source.string() + ": key '" + key + "': value '" + value + "': expected " + expected);
 }
 
-// What a user can do about a mimic joint (URDF <mimic>) in a leg chain or following a leg joint.
-std::string leg_mimic_advice(const std::string& mimic) {
-  return ". Mimic joints in a leg or following a leg joint are not supported: the whole-body QP gives every leg joint a torque of its own "
-         "(and the simulator's leg inverse kinematics for the initial posture moves each independently). If '" + mimic +
-         "' has a drive of its own on the robot, delete its <mimic> element in the URDF (it becomes an independent "
-         "joint: give it an effort limit and list it in legs or upper_body); if a linkage moves it, comand cannot walk this leg "
-         "yet. Mimic joints outside the legs (hands, grippers, linkage elbows) are supported "
-         "(docs/new-robot.md, 'Mimic joints')";
+// What a user can do about a mimic joint (URDF <mimic>) that a leg's chain cannot take.
+std::string leg_mimic_advice() {
+  return ". A mimic joint in a leg (a split knee, a linkage ankle) is listed in that leg's chain like any leg joint and must follow "
+         "a joint of the same leg; a joint outside the legs cannot follow a leg joint (docs/new-robot.md, 'Mimic joints')";
 }
 
 }  // namespace
@@ -263,13 +259,10 @@ RobotIndices resolve_robot(const RobotDescription& d, const Model& model) {
       const std::string& name = d.legs[side][k];
       const int j = joint(name, key);
       if (!used.insert(j).second) fail(d, key, name, "each joint listed once in legs and upper_body");
-      if (model.joint(j).is_mimic())
-        fail(d, key, name, "an independent leg joint: '" + name + "' mimics '" + model.joint(model.joint(j).mimic_leader).name + "'" +
-                               leg_mimic_advice(name));
       if (const int m = mimic_between(parent_body, model.parent(j + 1)); m >= 0)
         fail(d, key, name, "the child of '" + (k == 0 ? d.base_link : d.legs[side][k - 1]) + "' in the chain, but mimic joint '" +
                                model.joint(m).name + "' (it mimics '" + model.joint(model.joint(m).mimic_leader).name +
-                               "') lies between them" + leg_mimic_advice(model.joint(m).name));
+                               "') lies between them: list it in the leg's chain" + leg_mimic_advice());
       if (model.parent(j + 1) != parent_body)
         fail(d, key, name,
              k == 0 ? "the first leg joint to hang from the base link '" + d.base_link + "' (it hangs from '" + model.joint(j).parent_link + "')"
@@ -284,22 +277,31 @@ RobotIndices resolve_robot(const RobotDescription& d, const Model& model) {
     if (const int m = mimic_between(parent_body, model.frame(idx.foot_frames[side]).body); m >= 0)
       fail(d, key + ".link", foot.link, "a link rigidly attached after the last leg joint '" + d.legs[side].back() +
                                             "', but mimic joint '" + model.joint(m).name + "' (it mimics '" +
-                                            model.joint(model.joint(m).mimic_leader).name + "') lies between them" +
-                                            leg_mimic_advice(model.joint(m).name));
+                                            model.joint(model.joint(m).mimic_leader).name +
+                                            "') lies between them: list it as the leg's last joint" + leg_mimic_advice());
     if (model.frame(idx.foot_frames[side]).body != parent_body)
       fail(d, key + ".link", foot.link, "a link rigidly attached after the last leg joint '" + d.legs[side].back() + "'");
     idx.sole_frames[side] = frame(foot.sole_frame, key + ".sole_frame");
     if (model.frame(idx.sole_frames[side]).body != parent_body)
       fail(d, key + ".sole_frame", foot.sole_frame, "a frame rigidly attached to the foot link '" + foot.link + "'");
   }
-  // Checked after the chains, which name a mimic joint inside a leg first.
-  for (int s = 0; s < 2; ++s)
-    for (std::size_t k = 0; k < d.legs[static_cast<std::size_t>(s)].size(); ++k)
+  // Checked after the chains, which name a mimic joint left out of a leg first: a leg's mimic
+  // joint follows a joint of its own leg, and only a joint of that leg follows a leg joint.
+  for (int s = 0; s < 2; ++s) {
+    const auto& leg = idx.leg_joints[static_cast<std::size_t>(s)];
+    for (std::size_t k = 0; k < leg.size(); ++k) {
+      const std::string key = std::string("legs.") + sides[s] + "[" + std::to_string(k) + "]";
+      const JointInfo& info = model.joint(leg[k]);
+      if (info.is_mimic() && std::find(leg.begin(), leg.end(), info.mimic_leader) == leg.end())
+        fail(d, key, info.name, "a mimic joint that follows a joint of the " + std::string(sides[s]) + " leg: '" + info.name +
+                                    "' mimics '" + model.joint(info.mimic_leader).name + "'" + leg_mimic_advice());
       for (const int m : model.mimic_joints())
-        if (model.joint(m).mimic_leader == idx.leg_joints[static_cast<std::size_t>(s)][k])
-          fail(d, std::string("legs.") + sides[s] + "[" + std::to_string(k) + "]", d.legs[static_cast<std::size_t>(s)][k],
-               "a leg joint no other joint mimics: '" + model.joint(m).name + "' (on link '" + model.joint(m).child_link +
-                   "') mimics it" + leg_mimic_advice(model.joint(m).name));
+        if (model.joint(m).mimic_leader == leg[k] && std::find(leg.begin(), leg.end(), m) == leg.end())
+          fail(d, key, info.name,
+               "a leg joint that only joints of its own leg mimic: '" + model.joint(m).name + "' (on link '" + model.joint(m).child_link +
+                   "') mimics it" + leg_mimic_advice());
+    }
+  }
   // The IMU on the base link or the upper body (behind waist joints), never on a leg.
   for (int b = model.frame(idx.imu_frame).body; b != 0; b = model.parent(b)) {
     for (const auto& leg : idx.leg_joints)
@@ -314,8 +316,8 @@ RobotIndices resolve_robot(const RobotDescription& d, const Model& model) {
     if (!used.insert(j).second) fail(d, key, d.upper_body[k], "each joint listed once in legs and upper_body");
     idx.upper_body_joints.push_back(j);
   }
-  // Mimic joints follow their leaders (upper-body joints, as legs refuse them): robot.yaml need
-  // not list them; those it leaves out join the upper body here.
+  // Mimic joints outside the legs follow upper-body leaders: robot.yaml need not list them; those
+  // it leaves out join the upper body here.
   for (const int m : model.mimic_joints())
     if (used.insert(m).second) idx.upper_body_joints.push_back(m);
   std::string unlisted;

@@ -20,6 +20,14 @@ void require(bool ok, const char* name, double value, const char* expected) {
   }
 }
 
+// Leg joints that mimic another leg joint (the QP's extra equalities).
+int count_leg_mimics(const Model& model, const WbcStructure& structure) {
+  int n = 0;
+  for (const int j : structure.leg_joints)
+    if (j >= 0 && j < model.num_joints() && model.joint(j).is_mimic()) ++n;
+  return n;
+}
+
 }  // namespace
 
 const char* to_string(WbcStatus status) noexcept {
@@ -84,7 +92,7 @@ WholeBodyController::WholeBodyController(const Model& model, const WbcStructure&
       nv_(model.nv()),
       nr_(6 + static_cast<int>(structure.leg_joints.size())),
       problem_({6 + static_cast<int>(structure.leg_joints.size()) + 6 * kNumFeet + 3 + 6 * kNumFeet,
-                kMaxEqualities,
+                kMaxEqualities + count_leg_mimics(model, structure),
                 kRowsPerContact * kNumFeet + static_cast<int>(structure.leg_joints.size())}),
       solver_(problem_.max_dims()) {
   validate(params);
@@ -142,6 +150,16 @@ WholeBodyController::WholeBodyController(const Model& model, const WbcStructure&
                                   "', which is not an upper-body joint (mimic joints are supported in the upper body only)");
     upper_mimic_.push_back({i, static_cast<std::size_t>(it - structure.upper_joints.begin()), info.mimic_multiplier});
     upper_is_mimic_[i] = 1;
+  }
+
+  for (std::size_t i = 0; i < structure.leg_joints.size(); ++i) {
+    const JointInfo& info = model.joint(structure.leg_joints[i]);
+    if (!info.is_mimic()) continue;
+    const auto it = std::find(structure.leg_joints.begin(), structure.leg_joints.end(), info.mimic_leader);
+    if (it == structure.leg_joints.end())
+      throw std::invalid_argument("whole-body controller: leg mimic joint '" + info.name + "' follows '" +
+                                  model.joint(info.mimic_leader).name + "', which is not a leg joint");
+    leg_mimic_.push_back({static_cast<int>(i), static_cast<int>(it - structure.leg_joints.begin()), info.mimic_multiplier});
   }
 
   torque_limit_.resize(nj);
@@ -336,7 +354,8 @@ void WholeBodyController::build_qp(const WbcTask& task) noexcept {
   sigma_offset_ = nr_ + 6 * contacts;
   stance_slack_offset_ = params_.w_stance_slack > 0.0 ? sigma_offset_ + 3 : -1;
   const int n = sigma_offset_ + 3 + (stance_slack_offset_ >= 0 ? 6 * contacts : 0);
-  (void)problem_.resize({n, 6 + 6 * contacts + 3, kRowsPerContact * contacts + nl});
+  const int n_mimic = static_cast<int>(leg_mimic_.size());
+  (void)problem_.resize({n, 6 + 6 * contacts + 3 + n_mimic, kRowsPerContact * contacts + nl});
   problem_.H().setZero();
   problem_.g().setZero();
   problem_.A().setZero();
@@ -406,6 +425,17 @@ void WholeBodyController::build_qp(const WbcTask& task) noexcept {
   }
   for (int c = 0; c < 3; ++c) A(row + c, sigma_offset_ + c) = -1.0;
   b.segment<3>(row) = com_rhs;
+  row += 3;
+  // Leg mimic joints: q̈_m = k q̈_l (the relation is linear in q: no velocity term); the mimic
+  // joint's torque row is the mechanism's, carried by the leader's actuator (virtual work): the
+  // leader's row becomes τ_l + k τ_m (its limit and cost act on that).
+  for (const LegMimic& lm : leg_mimic_) {
+    A(row, 6 + lm.joint) = 1.0;
+    A(row, 6 + lm.leader) = -lm.multiplier;
+    ++row;
+    torque_map_.row(lm.leader) += lm.multiplier * torque_map_.row(lm.joint);
+    torque_offset_(lm.leader) += lm.multiplier * torque_offset_(lm.joint);
+  }
 
   // Contact inequalities in the foot frame, coefficients rotated to the world-axes wrench.
   const double mu = params_.friction_mu;
@@ -451,7 +481,11 @@ void WholeBodyController::build_qp(const WbcTask& task) noexcept {
     C.row(irow) = torque_map_.row(i).head(n);
     l(irow) = -torque_limit_(j) - torque_offset_(i);
     u(irow) = torque_limit_(j) - torque_offset_(i);
-    ++irow;
+    ++irow;  // a mimic joint: the linkage's torque, within its URDF effort limit (its rating)
+  }
+  for (const LegMimic& lm : leg_mimic_) {  // no command of its own: out of the cost and the output
+    torque_map_.row(lm.joint).setZero();
+    torque_offset_(lm.joint) = 0.0;
   }
 
   // Costs.

@@ -8,7 +8,7 @@
 //   (3) ].
 // Leg torques are not variables: the leg rows of the equation of motion give them as an affine
 // function of x, τ_L = M_Lr q̈_r + h_L − J_Lᵀ λ, which enters the torque cost and the torque limits.
-// Equalities: the six unactuated base rows of the EoM; stance feet J q̈ + J̇q̇ = −k_d v (no slip, a
+// Equalities: the six unactuated base rows of the EoM; q̈_m = k q̈_l for a leg's mimic joints; stance feet J q̈ + J̇q̇ = −k_d v (no slip, a
 // little damping against drift); soft CoM dynamics
 // Σ f_i − σ = m (p̈_com,des − g) (g the gravity vector, i.e. + g e_z for gravity −g e_z).
 // Inequalities per contact, in the foot frame: f_z ≥ f_min, friction pyramid |f_x|,|f_y| ≤ μ f_z,
@@ -206,6 +206,18 @@ class WholeBodyController {
     double multiplier;
   };
   std::vector<UpperMimic> upper_mimic_;
+  // Mimic joints inside the legs (a split knee, a linkage ankle): positions in leg_joints of the
+  // mimic joint and of its leader (a leg joint too). The QP keeps both accelerations as variables
+  // with the equality q̈_m = k q̈_l; the mimic joint's EoM row is the mechanism's torque, folded
+  // onto the leader's row by virtual work (τ_l + k τ_m: the leader's limit and the cost act on
+  // it), no command of its own; the mimic joint's own effort limit (if the URDF gives one) bounds
+  // the torque the linkage transmits.
+  struct LegMimic {
+    int joint;
+    int leader;
+    double multiplier;
+  };
+  std::vector<LegMimic> leg_mimic_;
   std::vector<std::uint8_t> upper_is_mimic_;  // per upper_v_index_ entry
   Eigen::VectorXd torque_limit_;  // per model joint
   Eigen::VectorXd passive_;       // per model joint: τ_p at the prepared state

@@ -17,8 +17,12 @@ std::string generated_bus_plan_yaml(const control::Robot& robot, double cycle_ra
   };
   std::vector<Bus> buses;
   const char* side[2] = {"left_leg", "right_leg"};
+  // Mimic joints have no actuator of their own (their leader's drives them through the mechanism:
+  // a split knee's linkage, a gripper's gear), in the legs as in the upper body.
   for (std::size_t s = 0; s < 2; ++s) {
-    const std::vector<int>& leg = robot.indices.leg_joints[s];
+    std::vector<int> leg;
+    for (const int j : robot.indices.leg_joints[s])
+      if (!robot.model.joint(j).is_mimic()) leg.push_back(j);
     const std::size_t n_bus = (leg.size() + kLegJointsPerBus - 1) / kLegJointsPerBus;
     for (std::size_t b = 0; b < n_bus; ++b) {
       // (std::string appends, not "literal" + string: GCC 12 reports a false -Wrestrict there.)
@@ -33,7 +37,6 @@ std::string generated_bus_plan_yaml(const control::Robot& robot, double cycle_ra
       buses.push_back(bus);
     }
   }
-  // Mimic joints have no actuator of their own (their leader's drives them through the mechanism).
   std::vector<int> upper;
   for (const int j : robot.indices.upper_body_joints)
     if (!robot.model.joint(j).is_mimic()) upper.push_back(j);

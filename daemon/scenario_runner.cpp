@@ -58,6 +58,7 @@ std::string to_json(const ScenarioReport& r, bool with_timings) {
   j["velocity_tracking_rmse"] = r.velocity_tracking_rmse;
   j["steps"] = r.steps;
   j["max_tilt_deg"] = r.max_tilt_deg;
+  j["mimic_error"] = {{"max", r.max_mimic_error}, {"rms", r.rms_mimic_error}};
   if (with_timings) {
     auto pj = [](const Percentiles& p) {
       return nlohmann::ordered_json{{"p50", p.p50}, {"p99", p.p99}, {"max", p.max}};
@@ -239,7 +240,7 @@ ScenarioReport run_scenario(const sim::Scenario& scenario, const control::Contro
   double sum_vx = 0, sum_vy = 0, yaw_change = 0;
   const auto window = static_cast<std::size_t>(std::llround(0.8 / dt));
   const auto skip = static_cast<std::size_t>(std::llround(2.0 / dt));
-  double win_vx = 0, win_vy = 0, win_cx = 0, win_cy = 0, sq = 0;
+  double win_vx = 0, win_vy = 0, win_cx = 0, win_cy = 0, sq = 0, mimic_sq = 0;
   int windows = 0;
   double prev_yaw = yaw_of(truth.base.rotation);
   if (log != nullptr) {
@@ -274,6 +275,8 @@ ScenarioReport run_scenario(const sim::Scenario& scenario, const control::Contro
     qp_us.push_back(tm.wbc_us);
     const double tilt = tilt_of(truth.base.rotation);
     r.max_tilt_deg = std::max(r.max_tilt_deg, tilt * 180.0 / std::numbers::pi);
+    r.max_mimic_error = std::max(r.max_mimic_error, truth.mimic_error);
+    mimic_sq += truth.mimic_error * truth.mimic_error;
     const double yaw = yaw_of(truth.base.rotation);
     const double vx =
         std::cos(yaw) * truth.com_velocity_m_s[0] + std::sin(yaw) * truth.com_velocity_m_s[1];
@@ -350,6 +353,7 @@ ScenarioReport run_scenario(const sim::Scenario& scenario, const control::Contro
   }
   r.velocity_tracking_rmse = windows > 0 ? std::sqrt(sq / windows) : 0.0;
   r.steps = controller.gait().steps;
+  r.rms_mimic_error = k > 0 ? std::sqrt(mimic_sq / static_cast<double>(k)) : 0.0;
   r.cycle_us = percentiles(cycle_us);
   r.mpc_us = percentiles(mpc_us);
   r.qp_us = percentiles(qp_us);

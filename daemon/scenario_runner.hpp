@@ -55,6 +55,10 @@ struct ScenarioReport {
   double velocity_tracking_rmse = 0.0;  // m/s, 0.8 s windows after the first 2 s, heading frame
   int steps = 0;
   double max_tilt_deg = 0.0;
+  // Mimic joints (simulator truth): largest and RMS |q_m − k q_l − b| over the run, rad (m for
+  // a prismatic one); 0 without mimic joints.
+  double max_mimic_error = 0.0;
+  double rms_mimic_error = 0.0;
   Percentiles cycle_us, mpc_us, qp_us;
   std::uint64_t qp_failures = 0;  // cycles whose controller update failed
   std::uint64_t estimator_failures = 0;

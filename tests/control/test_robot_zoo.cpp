@@ -410,37 +410,100 @@ std::string zoo_mimic_error(const std::string& joint, const std::string& leader,
   return "";
 }
 
-// Issue 14: a mimic joint in a leg (a linkage-driven ankle or knee) is refused, naming the key,
-// the joint and its leader and saying what the user can do, whether the leg lists it or not.
-TEST(RobotZoo, MimicJointsInALegChainAreRefusedSayingWhatToDo) {
-  const std::string advice = "Mimic joints in a leg or following a leg joint are not supported";
-  const std::string what_to_do = "delete its <mimic> element in the URDF";
-  // Listed in the leg.
-  std::string e = zoo_mimic_error("LAnkSag", "LKneeSag", "[LHipSag, LHipLat, LHipYaw, LKneeSag, LAnkLat, LAnkSag]");
-  EXPECT_NE(e.find("key 'legs.left[5]': value 'LAnkSag': expected an independent leg joint: 'LAnkSag' mimics 'LKneeSag'"),
+// Issue 14: a mimic joint in a leg (a split knee, a linkage ankle) is a leg joint listed in its
+// chain that follows a joint of the same leg; what the controller cannot take is refused naming
+// the key, the joint and its leader.
+TEST(RobotZoo, MimicJointsInALegChainLoadWhenListedAndAreRefusedOtherwise) {
+  const std::string advice = "is listed in that leg's chain like any leg joint and must follow a joint of the same leg";
+  // Listed in the leg, following a joint of that leg: loads.
+  EXPECT_EQ(zoo_mimic_error("LAnkLat", "LHipLat", "[LHipSag, LHipLat, LHipYaw, LKneeSag, LAnkLat, LAnkSag]"), "");
+  // Following a joint of the other leg.
+  std::string e = zoo_mimic_error("LAnkSag", "RKneeSag", "[LHipSag, LHipLat, LHipYaw, LKneeSag, LAnkLat, LAnkSag]");
+  EXPECT_NE(e.find("key 'legs.left[5]': value 'LAnkSag': expected a mimic joint that follows a joint of the left leg: "
+                   "'LAnkSag' mimics 'RKneeSag'"),
             std::string::npos) << e;
   EXPECT_NE(e.find(advice), std::string::npos) << e;
-  EXPECT_NE(e.find("If 'LAnkSag' has a drive of its own on the robot, " + what_to_do), std::string::npos) << e;
   // Left out of the list, between the last listed joint and the foot ...
   e = zoo_mimic_error("LAnkSag", "LKneeSag", "[LHipSag, LHipLat, LHipYaw, LKneeSag, LAnkLat]");
   EXPECT_NE(e.find("key 'feet.left.link': value 'LFoot': expected a link rigidly attached after the last leg joint 'LAnkLat', "
-                   "but mimic joint 'LAnkSag' (it mimics 'LKneeSag') lies between them"),
+                   "but mimic joint 'LAnkSag' (it mimics 'LKneeSag') lies between them: list it as the leg's last joint"),
             std::string::npos) << e;
-  EXPECT_NE(e.find(what_to_do), std::string::npos) << e;
   // ... or between two listed joints (not reported as a chain-order mistake).
   e = zoo_mimic_error("LHipYaw", "LHipLat", "[LHipSag, LHipLat, LKneeSag, LAnkLat, LAnkSag]");
   EXPECT_NE(e.find("key 'legs.left[2]': value 'LKneeSag': expected the child of 'LHipLat' in the chain, but mimic joint "
-                   "'LHipYaw' (it mimics 'LHipLat') lies between them"),
+                   "'LHipYaw' (it mimics 'LHipLat') lies between them: list it in the leg's chain"),
             std::string::npos) << e;
   EXPECT_EQ(e.find("chain order"), std::string::npos) << e;
   // A joint outside the legs that follows a leg joint.
   e = zoo_mimic_error("LElbj", "LKneeSag", "[LHipSag, LHipLat, LHipYaw, LKneeSag, LAnkLat, LAnkSag]");
-  EXPECT_NE(e.find("key 'legs.left[3]': value 'LKneeSag': expected a leg joint no other joint mimics: 'LElbj' (on link 'LElb') mimics it"),
+  EXPECT_NE(e.find("key 'legs.left[3]': value 'LKneeSag': expected a leg joint that only joints of its own leg mimic: 'LElbj' "
+                   "(on link 'LElb') mimics it"),
             std::string::npos) << e;
   EXPECT_NE(e.find(advice), std::string::npos) << e;
   // The same mimic relation between two upper-body joints loads (held with the upper body).
   e = zoo_mimic_error("LShYaw", "LShSag", "[LHipSag, LHipLat, LHipYaw, LKneeSag, LAnkLat, LAnkSag]");
   EXPECT_EQ(e, "");
+}
+
+const Robot& knee() {
+  static const Robot r = load_robot(robots() / "coman_knee/robot.yaml");
+  return r;
+}
+
+// A split knee (coman_knee: KneeSag2 = KneeSag behind a 0.1 kg mid link): the QP keeps the
+// follower's acceleration k times the leader's, gives it no torque and puts its EoM row (the
+// linkage's torque) on the leader by virtual work; the leader's limit holds for that sum; the
+// swing foot still tracks its task through both joints.
+TEST(RobotZoo, WholeBodyControllerTreatsALegMimicJointAsDependent) {
+  const Robot& r = knee();
+  const Model& m = r.model;
+  ASSERT_EQ(m.mimic_joints().size(), 2U);
+  const WbcStructure st = wbc_structure(r);
+  WbcParams p;
+  WholeBodyController wbc(m, st, p);
+  Eigen::VectorXd q = r.indices.nominal_q;
+  Eigen::VectorXd v = Eigen::VectorXd::Zero(m.nv());
+  const int lk = m.joint_id("LKneeSag"), rk = m.joint_id("RKneeSag");
+  v(6 + lk) = 0.5;
+  v(6 + rk) = -0.2;
+  m.apply_mimic(q.tail(m.num_joints()), v.tail(m.num_joints()));
+  std::vector<double> posture;
+  for (const int j : st.upper_joints) posture.push_back(r.indices.nominal_q(7 + j));
+  WbcTask task;  // right foot swinging upward: both knee joints move
+  task.contact = {true, false};
+  task.support_weight = {1.0, 0.0};
+  task.foot_acc[1].setZero();  // (WbcTask leaves the Eigen vectors uninitialised)
+  task.foot_acc[1](2) = 2.0;
+  ASSERT_EQ(wbc.update(q, v, task, posture), WbcStatus::kOk);
+  const Eigen::VectorXd& qdd = wbc.joint_acceleration();
+  Data d(m);
+  ASSERT_EQ(compute_all_terms(m, d, q, v), DynamicsStatus::ok);
+  Eigen::VectorXd need = d.mass_matrix() * qdd + d.nonlinear_effects();
+  need.tail(m.num_joints()) += wbc.passive_torque();
+  for (int f = 0; f < 2; ++f) {
+    Matrix6X jac(6, m.nv());
+    ASSERT_EQ(frame_jacobian(m, d, st.sole_frame[static_cast<std::size_t>(f)], ReferenceFrame::local_world_aligned, jac),
+              DynamicsStatus::ok);
+    const Vector3 c = d.frame_placement(st.sole_frame[static_cast<std::size_t>(f)]).rotation *
+                      Vector3(st.sole_center[static_cast<std::size_t>(f)].x(), st.sole_center[static_cast<std::size_t>(f)].y(), 0.0);
+    jac.topRows<3>() -= skew(c) * jac.bottomRows<3>();
+    need -= jac.transpose() * wbc.contact_wrench(f);
+  }
+  EXPECT_LT(need.head<6>().norm(), 1e-6);  // the unactuated base rows hold
+  for (const int j : m.mimic_joints()) {
+    const JointInfo& info = m.joint(j);
+    const int l = info.mimic_leader;
+    EXPECT_EQ(wbc.torque()(j), 0.0) << info.name;
+    EXPECT_NEAR(qdd(6 + j), info.mimic_multiplier * qdd(6 + l), 1e-9) << info.name;
+    const double expected = need(6 + l) + info.mimic_multiplier * need(6 + j);
+    EXPECT_NEAR(wbc.torque()(l), expected, 1e-6 * (1.0 + std::abs(expected))) << m.joint(l).name;
+    EXPECT_GT(std::abs(need(6 + j)), 1.0) << info.name << ": the linkage carries torque";
+  }
+  EXPECT_GT(std::abs(qdd(6 + rk)), 0.1);  // the swing knee does move
+  // Real-time: the equality and the folding allocate nothing.
+  comand::test::AllocationCounter counter;
+  for (int k = 0; k < 5; ++k) ASSERT_EQ(wbc.update(q, v, task, posture), WbcStatus::kOk);
+  EXPECT_EQ(counter.count(), 0U);
 }
 
 // The whole-body controller prescribes a mimic joint's acceleration from its leader's and puts

@@ -20,7 +20,7 @@ namespace fs = std::filesystem;
 fs::path robots() { return test::source_dir() / "tests/data/robots"; }
 
 TEST(BusPlanGenerator, EveryJointGetsADriveWithItsUrdfTorqueLimit) {
-  for (const char* name : {"coman_big", "strider", "coman_published"}) {
+  for (const char* name : {"coman_big", "strider", "coman_published", "coman_knee"}) {
     const control::Robot robot = control::load_robot(robots() / name / "robot.yaml");
     const hal::BusPlan plan = generate_bus_plan(robot, 1000.0);
     EXPECT_NE(plan.source.find("generated from"), std::string::npos) << plan.source;
@@ -29,6 +29,10 @@ TEST(BusPlanGenerator, EveryJointGetsADriveWithItsUrdfTorqueLimit) {
     ASSERT_EQ(plan.joints.size(), static_cast<std::size_t>(robot.model.num_joints()) - robot.model.mimic_joints().size()) << name;
     if (std::string(name) == "strider") {
       EXPECT_EQ(robot.model.mimic_joints().size(), 3U);
+    }
+    if (std::string(name) == "coman_knee") {  // split knees: the lower knee joints are moved by the linkage
+      EXPECT_EQ(robot.model.mimic_joints().size(), 2U);
+      EXPECT_EQ(plan.joints.size(), 23U);  // 6 + 6 leg drives, 11 upper body
     }
     std::set<int> nodes;
     for (const hal::JointConfig& j : plan.joints) {
