@@ -406,6 +406,50 @@ TEST(RobotZoo, MimicJointsAreDependentCoordinatesInModelAndSimulator) {
   fs::remove_all(d);
 }
 
+// A split knee (coman_knee: each knee two parallel joints 3 cm apart, a 0.1 kg mid link, the
+// lower joint a mimic of the upper): the initial posture's leg inverse kinematics moves only the
+// independent joints (the follower starts on the relation, the soles flat); with the base fixed
+// and gravity on, the shanks and feet hang on the linkage while the driven knee joints swing
+// 0.6 rad under a PD (no torque on the followers), and the coupling row holds the relation at
+// the default 20 solver iterations. Bullet's own gear constraint, whose effective mass misses
+// the two joints' cross term, fails this test (measured: 198 rad, the mid link spinning) and
+// let coman_knee fall 0.11 s into standing (44 rad).
+TEST(RobotZoo, SplitKneeMimicJointsHoldTheirRelationUnderLoad) {
+  {
+    World w(scenario_for(robots() / "coman_knee/robot.yaml"));
+    ASSERT_EQ(w.robot().mimics.size(), 2U);
+    GroundTruth g = w.make_ground_truth();
+    w.ground_truth(g);
+    EXPECT_LT(g.mimic_error, 1e-12);
+    for (const Pose* sole : {&g.left_sole, &g.right_sole}) {
+      EXPECT_NEAR(sole->rotation[0], 0.0, 1e-6);
+      EXPECT_NEAR(sole->rotation[1], 0.0, 1e-6);
+    }
+  }
+  Scenario sc = scenario_for(robots() / "coman_knee/robot.yaml");
+  sc.physics.fixed_base = true;
+  World w(sc);
+  const RobotDescription& rd = w.robot();
+  GroundTruth g = w.make_ground_truth();
+  w.ground_truth(g);
+  std::vector<double> tau(w.joint_count(), 0.0);
+  double worst = 0.0, travel = 0.0;
+  const std::size_t lk = static_cast<std::size_t>(rd.joint_index("LKneeSag"));
+  for (int k = 0; k < 3000; ++k) {
+    pd_torques(w, g, tau);
+    tau[lk] += 300.0 * 0.3 * std::sin(0.004 * k);  // the left knee swings about its nominal angle
+    for (const MimicJoint& m : rd.mimics) tau[static_cast<std::size_t>(m.joint)] = 0.0;  // no drive
+    ASSERT_EQ(w.set_joint_torques(tau), SimStatus::ok);
+    ASSERT_EQ(w.step(), SimStatus::ok);
+    w.ground_truth(g);
+    worst = std::max(worst, g.mimic_error);
+    travel = std::max(travel, std::abs(g.joint_position_rad[lk] - rd.nominal_posture_rad[lk]));
+  }
+  std::cout << "split knee, hanging legs: largest mimic error " << worst << " rad while the knee travelled " << travel << " rad\n";
+  EXPECT_GT(travel, 0.1);
+  EXPECT_LT(worst, 1e-4);
+}
+
 TEST(RobotZoo, MimicErrorsNameTheJoint) {
   expect_refused("mimic_missing", mimic_urdf("<mimic joint=\"elbow\" multiplier=\"0.1\"/>"),
                  "joint 'slide' mimics 'elbow': no joint of that name");

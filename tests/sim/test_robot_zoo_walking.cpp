@@ -96,6 +96,34 @@ TEST(RobotZooWalking, ABusPlanDrivingAMimicJointIsRefusedNamingIt) {
   fs::remove_all(dir);
 }
 
+// Split knees (coman_knee: two parallel knee joints 3 cm apart with a 0.1 kg mid link, the lower
+// a <mimic> of the upper, no drive): the QP keeps the lower joint dependent and folds its torque
+// onto the driven one; the simulator holds the linkage with one coupling row per mimic joint.
+void expect_linkage_held(const nlohmann::json& j) {
+  ASSERT_TRUE(j.is_object());
+  std::cout << j["scenario"] << ": mimic error max " << j["mimic_error"]["max"] << " rad, rms " << j["mimic_error"]["rms"]
+            << " rad\n";
+  // Measured (docs/new-robot.md): walking max 4.2e-3 rad (at a touchdown), RMS 8e-4 rad; turning
+  // max 1.0e-3, RMS 1.1e-4. Bullet's own gear constraint: 44 rad and a fall at 0.11 s.
+  EXPECT_LT(j["mimic_error"]["max"].get<double>(), 1e-2) << j.dump();
+  EXPECT_LT(j["mimic_error"]["rms"].get<double>(), 2e-3) << j.dump();
+  EXPECT_GT(j["mimic_error"]["max"].get<double>(), 0.0) << j.dump();  // measured, not absent
+  EXPECT_NE(j["bus_plan"].get<std::string>().find("generated from"), std::string::npos) << j.dump();
+}
+
+TEST(RobotZooWalking, ComanKneeWithSplitKneesWalks0p3) {
+  // 20 s (the CI budget; walk_0p3_60s.yaml measured in docs/new-robot.md).
+  const nlohmann::json j = run("coman_knee/scenarios/walk_0p3_20s.yaml");
+  expect_walked(j, 0.3);
+  expect_linkage_held(j);
+}
+
+TEST(RobotZooWalking, ComanKneeWithSplitKneesTurnsAt0p3RadPerSecond) {
+  const nlohmann::json j = run("coman_knee/scenarios/turn_0p3_20s.yaml");
+  expect_turned(j);
+  expect_linkage_held(j);
+}
+
 TEST(RobotZooWalking, ComanZooFromAPublishedStyleUrdfWalks0p3For60s) {
   expect_walked(run("coman_zoo/scenarios/walk_0p3_60s.yaml"), 0.3);
 }
