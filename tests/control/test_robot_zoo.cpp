@@ -445,6 +445,47 @@ TEST(RobotZoo, MimicJointsInALegChainLoadWhenListedAndAreRefusedOtherwise) {
   EXPECT_EQ(e, "");
 }
 
+// Public-URDF quirks (issue 14): a floating joint from a `world` root link is refused naming
+// the joint (the floating base is the model's own: delete the joint and its `world` link); a
+// sole link behind a chain of two fixed joints under the foot link is a frame of the foot's body.
+TEST(RobotZoo, FloatingRootJointIsRefusedAndFixedChainsUnderTheFootAreFootFrames) {
+  const fs::path dir = robots() / "coman_zoo";
+  std::ifstream in(dir / "coman_zoo.urdf");
+  const std::string urdf{std::istreambuf_iterator<char>(in), std::istreambuf_iterator<char>()};
+  std::ifstream yin(dir / "robot.yaml");
+  const std::string yaml{std::istreambuf_iterator<char>(yin), std::istreambuf_iterator<char>()};
+  const RobotDescription d = parse_robot_description(yaml, dir / "robot.yaml");
+  std::string floating = urdf;
+  floating.insert(floating.find("<link name=\"base_link\""),
+                  "<link name=\"world\"/>\n  <joint name=\"world_to_base\" type=\"floating\">\n    <parent link=\"world\"/>\n"
+                  "    <child link=\"base_link\"/>\n  </joint>\n  ");
+  try {
+    (void)Model::from_urdf_string(floating, "coman_zoo.urdf", model_options(d));
+    ADD_FAILURE() << "a floating joint from the world link loaded";
+  } catch (const std::runtime_error& e) {
+    const std::string what = e.what();
+    EXPECT_NE(what.find("coman_zoo.urdf: joint 'world_to_base' has type floating: unsupported inside the tree"), std::string::npos)
+        << what;
+    EXPECT_NE(what.find("the floating base is added by the model itself"), std::string::npos) << what;
+  }
+  std::string fixed_chain = urdf;
+  fixed_chain.insert(fixed_chain.find("</robot>"),
+                     "<link name=\"l_ankle_plate\"/>\n<joint name=\"l_plate\" type=\"fixed\"><parent link=\"LFoot\"/>"
+                     "<child link=\"l_ankle_plate\"/><origin xyz=\"0 0 -0.05\" rpy=\"0 0 0\"/></joint>\n"
+                     "<link name=\"l_sole_link\"/>\n<joint name=\"l_sole_joint\" type=\"fixed\"><parent link=\"l_ankle_plate\"/>"
+                     "<child link=\"l_sole_link\"/><origin xyz=\"0.02 0 -0.04\" rpy=\"0 0 0\"/></joint>\n");
+  const Model model = Model::from_urdf_string(fixed_chain, "coman_zoo.urdf", model_options(d));
+  const auto sole = model.find_frame("l_sole_link");
+  const auto foot = model.find_frame("LFoot");
+  ASSERT_TRUE(sole && foot);
+  EXPECT_EQ(model.frame(*sole).body, model.frame(*foot).body);
+  Data data(model);
+  ASSERT_EQ(forward_kinematics(model, data, model.neutral_configuration()), DynamicsStatus::ok);
+  const Vector3 offset = data.frame_placement(*foot).rotation.transpose() *
+                         (data.frame_placement(*sole).translation - data.frame_placement(*foot).translation);
+  EXPECT_NEAR((offset - Vector3(0.02, 0.0, -0.09)).norm(), 0.0, 1e-12) << offset.transpose();
+}
+
 const Robot& knee() {
   static const Robot r = load_robot(robots() / "coman_knee/robot.yaml");
   return r;

@@ -450,6 +450,27 @@ TEST(RobotZoo, SplitKneeMimicJointsHoldTheirRelationUnderLoad) {
   EXPECT_LT(worst, 1e-4);
 }
 
+// A floating joint from a `world` root link (public URDFs written for a fixed-base tool) is
+// refused by the simulator's loader too, naming the joint (the model's message: test_robot_zoo
+// in tests/control).
+TEST(RobotZoo, FloatingRootJointIsRefusedNamingIt) {
+  const fs::path d = scratch("floating_root");
+  std::string urdf = read(robots() / "coman_zoo/coman_zoo.urdf");
+  urdf.insert(urdf.find("<link name=\"base_link\""),
+              "<link name=\"world\"/>\n  <joint name=\"world_to_base\" type=\"floating\">\n    <parent link=\"world\"/>\n"
+              "    <child link=\"base_link\"/>\n  </joint>\n  ");
+  write(d / "f.urdf", urdf);
+  try {
+    (void)load_urdf_description(d / "f.urdf");
+    ADD_FAILURE() << "a floating joint from the world link loaded";
+  } catch (const std::runtime_error& e) {
+    const std::string what = e.what();
+    EXPECT_NE(what.find("joint 'world_to_base': type floating is not supported inside the tree"), std::string::npos) << what;
+    EXPECT_NE(what.find("f.urdf"), std::string::npos) << what;
+  }
+  fs::remove_all(d);
+}
+
 TEST(RobotZoo, MimicErrorsNameTheJoint) {
   expect_refused("mimic_missing", mimic_urdf("<mimic joint=\"elbow\" multiplier=\"0.1\"/>"),
                  "joint 'slide' mimics 'elbow': no joint of that name");
