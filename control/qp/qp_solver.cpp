@@ -67,6 +67,13 @@ void rank_one_update(double* J, Eigen::Index ld, int n, int m, const double* w,
   }
 }
 
+// Σ a_i b_i over len entries (Eigen's vectorised reduction; a plain loop is not vectorised
+// without reassociation).
+[[nodiscard]] double dot_n(const double* a, const double* b, int len) noexcept {
+  if (len <= 0) return 0.0;
+  return Eigen::Map<const Eigen::VectorXd>(a, len).dot(Eigen::Map<const Eigen::VectorXd>(b, len));
+}
+
 // Rows with at most n / kSparseRowDensity nonzeros take the sparse product Jᵀa when
 // n ≥ kSparseRowMinN (below that the dense product is as fast and the scan would only add).
 constexpr int kSparseRowMinN = 64;
@@ -145,6 +152,7 @@ QpSolver::QpSolver(QpDimensions max) : max_(max), dims_{} {
   v_.setZero(n);
   nz_value_.setZero(n);
   nz_index_.assign(static_cast<std::size_t>(n), 0);
+  l_bottom_.assign(static_cast<std::size_t>(n), 0);
   if (n >= kSparseRowMinN && max.n_ineq > 0) {
     const auto cap = static_cast<std::size_t>(max.n_ineq) * static_cast<std::size_t>(n / kSparseRowDensity);
     c_ptr_.assign(static_cast<std::size_t>(max.n_ineq) + 1, 0);
@@ -238,10 +246,27 @@ bool QpSolver::lower_cholesky(const QpProblem& p, double shift) noexcept {
   const double threshold = factor_pd_tol_ * max_diag;
   const Eigen::Index ld = U_.outerStride();
   double* L = U_.data();
+  // Envelope of L: the last row that can be nonzero in column k is H's last nonzero below the
+  // diagonal or, if an earlier column's envelope reaches row k, that column's last row (fill
+  // stays inside the envelope). The factorisation, the substitutions of factor_working_set() and
+  // their zero tails then skip the rows below it (e.g. the whole-body QP's slack variables, whose
+  // diagonal block of H is uncoupled: a 45 × 45 H is factored as 30 × 30 plus a diagonal).
+  int* bottom = l_bottom_.data();
+  int reach = -1;
+  for (int k = 0; k < n; ++k) {
+    const double* h = H.col(k).data();
+    int b = n - 1;
+    while (b > k && h[b] == 0.0) --b;
+    if (reach >= k) b = std::max(b, reach);
+    bottom[k] = b;
+    reach = std::max(reach, b);
+  }
   for (int j = 0; j < n; ++j) {
     const double* h = H.col(j).data();
     double* l = L + j * ld;
-    for (int i = j; i < n; ++i) l[i] = h[i];
+    const int b = bottom[j];
+    for (int i = j; i <= b; ++i) l[i] = h[i];
+    for (int i = b + 1; i < n; ++i) l[i] = 0.0;
     l[j] += shift;
   }
   for (int k = 0; k < n; ++k) {
@@ -251,12 +276,13 @@ bool QpSolver::lower_cholesky(const QpProblem& p, double shift) noexcept {
     const double d = std::sqrt(pivot);
     lk[k] = d;
     const double inv = 1.0 / d;
-    for (int i = k + 1; i < n; ++i) lk[i] *= inv;
-    for (int j = k + 1; j < n; ++j) {
+    const int b = bottom[k];
+    for (int i = k + 1; i <= b; ++i) lk[i] *= inv;
+    for (int j = k + 1; j <= b; ++j) {
       const double f = lk[j];
       if (f == 0.0) continue;
       double* lj = L + j * ld;
-      for (int i = j; i < n; ++i) lj[i] -= f * lk[i];
+      for (int i = j; i <= b; ++i) lj[i] -= f * lk[i];
     }
   }
   return true;
@@ -726,11 +752,10 @@ void QpSolver::solve_factored(Eigen::Ref<const Eigen::VectorXd> gv,
   R.solveInPlace(uo);
 }
 
-bool QpSolver::load_working_set(const QpProblem& p) noexcept {
-  // The previous solve's working set (active_[0, ref_q_), its states still marked) as rows of the
-  // new problem: N (normals as rows, sides with their sign) and b_W.
+bool QpSolver::load_working_set(const QpProblem& p, int q) noexcept {
+  // The working set active_[0, q) (e.g. the previous solve's, its states still marked) as rows of
+  // the new problem: N (normals as rows, sides with their sign) and b_W.
   const int n = dims_.n;
-  const int q = ref_q_;
   q_ = q;
   auto b_w = rhs_cache_.head(q);
   auto N = Nt_.topLeftCorner(q, n);
@@ -825,13 +850,16 @@ bool QpSolver::factor_working_set(const QpSettings& s, Eigen::Ref<const Eigen::V
   const double* L = U_.data();
   // y ← L⁻¹ y (column-oriented forward substitution; leading zeros, e.g. of a bound's normal,
   // cost nothing).
+  // Column i of L is zero below l_bottom_[i] (lower_cholesky()).
+  const int* bottom = l_bottom_.data();
   const auto forward = [&](double* y) noexcept {
     for (int i = 0; i < n; ++i) {
       const double* li = L + i * ld;
       const double t = y[i] / li[i];
       y[i] = t;
       if (t == 0.0) continue;
-      for (int r = i + 1; r < n; ++r) y[r] -= t * li[r];
+      const int b = bottom[i];
+      for (int r = i + 1; r <= b; ++r) y[r] -= t * li[r];
     }
   };
   auto W = B_.topLeftCorner(n, q);
@@ -862,9 +890,7 @@ bool QpSolver::factor_working_set(const QpSettings& s, Eigen::Ref<const Eigen::V
     // Apply I − τ v vᵀ to the remaining columns.
     for (int c = k + 1; c < q; ++c) {
       double* w = W.col(c).data() + k;
-      double dot = w[0];
-      for (int i = 1; i < m; ++i) dot += v[i] * w[i];
-      dot *= tk;
+      const double dot = tk * (w[0] + dot_n(v + 1, w + 1, m - 1));
       w[0] -= dot;
       for (int i = 1; i < m; ++i) w[i] -= dot * v[i];
     }
@@ -874,9 +900,7 @@ bool QpSolver::factor_working_set(const QpSettings& s, Eigen::Ref<const Eigen::V
     const double* v = W.col(k).data() + k;
     double* seg = y + k;
     const int m = n - k;
-    double dot = seg[0];
-    for (int i = 1; i < m; ++i) dot += v[i] * seg[i];
-    dot *= tau(k);
+    const double dot = tau(k) * (seg[0] + dot_n(v + 1, seg + 1, m - 1));
     seg[0] -= dot;
     for (int i = 1; i < m; ++i) seg[i] -= dot * v[i];
   };
@@ -899,11 +923,72 @@ bool QpSolver::factor_working_set(const QpSettings& s, Eigen::Ref<const Eigen::V
   double* xp = x.data();
   for (int i = n - 1; i >= 0; --i) {
     const double* li = L + i * ld;
-    double t = xp[i];
-    for (int r = i + 1; r < n; ++r) t -= li[r] * xp[r];
+    const double t = xp[i] - dot_n(li + i + 1, xp + i + 1, bottom[i] - i);
     xp[i] = t / li[i];
   }
   return x.allFinite() && u.allFinite();
+}
+
+bool QpSolver::solve_equalities_first(const QpProblem& p, const QpSettings& s,
+                                      QpStatus& status) noexcept {
+  // The equality-constrained problem min ½xᵀHx + gᵀx s.t. Ax = b by its KKT system (the direct
+  // working-set solve with the equality rows as the working set): L⁻¹Aᵀ (n_eq forward
+  // substitutions) and its Householder QR cost ≈ n²q/2 + q²(n − q/3) instead of the n_eq
+  // products Jᵀa (n² each) and Householder updates of J (2n(n − k) each) of the dual method,
+  // and J0 = L⁻ᵀ (n³/6) is not needed. On the whole-body QPs of a walk that solution is the
+  // optimum in nearly every cycle (no inequality active).
+  const int n = dims_.n;
+  const int q = dims_.n_eq;
+  reset_active();
+  for (int k = 0; k < q; ++k) active_[static_cast<std::size_t>(k)] = {ActiveKind::kEquality, k};
+  if (!load_working_set(p, q) || !factor_working_set(s, p.g())) {
+    // Dependent rows (or a non-finite result): the dual method's equality phase drops the
+    // consistent ones and detects the inconsistent ones.
+    q_ = 0;
+    return false;
+  }
+  n_eq_active_ = q;
+  j_formed_ = false;
+  ActiveConstraint violated{};
+  if (!find_violated(p, s.feasibility_tol, violated)) {
+    save_active();
+    status = QpStatus::kOptimal;
+    return true;
+  }
+  // Something is violated: the main loop needs J = L⁻ᵀQ and R. J0 = L⁻ᵀ (kept for factor reuse as
+  // in a dual solve), then J = J0 H_0 ⋯ H_{q−1} with the QR's reflectors (stored in B_ below R,
+  // τ in du_), each applied to columns k…n−1: J_k ← J_k − (τ J_k v) vᵀ.
+  const auto W = B_.topLeftCorner(n, q);
+  for (int k = 0; k < q; ++k) {
+    for (int i = 0; i <= k; ++i) R_(i, k) = W(i, k);
+  }
+  factor_to_upper();
+  invert_factor();
+  if (!J0_.topLeftCorner(n, n).allFinite()) {
+    status = QpStatus::kNumericalFailure;
+    return true;
+  }
+  factor_n_ = n;
+  J_.topLeftCorner(n, n) = J0_.topLeftCorner(n, n);
+  const Eigen::Index ld = J_.outerStride();
+  for (int k = 0; k < q; ++k) {
+    const double tk = du_(k);
+    if (tk == 0.0) continue;
+    const int m = n - k;
+    auto v = zdir_.head(m);
+    v(0) = 1.0;
+    v.tail(m - 1) = W.col(k).segment(k + 1, m - 1);
+    auto w = work_.head(n);
+    w.noalias() = J_.block(0, k, n, m) * v;
+    w *= tk;
+    rank_one_update(J_.data() + static_cast<Eigen::Index>(k) * ld, ld, n, m, w.data(), v.data());
+  }
+  j_formed_ = true;
+  const int max_iter = s.max_iterations > 0
+                           ? s.max_iterations
+                           : 10 * (2 * n + dims_.n_eq + dims_.n_ineq) + 100;
+  status = run_main_loop(p, p.g(), max_iter, s.dependency_tol, s.feasibility_tol);
+  return true;
 }
 
 bool QpSolver::optimal_on_working_set(const QpProblem& p, const QpSettings& s) noexcept {
@@ -1190,8 +1275,10 @@ QpStatus QpSolver::solve(const QpProblem& p, const QpSettings& s) noexcept {
   info_.objective = std::numeric_limits<double>::quiet_NaN();  // until a solve ends optimal
   iterations_ = 0;
   // The previous solve's factorisation and working set, for a warm start on them.
+  // With hessian_unchanged the warm path refines on J_; a reference without J (equalities first,
+  // nothing violated) takes the full solve once, which forms J.
   const bool use_previous = ref_valid_ && s.warm_start && s.warm_refinement_steps > 0 &&
-                            p.dims() == ref_dims_;
+                            p.dims() == ref_dims_ && (ref_has_j_ || !s.hessian_unchanged);
   const bool h_was_definite = h_definite_n_ == p.dims().n;
   ref_valid_ = false;
   h_definite_n_ = -1;
@@ -1227,20 +1314,20 @@ QpStatus QpSolver::solve(const QpProblem& p, const QpSettings& s) noexcept {
   // be positive definite (known when unchanged, else one Cholesky factorisation as the test).
   bool h_factored = false;  // U_ holds the Cholesky factor of this H (pd_tol of s)
   if (use_previous) {
-    bool definite = s.hessian_unchanged && h_was_definite;
+    bool definite = s.hessian_unchanged && h_was_definite && ref_has_j_;
     if (!definite) {
       factor_pd_tol_ = s.pd_tol;
       definite = this->definite(p);
       h_factored = definite;
     }
     bool solved = false;
-    if (definite && load_working_set(p)) {
+    if (definite && load_working_set(p, ref_q_)) {
       if (h_factored && s.warm_working_set_factor) {
         // H changed: refine on the last dual solve's factorisation while that keeps converging,
         // else (or when it does not converge) factor the working set's KKT system with the new
         // Cholesky factor.
         bool refined = false;
-        if (refine_first_ && s.warm_refine_first) {
+        if (refine_first_ && s.warm_refine_first && ref_has_j_) {
           refined = refine_on_previous_factor(p, s) && optimal_on_working_set(p, s);
           refine_first_ = refined;
         }
@@ -1254,7 +1341,7 @@ QpStatus QpSolver::solve(const QpProblem& p, const QpSettings& s) noexcept {
         }
       } else {
         // H unchanged (or the direct solve disabled): refine on the previous factorisation.
-        solved = refine_on_previous_factor(p, s) && optimal_on_working_set(p, s);
+        solved = ref_has_j_ && refine_on_previous_factor(p, s) && optimal_on_working_set(p, s);
         info_.previous_factor_used = solved;
       }
     }
@@ -1280,6 +1367,9 @@ QpStatus QpSolver::solve(const QpProblem& p, const QpSettings& s) noexcept {
   }
 
   // Factorisation (reused when the caller says H is unchanged).
+  QpStatus status = QpStatus::kOptimal;
+  bool equalities_solved = false;  // solve_equalities_first() ran the solve
+  j_formed_ = true;
   if (s.hessian_unchanged && factor_n_ == n) {
     info_.factorization_reused = true;
   } else {
@@ -1287,8 +1377,30 @@ QpStatus QpSolver::solve(const QpProblem& p, const QpSettings& s) noexcept {
     factor_n_ = -1;
     double rho = 0.0;
     Factor f = Factor::kPositiveDefinite;
-    if (h_factored) {
+    // Equalities first (docs/qp.md): definite H, equality rows, nothing to warm start from (a
+    // caller that keeps H constant gets J formed by the dual method, for its refinement path).
+    const bool equalities_first = s.equalities_first && dims_.n_eq > 0 && dims_.n_eq <= n &&
+                                  !s.hessian_unchanged &&
+                                  (!s.warm_start || final_count_ == 0);
+    bool singular = false;
+    if (equalities_first && !h_factored) {
+      h_factored = this->definite(p);
+      singular = !h_factored;
+    }
+    if (equalities_first && h_factored) {
+      factor_rho_ = 0.0;
+      equalities_solved = solve_equalities_first(p, s, status);
+      if (equalities_solved && status == QpStatus::kNumericalFailure) {
+        info_.status = status;
+        return status;
+      }
+    }
+    if (equalities_solved) {
+      // J0_ is formed (factor_n_ = n) only when the main loop ran; rho = 0.
+    } else if (h_factored) {
       factor_to_upper();
+    } else if (singular) {
+      f = Factor::kSingular;
     } else {
       f = cholesky(p, 0.0);
     }
@@ -1308,20 +1420,23 @@ QpStatus QpSolver::solve(const QpProblem& p, const QpSettings& s) noexcept {
       info_.status = QpStatus::kNonConvex;
       return info_.status;
     }
-    invert_factor();
-    if (!J0_.topLeftCorner(n, n).allFinite()) {
-      info_.status = QpStatus::kNumericalFailure;
-      return info_.status;
+    if (!equalities_solved) {
+      invert_factor();
+      if (!J0_.topLeftCorner(n, n).allFinite()) {
+        info_.status = QpStatus::kNumericalFailure;
+        return info_.status;
+      }
+      factor_n_ = n;
+      factor_rho_ = rho;
     }
-    factor_n_ = n;
-    factor_rho_ = rho;
   }
   info_.rho = factor_rho_;
   info_.regularized = factor_rho_ > 0.0;
   if (factor_rho_ == 0.0) h_definite_n_ = n;
 
-  QpStatus status = QpStatus::kOptimal;
-  if (factor_rho_ == 0.0) {
+  if (equalities_solved) {
+    // solved (status set) by solve_equalities_first()
+  } else if (factor_rho_ == 0.0) {
     status = run_dual(p, s, s.warm_start, p.g());
   } else {
     // Proximal point on the semidefinite problem: x_k+1 = argmin f(x) + ρ/2‖x − x_k‖² (exact limit).
@@ -1372,6 +1487,7 @@ QpStatus QpSolver::solve(const QpProblem& p, const QpSettings& s) noexcept {
     if (factor_rho_ == 0.0) {
       // J_, R_ and the working set stay for the next warm start (solve_on_previous_factor).
       ref_valid_ = true;
+      ref_has_j_ = j_formed_;
       refine_first_ = true;
       ref_dims_ = dims_;
       ref_q_ = q_;

@@ -81,6 +81,11 @@ struct QpSettings {
   bool warm_refine_first = true;
   // H is bit-identical to the previous solve with the same n: reuse its factorisation.
   bool hessian_unchanged = false;
+  // Definite H, equality rows, no warm-start set: solve the equality-constrained problem first by
+  // a direct factorisation of its KKT system (H = LLᵀ, Householder QR of L⁻¹Aᵀ; no J = L⁻ᵀQ, no
+  // n_eq updates of J), and form J only if an inequality or bound is violated at that solution
+  // (docs/qp.md, "Equalities first"). Off: the equalities are added to J = L⁻ᵀ one at a time.
+  bool equalities_first = true;
 };
 
 // One active constraint: an equality row, a side of an inequality row, or a side of a bound.
@@ -200,7 +205,13 @@ class QpSolver {
   // Warm start on the previous working set with the previous factorisation (J_, R_ kept from the
   // last solve) and iterative refinement; true if the result is optimal for `p`.
   // Loads the previous working set's rows of `p` (Nt_, rhs_cache_); false if a side became infinite.
-  [[nodiscard]] bool load_working_set(const QpProblem& p) noexcept;
+  [[nodiscard]] bool load_working_set(const QpProblem& p, int q) noexcept;
+  // Cold start with equalities only (H = LLᵀ in U_'s lower triangle): the equality-constrained
+  // solution by factor_working_set(); if it violates nothing it is the optimum (J_ not formed),
+  // else J = L⁻ᵀQ and R are formed from the QR and the main loop runs. false (nothing changed
+  // but the scratch) if the equality rows are dependent: the dual method handles them then.
+  [[nodiscard]] bool solve_equalities_first(const QpProblem& p, const QpSettings& s,
+                                            QpStatus& status) noexcept;
   [[nodiscard]] bool refine_on_previous_factor(const QpProblem& p, const QpSettings& s) noexcept;
   // Warm start on the previous working set with a fresh factorisation of its KKT system: H = LLᵀ
   // (from definite()) and a Householder QR of L⁻¹N; false if the set is not regular.
@@ -235,6 +246,7 @@ class QpSolver {
   Eigen::VectorXd res_s_, res_p_, dx_, du_, jg_, v_;
   Eigen::VectorXd nz_value_;  // nonzeros of one constraint row (sparse_row_product)
   std::vector<int> nz_index_;
+  std::vector<int> l_bottom_;  // last row that can be nonzero in column k of L (lower_cholesky)
   // C in compressed rows (load_sparse_rows(); capacity n_ineq_max · n_max / 4, empty if n_max < 64).
   std::vector<int> c_ptr_, c_col_;
   std::vector<double> c_val_;
@@ -257,6 +269,10 @@ class QpSolver {
   QpDimensions ref_dims_{};
   int ref_q_ = 0;
   int h_definite_n_ = -1;  // the last solve's H (size n) was positive definite
+  // J_, R_ belong to the reference working set (false after a solve that never formed J, e.g.
+  // equalities first with nothing violated): the refinement paths need them.
+  bool ref_has_j_ = false;
+  bool j_formed_ = true;  // the current solve formed J_ (cleared by solve_equalities_first)
   // Warm start with a changed H: refine on the factorisation of the last dual solve first (cheap
   // while that factorisation is close to the new problem), set after a dual solve or a converged
   // refinement; cleared when a refinement does not converge, so the working set is then factored

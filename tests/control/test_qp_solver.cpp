@@ -607,6 +607,9 @@ TEST(QpSolver, WarmStartRefinesFirstWhileThatConvergesElseFactorsTheWorkingSet) 
   QpSolver cold({16, 5, 0});
   QpSettings settings;
   settings.warm_start = true;
+  // The refinement works on the J = L⁻ᵀQ of a dual solve; equalities first would solve this
+  // equality-only problem without forming J (EqualitiesFirstMatchesTheDualMethod).
+  settings.equalities_first = false;
   const auto solve_and_compare = [&] {
     ASSERT_EQ(cold.solve(p, {}), QpStatus::kOptimal);
     ASSERT_EQ(warm.solve(p, settings), QpStatus::kOptimal);
@@ -644,6 +647,80 @@ TEST(QpSolver, WarmStartRefinesFirstWhileThatConvergesElseFactorsTheWorkingSet) 
   solve_and_compare();
   EXPECT_TRUE(warm.info().previous_factor_used);
   EXPECT_FALSE(warm.info().working_set_factored);
+}
+
+// Equalities first (the equality-constrained solution by a direct KKT factorisation, J formed only
+// when an inequality or bound is violated there) against the dual method's equality phase: the
+// same optimum on problems where nothing is violated at the equality solution (J never formed),
+// where the main loop has to run (J formed from the QR), with bounds, and after it a warm solve
+// with hessian_unchanged (whose refinement needs J: one full solve forms it, then it refines).
+TEST(QpSolver, EqualitiesFirstMatchesTheDualMethod) {
+  std::mt19937 rng(8086);
+  std::uniform_real_distribution<double> unit(0.0, 1.0);
+  int nothing_violated = 0;
+  int main_loop_ran = 0;
+  for (int trial = 0; trial < 24; ++trial) {
+    const int n = 10 + 3 * trial;
+    const int n_eq = n / 3;
+    const int n_ineq = trial % 3 == 0 ? 0 : n;
+    QpProblem p({n, n_eq, n_ineq});
+    random_problem(rng, n, n_eq, n_ineq, p);
+    if (trial % 4 == 1) {
+      // Loose rows: the equality solution violates nothing.
+      p.l().array() -= 1e3;
+      p.u().array() += 1e3;
+      p.x_lower().setConstant(-kInf);
+      p.x_upper().setConstant(kInf);
+    }
+    QpSolver direct({n, n_eq, n_ineq});
+    QpSolver dual({n, n_eq, n_ineq});
+    QpSettings off;
+    off.equalities_first = false;
+    ASSERT_EQ(dual.solve(p, off), QpStatus::kOptimal) << trial;
+    ASSERT_EQ(direct.solve(p, {}), QpStatus::kOptimal) << trial;
+    const double scale = 1.0 + dual.x().lpNorm<Eigen::Infinity>();
+    EXPECT_LE((direct.x() - dual.x()).lpNorm<Eigen::Infinity>(), 1e-9 * scale) << trial;
+    EXPECT_NEAR(direct.info().objective, dual.info().objective,
+                1e-10 * (1.0 + std::abs(dual.info().objective))) << trial;
+    EXPECT_EQ(direct.info().active_count, dual.info().active_count) << trial;
+    expect_kkt(p, direct);
+    if (direct.info().iterations == 0 && direct.info().active_count == n_eq) ++nothing_violated;
+    if (direct.info().iterations > 0) ++main_loop_ran;
+    // Warm with hessian_unchanged and a new gradient: still the cold optimum.
+    QpSettings warm;
+    warm.warm_start = true;
+    warm.hessian_unchanged = true;
+    for (int k = 0; k < n; ++k) p.g()(k) += 0.01 * (unit(rng) - 0.5);
+    for (int round = 0; round < 2; ++round) {
+      ASSERT_EQ(direct.solve(p, warm), QpStatus::kOptimal) << trial;
+      ASSERT_EQ(dual.solve(p, off), QpStatus::kOptimal) << trial;
+      EXPECT_LE((direct.x() - dual.x()).lpNorm<Eigen::Infinity>(), 1e-9 * scale) << trial;
+      expect_kkt(p, direct);
+    }
+  }
+  EXPECT_GE(nothing_violated, 4);
+  EXPECT_GE(main_loop_ran, 8);
+}
+
+// Dependent equality rows: equalities first gives way to the dual method, which drops the
+// consistent duplicate (same result as with equalities_first off).
+TEST(QpSolver, EqualitiesFirstLeavesDependentRowsToTheDualMethod) {
+  std::mt19937 rng(6502);
+  QpProblem p({14, 4, 6});
+  random_problem(rng, 14, 4, 6, p);
+  p.A().row(3) = 2.0 * p.A().row(1);
+  p.b()(3) = 2.0 * p.b()(1);
+  QpSolver direct({14, 4, 6});
+  QpSolver dual({14, 4, 6});
+  QpSettings off;
+  off.equalities_first = false;
+  ASSERT_EQ(direct.solve(p, {}), QpStatus::kOptimal);
+  ASSERT_EQ(dual.solve(p, off), QpStatus::kOptimal);
+  EXPECT_EQ(direct.info().redundant_equalities, 1);
+  EXPECT_LE((direct.x() - dual.x()).lpNorm<Eigen::Infinity>(), 1e-9 * (1.0 + dual.x().lpNorm<Eigen::Infinity>()));
+  expect_kkt(p, direct);
+  p.b()(3) += 1.0;  // inconsistent now
+  EXPECT_EQ(direct.solve(p, {}), QpStatus::kInfeasible);
 }
 
 // Two equality rows that become identical: the previous working set is not regular any more. The
