@@ -96,6 +96,27 @@ int divider(const YAML::Node& parent, const std::string& path, const std::string
   return d;
 }
 
+// sync_phase values from the plan, -1 where absent: per joint, the IMU, per node of role other.
+struct FixedPhases {
+  std::vector<int> joints;
+  int imu = -1;
+  std::vector<int> nodes;
+};
+void assign_phases(BusPlan& plan, const FixedPhases& fixed);
+
+// The optional key 'sync_phase' of a node with rate_divider n: its SYNC slot 0..n-1 (the node's
+// PDOs travel in the cycles whose SYNC counter c has (c - 1) mod n = sync_phase). -1 if absent:
+// plan_phases() chooses it.
+int sync_phase(const YAML::Node& parent, const std::string& path, const std::string& source, int divider) {
+  if (!parent["sync_phase"].IsDefined()) return -1;
+  const int p = get_int(parent, "sync_phase", path, source, 0, protocol::kSyncCounterOverflow - 1, nullptr);
+  if (p >= divider) {
+    fail(source, path + "sync_phase", std::to_string(p),
+         "a SYNC slot 0.." + std::to_string(divider - 1) + " (the node's rate_divider is " + std::to_string(divider) + ")");
+  }
+  return p;
+}
+
 // The optional key 'role' of a joint (drive) or the IMU (imu): it may only confirm where the
 // node is listed.
 void check_role(const YAML::Node& parent, const std::string& path, const std::string& source, const std::string& role,
@@ -395,6 +416,7 @@ BusPlan parse_bus_plan(const std::string& yaml_text, const std::string& source) 
   if (!joints.IsSequence() || joints.size() == 0) fail(source, "joints", text(joints), "a non-empty list of joints");
   std::set<std::string> joint_names;
   std::set<std::pair<int, int>> nodes;  // (bus, node)
+  FixedPhases fixed;
   for (std::size_t i = 0; i < joints.size(); ++i) {
     const YAML::Node j = joints[i];
     const std::string path = "joints[" + std::to_string(i) + "].";
@@ -434,6 +456,7 @@ BusPlan parse_bus_plan(const std::string& yaml_text, const std::string& source) 
     const double max_default = c.scaling.rated_torque_nm;
     c.max_torque_nm = get_double(j, "max_torque_nm", path, source, 0.0, 32.0 * c.scaling.rated_torque_nm, &max_default);
     c.rate_divider = divider(j, path, source);
+    fixed.joints.push_back(sync_phase(j, path, source, c.rate_divider));
     if (j["mode"].IsDefined()) {
       const std::string mode = get_string(j, "mode", path, source);
       if (mode == "cst") {
@@ -538,6 +561,7 @@ BusPlan parse_bus_plan(const std::string& yaml_text, const std::string& source) 
       fail(source, path + "node", std::to_string(plan.imu.node), "a node id not used by another node on bus " + bus);
     }
     plan.imu.rate_divider = divider(imu, path, source);
+    fixed.imu = sync_phase(imu, path, source, plan.imu.rate_divider);
     plan.imu.eds = imu["eds"].IsDefined() ? eds_files.get(imu, "eds", path, source) : imu_eds;
     plan.imu.sdo_timeout_ms = get_int(imu, "sdo_timeout_ms", path, source, 1, 10000, &plan.sdo_timeout_ms);
     plan.imu.sdo_retries = get_int(imu, "sdo_retries", path, source, 0, 10, &plan.sdo_retries);
@@ -567,6 +591,7 @@ BusPlan parse_bus_plan(const std::string& yaml_text, const std::string& source) 
         fail(source, path + "node", std::to_string(c.node), "a node id not used by another node on bus " + bus);
       }
       c.rate_divider = divider(o, path, source);
+      fixed.nodes.push_back(sync_phase(o, path, source, c.rate_divider));
       if (!o["eds"].IsDefined()) fail(source, path + "eds", "", "the node's EDS or DCF file (a node of role other has no built-in description)");
       c.eds = eds_files.get(o, "eds", path, source);
       c.sdo_timeout_ms = get_int(o, "sdo_timeout_ms", path, source, 1, 10000, &plan.sdo_timeout_ms);
@@ -672,7 +697,7 @@ BusPlan parse_bus_plan(const std::string& yaml_text, const std::string& source) 
     check_description(plan, "nodes[" + std::to_string(i) + "] " + c.name, c.bus, c.node, *c.eds, NodeRole::kOther, c.rate_divider,
                       other_node_pdos(c), 0);
   }
-  plan_phases(plan);
+  assign_phases(plan, fixed);
   return plan;
 }
 
@@ -743,8 +768,30 @@ std::vector<BusBudget> budgets(const BusPlan& plan) {
 
 }  // namespace
 
-void plan_phases(BusPlan& plan) {
+namespace {
+void assign_phases(BusPlan& plan, const FixedPhases& fixed) {
   std::vector<std::vector<double>> slots(plan.buses.size(), std::vector<double>(kSlots, 0.0));
+  auto occupy = [&](int bus, int div, int phase, const protocol::PdoSet& s) {
+    auto& sl = slots[static_cast<std::size_t>(bus)];
+    const double t = node_cycle_time(plan.buses[static_cast<std::size_t>(bus)], s);
+    for (int k = phase; k < kSlots; k += div) sl[static_cast<std::size_t>(k)] += t;
+    return phase;
+  };
+  auto fixed_at = [](const std::vector<int>& v, std::size_t i) { return i < v.size() ? v[i] : -1; };
+  // The plan's own sync_phase values first: the HAL places the others around them.
+  for (std::size_t i = 0; i < plan.joints.size(); ++i) {
+    JointConfig& j = plan.joints[i];
+    if (const int p = fixed_at(fixed.joints, i); p >= 0) {
+      j.phase = occupy(j.bus, j.rate_divider, p, protocol::drive_pdos(plan.buses[static_cast<std::size_t>(j.bus)].fd(), j.mode, j.torque_feedforward));
+    }
+  }
+  if (plan.imu.present && fixed.imu >= 0) {
+    plan.imu.phase = occupy(plan.imu.bus, plan.imu.rate_divider, fixed.imu, protocol::imu_pdos(plan.buses[static_cast<std::size_t>(plan.imu.bus)].fd()));
+  }
+  for (std::size_t i = 0; i < plan.nodes.size(); ++i) {
+    OtherNodeConfig& c = plan.nodes[i];
+    if (const int p = fixed_at(fixed.nodes, i); p >= 0) c.phase = occupy(c.bus, c.rate_divider, p, other_node_pdos(c));
+  }
   auto place = [&](int bus, int div, const protocol::PdoSet& s) {
     auto& sl = slots[static_cast<std::size_t>(bus)];
     const double t = node_cycle_time(plan.buses[static_cast<std::size_t>(bus)], s);
@@ -763,17 +810,25 @@ void plan_phases(BusPlan& plan) {
   };
   // Full-rate nodes first (they occupy every slot), then divided nodes by decreasing rate.
   for (int div = 1; div <= kSlots; ++div) {
-    for (JointConfig& j : plan.joints) {
-      if (j.rate_divider == div) j.phase = place(j.bus, div, protocol::drive_pdos(plan.buses[static_cast<std::size_t>(j.bus)].fd(), j.mode, j.torque_feedforward));
+    for (std::size_t i = 0; i < plan.joints.size(); ++i) {
+      JointConfig& j = plan.joints[i];
+      if (j.rate_divider == div && fixed_at(fixed.joints, i) < 0) {
+        j.phase = place(j.bus, div, protocol::drive_pdos(plan.buses[static_cast<std::size_t>(j.bus)].fd(), j.mode, j.torque_feedforward));
+      }
     }
-    if (plan.imu.present && plan.imu.rate_divider == div) {
+    if (plan.imu.present && plan.imu.rate_divider == div && fixed.imu < 0) {
       plan.imu.phase = place(plan.imu.bus, div, protocol::imu_pdos(plan.buses[static_cast<std::size_t>(plan.imu.bus)].fd()));
     }
-    for (OtherNodeConfig& c : plan.nodes) {
-      if (c.rate_divider == div) c.phase = place(c.bus, div, other_node_pdos(c));
+    for (std::size_t i = 0; i < plan.nodes.size(); ++i) {
+      OtherNodeConfig& c = plan.nodes[i];
+      if (c.rate_divider == div && fixed_at(fixed.nodes, i) < 0) c.phase = place(c.bus, div, other_node_pdos(c));
     }
   }
 }
+
+}  // namespace
+
+void plan_phases(BusPlan& plan) { assign_phases(plan, FixedPhases{}); }
 
 std::vector<BusLoad> compute_bus_loads(const BusPlan& plan) {
   const std::vector<BusBudget> b = budgets(plan);

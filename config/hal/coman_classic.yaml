@@ -1,6 +1,8 @@
 # comand bus plan for COMAN on classic CAN 2.0 at 1 Mbit/s (CANopen CiA 301/402 as any commercial
-# drive speaks it): the DEFAULT plan of config/comand/robot.yaml and hil_vcan.yaml. The CAN FD plan
-# (five buses, one 12-byte TPDO per drive, docs/can-protocol.md) is config/hal/coman_sim.yaml.
+# drive speaks it): the DEFAULT plan of config/comand/robot.yaml, sim.yaml (the in-process simulator,
+# coman-scenario) and hil_vcan.yaml, of config/sim/coman_sim.yaml and of the packaged configuration.
+# The CAN FD option (five buses, one 12-byte TPDO per drive, docs/can-protocol.md) is
+# config/hal/coman_sim.yaml.
 #
 # Budget (hal/bus_plan.cpp, docs/hal.md "Classic-CAN budget"): the worst SYNC slot, every frame with
 # maximal bit stuffing, plus one sporadic 8-byte frame (SDO, EMCY or heartbeat), must stay below the
@@ -16,6 +18,10 @@
 # upper-body drives at 250 Hz (rate_divider 4, CANopen transmission type 4), at most four per bus
 # in four different SYNC slots (the HAL staggers them: one drive per slot, 52.5 %) on upper_1
 # (waist), upper_2 (left arm), upper_3 (right arm); the IMU alone on `imu` at 1 kHz (56.5 %).
+# sync_phase: each upper-body joint in the SYNC slot the HAL gives it on the CAN FD plan
+# (coman_sim.yaml), so that either plan gives the controller the same timing (each joint's
+# measurement age and torque update cycle): coman-scenario's results are the same on both
+# (docs/hal.md "Classic-CAN budget"; tests/hal/test_bus_plan.cpp checks the slots agree).
 # Sixteen buses (e.g. four 4-channel PCIe/M.2 CAN cards); the control rate of every joint is that
 # of the CAN FD plan. `comanctl bus` shows the load measured from the traffic: 35.6-36.5 % on the
 # leg buses, 28.6-36.1 % on the upper-body buses, 39.8 % on the IMU bus (tests/hal/e2e/test_capture.cpp).
@@ -65,16 +71,16 @@ joints:
   - {name: RKneeSag, bus: leg_10,  node: 10, gear_ratio: 100, encoder_counts_per_rev: 4096, direction: -1, offset_rad: 0.0, rated_torque_nm: 40, max_torque_nm: 60, rate_divider: 1}
   - {name: RAnkLat,  bus: leg_11,  node: 11, gear_ratio: 100, encoder_counts_per_rev: 4096, direction: -1, offset_rad: 0.0, rated_torque_nm: 30, max_torque_nm: 45, rate_divider: 1}
   - {name: RAnkSag,  bus: leg_12,  node: 12, gear_ratio: 100, encoder_counts_per_rev: 4096, direction: -1, offset_rad: 0.0, rated_torque_nm: 30, max_torque_nm: 45, rate_divider: 1}
-  - {name: WaistLat, bus: upper_1, node: 13, gear_ratio: 100, encoder_counts_per_rev: 4096, direction:  1, offset_rad: 0.0, rated_torque_nm: 40, max_torque_nm: 60, rate_divider: 4}
-  - {name: WaistSag, bus: upper_1, node: 14, gear_ratio: 100, encoder_counts_per_rev: 4096, direction:  1, offset_rad: 0.0, rated_torque_nm: 40, max_torque_nm: 60, rate_divider: 4}
-  - {name: WaistYaw, bus: upper_1, node: 15, gear_ratio: 100, encoder_counts_per_rev: 4096, direction:  1, offset_rad: 0.0, rated_torque_nm: 25, max_torque_nm: 40, rate_divider: 4}
-  - {name: LShSag,   bus: upper_2, node: 16, gear_ratio: 100, encoder_counts_per_rev: 4096, direction:  1, offset_rad: 0.0, rated_torque_nm: 20, max_torque_nm: 30, rate_divider: 4}
-  - {name: LShLat,   bus: upper_2, node: 17, gear_ratio: 100, encoder_counts_per_rev: 4096, direction:  1, offset_rad: 0.0, rated_torque_nm: 20, max_torque_nm: 30, rate_divider: 4}
-  - {name: LShYaw,   bus: upper_2, node: 18, gear_ratio: 100, encoder_counts_per_rev: 4096, direction:  1, offset_rad: 0.0, rated_torque_nm: 10, max_torque_nm: 15, rate_divider: 4}
-  - {name: LElbj,    bus: upper_2, node: 19, gear_ratio: 100, encoder_counts_per_rev: 4096, direction:  1, offset_rad: 0.0, rated_torque_nm: 15, max_torque_nm: 20, rate_divider: 4}
-  - {name: RShSag,   bus: upper_3, node: 20, gear_ratio: 100, encoder_counts_per_rev: 4096, direction: -1, offset_rad: 0.0, rated_torque_nm: 20, max_torque_nm: 30, rate_divider: 4}
-  - {name: RShLat,   bus: upper_3, node: 21, gear_ratio: 100, encoder_counts_per_rev: 4096, direction: -1, offset_rad: 0.0, rated_torque_nm: 20, max_torque_nm: 30, rate_divider: 4}
-  - {name: RShYaw,   bus: upper_3, node: 22, gear_ratio: 100, encoder_counts_per_rev: 4096, direction: -1, offset_rad: 0.0, rated_torque_nm: 10, max_torque_nm: 15, rate_divider: 4}
-  - {name: RElbj,    bus: upper_3, node: 23, gear_ratio: 100, encoder_counts_per_rev: 4096, direction: -1, offset_rad: 0.0, rated_torque_nm: 15, max_torque_nm: 20, rate_divider: 4}
+  - {name: WaistLat, bus: upper_1, node: 13, gear_ratio: 100, encoder_counts_per_rev: 4096, direction:  1, offset_rad: 0.0, rated_torque_nm: 40, max_torque_nm: 60, rate_divider: 4, sync_phase: 0}
+  - {name: WaistSag, bus: upper_1, node: 14, gear_ratio: 100, encoder_counts_per_rev: 4096, direction:  1, offset_rad: 0.0, rated_torque_nm: 40, max_torque_nm: 60, rate_divider: 4, sync_phase: 1}
+  - {name: WaistYaw, bus: upper_1, node: 15, gear_ratio: 100, encoder_counts_per_rev: 4096, direction:  1, offset_rad: 0.0, rated_torque_nm: 25, max_torque_nm: 40, rate_divider: 4, sync_phase: 2}
+  - {name: LShSag,   bus: upper_2, node: 16, gear_ratio: 100, encoder_counts_per_rev: 4096, direction:  1, offset_rad: 0.0, rated_torque_nm: 20, max_torque_nm: 30, rate_divider: 4, sync_phase: 3}
+  - {name: LShLat,   bus: upper_2, node: 17, gear_ratio: 100, encoder_counts_per_rev: 4096, direction:  1, offset_rad: 0.0, rated_torque_nm: 20, max_torque_nm: 30, rate_divider: 4, sync_phase: 0}
+  - {name: LShYaw,   bus: upper_2, node: 18, gear_ratio: 100, encoder_counts_per_rev: 4096, direction:  1, offset_rad: 0.0, rated_torque_nm: 10, max_torque_nm: 15, rate_divider: 4, sync_phase: 1}
+  - {name: LElbj,    bus: upper_2, node: 19, gear_ratio: 100, encoder_counts_per_rev: 4096, direction:  1, offset_rad: 0.0, rated_torque_nm: 15, max_torque_nm: 20, rate_divider: 4, sync_phase: 2}
+  - {name: RShSag,   bus: upper_3, node: 20, gear_ratio: 100, encoder_counts_per_rev: 4096, direction: -1, offset_rad: 0.0, rated_torque_nm: 20, max_torque_nm: 30, rate_divider: 4, sync_phase: 3}
+  - {name: RShLat,   bus: upper_3, node: 21, gear_ratio: 100, encoder_counts_per_rev: 4096, direction: -1, offset_rad: 0.0, rated_torque_nm: 20, max_torque_nm: 30, rate_divider: 4, sync_phase: 0}
+  - {name: RShYaw,   bus: upper_3, node: 22, gear_ratio: 100, encoder_counts_per_rev: 4096, direction: -1, offset_rad: 0.0, rated_torque_nm: 10, max_torque_nm: 15, rate_divider: 4, sync_phase: 1}
+  - {name: RElbj,    bus: upper_3, node: 23, gear_ratio: 100, encoder_counts_per_rev: 4096, direction: -1, offset_rad: 0.0, rated_torque_nm: 15, max_torque_nm: 20, rate_divider: 4, sync_phase: 2}
 
 imu: {name: pelvis_imu, bus: imu, node: 40, rate_divider: 1}

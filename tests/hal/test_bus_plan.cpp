@@ -76,9 +76,12 @@ TEST(BusPlan, ClassicDefaultPlanFitsBelowSeventyPercentAtTheFdPlansRates) {
     EXPECT_FALSE(b.fd()) << b.name;
     EXPECT_EQ(b.bitrate, 1000000) << b.name;
   }
+  // The same rate and SYNC slot per joint as on the FD plan: the controller sees the same timing
+  // (measurement age, torque update cycle) on either plan (sync_phase in coman_classic.yaml).
   for (std::size_t j = 0; j < plan.joints.size(); ++j) {
     EXPECT_EQ(plan.joints[j].name, fd.joints[j].name);
     EXPECT_EQ(plan.joints[j].rate_divider, fd.joints[j].rate_divider) << plan.joints[j].name;
+    EXPECT_EQ(plan.joints[j].phase, fd.joints[j].phase) << plan.joints[j].name;
   }
   EXPECT_EQ(plan.imu.rate_divider, 1);
   const std::vector<BusLoad> loads = compute_bus_loads(plan);
@@ -144,6 +147,44 @@ TEST(BusPlan, ClassicBusWarnsAboveSeventyAndRefusesAboveHundredPercent) {
     EXPECT_NE(msg.find("'b0'"), std::string::npos) << msg;
     EXPECT_NE(msg.find("117.5 %"), std::string::npos) << msg;
   }
+}
+
+// sync_phase fixes a node's slot; the HAL places the other divided nodes around the fixed ones.
+TEST(BusPlan, SyncPhaseFixesTheSlotAndTheOthersAreSpreadAroundIt) {
+  auto with_phase = [](const std::string& j, int phase) {
+    return j.substr(0, j.size() - 2) + ", sync_phase: " + std::to_string(phase) + "}\n";
+  };
+  std::string js = with_phase(joint("j1", 1, "b0", 4), 2) + with_phase(joint("j2", 2, "b0", 4), 0);
+  for (int i = 3; i <= 4; ++i) js += joint(std::string("j").append(std::to_string(i)), i, "b0", 4);
+  const BusPlan p = parse_bus_plan(plan_yaml(kClassic, js), "x.yaml");
+  EXPECT_EQ(p.joints[0].phase, 2);
+  EXPECT_EQ(p.joints[1].phase, 0);
+  EXPECT_EQ(p.joints[2].phase, 1);  // the free slots 1 and 3
+  EXPECT_EQ(p.joints[3].phase, 3);
+  EXPECT_NEAR(compute_bus_loads(p)[0].peak, (65 + 325 + 135) / 1000.0, 1e-9);
+  // Two fixed in one slot: that slot carries both (85 %), the warning names the bus.
+  const std::string stacked = with_phase(joint("j1", 1, "b0", 4), 1) + with_phase(joint("j2", 2, "b0", 4), 1);
+  const BusPlan s = parse_bus_plan(plan_yaml(kClassic, stacked), "x.yaml");
+  const auto ls = compute_bus_loads(s);
+  EXPECT_NEAR(ls[0].peak, (65 + 2 * 325 + 135) / 1000.0, 1e-9);
+  EXPECT_EQ(ls[0].worst_cycle, 1);
+  EXPECT_EQ(check_bus_loads(ls, s).size(), 1U);
+  // A slot the rate divider does not have, or a full-rate node's phase other than 0.
+  auto error = [](const std::string& joints) {
+    try {
+      (void)parse_bus_plan(plan_yaml(kClassic, joints), "bad.yaml");
+    } catch (const std::runtime_error& e) {
+      return std::string(e.what());
+    }
+    return std::string();
+  };
+  std::string msg = error(with_phase(joint("j1", 1, "b0", 4), 4));
+  EXPECT_NE(msg.find("bad.yaml: key 'joints[0].sync_phase' = '4': expected a SYNC slot 0..3 (the node's rate_divider is 4)"),
+            std::string::npos) << msg;
+  msg = error(with_phase(joint("j1", 1, "b0", 1), 1));
+  EXPECT_NE(msg.find("key 'joints[0].sync_phase' = '1': expected a SYNC slot 0..0"), std::string::npos) << msg;
+  msg = error(with_phase(joint("j1", 1, "b0", 4), -1));
+  EXPECT_NE(msg.find("key 'joints[0].sync_phase' = '-1'"), std::string::npos) << msg;
 }
 
 TEST(BusPlan, PhasesSpreadDividedNodesOverSyncSlots) {
