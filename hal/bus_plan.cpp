@@ -505,6 +505,13 @@ BusPlan parse_bus_plan(const std::string& yaml_text, const std::string& source) 
       const std::string hp = path + "homing.";
       c.homing_method = get_int(h, "method", hp, source, -128, 127, nullptr);
       if (c.homing_method == 0) fail(source, hp + "method", "0", "a CiA 402 homing method (1..37, or a vendor's negative one)");
+      // CiA 402-2 0x6098: 1..14, 17..30, 33..35, 37 are defined, negative values are the vendor's.
+      const int m = c.homing_method;
+      if (m == 15 || m == 16 || m == 31 || m == 32 || m == 36 || m > 37) {
+        fail(source, hp + "method", std::to_string(m),
+             "a CiA 402 homing method: " + std::to_string(m) +
+                 " is reserved by CiA 402-2 (defined: 1..14, 17..30, 33..35, 37; negative: the vendor's)");
+      }
       const int no_offset = 0, five_s = 5000;
       c.home_offset_counts = get_int(h, "offset_counts", hp, source, -2147483647, 2147483647, &no_offset);
       c.homing_timeout_ms = get_int(h, "timeout_ms", hp, source, 1, 600000, &five_s);

@@ -840,7 +840,7 @@ void EmulatedDrive::start_homing(std::int8_t method) noexcept {
       // search the cam positive first, 11-14, 27-30 negative.
       const int m = method >= 23 && method <= 30 ? method - 16 : method;
       if (m < 7 || m > 14) {
-        homing_fail();  // 15, 16, 31, 32, 36, vendor methods: not modelled
+        homing_fail();  // 15, 16, 31, 32, 36 (reserved by CiA 402-2), vendor methods: not modelled
         return;
       }
       static constexpr bool kUpper[8] = {false, false, true, true, true, true, false, false};

@@ -348,6 +348,26 @@ TEST(BusPlanEds, HomingNeedsADriveThatCanHome) {
   expect_error(plan_yaml(kClassic, "  - {name: a, bus: b0, node: 1, gear_ratio: 100, encoder_counts_per_rev: 4096, "
                                    "direction: 1, rated_torque_nm: 40, homing: {method: 0}}\n"),
                "joints[0].homing.method", "a CiA 402 homing method");
+  // The values CiA 402-2 reserves are refused, saying so; vendor (negative) methods pass.
+  for (const int reserved : {15, 16, 31, 32, 36, 38, 127}) {
+    std::string msg;
+    try {
+      (void)parse_bus_plan(plan_yaml(kClassic, "  - {name: a, bus: b0, node: 1, gear_ratio: 100, encoder_counts_per_rev: 4096, "
+                                               "direction: 1, rated_torque_nm: 40, homing: {method: " + std::to_string(reserved) + "}}\n"),
+                           "homing.yaml");
+    } catch (const std::runtime_error& e) {
+      msg = e.what();
+    }
+    EXPECT_NE(msg.find("homing.yaml: key 'joints[0].homing.method' = '" + std::to_string(reserved) +
+                       "': expected a CiA 402 homing method: " + std::to_string(reserved) +
+                       " is reserved by CiA 402-2 (defined: 1..14, 17..30, 33..35, 37; negative: the vendor's)"),
+              std::string::npos) << msg;
+  }
+  for (const int defined : {1, 14, 17, 30, 33, 35, 37, -3}) {
+    EXPECT_EQ(parse_bus_plan(plan_yaml(kClassic, "  - {name: a, bus: b0, node: 1, gear_ratio: 100, encoder_counts_per_rev: 4096, "
+                                                 "direction: 1, rated_torque_nm: 40, homing: {method: " + std::to_string(defined) + "}}\n"),
+                             "homing.yaml").joints[0].homing_method, defined);
+  }
   const EdsPlanDir d;
   std::string t = eds::generic_drive_text();
   t.replace(t.find("DefaultValue=0x000003A0"), 23, "DefaultValue=0x00000200");
