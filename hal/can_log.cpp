@@ -1,6 +1,7 @@
 #include "hal/can_log.hpp"
 
 #include <chrono>
+#include <cstdint>
 #include <cstdio>
 #include <cstring>
 #include <stdexcept>
@@ -9,35 +10,109 @@ namespace comand::hal {
 
 namespace {
 
-// Bit writer that counts the stuff bits a CAN controller inserts (after 5 equal bits).
+// Stuff-bit state between bits: 0 before the first bit, else 1 + 5 * last bit + (run length - 1)
+// for a run of 1..5 equal bits (a stuff bit, the complement, starts a new run of 1).
+constexpr int kStuffStates = 11;
+
+constexpr std::uint8_t stuff_push(std::uint8_t state, int b, unsigned& stuffed) noexcept {
+  if (state != 0 && (state - 1) / 5 == b) {
+    const int run = (state - 1) % 5 + 1;
+    if (run + 1 == 5) {
+      ++stuffed;
+      return static_cast<std::uint8_t>(1 + 5 * (1 - b));  // the stuff bit: a run of 1 of !b
+    }
+    return static_cast<std::uint8_t>(state + 1);
+  }
+  return static_cast<std::uint8_t>(1 + 5 * b);
+}
+
+// Per state and byte (MSB first): the state after it and the stuff bits inserted in it.
+struct StuffStep {
+  std::uint8_t state;
+  std::uint8_t stuffed;
+};
+struct StuffTable {
+  StuffStep step[kStuffStates][256];
+};
+constexpr StuffTable make_stuff_table() noexcept {
+  StuffTable t{};
+  for (int s = 0; s < kStuffStates; ++s) {
+    for (int v = 0; v < 256; ++v) {
+      unsigned stuffed = 0;
+      auto st = static_cast<std::uint8_t>(s);
+      for (int i = 7; i >= 0; --i) st = stuff_push(st, (v >> i) & 1, stuffed);
+      t.step[s][v] = StuffStep{st, static_cast<std::uint8_t>(stuffed)};
+    }
+  }
+  return t;
+}
+constexpr StuffTable kStuff = make_stuff_table();
+
+// CRC-15/CAN (polynomial 0x4599), one byte at a time, MSB first.
+struct CrcTable {
+  std::uint16_t v[256];
+};
+constexpr CrcTable make_crc_table() noexcept {
+  CrcTable t{};
+  for (int i = 0; i < 256; ++i) {
+    auto crc = static_cast<std::uint16_t>(i << 7);
+    for (int k = 0; k < 8; ++k) {
+      const bool top = ((crc >> 14) & 1) != 0;
+      crc = static_cast<std::uint16_t>((crc << 1) & 0x7FFF);
+      if (top) crc ^= 0x4599;
+    }
+    t.v[i] = crc;
+  }
+  return t;
+}
+constexpr CrcTable kCrc = make_crc_table();
+
+// The frame's bits from SOF on, MSB first, counting stuff bits and (until the CRC field) the
+// CRC-15: single bits where fields are not byte aligned, whole bytes through the tables.
 struct Stuffer {
-  unsigned bits = 0, stuffed = 0, run = 0;
-  int last = -1;
+  unsigned bits = 0, stuffed = 0;
+  std::uint8_t state = 0;
   std::uint16_t crc = 0;
   bool in_crc_region = true;
+  std::uint32_t pending = 0;  // bits not yet processed (MSB first), `npending` (< 8) of them
+  int npending = 0;
   void bit(int b) noexcept {
-    if (in_crc_region) {
-      const int top = (crc >> 14) & 1;
-      crc = static_cast<std::uint16_t>((crc << 1) & 0x7FFF);
-      if ((top ^ b) != 0) crc ^= 0x4599;  // CRC-15 polynomial
-    }
-    push(b);
+    pending = (pending << 1) | static_cast<std::uint32_t>(b);
+    if (++npending == 8) flush_byte();
   }
-  void push(int b) noexcept {
-    ++bits;
-    if (b == last) {
-      if (++run == 5) {
-        ++stuffed;  // the complement goes out, and starts a new run
-        last = !b;
-        run = 1;
+  void byte(std::uint8_t v) noexcept {
+    pending = (pending << 8) | v;
+    npending += 8;
+    flush_byte();
+  }
+  void flush_byte() noexcept {  // the oldest 8 pending bits
+    const auto v = static_cast<std::uint8_t>((pending >> (npending - 8)) & 0xFF);
+    if (in_crc_region) crc = static_cast<std::uint16_t>(((crc << 8) & 0x7FFF) ^ kCrc.v[((crc >> 7) ^ v) & 0xFF]);
+    const StuffStep& s = kStuff.step[state][v];
+    state = s.state;
+    stuffed += s.stuffed;
+    bits += 8;
+    npending -= 8;
+    pending &= (1U << npending) - 1U;
+  }
+  void drain() noexcept {  // the pending bits one at a time
+    for (int i = npending - 1; i >= 0; --i) {
+      const int b = static_cast<int>((pending >> i) & 1U);
+      if (in_crc_region) {
+        const int top = (crc >> 14) & 1;
+        crc = static_cast<std::uint16_t>((crc << 1) & 0x7FFF);
+        if ((top ^ b) != 0) crc ^= 0x4599;
       }
-    } else {
-      last = b;
-      run = 1;
+      state = stuff_push(state, b, stuffed);
+      ++bits;
     }
+    pending = 0;
+    npending = 0;
   }
-  void field(std::uint32_t v, int n) noexcept {
-    for (int i = n - 1; i >= 0; --i) bit(static_cast<int>((v >> i) & 1U));
+  void field(std::uint32_t v, int n) noexcept {  // n <= 24
+    pending = (pending << n) | (v & ((1U << n) - 1U));
+    npending += n;
+    while (npending >= 8) flush_byte();
   }
 };
 
@@ -47,27 +122,23 @@ unsigned classic_frame_bits_exact(const CanFrame& f) noexcept {
   Stuffer s;
   const bool ext = f.is_extended();
   const bool rtr = (f.flags & CanFrame::kRemote) != 0;
-  s.bit(0);  // SOF
-  if (ext) {
-    s.field(f.id >> 18, 11);
-    s.bit(1);  // SRR
-    s.bit(1);  // IDE
-    s.field(f.id & 0x3FFFF, 18);
-    s.bit(rtr ? 1 : 0);
-    s.field(0, 2);  // r1, r0
-  } else {
-    s.field(f.id, 11);
-    s.bit(rtr ? 1 : 0);
-    s.field(0, 2);  // IDE, r0
-  }
   const unsigned len = f.len > 8 ? 8 : f.len;
-  s.field(len, 4);
-  if (!rtr) {
-    for (unsigned i = 0; i < len; ++i) s.field(f.data[i], 8);
+  const std::uint32_t r = rtr ? 1U : 0U;
+  if (ext) {
+    s.field((f.id >> 18) << 2 | 3U, 14);                      // SOF 0, base id, SRR 1, IDE 1
+    s.field(f.id & 0x3FFFF, 18);                              // id extension
+    s.field(r << 6 | len, 7);                                 // RTR, r1 0, r0 0, DLC
+  } else {
+    s.field((f.id & 0x7FF) << 7 | r << 6 | len, 19);          // SOF 0, id, RTR, IDE 0, r0 0, DLC
   }
+  if (!rtr) {
+    for (unsigned i = 0; i < len; ++i) s.byte(f.data[i]);
+  }
+  s.drain();  // the CRC covers every bit so far
   s.in_crc_region = false;
   const std::uint16_t crc = s.crc;
   s.field(crc, 15);
+  s.drain();
   // CRC delimiter, ACK slot, ACK delimiter, EOF (7), intermission (3): not stuffed.
   return s.bits + s.stuffed + 1 + 2 + 7 + 3;
 }

@@ -57,7 +57,9 @@ void InprocEndpoint::deliver(const CanFrame& frame) noexcept {
 }
 
 CanStatus InprocEndpoint::receive(CanFrame& out, std::chrono::nanoseconds timeout) noexcept {
-  const auto deadline = std::chrono::steady_clock::now() + timeout;
+  // The clock only for a wait: the cycle polls every bus with timeout 0, often on empty queues.
+  std::chrono::steady_clock::time_point deadline{};
+  bool deadline_set = false;
   for (;;) {
     lock();
     if (size_ > 0) {
@@ -77,8 +79,13 @@ CanStatus InprocEndpoint::receive(CanFrame& out, std::chrono::nanoseconds timeou
       counters_.rx_dropped = dropped;
     }
     counters_.rx_filtered = rx_filtered_.load(std::memory_order_relaxed);
-    if (timeout.count() <= 0 || std::chrono::steady_clock::now() >= deadline) {
-      return timeout.count() <= 0 ? CanStatus::kWouldBlock : CanStatus::kTimeout;
+    if (timeout.count() <= 0) return CanStatus::kWouldBlock;
+    const auto now = std::chrono::steady_clock::now();
+    if (!deadline_set) {
+      deadline = now + timeout;
+      deadline_set = true;
+    } else if (now >= deadline) {
+      return CanStatus::kTimeout;
     }
     std::this_thread::yield();
   }

@@ -13,6 +13,7 @@
 #include <fstream>
 #include <map>
 #include <memory>
+#include <random>
 #include <sstream>
 #include <string>
 #include <vector>
@@ -216,6 +217,71 @@ TEST(CanLog, CandumpLinesAndExactBits) {
   const unsigned alternating = hal::classic_frame_bits_exact(alt);
   EXPECT_GT(zeros, alternating + 10);
   EXPECT_GE(alternating, 47U + 64U);
+}
+
+// The bit-by-bit definition (ISO 11898-1: CRC-15 over SOF..data, a stuff bit after 5 equal bits
+// from SOF to the end of the CRC), against which the table-driven classic_frame_bits_exact() is
+// checked on seeded random frames: standard, extended and remote, every length.
+unsigned reference_classic_bits(const hal::CanFrame& f) {
+  std::vector<int> stream;
+  auto field = [&](std::uint32_t v, int n) {
+    for (int i = n - 1; i >= 0; --i) stream.push_back(static_cast<int>((v >> i) & 1U));
+  };
+  const bool rtr = (f.flags & hal::CanFrame::kRemote) != 0;
+  field(0, 1);
+  if (f.is_extended()) {
+    field(f.id >> 18, 11);
+    field(3, 2);  // SRR, IDE
+    field(f.id & 0x3FFFF, 18);
+    field(rtr ? 1 : 0, 1);
+    field(0, 2);
+  } else {
+    field(f.id, 11);
+    field(rtr ? 1 : 0, 1);
+    field(0, 2);
+  }
+  const unsigned len = f.len > 8 ? 8 : f.len;
+  field(len, 4);
+  if (!rtr) {
+    for (unsigned i = 0; i < len; ++i) field(f.data[i], 8);
+  }
+  unsigned crc = 0;
+  for (const int b : stream) {
+    const unsigned top = (crc >> 14) & 1U;
+    crc = (crc << 1) & 0x7FFFU;
+    if ((top ^ static_cast<unsigned>(b)) != 0) crc ^= 0x4599U;
+  }
+  field(crc, 15);
+  unsigned stuffed = 0;
+  int last = -1, run = 0;
+  for (const int b : stream) {
+    if (b == last && ++run == 5) {
+      ++stuffed;
+      last = 1 - b;
+      run = 1;
+    } else if (b != last) {
+      last = b;
+      run = 1;
+    }
+  }
+  return static_cast<unsigned>(stream.size()) + stuffed + 13;  // delimiters, ACK, EOF, intermission
+}
+
+TEST(CanLog, ExactBitsMatchTheBitByBitDefinition) {
+  std::mt19937 rng(16);
+  for (int k = 0; k < 20000; ++k) {
+    hal::CanFrame f;
+    const int kind = k % 4;  // standard, extended, remote, sparse payload (long runs)
+    if (kind == 1) f.flags = hal::CanFrame::kExtended;
+    if (kind == 2) f.flags = hal::CanFrame::kRemote;
+    f.id = static_cast<std::uint32_t>(rng()) & (kind == 1 ? 0x1FFFFFFFU : 0x7FFU);
+    f.len = static_cast<std::uint8_t>(rng() % 9);
+    for (std::uint8_t i = 0; i < f.len; ++i) {
+      f.data[i] = kind == 3 ? static_cast<std::uint8_t>((rng() % 4 == 0) ? rng() : 0) : static_cast<std::uint8_t>(rng());
+    }
+    ASSERT_EQ(hal::classic_frame_bits_exact(f), reference_classic_bits(f))
+        << "frame " << k << " id 0x" << std::hex << f.id << " len " << std::dec << int(f.len);
+  }
 }
 
 }  // namespace
