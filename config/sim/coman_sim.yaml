@@ -20,15 +20,13 @@
 #                       drives' torques (0 once they fault on the RPDO deadline / master
 #                       heartbeat), so a dead comand lets the robot fall; 0 = physics only on SYNC
 scenario: ../scenarios/stand_flat.yaml
-bus_plan: ../hal/coman_sim.yaml
-# Default: the plan's own interfaces, vcan0 (legs_a) .. vcan4 (upper); written out so the
+# The robot's default plan: sixteen classic CAN 2.0 buses at 1 Mbit/s (docs/hal.md "Classic-CAN
+# budget"), the one config/comand/hil_vcan.yaml names. The CAN FD option: ../hal/coman_sim.yaml with
+# interfaces {legs_a: vcan0, legs_b: vcan1, legs_c: vcan2, legs_d: vcan3, upper: vcan4}.
+bus_plan: ../hal/coman_classic.yaml
+# Default: the plan's own interfaces, vcan0 (leg_01) .. vcan15 (imu); written out so the
 # mapping is visible here.
-interfaces:
-  legs_a: vcan0
-  legs_b: vcan1
-  legs_c: vcan2
-  legs_d: vcan3
-  upper: vcan4
+interfaces: {leg_01: vcan0, leg_02: vcan1, leg_03: vcan2, leg_04: vcan3, leg_05: vcan4, leg_06: vcan5, leg_07: vcan6, leg_08: vcan7, leg_09: vcan8, leg_10: vcan9, leg_11: vcan10, leg_12: vcan11, upper_1: vcan12, upper_2: vcan13, upper_3: vcan14, imu: vcan15}
 log_level: info
 status_period_s: 10
 hold_until_enabled: true

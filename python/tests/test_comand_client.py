@@ -194,7 +194,7 @@ class LiveDaemonTest(unittest.TestCase):
                     c.gains_get("gait.no_such_gain")
                 self.assertEqual(cm.exception.code, "invalid_argument")
                 self.assertIn("unknown parameter 'gait.no_such_gain'", cm.exception.message)
-                self.assertTrue(any(b["name"] == "upper" for b in c.bus()["buses"]))
+                self.assertTrue(any(b["name"] == "upper_1" for b in c.bus()["buses"]))
                 c.close()
             finally:
                 proc.terminate()

@@ -151,7 +151,7 @@ configure_image() {
   # Minimal image: no getty competing for the console, no network waiting.
   systemctl --root="$s" mask serial-getty@ttyS0.service getty@tty1.service systemd-networkd-wait-online.service >/dev/null 2>&1
   # CPU accounting for the cost line of guest-test.sh (cpu.stat of each unit's cgroup), and
-  # DefaultDeviceTimeoutSec: coman-sim.service waits for the five vcan devices, which networkd
+  # DefaultDeviceTimeoutSec: coman-sim.service waits for the sixteen vcan devices, which networkd
   # creates; on a loaded host the emulated boot took ~85 s to get there, close to the default 90 s
   # after which the unit would fail its Requires= (systemd 252 reads this from system.conf only;
   # the kernel command line's systemd.default_device_timeout_sec of earlier runs was ignored).
@@ -159,7 +159,10 @@ configure_image() {
   printf '# robot-PC test VM only (scripts/vm/run-systemd-test.sh)\n[Manager]\nDefaultCPUAccounting=yes\nDefaultDeviceTimeoutSec=600s\n' \
     >"$s/etc/systemd/system.conf.d/50-vmtest.conf"
 
-  # HIL configuration: comand on vcan0..4 against coman-sim. Deviations from the shipped files,
+  # HIL configuration: comand on vcan0..4 against coman-sim. The shipped files use the default
+  # classic plan (hal/coman_classic.yaml, vcan0..15); this test checks the robot PC's units, not the
+  # plan, and keeps the CAN FD option (hal/coman_sim.yaml, vcan0..4: ~3x fewer frames per cycle)
+  # in both, as tests/daemon/test_hil_vcan.cpp's drills do. Further deviations from the shipped files,
   # all because a TCG VM cannot hold 1 kHz (as in tests/daemon/test_hil_vcan.cpp, which says why
   # for each): relaxed CAN deadlines in a copy of the bus plan, deadline/stall rules of the
   # supervisor, read timeout, normal scheduling (realtime.priority 0). The CAN deadlines are
@@ -184,13 +187,16 @@ configure_image() {
             rpdo_timeout_ms:10000 sdo_timeout_ms:5000 boot_timeout_ms:30000 tpdo_miss_limit:100; do
     grep -q "^${kv%%:*}: ${kv#*:}\b" "$plan" || fail "$share/hal/coman_sim.yaml: no top-level ${kv%%:*} to relax for the VM"
   done
-  sed -i -e "s|^bus_plan: .*|bus_plan: $etc/bus_plan.yaml|" "$s$etc/coman_sim.yaml"
+  local fd_interfaces='interfaces: {legs_a: vcan0, legs_b: vcan1, legs_c: vcan2, legs_d: vcan3, upper: vcan4}'
+  grep -q '^interfaces: ' "$s$etc/coman_sim.yaml" || fail "$etc/coman_sim.yaml: no one-line interfaces map to replace"
+  sed -i -e "s|^bus_plan: .*|bus_plan: $etc/bus_plan.yaml|" -e "s|^interfaces: .*|$fd_interfaces|" "$s$etc/coman_sim.yaml"
   # hil_vcan.yaml arms with a 0.5 s ramp: the gantry lets go after as long.
   grep -q '^hold_until_enabled: true' "$s$etc/coman_sim.yaml" || fail "$etc/coman_sim.yaml: expected hold_until_enabled: true"
   sed -i -e 's/^hold_release_delay_s: .*/hold_release_delay_s: 0.5/' "$s$etc/coman_sim.yaml"
   grep -q 'arm_ramp_s: 0.5' "$s$share/comand/hil_vcan.yaml" || fail "$share/comand/hil_vcan.yaml: expected arm_ramp_s: 0.5"
   sed -e "s|: \.\./|: $share/|" \
       -e "s|^bus_plan: .*|bus_plan: $etc/bus_plan.yaml|" \
+      -e "s|^interfaces: .*|$fd_interfaces|" \
       -e "s|^controller_params: .*|controller_params: $etc/gains.yaml|" \
       -e 's|^read_timeout_us: .*|read_timeout_us: 100000|' \
       -e 's|^realtime: .*|realtime: {priority: 0, cpu: -1, lock_memory: true}|' \
@@ -203,7 +209,7 @@ configure_image() {
       -e "s|^gains_files: .*|gains_files: {directories: [$etc], max_bytes: 262144}|" \
       "$s$share/comand/hil_vcan.yaml" >"$s$etc/comand.yaml"
   local want
-  for want in 'read_timeout_us: 100000' 'priority: 0' 'deadline_miss_streak: 100000' 'deadline_window_misses: 100000' \
+  for want in '^interfaces: {legs_a: vcan0' 'read_timeout_us: 100000' 'priority: 0' 'deadline_miss_streak: 100000' 'deadline_window_misses: 100000' \
               'stall_timeout_s: 10' 'shutdown_stand_timeout_s: 60' 'auto_arm: false' 'group: comand' "directories: \[$etc\]"; do
     grep -q "$want" "$s$etc/comand.yaml" || fail "$share/comand/hil_vcan.yaml changed: the VM's copy lacks '$want'"
   done

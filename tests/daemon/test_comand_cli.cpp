@@ -70,10 +70,11 @@ TEST(ComandCli, ShippedSimConfigChecks) {
 }
 
 TEST(ComandCli, CheckValidatesASocketCanConfigWithoutCanHardware) {
-  // hil_vcan.yaml names vcan0..4: --check opens no socket, so it passes where they do not exist.
+  // hil_vcan.yaml names vcan0..15 (the classic plan): --check opens no socket, so it passes where
+  // they do not exist.
   const Result r = run(bin("comand") + " --config " + (test::source_dir() / "config/comand/hil_vcan.yaml").string() + " --check");
   EXPECT_EQ(r.status, 0) << r.out;
-  EXPECT_NE(r.out.find("is valid (socketcan, 23 joints on 5 buses)"), std::string::npos) << r.out;
+  EXPECT_NE(r.out.find("is valid (socketcan, 23 joints on 16 buses)"), std::string::npos) << r.out;
 }
 
 TEST(ComandCli, ShippedRobotConfigChecksOnTheClassicPlanWithoutCanHardware) {
@@ -129,7 +130,7 @@ TEST(ComandCli, BusPlanErrorsExitOne) {
   std::string unknown = plan;
   unknown.replace(unknown.find("RKneeSag"), 8, "RKneeSog");
   std::ofstream(dir / "plan_unknown.yaml") << unknown;
-  fs::path cfg = config_variant(dir, "unknown_joint.yaml", "bus_plan: " + (test::source_dir() / "config").string() + "/hal/coman_sim.yaml",
+  fs::path cfg = config_variant(dir, "unknown_joint.yaml", "bus_plan: " + (test::source_dir() / "config").string() + "/hal/coman_classic.yaml",
                                 "bus_plan: " + (dir / "plan_unknown.yaml").string());
   Result r = run(bin("comand") + " --config " + cfg.string() + " --check");
   EXPECT_EQ(r.status, 1) << r.out;
@@ -138,7 +139,7 @@ TEST(ComandCli, BusPlanErrorsExitOne) {
   for (std::size_t p = over.find("rate_divider: 4"); p != std::string::npos; p = over.find("rate_divider: 4"))
     over.replace(p, 15, "rate_divider: 1");
   std::ofstream(dir / "plan_over.yaml") << over;
-  cfg = config_variant(dir, "over_budget.yaml", "bus_plan: " + (test::source_dir() / "config").string() + "/hal/coman_sim.yaml",
+  cfg = config_variant(dir, "over_budget.yaml", "bus_plan: " + (test::source_dir() / "config").string() + "/hal/coman_classic.yaml",
                        "bus_plan: " + (dir / "plan_over.yaml").string());
   r = run(bin("comand") + " --config " + cfg.string() + " --check");
   EXPECT_EQ(r.status, 1) << r.out;
@@ -363,14 +364,14 @@ TEST_F(LiveDaemon, CommandsGainsAndShutdown) {
   // Bus and log level.
   r = ctl("bus");
   EXPECT_EQ(r.status, 0) << r.out;
-  EXPECT_NE(r.out.find("legs_a"), std::string::npos) << r.out;
-  EXPECT_NE(r.out.find("upper"), std::string::npos) << r.out;
+  EXPECT_NE(r.out.find("leg_01"), std::string::npos) << r.out;
+  EXPECT_NE(r.out.find("upper_3"), std::string::npos) << r.out;
   {
     // Measured load from the traffic of the walking robot, per-bus state and error counters.
     r = ctl("--json bus");
     ASSERT_EQ(r.status, 0) << r.out;
     const nlohmann::json b = nlohmann::json::parse(r.out.substr(r.out.find('{')));
-    ASSERT_EQ(b["buses"].size(), 5U) << r.out;
+    ASSERT_EQ(b["buses"].size(), 16U) << r.out;  // sim.yaml: the classic plan
     for (const auto& bus : b["buses"]) {
       ASSERT_TRUE(bus["measured_load_percent"].is_number()) << bus.dump();
       EXPECT_GT(bus["measured_load_percent"].get<double>(), 5.0) << bus.dump();
@@ -411,7 +412,7 @@ TEST_F(LiveDaemon, CommandsGainsAndShutdown) {
     if (nodes[5]["tpdo_misses"].get<std::uint64_t>() >= 10) break;
   }
   EXPECT_EQ(nodes[5]["name"], "LAnkSag") << nodes.dump();
-  EXPECT_EQ(nodes[5]["bus"], "legs_b") << nodes.dump();
+  EXPECT_EQ(nodes[5]["bus"], "leg_06") << nodes.dump();
   EXPECT_EQ(nodes[5]["node"], 6) << nodes.dump();
   EXPECT_GE(nodes[5]["tpdo_misses"].get<std::uint64_t>(), 10U) << nodes.dump();
   for (std::size_t i = 0; i < nodes.size(); ++i) {

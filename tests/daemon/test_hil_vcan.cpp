@@ -276,10 +276,11 @@ struct CtlResult {
 class HilVcan : public ::testing::Test {
  protected:
   void SetUp() override {
-    // The walk runs the default plan, the one the shipped robot configuration names (classic CAN,
-    // 16 buses: the issue-16 evidence, ~55 ms per cycle under TCG here). The SIGKILL and fault
-    // drills test the daemon's reactions, not the plan: they keep hil_vcan.yaml's CAN FD plan on
-    // vcan0..4 (~3x fewer frames per cycle), which keeps the VM test's time in bounds.
+    // The walk runs the default plan, the one hil_vcan.yaml and the robot configuration name
+    // (classic CAN, 16 buses: the issue-16 evidence, ~55 ms per cycle under TCG here). The SIGKILL
+    // and fault drills test the daemon's reactions, not the plan: they use the CAN FD option
+    // (coman_sim.yaml) on vcan0..4 (~3x fewer frames per cycle), which keeps the VM test's time
+    // in bounds.
     const std::string test_name = ::testing::UnitTest::GetInstance()->current_test_info()->name();
     const bool walk = test_name == "StandWalkTenSecondsAtPointTwoAndStopWithoutFault" ||
                       test_name == "StandWalkTwoSecondsOverClassicCanCaptured";

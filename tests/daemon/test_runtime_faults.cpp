@@ -431,13 +431,13 @@ TEST_P(InjectedFaults, DampWriteDampingTorquesAndRecoverByReset) {
   }
 }
 
-// Plan joints (config/hal/coman_sim.yaml): 0 LHipSag (bus legs_a), 9-11 RKneeSag, RAnkLat,
-// RAnkSag (bus legs_d).
+// Plan joints (config/hal/coman_classic.yaml, sim.yaml's plan): 0 LHipSag (bus leg_01), 9
+// RKneeSag (leg_10), 12-14 WaistLat, WaistSag, WaistYaw (upper_1, 250 Hz: three drives on one bus).
 INSTANTIATE_TEST_SUITE_P(
     Runtime, InjectedFaults,
     ::testing::Values(Case{"drive_fault", "RKneeSag", FaultCause::kDriveFault, 2, {9, -1, -1}, true},
                       Case{"silence", "LHipSag", FaultCause::kNodeLost, 6, {0, -1, -1}, false},
-                      Case{"bus_off", "legs_d", FaultCause::kBusOff, 2, {9, 10, 11}, false, FaultCause::kDriveFault},
+                      Case{"bus_off", "upper_1", FaultCause::kBusOff, 2, {12, 13, 14}, false, FaultCause::kDriveFault},
                       Case{"imu_fault", "", FaultCause::kImuFault, 2, {-1, -1, -1}, false},
                       Case{"silence", "@imu", FaultCause::kNodeLost, 6, {-1, -1, -1}, false}),
     [](const ::testing::TestParamInfo<Case>& i) {
@@ -462,7 +462,7 @@ TEST(FaultInjection, RefusedUnlessTheConfigurationEnablesTesting) {
   EXPECT_EQ(rt.supervisor().state(), S::kStanding);  // nothing was injected
   // Through the control protocol: the same refusal; status has no testing section.
   const RequestHandler h = make_runtime_handler(rt);
-  const nlohmann::json resp = respond(R"({"cmd":"fault","args":{"kind":"bus_off","target":"legs_a"}})", {}, h);
+  const nlohmann::json resp = respond(R"({"cmd":"fault","args":{"kind":"bus_off","target":"leg_01"}})", {}, h);
   EXPECT_EQ(resp["ok"], false);
   EXPECT_EQ(resp["error"]["code"], "wrong_state");
   EXPECT_FALSE(status_json(rt).contains("testing"));
@@ -480,7 +480,7 @@ TEST(FaultInjection, BadRequestsNameWhatIsExpected) {
   r = rt.request_fault("bus_off", "legs_z");
   ASSERT_TRUE(r);
   EXPECT_NE(r->message.find("not a bus"), std::string::npos) << r->message;
-  EXPECT_NE(r->message.find("legs_a"), std::string::npos) << r->message;
+  EXPECT_NE(r->message.find("leg_01"), std::string::npos) << r->message;
   r = rt.request_fault("melt", "");
   ASSERT_TRUE(r);
   EXPECT_NE(r->message.find("unknown kind 'melt'"), std::string::npos) << r->message;

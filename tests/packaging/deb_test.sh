@@ -53,7 +53,7 @@ mkdir -p "$work/x"
 dpkg-deb --fsys-tarfile "$deb" | tar -x -C "$work/x" ./usr/lib/systemd/system/comand.service ./etc/comand/comand.yaml
 grep -qx 'ExecStart=/usr/bin/comand --config /etc/comand/comand.yaml' "$work/x/usr/lib/systemd/system/comand.service" \
   || fail "packaged comand.service: $(grep ExecStart "$work/x/usr/lib/systemd/system/comand.service")"
-grep -q '^bus_plan: /usr/share/comand/config/hal/coman_sim.yaml' "$work/x/etc/comand/comand.yaml" || fail "packaged comand.yaml paths"
+grep -q '^bus_plan: /usr/share/comand/config/hal/coman_classic.yaml' "$work/x/etc/comand/comand.yaml" || fail "packaged comand.yaml paths"
 # The licence: BSD-3-Clause in LICENSE, and a machine-readable Debian copyright file
 # (copyright-format 1.0) naming it and the licences of the page's npm packages.
 dpkg-deb --fsys-tarfile "$deb" | tar -x -C "$work/x" ./usr/share/doc/comand/copyright ./usr/share/doc/comand/LICENSE \

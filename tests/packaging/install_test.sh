@@ -41,9 +41,9 @@ grep -qx "ExecStart=$stage/bin/coman-sim --config $stage/etc/comand/coman_sim.ya
   || fail "coman-sim.service: ExecStart does not name the staged prefix"
 grep -q "^d $stage/etc/comand 0775 root comand" "$stage/lib/tmpfiles.d/comand.conf" || fail "tmpfiles entry"
 # The installed comand.yaml is the HIL pair of the installed coman_sim.yaml: vcan, the same bus plan.
-grep -q "^bus_plan: $stage/share/comand/config/hal/coman_sim.yaml" "$stage/etc/comand/comand.yaml" || fail "comand.yaml bus plan"
-grep -q "^bus_plan: $stage/share/comand/config/hal/coman_sim.yaml" "$stage/etc/comand/coman_sim.yaml" || fail "coman_sim.yaml bus plan"
-grep -q "legs_a: vcan0" "$stage/etc/comand/comand.yaml" || fail "comand.yaml is not on vcan"
+grep -q "^bus_plan: $stage/share/comand/config/hal/coman_classic.yaml" "$stage/etc/comand/comand.yaml" || fail "comand.yaml bus plan"
+grep -q "^bus_plan: $stage/share/comand/config/hal/coman_classic.yaml" "$stage/etc/comand/coman_sim.yaml" || fail "coman_sim.yaml bus plan"
+grep -q "leg_01: vcan0" "$stage/etc/comand/comand.yaml" || fail "comand.yaml is not on vcan"
 if grep -q "can0" <(grep '^interfaces' "$stage/etc/comand/comand.yaml" | sed 's/vcan//g'); then fail "comand.yaml pairs can0 with the simulator plan"; fi
 # The installed configuration loads (files, keys, the gains file; --check would open vcan0..4,
 # which this machine may lack); the robot one is refused until its real bus plan exists.

@@ -159,9 +159,27 @@ std::string good_keys() {
   return "scenario: " + scenario_path() + "\nbus_plan: " + plan_path() + "\n";
 }
 
-bool have_plan_interfaces() {
+// The shipped config/sim/coman_sim.yaml (the classic plan, vcan0..15) on the CAN FD option
+// instead (coman_sim.yaml, vcan0..4): the ComanSimVcan tests test the process pair, not the plan,
+// and the FD plan's ~3x fewer frames per cycle keep their time in a TCG VM in bounds (the classic
+// plan walks over kernel vcan in daemon_hil_vcan_vm).
+fs::path shipped_config_on_the_fd_plan() {
+  std::ifstream in(comand::test::source_dir() / "config/sim/coman_sim.yaml");
+  std::string t{std::istreambuf_iterator<char>(in), std::istreambuf_iterator<char>()};
+  auto set_line = [&t](const std::string& key, const std::string& value) {
+    const std::size_t at = t.find("\n" + key + ": ");
+    if (at == std::string::npos) throw std::runtime_error("config/sim/coman_sim.yaml: no line '" + key + ": '");
+    t.replace(at + 1, t.find('\n', at + 1) - at - 1, key + ": " + value);
+  };
+  set_line("scenario", scenario_path());
+  set_line("bus_plan", plan_path());
+  set_line("interfaces", "{legs_a: vcan0, legs_b: vcan1, legs_c: vcan2, legs_d: vcan3, upper: vcan4}");
+  return write_config("shipped_on_fd", t);
+}
+
+bool have_plan_interfaces(const std::string& plan_file = plan_path()) {
   if (!comand::hal::SocketCanTransport::kernel_supports_can()) return false;
-  const comand::hal::BusPlan plan = comand::hal::load_bus_plan(plan_path());
+  const comand::hal::BusPlan plan = comand::hal::load_bus_plan(plan_file);
   for (const auto& b : plan.buses)
     if (if_nametoindex(b.interface.c_str()) == 0) return false;
   return true;
@@ -242,11 +260,11 @@ TEST(ComanSimCli, DefaultConfigPrintsBusLoadsThenNamesTheInterfaceItCannotOpen) 
   REQUIRE_PROGRAM();
   const Outcome r =
       run({"--config", (comand::test::source_dir() / "config/sim/coman_sim.yaml").string(),
-           "--interface", "legs_a=nocan7"});
+           "--interface", "leg_01=nocan7"});
   EXPECT_EQ(r.exit_code, 1) << r.output;
-  EXPECT_NE(r.output.find("bus legs_a (nocan7, CAN FD 1000/5000 kbit/s"), std::string::npos)
+  EXPECT_NE(r.output.find("bus leg_01 (nocan7, classic 1000/1000 kbit/s"), std::string::npos)
       << r.output;
-  EXPECT_NE(r.output.find("bus upper (vcan4"), std::string::npos) << r.output;
+  EXPECT_NE(r.output.find("bus imu (vcan15"), std::string::npos) << r.output;
   EXPECT_NE(r.output.find("'nocan7'"), std::string::npos) << r.output;  // the interface that failed
   if (!comand::hal::SocketCanTransport::kernel_supports_can()) {
     EXPECT_NE(r.output.find("socket(AF_CAN"), std::string::npos) << r.output;
@@ -259,13 +277,15 @@ TEST(ComanSimCli, DefaultConfigPrintsBusLoadsThenNamesTheInterfaceItCannotOpen) 
 
 TEST(ComanSimCli, BootsReportsReadyAndStopsOnSigterm) {
   REQUIRE_PROGRAM();
-  if (!have_plan_interfaces()) GTEST_SKIP() << "no vcan0..4 here (see ctest hal_vcan_vm)";
+  if (!have_plan_interfaces((comand::test::source_dir() / "config/hal/coman_classic.yaml").string()))
+    GTEST_SKIP() << "no vcan0..15 here (see ctest sim_vcan_vm)";
   const Outcome r =
       run({"--config", (comand::test::source_dir() / "config/sim/coman_sim.yaml").string()},
           "coman-sim ready");
   EXPECT_EQ(r.exit_code, 0) << r.output;
   EXPECT_NE(r.output.find(
-                "coman-sim ready: 23 drives + IMU on 5 buses (vcan0, vcan1, vcan2, vcan3, vcan4)"),
+                "coman-sim ready: 23 drives + IMU on 16 buses (vcan0, vcan1, vcan2, vcan3, vcan4, vcan5, vcan6, vcan7, "
+                "vcan8, vcan9, vcan10, vcan11, vcan12, vcan13, vcan14, vcan15)"),
             std::string::npos)
       << r.output;
   EXPECT_NE(r.output.find("SIGTERM received"), std::string::npos) << r.output;
@@ -277,8 +297,7 @@ TEST(ComanSimCli, BootsReportsReadyAndStopsOnSigterm) {
 TEST(ComanSimVcan, RobotHardwareMasterBootsAndRunsTheSimulatorForTwoSeconds) {
   REQUIRE_PROGRAM();
   if (!have_plan_interfaces()) GTEST_SKIP() << "no vcan0..4 here (see ctest sim_vcan_vm)";
-  Child sim({"--config", (comand::test::source_dir() / "config/sim/coman_sim.yaml").string(),
-             "--log-level", "info"});
+  Child sim({"--config", shipped_config_on_the_fd_plan().string(), "--log-level", "info"});
   ASSERT_TRUE(sim.started());
   ASSERT_TRUE(sim.wait_for("coman-sim ready", std::chrono::seconds(120))) << sim.output();
 
@@ -388,8 +407,7 @@ TEST(ComanSimVcan, RobotHardwareMasterBootsAndRunsTheSimulatorForTwoSeconds) {
 TEST(ComanSimVcan, Sigusr2HoldsTheRobotAgainUntilTheMasterArmsAnew) {
   REQUIRE_PROGRAM();
   if (!have_plan_interfaces()) GTEST_SKIP() << "no vcan0..4 here (see ctest sim_vcan_vm)";
-  Child sim({"--config", (comand::test::source_dir() / "config/sim/coman_sim.yaml").string(),
-             "--log-level", "info"});
+  Child sim({"--config", shipped_config_on_the_fd_plan().string(), "--log-level", "info"});
   ASSERT_TRUE(sim.started());
   ASSERT_TRUE(sim.wait_for("coman-sim ready", std::chrono::seconds(120))) << sim.output();
 
