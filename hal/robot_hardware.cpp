@@ -555,7 +555,8 @@ CycleStatus RobotHardware::read(HardwareState& out) noexcept {
       }
       out.fresh[j] = fresh ? 1 : 0;
       out.valid[j] = (!n.lost && n.state != cia402::State::kUnknown) ? 1 : 0;
-      out.current[j] = (out.valid[j] != 0 && n.misses == 0) ? 1 : 0;
+      // Behind a bus off nothing is current, also a divided node between its slots (no miss yet).
+      out.current[j] = (out.valid[j] != 0 && n.misses == 0 && bus_off_[static_cast<std::size_t>(n.bus)] == 0) ? 1 : 0;
       out.drive_state[j] = n.state;
       if (n.state == cia402::State::kFault || n.state == cia402::State::kFaultReactionActive) fault = true;
     } else if (n.other >= 0) {

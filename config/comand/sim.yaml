@@ -2,8 +2,8 @@
 # process and every CiA 402 drive and the IMU are emulated on in-process CAN buses, so the whole
 # daemon code path (HAL, supervisor, controller) runs on any Linux machine in real time.
 # The buses are those of the robot's default plan: sixteen classic CAN 2.0 buses at 1 Mbit/s
-# (config/hal/coman_classic.yaml, docs/hal.md "Classic-CAN budget"). The CAN FD option (five buses):
-# bus_plan: ../hal/coman_sim.yaml.
+# (config/hal/coman_classic.yaml, docs/hal.md "Classic-CAN budget"). The CAN FD option (five buses)
+# is the bus plan ../hal/coman_sim.yaml.
 # Paths are relative to this file. Every key is checked: an unknown key or a bad value stops comand
 # with a message naming this file, the key and the value.
 robot: ../robots/coman/robot.yaml
