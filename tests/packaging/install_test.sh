@@ -45,7 +45,7 @@ grep -q "^bus_plan: $stage/share/comand/config/hal/coman_classic.yaml" "$stage/e
 grep -q "^bus_plan: $stage/share/comand/config/hal/coman_classic.yaml" "$stage/etc/comand/coman_sim.yaml" || fail "coman_sim.yaml bus plan"
 grep -q "leg_01: vcan0" "$stage/etc/comand/comand.yaml" || fail "comand.yaml is not on vcan"
 if grep -q "can0" <(grep '^interfaces' "$stage/etc/comand/comand.yaml" | sed 's/vcan//g'); then fail "comand.yaml pairs can0 with the simulator plan"; fi
-# The installed configuration loads (files, keys, the gains file; --check would open vcan0..4,
+# The installed configuration loads (files, keys, the gains file; --check would open vcan0..15,
 # which this machine may lack); the robot one is refused until its real bus plan exists.
 out=$("$stage/bin/comand" --print-params --config "$stage/etc/comand/comand.yaml" 2>&1) || fail "comand --print-params comand.yaml: $out"
 grep -q "swing_clearance_m" <<<"$out" || fail "comand --print-params comand.yaml printed no parameters"
