@@ -611,4 +611,100 @@ TEST(RobotZoo, WholeBodyControllerMapsMimicTorquesOntoTheLeader) {
   EXPECT_EQ(counter.count(), 0U);
 }
 
+// ---- Full inertia tensors in turned inertial frames, turned joint frames (issue 14) ----
+
+Matrix3 rpy_matrix(double r, double p, double y) {
+  return (Eigen::AngleAxisd(y, Vector3::UnitZ()) * Eigen::AngleAxisd(p, Vector3::UnitY()) *
+          Eigen::AngleAxisd(r, Vector3::UnitX())).toRotationMatrix();
+}
+
+Matrix3 skew3(const Vector3& v) {
+  Matrix3 m;
+  m << 0, -v.z(), v.y(), v.z(), 0, -v.x(), -v.y(), v.x(), 0;
+  return m;
+}
+
+// Spatial inertia [v; w] about a link frame of a body given as URDF writes it: mass, <inertial>
+// origin xyz / rpy, inertia tensor in that (turned) frame.
+Matrix6 urdf_spatial_inertia(double m, const Vector3& c, const Vector3& rpy, const Matrix3& tensor) {
+  const Matrix3 r = rpy_matrix(rpy.x(), rpy.y(), rpy.z());
+  const Matrix3 ic = r * tensor * r.transpose();
+  const Matrix3 cx = skew3(c);
+  Matrix6 y;
+  y << m * Matrix3::Identity(), -m * cx, m * cx, ic - m * cx * cx;
+  return y;
+}
+
+// A floating body and one revolute child, both with products of inertia in turned inertial
+// frames, the joint origin turned by rpy="3.14159 0 1.5708" about a skew axis: the model's mass
+// matrix at random configurations equals sum_i J_i^T Y_i J_i computed here from the URDF values
+// (Y_i the link's spatial inertia about its frame, J_i its body velocity in its own frame).
+TEST(RobotZoo, FullInertiaTensorsInTurnedInertialFramesGiveTheUrdfMassMatrix) {
+  const double m0 = 3.0, m1 = 1.2;
+  const Vector3 c0(0.02, -0.01, 0.05), rpy0(0.4, -0.3, 2.0), c1(0.1, 0.03, -0.2), rpy1(-1.2, 0.7, 3.0);
+  Matrix3 i0, i1;
+  i0 << 0.05, 0.004, -0.006, 0.004, 0.04, 0.002, -0.006, 0.002, 0.03;
+  i1 << 0.02, -0.003, 0.001, -0.003, 0.025, 0.004, 0.001, 0.004, 0.01;
+  const Vector3 joint_xyz(0.05, 0.1, -0.08), joint_rpy(3.14159, 0.0, 1.5708);
+  const Vector3 axis = Vector3(0.3, -0.5, 0.8).normalized();
+  auto inertial = [](double m, const Vector3& c, const Vector3& rpy, const Matrix3& i) {
+    char buf[512];
+    std::snprintf(buf, sizeof buf,
+                  "<inertial><origin xyz=\"%.17g %.17g %.17g\" rpy=\"%.17g %.17g %.17g\"/><mass value=\"%.17g\"/>"
+                  "<inertia ixx=\"%.17g\" ixy=\"%.17g\" ixz=\"%.17g\" iyy=\"%.17g\" iyz=\"%.17g\" izz=\"%.17g\"/></inertial>",
+                  c.x(), c.y(), c.z(), rpy.x(), rpy.y(), rpy.z(), m, i(0, 0), i(0, 1), i(0, 2), i(1, 1), i(1, 2), i(2, 2));
+    return std::string(buf);
+  };
+  char joint[512];
+  std::snprintf(joint, sizeof joint,
+                "<joint name=\"j\" type=\"revolute\"><parent link=\"base\"/><child link=\"arm\"/>"
+                "<origin xyz=\"%.17g %.17g %.17g\" rpy=\"%.17g %.17g %.17g\"/><axis xyz=\"%.17g %.17g %.17g\"/>"
+                "<limit lower=\"-3\" upper=\"3\" effort=\"10\" velocity=\"5\"/></joint>",
+                joint_xyz.x(), joint_xyz.y(), joint_xyz.z(), joint_rpy.x(), joint_rpy.y(), joint_rpy.z(), axis.x(), axis.y(), axis.z());
+  const std::string urdf = "<robot name=\"inertia\"><link name=\"base\">" + inertial(m0, c0, rpy0, i0) + "</link>" +
+                           "<link name=\"arm\">" + inertial(m1, c1, rpy1, i1) + "</link>" + joint + "</robot>";
+  const Model model = Model::from_urdf_string(urdf, "inertia.urdf");
+  EXPECT_TRUE(model.warnings().empty());  // no inertia floor applied
+  Data data(model);
+  const Matrix6 y0 = urdf_spatial_inertia(m0, c0, rpy0, i0), y1 = urdf_spatial_inertia(m1, c1, rpy1, i1);
+  const Matrix3 joint_r = rpy_matrix(joint_rpy.x(), joint_rpy.y(), joint_rpy.z());
+  double worst = 0.0;
+  for (const double qj : {0.0, 0.7, -2.1}) {
+    Eigen::VectorXd q = model.neutral_configuration();
+    const Eigen::Quaterniond b = Eigen::Quaterniond(0.3, -0.6, 0.2, 0.7).normalized();
+    q.head<3>() = Vector3(0.4, -0.2, 1.1);
+    q.segment<4>(3) = Eigen::Vector4d(b.x(), b.y(), b.z(), b.w());
+    q(7) = qj;
+    ASSERT_EQ(crba(model, data, q), DynamicsStatus::ok);
+    // The arm frame in the base frame: joint origin, then the rotation about the axis.
+    const Matrix3 r = joint_r * Eigen::AngleAxisd(qj, axis).toRotationMatrix();
+    const Vector3 p = joint_xyz;
+    // Base twist [v; w] (base frame) -> arm twist (arm frame), plus the joint's [0; axis].
+    Eigen::Matrix<double, 6, 7> j1 = Eigen::Matrix<double, 6, 7>::Zero();
+    j1.block<3, 3>(0, 0) = r.transpose();
+    j1.block<3, 3>(0, 3) = -r.transpose() * skew3(p);
+    j1.block<3, 3>(3, 3) = r.transpose();
+    j1.block<3, 1>(3, 6) = axis;
+    Eigen::Matrix<double, 6, 7> j0 = Eigen::Matrix<double, 6, 7>::Zero();
+    j0.leftCols<6>().setIdentity();
+    const Eigen::Matrix<double, 7, 7> want = j0.transpose() * y0 * j0 + j1.transpose() * y1 * j1;
+    worst = std::max(worst, (data.mass_matrix() - want).cwiseAbs().maxCoeff());
+  }
+  EXPECT_LT(worst, 1e-12) << "worst mass matrix entry difference " << worst;
+}
+
+// The frames robot (tests/data/robots/frames: every leg joint origin turned by rpy="3.14159 0
+// 1.5708" and compensated) loads: its legs are found by their chain, and at zero joint angles
+// the sole frames have the pelvis's orientation (the turns cancel, to 1e-12).
+TEST(RobotZoo, TurnedJointFramesLoadAndCancel) {
+  const Robot r = load_robot(robots() / "frames/robot.yaml");
+  Data d(r.model);
+  ASSERT_EQ(forward_kinematics(r.model, d, r.model.neutral_configuration()), DynamicsStatus::ok);
+  for (int s = 0; s < 2; ++s) {
+    const Se3& sole = d.frame_placement(r.indices.sole_frames[s]);
+    EXPECT_LT((sole.rotation - d.body_placement(0).rotation).cwiseAbs().maxCoeff(), 1e-12) << "sole " << s;
+    EXPECT_NEAR(sole.translation.z(), d.body_placement(0).translation.z() - 0.66, 1e-12) << "sole " << s;
+  }
+}
+
 }  // namespace

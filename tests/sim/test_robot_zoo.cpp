@@ -1,12 +1,14 @@
 // The simulator on robots unlike the project's COMAN (tests/data/robots/, docs/new-robot.md):
 // <transmission> blocks, STL collision meshes (package:// paths, missing files), a base link fixed
 // to the URDF root with a backward pelvis frame, zero inertias, prismatic/continuous joints,
-// mimic joints (model, simulator, errors), more than 32 joints, 5-joint legs and a foot box below its sole frame.
+// mimic joints (model, simulator, errors), more than 32 joints, 5-joint legs and a foot box below its sole frame,
+// turned joint frames, several collisions per link, full inertia tensors in turned frames.
 
 #include <gtest/gtest.h>
 #include <unistd.h>
 
 #include <Eigen/Core>
+#include <Eigen/Geometry>
 #include <cmath>
 #include <fstream>
 #include <iostream>
@@ -511,6 +513,140 @@ TEST(RobotZoo, MoreThan32JointsAreSupported) {
   EXPECT_GT(f.joint_position_rad[39], 0.0);
   EXPECT_EQ(f.joint_torque_nm[39], 0.01);
   fs::remove_all(d);
+}
+
+// ---- frames (tests/data/robots/frames): turned joint frames, several collisions, full inertias ----
+fs::path frames_dir() { return robots() / "frames"; }
+
+Eigen::Matrix3d rotation_of(const Quat& q) { return Eigen::Quaterniond(q[3], q[0], q[1], q[2]).toRotationMatrix(); }
+
+// Every leg joint origin has rpy="3.14159 0 1.5708" (its axis, inertial, collisions and child
+// joints re-expressed in the turned frames): at random joint configurations and base poses the
+// simulator's sole frames are where the model's forward kinematics puts them (1e-9 m, 1e-9 rad).
+TEST(RobotZoo, TurnedJointFramesGiveTheModelsKinematicsInTheSimulator) {
+  World w(scenario_for(frames_dir() / "robot.yaml"));
+  const auto model = comand::control::Model::from_urdf_file(frames_dir() / "frames.urdf");
+  comand::control::Data data(model);
+  const std::size_t n = w.joint_count();
+  ASSERT_EQ(n, 12U);
+  std::vector<int> to_ctrl(n);
+  for (std::size_t j = 0; j < n; ++j) to_ctrl[j] = model.joint_id(w.joint_names()[j]);
+  const int sole_frame[2] = {model.frame_id("l_sole"), model.frame_id("r_sole")};
+  GroundTruth g = w.make_ground_truth();
+  Rng rng(11);
+  std::vector<double> qs(n), vs(n, 0.0);
+  Eigen::VectorXd q = model.neutral_configuration();
+  double worst_p = 0.0, worst_r = 0.0;
+  for (int k = 0; k < 5; ++k) {
+    Pose base;
+    base.translation = {rng.uniform() - 0.5, rng.uniform() - 0.5, 1.0 + rng.uniform()};
+    Eigen::Quaterniond b(rng.uniform() - 0.5, rng.uniform() - 0.5, rng.uniform() - 0.5, rng.uniform() - 0.5);
+    b.normalize();
+    base.rotation = {b.x(), b.y(), b.z(), b.w()};
+    for (std::size_t j = 0; j < n; ++j) {
+      const auto& info = model.joint(to_ctrl[j]);
+      qs[j] = info.lower + (info.upper - info.lower) * rng.uniform();
+      q[7 + to_ctrl[j]] = qs[j];
+    }
+    q.head<3>() = Eigen::Vector3d(base.translation[0], base.translation[1], base.translation[2]);
+    q.segment<4>(3) = Eigen::Vector4d(b.x(), b.y(), b.z(), b.w());
+    w.set_state(base, qs, vs);
+    w.ground_truth(g);
+    ASSERT_EQ(comand::control::forward_kinematics(model, data, q), comand::control::DynamicsStatus::ok);
+    const Pose* sim_sole[2] = {&g.left_sole, &g.right_sole};
+    for (int s = 0; s < 2; ++s) {
+      const auto& m = data.frame_placement(sole_frame[s]);
+      const Eigen::Vector3d p(sim_sole[s]->translation[0], sim_sole[s]->translation[1], sim_sole[s]->translation[2]);
+      worst_p = std::max(worst_p, (p - m.translation).norm());
+      const Eigen::AngleAxisd err(rotation_of(sim_sole[s]->rotation).transpose() * m.rotation);
+      worst_r = std::max(worst_r, std::abs(err.angle()));
+    }
+  }
+  EXPECT_LT(worst_p, 1e-9) << "worst sole position difference " << worst_p << " m";
+  EXPECT_LT(worst_r, 1e-9) << "worst sole rotation difference " << worst_r << " rad";
+}
+
+// A foot of three <collision> boxes (an ankle cover first, 2.5 cm above the sole, then a heel and
+// a toe box whose bottoms are the sole) and two <visual>s: the start height puts the heel and toe
+// boxes on the ground (the sole frames at z 0; with the first collision only they would start
+// 2.5 cm below it), and standing, each foot touches the ground under both the heel and the toe box.
+TEST(RobotZoo, EveryCollisionElementOfALinkIsUsed) {
+  World w(scenario_for(frames_dir() / "robot.yaml"));
+  GroundTruth g = w.make_ground_truth();
+  EXPECT_NEAR(g.left_sole.translation[2], 0.0, 1e-6);
+  EXPECT_NEAR(g.right_sole.translation[2], 0.0, 1e-6);
+  std::vector<double> tau(w.joint_count(), 0.0);
+  for (int k = 0; k < 200; ++k) {
+    w.ground_truth(g);
+    pd_torques(w, g, tau);
+    ASSERT_EQ(w.set_joint_torques(tau), SimStatus::ok);
+    ASSERT_EQ(w.step(), SimStatus::ok);
+  }
+  w.ground_truth(g);
+  EXPECT_LT(g.max_penetration_m, 2e-3);
+  EXPECT_EQ(g.other_contact_points, 0U);
+  const FootContact* feet[2] = {&g.left_foot, &g.right_foot};
+  const Pose* soles[2] = {&g.left_sole, &g.right_sole};
+  for (int s = 0; s < 2; ++s) {
+    ASSERT_TRUE(feet[s]->in_contact) << "foot " << s;
+    const Eigen::Matrix3d r = rotation_of(soles[s]->rotation);
+    const Eigen::Vector3d o(soles[s]->translation[0], soles[s]->translation[1], soles[s]->translation[2]);
+    double heel_n = 0.0, toe_n = 0.0;  // normal force under the heel box (x < 0.02) and the toe box
+    for (std::size_t i = 0; i < feet[s]->point_count; ++i) {
+      const ContactPoint& c = feet[s]->points[i];
+      const double x = (r.transpose() * (Eigen::Vector3d(c.position_m[0], c.position_m[1], c.position_m[2]) - o)).x();
+      (x < 0.02 ? heel_n : toe_n) += c.force_n[2];
+    }
+    EXPECT_GT(heel_n, 5.0) << "foot " << s << ": no support under the heel box";
+    EXPECT_GT(toe_n, 5.0) << "foot " << s << ": no support under the toe box";
+  }
+}
+
+// Thighs and feet with full inertia tensors (products of inertia) in turned inertial frames
+// (<inertial><origin rpy>), all link frames turned: with the base fixed, tau = control::rnea(q,
+// q̇, q̈_des) applied in the simulator gives q̈_des, i.e. both loaders build the same spatial
+// inertias (the model's against a reference from the URDF values: tests/control/test_robot_zoo).
+TEST(RobotZoo, FullInertiaTensorsInTurnedFramesAgreeWithTheModel) {
+  const fs::path urdf = frames_dir() / "frames.urdf";
+  const auto model = comand::control::Model::from_urdf_file(urdf);
+  comand::control::Data data(model);
+  RobotDescription d = load_urdf_description(urdf);
+  Scenario s;
+  s.physics.fixed_base = true;
+  s.physics.joint_damping = false;
+  s.physics.joint_friction = false;
+  World w(s, d);
+  const std::size_t n = w.joint_count();
+  std::vector<int> to_ctrl(n);
+  for (std::size_t j = 0; j < n; ++j) to_ctrl[j] = model.joint_id(w.joint_names()[j]);
+  GroundTruth g = w.make_ground_truth();
+  g.base.translation[2] += 1.0;  // the feet clear of the ground
+  Eigen::VectorXd q = model.neutral_configuration();
+  q.head<3>() = Eigen::Vector3d(g.base.translation[0], g.base.translation[1], g.base.translation[2]);
+  q.segment<4>(3) = Eigen::Vector4d(g.base.rotation[0], g.base.rotation[1], g.base.rotation[2], g.base.rotation[3]);
+  Eigen::VectorXd v = Eigen::VectorXd::Zero(model.nv()), a = Eigen::VectorXd::Zero(model.nv());
+  std::vector<double> qs(n), vs(n), tau(n), qdd(n), want(n);
+  Rng rng(5);
+  double worst = 0.0;
+  for (int k = 0; k < 10; ++k) {
+    for (std::size_t j = 0; j < n; ++j) {
+      const auto& info = model.joint(to_ctrl[j]);
+      qs[j] = 0.5 * (info.lower + info.upper) + 0.3 * (info.upper - info.lower) * (2.0 * rng.uniform() - 1.0);
+      vs[j] = 0.5 * (2.0 * rng.uniform() - 1.0);
+      want[j] = 2.0 * (2.0 * rng.uniform() - 1.0);
+      q[7 + to_ctrl[j]] = qs[j];
+      v[6 + to_ctrl[j]] = vs[j];
+      a[6 + to_ctrl[j]] = want[j];
+    }
+    ASSERT_EQ(comand::control::rnea(model, data, q, v, a), comand::control::DynamicsStatus::ok);
+    for (std::size_t j = 0; j < n; ++j) tau[j] = data.tau()[6 + to_ctrl[j]];
+    w.set_state(g.base, qs, vs);
+    ASSERT_EQ(w.set_joint_torques(tau), SimStatus::ok);
+    ASSERT_EQ(w.step(), SimStatus::ok);
+    w.last_joint_accelerations(qdd);
+    for (std::size_t j = 0; j < n; ++j) worst = std::max(worst, std::abs(qdd[j] - want[j]));
+  }
+  EXPECT_LT(worst, 1e-8) << "worst joint acceleration error " << worst << " rad/s^2";
 }
 
 }  // namespace
