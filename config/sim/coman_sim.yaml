@@ -19,6 +19,14 @@
 # free_run_after_s      no SYNC for this long (s): the physics keeps real time by itself with the
 #                       drives' torques (0 once they fault on the RPDO deadline / master
 #                       heartbeat), so a dead comand lets the robot fall; 0 = physics only on SYNC
+# homing_fixtures       optional {joint: fixture}: what the joint's emulated drive finds when it homes
+#                       (CiA 402 mode 6): negative_limit_rad, positive_limit_rad, home_switch_rad,
+#                       home_switch_upper_rad (joint angles; not fitted unless given), index_pulse
+#                       (default true), index_phase_counts (default 0), e.g.
+#                         homing_fixtures: {LKneeSag: {negative_limit_rad: -0.5, index_phase_counts: 1234}}
+#                       None here: COMAN's joints have absolute encoders. A plan homing with a method
+#                       that moves the joint needs hold_until_enabled: false (the hold freezes the
+#                       world while the master boots).
 scenario: ../scenarios/stand_flat.yaml
 # The robot's default plan: sixteen classic CAN 2.0 buses at 1 Mbit/s (docs/hal.md "Classic-CAN
 # budget"), the one config/comand/hil_vcan.yaml names. The CAN FD option: ../hal/coman_sim.yaml with

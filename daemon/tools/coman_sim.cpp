@@ -46,6 +46,7 @@
 #include <string>
 #include <vector>
 
+#include "daemon/sim_config.hpp"
 #include "hal/bus_plan.hpp"
 #include "hal/bus_transports.hpp"
 #include "hal/cia402.hpp"
@@ -60,149 +61,7 @@ namespace {
 
 namespace fs = std::filesystem;
 
-constexpr std::array<const char*, 7> kLogLevels{"trace", "debug",    "info", "warn",
-                                                "error", "critical", "off"};
-
-// What config/sim/*.yaml says (paths already resolved against the file's directory).
-struct SimConfig {
-  fs::path source;
-  fs::path scenario;
-  fs::path bus_plan;
-  std::map<std::string, std::string> interfaces;  // bus name -> SocketCAN interface override
-  std::string log_level = "info";
-  double status_period_s = 10.0;  // periodic status line; 0 = none
-  bool hold_until_enabled = false;  // physics frozen until the master has armed (HoldPort)
-  double hold_release_delay_s = 0.0;  // SYNC time between the first torque and the release
-  double free_run_after_s = 0.0;  // no SYNC this long: physics keeps real time by itself; 0 = off
-};
-
-[[noreturn]] void fail_key(const fs::path& file, const std::string& key, const std::string& what) {
-  throw std::runtime_error(file.string() + ": key '" + key + "': " + what);
-}
-
-std::string show(const YAML::Node& n) {
-  if (n.IsScalar()) return "'" + n.Scalar() + "'";
-  if (n.IsSequence()) return "a list";
-  if (n.IsMap()) return "a map";
-  return "null";
-}
-
-std::string scalar_string(const fs::path& file, const std::string& key, const YAML::Node& n) {
-  if (!n.IsScalar() || n.Scalar().empty())
-    fail_key(file, key, "expected a non-empty string, got " + show(n));
-  return n.Scalar();
-}
-
-bool valid_log_level(const std::string& s) {
-  for (const char* l : kLogLevels)
-    if (s == l) return true;
-  return false;
-}
-
-std::string log_level_list() {
-  std::string out;
-  for (const char* l : kLogLevels) out += std::string(out.empty() ? "" : ", ") + l;
-  return out;
-}
-
-// Strict: unknown keys, wrong types and out-of-range values are errors naming file, key and value.
-SimConfig load_sim_config(const fs::path& file) {
-  if (!fs::exists(file)) throw std::runtime_error("config file '" + file.string() + "' not found");
-  YAML::Node root;
-  try {
-    root = YAML::LoadFile(file.string());
-  } catch (const YAML::Exception& e) {
-    throw std::runtime_error(file.string() + ": not valid YAML: " + e.what());
-  }
-  SimConfig c;
-  c.source = file;
-  if (!root.IsMap())
-    throw std::runtime_error(file.string() + ": expected a map at the top level, got " +
-                             show(root));
-  static constexpr std::array<const char*, 8> kKeys{"scenario",        "bus_plan",
-                                                    "interfaces",      "log_level",
-                                                    "status_period_s", "hold_until_enabled",
-                                                    "hold_release_delay_s", "free_run_after_s"};
-  for (const auto& kv : root) {
-    const std::string k = kv.first.as<std::string>();
-    bool known = false;
-    for (const char* a : kKeys) known = known || k == a;
-    if (!known) {
-      std::string list;
-      for (const char* a : kKeys) list += std::string(list.empty() ? "" : ", ") + a;
-      fail_key(file, k, "unknown key (expected one of: " + list + ")");
-    }
-  }
-  const fs::path dir = file.parent_path();
-  auto path_key = [&](const char* key) {
-    const YAML::Node n = root[key];
-    if (!n) fail_key(file, key, "missing (a file path, relative to this file)");
-    const fs::path p = scalar_string(file, key, n);
-    return p.is_absolute() ? p : (dir / p).lexically_normal();
-  };
-  c.scenario = path_key("scenario");
-  c.bus_plan = path_key("bus_plan");
-  if (const YAML::Node n = root["interfaces"]) {
-    if (!n.IsMap())
-      fail_key(file, "interfaces", "expected a map of bus name to interface, got " + show(n));
-    for (const auto& kv : n) {
-      const std::string bus = kv.first.as<std::string>();
-      c.interfaces[bus] = scalar_string(file, "interfaces." + bus, kv.second);
-    }
-  }
-  if (const YAML::Node n = root["log_level"]) {
-    c.log_level = scalar_string(file, "log_level", n);
-    if (!valid_log_level(c.log_level))
-      fail_key(file, "log_level", "value " + show(n) + " is not one of " + log_level_list());
-  }
-  if (const YAML::Node n = root["status_period_s"]) {
-    double v = -1.0;
-    try {
-      if (n.IsScalar()) v = n.as<double>();
-    } catch (const YAML::Exception&) {
-    }
-    if (!n.IsScalar() || !std::isfinite(v) || v < 0.0 || v > 86400.0)
-      fail_key(file, "status_period_s",
-               "expected a number in [0, 86400] s (0 = no status line), got " + show(n));
-    c.status_period_s = v;
-  }
-  if (const YAML::Node n = root["hold_until_enabled"]) {
-    bool v = false;
-    bool ok = n.IsScalar();
-    try {
-      if (ok) v = n.as<bool>();
-    } catch (const YAML::Exception&) {
-      ok = false;
-    }
-    if (!ok) fail_key(file, "hold_until_enabled", "expected true or false, got " + show(n));
-    c.hold_until_enabled = v;
-  }
-  if (const YAML::Node n = root["hold_release_delay_s"]) {
-    double v = -1.0;
-    try {
-      if (n.IsScalar()) v = n.as<double>();
-    } catch (const YAML::Exception&) {
-    }
-    if (!n.IsScalar() || !std::isfinite(v) || v < 0.0 || v > 60.0)
-      fail_key(file, "hold_release_delay_s",
-               "expected a number in [0, 60] s (SYNC time from the first torque to the release), "
-               "got " + show(n));
-    c.hold_release_delay_s = v;
-  }
-  if (const YAML::Node n = root["free_run_after_s"]) {
-    double v = -1.0;
-    try {
-      if (n.IsScalar()) v = n.as<double>();
-    } catch (const YAML::Exception&) {
-    }
-    if (!n.IsScalar() || !std::isfinite(v) || v < 0.0 || v > 60.0)
-      fail_key(file, "free_run_after_s",
-               "expected a number in [0, 60] s (no SYNC this long: the physics runs on in real "
-               "time; 0 = only on SYNC), got " + show(n));
-    c.free_run_after_s = v;
-  }
-  return c;
-}
+using comand::daemon::SimConfig;
 
 // The HIL gantry and the ground truth published to the main thread. Wraps the world's port: while
 // held, advance() does not step the world (the robot hangs in its initial posture, as comand's
@@ -411,11 +270,11 @@ int main(int argc, char** argv) {
   comand::tools::setup_logging("coman-sim");
 
   try {
-    if (!log_level.empty() && !valid_log_level(log_level))
-      throw std::runtime_error("--log-level '" + log_level + "' is not one of " + log_level_list());
+    if (!log_level.empty() && !comand::daemon::valid_sim_log_level(log_level))
+      throw std::runtime_error("--log-level '" + log_level + "' is not one of " + comand::daemon::sim_log_level_list());
     SimConfig cfg;
     if (!config_file.empty()) {
-      cfg = load_sim_config(config_file);
+      cfg = comand::daemon::load_sim_config(config_file);
     } else if (scenario_file.empty() || bus_plan_file.empty()) {
       throw std::runtime_error("give --config FILE, or both --scenario FILE and --bus-plan FILE");
     }
@@ -444,6 +303,7 @@ int main(int argc, char** argv) {
       cli_ifaces[o.substr(0, eq)] = o.substr(eq + 1);
     }
     apply_interfaces(plan, cli_ifaces, "--interface");
+    comand::daemon::check_homing_fixtures(cfg, plan);  // before any socket is opened
     const std::vector<comand::hal::BusLoad> loads = comand::hal::compute_bus_loads(plan);
     const std::vector<std::string> warnings =
         comand::hal::check_bus_loads(loads, plan);  // throws above 100 %
@@ -503,6 +363,13 @@ int main(int argc, char** argv) {
     const std::vector<comand::hal::CanTransport*> buses = comand::hal::raw(transports);
     comand::sim::DriveNetwork net(plan, buses, hold);
     hold.attach(&net);
+    comand::daemon::apply_homing_fixtures(cfg, plan, net);
+    for (const auto& [joint, fx] : cfg.homing_fixtures) {
+      spdlog::info("homing fixture on {}: limit switches {} / {} rad, home switch {}..{} rad, index pulse {} "
+                   "(phase {} counts)",
+                   joint, fx.negative_limit_rad, fx.positive_limit_rad, fx.home_switch_rad,
+                   fx.home_switch_upper_rad, fx.index_pulse ? "on" : "off", fx.index_phase_counts);
+    }
     net.set_free_run_after(static_cast<std::int64_t>(std::llround(cfg.free_run_after_s * 1e9)));
 
     if (rt_priority > 0) {
