@@ -840,7 +840,7 @@ void EmulatedDrive::start_homing(std::int8_t method) noexcept {
       // search the cam positive first, 11-14, 27-30 negative.
       const int m = method >= 23 && method <= 30 ? method - 16 : method;
       if (m < 7 || m > 14) {
-        homing_fail();  // 15, 16, 31, 32, 36 (reserved by CiA 402-2), vendor methods: not modelled
+        homing_fail();  // 0 (no method); the reserved and vendor ones are refused when written (0x06090030)
         return;
       }
       static constexpr bool kUpper[8] = {false, false, true, true, true, true, false, false};
@@ -1266,6 +1266,15 @@ std::uint32_t EmulatedDrive::write_app(std::uint16_t index, std::uint8_t sub, st
     case cia::kTargetVelocity:
       target_velocity_ = static_cast<std::int32_t>(value);
       return 0;
+    case cia::kHomingMethod: {
+      // The methods this drive has (start_homing): 0 (none), 1-14, 17-30, 33-35, 37. The ones
+      // CiA 402-2 reserves (15, 16, 31, 32, 36, 38-127) and vendor methods (negative) are refused
+      // as a real drive refuses a value it does not support; a method it has is stored in the
+      // EDS entry below (kNoObject: fall through to the stored object).
+      const auto m = static_cast<std::int8_t>(static_cast<std::uint8_t>(value));
+      const bool has = m >= 0 && m <= 37 && m != 15 && m != 16 && m != 31 && m != 32 && m != 36;
+      return has ? ab::kNoObject : ab::kValueRange;
+    }
     case cia::kMaxTorque:
       if (value > 32767) return ab::kValueRange;
       max_permille_ = static_cast<std::uint16_t>(value);

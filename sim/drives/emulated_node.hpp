@@ -245,7 +245,9 @@ class EmulatedDrive final : public EmulatedNode {
   // index pulse) first search the cam in their initial direction (7-10, 23-26 positive; 11-14,
   // 27-30 negative), reverse once at the limit switch in that direction, then approach the
   // method's edge of the cam as 3-6 do; a cam active at the start is left toward that edge.
-  // Errors: a method not modelled (15, 16, 31, 32, 36, vendor ones), no homing speeds, a limit
+  // 0x6098 refuses by SDO (abort 0x06090030, value range exceeded) the methods CiA 402-2 reserves
+  // (15, 16, 31, 32, 36, 38-127) and vendor ones (negative), as a real drive refuses a value it
+  // does not support. Errors: method 0 (none), no homing speeds, a limit
   // switch reached where the method does not look for it (for 7-14, 23-30: a second one).
   // Once stopped (done or error) the drive holds that position with its position loop (0x2300).
   [[nodiscard]] bool homed() const noexcept { return homing_attained_; }

@@ -271,11 +271,11 @@ TEST(BringUp, HomingOnTheCurrentPositionSetsTheIncrementalEncodersZero) {
 
 TEST(BringUp, HomingMethodTheDriveCannotRunFailsTheBoot) {
   hal::BusPlan plan = default_plan();
-  plan.joints[3].homing_method = -3;  // a vendor's method: not emulated
-  Rig rig(plan);
-  const std::string err = rig.configure_error();
-  EXPECT_NE(err.find("bus 'legs_b' (vcan1) node 4 (joint LKneeSag): homing (method -3) failed: statusword 0x"), std::string::npos) << err;
-  EXPECT_NE(err.find("(bit 13 homing error)"), std::string::npos) << err;
+  plan.joints[3].homing_method = -3;  // a vendor's method: the emulated drive has none, and
+  Rig rig(plan);                       // refuses it when written, as a real drive does
+  EXPECT_EQ(rig.configure_error(),
+            "bus 'legs_b' (vcan1) node 4 (joint LKneeSag): homing (method -3): SDO write 0x6098:00 = 0xFD aborted: 0x06090030 "
+            "invalid value for parameter");
   // A drive without homing mode refuses mode 6 (0x6502 of its EDS).
   const std::string key = "[6502]\nParameterName=Supported drive modes\nObjectType=0x7\nDataType=0x0007\nAccessType=ro\nDefaultValue=";
   plan.joints[3].homing_method = 37;

@@ -184,6 +184,32 @@ TEST_F(Drive, SdoServerAnswersAndAbortsPerCiA301) {
   EXPECT_EQ(m.value, ab::kBadCommand);
 }
 
+// 0x6098 (homing method, INTEGER8): the methods CiA 402-2 reserves and vendor methods, which this
+// drive does not have, are refused with the abort a real drive gives for an unsupported value
+// (0x06090030, value range exceeded), and the method stored before stays; the ones it has are
+// stored and read back.
+TEST_F(Drive, HomingMethodsItDoesNotHaveAreRefusedWithValueRangeExceeded) {
+  drive.power_on(t);
+  auto method = [&] {
+    const co::SdoMessage m = sdo(co::SdoMessage::Kind::kUploadRequest, cia::kHomingMethod, 0);
+    EXPECT_EQ(m.kind, co::SdoMessage::Kind::kUploadResponse);
+    return static_cast<std::int8_t>(static_cast<std::uint8_t>(m.value));
+  };
+  EXPECT_EQ(method(), 37);  // the EDS default
+  ASSERT_EQ(write(cia::kHomingMethod, 0, 1, 1), 0U);
+  for (const int bad : {15, 16, 31, 32, 36, 38, 127, -1, -128}) {
+    EXPECT_EQ(write(cia::kHomingMethod, 0, static_cast<std::uint8_t>(static_cast<std::int8_t>(bad)), 1), ab::kValueRange) << bad;
+    EXPECT_EQ(method(), 1) << "after refusing " << bad;
+  }
+  EXPECT_EQ(ab::kValueRange, 0x06090030U);
+  for (const int good : {0, 1, 14, 17, 30, 33, 34, 35, 37}) {
+    EXPECT_EQ(write(cia::kHomingMethod, 0, static_cast<std::uint8_t>(good), 1), 0U) << good;
+    EXPECT_EQ(method(), good);
+  }
+  EXPECT_EQ(write(cia::kHomingMethod, 0, 1, 4), ab::kLengthMismatch);  // INTEGER8 written with 4 bytes
+  EXPECT_EQ(write(cia::kHomingMethod, 1, 1, 1), ab::kNoSubindex);
+}
+
 TEST_F(Drive, NoPdoBeforeConfigurationAndStart) {
   drive.power_on(t);
   drain();
