@@ -140,10 +140,11 @@ TEST(RobotZooWalking, PublishedComanTurnsAt0p3RadPerSecond) {
 }
 
 // Issue 14: the published COMAN has 3 N m s/rad of damping on every leg joint, which the simulator
-// applies. The controller compensates it by default (wbc.joint_damping_fraction /
-// joint_friction_fraction 1); the same 30 s walk with the compensation switched off walks, but
-// tracks the command worse and tilts more (measured: velocity RMSE 0.023 vs 0.005 m/s, max tilt
-// 3.5 vs 0.9 deg).
+// applies. The controller compensates it when asked (wbc.joint_damping_fraction /
+// joint_friction_fraction 1; the default is 0, docs/walking.md "Session 10": on the project's
+// COMAN it raised the max tilt on rough ground); the same 30 s walk without the compensation
+// walks, but tracks the command worse and tilts more (measured: velocity RMSE 0.023 vs
+// 0.005 m/s, max tilt 3.5 vs 0.9 deg).
 TEST(RobotZooWalking, CompensatingTheUrdfJointDampingWalksTheRobotCloserToTheCommand) {
   auto with = [](const std::string& name, const std::string& text) {
     const fs::path p = fs::temp_directory_path() / ("comand_zoo_" + std::to_string(::getpid()) + "_" + name + ".yaml");
