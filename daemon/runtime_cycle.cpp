@@ -449,8 +449,9 @@ void Runtime::cycle(std::int64_t latency_ns, bool overrun) noexcept {
   state_pub_.store(state, std::memory_order_release);
   // CSP/CSV joints get pos_plan_ / vel_plan_ (the HAL takes each joint's target by its mode).
   (void)hw_->write(tau_plan_, pos_plan_, vel_plan_);
-  for (std::size_t p = 0; p < tau_held_.size(); ++p) {
-    if (hw_->joint_commanded_in_cycle(static_cast<int>(p))) tau_held_[p] = tau_plan_[p];
+  for (std::size_t j = 0; j < commanded_.size(); ++j) {  // build_input()'s mask: the same cycle
+    const int p = plan_of_model_[j];
+    if (p >= 0 && static_cast<std::size_t>(p) < tau_held_.size() && commanded_[j] != 0) tau_held_[static_cast<std::size_t>(p)] = tau_plan_[static_cast<std::size_t>(p)];
   }
   update_monitor(state);
 

@@ -163,28 +163,34 @@ WalkResult walk(const std::string& file, control::VelocityCommand cmd, double se
   return r;
 }
 
-TEST(ClosedLoop, RuntimeCycleDoesNotAllocateWhileStandingAndWalking) {
-  Loop loop("stand_flat.yaml");
-  daemon::Runtime& rt = loop.sim.runtime();
-  // Bullet builds its contact manifolds in the first steps after the gantry releases the robot
-  // (simulator, not daemon code): let them settle, then count from standing through the start of
-  // the walk and 2.5 s of walking.
+// Runs `cycles` runtime cycles after 200 settling ones (Bullet builds its contact manifolds in
+// the first steps after the gantry releases the robot: simulator, not daemon code), requesting
+// `cmd` at cycle `walk_at`; asserts that every cycle's controller succeeded and that it walked
+// (single support, MPC, swing all ran). Returns the allocations counted inside the cycles.
+std::size_t allocations_while_walking(daemon::Runtime& rt, int cycles, int walk_at, control::VelocityCommand cmd) {
   for (int k = 0; k < 200; ++k) rt.cycle();
   std::size_t allocations = 0;
-  for (int k = 0; k < 3000; ++k) {
-    if (k == 500) {
-      ASSERT_FALSE(rt.request_walk({0.2, 0.0, 0.1}));
+  for (int k = 0; k < cycles; ++k) {
+    if (k == walk_at) {
+      EXPECT_FALSE(rt.request_walk(cmd));
     }
     {
       test::AllocationCounter counter;
       rt.cycle();
       allocations += counter.count();
     }
-    ASSERT_EQ(rt.status().controller_status, control::ControllerStatus::kOk) << "cycle " << k;
+    EXPECT_EQ(rt.status().controller_status, control::ControllerStatus::kOk) << "cycle " << k;
+    if (rt.status().controller_status != control::ControllerStatus::kOk) break;
   }
   EXPECT_EQ(rt.supervisor().state(), daemon::SupervisorState::kWalking);
-  EXPECT_GT(rt.controller().gait().steps, 3);  // it walked: single support, MPC, swing all ran
-  EXPECT_EQ(allocations, 0U) << "over 3000 cycles";
+  EXPECT_GT(rt.controller().gait().steps, 3);
+  return allocations;
+}
+
+TEST(ClosedLoop, RuntimeCycleDoesNotAllocateWhileStandingAndWalking) {
+  Loop loop("stand_flat.yaml");
+  // From standing through the start of the walk and 2.5 s of walking.
+  EXPECT_EQ(allocations_while_walking(loop.sim.runtime(), 3000, 500, {0.2, 0.0, 0.1}), 0U) << "over 3000 cycles";
 }
 
 // The same with the delay compensation on (20 ms sensor delay told to the controller): the
@@ -195,23 +201,7 @@ TEST(ClosedLoop, RuntimeCycleWithDelayCompensationDoesNotAllocate) {
   const control::ControllerConfig c = control::with_controller_params(control::ControllerConfig{}, s.controller_params);
   ASSERT_GT(c.delay_compensation_s, 0.0);
   daemon::ScenarioSession session(s, c);
-  daemon::Runtime& rt = session.runtime();
-  for (int k = 0; k < 200; ++k) rt.cycle();
-  std::size_t allocations = 0;
-  for (int k = 0; k < 2500; ++k) {
-    if (k == 300) {
-      ASSERT_FALSE(rt.request_walk({0.2, 0.0, 0.0}));
-    }
-    {
-      test::AllocationCounter counter;
-      rt.cycle();
-      allocations += counter.count();
-    }
-    ASSERT_EQ(rt.status().controller_status, control::ControllerStatus::kOk) << "cycle " << k;
-  }
-  EXPECT_EQ(rt.supervisor().state(), daemon::SupervisorState::kWalking);
-  EXPECT_GT(rt.controller().gait().steps, 3);
-  EXPECT_EQ(allocations, 0U) << "over 2500 cycles";
+  EXPECT_EQ(allocations_while_walking(session.runtime(), 2500, 300, {0.2, 0.0, 0.0}), 0U) << "over 2500 cycles";
 }
 
 void expect_upright(const WalkResult& r) {
