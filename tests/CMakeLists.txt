@@ -1,5 +1,6 @@
 # Tests mirror the tree: tests/<module>/test_<name>.cpp becomes the executable test_<module>_<name>,
-# each gtest case registered with ctest. tests/support holds shared helpers (allocation counter).
+# each gtest case registered with ctest. tests/support holds shared helpers (allocation counter,
+# paths, processes; header-only: runtime_fixture.hpp, drive_rig.hpp, the master + emulated drives rig).
 include(GoogleTest)
 
 add_library(comand_test_support STATIC support/alloc_counter.cpp support/paths.cpp support/process.cpp)

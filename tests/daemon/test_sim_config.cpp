@@ -23,6 +23,7 @@
 #include "hal/robot_hardware.hpp"
 #include "sim/drives/drive_network.hpp"
 #include "sim/drives/joint_physics_port.hpp"
+#include "tests/support/drive_rig.hpp"
 #include "tests/support/paths.hpp"
 
 namespace comand {
@@ -60,40 +61,22 @@ std::size_t joint_index(const hal::BusPlan& plan, const std::string& name) {
   return 0;
 }
 
-// The master (RobotHardware) and coman-sim's drive network on in-process buses, simulated time.
-struct InprocSim {
-  hal::BusPlan plan;
-  std::vector<std::unique_ptr<hal::InprocBus>> buses;
-  std::vector<std::unique_ptr<hal::CanTransport>> master_ends, sim_ends;
-  std::unique_ptr<sim::IntegratorPhysics> physics;
-  std::unique_ptr<sim::DriveNetwork> net;
-  std::unique_ptr<hal::RobotHardware> hw;
-  std::int64_t t_ns = 1'000'000'000;
+// The master (RobotHardware) and coman-sim's drive network on in-process buses, simulated time
+// (tests/support/drive_rig.hpp), the drives fitted with the config's homing fixtures; `joint`
+// starts at q0 and q_min is the lowest angle it reached.
+struct InprocSim : test::DriveRig {
   std::size_t joint = 0;
   double q_min = 1e9;
 
-  InprocSim(const daemon::SimConfig& cfg, hal::BusPlan p, std::size_t j, double q0) : plan(std::move(p)), joint(j) {
-    for (const hal::BusConfig& b : plan.buses) {
-      buses.push_back(std::make_unique<hal::InprocBus>(b.name));
-      master_ends.push_back(buses.back()->open({.fd = b.fd(), .rx_capacity = 512}));
-      sim_ends.push_back(buses.back()->open({.fd = b.fd(), .rx_capacity = 512}));
-    }
-    std::vector<hal::CanTransport*> m, s;
-    for (auto& e : master_ends) m.push_back(e.get());
-    for (auto& e : sim_ends) s.push_back(e.get());
-    physics = std::make_unique<sim::IntegratorPhysics>(plan.joints.size(), 0.05, 0.5, 0.0);
-    physics->positions()[joint] = q0;
-    net = std::make_unique<sim::DriveNetwork>(plan, s, *physics);
-    daemon::apply_homing_fixtures(cfg, plan, *net);
-    hal::RobotHardwareOptions o;
-    o.clock = [this] { return t_ns; };
-    o.wait_hook = [this] {
-      t_ns += 1'000'000;
-      (void)net->poll(t_ns);
-      q_min = std::min(q_min, physics->positions()[joint]);
-    };
-    hw = std::make_unique<hal::RobotHardware>(plan, m, o);
-    net->power_on(t_ns);
+  InprocSim(const daemon::SimConfig& cfg, hal::BusPlan p, std::size_t j, double q0)
+      : DriveRig(std::move(p), options(cfg, j, q0)), joint(j) {
+    on_step = [this] { q_min = std::min(q_min, physics->positions()[joint]); };
+  }
+  static Options options(const daemon::SimConfig& cfg, std::size_t j, double q0) {
+    Options o;
+    o.edit_physics = [j, q0](sim::IntegratorPhysics& ph) { ph.positions()[j] = q0; };
+    o.edit_drives = [&cfg](DriveRig& r) { daemon::apply_homing_fixtures(cfg, r.plan, *r.net); };
+    return o;
   }
 };
 

@@ -24,6 +24,7 @@
 #include "hal/inproc_bus.hpp"
 #include "hal/robot_hardware.hpp"
 #include "sim/drives/drive_network.hpp"
+#include "tests/support/drive_rig.hpp"
 #include "tests/support/paths.hpp"
 
 namespace comand {
@@ -44,57 +45,27 @@ Eds parsed(const std::string& text, const std::string& name) {
   return std::make_shared<const hal::eds::DeviceDescription>(hal::eds::parse(text, name));
 }
 
-// Master and emulation on in-process buses, lockstep clock; emulation EDS per joint overridable.
-struct Rig {
-  hal::BusPlan plan;
-  std::vector<std::unique_ptr<hal::InprocBus>> buses;
-  std::vector<std::unique_ptr<hal::CanTransport>> master_ends, sim_ends;
-  std::unique_ptr<sim::IntegratorPhysics> physics;
-  std::unique_ptr<sim::DriveNetwork> net;
-  std::unique_ptr<hal::RobotHardware> hw;
-  std::int64_t t_ns = 1'000'000'000;
-  std::function<void()> on_step;
-
+// Master and emulation on in-process buses, lockstep clock (tests/support/drive_rig.hpp); the
+// emulated drives' EDS and start position per joint overridable.
+struct Rig : test::DriveRig {
   // edit_sim: changes to the plan the emulated drives are built from (how they really are).
   explicit Rig(hal::BusPlan p, const std::vector<std::pair<std::size_t, Eds>>& emulated = {},
                const std::vector<std::pair<std::size_t, double>>& start_q = {},
                const std::function<void(hal::BusPlan&)>& edit_sim = {})
-      : plan(std::move(p)) {
-    for (const hal::BusConfig& b : plan.buses) {
-      buses.push_back(std::make_unique<hal::InprocBus>(b.name));
-      master_ends.push_back(buses.back()->open({.fd = b.fd(), .rx_capacity = 512}));
-      sim_ends.push_back(buses.back()->open({.fd = b.fd(), .rx_capacity = 512}));
-    }
-    std::vector<hal::CanTransport*> m, s;
-    for (auto& e : master_ends) m.push_back(e.get());
-    for (auto& e : sim_ends) s.push_back(e.get());
-    hal::BusPlan sim_plan = plan;  // the drives as they really are
-    for (const auto& [j, eds] : emulated) sim_plan.joints[j].eds = eds;
-    if (edit_sim) edit_sim(sim_plan);
-    physics = std::make_unique<sim::IntegratorPhysics>(plan.joints.size(), 0.05, 0.5, 0.0);
-    for (const auto& [j, q] : start_q) physics->positions()[j] = q;
-    net = std::make_unique<sim::DriveNetwork>(sim_plan, s, *physics);
-    hal::RobotHardwareOptions o;
-    o.clock = [this] { return t_ns; };
-    o.wait_hook = [this] {
-      t_ns += 1'000'000;
-      (void)net->poll(t_ns);
-      if (on_step) on_step();
+      : DriveRig(std::move(p), options(emulated, start_q, edit_sim)) {}
+
+  static Options options(const std::vector<std::pair<std::size_t, Eds>>& emulated,
+                         const std::vector<std::pair<std::size_t, double>>& start_q,
+                         const std::function<void(hal::BusPlan&)>& edit_sim) {
+    Options o;
+    o.edit_sim = [emulated, edit_sim](hal::BusPlan& sim_plan) {
+      for (const auto& [j, eds] : emulated) sim_plan.joints[j].eds = eds;
+      if (edit_sim) edit_sim(sim_plan);
     };
-    hw = std::make_unique<hal::RobotHardware>(plan, m, o);
-    net->power_on(t_ns);
-  }
-  void step() {
-    t_ns += 1'000'000;
-    (void)net->poll(t_ns);
-  }
-  std::string configure_error() {
-    try {
-      hw->configure();
-    } catch (const std::runtime_error& e) {
-      return e.what();
-    }
-    return "(no error)";
+    o.edit_physics = [start_q](sim::IntegratorPhysics& ph) {
+      for (const auto& [j, q] : start_q) ph.positions()[j] = q;
+    };
+    return o;
   }
 };
 

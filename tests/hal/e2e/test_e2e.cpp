@@ -6,6 +6,7 @@
 #include <net/if.h>
 
 #include <algorithm>
+#include <chrono>
 #include <cmath>
 #include <memory>
 #include <numbers>
@@ -17,6 +18,7 @@
 #include "hal/socketcan.hpp"
 #include "sim/drives/drive_network.hpp"
 #include "tests/support/alloc_counter.hpp"
+#include "tests/support/drive_rig.hpp"
 #include "tests/support/paths.hpp"
 
 namespace comand {
@@ -27,66 +29,44 @@ constexpr std::int64_t kPeriodNs = 1'000'000;
 
 enum class Wire { kInproc, kVcan };
 
-// Both sides of every bus, the emulated robot and the master, with a manual lockstep clock.
-struct Rig {
-  hal::BusPlan plan = hal::load_bus_plan(comand::test::source_dir() / "config/hal/coman_sim.yaml");
-  Wire wire;
-  std::vector<std::unique_ptr<hal::InprocBus>> inproc;
-  std::vector<std::unique_ptr<hal::CanTransport>> master_ends, sim_ends;
-  std::unique_ptr<sim::IntegratorPhysics> physics;
-  std::unique_ptr<sim::DriveNetwork> net;
-  std::unique_ptr<hal::RobotHardware> hw;
-  std::int64_t t_ns = 1'000'000'000;
-  std::uint64_t last_cycle = 0;
+// Both sides of every bus, the emulated robot and the master, with a manual lockstep clock
+// (tests/support/drive_rig.hpp), over the in-process bus or kernel vcan.
+struct Rig : test::DriveRig {
+  explicit Rig(Wire w) : DriveRig(hal::load_bus_plan(comand::test::source_dir() / "config/hal/coman_sim.yaml"), options(w)) {}
 
-  explicit Rig(Wire w) : wire(w) {
-    for (const hal::BusConfig& b : plan.buses) {
-      if (w == Wire::kInproc) {
-        inproc.push_back(std::make_unique<hal::InprocBus>(b.name));
-        master_ends.push_back(inproc.back()->open({.fd = b.fd(), .rx_capacity = 512}));
-        sim_ends.push_back(inproc.back()->open({.fd = b.fd(), .rx_capacity = 512}));
-      } else {
-        master_ends.push_back(std::make_unique<hal::SocketCanTransport>(
-            hal::SocketCanOptions{.interface = b.interface, .fd = b.fd(), .receive_buffer_bytes = 1 << 20}));
-        sim_ends.push_back(std::make_unique<hal::SocketCanTransport>(
-            hal::SocketCanOptions{.interface = b.interface, .fd = b.fd(), .send_buffer_bytes = 1 << 16,
-                                  .receive_buffer_bytes = 1 << 20}));
-      }
-    }
-    std::vector<hal::CanTransport*> m, s;
-    for (auto& e : master_ends) m.push_back(e.get());
-    for (auto& e : sim_ends) s.push_back(e.get());
-    physics = std::make_unique<sim::IntegratorPhysics>(plan.joints.size(), 0.05, 0.5, 0.0);
-    physics->imu.angular_velocity_rad_s = {0.1, -0.2, 0.3};
-    physics->imu.acceleration_m_s2 = {0.5, -0.25, 9.81};
-    net = std::make_unique<sim::DriveNetwork>(plan, s, *physics);
-    hal::RobotHardwareOptions o;
-    o.clock = [this] { return t_ns; };
-    o.wait_hook = [this] { step_sim(); };
-    // Over a real socket frames take a moment to cross the kernel: bounded wait for the TPDOs.
-    o.read_timeout_ns = w == Wire::kVcan ? 50'000'000 : 0;
-    hw = std::make_unique<hal::RobotHardware>(plan, m, o);
-  }
-
-  // Lockstep: one period passes, the emulation handles whatever the master sent.
-  void step_sim() {
-    t_ns += kPeriodNs;
-    if (wire == Wire::kInproc) {
-      (void)net->poll(t_ns);
-      return;
-    }
+  static Options options(Wire w) {
+    Options o;
+    o.power_on = false;  // boot() powers the drives on (or the test, after its changes)
+    o.edit_physics = [](sim::IntegratorPhysics& p) {
+      p.imu.angular_velocity_rad_s = {0.1, -0.2, 0.3};
+      p.imu.acceleration_m_s2 = {0.5, -0.25, 9.81};
+    };
+    if (w == Wire::kInproc) return o;
+    o.open_bus = [](DriveRig&, const hal::BusConfig& b) {
+      return Ends{std::make_unique<hal::SocketCanTransport>(
+                      hal::SocketCanOptions{.interface = b.interface, .fd = b.fd(), .receive_buffer_bytes = 1 << 20}),
+                  std::make_unique<hal::SocketCanTransport>(
+                      hal::SocketCanOptions{.interface = b.interface, .fd = b.fd(), .send_buffer_bytes = 1 << 16,
+                                            .receive_buffer_bytes = 1 << 20})};
+    };
     // vcan: frames cross the kernel asynchronously. After a SYNC, wait (bounded) until every bus's
     // SYNC has been handled; otherwise (boot, SDO) until the emulation has answered something.
-    if (hw->cycle() != last_cycle) {
-      last_cycle = hw->cycle();
-      const std::uint64_t before = net->steps();
-      for (int i = 0; i < 500 && net->steps() == before; ++i) (void)net->poll(t_ns, std::chrono::milliseconds(1));
-    } else {
-      for (int i = 0; i < 5 && net->poll(t_ns, std::chrono::milliseconds(1)) == 0; ++i) {
+    o.poll = [last_cycle = std::uint64_t{0}](DriveRig& r) mutable {
+      if (r.hw->cycle() != last_cycle) {
+        last_cycle = r.hw->cycle();
+        const std::uint64_t before = r.net->steps();
+        for (int i = 0; i < 500 && r.net->steps() == before; ++i) (void)r.net->poll(r.t_ns, std::chrono::milliseconds(1));
+      } else {
+        for (int i = 0; i < 5 && r.net->poll(r.t_ns, std::chrono::milliseconds(1)) == 0; ++i) {
+        }
       }
-    }
-    (void)net->poll(t_ns);
+      (void)r.net->poll(r.t_ns);
+    };
+    // Over a real socket frames take a moment to cross the kernel: bounded wait for the TPDOs.
+    o.read_timeout_ns = 50'000'000;
+    return o;
   }
+
   void boot() {
     net->power_on(t_ns);
     hw->configure();
@@ -139,7 +119,7 @@ class EndToEnd : public ::testing::TestWithParam<Wire> {
   // One controller cycle: PD toward the reference through the CAN loop.
   hal::CycleStatus cycle(double s) {
     (void)rig->hw->sync();
-    rig->step_sim();
+    rig->step();
     const hal::CycleStatus st = rig->hw->read(state);
     for (std::size_t j = 0; j < torque.size(); ++j) {
       torque[j] = 60.0 * (ref(j, s) - state.position_rad[j]) - 2.0 * state.velocity_rad_s[j];
@@ -361,7 +341,7 @@ class FaultInjection : public ::testing::Test {
   }
   hal::CycleStatus cycle() {
     (void)rig->hw->sync();
-    rig->step_sim();
+    rig->step();
     const hal::CycleStatus st = rig->hw->read(state);
     (void)rig->hw->write(torque);
     return st;
@@ -391,14 +371,14 @@ class FaultInjection : public ::testing::Test {
 TEST_F(FaultInjection, ALateTpdoIsNotTakenAsTheNextCyclesSample) {
   (void)rig->hw->sync();
   EXPECT_EQ(rig->hw->read(state), hal::CycleStatus::kIncomplete);  // the drives have not answered
-  rig->step_sim();                                                   // ... now they do, late
+  rig->step();                                                   // ... now they do, late
   (void)rig->hw->sync();                                             // cycle k+1
   EXPECT_EQ(rig->hw->read(state), hal::CycleStatus::kIncomplete);  // before its answers arrive
   for (std::size_t j = 0; j < state.fresh.size(); ++j) {
     EXPECT_EQ(state.fresh[j], 0) << "joint " << j << " took the late TPDO of the previous cycle";
   }
   EXPECT_FALSE(state.imu_fresh);
-  rig->step_sim();
+  rig->step();
   (void)rig->hw->write(torque);
   for (int c = 0; c < 5; ++c) EXPECT_EQ(cycle(), hal::CycleStatus::kOk);  // back in step
   int every_cycle = 0;  // joints sampled at every SYNC (rate_divider 1) are fresh in each cycle
@@ -420,7 +400,7 @@ TEST_F(FaultInjection, JointCommandedInCycleTellsWhichWriteReachesTheDrive) {
   constexpr int kCycles = 12;
   for (int c = 0; c < kCycles; ++c) {
     (void)rig->hw->sync();
-    rig->step_sim();  // the drives act on what the previous cycle's write sent
+    rig->step();  // the drives act on what the previous cycle's write sent
     if (c > 0) {
       for (std::size_t j = 0; j < nj; ++j) {
         EXPECT_NEAR(std::abs(rig->net->drive(j).applied_torque_nm()), std::abs(held[j]), 0.03)
@@ -489,7 +469,7 @@ TEST_F(FaultInjection, ANewMasterBootsDrivesTheDeadOneLeftInFault) {
   for (auto& e : rig->master_ends) m.push_back(e.get());
   hal::RobotHardwareOptions o;
   o.clock = [this] { return rig->t_ns; };
-  o.wait_hook = [this] { rig->step_sim(); };
+  o.wait_hook = [this] { rig->step(); };
   rig->hw = std::make_unique<hal::RobotHardware>(rig->plan, m, o);
   rig->hw->configure();
   ASSERT_NO_THROW(rig->hw->activate());
@@ -643,7 +623,7 @@ TEST(Configure, NodeAnsweringNoSdoTimesOut) {
   bool silenced = false;
   o.clock = [&rig] { return rig.t_ns; };
   o.wait_hook = [&] {
-    rig.step_sim();
+    rig.step();
     if (!silenced && rig.net->drive(2).counters().boots >= 2) {
       rig.net->drive(2).faults.silent = true;  // booted after the NMT reset, then silent
       silenced = true;

@@ -24,6 +24,7 @@
 #include "hal/robot_hardware.hpp"
 #include "sim/drives/drive_network.hpp"
 #include "tests/support/alloc_counter.hpp"
+#include "tests/support/drive_rig.hpp"
 #include "tests/support/paths.hpp"
 
 namespace comand {
@@ -74,37 +75,17 @@ Eds module_eds_with(const std::string& from, const std::string& to) {
   return std::make_shared<const hal::eds::DeviceDescription>(hal::eds::parse(t, "emulated_io.eds"));
 }
 
-struct Rig {
-  hal::BusPlan plan;
-  std::vector<std::unique_ptr<hal::InprocBus>> buses;
-  std::vector<std::unique_ptr<hal::CanTransport>> master_ends, sim_ends;
-  std::unique_ptr<sim::IntegratorPhysics> physics;
-  std::unique_ptr<sim::DriveNetwork> net;
-  std::unique_ptr<hal::RobotHardware> hw;
-  std::int64_t t_ns = 1'000'000'000;
-
+// Master and emulation on in-process buses, lockstep clock (tests/support/drive_rig.hpp).
+struct Rig : test::DriveRig {
   // emulated: the module's EDS as it really is (default: the plan's).
-  explicit Rig(hal::BusPlan p, Eds emulated = nullptr) : plan(std::move(p)) {
-    for (const hal::BusConfig& b : plan.buses) {
-      buses.push_back(std::make_unique<hal::InprocBus>(b.name));
-      master_ends.push_back(buses.back()->open({.fd = b.fd(), .rx_capacity = 512}));
-      sim_ends.push_back(buses.back()->open({.fd = b.fd(), .rx_capacity = 512}));
-    }
-    std::vector<hal::CanTransport*> m, s;
-    for (auto& e : master_ends) m.push_back(e.get());
-    for (auto& e : sim_ends) s.push_back(e.get());
-    hal::BusPlan sim_plan = plan;
-    if (emulated) sim_plan.nodes[0].eds = emulated;
-    physics = std::make_unique<sim::IntegratorPhysics>(plan.joints.size(), 0.05, 0.5, 0.0);
-    net = std::make_unique<sim::DriveNetwork>(sim_plan, s, *physics);
-    hal::RobotHardwareOptions o;
-    o.clock = [this] { return t_ns; };
-    o.wait_hook = [this] {
-      t_ns += 1'000'000;
-      (void)net->poll(t_ns);
+  explicit Rig(hal::BusPlan p, Eds emulated = nullptr)
+      : DriveRig(std::move(p), options(std::move(emulated))) {}
+  static Options options(Eds emulated) {
+    Options o;
+    o.edit_sim = [emulated](hal::BusPlan& sim_plan) {
+      if (emulated) sim_plan.nodes[0].eds = emulated;
     };
-    hw = std::make_unique<hal::RobotHardware>(plan, m, o);
-    net->power_on(t_ns);
+    return o;
   }
   // A listener on bus 0 that sees only the master's RPDO to the module (COB-ID 0x200 + 5), then
   // the master configured and activated.
@@ -115,24 +96,6 @@ struct Rig {
     hw->configure();
     hw->activate();
     return wire;
-  }
-  std::string configure_error() {
-    try {
-      hw->configure();
-    } catch (const std::runtime_error& e) {
-      return e.what();
-    }
-    return "(no error)";
-  }
-  // One lockstep cycle with zero torque.
-  hal::CycleStatus cycle(hal::HardwareState& s) {
-    (void)hw->sync();
-    t_ns += 1'000'000;
-    (void)net->poll(t_ns);
-    const hal::CycleStatus st = hw->read(s);
-    const std::vector<double> tau(plan.joints.size(), 0.0);
-    (void)hw->write(tau);
-    return st;
   }
 };
 
