@@ -69,6 +69,13 @@ packages=$(printf '%s\n' "${base_packages[@]}" $libs | sort -u | paste -sd, -)
 
 key=$(printf 'recipe %s\nsuite %s\nsources %s\npackages %s\n' "$recipe_version" "$suite" "${sources[*]}" "$packages")
 mkdir -p "$out"
+# One build at a time per DIR: scripts/test.sh starts one while the rest of the project compiles,
+# and the robot-PC test's own call then waits here for it and finds the image cached.
+exec 8>"$out/build.lock"
+if ! flock -n 8; then
+  echo "build-image.sh: another build of $out/base.tar is running: waiting for it"
+  flock 8
+fi
 if [[ -s $out/base.tar && -f $out/base.key ]] && [[ $(cat "$out/base.key") == "$key" ]]; then
   echo "build-image.sh: cached $out/base.tar ($(du -h "$out/base.tar" | cut -f1))"
   exit 0
@@ -76,7 +83,7 @@ fi
 
 # Reachability of the mirror, so that "no network" is a skip and everything else a failure.
 probe=$(mktemp)
-if ! timeout 60 /usr/lib/apt/apt-helper download-file "$mirror/dists/$suite/Release" "$probe" >/dev/null 2>&1; then
+if ! timeout 60 /usr/lib/apt/apt-helper download-file "$mirror/dists/$suite/Release" "$probe" >/dev/null 2>&1 8>&-; then
   rm -f "$probe"
   skip "the Debian mirror $mirror is not reachable (no network): cannot build the test image"
 fi
@@ -101,7 +108,7 @@ mmdebstrap --variant=essential --format=tar --include="$packages" \
   --dpkgopt='path-exclude=/usr/share/locale/*' --dpkgopt='path-include=/usr/share/locale/locale.alias' \
   --dpkgopt='force-unsafe-io' --aptopt='Acquire::Languages "none"' \
   --setup-hook="$seed_hook" --customize-hook='find "$1/var/cache/apt/archives" -maxdepth 1 -name "*.deb" -delete' \
-  "$suite" "$out/base.tar.part" "${sources[@]}"
+  "$suite" "$out/base.tar.part" "${sources[@]}" 8>&-
 mv "$out/base.tar.part" "$out/base.tar"
 printf '%s' "$key" >"$out/base.key"
 echo "build-image.sh: built $out/base.tar ($(du -h "$out/base.tar" | cut -f1)) in $(($(date +%s) - t0)) s"
