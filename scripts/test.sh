@@ -11,8 +11,10 @@ build=${COMAND_BUILD_DIR:-build}
 jobs=${COMAND_JOBS:-$(nproc)}
 cmake -S . -B "$build" -G Ninja -DCMAKE_BUILD_TYPE=Release
 image_pid=""
-if grep -q '^COMAND_SYSTEMD_VM_TEST:BOOL=ON$' "$build/CMakeCache.txt" && [[ $(id -u) -eq 0 ]] &&
-   command -v mmdebstrap >/dev/null; then
+# Only where the test is registered (COMAND_SYSTEMD_VM_TEST and the three programs configured)
+# and could build its image (root, mmdebstrap).
+if [[ $(ctest --test-dir "$build" -N -R '^daemon_systemd_robot_pc_vm_start$' | tail -n 1) == "Total Tests: 1" ]] &&
+   [[ $(id -u) -eq 0 ]] && command -v mmdebstrap >/dev/null; then
   cmake --build "$build" -j "$jobs" --target comand coman-sim comanctl
   mkdir -p "$build/vm-systemd"
   # Failure or a skip here is not reported: the test itself calls build-image.sh again (it waits
