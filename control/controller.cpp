@@ -282,6 +282,7 @@ EstimatorStatus Controller::estimate(const ControllerInput& in) noexcept {
   ei.imu_orientation = in.imu_orientation;
   ei.imu_angular_velocity_rad_s = in.imu_angular_velocity_rad_s;
   ei.imu_linear_acceleration_m_s2 = in.imu_linear_acceleration_m_s2;
+  ei.imu_acceleration_saturated = in.imu_acceleration_saturated;
   // The sensors are delay_compensation_s old: give the estimator the contact schedule of then.
   const DelayedCycle& then =
       history_[static_cast<std::size_t>((history_head_ - delay_cycles() + kMaxDelayCycles) % kMaxDelayCycles)];

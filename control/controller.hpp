@@ -86,6 +86,8 @@ struct ControllerInput {
   Eigen::Vector3d imu_angular_velocity_rad_s = Eigen::Vector3d::Zero();  // IMU frame
   Eigen::Vector3d imu_linear_acceleration_m_s2 =
       Eigen::Vector3d::Zero();  // specific force, IMU frame
+  // Per IMU axis: the accelerometer sample was clipped at the sensor's range (HAL).
+  std::array<bool, 3> imu_acceleration_saturated{false, false, false};
   // Optional: the joint torques that acted since the previous sample (e.g. as written to the
   // drives, after any scaling). Empty: the controller's own command of the previous cycle.
   std::span<const double> applied_torque_nm;
@@ -179,6 +181,7 @@ class Controller {
   [[nodiscard]] const GaitGenerator& gait_generator() const noexcept { return gait_; }
   [[nodiscard]] const WholeBodyController& wbc() const noexcept { return wbc_; }
   [[nodiscard]] const ContactEstimator& contact_estimator() const noexcept { return contact_est_; }
+  [[nodiscard]] const StateEstimator& state_estimator() const noexcept { return estimator_; }
   [[nodiscard]] EstimatorStatus estimator_status() const noexcept { return estimate_.status; }
   [[nodiscard]] WbcStatus wbc_status() const noexcept { return wbc_status_; }
   [[nodiscard]] const ControllerTimings& timings() const noexcept { return timings_; }

@@ -60,6 +60,11 @@ struct EstimatorParams {
   // jump). It is what keeps a foot that is not yet on the ground, slips or rocks from dragging the
   // estimate. 0: off (plain Kalman update).
   double kf_innovation_gate = 0.0;
+  // A clipped accelerometer axis (the IMU's range exceeded, e.g. a hard foot impact) hides an
+  // unknown part of the acceleration: for that sample the axis gets this process noise std
+  // instead of kf_accel_noise_m_s2, so the next odometry update, not the clipped value, sets the
+  // velocity along it.
+  double kf_saturation_noise_m_s2 = 30.0;
 };
 
 // Registration of the tunable double parameters: name, unit, bounds (inclusive) and doc.
@@ -73,7 +78,7 @@ struct EstimatorParamInfo {
   double EstimatorParams::* field;
 };
 
-inline constexpr std::array<EstimatorParamInfo, 10> kEstimatorParamInfo{{
+inline constexpr std::array<EstimatorParamInfo, 11> kEstimatorParamInfo{{
     {"orientation_time_constant_s", "s", 0.0, 10.0,
      "complementary filter time constant (gyro integration pulled towards the IMU orientation); 0 = IMU as is",
      &EstimatorParams::orientation_time_constant_s},
@@ -97,6 +102,9 @@ inline constexpr std::array<EstimatorParamInfo, 10> kEstimatorParamInfo{{
     {"kf_innovation_gate", "-", 0.0, 100.0,
      "Kalman odometry gate in standard deviations: a larger velocity innovation has its noise scaled by distance / gate; 0 = off",
      &EstimatorParams::kf_innovation_gate},
+    {"kf_saturation_noise_m_s2", "m/s^2", 1e-6, 1000.0,
+     "Kalman process noise std of an accelerometer axis whose sample was clipped at the IMU's range (the part the clip hides)",
+     &EstimatorParams::kf_saturation_noise_m_s2},
 }};
 
 // Throws std::invalid_argument naming the parameter, its value and the bounds (non-finite included).
@@ -122,6 +130,8 @@ struct EstimatorInput {
   Eigen::Quaterniond imu_orientation = Eigen::Quaterniond::Identity();  // IMU frame in world
   Vector3 imu_angular_velocity_rad_s = Vector3::Zero();                 // IMU frame
   Vector3 imu_linear_acceleration_m_s2 = Vector3::Zero();               // specific force a − g, IMU frame
+  // Per IMU axis: the accelerometer sample is at the end of its range (clipped; the HAL tells).
+  std::array<bool, 3> imu_acceleration_saturated{false, false, false};
   std::array<bool, 2> contact{true, true};        // [left, right], from the gait phase
   std::array<double, 2> contact_weight{0.5, 0.5}; // double-support weight per foot (≥ 0; normalised)
   // Contact point of each foot in its sole frame (x, y on the sole plane): the point that does not
@@ -170,6 +180,8 @@ class StateEstimator {
   [[nodiscard]] std::uint64_t no_contact_samples() const noexcept { return no_contact_; }
   // Odometry samples whose noise the innovation gate inflated.
   [[nodiscard]] std::uint64_t gated_samples() const noexcept { return gated_; }
+  // Samples with at least one clipped accelerometer axis (kf_saturation_noise_m_s2 applied).
+  [[nodiscard]] std::uint64_t saturated_samples() const noexcept { return saturated_; }
 
  private:
   using Vector6d = Eigen::Matrix<double, 6, 1>;
@@ -208,6 +220,7 @@ class StateEstimator {
   std::uint64_t rejected_ = 0;
   std::uint64_t no_contact_ = 0;
   std::uint64_t gated_ = 0;
+  std::uint64_t saturated_ = 0;
 };
 
 }  // namespace comand::control

@@ -134,6 +134,7 @@ void Runtime::build_input() noexcept {
   const auto& a = hw_state_.imu_acceleration_m_s2;
   input_.imu_angular_velocity_rad_s = {w[0], w[1], w[2]};
   input_.imu_linear_acceleration_m_s2 = {a[0], a[1], a[2]};
+  input_.imu_acceleration_saturated = hw_state_.imu_acceleration_saturated;
   // The torques the drives act with (after ramps, damping, zeroing; a joint commanded at a divided
   // rate keeps its last one between its slots): the controller's contact estimator needs them, not
   // its own command, and its delay compensation which of this cycle's commands reach the drives.
@@ -274,6 +275,7 @@ void Runtime::update_monitor(SupervisorState state) noexcept {
   ei.imu_orientation = input_.imu_orientation;
   ei.imu_angular_velocity_rad_s = input_.imu_angular_velocity_rad_s;
   ei.imu_linear_acceleration_m_s2 = input_.imu_linear_acceleration_m_s2;
+  ei.imu_acceleration_saturated = input_.imu_acceleration_saturated;
   if (!hw_state_.imu_valid) {
     stat_.estimate_valid = false;
     return;

@@ -67,6 +67,7 @@ std::string to_json(const ScenarioReport& r, bool with_timings) {
   }
   j["qp_failures"] = r.qp_failures;
   j["estimator_failures"] = r.estimator_failures;
+  j["imu_saturated_samples"] = r.imu_saturated_samples;
   j["path"] = r.path;
   j["daemon_config"] = r.daemon_config;
   j["bus_plan"] = r.bus_plan;
@@ -353,6 +354,7 @@ ScenarioReport run_scenario(const sim::Scenario& scenario, const control::Contro
   }
   r.velocity_tracking_rmse = windows > 0 ? std::sqrt(sq / windows) : 0.0;
   r.steps = controller.gait().steps;
+  r.imu_saturated_samples = controller.state_estimator().saturated_samples();
   r.rms_mimic_error = k > 0 ? std::sqrt(mimic_sq / static_cast<double>(k)) : 0.0;
   r.cycle_us = percentiles(cycle_us);
   r.mpc_us = percentiles(mpc_us);

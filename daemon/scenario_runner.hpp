@@ -62,6 +62,8 @@ struct ScenarioReport {
   Percentiles cycle_us, mpc_us, qp_us;
   std::uint64_t qp_failures = 0;  // cycles whose controller update failed
   std::uint64_t estimator_failures = 0;
+  // Controller cycles whose accelerometer sample was clipped at the IMU's range on some axis.
+  std::uint64_t imu_saturated_samples = 0;
   std::string path = "daemon";          // always the daemon runtime (kept for report readers)
   std::string daemon_config;            // the daemon configuration file, or "(built-in daemon defaults)"
   std::string bus_plan;                 // the plan file, or "bus plan generated from <robot.yaml>"

@@ -7,6 +7,7 @@
 #include <cmath>
 #include <cstdio>
 #include <cstring>
+#include <limits>
 #include <stdexcept>
 #include <thread>
 
@@ -581,6 +582,9 @@ CycleStatus RobotHardware::read(HardwareState& out) noexcept {
         for (int k = 0; k < 3; ++k) {
           out.imu_angular_velocity_rad_s[static_cast<std::size_t>(k)] = n.imu_raw[static_cast<std::size_t>(4 + k)] * pr::kImuGyroScale_rad_s;
           out.imu_acceleration_m_s2[static_cast<std::size_t>(k)] = n.imu_raw[static_cast<std::size_t>(7 + k)] * pr::kImuAccelScale_m_s2;
+          const std::int16_t raw = n.imu_raw[static_cast<std::size_t>(7 + k)];
+          out.imu_acceleration_saturated[static_cast<std::size_t>(k)] =
+              raw == std::numeric_limits<std::int16_t>::max() || raw == std::numeric_limits<std::int16_t>::min();
         }
         n.state = cia402::State::kOperationEnabled;  // the IMU has no CiA 402 state: marks "data seen"
       }

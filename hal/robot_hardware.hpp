@@ -92,6 +92,9 @@ struct HardwareState {
   std::array<double, 4> imu_orientation_wxyz{1.0, 0.0, 0.0, 0.0};
   std::array<double, 3> imu_angular_velocity_rad_s{};
   std::array<double, 3> imu_acceleration_m_s2{};
+  // Per axis: the acceleration sample is at the end of the PDO's int16 range (clipped: the true
+  // value is at least that large).
+  std::array<bool, 3> imu_acceleration_saturated{};
   bool imu_fresh = false;
   bool imu_valid = false;
   std::vector<OtherNodeData> nodes;  // plan.nodes order

@@ -632,6 +632,51 @@ TEST(Estimator, InnovationGateKeepsAMovingStanceFootOutOfTheVelocity) {
   EXPECT_LT(clean_c, 2e-2);
 }
 
+// A hard foot impact exceeds the accelerometer's range (COMAN's IMU PDO: ±65.5 m/s²) and the
+// clipped sample misses part of the acceleration. The HAL flags the clipped axis; the filter then
+// leaves the velocity along it to the leg odometry instead of integrating the clipped value.
+TEST(Estimator, AClippedAccelerometerAxisLeavesTheVelocityToTheOdometry) {
+  const Robot& rb = robot();
+  const std::vector<Sample>& samples = trajectory_samples();
+  const Trajectory traj;
+  auto run = [&](bool flag, double* worst_after, std::uint64_t* saturated) {
+    StateEstimator est(rb.model, rb.indices, EstimatorParams{.use_kalman = true});
+    EXPECT_EQ(est.reset(place_frame(rb.indices.nominal_q, Trajectory::sole(kRight), traj.right_anchor), {false, true}),
+              EstimatorStatus::ok);
+    EstimatorOutput out(rb.model);
+    *worst_after = 0.0;
+    for (std::size_t k = 0; k < samples.size(); ++k) {
+      const double t = 0.001 * static_cast<double>(k);
+      Sensors s = samples[k].sensors;
+      // 6 ms of an impact the IMU clips: 20 m/s² along its x axis and 15 along z are missing.
+      const bool clipped = t >= 0.6 && t < 0.606;
+      EstimatorInput in = s.input(0.001, samples[k].contact);
+      Vector3 a = in.imu_linear_acceleration_m_s2;
+      if (clipped) {
+        a.x() -= 20.0;
+        a.z() -= 15.0;
+        if (flag) in.imu_acceleration_saturated = {true, false, true};
+      }
+      in.imu_linear_acceleration_m_s2 = a;
+      EXPECT_EQ(est.update(in, out), EstimatorStatus::ok);
+      const Sample& x = samples[k];
+      const Vector3 v_world = Eigen::Quaterniond(x.q(6), x.q(3), x.q(4), x.q(5)) * Vector3(x.v.head<3>());
+      if (t >= 0.606 && t < 0.7) *worst_after = std::max(*worst_after, (out.base_velocity_world - v_world).norm());
+    }
+    *saturated = est.saturated_samples();
+  };
+  double plain = 0.0, flagged = 0.0;
+  std::uint64_t sat_plain = 0, sat_flagged = 0;
+  run(false, &plain, &sat_plain);
+  run(true, &flagged, &sat_flagged);
+  std::printf("clipped accelerometer: worst velocity error in the 94 ms after %.3f m/s unflagged, %.3f flagged\n",
+              plain, flagged);
+  EXPECT_EQ(sat_plain, 0U);
+  EXPECT_EQ(sat_flagged, 6U);
+  EXPECT_GT(plain, 0.1);             // 6 ms × 25 m/s² of missing acceleration, integrated
+  EXPECT_LT(flagged, 0.5 * plain);   // the odometry takes over along the clipped axes
+}
+
 // The base turns ever faster in the air (no contact: the velocity is the IMU prediction alone)
 // while its origin stays still. The IMU sits off the base origin (COMAN: 8.6 cm on the pelvis;
 // strider: on the torso, whose waist joints also accelerate), so it reads the tangential

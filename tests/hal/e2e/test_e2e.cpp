@@ -428,6 +428,24 @@ TEST_F(FaultInjection, JointCommandedInCycleTellsWhichWriteReachesTheDrive) {
   EXPECT_FALSE(rig->hw->joint_commanded_in_cycle(static_cast<int>(nj)));
 }
 
+// The IMU PDO carries int16 at 2e-3 m/s² (±65.5 m/s²): a harder impact is clipped by the sensor,
+// and the HAL says which axes sit at the end of the range, so the estimator does not take the
+// clipped value for the acceleration (docs/estimator.md).
+TEST_F(FaultInjection, AClippedAccelerometerAxisIsFlagged) {
+  for (int c = 0; c < 3; ++c) EXPECT_EQ(cycle(), hal::CycleStatus::kOk);
+  EXPECT_EQ(state.imu_acceleration_saturated, (std::array<bool, 3>{false, false, false}));
+  rig->physics->imu.acceleration_m_s2 = {80.0, 65.0, -120.0};
+  for (int c = 0; c < 3; ++c) EXPECT_EQ(cycle(), hal::CycleStatus::kOk);
+  ASSERT_TRUE(state.imu_fresh);
+  EXPECT_NEAR(state.imu_acceleration_m_s2[0], 32767 * 2e-3, 1e-9);
+  EXPECT_NEAR(state.imu_acceleration_m_s2[1], 65.0, 1e-3);  // inside the range: as measured
+  EXPECT_NEAR(state.imu_acceleration_m_s2[2], -32768 * 2e-3, 1e-9);
+  EXPECT_EQ(state.imu_acceleration_saturated, (std::array<bool, 3>{true, false, true}));
+  rig->physics->imu.acceleration_m_s2 = {0.5, -0.25, 9.81};
+  for (int c = 0; c < 3; ++c) EXPECT_EQ(cycle(), hal::CycleStatus::kOk);
+  EXPECT_EQ(state.imu_acceleration_saturated, (std::array<bool, 3>{false, false, false}));
+}
+
 // A dead master (no SYNC, no RPDO, no heartbeat): with free run on, the emulated robot keeps real
 // time, every drive faults (RPDO deadline and master heartbeat) and applies zero torque.
 TEST_F(FaultInjection, DeadMasterLetsTheDrivesFaultAndThePhysicsRunOn) {
