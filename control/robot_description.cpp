@@ -98,8 +98,8 @@ RobotDescription parse_robot_description(const std::string& yaml_text, const std
     throw std::runtime_error(source.string() + ":" + std::to_string(e.mark.line + 1) + ": YAML syntax error: " + e.msg);
   }
   const YAML::Node& root = loaded;
-  r.check_keys(root, "", {"name", "urdf", "base_link", "imu", "legs", "upper_body", "feet", "sole", "nominal_posture"},
-               {"meshes", "collision_boxes", "controller"});
+  r.check_keys(root, "", {"name", "urdf", "base_link", "imu", "legs", "feet", "sole", "nominal_posture"},
+               {"upper_body", "meshes", "collision_boxes", "controller"});
   // Simulator-only keys (sim/robot_description.cpp checks their content).
   if (root["meshes"]) r.check_keys(root["meshes"], "meshes", {}, {"paths", "missing"});
   if (const YAML::Node boxes = root["collision_boxes"]; boxes && !boxes.IsMap())
@@ -129,7 +129,8 @@ RobotDescription parse_robot_description(const std::string& yaml_text, const std
                  " joints forming a chain from the base link to the foot, in chain order, got " + std::to_string(names.size()));
     d.legs[static_cast<std::size_t>(s)] = names;
   }
-  d.upper_body = r.strings(root["upper_body"], "upper_body");
+  d.upper_body_listed = static_cast<bool>(root["upper_body"]);
+  if (d.upper_body_listed) d.upper_body = r.strings(root["upper_body"], "upper_body");
 
   r.check_keys(root["feet"], "feet", {"left", "right"});
   for (int s = 0; s < 2; ++s) {
@@ -230,7 +231,14 @@ RobotIndices resolve_robot(const RobotDescription& d, const Model& model) {
   };
   const auto frame = [&](const std::string& name, const std::string& key) {
     const auto f = model.find_frame(name);
-    if (!f) fail(d, key, name, "a link of the URDF " + urdf);
+    if (!f) {
+      const bool sole = key.ends_with(".sole_frame");
+      fail(d, key, name,
+           "a link of the URDF " + urdf +
+               (sole ? "; a URDF without sole links: give the sole as an offset from the foot link, " +
+                           key.substr(0, key.size() - 10) + "sole_offset: {xyz: [x, y, z], rpy: [r, p, y]}"
+                     : std::string()));
+    }
     return *f;
   };
 
@@ -320,6 +328,9 @@ RobotIndices resolve_robot(const RobotDescription& d, const Model& model) {
   // it leaves out join the upper body here.
   for (const int m : model.mimic_joints())
     if (used.insert(m).second) idx.upper_body_joints.push_back(m);
+  if (!d.upper_body_listed)
+    for (int j = 0; j < model.num_joints(); ++j)
+      if (used.insert(j).second) idx.upper_body_joints.push_back(j);
   std::string unlisted;
   for (int j = 0; j < model.num_joints(); ++j)
     if (used.count(j) == 0) unlisted += (unlisted.empty() ? "" : ", ") + model.joint(j).name;

@@ -48,6 +48,9 @@ struct RobotDescription {
   // [kLeft], [kRight]: the leg's joints in chain order from the base link (5 to 7).
   std::array<std::vector<std::string>, 2> legs;
   std::vector<std::string> upper_body;  // held fixed while walking
+  // False when robot.yaml has no `upper_body:` key: then every movable joint outside the legs is
+  // the upper body, in URDF joint order (a robot without arms needs no key at all).
+  bool upper_body_listed = true;
   std::array<FootDescription, 2> feet;
   std::array<SoleRectangle, 2> soles;   // [kLeft], [kRight], each in its sole frame
   // The rectangle the controller's contact constraints use for both feet: the one given for both,

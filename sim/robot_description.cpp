@@ -272,7 +272,9 @@ void read_joint(const urdf::Joint& j, const std::filesystem::path& urdf_path, Li
   }
   if (!(ld.effort_nm > 0.0) && ld.mimic_joint.empty())  // a mimic joint has no actuator
     fail(urdf_path, where + ": effort limit must be > 0 (the simulated actuator's torque limit), got " +
-                        std::to_string(ld.effort_nm));
+                        std::to_string(ld.effort_nm) +
+                        "; a passive joint of a closed linkage that the URDF cuts open has no actuator: give it a <mimic> "
+                        "relation to the joint that moves it");
   if (j.dynamics) {
     ld.damping_nms_rad = j.dynamics->damping;
     ld.friction_nm = j.dynamics->friction;

@@ -349,7 +349,9 @@ int run_check(const std::string& robot_yaml, bool as_json) {
   for (int j = 0; j < m.num_joints(); ++j) {
     const auto& info = m.joint(j);
     if (!(info.effort_limit > 0.0) && !info.is_mimic())
-      add("error", "limits", "joint '" + info.name + "': no effort limit (<limit effort>): it is the torque limit of the QP, the simulator and the generated bus plan");
+      add("error", "limits", "joint '" + info.name + "': no effort limit (<limit effort>): it is the torque limit of the QP, the simulator and the generated bus plan; "
+                             "a joint without an actuator (a passive joint of a closed linkage that the URDF cuts open) cannot be "
+                             "controlled: give its drive's effort limit, or a <mimic> relation to the joint that moves it");
     if (!(info.velocity_limit > 0.0)) add("warning", "limits", "joint '" + info.name + "': no velocity limit (<limit velocity>)");
     if (info.type != comand::control::JointType::continuous && !(info.lower < info.upper))
       add("error", "limits", "joint '" + info.name + "': lower limit " + std::to_string(info.lower) + " is not below upper " + std::to_string(info.upper));

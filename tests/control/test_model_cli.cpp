@@ -117,6 +117,14 @@ TEST_F(ComanModelCli, CheckListsFindingsAndFailsOnErrors) {
   EXPECT_EQ(r.out.find("max_wz_rad_s"), std::string::npos) << r.out;
   EXPECT_EQ(r.status, 1) << r.out;
   EXPECT_NE(r.out.find("error: limits: joint 'l_knee': no effort limit"), std::string::npos) << r.out;
+  // What a joint without effort usually is in a published URDF (Cassie's passive ankle, its
+  // closing rod cut out), and the two ways out.
+  EXPECT_NE(r.out.find("a joint without an actuator (a passive joint of a closed linkage that the URDF cuts open) cannot be "
+                       "controlled: give its drive's effort limit, or a <mimic> relation to the joint that moves it"),
+            std::string::npos) << r.out;
+  EXPECT_NE(r.out.find("effort limit must be > 0 (the simulated actuator's torque limit), got 0.000000; a passive joint of "
+                       "a closed linkage that the URDF cuts open has no actuator"),
+            std::string::npos) << r.out;
   EXPECT_NE(r.out.find("joint 'r_knee': standing on the right leg"), std::string::npos) << r.out;
   std::filesystem::remove_all(dir);
 }

@@ -5,6 +5,7 @@
 
 #include <gtest/gtest.h>
 
+#include <algorithm>
 #include <Eigen/Eigenvalues>
 #include <Eigen/Geometry>
 #include <cmath>
@@ -27,6 +28,13 @@ using namespace comand::control;
 namespace fs = std::filesystem;
 
 fs::path robots() { return comand::test::source_dir() / "tests/data/robots"; }
+
+// The whole text of a fixture file (a URDF or robot.yaml the test then edits).
+std::string read_text(const fs::path& file) {
+  std::ifstream in(file);
+  EXPECT_TRUE(in.good()) << file;
+  return {std::istreambuf_iterator<char>(in), std::istreambuf_iterator<char>()};
+}
 
 const Robot& zoo() {
   static const Robot r = load_robot(robots() / "coman_zoo/robot.yaml");
@@ -72,8 +80,7 @@ TEST(RobotZoo, FiveJointLegsAreIdentifiedByTheirChain) {
 }
 
 TEST(RobotZoo, LegsOutOfChainOrderOrOfWrongLengthAreRefused) {
-  std::ifstream in(robots() / "strider/robot.yaml");
-  const std::string text{std::istreambuf_iterator<char>(in), std::istreambuf_iterator<char>()};
+  const std::string text = read_text(robots() / "strider/robot.yaml");
   const fs::path yaml = robots() / "strider/robot.yaml";
   auto swapped = text;
   swapped.replace(swapped.find("l_hip_roll, l_hip_pitch"), 23, "l_hip_pitch, l_hip_roll");
@@ -368,8 +375,7 @@ TEST(RobotZoo, MimicJointsJoinTheUpperBodyAndFollowTheirLeaders) {
 }
 
 TEST(RobotZoo, MimicJointsInTheNominalPostureAreRefused) {
-  std::ifstream in(robots() / "strider/robot.yaml");
-  const std::string text{std::istreambuf_iterator<char>(in), std::istreambuf_iterator<char>()};
+  const std::string text = read_text(robots() / "strider/robot.yaml");
   const fs::path yaml = robots() / "strider/robot.yaml";
   auto expect_error = [&](const std::string& changed, const std::string& expected) {
     RobotDescription d = parse_robot_description(changed, yaml);
@@ -390,13 +396,11 @@ TEST(RobotZoo, MimicJointsInTheNominalPostureAreRefused) {
 // legs.left replaced by `left_leg`: the error resolve_robot gives, "" if none.
 std::string zoo_mimic_error(const std::string& joint, const std::string& leader, const std::string& left_leg) {
   const fs::path dir = robots() / "coman_zoo";
-  std::ifstream in(dir / "coman_zoo.urdf");
-  std::string urdf{std::istreambuf_iterator<char>(in), std::istreambuf_iterator<char>()};
+  std::string urdf = read_text(dir / "coman_zoo.urdf");
   const auto at = urdf.find("<limit", urdf.find("<joint name=\"" + joint + "\" type="));
   EXPECT_NE(at, std::string::npos) << joint;
   urdf.insert(at, "<mimic joint=\"" + leader + "\" multiplier=\"-0.5\" offset=\"0\"/>\n    ");
-  std::ifstream yin(dir / "robot.yaml");
-  std::string yaml{std::istreambuf_iterator<char>(yin), std::istreambuf_iterator<char>()};
+  std::string yaml = read_text(dir / "robot.yaml");
   const std::string leg = "[LHipSag, LHipLat, LHipYaw, LKneeSag, LAnkLat, LAnkSag]";
   yaml.replace(yaml.find(leg), leg.size(), left_leg);
   const RobotDescription d = parse_robot_description(yaml, dir / "robot.yaml");
@@ -450,10 +454,8 @@ TEST(RobotZoo, MimicJointsInALegChainLoadWhenListedAndAreRefusedOtherwise) {
 // sole link behind a chain of two fixed joints under the foot link is a frame of the foot's body.
 TEST(RobotZoo, FloatingRootJointIsRefusedAndFixedChainsUnderTheFootAreFootFrames) {
   const fs::path dir = robots() / "coman_zoo";
-  std::ifstream in(dir / "coman_zoo.urdf");
-  const std::string urdf{std::istreambuf_iterator<char>(in), std::istreambuf_iterator<char>()};
-  std::ifstream yin(dir / "robot.yaml");
-  const std::string yaml{std::istreambuf_iterator<char>(yin), std::istreambuf_iterator<char>()};
+  const std::string urdf = read_text(dir / "coman_zoo.urdf");
+  const std::string yaml = read_text(dir / "robot.yaml");
   const RobotDescription d = parse_robot_description(yaml, dir / "robot.yaml");
   std::string floating = urdf;
   floating.insert(floating.find("<link name=\"base_link\""),
@@ -704,6 +706,40 @@ TEST(RobotZoo, TurnedJointFramesLoadAndCancel) {
     const Se3& sole = d.frame_placement(r.indices.sole_frames[s]);
     EXPECT_LT((sole.rotation - d.body_placement(0).rotation).cwiseAbs().maxCoeff(), 1e-12) << "sole " << s;
     EXPECT_NEAR(sole.translation.z(), d.body_placement(0).translation.z() - 0.66, 1e-12) << "sole " << s;
+  }
+}
+
+// Issue 14, published models: the short robot.yaml a new user writes (strider/robot_short.yaml)
+// has no upper_body key (a robot without arms has none to list): every movable joint outside the
+// legs is then the upper body, the same joints strider/robot.yaml lists one by one.
+TEST(RobotZoo, UpperBodyLeftOutIsEveryJointOutsideTheLegs) {
+  const Robot short_yaml = load_robot(robots() / "strider/robot_short.yaml");
+  EXPECT_FALSE(short_yaml.description.upper_body_listed);
+  EXPECT_TRUE(strider().description.upper_body_listed);
+  auto sorted = [](std::vector<int> v) {
+    std::sort(v.begin(), v.end());
+    return v;
+  };
+  EXPECT_EQ(sorted(short_yaml.indices.upper_body_joints), sorted(strider().indices.upper_body_joints));
+  EXPECT_EQ(short_yaml.indices.leg_joints, strider().indices.leg_joints);
+  EXPECT_EQ(short_yaml.indices.upper_body_joints.size() + 10, static_cast<std::size_t>(short_yaml.model.num_joints()));
+}
+
+// A URDF without sole links (most published ones): naming a sole frame that is not there says how
+// to give it as an offset from the foot link.
+TEST(RobotZoo, AMissingSoleLinkSaysHowToGiveTheSoleAsAnOffset) {
+  std::string yaml = read_text(robots() / "strider/robot_short.yaml");
+  yaml.replace(yaml.find("sole_frame: l_sole"), 18, "sole_frame: l_sole_plate");
+  const RobotDescription d = parse_robot_description(yaml, robots() / "strider/robot_short.yaml");
+  const Model model = Model::from_urdf_file(d.urdf, model_options(d));
+  try {
+    (void)resolve_robot(d, model);
+    ADD_FAILURE() << "a sole frame that is no link loaded";
+  } catch (const std::runtime_error& e) {
+    const std::string what = e.what();
+    EXPECT_NE(what.find("key 'feet.left.sole_frame': value 'l_sole_plate': expected a link of the URDF"), std::string::npos) << what;
+    EXPECT_NE(what.find("give the sole as an offset from the foot link, feet.left.sole_offset: {xyz: [x, y, z], rpy: [r, p, y]}"),
+              std::string::npos) << what;
   }
 }
 
