@@ -17,6 +17,7 @@
 #include "sim/robot_description.hpp"
 
 #include <CLI/CLI.hpp>
+#include <Eigen/SVD>
 #include <nlohmann/json.hpp>
 
 #include <algorithm>
@@ -400,6 +401,38 @@ int run_check(const std::string& robot_yaml, bool as_json) {
         add("warning", "limits", "joint '" + info.name + "': standing on the " + side[f] + " leg at the nominal posture needs " + std::to_string(need) +
                                      " N m, " + std::to_string(100.0 * need / info.effort_limit) + " % of its effort limit " +
                                      std::to_string(info.effort_limit) + " N m (walking needs more)");
+    }
+    // A leg of fewer than 6 independent joints cannot move its sole in every direction: the
+    // rotations it cannot make without moving the sole are the rotational part of the left null
+    // space of its Jacobian (a mimic joint's column folded onto its leader's). About the vertical
+    // (no hip yaw) that only stops turning ("turning" below); about a horizontal axis (no ankle
+    // roll or pitch) the pelvis' tilt about that axis is tied to where the leg puts the body in
+    // single support, and the walking controller keeps the pelvis upright.
+    Eigen::MatrixXd leg_jac(6, 0);
+    for (int j : idx.leg_joints[f]) {
+      if (m.joint(j).is_mimic()) continue;
+      Eigen::VectorXd col = J.col(6 + j);
+      for (int k : idx.leg_joints[f])
+        if (m.joint(k).mimic_leader == j) col += m.joint(k).mimic_multiplier * J.col(6 + k);
+      leg_jac.conservativeResize(6, leg_jac.cols() + 1);
+      leg_jac.col(leg_jac.cols() - 1) = col;
+    }
+    if (leg_jac.cols() < 6) {
+      const Eigen::JacobiSVD<Eigen::MatrixXd> svd(leg_jac, Eigen::ComputeFullU);
+      for (int k = static_cast<int>(leg_jac.cols()); k < 6; ++k) {
+        const Eigen::Vector3d axis = svd.matrixU().col(k).tail<3>();
+        if (axis.norm() < 1e-6 || std::abs(axis.normalized().z()) > std::cos(20.0 * std::numbers::pi / 180.0)) continue;
+        const Eigen::Vector3d a = axis.normalized() * (axis.normalized().x() < 0.0 ? -1.0 : 1.0);
+        std::ostringstream dir;
+        dir.precision(2);
+        dir << std::fixed << "(" << a.x() << ", " << a.y() << ", " << a.z() << ")";
+        std::string joints;
+        for (int j : idx.leg_joints[f]) joints += (joints.empty() ? "" : ", ") + m.joint(j).name;
+        add("warning", "legs", std::string("the ") + side[f] + " leg (" + joints + ") cannot rotate its sole about the horizontal axis " +
+                                   dir.str() + " (world, nominal posture) without moving it (a 5-joint leg without ankle roll or pitch): in "
+                                   "single support the pelvis' tilt about that axis is tied to where the leg puts the body, and the walking "
+                                   "controller keeps the pelvis upright; such a leg was not seen to walk (docs/new-robot.md \"Published models\")");
+      }
     }
   }
   // Turning: a leg must be able to turn its sole about the vertical relative to the pelvis (a hip

@@ -129,6 +129,58 @@ TEST_F(ComanModelCli, CheckListsFindingsAndFailsOnErrors) {
   std::filesystem::remove_all(dir);
 }
 
+// Issue 14, published models: a 5-joint leg without ankle roll (as Unitree H1's) cannot rotate its
+// sole about a horizontal axis without moving it; the check says so, per leg, naming the axis. The
+// fixture is coman_zoo with its ankle roll joints made fixed. A leg without hip yaw (strider: it
+// cannot turn, said under "turning") and a 6-joint leg get no such warning.
+TEST_F(ComanModelCli, CheckWarnsOfALegThatCannotRollItsSole) {
+  const std::filesystem::path zoo = test::source_dir() / "tests/data/robots/coman_zoo";
+  const std::filesystem::path dir = std::filesystem::temp_directory_path() / ("comand_noroll_" + std::to_string(::getpid()));
+  std::filesystem::create_directories(dir);
+  auto read = [](const std::filesystem::path& file) {
+    std::ifstream in(file);
+    return std::string{std::istreambuf_iterator<char>(in), std::istreambuf_iterator<char>()};
+  };
+  std::string urdf = read(zoo / "coman_zoo.urdf");
+  for (const std::string joint : {"LAnkLat", "RAnkLat"}) {
+    const std::string from = "<joint name=\"" + joint + "\" type=\"revolute\"";
+    const auto at = urdf.find(from);
+    ASSERT_NE(at, std::string::npos) << joint;
+    urdf.replace(at, from.size(), "<joint name=\"" + joint + "\" type=\"fixed\"");
+  }
+  std::ofstream(dir / "coman_zoo.urdf") << urdf;
+  std::string yaml = read(zoo / "robot.yaml");
+  for (const std::string side : {"L", "R"}) {
+    const std::string leg = side + "AnkLat, ";
+    const auto at = yaml.find(leg);
+    ASSERT_NE(at, std::string::npos) << leg;
+    yaml.erase(at, leg.size());
+  }
+  yaml.replace(yaml.find("meshes: {paths: [.]}"), 20, "meshes: {paths: [" + zoo.string() + "]}");
+  std::ofstream(dir / "robot.yaml") << yaml;
+  const Result r = run("check " + (dir / "robot.yaml").string() + " --json");
+  ASSERT_EQ(r.status, 0) << r.out;
+  const nlohmann::json j = nlohmann::json::parse(r.out);
+  int legs = 0;
+  for (const auto& f : j["findings"]) {
+    if (f["what"] != "legs") continue;
+    ++legs;
+    const std::string m = f["message"].get<std::string>();
+    EXPECT_EQ(f["severity"], "warning");
+    EXPECT_NE(m.find(legs == 1 ? "the left leg (LHipSag, LHipLat, LHipYaw, LKneeSag, LAnkSag) cannot rotate its sole about the horizontal axis (1.00, "
+                               : "the right leg (RHipSag, RHipLat, RHipYaw, RKneeSag, RAnkSag) cannot rotate its sole about the horizontal axis (1.00, "),
+              std::string::npos) << m;
+    EXPECT_NE(m.find("in single support the pelvis' tilt about that axis is tied to where the leg puts the body"), std::string::npos) << m;
+  }
+  EXPECT_EQ(legs, 2) << r.out;
+  std::filesystem::remove_all(dir);
+  for (const std::filesystem::path& ok : {zoo / "robot.yaml", test::source_dir() / "tests/data/robots/strider/robot.yaml"}) {
+    const Result c = run("check " + ok.string() + " --json");
+    ASSERT_EQ(c.status, 0) << c.out;
+    for (const auto& f : nlohmann::json::parse(c.out)["findings"]) EXPECT_NE(f["what"], "legs") << ok << c.out;
+  }
+}
+
 TEST_F(ComanModelCli, DynamicsEqualsLibrary) {
   const Robot robot = load_robot(robot_yaml());
   const Model& m = robot.model;
