@@ -135,8 +135,10 @@ int run_info(const std::string& urdf, const std::string& robot_yaml, const std::
   out["warnings"] = m.warnings();
   if (l.robot) {
     const auto& d = l.robot->description;
+    std::vector<std::string> upper;  // as resolved: robot.yaml's list, mimic joints, or all outside the legs
+    for (const int j : l.robot->indices.upper_body_joints) upper.push_back(m.joint(j).name);
     out["robot"] = {{"file", d.source.string()}, {"name", d.name}, {"imu_frame", d.imu_frame},
-                    {"legs", {{"left", d.legs[0]}, {"right", d.legs[1]}}}, {"upper_body", d.upper_body},
+                    {"legs", {{"left", d.legs[0]}, {"right", d.legs[1]}}}, {"upper_body", upper},
                     {"soles", {d.feet[0].sole_frame, d.feet[1].sole_frame}},
                     {"sole_rectangle_m", {{"x_min", d.sole.x_min_m}, {"x_max", d.sole.x_max_m},
                                           {"y_min", d.sole.y_min_m}, {"y_max", d.sole.y_max_m}}}};

@@ -57,6 +57,16 @@ TEST_F(ComanModelCli, InfoReportsModel) {
   ASSERT_EQ(text.status, 0);
   EXPECT_NE(text.out.find("total mass"), std::string::npos);
   EXPECT_NE(text.out.find("CoM at the nominal posture"), std::string::npos);
+  // A robot.yaml without upper_body: the joints held are listed as resolved (all outside the legs).
+  const std::filesystem::path short_yaml = test::source_dir() / "tests/data/robots/strider/robot_short.yaml";
+  const Result s = run("info --robot " + short_yaml.string() + " --json");
+  ASSERT_EQ(s.status, 0) << s.out;
+  const nlohmann::json js = nlohmann::json::parse(s.out);
+  const Robot strider = load_robot(short_yaml);
+  ASSERT_EQ(js["robot"]["upper_body"].size(), strider.indices.upper_body_joints.size());
+  EXPECT_EQ(js["robot"]["upper_body"].size() + 10, static_cast<std::size_t>(strider.model.num_joints()));
+  for (std::size_t k = 0; k < strider.indices.upper_body_joints.size(); ++k)
+    EXPECT_EQ(js["robot"]["upper_body"][k], strider.model.joint(strider.indices.upper_body_joints[k]).name);
 }
 
 // `coman-model check`: what is missing or suspicious, before running a robot.
