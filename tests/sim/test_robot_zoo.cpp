@@ -10,6 +10,7 @@
 #include <Eigen/Core>
 #include <Eigen/Geometry>
 #include <cmath>
+#include <limits>
 #include <fstream>
 #include <iostream>
 #include <numbers>
@@ -267,15 +268,14 @@ TEST(RobotZoo, FiveJointLegsStandUnderPd) {
   EXPECT_EQ(g.other_contact_points, 0U);
 }
 
-// Fixed base: τ = control::rnea(q, q̇, q̈_des) applied in the simulator gives q̈_des, for a model
-// with a tilted revolute, a prismatic and a continuous joint (the simulator accepted only
-// revolute and fixed joints before).
-TEST(RobotZoo, PrismaticAndContinuousJointsAgreeWithTheModel) {
-  const fs::path urdf = comand::test::source_dir() / "tests/data/urdf/mixed_joints.urdf";
+// Fixed base, `samples` random states (seeded): τ = control::rnea(q, q̇, q̈_des) applied in the
+// simulator for one step; the largest |q̈ − q̈_des| over the joints, rad/s² (m/s²). The base is
+// lifted by `lift_m` (feet clear of the ground). As for COMAN (test_rnea_agreement): the step's
+// (q̇' − q̇)/h is the acceleration at the state.
+double worst_rnea_acceleration_error(const fs::path& urdf, unsigned seed, int samples, double lift_m) {
   const auto model = comand::control::Model::from_urdf_file(urdf);
   comand::control::Data data(model);
   RobotDescription d = load_urdf_description(urdf);
-  ASSERT_EQ(d.joint_names.size(), 3U);
   Scenario s;
   s.physics.fixed_base = true;
   s.physics.joint_damping = false;
@@ -285,17 +285,18 @@ TEST(RobotZoo, PrismaticAndContinuousJointsAgreeWithTheModel) {
   std::vector<int> to_ctrl(n);
   for (std::size_t j = 0; j < n; ++j) to_ctrl[j] = model.joint_id(w.joint_names()[j]);
   GroundTruth g = w.make_ground_truth();
+  g.base.translation[2] += lift_m;
   Eigen::VectorXd q = model.neutral_configuration();
   q.head<3>() = Eigen::Vector3d(g.base.translation[0], g.base.translation[1], g.base.translation[2]);
   q.segment<4>(3) = Eigen::Vector4d(g.base.rotation[0], g.base.rotation[1], g.base.rotation[2], g.base.rotation[3]);
   Eigen::VectorXd v = Eigen::VectorXd::Zero(model.nv()), a = Eigen::VectorXd::Zero(model.nv());
   std::vector<double> qs(n), vs(n), tau(n), qdd(n), want(n);
-  Rng rng(7);
+  Rng rng(seed);
   double worst = 0.0;
-  for (int k = 0; k < 20; ++k) {
+  for (int k = 0; k < samples; ++k) {
     for (std::size_t j = 0; j < n; ++j) {
       const auto& info = model.joint(to_ctrl[j]);
-      const bool bounded = std::isfinite(info.lower);
+      const bool bounded = std::isfinite(info.lower);  // a continuous joint: anywhere in ±6 rad
       qs[j] = bounded ? 0.5 * (info.lower + info.upper) + 0.3 * (info.upper - info.lower) * (2.0 * rng.uniform() - 1.0)
                       : 6.0 * (2.0 * rng.uniform() - 1.0);
       vs[j] = 0.5 * (2.0 * rng.uniform() - 1.0);
@@ -304,15 +305,29 @@ TEST(RobotZoo, PrismaticAndContinuousJointsAgreeWithTheModel) {
       v[6 + to_ctrl[j]] = vs[j];
       a[6 + to_ctrl[j]] = want[j];
     }
-    ASSERT_EQ(comand::control::rnea(model, data, q, v, a), comand::control::DynamicsStatus::ok);
+    if (comand::control::rnea(model, data, q, v, a) != comand::control::DynamicsStatus::ok) {
+      ADD_FAILURE() << "rnea failed on " << urdf;
+      return std::numeric_limits<double>::infinity();
+    }
     for (std::size_t j = 0; j < n; ++j) tau[j] = data.tau()[6 + to_ctrl[j]];
     w.set_state(g.base, qs, vs);
-    ASSERT_EQ(w.set_joint_torques(tau), SimStatus::ok);
-    ASSERT_EQ(w.step(), SimStatus::ok);
+    if (w.set_joint_torques(tau) != SimStatus::ok || w.step() != SimStatus::ok) {
+      ADD_FAILURE() << "simulator step failed on " << urdf;
+      return std::numeric_limits<double>::infinity();
+    }
     w.last_joint_accelerations(qdd);
     for (std::size_t j = 0; j < n; ++j) worst = std::max(worst, std::abs(qdd[j] - want[j]));
   }
-  // As for COMAN (test_rnea_agreement): the step's (q̇' − q̇)/h is the acceleration at the state.
+  return worst;
+}
+
+// Fixed base: τ = control::rnea(q, q̇, q̈_des) applied in the simulator gives q̈_des, for a model
+// with a tilted revolute, a prismatic and a continuous joint (the simulator accepted only
+// revolute and fixed joints before).
+TEST(RobotZoo, PrismaticAndContinuousJointsAgreeWithTheModel) {
+  const fs::path urdf = comand::test::source_dir() / "tests/data/urdf/mixed_joints.urdf";
+  ASSERT_EQ(load_urdf_description(urdf).joint_names.size(), 3U);
+  const double worst = worst_rnea_acceleration_error(urdf, 7, 20, 0.0);
   EXPECT_LT(worst, 1e-8) << "worst joint acceleration error " << worst << " rad/s^2";
 }
 
@@ -607,45 +622,7 @@ TEST(RobotZoo, EveryCollisionElementOfALinkIsUsed) {
 // q̇, q̈_des) applied in the simulator gives q̈_des, i.e. both loaders build the same spatial
 // inertias (the model's against a reference from the URDF values: tests/control/test_robot_zoo).
 TEST(RobotZoo, FullInertiaTensorsInTurnedFramesAgreeWithTheModel) {
-  const fs::path urdf = frames_dir() / "frames.urdf";
-  const auto model = comand::control::Model::from_urdf_file(urdf);
-  comand::control::Data data(model);
-  RobotDescription d = load_urdf_description(urdf);
-  Scenario s;
-  s.physics.fixed_base = true;
-  s.physics.joint_damping = false;
-  s.physics.joint_friction = false;
-  World w(s, d);
-  const std::size_t n = w.joint_count();
-  std::vector<int> to_ctrl(n);
-  for (std::size_t j = 0; j < n; ++j) to_ctrl[j] = model.joint_id(w.joint_names()[j]);
-  GroundTruth g = w.make_ground_truth();
-  g.base.translation[2] += 1.0;  // the feet clear of the ground
-  Eigen::VectorXd q = model.neutral_configuration();
-  q.head<3>() = Eigen::Vector3d(g.base.translation[0], g.base.translation[1], g.base.translation[2]);
-  q.segment<4>(3) = Eigen::Vector4d(g.base.rotation[0], g.base.rotation[1], g.base.rotation[2], g.base.rotation[3]);
-  Eigen::VectorXd v = Eigen::VectorXd::Zero(model.nv()), a = Eigen::VectorXd::Zero(model.nv());
-  std::vector<double> qs(n), vs(n), tau(n), qdd(n), want(n);
-  Rng rng(5);
-  double worst = 0.0;
-  for (int k = 0; k < 10; ++k) {
-    for (std::size_t j = 0; j < n; ++j) {
-      const auto& info = model.joint(to_ctrl[j]);
-      qs[j] = 0.5 * (info.lower + info.upper) + 0.3 * (info.upper - info.lower) * (2.0 * rng.uniform() - 1.0);
-      vs[j] = 0.5 * (2.0 * rng.uniform() - 1.0);
-      want[j] = 2.0 * (2.0 * rng.uniform() - 1.0);
-      q[7 + to_ctrl[j]] = qs[j];
-      v[6 + to_ctrl[j]] = vs[j];
-      a[6 + to_ctrl[j]] = want[j];
-    }
-    ASSERT_EQ(comand::control::rnea(model, data, q, v, a), comand::control::DynamicsStatus::ok);
-    for (std::size_t j = 0; j < n; ++j) tau[j] = data.tau()[6 + to_ctrl[j]];
-    w.set_state(g.base, qs, vs);
-    ASSERT_EQ(w.set_joint_torques(tau), SimStatus::ok);
-    ASSERT_EQ(w.step(), SimStatus::ok);
-    w.last_joint_accelerations(qdd);
-    for (std::size_t j = 0; j < n; ++j) worst = std::max(worst, std::abs(qdd[j] - want[j]));
-  }
+  const double worst = worst_rnea_acceleration_error(frames_dir() / "frames.urdf", 5, 10, 1.0);
   EXPECT_LT(worst, 1e-8) << "worst joint acceleration error " << worst << " rad/s^2";
 }
 
