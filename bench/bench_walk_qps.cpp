@@ -122,6 +122,57 @@ void replay(benchmark::State& state, Mode mode) {
   lat.report(state);
 }
 
+// The best case of a warm start by iterative refinement: every QP k refined on the exact
+// factorisation (J, R of a dual solve, untimed) of QP k − 1, i.e. the previous control cycle, with
+// up to 40 steps. Timed: the warm solve (definiteness Cholesky, refinement, optimality test, KKT
+// report). Counters: prev_factor (share of solves ended by the refinement), refine_steps (steps
+// per refined solve), obj_err against the cold solve; docs/performance.md, seventh session.
+void BM_WalkQpRefineOnPreviousCycle(benchmark::State& state) {
+  Recorded& r = recorded();
+  if (r.problems.size() < 2) {
+    state.SkipWithError("fewer than 2 recorded QPs");
+    return;
+  }
+  QpSolver solver(r.max);
+  comand::bench::Latency lat;
+  std::size_t k = 1;
+  double refined = 0.0;
+  double steps = 0.0;
+  double obj_err = 0.0;
+  double runs = 0.0;
+  QpSettings dual;
+  dual.equalities_first = false;  // forms J, R for the refinement
+  QpSettings warm;
+  warm.warm_start = true;
+  warm.warm_working_set_factor = false;  // refine on the previous factorisation only
+  warm.warm_refinement_steps = 40;
+  for (auto _ : state) {
+    state.PauseTiming();
+    while (r.problems[k - 1].problem.dims() != r.problems[k].problem.dims()) {
+      k = k + 1 < r.problems.size() ? k + 1 : 1;
+    }
+    solver.invalidate_factorization();
+    solver.clear_warm_start();
+    benchmark::DoNotOptimize(solver.solve(r.problems[k - 1].problem, dual));
+    state.ResumeTiming();
+    QpStatus st{};
+    lat.time([&] { st = solver.solve(r.problems[k].problem, warm); });
+    benchmark::DoNotOptimize(st);
+    runs += 1.0;
+    if (solver.info().previous_factor_used) {
+      refined += 1.0;
+      steps += solver.info().refinement_steps;
+    }
+    const double ref = r.objective[k];
+    obj_err = std::max(obj_err, std::abs(solver.info().objective - ref) / (1.0 + std::abs(ref)));
+    k = k + 1 < r.problems.size() ? k + 1 : 1;
+  }
+  state.counters["prev_factor"] = refined / std::max(runs, 1.0);
+  state.counters["refine_steps"] = steps / std::max(refined, 1.0);
+  state.counters["obj_err"] = obj_err;
+  lat.report(state);
+}
+
 void BM_WalkQpCold(benchmark::State& state) { replay(state, Mode::kCold); }
 void BM_WalkQpWarmAddOnly(benchmark::State& state) { replay(state, Mode::kWarmAddOnly); }
 void BM_WalkQpWarm(benchmark::State& state) { replay(state, Mode::kWarm); }
@@ -131,6 +182,7 @@ BENCHMARK(BM_WalkQpCold)->Unit(benchmark::kMicrosecond);
 BENCHMARK(BM_WalkQpWarmAddOnly)->Unit(benchmark::kMicrosecond);
 BENCHMARK(BM_WalkQpWarm)->Unit(benchmark::kMicrosecond);
 BENCHMARK(BM_WalkQpWarmHessianReused)->Unit(benchmark::kMicrosecond);
+BENCHMARK(BM_WalkQpRefineOnPreviousCycle)->Unit(benchmark::kMicrosecond);
 
 }  // namespace
 
