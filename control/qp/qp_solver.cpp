@@ -269,6 +269,35 @@ bool QpSolver::lower_cholesky(const QpProblem& p, double shift) noexcept {
     for (int i = b + 1; i < n; ++i) l[i] = 0.0;
     l[j] += shift;
   }
+  if (n < kSparseRowMinN) {
+    // Left-looking: column j of L from one matrix-vector product with the finished columns that
+    // reach row j (L(j:b, top:j) L(j, top:j)ᵀ, top the first such column): one vectorised gemv
+    // per column instead of a short axpy per pair of columns (the right-looking loop below costs
+    // about 7 instructions per multiply-add at the whole-body QP's sizes).
+    double* row = work_.data();
+    int top = 0;
+    for (int j = 0; j < n; ++j) {
+      while (top < j && bottom[top] < j) ++top;
+      double* lj = L + j * ld;
+      const int b = bottom[j];
+      const int len = b - j + 1;
+      const int width = j - top;
+      if (width > 0) {
+        for (int k = top; k < j; ++k) row[k - top] = L[k * ld + j];
+        using Block = Eigen::Map<const Eigen::MatrixXd, 0, Eigen::OuterStride<>>;
+        const Block block(L + top * ld + j, len, width, Eigen::OuterStride<>(ld));
+        Eigen::Map<Eigen::VectorXd>(lj + j, len).noalias() -=
+            block * Eigen::Map<const Eigen::VectorXd>(row, width);
+      }
+      const double pivot = lj[j];
+      if (!(pivot > threshold)) return false;
+      const double d = std::sqrt(pivot);
+      lj[j] = d;
+      const double inv = 1.0 / d;
+      for (int i = j + 1; i <= b; ++i) lj[i] *= inv;
+    }
+    return true;
+  }
   for (int k = 0; k < n; ++k) {
     double* lk = L + k * ld;
     const double pivot = lk[k];
