@@ -1430,6 +1430,72 @@ TEST(QpSolver, SparseRowProductAgreesWithTheDenseProduct) {
   }
 }
 
+// Issue 17, seventh session: for n < 64 the Cholesky factorisation is left-looking over H's
+// envelope (column j from the finished columns that reach row j). A banded block, an uncoupled
+// diagonal block (the whole-body QP's slack variables) and one long coupling that widens the
+// envelope, definite and rank-deficient: the same solution and classification as the same
+// problem with every zero of H replaced by 1e-300 (full envelope: every column from all earlier
+// ones).
+TEST(QpSolver, LeftLookingCholeskyFollowsTheEnvelope) {
+  std::mt19937 rng(4711);
+  std::uniform_real_distribution<double> unit(-1.0, 1.0);
+  const int n = 48;
+  const int band_n = 30;
+  QpProblem sparse({n, 6, 8});
+  QpProblem dense({n, 6, 8});
+  QpSolver a({n, 6, 8});
+  QpSolver b({n, 6, 8});
+  for (int variant = 0; variant < 2; ++variant) {
+    sparse.set_zero();
+    // Banded block H₁ = DᵀD, D banded (bandwidth 2); one row fewer than columns when variant 1
+    // (rank-deficient: semidefinite H).
+    const int rows = variant == 0 ? band_n : band_n - 1;
+    Eigen::MatrixXd D = Eigen::MatrixXd::Zero(rows, band_n);
+    for (int r = 0; r < rows; ++r) {
+      for (int c = r; c < std::min(band_n, r + 3); ++c) {
+        D(r, c) = c == r ? 2.0 + unit(rng) : unit(rng);
+      }
+    }
+    sparse.H().topLeftCorner(band_n, band_n) = D.transpose() * D;
+    for (int j = band_n; j < n; ++j) sparse.H()(j, j) = 1.0 + 0.5 * unit(rng);
+    // A coupling from column 3 to row 40: the envelope of columns 3…40 reaches row 40.
+    sparse.H()(40, 3) = sparse.H()(3, 40) = 0.05;
+    for (int j = 0; j < n; ++j) sparse.g()(j) = unit(rng);
+    for (int r = 0; r < 6; ++r) {
+      for (int j = 0; j < n; ++j) sparse.A()(r, j) = unit(rng);
+      sparse.b()(r) = unit(rng);
+    }
+    for (int r = 0; r < 8; ++r) {
+      for (int j = 0; j < n; ++j) sparse.C()(r, j) = unit(rng);
+      sparse.l()(r) = -0.5;
+      sparse.u()(r) = 0.5;
+    }
+    ASSERT_TRUE(dense.resize(sparse.dims()));
+    dense.H() = sparse.H().unaryExpr([](double v) { return v == 0.0 ? 1e-300 : v; });
+    dense.g() = sparse.g();
+    dense.A() = sparse.A();
+    dense.b() = sparse.b();
+    dense.C() = sparse.C();
+    dense.l() = sparse.l();
+    dense.u() = sparse.u();
+    SCOPED_TRACE(testing::Message() << "variant=" << variant);
+    ASSERT_EQ(a.solve(sparse, {}), QpStatus::kOptimal);
+    ASSERT_EQ(b.solve(dense, {}), QpStatus::kOptimal);
+    EXPECT_EQ(a.info().regularized, variant == 1);
+    EXPECT_EQ(b.info().regularized, variant == 1);
+    EXPECT_EQ(a.info().active_count, b.info().active_count);
+    const double obj = b.info().objective;
+    EXPECT_NEAR(a.info().objective, obj, 1e-10 * (1.0 + std::abs(obj)));
+    EXPECT_LT((a.x() - b.x()).lpNorm<Eigen::Infinity>(),
+              1e-8 * (1.0 + b.x().lpNorm<Eigen::Infinity>()));
+    expect_kkt(sparse, a);
+    // Something beyond the equality solution is active in at least one variant's definite solve.
+    if (variant == 0) {
+      EXPECT_GT(a.info().active_count, 6);
+    }
+  }
+}
+
 // Generalised HS28 (Maros–Meszaros GENHS28 at n = 10, here also n = 100): min Σ(x_i + x_{i+1})²
 // s.t. x_i + 2x_{i+1} + 3x_{i+2} = 1, all variables free, H of rank n − 1. The optimum of an
 // equality-constrained QP solves its KKT system, computed here independently by a pivoted LU.
