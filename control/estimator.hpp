@@ -62,9 +62,12 @@ struct EstimatorParams {
   double kf_innovation_gate = 0.0;
   // A clipped accelerometer axis (the IMU's range exceeded, e.g. a hard foot impact) hides an
   // unknown part of the acceleration: for that sample the axis gets this process noise std
-  // instead of kf_accel_noise_m_s2, so the next odometry update, not the clipped value, sets the
-  // velocity along it.
-  double kf_saturation_noise_m_s2 = 30.0;
+  // instead of kf_accel_noise_m_s2, so the odometry update, not the clipped value, sets the
+  // velocity along it. 0 (the default) or anything below kf_accel_noise_m_s2: the clipped value
+  // is used as is. Off by default: the clip happens at a landing impact, when the landing foot's
+  // odometry is no better (rough ±5 cm: 15 of 20 terrain seeds walk with 30 m/s², 18 of 20 off;
+  // docs/estimator.md).
+  double kf_saturation_noise_m_s2 = 0.0;
 };
 
 // Registration of the tunable double parameters: name, unit, bounds (inclusive) and doc.
@@ -102,8 +105,8 @@ inline constexpr std::array<EstimatorParamInfo, 11> kEstimatorParamInfo{{
     {"kf_innovation_gate", "-", 0.0, 100.0,
      "Kalman odometry gate in standard deviations: a larger velocity innovation has its noise scaled by distance / gate; 0 = off",
      &EstimatorParams::kf_innovation_gate},
-    {"kf_saturation_noise_m_s2", "m/s^2", 1e-6, 1000.0,
-     "Kalman process noise std of an accelerometer axis whose sample was clipped at the IMU's range (the part the clip hides)",
+    {"kf_saturation_noise_m_s2", "m/s^2", 0.0, 1000.0,
+     "Kalman process noise std of an accelerometer axis whose sample was clipped at the IMU's range (the part the clip hides); 0 = off, the clipped value as is",
      &EstimatorParams::kf_saturation_noise_m_s2},
 }};
 

@@ -633,14 +633,17 @@ TEST(Estimator, InnovationGateKeepsAMovingStanceFootOutOfTheVelocity) {
 }
 
 // A hard foot impact exceeds the accelerometer's range (COMAN's IMU PDO: ±65.5 m/s²) and the
-// clipped sample misses part of the acceleration. The HAL flags the clipped axis; the filter then
-// leaves the velocity along it to the leg odometry instead of integrating the clipped value.
+// clipped sample misses part of the acceleration. The HAL flags the clipped axis; the filter
+// can leave the velocity along it to the leg odometry instead of integrating the clipped value
+// (estimator.kf_saturation_noise_m_s2; off by default, see docs/estimator.md).
 TEST(Estimator, AClippedAccelerometerAxisLeavesTheVelocityToTheOdometry) {
   const Robot& rb = robot();
   const std::vector<Sample>& samples = trajectory_samples();
   const Trajectory traj;
   auto run = [&](bool flag, double* worst_after, std::uint64_t* saturated) {
-    StateEstimator est(rb.model, rb.indices, EstimatorParams{.use_kalman = true});
+    EstimatorParams params{.use_kalman = true};
+    params.kf_saturation_noise_m_s2 = 30.0;  // off by default (docs/estimator.md)
+    StateEstimator est(rb.model, rb.indices, params);
     EXPECT_EQ(est.reset(place_frame(rb.indices.nominal_q, Trajectory::sole(kRight), traj.right_anchor), {false, true}),
               EstimatorStatus::ok);
     EstimatorOutput out(rb.model);
