@@ -3,8 +3,11 @@
 #include <algorithm>
 #include <chrono>
 #include <cmath>
+#include <numbers>
 #include <stdexcept>
 #include <string>
+
+#include <Eigen/SVD>
 
 namespace comand::control {
 namespace {
@@ -31,6 +34,37 @@ const char* to_string(ControllerStatus status) noexcept {
   return "unknown";
 }
 
+static std::array<Eigen::Vector3d, 2> free_roll_axes(const Robot& robot) {
+  std::array<Eigen::Vector3d, 2> axes{Eigen::Vector3d::Zero(), Eigen::Vector3d::Zero()};
+  const Model& m = robot.model;
+  Data data(m);
+  if (forward_kinematics(m, data, robot.indices.nominal_q) != DynamicsStatus::ok) return axes;
+  for (std::size_t f = 0; f < 2; ++f) {
+    const int frame = robot.indices.sole_frames[f];
+    Matrix6X jac(6, m.nv());
+    if (frame_jacobian(m, data, frame, ReferenceFrame::local_world_aligned, jac) != DynamicsStatus::ok) continue;
+    Eigen::MatrixXd leg(6, 0);
+    for (const int j : robot.indices.leg_joints[f]) {
+      if (m.joint(j).is_mimic()) continue;
+      Eigen::VectorXd col = jac.col(6 + j);
+      for (const int k : robot.indices.leg_joints[f])
+        if (m.joint(k).mimic_leader == j) col += m.joint(k).mimic_multiplier * jac.col(6 + k);
+      leg.conservativeResize(6, leg.cols() + 1);
+      leg.col(leg.cols() - 1) = col;
+    }
+    if (leg.cols() >= 6) continue;
+    const Eigen::JacobiSVD<Eigen::MatrixXd> svd(leg, Eigen::ComputeFullU);
+    for (int k = static_cast<int>(leg.cols()); k < 6; ++k) {
+      const Eigen::Vector3d w = svd.matrixU().col(k).tail<3>();
+      if (w.norm() < 1e-6 || std::abs(w.normalized().z()) > std::cos(20.0 * std::numbers::pi / 180.0)) continue;
+      const Eigen::Vector3d a = w.normalized() * (w.normalized().x() < 0.0 ? -1.0 : 1.0);
+      axes[f] = data.frame_placement(frame).rotation.transpose() * a;  // sole frame
+      break;
+    }
+  }
+  return axes;
+}
+
 WbcStructure wbc_structure(const Robot& robot) {
   WbcStructure s;
   for (const auto& leg : robot.indices.leg_joints)
@@ -42,6 +76,7 @@ WbcStructure wbc_structure(const Robot& robot) {
     s.sole_center[f] = Eigen::Vector2d(0.5 * (r.x_min_m + r.x_max_m), 0.5 * (r.y_min_m + r.y_max_m));
     s.sole_half_size[f] = Eigen::Vector2d(0.5 * (r.x_max_m - r.x_min_m), 0.5 * (r.y_max_m - r.y_min_m));
   }
+  s.free_roll_axis = free_roll_axes(robot);
   return s;
 }
 

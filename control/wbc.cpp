@@ -406,6 +406,25 @@ void WholeBodyController::build_qp(const WbcTask& task) noexcept {
       const int so = stance_slack_offset_ + (o - nr_);  // same order as the wrenches
       for (int r = 0; r < 6; ++r) A(row + r, so + r) = 1.0;
     }
+    if (structure_.free_roll_axis[fi].squaredNorm() > 0.0 && stance_slack_offset_ >= 0) {
+      // Line foot: the angular rows in a basis (a, e1, e2) with a the free axis (world); the row
+      // about a leaves only its slack (which its cost keeps at zero).
+      const Vector3 a = foot_pose_[fi].rotation * structure_.free_roll_axis[fi];
+      Vector3 e1 = a.cross(Vector3::UnitZ());
+      if (e1.norm() < 1e-6) e1 = a.cross(Vector3::UnitX());
+      e1.normalize();
+      const Vector3 e2 = a.cross(e1);
+      Matrix3 p;
+      p.row(0) = a.transpose();
+      p.row(1) = e1.transpose();
+      p.row(2) = e2.transpose();
+      for (int k = 0; k < nr_; ++k) {
+        const Vector3 c = p * Vector3(A(row + 3, k), A(row + 4, k), A(row + 5, k));
+        A(row + 3, k) = 0.0, A(row + 4, k) = c(1), A(row + 5, k) = c(2);
+      }
+      const Vector3 bb = p * b.segment<3>(row + 3);
+      b(row + 3) = 0.0, b(row + 4) = bb(1), b(row + 5) = bb(2);
+    }
     row += 6;
     // Contact wrench enters the base EoM rows and the leg torques.
     for (int r = 0; r < 6; ++r) {

@@ -45,6 +45,14 @@ struct WbcStructure {
   // (x, y) of the rectangle, m (robot.yaml may give the feet different rectangles).
   std::array<Eigen::Vector2d, kNumFeet> sole_center{Eigen::Vector2d(0.0, 0.0), Eigen::Vector2d(0.0, 0.0)};
   std::array<Eigen::Vector2d, kNumFeet> sole_half_size{Eigen::Vector2d(0.1, 0.05), Eigen::Vector2d(0.1, 0.05)};
+  // Per foot: the horizontal axis (sole frame, unit) about which the leg cannot rotate its sole
+  // without moving it (a 5-joint leg without ankle roll: the rotational part of the left null
+  // space of the leg's Jacobian at the nominal posture), zero for a leg of 6 independent joints.
+  // Non-zero: the stance foot's no-slip equality leaves out the rotation about that axis (its row
+  // keeps only its slack; with w_stance_slack 0 the foot stays a full 6-D equality): the QP does
+  // not demand of the leg a rotation it cannot make. The CoP rectangle stays (docs/new-robot.md
+  // "Legs without ankle roll").
+  std::array<Eigen::Vector3d, kNumFeet> free_roll_axis{Eigen::Vector3d::Zero(), Eigen::Vector3d::Zero()};
   // Control period h, s: the joint damping a torque held for one period can cancel (WbcParams
   // joint_damping_fraction).
   double period_s = 0.001;
