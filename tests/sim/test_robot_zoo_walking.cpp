@@ -124,6 +124,20 @@ TEST(RobotZooWalking, ComanKneeWithSplitKneesTurnsAt0p3RadPerSecond) {
   expect_linkage_held(j);
 }
 
+// coman_zoo with its ankle roll joints fixed: 5-joint legs that cannot roll the sole (as Unitree
+// H1's). The controller derives the axis from the model and leaves that rotation out of the
+// stance foot's no-slip equality (control::WbcStructure::free_roll_axis); without it the robot
+// fell at 2.7 s (walk) and 2.4 s (turn) on its first steps (docs/new-robot.md).
+TEST(RobotZooWalking, ComanWithoutAnkleRollWalks0p3) {
+  const nlohmann::json j = run("coman_noroll/scenarios/walk_0p3_20s.yaml");
+  expect_walked(j, 0.3);
+  EXPECT_NE(j["bus_plan"].get<std::string>().find("generated from"), std::string::npos) << j.dump();
+}
+
+TEST(RobotZooWalking, ComanWithoutAnkleRollTurnsAt0p3RadPerSecond) {
+  expect_turned(run("coman_noroll/scenarios/turn_0p3_20s.yaml"));
+}
+
 TEST(RobotZooWalking, ComanZooFromAPublishedStyleUrdfWalks0p3For60s) {
   expect_walked(run("coman_zoo/scenarios/walk_0p3_60s.yaml"), 0.3);
 }

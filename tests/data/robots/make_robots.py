@@ -725,6 +725,21 @@ def make_frames():
         f.write(ET.tostring(robot, encoding="unicode"))
         f.write("\n")
 
+# ---- coman_noroll ----
+# coman_zoo with its two ankle roll joints fixed: 5-joint legs (hip yaw, roll, pitch, knee, ankle
+# pitch) that cannot roll the sole, as Unitree H1's (docs/new-robot.md "Legs without ankle roll").
+def make_coman_noroll():
+    with open(os.path.join(HERE, "coman_zoo", "coman_zoo.urdf")) as f:
+        urdf = f.read()
+    for joint in ("LAnkLat", "RAnkLat"):
+        old = '<joint name="%s" type="revolute"' % joint
+        assert old in urdf, joint
+        urdf = urdf.replace(old, '<joint name="%s" type="fixed"' % joint)
+    out = os.path.join(HERE, "coman_noroll")
+    os.makedirs(out, exist_ok=True)
+    with open(os.path.join(out, "coman_noroll.urdf"), "w") as f:
+        f.write(urdf)
+
 
 if __name__ == "__main__":
     make_coman_zoo()
@@ -733,3 +748,4 @@ if __name__ == "__main__":
     make_quirks()
     make_coman_knee()
     make_frames()
+    make_coman_noroll()
