@@ -409,7 +409,8 @@ int run_check(const std::string& robot_yaml, bool as_json) {
     // space of its Jacobian (a mimic joint's column folded onto its leader's). About the vertical
     // (no hip yaw) that only stops turning ("turning" below); about a horizontal axis (no ankle
     // roll or pitch) the pelvis' tilt about that axis is tied to where the leg puts the body in
-    // single support, and the walking controller keeps the pelvis upright.
+    // single support; the walking controller leaves that rotation out of the stance foot's
+    // constraint (control::WbcStructure::free_roll_axis).
     Eigen::MatrixXd leg_jac(6, 0);
     for (int j : idx.leg_joints[f]) {
       if (m.joint(j).is_mimic()) continue;
@@ -432,8 +433,9 @@ int run_check(const std::string& robot_yaml, bool as_json) {
         for (int j : idx.leg_joints[f]) joints += (joints.empty() ? "" : ", ") + m.joint(j).name;
         add("warning", "legs", std::string("the ") + side[f] + " leg (" + joints + ") cannot rotate its sole about the horizontal axis " +
                                    dir.str() + " (world, nominal posture) without moving it (a 5-joint leg without ankle roll or pitch): in "
-                                   "single support the pelvis' tilt about that axis is tied to where the leg puts the body, and the walking "
-                                   "controller keeps the pelvis upright; such a leg was not seen to walk (docs/new-robot.md \"Published models\")");
+                                   "single support the pelvis' tilt about that axis is tied to where the leg puts the body; the walking "
+                                   "controller leaves that rotation out of the stance foot's constraint (docs/new-robot.md \"Legs without "
+                                   "ankle roll\")");
       }
     }
   }
