@@ -407,8 +407,8 @@ void WholeBodyController::build_qp(const WbcTask& task) noexcept {
       for (int r = 0; r < 6; ++r) A(row + r, so + r) = 1.0;
     }
     if (structure_.free_roll_axis[fi].squaredNorm() > 0.0 && stance_slack_offset_ >= 0) {
-      // Line foot: the angular rows in a basis (a, e1, e2) with a the free axis (world); the row
-      // about a leaves only its slack (which its cost keeps at zero).
+      // A leg that cannot rotate its sole about a (world): the angular rows in a basis (a, e1, e2);
+      // the row about a keeps only its slack (which its cost keeps at zero).
       const Vector3 a = foot_pose_[fi].rotation * structure_.free_roll_axis[fi];
       Vector3 e1 = a.cross(Vector3::UnitZ());
       if (e1.norm() < 1e-6) e1 = a.cross(Vector3::UnitX());

@@ -9,7 +9,7 @@
 // Leg torques are not variables: the leg rows of the equation of motion give them as an affine
 // function of x, τ_L = M_Lr q̈_r + h_L − J_Lᵀ λ, which enters the torque cost and the torque limits.
 // Equalities: the six unactuated base rows of the EoM; q̈_m = k q̈_l for a leg's mimic joints; stance feet J q̈ + J̇q̇ = −k_d v (no slip, a
-// little damping against drift); soft CoM dynamics
+// little damping against drift; less the rotation a 5-joint leg cannot make, free_roll_axis); soft CoM dynamics
 // Σ f_i − σ = m (p̈_com,des − g) (g the gravity vector, i.e. + g e_z for gravity −g e_z).
 // Inequalities per contact, in the foot frame: f_z ≥ f_min, friction pyramid |f_x|,|f_y| ≤ μ f_z,
 // CoP inside that foot's sole rectangle, |m_z| ≤ μ_rot f_z; leg torque limits.
