@@ -9,7 +9,7 @@
 // Leg torques are not variables: the leg rows of the equation of motion give them as an affine
 // function of x, τ_L = M_Lr q̈_r + h_L − J_Lᵀ λ, which enters the torque cost and the torque limits.
 // Equalities: the six unactuated base rows of the EoM; q̈_m = k q̈_l for a leg's mimic joints; stance feet J q̈ + J̇q̇ = −k_d v (no slip, a
-// little damping against drift); soft CoM dynamics
+// little damping against drift; less the rotation a 5-joint leg cannot make, free_roll_axis); soft CoM dynamics
 // Σ f_i − σ = m (p̈_com,des − g) (g the gravity vector, i.e. + g e_z for gravity −g e_z).
 // Inequalities per contact, in the foot frame: f_z ≥ f_min, friction pyramid |f_x|,|f_y| ≤ μ f_z,
 // CoP inside that foot's sole rectangle, |m_z| ≤ μ_rot f_z; leg torque limits.
@@ -45,6 +45,14 @@ struct WbcStructure {
   // (x, y) of the rectangle, m (robot.yaml may give the feet different rectangles).
   std::array<Eigen::Vector2d, kNumFeet> sole_center{Eigen::Vector2d(0.0, 0.0), Eigen::Vector2d(0.0, 0.0)};
   std::array<Eigen::Vector2d, kNumFeet> sole_half_size{Eigen::Vector2d(0.1, 0.05), Eigen::Vector2d(0.1, 0.05)};
+  // Per foot: the horizontal axis (sole frame, unit) about which the leg cannot rotate its sole
+  // without moving it (a 5-joint leg without ankle roll: the rotational part of the left null
+  // space of the leg's Jacobian at the nominal posture), zero for a leg of 6 independent joints.
+  // Non-zero: the stance foot's no-slip equality leaves out the rotation about that axis (its row
+  // keeps only its slack; with w_stance_slack 0 the foot stays a full 6-D equality): the QP does
+  // not demand of the leg a rotation it cannot make. The CoP rectangle stays (docs/new-robot.md
+  // "Legs without ankle roll").
+  std::array<Eigen::Vector3d, kNumFeet> free_roll_axis{Eigen::Vector3d::Zero(), Eigen::Vector3d::Zero()};
   // Control period h, s: the joint damping a torque held for one period can cancel (WbcParams
   // joint_damping_fraction).
   double period_s = 0.001;
