@@ -34,7 +34,7 @@ const char* to_string(ControllerStatus status) noexcept {
   return "unknown";
 }
 
-static std::array<Eigen::Vector3d, 2> free_roll_axes(const Robot& robot) {
+std::array<Eigen::Vector3d, 2> free_roll_axes(const Robot& robot) {
   std::array<Eigen::Vector3d, 2> axes{Eigen::Vector3d::Zero(), Eigen::Vector3d::Zero()};
   const Model& m = robot.model;
   Data data(m);

@@ -152,6 +152,13 @@ struct TurnAuthority {
 };
 [[nodiscard]] TurnAuthority turn_authority(const Robot& robot);
 
+// Per foot: the horizontal axis (sole frame, unit, its world x ≥ 0 at the nominal posture) about
+// which the leg cannot rotate its sole without moving it — the rotational part of the left null
+// space of the leg's Jacobian (a mimic joint's column folded onto its leader's), the first one
+// more than 20° from the vertical; zero for a leg of 6 independent joints (WbcStructure::free_roll_axis,
+// coman-model check).
+[[nodiscard]] std::array<Eigen::Vector3d, 2> free_roll_axes(const Robot& robot);
+
 // The whole-body controller's view of the robot (leg and upper-body joints, soles) from robot.yaml.
 [[nodiscard]] WbcStructure wbc_structure(const Robot& robot);
 

@@ -314,20 +314,20 @@ EstimatorStatus StateEstimator::update(const EstimatorInput& in, EstimatorOutput
       Q.bottomLeftCorner<3, 3>().diagonal().setConstant(s2 * dt * dt * dt / 2.0);
       Q.bottomRightCorner<3, 3>().diagonal().setConstant(s2 * dt * dt);
       const auto& clipped = in.imu_acceleration_saturated;
-      if (clipped[0] || clipped[1] || clipped[2]) {
+      const bool any_clipped = clipped[0] || clipped[1] || clipped[2];
+      if (any_clipped) ++saturated_;
+      const double extra = params_.kf_saturation_noise_m_s2 * params_.kf_saturation_noise_m_s2 - s2;
+      if (any_clipped && extra > 0.0) {
         // The clipped axes (IMU frame) carry the larger noise; rotated into the world axes.
-        const double extra =
-            params_.kf_saturation_noise_m_s2 * params_.kf_saturation_noise_m_s2 - s2;
         Vector3 d = Vector3::Zero();
         for (int k = 0; k < 3; ++k) {
-          if (clipped[static_cast<std::size_t>(k)]) d(k) = std::max(extra, 0.0);
+          if (clipped[static_cast<std::size_t>(k)]) d(k) = extra;
         }
         const Matrix3 qa = R_imu * d.asDiagonal() * R_imu.transpose();
         Q.topLeftCorner<3, 3>() += qa * (dt * dt * dt * dt / 4.0);
         Q.topRightCorner<3, 3>() += qa * (dt * dt * dt / 2.0);
         Q.bottomLeftCorner<3, 3>() += qa * (dt * dt * dt / 2.0);
         Q.bottomRightCorner<3, 3>() += qa * (dt * dt);
-        ++saturated_;
       }
       kf_p_ = F * kf_p_ * F.transpose() + Q;
     }

@@ -17,7 +17,6 @@
 #include "sim/robot_description.hpp"
 
 #include <CLI/CLI.hpp>
-#include <Eigen/SVD>
 #include <nlohmann/json.hpp>
 
 #include <algorithm>
@@ -376,6 +375,7 @@ int run_check(const std::string& robot_yaml, bool as_json) {
   if (comand::control::forward_kinematics(m, data, q) != DynamicsStatus::ok)
     throw std::runtime_error("forward kinematics failed at the nominal posture");
   const char* side[2] = {"left", "right"};
+  const std::array<Eigen::Vector3d, 2> roll_axes = comand::control::free_roll_axes(robot);
   const double weight = m.total_mass() * m.gravity().norm();
   for (std::size_t f = 0; f < 2; ++f) {
     const auto& sole = data.frame_placement(idx.sole_frames[f]);
@@ -410,33 +410,19 @@ int run_check(const std::string& robot_yaml, bool as_json) {
     // (no hip yaw) that only stops turning ("turning" below); about a horizontal axis (no ankle
     // roll or pitch) the pelvis' tilt about that axis is tied to where the leg puts the body in
     // single support; the walking controller leaves that rotation out of the stance foot's
-    // constraint (control::WbcStructure::free_roll_axis).
-    Eigen::MatrixXd leg_jac(6, 0);
-    for (int j : idx.leg_joints[f]) {
-      if (m.joint(j).is_mimic()) continue;
-      Eigen::VectorXd col = J.col(6 + j);
-      for (int k : idx.leg_joints[f])
-        if (m.joint(k).mimic_leader == j) col += m.joint(k).mimic_multiplier * J.col(6 + k);
-      leg_jac.conservativeResize(6, leg_jac.cols() + 1);
-      leg_jac.col(leg_jac.cols() - 1) = col;
-    }
-    if (leg_jac.cols() < 6) {
-      const Eigen::JacobiSVD<Eigen::MatrixXd> svd(leg_jac, Eigen::ComputeFullU);
-      for (int k = static_cast<int>(leg_jac.cols()); k < 6; ++k) {
-        const Eigen::Vector3d axis = svd.matrixU().col(k).tail<3>();
-        if (axis.norm() < 1e-6 || std::abs(axis.normalized().z()) > std::cos(20.0 * std::numbers::pi / 180.0)) continue;
-        const Eigen::Vector3d a = axis.normalized() * (axis.normalized().x() < 0.0 ? -1.0 : 1.0);
-        std::ostringstream dir;
-        dir.precision(2);
-        dir << std::fixed << "(" << a.x() << ", " << a.y() << ", " << a.z() << ")";
-        std::string joints;
-        for (int j : idx.leg_joints[f]) joints += (joints.empty() ? "" : ", ") + m.joint(j).name;
-        add("warning", "legs", std::string("the ") + side[f] + " leg (" + joints + ") cannot rotate its sole about the horizontal axis " +
-                                   dir.str() + " (world, nominal posture) without moving it (a 5-joint leg without ankle roll or pitch): in "
-                                   "single support the pelvis' tilt about that axis is tied to where the leg puts the body; the walking "
-                                   "controller leaves that rotation out of the stance foot's constraint (docs/new-robot.md \"Legs without "
-                                   "ankle roll\")");
-      }
+    // constraint (control::free_roll_axes, WbcStructure::free_roll_axis).
+    if (roll_axes[f].squaredNorm() > 0.0) {
+      const Eigen::Vector3d a = sole.rotation * roll_axes[f];
+      std::ostringstream dir;
+      dir.precision(2);
+      dir << std::fixed << "(" << a.x() << ", " << a.y() << ", " << a.z() << ")";
+      std::string joints;
+      for (int j : idx.leg_joints[f]) joints += (joints.empty() ? "" : ", ") + m.joint(j).name;
+      add("warning", "legs", std::string("the ") + side[f] + " leg (" + joints + ") cannot rotate its sole about the horizontal axis " +
+                                 dir.str() + " (world, nominal posture) without moving it (a 5-joint leg without ankle roll or pitch): in "
+                                 "single support the pelvis' tilt about that axis is tied to where the leg puts the body; the walking "
+                                 "controller leaves that rotation out of the stance foot's constraint (docs/new-robot.md \"Legs without "
+                                 "ankle roll\")");
     }
   }
   // Turning: a leg must be able to turn its sole about the vertical relative to the pelvis (a hip

@@ -73,6 +73,37 @@ void expect_kkt(const QpProblem& p, const QpSolver& s, double tol = kKktTol) {
   EXPECT_NEAR(s.info().kkt.stationarity, k.stationarity, 1e-12);
 }
 
+// The same problem with every zero of H (and of A and C when asked) replaced by 1e-300: the
+// Cholesky envelope is then full (every column from all earlier ones), the reference for the
+// envelope-following factorisations.
+void copy_with_full_envelope(const QpProblem& sparse, QpProblem& dense, bool fill_constraints) {
+  ASSERT_TRUE(dense.resize(sparse.dims()));
+  const auto fill = [](double v) { return v == 0.0 ? 1e-300 : v; };
+  dense.H() = sparse.H().unaryExpr(fill);
+  dense.g() = sparse.g();
+  dense.b() = sparse.b();
+  dense.l() = sparse.l();
+  dense.u() = sparse.u();
+  dense.x_lower() = sparse.x_lower();
+  dense.x_upper() = sparse.x_upper();
+  dense.A() = fill_constraints ? Eigen::MatrixXd(sparse.A().unaryExpr(fill)) : Eigen::MatrixXd(sparse.A());
+  dense.C() = fill_constraints ? Eigen::MatrixXd(sparse.C().unaryExpr(fill)) : Eigen::MatrixXd(sparse.C());
+}
+
+// a solved `sparse`, b its full-envelope copy: both optimal, classified alike, the same solution.
+void expect_same_solution(const QpProblem& sparse, const QpProblem& dense, QpSolver& a, QpSolver& b,
+                          bool regularized) {
+  ASSERT_EQ(a.solve(sparse, {}), QpStatus::kOptimal);
+  ASSERT_EQ(b.solve(dense, {}), QpStatus::kOptimal);
+  EXPECT_EQ(a.info().regularized, regularized);
+  EXPECT_EQ(b.info().regularized, regularized);
+  EXPECT_EQ(a.info().active_count, b.info().active_count);
+  const double obj = b.info().objective;
+  EXPECT_NEAR(a.info().objective, obj, 1e-10 * (1.0 + std::abs(obj)));
+  EXPECT_LT((a.x() - b.x()).lpNorm<Eigen::Infinity>(), 1e-8 * (1.0 + b.x().lpNorm<Eigen::Infinity>()));
+  expect_kkt(sparse, a);
+}
+
 // Random strictly convex problem with a known feasible point; a mix of two-sided, one-sided and
 // equality-like (l = u) rows, and variable bounds on some variables.
 void random_problem(std::mt19937& rng, int n, int n_eq, int n_ineq, QpProblem& p,
@@ -1405,27 +1436,9 @@ TEST(QpSolver, SparseRowProductAgreesWithTheDenseProduct) {
     // A definite variant too (the dual method without proximal steps).
     for (int variant = 0; variant < 2; ++variant) {
       if (variant == 1) sparse.H().diagonal().array() += 0.5;
-      ASSERT_TRUE(dense.resize(sparse.dims()));
-      dense.H() = sparse.H().unaryExpr([](double v) { return v == 0.0 ? 1e-300 : v; });
-      dense.g() = sparse.g();
-      dense.b() = sparse.b();
-      dense.l() = sparse.l();
-      dense.u() = sparse.u();
-      dense.x_lower() = sparse.x_lower();
-      dense.x_upper() = sparse.x_upper();
-      dense.A() = sparse.A().unaryExpr([](double v) { return v == 0.0 ? 1e-300 : v; });
-      dense.C() = sparse.C().unaryExpr([](double v) { return v == 0.0 ? 1e-300 : v; });
+      copy_with_full_envelope(sparse, dense, /*fill_constraints=*/true);
       SCOPED_TRACE(testing::Message() << "n=" << n << " variant=" << variant);
-      ASSERT_EQ(a.solve(sparse, {}), QpStatus::kOptimal);
-      ASSERT_EQ(b.solve(dense, {}), QpStatus::kOptimal);
-      EXPECT_EQ(a.info().regularized, variant == 0);
-      EXPECT_EQ(b.info().regularized, variant == 0);
-      EXPECT_EQ(a.info().active_count, b.info().active_count);
-      const double obj = b.info().objective;
-      EXPECT_NEAR(a.info().objective, obj, 1e-10 * (1.0 + std::abs(obj)));
-      EXPECT_LT((a.x() - b.x()).lpNorm<Eigen::Infinity>(),
-                1e-8 * (1.0 + b.x().lpNorm<Eigen::Infinity>()));
-      expect_kkt(sparse, a);
+      expect_same_solution(sparse, dense, a, b, /*regularized=*/variant == 0);
     }
   }
 }
@@ -1470,25 +1483,9 @@ TEST(QpSolver, LeftLookingCholeskyFollowsTheEnvelope) {
       sparse.l()(r) = -0.5;
       sparse.u()(r) = 0.5;
     }
-    ASSERT_TRUE(dense.resize(sparse.dims()));
-    dense.H() = sparse.H().unaryExpr([](double v) { return v == 0.0 ? 1e-300 : v; });
-    dense.g() = sparse.g();
-    dense.A() = sparse.A();
-    dense.b() = sparse.b();
-    dense.C() = sparse.C();
-    dense.l() = sparse.l();
-    dense.u() = sparse.u();
+    copy_with_full_envelope(sparse, dense, /*fill_constraints=*/false);
     SCOPED_TRACE(testing::Message() << "variant=" << variant);
-    ASSERT_EQ(a.solve(sparse, {}), QpStatus::kOptimal);
-    ASSERT_EQ(b.solve(dense, {}), QpStatus::kOptimal);
-    EXPECT_EQ(a.info().regularized, variant == 1);
-    EXPECT_EQ(b.info().regularized, variant == 1);
-    EXPECT_EQ(a.info().active_count, b.info().active_count);
-    const double obj = b.info().objective;
-    EXPECT_NEAR(a.info().objective, obj, 1e-10 * (1.0 + std::abs(obj)));
-    EXPECT_LT((a.x() - b.x()).lpNorm<Eigen::Infinity>(),
-              1e-8 * (1.0 + b.x().lpNorm<Eigen::Infinity>()));
-    expect_kkt(sparse, a);
+    expect_same_solution(sparse, dense, a, b, /*regularized=*/variant == 1);
     // Something beyond the equality solution is active in at least one variant's definite solve.
     if (variant == 0) {
       EXPECT_GT(a.info().active_count, 6);
