@@ -42,7 +42,7 @@ struct ControllerConfig {
   bool com_height_from_model = true;
   // Added to the model's CoM height when com_height_from_model (negative: walk and stand with
   // more bent knees than the nominal posture, which leaves the legs reach for longer steps), m.
-  double com_height_offset_m = -0.03;
+  double com_height_offset_m = -0.065;
   // Derive the footstep geometry from the robot (Controller::step_geometry, docs/new-robot.md)
   // instead of the gait.mpc values: half step width, minimum step width, step reach.
   bool step_geometry_from_model = true;

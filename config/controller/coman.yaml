@@ -115,7 +115,7 @@ wbc:
   friction_velocity_rad_s: 0.05  # a number in [1e-04, 10] rad/s; joint speed of the smooth friction sign tanh(qd / this)
 controller:
   com_height_from_model: true  # true or false; use the CoM height of the nominal posture (robot.yaml) as z0 instead of gait.mpc.com_height_m
-  com_height_offset_m: -0.03  # a number in [-0.2, 0.05] m; added to the model's CoM height (negative: more bent knees, longer reach)
+  com_height_offset_m: -0.065  # a number in [-0.2, 0.05] m; added to the model's CoM height (negative: more bent knees, longer reach)
   delay_compensation_s: 0  # a number in [0, 0.063] s; known loop delay (sensor age + actuation): the state is predicted over it
   contact_point_odometry: true  # true or false; leg odometry anchored at each stance foot's estimated centre of pressure (false: sole origin)
   load_weighted_odometry: false  # true or false; leg odometry from the loaded feet, weighted by their estimated normal forces (false: contact schedule)

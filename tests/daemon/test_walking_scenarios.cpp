@@ -106,11 +106,12 @@ INSTANTIATE_TEST_SUITE_P(
     });
 
 // Issue 12: blind walking over terrain the controller does not know (no terrain input): the
-// paper's rough ground (Fig. 5D, +-5 cm on the file's own seed; other seeds: docs/walking.md) and
-// flat -> slope transitions up and down 15 and 18 degrees.
+// paper's rough ground (Fig. 5D, +-5 cm, and +-6 cm, each on the file's own seed; other seeds:
+// docs/walking.md) and flat -> slope transitions up and down 15 and 18 degrees.
 INSTANTIATE_TEST_SUITE_P(
     BlindTerrain, WalkingScenario,
-    ::testing::Values(WalkCase{"rough_5cm.yaml", 0.2, 0.0}, WalkCase{"rough_terrain.yaml", 0.2, 0.0},
+    ::testing::Values(WalkCase{"rough_5cm.yaml", 0.2, 0.0}, WalkCase{"rough_6cm.yaml", 0.2, 0.0},
+                      WalkCase{"rough_terrain.yaml", 0.2, 0.0},
                       WalkCase{"slope_down_15deg.yaml", 0.2, 0.0},
                       WalkCase{"slope_down_18deg.yaml", 0.2, 0.0},
                       WalkCase{"slope_up_18deg.yaml", 0.2, 0.0}),
