@@ -472,7 +472,8 @@ ControllerStatus Controller::update(const ControllerInput& in, const VelocityCom
   task_.foot_acc = gait_out_.foot_acc;
   task_.contact = gait_out_.contact;
   task_.support_weight = gait_out_.support_weight;
-  wbc_status_ = wbc_.solve(task_, upper_posture_);
+  // The upper-body drives between their slots act with the torque they hold (fix_held_torques).
+  wbc_status_ = wbc_.solve(task_, upper_posture_, WbcHeldTorques{in.torque_commanded, in.applied_torque_nm});
   const auto t4 = Clock::now();
   contact_ = gait_out_.contact;
   contact_weight_ = gait_out_.support_weight;

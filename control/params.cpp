@@ -275,6 +275,9 @@ std::vector<ParamSpec> build_specs() {
   add<double>(v, "wbc.friction_velocity_rad_s", "rad/s", 1e-4, 10.0,
               "joint speed of the smooth friction sign tanh(qd / this)",
               [](Cfg& c) -> double& { return c.wbc.friction_velocity_rad_s; });
+  add<bool>(v, "wbc.fix_held_torques", "-", 0, 1,
+            "fix the torque of an upper-body joint whose drive holds its last slot's torque this cycle (divided rate) in the QP",
+            [](Cfg& c) -> bool& { return c.wbc.fix_held_torques; });
   // Facade.
   add<bool>(v, "controller.com_height_from_model", "-", 0, 1,
             "use the CoM height of the nominal posture (robot.yaml) as z0 instead of gait.mpc.com_height_m",

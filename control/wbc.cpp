@@ -152,6 +152,29 @@ WholeBodyController::WholeBodyController(const Model& model, const WbcStructure&
     upper_is_mimic_[i] = 1;
   }
 
+  upper_group_of_.assign(structure.upper_joints.size(), -1);
+  for (std::size_t i = 0; i < structure.upper_joints.size(); ++i) {
+    if (upper_is_mimic_[i] != 0) continue;
+    upper_group_of_[i] = static_cast<int>(upper_group_.size());
+    upper_group_.push_back(i);
+  }
+  upper_group_weight_.assign(structure.upper_joints.size(), 1.0);
+  for (const UpperMimic& um : upper_mimic_) {
+    upper_group_of_[um.joint] = upper_group_of_[um.leader];
+    upper_group_weight_[um.joint] = um.multiplier;
+  }
+  {
+    const auto ng = static_cast<Eigen::Index>(upper_group_.size());
+    held_.assign(upper_group_.size(), 0);
+    held_mhr_.setZero(ng, nr_);
+    held_inertia_.setIdentity(ng, ng);
+    held_llt_ = Eigen::LLT<Eigen::MatrixXd>(ng);
+    held_y_.setZero(ng, nr_);
+    held_a0_.setZero(ng);
+    held_w_.setZero(nr_, nr_);
+    held_w0_.setZero(nr_);
+  }
+
   for (std::size_t i = 0; i < structure.leg_joints.size(); ++i) {
     const JointInfo& info = model.joint(structure.leg_joints[i]);
     if (!info.is_mimic()) continue;
@@ -266,7 +289,75 @@ WbcStatus WholeBodyController::prepare(const Eigen::Ref<const Eigen::VectorXd>& 
   return WbcStatus::kOk;
 }
 
-WbcStatus WholeBodyController::solve(const WbcTask& task, std::span<const double> upper_posture) noexcept {
+bool WholeBodyController::prepare_held(const WbcHeldTorques& held) noexcept {
+  n_held_ = 0;
+  std::fill(held_.begin(), held_.end(), std::uint8_t{0});
+  const auto nj = static_cast<std::size_t>(model_.num_joints());
+  if (!params_.fix_held_torques || held.commanded.size() != nj || held.torque_nm.size() != nj) return false;
+  for (std::size_t g = 0; g < upper_group_.size(); ++g) {
+    const auto j = static_cast<std::size_t>(upper_v_index_[upper_group_[g]] - 6);
+    if (held.commanded[j] == 0 && std::isfinite(held.torque_nm[j])) held_[g] = 1, ++n_held_;
+  }
+  if (n_held_ == 0) return false;
+  const Eigen::MatrixXd& m = data_.mass_matrix();
+  const Eigen::VectorXd& h = data_.nonlinear_effects();
+  // q̈ = [x_r | q̈_F | Σ e_g a_g]: q̈_F the free upper joints' posture accelerations (qdd_upper_
+  // with the held ones zeroed), a_g the held ones. Each held joint's row of the EoM,
+  //   e_gᵀ (M q̈ + h + τ_p) = τ_held,g   (the feet do not hang on upper-body joints: no λ term),
+  // gives G a = c − M_hr x_r, G = EᵀME, c = τ_held − Eᵀ(h + τ_p + M q̈_F).
+  held_mhr_.setZero();
+  held_inertia_.setIdentity();
+  held_a0_.setZero();
+  for (std::size_t g = 0; g < upper_group_.size(); ++g)
+    if (held_[g] != 0) held_inertia_(static_cast<Eigen::Index>(g), static_cast<Eigen::Index>(g)) = 0.0;
+  for (std::size_t i = 0; i < upper_v_index_.size(); ++i) {
+    const auto g = static_cast<Eigen::Index>(upper_group_of_[i]);
+    if (held_[static_cast<std::size_t>(g)] == 0) continue;
+    const int vi = upper_v_index_[i];
+    const double e = upper_group_weight_[i];
+    if (upper_is_mimic_[i] == 0) held_a0_(g) += held.torque_nm[static_cast<std::size_t>(vi - 6)];
+    double c = h(vi) + passive_(vi - 6);
+    for (std::size_t i2 = 0; i2 < upper_v_index_.size(); ++i2) {
+      if (held_[static_cast<std::size_t>(upper_group_of_[i2])] != 0) continue;
+      c += m(vi, upper_v_index_[i2]) * qdd_upper_(upper_v_index_[i2]);
+    }
+    held_a0_(g) -= e * c;
+    for (int k = 0; k < nr_; ++k) held_mhr_(g, k) += e * m(vi, reduced_index_[static_cast<std::size_t>(k)]);
+    for (std::size_t i2 = 0; i2 < upper_v_index_.size(); ++i2) {
+      const auto g2 = static_cast<Eigen::Index>(upper_group_of_[i2]);
+      if (held_[static_cast<std::size_t>(g2)] == 0) continue;
+      held_inertia_(g, g2) += e * upper_group_weight_[i2] * m(vi, upper_v_index_[i2]);
+    }
+  }
+  held_llt_.compute(held_inertia_);
+  if (held_llt_.info() != Eigen::Success) {
+    n_held_ = 0;
+    std::fill(held_.begin(), held_.end(), std::uint8_t{0});
+    return false;
+  }
+  for (std::size_t i = 0; i < upper_v_index_.size(); ++i)  // q̈_F: the held ones come from the solve
+    if (held_[static_cast<std::size_t>(upper_group_of_[i])] != 0) qdd_upper_(upper_v_index_[i]) = 0.0;
+  held_llt_.solveInPlace(held_a0_);  // a0 = G⁻¹ c
+  held_y_ = held_mhr_;
+  held_llt_.solveInPlace(held_y_);   // Y = G⁻¹ M_hr
+  // The held joints' M_·h a in the reduced rows: M_rh (a0 − Y x_r) = w0 + W x_r.
+  const auto ng = static_cast<Eigen::Index>(upper_group_.size());
+  for (int r = 0; r < nr_; ++r) {
+    double w0 = 0.0;
+    for (Eigen::Index g = 0; g < ng; ++g) w0 += held_mhr_(g, r) * held_a0_(g);
+    held_w0_(r) = w0;
+    for (int k = 0; k < nr_; ++k) {
+      double w = 0.0;
+      for (Eigen::Index g = 0; g < ng; ++g) w -= held_mhr_(g, r) * held_y_(g, k);
+      held_w_(r, k) = w;
+    }
+  }
+  return true;
+}
+
+WbcStatus WholeBodyController::solve(const WbcTask& task, std::span<const double> upper_posture,
+                                     const WbcHeldTorques& held) noexcept {
+  n_held_ = 0;
   if (!prepared_ || upper_posture.size() != upper_v_index_.size()) return WbcStatus::kDynamicsError;
   if (!task.contact[0] && !task.contact[1]) return WbcStatus::kNoContact;
   // Upper-body posture accelerations (known before the QP: they enter its constants).
@@ -279,6 +370,7 @@ WbcStatus WholeBodyController::solve(const WbcTask& task, std::span<const double
   }
   for (const UpperMimic& um : upper_mimic_)  // leaders are independent joints: set above
     qdd_upper_(upper_v_index_[um.joint]) = um.multiplier * qdd_upper_(upper_v_index_[um.leader]);
+  const bool fixed = prepare_held(held);
   build_qp(task);
   const qp::QpStatus st = solver_.solve(problem_, settings_);
   if (st != qp::QpStatus::kOptimal) return WbcStatus::kQpFailed;
@@ -286,6 +378,17 @@ WbcStatus WholeBodyController::solve(const WbcTask& task, std::span<const double
   const Eigen::VectorXd& v = v_;
 
   const auto x = solver_.x();
+  if (fixed) {
+    // The held joints' accelerations at the solution: a = a0 − Y x_r.
+    for (std::size_t i = 0; i < upper_v_index_.size(); ++i) {
+      const auto g = static_cast<std::size_t>(upper_group_of_[i]);
+      if (held_[g] == 0) continue;
+      const auto gi = static_cast<Eigen::Index>(g);
+      double a = held_a0_(gi);
+      for (int k = 0; k < nr_; ++k) a -= held_y_(gi, k) * x(k);
+      qdd_upper_(upper_v_index_[i]) = upper_group_weight_[i] * a;
+    }
+  }
   const Eigen::MatrixXd& m = data_.mass_matrix();
   const Eigen::VectorXd& h = data_.nonlinear_effects();
   qdd_.setZero();
@@ -324,7 +427,8 @@ WbcStatus WholeBodyController::solve(const WbcTask& task, std::span<const double
       const auto fi = static_cast<std::size_t>(f);
       if (wrench_offset_[fi] >= 0) t -= jac_[fi].col(vi).dot(wrench_[fi]);
     }
-    if (upper_is_mimic_[i] == 0) t += params_.upper_kp * (upper_posture[i] - q(vi + 1)) - params_.upper_kd * v(vi);
+    if (upper_is_mimic_[i] == 0 && held_[static_cast<std::size_t>(upper_group_of_[i])] == 0)
+      t += params_.upper_kp * (upper_posture[i] - q(vi + 1)) - params_.upper_kd * v(vi);
     torque_(vi - 6) = t;
   }
   // A mimic joint's torque is the mechanism's: by virtual work (δq_m = k δq_l) the leader's
@@ -377,6 +481,10 @@ void WholeBodyController::build_qp(const WbcTask& task) noexcept {
     for (int k = 0; k < nr_; ++k) A(r, k) = m(r, reduced_index_[static_cast<std::size_t>(k)]);
     b(r) = -h(r);
     for (const int vu : upper_v_index_) b(r) -= m(r, vu) * qdd_upper_(vu);
+    if (n_held_ > 0) {  // the held upper-body joints' M_bh a = w0 + W x_r
+      for (int k = 0; k < nr_; ++k) A(r, k) += held_w_(r, k);
+      b(r) -= held_w0_(r);
+    }
   }
   // Leg torques τ_L = T x + t0.
   torque_map_.setZero();
@@ -386,6 +494,10 @@ void WholeBodyController::build_qp(const WbcTask& task) noexcept {
       torque_map_(i, k) = m(vi, reduced_index_[static_cast<std::size_t>(k)]);
     torque_offset_(i) = h(vi) + passive_(vi - 6);
     for (const int vu : upper_v_index_) torque_offset_(i) += m(vi, vu) * qdd_upper_(vu);
+    if (n_held_ > 0) {
+      for (int k = 0; k < nr_; ++k) torque_map_(i, k) += held_w_(6 + i, k);
+      torque_offset_(i) += held_w0_(6 + i);
+    }
   }
   int row = 6;
   for (int f = 0; f < kNumFeet; ++f) {

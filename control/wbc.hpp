@@ -25,6 +25,7 @@
 #include <span>
 #include <vector>
 
+#include <Eigen/Cholesky>
 #include <Eigen/Core>
 
 #include "control/dynamics.hpp"
@@ -111,10 +112,25 @@ struct WbcParams {
   double joint_damping_fraction = 0.0;
   double joint_friction_fraction = 0.0;
   double friction_velocity_rad_s = 0.05;  // rad/s (m/s): |q̇| where tanh reaches 0.76 of f
+  // Upper-body joints whose drive keeps the torque of its last slot this cycle (commanded at a
+  // divided rate, between its slots; WbcHeldTorques): true: their torque is fixed to the held one
+  // in the QP's equation of motion and their accelerations follow from it (substituted, the QP
+  // keeps its size), so the legs and contacts are planned around the torques the upper body
+  // really applies. false: they get the posture PD and the torque computed after the solve.
+  bool fix_held_torques = false;
 };
 
 // Validates bounds; throws std::invalid_argument naming the parameter and its value.
 void validate(const WbcParams& params);
+
+// Per model joint (both num_joints, or both empty: every joint commanded): commanded[j] 0 when the
+// torque computed this cycle does not reach joint j's drive this cycle, which keeps acting with
+// torque_nm[j] (N m). Used with WbcParams::fix_held_torques for upper-body joints (a mimic joint
+// follows its leader's entry); leg joints are always QP variables.
+struct WbcHeldTorques {
+  std::span<const std::uint8_t> commanded;
+  std::span<const double> torque_nm;
+};
 
 struct WbcTask {
   Eigen::Vector3d com_acc = Eigen::Vector3d::Zero();           // world
@@ -150,7 +166,14 @@ class WholeBodyController {
   // kinematics; solve() builds and solves the QP at the prepared state.
   [[nodiscard]] WbcStatus prepare(const Eigen::Ref<const Eigen::VectorXd>& q,
                                   const Eigen::Ref<const Eigen::VectorXd>& v) noexcept;
-  [[nodiscard]] WbcStatus solve(const WbcTask& task, std::span<const double> upper_posture) noexcept;
+  [[nodiscard]] WbcStatus solve(const WbcTask& task, std::span<const double> upper_posture) noexcept {
+    return solve(task, upper_posture, WbcHeldTorques{});
+  }
+  // With the torques the drives hold this cycle (WbcParams::fix_held_torques): on kOk the torque()
+  // of a held upper-body joint equals its held torque and joint_acceleration() holds the
+  // accelerations that torque gives. Real-time safe.
+  [[nodiscard]] WbcStatus solve(const WbcTask& task, std::span<const double> upper_posture,
+                                const WbcHeldTorques& held) noexcept;
 
   // Takes new parameters (validated, throws). Call between cycles.
   void set_params(const WbcParams& params);
@@ -171,6 +194,8 @@ class WholeBodyController {
   [[nodiscard]] const Data& data() const noexcept { return data_; }
   [[nodiscard]] const Model& model() const noexcept { return model_; }
   [[nodiscard]] int reduced_dofs() const noexcept { return nr_; }
+  // Upper-body joints (mimic joints not counted) whose torque the last solve() fixed to the held one.
+  [[nodiscard]] int held_joints() const noexcept { return n_held_; }
   // Effort limit used for each model joint (N m).
   [[nodiscard]] const Eigen::VectorXd& torque_limit() const noexcept { return torque_limit_; }
   // Passive joint torque τ_p (damping and friction, see WbcParams) the last prepare() computed,
@@ -196,6 +221,10 @@ class WholeBodyController {
  private:
   void foot_terms(int foot) noexcept;
   void build_qp(const WbcTask& task) noexcept;
+  // Held upper-body torques: the accelerations of the held joints as a0 − Y x_r (x_r the reduced
+  // accelerations) and their terms in the base and leg rows; false (nothing held) when none is
+  // held or the held joints' inertia is not positive definite. Real-time safe.
+  bool prepare_held(const WbcHeldTorques& held) noexcept;
 
   const Model& model_;
   WbcStructure structure_;
@@ -227,6 +256,21 @@ class WholeBodyController {
   };
   std::vector<LegMimic> leg_mimic_;
   std::vector<std::uint8_t> upper_is_mimic_;  // per upper_v_index_ entry
+  // Held upper-body torques (fix_held_torques), per upper group g: an independent upper joint
+  // (upper_group_[g], its position in upper_v_index_) with the mimic joints that follow it, e_g its
+  // direction in v (1 at the leader, k at each mimic). Sized in the constructor.
+  std::vector<std::size_t> upper_group_;
+  std::vector<int> upper_group_of_;        // per upper_v_index_ entry: its group
+  std::vector<double> upper_group_weight_;  // per upper_v_index_ entry: its e_g (1 or the multiplier)
+  std::vector<std::uint8_t> held_;         // per group: held this cycle
+  Eigen::MatrixXd held_mhr_;               // groups x nr: e_gᵀ M (reduced columns), zero if free
+  Eigen::MatrixXd held_inertia_;           // groups x groups: e_gᵀ M e_g' (identity where free)
+  Eigen::LLT<Eigen::MatrixXd> held_llt_;
+  Eigen::MatrixXd held_y_;                 // groups x nr: Y = G⁻¹ M_hr
+  Eigen::VectorXd held_a0_;                // groups: held accelerations at x_r = 0
+  Eigen::MatrixXd held_w_;                 // nr x nr: −M_hrᵀ Y, added to the base and leg rows
+  Eigen::VectorXd held_w0_;                // nr: M_hrᵀ a0
+  int n_held_ = 0;
   Eigen::VectorXd torque_limit_;  // per model joint
   Eigen::VectorXd passive_;       // per model joint: τ_p at the prepared state
   Eigen::VectorXd damping_h_;     // per model joint: b_h, N m s/rad (before the fraction)

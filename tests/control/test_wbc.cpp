@@ -5,6 +5,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <cstdint>
 #include <random>
 #include <stdexcept>
 #include <string>
@@ -211,6 +212,89 @@ TEST(WholeBodyController, EveryConstraintHoldsAtRandomStatesAndTasks) {
   EXPECT_EQ(solved, 60);
 }
 
+// Upper-body drives commanded at a divided rate hold their last torque between slots: with
+// fix_held_torques the QP takes those torques as given, so its solution is the motion that the held
+// torques and the computed ones produce together (full EoM, held rows included), and the contact
+// constraints hold for it. The free upper joints keep their posture accelerations.
+TEST(WholeBodyController, HeldUpperBodyTorquesAreFixedAndTheContactsHold) {
+  Fixture& fx = fixture();
+  WbcParams p;
+  p.stance_damping = 10.0;  // as in EveryConstraintHoldsAtRandomStatesAndTasks
+  p.fix_held_torques = true;
+  WholeBodyController wbc(fx.model, fx.structure, p);
+  WbcParams off = p;
+  off.fix_held_torques = false;
+  WholeBodyController free_wbc(fx.model, fx.structure, off);
+  const int nj = fx.model.num_joints();
+  std::mt19937 rng(5);
+  std::uniform_real_distribution<double> u(-1.0, 1.0);
+  std::vector<std::uint8_t> commanded(static_cast<std::size_t>(nj), 1);
+  std::vector<double> held(static_cast<std::size_t>(nj), 0.0);
+  double largest_change = 0.0;
+  for (int trial = 0; trial < 30; ++trial) {
+    Eigen::VectorXd q = fx.q_nominal;
+    for (int j : fx.structure.leg_joints) q(7 + j) += 0.15 * u(rng);
+    for (int j : fx.structure.upper_joints) q(7 + j) += 0.2 * u(rng);
+    q.segment<4>(3) = Eigen::Quaterniond(Eigen::AngleAxisd(0.1 * u(rng), Eigen::Vector3d(u(rng), u(rng), u(rng)).normalized())).coeffs();
+    Eigen::VectorXd v = Eigen::VectorXd::Zero(fx.model.nv());
+    for (int k = 0; k < fx.model.nv(); ++k) v(k) = 0.3 * u(rng);
+    WbcTask task;
+    const int mode = trial % 3;
+    task.contact = {mode != 2, mode != 1};
+    task.com_acc = {1.0 * u(rng), 1.0 * u(rng), 0.5 * u(rng)};
+    for (int f = 0; f < kNumFeet; ++f)
+      if (!task.contact[f])
+        for (int c = 0; c < 6; ++c) task.foot_acc[f](c) = 3.0 * u(rng);
+    // The torques of the joints free this cycle, and for the held ones (about half, at random) a
+    // held torque: what the free solve computes for them plus up to ±30 % of their effort limit.
+    ASSERT_EQ(free_wbc.update(q, v, task, fx.upper_posture), WbcStatus::kOk);
+    int n_held = 0;
+    for (int j : fx.structure.upper_joints) {
+      const auto ju = static_cast<std::size_t>(j);
+      commanded[ju] = u(rng) < 0.0 ? 0 : 1;
+      const double lim = free_wbc.torque_limit()(j);
+      held[ju] = std::clamp(free_wbc.torque()(j) + 0.3 * lim * u(rng), -lim, lim);
+      n_held += commanded[ju] == 0 ? 1 : 0;
+    }
+    ASSERT_EQ(wbc.prepare(q, v), WbcStatus::kOk);
+    ASSERT_EQ(wbc.solve(task, fx.upper_posture, WbcHeldTorques{commanded, held}), WbcStatus::kOk)
+        << "trial " << trial << ": " << to_string(wbc.qp_status());
+    EXPECT_EQ(wbc.held_joints(), n_held);
+    for (int j : fx.structure.upper_joints) {
+      const auto ju = static_cast<std::size_t>(j);
+      const int vi = 6 + j;
+      if (commanded[ju] == 0) {
+        EXPECT_NEAR(wbc.torque()(j), held[ju], 1e-7) << "trial " << trial << " joint " << j;
+      } else {
+        const auto i = static_cast<std::size_t>(std::find(fx.structure.upper_joints.begin(), fx.structure.upper_joints.end(), j) -
+                                                fx.structure.upper_joints.begin());
+        EXPECT_NEAR(wbc.joint_acceleration()(vi), p.upper_acc_kp * (fx.upper_posture[i] - q(7 + j)) - p.upper_acc_kd * v(vi), 1e-9);
+      }
+    }
+    // The full equation of motion with the held torques in their rows, and every contact
+    // inequality and leg torque limit, at the solution.
+    EXPECT_LT(eom_residual(wbc, q, v), 1e-7) << "trial " << trial;
+    EXPECT_LT(contact_violation(wbc, p, task), 1e-7) << "trial " << trial;
+    for (int j : fx.structure.leg_joints) EXPECT_LE(std::abs(wbc.torque()(j)), wbc.torque_limit()(j) + 1e-7);
+    EXPECT_LT(wbc.qp_info().kkt.max(), 1e-6) << "trial " << trial;
+    // The stance feet stay on the ground under the torques that act: the soft no-slip rows' slack
+    // stays small (the free solve uses up to 2e-3 at these random states, 10 /s × 0.3-1 m/s asked).
+    EXPECT_LT(wbc.stance_slack(), 0.1) << "trial " << trial;
+    largest_change = std::max(largest_change, (wbc.contact_wrench(0) + wbc.contact_wrench(1) - free_wbc.contact_wrench(0) -
+                                               free_wbc.contact_wrench(1)).norm());
+  }
+  // The held torques move the contact wrenches the QP plans (it did plan around them).
+  EXPECT_GT(largest_change, 1.0);
+  // Off, or without a held joint, the solve is the free one.
+  std::fill(commanded.begin(), commanded.end(), std::uint8_t{1});
+  const Eigen::VectorXd v = Eigen::VectorXd::Zero(fx.model.nv());
+  ASSERT_EQ(wbc.prepare(fx.q_nominal, v), WbcStatus::kOk);
+  ASSERT_EQ(wbc.solve(WbcTask{}, fx.upper_posture, WbcHeldTorques{commanded, held}), WbcStatus::kOk);
+  EXPECT_EQ(wbc.held_joints(), 0);
+  ASSERT_EQ(free_wbc.update(fx.q_nominal, v, WbcTask{}, fx.upper_posture), WbcStatus::kOk);
+  EXPECT_LT((wbc.torque() - free_wbc.torque()).cwiseAbs().maxCoeff(), 1e-9);
+}
+
 // robot.yaml may give each foot its own contact rectangle: the CoP of each foot stays in its own.
 TEST(WholeBodyController, EachFootKeepsItsCopInsideItsOwnRectangle) {
   Fixture& fx = fixture();
@@ -359,6 +443,25 @@ TEST(WholeBodyController, UpdateDoesNotAllocate) {
     ASSERT_EQ(wbc.update(fx.q_nominal, v, k % 2 ? ss : ds, fx.upper_posture), WbcStatus::kOk);
   }
   EXPECT_EQ(counter.count(), 0U);
+  // With held upper-body torques (half of the upper joints between their slots).
+  WbcParams p;
+  p.fix_held_torques = true;
+  wbc.set_params(p);
+  const auto nj = static_cast<std::size_t>(fx.model.num_joints());
+  std::vector<std::uint8_t> commanded(nj, 1);
+  std::vector<double> held(nj, 0.0);
+  for (std::size_t i = 0; i < fx.structure.upper_joints.size(); i += 2) {
+    commanded[static_cast<std::size_t>(fx.structure.upper_joints[i])] = 0;
+    held[static_cast<std::size_t>(fx.structure.upper_joints[i])] = 0.5;
+  }
+  test::AllocationCounter held_counter;
+  for (int k = 0; k < 20; ++k) {
+    v(6 + fx.structure.leg_joints[0]) = 0.01 * k;
+    ASSERT_EQ(wbc.prepare(fx.q_nominal, v), WbcStatus::kOk);
+    ASSERT_EQ(wbc.solve(k % 2 ? ss : ds, fx.upper_posture, WbcHeldTorques{commanded, held}), WbcStatus::kOk);
+    ASSERT_GT(wbc.held_joints(), 0);
+  }
+  EXPECT_EQ(held_counter.count(), 0U);
 }
 
 TEST(WholeBodyController, ReportsNoContactAndBadInput) {

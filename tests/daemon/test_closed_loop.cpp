@@ -204,6 +204,17 @@ TEST(ClosedLoop, RuntimeCycleWithDelayCompensationDoesNotAllocate) {
   EXPECT_EQ(allocations_while_walking(session.runtime(), 2500, 300, {0.2, 0.0, 0.0}), 0U) << "over 2500 cycles";
 }
 
+// The same with the held upper-body torques fixed in the whole-body QP (wbc.fix_held_torques, no
+// delay told): every cycle some of the 250 Hz upper-body drives hold their torque.
+TEST(ClosedLoop, RuntimeCycleWithHeldTorquesInTheQpDoesNotAllocate) {
+  const sim::Scenario s = scenario("stand_flat.yaml");
+  control::ControllerConfig c = control::with_controller_params(control::ControllerConfig{}, s.controller_params);
+  c.wbc.fix_held_torques = true;
+  daemon::ScenarioSession session(s, c);
+  EXPECT_EQ(allocations_while_walking(session.runtime(), 2500, 300, {0.2, 0.0, 0.1}), 0U) << "over 2500 cycles";
+  EXPECT_GT(session.runtime().controller().wbc().held_joints(), 0);
+}
+
 void expect_upright(const WalkResult& r) {
   EXPECT_EQ(r.failures, 0);
   EXPECT_GT(r.min_z, 0.6 * r.z0);
