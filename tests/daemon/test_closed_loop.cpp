@@ -39,6 +39,7 @@ double tilt_of(const sim::GroundTruth& truth) {
 struct Loop {
   daemon::ScenarioSession sim;  // armed and standing once constructed
   sim::GroundTruth truth;
+  double min_com_z = 1e9;  // lowest CoM height seen by run()
 
   explicit Loop(const std::string& file, const std::vector<sim::Push>& pushes = {})
       : sim(scenario(file, pushes), control::ControllerConfig{}), truth(sim.truth()) {}
@@ -52,6 +53,7 @@ struct Loop {
       if (sim.step(cmd, walk) != control::ControllerStatus::kOk) ++failures;
       truth = sim.truth();
       min_base_z = std::min(min_base_z, truth.base.translation[2]);
+      min_com_z = std::min(min_com_z, truth.com_m[2]);
       max_tilt_rad = std::max(max_tilt_rad, tilt_of(truth));
     }
     EXPECT_FALSE(sim.left_standing_walking())
@@ -63,15 +65,15 @@ struct Loop {
 
 TEST(ClosedLoop, ComanStandsThirtySecondsOnFlatGround) {
   Loop loop("stand_flat.yaml");
-  const double z0 = loop.truth.base.translation[2];
+  const double com_z0 = loop.truth.com_m[2];
   const double com_x0 = loop.truth.com_m[0], com_y0 = loop.truth.com_m[1];
   double min_z = 1e9, tilt = 0;
   const int failures = loop.run(30.0, {}, false, min_z, tilt);
   EXPECT_EQ(failures, 0);
   // The controller lowers the CoM by |com_height_offset_m| from the nominal posture on purpose;
-  // beyond that (plus 1.5 cm for the base, which drops a little more than the CoM) it must not sink.
+  // beyond that (plus 1.5 cm) it must not sink.
   const double lowering = -control::ControllerConfig{}.com_height_offset_m;
-  EXPECT_GT(min_z, z0 - lowering - 0.015);
+  EXPECT_GT(loop.min_com_z, com_z0 - lowering - 0.015);
   // The CoM holds the LIPM height z0 above the soles.
   const double sole_z =
       0.5 * (loop.truth.left_sole.translation[2] + loop.truth.right_sole.translation[2]);
@@ -92,10 +94,11 @@ TEST(ClosedLoop, ComanStandsThroughTenNewtonPushesFromEightDirections) {
     push.force_n = 10.0;
     push.direction = {std::cos(a), std::sin(a), 0.0};
     Loop loop("stand_flat.yaml", {push});
-      const double z0 = loop.truth.base.translation[2];
+    // Standing CoM height: the nominal posture's, lowered by the controller on purpose.
+    const double com_z_standing = loop.truth.com_m[2] + control::ControllerConfig{}.com_height_offset_m;
     double min_z = 1e9, tilt = 0;
     EXPECT_EQ(loop.run(4.0, {}, false, min_z, tilt), 0) << "direction " << k;
-    EXPECT_GT(min_z, 0.9 * z0) << "direction " << k;
+    EXPECT_GT(loop.min_com_z, 0.9 * com_z_standing) << "direction " << k;
     EXPECT_LT(tilt, 0.2) << "direction " << k;
     EXPECT_EQ(loop.truth.other_contact_points, 0U) << "direction " << k;
   }

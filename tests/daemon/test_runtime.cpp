@@ -38,8 +38,9 @@ TEST(Runtime, BootsArmsAndStands) {
   run_until(rt, [] { return false; }, 3000);
   const sim::GroundTruth t1 = truth(rt);
   EXPECT_EQ(rt.supervisor().state(), S::kStanding);
-  // The controller stands (and walks) com_height_offset_m below the nominal posture on purpose.
-  EXPECT_NEAR(t1.base.translation[2], t0.base.translation[2] + rt.params().com_height_offset_m, 0.015);
+  // The controller stands (and walks) with its CoM com_height_offset_m below the nominal posture on
+  // purpose (the base drops further: the legs' own mass lowers less than the CoM).
+  EXPECT_NEAR(t1.com_m[2], t0.com_m[2] + rt.params().com_height_offset_m, 0.015);
   EXPECT_LT(std::hypot(t1.com_m[0] - t0.com_m[0], t1.com_m[1] - t0.com_m[1]), 0.03);
   const RuntimeStatus s = rt.status();
   EXPECT_EQ(s.state, S::kStanding);

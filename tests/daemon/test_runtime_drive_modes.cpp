@@ -190,9 +190,10 @@ WalkResult walk_with(const fs::path& plan, std::int8_t leg_mode, int cycles) {
 }
 
 TEST_F(DriveModes, AllLegJointsInCspWithTorqueFeedForwardWalk) {
-  // Stiffness 2 rated torques per rad (80 N m/rad on a 40 N m joint), damping 0.1 rated per rad/s,
-  // full velocity feed-forward. Stiffer loops fell in the simulation (measured, docs/hal.md).
-  write("leg_drive.eds", drive_eds_with_gains(2000, 100, 100, 1000));
+  // Stiffness 2 rated torques per rad (80 N m/rad on a 40 N m joint), damping 0.07 rated per rad/s,
+  // full velocity feed-forward. Stiffer loops fell in the simulation, and with the CoM 6.5 cm
+  // below the nominal posture (session 13) damping 0.1 only just walks (measured, docs/hal.md).
+  write("leg_drive.eds", drive_eds_with_gains(2000, 70, 100, 1000));
   const WalkResult r = walk_with(write("plan.yaml", plan_with_modes(legs_in("csp"), "leg_drive.eds", true)),
                                  hal::cia402::kModeCyclicSyncPosition, 3000);
   EXPECT_EQ(r.state, S::kWalking) << r.why;
@@ -206,7 +207,8 @@ TEST_F(DriveModes, AllLegJointsInCspWithTorqueFeedForwardWalk) {
 }
 
 TEST_F(DriveModes, AllLegJointsInCsvWithTorqueFeedForwardWalk) {
-  write("leg_drive.eds", drive_eds_with_gains(2000, 100, 100, 1000));  // velocity gain 0.1 rated per rad/s
+  // Velocity gain 0.07 rated per rad/s (0.1 falls with the CoM 6.5 cm below the nominal posture).
+  write("leg_drive.eds", drive_eds_with_gains(2000, 100, 70, 1000));
   const WalkResult r = walk_with(write("plan.yaml", plan_with_modes(legs_in("csv"), "leg_drive.eds", true)),
                                  hal::cia402::kModeCyclicSyncVelocity, 3000);
   EXPECT_EQ(r.state, S::kWalking) << r.why;
