@@ -66,7 +66,7 @@ Recorded& recorded() {
   return r;
 }
 
-enum class Mode { kCold, kWarmAddOnly, kWarm, kWarmReuse };
+enum class Mode { kCold, kWarmAddOnly, kWarm, kWarmReuse, kColdPresolved, kWarmPresolved };
 
 void replay(benchmark::State& state, Mode mode) {
   Recorded& r = recorded();
@@ -89,11 +89,12 @@ void replay(benchmark::State& state, Mode mode) {
   for (auto _ : state) {
     const QpProblem& p = r.problems[k].problem;
     QpSettings s;
-    s.warm_start = mode != Mode::kCold;
+    s.warm_start = mode != Mode::kCold && mode != Mode::kColdPresolved;
+    s.presolve_singletons = mode == Mode::kColdPresolved || mode == Mode::kWarmPresolved;
     // The warm start before issue 17's change: warm set re-added to a fresh factorisation only.
     if (mode == Mode::kWarmAddOnly) s.warm_refinement_steps = 0;
     s.hessian_unchanged = mode == Mode::kWarmReuse && r.same_hessian[k] != 0;
-    if (mode == Mode::kCold) solver.invalidate_factorization();
+    if (!s.warm_start) solver.invalidate_factorization();
     QpStatus st{};
     lat.time([&] { st = solver.solve(p, s); });
     benchmark::DoNotOptimize(st);
@@ -177,11 +178,16 @@ void BM_WalkQpCold(benchmark::State& state) { replay(state, Mode::kCold); }
 void BM_WalkQpWarmAddOnly(benchmark::State& state) { replay(state, Mode::kWarmAddOnly); }
 void BM_WalkQpWarm(benchmark::State& state) { replay(state, Mode::kWarm); }
 void BM_WalkQpWarmHessianReused(benchmark::State& state) { replay(state, Mode::kWarmReuse); }
+// Singleton elimination (QpSettings::presolve_singletons, off by default): stance and CoM slacks out.
+void BM_WalkQpColdPresolved(benchmark::State& state) { replay(state, Mode::kColdPresolved); }
+void BM_WalkQpWarmPresolved(benchmark::State& state) { replay(state, Mode::kWarmPresolved); }
 
 BENCHMARK(BM_WalkQpCold)->Unit(benchmark::kMicrosecond);
 BENCHMARK(BM_WalkQpWarmAddOnly)->Unit(benchmark::kMicrosecond);
 BENCHMARK(BM_WalkQpWarm)->Unit(benchmark::kMicrosecond);
 BENCHMARK(BM_WalkQpWarmHessianReused)->Unit(benchmark::kMicrosecond);
+BENCHMARK(BM_WalkQpColdPresolved)->Unit(benchmark::kMicrosecond);
+BENCHMARK(BM_WalkQpWarmPresolved)->Unit(benchmark::kMicrosecond);
 BENCHMARK(BM_WalkQpRefineOnPreviousCycle)->Unit(benchmark::kMicrosecond);
 
 }  // namespace

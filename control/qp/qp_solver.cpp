@@ -116,7 +116,9 @@ double KktResiduals::max() const noexcept {
   return std::max({stationarity, primal_eq, primal_ineq, dual, complementarity});
 }
 
-QpSolver::QpSolver(QpDimensions max) : max_(max), dims_{} {
+QpSolver::QpSolver(QpDimensions max) : QpSolver(max, false) {}
+
+QpSolver::QpSolver(QpDimensions max, bool inner) : max_(max), dims_{}, inner_mode_(inner) {
   if (max.n < 0 || max.n_eq < 0 || max.n_ineq < 0) {
     throw std::invalid_argument("QpSolver: maximum dimensions must be non-negative, got n=" +
                                 std::to_string(max.n) + " n_eq=" + std::to_string(max.n_eq) +
@@ -165,6 +167,15 @@ QpSolver::QpSolver(QpDimensions max) : max_(max), dims_{} {
   ineq_state_.assign(static_cast<std::size_t>(max.n_ineq), 0);
   bound_state_.assign(static_cast<std::size_t>(n), 0);
   eq_redundant_.assign(static_cast<std::size_t>(max.n_eq), 0);
+  if (!inner && max.n_eq > 0) {
+    inner_ = std::unique_ptr<QpSolver>(new QpSolver(max, true));
+    reduced_ = std::make_unique<QpProblem>(max);
+    elim_row_.assign(static_cast<std::size_t>(n), -1);
+    last_elim_row_.assign(static_cast<std::size_t>(n), -1);
+    kept_.assign(static_cast<std::size_t>(n), 0);
+    col_count_.assign(static_cast<std::size_t>(n), 0);
+    row_var_.assign(static_cast<std::size_t>(max.n_eq), -1);
+  }
 }
 
 bool QpSolver::set_warm_start(std::span<const ActiveConstraint> set) noexcept {
@@ -172,6 +183,7 @@ bool QpSolver::set_warm_start(std::span<const ActiveConstraint> set) noexcept {
   std::copy(set.begin(), set.end(), final_active_.begin());
   final_count_ = static_cast<int>(set.size());
   ref_valid_ = false;  // the factorisation is not the one of this set
+  warm_from_inner_ = false;
   return true;
 }
 
@@ -1253,6 +1265,7 @@ void QpSolver::finish(const QpProblem& p) noexcept {
     }
   }
   info_.active_count = q_;
+  if (inner_mode_) return;  // the outer solver reports on the original problem
   const auto x = x_.head(n);
   auto hx = work_.head(n);
   hx.noalias() = p.H() * x;
@@ -1296,6 +1309,211 @@ void QpSolver::finish(const QpProblem& p) noexcept {
   for (int j = 0; j < n; ++j) row(x(j), p.x_lower()(j), p.x_upper()(j), w(j));
 }
 
+int QpSolver::find_singletons(const QpProblem& p) noexcept {
+  constexpr double kPivotFraction = 1e-3;  // |a_rj| against max_k |a_rk|: bounded fill-in weights
+  const int n = dims_.n;
+  const int n_eq = dims_.n_eq;
+  const int m = dims_.n_ineq;
+  const auto A = p.A();
+  const auto H = p.H();
+  const auto C = p.C();
+  int* count = col_count_.data();
+  for (int j = 0; j < n; ++j) count[j] = 0;
+  for (int i = 0; i < n_eq; ++i) {
+    row_var_[static_cast<std::size_t>(i)] = -1;
+    const double* a = A.row(i).data();  // row-major: contiguous
+    for (int j = 0; j < n; ++j) count[j] += a[j] != 0.0 ? 1 : 0;
+  }
+  for (int j = 0; j < n; ++j) {
+    const auto js = static_cast<std::size_t>(j);
+    elim_row_[js] = -1;
+    if (count[j] != 1 || p.x_lower()(j) > -kInf || p.x_upper()(j) < kInf || !(H(j, j) >= 0.0))
+      continue;
+    const auto hj = H.col(j);  // H is symmetric (checked): its column is its row
+    if ((j > 0 && (hj.head(j).array() != 0.0).any()) ||
+        (j + 1 < n && (hj.tail(n - j - 1).array() != 0.0).any())) {
+      continue;
+    }
+    bool coupled = false;
+    for (int r = 0; r < m && !coupled; ++r) coupled = C(r, j) != 0.0;
+    if (coupled) continue;
+    int i = 0;
+    while (A(i, j) == 0.0) ++i;
+    const double a = std::abs(A(i, j));
+    if (a < kPivotFraction * A.row(i).cwiseAbs().maxCoeff()) continue;
+    int& taken = row_var_[static_cast<std::size_t>(i)];
+    if (taken >= 0) {
+      if (std::abs(A(i, taken)) >= a) continue;  // one variable per row: the larger coefficient
+      elim_row_[static_cast<std::size_t>(taken)] = -1;
+    }
+    taken = j;
+    elim_row_[js] = i;
+  }
+  int kept = 0;
+  for (int j = 0; j < n; ++j) {
+    if (elim_row_[static_cast<std::size_t>(j)] < 0) kept_[static_cast<std::size_t>(kept++)] = j;
+  }
+  // Keep at least one variable (the reduced solve of an empty problem is not worth a path).
+  return kept > 0 ? n - kept : 0;
+}
+
+bool QpSolver::solve_presolved(const QpProblem& p, const QpSettings& s, int n_elim) noexcept {
+  const int n = dims_.n;
+  const int n_eq = dims_.n_eq;
+  const int m = dims_.n_ineq;
+  const int nk = n - n_elim;
+  QpProblem& r = *reduced_;
+  (void)r.resize({nk, n_eq - n_elim, m});
+  const auto H = p.H();
+  const auto A = p.A();
+  auto Hr = r.H();
+  auto gr = r.g();
+  // Kept variables first (the eliminated ones a tail, as in the whole-body QP): block copies.
+  const bool prefix = kept_[static_cast<std::size_t>(nk - 1)] == nk - 1;
+  if (prefix) {
+    Hr = H.topLeftCorner(nk, nk);
+    gr = p.g().head(nk);
+    r.x_lower() = p.x_lower().head(nk);
+    r.x_upper() = p.x_upper().head(nk);
+    if (m > 0) r.C() = p.C().leftCols(nk);
+  } else {
+    for (int t = 0; t < nk; ++t) {
+      const int j = kept_[static_cast<std::size_t>(t)];
+      for (int k = 0; k < nk; ++k) Hr(k, t) = H(kept_[static_cast<std::size_t>(k)], j);
+      gr(t) = p.g()(j);
+      r.x_lower()(t) = p.x_lower()(j);
+      r.x_upper()(t) = p.x_upper()(j);
+    }
+    if (m > 0) {
+      auto Cr = r.C();
+      for (int t = 0; t < nk; ++t) Cr.col(t) = p.C().col(kept_[static_cast<std::size_t>(t)]);
+    }
+  }
+  if (m > 0) {
+    r.l() = p.l();
+    r.u() = p.u();
+  }
+  // x_j = β − cᵀx_K with c = a_{i,K}/α, β = b_i/α: ½h x_j² + g_j x_j adds h ccᵀ to H and
+  // −(hβ + g_j) c to g (and a constant); c's nonzeros only (a contact row of the whole-body QP
+  // touches one leg and the base: 12 of 30).
+  int row = 0;
+  int* nz_t = nz_index_.data();
+  double* nz_c = nz_value_.data();
+  for (int i = 0; i < n_eq; ++i) {
+    const int j = row_var_[static_cast<std::size_t>(i)];
+    if (j < 0) {
+      auto ar = r.A().row(row);
+      if (prefix) {
+        ar = A.row(i).head(nk);
+      } else {
+        for (int t = 0; t < nk; ++t) ar(t) = A(i, kept_[static_cast<std::size_t>(t)]);
+      }
+      r.b()(row) = p.b()(i);
+      ++row;
+      continue;
+    }
+    const double alpha = A(i, j);
+    const double h = H(j, j);
+    const double gc = h * (p.b()(i) / alpha) + p.g()(j);
+    int nnz = 0;
+    for (int t = 0; t < nk; ++t) {
+      const double a = A(i, prefix ? t : kept_[static_cast<std::size_t>(t)]);
+      if (a == 0.0) continue;
+      nz_t[nnz] = t;
+      nz_c[nnz++] = a / alpha;
+    }
+    for (int a = 0; a < nnz; ++a) {
+      const int ta = nz_t[a];
+      gr(ta) -= gc * nz_c[a];
+      if (h == 0.0) continue;
+      const double hc = h * nz_c[a];
+      double* col = &Hr.coeffRef(0, ta);  // column-major: column ta contiguous
+      col[ta] += hc * nz_c[a];
+      for (int b = a + 1; b < nnz; ++b) {
+        const double v = hc * nz_c[b];
+        col[nz_t[b]] += v;
+        Hr.coeffRef(ta, nz_t[b]) += v;
+      }
+    }
+  }
+  if (!Hr.allFinite() || !gr.allFinite()) return false;
+
+  // The inner warm start belongs to the last reduced problem: only while the pattern repeats.
+  const bool same_pattern =
+      warm_from_inner_ && last_elim_dims_ == dims_ &&
+      std::equal(elim_row_.begin(), elim_row_.begin() + n, last_elim_row_.begin());
+  if (!same_pattern) inner_->clear_warm_start();
+  QpSettings si = s;
+  si.presolve_singletons = false;
+  const QpStatus st = inner_->solve(r, si);
+  last_elim_dims_ = dims_;
+  std::copy(elim_row_.begin(), elim_row_.begin() + n, last_elim_row_.begin());
+  if (st != QpStatus::kOptimal) {
+    warm_from_inner_ = false;
+    return false;
+  }
+
+  // Back to the original problem: x_K, then x_j from its row; multipliers of the reduced
+  // problem's active set, then each eliminated row's from x_j's stationarity h x_j + g_j = α y_i.
+  const QpSolver& in = *inner_;
+  auto x = x_.head(n);
+  for (int j = 0; j < n; ++j) x(j) = 0.0;
+  for (int t = 0; t < nk; ++t) x(kept_[static_cast<std::size_t>(t)]) = in.x_(t);
+  q_ = 0;
+  int kept_row = 0;
+  for (int i = 0; i < n_eq; ++i) {
+    if (row_var_[static_cast<std::size_t>(i)] < 0) row_var_[static_cast<std::size_t>(i)] = -1 - kept_row++;
+  }
+  // row_var_ now: ≥ 0 the eliminated variable, −1 − k the kept row k (decoded below).
+  for (int k = 0; k < in.q_; ++k) {
+    ActiveConstraint c = in.active_[static_cast<std::size_t>(k)];
+    if (c.kind == ActiveKind::kEquality) {
+      int i = 0;
+      while (row_var_[static_cast<std::size_t>(i)] != -1 - c.index) ++i;
+      c.index = i;
+    } else if (c.kind == ActiveKind::kBoundLower || c.kind == ActiveKind::kBoundUpper) {
+      c.index = kept_[static_cast<std::size_t>(c.index)];
+    }
+    active_[static_cast<std::size_t>(q_)] = c;
+    u_(q_++) = in.u_(k);
+  }
+  n_eq_active_ = in.n_eq_active_;  // the reduced solve's equalities come first in its set
+  save_active();  // inequalities and bounds in original indices (equalities are always re-added)
+  for (int i = 0; i < n_eq; ++i) {
+    int& j = row_var_[static_cast<std::size_t>(i)];
+    if (j < 0) {
+      j = -1;
+      continue;
+    }
+    const double alpha = A(i, j);
+    x(j) = (p.b()(i) - A.row(i).dot(x)) / alpha;  // x_j is still 0, no other eliminated in row i
+    active_[static_cast<std::size_t>(q_)] = {ActiveKind::kEquality, i};
+    u_(q_++) = (H(j, j) * x(j) + p.g()(j)) / alpha;
+  }
+  const QpInfo& ii = in.info_;
+  info_.iterations = ii.iterations;
+  info_.warm_start_adds = ii.warm_start_adds;
+  info_.proximal_iterations = ii.proximal_iterations;
+  info_.working_set_solved = ii.working_set_solved;
+  info_.redundant_equalities = ii.redundant_equalities;
+  info_.regularized = ii.regularized;
+  info_.previous_factor_used = ii.previous_factor_used;
+  info_.refinement_steps = ii.refinement_steps;
+  info_.working_set_factored = ii.working_set_factored;
+  info_.rho = ii.rho;
+  info_.eliminated = n_elim;
+  finish(p);
+  info_.status = QpStatus::kOptimal;
+  // The outer factorisation and reference working set are not this problem's.
+  factor_n_ = -1;
+  ref_valid_ = false;
+  h_definite_n_ = -1;
+  last_solution_n_ = n;
+  x_prev_.head(n) = x;
+  warm_from_inner_ = true;
+  return true;
+}
+
 QpStatus QpSolver::solve(const QpProblem& p, const QpSettings& s) noexcept {
 #ifdef EIGEN_RUNTIME_NO_MALLOC
   const NoMallocScope no_malloc;
@@ -1311,7 +1529,7 @@ QpStatus QpSolver::solve(const QpProblem& p, const QpSettings& s) noexcept {
   const bool h_was_definite = h_definite_n_ == p.dims().n;
   ref_valid_ = false;
   h_definite_n_ = -1;
-  const QpStatus input = check_input(p);
+  const QpStatus input = inner_mode_ ? QpStatus::kOptimal : check_input(p);
   if (input != QpStatus::kOptimal) {
     info_.status = input;
     return input;
@@ -1331,13 +1549,26 @@ QpStatus QpSolver::solve(const QpProblem& p, const QpSettings& s) noexcept {
     }
     row_norm_(i) = p.C().row(i).norm();
   }
-  load_sparse_rows(p);
   for (int j = 0; j < n; ++j) {
     if (p.x_lower()(j) > p.x_upper()(j) || p.x_lower()(j) == kInf || p.x_upper()(j) == -kInf) {
       info_.status = QpStatus::kInfeasible;
       return info_.status;
     }
   }
+
+  // Singleton elimination (docs/qp.md): solve the smaller problem; the full one if that is not
+  // optimal. The warm-start set must be the reduced solver's own (or empty).
+  if (inner_ && s.presolve_singletons && !s.hessian_unchanged && dims_.n_eq > 0 &&
+      (!s.warm_start || final_count_ == 0 || warm_from_inner_)) {
+    const int n_elim = find_singletons(p);
+    if (n_elim > 0 && solve_presolved(p, s, n_elim)) return QpStatus::kOptimal;
+    info_ = QpInfo{};
+    info_.objective = std::numeric_limits<double>::quiet_NaN();
+    q_ = 0;
+    x_.head(n).setZero();
+  }
+  warm_from_inner_ = false;
+  load_sparse_rows(p);
 
   // Warm start on the previous working set with the previous factorisation (no update): H must
   // be positive definite (known when unchanged, else one Cholesky factorisation as the test).

@@ -12,6 +12,7 @@
 #include <Eigen/Core>
 
 #include <cstdint>
+#include <memory>
 #include <span>
 #include <vector>
 
@@ -86,6 +87,19 @@ struct QpSettings {
   // n_eq updates of J), and form J only if an inequality or bound is violated at that solution
   // (docs/qp.md, "Equalities first"). Off: the equalities are added to J = L⁻ᵀ one at a time.
   bool equalities_first = true;
+  // Singleton elimination (docs/qp.md, "Singleton elimination"): a variable that appears in
+  // exactly one equality row (with a coefficient ≥ 1e-3 of that row's largest), in no inequality
+  // row, has no finite bound and no off-diagonal entry in H (H_jj ≥ 0) is eliminated with its row
+  // (x_j = (b_r − Σ a_rk x_k)/a_rj, its cost folded into H and g of the others), and the smaller
+  // problem is solved instead; x_j and the row's multiplier follow from it, the KKT report is of
+  // the original problem. On the whole-body QP of a walk the stance slacks and the CoM slack go
+  // (45 / 21 → 30 / 6 in double support). Not used with hessian_unchanged (the folded H changes
+  // with A) or a warm-start set given by set_warm_start(); a reduced solve that is not optimal
+  // falls back to the full problem, so every status other than kOptimal is the full solve's.
+  // Off by default: folding a large slack weight (the walk's 1e5) into the other variables'
+  // Hessian raises the KKT residual of the original problem from ~1e-11 to ~1e-6 on the walking
+  // QPs (docs/performance.md, eighth session), above the controller's 1e-6 check.
+  bool presolve_singletons = false;
 };
 
 // One active constraint: an equality row, a side of an inequality row, or a side of a bound.
@@ -127,6 +141,7 @@ struct QpInfo {
   // H, QR of the normals in the H metric) instead of the dual method: warm start, H changed.
   bool working_set_factored = false;
   double rho = 0.0;
+  int eliminated = 0;           // variables (and equality rows) removed by singleton elimination
   double objective = 0.0;       // ½ xᵀHx + gᵀx of the original problem when optimal, else NaN
   KktResiduals kkt;
 };
@@ -155,15 +170,29 @@ class QpSolver {
   void clear_warm_start() noexcept {
     final_count_ = 0;
     ref_valid_ = false;
+    warm_from_inner_ = false;
+    if (inner_) inner_->clear_warm_start();
   }
   // Forces a refactorisation at the next solve.
   void invalidate_factorization() noexcept {
     factor_n_ = -1;
     ref_valid_ = false;
+    if (inner_) inner_->invalidate_factorization();
   }
 
  private:
   enum class Factor : std::uint8_t { kPositiveDefinite, kSingular, kIndefinite };
+
+  // inner: the solver of the reduced problem (no elimination of its own, no input check, no KKT
+  // report: the outer solver does those on the original problem).
+  QpSolver(QpDimensions max, bool inner);
+  // Singleton elimination: marks the eliminable variables of `p` (elim_row_, row_var_, kept_);
+  // returns how many.
+  [[nodiscard]] int find_singletons(const QpProblem& p) noexcept;
+  // Builds the reduced problem, solves it with inner_ and maps the result back (x_, active_, u_,
+  // info_, KKT report of p); false if the reduced solve is not optimal (nothing of the outer
+  // solver's factorisation touched).
+  [[nodiscard]] bool solve_presolved(const QpProblem& p, const QpSettings& s, int n_elim) noexcept;
 
   [[nodiscard]] QpStatus check_input(const QpProblem& p) const noexcept;
   [[nodiscard]] Factor cholesky(const QpProblem& p, double shift) noexcept;
@@ -278,6 +307,17 @@ class QpSolver {
   // refinement; cleared when a refinement does not converge, so the working set is then factored
   // directly until the next dual solve refreshes the factorisation.
   bool refine_first_ = true;
+
+  // Singleton elimination (presolve_singletons): the reduced problem and its solver (allocated
+  // when n_eq_max > 0), per variable the equality row that eliminates it (−1: kept), per equality
+  // row the variable it eliminates (−1: kept row), the kept variables in order, and the pattern of
+  // the last reduced solve (its warm start is the inner solver's only while the pattern repeats).
+  std::unique_ptr<QpSolver> inner_;
+  std::unique_ptr<QpProblem> reduced_;
+  std::vector<int> elim_row_, row_var_, kept_, col_count_, last_elim_row_;
+  QpDimensions last_elim_dims_{-1, -1, -1};
+  bool inner_mode_ = false;
+  bool warm_from_inner_ = false;  // final_active_ is the last reduced solve's set, mapped back
 };
 
 }  // namespace comand::control::qp

@@ -1533,5 +1533,230 @@ TEST(QpSolver, GeneralisedHs28MatchesItsKktSystem) {
   }
 }
 
+// Whole-body-QP-like structure for singleton elimination: nk coupled variables (dense H, some
+// bounded), per "contact" six equality rows J x_K + s = b with a slack s of diagonal cost, three
+// rows Σ x_f − σ = b with a slack σ, one row over x_K only; inequality rows on x_K only.
+void slack_problem(std::mt19937& rng, int nk, int contacts, int n_ineq, QpProblem& p) {
+  std::normal_distribution<double> normal(0.0, 1.0);
+  std::uniform_real_distribution<double> unit(0.0, 1.0);
+  const int ns = 6 * contacts + 3;
+  const int n = nk + ns;
+  const int n_eq = ns + 1;
+  ASSERT_TRUE(p.resize({n, n_eq, n_ineq}));
+  p.set_zero();
+  Eigen::MatrixXd M = Eigen::MatrixXd::Zero(nk, nk);
+  for (int j = 0; j < nk; ++j) {
+    for (int i = 0; i < nk; ++i) M(i, j) = normal(rng);
+  }
+  p.H().topLeftCorner(nk, nk) = M.transpose() * M / nk + 0.1 * Eigen::MatrixXd::Identity(nk, nk);
+  for (int k = nk; k < n; ++k) p.H()(k, k) = std::pow(10.0, 4.0 * unit(rng) - 1.0);
+  Eigen::VectorXd x_feas(n);
+  for (int i = 0; i < n; ++i) {
+    p.g()(i) = 3.0 * normal(rng);
+    x_feas(i) = normal(rng);
+  }
+  int row = 0;
+  for (int c = 0; c < contacts; ++c) {
+    for (int r = 0; r < 6; ++r, ++row) {
+      for (int j = 0; j < nk / 2; ++j) p.A()(row, j) = normal(rng);
+      p.A()(row, nk + row) = 1.0;
+    }
+  }
+  for (int r = 0; r < 3; ++r, ++row) {
+    p.A()(row, nk / 2 + r) = 1.0;
+    p.A()(row, nk - 1 - r) = 1.0;
+    p.A()(row, nk + row) = -1.0;
+  }
+  for (int j = 0; j < nk; ++j) p.A()(row, j) = normal(rng);
+  p.b() = p.A() * x_feas;
+  for (int r = 0; r < n_ineq; ++r) {
+    for (int j = 0; j < nk; ++j) p.C()(r, j) = normal(rng);
+    const double v = p.C().row(r).dot(x_feas);
+    if (unit(rng) < 0.5) {
+      p.l()(r) = v - 0.5 * unit(rng);
+      p.u()(r) = v + 0.5 * unit(rng);
+    } else {
+      p.l()(r) = v - unit(rng);
+    }
+  }
+  for (int j = 0; j < nk; ++j) {
+    if (unit(rng) < 0.3) {
+      p.x_lower()(j) = x_feas(j) - 0.3 * unit(rng);
+      p.x_upper()(j) = x_feas(j) + 0.3 * unit(rng);
+    }
+  }
+}
+
+// a solved with elimination, b without: same x, multipliers, objective; a's KKT on p.
+void expect_same_as_without_elimination(const QpProblem& p, const QpSolver& a, const QpSolver& b) {
+  const double obj = b.info().objective;
+  EXPECT_NEAR(a.info().objective, obj, 1e-10 * (1.0 + std::abs(obj)));
+  EXPECT_LT((a.x() - b.x()).lpNorm<Eigen::Infinity>(), 1e-9 * (1.0 + b.x().lpNorm<Eigen::Infinity>()));
+  const double y_scale = 1.0 + b.y().lpNorm<Eigen::Infinity>() + b.z().lpNorm<Eigen::Infinity>();
+  EXPECT_LT((a.y() - b.y()).lpNorm<Eigen::Infinity>(), 1e-8 * y_scale);
+  if (p.dims().n_ineq > 0) {
+    EXPECT_LT((a.z() - b.z()).lpNorm<Eigen::Infinity>(), 1e-8 * y_scale);
+  }
+  EXPECT_LT((a.w() - b.w()).lpNorm<Eigen::Infinity>(), 1e-8 * y_scale);
+  EXPECT_EQ(a.info().active_count, b.info().active_count);
+  expect_kkt(p, a);
+}
+
+TEST(QpSolver, SingletonEliminationMatchesTheFullSolve) {
+  std::mt19937 rng(2026);
+  QpProblem p({60, 30, 40});
+  QpSolver with({60, 30, 40});
+  QpSolver without({60, 30, 40});
+  QpSettings on;
+  on.presolve_singletons = true;
+  QpSettings off;
+  int with_main_loop = 0;
+  for (int trial = 0; trial < 24; ++trial) {
+    const int contacts = 1 + trial % 2;
+    const int nk = 12 + trial;
+    slack_problem(rng, nk, contacts, trial % 3 == 0 ? 0 : 10 + trial, p);
+    const int ns = 6 * contacts + 3;
+    ASSERT_EQ(with.solve(p, on), QpStatus::kOptimal) << trial;
+    ASSERT_EQ(without.solve(p, off), QpStatus::kOptimal) << trial;
+    EXPECT_EQ(with.info().eliminated, ns) << trial;
+    EXPECT_EQ(without.info().eliminated, 0) << trial;
+    with_main_loop += with.info().iterations > 0;
+    expect_same_as_without_elimination(p, with, without);
+  }
+  EXPECT_GE(with_main_loop, 6);  // inequalities active in a good part of them
+
+  // Not eliminable: a bound, an inequality entry, an off-diagonal cost entry, a second nonzero in
+  // another equality row, a coefficient below 1e-3 of its row; two slacks in one row: one goes.
+  slack_problem(rng, 20, 2, 15, p);
+  const int nk = 20;
+  p.x_lower()(nk + 0) = -10.0;
+  p.C()(3, nk + 1) = 0.5;
+  p.H()(nk + 2, 4) = p.H()(4, nk + 2) = 0.01;
+  p.A()(7, nk + 3) = 0.2;
+  p.A()(4, nk + 4) = 1e-4;
+  p.A()(6, nk + 6) = 0.0;
+  p.A()(5, nk + 6) = 2.0;  // row 5 has the singletons 5 and 6: 6 (larger coefficient) goes
+  ASSERT_EQ(with.solve(p, on), QpStatus::kOptimal);
+  ASSERT_EQ(without.solve(p, off), QpStatus::kOptimal);
+  EXPECT_EQ(with.info().eliminated, 15 - 6);  // slacks 0, 1, 2, 3, 4 and 5 stay
+  expect_same_as_without_elimination(p, with, without);
+}
+
+TEST(QpSolver, SingletonEliminationWarmStartedOnNearbyProblemsMatchesCold) {
+  std::mt19937 rng(7);
+  QpProblem p({50, 30, 40});
+  QpSolver warm_solver({50, 30, 40});
+  QpSolver cold_solver({50, 30, 40});
+  QpSettings warm;
+  warm.warm_start = true;
+  warm.presolve_singletons = true;
+  QpSettings cold;
+  slack_problem(rng, 24, 2, 20, p);
+  std::normal_distribution<double> normal(0.0, 1.0);
+  int on_working_set = 0;
+  int with_main_loop = 0;
+  for (int cycle = 0; cycle < 30; ++cycle) {
+    // Every entry of H (kept block), g, A and b changes a little; from cycle 20 on a larger change
+    // of g moves the active set; cycle 25 switches to one contact (other sizes) and back at 27.
+    const double eps = cycle < 20 ? 1e-5 : 0.3;
+    if (cycle == 25) slack_problem(rng, 24, 1, 20, p);
+    if (cycle == 27) slack_problem(rng, 24, 2, 20, p);
+    const int nk = 24;
+    for (int i = 0; i < nk; ++i) {
+      for (int j = 0; j <= i; ++j) {
+        const double d = 1e-5 * normal(rng) * std::abs(p.H()(i, j));
+        p.H()(i, j) += d;
+        if (i != j) p.H()(j, i) = p.H()(i, j);
+      }
+    }
+    for (int i = 0; i < p.dims().n; ++i) p.g()(i) += eps * normal(rng);
+    for (int r = 0; r < p.dims().n_eq; ++r) {
+      for (int j = 0; j < nk; ++j) {
+        if (p.A()(r, j) != 0.0) p.A()(r, j) *= 1.0 + 1e-5 * normal(rng);
+      }
+      p.b()(r) += 1e-5 * normal(rng);
+    }
+    ASSERT_EQ(warm_solver.solve(p, warm), QpStatus::kOptimal) << cycle;
+    ASSERT_EQ(cold_solver.solve(p, cold), QpStatus::kOptimal) << cycle;
+    EXPECT_GT(warm_solver.info().eliminated, 0) << cycle;
+    on_working_set += warm_solver.info().working_set_factored || warm_solver.info().previous_factor_used;
+    with_main_loop += warm_solver.info().iterations > 0;
+    expect_same_as_without_elimination(p, warm_solver, cold_solver);
+  }
+  EXPECT_GE(on_working_set, 15);  // the reduced solver's own warm start on its working set
+  EXPECT_GE(with_main_loop, 1);
+  // A caller-given warm-start set (in the original indices) is used by the full solve.
+  const std::vector<ActiveConstraint> set(warm_solver.active_set().begin(), warm_solver.active_set().end());
+  ASSERT_TRUE(warm_solver.set_warm_start(set));
+  ASSERT_EQ(warm_solver.solve(p, warm), QpStatus::kOptimal);
+  EXPECT_EQ(warm_solver.info().eliminated, 0);
+  EXPECT_EQ(warm_solver.info().warm_start_adds, static_cast<int>(set.size()));
+  EXPECT_EQ(warm_solver.info().iterations, 0);  // the mapped set is the optimal one
+  expect_same_as_without_elimination(p, warm_solver, cold_solver);
+}
+
+TEST(QpSolver, SingletonEliminationIsNotUsedWithAnUnchangedHessianAndFallsBackWhenNotOptimal) {
+  std::mt19937 rng(11);
+  QpProblem p({40, 20, 30});
+  QpSolver s({40, 20, 30});
+  QpSolver ref({40, 20, 30});
+  QpSettings on;
+  on.presolve_singletons = true;
+  QpSettings off;
+  slack_problem(rng, 16, 1, 12, p);
+  QpSettings reuse = on;
+  reuse.hessian_unchanged = true;
+  ASSERT_EQ(s.solve(p, reuse), QpStatus::kOptimal);
+  EXPECT_EQ(s.info().eliminated, 0);
+  ASSERT_EQ(s.solve(p, on), QpStatus::kOptimal);
+  EXPECT_EQ(s.info().eliminated, 9);
+  // After a reduced solve, hessian_unchanged must not reuse an older factorisation of the outer
+  // solver: H changed between the solves, the result is still this problem's.
+  p.H().topLeftCorner(16, 16) *= 2.0;
+  ASSERT_EQ(s.solve(p, reuse), QpStatus::kOptimal);
+  EXPECT_FALSE(s.info().factorization_reused);
+  ASSERT_EQ(ref.solve(p, off), QpStatus::kOptimal);
+  expect_same_as_without_elimination(p, s, ref);
+  // Infeasible: two contradicting inequality rows on the kept variables; same status as the full
+  // solve (the reduced solve is not optimal, so the full one decides).
+  p.C().row(1) = p.C().row(0);
+  p.l()(0) = 1.0, p.u()(0) = 2.0;
+  p.l()(1) = 3.0, p.u()(1) = 4.0;
+  EXPECT_EQ(s.solve(p, on), QpStatus::kInfeasible);
+  EXPECT_EQ(ref.solve(p, off), QpStatus::kInfeasible);
+  EXPECT_TRUE(std::isnan(s.info().objective));
+}
+
+TEST(QpSolver, SingletonEliminationDoesNotAllocate) {
+  std::mt19937 rng(5);
+  QpProblem p({50, 30, 40});
+  QpProblem p1({50, 30, 40});
+  QpSolver s({50, 30, 40});
+  slack_problem(rng, 24, 2, 20, p);
+  slack_problem(rng, 24, 1, 20, p1);
+  QpSettings on;
+  on.presolve_singletons = true;
+  QpSettings warm = on;
+  warm.warm_start = true;
+  ASSERT_EQ(s.solve(p, on), QpStatus::kOptimal);
+  comand::test::AllocationCounter counter;
+  const QpStatus a = s.solve(p, on);
+  const int eliminated_cold = s.info().eliminated;
+  p.g()(0) += 1e-6;
+  const QpStatus b = s.solve(p, warm);
+  const int eliminated_warm = s.info().eliminated;
+  const bool on_working_set = s.info().working_set_factored || s.info().previous_factor_used;
+  const QpStatus c = s.solve(p1, warm);  // other sizes and pattern
+  const std::size_t allocations = counter.count();
+  EXPECT_EQ(allocations, 0U);
+  EXPECT_EQ(a, QpStatus::kOptimal);
+  EXPECT_EQ(b, QpStatus::kOptimal);
+  EXPECT_EQ(c, QpStatus::kOptimal);
+  EXPECT_EQ(eliminated_cold, 15);
+  EXPECT_EQ(eliminated_warm, 15);
+  EXPECT_TRUE(on_working_set);
+  EXPECT_EQ(s.info().eliminated, 9);
+}
+
 }  // namespace
 }  // namespace comand::control::qp
