@@ -936,8 +936,22 @@ bool QpSolver::factor_working_set(const QpSettings& s, Eigen::Ref<const Eigen::V
       for (int i = 1; i < m; ++i) w[i] -= dot * v[i];
     }
   }
-  // Applies H_k = I − τ_k v_k v_kᵀ to a vector.
-  const auto reflect = [&](double* y, int k) noexcept {
+  solve_qr(g, rhs_cache_.head(q), x_.head(n), u_.head(q));
+  return x_.head(n).allFinite() && u_.head(q).allFinite();
+}
+
+void QpSolver::solve_qr(Eigen::Ref<const Eigen::VectorXd> gv, Eigen::Ref<const Eigen::VectorXd> bv,
+                        Eigen::Ref<Eigen::VectorXd> xo, Eigen::Ref<Eigen::VectorXd> uo) noexcept {
+  // H x + gv = N u, Nᵀx = bv with factor_working_set()'s factorisation (L in U_, the QR of L⁻¹N
+  // in B_ with τ in du_): u = R⁻¹(R⁻ᵀbv + c₁), x = L⁻ᵀ Q [R⁻ᵀbv; −c₂], c = QᵀL⁻¹gv.
+  const int n = dims_.n;
+  const int q = q_;
+  const Eigen::Index ld = U_.outerStride();
+  const double* L = U_.data();
+  const int* bottom = l_bottom_.data();
+  const auto W = B_.topLeftCorner(n, q);
+  const auto tau = du_.head(q);
+  const auto reflect = [&](double* y, int k) noexcept {  // y ← (I − τ_k v_k v_kᵀ) y
     const double* v = W.col(k).data() + k;
     double* seg = y + k;
     const int m = n - k;
@@ -945,29 +959,43 @@ bool QpSolver::factor_working_set(const QpSettings& s, Eigen::Ref<const Eigen::V
     seg[0] -= dot;
     for (int i = 1; i < m; ++i) seg[i] -= dot * v[i];
   };
-  auto c = res_s_.head(n);
-  c = g;
-  forward(c.data());
+  auto c = jg_.head(n);
+  c = gv;
+  for (int i = 0; i < n; ++i) {  // c ← L⁻¹c (column-oriented, L's column i zero below bottom[i])
+    const double* li = L + i * ld;
+    const double t = c(i) / li[i];
+    c(i) = t;
+    if (t == 0.0) continue;
+    for (int r = i + 1; r <= bottom[i]; ++r) c(r) -= t * li[r];
+  }
   for (int k = 0; k < q; ++k) reflect(c.data(), k);
   const auto R = W.topRows(q).triangularView<Eigen::Upper>();
   auto v = v_.head(q);
-  v = rhs_cache_.head(q);
+  v = bv;
   R.transpose().solveInPlace(v);
-  auto u = u_.head(q);
-  u = v + c.head(q);
-  R.solveInPlace(u);
-  auto x = x_.head(n);
-  x.head(q) = v;
-  x.tail(n - q) = -c.tail(n - q);
-  for (int k = q - 1; k >= 0; --k) reflect(x.data(), k);
+  uo = v + c.head(q);
+  R.solveInPlace(uo);
+  xo.head(q) = v;
+  xo.tail(n - q) = -c.tail(n - q);
+  for (int k = q - 1; k >= 0; --k) reflect(xo.data(), k);
   // x ← L⁻ᵀ x (back substitution, contiguous dot products with L's columns).
-  double* xp = x.data();
+  double* xp = xo.data();
   for (int i = n - 1; i >= 0; --i) {
     const double* li = L + i * ld;
     const double t = xp[i] - dot_n(li + i + 1, xp + i + 1, bottom[i] - i);
     xp[i] = t / li[i];
   }
-  return x.allFinite() && u.allFinite();
+}
+
+bool QpSolver::solve_correction(Eigen::Ref<const Eigen::VectorXd> rs,
+                                Eigen::Ref<const Eigen::VectorXd> rp, Eigen::Ref<Eigen::VectorXd> dx,
+                                Eigen::Ref<Eigen::VectorXd> du) noexcept {
+  switch (final_factor_) {
+    case FinalFactor::kJ: solve_factored(rs, rp, dx, du); break;
+    case FinalFactor::kQr: solve_qr(rs, rp, dx, du); break;
+    case FinalFactor::kNone: return false;
+  }
+  return dx.allFinite() && du.allFinite();
 }
 
 bool QpSolver::solve_equalities_first(const QpProblem& p, const QpSettings& s,
@@ -1370,6 +1398,7 @@ bool QpSolver::solve_presolved(const QpProblem& p, const QpSettings& s, int n_el
   auto gr = r.g();
   // Kept variables first (the eliminated ones a tail, as in the whole-body QP): block copies.
   const bool prefix = kept_[static_cast<std::size_t>(nk - 1)] == nk - 1;
+  elim_prefix_ = prefix;
   if (prefix) {
     Hr = H.topLeftCorner(nk, nk);
     gr = p.g().head(nk);
@@ -1490,6 +1519,7 @@ bool QpSolver::solve_presolved(const QpProblem& p, const QpSettings& s, int n_el
     active_[static_cast<std::size_t>(q_)] = {ActiveKind::kEquality, i};
     u_(q_++) = (H(j, j) * x(j) + p.g()(j)) / alpha;
   }
+  refine_presolved(p);
   const QpInfo& ii = in.info_;
   info_.iterations = ii.iterations;
   info_.warm_start_adds = ii.warm_start_adds;
@@ -1514,6 +1544,109 @@ bool QpSolver::solve_presolved(const QpProblem& p, const QpSettings& s, int n_el
   return true;
 }
 
+void QpSolver::refine_presolved(const QpProblem& p) noexcept {
+  // The reduced H carries h ccᵀ (h the eliminated variable's weight, e.g. the walk's slack weight
+  // 1e5) on the kept variables (≈ 200 N): the reduced solve's rounding, ≈ eps·h·|x_K|, shows up in
+  // the original problem's stationarity. Iterative refinement of the original KKT system on the
+  // working set: its residual (r_s = H x + g − N u, r_p = b_W − N_Wᵀx) in the original
+  // variables, where h multiplies only the small x_j, and the correction by the same block
+  // elimination (x_j = β − cᵀx_K) with the inner solver's final factorisation (no new one):
+  //   reduced r_K ← r_K − Σ_r c_r (h r_p,r / α_r + r_s,j),  (dx_K, du) from the reduced system,
+  //   dx_j = r_p,r / α − cᵀdx_K,  dy_r = (h dx_j + r_s,j) / α.
+  // x_j and y_r are refined as unknowns (recomputing them from their row and stationarity would
+  // put x_j's rounding, times h, into the other rows' stationarity).
+  constexpr int kMaxSteps = 1;  // one step reaches the full solve's level on the walking QPs
+  constexpr double kTol = 1e-14;  // relative to 1 + ‖g‖∞ + ‖Hx‖∞ (1 + ‖b‖∞): rounding, stop
+  const int n = dims_.n;
+  const int n_eq = dims_.n_eq;
+  QpSolver& in = *inner_;
+  const int nk = in.dims_.n;
+  const int qi = in.q_;
+  const auto H = p.H();
+  const auto A = p.A();
+  const auto C = p.C();
+  auto x = x_.head(n);
+  auto res = res_s_.head(n);
+  auto rs = jg_.head(nk);
+  auto rp = res_p_.head(qi);
+  auto dx = dx_.head(nk);
+  auto du = du_.head(qi);
+  auto re = v_.head(n_eq);  // r_p of the eliminated rows, by row
+  const double g_norm = p.g().lpNorm<Eigen::Infinity>();
+  const double b_norm = p.b().lpNorm<Eigen::Infinity>();
+  for (int step = 0; step < kMaxSteps; ++step) {
+    if (elim_prefix_) {  // H is block diagonal: H_KK and the eliminated variables' diagonal
+      res.head(nk).noalias() = H.topLeftCorner(nk, nk) * x.head(nk);
+      for (int j = nk; j < n; ++j) res(j) = H(j, j) * x(j);
+    } else {
+      res.noalias() = H * x;
+    }
+    const double hx_norm = res.lpNorm<Eigen::Infinity>();
+    res += p.g();
+    for (int k = 0; k < q_; ++k) {
+      const ActiveConstraint c = active_[static_cast<std::size_t>(k)];
+      const double uk = u_(k);
+      switch (c.kind) {
+        case ActiveKind::kEquality: res.noalias() -= uk * A.row(c.index).transpose(); break;
+        case ActiveKind::kLower: res.noalias() -= uk * C.row(c.index).transpose(); break;
+        case ActiveKind::kUpper: res.noalias() += uk * C.row(c.index).transpose(); break;
+        case ActiveKind::kBoundLower: res(c.index) -= uk; break;
+        case ActiveKind::kBoundUpper: res(c.index) += uk; break;
+      }
+    }
+    double e_p = 0.0;
+    for (int i = 0; i < n_eq; ++i) {
+      if (row_var_[static_cast<std::size_t>(i)] < 0) continue;
+      re(i) = p.b()(i) - A.row(i).dot(x);
+      e_p = std::max(e_p, std::abs(re(i)));
+    }
+    for (int k = 0; k < qi; ++k) {
+      rp(k) = -slack(p, active_[static_cast<std::size_t>(k)]);
+      e_p = std::max(e_p, std::abs(rp(k)));
+    }
+    if (!(res.lpNorm<Eigen::Infinity>() > kTol * (1.0 + g_norm + hx_norm)) &&
+        !(e_p > kTol * (1.0 + b_norm))) {
+      return;
+    }
+    for (int t = 0; t < nk; ++t) rs(t) = res(kept_[static_cast<std::size_t>(t)]);
+    for (int i = 0; i < n_eq; ++i) {
+      const int j = row_var_[static_cast<std::size_t>(i)];
+      if (j < 0) continue;
+      const double alpha = A(i, j);
+      const double f = (H(j, j) * re(i) / alpha + res(j)) / alpha;  // c_k = a_ik / α
+      if (f == 0.0) continue;
+      if (elim_prefix_) {
+        rs.noalias() -= f * A.row(i).head(nk).transpose();
+        continue;
+      }
+      for (int t = 0; t < nk; ++t) rs(t) -= f * A(i, kept_[static_cast<std::size_t>(t)]);
+    }
+    if (!in.solve_correction(rs, rp, dx, du)) return;
+    for (int t = 0; t < nk; ++t) x(kept_[static_cast<std::size_t>(t)]) += dx(t);
+    u_.head(qi) += du;
+    int k = qi;
+    for (int i = 0; i < n_eq; ++i) {
+      const int j = row_var_[static_cast<std::size_t>(i)];
+      if (j < 0) continue;
+      const double alpha = A(i, j);
+      double adx = 0.0;  // a_iK dx_K
+      if (elim_prefix_) {
+        adx = A.row(i).head(nk).dot(dx);
+      } else {
+        for (int t = 0; t < nk; ++t) adx += A(i, kept_[static_cast<std::size_t>(t)]) * dx(t);
+      }
+      const double dxj = (re(i) - adx) / alpha;
+      x(j) += dxj;
+      u_(k++) += (H(j, j) * dxj + res(j)) / alpha;
+    }
+    for (int a = 0; a < qi; ++a) {  // active bounds exactly on the bound
+      const ActiveConstraint c = active_[static_cast<std::size_t>(a)];
+      if (c.kind == ActiveKind::kBoundLower) x(c.index) = p.x_lower()(c.index);
+      if (c.kind == ActiveKind::kBoundUpper) x(c.index) = p.x_upper()(c.index);
+    }
+  }
+}
+
 QpStatus QpSolver::solve(const QpProblem& p, const QpSettings& s) noexcept {
 #ifdef EIGEN_RUNTIME_NO_MALLOC
   const NoMallocScope no_malloc;
@@ -1521,6 +1654,7 @@ QpStatus QpSolver::solve(const QpProblem& p, const QpSettings& s) noexcept {
   info_ = QpInfo{};
   info_.objective = std::numeric_limits<double>::quiet_NaN();  // until a solve ends optimal
   iterations_ = 0;
+  final_factor_ = FinalFactor::kNone;
   // The previous solve's factorisation and working set, for a warm start on them.
   // With hessian_unchanged the warm path refines on J_; a reference without J (equalities first,
   // nothing violated) takes the full solve once, which forms J.
@@ -1612,6 +1746,7 @@ QpStatus QpSolver::solve(const QpProblem& p, const QpSettings& s) noexcept {
       info_.rho = 0.0;
       info_.regularized = false;
       info_.iterations = 0;
+      final_factor_ = info_.working_set_factored ? FinalFactor::kQr : FinalFactor::kJ;
       finish(p);
       info_.status = QpStatus::kOptimal;
       ref_valid_ = true;
@@ -1745,6 +1880,7 @@ QpStatus QpSolver::solve(const QpProblem& p, const QpSettings& s) noexcept {
     last_solution_n_ = n;
     x_prev_.head(n) = x_.head(n);
     if (factor_rho_ == 0.0) {
+      final_factor_ = j_formed_ ? FinalFactor::kJ : FinalFactor::kQr;
       // J_, R_ and the working set stay for the next warm start (solve_on_previous_factor).
       ref_valid_ = true;
       ref_has_j_ = j_formed_;

@@ -194,6 +194,20 @@ class QpSolver {
   // solver's factorisation touched).
   [[nodiscard]] bool solve_presolved(const QpProblem& p, const QpSettings& s, int n_elim) noexcept;
 
+  // Iterative refinement of a reduced solve (singleton elimination): the outer solver's residual
+  // of the original problem, in this (inner) solver's variables and working-set order, solved
+  // with the factorisation this solver ended with (no new factorisation); false if there is none
+  // (proximal iterations) or the result is not finite.
+  [[nodiscard]] bool solve_correction(Eigen::Ref<const Eigen::VectorXd> rs,
+                                      Eigen::Ref<const Eigen::VectorXd> rp,
+                                      Eigen::Ref<Eigen::VectorXd> dx,
+                                      Eigen::Ref<Eigen::VectorXd> du) noexcept;
+  // solve_factored() for the factorisation of factor_working_set() (L, QR of L⁻¹N).
+  void solve_qr(Eigen::Ref<const Eigen::VectorXd> gv, Eigen::Ref<const Eigen::VectorXd> bv,
+                Eigen::Ref<Eigen::VectorXd> xo, Eigen::Ref<Eigen::VectorXd> uo) noexcept;
+  // Refines the mapped-back solution of solve_presolved() on the original problem.
+  void refine_presolved(const QpProblem& p) noexcept;
+
   [[nodiscard]] QpStatus check_input(const QpProblem& p) const noexcept;
   [[nodiscard]] Factor cholesky(const QpProblem& p, double shift) noexcept;
   // H positive definite by the pivot test of cholesky(p, 0); leaves H = LLᵀ in U_'s lower part.
@@ -317,7 +331,12 @@ class QpSolver {
   std::vector<int> elim_row_, row_var_, kept_, col_count_, last_elim_row_;
   QpDimensions last_elim_dims_{-1, -1, -1};
   bool inner_mode_ = false;
+  // The factorisation of the last optimal solve's working set: J_ and R_ (dual method, or the
+  // previous solve's in a refined warm start), the direct working-set factorisation, or none.
+  enum class FinalFactor : std::uint8_t { kNone, kJ, kQr };
+  FinalFactor final_factor_ = FinalFactor::kNone;
   bool warm_from_inner_ = false;  // final_active_ is the last reduced solve's set, mapped back
+  bool elim_prefix_ = false;      // the kept variables of the last reduced solve are a prefix
 };
 
 }  // namespace comand::control::qp

@@ -1642,6 +1642,47 @@ TEST(QpSolver, SingletonEliminationMatchesTheFullSolve) {
   expect_same_as_without_elimination(p, with, without);
 }
 
+// The walking QP's case (docs/performance.md, ninth session): slack weight 1e5 on variables of
+// ≈ 200, folded into the reduced H as 1e5·ccᵀ. The refinement in the original variables brings
+// the original problem's stationarity and equality residuals to the full solve's level or below.
+TEST(QpSolver, SingletonEliminationWithAHeavySlackWeightIsAsAccurateAsTheFullSolve) {
+  std::mt19937 rng(17);
+  QpProblem p({60, 30, 40});
+  QpSolver with({60, 30, 40});
+  QpSolver without({60, 30, 40});
+  QpSettings on;
+  on.presolve_singletons = true;
+  int with_main_loop = 0;
+  for (int trial = 0; trial < 16; ++trial) {
+    const int contacts = 1 + trial % 2;
+    const int nk = 18 + trial;
+    slack_problem(rng, nk, contacts, trial % 4 == 0 ? 0 : 12 + trial, p);
+    const int n = p.dims().n;
+    for (int k = nk; k < n; ++k) p.H()(k, k) = 1e5;
+    constexpr double kScale = 200.0;  // the solution scales with g, b and the bounds
+    p.g() *= kScale;
+    p.b() *= kScale;
+    p.l() *= kScale;
+    p.u() *= kScale;
+    p.x_lower() *= kScale;
+    p.x_upper() *= kScale;
+    ASSERT_EQ(with.solve(p, on), QpStatus::kOptimal) << trial;
+    ASSERT_EQ(without.solve(p, {}), QpStatus::kOptimal) << trial;
+    EXPECT_EQ(with.info().eliminated, 6 * contacts + 3) << trial;
+    with_main_loop += with.info().iterations > 0;
+    // Stationarity and the equality rows, where the folded weight shows (without the refinement:
+    // stationarity 5e-6…1e-4 on these, 3–400 times the full solve's).
+    EXPECT_LE(with.info().kkt.stationarity, 2.0 * without.info().kkt.stationarity + 1e-11) << trial;
+    EXPECT_LE(with.info().kkt.primal_eq, 2.0 * without.info().kkt.primal_eq + 1e-12) << trial;
+    const double obj = without.info().objective;
+    EXPECT_NEAR(with.info().objective, obj, 1e-12 * (1.0 + std::abs(obj))) << trial;
+    EXPECT_LT((with.x() - without.x()).lpNorm<Eigen::Infinity>(),
+              1e-10 * (1.0 + without.x().lpNorm<Eigen::Infinity>()))
+        << trial;
+  }
+  EXPECT_GE(with_main_loop, 4);
+}
+
 TEST(QpSolver, SingletonEliminationWarmStartedOnNearbyProblemsMatchesCold) {
   std::mt19937 rng(7);
   QpProblem p({50, 30, 40});
