@@ -96,9 +96,10 @@ struct QpSettings {
   // (45 / 21 → 30 / 6 in double support). Not used with hessian_unchanged (the folded H changes
   // with A) or a warm-start set given by set_warm_start(); a reduced solve that is not optimal
   // falls back to the full problem, so every status other than kOptimal is the full solve's.
-  // Off by default: folding a large slack weight (the walk's 1e5) into the other variables'
-  // Hessian raises the KKT residual of the original problem from ~1e-11 to ~1e-6 on the walking
-  // QPs (docs/performance.md, eighth session), above the controller's 1e-6 check.
+  // The result is refined once on the original KKT system (the folded 1e5 slack weight of the walk
+  // would otherwise leave ~1e-6 in its stationarity): KKT ~1e-12 on the walking QPs. Off by
+  // default: warm-started (the controller's mode) it costs as much as the full warm solve
+  // (docs/performance.md, ninth session); cold it saves ~20 %.
   bool presolve_singletons = false;
 };
 
